@@ -1,0 +1,1 @@
+"""Warp kernels and @wp.func building blocks, installed as ``warp_spacebot.kernels``."""

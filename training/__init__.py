@@ -1,0 +1,1 @@
+"""Training runners and entrypoints, installed as ``warp_spacebot.training``."""

@@ -1,0 +1,395 @@
+"""Robot description: the free-flying base, the arm, the end effector and the payload.
+
+Thesis references are to ch. 3 (table 3.4, fig. 3.4), fig. 4.2, table 4.7 and table A.1.
+Everything here is plain data (no Warp): the derived body properties (masses, centres of
+mass, inertias, joint frames) are computed from these numbers by the Warp kernel in
+:mod:`warp_spacebot.kernels.design`, on the tape, so gradients reach the raw design numbers.
+
+Geometry convention (fig. 4.2, DESIGN.md):
+
+* The base is a uniform box (dx, dy, dz) [m] of mass ``base_mass`` [kg]; its frame sits at its
+  centre of mass with the axes along the box edges. The arm mounts at the centre of the +X face.
+* Joint 1 and joint 2 sit at the same point (a two-axis shoulder, ``l_1 = 0``). Joint 1 and
+  joint Nm rotate about their link's x axis (the direction the link points); every other joint
+  about its link's z axis. Extra joints are added before joint Nm-1.
+* Link i runs from joint i to joint i+1 along its local x axis with length ``l_i``; the last
+  link (length ``l_Nm``, 0 for the thesis arms) carries the end-effector iSSI and any payload.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = [
+    "FORM_FACTORS",
+    "FormFactor",
+    "LinkMassModel",
+    "EndEffector",
+    "Payload",
+    "ActuatorLimits",
+    "RobotDesign",
+    "TADAH_INNER_BP_ARM",
+    "joint_axes",
+]
+
+
+@dataclass(frozen=True)
+class FormFactor:
+    """One CubeSat base size of thesis table 3.4.
+
+    Attributes:
+        name: Form factor name, e.g. ``"12U"``.
+        dims: Box dimensions (dx, dy, dz) [m].
+        mass_range: Open-closed mass interval (low, high] [kg].
+    """
+
+    name: str
+    dims: tuple[float, float, float]
+    mass_range: tuple[float, float]
+
+    @property
+    def default_mass(self) -> float:
+        """Mid-range base mass [kg], the value :meth:`RobotDesign.from_form_factor` uses."""
+        return 0.5 * (self.mass_range[0] + self.mass_range[1])
+
+
+#: Thesis table 3.4: CubeSat form factors with their dims [m] and mass range (low, high] [kg].
+FORM_FACTORS: dict[str, FormFactor] = {
+    ff.name: ff
+    for ff in (
+        FormFactor("3U", (0.1, 0.1, 0.3), (4.0, 8.0)),
+        FormFactor("6U", (0.2, 0.1, 0.3), (8.0, 16.0)),
+        FormFactor("12U", (0.2, 0.2, 0.3), (16.0, 24.0)),
+        FormFactor("18U", (0.3, 0.2, 0.3), (24.0, 30.0)),
+        FormFactor("24U", (0.4, 0.2, 0.3), (30.0, 35.0)),
+        FormFactor("27U", (0.3, 0.3, 0.3), (35.0, 40.0)),
+    )
+}
+
+#: Ta-DAH Design's final 5-joint inner-BP arm (thesis table 4.7): l1..l5 [m].
+TADAH_INNER_BP_ARM: tuple[float, ...] = (0.0, 0.298, 0.252, 0.052, 0.0)
+
+
+@dataclass(frozen=True)
+class LinkMassModel:
+    """Mass model of one arm link (ours: the thesis gives none).
+
+    A link is an aluminium tube of its length plus one joint actuator at its proximal joint.
+    The tube is a thick-walled cylinder along the link's x axis; the actuator is a solid
+    cylinder, also along x, centred on the joint. With the defaults a link weighs
+    0.3 kg + 1.2 kg/m, so the table 4.7 arm weighs about 3.1 kg with its iSSI (DR_02: < 10 kg).
+
+    Attributes:
+        tube_density: Tube material density [kg/m^3] (aluminium).
+        tube_outer_radius: Tube outer radius [m].
+        tube_wall: Tube wall thickness [m].
+        actuator_mass: Mass of one joint actuator [kg].
+        actuator_radius: Actuator cylinder radius [m].
+        actuator_length: Actuator cylinder length [m].
+    """
+
+    tube_density: float = 2700.0
+    tube_outer_radius: float = 0.025
+    tube_wall: float = 0.003
+    actuator_mass: float = 0.3
+    actuator_radius: float = 0.03
+    actuator_length: float = 0.06
+
+    @property
+    def tube_linear_density(self) -> float:
+        """Tube mass per unit length [kg/m]."""
+        ri = self.tube_outer_radius - self.tube_wall
+        return self.tube_density * math.pi * (self.tube_outer_radius**2 - ri**2)
+
+
+@dataclass(frozen=True)
+class EndEffector:
+    """The end-effector iSSI interface (thesis table A.1), a solid cylinder along the last
+    link's x axis whose far face is the end-effector frame.
+
+    Attributes:
+        mass: Interface mass [kg].
+        diameter: Interface diameter [m].
+        height: Interface height along its axis [m].
+    """
+
+    mass: float = 0.9
+    diameter: float = 0.199
+    height: float = 0.048
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A grasped payload: a uniform rigid box fixed to the end effector.
+
+    Its near face touches the end-effector frame; its centre lies ``size[0] / 2`` further
+    along the last link's x axis. Examples: a back-plane module (13.2 kg), primary-mirror
+    sub-assemblies (57.69 kg and 76.65 kg, table A.3).
+
+    Attributes:
+        mass: Payload mass [kg] (0 means no payload).
+        size: Box dimensions along the end-effector x, y, z axes [m].
+    """
+
+    mass: float = 0.0
+    size: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class ActuatorLimits:
+    """Documented default actuator limits, used by the environments to scale commands.
+
+    Attributes:
+        base_force: Largest thruster force on the base per world axis [N].
+        base_torque: Largest reaction-wheel torque per base axis [N m] (the largest wheel of
+            table 4.4, 265 mN m).
+        joint_torque: Largest joint motor torque [N m] (PR_02: 50 N at a 0.6 m reach).
+    """
+
+    base_force: float = 5.0
+    base_torque: float = 0.265
+    joint_torque: float = 30.0
+
+
+def joint_axes(nm: int) -> tuple[int, ...]:
+    """Rotation axis index (0 = x, 2 = z) of each joint in its link frame (fig. 4.2).
+
+    Joint 1 and joint Nm roll about x, all others pitch about z.
+    """
+    if nm < 2:
+        raise ValueError(f"nm={nm!r} is not allowed: a space-robot arm needs nm >= 2 joints")
+    return tuple(0 if (j == 0 or j == nm - 1) else 2 for j in range(nm))
+
+
+def _check_finite_positive(name: str, value: float, *, allow_zero: bool = False) -> None:
+    if not math.isfinite(value):
+        raise ValueError(f"{name}={value!r} is not allowed: it must be a finite number")
+    if allow_zero:
+        if value < 0.0:
+            raise ValueError(f"{name}={value!r} is not allowed: it must be >= 0")
+    elif value <= 0.0:
+        raise ValueError(f"{name}={value!r} is not allowed: it must be > 0")
+
+
+@dataclass(frozen=True)
+class RobotDesign:
+    """One space robot: a box base, an Nm-joint arm, an iSSI end effector and a payload.
+
+    Attributes:
+        base_dims: Base box dimensions (dx, dy, dz) [m], all > 0.
+        base_mass: Base mass m_sc [kg], > 0. Any positive value is accepted here (ORCHID grows
+            bases past table 3.4); :meth:`from_form_factor` checks the table range.
+        link_lengths: Lengths l_1..l_Nm [m], each >= 0, with l_1 = 0 (fig. 4.2). Nm >= 2.
+        link_model: Link mass model.
+        end_effector: End-effector iSSI.
+        payload: Grasped payload (mass 0: none).
+        joint_limits: Symmetric joint position limit [rad] (documented default 170 deg); the
+            dynamics do not enforce it, the environments do.
+        actuator_limits: Actuator limits used to scale normalised commands.
+        form_factor: Name of the table 3.4 form factor this base came from, or None.
+    """
+
+    base_dims: tuple[float, float, float]
+    base_mass: float
+    link_lengths: tuple[float, ...] = TADAH_INNER_BP_ARM
+    link_model: LinkMassModel = field(default_factory=LinkMassModel)
+    end_effector: EndEffector = field(default_factory=EndEffector)
+    payload: Payload = field(default_factory=Payload)
+    joint_limits: float = math.radians(170.0)
+    actuator_limits: ActuatorLimits = field(default_factory=ActuatorLimits)
+    form_factor: str | None = None
+
+    def __post_init__(self) -> None:
+        # Normalise sequences to tuples of floats so designs hash and compare by value.
+        object.__setattr__(self, "base_dims", tuple(float(x) for x in self.base_dims))
+        object.__setattr__(self, "link_lengths", tuple(float(x) for x in self.link_lengths))
+        object.__setattr__(
+            self,
+            "payload",
+            Payload(float(self.payload.mass), tuple(float(x) for x in self.payload.size)),
+        )
+        self.validate()
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_form_factor(
+        cls,
+        form_factor: str,
+        base_mass: float | None = None,
+        link_lengths: Sequence[float] | None = None,
+        **kwargs,
+    ) -> RobotDesign:
+        """A robot on a table 3.4 base.
+
+        Args:
+            form_factor: One of ``"3U", "6U", "12U", "18U", "24U", "27U"``.
+            base_mass: Base mass [kg]; must lie in the form factor's (low, high] range.
+                Default: the middle of the range.
+            link_lengths: Arm link lengths [m]; default: the Ta-DAH 5-joint inner-BP arm of
+                table 4.7 (0, 0.298, 0.252, 0.052, 0).
+            **kwargs: Any other :class:`RobotDesign` field.
+
+        Raises:
+            ValueError: Unknown form factor, or a mass outside its range.
+        """
+        if form_factor not in FORM_FACTORS:
+            raise ValueError(
+                f"form_factor={form_factor!r} is not allowed: choose one of {list(FORM_FACTORS)}"
+            )
+        ff = FORM_FACTORS[form_factor]
+        mass = ff.default_mass if base_mass is None else float(base_mass)
+        lo, hi = ff.mass_range
+        if not (math.isfinite(mass) and lo < mass <= hi):
+            raise ValueError(
+                f"base_mass={mass!r} is not allowed for form factor {form_factor}: "
+                f"table 3.4 gives {lo} < base_mass <= {hi} kg"
+            )
+        return cls(
+            base_dims=ff.dims,
+            base_mass=mass,
+            link_lengths=TADAH_INNER_BP_ARM if link_lengths is None else tuple(link_lengths),
+            form_factor=form_factor,
+            **kwargs,
+        )
+
+    def replace(self, **changes) -> RobotDesign:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def with_payload(self, mass: float, size: Sequence[float]) -> RobotDesign:
+        """A copy holding a box payload of ``mass`` [kg] and ``size`` (3,) [m]."""
+        return self.replace(payload=Payload(float(mass), tuple(float(s) for s in size)))
+
+    # ------------------------------------------------------------------ validation
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the field, the value and the allowed range."""
+        if len(self.base_dims) != 3:
+            raise ValueError(f"base_dims={self.base_dims!r} is not allowed: give (dx, dy, dz) in m")
+        for name, v in zip(("dx", "dy", "dz"), self.base_dims):
+            _check_finite_positive(f"base_dims.{name}", v)
+        _check_finite_positive("base_mass", self.base_mass)
+        nm = len(self.link_lengths)
+        if nm < 2:
+            raise ValueError(
+                f"link_lengths={self.link_lengths!r} is not allowed: the arm needs Nm >= 2 joints"
+                " (one length per joint)"
+            )
+        for i, v in enumerate(self.link_lengths):
+            _check_finite_positive(f"link_lengths[{i}] (l_{i + 1})", v, allow_zero=True)
+        if self.link_lengths[0] != 0.0:
+            raise ValueError(
+                f"link_lengths[0] (l_1)={self.link_lengths[0]!r} is not allowed: joints 1 and 2"
+                " share the shoulder point (fig. 4.2), so l_1 must be 0"
+            )
+        lm = self.link_model
+        for name in ("tube_density", "tube_outer_radius", "tube_wall", "actuator_radius",
+                     "actuator_length"):
+            _check_finite_positive(f"link_model.{name}", getattr(lm, name))
+        _check_finite_positive("link_model.actuator_mass", lm.actuator_mass, allow_zero=True)
+        if lm.tube_wall > lm.tube_outer_radius:
+            raise ValueError(
+                f"link_model.tube_wall={lm.tube_wall!r} is not allowed: it must be <= "
+                f"tube_outer_radius={lm.tube_outer_radius!r}"
+            )
+        ee = self.end_effector
+        for name in ("mass", "diameter", "height"):
+            _check_finite_positive(f"end_effector.{name}", getattr(ee, name))
+        _check_finite_positive("payload.mass", self.payload.mass, allow_zero=True)
+        if len(self.payload.size) != 3:
+            raise ValueError(f"payload.size={self.payload.size!r} is not allowed: give 3 values in m")
+        for name, v in zip("xyz", self.payload.size):
+            if self.payload.mass > 0.0:
+                _check_finite_positive(f"payload.size.{name}", v)
+            else:
+                _check_finite_positive(f"payload.size.{name}", v, allow_zero=True)
+        _check_finite_positive("joint_limits", self.joint_limits)
+        for name in ("base_force", "base_torque", "joint_torque"):
+            _check_finite_positive(f"actuator_limits.{name}", getattr(self.actuator_limits, name))
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def nm(self) -> int:
+        """Number of arm joints Nm."""
+        return len(self.link_lengths)
+
+    @property
+    def nq(self) -> int:
+        """Position coordinates: base position (3) + quaternion xyzw (4) + joints (Nm)."""
+        return 7 + self.nm
+
+    @property
+    def nv(self) -> int:
+        """Velocity coordinates: base linear (3, world) + angular (3, body) + joints (Nm)."""
+        return 6 + self.nm
+
+    @property
+    def num_bodies(self) -> int:
+        """Rigid bodies: the base and one per link (the iSSI and payload ride on the last)."""
+        return 1 + self.nm
+
+    @property
+    def reach(self) -> float:
+        """Arm reach: sum of link lengths [m] (Ta-DAH objective F1, eq. 4.4)."""
+        return float(sum(self.link_lengths))
+
+    @property
+    def arm_mass(self) -> float:
+        """Arm mass without payload: links, actuators and the iSSI [kg] (DR_02: < 10 kg)."""
+        lm = self.link_model
+        return float(self.nm * lm.actuator_mass + lm.tube_linear_density * self.reach
+                     + self.end_effector.mass)
+
+    @property
+    def total_mass(self) -> float:
+        """Whole-system mass including the payload [kg]."""
+        return self.base_mass + self.arm_mass + self.payload.mass
+
+    def model_key(self) -> tuple:
+        """Fields that must agree between designs simulated in one batch (the compiled model).
+
+        Designs in one batch may differ in their raw design numbers (link lengths, base dims,
+        base mass, payload), not in their joint count.
+        """
+        return (self.nm,)
+
+    def raw_arrays(self) -> dict[str, np.ndarray]:
+        """The raw design numbers as float64 numpy arrays, the inputs of the design kernel.
+
+        Returns:
+            ``base_dims`` (3,) [m], ``base_mass`` () [kg], ``link_lengths`` (Nm,) [m],
+            ``payload_mass`` () [kg], ``payload_size`` (3,) [m], and ``model`` (9,): the
+            link and end-effector constants packed as in :func:`model_constants`.
+        """
+        return {
+            "base_dims": np.asarray(self.base_dims, dtype=np.float64),
+            "base_mass": np.asarray(self.base_mass, dtype=np.float64),
+            "link_lengths": np.asarray(self.link_lengths, dtype=np.float64),
+            "payload_mass": np.asarray(self.payload.mass, dtype=np.float64),
+            "payload_size": np.asarray(self.payload.size, dtype=np.float64),
+            "model": model_constants(self),
+        }
+
+
+#: Order of the constants in :func:`model_constants`.
+MODEL_CONSTANT_NAMES = (
+    "tube_linear_density", "tube_outer_radius", "tube_inner_radius", "actuator_mass",
+    "actuator_radius", "actuator_length", "ee_mass", "ee_radius", "ee_height",
+)
+
+
+def model_constants(design: RobotDesign) -> np.ndarray:
+    """The link and end-effector model as a flat float64 vector (MODEL_CONSTANT_NAMES order)."""
+    lm, ee = design.link_model, design.end_effector
+    return np.array(
+        [
+            lm.tube_linear_density, lm.tube_outer_radius, lm.tube_outer_radius - lm.tube_wall,
+            lm.actuator_mass, lm.actuator_radius, lm.actuator_length,
+            ee.mass, 0.5 * ee.diameter, ee.height,
+        ],
+        dtype=np.float64,
+    )

@@ -1,0 +1,1 @@
+"""Batched environments with gymnasium and rsl_rl adapters."""
