@@ -287,10 +287,10 @@ class RobotDesign:
                 " share the shoulder point (fig. 4.2), so l_1 must be 0"
             )
         lm = self.link_model
-        for name in ("tube_density", "tube_outer_radius", "tube_wall", "actuator_radius",
-                     "actuator_length"):
+        # The actuator keeps every link body massive, also the zero-length shoulder link.
+        for name in ("tube_density", "tube_outer_radius", "tube_wall", "actuator_mass",
+                     "actuator_radius", "actuator_length"):
             _check_finite_positive(f"link_model.{name}", getattr(lm, name))
-        _check_finite_positive("link_model.actuator_mass", lm.actuator_mass, allow_zero=True)
         if lm.tube_wall > lm.tube_outer_radius:
             raise ValueError(
                 f"link_model.tube_wall={lm.tube_wall!r} is not allowed: it must be <= "

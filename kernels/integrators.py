@@ -1,0 +1,87 @@
+"""Classic RK4 on (q, u) for the floating-base robot, one thread per robot.
+
+The kinematic map is ``d/dt (p, quat, theta) = (v, 0.5 quat (x) (w_body, 0), theta_dot)``; the
+quaternion is renormalised after the step (never inside the stages, where the dynamics
+normalise it for the rotation matrix only). The step kernel writes to fresh output arrays
+(never in place) so the tape replays it correctly.
+
+Non-finite input (a NaN or inf in ``tau`` or the state) or a non-finite result (for example a
+singular ``D``) leaves that env's state unchanged in the outputs and sets its flag: 1 = bad
+input, 2 = bad result. Other envs are never touched, since each thread owns one env.
+"""
+
+from __future__ import annotations
+
+__all__ = ["rk4_source", "FLAG_OK", "FLAG_BAD_INPUT", "FLAG_BAD_RESULT"]
+
+FLAG_OK = 0
+FLAG_BAD_INPUT = 1
+FLAG_BAD_RESULT = 2
+
+
+def rk4_source(nm: int) -> str:
+    """Source of ``state_derivative`` and ``rk4_step_kernel`` for ``nm`` joints.
+
+    Appended to :func:`warp_spacebot.kernels.articulation.generated_source`, whose names
+    (``S``, ``vecq``, ``vecv``, ``forward_dynamics``, ``load_q``, ``load_v``) it uses.
+    """
+    nq, nv = 7 + nm, 6 + nm
+    joints = ", ".join(f"u[{6 + j}]" for j in range(nm))
+    rest = ", ".join(f"qs[{7 + j}]" for j in range(nm))
+    store_q = "\n".join(f"    q_out[tid, {k}] = qn[{k}]" for k in range(nq))
+    store_u = "\n".join(f"    u_out[tid, {k}] = un[{k}]" for k in range(nv))
+    keep_q = "\n".join(f"        q_out[tid, {k}] = q0[{k}]" for k in range(nq))
+    keep_u = "\n".join(f"        u_out[tid, {k}] = u0[{k}]" for k in range(nv))
+    return f'''
+@wp.func
+def state_derivative(q: vecq, u: vecv) -> vecq:
+    """d q / dt: base velocity (world), quaternion rate 0.5 q (x) (w_body, 0), joint rates."""
+    dquat = quatS(q[3], q[4], q[5], q[6]) * quatS(u[3], u[4], u[5], S(0.0)) * S(0.5)
+    return vecq(u[0], u[1], u[2], dquat[0], dquat[1], dquat[2], dquat[3], {joints})
+
+@wp.kernel
+def rk4_step_kernel(q: wp.array2d(dtype=S), u: wp.array2d(dtype=S), tau: wp.array2d(dtype=S),
+                    body_mass: wp.array2d(dtype=S), body_com: wp.array2d(dtype=vec3),
+                    body_inertia: wp.array2d(dtype=vec3), joint_offset: wp.array2d(dtype=vec3),
+                    dt: S,
+                    # outputs
+                    q_out: wp.array2d(dtype=S), u_out: wp.array2d(dtype=S),
+                    flags: wp.array(dtype=wp.int32)):
+    tid = wp.tid()
+    q0 = load_q(q, tid)
+    u0 = load_v(u, tid)
+    f = load_v(tau, tid)
+    if not (wp.isfinite(f) and wp.isfinite(q0) and wp.isfinite(u0)):
+{keep_q}
+{keep_u}
+        flags[tid] = {FLAG_BAD_INPUT}
+        return
+    h = dt * S(0.5)
+    k1u = forward_dynamics(q0, u0, f, body_mass, body_com, body_inertia, joint_offset, tid)
+    k1q = state_derivative(q0, u0)
+    q1 = q0 + k1q * h
+    u1 = u0 + k1u * h
+    k2u = forward_dynamics(q1, u1, f, body_mass, body_com, body_inertia, joint_offset, tid)
+    k2q = state_derivative(q1, u1)
+    q2 = q0 + k2q * h
+    u2 = u0 + k2u * h
+    k3u = forward_dynamics(q2, u2, f, body_mass, body_com, body_inertia, joint_offset, tid)
+    k3q = state_derivative(q2, u2)
+    q3 = q0 + k3q * dt
+    u3 = u0 + k3u * dt
+    k4u = forward_dynamics(q3, u3, f, body_mass, body_com, body_inertia, joint_offset, tid)
+    k4q = state_derivative(q3, u3)
+    w = dt / S(6.0)
+    qs = q0 + (k1q + k2q * S(2.0) + k3q * S(2.0) + k4q) * w
+    un = u0 + (k1u + k2u * S(2.0) + k3u * S(2.0) + k4u) * w
+    quat = wp.normalize(quatS(qs[3], qs[4], qs[5], qs[6]))
+    qn = vecq(qs[0], qs[1], qs[2], quat[0], quat[1], quat[2], quat[3], {rest})
+    if not (wp.isfinite(qn) and wp.isfinite(un)):
+{keep_q}
+{keep_u}
+        flags[tid] = {FLAG_BAD_RESULT}
+        return
+{store_q}
+{store_u}
+    flags[tid] = {FLAG_OK}
+'''
