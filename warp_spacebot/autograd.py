@@ -48,8 +48,9 @@ class _Taped(torch.autograd.Function):
         out = []
         for a in ctx.arrays:
             out.append(wp.to_torch(a.grad).clone() if a.grad is not None else None)
+        # zero, don't reset: torch may call backward again on a retained graph
+        # (retain_graph=True, autograd.functional.jacobian, gradcheck)
         ctx.tape.zero()
-        ctx.tape.reset()
         return (None, *out)
 
 

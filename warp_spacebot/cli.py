@@ -15,6 +15,7 @@ import sys
 SUBCOMMAND_MODULES = (
     "warp_spacebot.demo",
     "warp_spacebot.bench",
+    "warp_spacebot.usd_cli",
 )
 
 

@@ -1,1 +1,61 @@
-"""Missions, sub-missions and trajectories as data (thesis ch. 3, appendix A)."""
+"""Missions, sub-missions and trajectories as data (thesis ch. 3, appendix A).
+
+* :mod:`~warp_spacebot.missions.components`: tasks, payloads and requirements (table 3.1).
+* :mod:`~warp_spacebot.missions.trajectories`: table 3.3 reference trajectories (quintic).
+* :mod:`~warp_spacebot.missions.missions`: sub-missions and the inner BP, outer BP and PM
+  missions with start conditions from :mod:`warp_spacebot.telescope`.
+* :mod:`~warp_spacebot.missions.designs`: the thesis's Ta-DAH and ORCHID robot designs.
+"""
+
+from warp_spacebot.missions.components import (
+    PayloadKind,
+    Requirement,
+    Task,
+    parse_payload,
+    parse_requirement,
+    parse_task,
+)
+from warp_spacebot.missions.designs import ORCHID_V, TADAH_FINAL, orchid_design, thesis_designs
+from warp_spacebot.missions.missions import (
+    MISSION_NAMES,
+    Mission,
+    StartCondition,
+    SubMission,
+    build_missions,
+    get_mission,
+    make_sub_mission,
+)
+from warp_spacebot.missions.trajectories import (
+    TABLE_3_3,
+    TABLE_3_3_CORRECTIONS,
+    Trajectory,
+    quintic_trajectory,
+    table_3_3_poses,
+    task_trajectory,
+)
+
+__all__ = [
+    "PayloadKind",
+    "Requirement",
+    "Task",
+    "parse_payload",
+    "parse_requirement",
+    "parse_task",
+    "ORCHID_V",
+    "TADAH_FINAL",
+    "orchid_design",
+    "thesis_designs",
+    "MISSION_NAMES",
+    "Mission",
+    "StartCondition",
+    "SubMission",
+    "build_missions",
+    "get_mission",
+    "make_sub_mission",
+    "TABLE_3_3",
+    "TABLE_3_3_CORRECTIONS",
+    "Trajectory",
+    "quintic_trajectory",
+    "table_3_3_poses",
+    "task_trajectory",
+]

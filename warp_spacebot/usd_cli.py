@@ -1,0 +1,213 @@
+"""``spacebot usd ...``: write and look at the package's USD stages.
+
+* ``spacebot usd build-assets [--out DIR]``: regenerate ``usd_assets/`` (modules, telescope,
+  thesis robots).
+* ``spacebot usd robot (--thesis NAME | --form-factor FF | --base-dims DX DY DZ
+  --base-mass M) [--links L1 .. LNm] [--payload KIND] -o OUT.usda``: one robot design.
+* ``spacebot usd rollout [--robot NAME ...] [--task TASK] [--duration S] [--dt S]
+  [--env-ids I ...] [--telescope PATH | --no-telescope] -o OUT.usda``: simulate the table 3.3
+  trajectory of TASK with computed-torque feed-forward (``tau = D udot + C u`` along the
+  reference, eq. 3.2) on :class:`~warp_spacebot.sim.SpaceRobotSim`, one env per robot, and
+  write the rollout over the telescope.
+* ``spacebot usd render STAGE -o PNG [--frames N]``: a matplotlib picture.
+* ``spacebot usd validate STAGE ...``: run every ``UsdValidation`` validator.
+
+All writers are atomic; a failed export leaves no file behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+__all__ = ["register", "simulate_reference", "default_assets_dir"]
+
+
+def default_assets_dir() -> Path:
+    """``usd_assets/`` of this checkout (next to the package), else ``./usd_assets``."""
+    here = Path(__file__).resolve().parent.parent / "usd_assets"
+    return here if here.exists() else Path("usd_assets")
+
+
+def _design_from_args(args):
+    from warp_spacebot.design import RobotDesign
+    from warp_spacebot.missions.designs import thesis_designs
+    from warp_spacebot.telescope import payload_spec
+
+    kw = {}
+    if args.links is not None:
+        kw["link_lengths"] = tuple(args.links)
+    if args.thesis is not None:
+        designs = thesis_designs()
+        if args.thesis not in designs:
+            raise ValueError(f"--thesis {args.thesis!r} is not allowed: choose one of "
+                             f"{sorted(designs)}")
+        design = designs[args.thesis].replace(**kw) if kw else designs[args.thesis]
+    elif args.form_factor is not None:
+        design = RobotDesign.from_form_factor(args.form_factor, base_mass=args.base_mass, **kw)
+    elif args.base_dims is not None and args.base_mass is not None:
+        design = RobotDesign(base_dims=tuple(args.base_dims), base_mass=args.base_mass, **kw)
+    else:
+        raise ValueError("give --thesis NAME, --form-factor FF, or --base-dims and --base-mass")
+    if args.payload is not None:
+        design = design.replace(payload=payload_spec(args.payload).as_design_payload())
+    return design
+
+
+def _cmd_build_assets(args) -> int:
+    from warp_spacebot.usd import build_assets
+
+    out = Path(args.out) if args.out else default_assets_dir()
+    for p in build_assets(out):
+        print(p)
+    return 0
+
+
+def _cmd_robot(args) -> int:
+    from warp_spacebot.usd import write_robot_stage
+
+    design = _design_from_args(args)
+    name = args.name or (
+        "".join(w.capitalize() for w in args.thesis.split("_")) if args.thesis else "Robot")
+    print(write_robot_stage(args.output, design, name=name))
+    return 0
+
+
+def simulate_reference(designs, task: str, duration: float, dt: float):
+    """Track a table 3.3 trajectory open loop with computed-torque feed-forward.
+
+    Args:
+        designs: Robot designs (one env each), all with the same joint count (5, 6 or 7).
+        task: Table 3.3 task.
+        duration: Trajectory duration [s].
+        dt: Step [s].
+
+    Returns:
+        ``(q_traj, reference)``: simulated positions (T+1, N, nq) as numpy, and the
+        :class:`~warp_spacebot.missions.trajectories.Trajectory`.
+    """
+    import numpy as np
+    import torch
+
+    from warp_spacebot.missions.trajectories import task_trajectory
+    from warp_spacebot.sim import SpaceRobotSim
+
+    nms = {d.nm for d in designs}
+    if len(nms) != 1:
+        raise ValueError(f"robots with joint counts {sorted(nms)}: one rollout needs one Nm")
+    ref = task_trajectory(task, nms.pop(), duration=duration, dt=dt)
+    sim = SpaceRobotSim(designs, dt=dt, dtype="float64")
+    N = sim.num_envs
+    taus = []
+    for k in range(ref.num_steps):
+        # mid-step reference: the RK4 step sees the torque held over [t_k, t_k+1]
+        q = torch.as_tensor(np.repeat(ref.q[k][None], N, 0))
+        u = torch.as_tensor(np.repeat(ref.u[k][None], N, 0))
+        a = torch.as_tensor(np.repeat(0.5 * (ref.udot[k] + ref.udot[k + 1])[None], N, 0))
+        taus.append(sim.inverse_dynamics(a, q, u).clone())
+    sim.set_state(torch.as_tensor(np.repeat(ref.q[0][None], N, 0)),
+                  torch.as_tensor(np.repeat(ref.u[0][None], N, 0)))
+    q_traj, _ = sim.rollout(torch.stack(taus))
+    return q_traj.cpu().numpy(), ref
+
+
+def _cmd_rollout(args) -> int:
+    from warp_spacebot.missions.designs import thesis_designs
+    from warp_spacebot.usd import write_rollout_stage
+
+    known = thesis_designs()
+    names = args.robot or ["tadah_inner_bp"]
+    for n in names:
+        if n not in known:
+            raise ValueError(f"--robot {n!r} is not allowed: choose one of {sorted(known)}")
+    designs = [known[n] for n in names]
+    q_traj, _ = simulate_reference(designs, args.task, args.duration, args.dt)
+    telescope = None if args.no_telescope else (args.telescope or "default")
+    print(write_rollout_stage(args.output, designs, q_traj, args.dt, env_ids=args.env_ids,
+                              telescope=telescope))
+    return 0
+
+
+def _cmd_render(args) -> int:
+    from warp_spacebot.usd import render_stage
+
+    print(render_stage(args.stage, args.output, frames=args.frames))
+    return 0
+
+
+def _cmd_validate(args) -> int:
+    from warp_spacebot.usd import validate_stage
+
+    bad = 0
+    for path in args.stages:
+        errors = validate_stage(path)
+        print(f"{path}: {'ok' if not errors else f'{len(errors)} errors'}")
+        for e in errors:
+            print(f"  {e}")
+        bad += bool(errors)
+    return 1 if bad else 0
+
+
+def _guard(fn):
+    def run(args) -> int:
+        try:
+            return fn(args)
+        except ValueError as exc:
+            print(f"spacebot usd: error: {exc}", file=sys.stderr)
+            return 2
+    return run
+
+
+def register(subparsers) -> None:
+    """Add the ``usd`` command and its subcommands to the ``spacebot`` parser."""
+    usd = subparsers.add_parser("usd", help="write and render USD stages (telescope, robots, "
+                                "rollouts)")
+    sub = usd.add_subparsers(dest="usd_command", required=True)
+
+    p = sub.add_parser("build-assets", help="regenerate usd_assets/")
+    p.add_argument("--out", help="output folder (default: usd_assets/ of this checkout)")
+    p.set_defaults(func=_guard(_cmd_build_assets))
+
+    p = sub.add_parser("robot", help="write one robot design as a UsdPhysics articulation")
+    p.add_argument("--thesis", help="a thesis design: tadah_inner_bp, tadah_outer_bp, tadah_pm, "
+                   "orchid_inner_bp, orchid_outer_bp, orchid_pm")
+    p.add_argument("--form-factor", help="table 3.4 form factor, e.g. 24U")
+    p.add_argument("--base-dims", type=float, nargs=3, metavar=("DX", "DY", "DZ"),
+                   help="base box [m]")
+    p.add_argument("--base-mass", type=float, help="base mass [kg]")
+    p.add_argument("--links", type=float, nargs="+", help="link lengths l1..lNm [m] (l1 = 0)")
+    p.add_argument("--payload", help="none, bp_module, pm_subassembly_3, pm_subassembly_4")
+    p.add_argument("--name", help="default prim name")
+    p.add_argument("-o", "--output", required=True, help="output .usda")
+    p.set_defaults(func=_guard(_cmd_robot))
+
+    p = sub.add_parser("rollout", help="simulate a table 3.3 trajectory and write it as USD")
+    p.add_argument("--robot", action="append", help="thesis design name (repeat: one env "
+                   "each; default tadah_inner_bp)")
+    p.add_argument("--task", default="fine_manipulation",
+                   help="fine_manipulation, grasp or relocate")
+    p.add_argument("--duration", type=float, default=2.0, help="seconds (default 2)")
+    p.add_argument("--dt", type=float, default=0.01, help="step [s] (default 0.01)")
+    p.add_argument("--env-ids", type=int, nargs="+", help="envs to write (default all)")
+    p.add_argument("--telescope", help="telescope stage to reference")
+    p.add_argument("--no-telescope", action="store_true", help="robots only")
+    p.add_argument("-o", "--output", required=True, help="output .usda")
+    p.set_defaults(func=_guard(_cmd_rollout))
+
+    p = sub.add_parser("render", help="a matplotlib picture of a stage")
+    p.add_argument("stage", help="a .usda written by spacebot")
+    p.add_argument("-o", "--output", required=True, help="output .png")
+    p.add_argument("--frames", type=int, default=6, help="frames in a rollout strip")
+    p.set_defaults(func=_guard(_cmd_render))
+
+    p = sub.add_parser("validate", help="run every UsdValidation validator")
+    p.add_argument("stages", nargs="+")
+    p.set_defaults(func=_guard(_cmd_validate))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    parser = argparse.ArgumentParser(prog="spacebot")
+    register(parser.add_subparsers(dest="command", required=True))
+    a = parser.parse_args()
+    sys.exit(a.func(a))
