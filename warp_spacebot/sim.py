@@ -117,13 +117,16 @@ class SpaceRobotSim:
         device: Warp device, ``"cpu"`` (default) or ``"cuda:0"``.
         dt: Integration step [s] (RK4), default 0.01.
         dtype: ``"float64"`` (default, see README "Precision") or ``"float32"``.
+        algorithm: Forward dynamics of the step: ``"crba"`` (CRBA + RNEA + Cholesky, the
+            default, chosen by measurement) or ``"aba"`` (articulated-body algorithm).
 
     Raises:
         ValueError: Mixed joint counts, a non-positive or non-finite ``dt``, bad ``num_envs``.
     """
 
     def __init__(self, designs: RobotDesign | Sequence[RobotDesign], num_envs: int | None = None,
-                 device: str = "cpu", dt: float = 0.01, dtype="float64"):
+                 device: str = "cpu", dt: float = 0.01, dtype="float64",
+                 algorithm: str = "crba"):
         from warp_spacebot.kernels.articulation import articulation_module
 
         if isinstance(designs, RobotDesign):
@@ -162,7 +165,8 @@ class SpaceRobotSim:
         self._vec3 = wp.types.vector(3, self._wp_dtype)
         self.torch_device = wp.device_to_torch(self.device)
         self.torch_dtype = _TORCH[self.dtype]
-        self.kernels = articulation_module(self.nm, self.dtype)
+        self.algorithm = algorithm
+        self.kernels = articulation_module(self.nm, self.dtype, algorithm)
 
         N = self.num_envs
         design = np.stack([self.layout.pack(d) for d in designs])

@@ -123,3 +123,14 @@ def test_cuda_matches_cpu():
     qc, _ = cpu.rollout(tau)
     qg, _ = gpu.rollout(tau.cuda())
     assert torch.allclose(qc, qg.cpu(), atol=1e-9)
+
+
+def test_aba_agrees_with_crba():
+    designs = mixed_designs(5)
+    crba, aba = SpaceRobotSim(designs), SpaceRobotSim(designs, algorithm="aba")
+    q, u = random_state(crba, 63)
+    tau = torch.randn(crba.num_envs, crba.nv, dtype=torch.float64)
+    a1, a2 = crba.forward_dynamics(tau, q, u), aba.forward_dynamics(tau, q, u)
+    assert torch.allclose(a1, a2, rtol=0, atol=1e-10 * a1.abs().max())
+    with pytest.raises(ValueError, match=r"algorithm='featherstone'"):
+        SpaceRobotSim(designs, algorithm="featherstone")
