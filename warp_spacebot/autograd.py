@@ -13,6 +13,7 @@ decision to tape is taken before entering the Function (inside ``forward`` grad 
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 
 import torch
@@ -73,10 +74,34 @@ def taped(fn: WarpFn, *tensors: torch.Tensor) -> tuple[torch.Tensor, ...]:
     return tuple(wp.to_torch(o, requires_grad=False).clone() for o in outputs)
 
 
-def step(state, tau, design_params, *, sim, dt: float | None = None):
-    """One differentiable space-robot step: ``(q, u), tau, design -> (q', u')``.
+def step(state, tau, design_params, *, sim=None, dt: float | None = None):
+    """One differentiable space-robot RK4 step: ``(q, u), tau, design -> (q', u')``.
 
-    See :meth:`warp_spacebot.sim.SpaceRobotSim.differentiable_step`; this is a functional
-    alias so a user can write ``warp_spacebot.autograd.step(...)``.
+    Args:
+        state: ``(q, u)`` torch tensors (N, 7 + Nm) and (N, 6 + Nm).
+        tau: Generalized forces (N, 6 + Nm).
+        design_params: Packed designs (N, 8 + Nm), layout
+            :class:`~warp_spacebot.sim.DesignLayout`.
+        sim: The simulator whose kernels, link model and ``dt`` to use. Default: a cached
+            simulator with the default link and end-effector model for this joint count,
+            dtype and device, and ``dt`` = 0.01 s.
+        dt: Step [s]; default the simulator's.
+
+    Returns:
+        ``(q_next, u_next)``; gradients flow into ``q``, ``u``, ``tau`` and ``design_params``.
+        Chain k calls for a k-step gradient horizon.
     """
+    if sim is None:
+        q = state[0]
+        sim = _default_sim(q.shape[1] - 7, str(q.dtype).removeprefix("torch."), str(q.device))
     return sim.differentiable_step(state, tau, design_params, dt=dt)
+
+
+@functools.cache
+def _default_sim(nm: int, dtype: str, device: str):
+    from warp_spacebot.design import RobotDesign
+    from warp_spacebot.sim import SpaceRobotSim
+
+    lengths = (0.0,) + (0.1,) * (nm - 1)
+    design = RobotDesign(base_dims=(0.1, 0.1, 0.1), base_mass=1.0, link_lengths=lengths)
+    return SpaceRobotSim(design, device="cpu" if device == "cpu" else device, dtype=dtype)

@@ -85,3 +85,18 @@ def test_taped_step_passes_warp_array_access_verification():
     assert "grad-ok True" in out.stdout
     text = (out.stdout + out.stderr).lower()
     assert "overwrit" not in text and "read after write" not in text, text
+
+
+def test_functional_step_without_sim_uses_the_design_vector():
+    """``autograd.step`` without a sim: the design vector alone defines the robot."""
+    sim = SpaceRobotSim(mixed_designs(6))
+    q, u = random_state(sim, 73)
+    tau = torch.randn(sim.num_envs, sim.nv, dtype=torch.float64)
+    d = sim.design_vector().requires_grad_(True)
+    q1, u1 = wsa.step((q, u), tau, d)
+    sim.set_state(q, u)
+    sim.step(tau)
+    assert torch.allclose(q1, sim.state()[0], atol=1e-12)
+    assert torch.allclose(u1, sim.state()[1], atol=1e-12)
+    u1.sum().backward()
+    assert torch.isfinite(d.grad).all() and d.grad.abs().sum() > 0
