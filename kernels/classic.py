@@ -22,6 +22,8 @@ would make finite-difference checks meaningless. The two differ by float32 round
 
 # No `from __future__ import annotations`: Warp reads the kernel annotations, and string
 # annotations cannot see the factories' closure variable `dtype`.
+# Constants are cast one literal at a time, `type(x)(4.0) / type(x)(3.0)`: Warp evaluates an
+# expression of literals such as `4.0 / 3.0` in float32 even inside a float64 cast.
 import functools
 from typing import Any
 
@@ -39,12 +41,15 @@ __all__ = [
     "angle_normalize",
     "mountain_car_acceleration",
     "mountain_car_step_state",
+    "mountain_car_numpy_float32_step",
     "mountain_car_goal_reached",
     "mountain_car_action_cost",
     "cartpole_kernels",
     "pendulum_kernels",
     "mountain_car_kernels",
     "sampling_kernels",
+    "seed_rng",
+    "sample_failures",
 ]
 
 
@@ -102,7 +107,7 @@ def cartpole_step_state(
     temp = (force + polemass_length * (theta_dot * theta_dot) * sintheta) / total_mass
     thetaacc = (gravity * sintheta - costheta * temp) / (
         half_length
-        * (type(x)(4.0 / 3.0) - pole_mass * (costheta * costheta) / total_mass)
+        * (type(x)(4.0) / type(x)(3.0) - pole_mass * (costheta * costheta) / total_mass)
     )
     xacc = temp - polemass_length * thetaacc * costheta / total_mass
     return (
@@ -258,7 +263,7 @@ def pendulum_step_state(
 @wp.func
 def angle_normalize(x: Any):
     """Wrap an angle [rad] to [-pi, pi) with NumPy's floored modulo (gymnasium's helper)."""
-    two_pi = type(x)(2.0 * wp.pi)
+    two_pi = type(x)(2.0) * type(x)(wp.pi)
     y = wp.mod(x + type(x)(wp.pi), two_pi)
     # C fmod keeps the dividend's sign; NumPy's % takes the divisor's
     if y < type(x)(0.0):
@@ -410,6 +415,82 @@ def mountain_car_step_state(
 
 
 @wp.func
+def _f32(x: Any):
+    """``x`` rounded to float32, in the type of ``x``."""
+    return type(x)(wp.float32(x))
+
+
+@wp.func
+def mountain_car_numpy_float32_step(
+    position: Any,
+    velocity: Any,
+    action: Any,
+    force: Any,
+    car_mass: Any,
+    gravity: Any,
+    min_position: Any,
+    max_position: Any,
+    max_speed: Any,
+    goal_position: Any,
+    goal_velocity: Any,
+):
+    """Gymnasium's MountainCarContinuous step with NumPy 2's scalar types, in float64.
+
+    Returns ``(position, velocity, terminated)`` like :func:`mountain_car_step_state` and
+    :func:`mountain_car_goal_reached`, rounded the way gymnasium's Python code rounds: the
+    stored state is float32, so ``3 * position`` and ``velocity + dv`` are float32 operations
+    and comparisons with Python constants happen in float32 (NEP 50); ``min(max(a, -1), 1)``
+    returns a Python float when it clips, which keeps ``dv`` in float64; the state right
+    after ``reset`` is float64 (detected as a value that float32 cannot hold). Used by the
+    step kernel only (not differentiable).
+    """
+    one = type(position)(1.0)
+    first = _f32(position) != position
+    clipped = action < -one or action > one
+    x3 = type(position)(3.0) * position
+    if not first:
+        x3 = _f32(x3)
+    pull = gravity * wp.cos(x3)
+    dv = wp.clamp(action, -one, one) * force / car_mass - pull
+    if not clipped:
+        dv = _f32(_f32(_f32(action) * _f32(force) / _f32(car_mass)) - _f32(pull))
+    v = velocity + dv
+    if not first:
+        v = _f32(velocity + _f32(dv))
+    # a Python-float threshold compares in float32 against a float32 value
+    v_hi = max_speed
+    p_hi = max_position
+    p_lo = min_position
+    p_goal = goal_position
+    if not first:
+        v_hi = _f32(max_speed)
+        p_hi = _f32(max_position)
+        p_lo = _f32(min_position)
+    if v > v_hi:
+        v = max_speed
+    if v < -v_hi:
+        v = -max_speed
+    p = position + v
+    if not first:
+        p = _f32(position + _f32(v))
+    p_is_f32 = not first
+    if p > p_hi:
+        p = max_position
+        p_is_f32 = False
+    if p < p_lo:
+        p = min_position
+        p_is_f32 = False
+    at_wall = p == min_position
+    if p_is_f32:
+        at_wall = p == _f32(min_position)
+        p_goal = _f32(goal_position)
+    if at_wall and v < type(v)(0.0):
+        v = type(v)(0.0)
+    done = p >= p_goal and v >= goal_velocity
+    return _f32(p), _f32(v), done
+
+
+@wp.func
 def mountain_car_goal_reached(position: Any, velocity: Any, goal_position: Any, goal_velocity: Any):
     """Gymnasium's termination: at or past the flag while not moving back."""
     return position >= goal_position and velocity >= goal_velocity
@@ -482,9 +563,10 @@ def mountain_car_kernels(dtype):
         )
         done = mountain_car_goal_reached(p, v, goal_position, goal_velocity)
         if rounding != 0:
-            # gymnasium stores MountainCarContinuous's state as float32 after each step
-            p = dtype(wp.float32(p))
-            v = dtype(wp.float32(v))
+            p, v, done = mountain_car_numpy_float32_step(
+                state[i, 0], state[i, 1], a, force, design[i, 0], gravity, min_position,
+                max_position, max_speed, goal_position, goal_velocity,
+            )  # fmt: skip
         state[i, 0] = p
         state[i, 1] = v
         obs[i, 0] = wp.float32(p)

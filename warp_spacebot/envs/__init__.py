@@ -1,1 +1,53 @@
-"""Batched environments with gymnasium and rsl_rl adapters."""
+"""Batched environments with gymnasium and rsl_rl adapters.
+
+* :mod:`~warp_spacebot.envs.base`: :class:`BatchedEnv`, the one env base class, and its
+  :class:`EnvConfig` / :class:`FailureConfig`.
+* :mod:`~warp_spacebot.envs.classic`: CartPole, Pendulum, MountainCar(Continuous) with
+  morphology parameters, gymnasium-exact at their defaults.
+* :mod:`~warp_spacebot.envs.adapters`: :class:`GymVectorEnv` and :class:`RslRlVecEnv`.
+* :mod:`~warp_spacebot.envs.registry`: task names -> env and train config factories.
+"""
+
+from warp_spacebot.envs.adapters import GymVectorEnv, RslRlVecEnv, continuous_to_discrete
+from warp_spacebot.envs.base import BatchedEnv, EnvConfig, FailureConfig
+from warp_spacebot.envs.classic import (
+    CartPole,
+    CartPoleConfig,
+    MountainCar,
+    MountainCarConfig,
+    MountainCarContinuous,
+    MountainCarContinuousConfig,
+    Pendulum,
+    PendulumConfig,
+)
+from warp_spacebot.envs.registry import (
+    TaskSpec,
+    get_task,
+    make_env,
+    make_env_cfg,
+    register_task,
+    task_names,
+)
+
+__all__ = [
+    "BatchedEnv",
+    "EnvConfig",
+    "FailureConfig",
+    "CartPole",
+    "CartPoleConfig",
+    "Pendulum",
+    "PendulumConfig",
+    "MountainCar",
+    "MountainCarConfig",
+    "MountainCarContinuous",
+    "MountainCarContinuousConfig",
+    "GymVectorEnv",
+    "RslRlVecEnv",
+    "continuous_to_discrete",
+    "TaskSpec",
+    "get_task",
+    "make_env",
+    "make_env_cfg",
+    "register_task",
+    "task_names",
+]

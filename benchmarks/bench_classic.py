@@ -1,0 +1,267 @@
+"""Classic-control benchmark: env-steps per second of the Warp CartPole vs gymnasium (issue 5).
+
+All contenders step CartPole-v1 (gymnasium's dynamics, float64 unless noted) with the same
+pre-drawn random actions, at 1, 256 and 4096 envs x 1000 steps (``--quick``: 1 and 64 envs x
+20 steps). Throughput counts env-steps (envs x steps) per second of wall time.
+
+Warp (CPU device, one core: a Warp CPU launch is a serial loop; torch limited to one thread):
+
+* ``warp_native``: :meth:`BatchedEnv.step` on torch tensors (no resets: the raw step);
+  ``warp_native_f32`` the same with float32 physics (not gymnasium-exact);
+* ``warp_gym``: :class:`GymVectorEnv` (NumPy in and out, NEXT_STEP autoreset), the
+  like-for-like comparison with gymnasium's vector env;
+* ``warp_rsl_rl``: :class:`RslRlVecEnv` (TensorDict out, reset inside step), the path PPO uses.
+
+gymnasium 1.4 baselines (NumPy, single-threaded):
+
+* ``gym_vector``: ``CartPoleVectorEnv`` (vectorised NumPy, NEXT_STEP autoreset);
+* ``gym_sync``: ``SyncVectorEnv`` of ``gym.make("CartPole-v1")`` (one Python env per slot);
+  its steps are capped at ``SYNC_BUDGET / envs`` (at least 20) because it is slow at 4096.
+
+Each Warp row carries ``ratio_to_gym_vector`` and ``ratio_to_gym_sync`` (> 1: Warp is faster)
+at the same env count. Timings are the best of 3 repeats (1 with ``--quick``): the machine may
+be shared. ``python benchmarks/bench_classic.py --help`` lists the options.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import platform
+import sys
+import tempfile
+import time
+import traceback
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+SIZES = (1, 256, 4096)
+STEPS = 1000
+QUICK_SIZES = (1, 64)
+QUICK_STEPS = 20
+SYNC_BUDGET = 200_000  # env-steps per gym_sync measurement
+DEFAULT_OUT = Path("bench_results") / "classic.json"
+WARP_ROWS = ("warp_native", "warp_native_f32", "warp_gym", "warp_rsl_rl")
+BASELINES = ("gym_vector", "gym_sync")
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _write_json(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f, indent=2, allow_nan=False)
+            f.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _resolve_out(out: str | None) -> Path:
+    """``--out`` may name the JSON file or a directory (then ``<dir>/classic.json``)."""
+    if out is None:
+        return DEFAULT_OUT
+    p = Path(out)
+    if p.is_dir() or p.suffix.lower() != ".json":
+        return p / "classic.json"
+    return p
+
+
+def _best_time(fn, repeats: int) -> float:
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+# ---------------------------------------------------------------------------- contenders
+def _make(name: str, n: int):
+    """``(step(actions_index), reset())`` closures for contender ``name`` at ``n`` envs."""
+    import gymnasium as gym
+    from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
+
+    from warp_spacebot.envs import CartPole, CartPoleConfig, GymVectorEnv, RslRlVecEnv
+
+    if name.startswith("warp"):
+        dtype = "float32" if name.endswith("_f32") else "float64"
+        env = CartPole(CartPoleConfig(num_envs=n, dtype=dtype))
+        if name.startswith("warp_native"):
+            return env.step, env.reset, "torch"
+        if name == "warp_gym":
+            vec = GymVectorEnv(env)
+            return vec.step, lambda: vec.reset(seed=0), "numpy"
+        vec = RslRlVecEnv(env)
+        return vec.step, vec.get_observations, "torch"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if name == "gym_vector":
+            vec = CartPoleVectorEnv(num_envs=n)
+        else:
+            vec = gym.vector.SyncVectorEnv([lambda: gym.make("CartPole-v1") for _ in range(n)])
+    return vec.step, lambda: vec.reset(seed=0), "numpy"
+
+
+def bench_one(name: str, n: int, steps: int, repeats: int, seed: int) -> dict[str, Any]:
+    import torch
+
+    if name == "gym_sync":
+        steps = max(20, min(steps, SYNC_BUDGET // n))
+    step, reset, kind = _make(name, n)
+    rng = np.random.default_rng(seed)
+    acts = rng.integers(0, 2, size=(steps, n))
+    if kind == "torch":
+        acts = torch.as_tensor(acts, dtype=torch.float32).unsqueeze(-1)
+
+    def rollout():
+        for t in range(steps):
+            step(acts[t])
+
+    reset()
+    with torch.inference_mode():  # as rsl_rl rolls out; no effect on the NumPy contenders
+        for t in range(min(steps, 5)):  # warm-up (kernel load, first-call paths)
+            step(acts[t])
+        seconds = _best_time(rollout, repeats)
+    return {
+        "backend": name,
+        "envs": n,
+        "steps": steps,
+        "seconds": seconds,
+        "env_steps_per_s": n * steps / seconds,
+        "us_per_step": seconds / steps * 1e6,
+    }
+
+
+def _add_ratios(rows: list[dict]) -> None:
+    base = {
+        (r["backend"], r["envs"]): r["env_steps_per_s"] for r in rows if r["backend"] in BASELINES
+    }
+    for r in rows:
+        if r["backend"] in WARP_ROWS:
+            for b in BASELINES:
+                ref = base.get((b, r["envs"]))
+                if ref is not None:
+                    r[f"ratio_to_{b}"] = r["env_steps_per_s"] / ref
+
+
+# ---------------------------------------------------------------------------- driver
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line options (``--quick``, ``--out``, sizes, steps)."""
+    p = argparse.ArgumentParser(prog="bench_classic", description=__doc__.splitlines()[0])
+    p.add_argument(
+        "--quick", action="store_true", help=f"tiny run: {QUICK_SIZES} envs x {QUICK_STEPS} steps"
+    )
+    p.add_argument(
+        "--out", default=None, help=f"JSON file, or a directory for classic.json ({DEFAULT_OUT})"
+    )
+    p.add_argument("--envs", type=int, nargs="+", default=None, help=f"env counts ({SIZES})")
+    p.add_argument("--steps", type=int, default=None, help=f"steps per rollout (default {STEPS})")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-table", action="store_true", help="do not print the table")
+    return p
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Measure every contender at every size; errors are recorded, not raised."""
+    import torch
+
+    sizes = tuple(args.envs or (QUICK_SIZES if args.quick else SIZES))
+    steps = args.steps or (QUICK_STEPS if args.quick else STEPS)
+    repeats = 1 if args.quick else 3
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # gymnasium is single-threaded NumPy; compare one core to one core
+    rows: list[dict] = []
+    errors: list[str] = []
+    load_start = os.getloadavg() if hasattr(os, "getloadavg") else None
+    try:
+        for n in sizes:
+            for name in WARP_ROWS + BASELINES:
+                _log(f"bench_classic: {name} n={n}")
+                try:
+                    rows.append(bench_one(name, n, steps, repeats, args.seed))
+                except Exception as exc:  # keep measuring the others
+                    errors.append(f"{name} n={n}: {type(exc).__name__}: {exc}")
+                    _log(traceback.format_exc())
+    finally:
+        torch.set_num_threads(threads)
+    _add_ratios(rows)
+    import gymnasium
+    import warp as wp
+
+    notes = ["gym_sync steps are capped at SYNC_BUDGET / envs (>= 20)"]
+    if load_start is not None and load_start[0] > 1.5:
+        notes.append(
+            f"load average {load_start[0]:.1f} at the start on {os.cpu_count()} cores: other "
+            "processes compete for the CPU; best-of-k repeats reduce, but do not remove, the noise"
+        )
+    return {
+        "benchmark": "classic",
+        "task": "CartPole-v1",
+        "config": {
+            "quick": bool(args.quick),
+            "envs": list(sizes),
+            "steps": steps,
+            "repeats": repeats,
+            "seed": args.seed,
+            "torch_threads": 1,
+        },
+        "machine": {
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "cpu_count": os.cpu_count(),
+            "warp": wp.__version__,
+            "gymnasium": gymnasium.__version__,
+            "torch": torch.__version__,
+            "loadavg_start_end": [list(load_start), list(os.getloadavg())] if load_start else None,
+        },
+        "results": rows,
+        "errors": errors,
+        "notes": notes,
+    }
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """Plain-text table: env-steps/s per backend and size, then the Warp ratios."""
+    sizes = result["config"]["envs"]
+    by = {(r["backend"], r["envs"]): r for r in result["results"]}
+    lines = [f"{'env-steps/s':<18}" + "".join(f"{f'{n} envs':>16}" for n in sizes)]
+    for name in WARP_ROWS + BASELINES:
+        cells = [by.get((name, n)) for n in sizes]
+        row = (f"{c['env_steps_per_s']:>16,.0f}" if c else f"{'-':>16}" for c in cells)
+        lines.append(f"{name:<18}" + "".join(row))
+    for b in BASELINES:
+        lines.append(f"ratio to {b}:")
+        for name in WARP_ROWS:
+            cells = [by.get((name, n), {}).get(f"ratio_to_{b}") for n in sizes]
+            row = (f"{c:>16.2f}" if c else f"{'-':>16}" for c in cells)
+            lines.append(f"  {name:<16}" + "".join(row))
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark, print the table, write the JSON; 0 on success, 1 if a part failed."""
+    args = build_parser().parse_args(argv)
+    out = _resolve_out(args.out)
+    result = run(args)
+    _write_json(out, result)
+    if not args.no_table:
+        print(format_table(result))
+    print(f"wrote {out}")
+    return 1 if result["errors"] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

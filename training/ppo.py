@@ -1,0 +1,466 @@
+"""PPO on rsl_rl 5.5.1 for any registered task: one typed config, one conversion, one runner.
+
+* :class:`PPOConfig`: the frozen training config (runner, algorithm and model options).
+* :func:`to_rsl_rl`: the one place that knows rsl_rl's cfg dict schema.
+* :func:`make_runner`: env from the task registry -> :class:`~warp_spacebot.envs.RslRlVecEnv`
+  -> ``OnPolicyRunner``.
+* :func:`evaluate`: deterministic roll-out of a policy, one episode per env.
+* :func:`train` / :func:`main`: the entrypoint, with a tiny-budget mode for tests.
+
+ORCHID and HARL-A plug in without forking: subclass rsl_rl's ``PPO`` (or ``MLPModel``) and
+pass the class (or ``"module:Class"``) as ``algorithm_class`` (``actor_class``), with their
+extra constructor arguments in ``algorithm_kwargs``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+from rsl_rl.runners import OnPolicyRunner
+from tensordict import TensorDict
+
+from warp_spacebot.envs.adapters import RslRlVecEnv, continuous_to_discrete
+from warp_spacebot.envs.base import BatchedEnv, check_field
+from warp_spacebot.envs.registry import get_task
+
+__all__ = [
+    "PPOConfig",
+    "TrainResult",
+    "to_rsl_rl",
+    "make_runner",
+    "evaluate",
+    "train",
+    "main",
+    "cartpole_ppo",
+    "cartpole_thesis_ppo",
+    "pendulum_ppo",
+    "mountain_car_ppo",
+    "mountain_car_continuous_ppo",
+]
+
+SCHEDULES = ("adaptive", "fixed")
+NOISE_STD_TYPES = ("scalar", "log")
+
+
+def _positive_int(x: Any) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool) and x >= 1
+
+
+def _positive_float(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0
+
+
+@dataclass(frozen=True, kw_only=True)
+class PPOConfig:
+    """Everything a PPO run needs besides the task; variants by ``dataclasses.replace``."""
+
+    num_envs: int = 64
+    """Parallel envs N (overrides the task's env config)."""
+
+    num_steps_per_env: int = 32
+    """Roll-out length per iteration [steps]; a batch is ``num_envs * num_steps_per_env``."""
+
+    max_iterations: int = 100
+    """Learning iterations of :func:`train`."""
+
+    save_interval: int = 50
+    """Checkpoint every this many iterations [iterations] (only with a log dir)."""
+
+    seed: int = 0
+    """Seeds torch (network init, action noise) and the env's RNG streams."""
+
+    device: str = "cpu"
+    """Device of the networks and the env."""
+
+    actor_obs_groups: tuple[str, ...] = ("policy",)
+    """Observation groups concatenated into the actor input."""
+
+    critic_obs_groups: tuple[str, ...] = ("critic",)
+    """Observation groups concatenated into the critic input."""
+
+    algorithm_class: str | type = "PPO"
+    """rsl_rl algorithm: a name, ``"module:Class"`` or a class (an ORCHID/HARL-A PPO subclass)."""
+
+    algorithm_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    """Extra keyword arguments of ``algorithm_class`` (e.g. a design learning rate)."""
+
+    num_learning_epochs: int = 5
+    """PPO epochs over each batch."""
+
+    num_mini_batches: int = 4
+    """Mini-batches per epoch."""
+
+    clip_param: float = 0.2
+    """PPO ratio clip [-]."""
+
+    gamma: float = 0.99
+    """Discount per step [-]."""
+
+    lam: float = 0.95
+    """GAE lambda [-]."""
+
+    value_loss_coef: float = 1.0
+    """Weight of the value loss [-]."""
+
+    entropy_coef: float = 0.01
+    """Weight of the entropy bonus [-]."""
+
+    learning_rate: float = 1e-3
+    """Adam learning rate (initial value with the adaptive schedule)."""
+
+    max_grad_norm: float = 1.0
+    """Gradient-norm clip."""
+
+    schedule: str = "adaptive"
+    """``"adaptive"`` (KL-driven learning rate) or ``"fixed"``."""
+
+    desired_kl: float = 0.01
+    """Target KL of the adaptive schedule."""
+
+    actor_class: str | type = "MLPModel"
+    """rsl_rl actor model class (name, ``"module:Class"`` or class)."""
+
+    critic_class: str | type = "MLPModel"
+    """rsl_rl critic model class."""
+
+    actor_hidden_dims: tuple[int, ...] = (64, 64)
+    """Actor MLP widths."""
+
+    critic_hidden_dims: tuple[int, ...] = (64, 64)
+    """Critic MLP widths."""
+
+    activation: str = "elu"
+    """Activation of both MLPs (an rsl_rl activation name)."""
+
+    obs_normalization: bool = True
+    """Running mean/std normalisation of the network inputs."""
+
+    init_noise_std: float = 1.0
+    """Initial standard deviation of the Gaussian actions [action units]."""
+
+    noise_std_type: str = "scalar"
+    """``"scalar"`` or ``"log"`` parameterisation of the action std."""
+
+    logger: str = "tensorboard"
+    """rsl_rl log writer (used only with a log dir)."""
+
+    check_for_nan: bool = True
+    """Let rsl_rl check observations and rewards for NaN every step."""
+
+    run_name: str = ""
+    """Shown in rsl_rl's console log."""
+
+    def __post_init__(self) -> None:
+        for name in ("num_envs", "num_steps_per_env", "max_iterations", "save_interval",
+                     "num_learning_epochs", "num_mini_batches"):  # fmt: skip
+            check_field(self, name, _positive_int(getattr(self, name)), "an int >= 1")
+        for name in ("clip_param", "learning_rate", "max_grad_norm", "desired_kl",
+                     "init_noise_std"):  # fmt: skip
+            check_field(self, name, _positive_float(getattr(self, name)), "a finite number > 0")
+        for name in ("gamma", "lam"):
+            v = getattr(self, name)
+            check_field(self, name, _positive_float(v) and v <= 1, "a number in (0, 1]")
+        for name in ("value_loss_coef", "entropy_coef"):
+            v = getattr(self, name)
+            check_field(self, name, _positive_float(v) or v == 0, "a finite number >= 0")
+        check_field(self, "schedule", self.schedule in SCHEDULES, f"one of {SCHEDULES}")
+        ok = self.noise_std_type in NOISE_STD_TYPES
+        check_field(self, "noise_std_type", ok, f"one of {NOISE_STD_TYPES}")
+        for name in ("actor_hidden_dims", "critic_hidden_dims"):
+            v = getattr(self, name)
+            check_field(
+                self,
+                name,
+                isinstance(v, tuple) and len(v) > 0 and all(map(_positive_int, v)),
+                "a non-empty tuple of ints >= 1",
+            )
+        for name in ("actor_obs_groups", "critic_obs_groups"):
+            v = getattr(self, name)
+            check_field(
+                self,
+                name,
+                isinstance(v, tuple) and len(v) > 0 and all(isinstance(g, str) for g in v),
+                "a non-empty tuple of observation-group names",
+            )
+        check_field(self, "seed", isinstance(self.seed, int), "an int")
+
+
+def to_rsl_rl(cfg: PPOConfig) -> dict[str, Any]:
+    """The rsl_rl 5.5.1 ``train_cfg`` dict for ``cfg`` (a fresh dict; rsl_rl mutates it)."""
+    model = {"activation": cfg.activation, "obs_normalization": cfg.obs_normalization}
+    return {
+        "num_steps_per_env": cfg.num_steps_per_env,
+        "save_interval": cfg.save_interval,
+        "check_for_nan": cfg.check_for_nan,
+        "logger": cfg.logger,
+        "run_name": cfg.run_name,
+        "obs_groups": {"actor": list(cfg.actor_obs_groups), "critic": list(cfg.critic_obs_groups)},
+        "algorithm": {
+            "class_name": cfg.algorithm_class,
+            "num_learning_epochs": cfg.num_learning_epochs,
+            "num_mini_batches": cfg.num_mini_batches,
+            "clip_param": cfg.clip_param,
+            "gamma": cfg.gamma,
+            "lam": cfg.lam,
+            "value_loss_coef": cfg.value_loss_coef,
+            "entropy_coef": cfg.entropy_coef,
+            "learning_rate": cfg.learning_rate,
+            "max_grad_norm": cfg.max_grad_norm,
+            "schedule": cfg.schedule,
+            "desired_kl": cfg.desired_kl,
+            **dict(cfg.algorithm_kwargs),
+        },
+        "actor": {
+            "class_name": cfg.actor_class,
+            "hidden_dims": list(cfg.actor_hidden_dims),
+            **model,
+            "distribution_cfg": {
+                "class_name": "GaussianDistribution",
+                "init_std": cfg.init_noise_std,
+                "std_type": cfg.noise_std_type,
+            },
+        },
+        "critic": {
+            "class_name": cfg.critic_class,
+            "hidden_dims": list(cfg.critic_hidden_dims),
+            **model,
+        },
+    }
+
+
+def _jsonable(x: Any) -> Any:
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {f.name: _jsonable(getattr(x, f.name)) for f in dataclasses.fields(x)}
+    if isinstance(x, Mapping):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, type):
+        return f"{x.__module__}:{x.__qualname__}"
+    return x if isinstance(x, (str, int, float, bool, type(None))) else repr(x)
+
+
+def _write_json(path: str, data: Any) -> None:
+    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path) or ".", suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump(data, f, indent=2)
+    os.replace(tmp, path)
+
+
+def make_runner(
+    task: str,
+    cfg: PPOConfig | None = None,
+    *,
+    log_dir: str | None = None,
+    env_overrides: Mapping[str, Any] | None = None,
+) -> OnPolicyRunner:
+    """An ``OnPolicyRunner`` on ``task`` (a registry name); ``runner.env`` is the adapter.
+
+    Args:
+        task: Registered task name.
+        cfg: Training config; default: the task's own (``get_task(task).make_train_cfg()``).
+        log_dir: rsl_rl log and checkpoint folder; the resolved configs are written there as
+            ``config.json``. ``None``: no logs, no checkpoints.
+        env_overrides: Extra env config fields (``num_envs``, ``seed`` and ``device`` come
+            from ``cfg``).
+    """
+    spec = get_task(task)
+    cfg = spec.make_train_cfg() if cfg is None else cfg
+    own = {"num_envs": cfg.num_envs, "seed": cfg.seed, "device": cfg.device}
+    env_cfg = spec.make_env_cfg(**{**own, **(env_overrides or {})})
+    torch.manual_seed(cfg.seed)
+    env = RslRlVecEnv(spec.env_class(env_cfg))
+    if log_dir is not None:
+        os.makedirs(log_dir, exist_ok=True)
+        _write_json(
+            os.path.join(log_dir, "config.json"),
+            {"task": task, "train": _jsonable(cfg), "env": _jsonable(env_cfg)},
+        )
+    return OnPolicyRunner(env, to_rsl_rl(cfg), log_dir=log_dir, device=cfg.device)
+
+
+@torch.inference_mode()
+def evaluate(
+    policy: Callable[[TensorDict], torch.Tensor], env: BatchedEnv, max_steps: int | None = None
+) -> dict[str, float]:
+    """Roll ``policy`` out from a fresh reset of every env, one episode each.
+
+    Args:
+        policy: TensorDict of observation groups -> ``(N, A)`` actions (e.g. rsl_rl's
+            inference policy); ``Discrete`` envs get :func:`continuous_to_discrete`.
+        env: The native env (reset here; its designs and failure masks are kept or redrawn
+            as its config says).
+        max_steps: Roll-out cap [steps]; default the env's episode length.
+
+    Returns:
+        ``mean_return``, ``mean_length``, ``min_length`` over the N episodes (an episode still
+        running at ``max_steps`` counts with its length so far).
+    """
+    obs, _ = env.reset()
+    n = env.num_envs
+    alive = torch.ones(n, dtype=torch.bool, device=env.device)
+    ret = torch.zeros(n, device=env.device)
+    length = torch.zeros(n, device=env.device)
+    for _ in range(max_steps or env.max_episode_length):
+        a = policy(TensorDict(obs, batch_size=[n]))
+        if env.is_discrete:
+            a = continuous_to_discrete(a, int(env.single_action_space.n))
+        obs, rew, term, trunc, _ = env.step(a)
+        ret += rew * alive
+        length += alive
+        alive &= ~(term | trunc)
+        if not bool(alive.any()):
+            break
+    return {
+        "mean_return": float(ret.mean()),
+        "mean_length": float(length.mean()),
+        "min_length": float(length.min()),
+    }
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What :func:`train` returns.
+
+    Attributes:
+        runner: The trained ``OnPolicyRunner``.
+        metrics: :func:`evaluate` on fresh envs after training.
+        iterations: Learning iterations run.
+        seconds: Wall time of ``learn`` [s].
+        env_steps: Environment steps collected.
+    """
+
+    runner: OnPolicyRunner
+    metrics: dict[str, float]
+    iterations: int
+    seconds: float
+    env_steps: int
+
+
+#: Overrides of the tiny-budget mode (a smoke run of a few seconds).
+TINY = {
+    "num_envs": 4,
+    "num_steps_per_env": 8,
+    "max_iterations": 2,
+    "save_interval": 1,
+    "actor_hidden_dims": (16,),
+    "critic_hidden_dims": (16,),
+}
+
+
+def train(
+    task: str,
+    cfg: PPOConfig | None = None,
+    *,
+    iterations: int | None = None,
+    log_dir: str | None = None,
+    tiny: bool = False,
+    eval_envs: int = 16,
+    eval_every: int | None = None,
+    target_length: float | None = None,
+) -> TrainResult:
+    """Train PPO on ``task`` and evaluate the deterministic policy.
+
+    Args:
+        task: Registered task name.
+        cfg: Training config (default: the task's).
+        iterations: Most learning iterations (default ``cfg.max_iterations``).
+        log_dir: rsl_rl logs, checkpoints and ``config.json``; ``None`` for none.
+        tiny: Apply :data:`TINY` (a seconds-long smoke run).
+        eval_envs: Envs (episodes) per evaluation.
+        eval_every: Evaluate every this many iterations (default: only at the end).
+        target_length: Stop early once every evaluation episode lasts at least this many
+            steps (e.g. the task's maximum episode length).
+    """
+    spec = get_task(task)
+    cfg = spec.make_train_cfg() if cfg is None else cfg
+    if tiny:
+        cfg = dataclasses.replace(cfg, **TINY)
+    iterations = cfg.max_iterations if iterations is None else iterations
+    runner = make_runner(task, cfg, log_dir=log_dir)
+    eval_env = spec.make_env(num_envs=eval_envs, seed=cfg.seed + 1, device=cfg.device)
+    done, seconds = 0, 0.0
+    while done < iterations:
+        chunk = iterations - done if eval_every is None else min(eval_every, iterations - done)
+        t0 = time.perf_counter()
+        runner.learn(num_learning_iterations=chunk)
+        seconds += time.perf_counter() - t0
+        done += chunk
+        metrics = evaluate(runner.get_inference_policy(), eval_env)
+        if target_length is not None and metrics["min_length"] >= target_length:
+            break
+    steps = done * cfg.num_envs * cfg.num_steps_per_env
+    return TrainResult(runner, metrics, done, seconds, steps)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m warp_spacebot.training.ppo --task CartPole-v1 [--tiny]``."""
+    p = argparse.ArgumentParser(description="PPO (rsl_rl) on a warp-spacebot task.")
+    p.add_argument("--task", default="CartPole-v1", help="registered task name")
+    p.add_argument("--iterations", type=int, default=None, help="learning iterations")
+    p.add_argument("--seed", type=int, default=None, help="seed (default: the task config's)")
+    p.add_argument("--log-dir", default=None, help="rsl_rl logs and checkpoints")
+    p.add_argument("--tiny", action="store_true", help="a seconds-long smoke run")
+    args = p.parse_args(argv)
+    cfg = get_task(args.task).make_train_cfg()
+    if args.seed is not None:
+        cfg = dataclasses.replace(cfg, seed=args.seed)
+    res = train(args.task, cfg, iterations=args.iterations, log_dir=args.log_dir, tiny=args.tiny)
+    m = res.metrics
+    print(
+        f"{args.task}: {res.iterations} iterations, {res.env_steps} env steps, "
+        f"{res.seconds:.1f} s; eval mean return {m['mean_return']:.1f}, "
+        f"mean length {m['mean_length']:.1f}, min length {m['min_length']:.0f}"
+    )
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Per-task training configs (referenced by the registry as "warp_spacebot.training.ppo:<name>")
+# ---------------------------------------------------------------------------------------------
+
+
+def cartpole_ppo() -> PPOConfig:
+    """CartPole-v1 (500 steps). Measured (seed 0, one torch thread): every evaluation episode
+    lasts 500 steps after 50 iterations (102k env steps, about 5 s); CartPoleContinuous-v1
+    after 60."""
+    return PPOConfig(num_envs=32, num_steps_per_env=64, max_iterations=80)
+
+
+def cartpole_thesis_ppo() -> PPOConfig:
+    """The thesis cart-pole (1000 steps, 15 deg). Measured: 1000 steps in every evaluation
+    episode after 40 iterations (discrete) and 50 (continuous force)."""
+    return dataclasses.replace(cartpole_ppo(), max_iterations=100, gamma=0.995)
+
+
+def pendulum_ppo() -> PPOConfig:
+    """Pendulum swing-up. Measured: evaluation mean return -159 after 150 iterations (1.9M env
+    steps, about 40 s on one core)."""
+    return PPOConfig(num_envs=64, num_steps_per_env=200, max_iterations=150, init_noise_std=0.5)
+
+
+def mountain_car_ppo() -> PPOConfig:
+    """MountainCar-v0: sparse reward. Not tuned or verified: plain PPO rarely finds the goal."""
+    return PPOConfig(num_envs=64, num_steps_per_env=200, max_iterations=200, entropy_coef=0.02)
+
+
+def mountain_car_continuous_ppo() -> PPOConfig:
+    """MountainCarContinuous-v0: sparse goal bonus. Measured: plain PPO settles on doing
+    nothing (return about 0, goal never reached) after 200 iterations; this config is a
+    starting point, not a solution."""
+    return PPOConfig(num_envs=64, num_steps_per_env=200, max_iterations=200, init_noise_std=1.0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

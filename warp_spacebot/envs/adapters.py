@@ -1,0 +1,160 @@
+"""Thin adapters from a :class:`~warp_spacebot.envs.base.BatchedEnv` to gymnasium and rsl_rl.
+
+The native env returns ``terminated`` and ``truncated`` and never resets on its own; each
+adapter applies its library's autoreset policy on top:
+
+* :class:`GymVectorEnv`: a ``gymnasium.vector.VectorEnv`` of NumPy arrays with gymnasium's
+  ``NEXT_STEP`` autoreset (as ``CartPoleVectorEnv``) or ``SAME_STEP`` (terminal observation in
+  ``info["final_obs"]``).
+* :class:`RslRlVecEnv`: an ``rsl_rl.env.VecEnv`` of torch tensors that resets finished envs
+  inside ``step`` and reports ``dones = terminated | truncated`` plus
+  ``extras["time_outs"] = truncated & ~terminated`` (rsl_rl bootstraps the value there).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from warp_spacebot.envs.base import BatchedEnv
+
+__all__ = ["GymVectorEnv", "RslRlVecEnv", "continuous_to_discrete"]
+
+
+def continuous_to_discrete(actions: torch.Tensor, n: int) -> torch.Tensor:
+    """Map a continuous policy output to a ``Discrete(n)`` index, as a float tensor.
+
+    Bins of width 1 centred on 0: ``index = clip(floor(a + n / 2), 0, n - 1)``. For n = 2
+    (CartPole) ``a >= 0`` pushes right; for n = 3 (MountainCar) ``|a| < 0.5`` idles.
+
+    Args:
+        actions: ``(N, 1)`` or ``(N,)`` continuous actions (rsl_rl's Gaussian samples).
+        n: Number of discrete actions.
+
+    Returns:
+        ``(N, 1)`` float indices in ``{0, ..., n - 1}``.
+    """
+    a = actions.reshape(-1, 1)
+    return torch.clamp(torch.floor(a + 0.5 * n), 0, n - 1)
+
+
+class GymVectorEnv(gym.vector.VectorEnv):
+    """A gymnasium ``VectorEnv`` over a batched Warp env (NumPy in, NumPy out).
+
+    Observations are the env's ``"policy"`` group (failed sensors zeroed), float32
+    ``(N, O)``; rewards float32 ``(N,)``; actions ``(N,)`` ints for ``Discrete`` spaces, else
+    ``(N, A)``.
+
+    Args:
+        env: The native env.
+        autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default; an env that finished is reset on
+            the following call, which returns its first observation with reward 0 and both
+            flags False) or ``AutoresetMode.SAME_STEP`` (reset at once; the terminal observation
+            is in ``info["final_obs"]`` where ``info["_final_obs"]`` is True).
+    """
+
+    def __init__(self, env: BatchedEnv, autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP):
+        if autoreset_mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(
+                f"autoreset_mode={autoreset_mode!r} is invalid; allowed: NEXT_STEP, SAME_STEP"
+            )
+        self.env = env
+        self.num_envs = env.num_envs
+        self.metadata = {"autoreset_mode": autoreset_mode}
+        self.single_observation_space = env.single_observation_space
+        self.single_action_space = env.single_action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._prev_done = torch.zeros(self.num_envs, dtype=torch.bool, device=env.device)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every env; ``seed`` re-seeds both ``np_random`` and the env's RNG streams."""
+        super().reset(seed=seed)
+        if seed is not None:
+            self.env.seed(seed)
+        obs, _ = self.env.reset()
+        self._prev_done.zero_()
+        return obs["policy"].cpu().numpy(), {}
+
+    def step(self, actions: Any):
+        """Step all envs; returns ``(obs, reward, terminated, truncated, info)`` as NumPy."""
+        a = torch.as_tensor(np.asarray(actions), device=self.env.device)
+        obs, rew, term, trunc, _ = self.env.step(a.reshape(self.num_envs, -1))
+        info: dict[str, Any] = {}
+        if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
+            prev = self._prev_done
+            if bool(prev.any()):
+                obs, _ = self.env.reset(mask=prev)
+                rew[prev], term[prev], trunc[prev] = 0.0, False, False
+            self._prev_done = term | trunc
+        else:
+            done = term | trunc
+            if bool(done.any()):
+                info["final_obs"] = obs["policy"].cpu().numpy()
+                info["_final_obs"] = done.cpu().numpy()
+                obs, _ = self.env.reset(mask=done)
+        return (
+            obs["policy"].cpu().numpy(),
+            rew.cpu().numpy(),
+            term.cpu().numpy(),
+            trunc.cpu().numpy(),
+            info,
+        )
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Close the wrapped env."""
+        self.env.close()
+
+
+class RslRlVecEnv(VecEnv):
+    """An ``rsl_rl.env.VecEnv`` over a batched Warp env.
+
+    ``step`` takes rsl_rl's ``(N, A)`` float32 actions (mapped with
+    :func:`continuous_to_discrete` for ``Discrete`` spaces), resets the envs that finished and
+    returns the observation groups of the next episode there, as rsl_rl expects.
+
+    Args:
+        env: The native env.
+    """
+
+    def __init__(self, env: BatchedEnv):
+        self.env = env
+        self.num_envs = env.num_envs
+        self.num_actions = env.num_actions
+        self.max_episode_length = env.max_episode_length
+        self.device = env.device
+        self.cfg = env.cfg
+
+    @property
+    def episode_length_buf(self) -> torch.Tensor:
+        """``(N,)`` int64 steps into the current episode (the env's own buffer)."""
+        return self.env.episode_length_buf
+
+    @episode_length_buf.setter
+    def episode_length_buf(self, value: torch.Tensor) -> None:
+        # rsl_rl assigns a new tensor (init_at_random_ep_len); the env keeps its buffer
+        self.env.episode_length_buf.copy_(value)
+
+    def get_observations(self) -> TensorDict:
+        """The current observation groups as a ``TensorDict`` with batch size ``[N]``."""
+        return TensorDict(self.env.get_observations(), batch_size=[self.num_envs])
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        """Step and autoreset; returns ``(obs, rewards (N,), dones (N,) long, extras)``."""
+        if self.env.is_discrete:
+            actions = continuous_to_discrete(actions, int(self.env.single_action_space.n))
+        obs, rew, term, trunc, extras = self.env.step(actions)
+        done = term | trunc
+        if bool(done.any()):
+            obs, _ = self.env.reset(mask=done)
+        extras["time_outs"] = trunc & ~term
+        return TensorDict(obs, batch_size=[self.num_envs]), rew, done.to(torch.long), extras

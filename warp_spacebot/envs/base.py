@@ -1,0 +1,635 @@
+"""The one batched-environment base class and its configuration.
+
+Every task of the package (classic control here, the space robot later) is a subclass of
+:class:`BatchedEnv`: ``N`` environments stepped by one Warp launch, each with its own design
+(morphology) row, RNG stream, failure mask and episode counter. The env owns preallocated
+Warp buffers and reads and writes them through zero-copy torch views bound once at
+construction.
+
+Conventions (shapes for ``N = num_envs``):
+
+* ``state``: ``(N, S)`` in the env dtype, in the task's own physical layout (gymnasium's for
+  the classic tasks), readable with :attr:`BatchedEnv.state` and writable with
+  :meth:`BatchedEnv.set_state`, so any state can be replayed.
+* ``design``: ``(N, D)`` in the env dtype, columns named by :attr:`BatchedEnv.design_names`,
+  set at reset (or with :meth:`BatchedEnv.set_design`).
+* actions: ``(N, A)`` float. For a ``Discrete`` action space ``A = 1`` and the value is the
+  action index (gymnasium's layout).
+* observations: a dict of 2-D float32 tensors (rsl_rl TensorDict groups), see
+  :meth:`BatchedEnv.get_observations`.
+* :meth:`BatchedEnv.step` returns ``terminated`` and ``truncated`` separately and never
+  resets: resetting is the adapters' policy (:mod:`warp_spacebot.envs.adapters`).
+* :meth:`BatchedEnv.transition` is the differentiable map ``P(s, a, v) -> s'``.
+
+Subclasses declare the class attributes ``state_names``, ``design_names``,
+``observation_names`` and ``reward_terms`` and implement :meth:`~BatchedEnv._make_spaces`,
+:meth:`~BatchedEnv.default_design`, :meth:`~BatchedEnv.initial_state_bounds`,
+:meth:`~BatchedEnv._build_launches` (which also sets ``_transition_kernel``) and
+:meth:`~BatchedEnv._physics_args`. An env whose step or transition takes several launches
+overrides :meth:`~BatchedEnv._advance`, :meth:`~BatchedEnv._observe` or
+:meth:`~BatchedEnv._transition_arrays`; a non-uniform reset distribution overrides
+:meth:`~BatchedEnv._sample_initial_state`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+import torch
+import warp as wp
+
+from warp_spacebot.autograd import taped
+from warp_spacebot.kernels import classic as _kernels
+
+__all__ = [
+    "DTYPES",
+    "BatchedEnv",
+    "EnvConfig",
+    "FailureConfig",
+    "check_field",
+]
+
+#: Supported env dtypes: name -> (Warp dtype, torch dtype).
+DTYPES: dict[str, tuple[Any, torch.dtype]] = {
+    "float32": (wp.float32, torch.float32),
+    "float64": (wp.float64, torch.float64),
+}
+
+#: Observation groups every env returns (rsl_rl ``obs_groups`` pick from these).
+OBSERVATION_GROUPS = ("policy", "critic", "design", "failure_mask")
+
+
+def check_field(owner: Any, name: str, ok: bool, allowed: str) -> None:
+    """Raise ``ValueError`` naming ``owner.name``, its value and what is allowed unless ``ok``.
+
+    Args:
+        owner: The config instance (its class name prefixes the message).
+        name: Field name; its current value is read from ``owner``.
+        ok: Whether the value is valid.
+        allowed: Human-readable description of the valid values.
+    """
+    if not ok:
+        value = getattr(owner, name)
+        raise ValueError(f"{type(owner).__name__}.{name}={value!r} is invalid; allowed: {allowed}")
+
+
+def _is_int(x: Any) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, bool)
+
+
+def _is_finite_number(x: Any) -> bool:
+    return isinstance(x, (int, float, np.number)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FailureConfig:
+    """Sensor failures (thesis sec. 6.2.6): observation entries zeroed for a whole episode."""
+
+    probability: float = 0.0
+    """Probability [-] that each eligible entry fails, drawn independently at every reset."""
+
+    entries: tuple[int, ...] | None = None
+    """Observation indices that may fail; ``None`` means all of them."""
+
+    def __post_init__(self) -> None:
+        check_field(
+            self,
+            "probability",
+            _is_finite_number(self.probability) and 0.0 <= self.probability <= 1.0,
+            "a number in [0, 1]",
+        )
+        check_field(
+            self,
+            "entries",
+            self.entries is None
+            or (
+                isinstance(self.entries, tuple)
+                and all(_is_int(j) and j >= 0 for j in self.entries)
+                and len(set(self.entries)) == len(self.entries)
+            ),
+            "None or a tuple of distinct non-negative observation indices",
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class EnvConfig:
+    """Options shared by every batched env; task configs subclass it (variants by ``replace``)."""
+
+    num_envs: int = 1
+    """Number of parallel environments N."""
+
+    max_episode_steps: int = 500
+    """Episode length [steps] after which ``truncated`` is raised (gymnasium's TimeLimit)."""
+
+    dtype: str = "float64"
+    """Scalar type of states, actions, designs and the physics: ``"float32"`` or
+    ``"float64"``. Observations and rewards are always float32."""
+
+    device: str = "cpu"
+    """Warp/torch device, e.g. ``"cpu"`` or ``"cuda:0"``."""
+
+    seed: int = 0
+    """Seed of the per-env RNG streams (``wp.rand_init(seed, env_id)``)."""
+
+    design_low: tuple[float, ...] | None = None
+    """Lower bounds of the design columns; with ``design_high`` every reset draws each env's
+    design uniformly in ``[design_low, design_high)``. ``None``: keep the current design."""
+
+    design_high: tuple[float, ...] | None = None
+    """Upper bounds of the design columns (see ``design_low``)."""
+
+    failure: FailureConfig = field(default_factory=FailureConfig)
+    """Sensor-failure sampling at reset."""
+
+    def __post_init__(self) -> None:
+        check_field(self, "num_envs", _is_int(self.num_envs) and self.num_envs >= 1, "int >= 1")
+        check_field(
+            self,
+            "max_episode_steps",
+            _is_int(self.max_episode_steps) and self.max_episode_steps >= 1,
+            "int >= 1",
+        )
+        check_field(self, "dtype", self.dtype in DTYPES, f"one of {tuple(DTYPES)}")
+        check_field(
+            self, "device", isinstance(self.device, str) and bool(self.device), "a device name"
+        )
+        check_field(self, "seed", _is_int(self.seed), "an int")
+        for name in ("design_low", "design_high"):
+            value = getattr(self, name)
+            check_field(
+                self,
+                name,
+                value is None
+                or (isinstance(value, tuple) and all(_is_finite_number(v) for v in value)),
+                "None or a tuple of finite numbers",
+            )
+        check_field(
+            self,
+            "design_high",
+            (self.design_low is None) == (self.design_high is None),
+            "set together with design_low (both or neither)",
+        )
+        if self.design_low is not None:
+            check_field(
+                self,
+                "design_high",
+                len(self.design_low) == len(self.design_high)
+                and all(lo <= hi for lo, hi in zip(self.design_low, self.design_high)),
+                f"as many entries as design_low={self.design_low!r}, each >= its lower bound",
+            )
+        check_field(self, "failure", isinstance(self.failure, FailureConfig), "a FailureConfig")
+
+
+class BatchedEnv:
+    """N environments of one task, stepped together on the Warp device.
+
+    Attributes:
+        cfg: The resolved, frozen config.
+        num_envs: N.
+        device: Warp/torch device name.
+        dtype: Warp scalar type of the physics (``wp.float32`` or ``wp.float64``).
+        torch_dtype: The matching torch dtype.
+        single_observation_space: Per-env observation space (gymnasium ``Box``, float32).
+        single_action_space: Per-env action space (``Box`` or ``Discrete``).
+        num_actions: A, the action width (1 for ``Discrete``).
+        max_episode_length: Truncation length [steps].
+        episode_length_buf: ``(N,)`` int64 steps taken in the current episode.
+    """
+
+    cfg_class: ClassVar[type[EnvConfig]] = EnvConfig
+    state_names: ClassVar[tuple[str, ...]] = ()
+    design_names: ClassVar[tuple[str, ...]] = ()
+    observation_names: ClassVar[tuple[str, ...]] = ()
+    reward_terms: ClassVar[tuple[str, ...]] = ()
+    observation_groups: ClassVar[tuple[str, ...]] = OBSERVATION_GROUPS
+
+    def __init__(self, cfg: EnvConfig) -> None:
+        if not isinstance(cfg, self.cfg_class):
+            raise TypeError(
+                f"{type(self).__name__} needs a {self.cfg_class.__name__}, got {type(cfg).__name__}"
+            )
+        wp.init()  # wp.from_torch / to_torch need an initialised runtime
+        self.cfg = cfg
+        self.num_envs = cfg.num_envs
+        self.device = cfg.device
+        self.dtype, self.torch_dtype = DTYPES[cfg.dtype]
+        self.max_episode_length = cfg.max_episode_steps
+        self.single_observation_space, self.single_action_space = self._make_spaces()
+        self.is_discrete = isinstance(self.single_action_space, gym.spaces.Discrete)
+        self.num_actions = 1 if self.is_discrete else int(self.single_action_space.shape[0])
+        self.state_dim = len(self.state_names)
+        self.design_dim = len(self.design_names)
+        self.obs_dim = len(self.observation_names)
+        self._check_config()
+
+        n, f32 = self.num_envs, wp.float32
+        alloc = self._alloc
+        self._state_wp, self._state = alloc((n, self.state_dim), self.dtype)
+        self._action_wp, self._action = alloc((n, self.num_actions), self.dtype)
+        self._design_wp, self._design = alloc((n, self.design_dim), self.dtype)
+        self._obs_wp, self._obs = alloc((n, self.obs_dim), f32)
+        self._reward_wp, self._reward = alloc((n,), f32)
+        self._terminated_wp, self._terminated = alloc((n,), wp.bool)
+        self._terms_wp, self._terms = alloc((n, max(len(self.reward_terms), 1)), f32)
+        self._failed_wp, self._failed = alloc((n, self.obs_dim), f32)
+        self._mask_wp, self._mask = alloc((n,), wp.int32)
+        self._rng_wp = wp.zeros(n, dtype=wp.uint32, device=self.device)
+        self._keep = torch.ones((n, self.obs_dim), dtype=torch.float32, device=self.device)
+        self._truncated = torch.zeros(n, dtype=torch.bool, device=self.device)
+        self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=self.device)
+
+        low, high = self.initial_state_bounds()
+        self._state_low_wp = self._const(low)
+        self._state_high_wp = self._const(high)
+        self._design[:] = torch.as_tensor(self.default_design(), dtype=self.torch_dtype)
+        if cfg.design_low is not None:
+            self._design_low_wp = self._const(cfg.design_low)
+            self._design_high_wp = self._const(cfg.design_high)
+        fail_p = np.zeros(self.obs_dim, np.float32)
+        entries = range(self.obs_dim) if cfg.failure.entries is None else cfg.failure.entries
+        fail_p[list(entries)] = cfg.failure.probability
+        self._fail_prob_wp = wp.array(fail_p, dtype=f32, device=self.device)
+
+        uniform_rows = _kernels.sampling_kernels(self.dtype)
+        self._sample_state_cmd = self._record(
+            uniform_rows,
+            [self._mask_wp, self._state_low_wp, self._state_high_wp],
+            [self._rng_wp, self._state_wp],
+        )
+        if cfg.design_low is not None:
+            self._sample_design_cmd = self._record(
+                uniform_rows,
+                [self._mask_wp, self._design_low_wp, self._design_high_wp],
+                [self._rng_wp, self._design_wp],
+            )
+        self._build_launches()
+        self.seed(cfg.seed)
+        self.reset()
+
+    # ------------------------------------------------------------------ subclass interface
+
+    def _make_spaces(self) -> tuple[gym.spaces.Box, gym.spaces.Space]:
+        """Per-env ``(observation_space, action_space)``."""
+        raise NotImplementedError
+
+    def default_design(self) -> Sequence[float]:
+        """The design row every env starts with, one value per :attr:`design_names` entry."""
+        raise NotImplementedError
+
+    def initial_state_bounds(self) -> tuple[Sequence[float], Sequence[float]]:
+        """``(low, high)`` per state column of the uniform reset distribution."""
+        raise NotImplementedError
+
+    def _build_launches(self) -> None:
+        """Record ``self._step_cmd`` and ``self._observe_cmd`` (``wp.launch(record_cmd=True)``).
+
+        ``_step_cmd`` advances ``_state_wp`` in place from ``_action_wp`` and ``_design_wp``
+        and writes ``_obs_wp``, ``_reward_wp``, ``_terminated_wp`` and ``_terms_wp``;
+        ``_observe_cmd`` writes ``_obs_wp`` from ``_state_wp``. Recording once avoids packing
+        the arguments on every step (about 15 us per launch on the CPU). An env whose step is
+        several launches overrides :meth:`_advance` / :meth:`_observe` instead.
+        """
+        raise NotImplementedError
+
+    def _advance(self) -> None:
+        """One physics step of every env (the contract of ``_step_cmd`` above)."""
+        self._step_cmd.launch()
+
+    def _observe(self) -> None:
+        """Recompute ``_obs_wp`` from ``_state_wp`` (after resets and ``set_state``)."""
+        self._observe_cmd.launch()
+
+    def _physics_args(self) -> list:
+        """Scalar kernel arguments after ``(state, action, design)`` of the transition kernel."""
+        return []
+
+    def _transition_arrays(
+        self, state: wp.array, action: wp.array, design: wp.array
+    ) -> tuple[wp.array, ...]:
+        """Launch the transition on ``(B, S)``, ``(B, A)``, ``(B, D)`` arrays.
+
+        Returns a freshly allocated ``(B, S)`` next-state array and writes nothing else, so
+        the tape can replay it. The default launches ``self._transition_kernel(state, action,
+        design, *self._physics_args())``, set by :meth:`_build_launches`; an env whose
+        transition is several launches overrides this.
+        """
+        out = wp.zeros(
+            state.shape, dtype=self.dtype, device=self.device, requires_grad=state.requires_grad
+        )
+        wp.launch(
+            self._transition_kernel,
+            dim=state.shape[0],
+            inputs=[state, action, design, *self._physics_args()],
+            outputs=[out],
+            device=self.device,
+        )
+        return (out,)
+
+    def _check_config(self) -> None:
+        """Config checks that need the env's dimensions (ValueError naming the field)."""
+        cfg = self.cfg
+        if cfg.design_low is not None:
+            check_field(
+                cfg,
+                "design_low",
+                len(cfg.design_low) == self.design_dim,
+                f"{self.design_dim} values, one per design column {self.design_names}",
+            )
+            try:
+                self._validate_design(torch.tensor([cfg.design_low], dtype=torch.float64))
+            except ValueError as exc:
+                check_field(cfg, "design_low", False, f"valid designs ({exc})")
+        if cfg.failure.entries is not None:
+            check_field(
+                cfg.failure,
+                "entries",
+                all(j < self.obs_dim for j in cfg.failure.entries),
+                f"indices below the observation width {self.obs_dim} {self.observation_names}",
+            )
+
+    def _validate_design(self, design: torch.Tensor) -> None:
+        """Raise ``ValueError`` unless every design entry is finite and positive."""
+        bad = ~(torch.isfinite(design) & (design > 0))
+        if bool(bad.any()):
+            row, col = (int(i) for i in bad.nonzero()[0])
+            raise ValueError(
+                f"{type(self).__name__} design column {self.design_names[col]!r} got "
+                f"{float(design[row, col])!r} in row {row}; allowed: finite values > 0"
+            )
+
+    # ------------------------------------------------------------------ buffers
+
+    def _alloc(self, shape: tuple[int, ...], dtype: Any) -> tuple[wp.array, torch.Tensor]:
+        arr = wp.zeros(shape, dtype=dtype, device=self.device)
+        return arr, wp.to_torch(arr)
+
+    def _const(self, values: Sequence[float]) -> wp.array:
+        return wp.array(np.asarray(values, np.float64), dtype=self.dtype, device=self.device)
+
+    def _record(self, kernel, inputs: list, outputs: list):
+        return wp.launch(
+            kernel,
+            dim=self.num_envs,
+            inputs=inputs,
+            outputs=outputs,
+            device=self.device,
+            record_cmd=True,
+        )
+
+    def _rows(
+        self, env_ids: Sequence[int] | torch.Tensor | None, mask: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(ids (M,) int64, mask (N,) bool)`` for ``env_ids`` or a boolean ``mask``."""
+        n = self.num_envs
+        if env_ids is not None and mask is not None:
+            raise ValueError("pass env_ids or mask, not both")
+        if mask is not None:
+            m = torch.as_tensor(mask, device=self.device)
+            if m.shape != (n,) or m.dtype != torch.bool:
+                raise ValueError(
+                    f"mask must be a bool tensor of shape ({n},), got {tuple(m.shape)} {m.dtype}"
+                )
+            return m.nonzero().squeeze(-1), m
+        if env_ids is None:
+            every = torch.ones(n, dtype=torch.bool, device=self.device)
+            return torch.arange(n, device=self.device), every
+        ids = torch.as_tensor(env_ids, dtype=torch.long, device=self.device).reshape(-1)
+        if ids.numel() and (int(ids.min()) < 0 or int(ids.max()) >= n):
+            raise ValueError(f"env_ids must lie in [0, {n}), got {ids.tolist()}")
+        m = torch.zeros(n, dtype=torch.bool, device=self.device)
+        m[ids] = True
+        return ids, m
+
+    def _rows_tensor(self, values: Any, count: int, width: int, what: str, dtype) -> torch.Tensor:
+        if isinstance(values, torch.Tensor):
+            # detached: a value that requires grad must not pull the env's buffers into a graph
+            t = values.detach().to(dtype=dtype, device=self.device)
+        else:  # straight to dtype: a Python list through float32 would lose digits
+            t = torch.as_tensor(np.asarray(values, np.float64), dtype=dtype, device=self.device)
+        if t.ndim == 1 and t.shape[0] == width:
+            t = t.expand(count, width)
+        if t.shape != (count, width):
+            raise ValueError(
+                f"{what} must have shape ({count}, {width}) or ({width},), got {tuple(t.shape)}"
+            )
+        return t
+
+    # ------------------------------------------------------------------ public API
+
+    def seed(self, seed: int) -> None:
+        """Re-seed the per-env RNG streams: env ``i`` draws from ``rand_init(seed, i)``."""
+        wp.launch(
+            _kernels.seed_rng, dim=self.num_envs, inputs=[int(seed)], outputs=[self._rng_wp],
+            device=self.device,
+        )  # fmt: skip
+
+    def reset(
+        self,
+        env_ids: Sequence[int] | torch.Tensor | None = None,
+        *,
+        mask: torch.Tensor | None = None,
+        design: Any = None,
+        failure_mask: Any = None,
+    ) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+        """Start new episodes in the selected envs (all by default).
+
+        Order: the design (given, else drawn in ``[design_low, design_high)`` if configured,
+        else kept), then the initial state from the env's RNG stream, then the failure mask
+        (given, else drawn if ``cfg.failure.probability > 0``, else kept); the episode
+        counter restarts.
+
+        Args:
+            env_ids: Env indices to reset; or
+            mask: ``(N,)`` bool, True for the envs to reset.
+            design: ``(M, D)`` or ``(D,)`` design rows for the reset envs (M of them, in
+                ``env_ids`` order or ascending for a mask).
+            failure_mask: ``(M, O)`` or ``(O,)`` with 1 where an observation entry fails.
+
+        Returns:
+            ``(observations, extras)`` for all envs, as :meth:`get_observations`.
+        """
+        ids, m = self._rows(env_ids, mask)
+        self._mask.copy_(m)
+        if design is not None:
+            self.set_design(design, ids)
+        elif self.cfg.design_low is not None:
+            self._sample_design_cmd.launch()
+        self._sample_initial_state()
+        if failure_mask is not None:
+            self.set_failure_mask(failure_mask, ids)
+        elif self.cfg.failure.probability > 0.0:
+            wp.launch(
+                _kernels.sample_failures, dim=self.num_envs,
+                inputs=[self._mask_wp, self._fail_prob_wp],
+                outputs=[self._rng_wp, self._failed_wp], device=self.device,
+            )  # fmt: skip
+            torch.sub(1.0, self._failed, out=self._keep)
+        self.episode_length_buf.masked_fill_(m, 0)
+        self._observe()
+        return self.get_observations(), {}
+
+    def _sample_initial_state(self) -> None:
+        """Draw the masked envs' states uniformly in :meth:`initial_state_bounds`."""
+        self._sample_state_cmd.launch()
+
+    def step(
+        self, actions: torch.Tensor
+    ) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor, torch.Tensor, dict[str, Any]]:
+        """Advance every env by one step (no reset; see the adapters for autoreset).
+
+        Args:
+            actions: ``(N, A)`` or ``(N,)`` (A = 1) actions; for a ``Discrete`` space the
+                action index.
+
+        Returns:
+            ``(observations, reward (N,) float32, terminated (N,) bool, truncated (N,) bool,
+            extras)``; ``extras["log"]`` maps ``"/reward/<term>"`` to the batch mean of each
+            scaled reward term. All returned tensors are fresh (safe to keep).
+        """
+        a = torch.as_tensor(actions, device=self.device)
+        if a.shape == (self.num_envs,):
+            a = a.unsqueeze(-1)
+        if a.shape != (self.num_envs, self.num_actions):
+            raise ValueError(
+                f"actions must have shape ({self.num_envs}, {self.num_actions}), "
+                f"got {tuple(a.shape)}"
+            )
+        self._action.copy_(a)
+        self._advance()
+        self.episode_length_buf += 1
+        torch.ge(self.episode_length_buf, self.max_episode_length, out=self._truncated)
+        means = self._terms.mean(dim=0)
+        extras = {"log": {f"/reward/{name}": means[k] for k, name in enumerate(self.reward_terms)}}
+        return (
+            self.get_observations(),
+            self._reward.clone(),
+            self._terminated.clone(),
+            self._truncated.clone(),
+            extras,
+        )
+
+    def get_observations(self) -> dict[str, torch.Tensor]:
+        """The current observation groups, fresh float32 tensors of shape ``(N, width)``.
+
+        * ``"policy"``: the observation with failed entries zeroed, ``(N, O)``.
+        * ``"critic"``: the full observation (privileged, no failures), ``(N, O)``.
+        * ``"design"``: the design rows, ``(N, D)``, in the units of :attr:`design_names`.
+        * ``"failure_mask"``: 1 where an entry of ``"policy"`` has failed, ``(N, O)``.
+        """
+        critic = self._obs.clone()
+        return {
+            "policy": critic * self._keep,
+            "critic": critic,
+            "design": self._design.to(torch.float32, copy=True),
+            "failure_mask": self._failed.clone(),
+        }
+
+    @property
+    def state(self) -> torch.Tensor:
+        """A copy of the physical state, ``(N, S)`` in the env dtype (:attr:`state_names`)."""
+        return self._state.clone()
+
+    def set_state(self, states: Any, env_ids: Sequence[int] | torch.Tensor | None = None) -> None:
+        """Overwrite the state of the selected envs (all by default); episode counters are kept.
+
+        Args:
+            states: ``(M, S)`` or ``(S,)`` in :attr:`state_names` layout.
+            env_ids: The M env indices (default: all N).
+        """
+        ids, _ = self._rows(env_ids)
+        rows = self._rows_tensor(states, len(ids), self.state_dim, "states", self.torch_dtype)
+        self._state[ids] = rows
+        self._observe()
+
+    @property
+    def design(self) -> torch.Tensor:
+        """A copy of the design rows, ``(N, D)`` in the env dtype, columns :attr:`design_names`."""
+        return self._design.clone()
+
+    @design.setter
+    def design(self, value: Any) -> None:
+        self.set_design(value)
+
+    def set_design(self, design: Any, env_ids: Sequence[int] | torch.Tensor | None = None) -> None:
+        """Copy design rows into the selected envs (all by default), checked finite and > 0.
+
+        The values are copied: changing ``design`` afterwards does not change the env.
+
+        Args:
+            design: ``(M, D)`` or ``(D,)``, columns :attr:`design_names`.
+            env_ids: The M env indices (default: all N).
+        """
+        ids, _ = self._rows(env_ids)
+        d = self._rows_tensor(design, len(ids), self.design_dim, "design", self.torch_dtype)
+        self._validate_design(d)
+        self._design[ids] = d
+
+    @property
+    def failure_mask(self) -> torch.Tensor:
+        """A copy of the failure mask, ``(N, O)`` float32, 1 where an entry has failed."""
+        return self._failed.clone()
+
+    def set_failure_mask(
+        self, failure_mask: Any, env_ids: Sequence[int] | torch.Tensor | None = None
+    ) -> None:
+        """Set which observation entries are zeroed in the ``"policy"`` group.
+
+        Args:
+            failure_mask: ``(M, O)`` or ``(O,)`` of 0 (working) and 1 (failed).
+            env_ids: The M env indices (default: all N).
+        """
+        ids, _ = self._rows(env_ids)
+        f = self._rows_tensor(failure_mask, len(ids), self.obs_dim, "failure_mask", torch.float32)
+        if not bool(((f == 0) | (f == 1)).all()):
+            raise ValueError(f"failure_mask entries must be 0 or 1, got {f.unique().tolist()}")
+        self._failed[ids] = f
+        torch.sub(1.0, self._failed, out=self._keep)
+
+    def transition(
+        self, state: torch.Tensor, action: torch.Tensor, design: torch.Tensor
+    ) -> torch.Tensor:
+        """The differentiable transition ``s' = P(s, a, v)`` of one step, batched.
+
+        The same dynamics as :meth:`step` (without gymnasium's float32 roundings, see
+        :mod:`warp_spacebot.kernels.classic`), on any batch, independent of the env's buffers.
+        Inputs are cast to the env dtype; gradients reach every input that requires grad.
+
+        Args:
+            state: ``(B, S)``.
+            action: ``(B, A)`` or ``(B,)``; for ``Discrete`` spaces the index (CartPole's force
+                is piecewise constant in it, MountainCar's linear).
+            design: ``(B, D)`` or ``(D,)`` (broadcast to every row).
+
+        Returns:
+            ``(B, S)`` next state in the env dtype.
+        """
+        s = state.to(self.torch_dtype)
+        if s.ndim != 2 or s.shape[1] != self.state_dim:
+            raise ValueError(f"state must have shape (B, {self.state_dim}), got {tuple(s.shape)}")
+        b = s.shape[0]
+        a = action.to(self.torch_dtype)
+        if a.shape == (b,):
+            a = a.unsqueeze(-1)
+        if a.shape != (b, self.num_actions):
+            raise ValueError(
+                f"action must have shape ({b}, {self.num_actions}), got {tuple(a.shape)}"
+            )
+        d = design.to(self.torch_dtype)
+        if d.shape == (self.design_dim,):
+            d = d.expand(b, self.design_dim)
+        if d.shape != (b, self.design_dim):
+            raise ValueError(
+                f"design must have shape ({b}, {self.design_dim}), got {tuple(d.shape)}"
+            )
+        return taped(self._transition_arrays, s, a, d)[0]
+
+    def close(self) -> None:
+        """Nothing to release (buffers are freed with the env)."""
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(num_envs={self.num_envs}, dtype={self.cfg.dtype})"
