@@ -1,0 +1,98 @@
+"""``spacebot bench``: run the benchmark scripts of ``benchmarks/``.
+
+``spacebot bench [dynamics|classic|space_robot|all] [--quick] [--out DIR]`` runs
+``benchmarks/bench_dynamics.py``, ``benchmarks/bench_classic.py`` and/or
+``benchmarks/bench_space_robot_env.py``. Each script has a
+``main(argv) -> int`` taking ``--quick`` and ``--out FILE``; this command passes
+``--out DIR/<name>.json``. ``benchmarks/`` is a folder of the source tree, not an installed
+package, so the scripts are loaded by path from the repository this package sits in; a wheel
+install (no source tree next to the package) gets a clear error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
+
+__all__ = ["BENCHMARKS", "benchmarks_dir", "load_benchmark", "register", "run"]
+
+#: Benchmark name -> script file in ``benchmarks/``.
+BENCHMARKS = {"dynamics": "bench_dynamics.py", "classic": "bench_classic.py",
+              "space_robot": "bench_space_robot_env.py"}
+DEFAULT_OUT = Path("bench_results")
+
+
+def benchmarks_dir() -> Path:
+    """The repository's ``benchmarks/`` folder (next to the ``warp_spacebot`` package)."""
+    return Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+def load_benchmark(name: str) -> ModuleType | None:
+    """Import ``benchmarks/<script>`` by path; None when that script does not exist.
+
+    Raises:
+        FileNotFoundError: No ``benchmarks/`` folder (a wheel install, not a source checkout).
+    """
+    folder = benchmarks_dir()
+    if not folder.is_dir():
+        raise FileNotFoundError(
+            f"spacebot bench needs the source tree's benchmarks/ folder, expected at {folder}: "
+            "benchmarks are not part of the wheel. Clone the repository and install it with "
+            "`pip install -e .` to run them."
+        )
+    path = folder / BENCHMARKS[name]
+    if not path.is_file():
+        return None
+    mod_name = f"warp_spacebot_benchmarks_{path.stem}"
+    if mod_name in sys.modules:
+        return sys.modules[mod_name]
+    spec = importlib.util.spec_from_file_location(mod_name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[mod_name] = module   # Warp names kernel modules after the defining module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[mod_name]
+        raise
+    return module
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the selected benchmarks; the exit code is the worst of theirs."""
+    names = list(BENCHMARKS) if args.which == "all" else [args.which]
+    out_dir = Path(args.out)
+    code = 0
+    for name in names:
+        try:
+            module = load_benchmark(name)
+        except FileNotFoundError as exc:
+            print(f"spacebot bench: {exc}", file=sys.stderr)
+            return 2
+        if module is None:
+            msg = f"spacebot bench: benchmarks/{BENCHMARKS[name]} does not exist"
+            if args.which == "all":
+                print(f"{msg}; skipping {name}", file=sys.stderr)
+                continue
+            print(msg, file=sys.stderr)
+            return 2
+        argv = ["--out", str(out_dir / f"{name}.json")]
+        if args.quick:
+            argv.append("--quick")
+        code = max(code, int(module.main(argv) or 0))
+    return code
+
+
+def register(subparsers) -> None:
+    """Add ``spacebot bench`` to the CLI."""
+    p = subparsers.add_parser(
+        "bench", help="run the benchmarks (robot-steps/s of the Warp dynamics and baselines)",
+        description=__doc__.splitlines()[0])
+    p.add_argument("which", nargs="?", default="dynamics", choices=[*BENCHMARKS, "all"],
+                   help="which benchmark (default: dynamics)")
+    p.add_argument("--quick", action="store_true", help="tiny sizes, a smoke test")
+    p.add_argument("--out", default=str(DEFAULT_OUT),
+                   help=f"directory for the JSON results (default {DEFAULT_OUT}/)")
+    p.set_defaults(func=run)
