@@ -26,13 +26,10 @@ be shared. ``python benchmarks/bench_classic.py --help`` lists the options.
 from __future__ import annotations
 
 import argparse
-import contextlib
-import json
 import math
 import os
 import platform
 import sys
-import tempfile
 import time
 import traceback
 import warnings
@@ -40,6 +37,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from warp_spacebot.io import json_out_path, write_json
 
 SIZES = (1, 256, 4096)
 STEPS = 1000
@@ -53,30 +52,6 @@ BASELINES = ("gym_vector", "gym_sync")
 
 def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
-
-
-def _write_json(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=2, allow_nan=False)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
-def _resolve_out(out: str | None) -> Path:
-    """``--out`` may name the JSON file or a directory (then ``<dir>/classic.json``)."""
-    if out is None:
-        return DEFAULT_OUT
-    p = Path(out)
-    if p.is_dir() or p.suffix.lower() != ".json":
-        return p / "classic.json"
-    return p
 
 
 def _best_time(fn, repeats: int) -> float:
@@ -254,9 +229,9 @@ def format_table(result: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark, print the table, write the JSON; 0 on success, 1 if a part failed."""
     args = build_parser().parse_args(argv)
-    out = _resolve_out(args.out)
+    out = json_out_path(args.out, DEFAULT_OUT, "classic.json")
     result = run(args)
-    _write_json(out, result)
+    write_json(out, result, allow_nan=False)
     if not args.no_table:
         print(format_table(result))
     print(f"wrote {out}")

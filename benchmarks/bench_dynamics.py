@@ -67,6 +67,8 @@ from typing import Any
 import numpy as np
 import warp as wp
 
+from warp_spacebot.io import json_out_path, write_json
+
 SIZES = (1, 64, 1024, 4096)
 STEPS = 200
 QUICK_SIZES = (1, 64)
@@ -161,30 +163,6 @@ def _torch_threads(n: int):
         yield
     finally:
         torch.set_num_threads(old)
-
-
-def _write_json(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=2, allow_nan=False, default=float)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
-def _resolve_out(out: str | None) -> Path:
-    """``--out`` may name the JSON file or a directory (then ``<dir>/dynamics.json``)."""
-    if out is None:
-        return DEFAULT_OUT
-    p = Path(out)
-    if p.is_dir() or p.suffix.lower() != ".json":
-        return p / "dynamics.json"
-    return p
 
 
 class Problem:
@@ -875,8 +853,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robots", type=int, nargs="+", default=None, help=f"sizes (default {SIZES})")
     p.add_argument("--steps", type=int, default=None, help=f"steps per rollout (default {STEPS})")
     p.add_argument("--dtypes", nargs="+", choices=DTYPES, default=list(DTYPES))
-    p.add_argument("--algorithms", nargs="+", choices=["crba", "aba"], default=["crba", "aba"],
-                   help="forward-dynamics algorithms of the Warp step to time")
+    p.add_argument("--algorithms", nargs="+", choices=["crba", "aba"], default=None,
+                   help="forward-dynamics algorithms of the Warp step to time "
+                        "(default: crba and aba; --quick: crba)")
     p.add_argument("--baselines", nargs="*", default=["torch", "newton", "mujoco"],
                    choices=["torch", "newton", "mujoco"], help="reference engines to run")
     p.add_argument("--cold-compile", dest="cold_compile", action="store_true", default=None,
@@ -901,6 +880,7 @@ def run(args: argparse.Namespace) -> dict:
     steps = args.steps or (QUICK_STEPS if args.quick else STEPS)
     cold = (not args.quick) if args.cold_compile is None else args.cold_compile
     engines = set(args.baselines)
+    args.algorithms = args.algorithms or (["crba"] if args.quick else ["crba", "aba"])
     notes: list[str] = [
         "Warp CPU launches run serially on one core; torch runs with torch.set_num_threads(1); "
         "mujoco.rollout with one MjData (one thread); all numbers are single-core.",
@@ -1020,9 +1000,9 @@ def run(args: argparse.Namespace) -> dict:
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark, print the table, write the JSON; 0 on success, 1 if a part failed."""
     args = build_parser().parse_args(argv)
-    out = _resolve_out(args.out)
+    out = json_out_path(args.out, DEFAULT_OUT, "dynamics.json")
     result = run(args)
-    _write_json(out, result)
+    write_json(out, result, allow_nan=False)
     if not args.no_table:
         print_report(result)
     print(f"wrote {out}")

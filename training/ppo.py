@@ -16,11 +16,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -33,6 +31,7 @@ from tensordict import TensorDict
 from warp_spacebot.envs.adapters import RslRlVecEnv, continuous_to_discrete
 from warp_spacebot.envs.base import BatchedEnv, check_field
 from warp_spacebot.envs.registry import get_task
+from warp_spacebot.io import write_json
 
 __all__ = [
     "PPOConfig",
@@ -251,13 +250,6 @@ def _jsonable(x: Any) -> Any:
     return x if isinstance(x, (str, int, float, bool, type(None))) else repr(x)
 
 
-def _write_json(path: str, data: Any) -> None:
-    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path) or ".", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2)
-    os.replace(tmp, path)
-
-
 def make_runner(
     task: str,
     cfg: PPOConfig | None = None,
@@ -283,7 +275,7 @@ def make_runner(
     env = RslRlVecEnv(spec.env_class(env_cfg))
     if log_dir is not None:
         os.makedirs(log_dir, exist_ok=True)
-        _write_json(
+        write_json(
             os.path.join(log_dir, "config.json"),
             {"task": task, "train": _jsonable(cfg), "env": _jsonable(env_cfg)},
         )

@@ -14,7 +14,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["atomic_path", "write_json", "write_text"]
+__all__ = ["atomic_path", "json_out_path", "write_json", "write_text"]
 
 
 @contextlib.contextmanager
@@ -49,11 +49,28 @@ def write_text(path: str | os.PathLike, text: str) -> Path:
     return Path(path)
 
 
-def write_json(path: str | os.PathLike, data, indent: int = 2) -> Path:
+def write_json(path: str | os.PathLike, data, indent: int = 2, allow_nan: bool = True) -> Path:
     """Write ``data`` as JSON to ``path`` atomically (numpy scalars and arrays allowed)."""
     def default(o):
         if hasattr(o, "tolist"):
             return o.tolist()
         raise TypeError(f"{type(o).__name__} is not JSON serialisable")
 
-    return write_text(path, json.dumps(data, indent=indent, default=default) + "\n")
+    text = json.dumps(data, indent=indent, default=default, allow_nan=allow_nan)
+    return write_text(path, text + "\n")
+
+
+def json_out_path(out: str | os.PathLike | None, default: Path, name: str) -> Path:
+    """Resolve an ``--out`` option that may name a JSON file or a folder (then ``folder/name``).
+
+    Args:
+        out: The option's value; None gives ``default``.
+        default: Default file path.
+        name: File name used inside a folder, e.g. ``"dynamics.json"``.
+    """
+    if out is None:
+        return Path(default)
+    p = Path(out)
+    if p.is_dir() or p.suffix.lower() != ".json":
+        return p / name
+    return p

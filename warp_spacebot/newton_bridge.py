@@ -19,17 +19,9 @@ import numpy as np
 import torch
 import warp as wp
 
-__all__ = ["newton_model", "velocity_map", "to_newton_velocity", "quat_to_matrix"]
+from warp_spacebot.torch_reference import quat_to_matrix
 
-
-def quat_to_matrix(quat: torch.Tensor) -> torch.Tensor:
-    """Rotation matrices (N, 3, 3) of quaternions (N, 4) in (x, y, z, w) order (normalised)."""
-    x, y, z, w = (quat / quat.norm(dim=-1, keepdim=True)).unbind(-1)
-    return torch.stack([
-        1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-        2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-        2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
-    ], dim=-1).reshape(*quat.shape[:-1], 3, 3)
+__all__ = ["newton_model", "velocity_map", "to_newton_velocity"]
 
 
 def newton_model(sim, *, requires_grad: bool = False, device: str | None = None):

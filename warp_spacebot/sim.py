@@ -268,6 +268,16 @@ class SpaceRobotSim:
             row = int(torch.nonzero(d[:, lay.link_lengths.start] != 0)[0])
             raise ValueError(f"design[{row}].l1={float(d[row, 4])!r} is not allowed: l1 must be 0")
 
+    def body_arrays(self) -> list[wp.array]:
+        """The derived body-property Warp arrays ``[mass, com, inertia, joint_offset,
+        ee_offset]`` that the generated kernels take (see :meth:`body_properties` for shapes).
+
+        For callers that launch the generated kernels themselves (the environments). The
+        arrays are replaced, not updated in place, by :meth:`set_design_vector`: fetch them
+        again after a design change.
+        """
+        return [*self._props(), self._bodies["ee_offset"]]
+
     def body_properties(self) -> dict[str, torch.Tensor]:
         """Derived body properties of every env (copies).
 

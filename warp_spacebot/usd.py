@@ -49,6 +49,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics, UsdValidation, Vt
 
 from warp_spacebot import telescope as tel_data
 from warp_spacebot.design import RobotDesign, joint_axes
+from warp_spacebot.io import atomic_path
 
 __all__ = [
     "MODULE_FILES",
@@ -1077,16 +1078,9 @@ def render_stage(stage_path, png_path, frames: int = 6, dpi: int = 110) -> Path:
             _draw(ax, polys, view, f"{root.GetName()}: {title}")
     fig.tight_layout()
     png_path = Path(png_path)
-    png_path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{png_path.stem}.", suffix=".png", dir=png_path.parent)
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=dpi)
-        os.replace(tmp, png_path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        with atomic_path(png_path) as tmp:
+            fig.savefig(tmp, dpi=dpi, format="png")
     finally:
         plt.close(fig)
     return png_path
