@@ -182,7 +182,11 @@ class SpaceRobotSim:
         self._q_next = wp.zeros_like(self._q)
         self._u_next = wp.zeros_like(self._u)
         self._flags = wp.zeros(N, dtype=wp.int32, device=self.device)
+        self._tau = wp.zeros_like(self._u)
         self._q_t, self._u_t = wp.to_torch(self._q), wp.to_torch(self._u)
+        self._q_next_t, self._u_next_t = wp.to_torch(self._q_next), wp.to_torch(self._u_next)
+        self._tau_t = wp.to_torch(self._tau)
+        self._step_cmd = None  # the recorded step launch, rebuilt when the bodies change
         self._flags_t = wp.to_torch(self._flags)
         self.nonfinite = torch.zeros(N, dtype=torch.bool, device=self.torch_device)
 
@@ -321,12 +325,19 @@ class SpaceRobotSim:
         Envs whose tau or state is non-finite, or whose result is non-finite, keep their state
         and are flagged in :attr:`nonfinite`; the others advance normally.
         """
-        t = self._as_tensor("tau", tau, (self.num_envs, self.nv))
-        wp.launch(self.kernels.rk4_step_kernel, dim=self.num_envs,
-                  inputs=[self._q, self._u, self._wp(t), *self._props(), self.dt],
-                  outputs=[self._q_next, self._u_next, self._flags], device=self.device)
-        wp.copy(self._q, self._q_next)
-        wp.copy(self._u, self._u_next)
+        self._tau_t.copy_(self._as_tensor("tau", tau, (self.num_envs, self.nv)))
+        # A recorded launch over persistent buffers: at small batch sizes the per-launch
+        # argument packing costs more than the physics (benchmarks/bench_dynamics.py profile).
+        if self._step_cmd is None or self._step_cmd_bodies is not self._bodies:
+            self._step_cmd = wp.launch(
+                self.kernels.rk4_step_kernel, dim=self.num_envs,
+                inputs=[self._q, self._u, self._tau, *self._props(), self.dt],
+                outputs=[self._q_next, self._u_next, self._flags], device=self.device,
+                record_cmd=True)
+            self._step_cmd_bodies = self._bodies
+        self._step_cmd.launch()
+        self._q_t.copy_(self._q_next_t)
+        self._u_t.copy_(self._u_next_t)
         self.nonfinite = self._flags_t != 0
 
     def rollout(self, tau_sequence) -> tuple[torch.Tensor, torch.Tensor]:
