@@ -454,5 +454,14 @@ def mountain_car_continuous_ppo() -> PPOConfig:
     return PPOConfig(num_envs=64, num_steps_per_env=200, max_iterations=200, init_noise_std=1.0)
 
 
+def space_robot_ppo() -> PPOConfig:
+    """The space-robot sub-missions (issue 4). Not tuned or verified: a starting point. The
+    actor reads the thesis observation only; add ``"target"`` to ``actor_obs_groups`` (and
+    ``observe_target=True`` to the env) to switch the target group on."""
+    return PPOConfig(num_envs=256, num_steps_per_env=32, max_iterations=300,
+                     actor_hidden_dims=(128, 128), critic_hidden_dims=(128, 128),
+                     init_noise_std=0.5, entropy_coef=0.0)
+
+
 if __name__ == "__main__":
     sys.exit(main())

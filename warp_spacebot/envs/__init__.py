@@ -6,6 +6,11 @@
   morphology parameters, gymnasium-exact at their defaults.
 * :mod:`~warp_spacebot.envs.adapters`: :class:`GymVectorEnv` and :class:`RslRlVecEnv`.
 * :mod:`~warp_spacebot.envs.registry`: task names -> env and train config factories.
+* :mod:`~warp_spacebot.envs.space_robot`: :class:`SpaceRobotEnv` (the assembly
+  sub-missions, registered as ``space-robot/<mission>/<sub-mission>``) and
+  :class:`MissionRunner`.
+* :mod:`~warp_spacebot.envs.factory`: :func:`make`, :func:`make_gym`, :func:`make_rsl_rl`,
+  :func:`names` over the one registry.
 """
 
 from warp_spacebot.envs.adapters import GymVectorEnv, RslRlVecEnv, continuous_to_discrete
@@ -29,7 +34,24 @@ from warp_spacebot.envs.registry import (
     task_names,
 )
 
+# last: registers the space-robot tasks in the registry imported above
+from warp_spacebot.envs.space_robot import (  # noqa: E402
+    MissionReport,
+    MissionRunner,
+    SpaceRobotConfig,
+    SpaceRobotEnv,
+)
+from warp_spacebot.envs.factory import make, make_gym, make_rsl_rl, names  # noqa: E402
+
 __all__ = [
+    "SpaceRobotEnv",
+    "SpaceRobotConfig",
+    "MissionRunner",
+    "MissionReport",
+    "make",
+    "make_gym",
+    "make_rsl_rl",
+    "names",
     "BatchedEnv",
     "EnvConfig",
     "FailureConfig",
