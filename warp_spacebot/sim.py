@@ -152,6 +152,8 @@ class SpaceRobotSim:
             raise ValueError(f"dt={dt!r} is not allowed: it must be a finite number > 0 [s]")
 
         wp.init()
+        # The construction-time designs (their link model and limits); after
+        # set_design_vector the packed design vector, not this list, is the truth.
         self.designs: list[RobotDesign] = designs
         self.num_envs = len(designs)
         self.nm = designs[0].nm
