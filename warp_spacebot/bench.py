@@ -21,7 +21,7 @@ __all__ = ["BENCHMARKS", "benchmarks_dir", "load_benchmark", "register", "run"]
 
 #: Benchmark name -> script file in ``benchmarks/``.
 BENCHMARKS = {"dynamics": "bench_dynamics.py", "classic": "bench_classic.py",
-              "space_robot": "bench_space_robot_env.py"}
+              "space_robot": "bench_space_robot_env.py", "tadah": "bench_tadah.py"}
 DEFAULT_OUT = Path("bench_results")
 
 

@@ -16,6 +16,7 @@ SUBCOMMAND_MODULES = (
     "warp_spacebot.demo",
     "warp_spacebot.bench",
     "warp_spacebot.usd_cli",
+    "warp_spacebot.tadah.cli",
 )
 
 

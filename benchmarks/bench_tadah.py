@@ -1,0 +1,143 @@
+"""Ta-DAH Design benchmark (issue 6): wall time of a full design run, and the grid stage
+batched against the same grid evaluated one design at a time with the same kernels.
+
+* ``full_run``: :func:`warp_spacebot.tadah.run_tadah` for the 5-joint inner-BP mission with
+  the default config (grid, Nelder-Mead, base sizing, the fig. 4.6 / 4.7 sweeps; no files).
+* ``grid_batched``: :func:`warp_spacebot.tadah.arm.evaluate_arms` on the whole sec. 4.4.1
+  grid (25 designs x 4 sub-missions = 100 envs in one batched simulation).
+* ``grid_sequential``: the same grid, one design (4 envs) per call, same kernels and steps.
+* ``speedup``: ``grid_sequential / grid_batched`` (> 1: batching pays).
+
+``--quick`` uses 100 steps of 0.02 s, a 0.1 m grid step (9 designs), 3 Nelder-Mead
+evaluations and 2 random trajectories. Timings are the best of ``--repeats`` (1 with
+``--quick``); the machine may be shared. The first (compiling) call is not timed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import sys
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from warp_spacebot.io import json_out_path, write_json
+
+DEFAULT_OUT = Path("bench_results") / "tadah.json"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line options."""
+    p = argparse.ArgumentParser(prog="bench_tadah", description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="tiny configuration, a smoke test")
+    p.add_argument("--out", default=None,
+                   help=f"JSON file, or a directory for tadah.json ({DEFAULT_OUT})")
+    p.add_argument("--repeats", type=int, default=None, help="best of N (default 2, quick 1)")
+    p.add_argument("--no-table", action="store_true", help="do not print the table")
+    return p
+
+
+def _best(fn, repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def run(args) -> dict:
+    """Run the benchmark; returns the JSON-ready report."""
+    import warp as wp
+
+    from warp_spacebot.tadah import TadahConfig, run_tadah
+    from warp_spacebot.tadah.arm import evaluate_arms, link_grid, mission_cases
+
+    wp.config.quiet = True
+    if args.quick:
+        cfg = TadahConfig(mission="inner_bp", joints=(5,), duration=2.0, dt=0.02,
+                          grid_step=0.1, nm_maxfev=3, random_trajectories=2)
+    else:
+        cfg = TadahConfig(mission="inner_bp", joints=(5,))
+    repeats = args.repeats or (1 if args.quick else 2)
+    report = {"benchmark": "tadah", "quick": bool(args.quick), "repeats": repeats,
+              "machine": {"python": platform.python_version(), "platform": platform.platform(),
+                          "warp": wp.__version__},
+              "config": cfg.to_dict(), "results": {}, "errors": []}
+    res = report["results"]
+    try:
+        cases = mission_cases(cfg.mission, 5, cfg.duration, cfg.dt)
+        grid = link_grid(5, cfg)
+        evaluate_arms(grid[:1], cases, cfg)  # compile / warm up
+        batched = _best(lambda: evaluate_arms(grid, cases, cfg), repeats)
+        sequential = _best(lambda: [evaluate_arms(grid[i:i + 1], cases, cfg)
+                                    for i in range(len(grid))], repeats)
+        steps = round(cfg.duration / cfg.dt)
+        res["grid"] = {"designs": int(len(grid)), "sub_missions": len(cases),
+                       "envs_batched": int(len(grid) * len(cases)), "steps": steps,
+                       "grid_batched_s": batched, "grid_sequential_s": sequential,
+                       "speedup": sequential / batched,
+                       "robot_steps_per_s_batched": len(grid) * len(cases) * steps / batched,
+                       "robot_steps_per_s_sequential":
+                           len(grid) * len(cases) * steps / sequential}
+    except Exception:  # noqa: BLE001 - report and continue
+        report["errors"].append({"part": "grid", "traceback": traceback.format_exc()})
+    try:
+        holder = {}
+
+        def full():
+            holder["r"] = run_tadah(cfg, show_progress=False, console=False)
+
+        res["full_run"] = {"wall_s": _best(full, 1)}
+        oc = holder["r"].outcomes[5]
+        res["full_run"].update({k: float(v) for k, v in oc.wall_time_s.items()})
+        res["full_run"]["final_links_m"] = [float(x) for x in oc.arm.final_links]
+        res["full_run"]["nelder_mead_evaluations"] = len(oc.arm.nm_history)
+        res["full_run"]["form_factor"] = oc.base.chosen.form_factor if oc.base.chosen else None
+    except Exception:  # noqa: BLE001
+        report["errors"].append({"part": "full_run", "traceback": traceback.format_exc()})
+    return report
+
+
+def format_table(report: dict) -> str:
+    """A plain-text table of the results."""
+    r = report["results"]
+    lines = [f"Ta-DAH benchmark ({'quick' if report['quick'] else 'full'}), best of "
+             f"{report['repeats']}"]
+    if "grid" in r:
+        g = r["grid"]
+        lines += [f"  grid: {g['designs']} designs x {g['sub_missions']} sub-missions, "
+                  f"{g['steps']} steps",
+                  f"    batched    {g['grid_batched_s']:8.3f} s  "
+                  f"({g['robot_steps_per_s_batched']:,.0f} robot-steps/s)",
+                  f"    sequential {g['grid_sequential_s']:8.3f} s  "
+                  f"({g['robot_steps_per_s_sequential']:,.0f} robot-steps/s)",
+                  f"    speedup    {g['speedup']:8.2f} x"]
+    if "full_run" in r:
+        f = r["full_run"]
+        lines.append(f"  full 5-joint inner-BP run {f['wall_s']:8.3f} s (arm "
+                     f"{f.get('arm', np.nan):.2f} s, base {f.get('base', np.nan):.2f} s, "
+                     f"sweeps {f.get('sweep', np.nan):.2f} s; "
+                     f"{f.get('nelder_mead_evaluations')} Nelder-Mead evaluations)")
+    for e in report["errors"]:
+        lines.append(f"  ERROR in {e['part']}:\n{e['traceback']}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run, print the table, write the JSON; 0 on success, 1 if a part failed."""
+    args = build_parser().parse_args(argv)
+    out = json_out_path(args.out, DEFAULT_OUT, "tadah.json")
+    report = run(args)
+    write_json(out, report, allow_nan=False)
+    if not args.no_table:
+        print(format_table(report))
+    print(f"wrote {out}")
+    return 1 if report["errors"] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,19 @@
+"""``benchmarks/bench_tadah.py --quick`` writes a well-formed report (no timing asserts)."""
+
+import json
+import math
+
+from warp_spacebot import bench
+
+
+def test_bench_tadah_quick(tmp_path):
+    module = bench.load_benchmark("tadah")
+    out = tmp_path / "tadah.json"
+    assert module.main(["--quick", "--out", str(out), "--no-table"]) == 0
+    data = json.loads(out.read_text())
+    assert data["errors"] == []
+    g = data["results"]["grid"]
+    assert g["designs"] == 9 and g["envs_batched"] == 36
+    for k in ("grid_batched_s", "grid_sequential_s", "speedup"):
+        assert math.isfinite(g[k]) and g[k] > 0
+    assert data["results"]["full_run"]["wall_s"] > 0

@@ -1,0 +1,16 @@
+"""Ta-DAH Design (thesis ch. 4): task-driven automated sizing of arm and base.
+
+* :mod:`~warp_spacebot.tadah.pid`: batched PID tracking (eq. 4.1), free-flying / free-floating;
+* :mod:`~warp_spacebot.tadah.objectives`: F1-F5 (eqs. 4.4-4.11), eq. 4.12, eq. 4.13;
+* :mod:`~warp_spacebot.tadah.arm`: grid (one batched simulation) + Nelder-Mead (sec. 4.4.1);
+* :mod:`~warp_spacebot.tadah.base`: base sizing, conditions 1-3 (eqs. 4.14-4.17), sweeps;
+* :mod:`~warp_spacebot.tadah.components`: tables 4.4-4.6;
+* :mod:`~warp_spacebot.tadah.pipeline`: :func:`run_tadah` (the Python API);
+* :mod:`~warp_spacebot.tadah.report`: the run folder; :mod:`~warp_spacebot.tadah.cli`.
+"""
+
+from warp_spacebot.tadah.config import TadahConfig
+from warp_spacebot.tadah.pid import PIDConfig
+from warp_spacebot.tadah.pipeline import DesignOutcome, TadahResult, run_tadah
+
+__all__ = ["TadahConfig", "PIDConfig", "TadahResult", "DesignOutcome", "run_tadah"]

@@ -1,0 +1,67 @@
+"""``spacebot tadah``: Ta-DAH Design of arm and base for an assembly mission (thesis ch. 4).
+
+Example: ``spacebot tadah --mission inner-bp --joints 5 6 --out runs/tadah``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from warp_spacebot.design import FORM_FACTORS
+
+__all__ = ["register"]
+
+
+def register(subparsers) -> None:
+    """Add ``spacebot tadah``."""
+    from warp_spacebot.tadah.config import TadahConfig
+
+    d = TadahConfig()
+    p = subparsers.add_parser("tadah", help="Ta-DAH Design: arm and base sizing for a mission",
+                              description=__doc__.split("\n\n")[0])
+    p.add_argument("--mission", default="inner-bp",
+                   help="inner-bp, outer-bp or pm (default inner-bp)")
+    p.add_argument("--joints", type=int, nargs="+", default=list(d.joints),
+                   help="arm joint counts to design (5, 6, 7)")
+    p.add_argument("--out", default="runs/tadah", help="run folder")
+    p.add_argument("--weights", type=float, nargs="+", default=list(d.weights),
+                   help="eq. 4.13 weights w1..w5 (default all 1)")
+    p.add_argument("--duration", type=float, default=d.duration, help="sub-mission duration [s]")
+    p.add_argument("--dt", type=float, default=d.dt, help="integration step [s]")
+    p.add_argument("--grid-step", type=float, default=d.grid_step, help="grid step [m]")
+    p.add_argument("--maxfev", type=int, default=d.nm_maxfev,
+                   help="Nelder-Mead evaluations (0: grid only)")
+    p.add_argument("--form-factors", nargs="+", default=list(d.form_factors),
+                   choices=list(FORM_FACTORS))
+    p.add_argument("--arm-form-factor", default=d.arm_form_factor, choices=list(FORM_FACTORS))
+    p.add_argument("--random-trajectories", type=int, default=d.random_trajectories)
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--check-power", action="store_true",
+                   help="enforce condition 2 (power); reported either way")
+    p.add_argument("--no-torque-check", action="store_true", help="disable condition 1")
+    p.add_argument("--no-fuel-check", action="store_true", help="disable condition 3")
+    p.add_argument("--no-usd", action="store_true")
+    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=_main)
+
+
+def _main(args) -> int:
+    from warp_spacebot.tadah.config import TadahConfig
+    from warp_spacebot.tadah.pipeline import run_tadah
+
+    try:
+        cfg = TadahConfig(
+            mission=args.mission, joints=tuple(args.joints), weights=tuple(args.weights),
+            duration=args.duration, dt=args.dt, grid_step=args.grid_step,
+            nm_maxfev=args.maxfev, form_factors=tuple(args.form_factors),
+            arm_form_factor=args.arm_form_factor,
+            random_trajectories=args.random_trajectories, seed=args.seed,
+            check_power=args.check_power, check_torque=not args.no_torque_check,
+            check_fuel=not args.no_fuel_check, out=args.out, usd=not args.no_usd,
+            plots=not args.no_plots)
+        run_tadah(cfg, show_progress=not args.no_progress)
+    except (ValueError, RuntimeError) as exc:
+        print(f"spacebot tadah: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
