@@ -1,8 +1,8 @@
 """``spacebot bench``: run the benchmark scripts of ``benchmarks/``.
 
-``spacebot bench [dynamics|classic|space_robot|all] [--quick] [--out DIR]`` runs
-``benchmarks/bench_dynamics.py``, ``benchmarks/bench_classic.py`` and/or
-``benchmarks/bench_space_robot_env.py``. Each script has a
+``spacebot bench [dynamics|classic|space_robot|tadah|all] [--quick] [--out DIR]`` runs
+``benchmarks/bench_dynamics.py``, ``bench_classic.py``, ``bench_space_robot_env.py`` and/or
+``bench_tadah.py``. Each script has a
 ``main(argv) -> int`` taking ``--quick`` and ``--out FILE``; this command passes
 ``--out DIR/<name>.json``. ``benchmarks/`` is a folder of the source tree, not an installed
 package, so the scripts are loaded by path from the repository this package sits in; a wheel
