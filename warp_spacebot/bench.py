@@ -1,8 +1,8 @@
 """``spacebot bench``: run the benchmark scripts of ``benchmarks/``.
 
-``spacebot bench [dynamics|classic|space_robot|tadah|all] [--quick] [--out DIR]`` runs
+``spacebot bench [dynamics|classic|space_robot|tadah|orchid|all] [--quick] [--out DIR]`` runs
 ``benchmarks/bench_dynamics.py``, ``bench_classic.py``, ``bench_space_robot_env.py`` and/or
-``bench_tadah.py``. Each script has a
+``bench_tadah.py``, ``bench_orchid.py``. Each script has a
 ``main(argv) -> int`` taking ``--quick`` and ``--out FILE``; this command passes
 ``--out DIR/<name>.json``. ``benchmarks/`` is a folder of the source tree, not an installed
 package, so the scripts are loaded by path from the repository this package sits in; a wheel
@@ -21,7 +21,8 @@ __all__ = ["BENCHMARKS", "benchmarks_dir", "load_benchmark", "register", "run"]
 
 #: Benchmark name -> script file in ``benchmarks/``.
 BENCHMARKS = {"dynamics": "bench_dynamics.py", "classic": "bench_classic.py",
-              "space_robot": "bench_space_robot_env.py", "tadah": "bench_tadah.py"}
+              "space_robot": "bench_space_robot_env.py", "tadah": "bench_tadah.py",
+              "orchid": "bench_orchid.py"}
 DEFAULT_OUT = Path("bench_results")
 
 

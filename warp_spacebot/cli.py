@@ -17,6 +17,7 @@ SUBCOMMAND_MODULES = (
     "warp_spacebot.bench",
     "warp_spacebot.usd_cli",
     "warp_spacebot.tadah.cli",
+    "warp_spacebot.training.orchid_cli",
 )
 
 

@@ -1,0 +1,861 @@
+"""ORCHID (thesis ch. 5): co-optimise design and policy with gradients through the simulator.
+
+Pieces, each usable on its own:
+
+* :class:`DesignVecEnv`: the rsl_rl adapter that draws every env's design from the design
+  distribution at every reset (one design per env per episode) and adds two observation
+  groups that rsl_rl's storage then keeps for the design update: ``"state"`` (the physical
+  state, since the storage has no next states) and ``"design_sample"`` (the unbounded sample
+  ``u`` behind each env's design).
+* :class:`OrchidPPO`: rsl_rl's PPO plus the design update of algorithm 1 (line 14): after every
+  rollout, gradient ascent on ``J_v + J_vd`` (eqs. 5.11, 5.12) with its own Adam optimiser,
+  then rsl_rl's unchanged actor-critic epochs. Selected through ``class_name``.
+* :class:`OrchidConfig`, :func:`orchid_config` (presets ``quick`` and ``thesis``),
+  :func:`make_orchid_runner`, :func:`train_orchid` (config, logs, checkpoints, design
+  trajectory figure, JSON + Markdown report) and :func:`main` (``spacebot orchid``).
+
+Design loss J_v (eq. 5.11, gradient horizon k of sec. 5.1.4): for every stored transition
+``(s_t, a_t)`` of the rollout, re-simulate ``s_{t+1}`` through the env's differentiable
+``transition`` with the design ``v = bound(u(mean, log_std))`` and average the critic's value
+``V(s_{t+1}, v)`` (the critic reads the ``"design"`` group). With ``k = 1`` that is one
+bridged step from the stored state and action (eq. 5.16). With ``k > 1`` the window starts
+``k - 1`` steps earlier (never before the episode's first stored step) and the actions inside
+it are recomputed by the policy from the re-simulated states, ``a = mu(s) + sigma * eps``,
+with ``eps = (a_stored - mu_stored) / sigma_stored`` (the stored Gaussian noise, so the very
+same sampled action is reproduced and the path ``da/ds`` of eq. 5.17 is in the gradient).
+
+Direct loss J_vd (eq. 5.12): the mean over the episodes that ended during the rollout of
+``log p(u) * A``, with ``A`` the episode return standardised over those episodes (the batch
+mean as a baseline, the std as a step-size normaliser; decision, see :class:`OrchidPPO`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import os
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+import warp as wp
+from rsl_rl.algorithms import PPO
+from rsl_rl.runners import OnPolicyRunner
+from tensordict import TensorDict
+
+from warp_spacebot.autograd import taped
+from warp_spacebot.envs.adapters import RslRlVecEnv, continuous_to_discrete
+from warp_spacebot.envs.base import BatchedEnv, check_field
+from warp_spacebot.envs.registry import get_task
+from warp_spacebot.io import atomic_path, write_json, write_text
+from warp_spacebot.kernels import classic as _classic_kernels
+from warp_spacebot.training.design_space import (
+    DesignDistribution,
+    DesignSpace,
+    design_space_for,
+)
+from warp_spacebot.training.pid import PIDController, pid_spec_for
+from warp_spacebot.training.ppo import PPOConfig, _jsonable, evaluate, to_rsl_rl
+
+__all__ = [
+    "DesignVecEnv",
+    "OrchidPPO",
+    "OrchidConfig",
+    "OrchidResult",
+    "orchid_config",
+    "make_orchid_runner",
+    "train_orchid",
+    "differentiable_observation",
+    "plot_design_trajectory",
+    "rsl_rl_cfg",
+    "run",
+    "main",
+    "PRESETS",
+    "EPISODE",
+    "CONTROLLERS",
+]
+
+#: Gradient horizon meaning "back to the episode's first stored step".
+EPISODE = "episode"
+
+#: Controllers: algorithm 1 (PPO MLP) and algorithm 2 (PID gains).
+CONTROLLERS = ("ppo", "pid")
+
+
+# ---------------------------------------------------------------------------------------------
+# Differentiable observations
+# ---------------------------------------------------------------------------------------------
+
+#: Env class name -> the kernel factory whose third kernel is ``observe(state) -> obs``.
+_OBSERVE_KERNELS = {
+    "CartPole": _classic_kernels.cartpole_kernels,
+    "Pendulum": _classic_kernels.pendulum_kernels,
+    "MountainCar": _classic_kernels.mountain_car_kernels,
+}
+
+
+def _observe_kernel(env: BatchedEnv):
+    for klass in type(env).__mro__:
+        if klass.__name__ in _OBSERVE_KERNELS:
+            return _OBSERVE_KERNELS[klass.__name__](env.dtype)[2]
+    raise NotImplementedError(
+        f"{type(env).__name__} has no differentiable observation for ORCHID yet; known: "
+        f"{sorted(_OBSERVE_KERNELS)}"
+    )
+
+
+def differentiable_observation(env: BatchedEnv, state: torch.Tensor) -> torch.Tensor:
+    """The env's full (critic) observation of ``state``, differentiable in ``state``.
+
+    Runs the env's own ``observe`` kernel on a tape (:func:`warp_spacebot.autograd.taped`),
+    so rollout and re-simulation see identical observations.
+
+    Args:
+        env: A classic-control env.
+        state: ``(B, S)`` in the env dtype.
+
+    Returns:
+        ``(B, O)`` float32.
+    """
+    kernel = _observe_kernel(env)
+
+    def fn(s: wp.array):
+        out = wp.zeros((s.shape[0], env.obs_dim), dtype=wp.float32, device=env.device,
+                       requires_grad=s.requires_grad)
+        wp.launch(kernel, dim=s.shape[0], inputs=[s], outputs=[out], device=env.device)
+        return (out,)
+
+    return taped(fn, state.to(env.torch_dtype).contiguous())[0]
+
+
+# ---------------------------------------------------------------------------------------------
+# The adapter: one design per env per episode
+# ---------------------------------------------------------------------------------------------
+
+
+class DesignVecEnv(RslRlVecEnv):
+    """:class:`~warp_spacebot.envs.RslRlVecEnv` whose resets draw designs from a sampler.
+
+    Besides the env's groups, observations carry ``"state"`` ``(N, S)`` (env dtype, the
+    physical state) and ``"design_sample"`` ``(N, D)`` (float64, the unbounded sample ``u`` of
+    the current episode's design, entry units). Until :meth:`set_sampler` is called every env
+    keeps the design it has and ``design_sample`` holds the space's initial values.
+
+    The env's own uniform design sampling (``design_low``/``design_high``) must be off: the
+    design distribution replaces it, through the same ``reset(design=...)`` path.
+
+    With a :class:`~warp_spacebot.training.pid.PIDSpec` (the PID controller of algorithm
+    2) it also keeps ``"pid_gains"`` ``(N, 3)``, drawn per episode like the design, and
+    ``"pid_integral"`` ``(N, 1)``, the running ``sum e dt`` of the episode's error.
+
+    Args:
+        env: The native env.
+        space: The optimised design entries (a subset of the env's design columns).
+        seed: Seed of the design sampler's torch generator.
+        pid: PID error spec, or ``None`` (no PID groups).
+    """
+
+    def __init__(self, env: BatchedEnv, space: DesignSpace, seed: int = 0, pid=None) -> None:
+        if env.cfg.design_low is not None:
+            raise ValueError(
+                f"{type(env).__name__} samples designs uniformly at reset (design_low="
+                f"{env.cfg.design_low}); pass design_low=None, design_high=None for ORCHID"
+            )
+        super().__init__(env)
+        self.space = space
+        self.columns = space.columns(env.design_names)
+        self.default_design = env.design[0].clone()  # (D_env,) the columns not optimised
+        init = space.tensor("init")
+        self._u = init.expand(env.num_envs, -1).clone()
+        self.set_design_rows(init.expand(env.num_envs, -1), torch.arange(env.num_envs))
+        self.generator = torch.Generator().manual_seed(int(seed))
+        self.sampler = None
+        self.gain_sampler = None
+        self.pid = pid
+        if pid is not None:
+            n = env.num_envs
+            self._gains = torch.tensor(pid.init_gains, dtype=torch.float32).expand(n, 3).clone()
+            self._integral = torch.zeros(n, 1, dtype=torch.float32)
+            self._integrate(env.get_observations()["policy"], torch.ones(n, dtype=torch.bool))
+
+    def set_design_rows(self, v: torch.Tensor, env_ids: torch.Tensor) -> None:
+        """Write bounded designs ``v`` ``(M, D)`` into the envs ``env_ids`` (no reset)."""
+        full = self.space.full_design(v, self.default_design, self.env.design_names)
+        self.env.set_design(full, env_ids)
+
+    def set_sampler(self, sampler, gain_sampler=None) -> None:
+        """Use ``sampler(n, generator) -> (v (n, D), u (n, D))`` (and, with PID,
+        ``gain_sampler(n, generator) -> (n, 3)``) at every reset, and start new episodes with
+        fresh draws in every env now."""
+        self.sampler = sampler
+        self.gain_sampler = gain_sampler
+        every = torch.arange(self.num_envs)
+        self.env.reset(design=self._draw(every))
+        if self.pid is not None:
+            self._draw_gains(every)
+            self._integrate(self.env.get_observations()["policy"],
+                            torch.ones(self.num_envs, dtype=torch.bool))
+
+    def _draw_gains(self, ids: torch.Tensor) -> None:
+        if self.gain_sampler is not None:
+            self._gains[ids] = self.gain_sampler(len(ids), self.generator).to(self._gains)
+
+    def _integrate(self, policy_obs: torch.Tensor, restart: torch.Tensor) -> None:
+        """``pid_integral += e dt``; restarted (``= e dt``) where ``restart`` (N,) is True."""
+        e, _ = self.pid.error(policy_obs)
+        inc = (e * getattr(self.env.cfg, self.pid.dt_field)).to(self._integral).unsqueeze(-1)
+        self._integral.copy_(torch.where(restart.unsqueeze(-1), inc, self._integral + inc))
+
+    def _draw(self, ids: torch.Tensor) -> torch.Tensor:
+        v, u = self.sampler(len(ids), self.generator)
+        self._u[ids] = u.to(self._u)
+        return self.space.full_design(v, self.default_design, self.env.design_names)
+
+    def get_observations(self) -> TensorDict:
+        """The env's groups plus ``"state"`` and ``"design_sample"``, batch size ``[N]``."""
+        obs = self.env.get_observations()
+        obs["state"] = self.env.state
+        obs["design_sample"] = self._u.clone()
+        if self.pid is not None:
+            obs["pid_gains"] = self._gains.clone()
+            obs["pid_integral"] = self._integral.clone()
+        return TensorDict(obs, batch_size=[self.num_envs])
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        """As :meth:`RslRlVecEnv.step`; finished envs restart with a freshly drawn design."""
+        if self.env.is_discrete:
+            actions = continuous_to_discrete(actions, int(self.env.single_action_space.n))
+        _, rew, term, trunc, extras = self.env.step(actions)
+        done = term | trunc
+        if bool(done.any()):
+            if self.sampler is None:
+                self.env.reset(mask=done)
+            else:
+                ids = done.nonzero().squeeze(-1)
+                self.env.reset(ids, design=self._draw(ids))
+                if self.pid is not None:
+                    self._draw_gains(ids)
+        if self.pid is not None:
+            self._integrate(self.env.get_observations()["policy"], done)
+        extras["time_outs"] = trunc & ~term
+        return self.get_observations(), rew, done.to(torch.long), extras
+
+    def env_actions(self, actions: torch.Tensor) -> torch.Tensor:
+        """rsl_rl's continuous actions ``(B, A)`` -> the env's (index for ``Discrete``)."""
+        if self.env.is_discrete:
+            return continuous_to_discrete(actions, int(self.env.single_action_space.n))
+        return actions
+
+
+# ---------------------------------------------------------------------------------------------
+# The algorithm
+# ---------------------------------------------------------------------------------------------
+
+
+def _episode_starts(dones: torch.Tensor) -> torch.Tensor:
+    """``(T, N)`` index of the first stored step of the episode each step belongs to.
+
+    Args:
+        dones: ``(T, N)`` bool, True where the episode ended *after* that step.
+    """
+    t_len = dones.shape[0]
+    start = torch.zeros_like(dones, dtype=torch.long)
+    for t in range(1, t_len):
+        start[t] = torch.where(dones[t - 1], torch.full_like(start[t], t), start[t - 1])
+    return start
+
+
+class OrchidPPO(PPO):
+    """rsl_rl PPO with ORCHID's design update (algorithm 1), selected through ``class_name``.
+
+    The actor and critic updates are rsl_rl's, untouched. Before them, every
+    :meth:`update` takes one Adam step on the design distribution's ``mean`` and ``log_std``
+    that ascends ``value_design_coef * J_v + direct_design_coef * J_vd`` with the actor and
+    critic frozen (see the module docstring for both objectives). The env must be a
+    :class:`DesignVecEnv`; its design space defines the distribution.
+
+    Decisions: J_vd uses the standardised episode return (mean baseline, unit scale) so that
+    its size does not depend on the task's reward scale, summed over the finished episodes
+    and divided by ``max(episodes, N)`` (few finished episodes, a small step); episodes
+    that started under an older distribution are scored under the current one (one
+    rollout's lag). J_v includes the transitions that terminated (the critic's value of the
+    terminal state is an extrapolation, but it is where the design matters most for
+    balancing tasks).
+
+    Args:
+        actor, critic, storage: As rsl_rl's PPO.
+        design_lr: Adam learning rate of the design parameters (thesis 7e-2), in units of each
+            entry's ``scale`` per update.
+        horizon: Gradient horizon k of J_v [steps]: an int >= 1 or ``"episode"``.
+        value_design_coef: Weight of J_v.
+        direct_design_coef: Weight of J_vd.
+        design_min_std: Floor of the design std [units of ``scale``].
+        **kwargs: rsl_rl PPO arguments.
+    """
+
+    def __init__(
+        self,
+        actor,
+        critic,
+        storage,
+        design_lr: float = 7e-2,
+        horizon: int | str = 1,
+        value_design_coef: float = 1.0,
+        direct_design_coef: float = 1.0,
+        design_min_std: float = 1e-3,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(actor, critic, storage, **kwargs)
+        if not (horizon == EPISODE or (isinstance(horizon, int) and horizon >= 1)):
+            raise ValueError(f"horizon={horizon!r}; allowed: an int >= 1 or {EPISODE!r}")
+        self.design_lr = design_lr
+        self.horizon = horizon
+        self.value_design_coef = value_design_coef
+        self.direct_design_coef = direct_design_coef
+        self.design_min_std = design_min_std
+        self.env: DesignVecEnv | None = None
+        self.design_dist: DesignDistribution | None = None
+        self.design_optimizer: torch.optim.Optimizer | None = None
+        self.design_history: list[dict[str, Any]] = []
+        self.design_seconds = 0.0
+        """Wall time spent in :meth:`design_step` [s]."""
+
+    @staticmethod
+    def construct_algorithm(obs: TensorDict, env, cfg: dict, device: str) -> OrchidPPO:
+        """rsl_rl's construction, then :meth:`attach` to the :class:`DesignVecEnv`."""
+        if not isinstance(env, DesignVecEnv):
+            raise TypeError(f"OrchidPPO needs a DesignVecEnv, got {type(env).__name__}")
+        alg = PPO.construct_algorithm(obs, env, cfg, device)
+        alg.attach(env)
+        return alg
+
+    def attach(self, env: DesignVecEnv) -> None:
+        """Create the design distribution and its optimiser from ``env.space`` and let the env
+        draw its designs from it (every env starts a new episode)."""
+        self.env = env
+        self.design_dist = DesignDistribution(env.space, min_std=self.design_min_std)
+        self.design_optimizer = torch.optim.Adam(self.design_dist.parameters(), lr=self.design_lr)
+        self._ep_return = torch.zeros(env.num_envs, device=self.device)
+        self._finished_u: list[torch.Tensor] = []
+        self._finished_return: list[torch.Tensor] = []
+        env.set_sampler(self.design_dist.sample, getattr(self.actor, "sample_gains", None))
+
+    # ------------------------------------------------------------------ rollout bookkeeping
+
+    def process_env_step(self, obs, rewards, dones, extras) -> None:
+        """rsl_rl's bookkeeping plus the episode returns and design samples for J_vd."""
+        u = self.transition.observations["design_sample"]
+        self._ep_return += rewards
+        done = dones.bool()
+        if bool(done.any()):
+            self._finished_u.append(u[done].clone())
+            self._finished_return.append(self._ep_return[done].clone())
+            self._ep_return[done] = 0.0
+        super().process_env_step(obs, rewards, dones, extras)
+
+    # ------------------------------------------------------------------ objectives
+
+    def design_rows(self, u: torch.Tensor) -> torch.Tensor:
+        """``(B, D_env)`` env design rows, differentiable in ``u`` ``(B, D)`` [entry units]."""
+        env = self.env
+        v = self.design_dist.bound(u)
+        return env.space.full_design(v, env.default_design, env.env.design_names)
+
+    def _groups(self, state: torch.Tensor, design: torch.Tensor, stored: TensorDict,
+                model: torch.nn.Module) -> TensorDict:
+        """The observation groups ``model`` reads, for re-simulated ``state`` ``(B, S)`` with
+        ``design`` ``(B, D_env)``, in the model's dtype; groups that depend on neither are
+        taken from ``stored``."""
+        env = self.env.env
+        dtype = next(model.parameters()).dtype
+        out = {}
+        full = None
+        for name in model.obs_groups:
+            if name in ("policy", "critic"):
+                if full is None:
+                    full = differentiable_observation(env, state).to(dtype)
+                out[name] = full * (1.0 - stored["failure_mask"]) if name == "policy" else full
+            elif name == "design":
+                out[name] = design.to(dtype)
+            elif name == "state":
+                out[name] = state.to(dtype)
+            else:
+                out[name] = stored[name].to(dtype)
+        return TensorDict(out, batch_size=[state.shape[0]])
+
+    def value_objective(
+        self,
+        u: torch.Tensor,
+        observations: TensorDict,
+        actions: torch.Tensor,
+        dones: torch.Tensor,
+        action_mean: torch.Tensor | None = None,
+        action_std: torch.Tensor | None = None,
+        horizon: int | str | None = None,
+    ) -> torch.Tensor:
+        """J_v (eq. 5.11): mean critic value of the re-simulated next states.
+
+        Args:
+            u: ``(T, N, D)`` unbounded design samples [entry units]; differentiable (use
+                :meth:`DesignDistribution.reparameterise` for gradients on the parameters).
+            observations: ``(T, N)`` stored observation groups (needs ``"state"``).
+            actions: ``(T, N, A)`` stored rsl_rl actions.
+            dones: ``(T, N)`` bool, episode ended after the step.
+            action_mean, action_std: ``(T, N, A)`` stored action distribution (needed for
+                ``horizon > 1``).
+            horizon: k (default the algorithm's).
+
+        Returns:
+            Scalar J_v.
+        """
+        k = self.horizon if horizon is None else horizon
+        t_len, n = actions.shape[:2]
+        b = t_len * n
+        states = observations["state"]
+        design = self.design_rows(u.reshape(b, -1))
+        env = self.env.env
+        if k == 1:
+            s_next = env.transition(
+                states.reshape(b, -1), self.env.env_actions(actions.reshape(b, -1)), design
+            )
+        else:
+            s_next = self._resimulate(states, design, observations, actions, dones,
+                                      action_mean, action_std, k)
+        nxt = self._groups(s_next, design, observations.reshape(b), self.critic)
+        return self.critic(nxt).to(torch.float64).mean()
+
+    def _resimulate(self, states, design, observations, actions, dones, mean, std, k):
+        """``(T N, S)`` next states from k-step windows with policy-recomputed actions."""
+        t_len, n = actions.shape[:2]
+        b = t_len * n
+        pid = hasattr(self.actor, "pid_action")  # algorithm 2: the episode's gains, no noise
+        if not pid and (mean is None or std is None):
+            raise ValueError("horizon > 1 needs the stored action mean and std")
+        eps = None if pid else (actions - mean) / std  # (T, N, A) the stored Gaussian noise
+        t_idx = torch.arange(t_len).unsqueeze(-1).expand(t_len, n)
+        start = _episode_starts(dones)
+        if k != EPISODE:
+            start = torch.maximum(start, t_idx - (k - 1))
+        steps = int((t_idx - start).max()) + 1
+        env_idx = torch.arange(n).expand(t_len, n)
+        flat_obs = observations.reshape(b)
+        x = states[start, env_idx].reshape(b, -1)
+        for j in range(steps):
+            idx = torch.minimum(start + j, t_idx)  # (T, N) stored step this row takes
+            active = (start + j <= t_idx).reshape(b, 1)
+            rows = (idx * n + env_idx).reshape(b)
+            if j == 0:
+                a = actions.reshape(b, -1)  # the window's first state is stored: same action
+            else:
+                grp = self._groups(x, design, flat_obs[rows], self.actor)
+                if pid:  # the stored gains and error integral of that step
+                    a = self.actor.pid_action(grp).to(x.dtype)
+                else:
+                    mu = self.actor(grp)  # deterministic output = the Gaussian mean
+                    noise = std.reshape(b, -1)[rows] * eps.reshape(b, -1)[rows]
+                    a = mu.to(x.dtype) + noise.to(x.dtype)
+            x_new = self.env.env.transition(x, self.env.env_actions(a), design)
+            x = torch.where(active, x_new, x)
+        return x
+
+    def direct_objective(self) -> tuple[torch.Tensor, int]:
+        """J_vd (eq. 5.12) over the episodes finished since the last update, and their count.
+
+        ``sum_i log p(u_i) A_i / max(episodes, N)`` with ``A_i`` the standardised return of
+        episode ``i``.
+        """
+        if not self._finished_return:
+            return torch.zeros((), dtype=torch.float64), 0
+        ret = torch.cat(self._finished_return).clone().to(torch.float64)
+        u = torch.cat(self._finished_u).clone()
+        self._finished_u, self._finished_return = [], []
+        if ret.numel() < 2:
+            return torch.zeros((), dtype=torch.float64), int(ret.numel())
+        adv = (ret - ret.mean()) / (ret.std() + 1e-8)
+        # a sum over episodes per env (not a mean over episodes): a rollout in which only a
+        # few episodes ended carries little evidence and moves the design little
+        per = max(int(ret.numel()), self.env.num_envs)
+        return (self.design_dist.log_prob(u) * adv).sum() / per, int(ret.numel())
+
+    # ------------------------------------------------------------------ update
+
+    def design_step(self) -> dict[str, float]:
+        """One gradient-ascent step on ``J_v + J_vd`` (algorithm 1, lines 12-14).
+
+        Returns the log entries (objectives, design mean and std per entry); the wall time is
+        added to :attr:`design_seconds`.
+        """
+        t0 = time.perf_counter()
+        st = self.storage
+        obs = st.observations.clone()  # rollout tensors: clone before autograd
+        actions = st.actions.clone()
+        dones = st.dones.clone().bool().squeeze(-1)
+        mean, std = (p.clone() for p in st.distribution_params[:2])
+        dist = self.design_dist
+        u = dist.reparameterise(obs["design_sample"])
+        j_v = self.value_objective(u, obs, actions, dones, mean, std)
+        j_vd, episodes = self.direct_objective()
+        params = list(dist.parameters())
+        grads = []  # d(coef J)/d(mean, log_std) of each objective, kept apart for the logs
+        for coef, obj in ((self.value_design_coef, j_v), (self.direct_design_coef, j_vd)):
+            if coef > 0 and obj.requires_grad:
+                grads.append(torch.autograd.grad(coef * obj, params, allow_unused=True))
+            else:
+                grads.append((None,) * len(params))
+        self.design_optimizer.zero_grad()
+        for i, p in enumerate(params):  # gradient *ascent*: the optimiser minimises -J
+            parts = [g[i] for g in grads if g[i] is not None]
+            p.grad = -sum(parts) if parts else torch.zeros_like(p)
+        grad_v = grads[0][0] if grads[0][0] is not None else torch.zeros_like(dist.mean)
+        grad_vd = grads[1][0] if grads[1][0] is not None else torch.zeros_like(dist.mean)
+        self.design_optimizer.step()
+        j_v, j_vd = j_v.detach(), j_vd.detach()
+        with torch.no_grad():
+            design, design_std = dist.design(), dist.design_std()
+        self.design_history.append({
+            "mean": design.tolist(), "std": design_std.tolist(),
+            "J_v": float(j_v), "J_vd": float(j_vd), "episodes": episodes,
+            "grad_J_v": grad_v.tolist(), "grad_J_vd": grad_vd.tolist(),
+        })
+        out = {"design_J_v": float(j_v), "design_J_vd": float(j_vd)}
+        for name, m, s in zip(dist.space.names, design.tolist(), design_std.tolist()):
+            out[f"design_{name}"] = m
+            out[f"design_{name}_std"] = s
+        self.design_seconds += time.perf_counter() - t0
+        return out
+
+    def update(self) -> dict[str, float]:
+        """The design step, then rsl_rl's PPO epochs (algorithm 1, lines 12-21)."""
+        info = self.design_step()
+        losses = super().update()
+        losses.update(info)
+        return losses
+
+    # ------------------------------------------------------------------ checkpoints
+
+    def save(self) -> dict:
+        """rsl_rl's dict plus the design distribution, its optimiser and its trajectory."""
+        d = super().save()
+        d["design_state_dict"] = self.design_dist.state_dict()
+        d["design_optimizer_state_dict"] = self.design_optimizer.state_dict()
+        d["design_history"] = list(self.design_history)
+        return d
+
+    def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:
+        """rsl_rl's load plus the design state (``load_cfg["design"]``, default True); every
+        env then starts a new episode with a design from the loaded distribution."""
+        result = super().load(loaded_dict, load_cfg, strict)
+        wanted = load_cfg is None or load_cfg.get("design", True)
+        if wanted and "design_state_dict" in loaded_dict:
+            self.design_dist.load_state_dict(loaded_dict["design_state_dict"], strict=strict)
+            self.design_optimizer.load_state_dict(loaded_dict["design_optimizer_state_dict"])
+            self.design_history = list(loaded_dict.get("design_history", []))
+            self.env.set_sampler(self.design_dist.sample,
+                                 getattr(self.actor, "sample_gains", None))
+        return result
+
+
+# ---------------------------------------------------------------------------------------------
+# Config, presets, runner
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class OrchidConfig:
+    """One ORCHID run; variants by ``dataclasses.replace``.
+
+    The PPO part (``ppo``) is the package's :class:`~warp_spacebot.training.ppo.PPOConfig`;
+    its ``algorithm_class``/``algorithm_kwargs`` are set from the fields below by
+    :func:`rsl_rl_cfg`.
+    """
+
+    task: str = "CartPole-Thesis-v0"
+    """Registered task name."""
+
+    controller: str = "ppo"
+    """``"ppo"``: rsl_rl's MLP actor (algorithm 1); ``"pid"``: a Gaussian over PID gains
+    sampled per episode (algorithm 2, :class:`~warp_spacebot.training.pid.PIDController`)."""
+
+    ppo: PPOConfig = dataclasses.field(default_factory=PPOConfig)
+    """Actor-critic training (its ``critic_obs_groups`` should include ``"design"``)."""
+
+    design_space: DesignSpace | None = None
+    """Optimised entries, bounds, initial values; ``None``: :func:`design_space_for` the task."""
+
+    design_lr: float = 7e-2
+    """Adam learning rate of the design distribution (thesis L_v = 7e-2) [scale units/update]."""
+
+    horizon: int | str = 1
+    """Gradient horizon k [steps] of J_v: 1, 3, 5, 10, ... or ``"episode"`` (sec. 5.2.3)."""
+
+    value_design_coef: float = 1.0
+    """Weight of J_v (eq. 5.11) in the design objective."""
+
+    direct_design_coef: float = 1.0
+    """Weight of J_vd (eq. 5.12) in the design objective."""
+
+    design_min_std: float = 1e-3
+    """Floor of the design std [units of each entry's scale]."""
+
+    env_overrides: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    """Extra env config fields (``num_envs``, ``seed``, ``device`` come from ``ppo``)."""
+
+    def __post_init__(self) -> None:
+        check_field(self, "ppo", isinstance(self.ppo, PPOConfig), "a PPOConfig")
+        check_field(self, "controller", self.controller in CONTROLLERS, f"one of {CONTROLLERS}")
+        check_field(
+            self, "horizon",
+            self.horizon == EPISODE or (isinstance(self.horizon, int) and self.horizon >= 1),
+            f"an int >= 1 or {EPISODE!r}",
+        )  # fmt: skip
+        for name in ("design_lr", "design_min_std"):
+            v = getattr(self, name)
+            check_field(self, name, isinstance(v, (int, float)) and math.isfinite(v) and v > 0,
+                        "a finite number > 0")
+        for name in ("value_design_coef", "direct_design_coef"):
+            v = getattr(self, name)
+            check_field(self, name, isinstance(v, (int, float)) and math.isfinite(v) and v >= 0,
+                        "a finite number >= 0")
+
+    def resolved_design_space(self) -> DesignSpace:
+        """``design_space`` or the task's default."""
+        return design_space_for(self.task) if self.design_space is None else self.design_space
+
+
+def rsl_rl_cfg(cfg: OrchidConfig) -> dict[str, Any]:
+    """The rsl_rl train cfg: :func:`~warp_spacebot.training.ppo.to_rsl_rl` with OrchidPPO
+    (and, for ``controller="pid"``, the PID actor on its observation groups)."""
+    base = cfg.ppo
+    if cfg.controller == "pid":
+        base = dataclasses.replace(base, actor_class=PIDController,
+                                   actor_obs_groups=("policy", "pid_gains", "pid_integral"))
+    ppo = dataclasses.replace(
+        base,
+        algorithm_class=OrchidPPO,
+        algorithm_kwargs={
+            **dict(cfg.ppo.algorithm_kwargs),
+            "design_lr": cfg.design_lr,
+            "horizon": cfg.horizon,
+            "value_design_coef": cfg.value_design_coef,
+            "direct_design_coef": cfg.direct_design_coef,
+            "design_min_std": cfg.design_min_std,
+        },
+    )
+    out = to_rsl_rl(ppo)
+    if cfg.controller == "pid":
+        out["actor"]["pid_task"] = pid_spec_for(get_task(cfg.task).env_class)[0]
+    return out
+
+
+#: Preset name -> task -> PPOConfig overrides. ``thesis``: sec. 5.1.6 (o = 4000 updates of
+#: p = 2500 steps, q = 4 epochs, 3 x 64 tanh layers, L_a = L_c = 7e-4). ``quick``: minutes
+#: on 2 cores, for tests and first looks.
+PRESETS: dict[str, dict[str, Any]] = {
+    "thesis": {
+        "num_envs": 25, "num_steps_per_env": 100, "max_iterations": 4000,
+        "num_learning_epochs": 4, "learning_rate": 7e-4, "schedule": "fixed",
+        "actor_hidden_dims": (64, 64, 64), "critic_hidden_dims": (64, 64, 64),
+        "activation": "tanh", "save_interval": 100,
+    },
+    "quick": {"num_envs": 32, "num_steps_per_env": 64, "max_iterations": 40, "save_interval": 10},
+}
+
+
+def orchid_config(task: str = "CartPole-Thesis-v0", preset: str = "quick", **overrides: Any
+                  ) -> OrchidConfig:
+    """An :class:`OrchidConfig` for ``task`` from the task's PPO config and a preset.
+
+    Args:
+        task: Registered task name.
+        preset: ``"quick"`` or ``"thesis"`` (see :data:`PRESETS`).
+        **overrides: :class:`OrchidConfig` fields (``ppo`` replaces the whole PPO config).
+    """
+    if preset not in PRESETS:
+        raise ValueError(f"preset={preset!r}; allowed: {sorted(PRESETS)}")
+    base = get_task(task).make_train_cfg()
+    ppo = dataclasses.replace(base, critic_obs_groups=("critic", "design"), **PRESETS[preset])
+    return OrchidConfig(task=task, ppo=overrides.pop("ppo", ppo), **overrides)
+
+
+def make_orchid_runner(cfg: OrchidConfig, *, log_dir: str | None = None) -> OnPolicyRunner:
+    """An ``OnPolicyRunner`` with :class:`OrchidPPO` on a :class:`DesignVecEnv` of ``cfg.task``.
+
+    Writes the resolved config to ``log_dir/config.json`` when ``log_dir`` is given.
+    """
+    spec = get_task(cfg.task)
+    p = cfg.ppo
+    own = {"num_envs": p.num_envs, "seed": p.seed, "device": p.device,
+           "design_low": None, "design_high": None}
+    env_cfg = spec.make_env_cfg(**{**own, **dict(cfg.env_overrides)})
+    space = cfg.resolved_design_space()
+    torch.manual_seed(p.seed)
+    pid = pid_spec_for(spec.env_class)[1] if cfg.controller == "pid" else None
+    env = DesignVecEnv(spec.env_class(env_cfg), space, seed=p.seed, pid=pid)
+    train_cfg = rsl_rl_cfg(cfg)
+    if log_dir is not None:
+        os.makedirs(log_dir, exist_ok=True)
+        write_json(os.path.join(log_dir, "config.json"), {
+            "task": cfg.task, "orchid": _jsonable(cfg), "design_space": _jsonable(space),
+            "env": _jsonable(env_cfg),
+        })
+    return OnPolicyRunner(env, train_cfg, log_dir=log_dir, device=p.device)
+
+
+# ---------------------------------------------------------------------------------------------
+# Training entrypoint, figure, report
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class OrchidResult:
+    """What :func:`train_orchid` returns.
+
+    Attributes:
+        runner: The trained runner (``runner.alg`` is the :class:`OrchidPPO`).
+        design: Final design ``{name: value}`` (the distribution mean, bounded).
+        design_std: Final design std ``{name: value}`` [entry units].
+        history: Per-iteration ``{"mean", "std", "J_v", "J_vd", "episodes"}``.
+        metrics: :func:`~warp_spacebot.training.ppo.evaluate` with the final design.
+        seconds: Wall time of ``learn`` [s].
+        env_steps: Environment steps collected.
+    """
+
+    runner: OnPolicyRunner
+    design: dict[str, float]
+    design_std: dict[str, float]
+    history: list[dict[str, Any]]
+    metrics: dict[str, float]
+    seconds: float
+    env_steps: int
+
+
+def plot_design_trajectory(history: Sequence[Mapping[str, Any]], names: Sequence[str],
+                           path: str | os.PathLike, title: str = "") -> None:
+    """Figure of the design mean +- std per iteration, one panel per entry (PNG, atomic)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    mean = np.array([h["mean"] for h in history]).reshape(len(history), len(names))
+    std = np.array([h["std"] for h in history]).reshape(len(history), len(names))
+    it = np.arange(len(history))
+    fig, axes = plt.subplots(1, len(names), figsize=(4 * len(names), 3), squeeze=False)
+    for j, (ax, name) in enumerate(zip(axes[0], names)):
+        ax.plot(it, mean[:, j], color="C0")
+        ax.fill_between(it, mean[:, j] - std[:, j], mean[:, j] + std[:, j], alpha=0.3,
+                        color="C0")
+        ax.set_xlabel("iteration")
+        ax.set_ylabel(name)
+    fig.suptitle(title or "ORCHID design trajectory (mean +- std)")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
+    plt.close(fig)
+
+
+def _markdown(report: Mapping[str, Any]) -> str:
+    rows = "\n".join(
+        f"| {n} | {report['initial_design'][n]:.4g} | {report['design'][n]:.4g} | "
+        f"{report['design_std'][n]:.4g} |" for n in report["design"]
+    )
+    m = report["metrics"]
+    return (
+        f"# ORCHID on {report['task']}\n\n"
+        f"Preset `{report['preset']}`, horizon k = {report['horizon']}, seed {report['seed']}: "
+        f"{report['iterations']} iterations, {report['env_steps']} env steps, "
+        f"{report['seconds']:.1f} s ({report['env_steps_per_s']:.0f} env steps/s).\n\n"
+        f"| entry | initial | final mean | final std |\n|---|---|---|---|\n{rows}\n\n"
+        f"Evaluation with the final design: mean return {m['mean_return']:.2f}, mean length "
+        f"{m['mean_length']:.1f}.\n"
+    )
+
+
+def train_orchid(
+    cfg: OrchidConfig,
+    *,
+    iterations: int | None = None,
+    out_dir: str | None = None,
+    preset: str = "",
+    eval_envs: int = 16,
+) -> OrchidResult:
+    """Train ORCHID and evaluate the deterministic policy on the final design.
+
+    With ``out_dir``: ``config.json`` (resolved), rsl_rl tensorboard logs and checkpoints
+    ``model_<it>.pt`` (design distribution and optimiser included), ``design_trajectory.png``,
+    ``report.json`` and ``report.md``.
+
+    Args:
+        cfg: The run's config.
+        iterations: Learning iterations (default ``cfg.ppo.max_iterations``).
+        out_dir: Output folder, or ``None`` for nothing on disk.
+        preset: Preset name, recorded in the report.
+        eval_envs: Episodes of the final evaluation.
+    """
+    iterations = cfg.ppo.max_iterations if iterations is None else iterations
+    runner = make_orchid_runner(cfg, log_dir=out_dir)
+    alg: OrchidPPO = runner.alg
+    names = alg.design_dist.space.names
+    initial = dict(zip(names, alg.design_dist.design().tolist()))
+    t0 = time.perf_counter()
+    runner.learn(num_learning_iterations=iterations)
+    seconds = time.perf_counter() - t0
+    with torch.no_grad():
+        design = alg.design_dist.design()
+        design_std = alg.design_dist.design_std()
+    spec = get_task(cfg.task)
+    eval_env = spec.make_env(num_envs=eval_envs, seed=cfg.ppo.seed + 1, device=cfg.ppo.device,
+                             design_low=None, design_high=None, **dict(cfg.env_overrides))
+    full = alg.env.space.full_design(design.unsqueeze(0), alg.env.default_design,
+                                     eval_env.design_names)[0]
+    eval_env.set_design(full)
+    metrics = evaluate(runner.get_inference_policy(), eval_env)
+    steps = iterations * cfg.ppo.num_envs * cfg.ppo.num_steps_per_env
+    result = OrchidResult(runner, dict(zip(names, design.tolist())),
+                          dict(zip(names, design_std.tolist())), list(alg.design_history),
+                          metrics, seconds, steps)
+    if out_dir is not None:
+        plot_design_trajectory(result.history, names,
+                               os.path.join(out_dir, "design_trajectory.png"),
+                               title=f"ORCHID {cfg.task}, k = {cfg.horizon}")
+        report = {
+            "task": cfg.task, "controller": cfg.controller, "preset": preset,
+            "horizon": cfg.horizon, "seed": cfg.ppo.seed,
+            "iterations": iterations, "env_steps": steps, "seconds": seconds,
+            "env_steps_per_s": steps / max(seconds, 1e-9),
+            "initial_design": initial, "design": result.design, "design_std": result.design_std,
+            "metrics": metrics, "history": result.history,
+        }
+        write_json(os.path.join(out_dir, "report.json"), report)
+        write_text(os.path.join(out_dir, "report.md"), _markdown(report))
+    return result
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``spacebot orchid`` from parsed arguments."""
+    cfg = orchid_config(args.task, args.preset, horizon=args.horizon, controller=args.controller)
+    cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, seed=args.seed))
+    out = os.path.join(args.out, f"{args.task}_{args.controller}_k{args.horizon}_s{args.seed}")
+    res = train_orchid(cfg, iterations=args.iterations, out_dir=out, preset=args.preset)
+    design = ", ".join(f"{k} {v:.3f} (std {res.design_std[k]:.3f})" for k, v in res.design.items())
+    print(f"ORCHID {args.task} k={args.horizon}: {res.env_steps} env steps in "
+          f"{res.seconds:.1f} s; final design {design}; eval mean return "
+          f"{res.metrics['mean_return']:.1f}; report in {out}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m warp_spacebot.training.orchid --task CartPole-Thesis-v0 --preset quick``."""
+    from warp_spacebot.training.orchid_cli import add_arguments
+
+    p = argparse.ArgumentParser(description="ORCHID: co-optimise design and policy.")
+    add_arguments(p)
+    return run(p.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

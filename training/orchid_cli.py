@@ -1,0 +1,63 @@
+"""``spacebot orchid`` and ``spacebot baselines``: options only; training is imported when run."""
+
+from __future__ import annotations
+
+import argparse
+
+#: Gradient horizon meaning "back to the episode's first stored step" (as in the orchid module).
+EPISODE = "episode"
+
+
+def _horizon(text: str) -> int | str:
+    if text == EPISODE:
+        return EPISODE
+    k = int(text)
+    if k < 1:
+        raise argparse.ArgumentTypeError(f"horizon {k}; allowed: an int >= 1 or {EPISODE!r}")
+    return k
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The ``spacebot orchid`` options."""
+    p.add_argument("--task", default="CartPole-Thesis-v0", help="registered task name")
+    p.add_argument("--controller", default="ppo", choices=("ppo", "pid"),
+                   help="ppo: MLP policy (algorithm 1); pid: PID gains (algorithm 2)")
+    p.add_argument("--horizon", type=_horizon, default=1,
+                   help=f"gradient horizon k [steps]: an int >= 1 or {EPISODE!r}")
+    p.add_argument("--preset", default="quick", choices=("quick", "thesis"),
+                   help="budget: quick (minutes) or thesis (sec. 5.1.6)")
+    p.add_argument("--iterations", type=int, default=None, help="override the preset's budget")
+    p.add_argument("--seed", type=int, default=0, help="seed of torch and the envs")
+    p.add_argument("--out", default="orchid_runs", help="parent folder of the run's outputs")
+
+
+def register(subparsers) -> None:
+    """Add ``orchid`` and ``baselines`` to the ``spacebot`` command line."""
+    p = subparsers.add_parser(
+        "orchid", help="ORCHID: co-optimise a task's design and its PPO policy (thesis ch. 5)"
+    )
+    add_arguments(p)
+    p.set_defaults(func=_run)
+    b = subparsers.add_parser(
+        "baselines", help="design search with a PPO inner loop: grid, CMA-ES, random (sec. 5.2.2)"
+    )
+    b.add_argument("--task", default="CartPole-Thesis-v0", help="registered task name")
+    b.add_argument("--method", default="random", choices=("grid", "cmaes", "random"))
+    b.add_argument("--trials", type=int, default=20, help="designs for cmaes and random")
+    b.add_argument("--points", type=int, default=4, help="grid points per design entry")
+    b.add_argument("--inner-iterations", type=int, default=40, help="PPO iterations per trial")
+    b.add_argument("--seed", type=int, default=0, help="seed of the outer loop and the trials")
+    b.add_argument("--out", default="baseline_runs", help="parent folder of the outputs")
+    b.set_defaults(func=_run_baselines)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from warp_spacebot.training.orchid import run
+
+    return run(args)
+
+
+def _run_baselines(args: argparse.Namespace) -> int:
+    from warp_spacebot.training.baselines import run_cli
+
+    return run_cli(args)
