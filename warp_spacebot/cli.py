@@ -18,6 +18,7 @@ SUBCOMMAND_MODULES = (
     "warp_spacebot.usd_cli",
     "warp_spacebot.tadah.cli",
     "warp_spacebot.training.orchid_cli",
+    "warp_spacebot.training.harl_cli",
 )
 
 

@@ -1,0 +1,821 @@
+"""HARL and HARL-A (thesis ch. 6): one policy for many morphologies, on rsl_rl's PPO.
+
+* :func:`train_expert` / :func:`load_expert`: the expert ``pi_zeta``, a PPO actor trained on the
+  nominal morphology only and frozen (sec. 6.1).
+* :class:`ModificationActor`: the modification network ``pi_psi`` (sec. 6.1.1), an rsl_rl
+  ``MLPModel`` whose input is ``s_bar = v (+) s (+) a_hat`` (eq. 6.1's conditioning); the critic
+  is a plain ``MLPModel`` on ``s (+) v``. Bound to an expert by :func:`modification_actor` and
+  selected by ``class_name`` (a class object), so rsl_rl's PPO trains it unchanged.
+* :class:`MorphologyVecEnv`: the rsl_rl adapter whose resets draw each episode's morphology
+  ``v_T`` (and failure mask) from a sampler (the adversary), and which records episode returns
+  for the learning potential.
+* :func:`train_harl`: HARL (``v`` uniform per episode, through the env's own
+  ``design_low``/``design_high`` reset sampling), HARL-A (algorithm 3: the flow adversary of
+  :mod:`warp_spacebot.training.flows` trained on learning potential), and the baselines PPO
+  (random morphologies, no ``v`` input), HCP (``v`` in the observation) and HCP-A; optionally
+  the failure-mode variant (sec. 6.2.6).
+* :func:`evaluate_designs`: deterministic return per morphology (tables 6.2-6.5, figs. 6.4-6.5).
+
+Morphology ``v`` is the env's design columns ``columns`` (CartPole: ``[cart_mass [kg],
+pole_length [m]]``; the pole-only experiment varies column 1 in [0.5, 10] m, table 6.1); the
+other columns stay at the nominal design. In the failure-mode variant ``v`` is a vector in
+[0, 1]^O, one entry per observation, and an entry <= 0.5 disables that sensor for the episode.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import torch
+from rsl_rl.models import MLPModel
+from rsl_rl.runners import OnPolicyRunner
+from tensordict import TensorDict
+
+from warp_spacebot.envs.adapters import RslRlVecEnv, continuous_to_discrete
+from warp_spacebot.envs.base import BatchedEnv, FailureConfig, check_field
+from warp_spacebot.envs.registry import get_task
+from warp_spacebot.io import atomic_path, write_json, write_text
+from warp_spacebot.training.flows import (
+    MorphologyFlow,
+    fit_flow,
+    learning_potential,
+    make_adversary_flow,
+    multinomial_resample,
+    positive_weights,
+)
+from warp_spacebot.training.ppo import PPOConfig, _jsonable, to_rsl_rl
+
+__all__ = [
+    "ALGOS",
+    "HarlConfig",
+    "HarlResult",
+    "ModificationActor",
+    "MorphologyVecEnv",
+    "modification_actor",
+    "train_expert",
+    "load_expert",
+    "rollout_returns",
+    "evaluate_designs",
+    "test_designs",
+    "estimate_learning_potential",
+    "train_harl",
+    "harl_config",
+    "TINY_HARL",
+    "run_harl",
+]
+
+#: ``--algo`` values: (uses the expert + modification network, uses the adversary, v input).
+ALGOS: dict[str, tuple[bool, bool, bool]] = {
+    "ppo": (False, False, False),
+    "hcp": (False, False, True),
+    "hcp-a": (False, True, True),
+    "harl": (True, False, True),
+    "harl-a": (True, True, True),
+}
+
+Sampler = Callable[[int], torch.Tensor]
+
+
+# ---------------------------------------------------------------------------------------------
+# Expert and modification network
+# ---------------------------------------------------------------------------------------------
+
+
+class ModificationActor(MLPModel):
+    """The modification network ``pi_psi(a_bar | v, s, a_hat)`` (sec. 6.1.1) as an rsl_rl model.
+
+    MLP input, in this order: ``normalise(cat(obs[g] for g in obs_groups["actor"]))`` followed
+    by the frozen expert's deterministic action ``a_hat = expert(obs)`` (un-normalised, width
+    ``expert_action_dim``). With the actor groups ``("design", "policy")`` that is
+    ``v (+) s (+) a_hat`` exactly as in sec. 6.1.1; the failure-mode variant uses
+    ``("failure_mask", "policy")``. The expert reads its own groups (``"policy"``: the observation
+    with failed sensors zeroed) and is neither a submodule nor trained: it is not in this
+    model's ``state_dict`` or parameters. Output: the action for the robot with morphology v.
+
+    Use :func:`modification_actor` to get a subclass bound to an expert.
+    """
+
+    expert: ClassVar[MLPModel | None] = None
+    """The frozen expert (set by :func:`modification_actor`)."""
+
+    expert_action_dim: ClassVar[int] = 0
+    """Width of ``a_hat``."""
+
+    def __init__(self, obs: TensorDict, obs_groups: dict, obs_set: str, output_dim: int,
+                 **kwargs: Any) -> None:  # fmt: skip
+        if self.expert is None:
+            raise TypeError("ModificationActor needs an expert: use modification_actor(expert)")
+        super().__init__(obs, obs_groups, obs_set, output_dim, **kwargs)
+
+    def _get_latent_dim(self) -> int:
+        return self.obs_dim + self.expert_action_dim
+
+    def expert_action(self, obs: TensorDict) -> torch.Tensor:
+        """``a_hat`` ``(B, A)``: the expert's deterministic action for the observation."""
+        with torch.no_grad():
+            return self.expert(obs)
+
+    def get_latent(self, obs: TensorDict, masks: torch.Tensor | None = None, hidden_state=None):
+        """``(B, obs_dim + A)``: normalised actor groups, then ``a_hat``."""
+        latent = super().get_latent(obs, masks, hidden_state)
+        return torch.cat([latent, self.expert_action(obs).to(latent.dtype)], dim=-1)
+
+
+def modification_actor(expert: MLPModel, action_dim: int) -> type[ModificationActor]:
+    """A :class:`ModificationActor` subclass bound to ``expert`` (frozen here: eval mode, no
+    gradients); pass it as ``PPOConfig.actor_class``."""
+    expert.eval()
+    for p in expert.parameters():
+        p.requires_grad_(False)
+    return type(
+        "BoundModificationActor",
+        (ModificationActor,),
+        {"expert": expert, "expert_action_dim": int(action_dim), "__module__": __name__},
+    )
+
+
+def _nominal_overrides() -> dict[str, Any]:
+    return {"design_low": None, "design_high": None, "failure": FailureConfig()}
+
+
+def train_expert(
+    task: str, cfg: PPOConfig, iterations: int, *, log_dir: str | None = None
+) -> OnPolicyRunner:
+    """Train the expert with PPO on ``task`` at its nominal design (no design sampling, no
+    failures); checkpoints go to ``log_dir`` (``model_<it>.pt``) when given."""
+    from warp_spacebot.training.ppo import make_runner
+
+    runner = make_runner(task, cfg, log_dir=log_dir, env_overrides=_nominal_overrides())
+    runner.learn(num_learning_iterations=iterations)
+    return runner
+
+
+def load_expert(task: str, cfg: PPOConfig, checkpoint: str) -> MLPModel:
+    """The expert actor of a PPO ``checkpoint`` (trained with ``cfg`` on ``task``), frozen."""
+    from warp_spacebot.training.ppo import make_runner
+
+    runner = make_runner(task, dataclasses.replace(cfg, num_envs=1),
+                         env_overrides=_nominal_overrides())  # fmt: skip
+    runner.load(checkpoint)
+    actor = runner.alg.actor
+    actor.eval()
+    for p in actor.parameters():
+        p.requires_grad_(False)
+    return actor
+
+
+# ---------------------------------------------------------------------------------------------
+# Env adapter: per-episode morphology sampling and episode returns
+# ---------------------------------------------------------------------------------------------
+
+
+class MorphologyVecEnv(RslRlVecEnv):
+    """:class:`~warp_spacebot.envs.RslRlVecEnv` that draws each episode's ``v_T`` at reset.
+
+    With ``sampler`` (the adversary) a finished env restarts through ``env.reset(ids,
+    design=...)`` with the columns ``columns`` drawn by ``sampler(k) -> (k, len(columns))``
+    and the other columns kept; with ``failure_sampler(k) -> (k, O)`` in [0, 1] the episode's
+    failure mask is ``sample <= 0.5`` (sec. 6.2.6). Without samplers the env's own reset
+    sampling applies (``design_low``/``design_high``, ``FailureConfig``): that is HARL's uniform
+    draw. Observations are the env's groups.
+
+    With ``record=True`` every finished episode appends ``(v (len(columns),) or the failure
+    sample (O,), return)`` to :attr:`episodes`, in completion order; the return is
+    ``sum_t gamma^t r_t`` (eq. 6.2).
+    """
+
+    def __init__(
+        self,
+        env: BatchedEnv,
+        columns: Sequence[int],
+        *,
+        sampler: Sampler | None = None,
+        failure_sampler: Sampler | None = None,
+        record: bool = False,
+        gamma: float = 1.0,
+    ) -> None:
+        super().__init__(env)
+        self.columns = torch.as_tensor(tuple(columns), dtype=torch.long)
+        self.sampler, self.failure_sampler = sampler, failure_sampler
+        self.record, self.gamma = record, float(gamma)
+        n = env.num_envs
+        self._ret = torch.zeros(n, dtype=torch.float64)
+        self._disc = torch.ones(n, dtype=torch.float64)
+        self._fail_v = torch.ones(n, env.obs_dim, dtype=torch.float64)
+        self.episodes: list[tuple[torch.Tensor, float]] = []
+        if sampler is not None or failure_sampler is not None:
+            self.restart(torch.arange(n))
+
+    def morphology(self) -> torch.Tensor:
+        """The current episode's ``v`` per env: ``(N, len(columns))`` design columns, or the
+        ``(N, O)`` failure sample with a ``failure_sampler``."""
+        if self.failure_sampler is not None:
+            return self._fail_v.clone()
+        return self.env.design[:, self.columns].to(torch.float64)
+
+    def restart(self, ids: torch.Tensor, design: torch.Tensor | None = None,
+                failure_sample: torch.Tensor | None = None) -> None:  # fmt: skip
+        """Start new episodes in ``ids`` with the given or freshly sampled ``v``."""
+        k = len(ids)
+        kw: dict[str, Any] = {}
+        if design is not None or self.sampler is not None:
+            v = design if design is not None else self.sampler(k)
+            full = self.env.design[ids].clone()
+            full[:, self.columns] = torch.as_tensor(v, dtype=full.dtype).reshape(k, -1)
+            kw["design"] = full
+        if failure_sample is not None or self.failure_sampler is not None:
+            u = failure_sample if failure_sample is not None else self.failure_sampler(k)
+            u = torch.as_tensor(u, dtype=torch.float64).reshape(k, -1)
+            self._fail_v[ids] = u
+            kw["failure_mask"] = (u <= 0.5).to(torch.float32)
+        self.env.reset(ids, **kw)
+        self._ret[ids], self._disc[ids] = 0.0, 1.0
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        """As :meth:`RslRlVecEnv.step`; finished envs restart with a freshly drawn ``v``."""
+        if self.env.is_discrete:
+            actions = continuous_to_discrete(actions, int(self.env.single_action_space.n))
+        _, rew, term, trunc, extras = self.env.step(actions)
+        self._ret += self._disc * rew.to(torch.float64)
+        self._disc *= self.gamma
+        done = term | trunc
+        if bool(done.any()):
+            ids = done.nonzero().squeeze(-1)
+            if self.record:
+                v = self.morphology()[ids]
+                self.episodes.extend(zip(v, self._ret[ids].tolist()))
+            if self.sampler is None and self.failure_sampler is None:
+                self.env.reset(mask=done)
+                self._ret[ids], self._disc[ids] = 0.0, 1.0
+            else:
+                self.restart(ids)
+        extras["time_outs"] = trunc & ~term
+        return self.get_observations(), rew, done.to(torch.long), extras
+
+
+# ---------------------------------------------------------------------------------------------
+# Evaluation
+# ---------------------------------------------------------------------------------------------
+
+
+@torch.inference_mode()
+def rollout_returns(
+    policy: Callable[[TensorDict], torch.Tensor], env: BatchedEnv, max_steps: int | None = None
+) -> torch.Tensor:
+    """Return of one deterministic episode per env from the env's current designs, ``(N,)``.
+
+    (As :func:`warp_spacebot.training.ppo.evaluate`, but per env rather than averaged.)
+    """
+    obs, _ = env.reset()
+    n = env.num_envs
+    alive = torch.ones(n, dtype=torch.bool, device=env.device)
+    ret = torch.zeros(n, dtype=torch.float64, device=env.device)
+    for _ in range(max_steps or env.max_episode_length):
+        a = policy(TensorDict(obs, batch_size=[n]))
+        if env.is_discrete:
+            a = continuous_to_discrete(a, int(env.single_action_space.n))
+        obs, rew, term, trunc, _ = env.step(a)
+        ret += rew * alive
+        alive &= ~(term | trunc)
+        if not bool(alive.any()):
+            break
+    return ret
+
+
+def evaluate_designs(
+    policy: Callable[[TensorDict], torch.Tensor],
+    task: str,
+    designs: torch.Tensor,
+    columns: Sequence[int],
+    *,
+    failure_samples: torch.Tensor | None = None,
+    seed: int = 12345,
+    max_steps: int | None = None,
+) -> torch.Tensor:
+    """Deterministic return of ``policy`` on each morphology, ``(M,)``.
+
+    Args:
+        policy: rsl_rl inference policy (TensorDict -> actions).
+        task: Registered task; its nominal design fills the other columns.
+        designs: ``(M, len(columns))`` morphologies.
+        columns: Design columns that ``designs`` set.
+        failure_samples: ``(M, O)`` in [0, 1]; entries <= 0.5 disable sensors.
+        seed: Env seed (initial states).
+        max_steps: Episode cap [steps] (default the task's).
+    """
+    designs = torch.as_tensor(designs, dtype=torch.float64)
+    m = designs.shape[0]
+    env = get_task(task).make_env(num_envs=m, seed=seed, **_nominal_overrides())
+    full = env.design
+    full[:, list(columns)] = designs.to(full.dtype)
+    env.set_design(full)
+    if failure_samples is not None:
+        env.set_failure_mask((torch.as_tensor(failure_samples) <= 0.5).to(torch.float32))
+    return rollout_returns(policy, env, max_steps)
+
+
+def test_designs(low: Sequence[float], high: Sequence[float], n: int = 500, seed: int = 0):
+    """The fixed seeded test set (sec. 6.2.2): ``n`` morphologies uniform in the range, (n, D)."""
+    g = torch.Generator().manual_seed(seed)
+    lo, hi = torch.tensor(low, dtype=torch.float64), torch.tensor(high, dtype=torch.float64)
+    return lo + (hi - lo) * torch.rand(n, len(lo), generator=g, dtype=torch.float64)
+
+
+test_designs.__test__ = False  # not a pytest test
+
+
+# ---------------------------------------------------------------------------------------------
+# Configuration
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class HarlConfig:
+    """A HARL / HARL-A / HCP / HCP-A / PPO run (sec. 6.1.3, 6.2.2); variants by ``replace``."""
+
+    task: str = "CartPoleSameMaterial-Thesis-v0"
+    """Registered task (its nominal design is the expert's morphology)."""
+
+    algo: str = "harl"
+    """One of :data:`ALGOS`."""
+
+    columns: tuple[int, ...] = (1,)
+    """Design columns varied (CartPole: 1 = pole length)."""
+
+    low: tuple[float, ...] = (0.5,)
+    """Lower bounds of the varied columns (table 6.1) [design units]."""
+
+    high: tuple[float, ...] = (10.0,)
+    """Upper bounds of the varied columns."""
+
+    failure_modes: bool = False
+    """Sec. 6.2.6: v is a sensor on/off vector instead of a morphology (the design stays
+    nominal); HARL draws each sensor off with probability 0.5, HARL-A thresholds the
+    adversary's [0, 1] samples at 0.5."""
+
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    """PPO options of the policy being trained (its learning rate: thesis 7e-4)."""
+
+    expert_ppo: PPOConfig = field(default_factory=PPOConfig)
+    """PPO options of the expert."""
+
+    expert_iterations: int = 60
+    """PPO iterations of the expert at the nominal design."""
+
+    expert_checkpoint: str | None = None
+    """Load the expert from this PPO checkpoint instead of training it."""
+
+    system_updates: int = 10
+    """Outer updates o of algorithm 3."""
+
+    policy_iterations: int = 5
+    """PPO iterations m per outer update."""
+
+    adversary_pairs: int = 15
+    """F: (v, l_p) pairs per adversary update (sec. 6.1.3)."""
+
+    adversary_epochs: int = 64
+    """n: adversary epochs per update (sec. 6.1.3)."""
+
+    adversary_lr: float = 7e-4
+    """Adam learning rate of the flow (sec. 6.1.3)."""
+
+    adversary_batch: int = 256
+    """Morphologies resampled from the F pairs per adversary update."""
+
+    lp_iterations: int = 2
+    """PPO iterations of the modification-network copy per l_p estimate."""
+
+    lp_num_envs: int = 4
+    """Envs of the copy's training (all on one morphology)."""
+
+    lp_steps_per_env: int = 250
+    """Roll-out length of the copy's PPO iterations [steps]."""
+
+    lp_episode_steps: int | None = 250
+    """Episode cap of the copy's envs [steps] (None: the task's). The fit needs finished
+    episodes: with the task's 1000-step episodes a good policy finishes none in a short
+    window and l_p would read 0 everywhere."""
+
+    sample_pool: int = 1024
+    """The adversary is sampled in pools of this many iid morphologies (redrawn after each
+    adversary update): resets then cost no flow inversion."""
+
+    eval_designs: int = 500
+    """Size of the fixed seeded test set."""
+
+    seed: int = 0
+    """Seeds torch, the envs and the samplers."""
+
+    def __post_init__(self) -> None:
+        check_field(self, "algo", self.algo in ALGOS, f"one of {tuple(ALGOS)}")
+        ok = len(self.columns) == len(self.low) == len(self.high) and all(
+            lo < hi for lo, hi in zip(self.low, self.high)
+        )
+        check_field(self, "high", ok, "one bound per column, low < high")
+        for name in ("expert_iterations", "system_updates", "policy_iterations",
+                     "adversary_pairs", "adversary_epochs", "adversary_batch", "lp_iterations",
+                     "lp_num_envs", "lp_steps_per_env", "eval_designs", "sample_pool"):  # fmt: skip
+            v = getattr(self, name)
+            check_field(self, name, isinstance(v, int) and v >= 1, "an int >= 1")
+        v = self.lp_episode_steps
+        check_field(self, "lp_episode_steps", v is None or (isinstance(v, int) and v >= 1),
+                    "None or an int >= 1")  # fmt: skip
+
+
+def harl_config(task: str = "CartPoleSameMaterial-Thesis-v0", algo: str = "harl",
+                preset: str = "quick", **overrides: Any) -> HarlConfig:  # fmt: skip
+    """Preset configs (CartPole pole length in [0.5, 10] unless overridden).
+
+    ``quick``: 100 PPO iterations of 2048 steps for the policy; measured on one core: HARL
+    15 s, HARL-A 142 s (the F = 15 learning-potential copies per update dominate). ``thesis``:
+    sec. 6.1.3's values (lr 7e-4, F = 15, n = 64) and about 1e6 policy steps (the copies'
+    steps come on top). Other fields: ``overrides`` (``dataclasses.replace``).
+    """
+    base = get_task(task).make_train_cfg()
+    expert = dataclasses.replace(base, seed=overrides.get("seed", 0))
+    if preset == "quick":
+        cfg = HarlConfig(
+            task=task, algo=algo, ppo=dataclasses.replace(base, learning_rate=7e-4),
+            expert_ppo=expert, expert_iterations=40, system_updates=20, policy_iterations=5,
+            adversary_pairs=15, lp_iterations=2, eval_designs=64,
+        )  # fmt: skip
+    elif preset == "thesis":
+        ppo = dataclasses.replace(base, learning_rate=7e-4, schedule="fixed")
+        per_iter = ppo.num_envs * ppo.num_steps_per_env
+        updates = max(1, round(1e6 / (per_iter * 10)))
+        cfg = HarlConfig(task=task, algo=algo, ppo=ppo, expert_ppo=expert,
+                         system_updates=updates, policy_iterations=10)  # fmt: skip
+    else:
+        raise ValueError(f"preset={preset!r} is invalid; allowed: 'quick', 'thesis'")
+    return dataclasses.replace(cfg, **overrides)
+
+
+# ---------------------------------------------------------------------------------------------
+# Training
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass
+class HarlResult:
+    """What :func:`train_harl` returns.
+
+    Attributes:
+        runner: The trained policy's ``OnPolicyRunner``.
+        expert: The frozen expert actor (None for PPO/HCP/HCP-A without one).
+        flow: The adversary (adversarial algos only).
+        history: Per outer update: iteration, wall time, l_p pairs.
+        seconds: Wall time [s].
+    """
+
+    runner: OnPolicyRunner
+    expert: MLPModel | None
+    flow: MorphologyFlow | None
+    history: list[dict[str, Any]]
+    seconds: float
+
+
+def _groups(cfg: HarlConfig) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """Actor and critic obs groups: v (+) s (thesis order) or s alone (PPO)."""
+    v = "failure_mask" if cfg.failure_modes else "design"
+    if not ALGOS[cfg.algo][2]:
+        return ("policy",), ("critic",)
+    return (v, "policy"), ("critic", v)
+
+
+def _env_overrides(cfg: HarlConfig, num_envs: int, seed: int, uniform: bool) -> dict[str, Any]:
+    spec = get_task(cfg.task)
+    over: dict[str, Any] = {"num_envs": num_envs, "seed": seed, **_nominal_overrides()}
+    if uniform and not cfg.failure_modes:
+        nominal = list(spec.make_env(num_envs=1, **_nominal_overrides()).design[0].tolist())
+        lo, hi = list(nominal), list(nominal)
+        for c, a, b in zip(cfg.columns, cfg.low, cfg.high):
+            lo[c], hi[c] = a, b
+        over.update(design_low=tuple(lo), design_high=tuple(hi))
+    if uniform and cfg.failure_modes:
+        over["failure"] = FailureConfig(probability=0.5)
+    return over
+
+
+def _uniform_sampler(low, high, generator: torch.Generator) -> Sampler:
+    lo, hi = torch.tensor(low, dtype=torch.float64), torch.tensor(high, dtype=torch.float64)
+    return lambda k: lo + (hi - lo) * torch.rand(k, len(lo), generator=generator,
+                                                 dtype=torch.float64)  # fmt: skip
+
+
+class _Pool:
+    """iid samples of ``flow`` handed out in order, ``size`` drawn at a time."""
+
+    def __init__(self, flow: MorphologyFlow, size: int, generator: torch.Generator) -> None:
+        self.flow, self.size, self.generator = flow, size, generator
+        self.clear()
+
+    def clear(self) -> None:
+        self._buf, self._next = None, 0
+
+    def draw(self, k: int) -> torch.Tensor:
+        out = []
+        while k > 0:
+            if self._buf is None or self._next >= len(self._buf):
+                self._buf, self._next = self.flow.sample(self.size, self.generator), 0
+            take = min(k, len(self._buf) - self._next)
+            out.append(self._buf[self._next : self._next + take])
+            self._next, k = self._next + take, k - take
+        return torch.cat(out)
+
+
+def estimate_learning_potential(
+    runner: OnPolicyRunner, lp_runner: OnPolicyRunner, v: torch.Tensor, iterations: int,
+    *, failure: bool = False,
+) -> tuple[float, int]:  # fmt: skip
+    """l_p of one morphology (eq. 6.2; algorithm 3 lines 24-26).
+
+    Copies the policy (actor, critic, optimizer, learning rate) of ``runner`` into
+    ``lp_runner``, restarts every env of ``lp_runner`` on ``v``, trains the copy for
+    ``iterations`` PPO iterations and fits the slope of the finished episodes' returns against
+    their order. Fewer than 2 finished episodes (a policy that never fails in the window) give
+    l_p = 0: nothing left to learn there.
+
+    Returns:
+        ``(l_p [return per episode], episodes)``.
+    """
+    src, dst = runner.alg, lp_runner.alg
+    dst.actor.load_state_dict(src.actor.state_dict())
+    dst.critic.load_state_dict(src.critic.state_dict())
+    dst.optimizer.load_state_dict(src.optimizer.state_dict())
+    dst.learning_rate = src.learning_rate
+    env: MorphologyVecEnv = lp_runner.env
+    ids = torch.arange(env.num_envs)
+    vv = v.reshape(1, -1).expand(env.num_envs, -1)
+    if failure:
+        env.restart(ids, failure_sample=vv)
+        env.failure_sampler = lambda k: v.reshape(1, -1).expand(k, -1)
+    else:
+        env.restart(ids, design=vv)
+        env.sampler = lambda k: v.reshape(1, -1).expand(k, -1)
+    env.episodes.clear()
+    lp_runner.learn(num_learning_iterations=iterations)
+    rets = [r for _, r in env.episodes]
+    if len(rets) < 2:
+        return 0.0, len(rets)
+    return float(learning_potential(rets)), len(rets)
+
+
+def _resolve_expert(cfg: HarlConfig, log_dir: str | None) -> MLPModel:
+    if cfg.expert_checkpoint is not None:
+        return load_expert(cfg.task, cfg.expert_ppo, cfg.expert_checkpoint)
+    sub = None if log_dir is None else os.path.join(log_dir, "expert")
+    runner = train_expert(cfg.task, cfg.expert_ppo, cfg.expert_iterations, log_dir=sub)
+    actor = runner.alg.actor
+    actor.eval()
+    for p in actor.parameters():
+        p.requires_grad_(False)
+    return actor
+
+
+def train_harl(
+    cfg: HarlConfig, *, log_dir: str | None = None, expert: MLPModel | None = None,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> HarlResult:  # fmt: skip
+    """Train ``cfg.algo`` (algorithm 3 for the adversarial ones).
+
+    Outer loop o = 1..``system_updates``: ``policy_iterations`` PPO iterations of the policy,
+    every episode's ``v`` drawn uniformly (HARL, HCP, PPO: the env's own reset sampling) or from
+    the adversary (HARL-A, HCP-A: :class:`MorphologyVecEnv`); then, for the adversarial algos,
+    ``adversary_pairs`` learning potentials on uniformly drawn morphologies (algorithm 3's
+    comment: "when training the adversary sample v from a random distribution"), positive
+    weights, multinomial resampling and ``adversary_epochs`` epochs of eq. 6.11.
+
+    Args:
+        cfg: The run.
+        log_dir: rsl_rl logs and checkpoints (``model_<it>.pt``), ``config.json``, the expert's
+            run under ``expert/`` and the flow as ``adversary_<o>.pt``.
+        expert: A frozen expert actor to use (else loaded or trained as ``cfg`` says).
+        progress: Called with each outer update's history entry.
+    """
+    t0 = time.perf_counter()
+    torch.manual_seed(cfg.seed)
+    use_expert, adversarial, _ = ALGOS[cfg.algo]
+    spec = get_task(cfg.task)
+    if use_expert and expert is None:
+        expert = _resolve_expert(cfg, log_dir)
+    actor_groups, critic_groups = _groups(cfg)
+    ppo = dataclasses.replace(
+        cfg.ppo, seed=cfg.seed, actor_obs_groups=actor_groups, critic_obs_groups=critic_groups
+    )
+    probe = spec.make_env(num_envs=1, **_nominal_overrides())
+    if use_expert:
+        ppo = dataclasses.replace(ppo, actor_class=modification_actor(expert, probe.num_actions))
+    gen = torch.Generator().manual_seed(cfg.seed + 7)
+    flow: MorphologyFlow | None = None
+    if cfg.failure_modes:
+        low, high = (0.0,) * probe.obs_dim, (1.0,) * probe.obs_dim
+    else:
+        low, high = cfg.low, cfg.high
+    sampler = failure_sampler = None
+    if adversarial:
+        torch.manual_seed(cfg.seed)
+        flow = make_adversary_flow(low, high).double()
+        flow_opt = torch.optim.Adam(flow.parameters(), lr=cfg.adversary_lr)
+
+        pool = _Pool(flow, cfg.sample_pool, gen)
+        draw = pool.draw
+
+        sampler, failure_sampler = (None, draw) if cfg.failure_modes else (draw, None)
+    env = spec.make_env(**_env_overrides(cfg, ppo.num_envs, cfg.seed, uniform=not adversarial))
+    venv = MorphologyVecEnv(env, cfg.columns, sampler=sampler, failure_sampler=failure_sampler)
+    if log_dir is not None:
+        os.makedirs(log_dir, exist_ok=True)
+        write_json(os.path.join(log_dir, "config.json"),
+                   {"harl": _jsonable(cfg), "policy_ppo": _jsonable(ppo)})  # fmt: skip
+    runner = OnPolicyRunner(venv, to_rsl_rl(ppo), log_dir=log_dir, device=ppo.device)
+    lp_runner = None
+    if adversarial:
+        lp_ppo = dataclasses.replace(ppo, num_envs=cfg.lp_num_envs, check_for_nan=False,
+                                     num_steps_per_env=cfg.lp_steps_per_env)  # fmt: skip
+        lp_over = _env_overrides(cfg, cfg.lp_num_envs, cfg.seed + 1, False)
+        if cfg.lp_episode_steps is not None:
+            lp_over["max_episode_steps"] = cfg.lp_episode_steps
+        lp_env = spec.make_env(**lp_over)
+        lp_venv = MorphologyVecEnv(lp_env, cfg.columns, record=True, gamma=ppo.gamma)
+        lp_runner = OnPolicyRunner(lp_venv, to_rsl_rl(lp_ppo), log_dir=None, device=ppo.device)
+        proposal = _uniform_sampler(low, high, gen)
+    history: list[dict[str, Any]] = []
+    for o in range(cfg.system_updates):
+        runner.learn(num_learning_iterations=cfg.policy_iterations)
+        entry: dict[str, Any] = {"update": o, "iteration": runner.current_learning_iteration}
+        if adversarial:
+            vs = proposal(cfg.adversary_pairs)
+            pairs = [
+                estimate_learning_potential(
+                    runner, lp_runner, v, cfg.lp_iterations, failure=cfg.failure_modes
+                )
+                for v in vs
+            ]
+            lp = torch.tensor([p[0] for p in pairs], dtype=torch.float64)
+            batch = multinomial_resample(vs, positive_weights(lp), cfg.adversary_batch, gen)
+            losses = fit_flow(flow, batch, epochs=cfg.adversary_epochs, optimizer=flow_opt,
+                              generator=gen)  # fmt: skip
+            pool.clear()
+            entry.update(designs=vs.tolist(), learning_potential=lp.tolist(),
+                         episodes=[p[1] for p in pairs], adversary_loss=losses[-1])  # fmt: skip
+            if flow.dim == 1:  # fig. 6.6: the adversary's density over training
+                grid = torch.linspace(low[0], high[0], 101, dtype=torch.float64)[1:-1, None]
+                with torch.no_grad():
+                    entry["density"] = {"v": grid[:, 0].tolist(),
+                                        "p": flow.log_prob(grid).exp().tolist()}  # fmt: skip
+            if log_dir is not None:
+                with atomic_path(os.path.join(log_dir, f"adversary_{o}.pt")) as tmp:
+                    torch.save(flow.state_dict(), tmp)
+        entry["seconds"] = time.perf_counter() - t0
+        history.append(entry)
+        if progress is not None:
+            progress(entry)
+    return HarlResult(runner, expert, flow, history, time.perf_counter() - t0)
+
+
+#: Overrides of the tiny-budget mode (a seconds-long smoke run of every stage).
+TINY_HARL: dict[str, Any] = {
+    "expert_iterations": 2, "system_updates": 1, "policy_iterations": 1, "adversary_pairs": 2,
+    "adversary_epochs": 2, "adversary_batch": 16, "lp_iterations": 1, "lp_num_envs": 2,
+    "lp_steps_per_env": 8, "eval_designs": 4, "sample_pool": 16,
+}
+
+
+def run_harl(cfg: HarlConfig, out_dir: str, *, tiny: bool = False,
+             max_eval_steps: int | None = None) -> dict[str, Any]:  # fmt: skip
+    """Train ``cfg`` into ``out_dir`` and write ``report.json``; returns the report.
+
+    ``out_dir`` receives ``config.json`` (resolved configs), rsl_rl's tensorboard logs and
+    ``model_<it>.pt`` checkpoints, ``expert/`` (the expert's run, when trained here),
+    ``adversary_<o>.pt`` (adversarial algos), ``return_vs_morphology.png`` (1-D morphology:
+    policy and expert from half the lower bound to 1.5x the span above the range, figs.
+    6.4-6.5), ``adversary_density.png`` (1-D adversary, fig. 6.6), ``report.md`` and
+    ``report.json``: the mean deterministic
+    return on the fixed seeded test set of ``cfg.eval_designs`` morphologies from the range
+    (sec. 6.2.2) for the policy and, where there is one, the frozen expert, with the
+    per-morphology returns and the training history.
+    """
+    if tiny:
+        cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, **_TINY_PPO),
+                                  expert_ppo=dataclasses.replace(cfg.expert_ppo, **_TINY_PPO),
+                                  **TINY_HARL)  # fmt: skip
+    res = train_harl(cfg, log_dir=out_dir)
+    spec = get_task(cfg.task)
+    probe = spec.make_env(num_envs=1, **_nominal_overrides())
+    steps = max_eval_steps or (50 if tiny else None)
+    fail = None
+    if cfg.failure_modes:
+        fail = test_designs((0.0,) * probe.obs_dim, (1.0,) * probe.obs_dim, cfg.eval_designs)
+        designs = probe.design[:, list(cfg.columns)].to(torch.float64).expand(cfg.eval_designs, -1)
+    else:
+        designs = test_designs(cfg.low, cfg.high, cfg.eval_designs)
+    policy_ret = evaluate_designs(res.runner.get_inference_policy(), cfg.task, designs, cfg.columns,
+                                  failure_samples=fail, max_steps=steps)  # fmt: skip
+    report: dict[str, Any] = {
+        "task": cfg.task, "algo": cfg.algo, "failure_modes": cfg.failure_modes, "seed": cfg.seed,
+        "seconds": res.seconds,
+        "policy_iterations": cfg.system_updates * cfg.policy_iterations,
+        "env_steps": cfg.system_updates * cfg.policy_iterations * cfg.ppo.num_envs
+        * cfg.ppo.num_steps_per_env,
+        "test_set": {"designs": designs.tolist(), "failure_samples": None if fail is None
+                     else fail.tolist()},
+        "mean_return": float(policy_ret.mean()), "returns": policy_ret.tolist(),
+        "history": res.history,
+    }
+    if res.expert is not None:
+        expert = res.expert
+        expert_ret = evaluate_designs(lambda obs: expert(obs), cfg.task, designs, cfg.columns,
+                                      failure_samples=fail, max_steps=steps)  # fmt: skip
+        report.update(expert_mean_return=float(expert_ret.mean()),
+                      expert_returns=expert_ret.tolist())  # fmt: skip
+    if len(cfg.columns) == 1 and not cfg.failure_modes:  # figs. 6.4-6.5, beyond the range too
+        lo, hi = cfg.low[0], cfg.high[0]
+        grid = torch.linspace(0.5 * lo, hi + 0.5 * (hi - lo), 3 if tiny else 25,
+                              dtype=torch.float64)[:, None]  # fmt: skip
+        sweep = {"v": grid[:, 0].tolist(), "range": [lo, hi]}
+        sweep[cfg.algo] = evaluate_designs(res.runner.get_inference_policy(), cfg.task, grid,
+                                           cfg.columns, max_steps=steps).tolist()  # fmt: skip
+        if res.expert is not None:
+            sweep["expert"] = evaluate_designs(lambda obs: res.expert(obs), cfg.task, grid,
+                                               cfg.columns, max_steps=steps).tolist()  # fmt: skip
+        report["sweep"] = sweep
+        name = get_task(cfg.task).make_env(num_envs=1).design_names[cfg.columns[0]]
+        _plot_sweep(os.path.join(out_dir, "return_vs_morphology.png"), sweep, name)
+    dens = [h["density"] for h in res.history if "density" in h]
+    if dens:
+        _plot_density(os.path.join(out_dir, "adversary_density.png"), dens)
+    write_json(os.path.join(out_dir, "report.json"), report)
+    write_text(os.path.join(out_dir, "report.md"), _markdown(report))
+    return report
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: str) -> None:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
+
+
+def _plot_sweep(path: str, sweep: Mapping[str, Any], name: str) -> None:
+    """Return against morphology (figs. 6.4-6.5), the training range dotted."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+    for key, ys in sweep.items():
+        if key not in ("v", "range"):
+            ax.plot(sweep["v"], ys, marker="o", label=key)
+    for x in sweep["range"]:
+        ax.axvline(x, ls=":", c="k")
+    ax.set(xlabel=name, ylabel="return", title="deterministic return per morphology")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    _save(fig, path)
+    plt.close(fig)
+
+
+def _plot_density(path: str, densities: Sequence[Mapping[str, Any]]) -> None:
+    """The adversary's density after each update (fig. 6.6): lighter is older."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+    k = len(densities)
+    for i, d in enumerate(densities):
+        ax.plot(d["v"], d["p"], c=plt.cm.Blues(0.25 + 0.75 * (i + 1) / k))
+    ax.set(xlabel="morphology v", ylabel="adversary density", title="pi_delta over training")
+    ax.grid(alpha=0.3)
+    _save(fig, path)
+    plt.close(fig)
+
+
+def _markdown(rep: Mapping[str, Any]) -> str:
+    """``report.md``: the run's headline numbers (the form of tables 6.2-6.4, one cell)."""
+    what = "sensor failures" if rep["failure_modes"] else "morphology"
+    lines = [
+        f"# {rep['algo']} on {rep['task']} ({what}, seed {rep['seed']})",
+        "",
+        f"{rep['policy_iterations']} PPO iterations, {rep['env_steps']} env steps, "
+        f"{rep['seconds']:.1f} s.",
+        "",
+        "| policy | mean return on the test set |",
+        "| --- | --- |",
+        f"| {rep['algo']} | {rep['mean_return']:.1f} |",
+    ]
+    if "expert_mean_return" in rep:
+        lines.append(f"| frozen expert | {rep['expert_mean_return']:.1f} |")
+    lines += ["", f"Test set: {len(rep['returns'])} morphologies, seeded, uniform in the range."]
+    return "\n".join(lines) + "\n"
+
+
+_TINY_PPO = {"num_envs": 4, "num_steps_per_env": 8, "save_interval": 1,
+             "actor_hidden_dims": (16,), "critic_hidden_dims": (16,)}  # fmt: skip
