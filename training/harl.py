@@ -48,7 +48,7 @@ from warp_spacebot.training.flows import (
     multinomial_resample,
     positive_weights,
 )
-from warp_spacebot.training.ppo import PPOConfig, _jsonable, to_rsl_rl
+from warp_spacebot.training.ppo import PPOConfig, jsonable, to_rsl_rl
 
 __all__ = [
     "ALGOS",
@@ -632,7 +632,7 @@ def train_harl(
     if log_dir is not None:
         os.makedirs(log_dir, exist_ok=True)
         write_json(os.path.join(log_dir, "config.json"),
-                   {"harl": _jsonable(cfg), "policy_ppo": _jsonable(ppo)})  # fmt: skip
+                   {"harl": jsonable(cfg), "policy_ppo": jsonable(ppo)})  # fmt: skip
     runner = OnPolicyRunner(venv, to_rsl_rl(ppo), log_dir=log_dir, device=ppo.device)
     lp_runner = None
     if adversarial:

@@ -59,7 +59,7 @@ from warp_spacebot.training.design_space import (
     design_space_for,
 )
 from warp_spacebot.training.pid import PIDController, pid_spec_for
-from warp_spacebot.training.ppo import PPOConfig, _jsonable, evaluate, to_rsl_rl
+from warp_spacebot.training.ppo import PPOConfig, jsonable, evaluate, to_rsl_rl
 
 __all__ = [
     "DesignVecEnv",
@@ -699,8 +699,8 @@ def make_orchid_runner(cfg: OrchidConfig, *, log_dir: str | None = None) -> OnPo
     if log_dir is not None:
         os.makedirs(log_dir, exist_ok=True)
         write_json(os.path.join(log_dir, "config.json"), {
-            "task": cfg.task, "orchid": _jsonable(cfg), "design_space": _jsonable(space),
-            "env": _jsonable(env_cfg),
+            "task": cfg.task, "orchid": jsonable(cfg), "design_space": jsonable(space),
+            "env": jsonable(env_cfg),
         })
     return OnPolicyRunner(env, train_cfg, log_dir=log_dir, device=p.device)
 

@@ -37,6 +37,7 @@ __all__ = [
     "PPOConfig",
     "TrainResult",
     "to_rsl_rl",
+    "jsonable",
     "make_runner",
     "evaluate",
     "train",
@@ -46,6 +47,7 @@ __all__ = [
     "pendulum_ppo",
     "mountain_car_ppo",
     "mountain_car_continuous_ppo",
+    "space_robot_ppo",
 ]
 
 SCHEDULES = ("adaptive", "fixed")
@@ -238,13 +240,14 @@ def to_rsl_rl(cfg: PPOConfig) -> dict[str, Any]:
     }
 
 
-def _jsonable(x: Any) -> Any:
+def jsonable(x: Any) -> Any:
+    """A JSON-ready copy of a config: dataclasses as dicts, classes as ``"module:Name"``."""
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        return {f.name: _jsonable(getattr(x, f.name)) for f in dataclasses.fields(x)}
+        return {f.name: jsonable(getattr(x, f.name)) for f in dataclasses.fields(x)}
     if isinstance(x, Mapping):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, type):
         return f"{x.__module__}:{x.__qualname__}"
     return x if isinstance(x, (str, int, float, bool, type(None))) else repr(x)
@@ -277,7 +280,7 @@ def make_runner(
         os.makedirs(log_dir, exist_ok=True)
         write_json(
             os.path.join(log_dir, "config.json"),
-            {"task": task, "train": _jsonable(cfg), "env": _jsonable(env_cfg)},
+            {"task": task, "train": jsonable(cfg), "env": jsonable(env_cfg)},
         )
     return OnPolicyRunner(env, to_rsl_rl(cfg), log_dir=log_dir, device=cfg.device)
 
