@@ -104,4 +104,4 @@ def _default_sim(nm: int, dtype: str, device: str):
 
     lengths = (0.0,) + (0.1,) * (nm - 1)
     design = RobotDesign(base_dims=(0.1, 0.1, 0.1), base_mass=1.0, link_lengths=lengths)
-    return SpaceRobotSim(design, device="cpu" if device == "cpu" else device, dtype=dtype)
+    return SpaceRobotSim(design, device=device, dtype=dtype)
