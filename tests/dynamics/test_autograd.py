@@ -18,6 +18,7 @@ def test_bridge_gradients_match_finite_differences(k):
     sim = SpaceRobotSim(mixed_designs(5))
     q, u = random_state(sim, 70, joint_scale=0.3, vel_scale=0.2, far=False)
     g = torch.Generator().manual_seed(71)
+    torch.manual_seed(0)
     tau = torch.randn(sim.num_envs, sim.nv, generator=g, dtype=torch.float64) * 0.3
     design = sim.design_vector()
     wq = torch.randn(sim.num_envs, sim.nq, generator=g, dtype=torch.float64)
@@ -91,6 +92,7 @@ def test_functional_step_without_sim_uses_the_design_vector():
     """``autograd.step`` without a sim: the design vector alone defines the robot."""
     sim = SpaceRobotSim(mixed_designs(6))
     q, u = random_state(sim, 73)
+    torch.manual_seed(0)
     tau = torch.randn(sim.num_envs, sim.nv, dtype=torch.float64)
     d = sim.design_vector().requires_grad_(True)
     q1, u1 = wsa.step((q, u), tau, d)

@@ -105,6 +105,7 @@ def test_end_effector_and_euler_angles():
 def test_inverse_dynamics_inverts_forward_dynamics():
     sim = SpaceRobotSim(mixed_designs(6))
     q, u = random_state(sim, 61)
+    torch.manual_seed(0)
     tau = torch.randn(sim.num_envs, sim.nv, dtype=torch.float64)
     udot = sim.forward_dynamics(tau, q, u)
     assert torch.allclose(sim.inverse_dynamics(udot, q, u), tau, atol=1e-9)
@@ -119,6 +120,7 @@ def test_cuda_matches_cpu():
     q, u = random_state(cpu, 62)
     cpu.set_state(q, u)
     gpu.set_state(q.cuda(), u.cuda())
+    torch.manual_seed(0)
     tau = torch.randn(20, 3, cpu.nv, dtype=torch.float64)
     qc, _ = cpu.rollout(tau)
     qg, _ = gpu.rollout(tau.cuda())
@@ -129,6 +131,7 @@ def test_aba_agrees_with_crba():
     designs = mixed_designs(5)
     crba, aba = SpaceRobotSim(designs), SpaceRobotSim(designs, algorithm="aba")
     q, u = random_state(crba, 63)
+    torch.manual_seed(0)
     tau = torch.randn(crba.num_envs, crba.nv, dtype=torch.float64)
     a1, a2 = crba.forward_dynamics(tau, q, u), aba.forward_dynamics(tau, q, u)
     assert torch.allclose(a1, a2, rtol=0, atol=1e-10 * a1.abs().max())

@@ -91,13 +91,18 @@ def test_rsl_rl_adapter(name):
     vec = RslRlVecEnv(make_env(name, num_envs=n, max_episode_steps=5))
     obs = vec.get_observations()
     assert isinstance(obs, TensorDict) and obs.batch_size == torch.Size([n])
+    g = torch.Generator().manual_seed(0)
+    age = torch.zeros(n, dtype=torch.long)  # steps since each env's last reset
     with torch.inference_mode():  # as OnPolicyRunner rolls out
-        for t in range(1, 11):
-            obs, rew, dones, extras = vec.step(torch.randn(n, vec.num_actions))
+        for _ in range(10):
+            obs, rew, dones, extras = vec.step(torch.randn(n, vec.num_actions, generator=g))
             assert rew.shape == (n,) and dones.shape == (n,) and dones.dtype == torch.long
             assert extras["time_outs"].dtype == torch.bool
-            if t % 5 == 0:  # every env times out together here (unless it terminated)
-                assert dones.all()
+            age += 1
+            # Every env whose episode reached the 5-step limit is done; envs may also end
+            # earlier (a space robot that collides or exceeds a limit) and restart then.
+            assert dones[age >= 5].all()
+            age[dones.bool()] = 0
             assert (extras["time_outs"] <= dones.bool()).all()
             assert (vec.episode_length_buf < 5).all()  # finished envs were reset in step
     vec.episode_length_buf = torch.full((n,), 2)  # rsl_rl's init_at_random_ep_len assigns
