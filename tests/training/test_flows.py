@@ -18,13 +18,6 @@ from warp_spacebot.training.flows import (
 )
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
 
 def _randomised(block: torch.nn.Module, seed: int, scale: float = 0.5) -> torch.nn.Module:
     """A float64 block with random parameters (fresh RealNVP blocks are the identity)."""

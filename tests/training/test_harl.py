@@ -25,13 +25,6 @@ from warp_spacebot.training.ppo import TINY, PPOConfig
 TASK = "CartPoleSameMaterial-Thesis-v0"
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
 
 class _LinearExpert(torch.nn.Module):
     """A stand-in expert with a known action: a_hat = 2 * obs["policy"][:, :1] + 1."""

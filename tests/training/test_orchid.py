@@ -29,14 +29,6 @@ from warp_spacebot.training.orchid import (
 from warp_spacebot.training.ppo import TINY
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Small matrices: one torch thread (see tests/training/test_ppo.py)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
 
 def _tiny(task, **kw):
     """An ORCHID config with the PPO smoke budget."""

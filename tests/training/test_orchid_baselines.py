@@ -12,13 +12,6 @@ from warp_spacebot.training.design_space import design_space_for
 from warp_spacebot.training.ppo import TINY, PPOConfig
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
 
 def _cfg(method, **kw):
     return BaselineConfig(task="CartPole-Thesis-v0", method=method, ppo=PPOConfig(**TINY),

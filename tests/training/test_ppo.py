@@ -19,15 +19,6 @@ from warp_spacebot.training.ppo import (
 )
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """PPO's small matrices gain nothing from threads, and on a busy 2-core machine torch's
-    second thread made the CartPole run 6x slower (43 s vs 7 s measured)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
 
 def test_runner_learns_saves_and_loads(tmp_path):
     """Contract with rsl_rl 5.5.1: build, learn two iterations, checkpoint, load, infer."""

@@ -33,6 +33,7 @@ overrides :meth:`~BatchedEnv._advance`, :meth:`~BatchedEnv._observe` or
 
 from __future__ import annotations
 
+import abc
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -185,7 +186,7 @@ class EnvConfig:
         check_field(self, "failure", isinstance(self.failure, FailureConfig), "a FailureConfig")
 
 
-class BatchedEnv:
+class BatchedEnv(abc.ABC):
     """N environments of one task, stepped together on the Warp device.
 
     Attributes:
@@ -273,18 +274,19 @@ class BatchedEnv:
 
     # ------------------------------------------------------------------ subclass interface
 
+    @abc.abstractmethod
     def _make_spaces(self) -> tuple[gym.spaces.Box, gym.spaces.Space]:
         """Per-env ``(observation_space, action_space)``."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def default_design(self) -> Sequence[float]:
         """The design row every env starts with, one value per :attr:`design_names` entry."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def initial_state_bounds(self) -> tuple[Sequence[float], Sequence[float]]:
         """``(low, high)`` per state column of the uniform reset distribution."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def _build_launches(self) -> None:
         """Record ``self._step_cmd`` and ``self._observe_cmd`` (``wp.launch(record_cmd=True)``).
 
@@ -294,7 +296,6 @@ class BatchedEnv:
         the arguments on every step (about 15 us per launch on the CPU). An env whose step is
         several launches overrides :meth:`_advance` / :meth:`_observe` instead.
         """
-        raise NotImplementedError
 
     def _advance(self) -> None:
         """One physics step of every env (the contract of ``_step_cmd`` above)."""
