@@ -26,11 +26,9 @@ be shared. ``python benchmarks/bench_classic.py --help`` lists the options.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import platform
 import sys
-import time
 import traceback
 import warnings
 from pathlib import Path
@@ -38,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from warp_spacebot.io import json_out_path, write_json
+from warp_spacebot.bench import best_time, finish, ratio_table
 
 SIZES = (1, 256, 4096)
 STEPS = 1000
@@ -52,15 +50,6 @@ BASELINES = ("gym_vector", "gym_sync")
 
 def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
-
-
-def _best_time(fn, repeats: int) -> float:
-    best = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 # ---------------------------------------------------------------------------- contenders
@@ -109,7 +98,7 @@ def bench_one(name: str, n: int, steps: int, repeats: int, seed: int) -> dict[st
     with torch.inference_mode():  # as rsl_rl rolls out; no effect on the NumPy contenders
         for t in range(min(steps, 5)):  # warm-up (kernel load, first-call paths)
             step(acts[t])
-        seconds = _best_time(rollout, repeats)
+        seconds = best_time(rollout, repeats)
     return {
         "backend": name,
         "envs": n,
@@ -210,32 +199,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 def format_table(result: dict[str, Any]) -> str:
     """Plain-text table: env-steps/s per backend and size, then the Warp ratios."""
-    sizes = result["config"]["envs"]
-    by = {(r["backend"], r["envs"]): r for r in result["results"]}
-    lines = [f"{'env-steps/s':<18}" + "".join(f"{f'{n} envs':>16}" for n in sizes)]
-    for name in WARP_ROWS + BASELINES:
-        cells = [by.get((name, n)) for n in sizes]
-        row = (f"{c['env_steps_per_s']:>16,.0f}" if c else f"{'-':>16}" for c in cells)
-        lines.append(f"{name:<18}" + "".join(row))
-    for b in BASELINES:
-        lines.append(f"ratio to {b}:")
-        for name in WARP_ROWS:
-            cells = [by.get((name, n), {}).get(f"ratio_to_{b}") for n in sizes]
-            row = (f"{c:>16.2f}" if c else f"{'-':>16}" for c in cells)
-            lines.append(f"  {name:<16}" + "".join(row))
-    return "\n".join(lines)
+    return ratio_table(result, WARP_ROWS, BASELINES, width=16)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark, print the table, write the JSON; 0 on success, 1 if a part failed."""
     args = build_parser().parse_args(argv)
-    out = json_out_path(args.out, DEFAULT_OUT, "classic.json")
-    result = run(args)
-    write_json(out, result, allow_nan=False)
-    if not args.no_table:
-        print(format_table(result))
-    print(f"wrote {out}")
-    return 1 if result["errors"] else 0
+    return finish(args, run(args), DEFAULT_OUT, "classic.json", format_table)
 
 
 if __name__ == "__main__":

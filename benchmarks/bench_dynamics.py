@@ -67,6 +67,7 @@ from typing import Any
 import numpy as np
 import warp as wp
 
+from warp_spacebot.bench import best_time
 from warp_spacebot.io import json_out_path, write_json
 
 SIZES = (1, 64, 1024, 4096)
@@ -142,15 +143,6 @@ def _backward_repeats(reps: int) -> int:
 
 
 _QUICK = False
-
-
-def _best_time(fn, repeats: int) -> float:
-    best = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 @contextlib.contextmanager
@@ -415,7 +407,7 @@ def bench_torch(problem: Problem, dtype: str, steps: int, mode: str) -> dict:
                         q, u = ref.step(q, u, tau)
 
             ref.step(q0, u0, tau)
-            t = _best_time(run, reps)
+            t = best_time(run, reps)
             return dict(engine="torch", mode=mode, path="reference", dtype=dtype, robots=n,
                         steps=run_steps, seconds=t, robot_steps_per_s=_rate(n, run_steps, t))
 
@@ -511,7 +503,7 @@ def bench_newton(problem: Problem, steps: int, mode: str) -> dict:
                 a, b = b, a
             wp.synchronize_device("cpu")
 
-        t = _best_time(run, reps)
+        t = best_time(run, reps)
         return dict(engine="newton", mode=mode, path="featherstone", dtype="float32", robots=n,
                     steps=run_steps, seconds=t, robot_steps_per_s=_rate(n, run_steps, t))
 
@@ -644,7 +636,7 @@ def bench_mujoco(problem: Problem, steps: int) -> dict:
         rollout.rollout(model, data, init, ctrl, control_spec=spec, nstep=run_steps, state=out)
 
     run()
-    t = _best_time(run, _repeats(n, run_steps, cheap=True))
+    t = best_time(run, _repeats(n, run_steps, cheap=True))
     return dict(engine="mujoco", mode="forward", path="rollout", dtype="float64",
                 robots=n, steps=run_steps, seconds=t, robot_steps_per_s=_rate(n, run_steps, t))
 

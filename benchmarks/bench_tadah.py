@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from warp_spacebot.io import json_out_path, write_json
+from warp_spacebot.bench import finish
 
 DEFAULT_OUT = Path("bench_results") / "tadah.json"
 
@@ -130,13 +130,7 @@ def format_table(report: dict) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Run, print the table, write the JSON; 0 on success, 1 if a part failed."""
     args = build_parser().parse_args(argv)
-    out = json_out_path(args.out, DEFAULT_OUT, "tadah.json")
-    report = run(args)
-    write_json(out, report, allow_nan=False)
-    if not args.no_table:
-        print(format_table(report))
-    print(f"wrote {out}")
-    return 1 if report["errors"] else 0
+    return finish(args, run(args), DEFAULT_OUT, "tadah.json", format_table)
 
 
 if __name__ == "__main__":

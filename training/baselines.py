@@ -10,10 +10,17 @@ mean evaluation return on that design. Three outer loops over the :class:`Design
   generations of ``popsize``, in coordinates normalised to the search box.
 
 Entries without a finite upper bound are searched up to ``unbounded_high`` (the thesis capped
-its baselines at 40, sec. 5.2.4). Each finished trial is written to
-``out_dir/trials/<index>.json``; a rerun with the same ``out_dir`` skips those (resumable).
-Trials run one after the other in this process (the thesis's parallel inner runs, Ray or
-local processes, are not implemented yet).
+its baselines at 40, sec. 5.2.4).
+
+The inner runs are independent, so they run through :func:`~warp_spacebot.training.parallel.
+run_jobs` (``workers`` and ``backend`` of :class:`BaselineConfig`: Ray when installed, local
+spawn processes otherwise, or serially): grid and random submit all trials at once, CMA-ES one
+generation at a time (ask, run the population in parallel, tell). The job function is
+:func:`run_trial`, trial ``i``'s job key is ``"0000"``-style, so each finished trial is
+``out_dir/trials/<index>.json`` (written atomically by ``run_jobs``); a rerun with the same
+``out_dir`` skips those trials (resumable; the CMA-ES state is rebuilt from the stored scores,
+so it asks the same designs again). A stored trial whose design differs from the one asked
+for means ``out_dir`` belongs to another search: that raises.
 
 Design entry names must be fields of the task's env config (``cart_mass``, ``pole_length``,
 ``mass``, ``length``, ``car_mass`` for the classic tasks): a trial's design is an env config
@@ -26,7 +33,6 @@ import contextlib
 import dataclasses
 import io
 import itertools
-import json
 import math
 import os
 import time
@@ -38,13 +44,18 @@ import numpy as np
 import torch
 
 from warp_spacebot.envs.registry import get_task
-from warp_spacebot.io import write_json
+from warp_spacebot.io import atomic_path, write_json
 from warp_spacebot.training.design_space import DesignSpace, design_space_for
-from warp_spacebot.training.ppo import PPOConfig, evaluate, make_runner
+from warp_spacebot.training.parallel import BACKENDS, Job, resolve_backend, run_jobs, session
+from warp_spacebot.training.ppo import PPOConfig, evaluate, jsonable, make_runner
 
-__all__ = ["METHODS", "BaselineConfig", "search_box", "run_trial", "run_baseline", "run_cli"]
+__all__ = ["METHODS", "BaselineConfig", "search_box", "trial_designs", "run_trial",
+           "run_baseline", "plot_trials", "run_cli"]
 
 METHODS = ("grid", "random", "cmaes")
+
+#: The job function of every trial (importable by name in a worker process).
+TRIAL_FN = "warp_spacebot.training.baselines:run_trial"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -70,13 +81,13 @@ class BaselineConfig:
     """Grid points per design entry (``grid``: ``points ** D`` trials)."""
 
     popsize: int = 4
-    """CMA-ES population per generation."""
+    """CMA-ES population per generation (the trials run in parallel per generation)."""
 
     sigma0: float = 0.25
     """CMA-ES initial step size in normalised coordinates (box = [0, 1]^D)."""
 
     unbounded_high: float = 40.0
-    """Upper end of the search box for entries without a finite upper bound."""
+    """Upper end of the search box for entries without a finite upper bound [entry units]."""
 
     eval_envs: int = 16
     """Evaluation episodes per trial."""
@@ -87,13 +98,41 @@ class BaselineConfig:
     design_space: DesignSpace | None = None
     """Searched entries (``None``: the task's ORCHID design space)."""
 
+    workers: int = 1
+    """Inner runs at the same time (processes or Ray CPUs); 1 runs them in this process."""
+
+    backend: str = "auto"
+    """:func:`~warp_spacebot.training.parallel.run_jobs` backend: ``"auto"`` (Ray if
+    installed and ``workers > 1``, else processes if ``workers > 1``, else serial), ``"ray"``,
+    ``"process"`` or ``"serial"``."""
+
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"BaselineConfig.method={self.method!r}; allowed: {METHODS}")
-        for name in ("inner_iterations", "trials", "points", "popsize", "eval_envs"):
+        for name in ("inner_iterations", "trials", "points", "popsize", "eval_envs", "workers"):
             v = getattr(self, name)
-            if not (isinstance(v, int) and v >= 1):
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
                 raise ValueError(f"BaselineConfig.{name}={v!r}; allowed: an int >= 1")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"BaselineConfig.backend={self.backend!r}; allowed: {BACKENDS}")
+        if not (isinstance(self.sigma0, (int, float)) and 0 < self.sigma0 < math.inf):
+            raise ValueError(f"BaselineConfig.sigma0={self.sigma0!r}; allowed: a finite "
+                             "number > 0")
+
+    def resolved_ppo(self) -> PPOConfig:
+        """``ppo`` or the task's training config."""
+        return self.ppo if self.ppo is not None else get_task(self.task).make_train_cfg()
+
+    def resolved_design_space(self) -> DesignSpace:
+        """``design_space`` or the task's ORCHID design space."""
+        return self.design_space if self.design_space is not None else \
+            design_space_for(self.task)
+
+    @property
+    def steps_per_trial(self) -> int:
+        """Env steps of one trial's PPO run: iterations x envs x steps per env."""
+        p = self.resolved_ppo()
+        return self.inner_iterations * p.num_envs * p.num_steps_per_env
 
 
 def search_box(space: DesignSpace, unbounded_high: float) -> tuple[np.ndarray, np.ndarray]:
@@ -106,17 +145,43 @@ def search_box(space: DesignSpace, unbounded_high: float) -> tuple[np.ndarray, n
     return low, high
 
 
+def trial_designs(cfg: BaselineConfig) -> np.ndarray:
+    """``(trials, D)`` designs of a ``grid`` or ``random`` search [entry units].
+
+    CMA-ES designs depend on the scores and come from :func:`run_baseline`.
+    """
+    low, high = search_box(cfg.resolved_design_space(), cfg.unbounded_high)
+    if cfg.method == "grid":
+        # interior points: the bounds themselves are excluded (open design box)
+        axes = [lo + (hi - lo) * (np.arange(cfg.points) + 0.5) / cfg.points
+                for lo, hi in zip(low, high, strict=True)]
+        return np.array(list(itertools.product(*axes)), float)
+    if cfg.method == "random":
+        rng = np.random.default_rng(cfg.seed)
+        return np.stack([rng.uniform(low, high) for _ in range(cfg.trials)])
+    raise ValueError(f"trial_designs: method {cfg.method!r} has no fixed designs; "
+                     "allowed: 'grid', 'random'")
+
+
 def run_trial(cfg: BaselineConfig, design: Sequence[float], index: int) -> dict[str, Any]:
-    """Train PPO on one design and evaluate it.
+    """Train PPO on one design and evaluate it (the job of every trial).
+
+    Args:
+        cfg: The search.
+        design: ``(D,)`` the design [entry units, in the order of the design space].
+        index: Trial number (PPO seed ``cfg.seed + index``).
 
     Returns:
-        ``{"index", "design" {name: value}, "mean_return", "mean_length", "seconds",
-        "env_steps"}``.
+        ``{"index", "design" {name: value}, "mean_return", "mean_length", "seconds" (PPO
+        runner construction and learning [s]), "env_steps"}``.
     """
-    space = cfg.design_space or design_space_for(cfg.task)
+    space = cfg.resolved_design_space()
     spec = get_task(cfg.task)
-    ppo = dataclasses.replace(cfg.ppo or spec.make_train_cfg(), seed=cfg.seed + index)
-    overrides = {e.name: float(v) for e, v in zip(space.entries, design)}
+    ppo = dataclasses.replace(cfg.resolved_ppo(), seed=cfg.seed + index)
+    if len(design) != space.dim:
+        raise ValueError(f"run_trial: design has {len(design)} entries; the space "
+                         f"{space.names} needs {space.dim}")
+    overrides = {e.name: float(v) for e, v in zip(space.entries, design, strict=True)}
     t0 = time.perf_counter()
     with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints every iteration
         runner = make_runner(cfg.task, ppo, env_overrides=overrides)
@@ -132,74 +197,132 @@ def run_trial(cfg: BaselineConfig, design: Sequence[float], index: int) -> dict[
     }
 
 
-def _cached(out_dir: str | None, index: int) -> dict[str, Any] | None:
-    if out_dir is None:
-        return None
-    path = os.path.join(out_dir, "trials", f"{index:04d}.json")
-    if os.path.isfile(path):
-        with open(path) as f:
-            return json.load(f)
-    return None
+def _key(index: int) -> str:
+    return f"{index:04d}"
 
 
-def _trial(cfg: BaselineConfig, design, index: int, out_dir: str | None) -> dict[str, Any]:
-    done = _cached(out_dir, index)
-    if done is not None:
-        return done
-    result = run_trial(cfg, design, index)
-    if out_dir is not None:
-        write_json(os.path.join(out_dir, "trials", f"{index:04d}.json"), result)
-    return result
+def _run_trials(cfg: BaselineConfig, designs: np.ndarray, first: int,
+                trials_dir: str | None, desc: str, progress: bool) -> list[dict[str, Any]]:
+    """Trials ``first, first + 1, ...`` on ``designs`` ``(M, D)`` through ``run_jobs``."""
+    jobs = [Job(_key(first + j), TRIAL_FN,
+                {"cfg": cfg, "design": [float(x) for x in d], "index": first + j})
+            for j, d in enumerate(designs)]
+    done = run_jobs(jobs, out_dir=trials_dir, workers=cfg.workers, backend=cfg.backend,
+                    desc=desc, progress=progress)
+    results = [done[j.key] for j in jobs]
+    names = cfg.resolved_design_space().names
+    steps = cfg.steps_per_trial
+    for r, d in zip(results, designs, strict=True):
+        got = np.array([r["design"].get(n, math.nan) for n in names], float)
+        if not np.allclose(got, d, rtol=1e-9, atol=0.0) or r["env_steps"] != steps:
+            asked = dict(zip(names, d.tolist(), strict=True))
+            raise ValueError(
+                f"{trials_dir}/{_key(r['index'])}.json holds design {r['design']} with "
+                f"{r['env_steps']} env steps but this search asks for {asked} with {steps}: "
+                "the folder belongs to another search (other seed, method, bounds or "
+                "budget); use a fresh out_dir"
+            )
+    return results
 
 
-def run_baseline(cfg: BaselineConfig, out_dir: str | None = None) -> dict[str, Any]:
-    """Run the search; with ``out_dir`` write per-trial JSON (resumable) and ``report.json``.
+def run_baseline(cfg: BaselineConfig, out_dir: str | None = None, progress: bool = True
+                 ) -> dict[str, Any]:
+    """Run the search, trials through :func:`~warp_spacebot.training.parallel.run_jobs`.
+
+    With ``out_dir``: per-trial JSON (resumable), ``config.json``, ``report.json`` and
+    ``trials.png``; ``progress`` shows a tqdm bar per batch of trials.
 
     Returns:
-        ``{"task", "method", "trials" [per-trial dicts], "best" (the highest mean return),
-        "seconds" (sum of the inner runs), "env_steps" (sum)}``.
+        ``{"task", "method", "workers", "backend" (the one used), "trials" [per-trial dicts
+        in trial order], "best" (the highest mean return), "seconds" (sum of the inner runs'
+        ``seconds`` [s]), "wall_seconds" (this call, resumed trials cost nothing) [s],
+        "env_steps" (sum), "resumed" (trials read from ``out_dir``)}``.
     """
-    space = cfg.design_space or design_space_for(cfg.task)
+    t0 = time.perf_counter()
+    space = cfg.resolved_design_space()
     low, high = search_box(space, cfg.unbounded_high)
-    rng = np.random.default_rng(cfg.seed)
+    kind = resolve_backend(cfg.backend, cfg.workers)
+    trials_dir = None if out_dir is None else os.path.join(out_dir, "trials")
+    resumed = 0 if trials_dir is None or not os.path.isdir(trials_dir) else \
+        sum(n.endswith(".json") for n in os.listdir(trials_dir))
+    config_path = None if out_dir is None else os.path.join(out_dir, "config.json")
+    if config_path is not None and not os.path.isfile(config_path):
+        # the first run's config; a resumed run may change workers and backend (the report
+        # says which ran), a changed search is caught by the stored designs
+        resolved = dataclasses.replace(cfg, ppo=cfg.resolved_ppo(), design_space=space)
+        write_json(config_path, {"baseline": jsonable(resolved)})
     results: list[dict[str, Any]] = []
-    if cfg.method == "grid":
-        # interior points: the bounds themselves are excluded (open design box)
-        axes = [lo + (hi - lo) * (np.arange(cfg.points) + 0.5) / cfg.points
-                for lo, hi in zip(low, high)]
-        for i, d in enumerate(itertools.product(*axes)):
-            results.append(_trial(cfg, d, i, out_dir))
-    elif cfg.method == "random":
-        for i in range(cfg.trials):
-            results.append(_trial(cfg, rng.uniform(low, high), i, out_dir))
-    else:
-        import cma
+    # the workers (Ray or a process pool) stay up for all CMA-ES generations
+    with session(kind, cfg.workers):
+        if cfg.method in ("grid", "random"):
+            results = _run_trials(cfg, trial_designs(cfg), 0, trials_dir, cfg.method, progress)
+        else:
+            import cma
 
-        es = cma.CMAEvolutionStrategy(
-            [0.5] * len(low), cfg.sigma0,
-            {"bounds": [0.0, 1.0], "popsize": cfg.popsize, "seed": cfg.seed + 1,
-             "verbose": -9},
-        )
-        i = 0
-        while i < cfg.trials:
-            xs = es.ask()[: cfg.trials - i]
-            scores = []
-            for x in xs:
-                r = _trial(cfg, low + (high - low) * np.asarray(x), i, out_dir)
-                results.append(r)
-                scores.append(-r["mean_return"])  # cma minimises
-                i += 1
-            if len(xs) == cfg.popsize:
-                es.tell(xs, scores)
+            opts = {"bounds": [0.0, 1.0], "popsize": cfg.popsize, "seed": cfg.seed + 1,
+                    "verbose": -9}
+            if len(low) == 1:
+                # cma 4.x cannot cap the std of a one-dimensional search (its maxstd rescaling
+                # raises "not yet initialized"), e.g. MountainCar's flat -200 returns grow the
+                # std past the default cap; the bounds still keep the designs in the box
+                opts["maxstd"] = math.inf
+            es = cma.CMAEvolutionStrategy([0.5] * len(low), cfg.sigma0, opts)
+            gen = 0
+            while len(results) < cfg.trials:
+                xs = es.ask()[: cfg.trials - len(results)]
+                designs = low + (high - low) * np.asarray(xs)
+                rs = _run_trials(cfg, designs, len(results), trials_dir, f"cmaes gen {gen}",
+                                 progress)
+                results.extend(rs)
+                if len(xs) == cfg.popsize:
+                    es.tell(xs, [-r["mean_return"] for r in rs])  # cma minimises
+                gen += 1
     best = max(results, key=lambda r: r["mean_return"])
     report = {
-        "task": cfg.task, "method": cfg.method, "trials": results, "best": best,
+        "task": cfg.task, "method": cfg.method, "workers": cfg.workers, "backend": kind,
+        "trials": results, "best": best,
         "seconds": sum(r["seconds"] for r in results),
+        "wall_seconds": time.perf_counter() - t0,
         "env_steps": sum(r["env_steps"] for r in results),
+        "resumed": min(resumed, len(results)),
     }
     if out_dir is not None:
         write_json(os.path.join(out_dir, "report.json"), report)
+        plot_trials(report, os.path.join(out_dir, "trials.png"))
     return report
+
+
+def plot_trials(report: dict[str, Any], path: str | os.PathLike) -> None:
+    """Plot a search's trials to ``path`` (PNG, atomic).
+
+    Left: each trial's mean return in trial order; right: the designs of the first two
+    entries coloured by their return (the best one circled).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    trials = report["trials"]
+    names = list(trials[0]["design"])
+    ret = np.array([t["mean_return"] for t in trials])
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(9, 3.5))
+    ax0.plot(np.arange(len(ret)), ret, "o-", color="C0")
+    ax0.set_xlabel("trial")
+    ax0.set_ylabel("mean evaluation return")
+    x = np.array([t["design"][names[0]] for t in trials])
+    y = np.array([t["design"][names[1]] for t in trials]) if len(names) > 1 else ret
+    sc = ax1.scatter(x, y, c=ret, cmap="viridis")
+    b = int(np.argmax(ret))
+    ax1.scatter([x[b]], [y[b]], s=160, facecolors="none", edgecolors="C3")
+    ax1.set_xlabel(names[0])
+    ax1.set_ylabel(names[1] if len(names) > 1 else "mean evaluation return")
+    fig.colorbar(sc, ax=ax1, label="mean return")
+    fig.suptitle(f"{report['method']} on {report['task']}: {len(trials)} trials")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
+    plt.close(fig)
 
 
 def run_cli(args) -> int:
@@ -207,12 +330,15 @@ def run_cli(args) -> int:
     torch.set_num_threads(1)
     cfg = BaselineConfig(task=args.task, method=args.method, trials=args.trials,
                          inner_iterations=args.inner_iterations, points=args.points,
-                         seed=args.seed)
+                         seed=args.seed, workers=getattr(args, "workers", 1),
+                         backend=getattr(args, "backend", "auto"))
     out = os.path.join(args.out, f"{args.task}_{args.method}_s{args.seed}")
     report = run_baseline(cfg, out_dir=out)
     best = report["best"]
     design = ", ".join(f"{k} {v:.3f}" for k, v in best["design"].items())
     print(f"{args.method} on {args.task}: {len(report['trials'])} trials, "
-          f"{report['env_steps']} env steps, {report['seconds']:.1f} s; best design {design} "
-          f"(mean return {best['mean_return']:.1f}); report in {out}")
+          f"{report['env_steps']} env steps, {report['seconds']:.1f} s of inner runs in "
+          f"{report['wall_seconds']:.1f} s wall ({report['backend']}, {cfg.workers} "
+          f"worker(s)); best design {design} (mean return {best['mean_return']:.1f}); "
+          f"report in {out}")
     return 0

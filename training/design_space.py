@@ -13,8 +13,12 @@ Thesis sec. 5.1.3 and 5.1.6:
   start of every episode; the final design is ``bound(mean)`` (:class:`DesignDistribution`).
 
 The space-robot pattern of eq. 5.21 ``[l2, l3, l4, dx, dy, dz, m_SC]`` (for 5 joints; the same
-pattern for 6 and 7) is given as data (:func:`space_robot_design_space`); the space-robot env
-is not wired to ORCHID yet.
+pattern for 6 and 7) is :func:`space_robot_design_space`. Its entry names are the env's
+:class:`~warp_spacebot.sim.DesignLayout` column names (``l2..l_{Nm-1}``, ``dx``, ``dy``,
+``dz``, ``m_sc``), so it maps onto the space-robot design rows directly; the columns it does
+not list (``l1 = 0``, the last link ``l_Nm``, the payload columns, which the env owns) keep
+the env's values. :func:`design_space_for` gives every ``space-robot/<mission>/...`` task the
+space for its joint count, started at the mission's Ta-DAH design (sec. 5.2.7's baseline).
 """
 
 from __future__ import annotations
@@ -34,7 +38,9 @@ __all__ = [
     "celu_unbound",
     "design_space_for",
     "space_robot_design_space",
+    "space_robot_design_space_at",
     "DESIGN_SPACES",
+    "TASK_DESIGN_SPACES",
 ]
 
 
@@ -313,24 +319,56 @@ def _mountain_car() -> DesignSpace:
     return DesignSpace((DesignEntry("car_mass", 0.1, 10.0, 1.0, 0.1, alpha=0.05),))
 
 
-def space_robot_design_space(num_joints: int = 5) -> DesignSpace:
+def space_robot_design_space(num_joints: int = 5, init=None) -> DesignSpace:
     """Eq. 5.21's pattern ``[l2, ..., l_{nm-1}, dx, dy, dz, m_SC]`` for ``num_joints`` joints.
 
     For 5 joints: ``[l2, l3, l4, dx, dy, dz, m_SC]``: the link lengths [m] of the middle
-    links, the base dimensions [m] and the base mass [kg]. Bounds follow the ranges of the
-    thesis's ORCHID designs (sec. 5.2.7: links 0-0.6 m, bases up to 1.8 m and about 100 kg).
-    Initial values: a mid-size base (0.3 m, 20 kg) and 0.3 m links. Data only for now.
+    links, the base dimensions [m] and the base mass [kg]; the names are the space-robot
+    env's design columns. Bounds follow the ranges of the thesis's ORCHID designs (sec.
+    5.2.7: links 0-0.6 m, bases up to 1.8 m and about 100 kg).
+
+    Args:
+        num_joints: Arm joints Nm (>= 3).
+        init: Initial design ``{name: value}`` (e.g. a Ta-DAH robot's columns); entries not
+            given start at a mid-size base (0.3 m, 20 kg) and 0.3 m links. A value within the
+            CELU width ``alpha`` of a bound (a zero-length link) starts ``alpha`` inside it,
+            where the bounding is still the identity up to ``exp(-1)``, so that its gradient
+            is not vanishing.
     """
-    if num_joints < 3:
-        raise ValueError(f"num_joints={num_joints}; allowed: >= 3")
-    links = tuple(
-        DesignEntry(f"l{i}", 0.0, 1.0, 0.3, 0.05, scale=0.1, alpha=0.02)
-        for i in range(2, num_joints)
-    )
-    base = tuple(
-        DesignEntry(f"d{ax}", 0.1, 2.0, 0.3, 0.05, scale=0.1, alpha=0.02) for ax in "xyz"
-    )
-    return DesignSpace(links + base + (DesignEntry("m_sc", 1.0, 150.0, 20.0, 2.0, scale=10.0),))
+    if not isinstance(num_joints, int) or num_joints < 3:
+        raise ValueError(f"num_joints={num_joints!r}; allowed: an int >= 3")
+    init = dict(init or {})
+
+    def entry(name, low, high, default, std, scale, alpha=None):
+        v = float(init.pop(name, default))
+        a = alpha if alpha is not None else 0.05 * scale
+        if not math.isfinite(v):
+            raise ValueError(f"init[{name!r}]={v!r}; allowed: a finite number")
+        v = min(max(v, low + a), high - a)
+        return DesignEntry(name, low, high, v, std, scale=scale, alpha=alpha)
+
+    links = tuple(entry(f"l{i}", 0.0, 1.0, 0.3, 0.05, 0.1, 0.02) for i in range(2, num_joints))
+    base = tuple(entry(f"d{ax}", 0.1, 2.0, 0.3, 0.05, 0.1, 0.02) for ax in "xyz")
+    mass = entry("m_sc", 1.0, 150.0, 20.0, 2.0, 10.0)
+    if init:
+        raise ValueError(f"init has entries {sorted(init)} that are not in the space-robot "
+                         f"design space for {num_joints} joints")
+    return DesignSpace(links + base + (mass,))
+
+
+def space_robot_design_space_at(design) -> DesignSpace:
+    """Eq. 5.21's space for ``design.nm`` joints, started at ``design`` (a
+    :class:`~warp_spacebot.design.RobotDesign`, e.g. a mission's Ta-DAH robot)."""
+    names = ["dx", "dy", "dz", "m_sc"] + [f"l{i + 1}" for i in range(design.nm)]
+    row = dict(zip(names, [*design.base_dims, design.base_mass, *design.link_lengths]))
+    space = space_robot_design_space(design.nm)
+    return space_robot_design_space(design.nm, {n: row[n] for n in space.names})
+
+
+def _space_robot_for_task(spec) -> DesignSpace:
+    """Eq. 5.21's space for a space-robot task: its joint count, started at its env config's
+    robot (the mission's Ta-DAH design unless the config says otherwise)."""
+    return space_robot_design_space_at(spec.make_env_cfg().resolved_design())
 
 
 #: Design space factory per env class name.
@@ -342,13 +380,23 @@ DESIGN_SPACES = {
 }
 
 
+#: Design space factories that need the task (its config: joint count, initial robot), by
+#: env class name; they take the registry's ``TaskSpec``.
+TASK_DESIGN_SPACES = {
+    "SpaceRobotEnv": _space_robot_for_task,
+}
+
+
 def design_space_for(task: str) -> DesignSpace:
     """The default design space of a registered task (by its env class)."""
     from warp_spacebot.envs.registry import get_task
 
-    cls = get_task(task).env_class
+    spec = get_task(task)
+    cls = spec.env_class
     for klass in cls.__mro__:
+        if klass.__name__ in TASK_DESIGN_SPACES:
+            return TASK_DESIGN_SPACES[klass.__name__](spec)
         if klass.__name__ in DESIGN_SPACES:
             return DESIGN_SPACES[klass.__name__]()
     raise ValueError(f"task {task!r} ({cls.__name__}) has no ORCHID design space; known env "
-                     f"classes: {sorted(DESIGN_SPACES)}")
+                     f"classes: {sorted({**DESIGN_SPACES, **TASK_DESIGN_SPACES})}")

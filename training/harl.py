@@ -4,8 +4,9 @@
   nominal morphology only and frozen (sec. 6.1).
 * :class:`ModificationActor`: the modification network ``pi_psi`` (sec. 6.1.1), an rsl_rl
   ``MLPModel`` whose input is ``s_bar = v (+) s (+) a_hat`` (eq. 6.1's conditioning); the critic
-  is a plain ``MLPModel`` on ``s (+) v``. Bound to an expert by :func:`modification_actor` and
-  selected by ``class_name`` (a class object), so rsl_rl's PPO trains it unchanged.
+  is a plain ``MLPModel`` on ``s (+) v``. Selected by ``class_name``
+  (:data:`MODIFICATION_ACTOR`), its frozen expert built from the actor config
+  (:func:`harl_rsl_rl_cfg`), so rsl_rl's PPO trains, saves and loads it unchanged.
 * :class:`MorphologyVecEnv`: the rsl_rl adapter whose resets draw each episode's morphology
   ``v_T`` (and failure mask) from a sampler (the adversary), and which records episode returns
   for the learning potential.
@@ -13,7 +14,9 @@
   ``design_low``/``design_high`` reset sampling), HARL-A (algorithm 3: the flow adversary of
   :mod:`warp_spacebot.training.flows` trained on learning potential), and the baselines PPO
   (random morphologies, no ``v`` input), HCP (``v`` in the observation) and HCP-A; optionally
-  the failure-mode variant (sec. 6.2.6).
+  the failure-mode variant (sec. 6.2.6). Interrupted runs resume from their log dir.
+* :func:`space_robot_setting`: the space robot's eq. 5.21 morphology within +-2 % of a design
+  (sec. 6.2.7), as config overrides.
 * :func:`evaluate_designs`: deterministic return per morphology (tables 6.2-6.5, figs. 6.4-6.5).
 
 Morphology ``v`` is the env's design columns ``columns`` (CartPole: ``[cart_mass [kg],
@@ -25,11 +28,12 @@ other columns stay at the nominal design. In the failure-mode variant ``v`` is a
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any
 
 import torch
 from rsl_rl.models import MLPModel
@@ -55,8 +59,11 @@ __all__ = [
     "HarlConfig",
     "HarlResult",
     "ModificationActor",
+    "MODIFICATION_ACTOR",
     "MorphologyVecEnv",
-    "modification_actor",
+    "expert_spec",
+    "build_expert",
+    "harl_rsl_rl_cfg",
     "train_expert",
     "load_expert",
     "rollout_returns",
@@ -67,6 +74,8 @@ __all__ = [
     "harl_config",
     "TINY_HARL",
     "run_harl",
+    "space_robot_setting",
+    "SPACE_ROBOT_MORPHOLOGY",
 ]
 
 #: ``--algo`` values: (uses the expert + modification network, uses the adversary, v input).
@@ -91,29 +100,66 @@ class ModificationActor(MLPModel):
 
     MLP input, in this order: ``normalise(cat(obs[g] for g in obs_groups["actor"]))`` followed
     by the frozen expert's deterministic action ``a_hat = expert(obs)`` (un-normalised, width
-    ``expert_action_dim``). With the actor groups ``("design", "policy")`` that is
-    ``v (+) s (+) a_hat`` exactly as in sec. 6.1.1; the failure-mode variant uses
-    ``("failure_mask", "policy")``. The expert reads its own groups (``"policy"``: the observation
-    with failed sensors zeroed) and is neither a submodule nor trained: it is not in this
-    model's ``state_dict`` or parameters. Output: the action for the robot with morphology v.
+    ``output_dim``: the expert acts in the same action space). With the actor groups
+    ``("design", "policy")`` that is ``v (+) s (+) a_hat`` exactly as in sec. 6.1.1; the
+    failure-mode variant uses ``("failure_mask", "policy")``. Output: the action for the robot
+    with morphology v.
 
-    Use :func:`modification_actor` to get a subclass bound to an expert.
+    Selected by name, ``class_name = "warp_spacebot.training.harl:ModificationActor"``, so an
+    rsl_rl config or checkpoint names it; :func:`harl_rsl_rl_cfg` writes the actor config. The
+    expert is built from the config at construction: ``expert_cfg`` is the expert's own rsl_rl
+    actor config (``class_name``, ``hidden_dims``, ``activation``, ``obs_normalization``,
+    ``distribution_cfg``) plus ``obs_groups``, the groups it reads (``["policy"]``: the
+    observation with failed sensors zeroed); its weights come from ``expert_checkpoint`` (an
+    rsl_rl ``model_<it>.pt``, its ``"actor_state_dict"``) or ``expert_state_dict``. The
+    expert is frozen (eval mode, no gradients) and held outside the module tree: it is not in
+    this model's ``state_dict``, parameters or ``train()`` switches, so rsl_rl's PPO trains and
+    checkpoints the modification network alone. ``to(device)`` moves it along. TorchScript /
+    ONNX export is not offered (rsl_rl's exporters copy a plain MLP and would drop the expert).
+
+    Args:
+        obs: Observation groups (rsl_rl passes them at construction).
+        obs_groups: rsl_rl's resolved observation sets.
+        obs_set: ``"actor"``.
+        output_dim: Action width A.
+        expert_cfg: The expert's actor config and ``obs_groups`` (see above).
+        expert_checkpoint: rsl_rl checkpoint with the expert's ``"actor_state_dict"``.
+        expert_state_dict: The expert's weights directly (exactly one of the two).
+        **kwargs: :class:`rsl_rl.models.MLPModel` options of the modification network.
     """
 
-    expert: ClassVar[MLPModel | None] = None
-    """The frozen expert (set by :func:`modification_actor`)."""
-
-    expert_action_dim: ClassVar[int] = 0
-    """Width of ``a_hat``."""
-
-    def __init__(self, obs: TensorDict, obs_groups: dict, obs_set: str, output_dim: int,
-                 **kwargs: Any) -> None:  # fmt: skip
-        if self.expert is None:
-            raise TypeError("ModificationActor needs an expert: use modification_actor(expert)")
+    def __init__(
+        self, obs: TensorDict, obs_groups: dict, obs_set: str, output_dim: int, *,
+        expert_cfg: Mapping[str, Any] | None = None, expert_checkpoint: str | None = None,
+        expert_state_dict: Mapping[str, torch.Tensor] | None = None, **kwargs: Any,
+    ) -> None:  # fmt: skip
+        if expert_cfg is None:
+            raise ValueError("ModificationActor: expert_cfg is required (the expert's rsl_rl "
+                             "actor config plus its obs_groups)")  # fmt: skip
+        if (expert_checkpoint is None) == (expert_state_dict is None):
+            raise ValueError(
+                "ModificationActor: give exactly one of expert_checkpoint (a path) and "
+                f"expert_state_dict; got expert_checkpoint={expert_checkpoint!r} and "
+                f"{'a' if expert_state_dict is not None else 'no'} expert_state_dict"
+            )
+        object.__setattr__(self, "_expert_dim", int(output_dim))  # read by _get_latent_dim
         super().__init__(obs, obs_groups, obs_set, output_dim, **kwargs)
+        # the expert's throw-away initialisation must not move the torch RNG stream that
+        # initialises the critic and samples the actions
+        with torch.random.fork_rng(devices=[]):
+            expert = build_expert(obs, output_dim, expert_cfg, checkpoint=expert_checkpoint,
+                                  state_dict=expert_state_dict)  # fmt: skip
+        object.__setattr__(self, "expert", expert)  # not a submodule: kept out of state_dict
 
     def _get_latent_dim(self) -> int:
-        return self.obs_dim + self.expert_action_dim
+        return self.obs_dim + self._expert_dim
+
+    def _apply(self, fn, recurse: bool = True):
+        super()._apply(fn, recurse)
+        expert = self.__dict__.get("expert")
+        if expert is not None:
+            expert._apply(fn, recurse)
+        return self
 
     def expert_action(self, obs: TensorDict) -> torch.Tensor:
         """``a_hat`` ``(B, A)``: the expert's deterministic action for the observation."""
@@ -125,48 +171,107 @@ class ModificationActor(MLPModel):
         latent = super().get_latent(obs, masks, hidden_state)
         return torch.cat([latent, self.expert_action(obs).to(latent.dtype)], dim=-1)
 
+    def as_jit(self):
+        """Not supported: rsl_rl's exporter copies a plain MLP and would drop the expert."""
+        raise NotImplementedError("ModificationActor cannot be exported with rsl_rl's JIT "
+                                  "exporter (the frozen expert is not part of the copy)")
 
-def modification_actor(expert: MLPModel, action_dim: int) -> type[ModificationActor]:
-    """A :class:`ModificationActor` subclass bound to ``expert`` (frozen here: eval mode, no
-    gradients); pass it as ``PPOConfig.actor_class``."""
-    expert.eval()
-    for p in expert.parameters():
+    def as_onnx(self, verbose: bool = False):
+        """Not supported (see :meth:`as_jit`)."""
+        raise NotImplementedError("ModificationActor cannot be exported with rsl_rl's ONNX "
+                                  "exporter (the frozen expert is not part of the copy)")
+
+
+#: ``class_name`` of the modification network in rsl_rl configs.
+MODIFICATION_ACTOR = f"{__name__}:ModificationActor"
+
+
+def _freeze(model: torch.nn.Module) -> torch.nn.Module:
+    model.eval()
+    for p in model.parameters():
         p.requires_grad_(False)
-    return type(
-        "BoundModificationActor",
-        (ModificationActor,),
-        {"expert": expert, "expert_action_dim": int(action_dim), "__module__": __name__},
-    )
+    return model
 
 
-def _nominal_overrides() -> dict[str, Any]:
-    return {"design_low": None, "design_high": None, "failure": FailureConfig()}
+def expert_spec(cfg: PPOConfig) -> dict[str, Any]:
+    """The ``expert_cfg`` of :class:`ModificationActor` for an expert trained with ``cfg``:
+    its rsl_rl actor config plus ``obs_groups`` (its actor groups). JSON-ready."""
+    return {"obs_groups": list(cfg.actor_obs_groups), **jsonable(to_rsl_rl(cfg)["actor"])}
+
+
+def build_expert(
+    obs: TensorDict, output_dim: int, spec: Mapping[str, Any], *,
+    checkpoint: str | None = None, state_dict: Mapping[str, torch.Tensor] | None = None,
+) -> MLPModel:  # fmt: skip
+    """The frozen expert actor described by ``spec`` (:func:`expert_spec`) with the weights of
+    ``checkpoint`` (an rsl_rl ``model_<it>.pt``) or ``state_dict``."""
+    from rsl_rl.utils import resolve_class
+
+    spec = dict(spec)
+    groups = list(spec.pop("obs_groups", ["policy"]))
+    spec.setdefault("class_name", "MLPModel")
+    cls, kw = resolve_class(spec)
+    device = next(iter(obs.values())).device
+    expert = cls(obs, {"expert": groups}, "expert", int(output_dim), **kw).to(device)
+    if checkpoint is not None:
+        if not os.path.isfile(checkpoint):
+            raise ValueError(f"expert_checkpoint={checkpoint!r} is not a file; allowed: an "
+                             "rsl_rl checkpoint (model_<it>.pt) of the expert")  # fmt: skip
+        state_dict = torch.load(checkpoint, weights_only=False, map_location=device)
+        state_dict = state_dict["actor_state_dict"]
+    expert.load_state_dict(state_dict)
+    return _freeze(expert)
+
+
+def harl_rsl_rl_cfg(
+    ppo: PPOConfig, expert_cfg: Mapping[str, Any] | None = None, *,
+    expert_checkpoint: str | None = None,
+    expert_state_dict: Mapping[str, torch.Tensor] | None = None,
+) -> dict[str, Any]:  # fmt: skip
+    """rsl_rl ``train_cfg`` of ``ppo`` whose actor is the :class:`ModificationActor` on the
+    expert ``expert_cfg`` (with ``expert_checkpoint`` or ``expert_state_dict``); without
+    ``expert_cfg`` the plain :func:`~warp_spacebot.training.ppo.to_rsl_rl`."""
+    cfg = to_rsl_rl(ppo)
+    if expert_cfg is not None:
+        cfg["actor"].update(class_name=MODIFICATION_ACTOR, expert_cfg=dict(expert_cfg))
+        if expert_checkpoint is not None:
+            cfg["actor"]["expert_checkpoint"] = str(expert_checkpoint)
+        if expert_state_dict is not None:
+            cfg["actor"]["expert_state_dict"] = expert_state_dict
+    return cfg
+
+
+def _nominal_overrides(env_overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Env overrides of the nominal morphology: ``env_overrides`` (the task setting, e.g. the
+    space robot's quick-budget env) without design sampling or sensor failures."""
+    return {**dict(env_overrides or {}), "design_low": None, "design_high": None,
+            "failure": FailureConfig()}  # fmt: skip
 
 
 def train_expert(
-    task: str, cfg: PPOConfig, iterations: int, *, log_dir: str | None = None
-) -> OnPolicyRunner:
+    task: str, cfg: PPOConfig, iterations: int, *, log_dir: str | None = None,
+    env_overrides: Mapping[str, Any] | None = None,
+) -> OnPolicyRunner:  # fmt: skip
     """Train the expert with PPO on ``task`` at its nominal design (no design sampling, no
-    failures); checkpoints go to ``log_dir`` (``model_<it>.pt``) when given."""
+    failures; ``env_overrides`` otherwise); checkpoints go to ``log_dir`` (``model_<it>.pt``,
+    the last one ``model_<iterations - 1>.pt``) when given."""
     from warp_spacebot.training.ppo import make_runner
 
-    runner = make_runner(task, cfg, log_dir=log_dir, env_overrides=_nominal_overrides())
+    runner = make_runner(task, cfg, log_dir=log_dir,
+                         env_overrides=_nominal_overrides(env_overrides))  # fmt: skip
     runner.learn(num_learning_iterations=iterations)
     return runner
 
 
-def load_expert(task: str, cfg: PPOConfig, checkpoint: str) -> MLPModel:
+def load_expert(
+    task: str, cfg: PPOConfig, checkpoint: str, *,
+    env_overrides: Mapping[str, Any] | None = None,
+) -> MLPModel:  # fmt: skip
     """The expert actor of a PPO ``checkpoint`` (trained with ``cfg`` on ``task``), frozen."""
-    from warp_spacebot.training.ppo import make_runner
-
-    runner = make_runner(task, dataclasses.replace(cfg, num_envs=1),
-                         env_overrides=_nominal_overrides())  # fmt: skip
-    runner.load(checkpoint)
-    actor = runner.alg.actor
-    actor.eval()
-    for p in actor.parameters():
-        p.requires_grad_(False)
-    return actor
+    spec = get_task(task)
+    env = spec.make_env(num_envs=1, seed=cfg.seed, **_nominal_overrides(env_overrides))
+    obs = TensorDict(env.get_observations(), batch_size=[1])
+    return build_expert(obs, env.num_actions, expert_spec(cfg), checkpoint=checkpoint)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -296,6 +401,7 @@ def evaluate_designs(
     failure_samples: torch.Tensor | None = None,
     seed: int = 12345,
     max_steps: int | None = None,
+    env_overrides: Mapping[str, Any] | None = None,
 ) -> torch.Tensor:
     """Deterministic return of ``policy`` on each morphology, ``(M,)``.
 
@@ -307,10 +413,11 @@ def evaluate_designs(
         failure_samples: ``(M, O)`` in [0, 1]; entries <= 0.5 disable sensors.
         seed: Env seed (initial states).
         max_steps: Episode cap [steps] (default the task's).
+        env_overrides: Env config fields of the setting (:attr:`HarlConfig.env_overrides`).
     """
     designs = torch.as_tensor(designs, dtype=torch.float64)
     m = designs.shape[0]
-    env = get_task(task).make_env(num_envs=m, seed=seed, **_nominal_overrides())
+    env = get_task(task).make_env(num_envs=m, seed=seed, **_nominal_overrides(env_overrides))
     full = env.design
     full[:, list(columns)] = designs.to(full.dtype)
     env.set_design(full)
@@ -368,7 +475,8 @@ class HarlConfig:
     """PPO iterations of the expert at the nominal design."""
 
     expert_checkpoint: str | None = None
-    """Load the expert from this PPO checkpoint instead of training it."""
+    """Load the expert from this PPO checkpoint (rsl_rl ``model_<it>.pt`` of a run with
+    ``expert_ppo``'s network) instead of training it."""
 
     system_updates: int = 10
     """Outer updates o of algorithm 3."""
@@ -407,13 +515,27 @@ class HarlConfig:
     adversary update): resets then cost no flow inversion."""
 
     eval_designs: int = 500
-    """Size of the fixed seeded test set."""
+    """Size of the fixed seeded test set (sec. 6.2.2: 500)."""
 
     seed: int = 0
     """Seeds torch, the envs and the samplers."""
 
+    env_overrides: Mapping[str, Any] = field(default_factory=dict)
+    """Env config fields of the setting, applied to every env of the run (policy, expert,
+    learning-potential copies, evaluation), e.g. the space robot's quick-budget env of
+    :func:`space_robot_setting`. Design sampling and failures stay HARL's."""
+
+    obs_groups_extra: tuple[str, ...] = ()
+    """Observation groups read after ``"policy"`` by the policy, the critic and the expert
+    (e.g. the space robot's ``"target"``; the env must offer them)."""
+
     def __post_init__(self) -> None:
         check_field(self, "algo", self.algo in ALGOS, f"one of {tuple(ALGOS)}")
+        check_field(self, "env_overrides", isinstance(self.env_overrides, Mapping),
+                    "a mapping of env config fields")  # fmt: skip
+        check_field(self, "obs_groups_extra", isinstance(self.obs_groups_extra, tuple)
+                    and all(isinstance(g, str) for g in self.obs_groups_extra),
+                    "a tuple of observation-group names")  # fmt: skip
         ok = len(self.columns) == len(self.low) == len(self.high) and all(
             lo < hi for lo, hi in zip(self.low, self.high)
         )
@@ -432,10 +554,12 @@ def harl_config(task: str = "CartPoleSameMaterial-Thesis-v0", algo: str = "harl"
                 preset: str = "quick", **overrides: Any) -> HarlConfig:  # fmt: skip
     """Preset configs (CartPole pole length in [0.5, 10] unless overridden).
 
-    ``quick``: 100 PPO iterations of 2048 steps for the policy; measured on one core: HARL
-    15 s, HARL-A 142 s (the F = 15 learning-potential copies per update dominate). ``thesis``:
-    sec. 6.1.3's values (lr 7e-4, F = 15, n = 64) and about 1e6 policy steps (the copies'
-    steps come on top). Other fields: ``overrides`` (``dataclasses.replace``).
+    ``quick``: 100 PPO iterations of 2048 steps for the policy, the test set of sec. 6.2.2
+    (500 morphologies; a batched 500-env cart-pole episode costs about 0.3 s). Measured on
+    one core of a busy 2-core machine (cart mass and pole length, seed 0): HARL 29 s, HARL-A
+    190 s (the F = 15 learning-potential copies per update dominate). ``thesis``: sec.
+    6.1.3's values (lr 7e-4, F = 15, n = 64) and about 1e6 policy steps (the copies' steps
+    come on top). Other fields: ``overrides`` (``dataclasses.replace``).
     """
     base = get_task(task).make_train_cfg()
     expert = dataclasses.replace(base, seed=overrides.get("seed", 0))
@@ -443,7 +567,7 @@ def harl_config(task: str = "CartPoleSameMaterial-Thesis-v0", algo: str = "harl"
         cfg = HarlConfig(
             task=task, algo=algo, ppo=dataclasses.replace(base, learning_rate=7e-4),
             expert_ppo=expert, expert_iterations=40, system_updates=20, policy_iterations=5,
-            adversary_pairs=15, lp_iterations=2, eval_designs=64,
+            adversary_pairs=15, lp_iterations=2,
         )  # fmt: skip
     elif preset == "thesis":
         ppo = dataclasses.replace(base, learning_rate=7e-4, schedule="fixed")
@@ -454,6 +578,107 @@ def harl_config(task: str = "CartPoleSameMaterial-Thesis-v0", algo: str = "harl"
     else:
         raise ValueError(f"preset={preset!r} is invalid; allowed: 'quick', 'thesis'")
     return dataclasses.replace(cfg, **overrides)
+
+
+#: The space robot's morphology v (eq. 5.21), by env design-column name.
+SPACE_ROBOT_MORPHOLOGY: tuple[str, ...] = ("l2", "l3", "l4", "dx", "dy", "dz", "m_sc")
+
+
+def _space_robot_quick_env(task: str) -> dict[str, Any]:
+    """Env overrides that let PPO learn the space-robot sub-missions in a few minutes on a CPU:
+    the easy settings of the ORCHID mission runs (ours, not the thesis's; 50 N thrusters, a
+    passive arm, 5 RK4 substeps per action, 50-step episodes, the ``"target"`` group, and a
+    1 m start where the straight-line start is collision-free), one table for both:
+    :data:`~warp_spacebot.training.orchid_mission.EASY_ENV` and ``EASY_START``."""
+    from warp_spacebot.training.orchid_mission import EASY_ENV, EASY_START
+
+    _, mission, sub_mission = task.split("/")
+    start = EASY_START.get(mission.replace("-", "_"), {}).get(sub_mission, {})
+    return {**EASY_ENV, **start}
+
+
+def space_robot_setting(
+    task: str = "space-robot/inner-bp/relocate", design: Mapping[str, float] | None = None,
+    fraction: float = 0.02, *, quick: bool = True,
+) -> dict[str, Any]:  # fmt: skip
+    """HARL-A on the space robot (sec. 6.2.7): every entry of v = [l2, l3, l4, dx, dy, dz,
+    m_sc] (eq. 5.21) within ``+-fraction`` of a design; :class:`HarlConfig` overrides.
+
+    Use as ``harl_config(algo="harl-a", **space_robot_setting())`` (or
+    ``dataclasses.replace(cfg, **...)``).
+
+    Args:
+        task: A registered space-robot task (``space-robot/<mission>/<sub-mission>``).
+        design: The centre design as ``{env design-column name: value}`` (names as
+            ``SpaceRobotEnv.design_names``: ``dx, dy, dz [m], m_sc [kg], l1..l<Nm> [m]``;
+            e.g. an ORCHID result); columns not named keep the env's. ``None``: the env's
+            nominal design. A given design also becomes the env's (and the expert's)
+            nominal design, through ``env_overrides["design"]``.
+        fraction: Half-width of the range relative to the design [-], in (0, 1); thesis 0.02.
+        quick: Add the quick-budget env (:func:`_space_robot_quick_env`, with the ``"target"``
+            group), small PPO configs for the policy and the expert and a short schedule;
+            ``False``: the thesis env (200-step episodes, the task's PPO config).
+
+    Returns:
+        ``task``, ``columns`` (the env columns of eq. 5.21's entries, in that order), ``low``
+        and ``high`` (``design * (1 -+ fraction)``), ``env_overrides``, ``lp_episode_steps``
+        (None: the env's episodes) and, with ``quick``, ``obs_groups_extra``, ``ppo``,
+        ``expert_ppo``, ``expert_iterations``, ``system_updates``, ``policy_iterations``,
+        ``lp_steps_per_env``, ``lp_iterations``.
+
+    Measured with ``quick`` on inner-BP relocate (seed 0, one core of a busy machine, 500 test
+    designs): HARL 33 s, mean return -80.3; HARL-A 78 s, -80.9; their frozen expert (30 PPO
+    iterations) -81.5. A smoke-scale setting, not table 6.5: +-2 % designs barely change
+    relocate, and this budget does not solve it (the arm is passive, the base flies).
+    """
+    ok = isinstance(fraction, (int, float)) and 0.0 < fraction < 1.0
+    if not ok:
+        raise ValueError(f"fraction={fraction!r} is invalid; allowed: a number in (0, 1)")
+    spec = get_task(task)
+    if not (isinstance(task, str) and task.startswith("space-robot/") and task.count("/") == 2):
+        raise ValueError(f"task={task!r} is invalid; allowed: a space-robot task "
+                         "(space-robot/<mission>/<sub-mission>)")
+    env_over = _space_robot_quick_env(task) if quick else {}
+    try:
+        probe = spec.make_env(num_envs=1, **_nominal_overrides(env_over))
+    except ValueError as exc:
+        raise ValueError(f"task={task!r} is not a space-robot task ({exc})") from None
+    names = tuple(getattr(probe, "design_names", ()))
+    if not hasattr(probe, "robot_design") or not set(SPACE_ROBOT_MORPHOLOGY) <= set(names):
+        raise ValueError(f"task={task!r} is invalid; allowed: a space-robot task whose design "
+                         f"has the columns {SPACE_ROBOT_MORPHOLOGY}")  # fmt: skip
+    nominal = dict(zip(names, probe.design[0].tolist()))
+    if design is not None:
+        design = {str(k): float(v) for k, v in dict(design).items()}
+        nm = probe.robot_design.nm
+        settable = ["dx", "dy", "dz", "m_sc", *(f"l{i + 1}" for i in range(nm))]
+        unknown = sorted(set(design) - set(settable))
+        if unknown:
+            raise ValueError(f"design has unknown entries {unknown}; allowed: {settable}")
+        nominal.update(design)
+        env_over["design"] = probe.robot_design.replace(
+            base_dims=(nominal["dx"], nominal["dy"], nominal["dz"]),
+            base_mass=nominal["m_sc"],
+            link_lengths=tuple(nominal[f"l{i + 1}"] for i in range(nm)),
+        )
+    centre = [nominal[n] for n in SPACE_ROBOT_MORPHOLOGY]
+    out: dict[str, Any] = {
+        "task": task,
+        "columns": tuple(names.index(n) for n in SPACE_ROBOT_MORPHOLOGY),
+        "low": tuple(c * (1.0 - fraction) for c in centre),
+        "high": tuple(c * (1.0 + fraction) for c in centre),
+        "env_overrides": env_over,
+        "lp_episode_steps": None,  # the cart-pole's 250-step cap would lengthen 50/200 steps
+    }
+    if quick:
+        small = PPOConfig(num_envs=64, num_steps_per_env=50, save_interval=1000,
+                          actor_hidden_dims=(32, 32), critic_hidden_dims=(32, 32),
+                          init_noise_std=0.5, entropy_coef=0.0, learning_rate=3e-3,
+                          num_learning_epochs=4, num_mini_batches=4)  # fmt: skip
+        out.update(obs_groups_extra=("target",), ppo=small, expert_ppo=small,
+                   expert_iterations=30, system_updates=8, policy_iterations=4,
+                   lp_steps_per_env=50, lp_iterations=2)  # fmt: skip
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -469,8 +694,9 @@ class HarlResult:
         runner: The trained policy's ``OnPolicyRunner``.
         expert: The frozen expert actor (None for PPO/HCP/HCP-A without one).
         flow: The adversary (adversarial algos only).
-        history: Per outer update: iteration, wall time, l_p pairs.
-        seconds: Wall time [s].
+        history: Per outer update: iteration, wall time since the start [s] (a resumed run
+            counts on from the interrupted one's), l_p pairs.
+        seconds: Wall time of the whole training [s] (all calls of a resumed run).
     """
 
     runner: OnPolicyRunner
@@ -481,18 +707,29 @@ class HarlResult:
 
 
 def _groups(cfg: HarlConfig) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """Actor and critic obs groups: v (+) s (thesis order) or s alone (PPO)."""
+    """Actor and critic obs groups: v (+) s (thesis order) or s alone (PPO); the setting's
+    :attr:`HarlConfig.obs_groups_extra` belong to s."""
     v = "failure_mask" if cfg.failure_modes else "design"
+    extra = tuple(cfg.obs_groups_extra)
     if not ALGOS[cfg.algo][2]:
-        return ("policy",), ("critic",)
-    return (v, "policy"), ("critic", v)
+        return ("policy", *extra), ("critic", *extra)
+    return (v, "policy", *extra), ("critic", *extra, v)
+
+
+def _expert_ppo(cfg: HarlConfig) -> PPOConfig:
+    """The expert's PPO config: ``cfg.expert_ppo`` reading s (``"policy"`` and the extras)."""
+    extra = tuple(cfg.obs_groups_extra)
+    return dataclasses.replace(cfg.expert_ppo, actor_obs_groups=("policy", *extra),
+                               critic_obs_groups=("critic", *extra))  # fmt: skip
 
 
 def _env_overrides(cfg: HarlConfig, num_envs: int, seed: int, uniform: bool) -> dict[str, Any]:
     spec = get_task(cfg.task)
-    over: dict[str, Any] = {"num_envs": num_envs, "seed": seed, **_nominal_overrides()}
+    over: dict[str, Any] = {"num_envs": num_envs, "seed": seed,
+                            **_nominal_overrides(cfg.env_overrides)}  # fmt: skip
     if uniform and not cfg.failure_modes:
-        nominal = list(spec.make_env(num_envs=1, **_nominal_overrides()).design[0].tolist())
+        probe = spec.make_env(num_envs=1, **_nominal_overrides(cfg.env_overrides))
+        nominal = list(probe.design[0].tolist())
         lo, hi = list(nominal), list(nominal)
         for c, a, b in zip(cfg.columns, cfg.low, cfg.high):
             lo[c], hi[c] = a, b
@@ -566,21 +803,81 @@ def estimate_learning_potential(
     return float(learning_potential(rets)), len(rets)
 
 
-def _resolve_expert(cfg: HarlConfig, log_dir: str | None) -> MLPModel:
+#: Files of a run's log dir that :func:`train_harl` resumes from (besides rsl_rl's
+#: ``model_<it>.pt`` and ``adversary_<o>.pt``): written last in every outer update.
+PROGRESS_FILE = "progress.pt"
+
+
+def _expert_dir(log_dir: str) -> str:
+    return os.path.join(log_dir, "expert")
+
+
+def _resolve_expert(
+    cfg: HarlConfig, log_dir: str | None, expert: torch.nn.Module | None, resume: bool
+) -> tuple[MLPModel | torch.nn.Module, dict[str, Any]]:  # fmt: skip
+    """The frozen expert and the :class:`ModificationActor` keywords that rebuild it.
+
+    Order: ``expert`` given (saved as ``expert/expert.pt`` under ``log_dir`` so the run's
+    config names a file); ``cfg.expert_checkpoint``; with ``resume``, the expert of an earlier
+    call with this ``log_dir`` (``expert/expert.pt``, or the last checkpoint of a complete
+    expert run, ``expert/model_<expert_iterations - 1>.pt``); else trained here.
+    """
+    spec = expert_spec(_expert_ppo(cfg))
+    over = cfg.env_overrides
+    if expert is not None:
+        _freeze(expert)
+        if log_dir is None:
+            return expert, {"expert_cfg": spec, "expert_state_dict": expert.state_dict()}
+        path = os.path.join(_expert_dir(log_dir), "expert.pt")
+        with atomic_path(path) as tmp:
+            torch.save({"actor_state_dict": expert.state_dict()}, tmp)
+        return expert, {"expert_cfg": spec, "expert_checkpoint": path}
     if cfg.expert_checkpoint is not None:
-        return load_expert(cfg.task, cfg.expert_ppo, cfg.expert_checkpoint)
-    sub = None if log_dir is None else os.path.join(log_dir, "expert")
-    runner = train_expert(cfg.task, cfg.expert_ppo, cfg.expert_iterations, log_dir=sub)
-    actor = runner.alg.actor
-    actor.eval()
-    for p in actor.parameters():
-        p.requires_grad_(False)
-    return actor
+        path = cfg.expert_checkpoint
+        return (load_expert(cfg.task, _expert_ppo(cfg), path, env_overrides=over),
+                {"expert_cfg": spec, "expert_checkpoint": path})  # fmt: skip
+    sub = None if log_dir is None else _expert_dir(log_dir)
+    last = None if sub is None else os.path.join(sub, f"model_{cfg.expert_iterations - 1}.pt")
+    if resume and sub is not None:
+        for path in (os.path.join(sub, "expert.pt"), last):  # given before, or trained here
+            if os.path.isfile(path):
+                return (load_expert(cfg.task, _expert_ppo(cfg), path, env_overrides=over),
+                        {"expert_cfg": spec, "expert_checkpoint": path})  # fmt: skip
+    runner = train_expert(cfg.task, _expert_ppo(cfg), cfg.expert_iterations, log_dir=sub,
+                          env_overrides=over)  # fmt: skip
+    actor = _freeze(runner.alg.actor)
+    if last is not None:
+        return actor, {"expert_cfg": spec, "expert_checkpoint": last}
+    return actor, {"expert_cfg": spec, "expert_state_dict": actor.state_dict()}
+
+
+def _comparable(cfg: HarlConfig) -> dict[str, Any]:
+    """``cfg`` as JSON, less what a resumed run may change (the number of outer updates)."""
+    d = json.loads(json.dumps(jsonable(cfg)))
+    d.pop("system_updates")
+    return d
+
+
+def _load_progress(cfg: HarlConfig, log_dir: str) -> dict[str, Any] | None:
+    """The saved progress of an interrupted run in ``log_dir`` (None: nothing to resume);
+    ``ValueError`` if that run was configured differently."""
+    path = os.path.join(log_dir, PROGRESS_FILE)
+    if not os.path.isfile(path):
+        return None
+    state = torch.load(path, weights_only=False)
+    saved, now = state["config"], _comparable(cfg)
+    if saved != now:
+        diff = sorted(k for k in set(saved) | set(now) if saved.get(k) != now.get(k))
+        raise ValueError(
+            f"log_dir={log_dir!r} holds a run with a different config (fields {diff}); "
+            "allowed: the same config (system_updates may grow), resume=False, or another dir"
+        )
+    return state
 
 
 def train_harl(
     cfg: HarlConfig, *, log_dir: str | None = None, expert: MLPModel | None = None,
-    progress: Callable[[dict[str, Any]], None] | None = None,
+    progress: Callable[[dict[str, Any]], None] | None = None, resume: bool = True,
 ) -> HarlResult:  # fmt: skip
     """Train ``cfg.algo`` (algorithm 3 for the adversarial ones).
 
@@ -591,26 +888,42 @@ def train_harl(
     comment: "when training the adversary sample v from a random distribution"), positive
     weights, multinomial resampling and ``adversary_epochs`` epochs of eq. 6.11.
 
+    Checkpoints and resuming: after outer update o the log dir holds rsl_rl's
+    ``model_<it>.pt`` (it = PPO iterations so far - 1; PPO iteration indices run 0, 1, ...
+    without repeats), the flow and its Adam state as ``adversary_<o>.pt``
+    (``{"flow_state_dict", "optimizer_state_dict"}``), ``history.json`` and, written last,
+    ``progress.pt`` (history, RNG states, config). With ``resume`` and a log dir holding an
+    interrupted run of the same config (``system_updates`` may differ), training continues
+    after its last complete outer update: policy, critic and PPO optimizer from its
+    ``model_<it>.pt``, the flow and its optimizer, the history and the RNG states, and the
+    expert from its checkpoint (the run's expert run under ``expert/`` instead of retraining).
+    The envs start fresh episodes, so a resumed run is not bit-identical to an uninterrupted
+    one. A run that was complete returns at once.
+
     Args:
         cfg: The run.
-        log_dir: rsl_rl logs and checkpoints (``model_<it>.pt``), ``config.json``, the expert's
-            run under ``expert/`` and the flow as ``adversary_<o>.pt``.
-        expert: A frozen expert actor to use (else loaded or trained as ``cfg`` says).
+        log_dir: rsl_rl logs and checkpoints, ``config.json`` (the resolved configs and the
+            policy's rsl_rl cfg), the expert's run under ``expert/``, the flow, the progress.
+        expert: A frozen expert actor to use (else loaded or trained as ``cfg`` says); it must
+            match ``cfg.expert_ppo``'s network.
         progress: Called with each outer update's history entry.
+        resume: Continue an interrupted run found in ``log_dir`` (False: start afresh there).
     """
     t0 = time.perf_counter()
     torch.manual_seed(cfg.seed)
     use_expert, adversarial, _ = ALGOS[cfg.algo]
     spec = get_task(cfg.task)
-    if use_expert and expert is None:
-        expert = _resolve_expert(cfg, log_dir)
+    state = _load_progress(cfg, log_dir) if (resume and log_dir is not None) else None
+    expert_kw: dict[str, Any] | None = None
+    if use_expert:
+        expert, expert_kw = _resolve_expert(cfg, log_dir, expert, resume)
     actor_groups, critic_groups = _groups(cfg)
     ppo = dataclasses.replace(
         cfg.ppo, seed=cfg.seed, actor_obs_groups=actor_groups, critic_obs_groups=critic_groups
     )
-    probe = spec.make_env(num_envs=1, **_nominal_overrides())
     if use_expert:
-        ppo = dataclasses.replace(ppo, actor_class=modification_actor(expert, probe.num_actions))
+        ppo = dataclasses.replace(ppo, actor_class=MODIFICATION_ACTOR)
+    probe = spec.make_env(num_envs=1, **_nominal_overrides(cfg.env_overrides))
     gen = torch.Generator().manual_seed(cfg.seed + 7)
     flow: MorphologyFlow | None = None
     if cfg.failure_modes:
@@ -622,20 +935,36 @@ def train_harl(
         torch.manual_seed(cfg.seed)
         flow = make_adversary_flow(low, high).double()
         flow_opt = torch.optim.Adam(flow.parameters(), lr=cfg.adversary_lr)
-
         pool = _Pool(flow, cfg.sample_pool, gen)
-        draw = pool.draw
-
-        sampler, failure_sampler = (None, draw) if cfg.failure_modes else (draw, None)
+        sampler, failure_sampler = (None, pool.draw) if cfg.failure_modes else (pool.draw, None)
+    history: list[dict[str, Any]] = []
+    if state is not None:
+        history = list(state["history"])
+        t0 -= history[-1]["seconds"]  # wall times count on from the interrupted run's
+        if adversarial and history:
+            saved = torch.load(os.path.join(log_dir, f"adversary_{len(history) - 1}.pt"),
+                               weights_only=False)  # fmt: skip
+            flow.load_state_dict(saved["flow_state_dict"])
+            flow_opt.load_state_dict(saved["optimizer_state_dict"])
     env = spec.make_env(**_env_overrides(cfg, ppo.num_envs, cfg.seed, uniform=not adversarial))
     venv = MorphologyVecEnv(env, cfg.columns, sampler=sampler, failure_sampler=failure_sampler)
+    train_cfg = harl_rsl_rl_cfg(ppo, **(expert_kw or {}))
     if log_dir is not None:
         os.makedirs(log_dir, exist_ok=True)
+        shown = {k: v for k, v in train_cfg["actor"].items() if k != "expert_state_dict"}
         write_json(os.path.join(log_dir, "config.json"),
-                   {"harl": jsonable(cfg), "policy_ppo": jsonable(ppo)})  # fmt: skip
-    runner = OnPolicyRunner(venv, to_rsl_rl(ppo), log_dir=log_dir, device=ppo.device)
+                   {"harl": jsonable(cfg), "policy_ppo": jsonable(ppo),
+                    "policy_actor": jsonable(shown)})  # fmt: skip
+    runner = OnPolicyRunner(venv, train_cfg, log_dir=log_dir, device=ppo.device)
+    if state is not None and history:
+        print(f"HARL: resuming {log_dir} after outer update {len(history)} of "
+              f"{cfg.system_updates} ({history[-1]['iteration']} PPO iterations)")  # fmt: skip
+        runner.load(os.path.join(log_dir, f"model_{history[-1]['iteration'] - 1}.pt"))
+        runner.current_learning_iteration += 1
+        torch.set_rng_state(state["torch_rng_state"])
+        gen.set_state(state["generator_state"])
     lp_runner = None
-    if adversarial:
+    if adversarial and len(history) < cfg.system_updates:
         lp_ppo = dataclasses.replace(ppo, num_envs=cfg.lp_num_envs, check_for_nan=False,
                                      num_steps_per_env=cfg.lp_steps_per_env)  # fmt: skip
         lp_over = _env_overrides(cfg, cfg.lp_num_envs, cfg.seed + 1, False)
@@ -643,11 +972,14 @@ def train_harl(
             lp_over["max_episode_steps"] = cfg.lp_episode_steps
         lp_env = spec.make_env(**lp_over)
         lp_venv = MorphologyVecEnv(lp_env, cfg.columns, record=True, gamma=ppo.gamma)
-        lp_runner = OnPolicyRunner(lp_venv, to_rsl_rl(lp_ppo), log_dir=None, device=ppo.device)
+        lp_cfg = harl_rsl_rl_cfg(lp_ppo, **(expert_kw or {}))
+        lp_runner = OnPolicyRunner(lp_venv, lp_cfg, log_dir=None, device=ppo.device)
         proposal = _uniform_sampler(low, high, gen)
-    history: list[dict[str, Any]] = []
-    for o in range(cfg.system_updates):
+    for o in range(len(history), cfg.system_updates):
         runner.learn(num_learning_iterations=cfg.policy_iterations)
+        # rsl_rl ends a learn() on the index of its last iteration and starts the next learn()
+        # there again; step past it so indices (and checkpoint names) never repeat
+        runner.current_learning_iteration += 1
         entry: dict[str, Any] = {"update": o, "iteration": runner.current_learning_iteration}
         if adversarial:
             vs = proposal(cfg.adversary_pairs)
@@ -671,12 +1003,25 @@ def train_harl(
                                         "p": flow.log_prob(grid).exp().tolist()}  # fmt: skip
             if log_dir is not None:
                 with atomic_path(os.path.join(log_dir, f"adversary_{o}.pt")) as tmp:
-                    torch.save(flow.state_dict(), tmp)
+                    torch.save({"flow_state_dict": flow.state_dict(),
+                                "optimizer_state_dict": flow_opt.state_dict()}, tmp)  # fmt: skip
         entry["seconds"] = time.perf_counter() - t0
         history.append(entry)
+        if log_dir is not None:
+            _save_progress(cfg, log_dir, history, gen)
         if progress is not None:
             progress(entry)
     return HarlResult(runner, expert, flow, history, time.perf_counter() - t0)
+
+
+def _save_progress(cfg: HarlConfig, log_dir: str, history: list[dict[str, Any]],
+                   gen: torch.Generator) -> None:  # fmt: skip
+    """``history.json`` (to read) and ``progress.pt`` (to resume; the commit point)."""
+    write_json(os.path.join(log_dir, "history.json"), history)
+    state = {"config": _comparable(cfg), "history": history,
+             "torch_rng_state": torch.get_rng_state(), "generator_state": gen.get_state()}
+    with atomic_path(os.path.join(log_dir, PROGRESS_FILE)) as tmp:
+        torch.save(state, tmp)
 
 
 #: Overrides of the tiny-budget mode (a seconds-long smoke run of every stage).
@@ -688,7 +1033,8 @@ TINY_HARL: dict[str, Any] = {
 
 
 def run_harl(cfg: HarlConfig, out_dir: str, *, tiny: bool = False,
-             max_eval_steps: int | None = None) -> dict[str, Any]:  # fmt: skip
+             max_eval_steps: int | None = None, resume: bool = True,
+             show_progress: bool = True) -> dict[str, Any]:  # fmt: skip
     """Train ``cfg`` into ``out_dir`` and write ``report.json``; returns the report.
 
     ``out_dir`` receives ``config.json`` (resolved configs), rsl_rl's tensorboard logs and
@@ -699,15 +1045,27 @@ def run_harl(cfg: HarlConfig, out_dir: str, *, tiny: bool = False,
     ``report.json``: the mean deterministic
     return on the fixed seeded test set of ``cfg.eval_designs`` morphologies from the range
     (sec. 6.2.2) for the policy and, where there is one, the frozen expert, with the
-    per-morphology returns and the training history.
+    per-morphology returns and the training history. An ``out_dir`` holding an interrupted run
+    of ``cfg`` is resumed (``resume``, see :func:`train_harl`); a tqdm bar counts the outer
+    updates (``show_progress``).
     """
     if tiny:
         cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, **_TINY_PPO),
                                   expert_ppo=dataclasses.replace(cfg.expert_ppo, **_TINY_PPO),
                                   **TINY_HARL)  # fmt: skip
-    res = train_harl(cfg, log_dir=out_dir)
+    from tqdm.auto import tqdm
+
+    over = cfg.env_overrides
+    with tqdm(total=cfg.system_updates, desc=f"{cfg.algo} outer updates", unit="update",
+              disable=not show_progress) as bar:  # fmt: skip
+
+        def tick(entry: dict[str, Any]) -> None:
+            bar.n = entry["update"] + 1
+            bar.refresh()
+
+        res = train_harl(cfg, log_dir=out_dir, progress=tick, resume=resume)
     spec = get_task(cfg.task)
-    probe = spec.make_env(num_envs=1, **_nominal_overrides())
+    probe = spec.make_env(num_envs=1, **_nominal_overrides(over))
     steps = max_eval_steps or (50 if tiny else None)
     fail = None
     if cfg.failure_modes:
@@ -716,7 +1074,8 @@ def run_harl(cfg: HarlConfig, out_dir: str, *, tiny: bool = False,
     else:
         designs = test_designs(cfg.low, cfg.high, cfg.eval_designs)
     policy_ret = evaluate_designs(res.runner.get_inference_policy(), cfg.task, designs, cfg.columns,
-                                  failure_samples=fail, max_steps=steps)  # fmt: skip
+                                  failure_samples=fail, max_steps=steps,
+                                  env_overrides=over)  # fmt: skip
     report: dict[str, Any] = {
         "task": cfg.task, "algo": cfg.algo, "failure_modes": cfg.failure_modes, "seed": cfg.seed,
         "seconds": res.seconds,
@@ -731,7 +1090,8 @@ def run_harl(cfg: HarlConfig, out_dir: str, *, tiny: bool = False,
     if res.expert is not None:
         expert = res.expert
         expert_ret = evaluate_designs(lambda obs: expert(obs), cfg.task, designs, cfg.columns,
-                                      failure_samples=fail, max_steps=steps)  # fmt: skip
+                                      failure_samples=fail, max_steps=steps,
+                                      env_overrides=over)  # fmt: skip
         report.update(expert_mean_return=float(expert_ret.mean()),
                       expert_returns=expert_ret.tolist())  # fmt: skip
     if len(cfg.columns) == 1 and not cfg.failure_modes:  # figs. 6.4-6.5, beyond the range too
@@ -740,12 +1100,14 @@ def run_harl(cfg: HarlConfig, out_dir: str, *, tiny: bool = False,
                               dtype=torch.float64)[:, None]  # fmt: skip
         sweep = {"v": grid[:, 0].tolist(), "range": [lo, hi]}
         sweep[cfg.algo] = evaluate_designs(res.runner.get_inference_policy(), cfg.task, grid,
-                                           cfg.columns, max_steps=steps).tolist()  # fmt: skip
+                                           cfg.columns, max_steps=steps,
+                                           env_overrides=over).tolist()  # fmt: skip
         if res.expert is not None:
             sweep["expert"] = evaluate_designs(lambda obs: res.expert(obs), cfg.task, grid,
-                                               cfg.columns, max_steps=steps).tolist()  # fmt: skip
+                                               cfg.columns, max_steps=steps,
+                                               env_overrides=over).tolist()  # fmt: skip
         report["sweep"] = sweep
-        name = get_task(cfg.task).make_env(num_envs=1).design_names[cfg.columns[0]]
+        name = probe.design_names[cfg.columns[0]]
         _plot_sweep(os.path.join(out_dir, "return_vs_morphology.png"), sweep, name)
     dens = [h["density"] for h in res.history if "density" in h]
     if dens:

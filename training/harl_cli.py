@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 
 ALGO_CHOICES = ("harl-a", "harl", "hcp", "hcp-a", "ppo")
@@ -13,24 +14,60 @@ VARY = {
     "cart-pole": ((0, 1), (0.5, 0.5), (10.0, 10.0)),
 }
 
+#: ``--vary`` for the space robot (sec. 6.2.7): eq. 5.21's 7 entries within +-2 % of the design.
+SPACE_ROBOT_VARY = "design-2pct"
+
+#: The BipedalWalker module that defines ``morphology(dim, range_name)`` (table 6.1).
+BIPEDAL_MODULE = "warp_spacebot.envs.bipedal_walker"
+
+#: ``--vary leg-<dim>d-<range>``: whole legs (1-D) or each leg segment (8-D), ranges A, B, C.
+BIPEDAL_VARY = {f"leg-{d}d-{r}": (d, r) for d in (1, 8) for r in "ABC"}
+
+#: The task each ``--vary`` runs on when ``--task`` is not given.
+DEFAULT_TASK = {
+    **{k: "CartPoleSameMaterial-Thesis-v0" for k in VARY},
+    SPACE_ROBOT_VARY: "space-robot/inner-bp/relocate",
+    **{k: "BipedalWalker-Thesis-v0" for k in BIPEDAL_VARY},  # sec. 6.2.1: 250 steps
+}
+
+
+def _bipedal_available() -> bool:
+    # look for the file: find_spec on the submodule would import warp_spacebot.envs (and Warp)
+    # just to build the option list
+    spec = importlib.util.find_spec("warp_spacebot")
+    roots = list(spec.submodule_search_locations or []) if spec is not None else []
+    return any(os.path.isfile(os.path.join(r, "envs", "bipedal_walker.py")) for r in roots)
+
+
+def vary_choices() -> tuple[str, ...]:
+    """The ``--vary`` values: cart-pole, space robot and (once its module exists) BipedalWalker."""
+    legs = tuple(BIPEDAL_VARY) if _bipedal_available() else ()
+    return (*VARY, SPACE_ROBOT_VARY, *legs)
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The ``spacebot harl`` options."""
-    p.add_argument("--task", default="CartPoleSameMaterial-Thesis-v0", help="registered task")
+    p.add_argument("--task", default=None,
+                   help="registered task (default: the --vary setting's, "
+                        "CartPoleSameMaterial-Thesis-v0 for pole / cart-pole)")  # fmt: skip
     p.add_argument("--algo", default="harl-a", choices=ALGO_CHOICES,
                    help="harl-a / hcp-a: flow adversary on learning potential (sec. 6.1.2); "
                         "harl / hcp / ppo: morphology uniform per episode (sec. 6.2.3)")
     p.add_argument("--preset", default="quick", choices=("quick", "thesis"),
-                   help="budget: quick (about a minute) or thesis (sec. 6.1.3, 1e6 steps)")
-    p.add_argument("--vary", default="pole", choices=tuple(VARY),
-                   help="cart-pole morphology (table 6.1): pole length, or cart mass and pole "
-                        "length, in [0.5, 10]")
+                   help="budget: quick (minutes) or thesis (sec. 6.1.3, 1e6 steps)")
+    p.add_argument("--vary", default="pole", choices=vary_choices(),
+                   help="morphology: cart-pole pole length, or cart mass and pole length, in "
+                        "[0.5, 10] (table 6.1); design-2pct: the space robot's [l2, l3, l4, dx, "
+                        "dy, dz, m_sc] within +-2 %% (sec. 6.2.7); leg-<1|8>d-<A|B|C>: "
+                        "BipedalWalker leg scale, whole or per segment (table 6.1)")
     p.add_argument("--failure-modes", action="store_true",
                    help="sec. 6.2.6: vary which sensors fail instead of the morphology")
     p.add_argument("--expert-checkpoint", default=None,
                    help="PPO checkpoint of the expert (default: train it at the nominal design)")
     p.add_argument("--seed", type=int, default=0, help="seed of torch, envs and samplers")
     p.add_argument("--out", default="harl_runs", help="parent folder of the run's outputs")
+    p.add_argument("--no-resume", action="store_true",
+                   help="start afresh even if the run folder holds an interrupted run")
     p.add_argument("--tiny", action="store_true", help="a seconds-long smoke run")
 
 
@@ -43,21 +80,42 @@ def register(subparsers) -> None:
     p.set_defaults(func=_run)
 
 
+def setting(vary: str, task: str, preset: str) -> dict:
+    """The :func:`~warp_spacebot.training.harl.harl_config` overrides of ``--vary``."""
+    if vary in VARY:
+        columns, low, high = VARY[vary]
+        return {"task": task, "columns": columns, "low": low, "high": high}
+    if vary == SPACE_ROBOT_VARY:
+        from warp_spacebot.training.harl import space_robot_setting
+
+        return space_robot_setting(task, fraction=0.02, quick=preset == "quick")
+    if vary in BIPEDAL_VARY:
+        if not _bipedal_available():
+            raise ValueError(f"--vary {vary} needs {BIPEDAL_MODULE}, which is not installed")
+        import importlib
+
+        dim, name = BIPEDAL_VARY[vary]
+        columns, low, high = importlib.import_module(BIPEDAL_MODULE).morphology(dim, name)
+        return {"task": task, "columns": tuple(int(c) for c in columns),
+                "low": tuple(float(x) for x in low), "high": tuple(float(x) for x in high)}
+    raise ValueError(f"--vary {vary!r} is invalid; allowed: {vary_choices()}")
+
+
 def _run(args: argparse.Namespace) -> int:
     from warp_spacebot.training.harl import harl_config, run_harl
 
-    columns, low, high = VARY[args.vary]
-    cfg = harl_config(args.task, args.algo, args.preset, seed=args.seed,
-                      columns=columns, low=low, high=high,
+    task = args.task or DEFAULT_TASK[args.vary]
+    cfg = harl_config(algo=args.algo, preset=args.preset, seed=args.seed,
                       failure_modes=args.failure_modes,
-                      expert_checkpoint=args.expert_checkpoint)  # fmt: skip
+                      expert_checkpoint=args.expert_checkpoint,
+                      **setting(args.vary, task, args.preset))  # fmt: skip
     what = "failure" if args.failure_modes else args.vary
-    tag = f"{args.task}_{what}_{args.algo}_s{args.seed}"
+    tag = f"{task.replace('/', '-')}_{what}_{args.algo}_s{args.seed}"
     out = os.path.join(args.out, tag)
-    rep = run_harl(cfg, out, tiny=args.tiny)
+    rep = run_harl(cfg, out, tiny=args.tiny, resume=not args.no_resume)
     expert = rep.get("expert_mean_return")
     extra = "" if expert is None else f" (frozen expert {expert:.1f})"
-    print(f"{args.algo} on {args.task}: {rep['policy_iterations']} PPO iterations in "
+    print(f"{args.algo} on {task}: {rep['policy_iterations']} PPO iterations in "
           f"{rep['seconds']:.1f} s; mean return on {len(rep['returns'])} test morphologies "
           f"{rep['mean_return']:.1f}{extra}; report in {os.path.join(out, 'report.json')}")
     return 0

@@ -27,6 +27,13 @@ same sampled action is reproduced and the path ``da/ds`` of eq. 5.17 is in the g
 Direct loss J_vd (eq. 5.12): the mean over the episodes that ended during the rollout of
 ``log p(u) * A``, with ``A`` the episode return standardised over those episodes (the batch
 mean as a baseline, the std as a step-size normaliser; decision, see :class:`OrchidPPO`).
+
+Envs whose observation depends on the design and on per-step flags (the space robot: body
+poses from the design's kinematics, the attached payload, the grasp phase) offer
+``differentiable_observation(state, design, context)``, ``step_context()`` and
+``context_design(design, context)``: the adapter stores the flags as the ``"context"`` group
+and the re-simulation steps and observes every stored row with that row's flags (the
+hard-gated mission on top of this is :mod:`warp_spacebot.training.orchid_mission`).
 """
 
 from __future__ import annotations
@@ -58,18 +65,25 @@ from warp_spacebot.training.design_space import (
     DesignSpace,
     design_space_for,
 )
-from warp_spacebot.training.pid import PIDController, pid_spec_for
-from warp_spacebot.training.ppo import PPOConfig, jsonable, evaluate, to_rsl_rl
+from warp_spacebot.training.pid import (
+    PIDController,
+    evaluate_controller,
+    integrate_error,
+    pid_spec_for,
+)
+from warp_spacebot.training.ppo import PPOConfig, jsonable, to_rsl_rl
 
 __all__ = [
     "DesignVecEnv",
     "OrchidPPO",
     "OrchidConfig",
+    "DesignUpdateConfig",
     "OrchidResult",
     "orchid_config",
     "make_orchid_runner",
     "train_orchid",
     "differentiable_observation",
+    "differentiable_groups",
     "plot_design_trajectory",
     "rsl_rl_cfg",
     "run",
@@ -108,19 +122,48 @@ def _observe_kernel(env: BatchedEnv):
     )
 
 
-def differentiable_observation(env: BatchedEnv, state: torch.Tensor) -> torch.Tensor:
+def differentiable_observation(
+    env: BatchedEnv,
+    state: torch.Tensor,
+    design: torch.Tensor | None = None,
+    context: torch.Tensor | None = None,
+) -> torch.Tensor:
     """The env's full (critic) observation of ``state``, differentiable in ``state``.
 
     Runs the env's own ``observe`` kernel on a tape (:func:`warp_spacebot.autograd.taped`),
-    so rollout and re-simulation see identical observations.
+    so rollout and re-simulation see identical observations. An env whose observation also
+    depends on the design and on per-step flags (the space robot: kinematics of the design,
+    attached payload, grasp phase) offers ``env.differentiable_observation(state, design,
+    context)``; it is used then, and the result is differentiable in ``design`` too.
 
     Args:
-        env: A classic-control env.
+        env: A classic-control env, or an env with its own ``differentiable_observation``.
         state: ``(B, S)`` in the env dtype.
+        design: ``(B, D_env)`` design rows (used only by envs with their own method).
+        context: ``(B, C)`` the env's ``step_context`` rows (idem).
 
     Returns:
         ``(B, O)`` float32.
     """
+    return differentiable_groups(env, state, design, context)["critic"]
+
+
+def differentiable_groups(
+    env: BatchedEnv,
+    state: torch.Tensor,
+    design: torch.Tensor | None = None,
+    context: torch.Tensor | None = None,
+) -> dict[str, torch.Tensor]:
+    """Every observation group of ``state`` that the env can compute differentiably.
+
+    ``{"critic": (B, O)}`` for the classic envs (their ``observe`` kernel); the env's own
+    ``differentiable_observation(state, design, context)`` dict (e.g. ``"critic"`` and
+    ``"target"`` for the space robot) where it has one. ``"policy"`` is ``"critic"`` with the
+    failure mask applied by the caller.
+    """
+    own = getattr(env, "differentiable_observation", None)
+    if own is not None:
+        return own(state, design, context)
     kernel = _observe_kernel(env)
 
     def fn(s: wp.array):
@@ -129,7 +172,7 @@ def differentiable_observation(env: BatchedEnv, state: torch.Tensor) -> torch.Te
         wp.launch(kernel, dim=s.shape[0], inputs=[s], outputs=[out], device=env.device)
         return (out,)
 
-    return taped(fn, state.to(env.torch_dtype).contiguous())[0]
+    return {"critic": taped(fn, state.to(env.torch_dtype).contiguous())[0]}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -147,6 +190,11 @@ class DesignVecEnv(RslRlVecEnv):
 
     The env's own uniform design sampling (``design_low``/``design_high``) must be off: the
     design distribution replaces it, through the same ``reset(design=...)`` path.
+
+    An env with a ``step_context()`` method (per-step flags its observation and dynamics
+    depend on besides state and design, e.g. the space robot's attached payload and grasp
+    phase) adds the group ``"context"`` ``(N, C)``, so that re-simulation uses the flags of
+    the stored rollout.
 
     With a :class:`~warp_spacebot.training.pid.PIDSpec` (the PID controller of algorithm
     2) it also keeps ``"pid_gains"`` ``(N, 3)``, drawn per episode like the design, and
@@ -216,10 +264,13 @@ class DesignVecEnv(RslRlVecEnv):
         return self.space.full_design(v, self.default_design, self.env.design_names)
 
     def get_observations(self) -> TensorDict:
-        """The env's groups plus ``"state"`` and ``"design_sample"``, batch size ``[N]``."""
+        """The env's groups plus ``"state"`` and ``"design_sample"`` (and ``"context"`` for an
+        env with ``step_context``), batch size ``[N]``."""
         obs = self.env.get_observations()
         obs["state"] = self.env.state
         obs["design_sample"] = self._u.clone()
+        if hasattr(self.env, "step_context"):
+            obs["context"] = self.env.step_context()
         if self.pid is not None:
             obs["pid_gains"] = self._gains.clone()
             obs["pid_integral"] = self._integral.clone()
@@ -293,6 +344,11 @@ class OrchidPPO(PPO):
         horizon: Gradient horizon k of J_v [steps]: an int >= 1 or ``"episode"``.
         value_design_coef: Weight of J_v.
         direct_design_coef: Weight of J_vd.
+        critic_design_gradient: Let J_v's gradient flow through the critic's design input
+            too (eq. 5.11 with the design-conditioned critic). ``False``: only through the
+            re-simulated physics (the critic sees the design detached). With one 0.02 s
+            step the physics path is small (ds'/dv ~ 1e-4 on CartPole) and the critic's
+            slope in v dominates J_v; ``False`` isolates what the simulator says.
         design_min_std: Floor of the design std [units of ``scale``].
         **kwargs: rsl_rl PPO arguments.
     """
@@ -307,6 +363,7 @@ class OrchidPPO(PPO):
         value_design_coef: float = 1.0,
         direct_design_coef: float = 1.0,
         design_min_std: float = 1e-3,
+        critic_design_gradient: bool = True,
         **kwargs: Any,
     ) -> None:
         super().__init__(actor, critic, storage, **kwargs)
@@ -316,6 +373,7 @@ class OrchidPPO(PPO):
         self.horizon = horizon
         self.value_design_coef = value_design_coef
         self.direct_design_coef = direct_design_coef
+        self.critic_design_gradient = bool(critic_design_gradient)
         self.design_min_std = design_min_std
         self.env: DesignVecEnv | None = None
         self.design_dist: DesignDistribution | None = None
@@ -359,25 +417,44 @@ class OrchidPPO(PPO):
 
     # ------------------------------------------------------------------ objectives
 
-    def design_rows(self, u: torch.Tensor) -> torch.Tensor:
-        """``(B, D_env)`` env design rows, differentiable in ``u`` ``(B, D)`` [entry units]."""
+    def design_rows(self, u: torch.Tensor, context: torch.Tensor | None = None) -> torch.Tensor:
+        """``(B, D_env)`` env design rows, differentiable in ``u`` ``(B, D)`` [entry units].
+
+        With ``context`` ``(B, C)`` (the stored ``"context"`` group) the env's
+        ``context_design`` sets the columns that follow the per-step flags (the space robot's
+        payload columns)."""
         env = self.env
         v = self.design_dist.bound(u)
-        return env.space.full_design(v, env.default_design, env.env.design_names)
+        rows = env.space.full_design(v, env.default_design, env.env.design_names)
+        return rows if context is None else self._with_context(rows, context)
+
+    def _with_context(self, design: torch.Tensor, context: torch.Tensor | None) -> torch.Tensor:
+        """``design`` with the env's context columns from ``context`` (if both exist)."""
+        apply = getattr(self.env.env, "context_design", None)
+        if context is None or apply is None:
+            return design
+        return apply(design, context)
+
+    @staticmethod
+    def _context(stored: TensorDict) -> torch.Tensor | None:
+        return stored["context"] if "context" in stored.keys() else None
 
     def _groups(self, state: torch.Tensor, design: torch.Tensor, stored: TensorDict,
                 model: torch.nn.Module) -> TensorDict:
         """The observation groups ``model`` reads, for re-simulated ``state`` ``(B, S)`` with
         ``design`` ``(B, D_env)``, in the model's dtype; groups that depend on neither are
-        taken from ``stored``."""
+        taken from ``stored`` (as are the env's per-step flags, ``"context"``)."""
         env = self.env.env
         dtype = next(model.parameters()).dtype
         out = {}
-        full = None
+        diff = None
+        context = self._context(stored)
+        own = hasattr(env, "differentiable_observation")
         for name in model.obs_groups:
-            if name in ("policy", "critic"):
-                if full is None:
-                    full = differentiable_observation(env, state).to(dtype)
+            if name in ("policy", "critic") or (own and name == "target"):
+                if diff is None:
+                    diff = differentiable_groups(env, state, design, context)
+                full = diff["critic" if name == "policy" else name].to(dtype)
                 out[name] = full * (1.0 - stored["failure_mask"]) if name == "policy" else full
             elif name == "design":
                 out[name] = design.to(dtype)
@@ -416,16 +493,21 @@ class OrchidPPO(PPO):
         t_len, n = actions.shape[:2]
         b = t_len * n
         states = observations["state"]
+        flat = observations.reshape(b)
         design = self.design_rows(u.reshape(b, -1))
+        # the step's own flags (payload attached, grasp phase): the next state is simulated
+        # and observed with them (an attach *during* the step is not part of P)
+        design_t = self._with_context(design, self._context(flat))
         env = self.env.env
         if k == 1:
             s_next = env.transition(
-                states.reshape(b, -1), self.env.env_actions(actions.reshape(b, -1)), design
+                states.reshape(b, -1), self.env.env_actions(actions.reshape(b, -1)), design_t
             )
         else:
             s_next = self._resimulate(states, design, observations, actions, dones,
                                       action_mean, action_std, k)
-        nxt = self._groups(s_next, design, observations.reshape(b), self.critic)
+        critic_design = design_t if self.critic_design_gradient else design_t.detach()
+        nxt = self._groups(s_next, critic_design, flat, self.critic)
         return self.critic(nxt).to(torch.float64).mean()
 
     def _resimulate(self, states, design, observations, actions, dones, mean, std, k):
@@ -444,21 +526,30 @@ class OrchidPPO(PPO):
         env_idx = torch.arange(n).expand(t_len, n)
         flat_obs = observations.reshape(b)
         x = states[start, env_idx].reshape(b, -1)
+        if pid:  # the window's first step carries its stored error integral; later steps add
+            # the error of the re-simulated state (eq. 5.6), as the env did in the rollout
+            dt = getattr(self.env.env.cfg, self.actor.spec.dt_field)
+            integral = observations["pid_integral"][start, env_idx].reshape(b, 1).to(x.dtype)
         for j in range(steps):
             idx = torch.minimum(start + j, t_idx)  # (T, N) stored step this row takes
             active = (start + j <= t_idx).reshape(b, 1)
             rows = (idx * n + env_idx).reshape(b)
+            design_j = self._with_context(design, self._context(flat_obs[rows]))
             if j == 0:
-                a = actions.reshape(b, -1)  # the window's first state is stored: same action
+                # the window's first state is stored: its stored action (of step `start`)
+                a = actions.reshape(b, -1)[rows]
             else:
-                grp = self._groups(x, design, flat_obs[rows], self.actor)
-                if pid:  # the stored gains and error integral of that step
+                grp = self._groups(x, design_j, flat_obs[rows], self.actor)
+                if pid:  # the stored gains of that step, the re-simulated integral
+                    integral = integrate_error(self.actor.spec, integral,
+                                               grp["policy"].to(x.dtype), dt)
+                    grp["pid_integral"] = integral.to(grp["policy"].dtype)
                     a = self.actor.pid_action(grp).to(x.dtype)
                 else:
                     mu = self.actor(grp)  # deterministic output = the Gaussian mean
                     noise = std.reshape(b, -1)[rows] * eps.reshape(b, -1)[rows]
                     a = mu.to(x.dtype) + noise.to(x.dtype)
-            x_new = self.env.env.transition(x, self.env.env_actions(a), design)
+            x_new = self.env.env.transition(x, self.env.env_actions(a), design_j)
             x = torch.where(active, x_new, x)
         return x
 
@@ -565,26 +656,9 @@ class OrchidPPO(PPO):
 
 
 @dataclass(frozen=True, kw_only=True)
-class OrchidConfig:
-    """One ORCHID run; variants by ``dataclasses.replace``.
-
-    The PPO part (``ppo``) is the package's :class:`~warp_spacebot.training.ppo.PPOConfig`;
-    its ``algorithm_class``/``algorithm_kwargs`` are set from the fields below by
-    :func:`rsl_rl_cfg`.
-    """
-
-    task: str = "CartPole-Thesis-v0"
-    """Registered task name."""
-
-    controller: str = "ppo"
-    """``"ppo"``: rsl_rl's MLP actor (algorithm 1); ``"pid"``: a Gaussian over PID gains
-    sampled per episode (algorithm 2, :class:`~warp_spacebot.training.pid.PIDController`)."""
-
-    ppo: PPOConfig = dataclasses.field(default_factory=PPOConfig)
-    """Actor-critic training (its ``critic_obs_groups`` should include ``"design"``)."""
-
-    design_space: DesignSpace | None = None
-    """Optimised entries, bounds, initial values; ``None``: :func:`design_space_for` the task."""
+class DesignUpdateConfig:
+    """The design update's options (:class:`OrchidPPO`'s keyword arguments), shared by
+    :class:`OrchidConfig` and the hard-gated mission's config."""
 
     design_lr: float = 7e-2
     """Adam learning rate of the design distribution (thesis L_v = 7e-2) [scale units/update]."""
@@ -601,17 +675,18 @@ class OrchidConfig:
     design_min_std: float = 1e-3
     """Floor of the design std [units of each entry's scale]."""
 
-    env_overrides: Mapping[str, Any] = dataclasses.field(default_factory=dict)
-    """Extra env config fields (``num_envs``, ``seed``, ``device`` come from ``ppo``)."""
+    critic_design_gradient: bool = True
+    """J_v's gradient also flows through the critic's design input (see :class:`OrchidPPO`);
+    ``False``: through the re-simulated physics only."""
 
     def __post_init__(self) -> None:
-        check_field(self, "ppo", isinstance(self.ppo, PPOConfig), "a PPOConfig")
-        check_field(self, "controller", self.controller in CONTROLLERS, f"one of {CONTROLLERS}")
         check_field(
             self, "horizon",
             self.horizon == EPISODE or (isinstance(self.horizon, int) and self.horizon >= 1),
             f"an int >= 1 or {EPISODE!r}",
         )  # fmt: skip
+        check_field(self, "critic_design_gradient", isinstance(self.critic_design_gradient, bool),
+                    "True or False")
         for name in ("design_lr", "design_min_std"):
             v = getattr(self, name)
             check_field(self, name, isinstance(v, (int, float)) and math.isfinite(v) and v > 0,
@@ -620,6 +695,41 @@ class OrchidConfig:
             v = getattr(self, name)
             check_field(self, name, isinstance(v, (int, float)) and math.isfinite(v) and v >= 0,
                         "a finite number >= 0")
+
+    def design_kwargs(self) -> dict[str, Any]:
+        """The :class:`OrchidPPO` keyword arguments of these fields."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(DesignUpdateConfig)}
+
+
+@dataclass(frozen=True, kw_only=True)
+class OrchidConfig(DesignUpdateConfig):
+    """One ORCHID run; variants by ``dataclasses.replace``.
+
+    The PPO part (``ppo``) is the package's :class:`~warp_spacebot.training.ppo.PPOConfig`;
+    its ``algorithm_class``/``algorithm_kwargs`` are set from the design-update fields by
+    :func:`rsl_rl_cfg`.
+    """
+
+    task: str = "CartPole-Thesis-v0"
+    """Registered task name."""
+
+    controller: str = "ppo"
+    """``"ppo"``: rsl_rl's MLP actor (algorithm 1); ``"pid"``: a Gaussian over PID gains
+    sampled per episode (algorithm 2, :class:`~warp_spacebot.training.pid.PIDController`)."""
+
+    ppo: PPOConfig = dataclasses.field(default_factory=PPOConfig)
+    """Actor-critic training (its ``critic_obs_groups`` should include ``"design"``)."""
+
+    design_space: DesignSpace | None = None
+    """Optimised entries, bounds, initial values; ``None``: :func:`design_space_for` the task."""
+
+    env_overrides: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    """Extra env config fields (``num_envs``, ``seed``, ``device`` come from ``ppo``)."""
+
+    def __post_init__(self) -> None:
+        check_field(self, "ppo", isinstance(self.ppo, PPOConfig), "a PPOConfig")
+        check_field(self, "controller", self.controller in CONTROLLERS, f"one of {CONTROLLERS}")
+        super().__post_init__()
 
     def resolved_design_space(self) -> DesignSpace:
         """``design_space`` or the task's default."""
@@ -636,14 +746,7 @@ def rsl_rl_cfg(cfg: OrchidConfig) -> dict[str, Any]:
     ppo = dataclasses.replace(
         base,
         algorithm_class=OrchidPPO,
-        algorithm_kwargs={
-            **dict(cfg.ppo.algorithm_kwargs),
-            "design_lr": cfg.design_lr,
-            "horizon": cfg.horizon,
-            "value_design_coef": cfg.value_design_coef,
-            "direct_design_coef": cfg.direct_design_coef,
-            "design_min_std": cfg.design_min_std,
-        },
+        algorithm_kwargs={**dict(cfg.ppo.algorithm_kwargs), **cfg.design_kwargs()},
     )
     out = to_rsl_rl(ppo)
     if cfg.controller == "pid":
@@ -813,7 +916,7 @@ def train_orchid(
     full = alg.env.space.full_design(design.unsqueeze(0), alg.env.default_design,
                                      eval_env.design_names)[0]
     eval_env.set_design(full)
-    metrics = evaluate(runner.get_inference_policy(), eval_env)
+    metrics = evaluate_controller(runner.get_inference_policy(), eval_env)  # PID: with I
     steps = iterations * cfg.ppo.num_envs * cfg.ppo.num_steps_per_env
     result = OrchidResult(runner, dict(zip(names, design.tolist())),
                           dict(zip(names, design_std.tolist())), list(alg.design_history),

@@ -19,7 +19,9 @@ def _horizon(text: str) -> int | str:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The ``spacebot orchid`` options."""
-    p.add_argument("--task", default="CartPole-Thesis-v0", help="registered task name")
+    p.add_argument("--task", default="CartPole-Thesis-v0",
+                   help="registered task name, or space-robot/<mission> (e.g. "
+                        "space-robot/inner-bp) for the hard-gated mission run")
     p.add_argument("--controller", default="ppo", choices=("ppo", "pid"),
                    help="ppo: MLP policy (algorithm 1); pid: PID gains (algorithm 2)")
     p.add_argument("--horizon", type=_horizon, default=1,
@@ -29,6 +31,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--iterations", type=int, default=None, help="override the preset's budget")
     p.add_argument("--seed", type=int, default=0, help="seed of torch and the envs")
     p.add_argument("--out", default="orchid_runs", help="parent folder of the run's outputs")
+    p.add_argument("--compare", action="store_true",
+                   help="space-robot/<mission> only: also train the Ta-DAH robot with plain "
+                        "PPO at the same budget and compare per sub-mission (table 5.4)")
 
 
 def register(subparsers) -> None:
@@ -48,10 +53,21 @@ def register(subparsers) -> None:
     b.add_argument("--inner-iterations", type=int, default=40, help="PPO iterations per trial")
     b.add_argument("--seed", type=int, default=0, help="seed of the outer loop and the trials")
     b.add_argument("--out", default="baseline_runs", help="parent folder of the outputs")
+    b.add_argument("--workers", type=int, default=1,
+                   help="inner PPO runs at the same time (processes or Ray CPUs)")
+    b.add_argument("--backend", default="auto", choices=("auto", "ray", "process", "serial"),
+                   help="auto: Ray if installed and workers > 1, else processes, else serial")
     b.set_defaults(func=_run_baselines)
 
 
 def _run(args: argparse.Namespace) -> int:
+    parts = str(args.task).split("/")
+    if len(parts) == 2 and parts[0] == "space-robot":  # a mission: hard gating (sec. 5.2.1)
+        from warp_spacebot.training.orchid_mission import run as run_mission
+
+        return run_mission(args)
+    if args.compare:
+        raise SystemExit("--compare needs --task space-robot/<mission>")
     from warp_spacebot.training.orchid import run
 
     return run(args)

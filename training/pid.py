@@ -12,7 +12,12 @@ The sampled gains and the error integral are observation groups (``"pid_gains"``
 ``"pid_integral"`` ``(N, 1)``) kept by :class:`~warp_spacebot.training.orchid.DesignVecEnv`,
 so they are stored with every transition. Without them (e.g. a plain env in
 :func:`~warp_spacebot.training.ppo.evaluate`) the model uses the mean gains and no integral
-term.
+term; :func:`evaluate_controller` evaluates a PID actor with its error integral, kept as
+during training (:class:`IntegratingPolicy`), and any other policy as ``evaluate`` does.
+
+The integral of a step includes that step's error: ``I_t = sum_{i <= t} e_i dt`` from the
+episode's first observation (:func:`integrate_error`, the rule of
+:class:`~warp_spacebot.training.orchid.DesignVecEnv`).
 """
 
 from __future__ import annotations
@@ -25,7 +30,11 @@ import torch
 from tensordict import TensorDict
 from torch import nn
 
-__all__ = ["PIDSpec", "PID_SPECS", "PIDController", "pid_spec_for"]
+from warp_spacebot.envs.base import BatchedEnv
+from warp_spacebot.training.ppo import evaluate
+
+__all__ = ["PIDSpec", "PID_SPECS", "PIDController", "pid_spec_for", "integrate_error",
+           "IntegratingPolicy", "evaluate_controller"]
 
 
 def _cartpole_error(obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -190,3 +199,86 @@ class PIDController(nn.Module):
 
     def detach_hidden_state(self, dones=None) -> None:
         """Not recurrent."""
+
+
+# ---------------------------------------------------------------------------------------------
+# The error integral outside the training env
+# ---------------------------------------------------------------------------------------------
+
+
+def integrate_error(spec: PIDSpec, integral: torch.Tensor | None, policy_obs: torch.Tensor,
+                    dt: float) -> torch.Tensor:
+    """``I + e dt`` for the next observation (``e dt`` at an episode's first, ``integral=None``).
+
+    Differentiable in ``policy_obs`` (the error path of a re-simulated window).
+
+    Args:
+        spec: The task's PID spec.
+        integral: ``(B, 1)`` the integral up to the previous step, or ``None``.
+        policy_obs: ``(B, O)`` this step's ``"policy"`` observation.
+        dt: The env step [s] (``getattr(env.cfg, spec.dt_field)``).
+
+    Returns:
+        ``(B, 1)`` the integral including this step's error [error unit x s], in the dtype of
+        ``integral`` (of ``policy_obs`` when ``None``).
+    """
+    e, _ = spec.error(policy_obs)
+    inc = (e * dt).unsqueeze(-1)
+    return inc if integral is None else integral + inc.to(integral.dtype)
+
+
+class IntegratingPolicy:
+    """A PID actor with its error integral on an env that provides no ``"pid_integral"``.
+
+    Call it on every observation of one roll-out from a fresh reset (as
+    :func:`~warp_spacebot.training.ppo.evaluate` does): it adds ``"pid_integral"``
+    ``(N, 1)``, integrated as in training, and returns the actor's deterministic action (the
+    mean gains). One instance per roll-out; :meth:`reset` starts over.
+
+    Args:
+        actor: The trained :class:`PIDController`.
+        dt: The env step [s].
+    """
+
+    def __init__(self, actor: PIDController, dt: float) -> None:
+        if not isinstance(actor, PIDController):
+            raise TypeError(f"IntegratingPolicy needs a PIDController, got {type(actor).__name__}")
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+            raise ValueError(f"IntegratingPolicy: dt={dt!r}; allowed: a finite number > 0 [s]")
+        self.actor = actor
+        self.dt = float(dt)
+        self.integral: torch.Tensor | None = None
+        """``(N, 1)`` float32 integral after the last call, ``None`` before the first."""
+
+    def reset(self) -> None:
+        """Forget the integral (the next call is an episode's first step)."""
+        self.integral = None
+
+    def __call__(self, obs: TensorDict) -> torch.Tensor:
+        """``(N, 1)`` action for ``obs`` (the ``"policy"`` group is read)."""
+        x = obs["policy"]
+        self.integral = integrate_error(self.actor.spec, self.integral, x.to(torch.float32),
+                                        self.dt)
+        groups = {k: obs[k] for k in obs.keys()}
+        groups["pid_integral"] = self.integral
+        return self.actor(TensorDict(groups, batch_size=[x.shape[0]]))
+
+
+def evaluate_controller(policy: Callable[[TensorDict], torch.Tensor], env: BatchedEnv,
+                        max_steps: int | None = None) -> dict[str, float]:
+    """:func:`~warp_spacebot.training.ppo.evaluate`, with the error integral for a PID actor.
+
+    A :class:`PIDController` runs through an :class:`IntegratingPolicy` (its ``k_I`` term
+    acts as in training); any other policy is evaluated unchanged.
+
+    Args:
+        policy: rsl_rl's inference policy (``runner.get_inference_policy()``).
+        env: The native env (reset here).
+        max_steps: Roll-out cap [steps]; default the env's episode length.
+
+    Returns:
+        ``evaluate``'s ``mean_return``, ``mean_length``, ``min_length``.
+    """
+    if isinstance(policy, PIDController):
+        policy = IntegratingPolicy(policy, getattr(env.cfg, policy.spec.dt_field))
+    return evaluate(policy, env, max_steps)

@@ -48,6 +48,7 @@ __all__ = [
     "mountain_car_ppo",
     "mountain_car_continuous_ppo",
     "space_robot_ppo",
+    "bipedal_walker_ppo",
 ]
 
 SCHEDULES = ("adaptive", "fixed")
@@ -464,6 +465,19 @@ def space_robot_ppo() -> PPOConfig:
     return PPOConfig(num_envs=256, num_steps_per_env=32, max_iterations=300,
                      actor_hidden_dims=(128, 128), critic_hidden_dims=(128, 128),
                      init_noise_std=0.5, entropy_coef=0.0)
+
+
+def bipedal_walker_ppo() -> PPOConfig:
+    """BipedalWalker-v3 (Box2D, 1600 steps) and its HARL leg morphologies (thesis sec. 6.2.1).
+
+    Not tuned or verified (no training run yet): rsl_rl's usual locomotion settings
+    scaled to a CPU, a starting point. Batch 32 x 128 = 4096 steps per iteration, gamma 0.99,
+    lambda 0.95, adaptive learning rate from 3e-4, a small entropy bonus and action std 0.5
+    (the hip/knee commands live in [-1, 1]).
+    """
+    return PPOConfig(num_envs=32, num_steps_per_env=128, max_iterations=500,
+                     learning_rate=3e-4, entropy_coef=0.001, init_noise_std=0.5,
+                     actor_hidden_dims=(128, 128), critic_hidden_dims=(128, 128))
 
 
 if __name__ == "__main__":

@@ -13,16 +13,21 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import math
 import sys
+import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
-__all__ = ["BENCHMARKS", "benchmarks_dir", "load_benchmark", "register", "run"]
+__all__ = ["BENCHMARKS", "benchmarks_dir", "load_benchmark", "register", "run", "best_time",
+           "ratio_table", "finish"]
 
 #: Benchmark name -> script file in ``benchmarks/``.
 BENCHMARKS = {"dynamics": "bench_dynamics.py", "classic": "bench_classic.py",
               "space_robot": "bench_space_robot_env.py", "tadah": "bench_tadah.py",
-              "orchid": "bench_orchid.py"}
+              "orchid": "bench_orchid.py", "bipedal": "bench_bipedal.py"}
 DEFAULT_OUT = Path("bench_results")
 
 
@@ -59,6 +64,56 @@ def load_benchmark(name: str) -> ModuleType | None:
         del sys.modules[mod_name]
         raise
     return module
+
+
+# ------------------------------------------------------------------ helpers of the scripts
+
+
+def best_time(fn: Callable[[], Any], repeats: int) -> float:
+    """The shortest of ``repeats`` wall times of ``fn()`` [s] (the least disturbed run)."""
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def ratio_table(result: dict[str, Any], ours: Sequence[str], baselines: Sequence[str],
+                width: int = 14) -> str:
+    """Plain-text table of ``result["results"]`` rows (``backend``, ``envs``,
+    ``env_steps_per_s``, ``ratio_to_<baseline>``): env-steps/s per contender and size, then
+    the ratios of ``ours`` to every baseline."""
+    sizes = result["config"]["envs"]
+    by = {(r["backend"], r["envs"]): r for r in result["results"]}
+    lines = [f"{'env-steps/s':<18}" + "".join(f"{f'{n} envs':>{width}}" for n in sizes)]
+    for name in [*ours, *baselines]:
+        cells = [by.get((name, n)) for n in sizes]
+        row = (f"{c['env_steps_per_s']:>{width},.0f}" if c else f"{'-':>{width}}"
+               for c in cells)
+        lines.append(f"{name:<18}" + "".join(row))
+    for b in baselines:
+        lines.append(f"ratio to {b}:")
+        for name in ours:
+            cells = [by.get((name, n), {}).get(f"ratio_to_{b}") for n in sizes]
+            row = (f"{c:>{width}.2f}" if c else f"{'-':>{width}}" for c in cells)
+            lines.append(f"  {name:<16}" + "".join(row))
+    return "\n".join(lines)
+
+
+def finish(args: argparse.Namespace, result: dict[str, Any], default_out: Path,
+           filename: str, format_table: Callable[[dict[str, Any]], str]) -> int:
+    """The end of every script's ``main``: write the JSON (atomic) to ``args.out`` (a file, a
+    folder, or ``default_out``), print the table unless ``args.no_table``; 0 on success, 1 if
+    ``result["errors"]`` lists a failed part."""
+    from warp_spacebot.io import json_out_path, write_json
+
+    out = json_out_path(args.out, default_out, filename)
+    write_json(out, result, allow_nan=False)
+    if not getattr(args, "no_table", False):
+        print(format_table(result))
+    print(f"wrote {out}")
+    return 1 if result["errors"] else 0
 
 
 def run(args: argparse.Namespace) -> int:

@@ -19,6 +19,7 @@ SUBCOMMAND_MODULES = (
     "warp_spacebot.tadah.cli",
     "warp_spacebot.training.orchid_cli",
     "warp_spacebot.training.harl_cli",
+    "warp_spacebot.training.experiment_cli",
 )
 
 

@@ -10,7 +10,6 @@ of the telescope hub, one row per form factor).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 import time

@@ -9,14 +9,17 @@ from tensordict import TensorDict
 
 from warp_spacebot.envs import make_env
 from warp_spacebot.training.harl import (
+    MODIFICATION_ACTOR,
+    ModificationActor,
     MorphologyVecEnv,
     _groups,
     _nominal_overrides,
     estimate_learning_potential,
     evaluate_designs,
+    expert_spec,
     harl_config,
+    harl_rsl_rl_cfg,
     load_expert,
-    modification_actor,
     train_expert,
     train_harl,
 )
@@ -25,36 +28,61 @@ from warp_spacebot.training.ppo import TINY, PPOConfig
 TASK = "CartPoleSameMaterial-Thesis-v0"
 
 
+def _random_expert(obs, cfg: PPOConfig, seed: int = 0):
+    """An untrained expert actor of ``cfg``'s network with random (seeded) weights."""
+    from rsl_rl.utils import resolve_class
 
-class _LinearExpert(torch.nn.Module):
-    """A stand-in expert with a known action: a_hat = 2 * obs["policy"][:, :1] + 1."""
+    torch.manual_seed(seed)
+    spec = expert_spec(cfg)
+    groups = spec.pop("obs_groups")
+    cls, kw = resolve_class(spec)
+    expert = cls(obs, {"actor": groups}, "actor", 1, **kw)
+    with torch.no_grad():  # a non-trivial normaliser too
+        expert.obs_normalizer._mean.normal_()
+    return expert
 
-    def forward(self, obs):
-        return 2.0 * obs["policy"][:, :1] + 1.0
 
+def test_modification_network_input_is_v_then_s_then_expert_action(tmp_path):
+    """The modification network is named in the rsl_rl cfg and loads its expert from a
+    checkpoint path: input v (+) s (+) a_hat (sec. 6.1.1), the expert frozen and outside the
+    state_dict."""
+    from rsl_rl.utils import resolve_class
 
-def test_modification_network_input_is_v_then_s_then_expert_action():
     env = make_env(TASK, num_envs=5, seed=3)
     obs = TensorDict(env.get_observations(), batch_size=[5])
-    cls = modification_actor(_LinearExpert(), action_dim=1)
+    expert_cfg = PPOConfig(actor_hidden_dims=(8,))
+    expert = _random_expert(obs, expert_cfg)
+    path = tmp_path / "model_7.pt"
+    torch.save({"actor_state_dict": expert.state_dict()}, path)
+    ppo = PPOConfig(actor_hidden_dims=(8,), obs_normalization=False)
+    cfg = harl_rsl_rl_cfg(ppo, expert_spec(expert_cfg), expert_checkpoint=str(path))
+    assert cfg["actor"]["class_name"] == MODIFICATION_ACTOR  # a name, not a class object
+    cls, kw = resolve_class(cfg["actor"])
+    assert cls is ModificationActor
     groups = {"actor": ["design", "policy"], "critic": ["critic", "design"]}
-    dist = {"class_name": "GaussianDistribution", "init_std": 1.0}
-    actor = cls(obs, groups, "actor", 1, hidden_dims=[8], obs_normalization=False,
-                distribution_cfg=dist)  # fmt: skip
+    actor = cls(obs, groups, "actor", 1, **kw)
     latent = actor.get_latent(obs)
-    expected = torch.cat([obs["design"], obs["policy"], 2.0 * obs["policy"][:, :1] + 1.0], -1)
-    assert latent.shape == (5, 2 + 4 + 1) and torch.equal(latent, expected)
+    with torch.no_grad():
+        a_hat = expert(obs)
+    expected = torch.cat([obs["design"], obs["policy"], a_hat], -1)
+    assert latent.shape == (5, 2 + 4 + 1) and torch.allclose(latent, expected, atol=1e-6)
+    assert a_hat.abs().max() > 1e-3  # the expert's action is not trivially zero
     assert actor.mlp[0].in_features == 7
     assert actor(obs).shape == (5, 1)
     # the expert is frozen and not part of the trained model
     names = [n for n, _ in actor.named_parameters()] + list(actor.state_dict())
     assert not any("expert" in n for n in names)
+    assert not any(p.requires_grad for p in actor.expert.parameters())
+    actor.train()
+    assert not actor.expert.training
     # thesis layouts: actor v (+) s, critic s (+) v; PPO has no v; failure modes use the mask
     cfg = harl_config(algo="harl")
     assert _groups(cfg) == (("design", "policy"), ("critic", "design"))
     assert _groups(dataclasses.replace(cfg, algo="ppo")) == (("policy",), ("critic",))
     assert _groups(dataclasses.replace(cfg, failure_modes=True)) == (
         ("failure_mask", "policy"), ("critic", "failure_mask"))  # fmt: skip
+    assert _groups(dataclasses.replace(cfg, obs_groups_extra=("target",))) == (
+        ("design", "policy", "target"), ("critic", "target", "design"))  # fmt: skip
 
 
 def test_morphology_env_draws_v_per_episode_and_records_returns():
@@ -118,7 +146,8 @@ OFF_NOMINAL = [0.5, 2.0, 4.0, 7.0, 10.0]
 def test_quick_harl_beats_the_frozen_expert_off_nominal(expert_run):
     """Seeded quick HARL (100 PPO iterations, pole length uniform in [0.5, 10] per episode)
     against the frozen expert on off-nominal pole lengths, 4 episodes each. Measured: expert
-    1000 up to 4 m, ~40 at 7-10 m; HARL 1000 up to 4 m, 415 at 7 m, 250 at 10 m."""
+    1000 up to 4 m, 42 at 7 m, 35 at 10 m (mean 616); HARL 1000 up to 4 m, 342 at 7 m, 177 at
+    10 m (mean 704)."""
     cfg, expert_runner, _, expert_s = expert_run
     t0 = time.perf_counter()
     res = train_harl(dataclasses.replace(cfg, system_updates=20), expert=expert_runner.alg.actor)
@@ -157,14 +186,14 @@ def test_learning_potential_copy_leaves_the_policy_untouched(expert_run):
     lp_runner_env = make_env(TASK, num_envs=4, seed=5, **_nominal_overrides())
     from rsl_rl.runners import OnPolicyRunner
 
-    from warp_spacebot.training.ppo import to_rsl_rl
-
     lp_venv = MorphologyVecEnv(lp_runner_env, [1], record=True)
     ppo = dataclasses.replace(
         tiny.ppo, actor_obs_groups=("design", "policy"), critic_obs_groups=("critic", "design"),
-        num_envs=4, actor_class=modification_actor(expert_runner.alg.actor, 1),
+        num_envs=4,
     )
-    lp_runner = OnPolicyRunner(lp_venv, to_rsl_rl(ppo), log_dir=None, device="cpu")
+    lp_cfg = harl_rsl_rl_cfg(ppo, expert_spec(cfg.expert_ppo),
+                             expert_state_dict=expert_runner.alg.actor.state_dict())
+    lp_runner = OnPolicyRunner(lp_venv, lp_cfg, log_dir=None, device="cpu")
     lp, episodes = estimate_learning_potential(res.runner, lp_runner, torch.tensor([9.0]), 2)
     after = res.runner.alg.actor.state_dict()
     assert all(torch.equal(before[k], after[k]) for k in before)

@@ -122,6 +122,40 @@ def test_value_objective_gradient_matches_finite_differences(k):
     assert torch.allclose(grad, fd.detach(), rtol=2e-3, atol=1e-6)
 
 
+def test_critic_design_gradient_switch_removes_exactly_the_critic_input_path():
+    """J_v's gradient = physics path + the critic's design-input path; with
+    ``critic_design_gradient=False`` only the physics path is left."""
+    runner = make_orchid_runner(_tiny("Pendulum-v1"))
+    alg = runner.alg
+    obs, actions, dones, mean, std = _collect(runner)
+    alg.actor.double()
+    alg.critic.double()
+    base = obs["design_sample"]
+
+    def grad(switch):
+        alg.critic_design_gradient = switch
+        delta = torch.zeros(2, dtype=torch.float64, requires_grad=True)
+        j = alg.value_objective(base + delta, obs, actions, dones, mean, std)
+        return torch.autograd.grad(j, delta)[0]
+
+    full, physics = grad(True), grad(False)
+    # the critic-input path alone: next states fixed, the design differentiable
+    t_len, n = actions.shape[:2]
+    b = t_len * n
+    delta = torch.zeros(2, dtype=torch.float64, requires_grad=True)
+    design = alg.design_rows((base + delta).reshape(b, -1))
+    with torch.no_grad():
+        s_next = alg.env.env.transition(obs["state"].reshape(b, -1),
+                                        alg.env.env_actions(actions.reshape(b, -1)), design)
+    nxt = alg._groups(s_next, design, obs.reshape(b), alg.critic)
+    critic_path = torch.autograd.grad(alg.critic(nxt).mean(), delta)[0]
+    print(f"dJ_v/dv full {full.tolist()} physics {physics.tolist()} critic {critic_path.tolist()}")
+    assert float(physics.abs().max()) > 0 and float(critic_path.abs().max()) > 0
+    assert torch.allclose(full, physics + critic_path, rtol=1e-6, atol=1e-12)
+    with pytest.raises(ValueError, match="critic_design_gradient"):
+        orchid_config("Pendulum-v1", critic_design_gradient=1)
+
+
 def test_horizon_three_adds_the_policy_path():
     """k = 3 re-simulates through recomputed actions: a different gradient than k = 1, and the
     same value where every window starts at the stored state (k = 1 on the first steps)."""
@@ -272,6 +306,52 @@ def test_pid_gains_are_per_episode_and_drive_the_actions():
     j = runner.alg.value_objective(obs["design_sample"], obs, actions, dones, mean, std,
                                    horizon=3)
     assert torch.isfinite(j)
+
+
+def test_pid_resimulation_integrates_the_error_along_the_window():
+    """With k = "episode" every window starts at its episode's first step, so only the stored
+    integral there may be used: the re-simulation integrates the error of its own states after
+    it. Corrupting every other stored integral must not change the re-simulated next states,
+    which (at the stored design) equal the rollout's."""
+    runner = make_orchid_runner(_tiny("CartPoleContinuous-Thesis-v0", controller="pid"))
+    obs, actions, dones, mean, std = _collect(runner)
+    assert float(obs["pid_gains"][..., 1].abs().min()) > 1e-4  # k_I != 0: the integral acts
+    starts = torch.zeros_like(dones)
+    starts[0] = True
+    starts[1:] = dones[:-1]
+    corrupt = obs.clone()
+    corrupt["pid_integral"] = torch.where(starts.unsqueeze(-1), obs["pid_integral"],
+                                          obs["pid_integral"] + 5.0)
+    alg = runner.alg
+    t_len, n = actions.shape[:2]
+    design = alg.design_rows(obs["design_sample"].reshape(t_len * n, -1))
+    x = alg._resimulate(obs["state"], design, corrupt, actions, dones, mean, std, "episode")
+    clean = alg._resimulate(obs["state"], design, obs, actions, dones, mean, std, "episode")
+    assert torch.equal(x, clean)
+    x = x.reshape(t_len, n, -1)
+    keep = ~dones[:-1]  # rows whose next state is the stored one
+    assert int(keep.sum()) > 0
+    # using the corrupted integrals inside the window would be off by ~0.1-0.3
+    err = (x[:-1][keep] - obs["state"][1:][keep].to(x.dtype)).abs().max()
+    assert float(err) < 1e-9, float(err)
+
+
+@pytest.mark.parametrize("k", [2, 3])
+def test_mlp_resimulation_at_the_stored_design_reproduces_the_rollout(k):
+    """k-step windows replay the window's first stored action, then the policy's mean plus the
+    stored Gaussian noise: at the stored design every next state is the rollout's."""
+    runner = make_orchid_runner(_tiny("CartPoleContinuous-Thesis-v0"))
+    obs, actions, dones, mean, std = _collect(runner)
+    alg = runner.alg
+    t_len, n = actions.shape[:2]
+    with torch.no_grad():
+        design = alg.design_rows(obs["design_sample"].reshape(t_len * n, -1))
+        x = alg._resimulate(obs["state"], design, obs, actions, dones, mean, std, k)
+    x = x.reshape(t_len, n, -1)
+    keep = ~dones[:-1]
+    err = (x[:-1][keep] - obs["state"][1:][keep].to(x.dtype)).abs().max()
+    # float32 actions recomputed from float32 observations: a few ulp of the action
+    assert float(err) < 1e-5, float(err)
 
 
 def test_pid_gains_move_on_cartpole():

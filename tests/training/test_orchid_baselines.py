@@ -1,9 +1,9 @@
 """Baselines of sec. 5.2.2 (grid, random, CMA-ES with a PPO inner loop): tiny budgets."""
 
+import dataclasses
 import json
 
 import pytest
-import torch
 
 from warp_spacebot import cli
 from warp_spacebot.training import baselines
@@ -12,10 +12,10 @@ from warp_spacebot.training.design_space import design_space_for
 from warp_spacebot.training.ppo import TINY, PPOConfig
 
 
-
 def _cfg(method, **kw):
+    kw = {"inner_iterations": 1, **kw}
     return BaselineConfig(task="CartPole-Thesis-v0", method=method, ppo=PPOConfig(**TINY),
-                          inner_iterations=1, eval_envs=2, **kw)
+                          eval_envs=2, **kw)
 
 
 def test_search_box_caps_unbounded_entries():
@@ -51,7 +51,115 @@ def test_grid_and_cmaes_visit_the_expected_designs():
 
 def test_cli_baselines(tmp_path, capsys):
     rc = cli.main(["baselines", "--task", "MountainCar-v0", "--method", "random", "--trials",
-                   "1", "--inner-iterations", "1", "--out", str(tmp_path)])
+                   "1", "--inner-iterations", "1", "--out", str(tmp_path), "--workers", "1",
+                   "--backend", "serial"])
     assert rc == 0
-    assert (tmp_path / "MountainCar-v0_random_s0" / "report.json").is_file()
-    assert "best design car_mass" in capsys.readouterr().out
+    run = tmp_path / "MountainCar-v0_random_s0"
+    for name in ("report.json", "config.json", "trials.png", "trials/0000.json"):
+        assert (run / name).is_file(), name
+    out = capsys.readouterr().out
+    assert "best design car_mass" in out and "wall (serial, 1 worker(s))" in out
+
+
+def _without_seconds(trials):
+    return [{k: v for k, v in t.items() if k != "seconds"} for t in trials]
+
+
+def test_grid_in_two_processes_matches_serial_and_resumes_after_an_interruption(
+        tmp_path, monkeypatch):
+    """A seeded 2 x 2 grid: run serially in one go; run again, interrupted after two trials,
+    then resumed in two spawn processes: the same designs, returns and env steps."""
+    cfg = _cfg("grid", points=2)
+    whole = run_baseline(cfg)
+    assert len({t["mean_return"] for t in whole["trials"]}) > 1  # the designs do differ
+
+    real = baselines.run_trial
+
+    def interrupted(cfg, design, index):
+        if index == 2:
+            raise KeyboardInterrupt  # as Ctrl-C in the middle of the sweep
+        return real(cfg, design, index)
+
+    monkeypatch.setattr(baselines, "run_trial", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_baseline(cfg, out_dir=str(tmp_path))
+    assert sorted(p.name for p in (tmp_path / "trials").iterdir()) == ["0000.json", "0001.json"]
+    monkeypatch.setattr(baselines, "run_trial", real)  # the workers import the real one anyway
+    resumed = run_baseline(dataclasses.replace(cfg, workers=2, backend="process"),
+                           out_dir=str(tmp_path))
+    assert resumed["backend"] == "process" and resumed["resumed"] == 2
+    assert _without_seconds(resumed["trials"]) == _without_seconds(whole["trials"])
+    assert resumed["env_steps"] == whole["env_steps"] == 4 * 1 * TINY["num_envs"] * \
+        TINY["num_steps_per_env"]
+    assert resumed["best"]["design"] == whole["best"]["design"]
+    assert resumed["wall_seconds"] > 0 and resumed["seconds"] > 0
+
+
+def test_cmaes_resume_asks_the_same_designs(tmp_path, monkeypatch):
+    cfg = _cfg("cmaes", trials=4, popsize=2)
+    first = run_baseline(cfg, out_dir=str(tmp_path))
+    (tmp_path / "trials" / "0003.json").unlink()  # the last trial of generation 2 "lost"
+    calls = []
+    real = baselines.run_trial
+    monkeypatch.setattr(baselines, "run_trial",
+                        lambda cfg, design, index: calls.append(index) or real(cfg, design, index))
+    again = run_baseline(cfg, out_dir=str(tmp_path))
+    assert calls == [3]
+    assert [t["design"] for t in again["trials"]] == [t["design"] for t in first["trials"]]
+    designs = {tuple(t["design"].values()) for t in first["trials"]}
+    assert len(designs) == 4  # CMA-ES moved between and within generations
+
+
+def test_cmaes_on_a_one_dimensional_design():
+    """MountainCar's one entry: flat returns (every tiny run fails at -200) grow CMA-ES's std
+    past cma's default cap, whose rescaling raises in one dimension (regression)."""
+    cfg = BaselineConfig(task="MountainCar-v0", method="cmaes", trials=4, popsize=4,
+                         ppo=PPOConfig(**TINY), inner_iterations=1, eval_envs=2)
+    report = run_baseline(cfg, progress=False)
+    masses = [t["design"]["car_mass"] for t in report["trials"]]
+    assert len(set(masses)) == 4 and all(0.1 <= m <= 10.0 for m in masses)
+
+
+def test_resume_refuses_the_folder_of_another_search(tmp_path):
+    run_baseline(_cfg("random", trials=1), out_dir=str(tmp_path))
+    with pytest.raises(ValueError, match="belongs to another search"):
+        run_baseline(_cfg("random", trials=1, seed=1), out_dir=str(tmp_path))
+    with pytest.raises(ValueError, match="with 32 env steps but .* with 64"):
+        run_baseline(_cfg("random", trials=1, inner_iterations=2), out_dir=str(tmp_path))
+
+
+@pytest.mark.parametrize("field, value", [("workers", 0), ("backend", "gpu"), ("trials", 0),
+                                          ("method", "bayes")])
+def test_config_rejects_bad_values(field, value):
+    with pytest.raises(ValueError, match=f"BaselineConfig.{field}={value!r}"):
+        BaselineConfig(**{field: value})
+
+
+def test_bench_orchid_times_the_baselines_at_an_equal_budget(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_orchid.py"
+    spec = importlib.util.spec_from_file_location("bench_orchid", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.main(["--quick", "--iterations", "2", "--trials", "2", "--workers", "1",
+                     "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "orchid.json").read_text())
+    assert data["errors"] == [] and data["baselines"]["skipped"] is None
+    rows = {r["name"]: r for r in data["baseline_rows"]}
+    assert sorted(rows) == ["cmaes_serial", "grid_serial", "random_serial"]  # 1 worker: serial
+    budget = data["env_steps"]
+    assert budget == 2 * data["num_envs"] * data["num_steps_per_env"]
+    # grid: round(sqrt(2)) = 1 point per entry, one trial with the whole budget
+    assert (rows["grid_serial"]["trials"], rows["grid_serial"]["inner_iterations"]) == (1, 2)
+    assert (rows["random_serial"]["trials"], rows["random_serial"]["inner_iterations"]) == (2, 1)
+    for r in rows.values():
+        assert r["env_steps"] == budget
+        assert r["seconds"] >= r["inner_seconds"] > 0 and r["ratio_to_orchid"] > 0
+    # below one iteration per trial the baselines are skipped, not mis-budgeted
+    assert mod.main(["--quick", "--iterations", "1", "--trials", "2",
+                     "--out", str(tmp_path / "b.json")]) == 0
+    small = json.loads((tmp_path / "b.json").read_text())
+    assert small["baseline_rows"] == [] and "below one PPO iteration" in \
+        small["baselines"]["skipped"]

@@ -9,6 +9,9 @@
 * :mod:`~warp_spacebot.envs.space_robot`: :class:`SpaceRobotEnv` (the assembly
   sub-missions, registered as ``space-robot/<mission>/<sub-mission>``) and
   :class:`MissionRunner`.
+* :mod:`~warp_spacebot.envs.bipedal_walker`: :class:`BipedalWalkerEnv`, gymnasium's Box2D
+  walker with per-env leg morphology (HARL, thesis sec. 6.2.1), registered as
+  ``BipedalWalker-v3`` and ``BipedalWalker-Thesis-v0``.
 * :mod:`~warp_spacebot.envs.factory`: :func:`make`, :func:`make_gym`, :func:`make_rsl_rl`,
   :func:`names` over the one registry.
 """
@@ -43,7 +46,15 @@ from warp_spacebot.envs.space_robot import (  # noqa: E402
 )
 from warp_spacebot.envs.factory import make, make_gym, make_rsl_rl, names  # noqa: E402
 
+# registers BipedalWalker-v3 and BipedalWalker-Thesis-v0
+from warp_spacebot.envs.bipedal_walker import (  # noqa: E402
+    BipedalWalkerConfig,
+    BipedalWalkerEnv,
+)
+
 __all__ = [
+    "BipedalWalkerEnv",
+    "BipedalWalkerConfig",
     "SpaceRobotEnv",
     "SpaceRobotConfig",
     "MissionRunner",

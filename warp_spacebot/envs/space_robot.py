@@ -99,6 +99,7 @@ import torch
 import warp as wp
 
 from warp_spacebot import telescope as tel
+from warp_spacebot.autograd import taped
 from warp_spacebot.design import ActuatorLimits, RobotDesign
 from warp_spacebot.envs.base import BatchedEnv, EnvConfig, _is_finite_number, check_field
 from warp_spacebot.kernels import space_robot as K
@@ -787,6 +788,109 @@ class SpaceRobotEnv(BatchedEnv):
         wp.launch(K.join_state, dim=(b, self.state_dim), inputs=[q, u, self.nq], outputs=[out],
                   device=dev)
         return (out,)
+
+    # ------------------------------------------------------------------ ORCHID hooks
+    #: Columns of :meth:`step_context`.
+    context_names = ("attached", "phase")
+
+    def step_context(self) -> torch.Tensor:
+        """The per-step flags the observation and the dynamics depend on, beside ``s`` and
+        the design: ``(N, 2)`` float32 ``[attached, phase]`` (0 or 1 each, see
+        :attr:`attached` and :attr:`phase`).
+
+        ORCHID's :class:`~warp_spacebot.training.orchid.DesignVecEnv` stores it with every
+        rollout step (group ``"context"``) so that re-simulated states are observed, and
+        stepped, with the payload state of the stored rollout.
+        """
+        return torch.stack([self.attached, self.phase], dim=1).to(torch.float32)
+
+    def context_design(self, design: torch.Tensor, context: torch.Tensor) -> torch.Tensor:
+        """Design rows with the payload columns of the stored flags.
+
+        Args:
+            design: ``(B, 8 + Nm)`` design rows (:class:`DesignLayout`); differentiable.
+            context: ``(B, 2)`` :meth:`step_context` rows.
+
+        Returns:
+            ``(B, 8 + Nm)``: ``design`` with ``[m_payload, px, py, pz]`` set to the
+            sub-mission's payload [kg, m] where ``attached`` is 1 and to 0 elsewhere (as the
+            env writes them); differentiable in the other columns.
+        """
+        lay = self.layout
+        t = self.task
+        payload = torch.tensor([t.payload_mass, *t.payload_size], dtype=design.dtype,
+                               device=design.device)
+        att = context[:, :1].to(design.dtype)
+        return torch.cat([design[:, :lay.payload_mass], att * payload], dim=1)
+
+    def differentiable_observation(
+        self, state: torch.Tensor, design: torch.Tensor | None = None,
+        context: torch.Tensor | None = None,
+    ) -> dict[str, torch.Tensor]:
+        """The observation groups of arbitrary states, differentiable in state and design.
+
+        The same launches as the env's own observation (the articulation's
+        ``kinematics_kernel`` on the body properties of ``design``, then
+        :func:`~warp_spacebot.kernels.space_robot.observe`), on a tape
+        (:func:`warp_spacebot.autograd.taped`) and on fresh arrays, so a re-simulated state
+        is observed exactly as a rolled-out one.
+
+        Args:
+            state: ``(B, nq + nv)`` env dtype.
+            design: ``(B, 8 + Nm)`` design rows (payload columns included: they do not enter
+                the observation, only the dynamics); default the env's rows (``B = N``).
+            context: ``(B, 2)`` :meth:`step_context` rows (the attached flag selects the
+                payload frame, the phase the target); default the sub-mission's start
+                (attached as at reset, phase 0).
+
+        Returns:
+            ``{"critic": (B, 2N + 10), "target": (B, 6)}`` float32 (the env's ``"critic"``
+            and ``"target"`` groups; ``"policy"`` is ``"critic"`` with the failure mask).
+        """
+        b = state.shape[0]
+        if design is None:
+            if b != self.num_envs:
+                raise ValueError(f"design=None needs a batch of num_envs={self.num_envs} "
+                                 f"states, got {b}; pass the design rows")
+            design = self._design
+        if state.shape[1] != self.state_dim or design.shape != (b, self.design_dim):
+            raise ValueError(f"state must be (B, {self.state_dim}) and design (B, "
+                             f"{self.design_dim}), got {tuple(state.shape)} and "
+                             f"{tuple(design.shape)}")
+        if context is None:
+            flags = torch.zeros(b, 2, dtype=torch.int32, device=self.device)
+            flags[:, 0] = int(self.task.attached)
+        else:
+            flags = torch.as_tensor(context, device=self.device).round().to(torch.int32)
+        att = wp.from_torch(flags[:, 0].contiguous())
+        phase = wp.from_torch(flags[:, 1].contiguous())
+        S, dev = self.dtype, self.device
+
+        def fn(s: wp.array, d: wp.array):
+            rg = s.requires_grad or d.requires_grad
+            q = wp.zeros((b, self.nq), dtype=S, device=dev, requires_grad=rg)
+            u = wp.zeros((b, self.nv), dtype=S, device=dev, requires_grad=rg)
+            wp.launch(K.split_state, dim=(b, self.state_dim), inputs=[s, self.nq],
+                      outputs=[q, u], device=dev)
+            bodies = self.sim._compute_bodies(d)
+            tf = wp.types.transformation(S)
+            poses = wp.zeros((b, self.nm + 1), dtype=tf, device=dev, requires_grad=rg)
+            ee = wp.zeros(b, dtype=tf, device=dev, requires_grad=rg)
+            ee_vel = wp.zeros(b, dtype=wp.types.vector(6, S), device=dev, requires_grad=rg)
+            wp.launch(self._kin.kinematics_kernel, dim=b,
+                      inputs=[q, u, bodies["mass"], bodies["com"], bodies["inertia"],
+                              bodies["joint_offset"], bodies["ee_offset"]],
+                      outputs=[poses, ee, ee_vel], device=dev)
+            obs = wp.zeros((b, self.obs_dim), dtype=wp.float32, device=dev, requires_grad=rg)
+            tobs = wp.zeros((b, 6), dtype=wp.float32, device=dev, requires_grad=rg)
+            wp.launch(K.observe, dim=b,
+                      inputs=[q, u, ee, ee_vel, att, phase, self._fp, self._ip, self.nm],
+                      outputs=[obs, tobs], device=dev)
+            return obs, tobs
+
+        obs, tobs = taped(fn, state.to(self.torch_dtype).contiguous(),
+                          design.to(self.torch_dtype).contiguous())
+        return {"critic": obs, "target": tobs}
 
     def end_effector_pose(self) -> torch.Tensor:
         """World pose of every env's end-effector face (N, 7): position [m], quaternion xyzw."""

@@ -1,0 +1,252 @@
+"""Hard-gated ORCHID on the space robot (thesis sec. 5.1, 5.2.1, 5.2.7): the design space on
+the env's columns, the differentiable observation against the env's own, J_v against finite
+differences, the summed mission objective, a tiny mission run (config, report, USD, resume),
+the comparison against Ta-DAH + PPO and the CLI."""
+
+import dataclasses
+import json
+
+import pytest
+import torch
+
+from warp_spacebot import cli
+from warp_spacebot.envs.registry import get_task
+from warp_spacebot.envs.space_robot import SUB_MISSION_KEYS, default_design
+from warp_spacebot.training.design_space import DesignDistribution, design_space_for
+from warp_spacebot.training.orchid import DesignVecEnv, differentiable_observation
+from warp_spacebot.training.orchid_mission import (
+    MissionOrchid,
+    MissionOrchidConfig,
+    compare_mission,
+    mission_design_objective,
+    mission_design_space,
+    mission_orchid_config,
+    mission_robot,
+    train_mission_orchid,
+)
+
+NAMES = ("l2", "l3", "l4", "dx", "dy", "dz", "m_sc")
+
+
+def _tiny(subs=tuple(SUB_MISSION_KEYS), **kw):
+    return mission_orchid_config("inner-bp", "tiny", sub_missions=subs, eval_episodes=2, **kw)
+
+
+# ------------------------------------------------------------------------------ design space
+
+
+def test_design_space_is_eq_5_21_on_the_env_columns_at_tadah():
+    space = design_space_for("space-robot/inner-bp/grasp")
+    assert space.names == NAMES
+    tadah = default_design("inner_bp")
+    init = dict(zip(space.names, space.tensor("init").tolist()))
+    assert init["l2"] == pytest.approx(tadah.link_lengths[1])
+    assert init["l4"] == pytest.approx(tadah.link_lengths[3])
+    assert [init[n] for n in ("dx", "dy", "dz")] == pytest.approx(list(tadah.base_dims))
+    assert init["m_sc"] == pytest.approx(tadah.base_mass)
+    # seven joints: l2..l6; the zero-length link inserted before joint Nm-1 starts alpha in
+    seven = mission_design_space("pm", 7)
+    assert seven.names == ("l2", "l3", "l4", "l5", "l6", "dx", "dy", "dz", "m_sc")
+    assert seven.entries[3].init == pytest.approx(seven.entries[3].resolved_alpha)
+    # DesignVecEnv writes the entries into the right columns and keeps the env's payload
+    env = get_task("space-robot/inner-bp/relocate-payload").make_env(num_envs=3)
+    denv = DesignVecEnv(env, space, seed=0)
+    dist = DesignDistribution(space)
+    denv.set_sampler(dist.sample)
+    d = env.design
+    cols = [env.design_names.index(n) for n in NAMES]
+    v = dist.bound(denv.get_observations()["design_sample"])
+    assert torch.allclose(d[:, cols], v.to(d))
+    assert (d[:, env.layout.payload_mass] == env.task.payload_mass).all()
+    assert (d[:, env.layout.link_lengths.start] == 0).all()
+    assert denv.get_observations()["context"].tolist() == [[1.0, 0.0]] * 3
+
+
+# ------------------------------------------------------------------------------ observation
+
+
+def test_differentiable_observation_equals_the_env_observation():
+    torch.manual_seed(0)
+    for sub in ("relocate-payload", "grasp"):
+        env = get_task(f"space-robot/inner-bp/{sub}").make_env(num_envs=3, seed=1)
+        for _ in range(4):
+            env.step(torch.rand(3, env.num_actions) * 2 - 1)
+        if sub == "grasp":  # latch the payload as the kernel's grasp test would
+            env.phase[:] = 1
+            env.attached[:] = 1
+            env._attach(torch.arange(3))
+        obs = env.get_observations()
+        ctx = env.step_context()
+        assert ctx.tolist() == [[1.0, float(sub == "grasp")]] * 3
+        groups = env.differentiable_observation(env.state, env.design, ctx)
+        assert torch.equal(groups["critic"], obs["critic"])
+        assert torch.equal(groups["target"], env.target_observation())
+        assert torch.equal(differentiable_observation(env, env.state, env.design, ctx),
+                           obs["critic"])
+        # the flags matter: without the payload attached its box sits stowed
+        free = differentiable_observation(env, env.state, env.design, torch.zeros_like(ctx))
+        assert not torch.allclose(free[:, -10:-7], obs["critic"][:, -10:-7])
+        # the carried payload's pose follows the arm: a gradient in the link lengths
+        d = env.design.requires_grad_()
+        out = differentiable_observation(env, env.state, d, ctx)
+        out[:, -10:-7].sum().backward()
+        assert d.grad[:, env.layout.link_lengths][:, 1:4].abs().min() > 0.1
+
+
+# ------------------------------------------------------------------------------ J_v gradient
+
+
+@pytest.mark.parametrize("horizon", [1, 3])
+def test_space_robot_value_gradient_matches_finite_differences(horizon):
+    """J_v (k = 1, and k = 3 with policy-recomputed actions) of the payload-carrying relocate
+    sub-mission through the differentiable observation and transition, float64 physics,
+    actor and critic (the observation itself is float32)."""
+    cfg = _tiny(("relocate-payload",))
+    tr = MissionOrchid(cfg)
+    alg = tr.algs["relocate-payload"]
+    tr.collect("relocate-payload")
+    alg.critic.double().eval()
+    alg.actor.double().eval()
+    st = alg.storage
+    obs, actions = st.observations.clone(), st.actions.clone()
+    dones = st.dones.clone().bool().squeeze(-1)
+    mean, std = (p.clone().double() for p in st.distribution_params[:2])
+    u0 = obs["design_sample"].to(torch.float64)
+
+    def j_v(shift):
+        return alg.value_objective(u0 + shift, obs, actions.double(), dones, mean, std,
+                                   horizon=horizon)
+
+    shift = torch.zeros(u0.shape[-1], dtype=torch.float64, requires_grad=True)
+    (grad,) = torch.autograd.grad(j_v(shift), shift)
+    scale = tr.space.tensor("scale")
+    fd = torch.zeros_like(grad)
+    with torch.no_grad():
+        for j in range(len(fd)):
+            e = torch.zeros_like(grad)
+            e[j] = 0.02 * scale[j]
+            fd[j] = (j_v(e) - j_v(-e)) / (2 * e[j])
+    err = ((grad - fd) * scale).abs().max() / (fd * scale).abs().max()
+    print(f"k={horizon} J_v grad", grad.tolist(), "FD", fd.tolist(), "rel err", float(err))
+    assert (fd * scale).abs().max() > 1e-3
+    assert err < 1e-3
+
+
+# ------------------------------------------------------------------------------ mission objective
+
+
+def test_mission_objective_sums_every_sub_mission_gradient():
+    cfg = _tiny()
+    tr = MissionOrchid(cfg)
+    assert all(a.design_dist is tr.design_dist for a in tr.algs.values())
+    for key in tr.runners:
+        tr.collect(key)
+    total, parts = mission_design_objective(tr.algs)
+    mean = tr.design_dist.mean
+    per = {k: torch.autograd.grad(p[0], mean, retain_graph=True)[0] for k, p in parts.items()}
+    (grad_total,) = torch.autograd.grad(total, mean)
+    for k, g in per.items():
+        assert g.abs().sum() > 0, f"no design gradient from {k}"
+    assert torch.allclose(grad_total, sum(per.values()), rtol=1e-9, atol=1e-12)
+    assert not torch.allclose(per["relocate"], per["fine-manipulation"])
+    for alg in tr.algs.values():  # rsl_rl's update empties the rollout storage
+        alg.update()
+    # one mission iteration: one optimiser step of the shared design
+    before = mean.detach().clone()
+    tr.iterate()
+    state = tr.design_optimizer.state[mean]
+    assert int(state["step"]) == 1
+    assert not torch.equal(before, mean.detach())
+
+
+# ------------------------------------------------------------------------------ run, outputs
+
+
+def test_tiny_mission_run_writes_outputs_usd_and_resumes(tmp_path):
+    from pxr import Usd
+
+    cfg = _tiny()
+    res = train_mission_orchid(cfg, out_dir=tmp_path)
+    for name in ("config.json", "report.json", "report.md", "design.usda",
+                 "design_trajectory.png", "checkpoint.pt"):
+        assert (tmp_path / name).is_file(), name
+    for key in SUB_MISSION_KEYS:
+        assert list((tmp_path / key).glob("events.out.tfevents.*")), key
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["iterations"] == 2 and len(report["history"]) == 2
+    assert set(report["scores"]) == set(SUB_MISSION_KEYS)
+    config = json.loads((tmp_path / "config.json").read_text())
+    assert config["mission_orchid"]["ppo"]["num_envs"] == cfg.ppo.num_envs
+    assert set(config["env"]) == set(SUB_MISSION_KEYS)
+    # the USD robot is the final design
+    stage = Usd.Stage.Open(str(tmp_path / "design.usda"))
+    root = stage.GetDefaultPrim()
+    dims = list(root.GetAttribute("spacebot:baseDims").Get())
+    assert dims == pytest.approx([res.design[n] for n in ("dx", "dy", "dz")], rel=1e-6)
+    mass = root.GetAttribute("spacebot:baseMass").Get()
+    assert mass == pytest.approx(res.design["m_sc"], rel=1e-6)
+    links = list(root.GetAttribute("spacebot:linkLengths").Get())
+    assert links[1:4] == pytest.approx([res.design[n] for n in ("l2", "l3", "l4")], rel=1e-6)
+    robot = mission_robot("inner-bp", res.design)
+    assert robot.base_dims == pytest.approx(tuple(dims), rel=1e-6)
+    # save/load round trip restores the shared distribution, its optimiser and the runners
+    fresh = MissionOrchid(cfg)
+    assert not torch.equal(fresh.design_dist.mean, res.trainer.design_dist.mean)
+    fresh.load(tmp_path / "checkpoint.pt")
+    assert torch.equal(fresh.design_dist.mean, res.trainer.design_dist.mean)
+    assert torch.equal(fresh.design_dist.log_std, res.trainer.design_dist.log_std)
+    assert int(fresh.design_optimizer.state[fresh.design_dist.mean]["step"]) == 2
+    a, b = fresh.algs["grasp"].actor, res.trainer.algs["grasp"].actor
+    assert all(torch.equal(x, y) for x, y in zip(a.parameters(), b.parameters()))
+    assert fresh.iteration == 2
+    # a rerun in the same folder resumes (two more iterations, not four)
+    res2 = train_mission_orchid(cfg, out_dir=tmp_path, iterations=3)
+    assert res2.report["iterations"] == 3 and len(res2.report["history"]) == 3
+    assert res2.report["history"][:2] == report["history"]
+
+
+def test_config_checks_fields():
+    with pytest.raises(ValueError, match="mission"):
+        MissionOrchidConfig(mission="mars")
+    with pytest.raises(ValueError, match="sub_missions"):
+        MissionOrchidConfig(sub_missions=("relocate", "dock"))
+    with pytest.raises(ValueError, match="preset"):
+        mission_orchid_config("inner-bp", "huge")
+    cfg = mission_orchid_config("outer-bp", "quick", seed=3, iterations=5)
+    assert cfg.ppo.seed == 3 and cfg.ppo.max_iterations == 5
+    assert cfg.env_cfg("relocate").start_distance == 1.0
+    assert cfg.env_cfg("grasp").start_distance is None
+    assert dataclasses.replace(cfg, nm=6).env_cfg("grasp").resolved_design().nm == 6
+
+
+def test_compare_mission_tiny_and_cli(tmp_path):
+    res = compare_mission("inner-bp", seed=0, out_dir=tmp_path / "cmp", tiny=True)
+    assert set(res["orchid"]["scores"]) == set(res["tadah"]["scores"]) == set(SUB_MISSION_KEYS)
+    for side in ("orchid", "tadah"):
+        for s in res[side]["scores"].values():
+            assert s["mean_return"] <= s["max_return"] and 0.0 <= s["success_rate"] <= 1.0
+    tadah = default_design("inner_bp")
+    assert res["tadah"]["design"]["m_sc"] == tadah.base_mass
+    assert res["orchid"]["design"] != res["tadah"]["design"]
+    assert json.loads((tmp_path / "cmp" / "compare.json").read_text())["wins"] == res["wins"]
+    assert (tmp_path / "cmp" / "orchid" / "design.usda").is_file()
+    # the CLI: a mission name without sub-mission runs the hard-gated mission
+    assert cli.main(["orchid", "--task", "space-robot/pm", "--iterations", "1",
+                     "--out", str(tmp_path / "cli")]) == 0
+    out = tmp_path / "cli" / "space-robot_pm_k1_s0"
+    report = json.loads((out / "report.json").read_text())
+    assert report["mission"] == "pm" and report["iterations"] == 1
+
+
+def test_single_sub_mission_orchid_runs_on_the_space_robot():
+    """The classic entrypoint on one sub-mission: DesignVecEnv, the context group and the
+    space-robot design space work through ``train_orchid`` too."""
+    from warp_spacebot.training.orchid import orchid_config, train_orchid
+    from warp_spacebot.training.ppo import TINY
+
+    cfg = orchid_config("space-robot/outer-bp/grasp", "quick",
+                        env_overrides={"max_episode_steps": 8})
+    cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, **TINY))
+    res = train_orchid(cfg, eval_envs=2)
+    assert set(res.design) == set(NAMES)
+    assert len(res.history) == 2 and all(h["grad_J_v"] != [0.0] * 7 for h in res.history)

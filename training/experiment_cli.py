@@ -1,0 +1,123 @@
+"""``spacebot experiment orchid|harl``: options only; the experiments are imported when run."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+#: As ``warp_spacebot.training.parallel.BACKENDS`` (not imported here: parsing stays light).
+BACKENDS = ("auto", "ray", "process", "serial")
+
+
+def _positive_int(text: str) -> int:
+    v = int(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{v}; allowed: an int >= 1")
+    return v
+
+
+def _tokens(text: str) -> list[str]:
+    out = [t.strip() for t in text.split(",") if t.strip()]
+    if not out:
+        raise argparse.ArgumentTypeError(f"{text!r}; allowed: comma-separated setting names")
+    return out
+
+
+def add_arguments(p: argparse.ArgumentParser, name: str) -> None:
+    """The options shared by ``experiment orchid`` and ``experiment harl``."""
+    seeds = "thesis 10, quick 2" if name == "orchid" else "thesis 3, quick 2"
+    p.add_argument("--preset", default="quick", choices=("quick", "thesis"),
+                   help="budget: quick (minutes on 2 cores) or thesis (the thesis's budgets)")
+    p.add_argument("--seeds", type=_positive_int, default=None,
+                   help=f"seeds per setting (default: {seeds})")
+    p.add_argument("--workers", type=_positive_int, default=1,
+                   help="parallel runs (processes or Ray CPUs)")
+    p.add_argument("--backend", default="auto", choices=BACKENDS,
+                   help="auto: Ray if installed and workers > 1, else processes, else serial")
+    p.add_argument("--out", default=os.path.join("experiment_runs", name),
+                   help="experiment folder (a rerun with the same folder resumes)")
+    p.add_argument("--only", type=_tokens, default=None,
+                   help="comma-separated settings to run (ids: --list): a full id, one of "
+                        "its '.'-parts (pendulum, pid, orchid-k1, harl-a), a setting prefix "
+                        "(bipedal, space) or a shell pattern ('cartpole.ppo.orchid-*')")
+    p.add_argument("--tiny", action="store_true", help="a seconds-long smoke budget")
+    p.add_argument("--list", action="store_true",
+                   help="print the setting ids (for --only) and exit")
+
+
+def register(subparsers) -> None:
+    """Add ``experiment`` with ``orchid`` and ``harl`` to the ``spacebot`` command line."""
+    p = subparsers.add_parser(
+        "experiment", help="the thesis's experiments: many seeds, tables and figures"
+    )
+    sub = p.add_subparsers(dest="experiment", required=True)
+    o = sub.add_parser(
+        "orchid", help="sec. 5.2: ORCHID per horizon, ORCHID-PID, PPO alone, grid / random / "
+                       "CMA-ES on CartPole, Pendulum, MountainCar (tables 5.1-5.4, figs. 5.4-5.5)"
+    )
+    add_arguments(o, "orchid")
+    o.add_argument("--starts", default=None, choices=("grid", "init"),
+                   help="ORCHID's initial designs: the grid-search designs (thesis, default) "
+                        "or the design space's initial value")
+    o.set_defaults(func=_run_orchid)
+    h = sub.add_parser(
+        "harl", help="sec. 6.2: HARL-A, HARL, HCP, HCP-A, PPO per setting of table 6.1 "
+                     "(tables 6.2-6.5, figs. 6.4-6.6)"
+    )
+    add_arguments(h, "harl")
+    h.set_defaults(func=_run_harl)
+
+
+def _finish(report: dict, out: str, seconds: float) -> int:
+    n = report.get("runs", 0)
+    print(f"{n} finished run(s) in the report; this command took {seconds:.1f} s; report in "
+          f"{os.path.join(out, 'report.md')}")
+    failures = report.get("failures") or {}
+    for key, tb in failures.items():
+        last = tb.strip().splitlines()[-1] if tb.strip() else "?"
+        print(f"FAILED {key}: {last}")
+    return 1 if failures else 0
+
+
+def _run_orchid(args: argparse.Namespace) -> int:
+    from warp_spacebot.training.experiments import (
+        orchid_experiment_config,
+        run_orchid_experiment,
+    )
+
+    if args.list:
+        from warp_spacebot.training.experiments import MISSIONS, orchid_settings
+
+        print("\n".join([*orchid_settings(), *(f"space.mission.{m}" for m in MISSIONS)]))
+        return 0
+    extra = {} if args.starts is None else {"starts": args.starts}
+    cfg = orchid_experiment_config(args.preset, seeds=args.seeds, tiny=args.tiny, **extra)
+    t0 = time.perf_counter()
+    report = run_orchid_experiment(cfg, args.out, only=args.only, workers=args.workers,
+                                   backend=args.backend)
+    return _finish(report, args.out, time.perf_counter() - t0)
+
+
+def _run_harl(args: argparse.Namespace) -> int:
+    from warp_spacebot.training.experiments import harl_experiment_config, run_harl_experiment
+
+    if args.list:
+        from warp_spacebot.training.experiments import (
+            HARL_ALGOS,
+            QUICK_HARL_SETTINGS,
+            harl_setting_names,
+        )
+
+        names, skipped = harl_setting_names(args.preset)
+        for n in names:
+            default = args.preset == "thesis" or n in QUICK_HARL_SETTINGS
+            print(f"{n}: {', '.join(HARL_ALGOS)}{'' if default else ' (only with --only)'}")
+        for group, reason in skipped.items():
+            print(f"({group}: skipped, {reason})")
+        return 0
+    cfg = harl_experiment_config(args.preset, seeds=args.seeds, tiny=args.tiny)
+    t0 = time.perf_counter()
+    report = run_harl_experiment(cfg, args.out, only=args.only, workers=args.workers,
+                                 backend=args.backend)
+    return _finish(report, args.out, time.perf_counter() - t0)

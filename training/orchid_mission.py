@@ -1,0 +1,851 @@
+"""Hard-gated ORCHID on a space-robot mission (thesis sec. 5.1, 5.2.1 "Space Robot", 5.2.7).
+
+One robot for a whole mission: the design distribution of eq. 5.21 ``[l2, l3, l4, dx, dy,
+dz, m_sc]`` is shared by every sub-mission (relocate, grasp, relocate-payload,
+fine-manipulation), while every sub-mission has its own actor and critic (hard gating,
+inspired by Progressive NNs): one rsl_rl ``OnPolicyRunner`` with :class:`MissionOrchidPPO` on
+its own :class:`~warp_spacebot.training.orchid.DesignVecEnv` per sub-mission.
+
+One iteration (:meth:`MissionOrchid.iterate`):
+
+1. every sub-mission collects one rsl_rl rollout, all under the same design distribution
+   (each env draws its design per episode);
+2. the design objective ``sum_k (J_v,k + J_vd,k)`` (eqs. 5.11, 5.12 of every sub-mission k,
+   :func:`mission_design_objective`) gets one gradient-ascent step of the shared Adam
+   optimiser;
+3. every sub-mission's actor and critic get rsl_rl's own PPO update.
+
+Outputs of :func:`train_mission_orchid` with an ``out_dir``: ``config.json`` (resolved),
+rsl_rl tensorboard logs per sub-mission (``<sub-mission>/``), the resumable ``checkpoint.pt``
+(all runners, the shared distribution and its optimiser, the history; a rerun with the same
+``out_dir`` resumes from it), ``design_trajectory.png``, ``report.json``, ``report.md`` and the
+final robot as a UsdPhysics stage ``design.usda`` (:func:`warp_spacebot.usd.write_robot_stage`).
+
+:func:`compare_mission` gives table-5.4-style scores (per sub-mission mean return and success
+rate) of the ORCHID robot and policies against the mission's Ta-DAH robot
+(:func:`warp_spacebot.envs.space_robot.default_design`, table 4.7) trained with plain PPO at
+the same budget.
+
+Env settings (decision, see :data:`EASY_ENV`): the ``quick`` and ``tiny`` presets use the
+easier settings of the package's space-robot PPO learning test (1 m start distance, 50 N
+thrusters, a passive arm, 5 RK4 substeps per action, 50-step episodes, the ``"target"`` group
+observed), because with the thesis defaults (several metres to go with 5 N thrusters in 2 s)
+no sub-mission gives a learning signal in minutes. The ``thesis`` preset keeps the thesis env
+and sec. 5.1.6's budget.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import io
+import os
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from rsl_rl.algorithms import PPO
+from rsl_rl.runners import OnPolicyRunner
+from tensordict import TensorDict
+from tqdm.auto import tqdm
+
+from warp_spacebot.design import ActuatorLimits, RobotDesign
+from warp_spacebot.envs.adapters import RslRlVecEnv
+from warp_spacebot.envs.base import check_field
+from warp_spacebot.envs.registry import get_task
+from warp_spacebot.envs.space_robot import (
+    SUB_MISSION_KEYS,
+    SpaceRobotEnv,
+    default_design,
+    task_name,
+)
+from warp_spacebot.io import atomic_path, write_json, write_text
+from warp_spacebot.training.design_space import (
+    DesignDistribution,
+    DesignSpace,
+    space_robot_design_space_at,
+)
+from warp_spacebot.training.orchid import (
+    DesignUpdateConfig,
+    DesignVecEnv,
+    OrchidPPO,
+    plot_design_trajectory,
+)
+from warp_spacebot.training.ppo import PPOConfig, jsonable, to_rsl_rl
+
+__all__ = [
+    "EASY_ENV",
+    "MISSION_PRESETS",
+    "MissionOrchidConfig",
+    "MissionOrchidPPO",
+    "MissionOrchid",
+    "MissionOrchidResult",
+    "mission_orchid_config",
+    "mission_design_space",
+    "mission_design_objective",
+    "mission_robot",
+    "evaluate_mission",
+    "train_mission_orchid",
+    "train_mission_ppo",
+    "compare_mission",
+    "run",
+]
+
+#: The easier env settings of ``tests/envs/test_space_robot_training.py`` (module docstring):
+#: 50 N thrusters, a passive arm (1 mN m joint motors, no joint speed rating), 5 RK4
+#: substeps per action (0.05 s control period), 50-step episodes, and the ``"target"`` group.
+#: The test's 1 m start is :data:`EASY_START`.
+EASY_ENV: dict[str, Any] = {
+    "observe_target": True,
+    "substeps": 5,
+    "max_episode_steps": 50,
+    "max_joint_rate": 1e3,
+    "actuator_limits": ActuatorLimits(base_force=50.0, base_torque=0.265, joint_torque=1e-3),
+}
+
+#: Mission -> sub-mission -> ``start_distance`` [m] of the easy settings. Only where the
+#: straight-line start is collision-free (measured with the Ta-DAH robot: ``relocate`` of the
+#: BP missions; ``pm/relocate`` collides at 0.5-2 m, ``relocate-payload`` at 0.5-3 m, grasp
+#: does not allow it and fine-manipulation starts 0.3 m away anyway): the others keep the
+#: mission's start.
+EASY_START: dict[str, dict[str, Mapping[str, Any]]] = {
+    "inner_bp": {"relocate": {"start_distance": 1.0}},
+    "outer_bp": {"relocate": {"start_distance": 1.0}},
+    "pm": {},
+}
+
+#: Checkpoint file of a mission run (in its ``out_dir``).
+CHECKPOINT = "checkpoint.pt"
+
+
+def _easy_ppo(**kw: Any) -> PPOConfig:
+    """PPO settings of the space-robot learning test; the critic also reads the design."""
+    base = dict(num_envs=64, num_steps_per_env=50, max_iterations=40, save_interval=10, seed=0,
+                actor_hidden_dims=(32, 32), critic_hidden_dims=(32, 32), init_noise_std=0.5,
+                entropy_coef=0.0, learning_rate=3e-3, num_learning_epochs=4,
+                num_mini_batches=4, actor_obs_groups=("policy", "target"),
+                critic_obs_groups=("critic", "target", "design"))
+    return PPOConfig(**{**base, **kw})
+
+
+#: Preset -> ``(PPOConfig factory, env overrides)`` (``quick`` and ``tiny`` also take
+#: :data:`EASY_START`). ``quick``: the easy settings, 40
+#: iterations of 64 x 50 steps per sub-mission (minutes on one core). ``tiny``: a smoke run
+#: of seconds. ``thesis``: the thesis env and sec. 5.1.6's budget (4000 updates of 25 x 100
+#: steps, 4 epochs, 3 x 64 tanh layers, L_a = L_c = 7e-4).
+MISSION_PRESETS: dict[str, tuple[Callable[[], PPOConfig], dict[str, Any]]] = {
+    "quick": (lambda: _easy_ppo(), EASY_ENV),
+    "tiny": (lambda: _easy_ppo(num_envs=4, num_steps_per_env=8, max_iterations=2,
+                               save_interval=1, actor_hidden_dims=(16,),
+                               critic_hidden_dims=(16,), num_mini_batches=2),
+             {**EASY_ENV, "max_episode_steps": 8}),
+    "thesis": (lambda: PPOConfig(num_envs=25, num_steps_per_env=100, max_iterations=4000,
+                                 num_learning_epochs=4, learning_rate=7e-4, schedule="fixed",
+                                 actor_hidden_dims=(64, 64, 64),
+                                 critic_hidden_dims=(64, 64, 64), activation="tanh",
+                                 save_interval=100, init_noise_std=0.5,
+                                 critic_obs_groups=("critic", "design")), {}),
+}
+
+
+def _mission_key(mission: str) -> str:
+    return str(mission).replace("-", "_")
+
+
+# ---------------------------------------------------------------------------------------------
+# Config
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class MissionOrchidConfig(DesignUpdateConfig):
+    """One hard-gated ORCHID run on a mission; variants by ``dataclasses.replace``.
+
+    The design-update fields (``design_lr``, ``horizon``, ...) are
+    :class:`~warp_spacebot.training.orchid.DesignUpdateConfig`'s, for the shared design."""
+
+    mission: str = "inner-bp"
+    """``"inner-bp"``, ``"outer-bp"`` or ``"pm"`` (underscores allowed)."""
+
+    sub_missions: tuple[str, ...] = tuple(SUB_MISSION_KEYS)
+    """Sub-missions trained (registry keys, table 5.4 order); each gets its own actor-critic."""
+
+    nm: int = 5
+    """Arm joints Nm (5, 6 or 7)."""
+
+    ppo: PPOConfig = dataclasses.field(default_factory=_easy_ppo)
+    """Per-sub-mission actor-critic training; ``max_iterations`` is the mission's iteration
+    count (one rollout per sub-mission and one design step each); ``seed`` + k seeds
+    sub-mission k."""
+
+    design_space: DesignSpace | None = None
+    """Optimised entries; ``None``: :func:`mission_design_space` (eq. 5.21, at Ta-DAH)."""
+
+    env_overrides: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    """:class:`~warp_spacebot.envs.space_robot.SpaceRobotConfig` fields for every
+    sub-mission."""
+
+    sub_mission_overrides: Mapping[str, Mapping[str, Any]] = dataclasses.field(
+        default_factory=dict)
+    """Sub-mission key -> extra config fields for that sub-mission only (e.g. the easy
+    settings' ``start_distance``, :data:`EASY_START`)."""
+
+    eval_episodes: int = 32
+    """Episodes per sub-mission of the final evaluation (one per env, deterministic actor)."""
+
+    preset: str = ""
+    """Name of the preset this config came from (recorded in the report)."""
+
+    def __post_init__(self) -> None:
+        from warp_spacebot.missions import MISSION_NAMES
+
+        check_field(self, "mission", _mission_key(self.mission) in MISSION_NAMES,
+                    f"one of {tuple(m.replace('_', '-') for m in MISSION_NAMES)}")
+        subs = self.sub_missions
+        check_field(self, "sub_missions",
+                    isinstance(subs, tuple) and len(subs) > 0 and len(set(subs)) == len(subs)
+                    and all(s in SUB_MISSION_KEYS for s in subs),
+                    f"a non-empty tuple of distinct keys of {tuple(SUB_MISSION_KEYS)}")
+        check_field(self, "nm", isinstance(self.nm, int) and 5 <= self.nm <= 7, "5, 6 or 7")
+        check_field(self, "ppo", isinstance(self.ppo, PPOConfig), "a PPOConfig")
+        super().__post_init__()
+        check_field(self, "eval_episodes",
+                    isinstance(self.eval_episodes, int) and self.eval_episodes >= 1, "an int >= 1")
+        check_field(self, "sub_mission_overrides",
+                    all(k in SUB_MISSION_KEYS for k in self.sub_mission_overrides),
+                    f"keys among {tuple(SUB_MISSION_KEYS)}")
+        check_field(self, "design_space",
+                    self.design_space is None or isinstance(self.design_space, DesignSpace),
+                    "None or a DesignSpace")
+
+    def resolved_design_space(self) -> DesignSpace:
+        """``design_space`` or :func:`mission_design_space` for the mission and ``nm``."""
+        if self.design_space is not None:
+            return self.design_space
+        return mission_design_space(self.mission, self.nm)
+
+    def env_cfg(self, key: str, **extra: Any):
+        """The :class:`SpaceRobotConfig` of sub-mission ``key`` (``extra`` replaces fields)."""
+        over = {**dict(self.env_overrides), **dict(self.sub_mission_overrides.get(key, {})),
+                **extra}
+        own = {"num_envs": self.ppo.num_envs, "device": self.ppo.device, "nm": self.nm,
+               "seed": self.ppo.seed + list(SUB_MISSION_KEYS).index(key),
+               "design_low": None, "design_high": None}
+        return get_task(task_name(_mission_key(self.mission), key)).make_env_cfg(
+            **{**own, **over})
+
+
+def mission_design_space(mission: str = "inner-bp", nm: int = 5) -> DesignSpace:
+    """Eq. 5.21's space for ``nm`` joints, started at the mission's Ta-DAH robot (table 4.7)."""
+    return space_robot_design_space_at(default_design(_mission_key(mission), nm))
+
+
+def mission_orchid_config(mission: str = "inner-bp", preset: str = "quick", **overrides: Any
+                          ) -> MissionOrchidConfig:
+    """A :class:`MissionOrchidConfig` for ``mission`` from a preset (:data:`MISSION_PRESETS`).
+
+    Args:
+        mission: Mission name.
+        preset: ``"quick"``, ``"tiny"`` or ``"thesis"``.
+        **overrides: :class:`MissionOrchidConfig` fields; ``seed`` and ``iterations`` are
+            shortcuts for ``ppo.seed`` and ``ppo.max_iterations``; ``env_overrides`` are
+            merged into the preset's.
+    """
+    if preset not in MISSION_PRESETS:
+        raise ValueError(f"preset={preset!r}; allowed: {sorted(MISSION_PRESETS)}")
+    make_ppo, env = MISSION_PRESETS[preset]
+    ppo = overrides.pop("ppo", make_ppo())
+    shortcuts = {}
+    if "seed" in overrides:
+        shortcuts["seed"] = int(overrides.pop("seed"))
+    if "iterations" in overrides:
+        shortcuts["max_iterations"] = int(overrides.pop("iterations"))
+    if shortcuts:
+        ppo = dataclasses.replace(ppo, **shortcuts)
+    env = {**env, **dict(overrides.pop("env_overrides", {}))}
+    subs = EASY_START[_mission_key(mission)] if preset in ("quick", "tiny") else {}
+    subs = {**subs, **dict(overrides.pop("sub_mission_overrides", {}))}
+    return MissionOrchidConfig(mission=mission, ppo=ppo, env_overrides=env, preset=preset,
+                               sub_mission_overrides=subs, **overrides)
+
+
+# ---------------------------------------------------------------------------------------------
+# The per-sub-mission algorithm and the shared design objective
+# ---------------------------------------------------------------------------------------------
+
+
+class MissionOrchidPPO(OrchidPPO):
+    """:class:`OrchidPPO` of one sub-mission, with a design distribution shared by all.
+
+    :meth:`update` is rsl_rl's PPO update only: the design step belongs to the mission
+    (:meth:`MissionOrchid.iterate`), which sums :meth:`design_objective` over the
+    sub-missions. :meth:`share_design` swaps the algorithm's own distribution for the shared
+    one (and lets its env draw from it).
+    """
+
+    def share_design(self, dist: DesignDistribution, optimizer: torch.optim.Optimizer) -> None:
+        """Use the mission's distribution and optimiser; every env starts a new episode."""
+        self.design_dist = dist
+        self.design_optimizer = optimizer
+        self.env.set_sampler(dist.sample)
+
+    def design_objective(self) -> tuple[torch.Tensor, dict[str, float]]:
+        """``value_design_coef * J_v + direct_design_coef * J_vd`` of the stored rollout,
+        differentiable in the shared distribution's parameters, and its log entries.
+
+        Pops the episodes finished since the last call (J_vd's data), as :meth:`design_step`.
+        """
+        st = self.storage
+        obs = st.observations.clone()  # rollout tensors: clone before autograd
+        actions = st.actions.clone()
+        dones = st.dones.clone().bool().squeeze(-1)
+        mean, std = (p.clone() for p in st.distribution_params[:2])
+        u = self.design_dist.reparameterise(obs["design_sample"])
+        j_v = self.value_objective(u, obs, actions, dones, mean, std)
+        j_vd, episodes = self.direct_objective()
+        total = self.value_design_coef * j_v + self.direct_design_coef * j_vd
+        return total, {"J_v": float(j_v.detach()), "J_vd": float(j_vd.detach()),
+                       "episodes": episodes}
+
+    def update(self) -> dict[str, float]:
+        """rsl_rl's PPO epochs only (the design step is the mission's)."""
+        return PPO.update(self)
+
+
+def mission_design_objective(
+    algs: Mapping[str, MissionOrchidPPO],
+) -> tuple[torch.Tensor, dict[str, tuple[torch.Tensor, dict[str, float]]]]:
+    """The mission's design objective: the sum over sub-missions of their objectives.
+
+    Args:
+        algs: Sub-mission key -> its algorithm (all sharing one distribution), each with a
+            stored rollout.
+
+    Returns:
+        ``(total, parts)``: the scalar sum (differentiable in the shared distribution's
+        parameters) and ``key -> (objective, log entries)``.
+    """
+    parts = {k: a.design_objective() for k, a in algs.items()}
+    total = sum(p[0] for p in parts.values())
+    return total, parts
+
+
+# ---------------------------------------------------------------------------------------------
+# The trainer
+# ---------------------------------------------------------------------------------------------
+
+
+def _algorithm_cfg(cfg: MissionOrchidConfig) -> dict[str, Any]:
+    """rsl_rl train cfg of one sub-mission runner (a fresh dict: rsl_rl mutates it)."""
+    ppo = dataclasses.replace(cfg.ppo, algorithm_class=MissionOrchidPPO, algorithm_kwargs={
+        **dict(cfg.ppo.algorithm_kwargs), **cfg.design_kwargs()})
+    return to_rsl_rl(ppo)
+
+
+class MissionOrchid:
+    """The hard-gated mission trainer: one runner per sub-mission, one shared design.
+
+    Attributes:
+        cfg: The run's config.
+        space: The design space.
+        design_dist: The shared :class:`DesignDistribution`.
+        design_optimizer: Its Adam optimiser (one step per :meth:`iterate`).
+        runners: Sub-mission key -> ``OnPolicyRunner`` (``runner.alg`` a
+            :class:`MissionOrchidPPO`, ``runner.env`` a :class:`DesignVecEnv`).
+        history: Per iteration ``{"mean", "std", "objective", "grad", "sub_missions":
+            {key: {"J_v", "J_vd", "episodes", "mean_episode_return"}}}``.
+        iteration: Iterations done.
+        seconds: Wall time of the iterations done (resumed runs included) [s].
+
+    Args:
+        cfg: The config.
+        log_dir: Parent folder of the per-sub-mission tensorboard logs, or ``None``.
+    """
+
+    def __init__(self, cfg: MissionOrchidConfig, log_dir: str | None = None) -> None:
+        self.cfg = cfg
+        self.space = cfg.resolved_design_space()
+        torch.manual_seed(cfg.ppo.seed)
+        self.design_dist = DesignDistribution(self.space, min_std=cfg.design_min_std)
+        self.design_optimizer = torch.optim.Adam(self.design_dist.parameters(),
+                                                 lr=cfg.design_lr)
+        self.runners: dict[str, OnPolicyRunner] = {}
+        self.env_cfgs = {}
+        for k, key in enumerate(cfg.sub_missions):
+            env_cfg = cfg.env_cfg(key)
+            self.env_cfgs[key] = env_cfg
+            torch.manual_seed(cfg.ppo.seed + k)
+            env = DesignVecEnv(SpaceRobotEnv(env_cfg), self.space, seed=cfg.ppo.seed + k)
+            sub_dir = None if log_dir is None else os.path.join(log_dir, key)
+            with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints the models
+                runner = OnPolicyRunner(env, _algorithm_cfg(cfg), log_dir=sub_dir,
+                                        device=cfg.ppo.device)
+            runner.alg.share_design(self.design_dist, self.design_optimizer)
+            self.runners[key] = runner
+        self.history: list[dict[str, Any]] = []
+        self.iteration = 0
+        self.seconds = 0.0
+        self._writers = False
+
+    @property
+    def algs(self) -> dict[str, MissionOrchidPPO]:
+        """Sub-mission key -> algorithm."""
+        return {k: r.alg for k, r in self.runners.items()}
+
+    def collect(self, key: str) -> float:
+        """One rsl_rl rollout of sub-mission ``key`` into its storage (as
+        ``OnPolicyRunner.learn`` does it, returns computed), and the collection time [s]."""
+        runner = self.runners[key]
+        alg, env = runner.alg, runner.env
+        t0 = time.perf_counter()
+        alg.train_mode()
+        obs = env.get_observations().to(runner.device)
+        with torch.inference_mode():
+            for _ in range(runner.cfg["num_steps_per_env"]):
+                actions = alg.act(obs)
+                obs, rewards, dones, extras = env.step(actions.to(env.device))
+                alg.process_env_step(obs, rewards, dones, extras)
+                runner.logger.process_env_step(rewards, dones, extras, None)
+            alg.compute_returns(obs)
+        return time.perf_counter() - t0
+
+    def design_step(self) -> dict[str, Any]:
+        """One Adam step ascending the summed objective; returns the history entry."""
+        total, parts = mission_design_objective(self.algs)
+        dist = self.design_dist
+        params = list(dist.parameters())
+        if total.requires_grad:
+            grads = torch.autograd.grad(total, params, allow_unused=True)
+        else:
+            grads = (None,) * len(params)
+        self.design_optimizer.zero_grad()
+        for p, g in zip(params, grads):  # gradient *ascent*: the optimiser minimises -J
+            p.grad = torch.zeros_like(p) if g is None else -g
+        self.design_optimizer.step()
+        with torch.no_grad():
+            design, std = dist.design(), dist.design_std()
+        grad_mean = grads[0] if grads[0] is not None else torch.zeros_like(dist.mean)
+        return {"mean": design.tolist(), "std": std.tolist(), "objective": float(total.detach()),
+                "grad": grad_mean.tolist(),
+                "sub_missions": {k: dict(info) for k, (_, info) in parts.items()}}
+
+    def iterate(self) -> dict[str, Any]:
+        """One mission iteration (module docstring): rollouts, design step, PPO updates."""
+        t0 = time.perf_counter()
+        if not self._writers:  # once per trainer (rsl_rl does it in every learn())
+            for r in self.runners.values():
+                with contextlib.redirect_stdout(io.StringIO()):
+                    r.logger.init_logging_writer()
+            self._writers = True
+        collect = {k: self.collect(k) for k in self.runners}
+        t1 = time.perf_counter()
+        entry = self.design_step()
+        design_time = time.perf_counter() - t1
+        it = self.iteration
+        names = self.space.names
+        for key, runner in self.runners.items():
+            t2 = time.perf_counter()
+            losses = runner.alg.update()
+            losses["design_objective"] = entry["sub_missions"][key]["J_v"]
+            losses["design_J_vd"] = entry["sub_missions"][key]["J_vd"]
+            for n, m, s in zip(names, entry["mean"], entry["std"]):
+                losses[f"design_{n}"] = m
+                losses[f"design_{n}_std"] = s
+            learn_time = time.perf_counter() - t2 + design_time / len(self.runners)
+            runner.current_learning_iteration = it
+            returns = runner.env.env.pop_completed_returns()
+            entry["sub_missions"][key]["mean_episode_return"] = (
+                float(np.mean(returns)) if returns else float("nan"))
+            with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints a page per call
+                runner.logger.log(it=it, start_it=0, total_it=max(self.cfg.ppo.max_iterations,
+                                                                  it + 1),
+                                  collect_time=collect[key], learn_time=learn_time,
+                                  loss_dict=losses, learning_rate=runner.alg.learning_rate,
+                                  action_std=runner.alg.get_policy().output_std,
+                                  rnd_weight=None)
+        self.history.append(entry)
+        self.iteration += 1
+        self.seconds += time.perf_counter() - t0
+        return entry
+
+    # ------------------------------------------------------------------ checkpoints
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything to resume: every runner's algorithm (actor, critic, optimiser), the
+        shared distribution and its optimiser, the history, the iteration count."""
+        return {
+            "iteration": self.iteration,
+            "seconds": self.seconds,
+            "design_state_dict": self.design_dist.state_dict(),
+            "design_optimizer_state_dict": self.design_optimizer.state_dict(),
+            "history": list(self.history),
+            "design_names": list(self.space.names),
+            "runners": {k: {**r.alg.save(), "iter": self.iteration}
+                        for k, r in self.runners.items()},
+        }
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write :meth:`state_dict` to ``path`` atomically."""
+        with atomic_path(path) as tmp:
+            torch.save(self.state_dict(), tmp)
+
+    def load(self, path: str | os.PathLike) -> None:
+        """Restore a :meth:`save` checkpoint; every env then starts a new episode with a
+        design from the restored distribution (env states are not checkpointed)."""
+        d = torch.load(path, weights_only=False, map_location=self.cfg.ppo.device)
+        if list(d["design_names"]) != list(self.space.names) or set(d["runners"]) != set(
+                self.runners):
+            raise ValueError(f"checkpoint {path} is for design {d['design_names']} and "
+                             f"sub-missions {sorted(d['runners'])}; this run has "
+                             f"{list(self.space.names)} and {sorted(self.runners)}")
+        for key, runner in self.runners.items():
+            runner.alg.load(d["runners"][key], None, True)
+            runner.current_learning_iteration = d["iteration"]
+        self.design_dist.load_state_dict(d["design_state_dict"])
+        self.design_optimizer.load_state_dict(d["design_optimizer_state_dict"])
+        self.history = list(d["history"])
+        self.iteration = int(d["iteration"])
+        self.seconds = float(d.get("seconds", 0.0))
+        for runner in self.runners.values():
+            runner.env.set_sampler(self.design_dist.sample)
+
+    def design(self) -> dict[str, float]:
+        """The final design ``{name: value}`` (the distribution mean, bounded)."""
+        with torch.no_grad():
+            return dict(zip(self.space.names, self.design_dist.design().tolist()))
+
+    def design_std(self) -> dict[str, float]:
+        """The design std ``{name: value}`` [entry units]."""
+        with torch.no_grad():
+            return dict(zip(self.space.names, self.design_dist.design_std().tolist()))
+
+    def policies(self) -> dict[str, Callable[[TensorDict], torch.Tensor]]:
+        """Sub-mission key -> deterministic inference policy."""
+        return {k: r.get_inference_policy() for k, r in self.runners.items()}
+
+
+# ---------------------------------------------------------------------------------------------
+# Evaluation, robot, report
+# ---------------------------------------------------------------------------------------------
+
+
+def mission_robot(mission: str, design: Mapping[str, float], nm: int = 5) -> RobotDesign:
+    """The :class:`RobotDesign` of a design ``{name: value}`` (eq. 5.21 entries; the other
+    parameters, e.g. ``l1``, ``l_Nm`` and the link model, are the mission's Ta-DAH robot's)."""
+    base = default_design(_mission_key(mission), nm)
+    dims = tuple(float(design.get(n, v)) for n, v in zip(("dx", "dy", "dz"), base.base_dims))
+    links = tuple(float(design.get(f"l{i + 1}", v)) for i, v in enumerate(base.link_lengths))
+    return base.replace(base_dims=dims, base_mass=float(design.get("m_sc", base.base_mass)),
+                        link_lengths=links, form_factor=None)
+
+
+@torch.inference_mode()
+def evaluate_mission(
+    cfg: MissionOrchidConfig,
+    design: Mapping[str, float] | None,
+    policies: Mapping[str, Callable[[TensorDict], torch.Tensor]],
+    episodes: int | None = None,
+    seed: int = 1000,
+) -> dict[str, dict[str, float]]:
+    """Per sub-mission scores of one robot with its policies (table 5.4: avg. and max.).
+
+    Every env runs one episode of the sub-mission from its own start (fresh reset; the
+    states are not carried between sub-missions: with ``start_distance`` the sub-missions do
+    not start where the previous one ends).
+
+    Args:
+        cfg: The run's config (env settings, sub-missions).
+        design: ``{name: value}`` design entries, or ``None`` for the env's Ta-DAH robot.
+        policies: Sub-mission key -> policy (TensorDict of the env's groups -> actions).
+        episodes: Episodes per sub-mission (default ``cfg.eval_episodes``).
+        seed: Offset of the evaluation envs' seeds.
+
+    Returns:
+        Key -> ``{"mean_return", "max_return", "success_rate", "episodes"}``.
+    """
+    n = cfg.eval_episodes if episodes is None else episodes
+    out = {}
+    for k, key in enumerate(cfg.sub_missions):
+        env = SpaceRobotEnv(cfg.env_cfg(key, num_envs=n, seed=seed + k))
+        row = env.design[0]
+        if design is not None:
+            for name, value in design.items():
+                row[env.design_names.index(name)] = value
+        obs, _ = env.reset(design=row)
+        alive = torch.ones(n, dtype=torch.bool)
+        ret = torch.zeros(n, dtype=torch.float64)
+        ok = torch.zeros(n, dtype=torch.bool)
+        for _ in range(env.max_episode_length):
+            act = policies[key](TensorDict(obs, batch_size=[n]))
+            obs, rew, term, trunc, extras = env.step(act)
+            ret += rew.double() * alive
+            ok |= extras["events"][:, 0] & alive
+            alive &= ~(term | trunc)
+            if not bool(alive.any()):
+                break
+        out[key] = {"mean_return": float(ret.mean()), "max_return": float(ret.max()),
+                    "success_rate": float(ok.double().mean()), "episodes": n}
+    return out
+
+
+@dataclass(frozen=True)
+class MissionOrchidResult:
+    """What :func:`train_mission_orchid` returns.
+
+    Attributes:
+        design: Final design ``{name: value}`` (shared distribution mean, bounded).
+        design_std: Final std ``{name: value}`` [entry units].
+        report: The report dict (also ``report.json``).
+        seconds: Wall time of the training iterations, resumed runs included [s].
+        trainer: The :class:`MissionOrchid` (runners, distribution, history).
+    """
+
+    design: dict[str, float]
+    design_std: dict[str, float]
+    report: dict[str, Any]
+    seconds: float
+    trainer: MissionOrchid
+
+
+def _scores_md(scores: Mapping[str, Mapping[str, float]]) -> str:
+    rows = "\n".join(f"| {k} | {s['mean_return']:.2f} | {s['max_return']:.2f} | "
+                     f"{s['success_rate']:.2f} |" for k, s in scores.items())
+    return f"| sub-mission | mean return | max return | success |\n|---|---|---|---|\n{rows}\n"
+
+
+def _report_md(r: Mapping[str, Any]) -> str:
+    rows = "\n".join(f"| {n} | {r['initial_design'][n]:.4g} | {r['design'][n]:.4g} | "
+                     f"{r['design_std'][n]:.4g} |" for n in r["design"])
+    return (
+        f"# Hard-gated ORCHID on the {r['mission']} mission\n\n"
+        f"Preset `{r['preset']}`, seed {r['seed']}, horizon k = {r['horizon']}: "
+        f"{r['iterations']} iterations, {r['env_steps']} env steps over "
+        f"{len(r['sub_missions'])} sub-missions, {r['seconds']:.1f} s.\n\n"
+        f"| entry | initial (Ta-DAH) | final mean | final std |\n|---|---|---|---|\n{rows}\n\n"
+        f"Evaluation of the final design with the sub-mission policies "
+        f"({r['eval_episodes']} episodes each):\n\n{_scores_md(r['scores'])}\n"
+        f"Env settings: {r['env_note']}\n"
+    )
+
+
+def _env_note(cfg: MissionOrchidConfig) -> str:
+    if not cfg.env_overrides and not cfg.sub_mission_overrides:
+        return "the thesis defaults (sec. 3.2.4)."
+    subs = "; ".join(f"{k}: " + ", ".join(f"{n}={v!r}" for n, v in o.items())
+                     for k, o in cfg.sub_mission_overrides.items())
+    return ("easier than the thesis (the space-robot PPO test's settings): "
+            + ", ".join(f"{k}={v!r}" for k, v in cfg.env_overrides.items())
+            + (f"; per sub-mission {subs}" if subs else "") + ".")
+
+
+def train_mission_orchid(
+    cfg: MissionOrchidConfig,
+    *,
+    out_dir: str | os.PathLike | None = None,
+    iterations: int | None = None,
+) -> MissionOrchidResult:
+    """Train hard-gated ORCHID on ``cfg.mission`` and evaluate the final robot.
+
+    With ``out_dir`` (module docstring for the files) an existing ``checkpoint.pt`` there is
+    resumed: the run continues until ``iterations`` are done in total.
+
+    Args:
+        cfg: The config.
+        out_dir: Output folder, or ``None`` for nothing on disk.
+        iterations: Total iterations (default ``cfg.ppo.max_iterations``).
+    """
+    total = cfg.ppo.max_iterations if iterations is None else int(iterations)
+    if total < 0:
+        raise ValueError(f"iterations={iterations!r}; allowed: an int >= 0")
+    out = None if out_dir is None else os.fspath(out_dir)
+    trainer = MissionOrchid(cfg, log_dir=out)
+    initial = dict(zip(trainer.space.names, trainer.space.tensor("init").tolist()))
+    ckpt = None if out is None else os.path.join(out, CHECKPOINT)
+    if out is not None:
+        write_json(os.path.join(out, "config.json"), {
+            "mission": cfg.mission, "mission_orchid": jsonable(cfg),
+            "design_space": jsonable(trainer.space),
+            "env": {k: jsonable(c) for k, c in trainer.env_cfgs.items()},
+            "rsl_rl": jsonable(_algorithm_cfg(cfg)),
+        })
+        if os.path.exists(ckpt):
+            trainer.load(ckpt)
+    save_every = max(1, cfg.ppo.save_interval)
+    for _ in tqdm(range(trainer.iteration, total), desc=f"ORCHID {cfg.mission}",
+                  disable=None, leave=False):
+        trainer.iterate()
+        if ckpt is not None and trainer.iteration % save_every == 0:
+            trainer.save(ckpt)
+    if ckpt is not None:
+        trainer.save(ckpt)
+        for r in trainer.runners.values():
+            if r.logger.writer is not None:
+                r.logger.writer.flush()
+    design, design_std = trainer.design(), trainer.design_std()
+    scores = evaluate_mission(cfg, design, trainer.policies())
+    p = cfg.ppo
+    steps = trainer.iteration * p.num_envs * p.num_steps_per_env * len(cfg.sub_missions)
+    report = {
+        "mission": cfg.mission, "preset": cfg.preset, "seed": p.seed, "horizon": cfg.horizon,
+        "sub_missions": list(cfg.sub_missions), "iterations": trainer.iteration,
+        "env_steps": steps, "seconds": trainer.seconds,
+        "initial_design": initial, "design": design, "design_std": design_std,
+        "scores": scores, "eval_episodes": cfg.eval_episodes, "env_note": _env_note(cfg),
+        "history": trainer.history,
+    }
+    if out is not None:
+        from warp_spacebot.usd import write_robot_stage
+
+        names = list(trainer.space.names)
+        if trainer.history:
+            plot_design_trajectory(trainer.history, names,
+                                   os.path.join(out, "design_trajectory.png"),
+                                   title=f"Hard-gated ORCHID, {cfg.mission} mission")
+        robot = mission_robot(cfg.mission, design, cfg.nm)
+        write_robot_stage(os.path.join(out, "design.usda"), robot, name="OrchidRobot")
+        report["usd"] = "design.usda"
+        write_json(os.path.join(out, "report.json"), report)
+        write_text(os.path.join(out, "report.md"), _report_md(report))
+    return MissionOrchidResult(design, design_std, report, trainer.seconds, trainer)
+
+
+# ---------------------------------------------------------------------------------------------
+# The Ta-DAH baseline and the comparison (table 5.4)
+# ---------------------------------------------------------------------------------------------
+
+
+def train_mission_ppo(
+    cfg: MissionOrchidConfig, *, out_dir: str | os.PathLike | None = None,
+    iterations: int | None = None,
+) -> tuple[dict[str, OnPolicyRunner], float]:
+    """Plain rsl_rl PPO per sub-mission on the mission's Ta-DAH robot (the env default),
+    with the same PPO config, env settings and budget as the ORCHID run.
+
+    Returns:
+        ``(runners, seconds)``: sub-mission key -> trained runner, and the wall time [s].
+    """
+    total = cfg.ppo.max_iterations if iterations is None else int(iterations)
+    runners = {}
+    t0 = time.perf_counter()
+    for k, key in enumerate(cfg.sub_missions):
+        torch.manual_seed(cfg.ppo.seed + k)
+        env = RslRlVecEnv(SpaceRobotEnv(cfg.env_cfg(key)))
+        log = None if out_dir is None else os.path.join(os.fspath(out_dir), key)
+        train_cfg = to_rsl_rl(dataclasses.replace(cfg.ppo, save_interval=max(total, 1)))
+        with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints a page per iteration
+            runner = OnPolicyRunner(env, train_cfg, log_dir=log, device=cfg.ppo.device)
+            runner.learn(num_learning_iterations=total)
+        runners[key] = runner
+    return runners, time.perf_counter() - t0
+
+
+def compare_mission(mission: str = "inner-bp", preset: str = "quick", seed: int = 0,
+                    out_dir: str | os.PathLike | None = None, tiny: bool = False, *,
+                    iterations: int | None = None) -> dict[str, Any]:
+    """Table 5.4 for one mission: the ORCHID robot and policies vs the Ta-DAH robot + PPO.
+
+    Both train for the same iterations of the same PPO config on the same env settings;
+    both are scored by :func:`evaluate_mission` on the same evaluation seeds.
+
+    Args:
+        mission: Mission name.
+        preset: :data:`MISSION_PRESETS` name (ignored with ``tiny``).
+        seed: Seed of both runs.
+        out_dir: Folder for ``orchid/``, ``tadah/``, ``compare.json`` and ``compare.md``.
+        tiny: A seconds-long smoke budget (the ``tiny`` preset, 4 evaluation episodes).
+        iterations: Iterations of both runs (default the preset's).
+
+    Returns:
+        ``{"mission", "preset", "seed", "iterations", "env_steps_per_run", "orchid":
+        {"design", "scores", "seconds"}, "tadah": {"design", "scores", "seconds"},
+        "wins"}``; ``scores`` per sub-mission ``{"mean_return", "max_return",
+        "success_rate", "episodes"}``; ``wins`` counts the sub-missions where ORCHID's mean
+        return is higher.
+    """
+    name = "tiny" if tiny else preset
+    extra = {"eval_episodes": 4} if tiny else {}
+    if iterations is not None:
+        extra["iterations"] = iterations
+    cfg = mission_orchid_config(mission, name, seed=seed, **extra)
+    out = None if out_dir is None else os.fspath(out_dir)
+    orchid = train_mission_orchid(cfg, out_dir=None if out is None else os.path.join(out,
+                                                                                   "orchid"))
+    runners, ppo_seconds = train_mission_ppo(
+        cfg, out_dir=None if out is None else os.path.join(out, "tadah"))
+    tadah = default_design(_mission_key(mission), cfg.nm)
+    tadah_design = dict(zip(["dx", "dy", "dz", "m_sc"], [*tadah.base_dims, tadah.base_mass]))
+    tadah_design.update({f"l{i + 1}": v for i, v in enumerate(tadah.link_lengths)})
+    tadah_scores = evaluate_mission(cfg, None, {k: r.get_inference_policy()
+                                                for k, r in runners.items()})
+    o_scores = orchid.report["scores"]
+    result = {
+        "mission": cfg.mission, "preset": name, "seed": seed,
+        "iterations": cfg.ppo.max_iterations,
+        "env_steps_per_run": orchid.report["env_steps"],
+        "env_note": _env_note(cfg),
+        "orchid": {"design": orchid.design, "scores": o_scores, "seconds": orchid.seconds},
+        "tadah": {"design": {n: tadah_design[n] for n in orchid.design},
+                  "scores": tadah_scores, "seconds": ppo_seconds},
+        "wins": sum(o_scores[k]["mean_return"] > tadah_scores[k]["mean_return"]
+                    for k in cfg.sub_missions),
+    }
+    if out is not None:
+        write_json(os.path.join(out, "compare.json"), result)
+        write_text(os.path.join(out, "compare.md"), _compare_md(result))
+    return result
+
+
+def _compare_md(r: Mapping[str, Any]) -> str:
+    lines = [f"# {r['mission']}: ORCHID vs Ta-DAH Design + PPO (table 5.4 style)\n",
+             f"Preset `{r['preset']}`, seed {r['seed']}, {r['iterations']} iterations per run "
+             f"({r['env_steps_per_run']} env steps over the sub-missions in each run). "
+             f"Env: {r['env_note']}\n",
+             "| sub-mission | Ta-DAH mean | Ta-DAH max | Ta-DAH success | ORCHID mean | "
+             "ORCHID max | ORCHID success |", "|---|---|---|---|---|---|---|"]
+    for k, t in r["tadah"]["scores"].items():
+        o = r["orchid"]["scores"][k]
+        lines.append(f"| {k} | {t['mean_return']:.2f} | {t['max_return']:.2f} | "
+                     f"{t['success_rate']:.2f} | {o['mean_return']:.2f} | "
+                     f"{o['max_return']:.2f} | {o['success_rate']:.2f} |")
+    design = ", ".join(f"{n} {v:.3f}" for n, v in r["orchid"]["design"].items())
+    lines.append(f"\nORCHID design: {design}. ORCHID has the higher mean return in "
+                 f"{r['wins']}/{len(r['tadah']['scores'])} sub-missions.\n")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------------
+# CLI
+# ---------------------------------------------------------------------------------------------
+
+
+def is_mission_task(task: str) -> bool:
+    """``space-robot/<mission>`` (no sub-mission): the hard-gated mission run."""
+    parts = str(task).split("/")
+    return len(parts) == 2 and parts[0] == "space-robot"
+
+
+def run(args: argparse.Namespace) -> int:
+    """``spacebot orchid --task space-robot/<mission>`` from parsed arguments."""
+    mission = args.task.split("/")[1]
+    if getattr(args, "controller", "ppo") != "ppo":
+        raise ValueError(f"--controller {args.controller!r}: the hard-gated mission trains "
+                         "PPO actors only; allowed: ppo")
+    over = {"seed": args.seed, "horizon": args.horizon}
+    if getattr(args, "compare", False):
+        out = os.path.join(args.out, f"{args.task.replace('/', '_')}_compare_s{args.seed}")
+        res = compare_mission(mission, args.preset, args.seed, out_dir=out)
+        print(_compare_md(res))
+        print(f"comparison in {out}")
+        return 0
+    cfg = mission_orchid_config(mission, args.preset, **over)
+    out = os.path.join(args.out, f"{args.task.replace('/', '_')}_k{args.horizon}_s{args.seed}")
+    res = train_mission_orchid(cfg, out_dir=out, iterations=args.iterations)
+    design = ", ".join(f"{k} {v:.3f}" for k, v in res.design.items())
+    print(f"hard-gated ORCHID {args.task}: {res.report['iterations']} iterations in "
+          f"{res.seconds:.1f} s; final design {design}\n{_scores_md(res.report['scores'])}"
+          f"report in {out}")
+    return 0
