@@ -588,8 +588,11 @@ class OrchidPPO(PPO):
         mean, std = (p.clone() for p in st.distribution_params[:2])
         dist = self.design_dist
         u = dist.reparameterise(obs["design_sample"])
-        j_v = self.value_objective(u, obs, actions, dones, mean, std)
-        j_vd, episodes = self.direct_objective()
+        if self.value_design_coef > 0:
+            j_v = self.value_objective(u, obs, actions, dones, mean, std)
+        else:  # weight 0 (e.g. a fixed-design baseline): skip the re-simulation
+            j_v = torch.zeros((), dtype=torch.float64)
+        j_vd, episodes = self.direct_objective()  # also forgets the finished episodes
         params = list(dist.parameters())
         grads = []  # d(coef J)/d(mean, log_std) of each objective, kept apart for the logs
         for coef, obj in ((self.value_design_coef, j_v), (self.direct_design_coef, j_vd)):
