@@ -1,8 +1,24 @@
-"""ORCHID's baselines (thesis sec. 5.2.2): design search with a PPO inner loop.
+"""ORCHID's baselines (thesis sec. 5.2.2): design search with a PPO or PID inner loop.
 
-Every trial fixes one design, trains PPO on it from scratch (the package's
-:func:`~warp_spacebot.training.ppo.make_runner`) and scores it by the deterministic policy's
-mean evaluation return on that design. Three outer loops over the :class:`DesignSpace`:
+"The same baselines are used for the PPO and PID control options": every trial fixes one
+design, trains a controller on it from scratch and scores it by the deterministic controller's
+mean evaluation return on that design (:func:`~warp_spacebot.training.pid.evaluate_controller`:
+a PID actor keeps its error integral, any other policy is evaluated as
+:func:`~warp_spacebot.training.ppo.evaluate` does). ``controller`` of :class:`BaselineConfig`:
+
+* ``"ppo"``: rsl_rl PPO with the MLP actor (the package's
+  :func:`~warp_spacebot.training.ppo.make_runner`);
+* ``"pid"``: algorithm 2's PID gains trained by PPO, i.e. an ORCHID-PID run
+  (:func:`~warp_spacebot.training.orchid.make_orchid_runner`) whose design cannot move
+  (:func:`pid_trial_config`): its design space is the trial design alone (no bounds, a
+  negligible std of :data:`FIXED_DESIGN_STD`) and both design-objective weights are 0, so the
+  design distribution's Adam step sees zero gradients and leaves mean and std exactly as they
+  are. The trial reports the largest drift of the design mean over training
+  (``design_drift``, 0 up to rounding) and the trained gains.
+
+Both inner loops take the same budget: ``inner_iterations`` iterations of the same
+:class:`~warp_spacebot.training.ppo.PPOConfig` (``num_envs x num_steps_per_env`` env steps
+each). Three outer loops over the :class:`DesignSpace`:
 
 * ``grid``: every point of a per-entry grid (``points`` per entry, inside the bounds);
 * ``random``: ``trials`` designs drawn uniformly inside the bounds;
@@ -19,8 +35,9 @@ generation at a time (ask, run the population in parallel, tell). The job functi
 :func:`run_trial`, trial ``i``'s job key is ``"0000"``-style, so each finished trial is
 ``out_dir/trials/<index>.json`` (written atomically by ``run_jobs``); a rerun with the same
 ``out_dir`` skips those trials (resumable; the CMA-ES state is rebuilt from the stored scores,
-so it asks the same designs again). A stored trial whose design differs from the one asked
-for means ``out_dir`` belongs to another search: that raises.
+so it asks the same designs again). A stored trial whose design, budget or controller differs
+from the one asked for means ``out_dir`` belongs to another search: that raises (a PPO and a
+PID search never share results).
 
 Design entry names must be fields of the task's env config (``cart_mass``, ``pole_length``,
 ``mass``, ``length``, ``car_mass`` for the classic tasks): a trial's design is an env config
@@ -45,14 +62,26 @@ import torch
 
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.io import atomic_path, write_json
-from warp_spacebot.training.design_space import DesignSpace, design_space_for
+from warp_spacebot.training.design_space import DesignEntry, DesignSpace, design_space_for
+from warp_spacebot.training.orchid import (
+    CONTROLLERS,
+    OrchidConfig,
+    OrchidPPO,
+    make_orchid_runner,
+)
 from warp_spacebot.training.parallel import BACKENDS, Job, resolve_backend, run_jobs, session
-from warp_spacebot.training.ppo import PPOConfig, evaluate, jsonable, make_runner
+from warp_spacebot.training.pid import evaluate_controller, pid_spec_for
+from warp_spacebot.training.ppo import PPOConfig, jsonable, make_runner
 
-__all__ = ["METHODS", "BaselineConfig", "search_box", "trial_designs", "run_trial",
+__all__ = ["METHODS", "CONTROLLERS", "FIXED_DESIGN_STD", "BaselineConfig", "search_box",
+           "trial_designs", "fixed_design_space", "pid_trial_config", "run_trial",
            "run_baseline", "plot_trials", "run_cli"]
 
 METHODS = ("grid", "random", "cmaes")
+
+#: Std of a PID trial's design distribution [units of each entry's ``scale``]: the design
+#: space needs a positive std; this one keeps every env's design within ~1e-9 of the trial's.
+FIXED_DESIGN_STD = 1e-9
 
 #: The job function of every trial (importable by name in a worker process).
 TRIAL_FN = "warp_spacebot.training.baselines:run_trial"
@@ -68,11 +97,17 @@ class BaselineConfig:
     method: str = "random"
     """``"grid"``, ``"random"`` or ``"cmaes"``."""
 
+    controller: str = "ppo"
+    """Inner loop: ``"ppo"`` (MLP policy) or ``"pid"`` (algorithm 2's PID gains, trained by
+    PPO with the design held at the trial's; the task needs a PID error spec, e.g.
+    ``CartPoleContinuous-Thesis-v0`` or ``Pendulum-v1``)."""
+
     ppo: PPOConfig | None = None
-    """Inner-loop PPO (``None``: the task's training config)."""
+    """Inner-loop PPO (``None``: the task's training config); with ``"pid"`` its actor
+    fields are replaced by the PID actor."""
 
     inner_iterations: int = 40
-    """PPO iterations per trial (thesis: 1e6 env steps per trial)."""
+    """PPO iterations per trial, either controller (thesis: 1e6 env steps per trial)."""
 
     trials: int = 20
     """Designs evaluated by ``random`` and ``cmaes`` (thesis: 20)."""
@@ -109,6 +144,16 @@ class BaselineConfig:
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"BaselineConfig.method={self.method!r}; allowed: {METHODS}")
+        if self.controller not in CONTROLLERS:
+            raise ValueError(f"BaselineConfig.controller={self.controller!r}; allowed: "
+                             f"{CONTROLLERS}")
+        if self.controller == "pid":
+            env_class = get_task(self.task).env_class
+            try:
+                pid_spec_for(env_class)
+            except ValueError as exc:
+                raise ValueError(f"BaselineConfig.controller='pid' on task {self.task!r}: "
+                                 f"{exc}") from None
         for name in ("inner_iterations", "trials", "points", "popsize", "eval_envs", "workers"):
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
@@ -130,7 +175,8 @@ class BaselineConfig:
 
     @property
     def steps_per_trial(self) -> int:
-        """Env steps of one trial's PPO run: iterations x envs x steps per env."""
+        """Env steps of one trial's training (either controller): iterations x envs x steps
+        per env."""
         p = self.resolved_ppo()
         return self.inner_iterations * p.num_envs * p.num_steps_per_env
 
@@ -163,8 +209,47 @@ def trial_designs(cfg: BaselineConfig) -> np.ndarray:
                      "allowed: 'grid', 'random'")
 
 
+def fixed_design_space(space: DesignSpace, design: Sequence[float]) -> DesignSpace:
+    """The design space of a PID trial: ``design`` alone.
+
+    Every entry keeps its name and ``scale``, starts at the trial's value, has no bounds (the
+    CELU bounding is then the identity, so the design is the value itself, also at a search
+    box's edge) and a std of :data:`FIXED_DESIGN_STD` scales.
+
+    Args:
+        space: The searched space (names, scales).
+        design: ``(D,)`` the trial's design [entry units, in the order of ``space``].
+    """
+    if len(design) != space.dim:
+        raise ValueError(f"fixed_design_space: design has {len(design)} entries; the space "
+                         f"{space.names} needs {space.dim}")
+    return DesignSpace(tuple(
+        DesignEntry(e.name, -math.inf, math.inf, float(v), FIXED_DESIGN_STD * e.scale,
+                    scale=e.scale)
+        for e, v in zip(space.entries, design, strict=True)))
+
+
+def pid_trial_config(cfg: BaselineConfig, design: Sequence[float], index: int) -> OrchidConfig:
+    """The ORCHID-PID config of trial ``index`` (algorithm 2 with the design held fixed).
+
+    The PPO part is the search's (seed ``cfg.seed + index``), the design space is
+    :func:`fixed_design_space` and both design-objective weights (``value_design_coef``,
+    ``direct_design_coef``) are 0: the design update then steps with zero gradients and
+    leaves the design distribution unchanged. The design is also an env config override, as
+    in a PPO trial.
+    """
+    space = cfg.resolved_design_space()
+    ppo = dataclasses.replace(cfg.resolved_ppo(), seed=cfg.seed + index)
+    fixed = fixed_design_space(space, design)
+    return OrchidConfig(
+        task=cfg.task, controller="pid", ppo=ppo, design_space=fixed,
+        env_overrides={e.name: e.init for e in fixed.entries},
+        value_design_coef=0.0, direct_design_coef=0.0, design_min_std=FIXED_DESIGN_STD,
+    )
+
+
 def run_trial(cfg: BaselineConfig, design: Sequence[float], index: int) -> dict[str, Any]:
-    """Train PPO on one design and evaluate it (the job of every trial).
+    """Train the search's controller on one design and evaluate it (the job of every trial).
 
     Args:
         cfg: The search.
@@ -172,8 +257,11 @@ def run_trial(cfg: BaselineConfig, design: Sequence[float], index: int) -> dict[
         index: Trial number (PPO seed ``cfg.seed + index``).
 
     Returns:
-        ``{"index", "design" {name: value}, "mean_return", "mean_length", "seconds" (PPO
-        runner construction and learning [s]), "env_steps"}``.
+        ``{"index", "controller", "design" {name: value}, "mean_return", "mean_length",
+        "seconds" (runner construction and learning [s]), "env_steps"}``; with ``"pid"`` also
+        ``"gains"`` ``{k_P, k_I, k_D}`` (the trained mean gains, used by the evaluation),
+        ``"gains_std"`` and ``"design_drift"`` (the largest ``|design mean - design|`` over
+        the training's design updates [entry units]).
     """
     space = cfg.resolved_design_space()
     spec = get_task(cfg.task)
@@ -184,17 +272,35 @@ def run_trial(cfg: BaselineConfig, design: Sequence[float], index: int) -> dict[
     overrides = {e.name: float(v) for e, v in zip(space.entries, design, strict=True)}
     t0 = time.perf_counter()
     with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints every iteration
-        runner = make_runner(cfg.task, ppo, env_overrides=overrides)
+        if cfg.controller == "pid":
+            runner = make_orchid_runner(pid_trial_config(cfg, design, index))
+        else:
+            runner = make_runner(cfg.task, ppo, env_overrides=overrides)
         runner.learn(num_learning_iterations=cfg.inner_iterations)
     seconds = time.perf_counter() - t0
     eval_env = spec.make_env(num_envs=cfg.eval_envs, seed=ppo.seed + 1, device=ppo.device,
                              **overrides)
-    metrics = evaluate(runner.get_inference_policy(), eval_env)
-    return {
-        "index": index, "design": overrides, "mean_return": metrics["mean_return"],
-        "mean_length": metrics["mean_length"], "seconds": seconds,
+    policy = runner.get_inference_policy()
+    metrics = evaluate_controller(policy, eval_env)  # PID: with the error integral
+    out = {
+        "index": index, "controller": cfg.controller, "design": overrides,
+        "mean_return": metrics["mean_return"], "mean_length": metrics["mean_length"],
+        "seconds": seconds,
         "env_steps": cfg.inner_iterations * ppo.num_envs * ppo.num_steps_per_env,
     }
+    if cfg.controller == "pid":
+        alg: OrchidPPO = runner.alg
+        target = np.array(list(overrides.values()))
+        means = [np.asarray(h["mean"], float) for h in alg.design_history]
+        with torch.no_grad():
+            means.append(alg.design_dist.design().numpy())
+            gains, gains_std = policy.gain_mean.tolist(), policy.gain_std.tolist()
+        out.update(
+            gains=dict(zip(("k_P", "k_I", "k_D"), gains, strict=True)),
+            gains_std=dict(zip(("k_P", "k_I", "k_D"), gains_std, strict=True)),
+            design_drift=float(max(np.abs(m - target).max() for m in means)),
+        )
+    return out
 
 
 def _key(index: int) -> str:
@@ -214,13 +320,15 @@ def _run_trials(cfg: BaselineConfig, designs: np.ndarray, first: int,
     steps = cfg.steps_per_trial
     for r, d in zip(results, designs, strict=True):
         got = np.array([r["design"].get(n, math.nan) for n in names], float)
-        if not np.allclose(got, d, rtol=1e-9, atol=0.0) or r["env_steps"] != steps:
+        controller = r.get("controller", "ppo")  # trials stored before PID existed were PPO
+        if (not np.allclose(got, d, rtol=1e-9, atol=0.0) or r["env_steps"] != steps
+                or controller != cfg.controller):
             asked = dict(zip(names, d.tolist(), strict=True))
             raise ValueError(
-                f"{trials_dir}/{_key(r['index'])}.json holds design {r['design']} with "
-                f"{r['env_steps']} env steps but this search asks for {asked} with {steps}: "
-                "the folder belongs to another search (other seed, method, bounds or "
-                "budget); use a fresh out_dir"
+                f"{trials_dir}/{_key(r['index'])}.json holds a {controller} trial of design "
+                f"{r['design']} with {r['env_steps']} env steps but this search asks for a "
+                f"{cfg.controller} trial of {asked} with {steps}: the folder belongs to another "
+                "search (other controller, seed, method, bounds or budget); use a fresh out_dir"
             )
     return results
 
@@ -233,7 +341,8 @@ def run_baseline(cfg: BaselineConfig, out_dir: str | None = None, progress: bool
     ``trials.png``; ``progress`` shows a tqdm bar per batch of trials.
 
     Returns:
-        ``{"task", "method", "workers", "backend" (the one used), "trials" [per-trial dicts
+        ``{"task", "method", "controller", "workers", "backend" (the one used), "trials"
+        [per-trial dicts
         in trial order], "best" (the highest mean return), "seconds" (sum of the inner runs'
         ``seconds`` [s]), "wall_seconds" (this call, resumed trials cost nothing) [s],
         "env_steps" (sum), "resumed" (trials read from ``out_dir``)}``.
@@ -279,7 +388,8 @@ def run_baseline(cfg: BaselineConfig, out_dir: str | None = None, progress: bool
                 gen += 1
     best = max(results, key=lambda r: r["mean_return"])
     report = {
-        "task": cfg.task, "method": cfg.method, "workers": cfg.workers, "backend": kind,
+        "task": cfg.task, "method": cfg.method, "controller": cfg.controller,
+        "workers": cfg.workers, "backend": kind,
         "trials": results, "best": best,
         "seconds": sum(r["seconds"] for r in results),
         "wall_seconds": time.perf_counter() - t0,
@@ -318,7 +428,8 @@ def plot_trials(report: dict[str, Any], path: str | os.PathLike) -> None:
     ax1.set_xlabel(names[0])
     ax1.set_ylabel(names[1] if len(names) > 1 else "mean evaluation return")
     fig.colorbar(sc, ax=ax1, label="mean return")
-    fig.suptitle(f"{report['method']} on {report['task']}: {len(trials)} trials")
+    controller = report.get("controller", "ppo").upper()
+    fig.suptitle(f"{report['method']} ({controller}) on {report['task']}: {len(trials)} trials")
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=100)
@@ -328,15 +439,18 @@ def plot_trials(report: dict[str, Any], path: str | os.PathLike) -> None:
 def run_cli(args) -> int:
     """``spacebot baselines`` from parsed arguments (options in ``orchid_cli``)."""
     torch.set_num_threads(1)
-    cfg = BaselineConfig(task=args.task, method=args.method, trials=args.trials,
-                         inner_iterations=args.inner_iterations, points=args.points,
-                         seed=args.seed, workers=getattr(args, "workers", 1),
+    controller = getattr(args, "controller", "ppo")
+    cfg = BaselineConfig(task=args.task, method=args.method, controller=controller,
+                         trials=args.trials, inner_iterations=args.inner_iterations,
+                         points=args.points, seed=args.seed, workers=getattr(args, "workers", 1),
                          backend=getattr(args, "backend", "auto"))
-    out = os.path.join(args.out, f"{args.task}_{args.method}_s{args.seed}")
+    # PPO searches keep their folder name of before the PID inner loop (they resume there)
+    tag = "" if controller == "ppo" else f"_{controller}"
+    out = os.path.join(args.out, f"{args.task}_{args.method}{tag}_s{args.seed}")
     report = run_baseline(cfg, out_dir=out)
     best = report["best"]
     design = ", ".join(f"{k} {v:.3f}" for k, v in best["design"].items())
-    print(f"{args.method} on {args.task}: {len(report['trials'])} trials, "
+    print(f"{args.method} ({controller.upper()}) on {args.task}: {len(report['trials'])} trials, "
           f"{report['env_steps']} env steps, {report['seconds']:.1f} s of inner runs in "
           f"{report['wall_seconds']:.1f} s wall ({report['backend']}, {cfg.workers} "
           f"worker(s)); best design {design} (mean return {best['mean_return']:.1f}); "

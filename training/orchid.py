@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 import os
 import time
@@ -881,6 +882,30 @@ def _markdown(report: Mapping[str, Any]) -> str:
     )
 
 
+def _latest_checkpoint(out_dir: str, cfg: OrchidConfig) -> tuple[str, int] | None:
+    """``(path, iteration)`` of the newest ``model_<it>.pt`` in ``out_dir``, or ``None``.
+
+    Raises:
+        ValueError: ``out_dir/config.json`` records another ORCHID config.
+    """
+    if not os.path.isdir(out_dir):
+        return None
+    its = sorted(int(f[6:-3]) for f in os.listdir(out_dir)
+                 if f.startswith("model_") and f.endswith(".pt") and f[6:-3].isdigit())
+    if not its:
+        return None
+    path = os.path.join(out_dir, "config.json")
+    if os.path.isfile(path):
+        with open(path) as f:
+            old = json.load(f).get("orchid")
+        new = json.loads(json.dumps(jsonable(cfg)))
+        if old is not None and old != new:
+            diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+            raise ValueError(f"out_dir={out_dir!r} holds an ORCHID run of another config "
+                             f"(fields {diff} differ); use another out_dir or resume=False")
+    return os.path.join(out_dir, f"model_{its[-1]}.pt"), its[-1]
+
+
 def train_orchid(
     cfg: OrchidConfig,
     *,
@@ -888,12 +913,16 @@ def train_orchid(
     out_dir: str | None = None,
     preset: str = "",
     eval_envs: int = 16,
+    resume: bool = True,
 ) -> OrchidResult:
     """Train ORCHID and evaluate the deterministic policy on the final design.
 
     With ``out_dir``: ``config.json`` (resolved), rsl_rl tensorboard logs and checkpoints
     ``model_<it>.pt`` (design distribution and optimiser included), ``design_trajectory.png``,
-    ``report.json`` and ``report.md``.
+    ``report.json`` and ``report.md``. With ``resume`` and an ``out_dir`` that holds
+    checkpoints of the same config, training continues from the latest one (actor, critic,
+    their optimiser, the design distribution, its optimiser and trajectory) up to
+    ``iterations`` in all; the envs start new episodes. ``seconds`` then counts this call only.
 
     Args:
         cfg: The run's config.
@@ -901,14 +930,25 @@ def train_orchid(
         out_dir: Output folder, or ``None`` for nothing on disk.
         preset: Preset name, recorded in the report.
         eval_envs: Episodes of the final evaluation.
+        resume: Continue from the checkpoints in ``out_dir`` (see above).
+
+    Raises:
+        ValueError: ``resume`` and ``out_dir`` holds the checkpoints of another config.
     """
     iterations = cfg.ppo.max_iterations if iterations is None else iterations
+    checkpoint = _latest_checkpoint(out_dir, cfg) if resume and out_dir is not None else None
     runner = make_orchid_runner(cfg, log_dir=out_dir)
     alg: OrchidPPO = runner.alg
     names = alg.design_dist.space.names
     initial = dict(zip(names, alg.design_dist.design().tolist()))
+    done = 0
+    if checkpoint is not None:
+        runner.load(checkpoint[0])
+        done = checkpoint[1] + 1  # model_<it>.pt holds the state after iteration it
+        runner.current_learning_iteration = done  # rsl_rl would redo iteration `it`
     t0 = time.perf_counter()
-    runner.learn(num_learning_iterations=iterations)
+    if iterations > done:
+        runner.learn(num_learning_iterations=iterations - done)
     seconds = time.perf_counter() - t0
     with torch.no_grad():
         design = alg.design_dist.design()

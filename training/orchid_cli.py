@@ -44,17 +44,23 @@ def register(subparsers) -> None:
     add_arguments(p)
     p.set_defaults(func=_run)
     b = subparsers.add_parser(
-        "baselines", help="design search with a PPO inner loop: grid, CMA-ES, random (sec. 5.2.2)"
+        "baselines",
+        help="design search with a PPO or PID inner loop: grid, CMA-ES, random (sec. 5.2.2)",
     )
     b.add_argument("--task", default="CartPole-Thesis-v0", help="registered task name")
     b.add_argument("--method", default="random", choices=("grid", "cmaes", "random"))
+    b.add_argument("--controller", default="ppo", choices=("ppo", "pid"),
+                   help="inner loop: ppo (MLP policy) or pid (PID gains of algorithm 2, design "
+                        "held fixed; needs a task with a PID error, e.g. "
+                        "CartPoleContinuous-Thesis-v0, Pendulum-v1)")
     b.add_argument("--trials", type=int, default=20, help="designs for cmaes and random")
     b.add_argument("--points", type=int, default=4, help="grid points per design entry")
-    b.add_argument("--inner-iterations", type=int, default=40, help="PPO iterations per trial")
+    b.add_argument("--inner-iterations", type=int, default=40,
+                   help="PPO iterations per trial (either controller)")
     b.add_argument("--seed", type=int, default=0, help="seed of the outer loop and the trials")
     b.add_argument("--out", default="baseline_runs", help="parent folder of the outputs")
     b.add_argument("--workers", type=int, default=1,
-                   help="inner PPO runs at the same time (processes or Ray CPUs)")
+                   help="inner runs at the same time (processes or Ray CPUs)")
     b.add_argument("--backend", default="auto", choices=("auto", "ray", "process", "serial"),
                    help="auto: Ray if installed and workers > 1, else processes, else serial")
     b.set_defaults(func=_run_baselines)

@@ -228,6 +228,26 @@ def test_orchid_trains_through_on_policy_runner_and_checkpoints_round_trip(tmp_p
     fresh.learn(num_learning_iterations=1)  # and training goes on from there
 
 
+def test_train_orchid_resumes_from_its_checkpoints(tmp_path):
+    """An interrupted run (2 of 4 iterations) continues from its latest checkpoint: the design
+    trajectory of the first part is kept, training goes on to 4 iterations in all, and another
+    config in the same folder is refused."""
+    cfg = dataclasses.replace(_tiny("CartPole-Thesis-v0"), design_lr=0.2)
+    out = str(tmp_path / "run")
+    first = train_orchid(cfg, iterations=2, out_dir=out)
+    assert len(first.history) == 2
+    saved = torch.load(tmp_path / "run" / "model_1.pt", weights_only=False)
+    assert saved["design_history"] == first.history
+    again = train_orchid(cfg, iterations=4, out_dir=out)
+    assert again.runner.current_learning_iteration == 3
+    assert len(again.history) == 4 and again.history[:2] == first.history
+    assert (tmp_path / "run" / "model_3.pt").is_file()
+    done = train_orchid(cfg, iterations=4, out_dir=out)  # finished: nothing left to train
+    assert len(done.history) == 4 and done.history == again.history
+    with pytest.raises(ValueError, match="another config"):
+        train_orchid(dataclasses.replace(cfg, design_lr=0.1), iterations=4, out_dir=out)
+
+
 def test_orchid_refuses_plain_adapters_and_uniform_design_sampling():
     cfg = _tiny("CartPole-Thesis-v0")
     from rsl_rl.runners import OnPolicyRunner

@@ -1,15 +1,28 @@
-"""Baselines of sec. 5.2.2 (grid, random, CMA-ES with a PPO inner loop): tiny budgets."""
+"""Baselines of sec. 5.2.2 (grid, random, CMA-ES with a PPO or PID inner loop): tiny budgets."""
 
 import dataclasses
 import json
 
 import pytest
+import torch
 
 from warp_spacebot import cli
+from warp_spacebot.envs.registry import get_task
 from warp_spacebot.training import baselines
-from warp_spacebot.training.baselines import BaselineConfig, run_baseline, search_box
+from warp_spacebot.training.baselines import (
+    FIXED_DESIGN_STD,
+    BaselineConfig,
+    pid_trial_config,
+    run_baseline,
+    search_box,
+    trial_designs,
+)
 from warp_spacebot.training.design_space import design_space_for
+from warp_spacebot.training.orchid import make_orchid_runner
+from warp_spacebot.training.pid import evaluate_controller
 from warp_spacebot.training.ppo import TINY, PPOConfig
+
+PID_TASK = "CartPoleContinuous-Thesis-v0"
 
 
 def _cfg(method, **kw):
@@ -129,10 +142,100 @@ def test_resume_refuses_the_folder_of_another_search(tmp_path):
 
 
 @pytest.mark.parametrize("field, value", [("workers", 0), ("backend", "gpu"), ("trials", 0),
-                                          ("method", "bayes")])
+                                          ("method", "bayes"), ("controller", "lqr")])
 def test_config_rejects_bad_values(field, value):
     with pytest.raises(ValueError, match=f"BaselineConfig.{field}={value!r}"):
         BaselineConfig(**{field: value})
+
+
+def test_pid_needs_a_task_with_a_pid_error():
+    with pytest.raises(ValueError, match="controller='pid' on task 'MountainCar-v0'.*no PID"):
+        BaselineConfig(task="MountainCar-v0", controller="pid")
+
+
+def _pid_cfg(method="grid", **kw):
+    kw = {"inner_iterations": 2, "eval_envs": 4, **kw}
+    return BaselineConfig(task=PID_TASK, method=method, controller="pid",
+                          ppo=PPOConfig(**TINY), **kw)
+
+
+def test_pid_grid_search_holds_each_design_and_scores_it_with_the_integral(tmp_path,
+                                                                         monkeypatch):
+    """A 2 x 2 PID grid: each trial trains the gains on its grid design, the design never
+    moves, and the score is evaluate_controller's on that design with the trained gains."""
+    cfg = _pid_cfg(points=2)
+    report = run_baseline(cfg, out_dir=str(tmp_path), progress=False)
+    assert report["controller"] == "pid"
+    grid = trial_designs(cfg)
+    names = cfg.resolved_design_space().names
+    assert [[t["design"][n] for n in names] for t in report["trials"]] == grid.tolist()
+    spec = get_task(PID_TASK)
+    returns = set()
+    for t in report["trials"]:
+        assert t["controller"] == "pid" and t["design_drift"] == 0.0
+        assert t["env_steps"] == 2 * TINY["num_envs"] * TINY["num_steps_per_env"]
+        # the score: the PID evaluation (error integral) of the trained gains on the design
+        runner = make_orchid_runner(pid_trial_config(cfg, list(t["design"].values()),
+                                                     t["index"]))
+        actor = runner.get_inference_policy()
+        with torch.no_grad():
+            actor.gain_mean.copy_(torch.tensor([t["gains"][k] for k in ("k_P", "k_I", "k_D")]))
+        env = spec.make_env(num_envs=cfg.eval_envs, seed=cfg.seed + t["index"] + 1,
+                            **t["design"])
+        assert evaluate_controller(actor, env)["mean_return"] == t["mean_return"]
+        returns.add(t["mean_return"])
+    assert len(returns) > 1  # the designs do differ
+    # a rerun resumes every PID trial
+    monkeypatch.setattr(baselines, "run_trial", lambda **k: pytest.fail("trial run again"))
+    assert run_baseline(cfg, out_dir=str(tmp_path), progress=False)["resumed"] == 4
+
+
+def test_pid_trial_trains_the_gains_and_never_moves_the_design():
+    cfg = _pid_cfg(points=1)
+    (design,) = trial_designs(cfg).tolist()
+    ocfg = pid_trial_config(cfg, design, 0)
+    assert ocfg.controller == "pid" and ocfg.value_design_coef == ocfg.direct_design_coef == 0
+    assert [e.init for e in ocfg.design_space.entries] == design
+    runner = make_orchid_runner(ocfg)
+    alg = runner.alg
+    mean0, log_std0 = alg.design_dist.mean.detach().clone(), alg.design_dist.log_std.detach(
+    ).clone()
+    gains0 = alg.actor.gain_mean.detach().clone()
+    runner.learn(num_learning_iterations=3)
+    assert torch.equal(alg.design_dist.mean, mean0)
+    assert torch.equal(alg.design_dist.log_std, log_std0)
+    assert alg.design_dist.design().tolist() == design
+    assert len(alg.design_history) == 3
+    assert all(h["mean"] == design and h["std"] == pytest.approx([FIXED_DESIGN_STD] * 2)
+               for h in alg.design_history)
+    # every env trained on the trial design (to the negligible std)
+    rows = alg.env.env.design[:, alg.env.columns].double()
+    assert torch.allclose(rows, torch.tensor(design, dtype=torch.float64).expand_as(rows),
+                          rtol=0, atol=1e-6)
+    assert not torch.equal(alg.actor.gain_mean.detach(), gains0)  # the gains did learn
+
+
+@pytest.mark.parametrize("first, second", [("ppo", "pid"), ("pid", "ppo")])
+def test_ppo_and_pid_searches_in_one_folder_do_not_mix(tmp_path, first, second):
+    cfg = _pid_cfg(points=1, inner_iterations=1, eval_envs=2)
+    run_baseline(dataclasses.replace(cfg, controller=first), out_dir=str(tmp_path),
+                 progress=False)
+    with pytest.raises(ValueError, match=f"holds a {first} trial .* asks for a {second} trial"
+                                         ".*belongs to another search"):
+        run_baseline(dataclasses.replace(cfg, controller=second), out_dir=str(tmp_path),
+                     progress=False)
+
+
+def test_cli_pid_baselines(tmp_path, capsys):
+    rc = cli.main(["baselines", "--task", "Pendulum-v1", "--controller", "pid", "--method",
+                   "random", "--trials", "1", "--inner-iterations", "1", "--out",
+                   str(tmp_path), "--backend", "serial"])
+    assert rc == 0
+    run = tmp_path / "Pendulum-v1_random_pid_s0"  # PPO searches keep <task>_<method>_s<seed>
+    trial = json.loads((run / "trials" / "0000.json").read_text())
+    assert trial["controller"] == "pid" and set(trial["gains"]) == {"k_P", "k_I", "k_D"}
+    assert json.loads((run / "config.json").read_text())["baseline"]["controller"] == "pid"
+    assert "random (PID) on Pendulum-v1: 1 trials" in capsys.readouterr().out
 
 
 def test_bench_orchid_times_the_baselines_at_an_equal_budget(tmp_path):
