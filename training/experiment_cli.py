@@ -66,6 +66,12 @@ def register(subparsers) -> None:
                      "(tables 6.2-6.5, figs. 6.4-6.6)"
     )
     add_arguments(h, "harl")
+    h.add_argument("--orchid-run", action="append", default=None, metavar="DIR",
+                   help="a hard-gated ORCHID mission run folder (repeat for several missions): "
+                        "table 6.5's settings of its mission are centred on its final design "
+                        "and use its sub-mission policies as frozen experts (sec. 6.2.7); the "
+                        "other missions' space-robot settings are skipped. Default: the "
+                        "nominal design and a PPO expert trained there")
     h.set_defaults(func=_run_harl)
 
 
@@ -110,13 +116,20 @@ def _run_harl(args: argparse.Namespace) -> int:
         )
 
         names, skipped = harl_setting_names(args.preset)
+        if args.orchid_run:
+            from warp_spacebot.training.experiments import orchid_runs_by_mission
+
+            runs = orchid_runs_by_mission(args.orchid_run)
+            names = [n for n in names if not n.startswith("space-")
+                     or any(n.startswith(f"space-{m}-") for m in runs)]
         for n in names:
             default = args.preset == "thesis" or n in QUICK_HARL_SETTINGS
             print(f"{n}: {', '.join(HARL_ALGOS)}{'' if default else ' (only with --only)'}")
         for group, reason in skipped.items():
             print(f"({group}: skipped, {reason})")
         return 0
-    cfg = harl_experiment_config(args.preset, seeds=args.seeds, tiny=args.tiny)
+    extra = {"orchid_runs": tuple(args.orchid_run)} if args.orchid_run else {}
+    cfg = harl_experiment_config(args.preset, seeds=args.seeds, tiny=args.tiny, **extra)
     t0 = time.perf_counter()
     report = run_harl_experiment(cfg, args.out, only=args.only, workers=args.workers,
                                  backend=args.backend)

@@ -7,8 +7,10 @@ sec. 5.2 and every seed, one job per method:
   gradient horizon k (sec. 5.2.3; ``orchid-k1`` is "ORCHID" in tables 5.2-5.3);
   ``orchid-k1`` with ``control="pid"``: ORCHID-PID (algorithm 2) on CartPole and Pendulum;
 * ``ppo``: PPO on the initial design alone (the controller without design updates, sec. 5.2.5);
-* ``grid``, ``random``, ``cmaes``: the design searches of sec. 5.2.2 with a PPO inner loop
-  (:func:`~warp_spacebot.training.baselines.run_baseline`);
+* ``grid``, ``random``, ``cmaes``: the design searches of sec. 5.2.2
+  (:func:`~warp_spacebot.training.baselines.run_baseline`), with a PPO inner loop and, where
+  ORCHID-PID runs, with a PID inner loop too ("the same baselines are used for the PPO and
+  PID control options"); their results fill the PID rows of tables 5.2-5.3 and fig. 5.5;
 * table 5.4 (space robot): one job per (mission, seed) through
   ``warp_spacebot.training.orchid_mission.compare_mission`` where that module exists.
 
@@ -18,7 +20,10 @@ and 8-D over ranges A/B/C, the space robot at +-2 %), every algorithm of
 :data:`~warp_spacebot.training.harl.ALGOS` and every seed through
 :func:`~warp_spacebot.training.harl.run_harl`. One frozen expert per task (and budget) is
 trained first and shared by all runs on that task, as in sec. 6.2.1 ("the same expert network
-is used for all experiments").
+is used for all experiments"). With ``orchid_runs`` (``--orchid-run DIR``, one hard-gated ORCHID
+mission run per mission) the space-robot settings are centred on the run's final design and
+use its sub-mission policies as the experts (sec. 6.2.7), with the run's env settings; without,
+their centre is the env's nominal design and their expert is trained there.
 
 Layout of an experiment folder ``out``::
 
@@ -115,12 +120,11 @@ def _horizon_method(k: int | str) -> str:
     return f"orchid-k{k}" if k != "episode" else "orchid-episode"
 
 
-#: Methods per controller. The baselines' inner loop is PPO
-#: (:mod:`~warp_spacebot.training.baselines` has no PID inner loop), so with the PID controller
-#: only ORCHID-PID runs.
+#: Methods per controller. With the PID controller: ORCHID-PID (k = 1) and the three design
+#: searches with a PID inner loop (sec. 5.2.2; table 5.2 has no PID-alone column).
 ORCHID_METHODS: dict[str, tuple[str, ...]] = {
     "ppo": (*(_horizon_method(k) for k in HORIZONS), "ppo", "grid", "random", "cmaes"),
-    "pid": ("orchid-k1",),
+    "pid": ("orchid-k1", "grid", "random", "cmaes"),
 }
 
 #: Table labels of the methods.
@@ -265,7 +269,8 @@ def orchid_experiment_config(preset: str = "quick", *, seeds: int | None = None,
     ``quick``: 2 seeds; ORCHID/PPO 30 iterations of 32 x 64 steps (61k steps), baselines 4
     designs x 8 iterations (65k steps), grid 4 designs (2 x 2 in 2-D). ``thesis``: 10 seeds;
     4000 iterations of 25 x 100 steps (1e7 steps), baselines 20 designs x 400 iterations (1e6
-    steps each), grid about 10 designs, 100 evaluation episodes.
+    steps each), grid about 10 designs, 100 evaluation episodes. The baselines' budget is the
+    same for the PPO and the PID inner loop (and ORCHID-PID's is ORCHID's).
 
     Args:
         preset: ``"quick"`` or ``"thesis"``.
@@ -309,8 +314,18 @@ class HarlExperimentConfig:
     """:class:`~warp_spacebot.training.harl.HarlConfig` fields applied to every run on top of
     the preset (budget only: the settings set task and morphology)."""
 
+    orchid_runs: tuple[str, ...] = ()
+    """Hard-gated ORCHID mission run folders, at most one per mission (``--orchid-run``): the
+    space-robot settings of a mission with a run are centred on its final design and use its
+    sub-mission policies as the frozen experts (sec. 6.2.7; no expert is trained for them);
+    the space-robot settings of the other missions are skipped. Empty: the env's nominal
+    (Ta-DAH) design is the centre and the expert is PPO trained there."""
+
     def __post_init__(self) -> None:
         c = "HarlExperimentConfig"
+        _check(c, "orchid_runs", isinstance(self.orchid_runs, tuple)
+               and all(isinstance(r, str) and r for r in self.orchid_runs),
+               "a tuple of mission run folders", self.orchid_runs)
         _check(c, "preset", self.preset in PRESETS, str(PRESETS), self.preset)
         _check(c, "seeds", isinstance(self.seeds, int) and self.seeds >= 1, "an int >= 1",
                self.seeds)
@@ -323,8 +338,12 @@ class HarlExperimentConfig:
                f"budget fields only (not {sorted(fixed)})", dict(self.overrides))
 
     def budget(self) -> dict[str, Any]:
-        """The fields that make two runs of a job comparable (not ``seeds``/``algos``)."""
-        return {"preset": self.preset, "tiny": self.tiny, "overrides": dict(self.overrides)}
+        """The fields that make two runs of a job comparable (not ``seeds``/``algos``);
+        ``orchid_runs`` only where given (folders of earlier versions stay comparable)."""
+        out = {"preset": self.preset, "tiny": self.tiny, "overrides": dict(self.overrides)}
+        if self.orchid_runs:
+            out["orchid_runs"] = [os.path.abspath(r) for r in self.orchid_runs]
+        return out
 
 
 #: The quick experiment's budget on top of harl_config's quick preset: 10 outer updates of 5
@@ -451,15 +470,21 @@ def _space_robot_tasks() -> tuple[dict[str, str], str | None]:
     return out, None
 
 
-def _space_robot_setting(name: str, task: str, preset: str) -> HarlSetting:
+def _space_robot_setting(name: str, task: str, preset: str,
+                         orchid_run: str | None = None) -> HarlSetting:
     """Table 6.5's setting from ``harl.space_robot_setting`` (centre: the env's nominal design,
+    or with ``orchid_run`` the ORCHID run's final design, its sub-mission policy the expert;
     +-2 %). The signature is read, not assumed: ``task`` and, where taken, ``quick`` (the quick
-    preset) are passed; any other required parameter is an error."""
+    preset) and ``orchid_run`` are passed; any other required parameter is an error."""
     from warp_spacebot.training import harl
 
     fn = harl.space_robot_setting
     params = inspect.signature(fn).parameters
     offer = {"task": task, "quick": preset == "quick"}
+    if orchid_run is not None:
+        if "orchid_run" not in params:
+            raise TypeError(f"space_robot_setting{inspect.signature(fn)} takes no orchid_run")
+        offer["orchid_run"] = orchid_run
     kwargs = {k: v for k, v in offer.items() if k in params}
     missing = [k for k, p in params.items() if k not in kwargs and p.default is p.empty
                and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
@@ -491,10 +516,36 @@ def harl_setting_names(preset: str = "quick") -> tuple[list[str], dict[str, str]
 _CHEAP_SETTINGS = ("cartpole-pole", "cartpole-2d", "cartpole-failure")
 
 
-def harl_settings(preset: str = "quick", names: Iterable[str] | None = None
+def orchid_runs_by_mission(runs: Iterable[str]) -> dict[str, str]:
+    """``{mission: run folder}`` of hard-gated ORCHID mission runs (their ``config.json``'s
+    ``mission``, hyphenated); ``ValueError`` for a folder that is not one, or two runs of
+    one mission."""
+    out: dict[str, str] = {}
+    for run in runs:
+        path = os.path.join(run, "config.json")
+        conf = None
+        if os.path.isfile(path):
+            with open(path) as f:
+                conf = json.load(f)
+        if not isinstance(conf, dict) or "mission_orchid" not in conf or "mission" not in conf:
+            raise ValueError(f"--orchid-run {run!r} is not a hard-gated ORCHID mission run "
+                             "folder; allowed: the out_dir of train_mission_orchid (spacebot "
+                             "orchid --task space-robot/<mission>), with config.json and "
+                             "checkpoint.pt")
+        mission = str(conf["mission"]).replace("_", "-")
+        if mission in out:
+            raise ValueError(f"--orchid-run {out[mission]!r} and {run!r} are both {mission!r} "
+                             "runs; allowed: one run per mission")
+        out[mission] = os.path.abspath(run)
+    return out
+
+
+def harl_settings(preset: str = "quick", names: Iterable[str] | None = None,
+                  orchid_runs: Sequence[str] = ()
                   ) -> tuple[dict[str, HarlSetting], dict[str, str]]:
     """The settings ``names`` (default: all of :func:`harl_setting_names`) and, per
-    unavailable group or setting, the reason it is skipped.
+    unavailable group or setting, the reason it is skipped. With ``orchid_runs``
+    (:attr:`HarlExperimentConfig.orchid_runs`) the space-robot settings are ORCHID-centred.
 
     Returns:
         ``({name: HarlSetting}, {group or name: reason})``.
@@ -531,10 +582,16 @@ def harl_settings(preset: str = "quick", names: Iterable[str] | None = None
              "columns": tuple(int(c) for c in cols), "low": tuple(float(x) for x in lo),
              "high": tuple(float(x) for x in hi)})
     space, _ = _space_robot_tasks()
+    by_mission = orchid_runs_by_mission(orchid_runs)
     for name, task in space.items():
         if name in wanted:
+            mission = task.split("/")[1]
+            if by_mission and mission not in by_mission:
+                skipped[name] = (f"no --orchid-run of the {mission} mission (given: "
+                                 f"{sorted(by_mission)})")
+                continue
             try:
-                s[name] = _space_robot_setting(name, task, preset)
+                s[name] = _space_robot_setting(name, task, preset, by_mission.get(mission))
             except Exception as exc:  # noqa: BLE001 - reported as a skipped setting
                 skipped[name] = f"space_robot_setting({task!r}) failed: {exc}"
     return {n: s[n] for n in wanted if n in s}, skipped
@@ -660,22 +717,24 @@ def baseline_job(*, system: str, control: str, method: str, task: str, seed: int
                  tiny: bool, inner_iterations: int, trials: int, points: int, eval_envs: int,
                  out_root: str, key: str) -> dict[str, Any]:
     """One design search (:func:`~warp_spacebot.training.baselines.run_baseline`) whose inner
-    PPO is ORCHID's PPO of the preset (without the design critic input).
+    loop is the controller ``control`` (``"ppo"`` or ``"pid"``) trained with ORCHID's PPO of
+    the preset for that controller (without the design critic input: the design is fixed).
 
     Returns:
         As :func:`orchid_job`; ``final_return`` and ``design`` are the best trial's,
         ``design_std`` is None (a search ends on a point), ``seconds``/``env_steps`` the sums
-        over trials, ``trials`` ``[{design, mean_return}]``.
+        over trials, ``trials`` ``[{design, mean_return}]`` (PID: with the trained ``gains``).
     """
     from warp_spacebot.envs.registry import get_task
     from warp_spacebot.training.baselines import BaselineConfig, run_baseline
 
     _torch_one_thread()
     spec = get_task(task)
-    ocfg = _orchid_cfg(task, "ppo", 1, seed, preset, tiny, _start_design(task, "init", 0, 1))
+    ocfg = _orchid_cfg(task, control, 1, seed, preset, tiny, _start_design(task, "init", 0, 1))
     ppo = dataclasses.replace(ocfg.ppo, critic_obs_groups=spec.make_train_cfg().critic_obs_groups)
-    cfg = BaselineConfig(task=task, method=method, ppo=ppo, inner_iterations=inner_iterations,
-                         trials=trials, points=points, eval_envs=eval_envs, seed=seed)
+    cfg = BaselineConfig(task=task, method=method, controller=control, ppo=ppo,
+                         inner_iterations=inner_iterations, trials=trials, points=points,
+                         eval_envs=eval_envs, seed=seed)
     run_dir = _run_dir(out_root, key)
     with _console_log(run_dir):
         write_json(os.path.join(run_dir, "config.json"),
@@ -686,7 +745,8 @@ def baseline_job(*, system: str, control: str, method: str, task: str, seed: int
             "final_return": float(best["mean_return"]), "design": dict(best["design"]),
             "design_std": None, "seconds": float(rep["seconds"]),
             "env_steps": int(rep["env_steps"]),
-            "trials": [{"design": t["design"], "mean_return": t["mean_return"]}
+            "trials": [{"design": t["design"], "mean_return": t["mean_return"],
+                        **({"gains": t["gains"]} if "gains" in t else {})}
                        for t in rep["trials"]]}
 
 
@@ -873,6 +933,7 @@ def harl_job(*, setting: str, label: str, table: str, overrides_setting: Mapping
             "algo": algo, "seed": seed, "task": cfg.task, "run": key,
             "mean_return": float(rep["mean_return"]), "returns": rep["returns"],
             "expert_mean_return": rep.get("expert_mean_return"), "sweep": rep.get("sweep"),
+            "expert_source": rep.get("expert_source"),
             "history": rep["history"], "seconds": float(rep["seconds"]),
             "env_steps": int(rep["env_steps"])}
 
@@ -897,14 +958,18 @@ def plan_harl(cfg: HarlExperimentConfig, out_root: str, only: Sequence[str] | No
     """``(expert jobs, run jobs, skipped)`` of the HARL experiment.
 
     ``only`` (see :func:`select`) chooses among ``"<setting>.<algo>"``; without it the quick
-    preset runs :data:`QUICK_HARL_SETTINGS`, the thesis preset every available setting. The run
+    preset runs :data:`QUICK_HARL_SETTINGS` (and, with ``cfg.orchid_runs``, the space-robot
+    settings of their missions), the thesis preset every available setting. The run
     jobs' ``expert_checkpoint`` is filled in by :func:`run_harl_experiment` from the expert
     jobs' results (a placeholder ``"<expert key>"`` until then).
     """
     out_root = os.path.abspath(out_root)
     names, skipped = harl_setting_names(cfg.preset)
     if not only and cfg.preset == "quick":
-        names = [n for n in names if n in QUICK_HARL_SETTINGS]
+        # with ORCHID runs given, their missions' table 6.5 settings are what was asked for
+        missions = orchid_runs_by_mission(cfg.orchid_runs)
+        names = [n for n in names if n in QUICK_HARL_SETTINGS
+                 or any(n.startswith(f"space-{m}-") for m in missions)]
     ids = [f"{n}.{a}" for n in names for a in cfg.algos]
     wanted = []
     for token in only or ():
@@ -916,7 +981,8 @@ def plan_harl(cfg: HarlExperimentConfig, out_root: str, only: Sequence[str] | No
             continue
         wanted.append(token)
     chosen = select(ids, wanted) if wanted else ([] if only else ids)
-    settings, more = harl_settings(cfg.preset, {i.rsplit(".", 1)[0] for i in chosen})
+    settings, more = harl_settings(cfg.preset, {i.rsplit(".", 1)[0] for i in chosen},
+                                   cfg.orchid_runs)
     skipped.update(more)
     chosen = [i for i in chosen if i.rsplit(".", 1)[0] in settings]
     experts: dict[str, Job] = {}
@@ -1436,6 +1502,8 @@ def harl_markdown(report: Mapping[str, Any]) -> str:
             lines.append(f"| {meta[s]['label']} | " + " | ".join(
                 _fmt(cells[s].get(a)) for a in algos) + f" | {_fmt(expert.get(s))} |")
         lines.append("")
+        if key == "table_6_5":
+            lines += [_space_centre_note((cfg or {}).get("orchid_runs")), ""]
     lines += ["## Every setting and algorithm", "",
               "| setting | experiment | algo | mean return | seeds |",
               "| --- | --- | --- | --- | --- |"]
@@ -1450,6 +1518,18 @@ def harl_markdown(report: Mapping[str, Any]) -> str:
             f"- `{k}`: {v.strip().splitlines()[-1] if v.strip() else '?'}"
             for k, v in report["failures"].items()]
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _space_centre_note(orchid_runs: Sequence[str] | None) -> str:
+    """Table 6.5's centre design and expert, in words."""
+    if orchid_runs:
+        return ("Centre design and expert: each mission's hard-gated ORCHID run (its final "
+                "design is the centre of the +-2 % range, its sub-mission policy the frozen "
+                "expert, its env settings the env's; sec. 6.2.7): "
+                + ", ".join(f"`{r}`" for r in orchid_runs) + ".")
+    return ("Centre design and expert: the env's nominal (Ta-DAH) design, and a PPO expert "
+            "trained there (no `--orchid-run` given; the thesis uses ORCHID's designs and "
+            "policies, sec. 6.2.7).")
 
 
 def plot_harl(results: Sequence[Mapping[str, Any]], out_root: str) -> list[str]:

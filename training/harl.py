@@ -16,7 +16,8 @@
   (random morphologies, no ``v`` input), HCP (``v`` in the observation) and HCP-A; optionally
   the failure-mode variant (sec. 6.2.6). Interrupted runs resume from their log dir.
 * :func:`space_robot_setting`: the space robot's eq. 5.21 morphology within +-2 % of a design
-  (sec. 6.2.7), as config overrides.
+  (sec. 6.2.7), as config overrides; with ``orchid_run`` centred on a hard-gated ORCHID
+  mission run's final design, its sub-mission policy the expert (:func:`orchid_expert`).
 * :func:`evaluate_designs`: deterministic return per morphology (tables 6.2-6.5, figs. 6.4-6.5).
 
 Morphology ``v`` is the env's design columns ``columns`` (CartPole: ``[cart_mass [kg],
@@ -31,6 +32,7 @@ import dataclasses
 import json
 import os
 import time
+import typing
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -76,6 +78,8 @@ __all__ = [
     "run_harl",
     "space_robot_setting",
     "SPACE_ROBOT_MORPHOLOGY",
+    "OrchidExpert",
+    "orchid_expert",
 ]
 
 #: ``--algo`` values: (uses the expert + modification network, uses the adversary, v input).
@@ -209,6 +213,12 @@ def build_expert(
 
     spec = dict(spec)
     groups = list(spec.pop("obs_groups", ["policy"]))
+    key_path = tuple(spec.pop("state_dict_key", ("actor_state_dict",)))
+    spec.pop("source", None)  # provenance only (e.g. the ORCHID run, :func:`orchid_expert`)
+    missing = [g for g in groups if g not in obs.keys()]
+    if missing:
+        raise ValueError(f"expert obs_groups {groups}: groups {missing} are not among the "
+                         f"env's observation groups {sorted(obs.keys())}")  # fmt: skip
     spec.setdefault("class_name", "MLPModel")
     cls, kw = resolve_class(spec)
     device = next(iter(obs.values())).device
@@ -218,9 +228,31 @@ def build_expert(
             raise ValueError(f"expert_checkpoint={checkpoint!r} is not a file; allowed: an "
                              "rsl_rl checkpoint (model_<it>.pt) of the expert")  # fmt: skip
         state_dict = torch.load(checkpoint, weights_only=False, map_location=device)
-        state_dict = state_dict["actor_state_dict"]
+        for k in key_path:
+            if not isinstance(state_dict, Mapping) or k not in state_dict:
+                raise ValueError(f"expert_checkpoint={checkpoint!r} has no entry "
+                                 f"{list(key_path)} (state_dict_key of the expert spec)")
+            state_dict = state_dict[k]
+    _check_state_dict_shapes(expert, state_dict, groups, obs, int(output_dim))
     expert.load_state_dict(state_dict)
     return _freeze(expert)
+
+
+def _check_state_dict_shapes(model: torch.nn.Module, state_dict: Mapping[str, torch.Tensor],
+                             groups: Sequence[str], obs: TensorDict, output_dim: int) -> None:
+    """``ValueError`` naming the tensors whose shapes differ between the expert built on this
+    env (obs groups ``groups``, ``output_dim`` actions) and the weights to load: the expert
+    was trained on an env with other observation widths or another action count."""
+    own = model.state_dict()
+    bad = {k: (tuple(v.shape), tuple(own[k].shape)) for k, v in state_dict.items()
+           if k in own and tuple(v.shape) != tuple(own[k].shape)}  # fmt: skip
+    if bad:
+        widths = {g: int(obs[g].shape[-1]) for g in groups}
+        raise ValueError(
+            f"the expert's weights do not fit this env: tensor shapes {{name: (weights, this "
+            f"env)}} = {bad}; this env gives the expert's obs groups widths {widths} (sum "
+            f"{sum(widths.values())}) and {output_dim} actions"
+        )
 
 
 def harl_rsl_rl_cfg(
@@ -476,7 +508,13 @@ class HarlConfig:
 
     expert_checkpoint: str | None = None
     """Load the expert from this PPO checkpoint (rsl_rl ``model_<it>.pt`` of a run with
-    ``expert_ppo``'s network) instead of training it."""
+    ``expert_ppo``'s network, or the file ``expert_spec`` describes) instead of training it."""
+
+    expert_spec: Mapping[str, Any] | None = None
+    """The expert's network (:class:`ModificationActor`'s ``expert_cfg``: rsl_rl actor config,
+    ``obs_groups`` and optionally ``state_dict_key``, the key path of its weights in
+    ``expert_checkpoint``) when it is not ``expert_ppo``'s, e.g. an ORCHID sub-mission actor
+    (:func:`orchid_expert`). Needs ``expert_checkpoint``. ``None``: ``expert_ppo``'s."""
 
     system_updates: int = 10
     """Outer updates o of algorithm 3."""
@@ -548,6 +586,11 @@ class HarlConfig:
         v = self.lp_episode_steps
         check_field(self, "lp_episode_steps", v is None or (isinstance(v, int) and v >= 1),
                     "None or an int >= 1")  # fmt: skip
+        check_field(self, "expert_spec", self.expert_spec is None
+                    or (isinstance(self.expert_spec, Mapping)
+                        and self.expert_checkpoint is not None),
+                    "None, or a mapping (an expert network spec) together with "
+                    "expert_checkpoint")  # fmt: skip
 
 
 def harl_config(task: str = "CartPoleSameMaterial-Thesis-v0", algo: str = "harl",
@@ -597,9 +640,227 @@ def _space_robot_quick_env(task: str) -> dict[str, Any]:
     return {**EASY_ENV, **start}
 
 
+# ---------------------------------------------------------------------------------------------
+# ORCHID's design and sub-mission policy as the expert (sec. 6.2.7, table 6.5)
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class OrchidExpert:
+    """A hard-gated ORCHID mission run's final robot and one sub-mission policy, as HARL's
+    centre design and frozen expert (:func:`orchid_expert`).
+
+    Attributes:
+        mission_dir: The mission run folder (absolute).
+        mission: Its mission (``"inner-bp"``, ...).
+        sub_mission: The sub-mission key (``"relocate"``, ...).
+        task: The sub-mission's registered task, ``space-robot/<mission>/<sub-mission>``.
+        iteration: ORCHID iterations in the checkpoint.
+        design: The final design ``{name: value}``: the shared distribution's mean (bounded)
+            after the last iteration, eq. 5.21's entries [m, kg].
+        actor: The sub-mission's actor, frozen (an rsl_rl model: TensorDict of the env's
+            groups -> deterministic actions ``(B, A)`` float32 in [-1, 1] units of the env).
+        spec: Its network spec, :class:`ModificationActor`'s ``expert_cfg`` /
+            :attr:`HarlConfig.expert_spec` (the mission's rsl_rl actor config, ``obs_groups``,
+            ``state_dict_key`` into ``checkpoint``, ``source``).
+        checkpoint: The run's ``checkpoint.pt`` (the actor's weights).
+        obs_groups: The observation groups the actor reads, in order.
+        env_overrides: Env config fields of the run's sub-mission env (its ``config.json``,
+            plus any ``env_overrides`` given), with the ORCHID robot as the env's ``design``:
+            :attr:`HarlConfig.env_overrides`.
+        ppo: The mission's PPO options as written in ``config.json`` (JSON).
+    """
+
+    mission_dir: str
+    mission: str
+    sub_mission: str
+    task: str
+    iteration: int
+    design: dict[str, float]
+    actor: torch.nn.Module
+    spec: dict[str, Any]
+    checkpoint: str
+    obs_groups: tuple[str, ...]
+    env_overrides: dict[str, Any]
+    ppo: dict[str, Any]
+
+
+def _from_jsonable(tp: Any, value: Any) -> Any:
+    """``value`` (JSON, as :func:`~warp_spacebot.training.ppo.jsonable` writes configs) as
+    the type ``tp``: dataclasses from dicts (recursively, by their type hints), tuples from
+    lists, ints as floats where a float is declared; other values as they are."""
+    import types
+    import typing
+
+    if value is None:
+        return None
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if isinstance(value, Mapping):
+            args = [a for a in args if dataclasses.is_dataclass(a)] or args
+        elif isinstance(value, list):
+            args = [a for a in args if typing.get_origin(a) in (tuple, list)] or args
+        return _from_jsonable(args[0], value) if len(args) >= 1 else value
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp) and isinstance(value, Mapping):
+        hints = typing.get_type_hints(tp)
+        return tp(**{k: _from_jsonable(hints.get(k, Any), v) for k, v in value.items()})
+    if origin is tuple and isinstance(value, list):
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_from_jsonable(args[0], x) for x in value)
+        return tuple(_from_jsonable(a, x) for a, x in zip(args, value)) if args else tuple(value)
+    if tp is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
+def _normalised(x: Any) -> Any:
+    return json.loads(json.dumps(jsonable(x)))
+
+
+def _diff(a: Mapping[str, Any], b: Mapping[str, Any], skip: Sequence[str] = ()) -> dict:
+    """``{field: (a's, b's)}`` of the top-level fields that differ."""
+    return {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b))
+            if k not in skip and a.get(k) != b.get(k)}  # fmt: skip
+
+
+#: Env config fields a mission run's env sets that HARL sets itself (batch, seeds, device,
+#: design sampling, failures) or that the task name fixes.
+_HARL_OWN_ENV_FIELDS = ("num_envs", "seed", "device", "design_low", "design_high", "failure",
+                        "mission", "sub_mission")
+
+
+def _mission_env_overrides(task: str, stored: Mapping[str, Any], where: str) -> dict[str, Any]:
+    """Env overrides that rebuild the sub-mission env config ``stored`` (its JSON in a mission
+    run's ``config.json``) on ``task``, less :data:`_HARL_OWN_ENV_FIELDS`. ``ValueError`` when
+    the rebuilt config differs from ``stored`` (a field this package no longer has, or whose
+    default changed since the run), naming the fields."""
+    spec = get_task(task)
+    cls = type(spec.make_env_cfg())
+    hints = typing.get_type_hints(cls)
+    unknown = sorted(set(stored) - set(hints))
+    if unknown:
+        raise ValueError(f"{where}: env fields {unknown} are not fields of {cls.__name__}; the "
+                         "run was made with another version of the env config")  # fmt: skip
+    full = {k: _from_jsonable(hints[k], v) for k, v in stored.items()}
+    rebuilt = _normalised(spec.make_env_cfg(**full))
+    diff = _diff(_normalised(stored), rebuilt)
+    if diff:
+        raise ValueError(f"{where}: the env settings cannot be rebuilt on {task!r}; fields "
+                         f"{{name: (config.json, rebuilt)}} differ: {diff}")  # fmt: skip
+    return {k: v for k, v in full.items() if k not in _HARL_OWN_ENV_FIELDS}
+
+
+def _robot_at(probe: BatchedEnv, design: Mapping[str, float]):
+    """``probe``'s robot with the entries of ``design`` (``{env design-column name: value}``:
+    ``dx, dy, dz [m], m_sc [kg], l1..l<Nm> [m]``) replaced."""
+    design = {str(k): float(v) for k, v in dict(design).items()}
+    robot = probe.robot_design
+    nm = robot.nm
+    settable = ["dx", "dy", "dz", "m_sc", *(f"l{i + 1}" for i in range(nm))]
+    unknown = sorted(set(design) - set(settable))
+    if unknown:
+        raise ValueError(f"design has unknown entries {unknown}; allowed: {settable}")
+    nominal = dict(zip(probe.design_names, probe.design[0].tolist()))
+    nominal.update(design)
+    return robot.replace(
+        base_dims=(nominal["dx"], nominal["dy"], nominal["dz"]),
+        base_mass=nominal["m_sc"],
+        link_lengths=tuple(nominal[f"l{i + 1}"] for i in range(nm)),
+    )
+
+
+def orchid_expert(
+    mission_dir: str | os.PathLike, sub_mission: str, *,
+    env_overrides: Mapping[str, Any] | None = None,
+) -> OrchidExpert:  # fmt: skip
+    """The final robot and the frozen ``sub_mission`` actor of a hard-gated ORCHID mission run
+    (:func:`~warp_spacebot.training.orchid_mission.train_mission_orchid`), for HARL-A on the
+    space robot with ORCHID as the expert (sec. 6.2.7: "the space-robot experiments use
+    ORCHID's designs and policies as experts").
+
+    Reads ``mission_dir/config.json`` (the sub-mission's env settings, the rsl_rl actor config
+    and its obs groups) and ``mission_dir/checkpoint.pt`` (finished or interrupted: its last
+    iteration's design and actor). The actor is built on the sub-mission env with the run's
+    settings, ``env_overrides`` on top and the ORCHID robot, and must fit it: every obs group
+    it reads must be offered and have the width it was trained on, and the action count must
+    agree; otherwise ``ValueError`` naming the groups, the shapes and the env settings that
+    differ from the run's.
+
+    Args:
+        mission_dir: The mission run folder (``train_mission_orchid(cfg, out_dir=...)``).
+        sub_mission: One of the run's sub-missions (``"relocate"``, ``"grasp"``, ...).
+        env_overrides: Env config fields to change from the run's (checked as above).
+
+    Returns:
+        :class:`OrchidExpert`.
+    """
+    from warp_spacebot.envs.space_robot import task_name
+    from warp_spacebot.training.orchid_mission import CHECKPOINT
+
+    root = os.path.abspath(os.fspath(mission_dir))
+    cfg_path, ckpt = os.path.join(root, "config.json"), os.path.join(root, CHECKPOINT)
+    for path in (cfg_path, ckpt):
+        if not os.path.isfile(path):
+            raise ValueError(f"mission_dir={os.fspath(mission_dir)!r} has no "
+                             f"{os.path.basename(path)}; allowed: the out_dir of a "
+                             "train_mission_orchid run (config.json and checkpoint.pt)")
+    with open(cfg_path) as f:
+        conf = json.load(f)
+    if not all(k in conf for k in ("mission", "mission_orchid", "env", "rsl_rl")):
+        raise ValueError(f"{cfg_path} is not a hard-gated ORCHID mission config (keys "
+                         f"{sorted(conf)}; allowed: one with mission, mission_orchid, env, "
+                         "rsl_rl)")  # fmt: skip
+    envs = conf["env"]
+    if sub_mission not in envs:
+        raise ValueError(f"sub_mission={sub_mission!r} is not in the run {root}; allowed: "
+                         f"{sorted(envs)}")  # fmt: skip
+    state = torch.load(ckpt, weights_only=False, map_location="cpu")
+    if sub_mission not in state.get("runners", {}):
+        raise ValueError(f"{ckpt} holds no runner of sub-mission {sub_mission!r} (it has "
+                         f"{sorted(state.get('runners', {}))})")  # fmt: skip
+    if not state.get("history"):
+        raise ValueError(f"{ckpt} holds no finished ORCHID iteration: no trained design yet")
+    design = dict(zip(state["design_names"], (float(v) for v in state["history"][-1]["mean"])))
+    mission = str(conf["mission"]).replace("_", "-")
+    task = task_name(mission, sub_mission)
+    stored = envs[sub_mission]
+    env_over = _mission_env_overrides(task, stored, f"{cfg_path} (sub-mission {sub_mission!r})")
+    env_over.update(dict(env_overrides or {}))
+    spec_task = get_task(task)
+    probe = spec_task.make_env(num_envs=1, **_nominal_overrides(env_over))
+    env_over["design"] = _robot_at(probe, design)
+    rsl = conf["rsl_rl"]
+    groups = tuple(rsl["obs_groups"]["actor"])
+    spec = {**rsl["actor"], "obs_groups": list(groups),
+            "state_dict_key": ["runners", sub_mission, "actor_state_dict"],
+            "source": {"orchid_run": root, "sub_mission": sub_mission,
+                       "iteration": int(state["iteration"])}}  # fmt: skip
+    env = spec_task.make_env(num_envs=1, **_nominal_overrides(env_over))
+    obs = TensorDict(env.get_observations(), batch_size=[1])
+    try:
+        actor = build_expert(obs, env.num_actions, spec,
+                             state_dict=state["runners"][sub_mission]["actor_state_dict"])
+    except ValueError as exc:
+        differs = _diff(_normalised(stored), _normalised(env.cfg),
+                        skip=(*_HARL_OWN_ENV_FIELDS, "design"))  # fmt: skip
+        raise ValueError(
+            f"the ORCHID actor of sub-mission {sub_mission!r} in {root} does not fit the HARL "
+            f"env of {task!r}: {exc}; env settings that differ from the mission run's "
+            f"{{field: (mission run, HARL env)}}: {differs or 'none'}"
+        ) from None
+    return OrchidExpert(
+        mission_dir=root, mission=mission, sub_mission=sub_mission, task=task,
+        iteration=int(state["iteration"]), design=design, actor=actor, spec=spec,
+        checkpoint=ckpt, obs_groups=groups, env_overrides=env_over,
+        ppo=dict(conf["mission_orchid"].get("ppo", {})),
+    )  # fmt: skip
+
+
 def space_robot_setting(
     task: str = "space-robot/inner-bp/relocate", design: Mapping[str, float] | None = None,
-    fraction: float = 0.02, *, quick: bool = True,
+    fraction: float = 0.02, *, quick: bool = True, orchid_run: str | os.PathLike | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """HARL-A on the space robot (sec. 6.2.7): every entry of v = [l2, l3, l4, dx, dy, dz,
     m_sc] (eq. 5.21) within ``+-fraction`` of a design; :class:`HarlConfig` overrides.
@@ -617,19 +878,31 @@ def space_robot_setting(
         fraction: Half-width of the range relative to the design [-], in (0, 1); thesis 0.02.
         quick: Add the quick-budget env (:func:`_space_robot_quick_env`, with the ``"target"``
             group), small PPO configs for the policy and the expert and a short schedule;
-            ``False``: the thesis env (200-step episodes, the task's PPO config).
+            ``False``: the thesis env (200-step episodes, the task's PPO config). With
+            ``orchid_run`` it picks the PPO budget only (the env is the run's).
+        orchid_run: A hard-gated ORCHID mission run folder of the task's mission
+            (:func:`orchid_expert`): the centre is its final design, the expert its frozen
+            policy of the task's sub-mission (``expert_checkpoint`` + ``expert_spec``: no
+            expert is trained), the env settings the run's (its ``config.json``), and the
+            policy reads the same groups as the expert (``obs_groups_extra``). Not together
+            with ``design``.
 
     Returns:
         ``task``, ``columns`` (the env columns of eq. 5.21's entries, in that order), ``low``
         and ``high`` (``design * (1 -+ fraction)``), ``env_overrides``, ``lp_episode_steps``
         (None: the env's episodes) and, with ``quick``, ``obs_groups_extra``, ``ppo``,
         ``expert_ppo``, ``expert_iterations``, ``system_updates``, ``policy_iterations``,
-        ``lp_steps_per_env``, ``lp_iterations``.
+        ``lp_steps_per_env``, ``lp_iterations``. With ``orchid_run``: ``expert_checkpoint``,
+        ``expert_spec`` and ``obs_groups_extra`` instead of ``expert_ppo`` and
+        ``expert_iterations``.
 
     Measured with ``quick`` on inner-BP relocate (seed 0, one core of a busy machine, 500 test
     designs): HARL 33 s, mean return -80.3; HARL-A 78 s, -80.9; their frozen expert (30 PPO
-    iterations) -81.5. A smoke-scale setting, not table 6.5: +-2 % designs barely change
-    relocate, and this budget does not solve it (the arm is passive, the base flies).
+    iterations) -81.5. With ``orchid_run`` = a quick relocate-only inner-BP mission run (40
+    iterations, 21 s): HARL-A 37 s (no expert training), -77.6; the frozen ORCHID policy -78.4
+    (another centre, so another test set than the nominal rows). A smoke-scale setting, not
+    table 6.5: +-2 % designs barely change relocate, and this budget does not solve it (the
+    arm is passive, the base flies).
     """
     ok = isinstance(fraction, (int, float)) and 0.0 < fraction < 1.0
     if not ok:
@@ -638,7 +911,21 @@ def space_robot_setting(
     if not (isinstance(task, str) and task.startswith("space-robot/") and task.count("/") == 2):
         raise ValueError(f"task={task!r} is invalid; allowed: a space-robot task "
                          "(space-robot/<mission>/<sub-mission>)")
-    env_over = _space_robot_quick_env(task) if quick else {}
+    orchid = None
+    if orchid_run is not None:
+        if design is not None:
+            raise ValueError("design and orchid_run are both given; allowed: one of them (the "
+                             "centre is the ORCHID run's final design)")  # fmt: skip
+        _, mission, sub_mission = task.split("/")
+        orchid = orchid_expert(orchid_run, sub_mission)
+        if orchid.task != task:
+            raise ValueError(f"orchid_run={os.fspath(orchid_run)!r} is a {orchid.mission!r} "
+                             f"mission run; task={task!r} is of mission {mission!r}; allowed: "
+                             f"a task space-robot/{orchid.mission}/<sub-mission>")
+        env_over = dict(orchid.env_overrides)
+        design = orchid.design
+    else:
+        env_over = _space_robot_quick_env(task) if quick else {}
     try:
         probe = spec.make_env(num_envs=1, **_nominal_overrides(env_over))
     except ValueError as exc:
@@ -649,18 +936,8 @@ def space_robot_setting(
                          f"has the columns {SPACE_ROBOT_MORPHOLOGY}")  # fmt: skip
     nominal = dict(zip(names, probe.design[0].tolist()))
     if design is not None:
-        design = {str(k): float(v) for k, v in dict(design).items()}
-        nm = probe.robot_design.nm
-        settable = ["dx", "dy", "dz", "m_sc", *(f"l{i + 1}" for i in range(nm))]
-        unknown = sorted(set(design) - set(settable))
-        if unknown:
-            raise ValueError(f"design has unknown entries {unknown}; allowed: {settable}")
-        nominal.update(design)
-        env_over["design"] = probe.robot_design.replace(
-            base_dims=(nominal["dx"], nominal["dy"], nominal["dz"]),
-            base_mass=nominal["m_sc"],
-            link_lengths=tuple(nominal[f"l{i + 1}"] for i in range(nm)),
-        )
+        env_over["design"] = _robot_at(probe, design)
+        nominal.update({str(k): float(v) for k, v in dict(design).items()})
     centre = [nominal[n] for n in SPACE_ROBOT_MORPHOLOGY]
     out: dict[str, Any] = {
         "task": task,
@@ -678,6 +955,12 @@ def space_robot_setting(
         out.update(obs_groups_extra=("target",), ppo=small, expert_ppo=small,
                    expert_iterations=30, system_updates=8, policy_iterations=4,
                    lp_steps_per_env=50, lp_iterations=2)  # fmt: skip
+    if orchid is not None:
+        for k in ("expert_ppo", "expert_iterations"):
+            out.pop(k, None)
+        # the policy observes s as the expert does: its groups after "policy"
+        out.update(expert_checkpoint=orchid.checkpoint, expert_spec=dict(orchid.spec),
+                   obs_groups_extra=tuple(g for g in orchid.obs_groups if g != "policy"))
     return out
 
 
@@ -822,7 +1105,7 @@ def _resolve_expert(
     call with this ``log_dir`` (``expert/expert.pt``, or the last checkpoint of a complete
     expert run, ``expert/model_<expert_iterations - 1>.pt``); else trained here.
     """
-    spec = expert_spec(_expert_ppo(cfg))
+    spec = dict(cfg.expert_spec) if cfg.expert_spec is not None else expert_spec(_expert_ppo(cfg))
     over = cfg.env_overrides
     if expert is not None:
         _freeze(expert)
@@ -834,6 +1117,12 @@ def _resolve_expert(
         return expert, {"expert_cfg": spec, "expert_checkpoint": path}
     if cfg.expert_checkpoint is not None:
         path = cfg.expert_checkpoint
+        if cfg.expert_spec is not None:
+            probe = get_task(cfg.task).make_env(num_envs=1, seed=cfg.seed,
+                                                **_nominal_overrides(over))  # fmt: skip
+            obs = TensorDict(probe.get_observations(), batch_size=[1])
+            return (build_expert(obs, probe.num_actions, spec, checkpoint=path),
+                    {"expert_cfg": spec, "expert_checkpoint": path})  # fmt: skip
         return (load_expert(cfg.task, _expert_ppo(cfg), path, env_overrides=over),
                 {"expert_cfg": spec, "expert_checkpoint": path})  # fmt: skip
     sub = None if log_dir is None else _expert_dir(log_dir)
@@ -1088,6 +1377,11 @@ def run_harl(cfg: HarlConfig, out_dir: str, *, tiny: bool = False,
         "history": res.history,
     }
     if res.expert is not None:
+        source = (cfg.expert_spec or {}).get("source")
+        report["expert_source"] = (
+            {"kind": "orchid", **dict(source)} if source and "orchid_run" in source
+            else {"kind": "checkpoint" if cfg.expert_checkpoint else "trained",
+                  "checkpoint": cfg.expert_checkpoint})  # fmt: skip
         expert = res.expert
         expert_ret = evaluate_designs(lambda obs: expert(obs), cfg.task, designs, cfg.columns,
                                       failure_samples=fail, max_steps=steps,
@@ -1174,7 +1468,10 @@ def _markdown(rep: Mapping[str, Any]) -> str:
         f"| {rep['algo']} | {rep['mean_return']:.1f} |",
     ]
     if "expert_mean_return" in rep:
-        lines.append(f"| frozen expert | {rep['expert_mean_return']:.1f} |")
+        src = rep.get("expert_source") or {}
+        what = (f" (ORCHID's {src['sub_mission']} policy, iteration {src['iteration']})"
+                if src.get("kind") == "orchid" else "")
+        lines.append(f"| frozen expert{what} | {rep['expert_mean_return']:.1f} |")
     lines += ["", f"Test set: {len(rep['returns'])} morphologies, seeded, uniform in the range."]
     return "\n".join(lines) + "\n"
 

@@ -64,6 +64,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="sec. 6.2.6: vary which sensors fail instead of the morphology")
     p.add_argument("--expert-checkpoint", default=None,
                    help="PPO checkpoint of the expert (default: train it at the nominal design)")
+    p.add_argument("--orchid-run", default=None, metavar="DIR",
+                   help="with --vary design-2pct: a hard-gated ORCHID mission run folder "
+                        "(spacebot orchid --task space-robot/<mission>); the range is centred "
+                        "on its final design, the expert is its frozen sub-mission policy (no "
+                        "expert training) and the env settings are the run's (sec. 6.2.7); "
+                        "--task defaults to space-robot/<its mission>/relocate")
     p.add_argument("--seed", type=int, default=0, help="seed of torch, envs and samplers")
     p.add_argument("--out", default="harl_runs", help="parent folder of the run's outputs")
     p.add_argument("--no-resume", action="store_true",
@@ -80,15 +86,19 @@ def register(subparsers) -> None:
     p.set_defaults(func=_run)
 
 
-def setting(vary: str, task: str, preset: str) -> dict:
-    """The :func:`~warp_spacebot.training.harl.harl_config` overrides of ``--vary``."""
+def setting(vary: str, task: str, preset: str, orchid_run: str | None = None) -> dict:
+    """The :func:`~warp_spacebot.training.harl.harl_config` overrides of ``--vary``
+    (``orchid_run``: the space robot centred on an ORCHID mission run, its policy the expert)."""
+    if orchid_run is not None and vary != SPACE_ROBOT_VARY:
+        raise ValueError(f"--orchid-run needs --vary {SPACE_ROBOT_VARY}; got --vary {vary}")
     if vary in VARY:
         columns, low, high = VARY[vary]
         return {"task": task, "columns": columns, "low": low, "high": high}
     if vary == SPACE_ROBOT_VARY:
         from warp_spacebot.training.harl import space_robot_setting
 
-        return space_robot_setting(task, fraction=0.02, quick=preset == "quick")
+        return space_robot_setting(task, fraction=0.02, quick=preset == "quick",
+                                   orchid_run=orchid_run)
     if vary in BIPEDAL_VARY:
         if not _bipedal_available():
             raise ValueError(f"--vary {vary} needs {BIPEDAL_MODULE}, which is not installed")
@@ -104,12 +114,20 @@ def setting(vary: str, task: str, preset: str) -> dict:
 def _run(args: argparse.Namespace) -> int:
     from warp_spacebot.training.harl import harl_config, run_harl
 
-    task = args.task or DEFAULT_TASK[args.vary]
+    orchid_run = getattr(args, "orchid_run", None)
+    if orchid_run is not None and args.expert_checkpoint is not None:
+        raise ValueError("--orchid-run and --expert-checkpoint are both given; allowed: one "
+                         "(--orchid-run's expert is the ORCHID sub-mission policy)")
+    task = args.task or (_orchid_default_task(orchid_run) if orchid_run is not None
+                         else DEFAULT_TASK[args.vary])  # fmt: skip
+    over = setting(args.vary, task, args.preset, orchid_run)
+    if args.expert_checkpoint is not None:
+        over["expert_checkpoint"] = args.expert_checkpoint
     cfg = harl_config(algo=args.algo, preset=args.preset, seed=args.seed,
-                      failure_modes=args.failure_modes,
-                      expert_checkpoint=args.expert_checkpoint,
-                      **setting(args.vary, task, args.preset))  # fmt: skip
+                      failure_modes=args.failure_modes, **over)  # fmt: skip
     what = "failure" if args.failure_modes else args.vary
+    if orchid_run is not None:
+        what += "-orchid"
     tag = f"{task.replace('/', '-')}_{what}_{args.algo}_s{args.seed}"
     out = os.path.join(args.out, tag)
     rep = run_harl(cfg, out, tiny=args.tiny, resume=not args.no_resume)
@@ -119,3 +137,16 @@ def _run(args: argparse.Namespace) -> int:
           f"{rep['seconds']:.1f} s; mean return on {len(rep['returns'])} test morphologies "
           f"{rep['mean_return']:.1f}{extra}; report in {os.path.join(out, 'report.json')}")
     return 0
+
+
+def _orchid_default_task(orchid_run: str) -> str:
+    """``space-robot/<mission of the run>/relocate``."""
+    import json
+
+    path = os.path.join(orchid_run, "config.json")
+    if not os.path.isfile(path):
+        raise ValueError(f"--orchid-run {orchid_run!r} has no config.json; allowed: the folder "
+                         "of a hard-gated ORCHID mission run")
+    with open(path) as f:
+        mission = str(json.load(f).get("mission", "")).replace("_", "-")
+    return f"space-robot/{mission}/relocate"

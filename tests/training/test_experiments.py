@@ -63,6 +63,54 @@ def test_orchid_tables_are_mean_and_std_over_seeds(tmp_path):
     assert all(_is_png(p) for p in paths)
 
 
+def test_orchid_plan_runs_the_baselines_with_the_pid_controller_too(tmp_path):
+    """Sec. 5.2.2: "the same baselines are used for the PPO and PID control options", at the
+    same budget, where ORCHID-PID runs (not on Mountain Car)."""
+    cfg = ex.orchid_experiment_config("quick")
+    jobs, _ = ex.plan_orchid(cfg, str(tmp_path))
+    base = {j.key: j.kwargs for j in jobs if j.fn.endswith(":baseline_job")}
+    for system in ("cartpole", "pendulum"):
+        for method in ("grid", "random", "cmaes"):
+            for seed in range(cfg.seeds):
+                pid = base[f"{system}.pid.{method}.s{seed}"]
+                ppo = base[f"{system}.ppo.{method}.s{seed}"]
+                assert pid["control"] == "pid" and pid["method"] == method
+                assert pid["task"] == ex.ORCHID_SYSTEMS[system][1]["pid"]
+                for k in ("inner_iterations", "trials", "points", "eval_envs", "seed"):
+                    assert pid[k] == ppo[k], k
+    assert not any(k.startswith("mountaincar.pid.") for k in base)
+    assert base["cartpole.pid.grid.s0"]["task"] == "CartPoleContinuous-Thesis-v0"
+
+
+def test_orchid_aggregation_puts_the_pid_baselines_in_the_pid_rows(tmp_path):
+    results = []
+    for control, offset in (("ppo", 0.0), ("pid", 1000.0)):
+        for i, method in enumerate(("orchid-k1", "grid", "random", "cmaes")):
+            for s in range(2):
+                design = {"cart_mass": 1.0 + i + s * (i + 1), "pole_length": 2.0}
+                results.append(_orchid_result(method, s, offset + 10 * i + s, design,
+                                              100 * (i + 1) + offset + s, control=control))
+    rep = ex.aggregate_orchid(results)
+    pid = {c["method"]: c for c in rep["cells"] if c["control"] == "pid"}
+    assert list(pid) == ["orchid-k1", "grid", "random", "cmaes"]
+    for i, method in enumerate(("orchid-k1", "grid", "random", "cmaes")):
+        assert pid[method]["return"]["values"] == [1000.0 + 10 * i, 1001.0 + 10 * i]
+    md = ex.orchid_markdown(rep).splitlines()
+    assert "| Cart Pole | PID | Grid Search | 1010.5 +- 0.7 |" in "\n".join(md)
+    assert "| Cart Pole | PPO | Grid Search | 10.5 +- 0.7 |" in "\n".join(md)
+    # table 5.2: the PID row has every baseline's time (the seeds' mean), no PPO-alone
+    t52 = next(ln for ln in md if ln.startswith("| Cart Pole | PID |") and "s |" in ln
+               and "+-" not in ln)
+    assert t52 == "| Cart Pole | PID | 1200.5 s | 1400.5 s | 1300.5 s | 1100.5 s | n/a |"
+    # table 5.3: a PID block with ORCHID, RS and CMA-ES columns, the smallest spread in bold
+    at = md.index("### Cart Pole, PID")
+    assert md[at + 2] == ("| entry | ORCHID | RS | CMA-ES | std: ORCHID | std: RS | "
+                          "std: CMA-ES |")
+    assert md[at + 4] == "| cart_mass | 1.5 | 4.5 | 6 | **0.707** | *2.12* | 2.83 |"
+    paths = ex.plot_orchid(rep, str(tmp_path))
+    assert all(_is_png(p) for p in paths)
+
+
 def _harl_result(setting, table, algo, seed, ret, expert=None, one_d=True):
     r = {"experiment": "harl", "setting": setting, "label": setting, "table": table,
          "algo": algo, "seed": seed, "task": "CartPoleSameMaterial-Thesis-v0",
@@ -113,7 +161,8 @@ def test_only_selects_by_id_part_or_pattern():
     ids = ex.orchid_settings()
     assert ex.select(ids, None) == ids
     assert ex.select(ids, ["pendulum.pid.orchid-k1"]) == ["pendulum.pid.orchid-k1"]
-    assert ex.select(ids, ["pid"]) == ["cartpole.pid.orchid-k1", "pendulum.pid.orchid-k1"]
+    assert ex.select(ids, ["pid"]) == [f"{s}.pid.{m}" for s in ("cartpole", "pendulum")
+                                       for m in ("orchid-k1", "grid", "random", "cmaes")]
     assert ex.select(ids, ["mountaincar.*.orchid-k*"]) == [
         f"mountaincar.ppo.orchid-k{k}" for k in (1, 3, 5, 10)]
     with pytest.raises(ValueError, match="selects nothing"):
@@ -174,6 +223,28 @@ def test_cli_tiny_orchid_experiment_writes_report_and_resumes(tmp_path, monkeypa
     assert _mtimes(jobs) == before
     with pytest.raises(ValueError, match="use another --out"):  # another budget, same folder
         cli.main(argv[:2] + argv[3:])
+
+
+def test_cli_tiny_orchid_experiment_runs_a_pid_baseline(tmp_path):
+    out = tmp_path / "orchid"
+    argv = ["experiment", "orchid", "--tiny", "--seeds", "1", "--backend", "serial",
+            "--only", "pendulum.pid.grid,pendulum.pid.orchid-k1", "--out", str(out)]
+    assert cli.main(argv) == 0
+    job = json.loads((out / "jobs" / "pendulum.pid.grid.s0.json").read_text())
+    assert (job["control"], job["method"], job["task"]) == ("pid", "grid", "Pendulum-v1")
+    (trial,) = job["trials"]  # tiny: one grid design, the centre of the search box
+    assert trial["design"] == pytest.approx({"mass": 10.025, "length": 20.05})
+    assert set(trial["gains"]) == {"k_P", "k_I", "k_D"}
+    stored = json.loads((out / "runs" / "pendulum.pid.grid.s0" / "trials" / "0000.json")
+                        .read_text())
+    assert stored["controller"] == "pid" and stored["design_drift"] == 0.0
+    assert job["final_return"] == stored["mean_return"]
+    report = json.loads((out / "report.json").read_text())
+    assert not report["failures"]
+    assert {(c["control"], c["method"]) for c in report["cells"]} == {
+        ("pid", "grid"), ("pid", "orchid-k1")}
+    md = (out / "report.md").read_text()
+    assert "| Pendulum | PID | Grid Search |" in md and "| Pendulum | PID | ORCHID |" in md
 
 
 def test_cli_tiny_harl_experiment_writes_report_and_resumes(tmp_path, monkeypatch):
