@@ -1095,15 +1095,21 @@ def _expert_dir(log_dir: str) -> str:
     return os.path.join(log_dir, "expert")
 
 
+#: The run's frozen copy of an expert given by ``expert_checkpoint`` (in its ``log_dir``).
+EXPERT_SNAPSHOT = "expert_snapshot.pt"
+
+
 def _resolve_expert(
     cfg: HarlConfig, log_dir: str | None, expert: torch.nn.Module | None, resume: bool
 ) -> tuple[MLPModel | torch.nn.Module, dict[str, Any]]:  # fmt: skip
     """The frozen expert and the :class:`ModificationActor` keywords that rebuild it.
 
     Order: ``expert`` given (saved as ``expert/expert.pt`` under ``log_dir`` so the run's
-    config names a file); ``cfg.expert_checkpoint``; with ``resume``, the expert of an earlier
-    call with this ``log_dir`` (``expert/expert.pt``, or the last checkpoint of a complete
-    expert run, ``expert/model_<expert_iterations - 1>.pt``); else trained here.
+    config names a file); ``cfg.expert_checkpoint`` (copied to ``log_dir``'s
+    :data:`EXPERT_SNAPSHOT`, which the run's config names and a resumed run loads); with
+    ``resume``, the expert of an earlier call with this ``log_dir`` (``expert/expert.pt``, or
+    the last checkpoint of a complete expert run, ``expert/model_<expert_iterations - 1>.pt``);
+    else trained here.
     """
     spec = dict(cfg.expert_spec) if cfg.expert_spec is not None else expert_spec(_expert_ppo(cfg))
     over = cfg.env_overrides
@@ -1117,14 +1123,24 @@ def _resolve_expert(
         return expert, {"expert_cfg": spec, "expert_checkpoint": path}
     if cfg.expert_checkpoint is not None:
         path = cfg.expert_checkpoint
-        if cfg.expert_spec is not None:
+        snap = None if log_dir is None else os.path.join(log_dir, EXPERT_SNAPSHOT)
+        if resume and snap is not None and os.path.isfile(snap):
+            path, spec = snap, {**spec, "state_dict_key": ["actor_state_dict"]}
+        if cfg.expert_spec is not None or path == snap:
             probe = get_task(cfg.task).make_env(num_envs=1, seed=cfg.seed,
                                                 **_nominal_overrides(over))  # fmt: skip
             obs = TensorDict(probe.get_observations(), batch_size=[1])
-            return (build_expert(obs, probe.num_actions, spec, checkpoint=path),
-                    {"expert_cfg": spec, "expert_checkpoint": path})  # fmt: skip
-        return (load_expert(cfg.task, _expert_ppo(cfg), path, env_overrides=over),
-                {"expert_cfg": spec, "expert_checkpoint": path})  # fmt: skip
+            actor = build_expert(obs, probe.num_actions, spec, checkpoint=path)
+        else:
+            actor = load_expert(cfg.task, _expert_ppo(cfg), path, env_overrides=over)
+        if snap is not None:
+            # the run's own copy, named by its config: a checkpoint that moves on later (an
+            # ORCHID run continued, a PPO run retrained) cannot change this run's expert
+            if path != snap:
+                with atomic_path(snap) as tmp:
+                    torch.save({"actor_state_dict": actor.state_dict()}, tmp)
+            path, spec = snap, {**spec, "state_dict_key": ["actor_state_dict"]}
+        return actor, {"expert_cfg": spec, "expert_checkpoint": path}
     sub = None if log_dir is None else _expert_dir(log_dir)
     last = None if sub is None else os.path.join(sub, f"model_{cfg.expert_iterations - 1}.pt")
     if resume and sub is not None:

@@ -154,8 +154,43 @@ def test_tiny_harl_a_run_uses_the_orchid_expert_and_trains_none(mission, tmp_pat
     lo, hi = torch.tensor(cfg.low), torch.tensor(cfg.high)
     v = result.runner.env.env.design.double()[:, list(cfg.columns)]
     assert bool(((v >= lo - 1e-9) & (v <= hi + 1e-9)).all())
+    # the run's config names its own copy of the expert, not the mission's moving checkpoint
     written = json.loads((log / "config.json").read_text())
-    assert written["policy_actor"]["expert_checkpoint"] == str(out / "checkpoint.pt")
+    snap = log / "expert_snapshot.pt"
+    assert written["policy_actor"]["expert_checkpoint"] == str(snap)
+    saved = torch.load(snap, weights_only=False)["actor_state_dict"]
+    for k, v in orchid_expert(out, "relocate").actor.state_dict().items():
+        assert torch.equal(saved[k], v)
+
+
+def test_resumed_harl_run_keeps_its_expert_when_the_orchid_run_moves_on(mission, tmp_path):
+    """The expert is the run's snapshot: continuing (here: overwriting) the ORCHID run's
+    checkpoint does not change the expert of a resumed HARL run."""
+    out, _, _ = mission
+    copy = tmp_path / "mission"
+    shutil.copytree(out, copy)
+    s = space_robot_setting(RELOCATE, orchid_run=str(copy))
+    cfg = harl_config(algo="harl", **s)
+    cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, **TINY), **TINY_A)
+    log = tmp_path / "harl"
+    first = train_harl(cfg, log_dir=str(log))
+    env = make_env(RELOCATE, num_envs=4, seed=5, **_nominal_overrides(cfg.env_overrides))
+    obs = _random_obs(env)
+    with torch.no_grad():
+        before = first.expert(obs)
+    ck = torch.load(copy / "checkpoint.pt", weights_only=False)
+    sd = ck["runners"]["relocate"]["actor_state_dict"]
+    for k, v in sd.items():
+        if v.is_floating_point():
+            sd[k] = v * 1.5 + 0.1
+    torch.save(ck, copy / "checkpoint.pt")
+    with torch.no_grad():  # the moved checkpoint really acts differently now
+        assert not torch.allclose(orchid_expert(copy, "relocate").actor(obs), before)
+    resumed = train_harl(dataclasses.replace(cfg, system_updates=2), log_dir=str(log))
+    assert len(resumed.history) == 2
+    with torch.no_grad():
+        assert torch.equal(resumed.expert(obs), before)
+        assert torch.equal(resumed.runner.alg.actor.expert_action(obs), before)
 
 
 def test_mismatches_raise_clear_errors(mission, tmp_path):
