@@ -983,9 +983,13 @@ def train_orchid(
 
 def run(args: argparse.Namespace) -> int:
     """Run ``spacebot orchid`` from parsed arguments."""
-    cfg = orchid_config(args.task, args.preset, horizon=args.horizon, controller=args.controller)
+    physics = getattr(args, "physics_gradient_only", False)
+    cfg = orchid_config(args.task, args.preset, horizon=args.horizon, controller=args.controller,
+                        critic_design_gradient=not physics)
     cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, seed=args.seed))
-    out = os.path.join(args.out, f"{args.task}_{args.controller}_k{args.horizon}_s{args.seed}")
+    tag = "_physics" if physics else ""
+    out = os.path.join(args.out,
+                       f"{args.task}_{args.controller}_k{args.horizon}{tag}_s{args.seed}")
     res = train_orchid(cfg, iterations=args.iterations, out_dir=out, preset=args.preset)
     design = ", ".join(f"{k} {v:.3f} (std {res.design_std[k]:.3f})" for k, v in res.design.items())
     print(f"ORCHID {args.task} k={args.horizon}: {res.env_steps} env steps in "

@@ -31,6 +31,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--iterations", type=int, default=None, help="override the preset's budget")
     p.add_argument("--seed", type=int, default=0, help="seed of torch and the envs")
     p.add_argument("--out", default="orchid_runs", help="parent folder of the run's outputs")
+    p.add_argument("--physics-gradient-only", action="store_true",
+                   help="J_v's design gradient through the re-simulated physics only, not "
+                        "through the critic's design input (critic_design_gradient=False)")
     p.add_argument("--compare", action="store_true",
                    help="space-robot/<mission> only: also train the Ta-DAH robot with plain "
                         "PPO at the same budget and compare per sub-mission (table 5.4)")

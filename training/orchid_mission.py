@@ -269,6 +269,8 @@ def mission_orchid_config(mission: str = "inner-bp", preset: str = "quick", **ov
     env = {**env, **dict(overrides.pop("env_overrides", {}))}
     subs = EASY_START[_mission_key(mission)] if preset in ("quick", "tiny") else {}
     subs = {**subs, **dict(overrides.pop("sub_mission_overrides", {}))}
+    if preset == "thesis":  # table 5.4's scores are averages of 100 episodes
+        overrides.setdefault("eval_episodes", 100)
     return MissionOrchidConfig(mission=mission, ppo=ppo, env_overrides=env, preset=preset,
                                sub_mission_overrides=subs, **overrides)
 
@@ -834,7 +836,8 @@ def run(args: argparse.Namespace) -> int:
     if getattr(args, "controller", "ppo") != "ppo":
         raise ValueError(f"--controller {args.controller!r}: the hard-gated mission trains "
                          "PPO actors only; allowed: ppo")
-    over = {"seed": args.seed, "horizon": args.horizon}
+    over = {"seed": args.seed, "horizon": args.horizon,
+            "critic_design_gradient": not getattr(args, "physics_gradient_only", False)}
     if getattr(args, "compare", False):
         out = os.path.join(args.out, f"{args.task.replace('/', '_')}_compare_s{args.seed}")
         res = compare_mission(mission, args.preset, args.seed, out_dir=out)

@@ -273,6 +273,11 @@ def test_cli_orchid_writes_config_checkpoints_figure_and_report(tmp_path, capsys
     assert report["horizon"] == 3 and len(report["history"]) == 2
     assert set(report["design"]) == {"mass", "length"}
     assert "final design" in capsys.readouterr().out
+    rc = cli.main(["orchid", "--task", "Pendulum-v1", "--iterations", "1", "--out",
+                   str(tmp_path), "--physics-gradient-only"])
+    assert rc == 0
+    written = json.loads((tmp_path / "Pendulum-v1_ppo_k1_physics_s0" / "config.json").read_text())
+    assert written["orchid"]["critic_design_gradient"] is False
 
 
 # ------------------------------------------------------------------------------ physics

@@ -217,6 +217,9 @@ def test_config_checks_fields():
     assert cfg.env_cfg("relocate").start_distance == 1.0
     assert cfg.env_cfg("grasp").start_distance is None
     assert dataclasses.replace(cfg, nm=6).env_cfg("grasp").resolved_design().nm == 6
+    thesis = mission_orchid_config("pm", "thesis")  # sec. 5.1.6 budget, table 5.4's 100 episodes
+    assert thesis.ppo.max_iterations == 4000 and thesis.eval_episodes == 100
+    assert thesis.ppo.num_envs * thesis.ppo.num_steps_per_env == 2500
 
 
 def test_compare_mission_tiny_and_cli(tmp_path):
