@@ -12,7 +12,7 @@ sec. 5.2 and every seed, one job per method:
   ORCHID-PID runs, with a PID inner loop too ("the same baselines are used for the PPO and
   PID control options"); their results fill the PID rows of tables 5.2-5.3 and fig. 5.5;
 * table 5.4 (space robot): one job per (mission, seed) through
-  ``warp_spacebot.training.orchid_mission.compare_mission`` where that module exists.
+  ``warp_spacebot.training.orchid_mission.compare_mission`` (ORCHID design vs the Ta-DAH robot).
 
 ``spacebot experiment harl`` (tables 6.2-6.5, figs. 6.4-6.6) runs, per setting of table 6.1
 (cart-pole pole length, cart-pole cart mass and pole length, failure modes, BipedalWalker 1-D
@@ -51,8 +51,6 @@ import dataclasses
 import fnmatch
 import glob
 import hashlib
-import importlib
-import inspect
 import json
 import os
 import re
@@ -62,7 +60,9 @@ from typing import Any
 
 import numpy as np
 
+from warp_spacebot.envs.bipedal_walker import morphology
 from warp_spacebot.io import atomic_path, write_json, write_text
+from warp_spacebot.training.harl import expert_ppo_config
 from warp_spacebot.training.parallel import Job, JobError, run_jobs
 
 __all__ = [
@@ -435,29 +435,9 @@ _CARTPOLE_TASK = "CartPoleSameMaterial-Thesis-v0"
 _BIPEDAL_TASK = "BipedalWalker-v3"
 
 
-def _bipedal_morphology():
-    """``morphology(dim, range_name)`` and the skip reason (None when available)."""
-    try:
-        mod = importlib.import_module("warp_spacebot.envs.bipedal_walker")
-    except ImportError as exc:
-        return None, f"warp_spacebot.envs.bipedal_walker does not import ({exc})"
-    fn = getattr(mod, "morphology", None)
-    if fn is None:
-        return None, "warp_spacebot.envs.bipedal_walker has no morphology(dim, range_name)"
-    from warp_spacebot.envs import names
-
-    if _BIPEDAL_TASK not in names():
-        return None, f"task {_BIPEDAL_TASK!r} is not registered"
-    return fn, None
-
-
-def _space_robot_tasks() -> tuple[dict[str, str], str | None]:
-    """``{setting name: task}`` of table 6.5 (one per registered
-    ``space-robot/<mission>/<sub-mission>`` task), or the reason there are none."""
-    from warp_spacebot.training import harl
-
-    if getattr(harl, "space_robot_setting", None) is None:
-        return {}, "warp_spacebot.training.harl has no space_robot_setting() yet"
+def _space_robot_tasks() -> dict[str, str]:
+    """``{setting name: task}`` of table 6.5, one per registered
+    ``space-robot/<mission>/<sub-mission>`` task."""
     from warp_spacebot.envs import names
 
     out = {}
@@ -465,32 +445,17 @@ def _space_robot_tasks() -> tuple[dict[str, str], str | None]:
         parts = task.split("/")
         if len(parts) == 3 and parts[0] == "space-robot":
             out[f"space-{parts[1]}-{parts[2]}"] = task
-    if not out:
-        return {}, "no space-robot/<mission>/<sub-mission> task is registered"
-    return out, None
+    return out
 
 
 def _space_robot_setting(name: str, task: str, preset: str,
                          orchid_run: str | None = None) -> HarlSetting:
     """Table 6.5's setting from ``harl.space_robot_setting`` (centre: the env's nominal design,
     or with ``orchid_run`` the ORCHID run's final design, its sub-mission policy the expert;
-    +-2 %). The signature is read, not assumed: ``task`` and, where taken, ``quick`` (the quick
-    preset) and ``orchid_run`` are passed; any other required parameter is an error."""
-    from warp_spacebot.training import harl
+    +-2 %)."""
+    from warp_spacebot.training.harl import space_robot_setting
 
-    fn = harl.space_robot_setting
-    params = inspect.signature(fn).parameters
-    offer = {"task": task, "quick": preset == "quick"}
-    if orchid_run is not None:
-        if "orchid_run" not in params:
-            raise TypeError(f"space_robot_setting{inspect.signature(fn)} takes no orchid_run")
-        offer["orchid_run"] = orchid_run
-    kwargs = {k: v for k, v in offer.items() if k in params}
-    missing = [k for k, p in params.items() if k not in kwargs and p.default is p.empty
-               and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
-    if missing:
-        raise TypeError(f"space_robot_setting{inspect.signature(fn)} needs {missing}")
-    over = dict(fn(**kwargs))
+    over = dict(space_robot_setting(task=task, quick=preset == "quick", orchid_run=orchid_run))
     over.setdefault("task", task)
     _, mission, sub = task.split("/")
     return HarlSetting(name, f"Space robot / {mission} / {sub}", "space", over)
@@ -500,16 +465,9 @@ def harl_setting_names(preset: str = "quick") -> tuple[list[str], dict[str, str]
     """Every setting name (cheap: nothing is built) and the skipped groups with reasons."""
     names = list(_CHEAP_SETTINGS)
     skipped: dict[str, str] = {}
-    morph, reason = _bipedal_morphology()
-    if morph is None:
-        skipped["bipedal"] = reason
-    else:
-        names += [f"bipedal-{w}-{r}" for w in ("whole", "individual") for r in "ABC"]
-        names.append("bipedal-failure")
-    space, reason = _space_robot_tasks()
-    if reason is not None:
-        skipped["space"] = reason
-    names += list(space)
+    names += [f"bipedal-{w}-{r}" for w in ("whole", "individual") for r in "ABC"]
+    names.append("bipedal-failure")
+    names += list(_space_robot_tasks())
     return names, skipped
 
 
@@ -565,23 +523,21 @@ def harl_settings(preset: str = "quick", names: Iterable[str] | None = None,
                                     "high": hi})
     s["cartpole-failure"] = HarlSetting("cartpole-failure", "Cart Pole", "failure",
                                         {"task": _CARTPOLE_TASK, "failure_modes": True})
-    morph, _ = _bipedal_morphology()
-    if morph is not None:
-        for dim, word in ((1, "whole"), (8, "individual")):
-            for rng in ("A", "B", "C"):
-                cols, lo, hi = morph(dim, rng)
-                name = f"bipedal-{word}-{rng}"
-                s[name] = HarlSetting(
-                    name, f"Bipedal Walker / {word.capitalize()} / {rng}", "morphology",
-                    {"task": _BIPEDAL_TASK, "columns": tuple(int(c) for c in cols),
-                     "low": tuple(float(x) for x in lo), "high": tuple(float(x) for x in hi)})
-        cols, lo, hi = morph(1, "C")
-        s["bipedal-failure"] = HarlSetting(
-            "bipedal-failure", "Bipedal Walker", "failure",
-            {"task": _BIPEDAL_TASK, "failure_modes": True,
-             "columns": tuple(int(c) for c in cols), "low": tuple(float(x) for x in lo),
-             "high": tuple(float(x) for x in hi)})
-    space, _ = _space_robot_tasks()
+    for dim, word in ((1, "whole"), (8, "individual")):
+        for rng in ("A", "B", "C"):
+            cols, lo, hi = morphology(dim, rng)
+            name = f"bipedal-{word}-{rng}"
+            s[name] = HarlSetting(
+                name, f"Bipedal Walker / {word.capitalize()} / {rng}", "morphology",
+                {"task": _BIPEDAL_TASK, "columns": tuple(int(c) for c in cols),
+                 "low": tuple(float(x) for x in lo), "high": tuple(float(x) for x in hi)})
+    cols, lo, hi = morphology(1, "C")
+    s["bipedal-failure"] = HarlSetting(
+        "bipedal-failure", "Bipedal Walker", "failure",
+        {"task": _BIPEDAL_TASK, "failure_modes": True,
+         "columns": tuple(int(c) for c in cols), "low": tuple(float(x) for x in lo),
+         "high": tuple(float(x) for x in hi)})
+    space = _space_robot_tasks()
     by_mission = orchid_runs_by_mission(orchid_runs)
     for name, task in space.items():
         if name in wanted:
@@ -756,28 +712,16 @@ def _jsonable(x):
     return jsonable(x)
 
 
-def _mission_module():
-    """``compare_mission`` or the reason it is unavailable."""
-    try:
-        mod = importlib.import_module("warp_spacebot.training.orchid_mission")
-    except ImportError as exc:
-        return None, f"warp_spacebot.training.orchid_mission does not import ({exc})"
-    fn = getattr(mod, "compare_mission", None)
-    if fn is None:
-        return None, "warp_spacebot.training.orchid_mission has no compare_mission()"
-    return fn, None
-
-
 def mission_job(*, mission: str, seed: int, preset: str, tiny: bool, out_root: str, key: str
                 ) -> dict[str, Any]:
     """Table 5.4 for one mission: ``compare_mission`` (ORCHID design vs the Ta-DAH robot)."""
-    fn, reason = _mission_module()
-    if fn is None:
-        raise RuntimeError(reason)
+    from warp_spacebot.training.orchid_mission import compare_mission
+
     _torch_one_thread()
     run_dir = _run_dir(out_root, key)
     with _console_log(run_dir):
-        scores = fn(mission=mission, preset=preset, seed=seed, out_dir=run_dir, tiny=tiny)
+        scores = compare_mission(mission=mission, preset=preset, seed=seed, out_dir=run_dir,
+                                 tiny=tiny)
     return {"experiment": "orchid-mission", "mission": mission, "seed": seed, "run": key,
             "scores": json.loads(json.dumps(scores, default=_to_list))}
 
@@ -812,10 +756,6 @@ def plan_orchid(cfg: OrchidExperimentConfig, out_root: str, only: Sequence[str] 
             system, control, method = sid.split(".")
             key = f"{sid}.s{seed}"
             if system == "space":
-                fn, reason = _mission_module()
-                if fn is None:
-                    skipped[sid] = reason
-                    continue
                 jobs.append(Job(key, f"{_THIS}:mission_job",
                                 {"mission": method, "seed": seed, "preset": cfg.preset,
                                  "tiny": cfg.tiny, "out_root": out_root, "key": key}))
@@ -865,15 +805,6 @@ def _harl_cfg(setting: Mapping[str, Any], algo: str, seed: int, preset: str, tin
     return cfg
 
 
-def _expert_ppo(cfg):
-    """The PPO config run_harl loads an ``expert_checkpoint`` with (harl's own helper where it
-    has one: the expert may read extra observation groups), else ``cfg.expert_ppo``."""
-    from warp_spacebot.training import harl
-
-    helper = getattr(harl, "_expert_ppo", None)
-    return cfg.expert_ppo if helper is None else helper(cfg)
-
-
 def _latest_checkpoint(folder: str) -> str:
     found = glob.glob(os.path.join(folder, "model_*.pt"))
     if not found:
@@ -895,13 +826,10 @@ def expert_job(*, task: str, setting: Mapping[str, Any], preset: str, tiny: bool
     _torch_one_thread()
     cfg = _harl_cfg(setting, "harl", 0, preset, tiny, overrides)
     run_dir = _run_dir(out_root, key)
-    kwargs = {}
-    if "env_overrides" in inspect.signature(train_expert).parameters:
-        kwargs["env_overrides"] = getattr(cfg, "env_overrides", None)
     t0 = time.perf_counter()
     with _console_log(run_dir):
-        train_expert(cfg.task, _expert_ppo(cfg), cfg.expert_iterations, log_dir=run_dir,
-                     **kwargs)
+        train_expert(cfg.task, expert_ppo_config(cfg), cfg.expert_iterations, log_dir=run_dir,
+                     env_overrides=cfg.env_overrides)
     ckpt = _latest_checkpoint(run_dir)
     return {"experiment": "harl-expert", "task": task, "run": key,
             "checkpoint": os.path.relpath(ckpt, out_root),
@@ -924,11 +852,8 @@ def harl_job(*, setting: str, label: str, table: str, overrides_setting: Mapping
     ckpt = None if expert_checkpoint is None else os.path.join(out_root, expert_checkpoint)
     cfg = _harl_cfg(overrides_setting, algo, seed, preset, tiny, overrides, ckpt)
     run_dir = _run_dir(out_root, key)
-    kwargs = {}
-    if "show_progress" in inspect.signature(run_harl).parameters:
-        kwargs["show_progress"] = False  # run_jobs' bar is the experiment's progress
-    with _console_log(run_dir):
-        rep = run_harl(cfg, run_dir, max_eval_steps=50 if tiny else None, **kwargs)
+    with _console_log(run_dir):  # run_jobs' bar is the experiment's progress
+        rep = run_harl(cfg, run_dir, max_eval_steps=50 if tiny else None, show_progress=False)
     return {"experiment": "harl", "setting": setting, "label": label, "table": table,
             "algo": algo, "seed": seed, "task": cfg.task, "run": key,
             "mean_return": float(rep["mean_return"]), "returns": rep["returns"],
@@ -947,7 +872,7 @@ def _uses_expert(algo: str) -> bool:
 def _expert_identity(setting: HarlSetting, cfg: HarlExperimentConfig) -> tuple[str, dict]:
     """Key and kwargs of the expert a setting's runs share (one per task and budget)."""
     hc = _harl_cfg(setting.overrides, "harl", 0, cfg.preset, cfg.tiny, cfg.overrides)
-    ident = {"task": hc.task, "expert_ppo": _jsonable(_expert_ppo(hc)),
+    ident = {"task": hc.task, "expert_ppo": _jsonable(expert_ppo_config(hc)),
              "expert_iterations": hc.expert_iterations,
              "env_overrides": _jsonable(getattr(hc, "env_overrides", None))}
     return f"expert.{_slug(hc.task)}.{_fingerprint(ident)}", ident

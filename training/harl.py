@@ -77,6 +77,7 @@ __all__ = [
     "TINY_HARL",
     "run_harl",
     "space_robot_setting",
+    "expert_ppo_config",
     "SPACE_ROBOT_MORPHOLOGY",
     "OrchidExpert",
     "orchid_expert",
@@ -999,7 +1000,7 @@ def _groups(cfg: HarlConfig) -> tuple[tuple[str, ...], tuple[str, ...]]:
     return (v, "policy", *extra), ("critic", *extra, v)
 
 
-def _expert_ppo(cfg: HarlConfig) -> PPOConfig:
+def expert_ppo_config(cfg: HarlConfig) -> PPOConfig:
     """The expert's PPO config: ``cfg.expert_ppo`` reading s (``"policy"`` and the extras)."""
     extra = tuple(cfg.obs_groups_extra)
     return dataclasses.replace(cfg.expert_ppo, actor_obs_groups=("policy", *extra),
@@ -1111,7 +1112,8 @@ def _resolve_expert(
     the last checkpoint of a complete expert run, ``expert/model_<expert_iterations - 1>.pt``);
     else trained here.
     """
-    spec = dict(cfg.expert_spec) if cfg.expert_spec is not None else expert_spec(_expert_ppo(cfg))
+    spec = (dict(cfg.expert_spec) if cfg.expert_spec is not None
+            else expert_spec(expert_ppo_config(cfg)))
     over = cfg.env_overrides
     if expert is not None:
         _freeze(expert)
@@ -1132,7 +1134,7 @@ def _resolve_expert(
             obs = TensorDict(probe.get_observations(), batch_size=[1])
             actor = build_expert(obs, probe.num_actions, spec, checkpoint=path)
         else:
-            actor = load_expert(cfg.task, _expert_ppo(cfg), path, env_overrides=over)
+            actor = load_expert(cfg.task, expert_ppo_config(cfg), path, env_overrides=over)
         if snap is not None:
             # the run's own copy, named by its config: a checkpoint that moves on later (an
             # ORCHID run continued, a PPO run retrained) cannot change this run's expert
@@ -1146,9 +1148,9 @@ def _resolve_expert(
     if resume and sub is not None:
         for path in (os.path.join(sub, "expert.pt"), last):  # given before, or trained here
             if os.path.isfile(path):
-                return (load_expert(cfg.task, _expert_ppo(cfg), path, env_overrides=over),
+                return (load_expert(cfg.task, expert_ppo_config(cfg), path, env_overrides=over),
                         {"expert_cfg": spec, "expert_checkpoint": path})  # fmt: skip
-    runner = train_expert(cfg.task, _expert_ppo(cfg), cfg.expert_iterations, log_dir=sub,
+    runner = train_expert(cfg.task, expert_ppo_config(cfg), cfg.expert_iterations, log_dir=sub,
                           env_overrides=over)  # fmt: skip
     actor = _freeze(runner.alg.actor)
     if last is not None:
