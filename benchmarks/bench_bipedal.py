@@ -32,7 +32,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import platform
 import sys
 import traceback
 import warnings
@@ -41,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from warp_spacebot.bench import best_time, finish, ratio_table
+from warp_spacebot.bench import best_time, finish, load_note, machine_info, ratio_table
 
 SIZES = (1, 16, 64)
 STEPS = 500
@@ -185,11 +184,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     notes = ["all contenders autoreset finished walkers (random actions fall every few dozen "
              "steps), so resets are part of the timings"]  # fmt: skip
-    if load_start is not None and load_start[0] > 1.5:
-        notes.append(
-            f"load average {load_start[0]:.1f} at the start on {os.cpu_count()} cores: other "
-            "processes compete for the CPU; best-of-k repeats reduce, but do not remove, the noise"
-        )
+    if load_note(load_start):
+        notes.append(load_note(load_start))
     return {
         "benchmark": "bipedal",
         "task": TASK,
@@ -201,15 +197,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             "seed": args.seed,
             "torch_threads": 1,
         },
-        "machine": {
-            "platform": platform.platform(),
-            "python": platform.python_version(),
-            "cpu_count": os.cpu_count(),
-            "gymnasium": gymnasium.__version__,
-            "box2d": getattr(Box2D, "__version__", "unknown"),
-            "torch": torch.__version__,
-            "loadavg_start_end": [list(load_start), list(os.getloadavg())] if load_start else None,
-        },
+        "machine": machine_info(load_start, gymnasium=gymnasium.__version__,
+                                box2d=getattr(Box2D, "__version__", "unknown"),
+                                torch=torch.__version__),
         "results": rows,
         "errors": errors,
         "notes": notes,

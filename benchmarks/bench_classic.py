@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import sys
 import traceback
 import warnings
@@ -36,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from warp_spacebot.bench import best_time, finish, ratio_table
+from warp_spacebot.bench import best_time, finish, load_note, machine_info, ratio_table
 
 SIZES = (1, 256, 4096)
 STEPS = 1000
@@ -166,11 +165,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     import warp as wp
 
     notes = ["gym_sync steps are capped at SYNC_BUDGET / envs (>= 20)"]
-    if load_start is not None and load_start[0] > 1.5:
-        notes.append(
-            f"load average {load_start[0]:.1f} at the start on {os.cpu_count()} cores: other "
-            "processes compete for the CPU; best-of-k repeats reduce, but do not remove, the noise"
-        )
+    if load_note(load_start):
+        notes.append(load_note(load_start))
     return {
         "benchmark": "classic",
         "task": "CartPole-v1",
@@ -182,15 +178,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             "seed": args.seed,
             "torch_threads": 1,
         },
-        "machine": {
-            "platform": platform.platform(),
-            "python": platform.python_version(),
-            "cpu_count": os.cpu_count(),
-            "warp": wp.__version__,
-            "gymnasium": gymnasium.__version__,
-            "torch": torch.__version__,
-            "loadavg_start_end": [list(load_start), list(os.getloadavg())] if load_start else None,
-        },
+        "machine": machine_info(load_start, warp=wp.__version__, gymnasium=gymnasium.__version__,
+                                torch=torch.__version__),
         "results": rows,
         "errors": errors,
         "notes": notes,

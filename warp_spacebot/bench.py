@@ -14,6 +14,8 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import math
+import os
+import platform
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -22,7 +24,7 @@ from types import ModuleType
 from typing import Any
 
 __all__ = ["BENCHMARKS", "benchmarks_dir", "load_benchmark", "register", "run", "best_time",
-           "ratio_table", "finish"]
+           "ratio_table", "machine_info", "load_note", "finish"]
 
 #: Benchmark name -> script file in ``benchmarks/``.
 BENCHMARKS = {"dynamics": "bench_dynamics.py", "classic": "bench_classic.py",
@@ -99,6 +101,26 @@ def ratio_table(result: dict[str, Any], ours: Sequence[str], baselines: Sequence
             row = (f"{c:>{width}.2f}" if c else f"{'-':>{width}}" for c in cells)
             lines.append(f"  {name:<16}" + "".join(row))
     return "\n".join(lines)
+
+
+def machine_info(load_start: tuple[float, ...] | None, **versions: str) -> dict[str, Any]:
+    """The ``"machine"`` record of a result: platform, Python, cores, the given package
+    ``versions`` and the load average at the start and now (None where unknown)."""
+    end = os.getloadavg() if hasattr(os, "getloadavg") else None
+    return {
+        "platform": platform.platform(), "python": platform.python_version(),
+        "cpu_count": os.cpu_count(), **versions,
+        "loadavg_start_end": [list(load_start), list(end)] if load_start and end else None,
+    }
+
+
+def load_note(load_start: tuple[float, ...] | None) -> str | None:
+    """A note for the result when the machine was busy at the start (load average > 1.5)."""
+    if load_start is None or load_start[0] <= 1.5:
+        return None
+    return (f"load average {load_start[0]:.1f} at the start on {os.cpu_count()} cores: other "
+            "processes compete for the CPU; best-of-k repeats reduce, but do not remove, the "
+            "noise")
 
 
 def finish(args: argparse.Namespace, result: dict[str, Any], default_out: Path,
