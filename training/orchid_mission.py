@@ -552,12 +552,15 @@ def evaluate_mission(
     policies: Mapping[str, Callable[[TensorDict], torch.Tensor]],
     episodes: int | None = None,
     seed: int = 1000,
+    carry_state: bool = False,
 ) -> dict[str, dict[str, float]]:
     """Per sub-mission scores of one robot with its policies (table 5.4: avg. and max.).
 
-    Every env runs one episode of the sub-mission from its own start (fresh reset; the
-    states are not carried between sub-missions: with ``start_distance`` the sub-missions do
-    not start where the previous one ends).
+    Without ``carry_state`` every env runs one episode of each sub-mission from that
+    sub-mission's own start (a fresh reset). With ``carry_state`` every env is one robot
+    flying the whole mission: each sub-mission starts where the same env's previous one
+    ended (:class:`~warp_spacebot.envs.space_robot.MissionRunner`, hard gating selecting the
+    sub-mission's policy); this needs all four sub-missions.
 
     Args:
         cfg: The run's config (env settings, sub-missions).
@@ -565,11 +568,14 @@ def evaluate_mission(
         policies: Sub-mission key -> policy (TensorDict of the env's groups -> actions).
         episodes: Episodes per sub-mission (default ``cfg.eval_episodes``).
         seed: Offset of the evaluation envs' seeds.
+        carry_state: Chain the sub-missions (see above).
 
     Returns:
         Key -> ``{"mean_return", "max_return", "success_rate", "episodes"}``.
     """
     n = cfg.eval_episodes if episodes is None else episodes
+    if carry_state:
+        return _evaluate_chained(cfg, design, policies, n, seed)
     out = {}
     for k, key in enumerate(cfg.sub_missions):
         env = SpaceRobotEnv(cfg.env_cfg(key, num_envs=n, seed=seed + k))
@@ -630,7 +636,10 @@ def _report_md(r: Mapping[str, Any]) -> str:
         f"| entry | initial (Ta-DAH) | final mean | final std |\n|---|---|---|---|\n{rows}\n\n"
         f"Evaluation of the final design with the sub-mission policies "
         f"({r['eval_episodes']} episodes each):\n\n{_scores_md(r['scores'])}\n"
-        f"Env settings: {r['env_note']}\n"
+        + ("" if not r.get("scores_chained") else
+           "The whole mission per robot (each sub-mission starts where the previous one ended; "
+           f"hard gating picks the policy):\n\n{_scores_md(r['scores_chained'])}\n")
+        + f"Env settings: {r['env_note']}\n"
     )
 
 
@@ -642,6 +651,33 @@ def _env_note(cfg: MissionOrchidConfig) -> str:
     return ("easier than the thesis (the space-robot PPO test's settings): "
             + ", ".join(f"{k}={v!r}" for k, v in cfg.env_overrides.items())
             + (f"; per sub-mission {subs}" if subs else "") + ".")
+
+
+def _evaluate_chained(cfg: MissionOrchidConfig, design: Mapping[str, float] | None,
+                      policies: Mapping[str, Callable[[TensorDict], torch.Tensor]], n: int,
+                      seed: int) -> dict[str, dict[str, float]]:
+    """:func:`evaluate_mission` with ``carry_state``: the whole mission per env."""
+    from warp_spacebot.envs.space_robot import MissionRunner
+
+    keys = tuple(SUB_MISSION_KEYS)
+    missing = [k for k in keys if k not in cfg.sub_missions]
+    if missing:
+        raise ValueError(f"carry_state needs every sub-mission; cfg.sub_missions lacks "
+                         f"{missing}")
+    configs = {k: cfg.env_cfg(k, num_envs=n, seed=seed + i) for i, k in enumerate(keys)}
+    row = None
+    if design is not None:
+        probe = SpaceRobotEnv(dataclasses.replace(configs[keys[0]], num_envs=1))
+        row = probe.design[0].clone()
+        for name, value in design.items():
+            row[probe.design_names.index(name)] = value
+    wrapped = {k: (lambda obs, p=policies[k]: p(TensorDict(obs, batch_size=[n])))
+               for k in keys}
+    report = MissionRunner(cfg.mission, wrapped, carry_state=True, design=row,
+                           configs=configs).run()
+    return {k: {"mean_return": s["avg"], "max_return": s["max"],
+                "success_rate": s["success_rate"], "episodes": n}
+            for k, s in report.scores().items()}
 
 
 def train_mission_orchid(
@@ -689,6 +725,9 @@ def train_mission_orchid(
                 r.logger.writer.flush()
     design, design_std = trainer.design(), trainer.design_std()
     scores = evaluate_mission(cfg, design, trainer.policies())
+    chained = None  # the whole mission per robot, state carried (needs every sub-mission)
+    if set(SUB_MISSION_KEYS) <= set(cfg.sub_missions):
+        chained = evaluate_mission(cfg, design, trainer.policies(), carry_state=True)
     p = cfg.ppo
     steps = trainer.iteration * p.num_envs * p.num_steps_per_env * len(cfg.sub_missions)
     report = {
@@ -696,8 +735,8 @@ def train_mission_orchid(
         "sub_missions": list(cfg.sub_missions), "iterations": trainer.iteration,
         "env_steps": steps, "seconds": trainer.seconds,
         "initial_design": initial, "design": design, "design_std": design_std,
-        "scores": scores, "eval_episodes": cfg.eval_episodes, "env_note": _env_note(cfg),
-        "history": trainer.history,
+        "scores": scores, "scores_chained": chained, "eval_episodes": cfg.eval_episodes,
+        "env_note": _env_note(cfg), "history": trainer.history,
     }
     if out is not None:
         from warp_spacebot.usd import write_robot_stage

@@ -18,6 +18,7 @@ from warp_spacebot.training.orchid_mission import (
     MissionOrchid,
     MissionOrchidConfig,
     compare_mission,
+    evaluate_mission,
     mission_design_objective,
     mission_design_space,
     mission_orchid_config,
@@ -253,3 +254,37 @@ def test_single_sub_mission_orchid_runs_on_the_space_robot():
     res = train_orchid(cfg, eval_envs=2)
     assert set(res.design) == set(NAMES)
     assert len(res.history) == 2 and all(h["grad_J_v"] != [0.0] * 7 for h in res.history)
+
+
+def test_chained_evaluation_flies_the_whole_mission_with_one_robot():
+    """With ``carry_state`` every sub-mission after the first starts where the same robot's
+    previous one ended: the first sub-mission scores as in the per-sub-mission evaluation, the
+    later ones differ (they do not start from their own start conditions)."""
+    from warp_spacebot.envs.space_robot import MissionRunner, SpaceRobotConfig
+
+    cfg = mission_orchid_config("inner-bp", "tiny", eval_episodes=3)
+    nv = 6 + cfg.nm
+    rng = torch.Generator().manual_seed(0)
+    push = torch.rand(nv, generator=rng) * 2 - 1  # a constant command: the robot moves
+
+    def policy(obs):
+        return push.expand(obs["policy"].shape[0], nv).clone()
+
+    pols = {k: policy for k in SUB_MISSION_KEYS}
+    plain = evaluate_mission(cfg, None, pols)
+    chained = evaluate_mission(cfg, None, pols, carry_state=True)
+    assert list(chained) == list(SUB_MISSION_KEYS)
+    assert chained["relocate"] == plain["relocate"]
+    later = [k for k in tuple(SUB_MISSION_KEYS)[1:]
+             if chained[k]["mean_return"] != pytest.approx(plain[k]["mean_return"], rel=1e-6)]
+    assert later, (plain, chained)
+    with pytest.raises(ValueError, match="every sub-mission"):
+        evaluate_mission(dataclasses.replace(cfg, sub_missions=("relocate",)), None, pols,
+                         carry_state=True)
+    configs = {k: SpaceRobotConfig(mission="inner_bp", sub_mission=k, num_envs=2)
+               for k in SUB_MISSION_KEYS}
+    with pytest.raises(ValueError, match="not both"):
+        MissionRunner("inner-bp", pols, configs=configs, max_episode_steps=5)
+    with pytest.raises(ValueError, match="num_envs differ"):
+        MissionRunner("inner-bp", pols, configs={**configs, "grasp": dataclasses.replace(
+            configs["grasp"], num_envs=3)})

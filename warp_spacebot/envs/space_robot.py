@@ -964,12 +964,16 @@ class MissionRunner:
             start condition (False).
         design: ``(num_envs, 8 + Nm)`` or ``(8 + Nm,)`` design rows, the same robot in every
             sub-mission (``None``: the config's).
+        configs: Key -> the :class:`SpaceRobotConfig` of that sub-mission (its own settings,
+            e.g. a start distance only one sub-mission allows), instead of building them from
+            ``num_envs`` and ``overrides``; each must be of this mission and sub-mission and
+            all must have the same ``num_envs``.
         **overrides: :class:`SpaceRobotConfig` fields shared by all sub-missions.
     """
 
     def __init__(self, mission: str, policies: Mapping[str, Callable] | Sequence[Callable],
                  num_envs: int = 16, *, carry_state: bool = True, design: Any = None,
-                 **overrides: Any):
+                 configs: Mapping[str, SpaceRobotConfig] | None = None, **overrides: Any):
         keys = tuple(SUB_MISSION_KEYS)
         if not isinstance(policies, Mapping):
             policies = dict(zip(keys, policies))
@@ -978,9 +982,21 @@ class MissionRunner:
             raise ValueError(f"policies is missing sub-missions {missing}; give one per {keys}")
         self.mission = str(mission).replace("-", "_")
         self.policies = dict(policies)
-        self.envs = {k: SpaceRobotEnv(SpaceRobotConfig(mission=self.mission, sub_mission=k,
-                                                       num_envs=num_envs, **overrides))
-                     for k in keys}
+        if configs is None:
+            configs = {k: SpaceRobotConfig(mission=self.mission, sub_mission=k,
+                                           num_envs=num_envs, **overrides) for k in keys}
+        elif overrides:
+            raise ValueError(f"give configs or config overrides, not both (got configs and "
+                             f"{sorted(overrides)})")
+        bad = [k for k in keys if k not in configs or configs[k].mission != self.mission
+               or configs[k].sub_mission != k]
+        if bad:
+            raise ValueError(f"configs must hold this mission's config for every sub-mission "
+                             f"{keys}; wrong or missing: {bad}")
+        if len({configs[k].num_envs for k in keys}) != 1:
+            raise ValueError(f"configs num_envs differ: {[configs[k].num_envs for k in keys]}; "
+                             "allowed: one robot per env through the whole mission")
+        self.envs = {k: SpaceRobotEnv(configs[k]) for k in keys}
         self.carry_state = carry_state
         self.design = design
 
