@@ -838,8 +838,10 @@ def expert_job(*, task: str, setting: Mapping[str, Any], preset: str, tiny: bool
 
 def harl_job(*, setting: str, label: str, table: str, overrides_setting: Mapping[str, Any],
              algo: str, seed: int, preset: str, tiny: bool, overrides: Mapping[str, Any],
-             expert_checkpoint: str | None, out_root: str, key: str) -> dict[str, Any]:
-    """One :func:`~warp_spacebot.training.harl.run_harl` into ``out_root/runs/key``.
+             expert_key: str | None, out_root: str, key: str) -> dict[str, Any]:
+    """One :func:`~warp_spacebot.training.harl.run_harl` into ``out_root/runs/key``, with the
+    shared expert of the finished job ``expert_key`` (its ``jobs/<expert_key>.json`` names the
+    checkpoint), or none.
 
     Returns:
         ``{experiment: "harl", setting, label, table, algo, seed, task, run, mean_return,
@@ -849,7 +851,10 @@ def harl_job(*, setting: str, label: str, table: str, overrides_setting: Mapping
     from warp_spacebot.training.harl import run_harl
 
     _torch_one_thread()
-    ckpt = None if expert_checkpoint is None else os.path.join(out_root, expert_checkpoint)
+    ckpt = None
+    if expert_key is not None:
+        with open(os.path.join(out_root, "jobs", f"{expert_key}.json")) as f:
+            ckpt = os.path.join(out_root, json.load(f)["checkpoint"])
     cfg = _harl_cfg(overrides_setting, algo, seed, preset, tiny, overrides, ckpt)
     run_dir = _run_dir(out_root, key)
     with _console_log(run_dir):  # run_jobs' bar is the experiment's progress
@@ -884,9 +889,8 @@ def plan_harl(cfg: HarlExperimentConfig, out_root: str, only: Sequence[str] | No
 
     ``only`` (see :func:`select`) chooses among ``"<setting>.<algo>"``; without it the quick
     preset runs :data:`QUICK_HARL_SETTINGS` (and, with ``cfg.orchid_runs``, the space-robot
-    settings of their missions), the thesis preset every available setting. The run
-    jobs' ``expert_checkpoint`` is filled in by :func:`run_harl_experiment` from the expert
-    jobs' results (a placeholder ``"<expert key>"`` until then).
+    settings of their missions), the thesis preset every available setting. A run job's
+    ``expert_key`` names the expert job it needs (run first).
     """
     out_root = os.path.abspath(out_root)
     names, skipped = harl_setting_names(cfg.preset)
@@ -928,7 +932,7 @@ def plan_harl(cfg: HarlExperimentConfig, out_root: str, only: Sequence[str] | No
                 "setting": name, "label": st.label, "table": st.table,
                 "overrides_setting": dict(st.overrides), "algo": algo, "seed": seed,
                 "preset": cfg.preset, "tiny": cfg.tiny, "overrides": dict(cfg.overrides),
-                "expert_checkpoint": None if ekey is None else f"<{ekey}>",
+                "expert_key": ekey,
                 "out_root": out_root, "key": key}))
     return list(experts.values()), runs, skipped
 
@@ -1022,17 +1026,13 @@ def run_harl_experiment(cfg: HarlExperimentConfig, out_root: str, *,
     for sid, reason in skipped.items():
         print(f"skipping {sid}: {reason}")
     _write_experiment(out_root, "harl", cfg, [*experts, *runs], skipped)
-    done, failures = _run(experts, out_root, workers, backend, "harl experts", progress)
-    ckpts = {k: v["checkpoint"] for k, v in done.items()}
+    _, failures = _run(experts, out_root, workers, backend, "harl experts", progress)
     ready = []
-    for job in runs:
-        ref = job.kwargs["expert_checkpoint"]
-        if ref is not None:
-            ekey = ref[1:-1]
-            if ekey not in ckpts:
-                failures.setdefault(job.key, f"its expert {ekey} failed")
-                continue
-            job = Job(job.key, job.fn, {**job.kwargs, "expert_checkpoint": ckpts[ekey]})
+    for job in runs:  # the runs whose expert finished (its result is on disk)
+        ekey = job.kwargs["expert_key"]
+        if ekey in failures:
+            failures.setdefault(job.key, f"its expert {ekey} failed")
+            continue
         ready.append(job)
     _, more = _run(ready, out_root, workers, backend, "harl runs", progress)
     failures.update(more)

@@ -25,6 +25,7 @@ Jacobian tests uniform; a new runtime dependency for one coupling block did not 
 
 from __future__ import annotations
 
+import abc
 import math
 from collections.abc import Sequence
 
@@ -47,16 +48,16 @@ __all__ = [
 _LOG_2PI = math.log(2.0 * math.pi)
 
 
-class FlowBlock(nn.Module):
+class FlowBlock(nn.Module, abc.ABC):
     """One invertible, differentiable map of R^D (the interface of every block)."""
 
+    @abc.abstractmethod
     def forward(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Sampling direction ``p = f(q)``: ``(p (B, D), log|det J_f(q)| (B,))``."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def inverse(self, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Normalising direction ``q = f^-1(p)``: ``(q (B, D), log|det J_{f^-1}(p)| (B,))``."""
-        raise NotImplementedError
 
 
 class CDFMixtureBlock(FlowBlock):

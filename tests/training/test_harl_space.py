@@ -250,7 +250,7 @@ def test_cli_and_experiment_use_the_orchid_run(mission, tmp_path):
     assert set(space) == {"space-inner-bp-relocate", "space-inner-bp-grasp"}
     for j in space.values():
         assert j.kwargs["overrides_setting"]["expert_checkpoint"] == str(out / "checkpoint.pt")
-        assert j.kwargs["expert_checkpoint"] is None
+        assert j.kwargs["expert_key"] is None
     assert "sub_mission='fine-manipulation'" in skipped["space-inner-bp-fine-manipulation"]
     assert "orchid_runs" in cfg.budget() and "orchid_runs" not in ex.harl_experiment_config(
         "quick").budget()
