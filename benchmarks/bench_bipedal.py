@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from warp_spacebot.bench import best_time, finish, load_note, machine_info, ratio_table
+from warp_spacebot.bench import add_ratios, best_time, finish, load_note, machine_info, ratio_table
 
 SIZES = (1, 16, 64)
 STEPS = 500
@@ -127,17 +127,6 @@ def bench_size(names: tuple[str, ...], n: int, steps: int, repeats: int,
     ]
 
 
-def _add_ratios(rows: list[dict]) -> None:
-    base = {(r["backend"], r["envs"]): r["env_steps_per_s"] for r in rows
-            if r["backend"] in BASELINES}  # fmt: skip
-    for r in rows:
-        if r["backend"] in OURS:
-            for b in BASELINES:
-                ref = base.get((b, r["envs"]))
-                if ref is not None:
-                    r[f"ratio_to_{b}"] = r["env_steps_per_s"] / ref
-
-
 # ---------------------------------------------------------------------------- driver
 def build_parser() -> argparse.ArgumentParser:
     """The command-line options (``--quick``, ``--out``, sizes, steps)."""
@@ -178,7 +167,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 _log(traceback.format_exc())
     finally:
         torch.set_num_threads(threads)
-    _add_ratios(rows)
+    add_ratios(rows, OURS, BASELINES)
     import Box2D
     import gymnasium
 

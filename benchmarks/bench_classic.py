@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from warp_spacebot.bench import best_time, finish, load_note, machine_info, ratio_table
+from warp_spacebot.bench import add_ratios, best_time, finish, load_note, machine_info, ratio_table
 
 SIZES = (1, 256, 4096)
 STEPS = 1000
@@ -108,18 +108,6 @@ def bench_one(name: str, n: int, steps: int, repeats: int, seed: int) -> dict[st
     }
 
 
-def _add_ratios(rows: list[dict]) -> None:
-    base = {
-        (r["backend"], r["envs"]): r["env_steps_per_s"] for r in rows if r["backend"] in BASELINES
-    }
-    for r in rows:
-        if r["backend"] in WARP_ROWS:
-            for b in BASELINES:
-                ref = base.get((b, r["envs"]))
-                if ref is not None:
-                    r[f"ratio_to_{b}"] = r["env_steps_per_s"] / ref
-
-
 # ---------------------------------------------------------------------------- driver
 def build_parser() -> argparse.ArgumentParser:
     """The command-line options (``--quick``, ``--out``, sizes, steps)."""
@@ -160,7 +148,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                     _log(traceback.format_exc())
     finally:
         torch.set_num_threads(threads)
-    _add_ratios(rows)
+    add_ratios(rows, WARP_ROWS, BASELINES)
     import gymnasium
     import warp as wp
 

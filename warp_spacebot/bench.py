@@ -24,7 +24,7 @@ from types import ModuleType
 from typing import Any
 
 __all__ = ["BENCHMARKS", "benchmarks_dir", "load_benchmark", "register", "run", "best_time",
-           "ratio_table", "machine_info", "load_note", "finish"]
+           "add_ratios", "ratio_table", "machine_info", "load_note", "finish"]
 
 #: Benchmark name -> script file in ``benchmarks/``.
 BENCHMARKS = {"dynamics": "bench_dynamics.py", "classic": "bench_classic.py",
@@ -79,6 +79,20 @@ def best_time(fn: Callable[[], Any], repeats: int) -> float:
         fn()
         best = min(best, time.perf_counter() - t0)
     return best
+
+
+def add_ratios(rows: list[dict[str, Any]], ours: Sequence[str],
+               baselines: Sequence[str]) -> None:
+    """Add ``ratio_to_<baseline>`` (env-steps/s of ours over the baseline's at the same
+    ``envs``) to every row of ``ours``, in place."""
+    base = {(r["backend"], r["envs"]): r["env_steps_per_s"] for r in rows
+            if r["backend"] in baselines}  # fmt: skip
+    for r in rows:
+        if r["backend"] in ours:
+            for b in baselines:
+                ref = base.get((b, r["envs"]))
+                if ref is not None:
+                    r[f"ratio_to_{b}"] = r["env_steps_per_s"] / ref
 
 
 def ratio_table(result: dict[str, Any], ours: Sequence[str], baselines: Sequence[str],
