@@ -14,12 +14,7 @@ from warp_spacebot.missions import MISSION_NAMES
 from warp_spacebot.training.ppo import TINY, PPOConfig, make_runner
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/conftest.py
 
 
 @pytest.mark.parametrize("task", [task_name(m, k) for m in MISSION_NAMES for k in SUB_MISSION_KEYS])
