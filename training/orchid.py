@@ -50,17 +50,14 @@ from typing import Any
 
 import numpy as np
 import torch
-import warp as wp
 from rsl_rl.algorithms import PPO
 from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
 
-from warp_spacebot.autograd import taped
 from warp_spacebot.envs.adapters import RslRlVecEnv, continuous_to_discrete
 from warp_spacebot.envs.base import BatchedEnv, check_field
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.io import atomic_path, write_json, write_text
-from warp_spacebot.kernels import classic as _classic_kernels
 from warp_spacebot.training.design_space import (
     DesignDistribution,
     DesignSpace,
@@ -84,7 +81,6 @@ __all__ = [
     "make_orchid_runner",
     "train_orchid",
     "differentiable_observation",
-    "differentiable_groups",
     "plot_design_trajectory",
     "rsl_rl_cfg",
     "run",
@@ -105,75 +101,27 @@ CONTROLLERS = ("ppo", "pid")
 # Differentiable observations
 # ---------------------------------------------------------------------------------------------
 
-#: Env class name -> the kernel factory whose third kernel is ``observe(state) -> obs``.
-_OBSERVE_KERNELS = {
-    "CartPole": _classic_kernels.cartpole_kernels,
-    "Pendulum": _classic_kernels.pendulum_kernels,
-    "MountainCar": _classic_kernels.mountain_car_kernels,
-}
-
-
-def _observe_kernel(env: BatchedEnv):
-    for klass in type(env).__mro__:
-        if klass.__name__ in _OBSERVE_KERNELS:
-            return _OBSERVE_KERNELS[klass.__name__](env.dtype)[2]
-    raise NotImplementedError(
-        f"{type(env).__name__} has no differentiable observation for ORCHID yet; known: "
-        f"{sorted(_OBSERVE_KERNELS)}"
-    )
-
-
 def differentiable_observation(
     env: BatchedEnv,
     state: torch.Tensor,
     design: torch.Tensor | None = None,
     context: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """The env's full (critic) observation of ``state``, differentiable in ``state``.
-
-    Runs the env's own ``observe`` kernel on a tape (:func:`warp_spacebot.autograd.taped`),
-    so rollout and re-simulation see identical observations. An env whose observation also
-    depends on the design and on per-step flags (the space robot: kinematics of the design,
-    attached payload, grasp phase) offers ``env.differentiable_observation(state, design,
-    context)``; it is used then, and the result is differentiable in ``design`` too.
+    """The env's full (critic) observation of ``state``, differentiable in ``state`` (and, for
+    the space robot, in ``design``): the ``"critic"`` group of
+    :meth:`~warp_spacebot.envs.base.BatchedEnv.differentiable_observation`, the env's own
+    observe kernel on a tape, so rollout and re-simulation see identical observations.
 
     Args:
-        env: A classic-control env, or an env with its own ``differentiable_observation``.
+        env: An env with a differentiable observation (classic envs, the space robot).
         state: ``(B, S)`` in the env dtype.
-        design: ``(B, D_env)`` design rows (used only by envs with their own method).
+        design: ``(B, D_env)`` design rows (used by the space robot).
         context: ``(B, C)`` the env's ``step_context`` rows (idem).
 
     Returns:
         ``(B, O)`` float32.
     """
-    return differentiable_groups(env, state, design, context)["critic"]
-
-
-def differentiable_groups(
-    env: BatchedEnv,
-    state: torch.Tensor,
-    design: torch.Tensor | None = None,
-    context: torch.Tensor | None = None,
-) -> dict[str, torch.Tensor]:
-    """Every observation group of ``state`` that the env can compute differentiably.
-
-    ``{"critic": (B, O)}`` for the classic envs (their ``observe`` kernel); the env's own
-    ``differentiable_observation(state, design, context)`` dict (e.g. ``"critic"`` and
-    ``"target"`` for the space robot) where it has one. ``"policy"`` is ``"critic"`` with the
-    failure mask applied by the caller.
-    """
-    own = getattr(env, "differentiable_observation", None)
-    if own is not None:
-        return own(state, design, context)
-    kernel = _observe_kernel(env)
-
-    def fn(s: wp.array):
-        out = wp.zeros((s.shape[0], env.obs_dim), dtype=wp.float32, device=env.device,
-                       requires_grad=s.requires_grad)
-        wp.launch(kernel, dim=s.shape[0], inputs=[s], outputs=[out], device=env.device)
-        return (out,)
-
-    return {"critic": taped(fn, state.to(env.torch_dtype).contiguous())[0]}
+    return env.differentiable_observation(state, design, context)["critic"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -450,12 +398,12 @@ class OrchidPPO(PPO):
         out = {}
         diff = None
         context = self._context(stored)
-        own = hasattr(env, "differentiable_observation")
         for name in model.obs_groups:
-            if name in ("policy", "critic") or (own and name == "target"):
-                if diff is None:
-                    diff = differentiable_groups(env, state, design, context)
-                full = diff["critic" if name == "policy" else name].to(dtype)
+            if name in ("policy", "critic", "target") and diff is None:
+                diff = env.differentiable_observation(state, design, context)
+            key = "critic" if name == "policy" else name
+            if diff is not None and key in diff:  # a group of the state (and design)
+                full = diff[key].to(dtype)
                 out[name] = full * (1.0 - stored["failure_mask"]) if name == "policy" else full
             elif name == "design":
                 out[name] = design.to(dtype)

@@ -629,6 +629,41 @@ class BatchedEnv(abc.ABC):
             )
         return taped(self._transition_arrays, s, a, d)[0]
 
+    def differentiable_observation(
+        self, state: torch.Tensor, design: torch.Tensor | None = None,
+        context: torch.Tensor | None = None,
+    ) -> dict[str, torch.Tensor]:
+        """The observation groups of arbitrary states, differentiable in ``state``.
+
+        Runs the env's own observe kernel (``self._observe_kernel``, set by envs whose
+        observation is a function of the state alone, the classic envs) on a tape
+        (:func:`warp_spacebot.autograd.taped`), so a re-simulated state is observed exactly as
+        a rolled-out one. Envs whose observation also depends on the design and on per-step
+        flags (the space robot) override this and use ``design`` and ``context``.
+
+        Args:
+            state: ``(B, S)``.
+            design: ``(B, D)`` design rows (unused here).
+            context: ``(B, C)`` per-step flags (unused here).
+
+        Returns:
+            ``{"critic": (B, O) float32}`` (``"policy"`` is it with the failure mask).
+
+        Raises:
+            NotImplementedError: The env has no differentiable observation (e.g. Box2D).
+        """
+        kernel = getattr(self, "_observe_kernel", None)
+        if kernel is None:
+            raise NotImplementedError(f"{type(self).__name__} has no differentiable observation")
+
+        def fn(s: wp.array):
+            out = wp.zeros((s.shape[0], self.obs_dim), dtype=wp.float32, device=self.device,
+                           requires_grad=s.requires_grad)
+            wp.launch(kernel, dim=s.shape[0], inputs=[s], outputs=[out], device=self.device)
+            return (out,)
+
+        return {"critic": taped(fn, state.to(self.torch_dtype).contiguous())[0]}
+
     def close(self) -> None:
         """Nothing to release (buffers are freed with the env)."""
 

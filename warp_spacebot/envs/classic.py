@@ -185,6 +185,7 @@ class CartPole(BatchedEnv):
     def _build_launches(self) -> None:
         c = self.cfg
         self._transition_kernel, step, observe = K.cartpole_kernels(self.dtype)
+        self._observe_kernel = observe  # also the differentiable observation's
         self._step_cmd = self._record(
             step,
             [self._action_wp, self._design_wp, *self._physics_args(), c.x_threshold,
@@ -296,6 +297,7 @@ class Pendulum(BatchedEnv):
     def _build_launches(self) -> None:
         c = self.cfg
         self._transition_kernel, step, observe = K.pendulum_kernels(self.dtype)
+        self._observe_kernel = observe  # also the differentiable observation's
         self._step_cmd = self._record(
             step,
             [self._action_wp, self._design_wp, *self._physics_args(), int(c.float32_torque_term),
@@ -450,6 +452,7 @@ class MountainCar(BatchedEnv):
     def _build_launches(self) -> None:
         c = self.cfg
         self._transition_kernel, step, observe = K.mountain_car_kernels(self.dtype)
+        self._observe_kernel = observe  # also the differentiable observation's
         self._step_cmd = self._record(
             step,
             [self._action_wp, self._design_wp, *self._physics_args(), int(c.float32_state),
