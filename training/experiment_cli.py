@@ -115,7 +115,7 @@ def _run_harl(args: argparse.Namespace) -> int:
             harl_setting_names,
         )
 
-        names, skipped = harl_setting_names(args.preset)
+        names = harl_setting_names()
         if args.orchid_run:
             from warp_spacebot.training.experiments import orchid_runs_by_mission
 
@@ -125,8 +125,6 @@ def _run_harl(args: argparse.Namespace) -> int:
         for n in names:
             default = args.preset == "thesis" or n in QUICK_HARL_SETTINGS
             print(f"{n}: {', '.join(HARL_ALGOS)}{'' if default else ' (only with --only)'}")
-        for group, reason in skipped.items():
-            print(f"({group}: skipped, {reason})")
         return 0
     extra = {"orchid_runs": tuple(args.orchid_run)} if args.orchid_run else {}
     cfg = harl_experiment_config(args.preset, seeds=args.seeds, tiny=args.tiny, **extra)

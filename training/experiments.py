@@ -461,14 +461,13 @@ def _space_robot_setting(name: str, task: str, preset: str,
     return HarlSetting(name, f"Space robot / {mission} / {sub}", "space", over)
 
 
-def harl_setting_names(preset: str = "quick") -> tuple[list[str], dict[str, str]]:
-    """Every setting name (cheap: nothing is built) and the skipped groups with reasons."""
+def harl_setting_names() -> list[str]:
+    """Every setting name (cheap: nothing is built)."""
     names = list(_CHEAP_SETTINGS)
-    skipped: dict[str, str] = {}
     names += [f"bipedal-{w}-{r}" for w in ("whole", "individual") for r in "ABC"]
     names.append("bipedal-failure")
     names += list(_space_robot_tasks())
-    return names, skipped
+    return names
 
 
 _CHEAP_SETTINGS = ("cartpole-pole", "cartpole-2d", "cartpole-failure")
@@ -510,7 +509,7 @@ def harl_settings(preset: str = "quick", names: Iterable[str] | None = None,
     """
     from warp_spacebot.training.harl_cli import VARY
 
-    every, skipped = harl_setting_names(preset)
+    every, skipped = harl_setting_names(), {}
     wanted = every if names is None else [n for n in every if n in set(names)]
     s: dict[str, HarlSetting] = {}
     cols, lo, hi = VARY["pole"]
@@ -893,26 +892,16 @@ def plan_harl(cfg: HarlExperimentConfig, out_root: str, only: Sequence[str] | No
     ``expert_key`` names the expert job it needs (run first).
     """
     out_root = os.path.abspath(out_root)
-    names, skipped = harl_setting_names(cfg.preset)
+    names = harl_setting_names()
     if not only and cfg.preset == "quick":
         # with ORCHID runs given, their missions' table 6.5 settings are what was asked for
         missions = orchid_runs_by_mission(cfg.orchid_runs)
         names = [n for n in names if n in QUICK_HARL_SETTINGS
                  or any(n.startswith(f"space-{m}-") for m in missions)]
     ids = [f"{n}.{a}" for n in names for a in cfg.algos]
-    wanted = []
-    for token in only or ():
-        # a token naming an unavailable group is reported as skipped, not as an error
-        if token in skipped or (token.split("-")[0] in skipped
-                                and not any(i.startswith(token) for i in ids)):
-            group = token if token in skipped else token.split("-")[0]
-            skipped.setdefault(token, skipped[group])
-            continue
-        wanted.append(token)
-    chosen = select(ids, wanted) if wanted else ([] if only else ids)
-    settings, more = harl_settings(cfg.preset, {i.rsplit(".", 1)[0] for i in chosen},
-                                   cfg.orchid_runs)
-    skipped.update(more)
+    chosen = select(ids, only) if only else ids
+    settings, skipped = harl_settings(cfg.preset, {i.rsplit(".", 1)[0] for i in chosen},
+                                      cfg.orchid_runs)
     chosen = [i for i in chosen if i.rsplit(".", 1)[0] in settings]
     experts: dict[str, Job] = {}
     runs: list[Job] = []
