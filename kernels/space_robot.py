@@ -6,20 +6,30 @@ every joint count; they read the body poses that the generated articulation modu
 ``kinematics_kernel`` writes (:mod:`warp_spacebot.kernels.articulation`), so they never need
 the joint count at compile time.
 
-One env step is four launches over ``N`` envs: :func:`actuate` (commands -> generalized
-forces), the RK4 step of the dynamics core (one launch for all robots), the articulation's
-``kinematics_kernel`` (body and end-effector poses) and :func:`env_post_step` (requirement,
-collision, reward, observation, state write-back).
+One env step (a control period of ``substeps`` RK4 steps) is, over ``N`` envs, per substep
+:func:`actuate` (commands -> generalized forces) and the RK4 step of the dynamics core (one
+launch for all robots), then the articulation's ``kinematics_kernel`` (body and end-effector
+poses) and :func:`env_post_step` (requirement, collision, reward, observation, state
+write-back).
 
-**Actuator models** (:func:`actuate`, documented limits from
-:class:`warp_spacebot.design.ActuatorLimits`). Normalised commands ``a`` in [-1, 1] (clipped):
+**Actuator models** (:func:`actuate`, limits from
+:class:`warp_spacebot.design.ActuatorLimits`), launched before every RK4 substep so the
+joint servo runs at the integration rate. Normalised commands ``a`` in [-1, 1] (clipped):
 
 * thrusters fixed in the base: a force ``F_max * a[0:3]`` along the base axes, applied at the
   base COM, rotated into the world frame (the dynamics' base force is in world);
 * reaction wheels fixed in the base: a torque ``T_max * a[3:6]`` about the base axes (the
   dynamics' base torque is in the base frame; wheel momentum storage is not modelled, the
   wheel torque acts on the base as in the thesis's ``tau`` of eq. 3.6);
-* joint motors: ``tau_max * a[6:]`` [N m].
+* joint motors, by action mode: ``ACTION_TORQUE`` ``tau_max,j * a``; ``ACTION_POSITION`` a
+  target angle ``a * target_range,j``, ``ACTION_VELOCITY`` a target rate ``a * rate_max,j``,
+  both tracked by a computed-torque servo: joint accelerations ``w_n^2 e - 2 zeta w_n
+  theta_dot`` (or ``w_n (target - theta_dot)``) times the arm's inertia with the base free
+  (computed by the env once per control step), so every joint responds at ``w_n`` whatever
+  the pose and payload. With the servo on, the rates are kept inside ``[w_lo, w_hi]``,
+  ``w_hi = min(rate_max, sqrt(2 a_brake (limit - theta)))`` (the braking envelope of the
+  position limit, :func:`rate_envelope`), reached with time constant ``t_s``; last the
+  torques are scaled together to stay within ``+-tau_max,j``.
 
 **Geometry** (our collision model; the thesis used Panda3D): the base box (27 sample points:
 corners, edge midpoints, face centres, centre), each link a capsule from joint i to joint i+1
@@ -38,7 +48,10 @@ Self-collision of the arm is not modelled.
 **Requirements** (thesis table 3.1, iSSI tolerances table A.1):
 
 * ``REQ_MOVE_WITHIN``: the moving element (end-effector face, or the payload's connecting
-  iSSI) within ``tolerance`` [m] of the target point;
+  iSSI) within ``tolerance`` [m] of the target point; with the pose flag (``I_POSE``, the
+  default relocations) also facing its target (its axis within the angle tolerance of the
+  opposite of the target interface's axis) and slower than the speed tolerance, so that the
+  next sub-mission starts where it expects;
 * ``REQ_CONNECT``: the moving interface's centre within ``axial_tolerance`` (3 mm) of the
   target interface's centre, its outward axis within ``angle_tolerance`` (15 deg) of the
   opposite of the target's axis (the roll about the axis is free: the iSSI captures at any
@@ -48,6 +61,21 @@ Self-collision of the arm is not modelled.
   grasp iSSI by the ``REQ_CONNECT`` test; the kernel then raises ``attach_request`` and the
   env attaches the payload (the design vector's payload entries, so the dynamics include it),
   after which the sub-mission's own requirement (phase 1) must be met.
+
+**Observations** (``I_OBS``): ``OBS_THESIS``, the thesis's 2N + 10 layout
+(:func:`write_observation`), or ``OBS_RELATIVE`` (:func:`write_relative_observation`), the
+default: everything relative to the target and in the base frame, attitude and joint angles
+as continuous features (no Euler angles, no angle wrap).
+
+**Rewards** (``I_REWARD``): ``REWARD_THESIS``, the six terms of sec. 3.2.4
+(:data:`REWARD_TERMS`), or ``REWARD_PROGRESS`` (:data:`PROGRESS_TERMS`), the default: the
+change of a potential ``Phi = -(w_p psi(d) + w_o phi + w_v |v| exp(-d / d_v))`` of the
+position error ``d`` [m] (``psi(d) = d + d0 ln(1 + d / d0)``, steep near the target), the
+axis error ``phi`` [rad] and the moving element's speed ``|v|`` near the target (where the
+requirement has a speed limit), a completion bonus, a latch bonus for the grasp's connection, penalties for
+collisions and hard stops, and a small effort cost ``-w_e mean(a^2)``. A potential-based
+term sums to ``Phi(end) - Phi(start)`` over an episode, so ending early never pays and the
+time limit needs no penalty.
 """
 
 from typing import Any
@@ -64,6 +92,15 @@ MOVING_EE = wp.constant(0)
 MOVING_PAYLOAD_IFACE = wp.constant(1)
 OBSTACLE_BOX = wp.constant(0)
 OBSTACLE_HEX = wp.constant(1)
+ACTION_TORQUE = wp.constant(0)
+ACTION_POSITION = wp.constant(1)
+ACTION_VELOCITY = wp.constant(2)
+OBS_THESIS = wp.constant(0)
+OBS_RELATIVE = wp.constant(1)
+REWARD_THESIS = wp.constant(0)
+REWARD_PROGRESS = wp.constant(1)
+#: Action modes by name (``SpaceRobotConfig.action_mode``).
+ACTION_MODES = {"torque": 0, "joint_position": 1, "joint_velocity": 2}
 
 # ----------------------------------------------------------------------------- float params
 #: Layout of the per-task float parameter array ``fp`` (env dtype), see SpaceRobotEnv.
@@ -86,27 +123,35 @@ P_SPEED = wp.constant(40)  # connect: speed tolerance [m/s]
 P_LINK_R = wp.constant(41)  # link capsule radius [m]
 P_MASS = wp.constant(42)  # payload mass for the observation [kg]
 P_SIZE = wp.constant(43)  # payload size for the observation (3) [m]
-P_JOINT_LIMIT = wp.constant(46)  # joint position limit [rad]
-P_JOINT_RATE = wp.constant(47)  # joint rate limit [rad/s]
+P_LIMIT_MARGIN = wp.constant(46)  # relative margin past a joint limit that counts as exceeded
+P_LOG_SCALE = wp.constant(47)  # d0 of the progress potential [m]
+P_SLOW_SCALE = wp.constant(52)  # d_v of the speed potential [m]
 P_DISC_TARGET = wp.constant(48)  # disconnect shaping target of the connecting iSSI (3) [m]
 P_REACH = wp.constant(51)  # radius about the base centre that bounds robot and payload [m]
-NUM_FLOAT_PARAMS = 52
+NUM_FLOAT_PARAMS = 53
 
 # ----------------------------------------------------------------------------- int params
 I_REQUIREMENT = wp.constant(0)
 I_GRASP_PHASE = wp.constant(1)  # 1: the sub-mission starts with a grasp (phase 0)
 I_MOVING = wp.constant(2)  # moving element of the main requirement
 I_HAS_PAYLOAD = wp.constant(3)
-I_RESERVED = wp.constant(4)  # (unused)
+I_POSE = wp.constant(4)  # 1: move-within also needs the axis and the speed (module docstring)
 I_TERM_COLLISION = wp.constant(5)
 I_TERM_LIMIT = wp.constant(6)
 I_MAX_STEPS = wp.constant(7)
-NUM_INT_PARAMS = 8
+I_OBS = wp.constant(8)  # OBS_THESIS or OBS_RELATIVE
+I_REWARD = wp.constant(9)  # REWARD_THESIS or REWARD_PROGRESS
+I_RATE_EVENT = wp.constant(10)  # 1: a joint past its rate limit also counts as exceeded
+NUM_INT_PARAMS = 11
 
-#: Reward term order (columns of ``terms`` and of the ``scales`` array).
+#: Thesis reward term order (columns of ``terms`` and of the ``scales`` array).
 REWARD_TERMS = ("distance", "completion", "actuator_limit", "collision", "time_limit",
                 "final_base_velocity")
-NUM_TERMS = 6
+#: Progress reward term order; the scales array holds ``(w_p [1/m], w_o [1/rad], w_v
+#: [s/m], completion, latch, collision, actuator_limit, w_e)``.
+PROGRESS_TERMS = ("progress", "orientation", "slow_down", "completion", "latch", "collision",
+                  "actuator_limit", "effort")
+NUM_TERMS = 8
 #: Speed [m/s or rad/s] above which a step counts as diverged (handled like a non-finite one).
 DIVERGED = wp.constant(1.0e4)
 
@@ -118,34 +163,144 @@ def pvec3(fp: wp.array(dtype=Any), i: int):
 
 
 # ----------------------------------------------------------------------------- actuators
+@wp.func
+def rate_envelope(theta: Any, rate_max: Any, limit: Any, brake_accel: Any):
+    """Allowed joint rates (lo, hi) [rad/s]: the rate limit, and the speed from which the
+    joint can still stop before its position limit braking at ``brake_accel`` [rad/s^2]."""
+    zero = theta - theta
+    two = zero + type(theta)(2.0)
+    tiny = zero + type(theta)(1.0e-12)  # sqrt's adjoint is infinite at 0 (past a limit)
+    hi = wp.min(rate_max, wp.sqrt(two * brake_accel * wp.max(limit - theta, zero) + tiny))
+    lo = -wp.min(rate_max, wp.sqrt(two * brake_accel * wp.max(limit + theta, zero) + tiny))
+    return lo, hi
+
+
+@wp.func
+def servo_acceleration(mode: int, a: Any, theta: Any, rate: Any, rate_max: Any,
+                       target_range: Any, w_n: Any, zeta: Any):
+    """Joint acceleration [rad/s^2] the servo asks for from a normalised target ``a``."""
+    two = a - a + type(a)(2.0)
+    if mode == ACTION_POSITION:
+        return w_n * w_n * (a * target_range - theta) - two * zeta * w_n * rate
+    return w_n * (a * rate_max - rate)
+
+
 @wp.kernel
 def actuate(
-    state: wp.array2d(dtype=Any),
+    q: wp.array2d(dtype=Any),
+    u: wp.array2d(dtype=Any),
     action: wp.array2d(dtype=Any),
-    limits: wp.array(dtype=Any),
-    nv: int,
+    arm_inertia: wp.array3d(dtype=Any),
+    free_inertia: wp.array2d(dtype=Any),
+    base_limits: wp.array(dtype=Any),
+    joint_torque: wp.array(dtype=Any),
+    joint_rate: wp.array(dtype=Any),
+    joint_limit: wp.array(dtype=Any),
+    target_range: wp.array(dtype=Any),
+    servo_params: wp.array(dtype=Any),
+    mode: int,
+    servo: int,
+    nm: int,
     # outputs
+    accel: wp.array2d(dtype=Any),
     tau: wp.array2d(dtype=Any),
 ):
     """Normalised commands -> generalized forces (module docstring), one thread per env.
 
-    Shapes: state (N, nq + nv) ``[q, u]`` (only the base quaternion q[3:7] is read); action
-    (N, nv) in [-1, 1] (clipped here); limits (3,) ``[F_max [N], T_max [N m], tau_max [N m]]``;
-    tau (N, nv): base force in world [N], base torque in the base frame [N m], joint torques.
+    Shapes: q (N, nq), u (N, nv); action (N, nv) in [-1, 1] (clipped here); arm_inertia
+    (N, Nm, Nm) the arm's inertia with the base free, ``D_mm - D_mb D_bb^-1 D_bm``
+    [kg m^2], and free_inertia (N, Nm) each joint's inertia with everything else free,
+    ``1 / (arm_inertia^-1)_jj`` (the env computes both once per control step);
+    base_limits (2,) ``[F_max [N], T_max [N m]]``; joint_torque / joint_rate / joint_limit
+    / target_range (Nm,) [N m, rad/s, rad, rad]; servo_params (4,) ``[w_n [rad/s], zeta,
+    t_s [s], brake fraction]``. Outputs: accel (N, Nm) the servo's joint accelerations
+    (scratch); tau (N, nv) base force in world [N], base torque in the base frame [N m],
+    joint torques [N m].
+
+    Target modes run a computed-torque servo: the requested joint accelerations (clipped to
+    the rate envelope, reached in ``t_s``) times ``arm_inertia``, so the joints respond
+    decoupled at ``w_n`` whatever the arm's pose and payload; where a torque would pass its
+    limit, all of them are scaled by the same factor (the direction, hence the decoupling,
+    is kept). Torque mode clips each joint's torque to the envelope with ``free_inertia``
+    (never overshooting it).
     """
     i = wp.tid()
-    one = limits[0] / limits[0]
-    quat = wp.normalize(wp.quaternion(state[i, 3], state[i, 4], state[i, 5], state[i, 6]))
+    one = base_limits[0] / base_limits[0]
+    quat = wp.normalize(wp.quaternion(q[i, 3], q[i, 4], q[i, 5], q[i, 6]))
     thrust = wp.vector(wp.clamp(action[i, 0], -one, one), wp.clamp(action[i, 1], -one, one),
-                       wp.clamp(action[i, 2], -one, one)) * limits[0]
+                       wp.clamp(action[i, 2], -one, one)) * base_limits[0]
     f = wp.quat_rotate(quat, thrust)
     tau[i, 0] = f[0]
     tau[i, 1] = f[1]
     tau[i, 2] = f[2]
     for k in range(3, 6):
-        tau[i, k] = wp.clamp(action[i, k], -one, one) * limits[1]
-    for k in range(6, nv):
-        tau[i, k] = wp.clamp(action[i, k], -one, one) * limits[2]
+        tau[i, k] = wp.clamp(action[i, k], -one, one) * base_limits[1]
+    w_n, zeta, t_s, brake = servo_params[0], servo_params[1], servo_params[2], servo_params[3]
+    for j in range(nm):
+        th = q[i, 7 + j]
+        w = u[i, 6 + j]
+        a = wp.clamp(action[i, 6 + j], -one, one)
+        lo, hi = rate_envelope(th, joint_rate[j], joint_limit[j],
+                               brake * joint_torque[j] / arm_inertia[i, j, j])
+        if mode == ACTION_TORQUE:
+            t = a * joint_torque[j]
+            if servo == 1:
+                t = wp.clamp(t, free_inertia[i, j] * (lo - w) / t_s,
+                             free_inertia[i, j] * (hi - w) / t_s)
+            tau[i, 6 + j] = wp.clamp(t, -joint_torque[j], joint_torque[j])
+        else:
+            acc = servo_acceleration(mode, a, th, w, joint_rate[j], target_range[j], w_n, zeta)
+            if servo == 1:
+                acc = wp.clamp(acc, (lo - w) / t_s, (hi - w) / t_s)
+            accel[i, j] = acc
+    if mode != ACTION_TORQUE:
+        # torques of the requested accelerations, scaled down together when one would pass
+        # its limit (clipping them one by one would break the decoupling: the coaxial roll
+        # joints of the zero pose would drift apart in their null motion)
+        # (the product is formed twice: reading tau back would break the kernel's adjoint)
+        scale = one
+        for j in range(nm):
+            t = arm_inertia[i, j, 0] * accel[i, 0]
+            for k in range(1, nm):
+                t += arm_inertia[i, j, k] * accel[i, k]
+            if wp.abs(t) > joint_torque[j]:
+                scale = wp.min(scale, joint_torque[j] / wp.abs(t))
+        for j in range(nm):
+            t = arm_inertia[i, j, 0] * accel[i, 0]
+            for k in range(1, nm):
+                t += arm_inertia[i, j, k] * accel[i, k]
+            tau[i, 6 + j] = t * scale
+
+
+@wp.kernel
+def arm_inertia(
+    D: wp.array3d(dtype=Any),
+    # outputs
+    arm: wp.array3d(dtype=Any),
+):
+    """The arm's inertia with the base free, ``D_mm - D_mb D_bb^-1 D_bm`` (N, Nm, Nm)
+    [kg m^2], from the generalized inertia D (N, nv, nv); launched over (N, Nm, Nm).
+
+    Uses the free-floating base block ``D_bb = [[M 1, B], [B^T, C]]`` (M the total mass, the
+    base velocity being its centre-of-mass velocity): with ``S = C - B^T B / M`` and
+    ``y_j = B^T t_j / M - r_j`` for the base column ``(t_j, r_j)`` of joint j, the entry is
+    ``D_jk - t_j . t_k / M - y_j^T S^-1 y_k``. Every thread reads D only (no scratch), so the
+    kernel differentiates on a tape.
+    """
+    i, j, k = wp.tid()
+    m = D[i, 0, 0]
+    B = wp.matrix(D[i, 0, 3], D[i, 0, 4], D[i, 0, 5], D[i, 1, 3], D[i, 1, 4], D[i, 1, 5],
+                  D[i, 2, 3], D[i, 2, 4], D[i, 2, 5], shape=(3, 3))
+    C = wp.matrix(D[i, 3, 3], D[i, 3, 4], D[i, 3, 5], D[i, 4, 3], D[i, 4, 4], D[i, 4, 5],
+                  D[i, 5, 3], D[i, 5, 4], D[i, 5, 5], shape=(3, 3))
+    S = C - wp.transpose(B) @ B / m
+    tj = wp.vector(D[i, 0, 6 + j], D[i, 1, 6 + j], D[i, 2, 6 + j])
+    rj = wp.vector(D[i, 3, 6 + j], D[i, 4, 6 + j], D[i, 5, 6 + j])
+    tk = wp.vector(D[i, 0, 6 + k], D[i, 1, 6 + k], D[i, 2, 6 + k])
+    rk = wp.vector(D[i, 3, 6 + k], D[i, 4, 6 + k], D[i, 5, 6 + k])
+    yj = wp.transpose(B) @ tj / m - rj
+    yk = wp.transpose(B) @ tk / m - rk
+    arm[i, j, k] = D[i, 6 + j, 6 + k] - wp.dot(tj, tk) / m - wp.dot(yj, wp.inverse(S) @ yk)
 
 
 @wp.kernel
@@ -306,25 +461,25 @@ def distance_reward(distance: Any):
 
 @wp.func
 def completion_reward(completed: int):
-    """+1 (times the scale, 1000) on completing the requirement; the episode ends."""
+    """+1 (times the scale: 1000 in the thesis) on completing the requirement."""
     return float(completed)
 
 
 @wp.func
 def actuator_limit_penalty(exceeded: int):
-    """-1 (times 30) when an arm actuator is driven past its limits (env docstring)."""
+    """-1 (times the scale) when an arm joint is past its limits (env docstring)."""
     return -float(exceeded)
 
 
 @wp.func
 def collision_penalty(collided: int):
-    """-1 (times 30) on any collision of the robot or its payload."""
+    """-1 (times the scale) on any collision of the robot or its payload."""
     return -float(collided)
 
 
 @wp.func
 def time_limit_penalty(timed_out: int):
-    """-1 (times 30) when the episode reaches the time limit (200 steps)."""
+    """-1 (times 30) when the episode reaches the time limit (thesis reward only)."""
     return -float(timed_out)
 
 
@@ -332,6 +487,43 @@ def time_limit_penalty(timed_out: int):
 def final_base_velocity_penalty(final: int, base_speed: Any):
     """At the final step of an episode: minus the base's linear speed [m/s]."""
     return -float(final) * float(base_speed)
+
+
+@wp.func
+def shaped_distance(d: float, d0: float):
+    """``psi(d) = d + d0 ln(1 + d / d0)`` [m]: the distance, steeper within ~d0 of 0."""
+    return d + d0 * wp.log(1.0 + d / d0)
+
+
+@wp.func
+def progress_reward(d_prev: float, d: float, d0: float):
+    """Position progress ``psi(d_prev) - psi(d)`` [m] (times ``w_p``): potential-based."""
+    return shaped_distance(d_prev, d0) - shaped_distance(d, d0)
+
+
+@wp.func
+def orientation_reward(phi_prev: float, phi: float):
+    """Axis progress ``phi_prev - phi`` [rad] (times ``w_o``): potential-based."""
+    return phi_prev - phi
+
+
+@wp.func
+def slow_down_reward(s_prev: float, s: float):
+    """Near-target speed given up, ``s_prev - s`` with ``s = |v| exp(-d / d_v)`` [m/s]
+    (times ``w_v``): potential-based."""
+    return s_prev - s
+
+
+@wp.func
+def effort_cost(action: wp.array2d(dtype=Any), i: int, nv: int):
+    """Minus the mean squared (clipped) command [-] (times ``w_e``): fuel and wheel work."""
+    x = action[i, 0]
+    one = x - x + type(x)(1.0)
+    acc = float(0.0)
+    for k in range(nv):
+        a = float(wp.clamp(action[i, k], -one, one))
+        acc += a * a
+    return -acc / float(nv)
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -361,6 +553,33 @@ def current_target(grasp_phase: int, phase: int, ee_p: Any, ee_rot: Any, ee_w: A
 
 
 @wp.func
+def axis_matters(mode: int, ip: wp.array(dtype=int)):
+    """1 where the requirement includes the moving element's axis (connect, grasp, pose)."""
+    if mode == -1 or mode == REQ_CONNECT:
+        return 1
+    if mode == REQ_MOVE_WITHIN and ip[I_POSE] == 1:
+        return 1
+    return 0
+
+
+@wp.func
+def safe_length(v: Any):
+    """``|v|`` with a finite adjoint at ``v = 0`` (Warp's is 0/0 there, and an observation
+    kernel's adjoint runs through every output, also those not differentiated)."""
+    x = v[0]
+    return wp.sqrt(wp.dot(v, v) + type(x)(1.0e-24))
+
+
+@wp.func
+def axis_error(mn: Any, target_n: Any):
+    """Angle [rad] between the moving axis and the opposite of the target's axis (the
+    argument kept off +-1, where acos's adjoint is infinite)."""
+    c = -wp.dot(mn, target_n)
+    lim = c - c + type(c)(1.0 - 1.0e-12)
+    return float(wp.acos(wp.clamp(c, -lim, lim)))
+
+
+@wp.func
 def write_target(i: int, mp: Any, target: Any, target_n: Any, tobs: wp.array2d(dtype=float)):
     """Optional ``"target"`` group (6): target minus moving element [m] (3), target axis (3)."""
     d = target - mp
@@ -378,6 +597,25 @@ def connected(p: Any, n: Any, v: Any, target: Any, target_n: Any, fp: wp.array(d
             if wp.length(v) <= fp[P_SPEED]:
                 ok = 1
     return ok
+
+
+@wp.func
+def requirement_met(mode: int, mp: Any, mn: Any, mv: Any, target: Any, target_n: Any,
+                    fp: wp.array(dtype=Any), ip: wp.array(dtype=int)):
+    """1 when the requirement of ``mode`` (``current_target``) holds; the grasp connection
+    (mode -1) is the connect test."""
+    if mode == REQ_DISCONNECT:
+        if wp.length(mp - pvec3(fp, P_PORT)) > fp[P_TOL]:
+            return 1
+        return 0
+    if mode == REQ_CONNECT or mode == -1:
+        return connected(mp, mn, mv, target, target_n, fp)
+    if wp.length(mp - target) < fp[P_TOL]:
+        if ip[I_POSE] == 0:
+            return 1
+        if -wp.dot(mn, target_n) >= fp[P_COS_ANGLE] and wp.length(mv) <= fp[P_SPEED]:
+            return 1
+    return 0
 
 
 @wp.func
@@ -408,12 +646,131 @@ def write_observation(i: int, q: wp.array2d(dtype=Any), u: wp.array2d(dtype=Any)
 
 
 @wp.func
+def write_vec(obs: wp.array2d(dtype=float), i: int, k: int, v: Any):
+    """``obs[i, k:k+3] = v`` (float32)."""
+    for c in range(3):
+        obs[i, k + c] = float(v[c])
+
+
+@wp.func
+def write_relative_observation(i: int, q: wp.array2d(dtype=Any), u: wp.array2d(dtype=Any),
+                               nm: int, mp: Any, mn: Any, mv: Any, target: Any, target_n: Any,
+                               attached: int, phase: int, obs: wp.array2d(dtype=float)):
+    """Default observation (27 + 3 Nm + 2), see SpaceRobotEnv for the order: base-frame
+    vectors, the attitude as two columns of its rotation matrix, joints as sin / cos."""
+    rot = wp.quat_to_matrix(wp.normalize(wp.quaternion(q[i, 3], q[i, 4], q[i, 5], q[i, 6])))
+    rt = wp.transpose(rot)
+    err = rt @ (target - mp)
+    x = err[0]
+    near = type(x)(0.1)
+    write_vec(obs, i, 0, err)
+    write_vec(obs, i, 3, err / wp.max(safe_length(err), near))
+    write_vec(obs, i, 6, -(rt @ target_n))
+    write_vec(obs, i, 9, rt @ mn)
+    write_vec(obs, i, 12, wp.vector(rot[0, 0], rot[1, 0], rot[2, 0]))
+    write_vec(obs, i, 15, wp.vector(rot[0, 1], rot[1, 1], rot[2, 1]))
+    write_vec(obs, i, 18, rt @ wp.vector(u[i, 0], u[i, 1], u[i, 2]))
+    write_vec(obs, i, 21, wp.vector(u[i, 3], u[i, 4], u[i, 5]))
+    write_vec(obs, i, 24, rt @ mv)
+    b = 27
+    for j in range(nm):
+        obs[i, b + j] = float(wp.sin(q[i, 7 + j]))
+        obs[i, b + nm + j] = float(wp.cos(q[i, 7 + j]))
+        obs[i, b + 2 * nm + j] = float(u[i, 6 + j])
+    obs[i, b + 3 * nm] = float(attached)
+    obs[i, b + 3 * nm + 1] = float(phase)
+
+
+@wp.func
 def payload_frame(attached: int, ee_p: Any, ee_q: Any, fp: wp.array(dtype=Any)):
     """Payload frame (origin, quaternion): the end-effector frame when attached, else stowed."""
     if attached == 1:
         return ee_p, ee_q
     return pvec3(fp, P_STOW_P), wp.quaternion(fp[P_STOW_Q], fp[P_STOW_Q + 1], fp[P_STOW_Q + 2],
                                               fp[P_STOW_Q + 3])
+
+
+@wp.func
+def observe_env(i: int, q: wp.array2d(dtype=Any), u: wp.array2d(dtype=Any), nm: int,
+                ee_p: Any, ee_q: Any, ee_w: Any, ee_v: Any, attached: int, phase: int,
+                fp: wp.array(dtype=Any), ip: wp.array(dtype=int), obs: wp.array2d(dtype=float),
+                tobs: wp.array2d(dtype=float), progress: wp.array2d(dtype=float)):
+    """Write env ``i``'s observation, target group and progress state ``(d, phi, s)``."""
+    mp, mn, mv, target, target_n, mode = current_target(
+        ip[I_GRASP_PHASE], phase, ee_p, wp.quat_to_matrix(ee_q), ee_w, ee_v, fp, ip)
+    if ip[I_OBS] == OBS_RELATIVE:
+        write_relative_observation(i, q, u, nm, mp, mn, mv, target, target_n, attached, phase,
+                                   obs)
+    else:
+        pp, pq = payload_frame(attached, ee_p, ee_q, fp)
+        pc = pp + wp.quat_rotate(pq, pvec3(fp, P_BOX_C))
+        write_observation(i, q, u, nm, ip[I_HAS_PAYLOAD], pc, pq, fp, obs)
+    write_target(i, mp, target, target_n, tobs)
+    d = float(safe_length(target - mp))
+    progress[i, 0] = d
+    phi = float(0.0)
+    slow = float(0.0)
+    if axis_matters(mode, ip) == 1:
+        phi = axis_error(mn, target_n)
+        slow = float(safe_length(mv)) * wp.exp(-d / float(fp[P_SLOW_SCALE]))
+    progress[i, 1] = phi
+    progress[i, 2] = slow
+
+
+@wp.func
+def robot_collides(body_pose: wp.array2d(dtype=Any), i: int, nm: int, ee_p: Any, ee_q: Any,
+                   attached: int, dims: Any, fp: wp.array(dtype=Any), ip: wp.array(dtype=int),
+                   obs_kind: wp.array(dtype=int), obs_pos: wp.array(dtype=Any),
+                   obs_rot: wp.array(dtype=Any), obs_half: wp.array(dtype=Any),
+                   obs_bound: wp.array(dtype=Any)):
+    """1 if env ``i``'s base box, link capsules or carried payload touch an obstacle (or the
+    base / links touch the still-stowed payload), else 0. ``dims``: base box (dx, dy, dz)."""
+    base_p = wp.transform_get_translation(body_pose[i, 0])
+    base_rot = wp.quat_to_matrix(wp.transform_get_rotation(body_pose[i, 0]))
+    n_obs = near_obstacles(base_p, fp[P_REACH], obs_pos, obs_bound)
+    has_payload = ip[I_HAS_PAYLOAD]
+    pp, pq = payload_frame(attached, ee_p, ee_q, fp)
+    prot = wp.quat_to_matrix(pq)
+    pc = pp + prot @ pvec3(fp, P_BOX_C)
+    phalf = pvec3(fp, P_BOX_H)
+    stowed_obstacle = 0
+    if has_payload == 1 and attached == 0:
+        stowed_obstacle = 1
+    base_half = dims * (dims[0] - dims[0] + type(dims[0])(0.5))
+    if box_hits_scene(base_p, base_rot, base_half, n_obs, obs_kind, obs_pos, obs_rot,
+                      obs_half) == 1:
+        return 1
+    if stowed_obstacle == 1:
+        if box_hits_box(base_p, base_rot, base_half, pc, prot, phalf) == 1:
+            return 1
+    radius = fp[P_LINK_R]
+    for j in range(1, nm + 1):
+        a = wp.transform_get_translation(body_pose[i, j])
+        b = ee_p
+        if j < nm:
+            b = wp.transform_get_translation(body_pose[i, j + 1])
+        if capsule_hits(a, b, radius, n_obs, obs_kind, obs_pos, obs_rot, obs_half,
+                        stowed_obstacle, pc, prot, phalf) == 1:
+            return 1
+    if has_payload == 1 and attached == 1:
+        if box_hits_scene(pc, prot, phalf, n_obs, obs_kind, obs_pos, obs_rot, obs_half) == 1:
+            return 1
+    return 0
+
+
+@wp.func
+def joints_exceeded(q: wp.array2d(dtype=Any), u: wp.array2d(dtype=Any), i: int, nm: int,
+                    joint_limit: wp.array(dtype=Any), joint_rate: wp.array(dtype=Any),
+                    margin: Any, rate_event: int):
+    """1 if an arm joint is past ``(1 + margin)`` times its position limit (its hard stop),
+    or, with ``rate_event``, its rate limit (the thesis's "exceeding the actuator limits")."""
+    one = margin - margin + type(margin)(1.0)
+    for j in range(nm):
+        if wp.abs(q[i, 7 + j]) > joint_limit[j] * (one + margin):
+            return 1
+        if rate_event == 1 and wp.abs(u[i, 6 + j]) > joint_rate[j] * (one + margin):
+            return 1
+    return 0
 
 
 # ----------------------------------------------------------------------------- kernels
@@ -431,19 +788,42 @@ def observe(
     # outputs
     obs: wp.array2d(dtype=float),
     tobs: wp.array2d(dtype=float),
+    progress: wp.array2d(dtype=float),
 ):
-    """Observation (and target group) of the current state (after a reset or ``set_state``)."""
+    """Observation, target group and progress state ``(d [m], phi [rad], s [m/s])`` (N, 3)
+    of the current state (after a reset or ``set_state``, which restart the progress reward)."""
     i = wp.tid()
-    ee_p = wp.transform_get_translation(ee_pose[i])
-    ee_q = wp.transform_get_rotation(ee_pose[i])
-    pp, pq = payload_frame(attached[i], ee_p, ee_q, fp)
-    pc = pp + wp.quat_rotate(pq, pvec3(fp, P_BOX_C))
-    write_observation(i, q, u, nm, ip[I_HAS_PAYLOAD], pc, pq, fp, obs)
     ee_w = wp.vector(ee_vel[i][0], ee_vel[i][1], ee_vel[i][2])
     ee_v = wp.vector(ee_vel[i][3], ee_vel[i][4], ee_vel[i][5])
-    mp, mn, mv, target, target_n, mode = current_target(
-        ip[I_GRASP_PHASE], phase[i], ee_p, wp.quat_to_matrix(ee_q), ee_w, ee_v, fp, ip)
-    write_target(i, mp, target, target_n, tobs)
+    observe_env(i, q, u, nm, wp.transform_get_translation(ee_pose[i]),
+                wp.transform_get_rotation(ee_pose[i]), ee_w, ee_v, attached[i], phase[i], fp,
+                ip, obs, tobs, progress)
+
+
+@wp.kernel
+def pose_collisions(
+    body_pose: wp.array2d(dtype=Any),
+    ee_pose: wp.array(dtype=Any),
+    attached: wp.array(dtype=int),
+    design: wp.array2d(dtype=Any),
+    fp: wp.array(dtype=Any),
+    ip: wp.array(dtype=int),
+    obs_kind: wp.array(dtype=int),
+    obs_pos: wp.array(dtype=Any),
+    obs_rot: wp.array(dtype=Any),
+    obs_half: wp.array(dtype=Any),
+    obs_bound: wp.array(dtype=Any),
+    nm: int,
+    # outputs
+    hit: wp.array(dtype=int),
+):
+    """1 per env whose pose (the kinematics' ``body_pose`` / ``ee_pose``) collides: the
+    start-state check of the reset (:func:`robot_collides`)."""
+    i = wp.tid()
+    dims = wp.vector(design[i, 0], design[i, 1], design[i, 2])
+    hit[i] = robot_collides(body_pose, i, nm, wp.transform_get_translation(ee_pose[i]),
+                            wp.transform_get_rotation(ee_pose[i]), attached[i], dims, fp, ip,
+                            obs_kind, obs_pos, obs_rot, obs_half, obs_bound)
 
 
 @wp.kernel
@@ -456,8 +836,11 @@ def env_post_step(
     ee_vel: wp.array(dtype=Any),
     steps: wp.array(dtype=wp.int64),
     design: wp.array2d(dtype=Any),
+    action: wp.array2d(dtype=Any),
     fp: wp.array(dtype=Any),
     ip: wp.array(dtype=int),
+    joint_limit: wp.array(dtype=Any),
+    joint_rate: wp.array(dtype=Any),
     scales: wp.array(dtype=float),
     obs_kind: wp.array(dtype=int),
     obs_pos: wp.array(dtype=Any),
@@ -471,6 +854,7 @@ def env_post_step(
     attached: wp.array(dtype=int),
     phase: wp.array(dtype=int),
     attach_request: wp.array(dtype=int),
+    progress: wp.array2d(dtype=float),
     obs: wp.array2d(dtype=float),
     reward: wp.array(dtype=float),
     terminated: wp.array(dtype=wp.bool),
@@ -480,14 +864,16 @@ def env_post_step(
     tobs: wp.array2d(dtype=float),
 ):
     """Everything after the dynamics for one env: write back the state, check the
-    requirement, collisions and actuator limits, fuse the reward terms (sec. 3.2.4) and write
-    the observation.
+    requirement, collisions and joint limits, fuse the reward terms and write the
+    observation.
 
-    ``design`` (N, 8 + Nm) gives the base box (dx, dy, dz).
-    ``events`` (N, 5) int: success, collision, actuator limit, time limit, non-finite (a
-    non-finite result or a speed above ``DIVERGED``; the env's state is then kept).
-    ``attach_request`` is 1 where the grasp connected this step (the env attaches the payload
-    after the launch). ``steps`` is the episode step count before this step.
+    ``design`` (N, 8 + Nm) gives the base box (dx, dy, dz); ``action`` (N, nv) the commands
+    of this step (effort cost); ``progress`` (N, 3) the ``(d, phi, s)`` of the previous step,
+    overwritten with this step's. ``events`` (N, 5) int: success, collision, actuator limit,
+    time limit, non-finite (a non-finite result or a speed above ``DIVERGED``; the env's
+    state is then kept). ``attach_request`` is 1 where the grasp connected this step (the
+    env attaches the payload after the launch). ``steps`` is the episode step count before
+    this step.
     """
     i = wp.tid()
     nq = 7 + nm
@@ -512,70 +898,33 @@ def env_post_step(
     ee_w = wp.vector(ee_vel[i][0], ee_vel[i][1], ee_vel[i][2])
     ee_v = wp.vector(ee_vel[i][3], ee_vel[i][4], ee_vel[i][5])
 
-    # --- requirement
+    # --- requirement (the grasp's connection latches and moves the target on)
     success = int(0)
+    latched = int(0)
     attach_request[i] = 0
     mp, mn, mv, target, target_n, mode = current_target(ip[I_GRASP_PHASE], phase[i], ee_p,
                                                         ee_rot, ee_w, ee_v, fp, ip)
     distance = wp.length(mp - target)
+    phi = float(0.0)
+    slow = float(0.0)
+    if axis_matters(mode, ip) == 1:
+        phi = axis_error(mn, target_n)
+        slow = float(wp.length(mv)) * wp.exp(-float(distance) / float(fp[P_SLOW_SCALE]))
     if nonfinite == 0:
-        if mode == -1:
-            if connected(mp, mn, mv, target, target_n, fp) == 1:
+        if requirement_met(mode, mp, mn, mv, target, target_n, fp, ip) == 1:
+            if mode == -1:
+                latched = 1
                 attach_request[i] = 1
                 phase[i] = 1
                 attached[i] = 1
-        elif mode == REQ_DISCONNECT:
-            if wp.length(mp - pvec3(fp, P_PORT)) > fp[P_TOL]:
+            else:
                 success = 1
-        elif mode == REQ_CONNECT:
-            success = connected(mp, mn, mv, target, target_n, fp)
-        elif distance < fp[P_TOL]:
-            success = 1
 
-    # --- actuator limits: arm joints past their position limit or rate limit
-    exceeded = int(0)
-    for j in range(nm):
-        if wp.abs(q_new[i, 7 + j]) > fp[P_JOINT_LIMIT]:
-            exceeded = 1
-        if wp.abs(u_new[i, 6 + j]) > fp[P_JOINT_RATE]:
-            exceeded = 1
-
-    # --- collisions
-    reach = fp[P_REACH]
-    n_obs = near_obstacles(wp.transform_get_translation(body_pose[i, 0]), reach, obs_pos,
-                           obs_bound)
-    has_payload = ip[I_HAS_PAYLOAD]
-    base_p = wp.transform_get_translation(body_pose[i, 0])
-    base_rot = wp.quat_to_matrix(wp.transform_get_rotation(body_pose[i, 0]))
-    half = zero + type(zero)(0.5)
-    collided = int(0)
-    pp, pq = payload_frame(attached[i], ee_p, ee_q, fp)
-    prot = wp.quat_to_matrix(pq)
-    pc = pp + prot @ pvec3(fp, P_BOX_C)
-    phalf = pvec3(fp, P_BOX_H)
-    stowed_obstacle = 0
-    if has_payload == 1 and attached[i] == 0:
-        stowed_obstacle = 1
-    base_half = wp.vector(design[i, 0] * half, design[i, 1] * half, design[i, 2] * half)
-    if box_hits_scene(base_p, base_rot, base_half, n_obs, obs_kind, obs_pos, obs_rot,
-                      obs_half) == 1:
-        collided = 1
-    if stowed_obstacle == 1:
-        if box_hits_box(base_p, base_rot, base_half, pc, prot, phalf) == 1:
-            collided = 1
-    if collided == 0:
-        radius = fp[P_LINK_R]
-        for j in range(1, nm + 1):
-            a = wp.transform_get_translation(body_pose[i, j])
-            b = ee_p
-            if j < nm:
-                b = wp.transform_get_translation(body_pose[i, j + 1])
-            if capsule_hits(a, b, radius, n_obs, obs_kind, obs_pos, obs_rot, obs_half,
-                            stowed_obstacle, pc, prot, phalf) == 1:
-                collided = 1
-    if collided == 0 and has_payload == 1 and attached[i] == 1:
-        if box_hits_scene(pc, prot, phalf, n_obs, obs_kind, obs_pos, obs_rot, obs_half) == 1:
-            collided = 1
+    exceeded = joints_exceeded(q_new, u_new, i, nm, joint_limit, joint_rate, fp[P_LIMIT_MARGIN],
+                               ip[I_RATE_EVENT])
+    dims = wp.vector(design[i, 0], design[i, 1], design[i, 2])
+    collided = robot_collides(body_pose, i, nm, ee_p, ee_q, attached[i], dims, fp, ip, obs_kind,
+                              obs_pos, obs_rot, obs_half, obs_bound)
 
     # --- episode end and reward
     timed_out = 0
@@ -591,30 +940,35 @@ def env_post_step(
     time_pen = 0
     if timed_out == 1 and term == 0:
         time_pen = 1
-    final = 0
-    if term == 1 or timed_out == 1:
-        final = 1
-    base_speed = wp.length(wp.vector(u_new[i, 0], u_new[i, 1], u_new[i, 2]))
-    t0 = scales[0] * distance_reward(float(distance))
-    t1 = scales[1] * completion_reward(success)
-    t2 = scales[2] * actuator_limit_penalty(exceeded)
-    t3 = scales[3] * collision_penalty(collided)
-    t4 = scales[4] * time_limit_penalty(time_pen)
-    t5 = scales[5] * final_base_velocity_penalty(final, base_speed)
-    if nonfinite == 1:  # the state was kept; no meaningful reward
-        t0 = 0.0
-        t1 = 0.0
-        t2 = 0.0
-        t3 = 0.0
-        t4 = 0.0
-        t5 = 0.0
-    terms[i, 0] = t0
-    terms[i, 1] = t1
-    terms[i, 2] = t2
-    terms[i, 3] = t3
-    terms[i, 4] = t4
-    terms[i, 5] = t5
-    reward[i] = t0 + t1 + t2 + t3 + t4 + t5
+    t = wp.vector(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    if nonfinite == 0:  # else the state was kept; no meaningful reward
+        if ip[I_REWARD] == REWARD_PROGRESS:
+            t[0] = scales[0] * progress_reward(progress[i, 0], float(distance),
+                                                 float(fp[P_LOG_SCALE]))
+            t[1] = scales[1] * orientation_reward(progress[i, 1], phi)
+            t[2] = scales[2] * slow_down_reward(progress[i, 2], slow)
+            t[3] = scales[3] * completion_reward(success)
+            t[4] = scales[4] * float(latched)
+            t[5] = scales[5] * collision_penalty(collided)
+            t[6] = scales[6] * actuator_limit_penalty(exceeded)
+            t[7] = scales[7] * effort_cost(action, i, nv)
+        else:
+            final = 0
+            if term == 1 or timed_out == 1:
+                final = 1
+            base_speed = wp.length(wp.vector(u_new[i, 0], u_new[i, 1], u_new[i, 2]))
+            t[0] = scales[0] * distance_reward(float(distance))
+            t[1] = scales[1] * completion_reward(success)
+            t[2] = scales[2] * actuator_limit_penalty(exceeded)
+            t[3] = scales[3] * collision_penalty(collided)
+            t[4] = scales[4] * time_limit_penalty(time_pen)
+            t[5] = scales[5] * final_base_velocity_penalty(final, base_speed)
+    total = float(0.0)
+    for k in range(NUM_TERMS):
+        total += t[k]
+    for k in range(terms.shape[1]):  # the thesis reward has 6 terms, the progress reward 8
+        terms[i, k] = t[k]
+    reward[i] = total
     terminated[i] = term == 1
     truncated[i] = timed_out == 1 and term == 0
     events[i, 0] = success
@@ -622,11 +976,9 @@ def env_post_step(
     events[i, 2] = exceeded
     events[i, 3] = time_pen
     events[i, 4] = nonfinite
-    write_observation(i, q, u, nm, has_payload, pc, pq, fp, obs)
-    if phase[i] == 1 and mode == -1:  # just latched: the target moves on to phase 1
-        mp, mn, mv, target, target_n, mode = current_target(ip[I_GRASP_PHASE], phase[i], ee_p,
-                                                            ee_rot, ee_w, ee_v, fp, ip)
-    write_target(i, mp, target, target_n, tobs)
+    # observation, target and progress state of the new state (after a latch: the new target)
+    observe_env(i, q, u, nm, ee_p, ee_q, ee_w, ee_v, attached[i], phase[i], fp, ip, obs, tobs,
+                progress)
 
 
 # ----------------------------------------------------------------------------- overloads
@@ -641,17 +993,26 @@ def _declare_overloads() -> None:
     for S in (wp.float32, wp.float64):
         a2, a1 = wp.array2d(dtype=S), wp.array(dtype=S)
         tf = wp.array(dtype=wp.types.transformation(S))
+        tf2 = wp.array2d(dtype=wp.types.transformation(S))
         v6 = wp.array(dtype=wp.types.vector(6, S))
         v3 = wp.array(dtype=wp.types.vector(3, S))
         m33 = wp.array(dtype=wp.types.matrix((3, 3), S))
-        wp.overload(actuate, {"state": a2, "action": a2, "limits": a1, "tau": a2})
+        wp.overload(actuate, {"q": a2, "u": a2, "action": a2,
+                              "arm_inertia": wp.array3d(dtype=S), "free_inertia": a2,
+                              "base_limits": a1, "joint_torque": a1, "joint_rate": a1,
+                              "joint_limit": a1, "target_range": a1, "servo_params": a1,
+                              "accel": a2, "tau": a2})
         wp.overload(split_state, {"state": a2, "q": a2, "u": a2})
+        wp.overload(arm_inertia, {"D": wp.array3d(dtype=S), "arm": wp.array3d(dtype=S)})
         wp.overload(join_state, {"q": a2, "u": a2, "state": a2})
         wp.overload(observe, {"q": a2, "u": a2, "ee_pose": tf, "ee_vel": v6, "fp": a1})
+        wp.overload(pose_collisions, {"body_pose": tf2, "ee_pose": tf, "design": a2, "fp": a1,
+                                      "obs_pos": v3, "obs_rot": m33, "obs_half": v3,
+                                      "obs_bound": a1})
         wp.overload(env_post_step, {
-            "q_new": a2, "u_new": a2, "body_pose": wp.array2d(dtype=wp.types.transformation(S)),
-            "ee_pose": tf, "ee_vel": v6, "design": a2, "fp": a1, "obs_pos": v3, "obs_rot": m33,
-            "obs_half": v3, "obs_bound": a1, "q": a2, "u": a2})
+            "q_new": a2, "u_new": a2, "body_pose": tf2, "ee_pose": tf, "ee_vel": v6,
+            "design": a2, "action": a2, "fp": a1, "joint_limit": a1, "joint_rate": a1,
+            "obs_pos": v3, "obs_rot": m33, "obs_half": v3, "obs_bound": a1, "q": a2, "u": a2})
 
 
 _declare_overloads()

@@ -628,17 +628,13 @@ def harl_config(task: str = "CartPoleSameMaterial-Thesis-v0", algo: str = "harl"
 SPACE_ROBOT_MORPHOLOGY: tuple[str, ...] = ("l2", "l3", "l4", "dx", "dy", "dz", "m_sc")
 
 
-def _space_robot_quick_env(task: str) -> dict[str, Any]:
-    """Env overrides that let PPO learn the space-robot sub-missions in a few minutes on a CPU:
-    the easy settings of the ORCHID mission runs (ours, not the thesis's; 50 N thrusters, a
-    passive arm, 5 RK4 substeps per action, 50-step episodes, the ``"target"`` group, and a
-    1 m start where the straight-line start is collision-free), one table for both:
-    :data:`~warp_spacebot.training.orchid_mission.EASY_ENV` and ``EASY_START``."""
-    from warp_spacebot.training.orchid_mission import EASY_ENV, EASY_START
+def _space_robot_env(quick: bool) -> dict[str, Any]:
+    """Env overrides of the space-robot setting: none with ``quick`` (the registry defaults
+    are the feasible, learnable sub-missions), else the thesis's settings
+    (:data:`~warp_spacebot.envs.space_robot.THESIS_SETTINGS`: 200 steps of 0.01 s)."""
+    from warp_spacebot.envs.space_robot import THESIS_SETTINGS
 
-    _, mission, sub_mission = task.split("/")
-    start = EASY_START.get(mission.replace("-", "_"), {}).get(sub_mission, {})
-    return {**EASY_ENV, **start}
+    return {} if quick else dict(THESIS_SETTINGS)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -877,9 +873,9 @@ def space_robot_setting(
             nominal design. A given design also becomes the env's (and the expert's)
             nominal design, through ``env_overrides["design"]``.
         fraction: Half-width of the range relative to the design [-], in (0, 1); thesis 0.02.
-        quick: Add the quick-budget env (:func:`_space_robot_quick_env`, with the ``"target"``
-            group), small PPO configs for the policy and the expert and a short schedule;
-            ``False``: the thesis env (200-step episodes, the task's PPO config). With
+        quick: The registry's default env (:func:`_space_robot_env`), small PPO configs for
+            the policy and the expert and a short schedule; ``False``: the thesis env
+            (200-step episodes, the task's PPO config). With
             ``orchid_run`` it picks the PPO budget only (the env is the run's).
         orchid_run: A hard-gated ORCHID mission run folder of the task's mission
             (:func:`orchid_expert`): the centre is its final design, the expert its frozen
@@ -926,7 +922,7 @@ def space_robot_setting(
         env_over = dict(orchid.env_overrides)
         design = orchid.design
     else:
-        env_over = _space_robot_quick_env(task) if quick else {}
+        env_over = _space_robot_env(quick)
     try:
         probe = spec.make_env(num_envs=1, **_nominal_overrides(env_over))
     except ValueError as exc:
@@ -953,7 +949,7 @@ def space_robot_setting(
                           actor_hidden_dims=(32, 32), critic_hidden_dims=(32, 32),
                           init_noise_std=0.5, entropy_coef=0.0, learning_rate=3e-3,
                           num_learning_epochs=4, num_mini_batches=4)  # fmt: skip
-        out.update(obs_groups_extra=("target",), ppo=small, expert_ppo=small,
+        out.update(ppo=small, expert_ppo=small,
                    expert_iterations=30, system_updates=8, policy_iterations=4,
                    lp_steps_per_env=50, lp_iterations=2)  # fmt: skip
     if orchid is not None:

@@ -444,6 +444,10 @@ class OrchidPPO(PPO):
         states = observations["state"]
         flat = observations.reshape(b)
         design = self.design_rows(u.reshape(b, -1))
+        valid: dict[str, torch.Tensor] = {}
+        if design.requires_grad:  # rows whose step blew up send no gradient (below)
+            design.register_hook(lambda g: torch.where(valid["ok"].unsqueeze(1), g,
+                                                       torch.zeros_like(g)))
         # the step's own flags (payload attached, grasp phase): the next state is simulated
         # and observed with them (an attach *during* the step is not part of P)
         design_t = self._with_context(design, self._context(flat))
@@ -456,8 +460,19 @@ class OrchidPPO(PPO):
             s_next = self._resimulate(states, design, observations, actions, dones,
                                       action_mean, action_std, k)
         critic_design = design_t if self.critic_design_gradient else design_t.detach()
+        # a re-simulated step that blew up (a sampled design the env would flag as diverged)
+        # adds nothing: its value and gradient would be those of a non-physical state
+        ok = torch.isfinite(s_next).all(dim=1)
+        speed = getattr(env, "diverged_speed", None)
+        if speed is not None:
+            ok &= s_next.detach().abs().amax(dim=1).nan_to_num(float("inf")) < speed
+        valid["ok"] = ok
+        if not bool(ok.all()):
+            s_next = torch.where(ok.unsqueeze(1), s_next,
+                                 states.reshape(b, -1).to(s_next.dtype).detach())
         nxt = self._groups(s_next, critic_design, flat, self.critic)
-        return self.critic(nxt).to(torch.float64).mean()
+        values = self.critic(nxt).to(torch.float64).squeeze(-1)
+        return (values * ok).sum() / ok.sum().clamp(min=1)
 
     def _resimulate(self, states, design, observations, actions, dones, mean, std, k):
         """``(T N, S)`` next states from k-step windows with policy-recomputed actions."""

@@ -26,12 +26,11 @@ rate) of the ORCHID robot and policies against the mission's Ta-DAH robot
 (:func:`warp_spacebot.envs.space_robot.default_design`, table 4.7) trained with plain PPO at
 the same budget.
 
-Env settings (decision, see :data:`EASY_ENV`): the ``quick`` and ``tiny`` presets use the
-easier settings of the package's space-robot PPO learning test (1 m start distance, 50 N
-thrusters, a passive arm, 5 RK4 substeps per action, 50-step episodes, the ``"target"`` group
-observed), because with the thesis defaults (several metres to go with 5 N thrusters in 2 s)
-no sub-mission gives a learning signal in minutes. The ``thesis`` preset keeps the thesis env
-and sec. 5.1.6's budget.
+Env settings: the ``quick`` and ``tiny`` presets use the registry's default sub-missions
+(feasible and learnable: sized actuators, a 10 Hz policy, shell starts, the relative
+observation and the progress reward, :mod:`warp_spacebot.envs.space_robot`); ``tiny`` cuts
+the episodes to 8 steps for smoke runs. The ``thesis`` preset keeps the thesis env
+(:data:`~warp_spacebot.envs.space_robot.THESIS_SETTINGS`) and sec. 5.1.6's budget.
 """
 
 from __future__ import annotations
@@ -78,7 +77,6 @@ from warp_spacebot.training.orchid import (
 from warp_spacebot.training.ppo import PPOConfig, jsonable, to_rsl_rl
 
 __all__ = [
-    "EASY_ENV",
     "MISSION_PRESETS",
     "MissionOrchidConfig",
     "MissionOrchidPPO",
@@ -95,60 +93,44 @@ __all__ = [
     "run",
 ]
 
-#: The easier env settings of ``tests/envs/test_space_robot_training.py`` (module docstring):
-#: 50 N thrusters, a passive arm (1 mN m joint motors, no joint speed rating), 5 RK4
-#: substeps per action (0.05 s control period), 50-step episodes, and the ``"target"`` group.
-#: The test's 1 m start is :data:`EASY_START`.
-EASY_ENV: dict[str, Any] = {
-    "observe_target": True,
-    "substeps": 5,
-    "max_episode_steps": 50,
-    "max_joint_rate": 1e3,
-    "actuator_limits": ActuatorLimits(base_force=50.0, base_torque=0.265, joint_torque=1e-3),
-}
-
-#: Mission -> sub-mission -> ``start_distance`` [m] of the easy settings. Only where the
-#: straight-line start is collision-free (measured with the Ta-DAH robot: ``relocate`` of the
-#: BP missions; ``pm/relocate`` collides at 0.5-2 m, ``relocate-payload`` at 0.5-3 m, grasp
-#: does not allow it and fine-manipulation starts 0.3 m away anyway): the others keep the
-#: mission's start.
-EASY_START: dict[str, dict[str, Mapping[str, Any]]] = {
-    "inner_bp": {"relocate": {"start_distance": 1.0}},
-    "outer_bp": {"relocate": {"start_distance": 1.0}},
-    "pm": {},
-}
-
 #: Checkpoint file of a mission run (in its ``out_dir``).
 CHECKPOINT = "checkpoint.pt"
 
 
-def _easy_ppo(**kw: Any) -> PPOConfig:
-    """PPO settings of the space-robot learning test; the critic also reads the design."""
-    base = dict(num_envs=64, num_steps_per_env=50, max_iterations=40, save_interval=10, seed=0,
-                actor_hidden_dims=(32, 32), critic_hidden_dims=(32, 32), init_noise_std=0.5,
-                entropy_coef=0.0, learning_rate=3e-3, num_learning_epochs=4,
-                num_mini_batches=4, actor_obs_groups=("policy", "target"),
-                critic_obs_groups=("critic", "target", "design"))
-    return PPOConfig(**{**base, **kw})
+def _mission_ppo(**kw: Any) -> PPOConfig:
+    """The space robot's PPO settings (:func:`~warp_spacebot.training.ppo.space_robot_ppo`)
+    at a mission-run budget; the critic also reads the design."""
+    from warp_spacebot.training.ppo import space_robot_ppo
+
+    base = dict(max_iterations=40, save_interval=10, seed=0,
+                critic_obs_groups=("critic", "design"))
+    return dataclasses.replace(space_robot_ppo(), **{**base, **kw})
 
 
-#: Preset -> ``(PPOConfig factory, env overrides)`` (``quick`` and ``tiny`` also take
-#: :data:`EASY_START`). ``quick``: the easy settings, 40
-#: iterations of 64 x 50 steps per sub-mission (minutes on one core). ``tiny``: a smoke run
-#: of seconds. ``thesis``: the thesis env and sec. 5.1.6's budget (4000 updates of 25 x 100
-#: steps, 4 epochs, 3 x 64 tanh layers, L_a = L_c = 7e-4).
-MISSION_PRESETS: dict[str, tuple[Callable[[], PPOConfig], dict[str, Any]]] = {
-    "quick": (lambda: _easy_ppo(), EASY_ENV),
-    "tiny": (lambda: _easy_ppo(num_envs=4, num_steps_per_env=8, max_iterations=2,
-                               save_interval=1, actor_hidden_dims=(16,),
-                               critic_hidden_dims=(16,), num_mini_batches=2),
-             {**EASY_ENV, "max_episode_steps": 8}),
+def _thesis_env() -> dict[str, Any]:
+    from warp_spacebot.envs.space_robot import THESIS_SETTINGS
+
+    return dict(THESIS_SETTINGS)
+
+
+#: Preset -> ``(PPOConfig factory, env overrides factory)``. ``quick``: the registry's
+#: default sub-missions, 40 iterations of the space robot's PPO config per sub-mission (a
+#: smoke-to-minutes budget: it does not complete the sub-missions, ``spacebot train`` does).
+#: ``tiny``: a smoke run of seconds (8-step episodes). ``thesis``: the thesis env and sec.
+#: 5.1.6's budget (4000 updates of 25 x 100 steps, 4 epochs, 3 x 64 tanh layers,
+#: L_a = L_c = 7e-4).
+MISSION_PRESETS: dict[str, tuple[Callable[[], PPOConfig], Callable[[], dict[str, Any]]]] = {
+    "quick": (lambda: _mission_ppo(), dict),
+    "tiny": (lambda: _mission_ppo(num_envs=4, num_steps_per_env=8, max_iterations=2,
+                                  save_interval=1, actor_hidden_dims=(16,),
+                                  critic_hidden_dims=(16,), num_mini_batches=2),
+             lambda: {"max_episode_steps": 8, "check_feasibility": False}),
     "thesis": (lambda: PPOConfig(num_envs=25, num_steps_per_env=100, max_iterations=4000,
                                  num_learning_epochs=4, learning_rate=7e-4, schedule="fixed",
                                  actor_hidden_dims=(64, 64, 64),
                                  critic_hidden_dims=(64, 64, 64), activation="tanh",
                                  save_interval=100, init_noise_std=0.5,
-                                 critic_obs_groups=("critic", "design")), {}),
+                                 critic_obs_groups=("critic", "design")), _thesis_env),
 }
 
 
@@ -177,7 +159,7 @@ class MissionOrchidConfig(DesignUpdateConfig):
     nm: int = 5
     """Arm joints Nm (5, 6 or 7)."""
 
-    ppo: PPOConfig = dataclasses.field(default_factory=_easy_ppo)
+    ppo: PPOConfig = dataclasses.field(default_factory=_mission_ppo)
     """Per-sub-mission actor-critic training; ``max_iterations`` is the mission's iteration
     count (one rollout per sub-mission and one design step each); ``seed`` + k seeds
     sub-mission k."""
@@ -191,8 +173,8 @@ class MissionOrchidConfig(DesignUpdateConfig):
 
     sub_mission_overrides: Mapping[str, Mapping[str, Any]] = dataclasses.field(
         default_factory=dict)
-    """Sub-mission key -> extra config fields for that sub-mission only (e.g. the easy
-    settings' ``start_distance``, :data:`EASY_START`)."""
+    """Sub-mission key -> extra config fields for that sub-mission only (e.g. a
+    ``start_radius``)."""
 
     eval_episodes: int = 32
     """Episodes per sub-mission of the final evaluation (one per env, deterministic actor)."""
@@ -266,9 +248,8 @@ def mission_orchid_config(mission: str = "inner-bp", preset: str = "quick", **ov
         shortcuts["max_iterations"] = int(overrides.pop("iterations"))
     if shortcuts:
         ppo = dataclasses.replace(ppo, **shortcuts)
-    env = {**env, **dict(overrides.pop("env_overrides", {}))}
-    subs = EASY_START[_mission_key(mission)] if preset in ("quick", "tiny") else {}
-    subs = {**subs, **dict(overrides.pop("sub_mission_overrides", {}))}
+    env = {**env(), **dict(overrides.pop("env_overrides", {}))}
+    subs = dict(overrides.pop("sub_mission_overrides", {}))
     if preset == "thesis":  # table 5.4's scores are averages of 100 episodes
         overrides.setdefault("eval_episodes", 100)
     return MissionOrchidConfig(mission=mission, ppo=ppo, env_overrides=env, preset=preset,

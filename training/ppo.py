@@ -260,6 +260,7 @@ def make_runner(
     *,
     log_dir: str | None = None,
     env_overrides: Mapping[str, Any] | None = None,
+    runner_class: type[OnPolicyRunner] = OnPolicyRunner,
 ) -> OnPolicyRunner:
     """An ``OnPolicyRunner`` on ``task`` (a registry name); ``runner.env`` is the adapter.
 
@@ -270,6 +271,7 @@ def make_runner(
             ``config.json``. ``None``: no logs, no checkpoints.
         env_overrides: Extra env config fields (``num_envs``, ``seed`` and ``device`` come
             from ``cfg``).
+        runner_class: ``OnPolicyRunner`` or a subclass of it.
     """
     spec = get_task(task)
     cfg = spec.make_train_cfg() if cfg is None else cfg
@@ -283,7 +285,7 @@ def make_runner(
             os.path.join(log_dir, "config.json"),
             {"task": task, "train": jsonable(cfg), "env": jsonable(env_cfg)},
         )
-    return OnPolicyRunner(env, to_rsl_rl(cfg), log_dir=log_dir, device=cfg.device)
+    return runner_class(env, to_rsl_rl(cfg), log_dir=log_dir, device=cfg.device)
 
 
 @torch.inference_mode()
@@ -459,12 +461,16 @@ def mountain_car_continuous_ppo() -> PPOConfig:
 
 
 def space_robot_ppo() -> PPOConfig:
-    """The space-robot sub-missions (issue 4). Not tuned or verified: a starting point. The
-    actor reads the thesis observation only; add ``"target"`` to ``actor_obs_groups`` (and
-    ``observe_target=True`` to the env) to switch the target group on."""
-    return PPOConfig(num_envs=256, num_steps_per_env=32, max_iterations=300,
+    """The space-robot sub-missions at their registry defaults (``spacebot train``).
+
+    256 envs x 32 steps per iteration, 2 x 128 ELU MLPs, action std 0.3 (the commands are
+    fractions of the actuator limits), no entropy bonus, the adaptive learning rate. Measured
+    (``benchmarks/bench_space_learning.py`` has the table): with the start-radius curriculum
+    inner-BP relocate goes from 0 to 100 % success in about 1.1 M env steps.
+    """
+    return PPOConfig(num_envs=256, num_steps_per_env=32, max_iterations=240,
                      actor_hidden_dims=(128, 128), critic_hidden_dims=(128, 128),
-                     init_noise_std=0.5, entropy_coef=0.0)
+                     init_noise_std=0.3, entropy_coef=0.0)
 
 
 def bipedal_walker_ppo() -> PPOConfig:

@@ -20,6 +20,7 @@ SUBCOMMAND_MODULES = (
     "warp_spacebot.training.orchid_cli",
     "warp_spacebot.training.harl_cli",
     "warp_spacebot.training.experiment_cli",
+    "warp_spacebot.training.space_cli",
 )
 
 

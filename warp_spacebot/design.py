@@ -32,6 +32,9 @@ __all__ = [
     "EndEffector",
     "Payload",
     "ActuatorLimits",
+    "BaseActuators",
+    "BASE_ACTUATORS",
+    "base_form_factor",
     "RobotDesign",
     "TADAH_INNER_BP_ARM",
     "joint_axes",
@@ -141,19 +144,171 @@ class Payload:
 
 
 @dataclass(frozen=True)
-class ActuatorLimits:
-    """Documented default actuator limits, used by the environments to scale commands.
+class BaseActuators:
+    """The base's actuators for one form factor: linear thrusters and reaction wheels.
 
     Attributes:
-        base_force: Largest thruster force on the base per world axis [N].
-        base_torque: Largest reaction-wheel torque per base axis [N m] (the largest wheel of
-            table 4.4, 265 mN m).
-        joint_torque: Largest joint motor torque [N m] (PR_02: 50 N at a 0.6 m reach).
+        form_factor: Table 3.4 name.
+        thruster_force: Largest thruster force along each base axis [N] (ours, see
+            :data:`BASE_ACTUATORS`).
+        wheel: Reaction wheel (table 4.4 name, or ours where no listed wheel fits).
+        wheel_torque: Its largest torque about each base axis [N m].
+        thruster_couple: Largest torque of the thruster cluster about each base axis [N m]:
+            opposed thrusters at the base's edges, ``thruster_force`` times half the base's
+            smallest dimension (ours).
     """
 
-    base_force: float = 5.0
-    base_torque: float = 0.265
-    joint_torque: float = 30.0
+    form_factor: str
+    thruster_force: float
+    wheel: str
+    wheel_torque: float
+    thruster_couple: float
+
+    @property
+    def base_torque(self) -> float:
+        """Wheels and thruster couples together, per base axis [N m]."""
+        return self.wheel_torque + self.thruster_couple
+
+
+#: Thruster force per base axis [N] of every form factor (ours; the thesis names cold-gas
+#: units, table 4.6, without a thrust). 5 N moves the 35.6 kg Ta-DAH robot 5 m from rest to
+#: rest in about 12 s (bang-bang), which is what real free-flyers do (metres in tens of
+#: seconds), and stays below the 10 N class of a CubeSat cold-gas cluster firing in pairs.
+THRUSTER_FORCE_OURS = 5.0
+#: Reaction-wheel torque [N m] for the 3U and 6U bases, which no wheel of table 4.4 fits
+#: (all need >= 12U): a 0.5U CubeSat wheel of the 1-2 mN m class (ours).
+SMALL_WHEEL_TORQUE_OURS = 1.5e-3
+
+#: Table 4.4 wheel per form factor: the strongest whose "required form factor" the base
+#: meets (UniSat-7 / SatBus 4RW0 need 12U, RSI 12-75 / HoneyBee 24U, Bradford 27U).
+_WHEELS = {"3U": ("CubeSat 0.5U wheel (ours)", SMALL_WHEEL_TORQUE_OURS),
+           "6U": ("CubeSat 0.5U wheel (ours)", SMALL_WHEEL_TORQUE_OURS),
+           "12U": ("SatBus 4RW0", 5.9e-3), "18U": ("SatBus 4RW0", 5.9e-3),
+           "24U": ("HoneyBee Robotics", 112e-3), "27U": ("Bradford RW", 265e-3)}
+
+#: Form factor -> base actuators (tests check the wheels against
+#: :mod:`warp_spacebot.tadah.components`). Why thruster couples: the thrust acts at the
+#: base's centre of mass, the robot's centre of mass sits up to 0.6 m ahead of it once a
+#: payload is held, so sideways thrust turns the robot with ``r x F`` (0.25-3 N m at 5 N),
+#: which the wheels alone (at most 0.265 N m) cannot hold; a cold-gas cluster's couples can.
+BASE_ACTUATORS: dict[str, BaseActuators] = {
+    ff.name: BaseActuators(ff.name, THRUSTER_FORCE_OURS, *_WHEELS[ff.name],
+                           THRUSTER_FORCE_OURS * 0.5 * min(ff.dims))
+    for ff in FORM_FACTORS.values()
+}
+
+
+def base_form_factor(dims: Sequence[float]) -> str:
+    """The table 3.4 form factor of a base: the exact dims if they match one, else the
+    largest form factor whose volume (1 U = 1 l) the box reaches."""
+    d = tuple(float(x) for x in dims)
+    for ff in FORM_FACTORS.values():
+        if np.allclose(ff.dims, d, rtol=1e-9, atol=1e-12):
+            return ff.name
+    units = d[0] * d[1] * d[2] / 1e-3
+    fit = [ff for ff in FORM_FACTORS.values() if int(ff.name[:-1]) <= units + 1e-9]
+    return fit[-1].name if fit else "3U"
+
+
+def _per_joint(name: str, value, nm: int) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64).reshape(-1)
+    if arr.size == 1:
+        arr = np.full(nm, float(arr[0]))
+    if arr.size != nm:
+        raise ValueError(f"{name}={value!r} is not allowed: give one number or one per joint "
+                         f"({nm} values)")
+    if not np.all(np.isfinite(arr) & (arr > 0)):
+        raise ValueError(f"{name}={value!r} is not allowed: every entry must be finite and > 0")
+    return arr
+
+
+@dataclass(frozen=True)
+class ActuatorLimits:
+    """The robot's actuators: what a normalised command of 1 means, and the joint servo.
+
+    Commands ``a`` in [-1, 1] (:mod:`warp_spacebot.kernels.space_robot`): thrusters
+    ``base_force * a[0:3]`` along the base axes, wheels ``base_torque * a[3:6]``, and per
+    joint a torque ``joint_torque[j] * a`` (action mode ``"torque"``), or a position /
+    velocity target tracked by the joint servo, whose torque never exceeds
+    ``joint_torque[j]``.
+
+    With ``servo`` on, the joint motor enforces the joint's rate and position limits the way
+    a real servo does: the torque is clipped so that the rate stays within
+    ``joint_rate`` and within the braking envelope ``sqrt(2 a_brake (limit - |theta|))`` of
+    the position limit, ``a_brake = brake_fraction * joint_torque / I`` (I the joint's
+    effective inertia, other joints held and the base free). Without it (the thesis
+    settings) commands act unclipped and exceeding a limit is an event of the env.
+
+    Use :func:`warp_spacebot.envs.space_robot_task.default_actuator_limits` for the sized
+    defaults of a design (thrusters and wheels of :data:`BASE_ACTUATORS`, joint torques from
+    each joint's load); :meth:`thesis` for the thesis's single limits.
+
+    Attributes:
+        base_force: Largest thruster force along each base axis [N].
+        base_torque: Largest torque about each base axis [N m]: reaction wheels (and, in
+            the sized defaults, the thruster couples, :class:`BaseActuators`).
+        joint_torque: Largest joint motor torque [N m], one number for every joint or a
+            tuple with one per joint.
+        joint_rate: Joint rate limit [rad/s], a number or one per joint.
+        joint_limit: Joint position limit |theta| [rad], a number or one per joint;
+            ``None``: the design's ``joint_limits``.
+        servo: Enforce the rate and position limits by clipping the torque (above).
+        servo_bandwidth: Natural frequency of the position / velocity servo [rad/s]; its
+            gains are this times the joint's effective inertia (an inertia-scaled PD).
+        servo_damping: Damping ratio of the position servo [-].
+        rate_time_constant: Time constant [s] with which the torque clip pulls the rate back
+            inside its envelope (>= the integration step).
+        brake_fraction: Share of the joint torque [-] the envelope keeps for braking before
+            the position limit.
+    """
+
+    base_force: float = THRUSTER_FORCE_OURS
+    base_torque: float = 112e-3
+    joint_torque: float | tuple[float, ...] = 30.0
+    joint_rate: float | tuple[float, ...] = 0.5
+    joint_limit: float | tuple[float, ...] | None = None
+    servo: bool = True
+    servo_bandwidth: float = 8.0
+    servo_damping: float = 1.0
+    rate_time_constant: float = 0.05
+    brake_fraction: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("joint_torque", "joint_rate", "joint_limit"):
+            v = getattr(self, name)
+            if isinstance(v, (list, np.ndarray)):
+                object.__setattr__(self, name, tuple(float(x) for x in v))
+        for name in ("base_force", "base_torque", "servo_bandwidth", "servo_damping",
+                     "rate_time_constant", "brake_fraction"):
+            _check_finite_positive(f"ActuatorLimits.{name}", getattr(self, name))
+        if self.brake_fraction > 1.0:
+            raise ValueError(f"ActuatorLimits.brake_fraction={self.brake_fraction!r} is not "
+                             "allowed: it must be in (0, 1]")
+        if not isinstance(self.servo, bool):
+            raise ValueError(f"ActuatorLimits.servo={self.servo!r} is not allowed: True or False")
+        for name in ("joint_torque", "joint_rate") + (
+                ("joint_limit",) if self.joint_limit is not None else ()):
+            v = getattr(self, name)
+            _per_joint(f"ActuatorLimits.{name}", v, np.asarray(v).size)
+
+    @classmethod
+    def thesis(cls) -> ActuatorLimits:
+        """The thesis-era settings: one 30 N m limit for every joint (PR_02: 50 N at a 0.6 m
+        reach), 5 N thrusters, table 4.4's strongest wheel (265 mN m), a 2 rad/s joint rate
+        (ours) and no servo: exceeding a limit is an event of the env."""
+        return cls(base_force=5.0, base_torque=0.265, joint_torque=30.0, joint_rate=2.0,
+                   servo=False)
+
+    def joint_arrays(self, nm: int, design_limit: float) -> dict[str, np.ndarray]:
+        """``{"torque", "rate", "limit"}``, (Nm,) float64 each [N m, rad/s, rad].
+
+        Raises:
+            ValueError: A tuple whose length is not ``nm``.
+        """
+        limit = design_limit if self.joint_limit is None else self.joint_limit
+        return {"torque": _per_joint("ActuatorLimits.joint_torque", self.joint_torque, nm),
+                "rate": _per_joint("ActuatorLimits.joint_rate", self.joint_rate, nm),
+                "limit": _per_joint("ActuatorLimits.joint_limit", limit, nm)}
 
 
 def joint_axes(nm: int) -> tuple[int, ...]:
@@ -190,7 +345,6 @@ class RobotDesign:
         payload: Grasped payload (mass 0: none).
         joint_limits: Symmetric joint position limit [rad] (documented default 170 deg); the
             dynamics do not enforce it, the environments do.
-        actuator_limits: Actuator limits used to scale normalised commands.
         form_factor: Name of the table 3.4 form factor this base came from, or None.
     """
 
@@ -201,7 +355,6 @@ class RobotDesign:
     end_effector: EndEffector = field(default_factory=EndEffector)
     payload: Payload = field(default_factory=Payload)
     joint_limits: float = math.radians(170.0)
-    actuator_limits: ActuatorLimits = field(default_factory=ActuatorLimits)
     form_factor: str | None = None
 
     def __post_init__(self) -> None:
@@ -308,8 +461,6 @@ class RobotDesign:
             else:
                 _check_finite_positive(f"payload.size.{name}", v, allow_zero=True)
         _check_finite_positive("joint_limits", self.joint_limits)
-        for name in ("base_force", "base_torque", "joint_torque"):
-            _check_finite_positive(f"actuator_limits.{name}", getattr(self.actuator_limits, name))
 
     # ------------------------------------------------------------------ sizes
     @property

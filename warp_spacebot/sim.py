@@ -175,7 +175,7 @@ class SpaceRobotSim:
         model = np.stack([model_constants(d) for d in designs])
         self._design = wp.array(design, dtype=self._wp_dtype, device=self.device)
         self._model = wp.array(model, dtype=self._wp_dtype, device=self.device)
-        self._bodies = self._compute_bodies(self._design)
+        self._bodies = self.compute_bodies(self._design)
 
         q = np.zeros((N, self.nq))
         q[:, 6] = 1.0
@@ -193,8 +193,14 @@ class SpaceRobotSim:
         self.nonfinite = torch.zeros(N, dtype=torch.bool, device=self.torch_device)
 
     # ------------------------------------------------------------------ helpers
-    def _compute_bodies(self, design: wp.array) -> dict[str, wp.array]:
-        """Launch the design kernel: packed design (N, 8+Nm) -> body property arrays."""
+    def compute_bodies(self, design: wp.array) -> dict[str, wp.array]:
+        """Launch the design kernel: packed design (B, 8+Nm) -> body property arrays.
+
+        Differentiable (record it on a ``wp.Tape``): the design's gradients reach the raw
+        numbers. Returns fresh arrays ``mass`` (B, nb) [kg], ``com`` (B, nb) vec3 [m],
+        ``inertia`` (B, nb) vec3 [kg m^2], ``joint_offset`` (B, Nm) vec3 [m] and ``ee_offset``
+        (B,) vec3 [m], the inputs of the generated kernels (:meth:`body_properties`).
+        """
         N, nb, S, v3 = design.shape[0], self.num_bodies, self._wp_dtype, self._vec3
         rg = design.requires_grad
         out = {
@@ -251,7 +257,7 @@ class SpaceRobotSim:
         d = self._as_tensor("design", design, (len(ids), self.layout.size))
         self._check_design(d)
         cur[ids] = d
-        self._bodies = self._compute_bodies(self._design)
+        self._bodies = self.compute_bodies(self._design)
 
     def _check_design(self, d: torch.Tensor) -> None:
         names = self.layout.names()
@@ -382,7 +388,7 @@ class SpaceRobotSim:
         Returns:
             The states after each step, ``[(q_1, u_1), ..., (q_T, u_T)]``.
         """
-        bodies = self._bodies if design is None else self._compute_bodies(design)
+        bodies = self._bodies if design is None else self.compute_bodies(design)
         out = []
         for tau in taus:
             rg = q.requires_grad or u.requires_grad or tau.requires_grad or (
@@ -427,7 +433,7 @@ class SpaceRobotSim:
         step_dt = self.dt if dt is None else float(dt)
 
         def fn(wq, wu, wtau, wdesign):
-            bodies = self._compute_bodies(wdesign)
+            bodies = self.compute_bodies(wdesign)
             qn = wp.zeros(wq.shape, dtype=self._wp_dtype, device=self.device, requires_grad=True)
             un = wp.zeros(wu.shape, dtype=self._wp_dtype, device=self.device, requires_grad=True)
             flags = wp.zeros(N, dtype=wp.int32, device=self.device)

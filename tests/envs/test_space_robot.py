@@ -1,4 +1,6 @@
-"""SpaceRobotEnv: reward terms, sizes, adapters, grasp dynamics, designs, transition FD."""
+"""SpaceRobotEnv with the thesis's settings (``SpaceRobotConfig.thesis``): reward terms, sizes,
+adapters, grasp dynamics, designs, transition FD. The defaults are tested in
+``test_space_robot_defaults.py``."""
 
 import math
 
@@ -12,13 +14,18 @@ from warp_spacebot.design import RobotDesign
 from warp_spacebot.envs.factory import make, make_gym, make_rsl_rl, names
 from warp_spacebot.envs.space_robot import (
     SUB_MISSION_KEYS,
+    THESIS_SETTINGS,
     SpaceRobotConfig,
-    SpaceRobotEnv,
     task_name,
 )
+from warp_spacebot.envs.space_robot import SpaceRobotEnv as _Env
 from warp_spacebot.sim import SpaceRobotSim
 
 QUIET = {"reset_noise_position": 0.0, "reset_noise_joint": 0.0}
+
+
+def SpaceRobotEnv(**kw):  # noqa: N802 (the thesis-settings env under the class's name)
+    return _Env(SpaceRobotConfig.thesis(**kw))
 
 
 def _terms(extras):
@@ -107,7 +114,8 @@ def test_link_inside_transport_satellite_collides():
 
 
 def test_time_limit_penalty_and_final_velocity():
-    env = SpaceRobotEnv(num_envs=1, sub_mission="fine-manipulation", max_episode_steps=3, **QUIET)
+    env = SpaceRobotEnv(num_envs=1, sub_mission="fine-manipulation", **{**QUIET,
+                                                                        "max_episode_steps": 3})
     act = torch.zeros(1, env.nv)
     act[0, 0] = 1.0  # thrusters: the base moves, so the final-velocity term is nonzero
     for _ in range(2):
@@ -139,12 +147,13 @@ def test_actuator_limit_exceeded():
 
 @pytest.mark.parametrize("nm", [5, 6, 7])
 def test_sizes(nm):
-    env = make("space-robot/inner-bp/grasp", num_envs=3, nm=nm)
+    env = make("space-robot/inner-bp/grasp", num_envs=3, nm=nm, **THESIS_SETTINGS)
     n = 6 + nm
     obs = env.get_observations()
     assert obs["policy"].shape == (3, 2 * n + 10) and "target" not in obs  # off by default
     assert env.target_observation().shape == (3, 6)
-    with_target = make("space-robot/inner-bp/grasp", num_envs=3, nm=nm, observe_target=True)
+    with_target = make("space-robot/inner-bp/grasp", num_envs=3, nm=nm, observe_target=True,
+                       **THESIS_SETTINGS)
     assert with_target.get_observations()["target"].shape == (3, 6)
     assert env.single_observation_space.shape == (2 * n + 10,)
     assert env.single_action_space.shape == (n,) and env.num_actions == n
@@ -171,13 +180,14 @@ def test_registry_names_and_overrides():
     assert make("space-robot/outer-bp/grasp", num_envs=1, design=six).nv == 12
     with pytest.raises(ValueError, match="speed_tolerance"):
         SpaceRobotConfig(speed_tolerance=-1.0)
-    env = SpaceRobotEnv(num_envs=1)
+    env = _Env(num_envs=1)
     with pytest.raises(ValueError, match="l1"):
         env.set_design(torch.tensor([0.4, 0.2, 0.3, 30.0, 0.1, 0.3, 0.2, 0.05, 0, 0, 0, 0, 0]))
 
 
 def test_autoreset_gym_next_step():
-    vec = make_gym("space-robot/inner-bp/relocate", num_envs=2, max_episode_steps=2, **QUIET)
+    vec = make_gym("space-robot/inner-bp/relocate", num_envs=2, **{**THESIS_SETTINGS, **QUIET,
+                   "max_episode_steps": 2})
     assert vec.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
     obs0, _ = vec.reset(seed=1)
     a = np.zeros((2, vec.env.nv), np.float32)
@@ -192,7 +202,8 @@ def test_autoreset_gym_next_step():
 
 
 def test_autoreset_rsl_rl():
-    vec = make_rsl_rl("space-robot/inner-bp/relocate", num_envs=2, max_episode_steps=2, **QUIET)
+    vec = make_rsl_rl("space-robot/inner-bp/relocate", num_envs=2,
+                      **{**THESIS_SETTINGS, **QUIET, "max_episode_steps": 2})
     first = vec.get_observations()["policy"].clone()
     a = torch.zeros(2, vec.num_actions)
     a[:, 0] = 1.0
@@ -210,7 +221,7 @@ def test_autoreset_rsl_rl():
 
 
 def test_nonfinite_env_is_flagged_and_reset_alone():
-    vec = make_rsl_rl("space-robot/inner-bp/relocate", num_envs=3)
+    vec = make_rsl_rl("space-robot/inner-bp/relocate", num_envs=3, **THESIS_SETTINGS)
     s = vec.env.state
     s[1, vec.env.nq] = float("nan")
     vec.env.set_state(s)

@@ -8,7 +8,6 @@ import pytest
 import torch
 
 import warp_spacebot.envs as envs
-from warp_spacebot.design import ActuatorLimits
 from warp_spacebot.envs.space_robot import SUB_MISSION_KEYS, MissionRunner, task_name
 from warp_spacebot.missions import MISSION_NAMES
 from warp_spacebot.training.ppo import TINY, PPOConfig, make_runner
@@ -20,7 +19,8 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/conftest.py
 @pytest.mark.parametrize("task", [task_name(m, k) for m in MISSION_NAMES for k in SUB_MISSION_KEYS])
 def test_runner_three_iterations_save_load(task, tmp_path):
     cfg = dataclasses.replace(PPOConfig(**TINY), max_iterations=3)
-    runner = make_runner(task, cfg, log_dir=str(tmp_path), env_overrides={"max_episode_steps": 6})
+    runner = make_runner(task, cfg, log_dir=str(tmp_path),
+                         env_overrides={"max_episode_steps": 6, "check_feasibility": False})
     runner.learn(num_learning_iterations=3)
     ckpts = sorted(p.name for p in tmp_path.glob("model_*.pt"))
     assert "model_2.pt" in ckpts
@@ -33,31 +33,27 @@ def test_runner_three_iterations_save_load(task, tmp_path):
     assert json.loads((tmp_path / "config.json").read_text())["task"] == task
 
 
-def test_ppo_raises_relocate_return():
-    """Seeded PPO on the relocate sub-mission: the mean return of the episodes finished in the
-    last iteration beats the first one's. Overrides (ours, to make 20 short iterations carry
-    a signal): a 1 m start, 50 N thrusters, a passive arm (1 mN m joint motors, no speed
-    rating), 5 RK4 substeps per action and 50-step episodes; the policy sees the target group.
-    """
-    cfg = PPOConfig(num_envs=64, num_steps_per_env=50, max_iterations=1, save_interval=1000,
-                    seed=0, actor_hidden_dims=(32, 32), critic_hidden_dims=(32, 32),
-                    init_noise_std=0.5, entropy_coef=0.0, learning_rate=3e-3,
-                    num_learning_epochs=4, num_mini_batches=4,
-                    actor_obs_groups=("policy", "target"), critic_obs_groups=("critic", "target"))
-    over = dict(observe_target=True, start_distance=1.0, substeps=5, max_episode_steps=50,
-                max_joint_rate=1e3,
-                actuator_limits=ActuatorLimits(base_force=50.0, base_torque=0.265,
-                                               joint_torque=1e-3))
+def test_short_ppo_run_learns_an_easy_relocation():
+    """Seeded PPO (the task's own config, 64 envs) on relocate from an easy start (0.3-0.5 m,
+    small attitude error, 10 s episodes): the deterministic policy ends closer to the target
+    after training than before, and not by ending episodes early: its episodes end by the time
+    limit or by success, never by a collision or a joint limit."""
+    from warp_spacebot.envs.rollout import rollout, summarize
+    from warp_spacebot.training.ppo import space_robot_ppo
+    from warp_spacebot.training.space_train import policy_fn
+
+    cfg = dataclasses.replace(space_robot_ppo(), num_envs=64, num_steps_per_env=32, seed=0,
+                              actor_hidden_dims=(64, 64), critic_hidden_dims=(64, 64))
+    over = dict(start_radius=(0.3, 0.5), start_attitude_deg=10.0)
     runner = make_runner("space-robot/inner-bp/relocate", cfg, env_overrides=over)
-    env = runner.env.env
-    means = []
-    for _ in range(12):
-        runner.learn(num_learning_iterations=1)
-        r = env.pop_completed_returns()
-        assert len(r) == 64  # every env finishes exactly one 50-step episode per iteration
-        means.append(sum(r) / len(r))
-    print("mean episode return per iteration", [round(m, 2) for m in means])
-    assert means[-1] > means[0] + 3.0
+    ev = envs.make("space-robot/inner-bp/relocate", num_envs=32, seed=9, **over)
+    before = summarize(rollout(ev, policy_fn(runner)))
+    runner.learn(num_learning_iterations=25)
+    after = summarize(rollout(ev, policy_fn(runner)))
+    print("before", before)
+    print("after", after)
+    assert after["mean_final_distance"] < 0.6 * before["mean_final_distance"]
+    assert set(after["end_causes"]) <= {"success", "time_limit"}
 
 
 def _zero_policy(nv):
@@ -66,13 +62,14 @@ def _zero_policy(nv):
 
 def test_mission_runner_hard_gating():
     nv = 11
-    runner = MissionRunner("inner-bp", [_zero_policy(nv)] * 4, num_envs=3, max_episode_steps=5)
+    runner = MissionRunner("inner-bp", [_zero_policy(nv)] * 4, num_envs=3, max_episode_steps=5,
+                           check_feasibility=False)
     report = runner.run()
     scores = report.scores()
     assert list(scores) == list(SUB_MISSION_KEYS)
     for s in scores.values():
         assert s["avg"] <= s["max"] and s["success_rate"] == 0.0
-        assert -1000 < s["avg"] < 0
+        assert abs(s["avg"]) < 1.0  # zero action: no progress, no effort, no collision
     print(report.table())
     # state carried: the grasp env started where the relocate env ended
     reloc, grasp = runner.envs["relocate"], runner.envs["grasp"]

@@ -67,7 +67,7 @@ def test_orchid_expert_acts_as_the_mission_runners_actor(mission):
     for sub in SUBS:
         oe = orchid_expert(out, sub)
         assert oe.design == pytest.approx(res.design, rel=1e-12)  # the shared mean, bounded
-        assert oe.obs_groups == ("policy", "target") and oe.iteration == 2
+        assert oe.obs_groups == ("policy",) and oe.iteration == 2  # the target is in "policy"
         assert oe.task == f"space-robot/inner-bp/{sub}"
         assert all(not p.requires_grad for p in oe.actor.parameters()) and not oe.actor.training
         # the HARL env (the run's settings, the ORCHID robot) and the runner's own env
@@ -105,13 +105,13 @@ def test_harl_env_at_the_centre_is_the_orchid_env_at_the_final_design(mission):
     assert torch.allclose(harl_env.design, orchid_env.design, rtol=1e-12, atol=0)
     g = torch.Generator().manual_seed(1)
     for _ in range(4):
-        for k in ("policy", "target", "critic"):
+        for k in ("policy", "critic"):
             assert torch.allclose(a_obs[k], b_obs[k], rtol=1e-6, atol=1e-6), k
         act = torch.rand(3, harl_env.num_actions, generator=g) * 2 - 1
         a_obs, ra, *_ = harl_env.step(act)
         b_obs, rb, *_ = orchid_env.step(act)
         assert torch.allclose(ra, rb, rtol=1e-6, atol=1e-6)
-    assert harl_env.cfg.max_episode_steps == 8 and harl_env.cfg.observe_target  # the run's
+    assert harl_env.cfg.max_episode_steps == 8  # the run's
 
 
 def test_setting_range_is_2_percent_of_the_final_design(mission):
@@ -127,7 +127,7 @@ def test_setting_range_is_2_percent_of_the_final_design(mission):
     assert not torch.allclose(torch.tensor(tadah["low"], dtype=torch.float64), 0.98 * centre)
     assert s["expert_checkpoint"] == str(out / "checkpoint.pt")
     assert s["expert_spec"]["state_dict_key"] == ["runners", "relocate", "actor_state_dict"]
-    assert s["obs_groups_extra"] == ("target",)
+    assert s["obs_groups_extra"] == ()
     assert "expert_iterations" not in s and "expert_ppo" not in s
     robot = s["env_overrides"]["design"]
     assert robot.base_mass == pytest.approx(res.design["m_sc"], rel=1e-12)
@@ -150,7 +150,7 @@ def test_tiny_harl_a_run_uses_the_orchid_expert_and_trains_none(mission, tmp_pat
     with torch.no_grad():
         assert torch.equal(policy_actor.expert_action(obs), runner_actor(obs))
         assert torch.equal(result.expert(obs), runner_actor(obs))
-    assert policy_actor.obs_groups == ["design", "policy", "target"]
+    assert policy_actor.obs_groups == ["design", "policy"]
     lo, hi = torch.tensor(cfg.low), torch.tensor(cfg.high)
     v = result.runner.env.env.design.double()[:, list(cfg.columns)]
     assert bool(((v >= lo - 1e-9) & (v <= hi + 1e-9)).all())
@@ -195,8 +195,8 @@ def test_resumed_harl_run_keeps_its_expert_when_the_orchid_run_moves_on(mission,
 
 def test_mismatches_raise_clear_errors(mission, tmp_path):
     out, _, _ = mission
-    with pytest.raises(ValueError, match=r"'target'.*not among.*'observe_target': \(True, False"):
-        orchid_expert(out, "relocate", env_overrides={"observe_target": False})
+    with pytest.raises(ValueError, match=r"observation"):
+        orchid_expert(out, "relocate", env_overrides={"observation": "thesis"})
     with pytest.raises(ValueError, match=r"12 actions.*'nm': \(5, 6\)"):
         orchid_expert(out, "relocate", env_overrides={"nm": 6})
     with pytest.raises(ValueError, match=r"sub_mission='fine-manipulation'.*allowed.*grasp"):
@@ -219,7 +219,7 @@ def test_mismatches_raise_clear_errors(mission, tmp_path):
     conf["env"]["relocate"].pop("warp_drive")
     conf["env"]["relocate"]["nm"] = 7
     (copy / "config.json").write_text(json.dumps(conf))
-    with pytest.raises(ValueError, match=r"mlp\.0\.weight.*\(16, 38\)"):
+    with pytest.raises(ValueError, match=r"mlp\.0\.weight.*\(16, 44\), \(16, 50\)"):
         orchid_expert(copy, "relocate")
     with pytest.raises(ValueError, match="expert_spec"):
         dataclasses.replace(harl_config(), expert_spec={"obs_groups": ["policy"]})

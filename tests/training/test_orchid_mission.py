@@ -66,10 +66,16 @@ def test_design_space_is_eq_5_21_on_the_env_columns_at_tadah():
 # ------------------------------------------------------------------------------ observation
 
 
-def test_differentiable_observation_equals_the_env_observation():
+@pytest.mark.parametrize("setting", ["default", "thesis"])
+def test_differentiable_observation_equals_the_env_observation(setting):
+    from warp_spacebot.envs.space_robot import THESIS_SETTINGS
+
     torch.manual_seed(0)
+    over = THESIS_SETTINGS if setting == "thesis" else {}
+    # thesis layout: the payload box centre (world); default: the error to the target (base)
+    cols = slice(-10, -7) if setting == "thesis" else slice(0, 3)
     for sub in ("relocate-payload", "grasp"):
-        env = get_task(f"space-robot/inner-bp/{sub}").make_env(num_envs=3, seed=1)
+        env = get_task(f"space-robot/inner-bp/{sub}").make_env(num_envs=3, seed=1, **over)
         for _ in range(4):
             env.step(torch.rand(3, env.num_actions) * 2 - 1)
         if sub == "grasp":  # latch the payload as the kernel's grasp test would
@@ -84,27 +90,42 @@ def test_differentiable_observation_equals_the_env_observation():
         assert torch.equal(groups["target"], env.target_observation())
         assert torch.equal(differentiable_observation(env, env.state, env.design, ctx),
                            obs["critic"])
-        # the flags matter: without the payload attached its box sits stowed
+        # the flags matter: without the payload attached its box sits stowed (thesis), the
+        # moving element is the end effector and the target is the grasp iSSI (default)
         free = differentiable_observation(env, env.state, env.design, torch.zeros_like(ctx))
-        assert not torch.allclose(free[:, -10:-7], obs["critic"][:, -10:-7])
+        assert not torch.allclose(free, obs["critic"])
         # the carried payload's pose follows the arm: a gradient in the link lengths
         d = env.design.requires_grad_()
         out = differentiable_observation(env, env.state, d, ctx)
-        out[:, -10:-7].sum().backward()
+        out[:, cols].sum().backward()
         assert d.grad[:, env.layout.link_lengths][:, 1:4].abs().min() > 0.1
 
 
 # ------------------------------------------------------------------------------ J_v gradient
 
 
+@pytest.mark.parametrize("setting", ["thesis", "default"])
 @pytest.mark.parametrize("horizon", [1, 3])
-def test_space_robot_value_gradient_matches_finite_differences(horizon):
+def test_space_robot_value_gradient_matches_finite_differences(horizon, setting):
     """J_v (k = 1, and k = 3 with policy-recomputed actions) of the payload-carrying relocate
     sub-mission through the differentiable observation and transition, float64 physics,
-    actor and critic (the observation itself is float32)."""
-    cfg = _tiny(("relocate-payload",))
+    actor and critic (the observation itself is float32). The thesis's joint torques are
+    linear in the action; the default joint servo clips torques and rates, so there the
+    actions are scaled down to stay inside the clips (their kinks break a finite
+    difference, not the gradient)."""
+    from warp_spacebot.envs.space_robot import THESIS_SETTINGS
+
+    over = {"env_overrides": dict(THESIS_SETTINGS, max_episode_steps=8)} \
+        if setting == "thesis" else {}
+    cfg = _tiny(("relocate-payload",), **over)
     tr = MissionOrchid(cfg)
     alg = tr.algs["relocate-payload"]
+    if setting == "default":  # a near-still policy: states and actions inside the clips
+        with torch.no_grad():
+            last = [m for m in alg.actor.modules() if isinstance(m, torch.nn.Linear)][-1]
+            last.weight.mul_(0.01)
+            last.bias.mul_(0.01)
+            alg.actor.distribution.std_param.fill_(1e-3)
     tr.collect("relocate-payload")
     alg.critic.double().eval()
     alg.actor.double().eval()
@@ -215,8 +236,8 @@ def test_config_checks_fields():
         mission_orchid_config("inner-bp", "huge")
     cfg = mission_orchid_config("outer-bp", "quick", seed=3, iterations=5)
     assert cfg.ppo.seed == 3 and cfg.ppo.max_iterations == 5
-    assert cfg.env_cfg("relocate").start_distance == 1.0
-    assert cfg.env_cfg("grasp").start_distance is None
+    assert cfg.env_cfg("relocate").start == "shell"  # the registry defaults
+    assert cfg.env_cfg("grasp").max_episode_steps is None
     assert dataclasses.replace(cfg, nm=6).env_cfg("grasp").resolved_design().nm == 6
     thesis = mission_orchid_config("pm", "thesis")  # sec. 5.1.6 budget, table 5.4's 100 episodes
     assert thesis.ppo.max_iterations == 4000 and thesis.eval_episodes == 100
@@ -249,7 +270,7 @@ def test_single_sub_mission_orchid_runs_on_the_space_robot():
     from warp_spacebot.training.ppo import TINY
 
     cfg = orchid_config("space-robot/outer-bp/grasp", "quick",
-                        env_overrides={"max_episode_steps": 8})
+                        env_overrides={"max_episode_steps": 8, "check_feasibility": False})
     cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, **TINY))
     res = train_orchid(cfg, eval_envs=2)
     assert set(res.design) == set(NAMES)

@@ -124,8 +124,10 @@ class EnvConfig:
     num_envs: int = 1
     """Number of parallel environments N."""
 
-    max_episode_steps: int = 500
-    """Episode length [steps] after which ``truncated`` is raised (gymnasium's TimeLimit)."""
+    max_episode_steps: int | None = 500
+    """Episode length [steps] after which ``truncated`` is raised (gymnasium's TimeLimit);
+    ``None`` only where the task derives it (the space robot), which it does before the env
+    is built."""
 
     dtype: str = "float64"
     """Scalar type of states, actions, designs and the physics: ``"float32"`` or
@@ -152,8 +154,9 @@ class EnvConfig:
         check_field(
             self,
             "max_episode_steps",
-            _is_int(self.max_episode_steps) and self.max_episode_steps >= 1,
-            "int >= 1",
+            self.max_episode_steps is None
+            or (_is_int(self.max_episode_steps) and self.max_episode_steps >= 1),
+            "int >= 1 (or None where the task derives it)",
         )
         check_field(self, "dtype", self.dtype in DTYPES, f"one of {tuple(DTYPES)}")
         check_field(
@@ -219,6 +222,9 @@ class BatchedEnv(abc.ABC):
         self.num_envs = cfg.num_envs
         self.device = cfg.device
         self.dtype, self.torch_dtype = DTYPES[cfg.dtype]
+        if cfg.max_episode_steps is None:
+            raise ValueError(f"{type(cfg).__name__}.max_episode_steps=None is invalid for "
+                             f"{type(self).__name__}; allowed: int >= 1")
         self.max_episode_length = cfg.max_episode_steps
         self.single_observation_space, self.single_action_space = self._make_spaces()
         self.is_discrete = isinstance(self.single_action_space, gym.spaces.Discrete)

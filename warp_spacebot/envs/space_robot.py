@@ -3,7 +3,22 @@
 :class:`SpaceRobotEnv` is a :class:`~warp_spacebot.envs.base.BatchedEnv`: ``num_envs`` robots
 of one joint count, each with its own design row, all running one sub-mission (task +
 payload + requirement, table 3.1) of one mission (:mod:`warp_spacebot.missions`). The world
-frame is the telescope frame of :mod:`warp_spacebot.telescope`.
+frame is the telescope frame of :mod:`warp_spacebot.telescope`. The sub-mission geometry,
+the start distribution, the feasibility bound and the sized actuators live in
+:mod:`warp_spacebot.envs.space_robot_task`.
+
+Two settings (``SpaceRobotConfig()`` and ``SpaceRobotConfig.thesis()``):
+
+* **defaults** (the registry's ``space-robot/<mission>/<sub-mission>``): physically feasible
+  and learnable. Sized actuators (per-joint torques from each joint's load, the form
+  factor's thrusters and table 4.4 wheel, a joint servo that holds the rate and position
+  limits), joint position targets, a 10 Hz policy over RK4 substeps of 0.01 s, episodes of
+  3 times the feasibility bound, shell starts around the target on its collision-free
+  approach side, the relative observation and the progress reward (below).
+* **thesis** (sec. 3.2.4): 200 steps of 0.01 s, joint torques with one 30 N m limit and no
+  servo (exceeding a limit ends the episode), the mission's own start, the 2N + 10
+  observation and the thesis reward. Kept to reproduce the thesis; its relocations cannot
+  be reached in 2 s (the feasibility check is off there).
 
 **State** ``(N, nq + nv)``: ``[q, u]`` of the dynamics core (:mod:`warp_spacebot.sim`): base
 position [m], base quaternion (x, y, z, w), joint angles [rad]; base COM velocity in world
@@ -15,7 +30,31 @@ position [m], base quaternion (x, y, z, w), joint angles [rad]; base COM velocit
 columns belong to the env: it writes the sub-mission's payload there while the payload is
 attached and zeros otherwise, so attaching a payload changes the dynamics.
 
-**Observation** ``"policy"``/``"critic"`` (2N + 10, N = 6 + Nm), float32, thesis layout:
+**Observation** ``"policy"``/``"critic"``, float32. ``observation="relative"`` (default,
+27 + 3 Nm + 2 entries; "moving element" is the end-effector face, or the payload's
+connecting iSSI once the payload is carried; "target" the current requirement's point and
+interface; ``R`` the base rotation):
+
+====================  =========================================================================
+``0:3``               target minus moving element, base frame [m]
+``3:6``               the same divided by ``max(|.|, 0.1 m)`` (unit far away, fine near) [-]
+``6:9``               goal axis of the moving element (minus the target interface's axis),
+                      base frame [-]
+``9:12``              the moving element's axis, base frame [-]
+``12:18``             base attitude: the first two columns of ``R`` (world) [-]
+``18:21``             base COM velocity, base frame [m/s]
+``21:24``             base angular velocity, base frame [rad/s]
+``24:27``             moving element velocity, base frame [m/s]
+``27:27+Nm``          sin(theta_j)
+``27+Nm:27+2Nm``      cos(theta_j)
+``27+2Nm:27+3Nm``     joint rates [rad/s]
+``27+3Nm``            payload attached (0/1)
+``28+3Nm``            grasp phase (0 before the latch, 1 after)
+====================  =========================================================================
+
+Every entry is a smooth function of the state (no Euler angles, no angle wrap), so a small
+attitude change is a small observation change everywhere, pole and +-pi included.
+``observation="thesis"`` is the thesis's 2N + 10 layout (N = 6 + Nm):
 
 ====================  =========================================================================
 ``0:3``               base position x, y, z in world [m]
@@ -30,56 +69,58 @@ attached and zeros otherwise, so attaching a payload changes the dynamics.
 ``2N+9``              payload mass [kg]
 ====================  =========================================================================
 
-The payload entries are zero in sub-missions without payload (table 5.4: relocate, none).
-The sub-mission target is not in the thesis layout; it is offered as the separate group
-``"target"`` (6: target minus the moving element in world [m], target interface axis), off by
-default: ``observe_target=True`` adds it to the observation dict (then name it in the PPO
-config's ``actor_obs_groups``); :meth:`SpaceRobotEnv.target_observation` reads it any time.
-``"design"`` and ``"failure_mask"`` as in the base class.
+The ``"target"`` group (6: target minus moving element in world [m], target interface axis)
+is added with ``observe_target=True``; :meth:`SpaceRobotEnv.target_observation` reads it any
+time. ``"design"`` and ``"failure_mask"`` as in the base class.
 
-**Action** ``(N,)`` per env in [-1, 1] (clipped), one per DOF, scaled by
-:class:`~warp_spacebot.design.ActuatorLimits` (``cfg.actuator_limits``): thrusters (base
-force along the base axes, ``base_force`` [N]), reaction wheels (base torque, ``base_torque``
-[N m]), joint motors (``joint_torque`` [N m]); see :mod:`warp_spacebot.kernels.space_robot`.
+**Action** ``(N, nv)`` in [-1, 1] (clipped): thrusters (base force along the base axes,
+``base_force`` [N]), reaction wheels (base torque, ``base_torque`` [N m]), and per joint,
+by ``action_mode``: ``"joint_position"`` (default) a target angle ``a * joint_target_range``
+[rad], ``"joint_velocity"`` a target rate ``a * joint_rate``, ``"torque"`` (the thesis) a
+torque ``a * joint_torque``; see :mod:`warp_spacebot.kernels.space_robot` for the servo.
 
-**Reward** (sec. 3.2.4, each a named ``@wp.func``, scales in :class:`RewardScales`, per-term
-batch means in ``extras["log"]["/reward/<term>"]``): every step minus the distance [m]
-between the moving element (the end-effector face, or the payload's connecting iSSI once
-the payload is carried) and the target; +1000 on completing the requirement (the episode
-terminates); -30 for exceeding the actuator limits; -30 for any collision; -30 when the time
-limit (200 steps) is reached without completion; at the final step of every episode minus
-the base's linear speed [m/s]. "Exceeding the actuator limits" means here: an arm joint
-leaves its position range ``|theta| > joint_limit`` (170 deg) or its motor's speed rating
-``|theta_dot| > max_joint_rate``. Commands themselves cannot exceed the torque limits (they
-are clipped to [-1, 1] before scaling), so a saturated command is not a violation. Collisions
-and limit violations terminate the episode by default (``terminate_on_*``); with
-termination off they are penalised on every step they last.
+**Reward** (each term a named ``@wp.func``; per-term batch means in
+``extras["log"]["/reward/<term>"]``). ``reward="progress"`` (default,
+:class:`ProgressRewardScales`): the change of a potential of the position error and the
+axis error and of the speed near the target (so its sum over an episode is how much closer
+the robot got, and how much it slowed down on arrival), +100 on
+completion, +50 when a grasp latches, -50 for a collision, -1 per step past a joint's hard
+stop, and a small effort cost. Ending early never pays, the time limit costs nothing beyond
+what was not achieved, zero action beats random action and hovering next to the target
+beats crashing into it (tested). ``reward="thesis"`` (sec. 3.2.4, :class:`RewardScales`):
+every step minus the distance [m] to the target; +1000 on completion; -30 for exceeding the
+actuator limits; -30 for a collision; -30 at the time limit; minus the final base speed.
 
-**Sub-missions** (registry keys; the data is :func:`warp_spacebot.missions.build_missions`):
+**Requirements** (sub-missions, registry keys; data :func:`warp_spacebot.missions.build_missions`):
 
-* ``relocate`` (relocate, none, move within): the arm in its zero pose, the end effector
-  starts at the stand-off of the hub's robot dock, facing the dock, and must come within
-  ``tolerance`` of the stand-off in front of the payload's grasp iSSI.
-* ``grasp`` (grasp + disconnect): table 3.2/3.3: the base sits where the zero-pose arm
-  mates the grasp iSSI and the arm starts in table 3.3's grasp start pose. Phase 0: connect
-  the end-effector iSSI to the grasp iSSI (table A.1: 3 mm, 15 deg, speed below
-  ``speed_tolerance``); the payload is then attached with a momentum-conserving
-  (perfectly inelastic) velocity update ``u+ = D_new^-1 D_old u-``. Phase 1: the
-  sub-mission's own requirement, pull the payload's connecting iSSI more than the disconnect
-  distance (0.1 m) off its port.
-* ``relocate-payload`` (relocate, payload, move within): the payload starts 0.1 m off the
-  port; its connecting iSSI must reach the stand-off of the destination.
-* ``fine-manipulation`` (fine manipulation, payload, connect): from the stand-off, connect the
-  payload's iSSI to the destination within the table A.1 tolerances.
+* ``relocate`` (relocate, none, move within): the end effector must come within
+  ``tolerance`` (0.05 m) of the stand-off in front of the payload's grasp iSSI; by default
+  (``relocate_pose``) also facing it within ``angle_tolerance_deg`` and slower than
+  ``speed_tolerance``, so a grasp can follow.
+* ``grasp`` (grasp + disconnect): phase 0: connect the end-effector iSSI to the grasp iSSI
+  (table A.1: 3 mm, 15 deg, speed below ``speed_tolerance``); the payload is then attached
+  with a momentum-conserving (perfectly inelastic) velocity update ``u+ = D_new^-1 D_old
+  u-``. Phase 1: pull the payload's connecting iSSI more than the disconnect distance
+  (0.1 m) off its port.
+* ``relocate-payload`` (relocate, payload, move within): the payload's connecting iSSI must
+  reach the stand-off of its destination (with the pose, as for ``relocate``).
+* ``fine-manipulation`` (fine manipulation, payload, connect): connect the payload's iSSI to
+  the destination within the table A.1 tolerances.
 
-The robot's start pose is derived from the sub-mission's start condition and the env's own
-design (per env): the base is placed so that the zero-pose arm puts the moving element at
-its start point, facing its interface. ``start_distance`` moves that start point onto the
-line to the target (the mission distances are several metres; with the default 5 N thrusters
-and 2 s episodes a relocation covers about 0.25 m).
+**Starts.** ``start="shell"`` (default): the moving element starts at a random point of a
+shell ``start_radius`` around the first target, in a cone of ``start_cone_deg`` about the
+target interface's axis (its collision-free approach side), in the goal attitude (the one
+the requirement ends in) turned by up to ``start_attitude_deg`` about a random axis, with
+the arm in its zero pose, at rest. The pool of
+such starts is checked collision-free along the straight path to the target when the env is
+built (nominal design), every start pose again at reset for the env's own design. With
+``curriculum`` the shell starts scaled by 0.08 (a grasp 2-3 cm from its iSSI) and grows to
+full size as the success rate rises. ``start="mission"``:
+the mission's start condition (the thesis; table 3.3's arm pose for the grasp) with
+``reset_noise_*``.
 
-Non-finite states (or a speed above 1e4 m/s or rad/s, a blown-up integration) terminate
-the env (its previous state is kept, its reward is 0), are flagged in
+Non-finite states or actions (or a speed above 1e4 m/s or rad/s, a blown-up integration)
+terminate the env (its previous state is kept, its reward is 0), are flagged in
 ``extras["nonfinite"]`` and counted in :attr:`SpaceRobotEnv.nonfinite_count`; the adapters
 reset it like any finished env; the other envs are untouched.
 """
@@ -89,7 +130,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -102,30 +143,49 @@ from warp_spacebot import telescope as tel
 from warp_spacebot.autograd import taped
 from warp_spacebot.design import ActuatorLimits, RobotDesign
 from warp_spacebot.envs.base import BatchedEnv, EnvConfig, _is_finite_number, check_field
+from warp_spacebot.envs.space_robot_task import (
+    START_DEFAULTS,
+    SUB_MISSION_KEYS,
+    FeasibilityBound,
+    StartSpec,
+    build_task,
+    default_actuator_limits,
+    episode_steps,
+    feasibility_bound,
+    obstacle_bound,
+    random_rotations,
+    shell_radii,
+    start_directions,
+)
 from warp_spacebot.kernels import space_robot as K
-from warp_spacebot.missions import Requirement, Task, build_missions, table_3_3_poses
 from warp_spacebot.missions.designs import TADAH_FINAL
 from warp_spacebot.missions.missions import ISSI_ANGLE_TOLERANCE_DEG, ISSI_AXIAL_TOLERANCE
 from warp_spacebot.sim import DesignLayout, SpaceRobotSim
+from warp_spacebot.torch_reference import quat_to_matrix
 
 __all__ = [
     "SUB_MISSION_KEYS",
     "RewardScales",
+    "ProgressRewardScales",
     "SpaceRobotConfig",
     "SpaceRobotEnv",
+    "THESIS_SETTINGS",
     "MissionRunner",
     "MissionReport",
     "default_design",
     "task_name",
 ]
 
-#: Registry key -> index of the sub-mission in every mission (table 5.4 order).
-SUB_MISSION_KEYS: dict[str, int] = {
-    "relocate": 0, "grasp": 1, "relocate-payload": 2, "fine-manipulation": 3,
-}
 _EVENTS = ("success", "collision", "actuator_limit", "time_limit", "nonfinite")
-#: End-effector frame in the frame of the interface it mates (x_ee = -z, y_ee = y, z_ee = x).
-_MATE = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+OBSERVATIONS = ("relative", "thesis")
+REWARDS = ("progress", "thesis")
+STARTS = ("shell", "mission")
+#: Episodes per curriculum decision, the success rate that widens the shell [-], the number of
+#: widenings, and the shell's scale at the first level [-] (a grasp then starts 2-3 cm from
+#: its iSSI, a relocation 4-24 cm from its stand-off).
+CURRICULUM_WINDOW, CURRICULUM_THRESHOLD, CURRICULUM_STEPS, CURRICULUM_FIRST = 128, 0.7, 5, 0.08
+#: Start candidates drawn and checked when the env is built.
+START_POOL_SIZE = 2048
 
 
 def task_name(mission: str, sub_mission: str) -> str:
@@ -149,7 +209,7 @@ def default_design(mission: str = "inner_bp", nm: int = 5) -> RobotDesign:
 
 @dataclass(frozen=True)
 class RewardScales:
-    """Scales of the reward terms of sec. 3.2.4 (the thesis values are the defaults)."""
+    """Scales of the thesis reward terms of sec. 3.2.4 (the thesis values are the defaults)."""
 
     distance: float = 1.0
     """Per step, times the distance [m] to the target (negative reward)."""
@@ -165,16 +225,73 @@ class RewardScales:
     """At the final step, times the base speed [m/s] (negative reward)."""
 
     def as_array(self) -> np.ndarray:
-        """The scales in :data:`warp_spacebot.kernels.space_robot.REWARD_TERMS` order."""
-        return np.array([getattr(self, n) for n in K.REWARD_TERMS], dtype=np.float32)
+        """The scales in :data:`warp_spacebot.kernels.space_robot.REWARD_TERMS` order, padded
+        to the kernel's term count."""
+        out = np.zeros(K.NUM_TERMS, dtype=np.float32)
+        out[:len(K.REWARD_TERMS)] = [getattr(self, n) for n in K.REWARD_TERMS]
+        return out
+
+
+@dataclass(frozen=True)
+class ProgressRewardScales:
+    """Scales of the default (progress) reward (module docstring; ours).
+
+    The failure penalties exceed any sum of per-step costs an episode can collect (effort
+    at most ``effort`` per step, so 10 over 1000 steps), and the potential terms telescope,
+    so no way of ending an episode early beats staying.
+    """
+
+    position: float = 10.0
+    """Per metre of the shaped distance ``psi(d) = d + d0 ln(1 + d / d0)`` gained [1/m]."""
+    orientation: float = 2.0
+    """Per radian of axis error gained [1/rad] (sub-missions whose requirement has an axis)."""
+    slow_down: float = 10.0
+    """Per m/s of near-target speed ``|v| exp(-d / slow_scale)`` given up [s/m] (the same
+    sub-missions: they must also arrive slowly)."""
+    completion: float = 100.0
+    """On completing the requirement."""
+    latch: float = 50.0
+    """When a grasp's end effector connects to the payload (phase 0 -> 1)."""
+    collision: float = 50.0
+    """Penalty for a collision (the episode ends)."""
+    actuator_limit: float = 1.0
+    """Penalty per step with a joint past its hard stop (``limit_margin`` past a limit)."""
+    effort: float = 0.01
+    """Per step, times the mean squared command [-] (negative reward)."""
+    log_scale: float = 0.02
+    """``d0`` of the shaped distance [m]: the potential steepens within about d0."""
+    slow_scale: float = 0.2
+    """``d_v`` of the speed potential [m]: it counts within about d_v of the target."""
+
+    def as_array(self) -> np.ndarray:
+        """The scales in :data:`~warp_spacebot.kernels.space_robot.PROGRESS_TERMS` order."""
+        return np.array([self.position, self.orientation, self.slow_down, self.completion,
+                         self.latch, self.collision, self.actuator_limit, self.effort],
+                        dtype=np.float32)
+
+
+#: The fields :meth:`SpaceRobotConfig.thesis` sets (sec. 3.2.4): 200 steps of 0.01 s, joint
+#: torques with the single 30 N m limit and no servo, the thesis's events (a joint past its
+#: position or rate limit ends the episode), the mission's start, the 2N + 10 observation and
+#: the thesis reward; its relocations cannot be reached in 2 s, so no feasibility check.
+THESIS_SETTINGS: dict[str, Any] = dict(
+    max_episode_steps=200, substeps=1, action_mode="torque",
+    actuator_limits=ActuatorLimits.thesis(), limit_margin=0.0, relocate_pose=False,
+    terminate_on_actuator_limit=True, rate_limit_event=True, observation="thesis",
+    reward="thesis", start="mission", check_feasibility=False)
+
+_SUB_NAMES = {"relocate_to_payload": "relocate", "grasp_payload": "grasp",
+              "relocate_payload": "relocate-payload", "connect_payload": "fine-manipulation"}
 
 
 @dataclass(frozen=True, kw_only=True)
 class SpaceRobotConfig(EnvConfig):
-    """One sub-mission of one mission; defaults are the thesis's (sec. 3.2.4)."""
+    """One sub-mission of one mission; defaults feasible and learnable (module docstring),
+    :meth:`thesis` for the thesis's settings."""
 
-    max_episode_steps: int = 200
-    """Time limit [steps] (sec. 3.2.4: 200 steps of 0.01 s)."""
+    max_episode_steps: int | None = None
+    """Time limit [steps]; ``None``: ``EPISODE_MARGIN`` (3) times the feasibility bound,
+    at least 10 s (:func:`~warp_spacebot.envs.space_robot_task.episode_steps`)."""
 
     mission: str = "inner_bp"
     """``"inner_bp"``, ``"outer_bp"`` or ``"pm"`` (hyphens allowed)."""
@@ -191,17 +308,26 @@ class SpaceRobotConfig(EnvConfig):
     dt: float = 0.01
     """RK4 integration step [s]."""
 
-    substeps: int = 1
-    """RK4 steps per env step (control period ``substeps * dt``); the thesis uses 1."""
+    substeps: int = 10
+    """RK4 steps per env step: the control period is ``substeps * dt`` (0.1 s; thesis 1)."""
 
-    actuator_limits: ActuatorLimits = field(default_factory=ActuatorLimits)
-    """Thruster force [N], reaction-wheel torque [N m], joint torque [N m] at |a| = 1."""
+    action_mode: str = "joint_position"
+    """Joint commands: ``"joint_position"``, ``"joint_velocity"`` or ``"torque"``
+    (:data:`~warp_spacebot.kernels.space_robot.ACTION_MODES`); base commands are forces and
+    torques in every mode."""
 
-    joint_limit: float = math.radians(170.0)
-    """Arm joint position limit [rad] (the design's documented default)."""
+    joint_target_range: float = math.pi / 2
+    """Joint position target at ``|a| = 1`` [rad] (``"joint_position"``; 0 is the zero pose)."""
 
-    max_joint_rate: float = 2.0
-    """Arm joint speed rating [rad/s] (ours; the thesis gives none)."""
+    actuator_limits: ActuatorLimits | None = None
+    """Actuators; ``None``: :func:`~warp_spacebot.envs.space_robot_task.default_actuator_limits`
+    of the mission's Ta-DAH robot with this joint count, whatever ``design`` is (the hardware
+    does not change with the design rows ORCHID and HARL draw; size it for another robot with
+    ``default_actuator_limits(design, mission)``)."""
+
+    limit_margin: float = 0.02
+    """A joint counts as past its hard stop beyond ``(1 + limit_margin)`` times its position
+    or rate limit [-] (the servo keeps it inside; 0 in the thesis settings)."""
 
     link_radius: float = 0.025
     """Link capsule radius [m] (the link tube's outer radius)."""
@@ -213,32 +339,73 @@ class SpaceRobotConfig(EnvConfig):
     """iSSI connection: distance between the interface centres [m] (table A.1: 3 mm)."""
 
     angle_tolerance_deg: float = ISSI_ANGLE_TOLERANCE_DEG
-    """iSSI connection: angle between the axes [deg] (table A.1: 15 deg)."""
+    """iSSI connection (and relocation pose): angle between the axes [deg] (table A.1: 15)."""
 
     speed_tolerance: float = 0.05
-    """iSSI connection: largest speed of the moving interface [m/s] (ours)."""
+    """iSSI connection (and relocation pose): largest speed of the moving element [m/s]
+    (ours)."""
+
+    relocate_pose: bool = True
+    """Relocations also require facing the target and ``speed_tolerance`` (module docstring)."""
 
     terminate_on_collision: bool = True
     """End the episode on a collision."""
 
-    terminate_on_actuator_limit: bool = True
-    """End the episode when the actuator limits are exceeded."""
+    terminate_on_actuator_limit: bool = False
+    """End the episode when a joint passes its hard stop (the thesis settings do)."""
 
-    reward: RewardScales = field(default_factory=RewardScales)
-    """Reward scales."""
+    rate_limit_event: bool = False
+    """A joint faster than ``(1 + limit_margin)`` times its rate limit also counts as
+    exceeding the actuator limits (the thesis settings; by default only the position hard
+    stop does, the servo holds the rate)."""
 
-    start_distance: float | None = None
-    """Start the moving element this far [m] from the target on the line to the mission's
-    start point (not for ``grasp``); ``None``: the mission's start point."""
+    observation: str = "relative"
+    """``"relative"`` or ``"thesis"`` (module docstring)."""
+
+    reward: str = "progress"
+    """``"progress"`` or ``"thesis"`` (module docstring)."""
+
+    thesis_reward: RewardScales = field(default_factory=RewardScales)
+    """Scales of ``reward="thesis"``."""
+
+    progress_reward: ProgressRewardScales = field(default_factory=ProgressRewardScales)
+    """Scales of ``reward="progress"``."""
+
+    start: str = "shell"
+    """``"shell"`` or ``"mission"`` (module docstring)."""
+
+    start_radius: tuple[float, float] | None = None
+    """Shell radius ``(r_min, r_max)`` [m]; ``None``: :data:`START_DEFAULTS`."""
+
+    start_cone_deg: float | None = None
+    """Half-angle of the shell's approach cone [deg]; ``None``: :data:`START_DEFAULTS`."""
+
+    start_attitude_deg: float | None = None
+    """Largest random start rotation [deg]; ``None``: :data:`START_DEFAULTS`."""
+
+    curriculum: bool = False
+    """Start on a shell scaled by 0.08 and grow it to ``start_radius`` in 5 steps, one each
+    time the success rate over 128 episodes reaches 0.7 (logged as ``/curriculum/radius``,
+    the largest start radius drawn now)."""
 
     reset_noise_position: float = 0.01
-    """Uniform noise on the base start position per axis [m]."""
+    """``start="mission"``: uniform noise on the base start position per axis [m]."""
 
     reset_noise_joint: float = 0.01
-    """Uniform noise on the start joint angles [rad]."""
+    """``start="mission"``: uniform noise on the start joint angles [rad]."""
 
     observe_target: bool = False
-    """Add the ``"target"`` observation group (not in the thesis layout, module docstring)."""
+    """Add the ``"target"`` observation group (module docstring)."""
+
+    check_feasibility: bool = True
+    """Raise ``ValueError`` when the episode is shorter than the feasibility bound (turn off
+    for experiments that want an infeasible task)."""
+
+    @classmethod
+    def thesis(cls, **overrides: Any) -> SpaceRobotConfig:
+        """The thesis's settings (sec. 3.2.4, :data:`THESIS_SETTINGS`); ``overrides`` replace
+        fields."""
+        return cls(**{**THESIS_SETTINGS, **overrides})
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -246,11 +413,9 @@ class SpaceRobotConfig(EnvConfig):
 
         mission = str(self.mission).replace("-", "_")
         check_field(self, "mission", mission in MISSION_NAMES, f"one of {MISSION_NAMES}")
-        names = {"relocate_to_payload": "relocate", "grasp_payload": "grasp",
-                 "relocate_payload": "relocate-payload", "connect_payload": "fine-manipulation"}
-        sub = names.get(self.sub_mission, self.sub_mission)
+        sub = _SUB_NAMES.get(self.sub_mission, self.sub_mission)
         check_field(self, "sub_mission", sub in SUB_MISSION_KEYS,
-                    f"one of {tuple(SUB_MISSION_KEYS)} (or {tuple(names)})")
+                    f"one of {tuple(SUB_MISSION_KEYS)} (or {tuple(_SUB_NAMES)})")
         object.__setattr__(self, "mission", mission)
         object.__setattr__(self, "sub_mission", sub)
         check_field(self, "design", self.design is None or isinstance(self.design, RobotDesign),
@@ -263,31 +428,61 @@ class SpaceRobotConfig(EnvConfig):
         else:
             check_field(self, "nm", self.nm is None or self.nm == self.design.nm,
                         f"None or the joint count of design ({self.design.nm})")
-        for name in ("dt", "joint_limit", "max_joint_rate", "link_radius", "axial_tolerance",
-                     "angle_tolerance_deg", "speed_tolerance"):
+        for name in ("dt", "link_radius", "axial_tolerance", "angle_tolerance_deg",
+                     "speed_tolerance", "joint_target_range"):
             v = getattr(self, name)
             check_field(self, name, _is_finite_number(v) and v > 0, "a finite number > 0")
         check_field(self, "angle_tolerance_deg", self.angle_tolerance_deg < 180, "< 180")
-        check_field(self, "substeps", isinstance(self.substeps, int) and self.substeps >= 1,
-                    "an int >= 1")
-        for name in ("reset_noise_position", "reset_noise_joint"):
+        check_field(self, "substeps", isinstance(self.substeps, int)
+                    and not isinstance(self.substeps, bool) and self.substeps >= 1, "an int >= 1")
+        for name in ("reset_noise_position", "reset_noise_joint", "limit_margin"):
             v = getattr(self, name)
             check_field(self, name, _is_finite_number(v) and v >= 0, "a finite number >= 0")
-        for name in ("tolerance", "start_distance"):
+        check_field(self, "tolerance", self.tolerance is None
+                    or (_is_finite_number(self.tolerance) and self.tolerance > 0),
+                    "None or a finite number > 0")
+        check_field(self, "action_mode", self.action_mode in K.ACTION_MODES,
+                    f"one of {tuple(K.ACTION_MODES)}")
+        check_field(self, "observation", self.observation in OBSERVATIONS,
+                    f"one of {OBSERVATIONS}")
+        check_field(self, "reward", self.reward in REWARDS, f"one of {REWARDS}")
+        check_field(self, "start", self.start in STARTS, f"one of {STARTS}")
+        r = self.start_radius
+        if r is not None:
+            if isinstance(r, (int, float)) and not isinstance(r, bool):
+                r = (float(r), float(r))
+                object.__setattr__(self, "start_radius", r)
+            check_field(self, "start_radius", isinstance(r, tuple) and len(r) == 2
+                        and all(_is_finite_number(x) and x > 0 for x in r) and r[0] <= r[1],
+                        "None, a radius > 0 or (r_min, r_max) with 0 < r_min <= r_max [m]")
+        for name, hi in (("start_cone_deg", 90.0), ("start_attitude_deg", 180.0)):
             v = getattr(self, name)
-            check_field(self, name, v is None or (_is_finite_number(v) and v > 0),
-                        "None or a finite number > 0")
-        check_field(self, "start_distance", self.start_distance is None or sub != "grasp",
-                    "None for the grasp sub-mission (its start is the table 3.3 arm pose)")
-        for name in ("terminate_on_collision", "terminate_on_actuator_limit", "observe_target"):
+            check_field(self, name, v is None or (_is_finite_number(v) and 0 <= v <= hi),
+                        f"None or a number in [0, {hi:g}] [deg]")
+        for name in ("terminate_on_collision", "terminate_on_actuator_limit", "rate_limit_event",
+                     "observe_target",
+                     "relocate_pose", "curriculum", "check_feasibility"):
             check_field(self, name, isinstance(getattr(self, name), bool), "True or False")
-        check_field(self, "actuator_limits", isinstance(self.actuator_limits, ActuatorLimits),
-                    "an ActuatorLimits")
-        check_field(self, "reward", isinstance(self.reward, RewardScales), "a RewardScales")
-        for f in dataclasses.fields(RewardScales):
-            v = getattr(self.reward, f.name)
-            check_field(self, "reward", _is_finite_number(v) and v >= 0,
-                        f"finite scales >= 0 (got {f.name}={v!r})")
+        check_field(self, "curriculum", not self.curriculum or self.start == "shell",
+                    "False unless start='shell' (the curriculum grows the shell radius)")
+        check_field(self, "actuator_limits", self.actuator_limits is None
+                    or isinstance(self.actuator_limits, ActuatorLimits),
+                    "None or an ActuatorLimits")
+        for name, cls in (("thesis_reward", RewardScales),
+                          ("progress_reward", ProgressRewardScales)):
+            scales = getattr(self, name)
+            check_field(self, name, isinstance(scales, cls), f"a {cls.__name__}")
+            for f in dataclasses.fields(cls):
+                v = getattr(scales, f.name)
+                check_field(self, name, _is_finite_number(v) and v >= 0,
+                            f"finite scales >= 0 (got {f.name}={v!r})")
+        check_field(self, "progress_reward", self.progress_reward.log_scale > 0
+                    and self.progress_reward.slow_scale > 0, "log_scale > 0 and slow_scale > 0")
+
+    @property
+    def control_period(self) -> float:
+        """Seconds per env step: ``substeps * dt``."""
+        return self.substeps * self.dt
 
     def resolved_design(self) -> RobotDesign:
         """``design`` or the mission's default design with ``nm`` joints (default 5)."""
@@ -295,173 +490,21 @@ class SpaceRobotConfig(EnvConfig):
             return self.design
         return default_design(self.mission, 5 if self.nm is None else self.nm)
 
+    def resolved_actuators(self) -> ActuatorLimits:
+        """``actuator_limits`` or the sized defaults of the mission's Ta-DAH robot."""
+        if self.actuator_limits is not None:
+            return self.actuator_limits
+        return default_actuator_limits(default_design(self.mission, self.resolved_design().nm),
+                                       self.mission)
 
-def _unit(v) -> np.ndarray:
-    v = np.asarray(v, dtype=np.float64)
-    return v / np.linalg.norm(v)
-
-
-def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Smallest rotation taking unit vector ``a`` onto unit vector ``b`` (3, 3)."""
-    v, c = np.cross(a, b), float(a @ b)
-    if c < -1.0 + 1e-12:  # opposite: half turn about any perpendicular axis
-        p = np.cross(a, [1.0, 0.0, 0.0])
-        p = p if np.linalg.norm(p) > 1e-6 else np.cross(a, [0.0, 1.0, 0.0])
-        p = _unit(p)
-        return 2.0 * np.outer(p, p) - np.eye(3)
-    s = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + s + s @ s / (1.0 + c)
-
-
-def _cargo_points(part: tel.Part) -> np.ndarray:
-    """World points (P, 3) whose bounding box is the stowed cargo's collision box.
-
-    A BP bundle is its box. A PM sub-assembly is its mirror plates only (front face to plate
-    rear): the space between the plates and the back-plane mating plane holds just the thin
-    support columns, and that is where the grasp iSSI sits and the end effector reaches."""
-    if part.kind == "bp_module_stowed":
-        h = 0.5 * np.asarray(tel.BP_STOWED_SIZE_OURS)
-        corners = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)]) * h
-        return part.to_world(corners)
-    n = 3 if part.kind == "pm_subassembly_3" else 4
-    lay = tel.subassembly_local_layout(n)
-    hexv = tel.hexagon_vertices(tel.SEGMENT_FLAT_TO_FLAT, lay["segment_angle"])
-    pts = [np.r_[c[:2] + v, z] for c in lay["segments"] for v in hexv
-           for z in (tel.Z_PM, tel.Z_SEGMENT_REAR)]
-    return part.to_world(np.asarray(pts))
-
-
-@dataclass(frozen=True)
-class _Task:
-    """Everything the kernels and the reset need about one sub-mission (numpy, float64)."""
-
-    fp: np.ndarray
-    ip: np.ndarray
-    anchor_rot: np.ndarray  # ee orientation at the start (3, 3)
-    anchor_point: np.ndarray  # where the moving element starts (3,)
-    anchor_offset: np.ndarray  # moving element in the ee frame (3,)
-    start_joints: np.ndarray  # (Nm,)
-    attached: bool
-    payload_mass: float
-    payload_size: tuple[float, float, float]
-    obstacles: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]
-
-
-def _build_task(cfg: SpaceRobotConfig, design: RobotDesign) -> _Task:
-    telescope = tel.build_telescope()
-    mission = build_missions(telescope)[cfg.mission]
-    k = SUB_MISSION_KEYS[cfg.sub_mission]
-    subs = mission.sub_missions
-    sub = subs[k]
-    I = telescope.interfaces  # noqa: E741
-    grasp = I[subs[0].interfaces[1]]
-    conn, port = I[subs[1].interfaces[0]], I[subs[1].interfaces[1]]
-    dest = I[subs[3].interfaces[1]]
-    cargo = telescope.parts[mission.payload_source]
-    spec = subs[1].payload_spec()
-
-    R_stow = tel.quat_to_matrix(grasp.quat) @ _MATE  # ee frame when latched on the grasp iSSI
-    p_stow = np.asarray(grasp.position)
-    c_conn = R_stow.T @ (np.asarray(conn.position) - p_stow)
-    n_conn = R_stow.T @ conn.normal
-    local = (_cargo_points(cargo) - p_stow) @ R_stow
-    box_c, box_h = 0.5 * (local.max(0) + local.min(0)), 0.5 * (local.max(0) - local.min(0))
-
-    tol = cfg.tolerance if cfg.tolerance is not None else sub.tolerance
-    fp = np.zeros(K.NUM_FLOAT_PARAMS)
-    ip = np.zeros(K.NUM_INT_PARAMS, dtype=np.int32)
-    put = lambda i, v: fp.__setitem__(slice(i, i + len(v)), v)  # noqa: E731
-    put(K.P_TARGET, sub.target_position)
-    put(K.P_TARGET_N, sub.target_normal)
-    put(K.P_GRASP, grasp.position)
-    put(K.P_GRASP_N, grasp.normal)
-    put(K.P_PORT, port.position)
-    put(K.P_PORT_N, port.normal)
-    put(K.P_CONN_E, c_conn)
-    put(K.P_CONN_N_E, n_conn)
-    put(K.P_BOX_C, box_c)
-    put(K.P_BOX_H, box_h)
-    put(K.P_STOW_P, p_stow)
-    put(K.P_STOW_Q, tel.quat_from_matrix(R_stow))
-    fp[K.P_TOL] = tol
-    fp[K.P_AXIAL] = cfg.axial_tolerance
-    fp[K.P_COS_ANGLE] = math.cos(math.radians(cfg.angle_tolerance_deg))
-    fp[K.P_SPEED] = cfg.speed_tolerance
-    fp[K.P_LINK_R] = cfg.link_radius
-    fp[K.P_MASS] = spec.mass
-    put(K.P_SIZE, spec.box_size)
-    fp[K.P_JOINT_LIMIT] = cfg.joint_limit
-    fp[K.P_JOINT_RATE] = cfg.max_joint_rate
-    put(K.P_DISC_TARGET, np.asarray(port.position) + (tol + 0.02) * port.normal)
-    ip[K.I_REQUIREMENT] = {Requirement.MOVE_WITHIN: 0, Requirement.CONNECT_ISSI: 1,
-                           Requirement.DISCONNECT_ISSI: 2}[sub.requirement]
-    ip[K.I_GRASP_PHASE] = int(sub.task is Task.GRASP)
-    moving_payload = sub.interfaces[0] != "end_effector"
-    ip[K.I_MOVING] = int(moving_payload)
-    # relocate_to_payload carries nothing (table 5.4); the cargo still sits on its satellite
-    has_payload = sub.payload.value != "none"
-    ip[K.I_HAS_PAYLOAD] = int(has_payload)
-    ip[K.I_TERM_COLLISION] = int(cfg.terminate_on_collision)
-    ip[K.I_TERM_LIMIT] = int(cfg.terminate_on_actuator_limit)
-    ip[K.I_MAX_STEPS] = cfg.max_episode_steps
-
-    # start: moving element, its orientation and the arm pose (module docstring)
-    nm = design.nm
-    start_joints = np.zeros(nm)
-    if sub.task is Task.GRASP:
-        if 5 <= nm <= 7:  # table 3.3 covers 5, 6 and 7 joints; other arms start at zero
-            start_joints = table_3_3_poses(Task.GRASP, nm)[0][6:]
-        anchor_rot, anchor_point, offset = R_stow, p_stow, np.zeros(3)
-    elif k == 3:  # connect: payload iSSI facing the destination
-        anchor_rot = _align(R_stow @ n_conn, -dest.normal) @ R_stow
-        anchor_point, offset = np.asarray(sub.start.moving_position), c_conn
-    elif k == 0:  # waiting at the hub's robot dock: the end effector faces the dock iSSI
-        dock = I[sub.start.end_effector_at]
-        anchor_rot = tel.quat_to_matrix(dock.quat) @ _MATE
-        anchor_point, offset = np.asarray(sub.start.moving_position), np.zeros(3)
-    else:
-        anchor_rot = R_stow
-        anchor_point = np.asarray(sub.start.moving_position)
-        offset = c_conn if moving_payload else np.zeros(3)
-    if cfg.start_distance is not None:
-        target = np.asarray(sub.target_position)
-        anchor_point = target + cfg.start_distance * _unit(anchor_point - target)
-
-    # obstacles near the task: both transport satellites, the hub, the assembled BP modules
-    obstacles = []
-    for part in telescope.parts.values():
-        R = tel.quat_to_matrix(part.quat)
-        if part.kind == "transport_satellite":
-            obstacles.append((0, np.asarray(part.position), R,
-                              0.5 * np.asarray(tel.SATELLITE_SIZE_OURS)))
-        elif part.kind == "hub" or (part.kind == "bp_module"
-                                    and part.id in mission.assembled_before):
-            depth = tel.HUB_DEPTH_OURS if part.kind == "hub" else tel.BP_DEPTH
-            centre = np.asarray(part.position) + R @ np.array([0.0, 0.0, -0.5 * depth])
-            obstacles.append((1, centre, R, np.array([0.5 * tel.BP_FLAT_TO_FLAT, 0.0,
-                                                      0.5 * depth])))
-    # keep those within NEAR_TASK_OURS of the start or the target (the kernels' broad phase
-    # then skips the ones away from each robot at every step)
-    here = np.stack([anchor_point, np.asarray(sub.target_position)])
-    near = [o for o in obstacles
-            if np.min(np.linalg.norm(here - o[1], axis=1)) < NEAR_TASK_OURS + _bound(o)]
-    if len(near) > 31:
-        raise ValueError(f"{len(near)} obstacles near the task: the kernels handle at most 31")
-    return _Task(fp, ip, anchor_rot, anchor_point, offset, np.asarray(start_joints, float),
-                 attached=has_payload and sub.task is not Task.GRASP, payload_mass=spec.mass,
-                 payload_size=tuple(spec.box_size), obstacles=near)
-
-
-#: Obstacles farther than this from a sub-mission's start and target are left out [m] (ours).
-NEAR_TASK_OURS = 8.0
-
-
-def _bound(obstacle) -> float:
-    """Bounding-sphere radius [m] of an obstacle ``(kind, centre, rot, half)``."""
-    kind, _, _, h = obstacle
-    if kind == 0:  # box
-        return float(np.linalg.norm(h))
-    return float(math.hypot(h[0] / math.cos(math.pi / 6), h[2]))  # hexagonal prism
+    def start_spec(self) -> StartSpec:
+        """The shell start of this sub-mission: :data:`START_DEFAULTS` with this config's
+        ``start_radius`` / ``start_cone_deg`` / ``start_attitude_deg`` where given."""
+        d = START_DEFAULTS[self.sub_mission]
+        return StartSpec(self.start_radius or d.radius,
+                         d.cone_deg if self.start_cone_deg is None else self.start_cone_deg,
+                         d.attitude_deg if self.start_attitude_deg is None
+                         else self.start_attitude_deg)
 
 
 class _Call:
@@ -472,6 +515,18 @@ class _Call:
         self.launch = fn
 
 
+def _relative_names(nm: int) -> tuple[str, ...]:
+    xyz = ("x", "y", "z")
+    return (tuple(f"error_{c}" for c in xyz) + tuple(f"error_dir_{c}" for c in xyz)
+            + tuple(f"goal_axis_{c}" for c in xyz) + tuple(f"axis_{c}" for c in xyz)
+            + tuple(f"R{r}{c}" for c in (0, 1) for r in range(3))
+            + tuple(f"v_{c}" for c in xyz) + tuple(f"w_{c}" for c in xyz)
+            + tuple(f"v_moving_{c}" for c in xyz)
+            + tuple(f"sin_theta{j + 1}" for j in range(nm))
+            + tuple(f"cos_theta{j + 1}" for j in range(nm))
+            + tuple(f"dtheta{j + 1}" for j in range(nm)) + ("attached", "phase"))
+
+
 class SpaceRobotEnv(BatchedEnv):
     """Batched free-flying space robot on one assembly sub-mission (module docstring).
 
@@ -479,15 +534,24 @@ class SpaceRobotEnv(BatchedEnv):
         sim: The :class:`~warp_spacebot.sim.SpaceRobotSim` whose kernels and body
             properties the env uses (its own state arrays are not used).
         nm, nq, nv: Joint count and state widths.
+        actuators: The resolved :class:`~warp_spacebot.design.ActuatorLimits`.
+        feasibility: The sub-mission's :class:`~warp_spacebot.envs.space_robot_task.FeasibilityBound`.
+        episode_time: Time limit [s] (``max_episode_length * control period``).
         attached: ``(N,)`` int32 view, 1 where the payload is rigidly attached.
         phase: ``(N,)`` int32 view, 1 once a grasp sub-mission has latched (0 before).
         nonfinite_count: Number of env-steps that produced a non-finite state so far.
+        start_collisions: Reset placements that still collided after the retries so far.
         episode_return: ``(N,)`` float32 return of the running episode.
         completed_returns: Returns of the episodes finished since the last
             :meth:`pop_completed_returns` (a deque of floats, the latest 100 000).
+        episode_ends: The end cause of the last 100 finished episodes, by name of
+            ``("success", "collision", "actuator_limit", "time_limit", "nonfinite")``.
     """
 
     cfg_class = SpaceRobotConfig
+    #: A state entry above this [m, m/s, rad/s] is a blown-up integration (the kernels'
+    #: ``DIVERGED`` on the speeds; ORCHID drops re-simulated steps past it).
+    diverged_speed = 1.0e4
 
     def __init__(self, cfg: SpaceRobotConfig | None = None, **overrides: Any) -> None:
         cfg = SpaceRobotConfig(**overrides) if cfg is None else (
@@ -498,36 +562,57 @@ class SpaceRobotEnv(BatchedEnv):
         self.nm = self.robot_design.nm
         self.nq, self.nv = 7 + self.nm, 6 + self.nm
         self.layout = DesignLayout(self.nm)
+        self.actuators = cfg.resolved_actuators()
+        self._joint = self.actuators.joint_arrays(self.nm, self.robot_design.joint_limits)
+        self.task = build_task(cfg, self.robot_design)
+        self.feasibility: FeasibilityBound = feasibility_bound(cfg, self.robot_design, self.task,
+                                                               self.actuators)
+        if cfg.max_episode_steps is None:
+            cfg = dataclasses.replace(cfg, max_episode_steps=episode_steps(
+                self.feasibility, cfg.control_period))
+            self.task.ip[K.I_MAX_STEPS] = cfg.max_episode_steps
+        self.episode_time = cfg.max_episode_steps * cfg.control_period
+        if cfg.check_feasibility and self.episode_time < self.feasibility.total:
+            raise ValueError(
+                f"SpaceRobotConfig: {cfg.mission}/{cfg.sub_mission} cannot be completed in "
+                f"max_episode_steps={cfg.max_episode_steps} x {cfg.control_period:g} s = "
+                f"{self.episode_time:.1f} s: the feasibility bound is "
+                f"{self.feasibility.describe()}; allowed: at least "
+                f"{math.ceil(self.feasibility.total / cfg.control_period)} steps (or "
+                "check_feasibility=False)")
         n = self.nv
         self.state_names = (
             ("x", "y", "z", "qx", "qy", "qz", "qw") + tuple(f"theta{j + 1}" for j in range(self.nm))
             + ("vx", "vy", "vz", "wx", "wy", "wz") + tuple(f"dtheta{j + 1}" for j in range(self.nm))
         )
         self.design_names = tuple(self.layout.names())
-        self.observation_names = (
-            ("x", "y", "z", "alpha", "beta", "gamma") + self.state_names[7:self.nq]
-            + self.state_names[self.nq:]
-            + ("payload_x", "payload_y", "payload_z", "payload_alpha", "payload_beta",
-               "payload_gamma", "payload_sx", "payload_sy", "payload_sz", "payload_mass")
-        )
-        assert len(self.observation_names) == 2 * n + 10
-        self.reward_terms = K.REWARD_TERMS
-        self.task = _build_task(cfg, self.robot_design)
+        if cfg.observation == "thesis":
+            self.observation_names = (
+                ("x", "y", "z", "alpha", "beta", "gamma") + self.state_names[7:self.nq]
+                + self.state_names[self.nq:]
+                + ("payload_x", "payload_y", "payload_z", "payload_alpha", "payload_beta",
+                   "payload_gamma", "payload_sx", "payload_sy", "payload_sz", "payload_mass"))
+            assert len(self.observation_names) == 2 * n + 10
+        else:
+            self.observation_names = _relative_names(self.nm)
+        self.reward_terms = K.REWARD_TERMS if cfg.reward == "thesis" else K.PROGRESS_TERMS
         self.nonfinite_count = 0
+        self.start_collisions = 0
         self.completed_returns: collections.deque[float] = collections.deque(maxlen=100_000)
+        self.episode_ends: collections.deque[str] = collections.deque(maxlen=100)
+        self._curriculum_level = 0
+        self._curriculum_window: list[bool] = []
         super().__init__(cfg)
 
     # ------------------------------------------------------------------ BatchedEnv hooks
     def _make_spaces(self):
-        n = self.nv
-        obs = gym.spaces.Box(-np.inf, np.inf, (2 * n + 10,), np.float32)
-        act = gym.spaces.Box(-1.0, 1.0, (n,), np.float32)
+        obs = gym.spaces.Box(-np.inf, np.inf, (len(self.observation_names),), np.float32)
+        act = gym.spaces.Box(-1.0, 1.0, (self.nv,), np.float32)
         return obs, act
 
     def default_design(self) -> np.ndarray:
         """The config's design packed in :class:`DesignLayout` order, payload columns 0."""
-        d = self.layout.pack(self.robot_design.replace(payload=type(self.robot_design.payload)()))
-        return d
+        return self.layout.pack(self.robot_design.replace(payload=type(self.robot_design.payload)()))
 
     def initial_state_bounds(self):
         """Unused (resets place the robot from the sub-mission, see the module docstring)."""
@@ -552,43 +637,64 @@ class SpaceRobotEnv(BatchedEnv):
                                  f"in row {row}; allowed: {rule}")
 
     def _build_launches(self) -> None:
-        cfg, n, S = self.cfg, self.num_envs, self.dtype
-        self.sim = SpaceRobotSim(self.robot_design, num_envs=n, device=self.device, dt=cfg.dt,
+        cfg, n, S, dev = self.cfg, self.num_envs, self.dtype, self.device
+        self.sim = SpaceRobotSim(self.robot_design, num_envs=n, device=dev, dt=cfg.dt,
                                  dtype=cfg.dtype)
         self._kin = self.sim.kernels
         self._q_view = wp.from_torch(self._state[:, :self.nq], dtype=S)
         self._u_view = wp.from_torch(self._state[:, self.nq:], dtype=S)
-        self._tau_wp = wp.zeros((n, self.nv), dtype=S, device=self.device)
-        self._qn = wp.zeros((n, self.nq), dtype=S, device=self.device)
-        self._un = wp.zeros((n, self.nv), dtype=S, device=self.device)
-        self._flags = wp.zeros(n, dtype=wp.int32, device=self.device)
+        self._tau_wp = wp.zeros((n, self.nv), dtype=S, device=dev)
+        # ping-pong substep buffers: the env's own state is written back only if finite
+        self._qa, self._ua = wp.zeros((n, self.nq), dtype=S, device=dev), wp.zeros(
+            (n, self.nv), dtype=S, device=dev)
+        self._qb, self._ub = wp.zeros_like(self._qa), wp.zeros_like(self._ua)
+        self._flags_wp, self._flags = self._alloc((n,), wp.int32)
+        self._bad_wp, self._bad = self._alloc((n,), wp.int32)
+        self._arm_inertia_wp, self._arm_inertia = self._alloc((n, self.nm, self.nm), S)
+        self._free_inertia_wp, self._free_inertia = self._alloc((n, self.nm), S)
+        self._accel_wp = wp.zeros((n, self.nm), dtype=S, device=dev)
+        self._mass_matrix = wp.zeros((n, self.nv, self.nv), dtype=S, device=dev)
         tf = wp.types.transformation(S)
-        self._body_pose = wp.zeros((n, self.nm + 1), dtype=tf, device=self.device)
-        self._ee_pose = wp.zeros(n, dtype=tf, device=self.device)
-        self._ee_vel = wp.zeros(n, dtype=wp.types.vector(6, S), device=self.device)
+        self._body_pose = wp.zeros((n, self.nm + 1), dtype=tf, device=dev)
+        self._ee_pose = wp.zeros(n, dtype=tf, device=dev)
+        self._ee_vel = wp.zeros(n, dtype=wp.types.vector(6, S), device=dev)
         self._attached_wp, self.attached = self._alloc((n,), wp.int32)
         self._phase_wp, self.phase = self._alloc((n,), wp.int32)
         self._attach_req_wp, self._attach_req = self._alloc((n,), wp.int32)
         self._truncated_wp, self._truncated_k = self._alloc((n,), wp.bool)
         self._events_wp, self._events = self._alloc((n, len(_EVENTS)), wp.int32)
         self._tobs_wp, self._tobs = self._alloc((n, 6), wp.float32)
+        self._progress_wp, self._progress = self._alloc((n, 3), wp.float32)
+        self._hit_wp, self._hit = self._alloc((n,), wp.int32)
         self._fp = self._const(self.task.fp)
-        self._ip = wp.array(self.task.ip, dtype=wp.int32, device=self.device)
-        self._scales = wp.array(cfg.reward.as_array(), dtype=wp.float32, device=self.device)
-        lim = cfg.actuator_limits
-        self._limits = self._const([lim.base_force, lim.base_torque, lim.joint_torque])
+        self._ip = wp.array(self.task.ip, dtype=wp.int32, device=dev)
+        scales = cfg.thesis_reward if cfg.reward == "thesis" else cfg.progress_reward
+        self._scales = wp.array(scales.as_array(), dtype=wp.float32, device=dev)
+        lim = self.actuators
+        self._base_limits = self._const([lim.base_force, lim.base_torque])
+        self._joint_torque = self._const(self._joint["torque"])
+        self._joint_rate = self._const(self._joint["rate"])
+        self._joint_limit = self._const(self._joint["limit"])
+        self._target_range = self._const(np.full(self.nm, cfg.joint_target_range))
+        self._servo_params = self._const([lim.servo_bandwidth, lim.servo_damping,
+                                          max(lim.rate_time_constant, cfg.dt),
+                                          lim.brake_fraction])
+        self._mode = K.ACTION_MODES[cfg.action_mode]
         v3, m33 = wp.types.vector(3, S), wp.types.matrix((3, 3), S)
         obs = self.task.obstacles
-        self._obs_kind = wp.array([o[0] for o in obs], dtype=wp.int32, device=self.device)
-        self._obs_pos = wp.array([o[1] for o in obs], dtype=v3, device=self.device)
-        self._obs_rot = wp.array([o[2] for o in obs], dtype=m33, device=self.device)
-        self._obs_half = wp.array([o[3] for o in obs], dtype=v3, device=self.device)
-        self._obs_bound = wp.array([_bound(o) for o in obs], dtype=S, device=self.device)
+        self._obstacles = [
+            wp.array([o[0] for o in obs], dtype=wp.int32, device=dev),
+            wp.array([o[1] for o in obs], dtype=v3, device=dev),
+            wp.array([o[2] for o in obs], dtype=m33, device=dev),
+            wp.array([o[3] for o in obs], dtype=v3, device=dev),
+            wp.array([obstacle_bound(o) for o in obs], dtype=S, device=dev),
+        ]
         self._steps_wp = wp.from_torch(self.episode_length_buf, dtype=wp.int64)
-        self.episode_return = torch.zeros(n, dtype=torch.float32, device=self.device)
+        self.episode_return = torch.zeros(n, dtype=torch.float32, device=dev)
         self._gen = torch.Generator(device="cpu")
         self._design_dirty = True
         self._observe_cmd = _Call(self._observe)
+        self._pool = self._start_pool() if cfg.start == "shell" else None
 
     # ------------------------------------------------------------------ internals
     def _bodies(self) -> list[wp.array]:
@@ -620,10 +726,36 @@ class SpaceRobotEnv(BatchedEnv):
         wp.launch(K.observe, dim=self.num_envs,
                   inputs=[self._q_view, self._u_view, self._ee_pose, self._ee_vel,
                           self._attached_wp, self._phase_wp, self._fp, self._ip, self.nm],
-                  outputs=[self._obs_wp, self._tobs_wp], device=self.device)
+                  outputs=[self._obs_wp, self._tobs_wp, self._progress_wp], device=self.device)
+
+    def _servo_inertia(self, q: wp.array, props: list[wp.array], arm: wp.array,
+                       free: wp.array) -> None:
+        """The joint servo's model for this control step, from ``q`` (B, nq): the arm's
+        inertia with the base free into ``arm`` (B, Nm, Nm) (a kernel, differentiable on a
+        tape), and each joint's inertia with everything else free,
+        ``1 / (arm^-1)_jj``, into ``free`` (B, Nm) [kg m^2] (torque mode's rate window; not
+        differentiated)."""
+        b, rg = q.shape[0], q.requires_grad or props[0].requires_grad
+        D = self._mass_matrix if (b == self.num_envs and not rg) else wp.zeros(
+            (b, self.nv, self.nv), dtype=self.dtype, device=self.device, requires_grad=rg)
+        wp.launch(self._kin.mass_matrix_kernel, dim=b, inputs=[q, *props[:4]], outputs=[D],
+                  device=self.device)
+        wp.launch(K.arm_inertia, dim=(b, self.nm, self.nm), inputs=[D], outputs=[arm],
+                  device=self.device)
+        m = wp.to_torch(arm).detach()
+        torch.reciprocal(torch.diagonal(torch.linalg.inv(m), dim1=1, dim2=2),
+                         out=wp.to_torch(free))
+
+    def _actuate(self, q: wp.array, u: wp.array, action: wp.array, arm: wp.array,
+                 free: wp.array, accel: wp.array, tau: wp.array) -> None:
+        wp.launch(K.actuate, dim=q.shape[0],
+                  inputs=[q, u, action, arm, free, self._base_limits, self._joint_torque,
+                          self._joint_rate, self._joint_limit, self._target_range,
+                          self._servo_params, self._mode, int(self.actuators.servo), self.nm],
+                  outputs=[accel, tau], device=self.device)
 
     def seed(self, seed: int) -> None:
-        """Re-seed the Warp RNG streams (design sampling) and the reset-noise generator."""
+        """Re-seed the Warp RNG streams (design sampling) and the reset generator."""
         super().seed(seed)
         if hasattr(self, "_gen"):
             self._gen.manual_seed(int(seed))
@@ -647,32 +779,148 @@ class SpaceRobotEnv(BatchedEnv):
             self._design[ids.unsqueeze(1), cols] = vals  # the body properties are recomputed
             self._design_dirty = True
 
+    # ------------------------------------------------------------------ starts
+    def _start_pool(self) -> dict[str, torch.Tensor]:
+        """Shell starts (moving element point, attitude, radius) whose zero-pose robot of
+        the nominal design is clear of every obstacle at the start and at 1/3 and 2/3 of
+        the straight way to the target."""
+        spec, t = self.cfg.start_spec(), self.task
+        gen = np.random.default_rng(self.cfg.seed + 7919)
+        m = START_POOL_SIZE
+        lo, hi = spec.radius
+        radius = shell_radii(gen, m, (lo * CURRICULUM_FIRST, hi) if self.cfg.curriculum
+                             else spec.radius)
+        points = t.shell_centre + radius[:, None] * start_directions(gen, m, t.approach_axis,
+                                                                     spec.cone_deg)
+        rots = random_rotations(gen, m, math.radians(spec.attitude_deg)) @ t.goal_rot
+        nominal = self.robot_design.with_payload(t.payload_mass, t.payload_size) \
+            if t.attached else self.robot_design.replace(payload=type(self.robot_design.payload)())
+        check = SpaceRobotSim(nominal, num_envs=m, device=self.device, dtype=self.cfg.dtype)
+        row = torch.as_tensor(self.layout.pack(nominal), dtype=torch.float64)
+        ok = np.ones(m, dtype=bool)
+        for frac in (0.0, 1.0 / 3.0, 2.0 / 3.0):
+            p = points + frac * (t.shell_centre - points)
+            q = self._placements(torch.as_tensor(p), torch.as_tensor(rots), row.expand(m, -1))
+            ok &= self._collisions(q, check, row.expand(m, -1)).cpu().numpy() == 0
+        if not ok.any():
+            raise ValueError(f"SpaceRobotConfig: no collision-free shell start for "
+                             f"{self.cfg.mission}/{self.cfg.sub_mission} with {spec}; allowed: a "
+                             "start_radius / start_cone_deg with a clear approach")
+        keep = np.nonzero(ok)[0]
+        return {"point": torch.as_tensor(points[keep]), "rot": torch.as_tensor(rots[keep]),
+                "radius": torch.as_tensor(radius[keep]), "rejected": int(m - keep.size)}
+
+    def _placements(self, points: torch.Tensor, rots: torch.Tensor,
+                    design: torch.Tensor) -> torch.Tensor:
+        """Base poses (M, nq) [position, quaternion, zero joints] that put the zero-pose
+        arm's moving element at ``points`` (M, 3) with end-effector attitude ``rots``."""
+        t, lay, dt = self.task, self.layout, torch.float64
+        d = design.to("cpu", dt)
+        reach = (0.5 * d[:, 0] + d[:, lay.link_lengths].sum(1)
+                 + self.robot_design.end_effector.height)
+        off = torch.as_tensor(t.anchor_offset, dtype=dt)
+        ee = points.to(dt) - rots.to(dt) @ off
+        base = ee - reach.unsqueeze(1) * rots[:, :, 0].to(dt)
+        quat = torch.as_tensor(np.stack([tel.quat_from_matrix(r) for r in rots.numpy()]),
+                               dtype=dt)
+        return torch.cat([base, quat, torch.zeros((len(points), self.nm), dtype=dt)], dim=1)
+
+    def _collisions(self, q: torch.Tensor, sim: SpaceRobotSim, design: torch.Tensor,
+                    attached: torch.Tensor | None = None) -> torch.Tensor:
+        """Collision flag (M,) int32 of the poses ``q`` (M, nq) of ``sim``'s robots."""
+        m, S, dev = q.shape[0], self.dtype, self.device
+        tf = wp.types.transformation(S)
+        qa = wp.from_torch(q.to(dev, self.torch_dtype).contiguous(), dtype=S)
+        ua = wp.zeros((m, self.nv), dtype=S, device=dev)
+        poses = wp.zeros((m, self.nm + 1), dtype=tf, device=dev)
+        ee = wp.zeros(m, dtype=tf, device=dev)
+        vel = wp.zeros(m, dtype=wp.types.vector(6, S), device=dev)
+        wp.launch(self._kin.kinematics_kernel, dim=m, inputs=[qa, ua, *sim.body_arrays()],
+                  outputs=[poses, ee, vel], device=dev)
+        if attached is None:
+            attached = torch.full((m,), int(self.task.attached), dtype=torch.int32)
+        hit = wp.zeros(m, dtype=wp.int32, device=dev)
+        fp = self._const(np.r_[self.task.fp[:K.P_REACH], self._reach_of(design),
+                               self.task.fp[K.P_REACH + 1:]])
+        wp.launch(K.pose_collisions, dim=m,
+                  inputs=[poses, ee, wp.from_torch(attached.to(dev).contiguous()),
+                          wp.from_torch(design.to(dev, self.torch_dtype).contiguous(), dtype=S),
+                          fp, self._ip, *self._obstacles, self.nm],
+                  outputs=[hit], device=dev)
+        return wp.to_torch(hit)
+
+    def _reach_of(self, design: torch.Tensor) -> float:
+        lay = self.layout
+        r = (0.5 * torch.linalg.norm(design[:, :3], dim=1) + design[:, lay.link_lengths].sum(1)
+             + self.robot_design.end_effector.height + self.cfg.link_radius)
+        box = self.task.fp[K.P_BOX_C:K.P_BOX_C + 3]
+        half = self.task.fp[K.P_BOX_H:K.P_BOX_H + 3]
+        return float(r.max()) + float(np.linalg.norm(np.abs(box) + half)) + 0.2
+
+    @property
+    def curriculum_scale(self) -> float:
+        """The shell's scale now [-]: 1 without ``curriculum``, else from 0.08 up to 1."""
+        if not self.cfg.curriculum:
+            return 1.0
+        f = self._curriculum_level / CURRICULUM_STEPS
+        return CURRICULUM_FIRST + (1.0 - CURRICULUM_FIRST) * f
+
+    @property
+    def start_radius(self) -> float:
+        """The largest shell radius the resets draw now [m] (grows with ``curriculum``)."""
+        return self.cfg.start_spec().radius[1] * self.curriculum_scale
+
+    def _shell_rows(self, ids: torch.Tensor) -> torch.Tensor:
+        pool = self._pool
+        f = self.curriculum_scale
+        lo, hi = self.cfg.start_spec().radius
+        r = pool["radius"]
+        eligible = ((r <= hi * f + 1e-9) & (r >= lo * f - 1e-9)).nonzero().squeeze(-1)
+        if eligible.numel() == 0:
+            eligible = torch.argmin(pool["radius"]).reshape(1)
+        pick = eligible[torch.randint(eligible.numel(), (ids.numel(),), generator=self._gen)]
+        return self._placements(pool["point"][pick], pool["rot"][pick], self._design[ids])
+
+    def _mission_rows(self, ids: torch.Tensor) -> torch.Tensor:
+        t, cfg, dt, m = self.task, self.cfg, torch.float64, ids.numel()
+        rot = torch.as_tensor(t.anchor_rot, dtype=dt).expand(m, 3, 3)
+        rows = self._placements(torch.as_tensor(t.anchor_point, dtype=dt).expand(m, 3), rot,
+                                self._design[ids])
+        noise = (torch.rand((m, 3 + self.nm), generator=self._gen, dtype=dt) * 2 - 1)
+        rows[:, :3] += noise[:, :3] * cfg.reset_noise_position
+        rows[:, 7:] = torch.as_tensor(t.start_joints, dtype=dt) + noise[:, 3:] * cfg.reset_noise_joint
+        return rows
+
     def _sample_initial_state(self) -> None:
-        """Place the masked envs' robots from the sub-mission start (module docstring)."""
+        """Place the masked envs' robots (module docstring, "Starts"); shell starts that
+        collide for the env's own design are drawn again (up to 10 times)."""
         ids = self._mask.nonzero().squeeze(-1)
         if ids.numel() == 0:
             return
-        t, cfg = self.task, self.cfg
-        if cfg.design_low is not None:
+        t = self.task
+        if self.cfg.design_low is not None:
             self._design_dirty = True
         self.attached[ids] = int(t.attached)
         self.phase[ids] = 0
         self._set_payload_columns(ids, t.attached)
-        m = ids.numel()
-        dt = torch.float64
-        d = self._design[ids].to("cpu", dt)  # the placement maths runs on the host
-        lay = self.layout
-        R = torch.as_tensor(t.anchor_rot, dtype=dt)
-        reach = (0.5 * d[:, 0] + d[:, lay.link_lengths].sum(1)
-                 + self.robot_design.end_effector.height)
-        ee = torch.as_tensor(t.anchor_point - t.anchor_rot @ t.anchor_offset, dtype=dt)
-        base = ee.expand(m, 3) - reach.unsqueeze(1) * R[:, 0]
-        noise = (torch.rand((m, 3 + self.nm), generator=self._gen, dtype=dt) * 2 - 1)
-        base = base + noise[:, :3] * cfg.reset_noise_position
-        joints = torch.as_tensor(t.start_joints, dtype=dt) + noise[:, 3:] * cfg.reset_noise_joint
-        quat = torch.as_tensor(tel.quat_from_matrix(t.anchor_rot), dtype=dt).expand(m, 4)
-        rows = torch.cat([base, quat, joints, torch.zeros((m, self.nv), dtype=dt)], dim=1)
-        self._state[ids] = rows.to(self.device, self.torch_dtype)
+        zeros = torch.zeros((ids.numel(), self.nv), dtype=torch.float64)
+        if self._pool is None:
+            rows = self._mission_rows(ids)
+        else:
+            rows = self._shell_rows(ids)
+            self._bodies()
+            todo = torch.arange(ids.numel())
+            for _ in range(10):
+                full = self._state[:, :self.nq].to("cpu", torch.float64).clone()
+                full[ids[todo]] = rows[todo]
+                hit = self._collisions(full, self.sim, self._design,
+                                       self.attached.cpu())[ids[todo]].bool().cpu()
+                todo = todo[hit]
+                if todo.numel() == 0:
+                    break
+                rows[todo] = self._shell_rows(ids[todo])
+            self.start_collisions += int(todo.numel())
+        self._state[ids] = torch.cat([rows, zeros], dim=1).to(self.device, self.torch_dtype)
         self.episode_return[ids] = 0.0
 
     def _attach(self, ids: torch.Tensor) -> None:
@@ -688,43 +936,71 @@ class SpaceRobotEnv(BatchedEnv):
         self._state[ids, self.nq:] = u_new
         self._observe()
 
+    def _track_episodes(self, done: torch.Tensor, events: torch.Tensor) -> dict[str, float]:
+        """End causes of the finished episodes, the curriculum, and their logs."""
+        if bool(done.any()):
+            ev = events[done]
+            for row in ev.tolist():
+                cause = next((name for name, flag in zip(_EVENTS, row) if flag), "time_limit")
+                if row[0]:
+                    cause = "success"
+                self.episode_ends.append(cause)
+                if self.cfg.curriculum:
+                    self._curriculum_window.append(cause == "success")
+            if self.cfg.curriculum and len(self._curriculum_window) >= CURRICULUM_WINDOW:
+                rate = float(np.mean(self._curriculum_window))
+                if rate >= CURRICULUM_THRESHOLD and self._curriculum_level < CURRICULUM_STEPS:
+                    self._curriculum_level += 1
+                self._curriculum_window.clear()
+        ends = list(self.episode_ends)
+        log = {f"/episode_end/{name}": (ends.count(name) / len(ends) if ends else 0.0)
+               for name in _EVENTS}
+        log["/curriculum/radius"] = self.start_radius
+        return log
+
     # ------------------------------------------------------------------ public API
     def step(self, actions: torch.Tensor):
         """Advance every env by one control step (no reset; the adapters autoreset).
 
         Returns:
             ``(observations, reward (N,) float32, terminated (N,) bool, truncated (N,) bool,
-            extras)``. ``extras["log"]``: per-term means ``"/reward/<term>"``;
-            ``extras["nonfinite"]``: (N,) bool; ``extras["events"]``:
-            (N, 5) bool (success, collision, actuator_limit, time_limit, nonfinite).
+            extras)``. ``extras["log"]``: per-term means ``"/reward/<term>"``, the end causes
+            of the last 100 episodes ``"/episode_end/<cause>"`` and ``"/curriculum/radius"``;
+            ``extras["nonfinite"]``: (N,) bool; ``extras["events"]``: (N, 5) bool (success,
+            collision, actuator_limit, time_limit, nonfinite).
         """
         a = torch.as_tensor(actions, device=self.device)
         if a.shape != (self.num_envs, self.num_actions):
             raise ValueError(f"actions must have shape ({self.num_envs}, {self.num_actions}), "
                              f"got {tuple(a.shape)}")
+        bad_action = ~torch.isfinite(a).all(dim=1)
+        if bool(bad_action.any()):  # flagged below like a blown-up step; others untouched
+            a = torch.where(bad_action.unsqueeze(1), torch.zeros_like(a), a)
         self._action.copy_(a)
         n, dev = self.num_envs, self.device
         bodies = self._bodies()
-        wp.launch(K.actuate, dim=n, inputs=[self._state_wp, self._action_wp, self._limits, self.nv],
-                  outputs=[self._tau_wp], device=dev)
+        self._servo_inertia(self._q_view, bodies, self._arm_inertia_wp, self._free_inertia_wp)
         q, u = self._q_view, self._u_view
+        self._bad.copy_(bad_action.to(torch.int32))
         for s in range(self.cfg.substeps):
+            qn, un = (self._qa, self._ua) if s % 2 == 0 else (self._qb, self._ub)
+            self._actuate(q, u, self._action_wp, self._arm_inertia_wp, self._free_inertia_wp,
+                          self._accel_wp, self._tau_wp)
             wp.launch(self._kin.rk4_step_kernel, dim=n,
                       inputs=[q, u, self._tau_wp, *bodies[:4], self.sim.dt],
-                      outputs=[self._qn, self._un, self._flags], device=dev)
-            if s + 1 < self.cfg.substeps:
-                wp.copy(self._q_view, self._qn)
-                wp.copy(self._u_view, self._un)
-        self._kinematics(self._qn, self._un, bodies)
+                      outputs=[qn, un, self._flags_wp], device=dev)
+            self._bad.bitwise_or_(self._flags)
+            q, u = qn, un
+        self._kinematics(q, u, bodies)
         wp.launch(K.env_post_step, dim=n,
-                  inputs=[self._qn, self._un, self._flags, self._body_pose, self._ee_pose,
-                          self._ee_vel, self._steps_wp, self._design_wp, self._fp, self._ip,
-                          self._scales, self._obs_kind, self._obs_pos, self._obs_rot,
-                          self._obs_half, self._obs_bound, self.nm],
+                  inputs=[q, u, self._bad_wp, self._body_pose, self._ee_pose,
+                          self._ee_vel, self._steps_wp, self._design_wp, self._action_wp,
+                          self._fp, self._ip, self._joint_limit, self._joint_rate, self._scales,
+                          *self._obstacles, self.nm],
                   outputs=[self._q_view, self._u_view, self._attached_wp, self._phase_wp,
-                           self._attach_req_wp, self._obs_wp, self._reward_wp,
-                           self._terminated_wp, self._truncated_wp, self._terms_wp,
-                           self._events_wp, self._tobs_wp], device=dev)
+                           self._attach_req_wp, self._progress_wp, self._obs_wp,
+                           self._reward_wp, self._terminated_wp, self._truncated_wp,
+                           self._terms_wp, self._events_wp, self._tobs_wp], device=dev)
         if bool(self._attach_req.any()):
             self._attach(self._attach_req.nonzero().squeeze(-1))
         self.episode_length_buf += 1
@@ -740,6 +1016,7 @@ class SpaceRobotEnv(BatchedEnv):
             self.episode_return[done] = 0.0
         means = self._terms.mean(dim=0)
         log = {f"/reward/{name}": means[k] for k, name in enumerate(self.reward_terms)}
+        log.update(self._track_episodes(done, events))
         extras = {"log": log, "nonfinite": nonfinite, "events": events.clone()}
         return self.get_observations(), rew, term, trunc, extras
 
@@ -756,6 +1033,30 @@ class SpaceRobotEnv(BatchedEnv):
         [m] (3) and the target interface's axis (3), whether or not it is observed."""
         return self._tobs.clone()
 
+    def task_state(self) -> dict[str, torch.Tensor]:
+        """What a controller that knows the robot and the target may use, all (N, ...) float64
+        world frame: ``moving`` position (3) [m], ``axis`` (3) and ``velocity`` (3) [m/s] of
+        the moving element; ``target`` (3) [m] and ``target_axis`` (3) of the current
+        requirement; ``ee_pose`` (7); ``attached`` / ``phase`` (N,) int."""
+        self._observe()
+        ee = wp.to_torch(self._ee_pose).to(torch.float64)
+        vel = wp.to_torch(self._ee_vel).to(torch.float64)
+        tobs = self._tobs.to(torch.float64)
+        rot = quat_to_matrix(ee[:, 3:])
+        t = self.task
+        payload = torch.full((self.num_envs,), bool(t.ip[K.I_MOVING]))
+        if t.ip[K.I_GRASP_PHASE]:
+            payload &= self.phase.cpu().bool()
+        r = rot @ torch.as_tensor(t.fp[K.P_CONN_E:K.P_CONN_E + 3], dtype=torch.float64)
+        n_pay = rot @ torch.as_tensor(t.fp[K.P_CONN_N_E:K.P_CONN_N_E + 3], dtype=torch.float64)
+        sel = payload.unsqueeze(1)
+        p = ee[:, :3] + torch.where(sel, r, torch.zeros_like(r))
+        axis = torch.where(sel, n_pay, rot[:, :, 0])
+        v = vel[:, 3:] + torch.where(sel, torch.linalg.cross(vel[:, :3], r), torch.zeros_like(r))
+        return {"moving": p, "axis": axis, "velocity": v, "target": p + tobs[:, :3],
+                "target_axis": tobs[:, 3:], "ee_pose": ee, "attached": self.attached.clone(),
+                "phase": self.phase.clone()}
+
     def pop_completed_returns(self) -> list[float]:
         """Returns of the episodes finished since the last call, and forget them."""
         out = list(self.completed_returns)
@@ -763,21 +1064,26 @@ class SpaceRobotEnv(BatchedEnv):
         return out
 
     def _transition_arrays(self, state: wp.array, action: wp.array, design: wp.array):
-        """Differentiable step on fresh arrays: actuators, body properties from ``design``
-        (on the tape), ``substeps`` RK4 steps. The grasp is not part of ``P``: the payload
-        is whatever the ``design`` rows hold."""
+        """Differentiable step on fresh arrays: body properties from ``design`` (on the
+        tape), the joint servo's arm inertia at ``state`` (on the tape), ``substeps`` times
+        actuators + RK4. The grasp is not part of ``P``: the payload is whatever the
+        ``design`` rows hold. Not differentiated: torque mode's rate window (a clip), which
+        scales with the joints' free inertias."""
         b, dev, S = state.shape[0], self.device, self.dtype
         rg = state.requires_grad or action.requires_grad or design.requires_grad
         q = wp.zeros((b, self.nq), dtype=S, device=dev, requires_grad=rg)
         u = wp.zeros((b, self.nv), dtype=S, device=dev, requires_grad=rg)
         wp.launch(K.split_state, dim=(b, self.state_dim), inputs=[state, self.nq],
                   outputs=[q, u], device=dev)
-        tau = wp.zeros((b, self.nv), dtype=S, device=dev, requires_grad=rg)
-        wp.launch(K.actuate, dim=b, inputs=[state, action, self._limits, self.nv], outputs=[tau],
-                  device=dev)
-        bodies = self.sim._compute_bodies(design)
+        bodies = self.sim.compute_bodies(design)
         props = [bodies["mass"], bodies["com"], bodies["inertia"], bodies["joint_offset"]]
+        arm = wp.zeros((b, self.nm, self.nm), dtype=S, device=dev, requires_grad=rg)
+        free = wp.zeros((b, self.nm), dtype=S, device=dev)
+        self._servo_inertia(q, props, arm, free)
         for _ in range(self.cfg.substeps):
+            tau = wp.zeros((b, self.nv), dtype=S, device=dev, requires_grad=rg)
+            accel = wp.zeros((b, self.nm), dtype=S, device=dev, requires_grad=rg)
+            self._actuate(q, u, action, arm, free, accel, tau)
             qn = wp.zeros((b, self.nq), dtype=S, device=dev, requires_grad=rg)
             un = wp.zeros((b, self.nv), dtype=S, device=dev, requires_grad=rg)
             flags = wp.zeros(b, dtype=wp.int32, device=dev)
@@ -844,7 +1150,7 @@ class SpaceRobotEnv(BatchedEnv):
                 (attached as at reset, phase 0).
 
         Returns:
-            ``{"critic": (B, 2N + 10), "target": (B, 6)}`` float32 (the env's ``"critic"``
+            ``{"critic": (B, O), "target": (B, 6)}`` float32 (the env's ``"critic"``
             and ``"target"`` groups; ``"policy"`` is ``"critic"`` with the failure mask).
         """
         b = state.shape[0]
@@ -872,7 +1178,7 @@ class SpaceRobotEnv(BatchedEnv):
             u = wp.zeros((b, self.nv), dtype=S, device=dev, requires_grad=rg)
             wp.launch(K.split_state, dim=(b, self.state_dim), inputs=[s, self.nq],
                       outputs=[q, u], device=dev)
-            bodies = self.sim._compute_bodies(d)
+            bodies = self.sim.compute_bodies(d)
             tf = wp.types.transformation(S)
             poses = wp.zeros((b, self.nm + 1), dtype=tf, device=dev, requires_grad=rg)
             ee = wp.zeros(b, dtype=tf, device=dev, requires_grad=rg)
@@ -883,9 +1189,10 @@ class SpaceRobotEnv(BatchedEnv):
                       outputs=[poses, ee, ee_vel], device=dev)
             obs = wp.zeros((b, self.obs_dim), dtype=wp.float32, device=dev, requires_grad=rg)
             tobs = wp.zeros((b, 6), dtype=wp.float32, device=dev, requires_grad=rg)
+            progress = wp.zeros((b, 3), dtype=wp.float32, device=dev)
             wp.launch(K.observe, dim=b,
                       inputs=[q, u, ee, ee_vel, att, phase, self._fp, self._ip, self.nm],
-                      outputs=[obs, tobs], device=dev)
+                      outputs=[obs, tobs, progress], device=dev)
             return obs, tobs
 
         obs, tobs = taped(fn, state.to(self.torch_dtype).contiguous(),
@@ -912,127 +1219,6 @@ class SpaceRobotEnv(BatchedEnv):
 
 
 # ---------------------------------------------------------------------------------------------
-# Mission runner (hard gating, sec. 5.2.1)
-# ---------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class MissionReport:
-    """Per-sub-mission scores of a mission run, like table 5.4.
-
-    Attributes:
-        mission: Mission name.
-        sub_missions: Registry keys in order.
-        returns: Key -> (episodes,) episode returns.
-        success: Key -> (episodes,) bool, requirement completed.
-    """
-
-    mission: str
-    sub_missions: tuple[str, ...]
-    returns: Mapping[str, np.ndarray]
-    success: Mapping[str, np.ndarray]
-
-    def scores(self) -> dict[str, dict[str, float]]:
-        """Key -> ``{"avg", "max", "success_rate"}`` over the episodes (table 5.4's Avg./Max.)."""
-        return {k: {"avg": float(np.mean(self.returns[k])), "max": float(np.max(self.returns[k])),
-                    "success_rate": float(np.mean(self.success[k]))} for k in self.sub_missions}
-
-    def table(self) -> str:
-        """A plain-text table: one row per sub-mission, Avg. / Max. / success rate."""
-        lines = [f"{self.mission}: {'sub-mission':<20} {'Avg.':>9} {'Max.':>9} {'success':>8}"]
-        for k, s in self.scores().items():
-            lines.append(f"{'':<{len(self.mission) + 2}}{k:<20} {s['avg']:9.1f} {s['max']:9.1f} "
-                         f"{s['success_rate']:8.2f}")
-        return "\n".join(lines)
-
-
-class MissionRunner:
-    """Hard gating (sec. 5.2.1): one policy per sub-mission, run in sequence, the state of
-    each robot carried from one sub-mission into the next.
-
-    Every env of the batch is one robot running the whole mission once: sub-mission k
-    starts from the final state of sub-mission k-1 of the same env (``carry_state``; the
-    first starts from its own start condition) and runs until that env's episode ends.
-
-    Args:
-        mission: Mission name.
-        policies: Registry key -> policy, or a sequence in :data:`SUB_MISSION_KEYS` order. A
-            policy maps the observation dict (groups as :meth:`SpaceRobotEnv.get_observations`)
-            to ``(N, nv)`` actions (e.g. rsl_rl's ``runner.get_inference_policy()``).
-        num_envs: Episodes per sub-mission (robots run in parallel).
-        carry_state: Carry ``(q, u)`` across sub-missions (True) or start each from its own
-            start condition (False).
-        design: ``(num_envs, 8 + Nm)`` or ``(8 + Nm,)`` design rows, the same robot in every
-            sub-mission (``None``: the config's).
-        configs: Key -> the :class:`SpaceRobotConfig` of that sub-mission (its own settings,
-            e.g. a start distance only one sub-mission allows), instead of building them from
-            ``num_envs`` and ``overrides``; each must be of this mission and sub-mission and
-            all must have the same ``num_envs``.
-        **overrides: :class:`SpaceRobotConfig` fields shared by all sub-missions.
-    """
-
-    def __init__(self, mission: str, policies: Mapping[str, Callable] | Sequence[Callable],
-                 num_envs: int = 16, *, carry_state: bool = True, design: Any = None,
-                 configs: Mapping[str, SpaceRobotConfig] | None = None, **overrides: Any):
-        keys = tuple(SUB_MISSION_KEYS)
-        if not isinstance(policies, Mapping):
-            policies = dict(zip(keys, policies))
-        missing = [k for k in keys if k not in policies]
-        if missing:
-            raise ValueError(f"policies is missing sub-missions {missing}; give one per {keys}")
-        self.mission = str(mission).replace("-", "_")
-        self.policies = dict(policies)
-        if configs is None:
-            configs = {k: SpaceRobotConfig(mission=self.mission, sub_mission=k,
-                                           num_envs=num_envs, **overrides) for k in keys}
-        elif overrides:
-            raise ValueError(f"give configs or config overrides, not both (got configs and "
-                             f"{sorted(overrides)})")
-        bad = [k for k in keys if k not in configs or configs[k].mission != self.mission
-               or configs[k].sub_mission != k]
-        if bad:
-            raise ValueError(f"configs must hold this mission's config for every sub-mission "
-                             f"{keys}; wrong or missing: {bad}")
-        if len({configs[k].num_envs for k in keys}) != 1:
-            raise ValueError(f"configs num_envs differ: {[configs[k].num_envs for k in keys]}; "
-                             "allowed: one robot per env through the whole mission")
-        self.envs = {k: SpaceRobotEnv(configs[k]) for k in keys}
-        self.carry_state = carry_state
-        self.design = design
-
-    @torch.inference_mode()
-    def run(self) -> MissionReport:
-        """Run every robot through the mission once; returns the per-sub-mission scores."""
-        carried = None
-        returns, success = {}, {}
-        for key, env in self.envs.items():
-            obs, _ = env.reset(design=self.design)
-            if carried is not None and self.carry_state:
-                env.set_state(carried)
-                obs = env.get_observations()
-            n = env.num_envs
-            done = torch.zeros(n, dtype=torch.bool)
-            ret = torch.zeros(n, dtype=torch.float64)
-            ok = torch.zeros(n, dtype=torch.bool)
-            final = env.state
-            for _ in range(env.max_episode_length):
-                act = self.policies[key](obs)
-                obs, rew, term, trunc, extras = env.step(act)
-                live = ~done
-                ret[live] += rew[live].double()
-                ok[live] |= extras["events"][live, 0]
-                end = live & (term | trunc)
-                final[end] = env.state[end]
-                done |= term | trunc
-                if bool(done.all()):
-                    break
-            final[~done] = env.state[~done]
-            carried = final
-            returns[key], success[key] = ret.numpy(), ok.numpy()
-        return MissionReport(self.mission, tuple(self.envs), returns, success)
-
-
-# ---------------------------------------------------------------------------------------------
 # Registry (the train config lives in the training layer, referenced by name)
 # ---------------------------------------------------------------------------------------------
 
@@ -1056,3 +1242,6 @@ def _register() -> None:
 
 
 _register()
+
+# MissionRunner lives in its own module; re-exported here, where it always was.
+from warp_spacebot.envs.mission_runner import MissionReport, MissionRunner  # noqa: E402

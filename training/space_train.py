@@ -1,0 +1,256 @@
+"""``spacebot train``: PPO (rsl_rl ``OnPolicyRunner``) on one space-robot sub-mission, with the
+oracle beside it.
+
+:func:`train_space` runs rsl_rl's own runner on the registry task (its env defaults and its
+train config :func:`~warp_spacebot.training.ppo.space_robot_ppo`) in chunks of
+``save_interval`` iterations, evaluating the deterministic policy after every chunk
+(success rate against env steps, the learning curve) and writing a checkpoint, so a killed
+run resumes from its newest intact checkpoint and loses at most one chunk. At the end it
+evaluates the policy and the oracle (:class:`~warp_spacebot.control.Oracle`) on the same
+evaluation starts and writes the run folder:
+
+* ``run.json``: task, preset, seed, resolved train and env configs and their hash (a
+  resumed run refuses another config; the iterations may grow); ``config.json`` as
+  :func:`~warp_spacebot.training.ppo.make_runner` writes it;
+* ``model_<it>.pt``: rsl_rl checkpoints (tensors only; loaded with ``weights_only=True``);
+* tensorboard event files (rsl_rl's logger), ``curve.json``;
+* ``report.json``: ``{"task", "episodes", "success_rate", "mean_return",
+  "mean_final_distance", "end_causes", "env_steps", "seconds", "iterations", "oracle":
+  {...}, "curve": [...]}``.
+
+Presets (:data:`PRESETS`): ``tiny`` (a seconds-long smoke run for tests), ``quick`` (the
+budget of the issue: about 15 minutes of one core per sub-mission), ``full`` (4x quick).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hashlib
+import io
+import json
+import math
+import os
+import re
+import time
+import warnings
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDict
+
+from rsl_rl.runners import OnPolicyRunner
+
+from warp_spacebot.envs.registry import get_task
+from warp_spacebot.envs.rollout import rollout, summarize
+from warp_spacebot.io import atomic_path, write_json
+from warp_spacebot.training.ppo import PPOConfig, jsonable, make_runner
+
+__all__ = ["PRESETS", "TrainPreset", "train_space", "evaluate_oracle", "policy_fn"]
+
+
+@dataclass(frozen=True)
+class TrainPreset:
+    """A training budget.
+
+    Attributes:
+        iterations: PPO iterations (each ``num_envs * num_steps_per_env`` env steps).
+        eval_every: Evaluate and checkpoint every this many iterations.
+        eval_episodes: Episodes of every evaluation (and of the final one).
+        overrides: :class:`~warp_spacebot.training.ppo.PPOConfig` fields replaced.
+    """
+
+    iterations: int
+    eval_every: int
+    eval_episodes: int
+    overrides: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+
+#: Budgets. ``quick``: 2.6 M env steps (320 iterations of 256 x 32).
+PRESETS: dict[str, TrainPreset] = {
+    "tiny": TrainPreset(2, 1, 4, {"num_envs": 4, "num_steps_per_env": 8,
+                                  "actor_hidden_dims": (16,), "critic_hidden_dims": (16,)}),
+    "quick": TrainPreset(320, 20, 64),
+    "full": TrainPreset(1280, 40, 100),
+}
+
+
+class _Runner(OnPolicyRunner):
+    """rsl_rl's runner without its own checkpoint files: :func:`train_space` writes them
+    (atomically, with the run's wall time) after every chunk."""
+
+    def save(self, path: str, infos: dict | None = None) -> None:
+        """Write nothing (see the class docstring)."""
+
+
+def policy_fn(runner) -> Callable[[dict], torch.Tensor]:
+    """The runner's deterministic policy as an ``obs dict -> actions`` callable."""
+    pol = runner.get_inference_policy()
+
+    def act(obs: dict) -> torch.Tensor:
+        n = next(iter(obs.values())).shape[0]
+        return pol(TensorDict(obs, batch_size=[n]))
+
+    return act
+
+
+def evaluate_oracle(task: str, episodes: int = 64, seed: int = 1,
+                    **env_overrides: Any) -> dict[str, Any]:
+    """The oracle's :func:`~warp_spacebot.envs.rollout.summarize` on ``task``."""
+    from warp_spacebot.control import Oracle
+
+    env = get_task(task).make_env(num_envs=min(episodes, 64), seed=seed, **env_overrides)
+    return summarize(rollout(env, Oracle(env), episodes))
+
+
+def _config_hash(config: Mapping[str, Any]) -> str:
+    text = json.dumps(config, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _checkpoints(out: Path) -> list[tuple[int, Path]]:
+    found = []
+    for p in out.glob("model_*.pt"):
+        m = re.fullmatch(r"model_(\d+)\.pt", p.name)
+        if m:
+            found.append((int(m.group(1)), p))
+    return sorted(found)
+
+
+def _latest_intact(out: Path) -> tuple[int, dict] | None:
+    """The newest checkpoint that loads (``weights_only=True``), skipping broken ones."""
+    for it, path in reversed(_checkpoints(out)):
+        try:
+            return it, torch.load(path, weights_only=True, map_location="cpu")
+        except Exception as exc:  # a truncated or foreign file: fall back to an older one
+            warnings.warn(f"checkpoint {path} does not load ({type(exc).__name__}: {exc}); "
+                          "using an older one", stacklevel=2)
+    return None
+
+
+def train_space(task: str, out: str | os.PathLike, preset: str = "quick", *,
+                seed: int = 0, iterations: int | None = None,
+                env_overrides: Mapping[str, Any] | None = None,
+                train_overrides: Mapping[str, Any] | None = None,
+                oracle: bool = True, progress: bool = True) -> dict[str, Any]:
+    """Train PPO on ``task`` into the run folder ``out`` (module docstring).
+
+    Args:
+        task: A registered task (any, the space robot's sub-missions in particular).
+        out: Run folder; an existing run of the same config resumes.
+        preset: A :data:`PRESETS` key.
+        seed: Seed of torch and the envs.
+        iterations: Override the preset's iterations.
+        env_overrides: Env config fields (e.g. ``{"curriculum": True}``).
+        train_overrides: :class:`~warp_spacebot.training.ppo.PPOConfig` fields.
+        oracle: Also evaluate the oracle (space-robot tasks) for the report.
+        progress: Show a progress bar.
+
+    Returns:
+        The report (also written as ``report.json``).
+
+    Raises:
+        ValueError: Unknown preset, bad iterations, or ``out`` holds another config's run.
+    """
+    if preset not in PRESETS:
+        raise ValueError(f"preset={preset!r} is not allowed: choose one of {list(PRESETS)}")
+    p = PRESETS[preset]
+    iterations = p.iterations if iterations is None else iterations
+    if not (isinstance(iterations, int) and iterations >= 1):
+        raise ValueError(f"iterations={iterations!r} is not allowed: give an int >= 1")
+    spec = get_task(task)
+    cfg: PPOConfig = spec.make_train_cfg()
+    cfg = dataclasses.replace(cfg, seed=seed, save_interval=p.eval_every,
+                              **dict(p.overrides), **dict(train_overrides or {}))
+    env_overrides = dict(env_overrides or {})
+    out = Path(out)
+    config = {"task": task, "preset": preset, "seed": seed, "train": jsonable(cfg),
+              "env": jsonable(spec.make_env_cfg(num_envs=cfg.num_envs, seed=seed,
+                                                **env_overrides))}
+    digest = _config_hash(config)  # the iterations may grow on a resume
+    cfg_path = out / "run.json"
+    if cfg_path.exists():
+        try:
+            old = json.loads(cfg_path.read_text())
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"out={str(out)!r} holds an unreadable {cfg_path.name} ({exc}); "
+                             "allowed: an empty folder or a run of the same config") from None
+        if old.get("hash") != digest:
+            raise ValueError(f"out={str(out)!r} holds a run of another config (hash "
+                             f"{old.get('hash')} != {digest}); allowed: an empty folder or a "
+                             "run of the same config")
+    out.mkdir(parents=True, exist_ok=True)
+    with contextlib.redirect_stdout(io.StringIO()):
+        runner = make_runner(task, cfg, log_dir=str(out), env_overrides=env_overrides,
+                             runner_class=_Runner)
+    write_json(cfg_path, {**config, "iterations": iterations, "hash": digest})
+    # evaluated on the task's own start distribution (no curriculum)
+    eval_overrides = {k: v for k, v in env_overrides.items() if k != "curriculum"}
+    eval_env = spec.make_env(num_envs=min(p.eval_episodes, 64), seed=seed + 1,
+                             **eval_overrides)
+    curve_path = out / "curve.json"
+    curve: list[dict[str, Any]] = (json.loads(curve_path.read_text())
+                                   if curve_path.exists() else [])
+    done, seconds = 0, 0.0
+    resumed = _latest_intact(out)
+    if resumed is not None:
+        it, state = resumed
+        runner.alg.load(state, None, True)
+        done = it
+        seconds = float((state.get("infos") or {}).get("seconds", 0.0))
+        curve = [c for c in curve if c["iteration"] <= done]
+    steps_per_it = cfg.num_envs * cfg.num_steps_per_env
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=iterations, initial=done, desc=task, unit="it", leave=False)
+    while done < iterations:
+        chunk = min(p.eval_every, iterations - done)
+        runner.current_learning_iteration = done  # rsl_rl would redo the last one
+        t0 = time.perf_counter()
+        with contextlib.redirect_stdout(io.StringIO()):
+            runner.learn(num_learning_iterations=chunk)
+        seconds += time.perf_counter() - t0
+        done += chunk
+        s = summarize(rollout(eval_env, policy_fn(runner), p.eval_episodes))
+        curve.append({"iteration": done, "env_steps": done * steps_per_it, "seconds": seconds,
+                      "success_rate": s["success_rate"], "mean_return": s["mean_return"],
+                      "mean_final_distance": s["mean_final_distance"]})
+        runner.alg.train_mode()
+        ckpt = out / f"model_{done}.pt"
+        with atomic_path(ckpt) as tmp:  # rsl_rl's own file is not written atomically
+            torch.save({**runner.alg.save(), "iter": done,
+                        "infos": {"seconds": seconds}}, tmp)
+            with open(tmp, "rb") as fh:
+                os.fsync(fh.fileno())
+        write_json(curve_path, curve)
+        if bar is not None:
+            bar.update(chunk)
+            bar.set_postfix(success=f"{s['success_rate']:.2f}")
+    if bar is not None:
+        bar.close()
+    final = summarize(rollout(eval_env, policy_fn(runner), p.eval_episodes))
+    report: dict[str, Any] = {"task": task, **final, "env_steps": done * steps_per_it,
+                              "seconds": seconds, "iterations": done, "preset": preset,
+                              "seed": seed, "curve": curve}
+    if oracle and task.startswith("space-robot/"):
+        report["oracle"] = evaluate_oracle(task, p.eval_episodes, seed + 1, **eval_overrides)
+    write_json(out / "report.json", report, allow_nan=False)
+    return report
+
+
+def report_line(report: Mapping[str, Any]) -> str:
+    """One line: policy (and oracle) success, return, distance, steps, time."""
+    dist = report["mean_final_distance"]
+    line = (f"{report['task']}: success {report['success_rate']:.2f}, return "
+            f"{report['mean_return']:.1f}, final distance "
+            f"{'n/a' if dist is None or math.isnan(dist) else f'{dist:.3f} m'}, "
+            f"{report['env_steps']} env steps, {report['seconds']:.0f} s")
+    if "oracle" in report:
+        o = report["oracle"]
+        line += f"; oracle success {o['success_rate']:.2f}, return {o['mean_return']:.1f}"
+    return line
