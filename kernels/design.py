@@ -1,7 +1,7 @@
 """Design -> rigid-body properties, as a differentiable Warp kernel.
 
 From the raw design numbers of each env (base dims and mass, link lengths, payload mass and
-size, link and end-effector model constants) the kernel derives every body's mass, centre of
+size, link, end-effector and mount model constants) the kernel derives every body's mass, centre of
 mass, principal inertia and the joint frames. It runs on the tape in front of the dynamics,
 so gradients of any simulated quantity reach the raw design numbers.
 
@@ -27,6 +27,9 @@ M_ACT_L = wp.constant(5)
 M_EE_MASS = wp.constant(6)
 M_EE_R = wp.constant(7)
 M_EE_H = wp.constant(8)
+M_MOUNT_X = wp.constant(9)
+M_MOUNT_Y = wp.constant(10)
+M_MOUNT_Z = wp.constant(11)
 
 
 @wp.func
@@ -68,7 +71,7 @@ def bodies_from_design(
     """Launch over (num_envs, Nm + 1); thread (e, i) writes body i of env e.
 
     Shapes: design (N, 8 + Nm) packed as [dx, dy, dz [m], m_sc [kg], l_1..l_Nm [m],
-    m_payload [kg], px, py, pz [m]]; model (N, 9) link and end-effector constants. Outputs:
+    m_payload [kg], px, py, pz [m]]; model (N, 12) link, end-effector and mount constants. Outputs:
     body_mass (N, Nm+1) [kg]; body_com (N, Nm+1) vec3 in the body frame [m]; body_inertia
     (N, Nm+1) vec3 principal moments about the COM [kg m^2]; joint_offset (N, Nm) vec3, joint j
     in its parent frame [m]; ee_offset (N,) vec3, end-effector frame in the last body [m].
@@ -81,8 +84,10 @@ def bodies_from_design(
         body_mass[e, 0] = design[e, D_BASE_MASS]
         body_com[e, 0] = wp.vector(zero, zero, zero)
         body_inertia[e, 0] = box_inertia(design[e, D_BASE_MASS], dims)
-        # The arm mounts at the centre of the +X face (fig. 3.4).
-        joint_offset[e, 0] = wp.vector(half * dims[0], zero, zero)
+        # The arm mounts at the centre of the +X face (fig. 3.4), plus the design's
+        # mount_offset (a study option, zero by default).
+        joint_offset[e, 0] = wp.vector(half * dims[0] + model[e, M_MOUNT_X],
+                                       model[e, M_MOUNT_Y], model[e, M_MOUNT_Z])
         return
 
     length = design[e, D_LINK0 + i - 1]

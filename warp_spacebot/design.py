@@ -192,6 +192,10 @@ class RobotDesign:
             dynamics do not enforce it, the environments do.
         actuator_limits: Actuator limits used to scale normalised commands.
         form_factor: Name of the table 3.4 form factor this base came from, or None.
+        mount_offset: Position of joint 1 relative to the centre of the +X face, in the base
+            frame [m]; default (0, 0, 0), the DESIGN.md mount. A study option (Ta-DAH's
+            fig. 4.6 mount comparison): e.g. ``(-dx / 2, 0, 0)`` mounts the arm at the base
+            centre of mass.
     """
 
     base_dims: tuple[float, float, float]
@@ -203,11 +207,13 @@ class RobotDesign:
     joint_limits: float = math.radians(170.0)
     actuator_limits: ActuatorLimits = field(default_factory=ActuatorLimits)
     form_factor: str | None = None
+    mount_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         # Normalise sequences to tuples of floats so designs hash and compare by value.
         object.__setattr__(self, "base_dims", tuple(float(x) for x in self.base_dims))
         object.__setattr__(self, "link_lengths", tuple(float(x) for x in self.link_lengths))
+        object.__setattr__(self, "mount_offset", tuple(float(x) for x in self.mount_offset))
         object.__setattr__(
             self,
             "payload",
@@ -307,6 +313,9 @@ class RobotDesign:
                 _check_finite_positive(f"payload.size.{name}", v)
             else:
                 _check_finite_positive(f"payload.size.{name}", v, allow_zero=True)
+        if len(self.mount_offset) != 3 or not all(math.isfinite(v) for v in self.mount_offset):
+            raise ValueError(f"mount_offset={self.mount_offset!r} is not allowed: give 3 finite "
+                             "numbers (x, y, z) in m, relative to the centre of the +X face")
         _check_finite_positive("joint_limits", self.joint_limits)
         for name in ("base_force", "base_torque", "joint_torque"):
             _check_finite_positive(f"actuator_limits.{name}", getattr(self.actuator_limits, name))
@@ -362,8 +371,8 @@ class RobotDesign:
 
         Returns:
             ``base_dims`` (3,) [m], ``base_mass`` () [kg], ``link_lengths`` (Nm,) [m],
-            ``payload_mass`` () [kg], ``payload_size`` (3,) [m], and ``model`` (9,): the
-            link and end-effector constants packed as in :func:`model_constants`.
+            ``payload_mass`` () [kg], ``payload_size`` (3,) [m], and ``model`` (12,): the
+            link, end-effector and mount constants packed as in :func:`model_constants`.
         """
         return {
             "base_dims": np.asarray(self.base_dims, dtype=np.float64),
@@ -379,17 +388,18 @@ class RobotDesign:
 MODEL_CONSTANT_NAMES = (
     "tube_linear_density", "tube_outer_radius", "tube_inner_radius", "actuator_mass",
     "actuator_radius", "actuator_length", "ee_mass", "ee_radius", "ee_height",
+    "mount_x", "mount_y", "mount_z",
 )
 
 
 def model_constants(design: RobotDesign) -> np.ndarray:
-    """The link and end-effector model as a flat float64 vector (MODEL_CONSTANT_NAMES order)."""
+    """Return the link, end-effector and mount constants as float64 (MODEL_CONSTANT_NAMES)."""
     lm, ee = design.link_model, design.end_effector
     return np.array(
         [
             lm.tube_linear_density, lm.tube_outer_radius, lm.tube_outer_radius - lm.tube_wall,
             lm.actuator_mass, lm.actuator_radius, lm.actuator_length,
-            ee.mass, 0.5 * ee.diameter, ee.height,
+            ee.mass, 0.5 * ee.diameter, ee.height, *design.mount_offset,
         ],
         dtype=np.float64,
     )
