@@ -1,11 +1,23 @@
-"""Ta-DAH Design objectives F1-F5 (thesis table 4.2, eqs. 4.4-4.11), normalisation (eq. 4.12)
-and the weighted cost (eq. 4.13).
+"""Ta-DAH Design objectives F1-F5 (table 4.2, eqs. 4.4-4.11), eq. 4.12 and eq. 4.13.
+
+F1-F5, their normalisation (eq. 4.12) and the weighted cost (eq. 4.13).
 
 All functions are batched over envs (N). Scalarisation choices (the thesis sums vectors):
 
-* F3 (eq. 4.7): worst end-effector *position* error ``max_t |p_ee(q_d(t)) - p_ee(q(t))|`` [m],
-  the forward kinematics of the desired and the actual configuration (the thesis writes "I",
-  which it calls inverse kinematics but uses as the map from configuration to end effector).
+* F2 (eq. 4.5): printed as ``sqrt(det(J J^T))`` with the 6-row Jacobian, which is **zero at
+  every configuration of every fig. 4.2 arm**: a 5-joint J has 5 columns, and for Nm >= 6 the
+  Nm - 2 joints between the two rolls all turn about parallel z axes (a planar chain spans 3
+  task directions), so J has rank 2 + 3 = 5 < 6 (:func:`arm_rank`, tested). Normalised by
+  eq. 4.12 such a zero becomes round-off divided by round-off, an O(1) random number per
+  design. We use Yoshikawa's measure of the arm's 5-dimensional image instead: the product of
+  the ``arm_rank(Nm)`` largest singular values of J (for Nm = 5 exactly ``sqrt(det(J^T J))``),
+  and exactly 0 at a singular pose (:func:`manipulability`).
+* F3 (eqs. 4.6 / 4.7): worst end-effector *position* error with the base at its reference,
+  ``max_t |p_ee(q_d(t)) - p_ee(q_d,base(t), q_arm(t))|`` [m]. Eq. 4.6 applies the map to
+  ``q_{6:N_m}``, "only [the coordinates of] the arm", so a base tracking error does not count
+  (the thesis writes "I", which it calls inverse kinematics but uses as the map from
+  configuration to end effector). The full error (base included) is kept as ``F3_full`` in
+  :mod:`~warp_spacebot.tadah.rollout`.
 * F4 (eq. 4.9): ``sum_t |[D udot + C u]_{1:6}|_2``, the Euclidean norm of the base wrench
   (force [N] and torque [N m] stacked) summed over the samples (no ``dt``, as printed).
 * F5 (eq. 4.11): ``sum_t |[D udot + C u]_{7:}|_2`` over the joint torques [N m].
@@ -32,6 +44,8 @@ __all__ = [
     "reach",
     "arm_jacobian",
     "manipulability",
+    "arm_rank",
+    "MANIPULABILITY_RTOL",
     "end_effector_error",
     "generalized_forces",
     "coupling_objectives",
@@ -102,21 +116,48 @@ def _rotate(quat: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     return v + w * t + torch.linalg.cross(xyz, t)
 
 
-def manipulability(J: torch.Tensor) -> torch.Tensor:
+#: A Jacobian whose ``rank``-th singular value is below this times its largest counts as
+#: singular (F2 = 0): float64 forward kinematics leaves ~1e-16 relative round-off.
+MANIPULABILITY_RTOL = 1e-9
+
+
+def arm_rank(nm: int) -> int:
+    """Rank of the 6 x Nm Jacobian of a fig. 4.2 arm at a generic configuration.
+
+    Joints 1 and Nm roll about their link's x axis; the Nm - 2 joints between them turn about
+    z axes that stay parallel (a rotation about z keeps z), a planar chain that spans at most
+    3 of the 6 task directions. Hence ``min(Nm, 2 + min(3, Nm - 2)) = min(Nm, 5)``.
+    """
+    if nm < 2:
+        raise ValueError(f"nm={nm!r} is not allowed: the arm needs nm >= 2 joints")
+    return min(nm, 2 + min(3, nm - 2))
+
+
+def manipulability(J: torch.Tensor, rank: int | None = None) -> torch.Tensor:
     """F2 (eq. 4.5): Yoshikawa's measure of a Jacobian (..., m, n) -> (...).
 
-    ``sqrt(det(J J^T))`` when n >= m; with fewer joints than task-space rows (n < m, e.g. a
-    5-joint arm and the 6-row Jacobian) ``J J^T`` is singular and ``sqrt(det(J^T J))`` is used
-    instead (our convention; the thesis does not say).
+    The product of the ``rank`` largest singular values (default ``min(m, n)``: then it is
+    ``sqrt(det(J J^T))`` when n >= m and ``sqrt(det(J^T J))`` when n < m), and exactly 0 where
+    the ``rank``-th singular value is below :data:`MANIPULABILITY_RTOL` times the largest (a
+    singular configuration). Pass ``rank=arm_rank(Nm)`` for the arms of fig. 4.2, whose
+    6 x Nm Jacobian never has rank 6 (module docstring: eq. 4.5 as printed is 0 for them).
     """
     J = torch.as_tensor(J, dtype=torch.float64)
     m, n = J.shape[-2:]
-    G = J @ J.transpose(-1, -2) if n >= m else J.transpose(-1, -2) @ J
-    return torch.sqrt(torch.clamp(torch.linalg.det(G), min=0.0))
+    r = min(m, n) if rank is None else int(rank)
+    if not 1 <= r <= min(m, n):
+        raise ValueError(f"rank={rank!r} is not allowed: give 1 <= rank <= {min(m, n)}")
+    sv = torch.linalg.svdvals(J)[..., :r]
+    singular = sv[..., -1] <= MANIPULABILITY_RTOL * sv[..., 0]
+    return torch.where(singular, torch.zeros_like(sv[..., 0]), sv.prod(-1))
 
 
 def end_effector_error(ee_pos: torch.Tensor, ee_pos_des: torch.Tensor) -> torch.Tensor:
-    """F3 (eq. 4.7): worst end-effector position error [m]; (T+1, N, 3) x2 -> (N,)."""
+    """Worst end-effector position error [m]; (T+1, N, 3) x2 -> (N,).
+
+    With the end effector of the arm configuration on the reference base this is F3
+    (eq. 4.7, module docstring); with the actual one it is the full error ``F3_full``.
+    """
     return (ee_pos - ee_pos_des).norm(dim=-1).amax(dim=0)
 
 
