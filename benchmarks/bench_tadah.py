@@ -1,16 +1,22 @@
-"""Ta-DAH Design benchmark (issue 6): wall time of a full design run, and the grid stage
-batched against the same grid evaluated one design at a time with the same kernels.
+"""Ta-DAH Design benchmark (issues 6, 13): a full design run and the batched grid.
 
-* ``full_run``: :func:`warp_spacebot.tadah.run_tadah` for the 5-joint inner-BP mission with
-  the default config (grid, Nelder-Mead, base sizing, the fig. 4.6 / 4.7 sweeps; no files).
+The wall time of a full design run, and the grid stage batched against the same grid
+evaluated one design at a time with the same kernel.
+
+* ``full_run``: :func:`warp_spacebot.tadah.run_tadah` for the 5 + 6-joint inner-BP mission
+  with the default config (grids, Nelder-Mead, table 4.7 arms, the duration search and base
+  sizing, the figs. 4.6 / 4.7 sweeps per mount) writing its run folder (figures, USD) to a
+  temporary folder; per stage seconds, the chosen bases and durations, and the robot-steps
+  of the duration search. Issue 13 asks for under 60 s on one core after compilation.
 * ``grid_batched``: :func:`warp_spacebot.tadah.arm.evaluate_arms` on the whole sec. 4.4.1
-  grid (25 designs x 4 sub-missions = 100 envs in one batched simulation).
-* ``grid_sequential``: the same grid, one design (4 envs) per call, same kernels and steps.
+  5-joint grid (36 designs x 4 sub-missions = 144 envs in one launch).
+* ``grid_sequential``: the same grid, one design (4 envs) per call, same kernel and steps.
 * ``speedup``: ``grid_sequential / grid_batched`` (> 1: batching pays).
 
 ``--quick`` uses 100 steps of 0.02 s, a 0.1 m grid step (9 designs), 3 Nelder-Mead
-evaluations and 2 random trajectories. Timings are the best of ``--repeats`` (1 with
-``--quick``); the machine may be shared. The first (compiling) call is not timed.
+evaluations, 2 random trajectories, the 24U and 27U bases and 5 joints only. Timings are the
+best of ``--repeats`` (1 with ``--quick``; the full run is timed once); the machine may be
+shared. The first (compiling) call is not timed: a warm-up run compiles every kernel first.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from __future__ import annotations
 import argparse
 import platform
 import sys
+import tempfile
 import time
 import traceback
 from pathlib import Path
@@ -30,7 +37,7 @@ DEFAULT_OUT = Path("bench_results") / "tadah.json"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command-line options."""
+    """Return the command-line options."""
     p = argparse.ArgumentParser(prog="bench_tadah", description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="tiny configuration, a smoke test")
     p.add_argument("--out", default=None,
@@ -56,12 +63,13 @@ def run(args) -> dict:
     from warp_spacebot.tadah import TadahConfig, run_tadah
     from warp_spacebot.tadah.arm import evaluate_arms, link_grid, mission_cases
 
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING
     if args.quick:
         cfg = TadahConfig(mission="inner_bp", joints=(5,), duration=2.0, dt=0.02,
-                          grid_step=0.1, nm_maxfev=3, random_trajectories=2)
+                          grid_step=0.1, nm_maxfev=3, random_trajectories=2,
+                          form_factors=("24U", "27U"))
     else:
-        cfg = TadahConfig(mission="inner_bp", joints=(5,))
+        cfg = TadahConfig(mission="inner_bp", joints=(5, 6))
     repeats = args.repeats or (1 if args.quick else 2)
     report = {"benchmark": "tadah", "quick": bool(args.quick), "repeats": repeats,
               "machine": {"python": platform.python_version(), "platform": platform.platform(),
@@ -69,9 +77,10 @@ def run(args) -> dict:
               "config": cfg.to_dict(), "results": {}, "errors": []}
     res = report["results"]
     try:
-        cases = mission_cases(cfg.mission, 5, cfg.duration, cfg.dt)
+        cases = mission_cases(cfg.mission, 5)
         grid = link_grid(5, cfg)
-        evaluate_arms(grid[:1], cases, cfg)  # compile / warm up
+        for nm in cfg.joints:  # compile / warm up every kernel of the run
+            evaluate_arms(link_grid(nm, cfg)[:1], mission_cases(cfg.mission, nm), cfg)
         batched = _best(lambda: evaluate_arms(grid, cases, cfg), repeats)
         sequential = _best(lambda: [evaluate_arms(grid[i:i + 1], cases, cfg)
                                     for i in range(len(grid))], repeats)
@@ -87,23 +96,32 @@ def run(args) -> dict:
         report["errors"].append({"part": "grid", "traceback": traceback.format_exc()})
     try:
         holder = {}
+        with tempfile.TemporaryDirectory() as tmp:
+            def full():
+                holder["r"] = run_tadah(cfg.replace(out=tmp), show_progress=False,
+                                        console=False)
 
-        def full():
-            holder["r"] = run_tadah(cfg, show_progress=False, console=False)
-
-        res["full_run"] = {"wall_s": _best(full, 1)}
-        oc = holder["r"].outcomes[5]
-        res["full_run"].update({k: float(v) for k, v in oc.wall_time_s.items()})
-        res["full_run"]["final_links_m"] = [float(x) for x in oc.arm.final_links]
-        res["full_run"]["nelder_mead_evaluations"] = len(oc.arm.nm_history)
-        res["full_run"]["form_factor"] = oc.base.chosen.form_factor if oc.base.chosen else None
+            res["full_run"] = {"wall_s": _best(full, 1), "joints": list(cfg.joints),
+                               "cpu_count_used": 1}
+        r = holder["r"]
+        res["full_run"]["run_tadah_s"] = r.wall_time_s
+        for nm, oc in r.outcomes.items():
+            b = oc.base
+            res["full_run"][f"nm{nm}"] = {
+                **{k: float(v) for k, v in oc.wall_time_s.items()},
+                "final_links_m": [float(x) for x in oc.arm.final_links],
+                "nelder_mead_evaluations": len(oc.arm.nm_history),
+                "form_factor": b.chosen.form_factor if b.chosen else None,
+                "duration_s": b.duration, "fastest": list(b.fastest) if b.fastest else None,
+                "duration_search_robot_steps": b.robot_steps,
+                "duration_search_launches": b.launches}
     except Exception:  # noqa: BLE001
         report["errors"].append({"part": "full_run", "traceback": traceback.format_exc()})
     return report
 
 
 def format_table(report: dict) -> str:
-    """A plain-text table of the results."""
+    """Return a plain-text table of the results."""
     r = report["results"]
     lines = [f"Ta-DAH benchmark ({'quick' if report['quick'] else 'full'}), best of "
              f"{report['repeats']}"]
@@ -118,10 +136,15 @@ def format_table(report: dict) -> str:
                   f"    speedup    {g['speedup']:8.2f} x"]
     if "full_run" in r:
         f = r["full_run"]
-        lines.append(f"  full 5-joint inner-BP run {f['wall_s']:8.3f} s (arm "
-                     f"{f.get('arm', np.nan):.2f} s, base {f.get('base', np.nan):.2f} s, "
-                     f"sweeps {f.get('sweep', np.nan):.2f} s; "
-                     f"{f.get('nelder_mead_evaluations')} Nelder-Mead evaluations)")
+        lines.append(f"  full {'+'.join(map(str, f['joints']))}-joint inner-BP run "
+                     f"{f['wall_s']:8.3f} s (run_tadah {f.get('run_tadah_s', np.nan):.2f} s, "
+                     "the rest writes figures and USD)")
+        for nm in f["joints"]:
+            d = f.get(f"nm{nm}", {})
+            lines.append(f"    {nm} joints: grid {d.get('grid', np.nan):.2f} s, Nelder-Mead "
+                         f"{d.get('nelder_mead', np.nan):.2f} s, base {d.get('base', np.nan):.2f}"
+                         f" s ({d.get('duration_search_robot_steps', 0):,} robot-steps); "
+                         f"{d.get('form_factor')} at {d.get('duration_s')} s")
     for e in report["errors"]:
         lines.append(f"  ERROR in {e['part']}:\n{e['traceback']}")
     return "\n".join(lines)

@@ -7,6 +7,7 @@ from warp_spacebot import bench
 
 
 def test_bench_tadah_quick(tmp_path):
+    """The quick benchmark runs and reports the grid and the full run."""
     module = bench.load_benchmark("tadah")
     out = tmp_path / "tadah.json"
     assert module.main(["--quick", "--out", str(out), "--no-table"]) == 0
@@ -16,4 +17,6 @@ def test_bench_tadah_quick(tmp_path):
     assert g["designs"] == 9 and g["envs_batched"] == 36
     for k in ("grid_batched_s", "grid_sequential_s", "speedup"):
         assert math.isfinite(g[k]) and g[k] > 0
-    assert data["results"]["full_run"]["wall_s"] > 0
+    f = data["results"]["full_run"]
+    assert f["wall_s"] > 0 and f["joints"] == [5]
+    assert f["nm5"]["form_factor"] == "24U" and f["nm5"]["duration_s"] > 0

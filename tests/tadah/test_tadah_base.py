@@ -1,17 +1,17 @@
-"""Ta-DAH base sizing: conditions 1-3 and the smallest feasible form factor."""
+"""Ta-DAH base sizing: conditions 1-3, thruster choice, arm mounts and the figs. 4.6 / 4.7 sweep."""
 
 import math
 
+import numpy as np
 import pytest
 import torch
 
-from warp_spacebot.design import FORM_FACTORS
-from warp_spacebot.tadah.arm import mission_cases
+from warp_spacebot.design import FORM_FACTORS, RobotDesign
 from warp_spacebot.tadah.base import (
     base_requirements,
     check_form_factor,
+    coupling_sweep,
     select_form_factor,
-    size_base,
 )
 from warp_spacebot.tadah.components import REACTION_WHEELS, THRUSTERS
 from warp_spacebot.tadah.config import TadahConfig
@@ -39,12 +39,14 @@ def _checks(cfg, **req):
     (0.2, "27U", "Bradford RW"),
 ])
 def test_smallest_feasible_form_factor(torque, form_factor, wheel):
+    """The smallest base whose table 4.4 wheel suffices wins, with the weakest such wheel."""
     chosen, msg = select_form_factor(_checks(TadahConfig(), torque=torque))
     assert msg == ""
     assert chosen.form_factor == form_factor and chosen.wheel == wheel
 
 
 def test_impossible_torque_reports_every_form_factor():
+    """A torque no wheel gives: no base, a reason per form factor."""
     checks = _checks(TadahConfig(), torque=1.0)
     chosen, msg = select_form_factor(checks)
     assert chosen is None
@@ -57,6 +59,7 @@ def test_impossible_torque_reports_every_form_factor():
 
 
 def test_fuel_condition_eq_4_17_and_dr01():
+    """Fuel by eq. 4.17 with the lightest thruster; DR_01 bounds base + thruster + fuel."""
     cfg = TadahConfig(check_torque=False)
     c = _checks(cfg, torque=0.0, impulse=70.0)[0]
     best = min(THRUSTERS, key=lambda t: t.wet_mass + 2 * 70.0 / t.isp)
@@ -70,6 +73,7 @@ def test_fuel_condition_eq_4_17_and_dr01():
 
 
 def test_power_condition_is_reported_and_switchable():
+    """Condition 2 is always reported and enforced only when enabled."""
     off = _checks(TadahConfig(), torque=0.2, power=1000.0)
     assert not off[-1].conditions["2_power"] and off[-1].passed  # reported, not enforced
     on = _checks(TadahConfig(check_power=True), torque=0.2, power=1000.0)
@@ -78,12 +82,14 @@ def test_power_condition_is_reported_and_switchable():
 
 
 def test_unstable_form_factor_fails_with_a_reason():
+    """An unstable simulation fails the base with a reason."""
     cfg = TadahConfig(check_torque=False)
     c = check_form_factor("3U", 6.0, _req(torque=0.0), False, cfg, SUBS)
     assert not c.passed and "unstable" in c.failed[0] and math.isinf(c.torque_required)
 
 
 def test_base_requirements_from_forces():
+    """Worst wheel torque, impulse and firing from recorded forces."""
     T, N = 4, 1
     tau = torch.zeros(T, N, 11, dtype=torch.float64)
     tau[:, 0, 0] = 2.0  # 2 N along x
@@ -95,19 +101,95 @@ def test_base_requirements_from_forces():
     assert bool(r["fires"][0])
 
 
-def test_size_base_simulates_all_form_factors_in_one_batch():
-    cfg = TadahConfig(duration=2.0, dt=0.02, check_torque=False)
-    cases = mission_cases(cfg.mission, 5, cfg.duration, cfg.dt)
-    res = size_base([0.0, 0.3, 0.25, 0.05, 0.0], cases, cfg)
-    assert res.batch_size == len(FORM_FACTORS) * len(cases)
-    assert [c.form_factor for c in res.checks] == list(FORM_FACTORS)
-    first = next(c for c in res.checks if c.passed)
-    assert res.chosen is first
-    stable = [c for c in res.checks if c.stable]
-    assert stable and all(c.torque_required > 0 for c in stable)
+def test_power_and_fuel_pick_one_thruster_that_meets_both():
+    """With condition 2 on, the lightest thruster meeting 2 and 3 is chosen, not the lightest.
+
+    18U (13.7 W) with 4 W of arm power fails with AFRL (15 W) and CuSP (11 W) but passes with
+    C-Pod (5 W), the heaviest.
+    """
+    cfg = TadahConfig(check_power=True, check_torque=False)
+    req = _req(torque=0.0, impulse=1.0, power=4.0)
+    c = check_form_factor("18U", FORM_FACTORS["18U"].default_mass, req, True, cfg, SUBS)
+    assert c.thruster == "NASA's C-Pod Micro" and c.conditions["2_power"] and c.passed
+    off = check_form_factor("18U", FORM_FACTORS["18U"].default_mass, req, True,
+                            cfg.replace(check_power=False), SUBS)
+    assert off.thruster == "CuSP" and not off.conditions["2_power"]
+    assert off.margins["2_power"] == pytest.approx((13.7 - 15.0) / 13.7)
+
+
+def test_mount_offset_moves_joint_one():
+    """The mount option puts joint 1 at the +X face centre or at the base centre."""
+    from warp_spacebot.sim import SpaceRobotSim
+    from warp_spacebot.tadah.base import mount_offset
+
+    for f in ("3U", "24U", "27U"):
+        dx = FORM_FACTORS[f].dims[0]
+        designs = [RobotDesign.from_form_factor(f, mount_offset=mount_offset(f, m))
+                   for m in ("face_centre", "base_com")]
+        j1 = SpaceRobotSim(designs).body_properties()["joint_offset"][:, 0]
+        assert torch.allclose(j1[0], torch.tensor([dx / 2, 0, 0], dtype=torch.float64))
+        assert torch.allclose(j1[1], torch.zeros(3, dtype=torch.float64), atol=1e-15)
+    with pytest.raises(ValueError, match="mount"):
+        mount_offset("24U", "top")
+    with pytest.raises(ValueError, match="mount_offset"):
+        RobotDesign.from_form_factor("24U", mount_offset=(0.0, math.nan, 0.0))
+
+
+def test_sweep_reaction_torque_grows_with_the_mount_lever_only():
+    """Fig. 4.7: the reaction torque on a held base grows with the mount's lever only.
+
+    The base held on its reference takes the arm's reaction. About the base centre of mass
+    that wrench is the same on every base; with the arm on the +X face its torque grows with
+    the lever dx / 2 (3U 0.05 m ... 24U 0.2 m).
+    """
+    cfg = TadahConfig(random_trajectories=2, dt=0.02)
+    com = coupling_sweep(cfg.sweep_links, cfg, "base_com")
+    face = coupling_sweep(cfg.sweep_links, cfg, "face_centre")
+    t_com = np.asarray(com["max_control_torque_Nm"])
+    t_face = np.asarray(face["max_control_torque_Nm"])
+    np.testing.assert_allclose(t_com, t_com[:1].repeat(len(t_com), 0), rtol=2e-3)
+    dx = np.array([FORM_FACTORS[f].dims[0] for f in face["form_factors"]])
+    order = np.argsort(dx, kind="stable")
+    assert np.all(np.diff(t_face[order], axis=0) >= -1e-4 * t_face.max())  # same dx: equal
+    assert np.all(t_face[dx == 0.4] > t_face[dx == 0.1][0] * 1.1)
+    f_all = np.asarray(face["max_control_force_N"])
+    np.testing.assert_allclose(f_all, f_all[:1].repeat(len(f_all), 0), rtol=2e-3)
+    assert np.all(np.asarray(com["stable_free_floating"]))
+
+
+def test_stiffer_base_rotates_less_and_translates_more():
+    """Fig. 4.6: a stiffer base rotates less and translates more, for both mounts.
+
+    The linear deviation does not fall with form factor in our model; the cause is the base's
+    inertia, not the mount: at a fixed base mass, a larger box (more inertia) rotates less
+    under the same arm motion and so translates more.
+    """
+    from warp_spacebot.tadah.base import random_cases
+    from warp_spacebot.tadah.rollout import tracked_runs
+
+    cfg = TadahConfig(random_trajectories=2, dt=0.02)
+    cases = random_cases(5, cfg)
+    scales = (0.5, 1.0, 2.0)
+    for com_mount in (False, True):
+        designs, start, final = [], [], []
+        for s_ in scales:
+            dims = (0.4 * s_, 0.2 * s_, 0.3 * s_)
+            off = (-0.2 * s_, 0.0, 0.0) if com_mount else (0.0, 0.0, 0.0)
+            for c in cases:
+                designs.append(RobotDesign(base_dims=dims, base_mass=32.5,
+                                           link_lengths=cfg.sweep_links, mount_offset=off))
+                start.append(c.start)
+                final.append(c.final)
+        run = tracked_runs(designs, np.stack(start), np.stack(final), cfg.duration, cfg.dt,
+                           mode="free_floating")
+        att = run["base_attitude_error"].numpy().reshape(len(scales), -1)
+        lin = run["base_position_error"].numpy().reshape(len(scales), -1)
+        assert np.all(np.diff(att, axis=0) < 0), att
+        assert np.all(np.diff(lin, axis=0) > 0), lin
 
 
 def test_component_tables_as_printed():
+    """Tables 4.4 and 4.6 as printed."""
     assert [w.max_torque for w in REACTION_WHEELS if w.max_torque] == \
         pytest.approx([3.7e-3, 5.9e-3, 90e-3, 112e-3, 265e-3])
     assert {t.name: t.isp for t in THRUSTERS}["AFRL Propulsion Unit"] == 70.0

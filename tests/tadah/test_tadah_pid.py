@@ -18,6 +18,7 @@ def _slow(nm=5, duration=2.0, dt=0.01):
 
 @pytest.mark.parametrize("mode", ["free_flying", "free_floating"])
 def test_pid_tracks_a_slow_trajectory_closely(mode):
+    """The PID tracks a slow motion to well under 1 % in both base modes."""
     tr = _slow()
     designs = [RobotDesign.from_form_factor("24U"),
                RobotDesign.from_form_factor("6U").with_payload(13.2, (2.0, 0.4, 0.4))]
@@ -44,6 +45,7 @@ def test_pid_without_gains_does_not_track():
 
 
 def test_launches_do_not_depend_on_batch_size():
+    """The step loop's launch count does not grow with the batch."""
     tr = _slow(duration=0.1)
     counts = []
     for n in (1, 7):
@@ -56,5 +58,6 @@ def test_launches_do_not_depend_on_batch_size():
 
 
 def test_bad_mode_is_rejected():
+    """An unknown base mode raises ValueError."""
     with pytest.raises(ValueError, match="mode"):
         pid_gains(1, 11, "hover")

@@ -1,23 +1,34 @@
-"""Ta-DAH arm optimisation (thesis sec. 4.3.1, 4.4.1): batched evaluation, coarse grid,
-Nelder-Mead refinement.
+"""Ta-DAH arm optimisation (thesis sec. 4.3.1, 4.4.1): batched evaluation, grid, Nelder-Mead.
+
+The coarse grid is refined by Nelder-Mead around the best grid point.
 
 **Batched evaluation.** :func:`evaluate_arms` simulates M arm designs x S sub-missions as one
-:class:`~warp_spacebot.sim.SpaceRobotSim` of M*S envs (env ``m * S + s`` is design m on
-sub-mission s, holding that sub-mission's payload and following its table 3.3 trajectory): every
-step is one launch set over all M*S envs (:mod:`warp_spacebot.tadah.pid`). The objectives are
-summed over the sub-missions (sec. 4.4.3), then normalised (eq. 4.12) and weighted (eq. 4.13).
+batch of M*S envs (env ``m * S + s`` is design m on sub-mission s, holding that sub-mission's
+payload and following its table 3.3 trajectory), free-flying (FR_02, or ``arm_mode``) in
+**one** kernel launch (:func:`warp_spacebot.tadah.rollout.tracked_runs`). The objectives are
+summed over the sub-missions (sec. 4.4.3), then normalised (eq. 4.12) and weighted
+(eq. 4.13).
 
 **Grid** (sec. 4.4.1). Link 2 is fixed at ``min(grid_max, max_reach / (Nm - 2))`` (the
 "maximum reach divided by the number of links": the Nm - 2 links with a length, since l_1 = 0
 and l_Nm = 0; this reproduces table 4.7's 0.3 m for 5 joints and 0.25 m for 6), links
-3..Nm-1 run over ``grid_min..grid_max`` in ``grid_step``. Grid points violating PR_03 or DR_02
-are not simulated (cost +inf). The grid's objective maxima are the normalisers of eq. 4.12 for
-the whole run, so Nelder-Mead costs compare with grid costs.
+3..Nm-1 run over ``grid_min..grid_max`` in ``grid_step``. The default ``grid_min`` is 0.05 m,
+not the 0.1 m that sec. 4.4.1 quotes for its exploratory grid (fig. 4.4): table 4.7's 'Pre'
+rows (the grid optima) hold l4 = 0.05 m, which a 0.1-0.3 m grid cannot produce. Grid points
+violating PR_03 or DR_02 are not simulated (cost +inf). The grid's objective maxima are the
+normalisers of eq. 4.12 for the joint count, so Nelder-Mead costs compare with grid costs.
 
-**Nelder-Mead** (scipy) refines links 2..Nm-1 from the best grid point; infeasible points
-(PR_03 reach >= max_reach, DR_02 arm mass >= max_arm_mass, a negative length, an unstable
-simulation) get the penalty ``PENALTY + violation``. Scipy keeps the best vertex, and the start
-is a vertex, so the result is never worse than the grid start.
+**Nelder-Mead** (scipy) refines links 2..Nm-1 from the best grid point. Sec. 4.4.1: the
+fine-tuning phase "optimises the link lengths around the 'best' local minimum", and every
+'Final' link of table 4.7 lies within 0.015 m (0.3 grid steps) of its 'Pre' value, so the
+refinement is local: each free link stays within ``nm_radius`` grid steps of its grid value
+(default 0.3; ``nm_radius = 0``: only PR_03, DR_02 and ``l >= 0`` bound it, which with
+weights 1 walks to the PR_03 bound: our weighted sum falls with reach and has no interior
+stationary point, :mod:`~warp_spacebot.tadah.analysis`). Infeasible points (PR_03 reach >=
+max_reach, DR_02 arm mass >= max_arm_mass, an unstable simulation) get the penalty
+``PENALTY + violation``. Scipy
+keeps the best vertex, and the start is a vertex, so the result is never worse than the grid
+start.
 """
 
 from __future__ import annotations
@@ -31,11 +42,11 @@ import torch
 
 from warp_spacebot.design import RobotDesign
 from warp_spacebot.tadah import objectives as obj
-from warp_spacebot.tadah.pid import pid_gains, track
 
-__all__ = ["PENALTY", "SubMissionCase", "ArmEvaluation", "ArmResult", "mission_cases",
-           "link_grid", "free_links", "full_links", "arm_constraints", "evaluate_arms",
-           "optimise_arm"]
+__all__ = ["PENALTY", "SubMissionCase", "ArmEvaluation", "GridResult", "ArmResult",
+           "mission_cases", "case_design", "link_grid", "free_links", "full_links",
+           "arm_constraints", "evaluate_arms", "grid_search", "refine_arm", "optimise_arm",
+           "refinement_bounds"]
 
 #: Cost given to infeasible Nelder-Mead points (plus the size of the violation).
 PENALTY = 1.0e3
@@ -50,7 +61,8 @@ class SubMissionCase:
         task: Table 3.3 task name.
         payload_kind: Payload name (``"none"``, ``"bp_module"``, ...).
         payload_mass: [kg]; payload_size: (3,) box [m].
-        q_des: (T+1, nq) reference; u_des: (T+1, nv) reference velocities.
+        start: (6 + Nm,) start pose, thesis coordinates (eq. 3.3) [m, rad].
+        final: (6 + Nm,) final pose, same layout.
 
     """
 
@@ -59,21 +71,33 @@ class SubMissionCase:
     payload_kind: str
     payload_mass: float
     payload_size: tuple[float, float, float]
-    q_des: np.ndarray
-    u_des: np.ndarray
+    start: np.ndarray
+    final: np.ndarray
+
+    def trajectory(self, duration: float, dt: float):
+        """Return the quintic reference (:func:`warp_spacebot.missions.quintic_trajectory`)."""
+        from warp_spacebot.missions import quintic_trajectory
+
+        return quintic_trajectory(self.start, self.final, duration=duration, dt=dt)
 
 
-def mission_cases(mission: str, nm: int, duration: float, dt: float) -> list[SubMissionCase]:
-    """The sub-missions of ``mission`` for an ``nm``-joint arm (table 3.3 trajectories)."""
-    from warp_spacebot.missions import get_mission, task_trajectory
+def mission_cases(mission: str, nm: int) -> list[SubMissionCase]:
+    """Return the sub-missions of ``mission`` for an ``nm``-joint arm (table 3.3 poses)."""
+    from warp_spacebot.missions import get_mission, table_3_3_poses
 
     out = []
     for sub in get_mission(mission).sub_missions:
         spec = sub.payload_spec()
-        tr = task_trajectory(sub.task, nm, duration=duration, dt=dt)
+        start, final = table_3_3_poses(sub.task, nm)
         out.append(SubMissionCase(sub.name, sub.task.value, spec.kind, float(spec.mass),
-                                  tuple(float(x) for x in spec.box_size), tr.q, tr.u))
+                                  tuple(float(x) for x in spec.box_size), start, final))
     return out
+
+
+def case_design(base: RobotDesign, links, case: SubMissionCase) -> RobotDesign:
+    """Return ``base`` with the arm ``links`` (Nm,) [m] holding ``case``'s payload."""
+    d = base.replace(link_lengths=tuple(float(x) for x in links))
+    return d.with_payload(case.payload_mass, case.payload_size) if case.payload_mass > 0 else d
 
 
 def link_grid(nm: int, cfg) -> np.ndarray:
@@ -86,7 +110,7 @@ def link_grid(nm: int, cfg) -> np.ndarray:
 
 
 def full_links(free) -> np.ndarray:
-    """Free links (l_2..l_{Nm-1}) -> full vector (0, l_2, .., l_{Nm-1}, 0) (fig. 4.2, table 4.7)."""
+    """Map free links (l_2..l_{Nm-1}) to (0, l_2, .., l_{Nm-1}, 0) (fig. 4.2, table 4.7)."""
     return np.concatenate([[0.0], np.asarray(free, dtype=np.float64), [0.0]])
 
 
@@ -117,6 +141,7 @@ class ArmEvaluation:
         F: (M, 5) objectives summed over sub-missions (NaN: a failed simulation).
         F_sub: (M, S, 5) per sub-mission.
         launches: Kernel launches of the batched run; batch_size: envs per launch (M*S).
+        joint_error: (M, S) worst joint tracking error [rad] (NaN: unstable).
 
     """
 
@@ -125,15 +150,11 @@ class ArmEvaluation:
     F_sub: torch.Tensor
     launches: int
     batch_size: int
-
-
-def _design(base: RobotDesign, links, case: SubMissionCase) -> RobotDesign:
-    d = base.replace(link_lengths=tuple(float(x) for x in links))
-    return d.with_payload(case.payload_mass, case.payload_size) if case.payload_mass > 0 else d
+    joint_error: np.ndarray | None = None
 
 
 def evaluate_arms(links, cases: list[SubMissionCase], cfg, base: RobotDesign | None = None,
-                  progress=None) -> ArmEvaluation:
+                  duration: float | None = None) -> ArmEvaluation:
     """Simulate every design on every sub-mission in one batched run; objectives F1-F5.
 
     Args:
@@ -141,29 +162,84 @@ def evaluate_arms(links, cases: list[SubMissionCase], cfg, base: RobotDesign | N
         cases: The S sub-missions (:func:`mission_cases`).
         cfg: A :class:`~warp_spacebot.tadah.config.TadahConfig`.
         base: The base design (default: ``cfg.arm_form_factor`` at mid-range mass).
-        progress: Optional ``progress(steps_done)`` callback.
+        duration: Trajectory duration [s] (default ``cfg.duration``).
 
     """
-    from warp_spacebot.sim import SpaceRobotSim
-
     links = np.atleast_2d(np.asarray(links, dtype=np.float64))
     base = base or RobotDesign.from_form_factor(cfg.arm_form_factor)
+    duration = cfg.duration if duration is None else float(duration)
     M, S = links.shape[0], len(cases)
-    designs = [_design(base, links[m], c) for m in range(M) for c in cases]
-    sim = SpaceRobotSim(designs, dt=cfg.dt, dtype="float64")
-    q_des = torch.as_tensor(np.stack([c.q_des for c in cases], 1)).repeat(1, M, 1)
-    u_des = torch.as_tensor(np.stack([c.u_des for c in cases], 1)).repeat(1, M, 1)
-    gains = pid_gains(sim.num_envs, sim.nv, cfg.arm_mode, cfg.pid)
-    res = track(sim, q_des, u_des, gains, mode=cfg.arm_mode,
-                scale_by_inertia=cfg.pid.scale_by_inertia, progress=progress)
+    nm = links.shape[1]
+    designs = [case_design(base, links[m], c) for m in range(M) for c in cases]
+    start = np.tile(np.stack([c.start for c in cases]), (M, 1))
+    final = np.tile(np.stack([c.final for c in cases]), (M, 1))
+    from warp_spacebot.tadah.rollout import tracked_runs
+
+    run = tracked_runs(designs, start, final, duration, cfg.dt, cfg.pid, mode=cfg.arm_mode,
+                       objectives=True)
+    sim, q_final, bad = run.sim, run.q_final, run.nonfinite
     F1 = obj.reach(torch.as_tensor(links)).repeat_interleave(S)
-    F2 = obj.manipulability(obj.arm_jacobian(sim, res.q[-1]))
-    F3 = obj.end_effector_error(res.ee_pos, res.ee_pos_des)
-    F4, F5 = obj.coupling_objectives(res.tau)
-    F_env = torch.stack([F1, F2, F3, F4, F5], dim=1)
-    F_env[res.nonfinite] = math.nan
+    F2 = obj.manipulability(obj.arm_jacobian(sim, q_final), rank=obj.arm_rank(nm))
+    F_env = torch.stack([F1, F2, run["F3_arm"], run["F4"], run["F5"]], dim=1)
+    F_env[bad] = math.nan
     F_sub = F_env.reshape(M, S, 5)
-    return ArmEvaluation(links, F_sub.sum(1), F_sub, res.launches, res.batch_size)
+    return ArmEvaluation(links, F_sub.sum(1), F_sub, run.launches, M * S,
+                         run["joint_error"].reshape(M, S).numpy())
+
+
+@dataclass
+class GridResult:
+    """The coarse grid of one joint count (sec. 4.4.1).
+
+    Attributes:
+        nm: Joint count; links: (M, Nm) [m]; F: (M, 5) objectives (NaN: infeasible or
+        unstable); F_sub: (M, S, 5); feasible: (M,) bool (PR_03, DR_02); f_max: (5,) the
+        eq. 4.12 normalisers (max |F| over the feasible, stable points); cost: (M,) eq. 4.13
+        (+inf: infeasible or unstable); launches, batch_size: of the batched run.
+
+    """
+
+    nm: int
+    links: np.ndarray
+    F: np.ndarray
+    F_sub: np.ndarray
+    feasible: np.ndarray
+    f_max: np.ndarray
+    cost: np.ndarray
+    launches: int = 0
+    batch_size: int = 0
+
+    @property
+    def best(self) -> int:
+        """Index of the cheapest grid point."""
+        return int(np.argmin(self.cost))
+
+
+def grid_search(nm: int, cases: list[SubMissionCase], cfg) -> GridResult:
+    """Evaluate the sec. 4.4.1 grid in one batched run; normalisers and costs.
+
+    Raises:
+        RuntimeError: No grid point is feasible and stable (message says why).
+
+    """
+    base = RobotDesign.from_form_factor(cfg.arm_form_factor)
+    grid = link_grid(nm, cfg)
+    feasible = np.array([arm_constraints(g, cfg, base)["feasible"] for g in grid])
+    F = np.full((len(grid), 5), math.nan)
+    F_sub = np.full((len(grid), len(cases), 5), math.nan)
+    launches = batch = 0
+    if feasible.any():
+        ev = evaluate_arms(grid[feasible], cases, cfg, base)
+        F[feasible], F_sub[feasible] = ev.F.numpy(), ev.F_sub.numpy()
+        launches, batch = ev.launches, ev.batch_size
+    Fb, f_max = obj.normalise(torch.as_tensor(F[feasible]))
+    cost = np.full(len(grid), math.inf)
+    cost[feasible] = obj.cost(Fb, cfg.weights).numpy()
+    if not np.isfinite(cost).any():
+        raise RuntimeError(f"no grid point of the {nm}-joint arm is feasible (PR_03 reach < "
+                           f"{cfg.max_reach} m, DR_02 arm mass < {cfg.max_arm_mass} kg) and "
+                           "stable under the PID")
+    return GridResult(nm, grid, F, F_sub, feasible, f_max.numpy(), cost, launches, batch)
 
 
 @dataclass
@@ -178,8 +254,10 @@ class ArmResult:
         final_links: (Nm,) after Nelder-Mead; final_cost; final_F: (5,) raw objectives.
         nm_history: Costs of every Nelder-Mead evaluation, in order.
         nm_message: scipy's message.
+        nm_bounds: (Nm - 2, 2) bounds of the free links during the refinement [m].
         grid_launches, grid_batch_size: the batched grid run's launch count and env count.
         constraints: PR_03 / DR_02 check of the final arm.
+        grid_F_sub: (M, S, 5) per sub-mission grid objectives.
 
     """
 
@@ -195,9 +273,20 @@ class ArmResult:
     final_F: np.ndarray
     nm_history: list = field(default_factory=list)
     nm_message: str = ""
+    nm_bounds: np.ndarray | None = None
     grid_launches: int = 0
     grid_batch_size: int = 0
     constraints: dict = field(default_factory=dict)
+    grid_F_sub: np.ndarray | None = None
+
+    def on_refinement_bound(self) -> list[str]:
+        """Names of the free links that ended on a bound of the refinement box."""
+        if self.nm_bounds is None:
+            return []
+        x = free_links(self.final_links)
+        return [f"l{i + 2}" for i, (v, (lo, hi)) in enumerate(zip(x, self.nm_bounds,
+                                                                   strict=True))
+                if min(abs(v - lo), abs(v - hi)) < 1e-6]
 
     def to_dict(self) -> dict:
         """JSON-ready summary (table 4.7 row)."""
@@ -211,45 +300,41 @@ class ArmResult:
             "grid": {"links_m": self.grid_links.tolist(), "cost": self.grid_cost.tolist(),
                      "launches": self.grid_launches, "batch_size": self.grid_batch_size},
             "nelder_mead": {"evaluations": len(self.nm_history), "history": self.nm_history,
-                            "message": self.nm_message},
+                            "message": self.nm_message,
+                            "bounds_m": None if self.nm_bounds is None
+                            else self.nm_bounds.tolist(),
+                            "on_bound": self.on_refinement_bound()},
             "constraints": self.constraints,
         }
 
 
-def optimise_arm(nm: int, cases: list[SubMissionCase], cfg, progress=None) -> ArmResult:
-    """Grid (one batched simulation) then Nelder-Mead from the best grid point.
+def refinement_bounds(x0: np.ndarray, cfg) -> np.ndarray:
+    """(K, 2) bounds of the K free links around the grid point ``x0`` (module docstring)."""
+    x0 = np.asarray(x0, dtype=np.float64)
+    if cfg.nm_radius <= 0:
+        return np.array([[0.0, cfg.max_reach]] * len(x0))
+    r = cfg.nm_radius * cfg.grid_step
+    return np.stack([np.clip(x0 - r, 0.0, None), x0 + r], axis=1)
+
+
+def refine_arm(grid: GridResult, cases: list[SubMissionCase], cfg,
+               progress=None) -> ArmResult:
+    """Nelder-Mead from the best grid point, normalised by the grid's maxima.
 
     Args:
-        nm: Joint count.
-        cases: The mission's sub-missions (:func:`mission_cases`).
+        grid: The joint count's :class:`GridResult`.
+        cases: The mission's sub-missions.
         cfg: The run config.
-        progress: Optional ``progress(stage, steps_done)`` callback.
-
-    Raises:
-        RuntimeError: No grid point is feasible and stable (message says why).
+        progress: Optional ``progress(evaluations_done)`` callback.
 
     """
     from scipy.optimize import minimize
 
+    nm = grid.nm
     base = RobotDesign.from_form_factor(cfg.arm_form_factor)
-    grid = link_grid(nm, cfg)
-    feasible = np.array([arm_constraints(g, cfg, base)["feasible"] for g in grid])
-    cost = np.full(len(grid), math.inf)
-    F = np.full((len(grid), 5), math.nan)
-    launches = batch = 0
-    if feasible.any():
-        ev = evaluate_arms(grid[feasible], cases, cfg, base,
-                           progress=(lambda k: progress("grid", k)) if progress else None)
-        F[feasible] = ev.F.numpy()
-        launches, batch = ev.launches, ev.batch_size
-    Fb, f_max = obj.normalise(torch.as_tensor(F[feasible]))
-    cost[feasible] = obj.cost(Fb, cfg.weights).numpy()
-    if not np.isfinite(cost).any():
-        raise RuntimeError(f"no grid point of the {nm}-joint arm is feasible (PR_03 reach < "
-                           f"{cfg.max_reach} m, DR_02 arm mass < {cfg.max_arm_mass} kg) and "
-                           "stable under the PID")
-    best = int(np.argmin(cost))
-    pre_links, pre_cost = grid[best], float(cost[best])
+    best = grid.best
+    pre_links, pre_cost = grid.links[best], float(grid.cost[best])
+    f_max = torch.as_tensor(grid.f_max)
     history: list[float] = []
     cache: dict[tuple, tuple[float, np.ndarray]] = {}
 
@@ -269,29 +354,49 @@ def optimise_arm(nm: int, cases: list[SubMissionCase], cfg, progress=None) -> Ar
         cache[key] = (val, Fx)
         history.append(val)
         if progress:
-            progress("nelder_mead", len(history))
+            progress(len(history))
         return val
 
     message = "skipped (nm_maxfev = 0)"
     final_links, final_cost = pre_links, pre_cost
+    x0 = free_links(pre_links)
+    bounds = refinement_bounds(x0, cfg)
     if cfg.nm_maxfev > 0:
-        x0 = free_links(pre_links)
-        res = minimize(f, x0, method="Nelder-Mead",
-                       bounds=[(0.0, cfg.max_reach)] * len(x0),
+        res = minimize(f, x0, method="Nelder-Mead", bounds=[tuple(b) for b in bounds],
                        options={"maxfev": cfg.nm_maxfev, "xatol": cfg.nm_xatol,
                                 "fatol": cfg.nm_fatol, "initial_simplex": _simplex(x0, cfg)})
         message = str(res.message)
         if float(res.fun) <= pre_cost:
             final_links, final_cost = full_links(res.x), float(res.fun)
     key = tuple(np.round(final_links, 12))
-    final_F = cache[key][1] if key in cache else F[best]
-    return ArmResult(nm, grid, F, cost, f_max.numpy(), pre_links, pre_cost, final_links,
-                     final_cost, np.asarray(final_F), history, message, launches, batch,
-                     arm_constraints(final_links, cfg, base))
+    final_F = cache[key][1] if key in cache else grid.F[best]
+    return ArmResult(nm, grid.links, grid.F, grid.cost, grid.f_max, pre_links, pre_cost,
+                     final_links, final_cost, np.asarray(final_F), history, message, bounds,
+                     grid.launches, grid.batch_size, arm_constraints(final_links, cfg, base),
+                     grid.F_sub)
+
+
+def optimise_arm(nm: int, cases: list[SubMissionCase], cfg, progress=None) -> ArmResult:
+    """Grid (one batched simulation) then Nelder-Mead around the best grid point.
+
+    Args:
+        nm: Joint count.
+        cases: The mission's sub-missions (:func:`mission_cases`).
+        cfg: The run config.
+        progress: Optional ``progress(evaluations_done)`` callback (Nelder-Mead).
+
+    Raises:
+        RuntimeError: No grid point is feasible and stable (message says why).
+
+    """
+    return refine_arm(grid_search(nm, cases, cfg), cases, cfg, progress)
 
 
 def _simplex(x0: np.ndarray, cfg) -> np.ndarray:
-    """Initial simplex: x0 plus one grid half-step along each free link."""
-    h = 0.5 * cfg.grid_step
+    """Return the initial simplex: x0 plus a step along each free link.
+
+    The step is half a grid step, at most the refinement radius.
+    """
+    h = 0.5 * cfg.grid_step if cfg.nm_radius <= 0 else min(0.5, cfg.nm_radius) * cfg.grid_step
     pts = [x0] + [x0 + h * np.eye(len(x0))[i] for i in range(len(x0))]
     return np.asarray(pts)

@@ -26,7 +26,18 @@ def register(subparsers) -> None:
     p.add_argument("--out", default="runs/tadah", help="run folder")
     p.add_argument("--weights", type=float, nargs="+", default=list(d.weights),
                    help="eq. 4.13 weights w1..w5 (default all 1)")
-    p.add_argument("--duration", type=float, default=d.duration, help="sub-mission duration [s]")
+    p.add_argument("--duration", type=float, default=d.duration,
+                   help="arm-stage and fig. 4.6 trajectory duration [s] (default "
+                        f"{d.duration:g}: the thesis's 200 steps)")
+    p.add_argument("--max-duration", type=float, default=d.max_duration,
+                   help="mission time budget: the longest a sub-mission trajectory may take "
+                        f"[s] (default {d.max_duration:g}: 504 trajectories = 8.4 h of motion "
+                        "for the whole telescope; see TadahConfig.max_duration)")
+    p.add_argument("--duration-search-max", type=float, default=None,
+                   help="longest duration the minimum-duration search tries [s] (default: "
+                        "5 x --max-duration)")
+    p.add_argument("--nm-radius", type=float, default=d.nm_radius,
+                   help="Nelder-Mead box around the grid optimum, in grid steps (0: none)")
     p.add_argument("--dt", type=float, default=d.dt, help="integration step [s]")
     p.add_argument("--grid-step", type=float, default=d.grid_step, help="grid step [m]")
     p.add_argument("--maxfev", type=int, default=d.nm_maxfev,
@@ -53,7 +64,9 @@ def _main(args) -> int:
     try:
         cfg = TadahConfig(
             mission=args.mission, joints=tuple(args.joints), weights=tuple(args.weights),
-            duration=args.duration, dt=args.dt, grid_step=args.grid_step,
+            duration=args.duration, max_duration=args.max_duration,
+            duration_search_max=args.duration_search_max, nm_radius=args.nm_radius,
+            dt=args.dt, grid_step=args.grid_step,
             nm_maxfev=args.maxfev, form_factors=tuple(args.form_factors),
             arm_form_factor=args.arm_form_factor,
             random_trajectories=args.random_trajectories, seed=args.seed,

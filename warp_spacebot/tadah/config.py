@@ -10,7 +10,15 @@ from warp_spacebot.design import FORM_FACTORS
 from warp_spacebot.tadah.objectives import DEFAULT_WEIGHTS, check_weights
 from warp_spacebot.tadah.pid import BASE_MODES, PIDConfig
 
-__all__ = ["TadahConfig", "resolve_mission_name"]
+__all__ = ["TadahConfig", "resolve_mission_name", "MOUNTS", "DEFAULT_MAX_DURATION"]
+
+#: Arm mounts of the figs. 4.6 / 4.7 sweep: joint 1 at the centre of the +X face (DESIGN.md,
+#: the text's "forward-facing panel (+X) free to mount the arm", sec. 4.3.2) or at the base
+#: centre of mass (the usual simplification of free-flyer models, no lever arm).
+MOUNTS = ("face_centre", "base_com")
+
+#: Default mission time budget per sub-mission trajectory [s] (TadahConfig.max_duration).
+DEFAULT_MAX_DURATION = 60.0
 
 
 def resolve_mission_name(name: str) -> str:
@@ -32,9 +40,30 @@ class TadahConfig:
         mission: ``"inner_bp"``, ``"outer_bp"`` or ``"pm"`` (``-`` accepted for ``_``).
         joints: Arm joint counts Nm to design, one design each (table 3.3 covers 5, 6, 7).
         weights: Eq. 4.13 weights (w1..w5), finite and >= 0.
-        duration: Duration of every sub-mission trajectory [s] (thesis: 200 x 0.01 s).
+        duration: Duration of the arm stage's trajectories and of the figs. 4.6 / 4.7 sweeps
+            [s] (the thesis's 200 steps of 0.01 s). The arm objectives enter eq. 4.13
+            normalised by the grid's maxima, in which the duration's scale divides out; the
+            base stage searches its duration (``max_duration``).
+        max_duration: Mission time budget: the longest trajectory duration one sub-mission
+            may take [s]. The base is the smallest form factor whose minimum feasible
+            duration is within it. Default 60 s, derived from the assembly timeline: the
+            telescope needs 18 BP modules + 108 PM sub-assemblies = 126 missions of 4
+            sub-missions, 504 trajectories, i.e. 8.4 h of robot motion at 60 s each, under
+            half of the ~20 h the thesis (sec. A.5) quotes as the reason not to assemble one
+            8 m truss from struts; and 60 s is 0.07 % of a GEO orbit (86 164 s), which keeps
+            sec. 3.2's assumption "arm actuation time is short, so orbital effects are
+            negligible".
+        duration_search_min: Shortest duration the search tries [s]; a condition that holds
+            there is reported as holding at "<= duration_search_min".
+        duration_search_max: Longest duration the search tries [s]; a condition that fails
+            there is reported as beyond the search. None (default): 5 x ``max_duration``
+            (durations far past the budget do not change the design; they cost the most).
+        duration_rtol: Relative width of the final bracket of each minimum duration [-].
+        duration_sweep: Durations at which every form factor is simulated for the torque vs
+            duration figure and the 1/T^2 fit [s] (the search adds its own evaluations).
         dt: Integration step and reference sample interval [s].
-        grid_min: Smallest grid link length [m] (sec. 4.4.1: 0.1).
+        grid_min: Smallest grid link length [m] (default 0.05: table 4.7's 'Pre' l4 = 0.05 m
+            is on the grid, so it starts at 0.05, not at the 0.1 m of fig. 4.4's grid).
         grid_max: Largest grid link length [m] (sec. 4.4.1: 0.3).
         grid_step: Grid increment [m] (sec. 4.4.1: 0.05).
         max_reach: PR_03: reach must be < this [m]; also sets link 2 = min(grid_max,
@@ -45,6 +74,10 @@ class TadahConfig:
         nm_maxfev: Nelder-Mead budget of cost evaluations (0 skips the refinement).
         nm_xatol: Nelder-Mead link-length tolerance [m].
         nm_fatol: Nelder-Mead cost tolerance [-].
+        nm_radius: Half-width of the refinement box around the best grid point, in grid
+            steps per free link. Sec. 4.4.1 refines "around the 'best' local minimum", and
+            the largest |Final - Pre| of table 4.7's 16 links is 0.015 m (PM, l2): 0.3 grid
+            steps, the default. 0: no box, only PR_03, DR_02 and l >= 0 bound it.
         form_factors: Form factors tried for the base, smallest first (table 3.4 order).
         check_torque: Enable condition 1 (reaction-wheel torque, eqs. 4.14-4.16).
         check_power: Enable condition 2 (table 4.5 power). Off by default: the thesis had to
@@ -52,6 +85,9 @@ class TadahConfig:
         check_fuel: Enable condition 3 (fuel by eq. 4.17 with table 4.6 thrusters).
         max_base_mass: DR_01: base + thruster + fuel mass limit [kg] used by condition 3.
         random_trajectories: Random trajectories for figs. 4.6 / 4.7 (thesis: 6).
+        sweep_links: Arm of the figs. 4.6 / 4.7 sweep [m] (sec. 4.4.2's "arbitrary 5 d.o.f.
+            manipulator": l1 = 0, l2 = 0.2, l3 = 0.2, l4 = 0.1, l5 = 0).
+        mounts: Arm mounts compared in the sweep (:data:`MOUNTS`).
         random_joint_range_deg: Random final joint angles are uniform in +-this [deg].
         seed: Seed of the random trajectories.
         pid: The PID tuning (eq. 4.1).
@@ -65,8 +101,13 @@ class TadahConfig:
     joints: tuple[int, ...] = (5,)
     weights: tuple[float, ...] = DEFAULT_WEIGHTS
     duration: float = 2.0
+    max_duration: float = DEFAULT_MAX_DURATION
+    duration_search_min: float = 1.0
+    duration_search_max: float | None = None
+    duration_rtol: float = 0.005
+    duration_sweep: tuple[float, ...] = (2.0, 6.0, 20.0)
     dt: float = 0.01
-    grid_min: float = 0.1
+    grid_min: float = 0.05
     grid_max: float = 0.3
     grid_step: float = 0.05
     max_reach: float = 1.0
@@ -76,6 +117,7 @@ class TadahConfig:
     nm_maxfev: int = 60
     nm_xatol: float = 1e-3
     nm_fatol: float = 1e-4
+    nm_radius: float = 0.3
     form_factors: tuple[str, ...] = tuple(FORM_FACTORS)
     check_torque: bool = True
     check_power: bool = False
@@ -83,6 +125,8 @@ class TadahConfig:
     max_base_mass: float = 100.0
     random_trajectories: int = 6
     random_joint_range_deg: float = 45.0
+    sweep_links: tuple[float, ...] = (0.0, 0.2, 0.2, 0.1, 0.0)
+    mounts: tuple[str, ...] = MOUNTS
     seed: int = 0
     pid: PIDConfig = field(default_factory=PIDConfig)
     out: str | None = None
@@ -108,20 +152,64 @@ class TadahConfig:
         object.__setattr__(self, "form_factors", tuple(sorted(ffs, key=order.index)))
         if self.arm_mode not in BASE_MODES:
             raise ValueError(f"arm_mode={self.arm_mode!r} is not allowed: {list(BASE_MODES)}")
-        for name in ("duration", "dt", "grid_min", "grid_max", "grid_step", "max_reach",
-                     "max_arm_mass", "max_base_mass", "nm_xatol", "nm_fatol"):
+        names = ["duration", "max_duration", "duration_search_min", "duration_rtol", "dt",
+                 "grid_min", "grid_max", "grid_step", "max_reach", "max_arm_mass",
+                 "max_base_mass", "nm_xatol", "nm_fatol"]
+        if self.duration_search_max is not None:
+            names.append("duration_search_max")
+        for name in names:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name}={v!r} is not allowed: give a finite number > 0")
+        hi = self.search_max
+        if not self.duration_search_min < hi:
+            raise ValueError(f"duration_search_min={self.duration_search_min} must be < "
+                             f"duration_search_max={hi}")
+        if not self.duration_search_min <= self.max_duration <= hi:
+            raise ValueError(f"max_duration={self.max_duration} is not allowed: it must lie in "
+                             f"[duration_search_min, duration_search_max] = "
+                             f"[{self.duration_search_min}, {hi}] s")
+        if self.duration_rtol >= 0.05:
+            raise ValueError(f"duration_rtol={self.duration_rtol} is not allowed: give < 0.05 "
+                             "(the chosen base must fail at 0.9x its minimum duration)")
+        for name in ("duration", "max_duration", "duration_search_min"):
+            if getattr(self, name) < self.dt:
+                raise ValueError(f"{name}={getattr(self, name)} is not allowed: it must be at "
+                                 f"least one step dt={self.dt} s")
+        sweep = tuple(float(x) for x in self.duration_sweep)
+        if not sweep or any(not (math.isfinite(x) and x >= self.dt) for x in sweep):
+            raise ValueError(f"duration_sweep={self.duration_sweep!r} is not allowed: give "
+                             f"one or more finite durations >= dt = {self.dt} s")
+        object.__setattr__(self, "duration_sweep", tuple(sorted(set(sweep))))
+        if not (isinstance(self.nm_radius, (int, float)) and math.isfinite(self.nm_radius)
+                and self.nm_radius >= 0):
+            raise ValueError(f"nm_radius={self.nm_radius!r} is not allowed: give a finite "
+                             "number of grid steps >= 0 (0: no refinement box)")
+        links = tuple(float(x) for x in self.sweep_links)
+        if len(links) < 2 or links[0] != 0.0 or any(not (math.isfinite(x) and x >= 0)
+                                                     for x in links):
+            raise ValueError(f"sweep_links={self.sweep_links!r} is not allowed: give Nm >= 2 "
+                             "finite lengths >= 0 [m] with l1 = 0 (fig. 4.2)")
+        object.__setattr__(self, "sweep_links", links)
+        mounts = tuple(self.mounts)
+        if not mounts or any(m not in MOUNTS for m in mounts):
+            raise ValueError(f"mounts={self.mounts!r} is not allowed: choose from {list(MOUNTS)}")
+        object.__setattr__(self, "mounts", mounts)
         if self.grid_min > self.grid_max:
             raise ValueError(f"grid_min={self.grid_min} > grid_max={self.grid_max} is not allowed")
         if self.nm_maxfev < 0 or self.random_trajectories < 1:
             raise ValueError("nm_maxfev must be >= 0 and random_trajectories >= 1")
 
+    @property
+    def search_max(self) -> float:
+        """The resolved ``duration_search_max`` [s] (5 x ``max_duration`` when None)."""
+        return 5.0 * float(self.max_duration) if self.duration_search_max is None \
+            else float(self.duration_search_max)
+
     def replace(self, **changes) -> TadahConfig:
-        """A validated copy with some fields changed."""
+        """Return a validated copy with some fields changed."""
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict:
-        """The resolved config as plain JSON data."""
+        """Return the resolved config as plain JSON data."""
         return dataclasses.asdict(self)
