@@ -58,6 +58,7 @@ def _best(fn, repeats: int) -> float:
 
 def run(args) -> dict:
     """Run the benchmark; returns the JSON-ready report."""
+    import torch
     import warp as wp
 
     from warp_spacebot.tadah import TadahConfig, run_tadah
@@ -102,7 +103,7 @@ def run(args) -> dict:
                                         console=False)
 
             res["full_run"] = {"wall_s": _best(full, 1), "joints": list(cfg.joints),
-                               "cpu_count_used": 1}
+                               "torch_threads": torch.get_num_threads()}
         r = holder["r"]
         res["full_run"]["run_tadah_s"] = r.wall_time_s
         for nm, oc in r.outcomes.items():
