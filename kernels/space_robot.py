@@ -126,9 +126,10 @@ P_SIZE = wp.constant(43)  # payload size for the observation (3) [m]
 P_LIMIT_MARGIN = wp.constant(46)  # relative margin past a joint limit that counts as exceeded
 P_LOG_SCALE = wp.constant(47)  # d0 of the progress potential [m]
 P_SLOW_SCALE = wp.constant(52)  # d_v of the speed potential [m]
+P_CLEARANCE = wp.constant(53)  # distance closer than which a shape counts as touching [m]
 P_DISC_TARGET = wp.constant(48)  # disconnect shaping target of the connecting iSSI (3) [m]
 P_REACH = wp.constant(51)  # radius about the base centre that bounds robot and payload [m]
-NUM_FLOAT_PARAMS = 53
+NUM_FLOAT_PARAMS = 54
 
 # ----------------------------------------------------------------------------- int params
 I_REQUIREMENT = wp.constant(0)
@@ -411,27 +412,28 @@ def box_point(c: Any, rot: Any, half: Any, a: int, b: int, e: int):
 @wp.func
 def box_hits_scene(c: Any, rot: Any, half: Any, near: int,
                    obs_kind: wp.array(dtype=int), obs_pos: wp.array(dtype=Any),
-                   obs_rot: wp.array(dtype=Any), obs_half: wp.array(dtype=Any)):
-    """1 if any of the box's 27 sample points lies inside an obstacle, else 0."""
-    zero = half[0] - half[0]
+                   obs_rot: wp.array(dtype=Any), obs_half: wp.array(dtype=Any),
+                   clearance: Any):
+    """1 if any of the box's 27 sample points lies inside an obstacle (or closer to one than
+    ``clearance`` [m]), else 0."""
     for a in range(-1, 2):
         for b in range(-1, 2):
             for e in range(-1, 2):
                 p = box_point(c, rot, half, a, b, e)
-                if scene_sdf(p, near, obs_kind, obs_pos, obs_rot, obs_half) < zero:
+                if scene_sdf(p, near, obs_kind, obs_pos, obs_rot, obs_half) < clearance:
                     return 1
     return 0
 
 
 @wp.func
-def box_hits_box(c: Any, rot: Any, half: Any, oc: Any, orot: Any, ohalf: Any):
-    """1 if a sample point of box (c, rot, half) lies inside box (oc, orot, ohalf), else 0."""
-    zero = half[0] - half[0]
+def box_hits_box(c: Any, rot: Any, half: Any, oc: Any, orot: Any, ohalf: Any, clearance: Any):
+    """1 if a sample point of box (c, rot, half) lies inside box (oc, orot, ohalf) (or closer
+    than ``clearance``), else 0."""
     for a in range(-1, 2):
         for b in range(-1, 2):
             for e in range(-1, 2):
                 if obstacle_sdf(box_point(c, rot, half, a, b, e), OBSTACLE_BOX, oc, orot,
-                                ohalf) < zero:
+                                ohalf) < clearance:
                     return 1
     return 0
 
@@ -727,7 +729,7 @@ def robot_collides(body_pose: wp.array2d(dtype=Any), i: int, nm: int, ee_p: Any,
     base / links touch the still-stowed payload), else 0. ``dims``: base box (dx, dy, dz)."""
     base_p = wp.transform_get_translation(body_pose[i, 0])
     base_rot = wp.quat_to_matrix(wp.transform_get_rotation(body_pose[i, 0]))
-    n_obs = near_obstacles(base_p, fp[P_REACH], obs_pos, obs_bound)
+    n_obs = near_obstacles(base_p, fp[P_REACH] + fp[P_CLEARANCE], obs_pos, obs_bound)
     has_payload = ip[I_HAS_PAYLOAD]
     pp, pq = payload_frame(attached, ee_p, ee_q, fp)
     prot = wp.quat_to_matrix(pq)
@@ -737,13 +739,14 @@ def robot_collides(body_pose: wp.array2d(dtype=Any), i: int, nm: int, ee_p: Any,
     if has_payload == 1 and attached == 0:
         stowed_obstacle = 1
     base_half = dims * (dims[0] - dims[0] + type(dims[0])(0.5))
+    clear = fp[P_CLEARANCE]
     if box_hits_scene(base_p, base_rot, base_half, n_obs, obs_kind, obs_pos, obs_rot,
-                      obs_half) == 1:
+                      obs_half, clear) == 1:
         return 1
     if stowed_obstacle == 1:
-        if box_hits_box(base_p, base_rot, base_half, pc, prot, phalf) == 1:
+        if box_hits_box(base_p, base_rot, base_half, pc, prot, phalf, clear) == 1:
             return 1
-    radius = fp[P_LINK_R]
+    radius = fp[P_LINK_R] + clear
     for j in range(1, nm + 1):
         a = wp.transform_get_translation(body_pose[i, j])
         b = ee_p
@@ -753,7 +756,8 @@ def robot_collides(body_pose: wp.array2d(dtype=Any), i: int, nm: int, ee_p: Any,
                         stowed_obstacle, pc, prot, phalf) == 1:
             return 1
     if has_payload == 1 and attached == 1:
-        if box_hits_scene(pc, prot, phalf, n_obs, obs_kind, obs_pos, obs_rot, obs_half) == 1:
+        if box_hits_scene(pc, prot, phalf, n_obs, obs_kind, obs_pos, obs_rot, obs_half,
+                          clear) == 1:
             return 1
     return 0
 

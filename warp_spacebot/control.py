@@ -21,13 +21,16 @@ controller.)
 
 from __future__ import annotations
 
+import heapq
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from warp_spacebot.torch_reference import quat_to_matrix
 
-__all__ = ["free_floating_joint_torques", "track_joint_trajectory", "Oracle", "OracleGains"]
+__all__ = ["free_floating_joint_torques", "track_joint_trajectory", "Oracle", "OracleGains",
+           "plan_route"]
 
 
 def free_floating_joint_torques(sim, joint_acc: torch.Tensor) -> torch.Tensor:
@@ -131,20 +134,28 @@ class Oracle:
       a rate profile ``min(w_max, sqrt(2 alpha phi), k phi)`` on the locked-arm inertia, and cancel
       the thrust's torque about the centre of mass;
     * grasp: the same on the grasp iSSI (approach and latch), then on the pull-out point
-      (the env moves the target on after the latch).
+      (the env moves the target on after the latch);
+    * a route: where the straight way from an episode's start to the target is blocked (a
+      whole mission's relocation with the payload, from the transport satellite to the
+      hub), it flies way points of :func:`plan_route`, planned once per episode with the
+      env's own collision test (the robot knows the telescope's geometry).
 
     Args:
         env: A :class:`~warp_spacebot.envs.space_robot.SpaceRobotEnv`.
         gains: :class:`OracleGains`.
+        plan: Plan routes around obstacles (above); ``False``: always fly straight.
     """
 
-    def __init__(self, env, gains: OracleGains | None = None):
+    def __init__(self, env, gains: OracleGains | None = None, plan: bool = True):
         self.env = env
         self.gains = gains or OracleGains()
         lim = env.actuators
         self.force, self.wheel = float(lim.base_force), float(lim.base_torque)
         self.mode = env.cfg.action_mode
         self._joint = env.actuators.joint_arrays(env.nm, env.robot_design.joint_limits)
+        self.plan = plan
+        self.routes: list[list[tuple[np.ndarray, bool]]] = [[] for _ in range(env.num_envs)]
+        self._planned = torch.zeros(env.num_envs, dtype=torch.bool)
 
     def __call__(self, obs=None) -> torch.Tensor:
         """Actions (N, nv) for the env's current state (``obs`` is not used)."""
@@ -168,9 +179,29 @@ class Oracle:
         w_sys = torch.linalg.solve(i_world, H.unsqueeze(-1)).squeeze(-1)
         v_rigid = P / mass.unsqueeze(1) + torch.linalg.cross(w_sys, ts["moving"] - com)
 
+        if self.plan:
+            self._update_routes(ts)
+        target = ts["target"].clone()
+        routed = torch.zeros(env.num_envs, 1, dtype=torch.float64)
+        hold_attitude = torch.zeros(env.num_envs, 1, dtype=torch.float64)
+        if any(self.routes):
+            state = env.state.to(torch.float64)
+            env._bodies()
+            com_now = env.sim.system_com(state[:, :env.nq]).to(torch.float64)
+        for i, route in enumerate(self.routes):
+            # a way point is the centre of mass's; it is passed within 0.3 m, and a turn
+            # point only once the turn is done
+            while route and float(np.linalg.norm(com_now[i].numpy() - route[0][0])) < 0.3 \
+                    and (len(route) == 1 or route[1][1] is False or self._turned(ts, i)):
+                route.pop(0)
+            if route:
+                target[i] = torch.as_tensor(route[0][0]) + (ts["moving"][i] - com_now[i])
+                routed[i] = 1.0
+                hold_attitude[i] = float(not route[0][1])
+
         # --- translation: funnel way point and speed profile
         n = ts["target_axis"]
-        rel = ts["moving"] - ts["target"]
+        rel = ts["moving"] - target
         axial = (rel * n).sum(1, keepdim=True)
         lateral = (rel - axial * n).norm(dim=1, keepdim=True)
         goal_axis = -n
@@ -179,8 +210,8 @@ class Oracle:
         needs_axis = self._needs_axis()
         hold = (g.funnel[0] * (lateral - g.funnel_slack)
                 + g.funnel[1] * phi * needs_axis).clamp(min=0.0)
-        hold = torch.minimum(hold, axial.clamp(min=0.0))
-        waypoint = ts["target"] + hold * n
+        hold = torch.minimum(hold, axial.clamp(min=0.0)) * (1.0 - routed)
+        waypoint = target + hold * n
         err = waypoint - ts["moving"]
         dist = err.norm(dim=1, keepdim=True)
         direction = err / dist.clamp(min=1e-9)
@@ -213,8 +244,7 @@ class Oracle:
         axis = torch.linalg.cross(ts["axis"], goal_axis)
         s = axis.norm(dim=1, keepdim=True)
         turn = torch.where(s > 1e-9, axis / s.clamp(min=1e-12), torch.zeros_like(axis))
-        if not bool(needs_axis.all()):
-            turn = turn * needs_axis
+        turn = turn * needs_axis * (1.0 - hold_attitude)
         i_max = torch.linalg.eigvalsh(inertia)[:, -1:]
         alpha = g.brake_fraction * self.wheel / i_max
         rate = torch.minimum(torch.full_like(phi, g.max_rate),
@@ -229,6 +259,30 @@ class Oracle:
         act[:, 3:6] = torque / self.wheel
         act[:, 6:] = self._arm(q, u, env)
         return act.clamp(-1.0, 1.0).to(env.torch_dtype)
+
+    @staticmethod
+    def _turned(ts: dict[str, torch.Tensor], i: int) -> bool:
+        """The moving element's axis is within 10 deg of its goal axis."""
+        return float((ts["axis"][i] * -ts["target_axis"][i]).sum()) > np.cos(np.radians(10.0))
+
+    def _update_routes(self, ts: dict[str, torch.Tensor]) -> None:
+        """Plan a route for every env that has just started an episode (or a grasp's pull)
+        and whose straight way to the target is blocked."""
+        env = self.env
+        fresh = env.episode_length_buf.cpu() == 0
+        self._planned &= ~fresh
+        todo = (~self._planned).nonzero().squeeze(-1).tolist()
+        if not todo:
+            return
+        state = env.state.to(torch.float64)
+        env._bodies()
+        com = env.sim.system_com(state[:, :env.nq]).to(torch.float64)
+        for i in todo:
+            self.routes[i] = plan_route(env, ts["moving"][i].numpy(), ts["target"][i].numpy(),
+                                        com[i].numpy(), ts["ee_pose"][i].numpy(),
+                                        ts["axis"][i].numpy(), -ts["target_axis"][i].numpy(),
+                                        bool(ts["attached"][i]))
+            self._planned[i] = True
 
     def _needs_axis(self) -> torch.Tensor:
         """(N, 1) 1.0 where the current requirement includes the moving element's axis."""
@@ -258,3 +312,165 @@ class Oracle:
         tau = (inertia @ acc.unsqueeze(-1)).squeeze(-1)
         return tau / torch.as_tensor(self._joint["torque"])
 
+
+
+def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    from warp_spacebot.envs.space_robot_task import rotation_between
+
+    return rotation_between(a / np.linalg.norm(a), b / np.linalg.norm(b))
+
+
+def _slerp(r0: np.ndarray, r1: np.ndarray, f: float) -> np.ndarray:
+    """Rotation a fraction ``f`` of the way from ``r0`` to ``r1`` (about their relative axis)."""
+    rel = r0.T @ r1
+    angle = float(np.arccos(np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0)))
+    if angle < 1e-9:
+        return r0
+    w = np.array([rel[2, 1] - rel[1, 2], rel[0, 2] - rel[2, 0], rel[1, 0] - rel[0, 1]])
+    if np.linalg.norm(w) < 1e-9:  # a half turn: the axis from the symmetric part
+        vals, vecs = np.linalg.eigh(rel + np.eye(3))
+        w = vecs[:, -1]
+    k = w / np.linalg.norm(w)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    a = f * angle
+    return r0 @ (np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * (K @ K))
+
+
+def plan_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarray,
+               ee_pose: np.ndarray, axis: np.ndarray, goal_axis: np.ndarray, attached: bool,
+               *, spacing: float = 0.75, margin: float = 2.5, clearance: float = 0.2
+               ) -> list[tuple[np.ndarray, bool]]:
+    """Way points of the robot's centre of mass from now to where the moving element is on
+    ``target`` in the goal attitude, around the obstacles, each with whether the robot may
+    turn on the way to it; ``[]`` when the straight way is clear in both attitudes.
+
+    The robot is a rigid zero-pose body (:meth:`SpaceRobotEnv.collides`) placed by its
+    centre of mass in one of two attitudes: its start attitude, and its goal attitude (the
+    start one turned to put ``axis`` on ``goal_axis``). A lattice of ``spacing`` over the
+    box of the start and goal centres grown by ``margin`` has two layers, one per attitude;
+    the robot first moves in its start attitude to a node where it can turn in place (free
+    at 0, 1/4, 1/2, 3/4 and all of the turn: a half turn with a 2 m module next to the
+    satellite would sweep it through the satellite), turns about its centre of mass there,
+    and goes on in the goal attitude. A node is free if the robot is at least ``clearance``
+    from every obstacle there, an edge if it is at a quarter, half and three quarters of
+    the way; Dijkstra, then every way point that a straight line (of the same layer) can
+    skip is dropped.
+
+    Args:
+        env: The :class:`~warp_spacebot.envs.space_robot.SpaceRobotEnv`.
+        start, target: (3,) moving element now, and its target [m].
+        com: (3,) the robot's centre of mass now [m].
+        ee_pose: (7,) end-effector pose now (position, quaternion xyzw).
+        axis, goal_axis: (3,) the moving element's axis now, and where it must point.
+        attached: The payload is carried.
+        spacing: Lattice step [m].
+        margin: Lattice box beyond the start and goal centres [m].
+        clearance: Distance the planned robot keeps from the obstacles [m] (room for the
+            controller's tracking error).
+
+    Returns:
+        ``[(centre of mass (3,), may_turn), ...]`` without the start, ending before the goal.
+    """
+    from warp_spacebot.telescope import quat_to_matrix
+
+    r0 = quat_to_matrix(ee_pose[3:])
+    rg = _rotation_between(axis, goal_axis) @ r0
+    offset = r0.T @ (start - com)  # moving element from the centre of mass, ee frame
+    c0, cg = np.asarray(com, float), target - rg @ offset
+
+    def free(centres: np.ndarray, rots: list[np.ndarray]) -> np.ndarray:
+        c = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
+        m = len(c)
+        pts = np.concatenate([c + (r @ offset) for r in rots])
+        rr = np.concatenate([np.repeat(r[None], m, 0) for r in rots])
+        hit = env.collides(pts, rr, attached, clearance).numpy().reshape(len(rots), m)
+        return ~hit.any(0)
+
+    turn = [_slerp(r0, rg, f) for f in (0.0, 0.25, 0.5, 0.75, 1.0)]
+
+    def clear(a: np.ndarray, b: np.ndarray, rots: list[np.ndarray], samples: int = 10) -> bool:
+        f = np.linspace(0.0, 1.0, samples + 1)[1:, None]
+        return bool(free(a + f * (b - a), rots).all())
+
+    if clear(c0, cg, [r0, rg]):
+        return []
+    lo = np.minimum(c0, cg) - margin
+    hi = np.maximum(c0, cg) + margin
+    axes = [np.arange(lo[k], hi[k] + 1e-9, spacing) for k in range(3)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    f0, f1 = free(grid, [r0]), free(grid, [rg])
+    keep = f0 | f1
+    nodes = np.concatenate([grid[keep], c0[None], cg[None]])
+    free0 = np.concatenate([f0[keep], [True, False]])
+    free1 = np.concatenate([f1[keep], [False, True]])
+    can_turn = np.zeros(len(nodes), dtype=bool)
+    both = np.nonzero(free0 & free1)[0]
+    can_turn[both] = free(nodes[both], turn)
+    s_id, t_id = len(nodes) - 2, len(nodes) - 1
+    dist = np.linalg.norm(nodes[:, None, :] - nodes[None, :, :], axis=-1)
+    reach = np.full(len(nodes), spacing * 1.75)
+    reach[[s_id, t_id]] = 2.0 * spacing
+    near = (dist < np.maximum(reach[:, None], reach[None, :])) & (dist > 0)
+    ii, jj = np.nonzero(np.triu(near))
+    m0 = np.ones(len(ii), dtype=bool)
+    m1 = np.ones(len(ii), dtype=bool)
+    for f in (0.25, 0.5, 0.75):
+        mids = nodes[ii] + f * (nodes[jj] - nodes[ii])
+        m0 &= free(mids, [r0])
+        m1 &= free(mids, [rg])
+    # graph states: (node, layer); layer 0 holds the start attitude, layer 1 the goal one
+    adj: dict[tuple[int, int], list[tuple[tuple[int, int], float]]] = {}
+
+    def link(a, b, w):
+        adj.setdefault(a, []).append((b, w))
+        adj.setdefault(b, []).append((a, w))
+
+    for a, b, g0, g1 in zip(ii.tolist(), jj.tolist(), m0.tolist(), m1.tolist()):
+        w = float(dist[a, b])
+        if g0 and free0[a] and free0[b]:
+            link((a, 0), (b, 0), w)
+        if g1 and free1[a] and free1[b]:
+            link((a, 1), (b, 1), w)
+    for k in np.nonzero(can_turn)[0].tolist():
+        adj.setdefault((k, 0), []).append(((k, 1), 0.0))  # turn here
+    source, goal = (s_id, 0), (t_id, 1)
+    best = {source: 0.0}
+    prev: dict[tuple[int, int], tuple[int, int]] = {}
+    heap = [(0.0, source)]
+    while heap:
+        d, k = heapq.heappop(heap)
+        if k == goal:
+            break
+        if d > best.get(k, np.inf):
+            continue
+        for nb, w in adj.get(k, []):
+            nd = d + w
+            if nd < best.get(nb, np.inf):
+                best[nb], prev[nb] = nd, k
+                heapq.heappush(heap, (nd, nb))
+    if goal not in prev:
+        return []  # no route found: fly straight (and let the env judge)
+    path = [goal]
+    while path[-1] != source:
+        path.append(prev[path[-1]])
+    states = list(reversed(path))
+    # a point's layer is the attitude the robot flies to it in; the turn node comes once,
+    # in layer 0 (reached without turning), and the next leg turns first
+    pts: list[tuple[np.ndarray, int]] = []
+    for k, (n, layer) in enumerate(states):
+        if k + 1 < len(states) and states[k + 1][0] == n:
+            continue  # the turn: keep the node once, with the layer it was reached in
+        if k > 0 and states[k - 1][0] == n:
+            pts.append((nodes[n], 0))  # the turn node
+            continue
+        pts.append((nodes[n], layer))
+    rots = {0: [r0], 1: [rg]}
+    out, k = [], 0
+    while k < len(pts) - 1:
+        j = len(pts) - 1
+        while j > k + 1 and not (all(pts[q][1] == pts[k + 1][1] for q in range(k + 1, j + 1))
+                                 and clear(pts[k][0], pts[j][0], rots[pts[j][1]])):
+            j -= 1
+        out.append(pts[j])
+        k = j
+    return [(np.asarray(p, dtype=np.float64), bool(layer)) for p, layer in out[:-1]]

@@ -4,7 +4,7 @@ sequence with the state of every robot carried from one sub-mission into the nex
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -12,37 +12,72 @@ import torch
 
 from warp_spacebot.envs.space_robot import SUB_MISSION_KEYS, SpaceRobotConfig, SpaceRobotEnv
 
-__all__ = ["MissionReport", "MissionRunner"]
+__all__ = ["MissionReport", "MissionRunner", "mission_configs"]
 
 
 @dataclass(frozen=True)
 class MissionReport:
-    """Per-sub-mission scores of a mission run, like table 5.4.
+    """Per-sub-mission scores of a mission run, like table 5.4, and the whole mission's.
 
     Attributes:
         mission: Mission name.
         sub_missions: Registry keys in order.
         returns: Key -> (episodes,) episode returns.
         success: Key -> (episodes,) bool, requirement completed.
+        lengths: Key -> (episodes,) steps each robot spent in the sub-mission.
+        control_periods: Key -> seconds per step of that sub-mission.
     """
 
     mission: str
     sub_missions: tuple[str, ...]
     returns: Mapping[str, np.ndarray]
     success: Mapping[str, np.ndarray]
+    lengths: Mapping[str, np.ndarray] = field(default_factory=dict)
+    control_periods: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def mission_success(self) -> np.ndarray:
+        """(episodes,) bool: every sub-mission completed, in sequence."""
+        return np.logical_and.reduce([np.asarray(self.success[k]) for k in self.sub_missions])
+
+    @property
+    def mission_time(self) -> np.ndarray:
+        """(episodes,) seconds each robot took for the whole mission (NaN where unknown)."""
+        if not self.lengths:
+            return np.full(len(self.mission_success), np.nan)
+        return sum(np.asarray(self.lengths[k]) * self.control_periods[k]
+                   for k in self.sub_missions)
 
     def scores(self) -> dict[str, dict[str, float]]:
         """Key -> ``{"avg", "max", "success_rate"}`` over the episodes (table 5.4's Avg./Max.)."""
         return {k: {"avg": float(np.mean(self.returns[k])), "max": float(np.max(self.returns[k])),
                     "success_rate": float(np.mean(self.success[k]))} for k in self.sub_missions}
 
+    def summary(self) -> dict[str, Any]:
+        """``{"mission", "episodes", "mission_success_rate", "mean_mission_time" (s, over the
+        successful robots, None if none), "sub_missions": scores()}``."""
+        ok = self.mission_success
+        times = self.mission_time[ok]
+        return {"mission": self.mission, "episodes": int(len(ok)),
+                "mission_success_rate": float(np.mean(ok)),
+                "mean_mission_time": float(np.mean(times)) if times.size else None,
+                "sub_missions": self.scores()}
+
     def table(self) -> str:
-        """A plain-text table: one row per sub-mission, Avg. / Max. / success rate."""
+        """A plain-text table: one row per sub-mission, Avg. / Max. / success rate, and the
+        whole mission's success rate."""
         lines = [f"{self.mission}: {'sub-mission':<20} {'Avg.':>9} {'Max.':>9} {'success':>8}"]
         for k, s in self.scores().items():
             lines.append(f"{'':<{len(self.mission) + 2}}{k:<20} {s['avg']:9.1f} {s['max']:9.1f} "
                          f"{s['success_rate']:8.2f}")
+        lines.append(f"{'':<{len(self.mission) + 2}}{'whole mission':<20} {'':>9} {'':>9} "
+                     f"{float(np.mean(self.mission_success)):8.2f}")
         return "\n".join(lines)
+
+
+#: A sub-mission policy: ``obs -> actions``, or ``"oracle"`` (an
+#: :class:`~warp_spacebot.control.Oracle` on that sub-mission's env).
+Policy = Callable[[dict], torch.Tensor] | str
 
 
 class MissionRunner:
@@ -51,26 +86,29 @@ class MissionRunner:
 
     Every env of the batch is one robot running the whole mission once: sub-mission k
     starts from the final state of sub-mission k-1 of the same env (``carry_state``; the
-    first starts from its own start condition) and runs until that env's episode ends.
+    first starts from its own start distribution) and runs until that env's episode ends.
+    The first relocation starts on its shell, not at the hub's robot dock: from the dock
+    the straight way to the payload passes through the transport satellite, and no
+    controller here plans a route around it.
 
     Args:
         mission: Mission name.
-        policies: Registry key -> policy, or a sequence in :data:`SUB_MISSION_KEYS` order. A
-            policy maps the observation dict (groups as :meth:`SpaceRobotEnv.get_observations`)
-            to ``(N, nv)`` actions (e.g. rsl_rl's ``runner.get_inference_policy()``).
-        num_envs: Episodes per sub-mission (robots run in parallel).
+        policies: Registry key -> policy (:data:`Policy`), or a sequence in
+            :data:`SUB_MISSION_KEYS` order. A policy maps the observation dict (groups as
+            :meth:`SpaceRobotEnv.get_observations`) to ``(N, nv)`` actions (e.g. rsl_rl's
+            ``runner.get_inference_policy()``).
+        num_envs: Robots (episodes) run in parallel.
         carry_state: Carry ``(q, u)`` across sub-missions (True) or start each from its own
             start condition (False).
         design: ``(num_envs, 8 + Nm)`` or ``(8 + Nm,)`` design rows, the same robot in every
             sub-mission (``None``: the config's).
-        configs: Key -> the :class:`SpaceRobotConfig` of that sub-mission (its own settings,
-            e.g. a start distance only one sub-mission allows), instead of building them from
-            ``num_envs`` and ``overrides``; each must be of this mission and sub-mission and
-            all must have the same ``num_envs``.
+        configs: Key -> the :class:`SpaceRobotConfig` of that sub-mission (its own settings),
+            instead of :func:`mission_configs`; each must be of this mission and sub-mission
+            and all must have the same ``num_envs``.
         **overrides: :class:`SpaceRobotConfig` fields shared by all sub-missions.
     """
 
-    def __init__(self, mission: str, policies: Mapping[str, Callable] | Sequence[Callable],
+    def __init__(self, mission: str, policies: Mapping[str, Policy] | Sequence[Policy],
                  num_envs: int = 16, *, carry_state: bool = True, design: Any = None,
                  configs: Mapping[str, SpaceRobotConfig] | None = None, **overrides: Any):
         keys = tuple(SUB_MISSION_KEYS)
@@ -80,10 +118,8 @@ class MissionRunner:
         if missing:
             raise ValueError(f"policies is missing sub-missions {missing}; give one per {keys}")
         self.mission = str(mission).replace("-", "_")
-        self.policies = dict(policies)
         if configs is None:
-            configs = {k: SpaceRobotConfig(mission=self.mission, sub_mission=k,
-                                           num_envs=num_envs, **overrides) for k in keys}
+            configs = mission_configs(self.mission, num_envs, **overrides)
         elif overrides:
             raise ValueError(f"give configs or config overrides, not both (got configs and "
                              f"{sorted(overrides)})")
@@ -96,14 +132,33 @@ class MissionRunner:
             raise ValueError(f"configs num_envs differ: {[configs[k].num_envs for k in keys]}; "
                              "allowed: one robot per env through the whole mission")
         self.envs = {k: SpaceRobotEnv(configs[k]) for k in keys}
+        self.policies: dict[str, Callable] = {}
+        for k in keys:
+            p = policies[k]
+            if isinstance(p, str):
+                if p != "oracle":
+                    raise ValueError(f"policies[{k!r}]={p!r} is not allowed: a callable or "
+                                     "'oracle'")
+                from warp_spacebot.control import Oracle
+
+                p = Oracle(self.envs[k])
+            self.policies[k] = p
         self.carry_state = carry_state
         self.design = design
 
     @torch.inference_mode()
-    def run(self) -> MissionReport:
-        """Run every robot through the mission once; returns the per-sub-mission scores."""
+    def run(self, record: bool = False) -> MissionReport:
+        """Run every robot through the mission once; returns the scores.
+
+        Args:
+            record: Keep every step's state: :attr:`trajectory` becomes ``(T_total + 1, N,
+                nq)`` float64 positions over the whole mission (a finished robot holds its
+                last state until the sub-mission's batch ends) and :attr:`phases` the
+                sub-mission key of each frame.
+        """
         carried = None
-        returns, success = {}, {}
+        returns, success, lengths, periods = {}, {}, {}, {}
+        frames, phases = [], []
         for key, env in self.envs.items():
             obs, _ = env.reset(design=self.design)
             if carried is not None and self.carry_state:
@@ -113,19 +168,55 @@ class MissionRunner:
             done = torch.zeros(n, dtype=torch.bool)
             ret = torch.zeros(n, dtype=torch.float64)
             ok = torch.zeros(n, dtype=torch.bool)
+            length = torch.zeros(n, dtype=torch.long)
             final = env.state
+            if record:
+                frames.append(final[:, :env.nq].clone())
+                phases.append(key)
             for _ in range(env.max_episode_length):
                 act = self.policies[key](obs)
                 obs, rew, term, trunc, extras = env.step(act)
                 live = ~done
                 ret[live] += rew[live].double()
+                length[live] += 1
                 ok[live] |= extras["events"][live, 0]
                 end = live & (term | trunc)
                 final[end] = env.state[end]
                 done |= term | trunc
+                if record:
+                    frames.append(torch.where(done.unsqueeze(1), final[:, :env.nq],
+                                              env.state[:, :env.nq]).clone())
+                    phases.append(key)
                 if bool(done.all()):
                     break
             final[~done] = env.state[~done]
             carried = final
             returns[key], success[key] = ret.numpy(), ok.numpy()
-        return MissionReport(self.mission, tuple(self.envs), returns, success)
+            lengths[key], periods[key] = length.numpy(), env.cfg.control_period
+        if record:
+            self.trajectory = torch.stack(frames).to(torch.float64)
+            self.phases = tuple(phases)
+        return MissionReport(self.mission, tuple(self.envs), returns, success, lengths, periods)
+
+
+#: Episode length of a whole mission's relocation with the payload [steps]: 200 s at 10 Hz
+#: (ours). It carries the payload from the transport satellite round the hub, a route
+#: about twice the straight 6-10 m and a half turn of the 50-100 kg robot and payload.
+MISSION_RELOCATE_PAYLOAD_STEPS = 2000
+
+
+def mission_configs(mission: str, num_envs: int = 16, **overrides: Any
+                    ) -> dict[str, SpaceRobotConfig]:
+    """The sub-mission configs of a whole-mission flight: the registry defaults, the first
+    relocation on its shell, the others sized for the mission's own distances and turns
+    (their episode length from the feasibility bound of the mission start, since each starts
+    where the previous one ended; the relocation with payload
+    :data:`MISSION_RELOCATE_PAYLOAD_STEPS`). ``overrides`` go to every sub-mission."""
+    out = {}
+    for k in SUB_MISSION_KEYS:
+        own = {"start": "shell"} if k == "relocate" else {"start": "mission"}
+        if k == "relocate-payload":
+            own["max_episode_steps"] = MISSION_RELOCATE_PAYLOAD_STEPS
+        out[k] = SpaceRobotConfig(mission=mission, sub_mission=k, num_envs=num_envs,
+                                  **{**own, **overrides})
+    return out

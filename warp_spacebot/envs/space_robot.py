@@ -793,15 +793,9 @@ class SpaceRobotEnv(BatchedEnv):
         points = t.shell_centre + radius[:, None] * start_directions(gen, m, t.approach_axis,
                                                                      spec.cone_deg)
         rots = random_rotations(gen, m, math.radians(spec.attitude_deg)) @ t.goal_rot
-        nominal = self.robot_design.with_payload(t.payload_mass, t.payload_size) \
-            if t.attached else self.robot_design.replace(payload=type(self.robot_design.payload)())
-        check = SpaceRobotSim(nominal, num_envs=m, device=self.device, dtype=self.cfg.dtype)
-        row = torch.as_tensor(self.layout.pack(nominal), dtype=torch.float64)
         ok = np.ones(m, dtype=bool)
         for frac in (0.0, 1.0 / 3.0, 2.0 / 3.0):
-            p = points + frac * (t.shell_centre - points)
-            q = self._placements(torch.as_tensor(p), torch.as_tensor(rots), row.expand(m, -1))
-            ok &= self._collisions(q, check, row.expand(m, -1)).cpu().numpy() == 0
+            ok &= ~self.collides(points + frac * (t.shell_centre - points), rots).numpy()
         if not ok.any():
             raise ValueError(f"SpaceRobotConfig: no collision-free shell start for "
                              f"{self.cfg.mission}/{self.cfg.sub_mission} with {spec}; allowed: a "
@@ -809,6 +803,32 @@ class SpaceRobotEnv(BatchedEnv):
         keep = np.nonzero(ok)[0]
         return {"point": torch.as_tensor(points[keep]), "rot": torch.as_tensor(rots[keep]),
                 "radius": torch.as_tensor(radius[keep]), "rejected": int(m - keep.size)}
+
+    def collides(self, points, rotations, attached: bool | None = None,
+                 clearance: float = 0.0) -> torch.Tensor:
+        """Whether the config's robot (nominal design, zero arm pose) collides with its moving
+        element at ``points`` (M, 3) [m] and its end effector turned to ``rotations``
+        (M, 3, 3) (world): (M,) bool. ``attached``: whether it carries the payload (default
+        the sub-mission's start); ``clearance``: a shape closer than this to an obstacle
+        counts [m]. The check a reset makes of a start, and a planner of a way point
+        (:class:`~warp_spacebot.control.Oracle`)."""
+        t = self.task
+        attached = t.attached if attached is None else bool(attached)
+        points = torch.as_tensor(np.asarray(points, np.float64))
+        rots = torch.as_tensor(np.asarray(rotations, np.float64))
+        m = points.shape[0]
+        nominal = self.robot_design.with_payload(t.payload_mass, t.payload_size) \
+            if attached else self.robot_design.replace(payload=type(self.robot_design.payload)())
+        key = (m, attached)
+        cache = self.__dict__.setdefault("_collision_sims", {})
+        if key not in cache:
+            cache.clear()  # one size at a time: the sims hold M robots each
+            cache[key] = SpaceRobotSim(nominal, num_envs=m, device=self.device,
+                                       dtype=self.cfg.dtype)
+        row = torch.as_tensor(self.layout.pack(nominal), dtype=torch.float64).expand(m, -1)
+        q = self._placements(points, rots, row)
+        flags = torch.full((m,), int(attached), dtype=torch.int32)
+        return self._collisions(q, cache[key], row, flags, clearance).cpu().bool()
 
     def _placements(self, points: torch.Tensor, rots: torch.Tensor,
                     design: torch.Tensor) -> torch.Tensor:
@@ -826,8 +846,10 @@ class SpaceRobotEnv(BatchedEnv):
         return torch.cat([base, quat, torch.zeros((len(points), self.nm), dtype=dt)], dim=1)
 
     def _collisions(self, q: torch.Tensor, sim: SpaceRobotSim, design: torch.Tensor,
-                    attached: torch.Tensor | None = None) -> torch.Tensor:
-        """Collision flag (M,) int32 of the poses ``q`` (M, nq) of ``sim``'s robots."""
+                    attached: torch.Tensor | None = None, clearance: float = 0.0
+                    ) -> torch.Tensor:
+        """Collision flag (M,) int32 of the poses ``q`` (M, nq) of ``sim``'s robots (a shape
+        closer than ``clearance`` [m] to an obstacle counts as touching it)."""
         m, S, dev = q.shape[0], self.dtype, self.device
         tf = wp.types.transformation(S)
         qa = wp.from_torch(q.to(dev, self.torch_dtype).contiguous(), dtype=S)
@@ -840,8 +862,10 @@ class SpaceRobotEnv(BatchedEnv):
         if attached is None:
             attached = torch.full((m,), int(self.task.attached), dtype=torch.int32)
         hit = wp.zeros(m, dtype=wp.int32, device=dev)
-        fp = self._const(np.r_[self.task.fp[:K.P_REACH], self._reach_of(design),
-                               self.task.fp[K.P_REACH + 1:]])
+        host = self.task.fp.copy()
+        host[K.P_REACH] = self._reach_of(design)
+        host[K.P_CLEARANCE] = clearance
+        fp = self._const(host)
         wp.launch(K.pose_collisions, dim=m,
                   inputs=[poses, ee, wp.from_torch(attached.to(dev).contiguous()),
                           wp.from_torch(design.to(dev, self.torch_dtype).contiguous(), dtype=S),
