@@ -135,10 +135,10 @@ class Oracle:
       the thrust's torque about the centre of mass;
     * grasp: the same on the grasp iSSI (approach and latch), then on the pull-out point
       (the env moves the target on after the latch);
-    * a route: where the straight way from an episode's start to the target is blocked (a
-      whole mission's relocation with the payload, from the transport satellite to the
-      hub), it flies way points of :func:`plan_route`, planned once per episode with the
-      env's own collision test (the robot knows the telescope's geometry).
+    * a route: where a relocation's straight way from the episode's start to the target is
+      blocked (a whole mission's relocation with the payload, from the transport satellite
+      to the hub), it flies way points of :func:`plan_route`, planned once per episode with
+      the env's own collision test (the robot knows the telescope's geometry).
 
     Args:
         env: A :class:`~warp_spacebot.envs.space_robot.SpaceRobotEnv`.
@@ -269,6 +269,10 @@ class Oracle:
         """Plan a route for every env that has just started an episode (or a grasp's pull)
         and whose straight way to the target is blocked."""
         env = self.env
+        from warp_spacebot.kernels import space_robot as K
+
+        if env.task.ip[K.I_REQUIREMENT] != K.REQ_MOVE_WITHIN:
+            return  # connections and pulls start at their stand-off: no route to plan
         fresh = env.episode_length_buf.cpu() == 0
         self._planned &= ~fresh
         todo = (~self._planned).nonzero().squeeze(-1).tolist()
@@ -338,8 +342,31 @@ def _slerp(r0: np.ndarray, r1: np.ndarray, f: float) -> np.ndarray:
 
 def plan_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarray,
                ee_pose: np.ndarray, axis: np.ndarray, goal_axis: np.ndarray, attached: bool,
-               *, spacing: float = 0.75, margin: float = 2.5, clearance: float = 0.2
-               ) -> list[tuple[np.ndarray, bool]]:
+               *, margins: tuple[float, ...] = (2.5, 6.0, 11.0), max_nodes: int = 2500,
+               clearance: float = 0.2) -> list[tuple[np.ndarray, bool]]:
+    """:func:`plan_lattice_route` in growing boxes (``margins`` [m], the lattice step grown
+    so that a box holds at most ``max_nodes``), first with ``clearance`` on every leg, then
+    with 5 cm on the first and last (a payload just off its port sits closer than that to its
+    satellite): the first route found (the PM sub-assembly's way from its satellite onto the
+    back plane goes round the outer BP ring)."""
+    for margin in margins:
+        lo = np.minimum(com, target) - margin
+        hi = np.maximum(com, target) + margin
+        spacing = max(0.75, float(np.prod(hi - lo) / max_nodes) ** (1.0 / 3.0))
+        for end_clearance in (clearance, 0.05):
+            route = plan_lattice_route(env, start, target, com, ee_pose, axis, goal_axis,
+                                       attached, spacing=spacing, margin=margin,
+                                       clearance=clearance, end_clearance=end_clearance)
+            if route is not None:
+                return route
+    return []
+
+
+def plan_lattice_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarray,
+                       ee_pose: np.ndarray, axis: np.ndarray, goal_axis: np.ndarray,
+                       attached: bool, *, spacing: float = 0.75, margin: float = 2.5,
+                       clearance: float = 0.2, end_clearance: float | None = None
+                       ) -> list[tuple[np.ndarray, bool]] | None:
     """Way points of the robot's centre of mass from now to where the moving element is on
     ``target`` in the goal attitude, around the obstacles, each with whether the robot may
     turn on the way to it; ``[]`` when the straight way is clear in both attitudes.
@@ -353,7 +380,7 @@ def plan_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarray,
     satellite would sweep it through the satellite), turns about its centre of mass there,
     and goes on in the goal attitude. A node is free if the robot is at least ``clearance``
     from every obstacle there, an edge if it is at a quarter, half and three quarters of
-    the way; Dijkstra, then every way point that a straight line (of the same layer) can
+    the way (``end_clearance`` on the first and the last leg); Dijkstra, then every way point that a straight line (of the same layer) can
     skip is dropped.
 
     Args:
@@ -367,9 +394,11 @@ def plan_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarray,
         margin: Lattice box beyond the start and goal centres [m].
         clearance: Distance the planned robot keeps from the obstacles [m] (room for the
             controller's tracking error).
+        end_clearance: The same on the first and last leg (default ``clearance``).
 
     Returns:
-        ``[(centre of mass (3,), may_turn), ...]`` without the start, ending before the goal.
+        ``[(centre of mass (3,), may_turn), ...]`` without the start, ending before the goal;
+        ``[]`` for the straight way, ``None`` when the box holds no route.
     """
     from warp_spacebot.telescope import quat_to_matrix
 
@@ -378,12 +407,15 @@ def plan_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarray,
     offset = r0.T @ (start - com)  # moving element from the centre of mass, ee frame
     c0, cg = np.asarray(com, float), target - rg @ offset
 
-    def free(centres: np.ndarray, rots: list[np.ndarray]) -> np.ndarray:
+    def free(centres: np.ndarray, rots: list[np.ndarray], clear_m: float = clearance
+             ) -> np.ndarray:
         c = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
         m = len(c)
+        if m == 0:
+            return np.ones(0, dtype=bool)
         pts = np.concatenate([c + (r @ offset) for r in rots])
         rr = np.concatenate([np.repeat(r[None], m, 0) for r in rots])
-        hit = env.collides(pts, rr, attached, clearance).numpy().reshape(len(rots), m)
+        hit = env.collides(pts, rr, attached, clear_m).numpy().reshape(len(rots), m)
         return ~hit.any(0)
 
     turn = [_slerp(r0, rg, f) for f in (0.0, 0.25, 0.5, 0.75, 1.0)]
@@ -392,7 +424,11 @@ def plan_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarray,
         f = np.linspace(0.0, 1.0, samples + 1)[1:, None]
         return bool(free(a + f * (b - a), rots).all())
 
-    if clear(c0, cg, [r0, rg]):
+    # the straight way: the clearance away from its ends, none within 0.5 m of them
+    f = np.linspace(0.0, 1.0, 21)[1:, None]
+    line = c0 + f * (cg - c0)
+    at_ends = (np.linalg.norm(line - c0, axis=1) < 0.5) | (np.linalg.norm(line - cg, axis=1) < 0.5)
+    if free(line[~at_ends], [r0, rg]).all() and free(line[at_ends], [r0, rg], 0.0).all():
         return []
     lo = np.minimum(c0, cg) - margin
     hi = np.maximum(c0, cg) + margin
@@ -414,10 +450,16 @@ def plan_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarray,
     ii, jj = np.nonzero(np.triu(near))
     m0 = np.ones(len(ii), dtype=bool)
     m1 = np.ones(len(ii), dtype=bool)
+    # the first and last legs may be tighter (the payload leaves its port, the moving
+    # element arrives at its stand-off)
+    ends = np.isin(ii, [s_id, t_id]) | np.isin(jj, [s_id, t_id])
+    end_clearance = clearance if end_clearance is None else end_clearance
     for f in (0.25, 0.5, 0.75):
         mids = nodes[ii] + f * (nodes[jj] - nodes[ii])
-        m0 &= free(mids, [r0])
-        m1 &= free(mids, [rg])
+        for sel, clr in ((~ends, clearance), (ends, end_clearance)):
+            if sel.any():
+                m0[sel] &= free(mids[sel], [r0], clr)
+                m1[sel] &= free(mids[sel], [rg], clr)
     # graph states: (node, layer); layer 0 holds the start attitude, layer 1 the goal one
     adj: dict[tuple[int, int], list[tuple[tuple[int, int], float]]] = {}
 
@@ -449,7 +491,7 @@ def plan_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarray,
                 best[nb], prev[nb] = nd, k
                 heapq.heappush(heap, (nd, nb))
     if goal not in prev:
-        return []  # no route found: fly straight (and let the env judge)
+        return None
     path = [goal]
     while path[-1] != source:
         path.append(prev[path[-1]])

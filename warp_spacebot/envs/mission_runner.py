@@ -199,24 +199,24 @@ class MissionRunner:
         return MissionReport(self.mission, tuple(self.envs), returns, success, lengths, periods)
 
 
-#: Episode length of a whole mission's relocation with the payload [steps]: 200 s at 10 Hz
+#: Episode length of a whole mission's relocation with the payload [steps]: 300 s at 10 Hz
 #: (ours). It carries the payload from the transport satellite round the hub, a route
 #: about twice the straight 6-10 m and a half turn of the 50-100 kg robot and payload.
-MISSION_RELOCATE_PAYLOAD_STEPS = 2000
+MISSION_RELOCATE_PAYLOAD_STEPS = 3000
 
 
 def mission_configs(mission: str, num_envs: int = 16, **overrides: Any
                     ) -> dict[str, SpaceRobotConfig]:
-    """The sub-mission configs of a whole-mission flight: the registry defaults, the first
-    relocation on its shell, the others sized for the mission's own distances and turns
-    (their episode length from the feasibility bound of the mission start, since each starts
-    where the previous one ended; the relocation with payload
-    :data:`MISSION_RELOCATE_PAYLOAD_STEPS`). ``overrides`` go to every sub-mission."""
+    """The sub-mission configs of a whole-mission flight: the registry defaults (each
+    sub-mission after the first starts where the previous one ended, which its default
+    start shell covers), except the relocation with payload, which flies the mission's own
+    way from the transport satellite to the destination
+    (:data:`MISSION_RELOCATE_PAYLOAD_STEPS`). ``overrides`` go to every sub-mission."""
     out = {}
     for k in SUB_MISSION_KEYS:
-        own = {"start": "shell"} if k == "relocate" else {"start": "mission"}
+        own: dict[str, Any] = {}
         if k == "relocate-payload":
-            own["max_episode_steps"] = MISSION_RELOCATE_PAYLOAD_STEPS
+            own = {"start": "mission", "max_episode_steps": MISSION_RELOCATE_PAYLOAD_STEPS}
         out[k] = SpaceRobotConfig(mission=mission, sub_mission=k, num_envs=num_envs,
                                   **{**own, **overrides})
     return out
