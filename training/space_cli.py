@@ -1,4 +1,5 @@
-"""``spacebot train`` and ``spacebot oracle``: options only; the work is imported when run."""
+"""``spacebot train``, ``spacebot oracle`` and ``spacebot mission``: options only; the work is
+imported when run."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ __all__ = ["register"]
 
 
 def register(subparsers) -> None:
-    """Add ``train`` and ``oracle`` to the ``spacebot`` command line."""
+    """Add ``train``, ``oracle`` and ``mission`` to the ``spacebot`` command line."""
     t = subparsers.add_parser(
         "train", help="PPO (rsl_rl) on a task, the oracle beside it (space-robot sub-missions)",
         description="Train PPO on a registered task into a run folder (resumable), then "
@@ -37,6 +38,21 @@ def register(subparsers) -> None:
     o.add_argument("--seed", type=int, default=1, help="seed of the start states")
     o.add_argument("--json", default=None, help="also write the result to this JSON file")
     o.set_defaults(func=_oracle)
+    m = subparsers.add_parser(
+        "mission", help="fly a whole mission (four sub-missions, state carried)",
+        description="Fly every robot through a mission's four sub-missions with the oracle "
+                    "or trained policies; writes mission.json and, for the best successful "
+                    "robot, rollout.usda over the telescope and strip.png.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    m.add_argument("--mission", default="inner-bp", choices=("inner-bp", "outer-bp", "pm"))
+    m.add_argument("--policies", nargs=4, default=["oracle"] * 4,
+                   metavar=("RELOCATE", "GRASP", "RELOCATE_PAYLOAD", "FINE"),
+                   help="per sub-mission: 'oracle' or a spacebot train run folder")
+    m.add_argument("--episodes", type=int, default=8, help="robots, one mission each")
+    m.add_argument("--seed", type=int, default=1, help="seed of the start states")
+    m.add_argument("--out", default="runs/mission", help="run folder")
+    m.add_argument("--no-usd", action="store_true", help="no rollout stage and strip")
+    m.set_defaults(func=_mission)
 
 
 def _fail(cmd: str, msg: str) -> int:
@@ -90,4 +106,33 @@ def _oracle(args) -> int:
     print(json.dumps(result))
     if args.json:
         write_json(args.json, result)
+    return 0
+
+
+def _mission(args) -> int:
+    from pathlib import Path
+
+    if args.episodes < 1:
+        return _fail("mission", f"--episodes {args.episodes}; allowed: an int >= 1")
+    for p in args.policies:
+        if p != "oracle" and not (Path(p) / "run.json").is_file():
+            return _fail("mission", f"--policies {p!r}; allowed: 'oracle' or a spacebot train "
+                                    "run folder (with run.json)")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        return _fail("mission", f"--out {str(out)!r} is a file; allowed: a run folder")
+    from warp_spacebot.envs.space_robot import SUB_MISSION_KEYS
+    from warp_spacebot.training.space_train import fly_mission
+
+    try:
+        s = fly_mission(args.mission, dict(zip(SUB_MISSION_KEYS, args.policies)), out,
+                        episodes=args.episodes, seed=args.seed, usd=not args.no_usd)
+    except ValueError as exc:
+        return _fail("mission", str(exc))
+    t = s["mean_mission_time"]
+    print(f"{args.mission}: mission success {s['mission_success_rate']:.2f} over "
+          f"{s['episodes']} robots" + (f", mean time {t:.0f} s" if t is not None else ""))
+    for k, v in s["sub_missions"].items():
+        print(f"  {k:<18} success {v['success_rate']:.2f}  mean return {v['avg']:.1f}")
+    print(f"wrote {out / 'mission.json'}")
     return 0

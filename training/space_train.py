@@ -18,6 +18,9 @@ evaluation starts and writes the run folder:
   "mean_final_distance", "end_causes", "env_steps", "seconds", "iterations", "oracle":
   {...}, "curve": [...]}``.
 
+:func:`fly_mission` flies whole missions with the oracle or trained policies (``spacebot
+mission``) and writes the best flight as a USD rollout over the telescope and a picture strip.
+
 Presets (:data:`PRESETS`): ``tiny`` (a seconds-long smoke run for tests), ``quick`` (the
 budget of the issue: about 15 minutes of one core per sub-mission), ``full`` (4x quick).
 """
@@ -39,17 +42,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
-from tensordict import TensorDict
-
 from rsl_rl.runners import OnPolicyRunner
+from tensordict import TensorDict
 
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.envs.rollout import rollout, summarize
 from warp_spacebot.io import atomic_path, write_json
 from warp_spacebot.training.ppo import PPOConfig, jsonable, make_runner
 
-__all__ = ["PRESETS", "TrainPreset", "train_space", "evaluate_oracle", "policy_fn"]
+__all__ = ["PRESETS", "TrainPreset", "train_space", "evaluate_oracle", "policy_fn",
+           "policy_from_run", "fly_mission"]
 
 
 @dataclass(frozen=True)
@@ -254,3 +258,82 @@ def report_line(report: Mapping[str, Any]) -> str:
         o = report["oracle"]
         line += f"; oracle success {o['success_rate']:.2f}, return {o['mean_return']:.1f}"
     return line
+
+
+# ---------------------------------------------------------------------------------------------
+# Whole missions
+# ---------------------------------------------------------------------------------------------
+
+
+def policy_from_run(run_dir: str | os.PathLike) -> Callable[[dict], torch.Tensor]:
+    """The deterministic policy of a ``spacebot train`` run folder (its newest intact
+    checkpoint, loaded with ``weights_only=True``).
+
+    Raises:
+        ValueError: No ``run.json`` or no loadable checkpoint in ``run_dir``.
+    """
+    run_dir = Path(run_dir)
+    meta = run_dir / "run.json"
+    if not meta.is_file():
+        raise ValueError(f"{str(run_dir)!r} has no run.json; allowed: a spacebot train run folder")
+    info = json.loads(meta.read_text())
+    found = _latest_intact(run_dir)
+    if found is None:
+        raise ValueError(f"{str(run_dir)!r} holds no loadable model_<it>.pt checkpoint")
+    cfg = PPOConfig(**{k: tuple(v) if isinstance(v, list) else v
+                       for k, v in info["train"].items()
+                       if k not in ("algorithm_kwargs",)})
+    with contextlib.redirect_stdout(io.StringIO()):
+        runner = make_runner(info["task"], dataclasses.replace(cfg, num_envs=1),
+                             runner_class=_Runner)
+    runner.alg.load(found[1], None, True)
+    return policy_fn(runner)
+
+
+def fly_mission(mission: str, policies: Mapping[str, Any], out: str | os.PathLike | None = None,
+                *, episodes: int = 8, seed: int = 1, usd: bool = True) -> dict[str, Any]:
+    """Fly whole missions (:class:`~warp_spacebot.envs.mission_runner.MissionRunner`):
+    every robot through the four sub-missions, the state carried.
+
+    Args:
+        mission: ``"inner-bp"``, ``"outer-bp"`` or ``"pm"``.
+        policies: Sub-mission key -> ``"oracle"``, a ``spacebot train`` run folder, or a
+            policy callable.
+        out: Folder for ``mission.json`` and, with ``usd``, the best successful robot's
+            ``rollout.usda`` (over the telescope) and ``strip.png``; ``None``: nothing written.
+        episodes: Robots (one mission each, in parallel).
+        seed: Seed of the start states.
+        usd: Write the rollout stage and its picture strip.
+
+    Returns:
+        :meth:`MissionReport.summary` plus ``"policies"`` (what flew each sub-mission) and
+        the written files.
+    """
+    from warp_spacebot.envs.mission_runner import MissionRunner
+
+    pols, names = {}, {}
+    for key, p in policies.items():
+        if isinstance(p, (str, os.PathLike)) and str(p) != "oracle":
+            pols[key], names[key] = policy_from_run(p), str(p)
+        else:
+            pols[key], names[key] = p, (p if isinstance(p, str) else "callable")
+    runner = MissionRunner(mission, pols, num_envs=episodes, seed=seed)
+    report = runner.run(record=usd and out is not None)
+    summary = {**report.summary(), "policies": names, "seed": seed}
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        ok = report.mission_success
+        if usd and ok.any():
+            from warp_spacebot.usd import render_stage, write_rollout_stage
+
+            best = int(np.argmin(np.where(ok, report.mission_time, np.inf)))
+            env = runner.envs["relocate"]
+            design = env.robot_design.replace(payload=type(env.robot_design.payload)())
+            stage = write_rollout_stage(out / "rollout.usda", design, runner.trajectory,
+                                        env.cfg.control_period, env_ids=[best],
+                                        placement=np.array([0, 0, 0, 0, 0, 0, 1.0]))
+            summary["rollout"] = {"robot": best, "stage": str(stage),
+                                  "strip": str(render_stage(stage, out / "strip.png"))}
+        write_json(out / "mission.json", summary)
+    return summary
