@@ -1,14 +1,26 @@
-"""Shared test setup: quiet Warp and the ``one_torch_thread`` fixture; helpers live in
-tests_support.py (importable by tests).
+"""Shared test setup: reproducible MKL, quiet Warp and the ``one_torch_thread`` fixture;
+helpers live in tests_support.py (importable by tests).
+
+``MKL_CBWR=COMPATIBLE`` (MKL's conditional numerical reproducibility) is set before torch is
+imported: MKL picks its matrix kernels by the host's instruction set, and a PPO training is
+chaotic, so one rounding difference gives another policy. Measured with the quick HARL expert
+of tests/training/test_harl.py (seed 0, one thread): on this AVX-512 host its returns at pole
+lengths 0.5/2/4/7/10 m were 1000/1000/1000/42/35, with ``MKL_ENABLE_INSTRUCTIONS=AVX2`` (an
+AVX2-only host) 170/166/20/28/35; with ``MKL_CBWR=COMPATIBLE`` 1000/1000/1000/90/54 on both.
+Machine load and torch's thread count (1 or 2) did not change them.
 
 ``wp.config.verify_autograd_array_access`` is not switched on here: with it Warp recompiles
 every module on every run (no kernel cache), which would cost minutes per test session. One
 test (tests/dynamics/test_autograd.py) runs taped steps with it on, in a subprocess.
 """
 
-import pytest
-import torch
-import warp as wp
+import os
+
+os.environ.setdefault("MKL_CBWR", "COMPATIBLE")  # before torch's first MKL call, see above
+
+import pytest  # noqa: E402
+import torch  # noqa: E402
+import warp as wp  # noqa: E402
 
 wp.config.quiet = True
 

@@ -139,15 +139,20 @@ def test_expert_loads_frozen_from_its_checkpoint(expert_run):
     assert not any(p.requires_grad for p in expert.parameters())
 
 
-OFF_NOMINAL = [0.5, 2.0, 4.0, 7.0, 10.0]
+#: Pole lengths [m] of the off-nominal check, inside the training range [0.5, 10].
+OFF_NOMINAL = [0.5, 2.0, 4.0, 5.5, 7.0, 8.5, 10.0]
 
 
 @pytest.mark.slow
 def test_quick_harl_beats_the_frozen_expert_off_nominal(expert_run):
     """Seeded quick HARL (100 PPO iterations, pole length uniform in [0.5, 10] per episode)
-    against the frozen expert on off-nominal pole lengths, 4 episodes each. Measured: expert
-    1000 up to 4 m, 42 at 7 m, 35 at 10 m (mean 616); HARL 1000 up to 4 m, 342 at 7 m, 177 at
-    10 m (mean 704)."""
+    against the frozen expert, 4 episodes per pole length, checked where the expert is
+    measurably imperfect (below 90 % of the 1000-step return): there HARL must be better on
+    every length and by 50 on average, and it must not pay for it elsewhere (its mean over
+    all lengths at least the expert's). Which lengths those are is measured, not assumed:
+    the expert a seeded PPO run gives depends on the host's floating point (see
+    tests/conftest.py). Measured (MKL_CBWR=COMPATIBLE, also beside a busy-loop process):
+    expert 1000 up to 4 m, 201 / 88 / 60 / 65 at 5.5 / 7 / 8.5 / 10 m; HARL 1000 everywhere."""
     cfg, expert_runner, _, expert_s = expert_run
     t0 = time.perf_counter()
     res = train_harl(dataclasses.replace(cfg, system_updates=20), expert=expert_runner.alg.actor)
@@ -158,14 +163,20 @@ def test_quick_harl_beats_the_frozen_expert_off_nominal(expert_run):
 
     e = per_length(expert_runner.get_inference_policy())
     h = per_length(res.runner.get_inference_policy())
+    best = float(make_env(TASK, num_envs=1).max_episode_length)  # +1 per upright step
+    imperfect = e < 0.9 * best
     print(f"\nexpert {expert_s:.1f} s, HARL {time.perf_counter() - t0:.1f} s "
           f"({cfg.system_updates * cfg.policy_iterations} PPO iterations)")  # fmt: skip
-    print("pole length [m] | expert return | HARL return")
-    for length, a, b in zip(OFF_NOMINAL, e.tolist(), h.tolist()):
-        print(f"{length:15.2f} | {a:13.1f} | {b:11.1f}")
+    print("pole length [m] | expert return | HARL return | expert imperfect")
+    for length, a, b, bad in zip(OFF_NOMINAL, e.tolist(), h.tolist(), imperfect.tolist()):
+        print(f"{length:15.2f} | {a:13.1f} | {b:11.1f} | {bad}")
     print(f"{'mean':>15} | {e.mean():13.1f} | {h.mean():11.1f}")
-    assert h.mean() > e.mean() + 50
-    assert bool((h[-2:] > e[-2:]).all())  # the long poles, where the expert falls
+    assert int(imperfect.sum()) >= 2, (
+        f"the expert reaches 90 % of {best:.0f} at {OFF_NOMINAL} but at most one length: "
+        "there is nothing off nominal to beat it on")
+    assert h[imperfect].mean() > e[imperfect].mean() + 50
+    assert bool((h[imperfect] > e[imperfect]).all())  # where the expert falls
+    assert h.mean() >= e.mean()
 
 
 def test_learning_potential_copy_leaves_the_policy_untouched(expert_run):
