@@ -79,8 +79,11 @@ def test_task_create_reset_step(name, dtype):
         assert all(env.single_observation_space.contains(o) for o in obs["critic"][alive].numpy())
         assert rew.shape == (n,) and rew.dtype == torch.float32 and torch.isfinite(rew).all()
         assert term.dtype == torch.bool and trunc.dtype == torch.bool
-        assert set(extras["log"]) == {f"/reward/{t}" for t in env.reward_terms}
-        total = sum(extras["log"].values())
+        terms = {k: v for k, v in extras["log"].items() if k.startswith("/reward/")}
+        assert set(terms) == {f"/reward/{t}" for t in env.reward_terms}
+        if "/env/nonfinite" in extras["log"]:  # BatchedEnv.step's fault rule: nothing flagged
+            assert extras["log"]["/env/nonfinite"] == 0 and not extras["nonfinite"].any()
+        total = sum(terms.values())
         assert torch.isclose(total, rew.mean(), atol=1e-5)  # the logged terms add up to the reward
     assert env.state.shape == (n, env.state_dim) and env.state.dtype == getattr(torch, dtype)
 

@@ -23,7 +23,7 @@ from gymnasium.vector.utils import batch_space
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from warp_spacebot.envs.base import BatchedEnv
+from warp_spacebot.envs.base import FAULT_KEY, BatchedEnv
 
 __all__ = ["GymVectorEnv", "RslRlVecEnv", "continuous_to_discrete"]
 
@@ -32,17 +32,20 @@ def continuous_to_discrete(actions: torch.Tensor, n: int) -> torch.Tensor:
     """Map a continuous policy output to a ``Discrete(n)`` index, as a float tensor.
 
     Bins of width 1 centred on 0: ``index = clip(floor(a + n / 2), 0, n - 1)``. For n = 2
-    (CartPole) ``a >= 0`` pushes right; for n = 3 (MountainCar) ``|a| < 0.5`` idles.
+    (CartPole) ``a >= 0`` pushes right; for n = 3 (MountainCar) ``|a| < 0.5`` idles. A NaN or
+    inf stays NaN, so the env flags it as a fault (:mod:`warp_spacebot.envs.base`) instead of
+    reading it as a push.
 
     Args:
         actions: ``(N, 1)`` or ``(N,)`` continuous actions (rsl_rl's Gaussian samples).
         n: Number of discrete actions.
 
     Returns:
-        ``(N, 1)`` float indices in ``{0, ..., n - 1}``.
+        ``(N, 1)`` float indices in ``{0, ..., n - 1}`` (NaN where ``actions`` is not finite).
     """
     a = actions.reshape(-1, 1)
-    return torch.clamp(torch.floor(a + 0.5 * n), 0, n - 1)
+    index = torch.clamp(torch.floor(a + 0.5 * n), 0, n - 1)
+    return torch.where(torch.isfinite(a), index, torch.full_like(index, float("nan")))
 
 
 class GymVectorEnv(gym.vector.VectorEnv):
@@ -50,7 +53,8 @@ class GymVectorEnv(gym.vector.VectorEnv):
 
     Observations are the env's ``"policy"`` group (failed sensors zeroed), float32
     ``(N, O)``; rewards float32 ``(N,)``; actions ``(N,)`` ints for ``Discrete`` spaces, else
-    ``(N, A)``.
+    ``(N, A)``. ``info["nonfinite"]`` ``(N,)`` bool marks the envs flagged by the env's fault
+    rule in this call (terminated; reset on the next call with ``NEXT_STEP``).
 
     Args:
         env: The native env.
@@ -87,11 +91,12 @@ class GymVectorEnv(gym.vector.VectorEnv):
 
     def step(self, actions: Any):
         """Step all envs; returns ``(obs, reward, terminated, truncated, info)`` as NumPy."""
-        a = torch.as_tensor(np.asarray(actions), device=self.env.device)
-        obs, rew, term, trunc, _ = self.env.step(a.reshape(self.num_envs, -1))
+        obs, rew, term, trunc, extras = self.env.step(actions)  # checks type and shape
+        flagged = extras[FAULT_KEY]
         info: dict[str, Any] = {}
         if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
             prev = self._prev_done
+            flagged = flagged & ~prev  # these envs' step is the autoreset's, its action unused
             if bool(prev.any()):
                 obs, _ = self.env.reset(mask=prev)
                 rew[prev], term[prev], trunc[prev] = 0.0, False, False
@@ -102,6 +107,7 @@ class GymVectorEnv(gym.vector.VectorEnv):
                 info["final_obs"] = obs["policy"].cpu().numpy()
                 info["_final_obs"] = done.cpu().numpy()
                 obs, _ = self.env.reset(mask=done)
+        info[FAULT_KEY] = flagged.cpu().numpy()
         return (
             obs["policy"].cpu().numpy(),
             rew.cpu().numpy(),
@@ -120,7 +126,9 @@ class RslRlVecEnv(VecEnv):
 
     ``step`` takes rsl_rl's ``(N, A)`` float32 actions (mapped with
     :func:`continuous_to_discrete` for ``Discrete`` spaces), resets the envs that finished and
-    returns the observation groups of the next episode there, as rsl_rl expects.
+    returns the observation groups of the next episode there, as rsl_rl expects. Envs flagged
+    by the fault rule (``extras["nonfinite"]``, counted in ``extras["log"]``) are terminated
+    and so reset here: rsl_rl never sees their NaNs and the run goes on.
 
     Args:
         env: The native env.

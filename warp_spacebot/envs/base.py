@@ -21,6 +21,21 @@ Conventions (shapes for ``N = num_envs``):
   resets: resetting is the adapters' policy (:mod:`warp_spacebot.envs.adapters`).
 * :meth:`BatchedEnv.transition` is the differentiable map ``P(s, a, v) -> s'``.
 
+Faults (one rule for every env, applied in :meth:`BatchedEnv.step`): an env whose action has
+a non-finite entry, whose state before or after the step has a non-finite entry or one past
+its physical bound (:meth:`BatchedEnv.state_bounds`, ``EnvConfig.state_limit`` by default),
+or whose observation is non-finite, is *flagged*: ``extras["nonfinite"]`` (:data:`FAULT_KEY`)
+is True there, ``extras["log"]["/env/nonfinite"]`` counts the flagged envs of the step and
+:attr:`BatchedEnv.nonfinite_count` all of them so far; it is terminated (so every adapter
+resets it), its reward and reward terms are 0 and the non-finite entries of its observation
+read 0 (its state stays as the step left it until the reset). The other envs are untouched
+(bit-identical to a run without the fault), so one bad env never stops a training run. A
+non-finite action is replaced by a neutral one (0, clipped into a ``Box``) before the
+physics runs. Actions of the wrong type or shape, and finite ``Discrete`` actions that are
+not an index of the space, raise ``ValueError``. Envs that override ``step`` (the space
+robot) call the same protected methods: :meth:`~BatchedEnv._sanitize_actions`,
+:meth:`~BatchedEnv._state_faults` and :meth:`~BatchedEnv._flag_faults`.
+
 Subclasses declare the class attributes ``state_names``, ``design_names``,
 ``observation_names`` and ``reward_terms`` and implement :meth:`~BatchedEnv._make_spaces`,
 :meth:`~BatchedEnv.default_design`, :meth:`~BatchedEnv.initial_state_bounds`,
@@ -49,6 +64,8 @@ from warp_spacebot.kernels import classic as _kernels
 
 __all__ = [
     "DTYPES",
+    "FAULT_KEY",
+    "FAULT_LOG_KEY",
     "BatchedEnv",
     "EnvConfig",
     "FailureConfig",
@@ -63,6 +80,14 @@ DTYPES: dict[str, tuple[Any, torch.dtype]] = {
 
 #: Observation groups every env returns (rsl_rl ``obs_groups`` pick from these).
 OBSERVATION_GROUPS = ("policy", "critic", "design", "failure_mask")
+
+#: ``extras`` (``info`` in gymnasium) key of the ``(N,)`` bool mask of the envs flagged by the
+#: fault rule in this step (module docstring); the space robot uses the same key.
+FAULT_KEY = "nonfinite"
+
+#: ``extras["log"]`` key: the number of envs flagged in this step (rsl_rl averages it over an
+#: iteration's steps and logs it).
+FAULT_LOG_KEY = "/env/nonfinite"
 
 
 def check_field(owner: Any, name: str, ok: bool, allowed: str) -> None:
@@ -80,7 +105,13 @@ def check_field(owner: Any, name: str, ok: bool, allowed: str) -> None:
 
 
 def _is_int(x: Any) -> bool:
-    return isinstance(x, (int, np.integer)) and not isinstance(x, bool)
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
+def _short(x: Any, limit: int = 60) -> str:
+    """``repr(x)`` cut to ``limit`` characters (for error messages)."""
+    text = repr(x)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _is_finite_number(x: Any) -> bool:
@@ -147,6 +178,12 @@ class EnvConfig:
     failure: FailureConfig = field(default_factory=FailureConfig)
     """Sensor-failure sampling at reset."""
 
+    state_limit: float = 1e6
+    """Largest magnitude of any state entry [the entry's SI unit: m, m/s, rad, rad/s, ...]
+    before the env counts as diverged and is flagged like a non-finite one (fault rule,
+    :mod:`warp_spacebot.envs.base`); envs with tighter physical bounds override
+    :meth:`BatchedEnv.state_bounds`."""
+
     def __post_init__(self) -> None:
         check_field(self, "num_envs", _is_int(self.num_envs) and self.num_envs >= 1, "int >= 1")
         check_field(
@@ -160,6 +197,14 @@ class EnvConfig:
             self, "device", isinstance(self.device, str) and bool(self.device), "a device name"
         )
         check_field(self, "seed", _is_int(self.seed), "an int")
+        for name in ("num_envs", "max_episode_steps", "seed"):  # np.int64(4) -> 4 (JSON-ready)
+            object.__setattr__(self, name, int(getattr(self, name)))
+        check_field(
+            self,
+            "state_limit",
+            _is_finite_number(self.state_limit) and self.state_limit > 0,
+            "a finite number > 0",
+        )
         for name in ("design_low", "design_high"):
             value = getattr(self, name)
             check_field(
@@ -200,6 +245,7 @@ class BatchedEnv(abc.ABC):
         num_actions: A, the action width (1 for ``Discrete``).
         max_episode_length: Truncation length [steps].
         episode_length_buf: ``(N,)`` int64 steps taken in the current episode.
+        nonfinite_count: Env-steps flagged by the fault rule so far (module docstring).
     """
 
     cfg_class: ClassVar[type[EnvConfig]] = EnvConfig
@@ -243,6 +289,19 @@ class BatchedEnv(abc.ABC):
         self._keep = torch.ones((n, self.obs_dim), dtype=torch.float32, device=self.device)
         self._truncated = torch.zeros(n, dtype=torch.bool, device=self.device)
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=self.device)
+        # the fault rule: bounds, the neutral action, counters
+        self.nonfinite_count = 0
+        self._last_faults = 0
+        self._state_unchecked = False
+        bounds = [float(b) for b in self.state_bounds()]
+        if len(bounds) != self.state_dim or not all(b > 0 for b in bounds):
+            raise ValueError(f"{type(self).__name__}.state_bounds() gave {bounds}; allowed: "
+                             f"{self.state_dim} values > 0, one per state column")
+        self._state_bound = torch.tensor(bounds, dtype=self.torch_dtype, device=self.device)
+        self._min_bound = min(bounds)
+        cpu = torch.device(self.device).type == "cpu"
+        self._host = (self._state.numpy(), self._obs.numpy()) if cpu else None
+        self._neutral_action = self._make_neutral_action()
 
         low, high = self.initial_state_bounds()
         self._state_low_wp = self._const(low)
@@ -285,6 +344,14 @@ class BatchedEnv(abc.ABC):
     @abc.abstractmethod
     def initial_state_bounds(self) -> tuple[Sequence[float], Sequence[float]]:
         """``(low, high)`` per state column of the uniform reset distribution."""
+
+    def state_bounds(self) -> Sequence[float]:
+        """Give the largest physical ``|s_j|`` per state column [the column's unit].
+
+        A state past it is a fault (module docstring). Default: ``cfg.state_limit`` for every
+        column.
+        """
+        return (self.cfg.state_limit,) * self.state_dim
 
     @abc.abstractmethod
     def _build_launches(self) -> None:
@@ -399,9 +466,18 @@ class BatchedEnv(abc.ABC):
         if env_ids is None:
             every = torch.ones(n, dtype=torch.bool, device=self.device)
             return torch.arange(n, device=self.device), every
-        ids = torch.as_tensor(env_ids, dtype=torch.long, device=self.device).reshape(-1)
+        try:
+            raw = torch.as_tensor(env_ids, device=self.device).reshape(-1)
+        except (TypeError, ValueError, RuntimeError):
+            raise ValueError(f"env_ids={env_ids!r} is invalid; allowed: integer env indices "
+                             f"in [0, {n})") from None
+        if raw.dtype == torch.bool or raw.is_floating_point() or raw.is_complex():
+            raise ValueError(f"env_ids={env_ids!r} is invalid; allowed: integer env indices in "
+                             f"[0, {n}) (a boolean selection goes to mask=)")
+        ids = raw.to(torch.long)
         if ids.numel() and (int(ids.min()) < 0 or int(ids.max()) >= n):
-            raise ValueError(f"env_ids must lie in [0, {n}), got {ids.tolist()}")
+            raise ValueError(f"env_ids={ids.tolist()} is invalid; allowed: indices in "
+                             f"[0, {n}) (negative indices are not accepted)")
         m = torch.zeros(n, dtype=torch.bool, device=self.device)
         m[ids] = True
         return ids, m
@@ -484,28 +560,33 @@ class BatchedEnv(abc.ABC):
         """Advance every env by one step (no reset; see the adapters for autoreset).
 
         Args:
-            actions: ``(N, A)`` or ``(N,)`` (A = 1) actions; for a ``Discrete`` space the
-                action index.
+            actions: ``(N, A)`` or ``(N,)`` (A = 1) actions (tensor, array or nested list of
+                numbers); for a ``Discrete`` space the action index.
 
         Returns:
             ``(observations, reward (N,) float32, terminated (N,) bool, truncated (N,) bool,
             extras)``; ``extras["log"]`` maps ``"/reward/<term>"`` to the batch mean of each
-            scaled reward term. All returned tensors are fresh (safe to keep).
+            scaled reward term and ``"/env/nonfinite"`` to the number of flagged envs;
+            ``extras["nonfinite"]`` is the ``(N,)`` bool mask of the envs flagged by the fault
+            rule (module docstring). All returned tensors are fresh (safe to keep).
+
+        Raises:
+            ValueError: ``actions`` is not numeric, has the wrong shape, or holds a finite
+                ``Discrete`` action that is not an index of the space.
         """
-        a = torch.as_tensor(actions, device=self.device)
-        if a.shape == (self.num_envs,):
-            a = a.unsqueeze(-1)
-        if a.shape != (self.num_envs, self.num_actions):
-            raise ValueError(
-                f"actions must have shape ({self.num_envs}, {self.num_actions}), "
-                f"got {tuple(a.shape)}"
-            )
+        a, bad = self._sanitize_actions(actions)
+        if self._state_unchecked:  # set_state since the last step: a clip could hide a NaN
+            bad |= self._state_faults()
         self._action.copy_(a)
         self._advance()
+        bad |= self._state_faults()
+        flagged = self._flag_faults(bad)
         self.episode_length_buf += 1
         torch.ge(self.episode_length_buf, self.max_episode_length, out=self._truncated)
         means = self._terms.mean(dim=0)
-        extras = {"log": {f"/reward/{name}": means[k] for k, name in enumerate(self.reward_terms)}}
+        log = {f"/reward/{name}": means[k] for k, name in enumerate(self.reward_terms)}
+        log[FAULT_LOG_KEY] = float(self._last_faults)
+        extras = {"log": log, FAULT_KEY: flagged}
         return (
             self.get_observations(),
             self._reward.clone(),
@@ -513,6 +594,122 @@ class BatchedEnv(abc.ABC):
             self._truncated.clone(),
             extras,
         )
+
+    # ------------------------------------------------------------------ the fault rule
+
+    def _make_neutral_action(self) -> torch.Tensor:
+        """Build the ``(A,)`` action (env dtype) that replaces a non-finite one.
+
+        0 clipped into a ``Box``; index 0 of a ``Discrete`` space.
+        """
+        space = self.single_action_space
+        if isinstance(space, gym.spaces.Box):
+            zero = np.clip(np.zeros(space.shape, np.float64), space.low, space.high)
+            return torch.as_tensor(zero.reshape(-1), dtype=self.torch_dtype, device=self.device)
+        return torch.zeros(self.num_actions, dtype=self.torch_dtype, device=self.device)
+
+    def _sanitize_actions(self, actions: Any) -> tuple[torch.Tensor, torch.Tensor]:
+        """Check :meth:`step`'s actions and set the non-finite rows aside (the fault rule).
+
+        Args:
+            actions: ``(N, A)`` or ``(N,)`` (A = 1): a tensor, array or nested list of numbers.
+
+        Returns:
+            ``(a, bad)``: ``a`` ``(N, A)`` in the env dtype (a new tensor when a row was
+            replaced), rows with a NaN or inf entry replaced by the neutral action; ``bad``
+            ``(N,)`` bool, True for those rows. Pass ``bad`` on to :meth:`_flag_faults`.
+
+        Raises:
+            ValueError: Not numeric (strings, objects, bool), the wrong shape, or a finite
+                ``Discrete`` action that is not an integer in ``[0, n)``; the message names
+                ``actions``, the value and what is allowed.
+        """
+        n, width = self.num_envs, self.num_actions
+        allowed = f"a ({n}, {width}) tensor or array of numbers"
+        if isinstance(actions, torch.Tensor):
+            a = actions.detach()
+        else:
+            try:
+                arr = np.asarray(actions)
+            except (TypeError, ValueError):
+                arr = np.asarray(None, dtype=object)
+            if arr.dtype.kind not in "iuf":
+                raise ValueError(f"actions={_short(actions)} is invalid; allowed: {allowed}")
+            a = torch.from_numpy(arr)
+        if a.dtype == torch.bool or a.is_complex():
+            raise ValueError(f"actions of dtype {a.dtype} are invalid; allowed: {allowed}")
+        a = a.to(device=self.device, dtype=self.torch_dtype)
+        if a.shape == (n,) and width == 1:
+            a = a.unsqueeze(-1)
+        if a.shape != (n, width):
+            raise ValueError(f"actions of shape {tuple(a.shape)} are invalid; allowed: {allowed}")
+        bad = torch.zeros(n, dtype=torch.bool, device=self.device)
+        # fast paths (NaN and inf fail them; the exact checks below run then), with NumPy on
+        # the CPU for the sum: a small array's reduction costs about half of torch's there
+        if self.is_discrete:
+            k = int(self.single_action_space.n)
+            lo, hi = torch.aminmax(a)
+            if float(lo) >= 0 and float(hi) < k and torch.equal(torch.floor(a), a):
+                return a, bad
+            finite = torch.isfinite(a)
+            wrong = finite & ((a != torch.floor(a)) | (a < 0) | (a >= k))
+            if bool(wrong.any()):
+                row = int(wrong.nonzero()[0, 0])
+                raise ValueError(
+                    f"actions[{row}]={float(a[row, 0])!r} is outside Discrete({k}); allowed: "
+                    f"integers in [0, {k}) (NaN or inf flag the env as a fault instead)")
+        elif math.isfinite(float((a.numpy() if a.device.type == "cpu" else a).sum())):
+            return a, bad
+        else:
+            finite = torch.isfinite(a)
+        bad = ~finite.all(dim=1)
+        if bool(bad.any()):
+            a = torch.where(bad[:, None], self._neutral_action, a)
+        return a, bad
+
+    def _state_faults(self) -> torch.Tensor:
+        """Find the envs whose state or observation breaks the fault rule, ``(N,)`` bool.
+
+        True where the state (``_state``) has a non-finite entry or one past
+        :meth:`state_bounds`, or the observation (``_obs``) a non-finite entry.
+        """
+        self._state_unchecked = False
+        if self._host is not None:  # NumPy views of the CPU buffers (see _sanitize_actions)
+            state, obs = self._host
+        else:
+            state, obs = self._state, self._obs
+        biggest = float(abs(state).max()) if self.state_dim else 0.0
+        if biggest <= self._min_bound and math.isfinite(float(obs.sum())):
+            return torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        out_of_range = ~(self._state.abs() <= self._state_bound).all(dim=1)  # NaN compares False
+        return out_of_range | ~torch.isfinite(self._obs).all(dim=1)
+
+    def _flag_faults(self, bad: torch.Tensor) -> torch.Tensor:
+        """Apply the fault rule to the envs in ``bad`` after their physics step.
+
+        They are terminated (``_terminated``), their reward and reward terms set to 0, the
+        non-finite entries of their observation set to 0 (their state is left as the step
+        made it, until the reset), and counted in :attr:`nonfinite_count`. Other envs are not
+        touched.
+
+        Args:
+            bad: ``(N,)`` bool, e.g. ``_sanitize_actions(...)[1] | _state_faults()``.
+
+        Returns:
+            ``bad`` itself (fresh from the two methods above), for ``extras["nonfinite"]``.
+        """
+        self._last_faults = 0
+        if not bool(bad.any()):
+            return bad
+        rows = bad.nonzero().squeeze(-1)
+        self._terminated[rows] = True
+        self._reward[rows] = 0.0
+        self._terms[rows] = 0.0
+        obs = self._obs[rows]
+        self._obs[rows] = torch.where(torch.isfinite(obs), obs, torch.zeros_like(obs))
+        self._last_faults = int(rows.numel())
+        self.nonfinite_count += self._last_faults
+        return bad
 
     def get_observations(self) -> dict[str, torch.Tensor]:
         """The current observation groups, fresh float32 tensors of shape ``(N, width)``.
@@ -545,6 +742,7 @@ class BatchedEnv(abc.ABC):
         ids, _ = self._rows(env_ids)
         rows = self._rows_tensor(states, len(ids), self.state_dim, "states", self.torch_dtype)
         self._state[ids] = rows
+        self._state_unchecked = True  # checked by the next step (fault rule)
         self._observe()
 
     @property
