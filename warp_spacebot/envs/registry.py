@@ -42,6 +42,15 @@ def _resolve(ref: str | Callable[..., Any]) -> Callable[..., Any]:
     return getattr(importlib.import_module(module), name)
 
 
+def _check_override_names(task: str, kind: str, cfg: Any, overrides: dict[str, Any]) -> None:
+    """``ValueError`` naming the override fields that ``cfg``'s dataclass does not have."""
+    fields = sorted(f.name for f in dataclasses.fields(cfg))
+    unknown = sorted(set(overrides) - set(fields))
+    if unknown:
+        raise ValueError(f"task {task!r}: {kind} config override(s) {unknown} are not fields of "
+                         f"{type(cfg).__name__}; allowed fields: {fields}")
+
+
 @dataclass(frozen=True)
 class TaskSpec:
     """One registered task.
@@ -63,14 +72,8 @@ class TaskSpec:
     def make_env_cfg(self, **overrides: Any) -> EnvConfig:
         """The env config with ``overrides`` applied by ``dataclasses.replace``."""
         cfg = self.env_cfg()
-        try:
-            return dataclasses.replace(cfg, **overrides)
-        except TypeError as exc:  # an unknown field name
-            fields = sorted(f.name for f in dataclasses.fields(cfg))
-            raise ValueError(
-                f"task {self.name!r}: invalid env config override {sorted(overrides)}; "
-                f"allowed fields: {fields}"
-            ) from exc
+        _check_override_names(self.name, "env", cfg, overrides)
+        return dataclasses.replace(cfg, **overrides)
 
     def make_env(self, **overrides: Any) -> BatchedEnv:
         """Build the env (``overrides`` as for :meth:`make_env_cfg`)."""
@@ -79,14 +82,8 @@ class TaskSpec:
     def make_train_cfg(self, **overrides: Any) -> Any:
         """The training config with ``overrides`` applied by ``dataclasses.replace``."""
         cfg = _resolve(self.train_cfg)()
-        try:
-            return dataclasses.replace(cfg, **overrides)
-        except TypeError as exc:  # an unknown field name
-            fields = sorted(f.name for f in dataclasses.fields(cfg))
-            raise ValueError(
-                f"task {self.name!r}: invalid train config override {sorted(overrides)}; "
-                f"allowed fields: {fields}"
-            ) from exc
+        _check_override_names(self.name, "train", cfg, overrides)
+        return dataclasses.replace(cfg, **overrides)
 
 
 _TASKS: dict[str, TaskSpec] = {}
