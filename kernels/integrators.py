@@ -5,18 +5,31 @@ quaternion is renormalised after the step (never inside the stages, where the dy
 normalise it for the rotation matrix only). The step kernel writes to fresh output arrays
 (never in place) so the tape replays it correctly.
 
-Non-finite input (a NaN or inf in ``tau`` or the state) or a non-finite result (for example a
-singular ``D``) leaves that env's state unchanged in the outputs and sets its flag: 1 = bad
-input, 2 = bad result. Other envs are never touched, since each thread owns one env.
+Bad input (a NaN or inf in ``tau`` or the state, or a base quaternion of norm below
+:data:`MIN_QUAT_NORM`, which the dynamics would otherwise read as the identity rotation), a
+non-finite result (for example a singular ``D``) or a diverged one (a velocity entry beyond
+:data:`MAX_SPEED`) leaves that env's state unchanged in the outputs and sets its flag:
+:data:`FLAG_BAD_INPUT`, :data:`FLAG_BAD_RESULT` or :data:`FLAG_DIVERGED`. Other envs are never
+touched, since each thread owns one env.
 """
 
 from __future__ import annotations
 
-__all__ = ["rk4_source", "FLAG_OK", "FLAG_BAD_INPUT", "FLAG_BAD_RESULT"]
+__all__ = ["rk4_source", "FLAG_OK", "FLAG_BAD_INPUT", "FLAG_BAD_RESULT", "FLAG_DIVERGED",
+           "MAX_SPEED", "MIN_QUAT_NORM"]
 
 FLAG_OK = 0
 FLAG_BAD_INPUT = 1
 FLAG_BAD_RESULT = 2
+FLAG_DIVERGED = 3
+
+#: Largest velocity entry [m/s for the base, rad/s for its rotation and the joints] a step may
+#: produce; beyond it the integration has blown up (a free-flying robot of the thesis moves at
+#: well under 10 m/s). The space-robot env's ``DIVERGED`` is the same bound.
+MAX_SPEED = 1.0e4
+
+#: Smallest base-quaternion norm [-] accepted as an orientation (it is renormalised).
+MIN_QUAT_NORM = 1.0e-6
 
 
 def rk4_source(nm: int) -> str:
@@ -32,6 +45,8 @@ def rk4_source(nm: int) -> str:
     store_u = "\n".join(f"    u_out[tid, {k}] = un[{k}]" for k in range(nv))
     keep_q = "\n".join(f"        q_out[tid, {k}] = q0[{k}]" for k in range(nq))
     keep_u = "\n".join(f"        u_out[tid, {k}] = u0[{k}]" for k in range(nv))
+    speed = "    speed = wp.abs(un[0])\n" + "\n".join(
+        f"    speed = wp.max(speed, wp.abs(un[{k}]))" for k in range(1, nv))
     return f'''
 @wp.func
 def state_derivative(q: vecq, u: vecv) -> vecq:
@@ -51,7 +66,9 @@ def rk4_step_kernel(q: wp.array2d(dtype=S), u: wp.array2d(dtype=S), tau: wp.arra
     q0 = load_q(q, tid)
     u0 = load_v(u, tid)
     f = load_v(tau, tid)
-    if not (wp.isfinite(f) and wp.isfinite(q0) and wp.isfinite(u0)):
+    quat_sq = q0[3] * q0[3] + q0[4] * q0[4] + q0[5] * q0[5] + q0[6] * q0[6]
+    if not (wp.isfinite(f) and wp.isfinite(q0) and wp.isfinite(u0)) or (
+            quat_sq < S({MIN_QUAT_NORM * MIN_QUAT_NORM!r})):
 {keep_q}
 {keep_u}
         flags[tid] = {FLAG_BAD_INPUT}
@@ -80,6 +97,12 @@ def rk4_step_kernel(q: wp.array2d(dtype=S), u: wp.array2d(dtype=S), tau: wp.arra
 {keep_q}
 {keep_u}
         flags[tid] = {FLAG_BAD_RESULT}
+        return
+{speed}
+    if speed > S({MAX_SPEED!r}):
+{keep_q}
+{keep_u}
+        flags[tid] = {FLAG_DIVERGED}
         return
 {store_q}
 {store_u}

@@ -19,8 +19,15 @@ Differentiability: :meth:`differentiable_step` is a torch autograd function of
 launches on fresh arrays for users of ``wp.Tape``. The design vector layout is
 :class:`DesignLayout`.
 
-Non-finite input: ``step`` leaves the affected envs' state unchanged, marks them in
-:attr:`SpaceRobotSim.nonfinite` (bool, (N,)) and never touches other envs; it does not raise.
+Faults: ``step`` leaves an env's state unchanged and marks it in
+:attr:`SpaceRobotSim.nonfinite` (bool, (N,)), with the reason in :attr:`SpaceRobotSim.flags`,
+when its ``tau`` or state is non-finite or its base quaternion has (almost) zero norm (flag 1),
+its result is non-finite (flag 2) or a velocity entry of the result exceeds
+:data:`MAX_SPEED` = 1e4 m/s or rad/s, a blown-up integration (flag 3); other envs are never
+touched and it does not raise. :meth:`SpaceRobotSim.differentiable_step` returns NaN rows for
+such envs. Inputs of the wrong type, shape or range (a zero quaternion given to
+:meth:`SpaceRobotSim.set_state`, negative ``env_ids``, a payload with mass but no size) raise
+``ValueError`` naming the argument.
 """
 
 from __future__ import annotations
@@ -34,8 +41,9 @@ import torch
 import warp as wp
 
 from warp_spacebot.design import RobotDesign, joint_axes, model_constants
+from warp_spacebot.kernels.integrators import MAX_SPEED, MIN_QUAT_NORM
 
-__all__ = ["SpaceRobotSim", "DesignLayout", "resolve_dtype"]
+__all__ = ["SpaceRobotSim", "DesignLayout", "resolve_dtype", "MAX_SPEED"]
 
 _WP = {"float32": wp.float32, "float64": wp.float64}
 _TORCH = {"float32": torch.float32, "float64": torch.float64}
@@ -129,10 +137,13 @@ class SpaceRobotSim:
                  algorithm: str = "crba"):
         from warp_spacebot.kernels.articulation import articulation_module
 
+        if num_envs is not None:
+            if not (isinstance(num_envs, (int, np.integer))
+                    and not isinstance(num_envs, (bool, np.bool_)) and num_envs >= 1):
+                raise ValueError(f"num_envs={num_envs!r} is not allowed: give an int >= 1")
+            num_envs = int(num_envs)
         if isinstance(designs, RobotDesign):
             n = 1 if num_envs is None else num_envs
-            if not isinstance(n, int) or n < 1:
-                raise ValueError(f"num_envs={num_envs!r} is not allowed: give an int >= 1")
             designs = [designs] * n
         else:
             designs = list(designs)
@@ -191,6 +202,8 @@ class SpaceRobotSim:
         self._step_cmd = None  # the recorded step launch, rebuilt when the bodies change
         self._flags_t = wp.to_torch(self._flags)
         self.nonfinite = torch.zeros(N, dtype=torch.bool, device=self.torch_device)
+        self.flags = torch.zeros(N, dtype=torch.int32, device=self.torch_device)
+        self.differentiable_flags = torch.zeros(N, dtype=torch.int32, device=self.torch_device)
 
     # ------------------------------------------------------------------ helpers
     def _compute_bodies(self, design: wp.array) -> dict[str, wp.array]:
@@ -220,16 +233,62 @@ class SpaceRobotSim:
         return [b["mass"], b["com"], b["inertia"], b["joint_offset"]]
 
     def _as_tensor(self, name: str, x, shape: tuple[int, ...]) -> torch.Tensor:
-        t = torch.as_tensor(x, dtype=self.torch_dtype, device=self.torch_device)
+        if isinstance(x, torch.Tensor):
+            if x.dtype == torch.bool or x.is_complex():
+                raise ValueError(f"{name} of dtype {x.dtype} is not allowed: expected an array "
+                                 f"of real numbers of shape {shape}")
+            t = x.to(dtype=self.torch_dtype, device=self.torch_device)
+        else:
+            try:
+                arr = np.asarray(x)
+            except (TypeError, ValueError):
+                arr = np.asarray(None, dtype=object)
+            if arr.dtype.kind not in "iuf":
+                text = repr(x) if len(repr(x)) <= 60 else repr(x)[:57] + "..."
+                raise ValueError(f"{name}={text} is not allowed: expected an array of numbers of "
+                                 f"shape {shape}")
+            t = torch.as_tensor(arr, dtype=self.torch_dtype, device=self.torch_device)
         if tuple(t.shape) != shape:
             raise ValueError(f"{name} has shape {tuple(t.shape)}: expected {shape}")
         return t.contiguous()
+
+    def _ids(self, env_ids) -> torch.Tensor:
+        """``env_ids`` as int64 indices in [0, N) (``ValueError`` otherwise; no negatives)."""
+        n = self.num_envs
+        try:
+            raw = torch.as_tensor(env_ids, device=self.torch_device).reshape(-1)
+        except (TypeError, ValueError, RuntimeError):
+            raise ValueError(f"env_ids={env_ids!r} is not allowed: give integer env indices in "
+                             f"[0, {n})") from None
+        if raw.dtype == torch.bool or raw.is_floating_point() or raw.is_complex():
+            raise ValueError(f"env_ids={env_ids!r} is not allowed: give integer env indices in "
+                             f"[0, {n})")
+        ids = raw.to(torch.long)
+        if ids.numel() and (int(ids.min()) < 0 or int(ids.max()) >= n):
+            raise ValueError(f"env_ids={ids.tolist()} is not allowed: indices must lie in "
+                             f"[0, {n}) (negative indices are not accepted)")
+        if ids.unique().numel() != ids.numel():
+            raise ValueError(f"env_ids={ids.tolist()} is not allowed: an index appears twice")
+        return ids
+
+    def _check_quaternions(self, name: str, q: torch.Tensor) -> None:
+        """``ValueError`` for a base quaternion ``q[:, 3:7]`` of norm below MIN_QUAT_NORM."""
+        norm = torch.linalg.vector_norm(q[:, 3:7], dim=1)
+        bad = norm < MIN_QUAT_NORM  # NaN rows pass here and are flagged by step
+        if bool(bad.any()):
+            row = int(bad.nonzero()[0])
+            raise ValueError(f"{name}[{row}, 3:7]={q[row, 3:7].tolist()} is not allowed: the base "
+                             f"quaternion (x, y, z, w) needs a norm >= {MIN_QUAT_NORM} (it is "
+                             "normalised; a zero quaternion is no rotation)")
 
     def _wp(self, t: torch.Tensor) -> wp.array:
         return wp.from_torch(t.detach(), dtype=self._wp_dtype)
 
     def _state_arrays(self, q, u) -> tuple[wp.array, wp.array]:
-        qa = self._q if q is None else self._wp(self._as_tensor("q", q, (self.num_envs, self.nq)))
+        if q is not None:
+            q = self._as_tensor("q", q, (self.num_envs, self.nq))
+            self._check_quaternions("q", q)
+        qa = self._q if q is None else self._wp(q)
         ua = self._u if u is None else self._wp(self._as_tensor("u", u, (self.num_envs, self.nv)))
         return qa, ua
 
@@ -247,7 +306,7 @@ class SpaceRobotSim:
         """
         cur = wp.to_torch(self._design)
         ids = torch.arange(self.num_envs, device=cur.device) if env_ids is None else \
-            torch.as_tensor(env_ids, device=cur.device, dtype=torch.long)
+            self._ids(env_ids)
         d = self._as_tensor("design", design, (len(ids), self.layout.size))
         self._check_design(d)
         cur[ids] = d
@@ -273,6 +332,16 @@ class SpaceRobotSim:
         if (d[:, lay.link_lengths.start] != 0).any():
             row = int(torch.nonzero(d[:, lay.link_lengths.start] != 0)[0])
             raise ValueError(f"design[{row}].l1={float(d[row, 4])!r} is not allowed: l1 must be 0")
+        # as RobotDesign: a payload with mass needs a box of positive size
+        heavy = d[:, lay.payload_mass] > 0
+        for c in range(lay.payload_size.start, lay.payload_size.stop):
+            flat = heavy & (d[:, c] <= 0)
+            if bool(flat.any()):
+                row = int(torch.nonzero(flat)[0])
+                raise ValueError(
+                    f"design[{row}].{names[c]}={float(d[row, c])!r} is not allowed: a payload "
+                    f"of m_payload={float(d[row, lay.payload_mass])!r} kg needs a size > 0 "
+                    "(m_payload = 0 means no payload)")
 
     def body_arrays(self) -> list[wp.array]:
         """The derived body-property Warp arrays ``[mass, com, inertia, joint_offset,
@@ -304,14 +373,25 @@ class SpaceRobotSim:
         return self._q_t, self._u_t
 
     def set_state(self, q, u, env_ids=None) -> None:
-        """Set the state of all envs, or of ``env_ids`` only (then q: (len(ids), nq))."""
+        """Set the state of all envs, or of ``env_ids`` only (then q: (len(ids), nq)).
+
+        Raises:
+            ValueError: Wrong shape or type, ``env_ids`` outside [0, N), or a base quaternion
+                of norm below ``MIN_QUAT_NORM`` (1e-6; it would read as no rotation).
+        """
         if env_ids is None:
-            self._q_t.copy_(self._as_tensor("q", q, (self.num_envs, self.nq)))
-            self._u_t.copy_(self._as_tensor("u", u, (self.num_envs, self.nv)))
+            qt = self._as_tensor("q", q, (self.num_envs, self.nq))
+            ut = self._as_tensor("u", u, (self.num_envs, self.nv))
+            self._check_quaternions("q", qt)
+            self._q_t.copy_(qt)
+            self._u_t.copy_(ut)
         else:
-            ids = torch.as_tensor(env_ids, dtype=torch.long, device=self.torch_device)
-            self._q_t[ids] = self._as_tensor("q", q, (len(ids), self.nq))
-            self._u_t[ids] = self._as_tensor("u", u, (len(ids), self.nv))
+            ids = self._ids(env_ids)
+            qt = self._as_tensor("q", q, (len(ids), self.nq))
+            ut = self._as_tensor("u", u, (len(ids), self.nv))
+            self._check_quaternions("q", qt)
+            self._q_t[ids] = qt
+            self._u_t[ids] = ut
 
     def reset(self) -> None:
         """Zero pose (identity quaternion, zero joints) and zero velocity for every env."""
@@ -319,13 +399,17 @@ class SpaceRobotSim:
         self._q_t[:, 6] = 1.0
         self._u_t.zero_()
         self.nonfinite.zero_()
+        self.flags.zero_()
 
     # ------------------------------------------------------------------ stepping
     def step(self, tau) -> None:
         """Advance every env by one RK4 step of ``dt`` under generalized forces ``tau`` (N, nv).
 
-        Envs whose tau or state is non-finite, or whose result is non-finite, keep their state
-        and are flagged in :attr:`nonfinite`; the others advance normally.
+        Envs whose tau or state is non-finite or whose base quaternion has (almost) zero norm,
+        whose result is non-finite, or whose result has a velocity entry beyond
+        :data:`MAX_SPEED` keep their state and are flagged in :attr:`nonfinite`, the reason in
+        :attr:`flags` (1, 2, 3 as :mod:`warp_spacebot.kernels.integrators`); the others
+        advance normally.
         """
         self._tau_t.copy_(self._as_tensor("tau", tau, (self.num_envs, self.nv)))
         # A recorded launch over persistent buffers: at small batch sizes the per-launch
@@ -340,7 +424,8 @@ class SpaceRobotSim:
         self._step_cmd.launch()
         self._q_t.copy_(self._q_next_t)
         self._u_t.copy_(self._u_next_t)
-        self.nonfinite = self._flags_t != 0
+        self.flags = self._flags_t.clone()
+        self.nonfinite = self.flags != 0
 
     def rollout(self, tau_sequence) -> tuple[torch.Tensor, torch.Tensor]:
         """Step through ``tau_sequence`` (T, N, nv) from the current state.
@@ -408,7 +493,10 @@ class SpaceRobotSim:
 
         Returns:
             ``(q_next, u_next)``; gradients flow into ``q``, ``u``, ``tau`` and ``design``.
-            Chain k calls for a k-step gradient horizon.
+            Chain k calls for a k-step gradient horizon. Rows of envs that :meth:`step` would
+            flag (non-finite or zero-quaternion input, non-finite or diverged result) are NaN
+            (gradient 0 there), and :attr:`differentiable_flags` holds the (N,) int32 reasons
+            of the call.
         """
         from warp_spacebot.autograd import taped
 
@@ -425,6 +513,7 @@ class SpaceRobotSim:
             if tuple(t.shape) != shape:
                 raise ValueError(f"{name} has shape {tuple(t.shape)}: expected {shape}")
         step_dt = self.dt if dt is None else float(dt)
+        out_flags: list[wp.array] = []
 
         def fn(wq, wu, wtau, wdesign):
             bodies = self._compute_bodies(wdesign)
@@ -434,9 +523,17 @@ class SpaceRobotSim:
             wp.launch(self.kernels.rk4_step_kernel, dim=N,
                       inputs=[wq, wu, wtau, *self._props(bodies), step_dt],
                       outputs=[qn, un, flags], device=self.device)
+            out_flags.append(flags)
             return qn, un
 
-        return taped(fn, q, u, tau, design)
+        qn, un = taped(fn, q, u, tau, design)
+        self.differentiable_flags = wp.to_torch(out_flags[-1]).clone()
+        bad = self.differentiable_flags != 0
+        if bool(bad.any()):  # the kernel kept the old state there: do not pass it off as new
+            nan = torch.tensor(math.nan, dtype=qn.dtype, device=qn.device)
+            qn = torch.where(bad[:, None], nan, qn)
+            un = torch.where(bad[:, None], nan, un)
+        return qn, un
 
     # ------------------------------------------------------------------ evaluation
     def forward_dynamics(self, tau, q=None, u=None) -> torch.Tensor:
