@@ -22,7 +22,7 @@ import pytest  # noqa: E402
 import torch  # noqa: E402
 import warp as wp  # noqa: E402
 
-wp.config.quiet = True
+wp.config.log_level = wp.LOG_WARNING  # no banner and module-cache lines in the test output
 
 
 @pytest.fixture

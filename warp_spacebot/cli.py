@@ -1,49 +1,420 @@
 """The ``spacebot`` command line.
 
-Each feature module contributes its own subcommands through a ``register(subparsers)``
-function listed in :data:`SUBCOMMAND_MODULES`, so this file stays a thin dispatcher.
+Each feature module contributes its subcommands through a ``register(subparsers)`` function;
+:data:`COMMANDS` maps every subcommand to its module and one-line help, so that only the
+module of the command being run (or whose ``--help`` is shown) is imported: ``spacebot
+--help`` starts neither Warp nor torch.
+
+Rules every subcommand follows (issue 16):
+
+* A user error (a bad argument, a missing or corrupt input file, a run folder of another
+  config: :class:`~warp_spacebot.errors.UserError`) is one line ``spacebot <cmd>: error:
+  <message>`` naming the argument, the value and what is allowed, with exit code 2, and it is
+  found before any work: outputs are checked first (:func:`check_out_folder`,
+  :func:`check_out_file`), and nothing is written. Tracebacks are for bugs, or ``--debug``.
+* ``--out`` is the folder the command writes into (its run folder); a rerun with the same
+  folder resumes where the command supports it.
+* Warp is quiet (no banner, no CUDA-driver warning, no module-cache lines) unless
+  ``--verbose``.
+* Help shows every option's default, in plain text.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
+import re
 import sys
+import tempfile
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
 
-#: Modules that define ``register(subparsers)``; each adds one or more subcommands whose
-#: parsers set ``func`` to a callable taking the parsed namespace and returning an exit code.
-SUBCOMMAND_MODULES = (
-    "warp_spacebot.demo",
-    "warp_spacebot.bench",
-    "warp_spacebot.usd_cli",
-    "warp_spacebot.tadah.cli",
-    "warp_spacebot.training.orchid_cli",
-    "warp_spacebot.training.harl_cli",
-    "warp_spacebot.training.experiment_cli",
-)
+from warp_spacebot.errors import UsageError, UserError
+
+__all__ = ["COMMANDS", "build_parser", "main", "check_out_folder", "check_out_file",
+           "check_in_file", "check_task", "user_errors", "positive_int", "nonnegative_int",
+           "positive_float"]
+
+#: Subcommand -> (module defining ``register(subparsers)``, one-line help). A module may
+#: register several commands (``orchid_cli``: ``orchid`` and ``baselines``).
+COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("warp_spacebot.demo",
+             "dynamic coupling across base form factors (thesis figs. 4.5, 4.6)"),
+    "bench": ("warp_spacebot.bench",
+              "run the benchmarks (robot-steps/s of the Warp dynamics and baselines)"),
+    "usd": ("warp_spacebot.usd_cli",
+            "write, render and validate USD stages (telescope, robots, rollouts)"),
+    "tadah": ("warp_spacebot.tadah.cli",
+              "Ta-DAH Design: arm and base sizing for a mission (thesis ch. 4)"),
+    "orchid": ("warp_spacebot.training.orchid_cli",
+               "ORCHID: co-optimise a task's design and its policy (thesis ch. 5)"),
+    "baselines": ("warp_spacebot.training.orchid_cli",
+                  "design search with a PPO or PID inner loop: grid, CMA-ES, random "
+                  "(thesis sec. 5.2.2)"),
+    "harl": ("warp_spacebot.training.harl_cli",
+             "HARL / HARL-A: one policy for many morphologies (thesis ch. 6)"),
+    "experiment": ("warp_spacebot.training.experiment_cli",
+                   "the thesis's experiments: many seeds, tables and figures"),
+    "tasks": ("warp_spacebot.cli", "list the registered tasks with their observation and "
+                                   "action sizes"),
+}
+
+_ROLES = re.compile(r":(?:func|class|meth|mod|attr|data|obj|exc):`~?([^`]+)`")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full argument parser with every registered subcommand."""
-    parser = argparse.ArgumentParser(
-        prog="spacebot", description="Design and control free-flying space robots."
-    )
-    sub = parser.add_subparsers(dest="command", required=True)
-    for name in SUBCOMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:  # a feature module that is not installed yet
-            if exc.name != name:
-                raise
-            continue
-        module.register(sub)
+def _plain(text: str) -> str:
+    """Turn reST into plain text: ``x`` -> x, :func:`~a.b.c` -> c (a.b.c without the tilde)."""
+    def role(m: re.Match) -> str:
+        target = m.group(1)
+        return target.rsplit(".", 1)[-1] if m.group(0).find("`~") >= 0 else target
+
+    return _ROLES.sub(role, text).replace("``", "")
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """Adds ``(default: X)`` to every option with a default (also those without help)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        default = action.default
+        shown = not (default is None or default is False or default == argparse.SUPPRESS)
+        if (shown and action.option_strings and "%(default)" not in text
+                and "default" not in text.lower()):
+            text = f"{text} (default: %(default)s)" if text else "(default: %(default)s)"
+        return text or None
+
+
+class Parser(argparse.ArgumentParser):
+    """``argparse`` with one-line errors, plain-text help and :class:`HelpFormatter`."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        if "description" in kwargs and kwargs["description"]:
+            kwargs["description"] = _plain(kwargs["description"])
+        super().__init__(*args, **kwargs)
+
+    def format_help(self) -> str:
+        """Format the help text without reST markup."""
+        return _plain(super().format_help())
+
+    def error(self, message: str):
+        """One line ``<prog>: error: <message>``, exit code 2 (argparse prints usage too)."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+# ---------------------------------------------------------------------------------------------
+# Argument types and checks for the subcommands
+# ---------------------------------------------------------------------------------------------
+
+
+def positive_int(text: str) -> int:
+    """``argparse`` type: an int >= 1."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an int; allowed: an int >= 1") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{v}; allowed: an int >= 1")
+    return v
+
+
+def nonnegative_int(text: str) -> int:
+    """``argparse`` type: an int >= 0."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an int; allowed: an int >= 0") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{v}; allowed: an int >= 0")
+    return v
+
+
+def positive_float(text: str) -> float:
+    """``argparse`` type: a finite number > 0."""
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number; allowed: a finite number "
+                                         "> 0") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{v}; allowed: a finite number > 0")
+    return v
+
+
+def _first_existing_parent(path: Path) -> Path:
+    p = path.absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def check_out_folder(path: str | os.PathLike, arg: str = "--out") -> Path:
+    """``UsageError`` unless ``path`` can be a command's output folder (before any work).
+
+    Allowed: an existing folder or a path that does not exist yet, whose nearest existing
+    ancestor is a writable folder. Nothing is created here.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise UsageError(f"{arg} {str(p)!r} is an existing file; allowed: a folder (new, or a "
+                         "run folder to resume)")
+    anchor = p if p.exists() else _first_existing_parent(p)
+    if not anchor.is_dir():
+        raise UsageError(f"{arg} {str(p)!r} lies under the file {str(anchor)!r}; allowed: a "
+                         "path whose parents are folders")
+    if not os.access(anchor, os.W_OK | os.X_OK):
+        raise UsageError(f"{arg} {str(p)!r}: the folder {str(anchor)!r} is not writable")
+    return p
+
+
+def check_out_file(path: str | os.PathLike, arg: str, suffixes: Sequence[str] = ()) -> Path:
+    """``UsageError`` unless ``path`` can be written as a file (checked before any work)."""
+    p = Path(path)
+    if suffixes and p.suffix.lower() not in suffixes:
+        raise UsageError(f"{arg} {str(p)!r} has the suffix {p.suffix!r}; allowed: "
+                         f"{', '.join(suffixes)}")
+    if p.is_dir():
+        raise UsageError(f"{arg} {str(p)!r} is a folder; allowed: a file path")
+    check_out_folder(p.parent if str(p.parent) else ".", arg=f"{arg}'s folder")
+    return p
+
+
+def check_in_file(path: str | os.PathLike, arg: str, what: str = "a file") -> Path:
+    """``UsageError`` unless ``path`` is an existing readable file."""
+    p = Path(path)
+    if not p.is_file():
+        state = "a folder" if p.is_dir() else "missing"
+        raise UsageError(f"{arg} {str(p)!r} is {state}; allowed: {what}")
+    if not os.access(p, os.R_OK):
+        raise UsageError(f"{arg} {str(p)!r} is not readable")
+    return p
+
+
+def check_task(name: str, arg: str = "--task", missions: bool = False) -> str:
+    """Raise ``UsageError`` unless ``name`` is a registered task.
+
+    With ``missions``, a ``space-robot/<mission>`` of the hard-gated mission runs is allowed
+    too.
+    """
+    from warp_spacebot.envs.registry import task_names
+
+    known = task_names()
+    if name in known:
+        return name
+    parts = str(name).split("/")
+    if missions and len(parts) == 2 and parts[0] == "space-robot":
+        from warp_spacebot.missions import MISSION_NAMES
+
+        allowed = [f"space-robot/{m.replace('_', '-')}" for m in MISSION_NAMES]
+        if name in allowed:
+            return name
+        raise UsageError(f"{arg} {name!r}: {parts[1]!r} is not a thesis mission; allowed: "
+                         f"{', '.join(allowed)}")
+    extra = " or space-robot/<mission>" if missions else ""
+    raise UsageError(f"{arg} {name!r} is not a registered task; allowed: {', '.join(known)}"
+                     f"{extra} (see spacebot tasks)")
+
+
+@contextlib.contextmanager
+def user_errors() -> Iterator[None]:
+    """Turn the ``ValueError``/``TypeError`` of config validation into :class:`UsageError`.
+
+    Wrap only the part of a command that checks arguments and builds configs, before any
+    work: an error raised there is the user's input, one raised later is a bug.
+    """
+    try:
+        yield
+    except UserError:
+        raise
+    except (ValueError, TypeError) as exc:
+        raise UsageError(str(exc)) from exc
+
+
+# ---------------------------------------------------------------------------------------------
+# spacebot tasks
+# ---------------------------------------------------------------------------------------------
+
+
+def register(subparsers) -> None:
+    """Add ``spacebot tasks``."""
+    p = subparsers.add_parser("tasks", help=COMMANDS["tasks"][1],
+                              description="The task registry, one task per line: name, "
+                                          "observation and action sizes, description.")
+    p.set_defaults(func=_tasks)
+
+
+def _tasks(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+
+    from warp_spacebot.envs import get_task, task_names
+
+    rows = []
+    for name in task_names():
+        spec = get_task(name)
+        env = spec.make_env(num_envs=1)
+        space = env.single_action_space
+        act = (f"Discrete({space.n})" if isinstance(space, gym.spaces.Discrete)
+               else f"Box({env.num_actions})")
+        rows.append((name, f"obs {env.obs_dim}", f"act {act}", spec.description))
+        env.close()
+    width = [max(len(r[k]) for r in rows) for k in range(3)]
+    for r in rows:
+        print("  ".join(c.ljust(w) for c, w in zip(r[:3], width, strict=True)) + "  " + r[3])
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Parser and entry point
+# ---------------------------------------------------------------------------------------------
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("warp-spacebot")
+    except Exception:  # noqa: BLE001 - not installed (a source tree on sys.path)
+        import warp_spacebot
+
+        return warp_spacebot.__version__
+
+
+def _top_parser() -> tuple[Parser, Any]:
+    parser = Parser(prog="spacebot",
+                    description="Design and control free-flying space robots (Warp dynamics, "
+                                "Ta-DAH, ORCHID, HARL).",
+                    epilog="Run 'spacebot <command> --help' for a command's options.")
+    parser.add_argument("--version", action="version", version=f"spacebot {_version()}")
+    _global_options(parser, False)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="<command>")
+    return parser, sub
+
+
+def _global_options(parser: argparse.ArgumentParser, default: Any) -> None:
+    parser.add_argument("--debug", action="store_true", default=default,
+                        help="show the full traceback of any error")
+    parser.add_argument("--verbose", action="store_true", default=default,
+                        help="let Warp print its banner and module-cache lines")
+
+
+def _walk(parser: argparse.ArgumentParser) -> Iterator[argparse.ArgumentParser]:
+    """Every parser below ``parser`` (depth first), ``parser`` excluded."""
+    for action in parser._actions:  # argparse has no public accessor
+        if isinstance(action, argparse._SubParsersAction):
+            for child in dict.fromkeys(action.choices.values()):
+                yield child
+                yield from _walk(child)
+
+
+def build_parser(command: str | None = None) -> Parser:
+    """Build the parser of every command, or of ``command`` alone.
+
+    With ``command`` only its module is imported; the other commands are listed by name and
+    help.
+    """
+    parser, sub = _top_parser()
+    wanted = list(COMMANDS) if command is None else [command]
+    modules = dict.fromkeys(COMMANDS[c][0] for c in wanted)
+    for name in modules:
+        if name == __name__:
+            register(sub)
+        else:
+            importlib.import_module(name).register(sub)
+    for name, (_, text) in COMMANDS.items():
+        if name not in sub.choices:  # listed for the top-level help, never run from here
+            sub.add_parser(name, help=text, description=text)
+    for child in _walk(parser):
+        for action in child._actions:  # an option without help text still shows its default
+            if action.help is None and action.option_strings:
+                action.help = HelpFormatter._get_help_string(None, action) or None
+        _global_options(child, argparse.SUPPRESS)
+        has_sub = any(isinstance(a, argparse._SubParsersAction) for a in child._actions)
+        if not has_sub:
+            child.set_defaults(_parser=child)
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``spacebot`` console script."""
-    args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+def _command_of(argv: Sequence[str]) -> str | None:
+    for a in argv:
+        if a in COMMANDS:
+            return a
+        if not a.startswith("-"):
+            return None  # an unknown command: the stub parser reports it
+    return None
+
+
+@contextlib.contextmanager
+def _quiet_warp(verbose: bool) -> Iterator[None]:
+    """Initialise Warp without its banner, CUDA-driver warning and module-cache lines.
+
+    They go to stdout/stderr from Python and C; other messages of the initialisation are kept.
+    """
+    if verbose:
+        yield
+        return
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING
+    sys.stderr.flush()
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        saved = os.dup(2)
+        try:
+            os.dup2(tmp.fileno(), 2)
+            wp.init()
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        tmp.seek(0)
+        for line in tmp.read().decode(errors="replace").splitlines():
+            if line.strip() and "CUDA driver" not in line:
+                print(line, file=sys.stderr)
+    yield
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``spacebot`` console script; returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    command = _command_of(argv)
+    parser = build_parser(command) if command is not None else build_parser_stub()
+    try:
+        args, extra = parser.parse_known_args(argv)
+        leaf = getattr(args, "_parser", parser)
+        if extra:  # reported by the command's own parser, not the top level's
+            leaf.error(f"unrecognized arguments: {' '.join(extra)}")
+    except SystemExit as exc:  # --help, --version, or a one-line argparse error (code 2)
+        return exc.code if isinstance(exc.code, int) else 0 if exc.code is None else 2
+    prog = leaf.prog
+    debug = bool(getattr(args, "debug", False))
+    try:
+        out = getattr(args, "out", None)
+        if out is not None:  # every --out is the command's folder: check it before any work
+            check_out_folder(out)
+        with _quiet_warp(bool(getattr(args, "verbose", False))):
+            return int(args.func(args) or 0)
+    except UserError as exc:
+        if debug:
+            raise
+        message = str(exc).strip().replace("\n", " ") or type(exc).__name__
+        print(f"{prog}: error: {message}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+
+
+def build_parser_stub() -> Parser:
+    """Build the top-level parser with every command listed by name and help (no imports)."""
+    parser, sub = _top_parser()
+    for name, (_, text) in COMMANDS.items():
+        sub.add_parser(name, help=text, description=text)
+    return parser
 
 
 if __name__ == "__main__":

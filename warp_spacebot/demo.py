@@ -4,8 +4,10 @@ A batch of robots, one per form factor (3U .. 27U, table 3.4) with the same Ta-D
 table 3.3 arm motion with the base free-floating (no base control). Every arm follows the same
 joint trajectory (free-floating computed torque, :mod:`warp_spacebot.control`), so the base
 deviations compare dynamic coupling alone. The run folder gets ``report.json`` (config and
-per-robot figures), ``base_deviation.png`` and ``rollout.usda`` (the robots animated in front
-of the telescope hub, one row per form factor).
+per-robot figures), ``base_deviation.png``, ``rollout.usda`` (the robots animated in front of
+the telescope hub, one row per form factor) and ``telescope.usda``, the telescope flattened
+into one file that ``rollout.usda`` references by its relative name: the folder is
+self-contained (copy it anywhere and it still opens and validates).
 """
 
 from __future__ import annotations
@@ -17,7 +19,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from warp_spacebot.design import FORM_FACTORS, TADAH_INNER_BP_ARM, RobotDesign
 from warp_spacebot.io import atomic_path, write_json
@@ -58,6 +59,8 @@ class DemoConfig:
 
 def run_demo(cfg: DemoConfig, console=None) -> dict:
     """Run the demo and write its run folder; returns the report dict."""
+    import torch
+
     from warp_spacebot.control import track_joint_trajectory
     from warp_spacebot.missions.trajectories import task_trajectory
     from warp_spacebot.sim import SpaceRobotSim
@@ -106,13 +109,18 @@ def run_demo(cfg: DemoConfig, console=None) -> dict:
         report["files"]["figure"] = str(_plot(out / "base_deviation.png", traj.t, pos_dev,
                                               att_dev, designs, cfg.task))
     if cfg.usd:
-        from warp_spacebot.usd import write_rollout_stage
+        from warp_spacebot.usd import default_telescope, flatten_stage, write_rollout_stage
 
         # Side by side, 1.5 m apart along y: pure translations change nothing in orbit.
         q_vis = qs.clone()
         q_vis[:, :, 1] += 1.5 * torch.arange(sim.num_envs, dtype=qs.dtype)
+        telescope = default_telescope()
+        if telescope is not None:  # the run folder's own copy: no path into the checkout
+            telescope = flatten_stage(telescope, out / "telescope.usda")
+            report["files"]["telescope"] = str(telescope)
         report["files"]["rollout"] = str(write_rollout_stage(out / "rollout.usda", designs,
-                                                              q_vis, cfg.dt))
+                                                              q_vis, cfg.dt,
+                                                              telescope=telescope))
     report["files"]["report"] = str(out / "report.json")
     write_json(out / "report.json", report)
     _print_table(report, console)
@@ -167,15 +175,21 @@ def _print_table(report: dict, console=None) -> None:
 
 def register(subparsers) -> None:
     """Add ``spacebot demo``."""
+    from warp_spacebot.cli import positive_float
+
     p = subparsers.add_parser("demo", help="dynamic coupling across base form factors",
                               description=__doc__.split("\n\n")[0])
     d = DemoConfig()
-    p.add_argument("--task", default=d.task, choices=["grasp", "fine_manipulation", "relocate"])
+    p.add_argument("--task", default=d.task, choices=["grasp", "fine_manipulation", "relocate"],
+                   help="table 3.3 arm motion")
     p.add_argument("--form-factors", nargs="+", default=list(d.form_factors),
-                   choices=list(FORM_FACTORS))
-    p.add_argument("--duration", type=float, default=d.duration, help="motion duration [s]")
-    p.add_argument("--dt", type=float, default=d.dt, help="integration step [s]")
-    p.add_argument("--dtype", default=d.dtype, choices=["float32", "float64"])
+                   choices=list(FORM_FACTORS), metavar="FF",
+                   help=f"base form factors, one robot each ({', '.join(FORM_FACTORS)})")
+    p.add_argument("--duration", type=positive_float, default=d.duration,
+                   help="motion duration [s]")
+    p.add_argument("--dt", type=positive_float, default=d.dt, help="integration step [s]")
+    p.add_argument("--dtype", default=d.dtype, choices=["float32", "float64"],
+                   help="simulation scalar type")
     p.add_argument("--out", default=d.out, help="run folder")
     p.add_argument("--no-usd", action="store_true", help="skip the USD rollout stage")
     p.add_argument("--no-plot", action="store_true", help="skip the figure")
@@ -183,6 +197,11 @@ def register(subparsers) -> None:
 
 
 def _main(args) -> int:
+    from warp_spacebot.cli import UsageError
+
+    if args.dt > args.duration:
+        raise UsageError(f"--dt {args.dt} is longer than --duration {args.duration}; allowed: "
+                         "dt <= duration")
     cfg = DemoConfig(task=args.task, form_factors=tuple(args.form_factors),
                      duration=args.duration, dt=args.dt, dtype=args.dtype, out=args.out,
                      usd=not args.no_usd, plot=not args.no_plot)

@@ -770,6 +770,36 @@ def _compose(placement: np.ndarray, poses: np.ndarray) -> np.ndarray:
 
 
 @_authoring
+def default_telescope() -> Path | None:
+    """The committed ``usd_assets/telescope.usda`` of this checkout, or None (a wheel)."""
+    default = Path(__file__).resolve().parent.parent / "usd_assets" / "telescope.usda"
+    return default if default.exists() else None
+
+
+def flatten_stage(source, path) -> Path:
+    """Write ``source``'s composed stage as one self-contained layer at ``path`` (atomic).
+
+    Every reference of ``source`` (the telescope's module stages, ...) is resolved into the
+    new file, so it can be copied without the files it came from.
+
+    Args:
+        source: A stage file.
+        path: Output ``.usda``.
+
+    Returns:
+        ``Path(path)``.
+    """
+    stage = Usd.Stage.Open(str(source))
+    if stage is None:
+        raise ValueError(f"stage {str(source)!r} cannot be opened")
+    layer = stage.Flatten()
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        if not layer.Export(str(tmp)):
+            raise OSError(f"cannot write {path}")
+    return path
+
+
 def write_rollout_stage(path, designs: RobotDesign | Sequence[RobotDesign], q_traj, dt: float,
                         env_ids: Sequence[int] | None = None, telescope="default",
                         placement=None, validate: bool = True) -> Path:
@@ -819,8 +849,7 @@ def write_rollout_stage(path, designs: RobotDesign | Sequence[RobotDesign], q_tr
         np.asarray(placement, dtype=np.float64).reshape(7)
     path = Path(path)
     if isinstance(telescope, str) and telescope == "default":
-        default = Path(__file__).resolve().parent.parent / "usd_assets" / "telescope.usda"
-        telescope = default if default.exists() else None
+        telescope = default_telescope()
 
     sf = _StageFile(path, "Rollout", "rollout", "A batch rollout of warp_spacebot robots "
                              "over the telescope scene.")

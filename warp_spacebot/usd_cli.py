@@ -10,16 +10,31 @@
   reference, eq. 3.2) on :class:`~warp_spacebot.sim.SpaceRobotSim`, one env per robot, and
   write the rollout over the telescope.
 * ``spacebot usd render STAGE -o PNG [--frames N]``: a matplotlib picture.
-* ``spacebot usd validate STAGE ...``: run every ``UsdValidation`` validator.
+* ``spacebot usd validate STAGE ...``: run every ``UsdValidation`` validator and report each
+  stage (a missing or unreadable one is reported as an error; exit code 2 then, 1 for a stage
+  with validation errors, 0 when all are clean).
 
-All writers are atomic; a failed export leaves no file behind.
+All writers are atomic; a failed export leaves no file behind. Inputs and outputs are checked
+before any work (``spacebot usd <cmd>: error: ...``, exit code 2).
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
+
+from warp_spacebot.cli import (
+    UsageError,
+    check_in_file,
+    check_out_file,
+    check_out_folder,
+    positive_float,
+    positive_int,
+    user_errors,
+)
+
+#: File suffixes of the stages the commands read and write.
+STAGE_SUFFIXES = (".usda", ".usd", ".usdc")
 
 __all__ = ["register", "simulate_reference", "default_assets_dir"]
 
@@ -59,6 +74,7 @@ def _cmd_build_assets(args) -> int:
     from warp_spacebot.usd import build_assets
 
     out = Path(args.out) if args.out else default_assets_dir()
+    check_out_folder(out)
     for p in build_assets(out):
         print(p)
     return 0
@@ -67,7 +83,9 @@ def _cmd_build_assets(args) -> int:
 def _cmd_robot(args) -> int:
     from warp_spacebot.usd import write_robot_stage
 
-    design = _design_from_args(args)
+    check_out_file(args.output, "--output", STAGE_SUFFIXES)
+    with user_errors():
+        design = _design_from_args(args)
     name = args.name or (
         "".join(w.capitalize() for w in args.thesis.split("_")) if args.thesis else "Robot")
     print(write_robot_stage(args.output, design, name=name))
@@ -116,12 +134,22 @@ def _cmd_rollout(args) -> int:
     from warp_spacebot.missions.designs import thesis_designs
     from warp_spacebot.usd import write_rollout_stage
 
+    check_out_file(args.output, "--output", STAGE_SUFFIXES)
+    if args.telescope is not None:
+        check_in_file(args.telescope, "--telescope", "a telescope stage (.usda)")
+    if args.task not in ROLLOUT_TASKS:
+        raise UsageError(f"--task {args.task!r} is not allowed; allowed: "
+                         f"{', '.join(ROLLOUT_TASKS)}")
     known = thesis_designs()
     names = args.robot or ["tadah_inner_bp"]
     for n in names:
         if n not in known:
-            raise ValueError(f"--robot {n!r} is not allowed: choose one of {sorted(known)}")
+            raise UsageError(f"--robot {n!r} is not allowed: choose one of {sorted(known)}")
     designs = [known[n] for n in names]
+    for i in args.env_ids or ():
+        if not 0 <= i < len(designs):
+            raise UsageError(f"--env-ids {i} is not allowed: choose from 0..{len(designs) - 1} "
+                             "(one env per --robot)")
     q_traj, _ = simulate_reference(designs, args.task, args.duration, args.dt)
     telescope = None if args.no_telescope else (args.telescope or "default")
     print(write_rollout_stage(args.output, designs, q_traj, args.dt, env_ids=args.env_ids,
@@ -130,84 +158,119 @@ def _cmd_rollout(args) -> int:
 
 
 def _cmd_render(args) -> int:
+    check_in_file(args.stage, "STAGE", "a .usda stage written by spacebot")
+    check_out_file(args.output, "--output", (".png",))
     from warp_spacebot.usd import render_stage
 
+    with user_errors():  # a file that is no stage
+        _open_stage(args.stage)
     print(render_stage(args.stage, args.output, frames=args.frames))
     return 0
+
+
+def _open_stage(path: str):
+    """Open a stage; ``UsageError`` naming the file when USD cannot read it."""
+    from pxr import Tf, Usd
+
+    try:
+        stage = Usd.Stage.Open(str(path))
+    except Tf.ErrorException as exc:
+        last = str(exc).strip().splitlines()[-1] if str(exc).strip() else ""
+        why = last.rsplit(" : ", 1)[-1].strip().strip("'")  # USD's own words, without its file
+        raise UsageError(f"STAGE {str(path)!r} cannot be opened by USD ({why[:160]})") from None
+    if stage is None:
+        raise UsageError(f"STAGE {str(path)!r} cannot be opened by USD")
+    return stage
 
 
 def _cmd_validate(args) -> int:
     from warp_spacebot.usd import validate_stage
 
-    bad = 0
+    bad = unreadable = 0
     for path in args.stages:
-        errors = validate_stage(path)
+        try:
+            check_in_file(path, "STAGE", "an existing stage file")
+            stage = _open_stage(path)
+        except UsageError as exc:
+            print(f"spacebot usd validate: error: {exc}", file=sys.stderr)
+            unreadable += 1
+            continue
+        errors = validate_stage(stage)
         print(f"{path}: {'ok' if not errors else f'{len(errors)} errors'}")
         for e in errors:
             print(f"  {e}")
         bad += bool(errors)
-    return 1 if bad else 0
+    return 2 if unreadable else 1 if bad else 0
 
 
-def _guard(fn):
-    def run(args) -> int:
-        try:
-            return fn(args)
-        except ValueError as exc:
-            print(f"spacebot usd: error: {exc}", file=sys.stderr)
-            return 2
-    return run
+#: Table 3.3 tasks of ``spacebot usd rollout``.
+ROLLOUT_TASKS = ("fine_manipulation", "grasp", "relocate")
 
 
 def register(subparsers) -> None:
     """Add the ``usd`` command and its subcommands to the ``spacebot`` parser."""
-    usd = subparsers.add_parser("usd", help="write and render USD stages (telescope, robots, "
-                                "rollouts)")
-    sub = usd.add_subparsers(dest="usd_command", required=True)
+    usd = subparsers.add_parser("usd", help="write, render and validate USD stages (telescope, "
+                                "robots, rollouts)",
+                                description="Write, render and validate the package's USD "
+                                            "stages: the telescope and module assets, robot "
+                                            "designs, simulated rollouts.")
+    sub = usd.add_subparsers(dest="usd_command", required=True, metavar="<usd command>")
 
-    p = sub.add_parser("build-assets", help="regenerate usd_assets/")
+    p = sub.add_parser("build-assets", help="regenerate usd_assets/",
+                       description="Regenerate the committed usd_assets/ tree (module stages, "
+                                   "the telescope, the thesis robots).")
     p.add_argument("--out", help="output folder (default: usd_assets/ of this checkout)")
-    p.set_defaults(func=_guard(_cmd_build_assets))
+    p.set_defaults(func=_cmd_build_assets)
 
-    p = sub.add_parser("robot", help="write one robot design as a UsdPhysics articulation")
+    p = sub.add_parser("robot", help="write one robot design as a UsdPhysics articulation",
+                       description="Write one robot design (a thesis design, a form factor or "
+                                   "explicit base dims and mass) as a UsdPhysics articulation.")
     p.add_argument("--thesis", help="a thesis design: tadah_inner_bp, tadah_outer_bp, tadah_pm, "
                    "orchid_inner_bp, orchid_outer_bp, orchid_pm")
     p.add_argument("--form-factor", help="table 3.4 form factor, e.g. 24U")
-    p.add_argument("--base-dims", type=float, nargs=3, metavar=("DX", "DY", "DZ"),
+    p.add_argument("--base-dims", type=positive_float, nargs=3, metavar=("DX", "DY", "DZ"),
                    help="base box [m]")
-    p.add_argument("--base-mass", type=float, help="base mass [kg]")
+    p.add_argument("--base-mass", type=positive_float, help="base mass [kg]")
     p.add_argument("--links", type=float, nargs="+", help="link lengths l1..lNm [m] (l1 = 0)")
     p.add_argument("--payload", help="none, bp_module, pm_subassembly_3, pm_subassembly_4")
     p.add_argument("--name", help="default prim name")
     p.add_argument("-o", "--output", required=True, help="output .usda")
-    p.set_defaults(func=_guard(_cmd_robot))
+    p.set_defaults(func=_cmd_robot)
 
-    p = sub.add_parser("rollout", help="simulate a table 3.3 trajectory and write it as USD")
+    p = sub.add_parser("rollout", help="simulate a table 3.3 trajectory and write it as USD",
+                       description="Simulate a table 3.3 trajectory with computed-torque "
+                                   "feed-forward (one env per robot) and write the rollout "
+                                   "over the telescope.")
     p.add_argument("--robot", action="append", help="thesis design name (repeat: one env "
                    "each; default tadah_inner_bp)")
-    p.add_argument("--task", default="fine_manipulation",
-                   help="fine_manipulation, grasp or relocate")
-    p.add_argument("--duration", type=float, default=2.0, help="seconds (default 2)")
-    p.add_argument("--dt", type=float, default=0.01, help="step [s] (default 0.01)")
+    p.add_argument("--task", default="fine_manipulation", choices=ROLLOUT_TASKS,
+                   help="table 3.3 trajectory")
+    p.add_argument("--duration", type=positive_float, default=2.0, help="duration [s]")
+    p.add_argument("--dt", type=positive_float, default=0.01, help="step [s]")
     p.add_argument("--env-ids", type=int, nargs="+", help="envs to write (default all)")
-    p.add_argument("--telescope", help="telescope stage to reference")
+    p.add_argument("--telescope", help="telescope stage to reference (default: usd_assets/"
+                                       "telescope.usda of this checkout)")
     p.add_argument("--no-telescope", action="store_true", help="robots only")
     p.add_argument("-o", "--output", required=True, help="output .usda")
-    p.set_defaults(func=_guard(_cmd_rollout))
+    p.set_defaults(func=_cmd_rollout)
 
-    p = sub.add_parser("render", help="a matplotlib picture of a stage")
+    p = sub.add_parser("render", help="a matplotlib picture of a stage",
+                       description="Render a stage to a PNG with matplotlib (a strip of frames "
+                                   "for a rollout).")
     p.add_argument("stage", help="a .usda written by spacebot")
     p.add_argument("-o", "--output", required=True, help="output .png")
-    p.add_argument("--frames", type=int, default=6, help="frames in a rollout strip")
-    p.set_defaults(func=_guard(_cmd_render))
+    p.add_argument("--frames", type=positive_int, default=6, help="frames in a rollout strip")
+    p.set_defaults(func=_cmd_render)
 
-    p = sub.add_parser("validate", help="run every UsdValidation validator")
-    p.add_argument("stages", nargs="+")
-    p.set_defaults(func=_guard(_cmd_validate))
+    p = sub.add_parser("validate", help="run every UsdValidation validator",
+                       description="Run every UsdValidation validator on each stage and report "
+                                   "it (exit code 0: all clean, 1: validation errors, 2: a stage "
+                                   "could not be opened).")
+    p.add_argument("stages", nargs="+", metavar="STAGE", help="stage files")
+    p.set_defaults(func=_cmd_validate)
 
 
 if __name__ == "__main__":  # pragma: no cover
-    parser = argparse.ArgumentParser(prog="spacebot")
-    register(parser.add_subparsers(dest="command", required=True))
-    a = parser.parse_args()
-    sys.exit(a.func(a))
+    from warp_spacebot.cli import main
+
+    sys.exit(main(["usd", *sys.argv[1:]]))
