@@ -62,6 +62,7 @@ import torch
 
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.io import atomic_path, write_json
+from warp_spacebot.training.checkpoint import check_run_config, write_run_config
 from warp_spacebot.training.design_space import DesignEntry, DesignSpace, design_space_for
 from warp_spacebot.training.orchid import (
     CONTROLLERS,
@@ -303,6 +304,10 @@ def run_trial(cfg: BaselineConfig, design: Sequence[float], index: int) -> dict[
     return out
 
 
+#: Fields of a search's config that a resumed search may change.
+_RESUMABLE_CHANGES = ("baseline.workers", "baseline.backend")
+
+
 def _key(index: int) -> str:
     return f"{index:04d}"
 
@@ -354,12 +359,14 @@ def run_baseline(cfg: BaselineConfig, out_dir: str | None = None, progress: bool
     trials_dir = None if out_dir is None else os.path.join(out_dir, "trials")
     resumed = 0 if trials_dir is None or not os.path.isdir(trials_dir) else \
         sum(n.endswith(".json") for n in os.listdir(trials_dir))
-    config_path = None if out_dir is None else os.path.join(out_dir, "config.json")
-    if config_path is not None and not os.path.isfile(config_path):
-        # the first run's config; a resumed run may change workers and backend (the report
-        # says which ran), a changed search is caught by the stored designs
+    if out_dir is not None:
+        # the run's config; a resumed run may change workers and backend (the report says
+        # which ran), anything else is another search (refused; so are stored trials that
+        # differ from the ones asked for, below)
         resolved = dataclasses.replace(cfg, ppo=cfg.resolved_ppo(), design_space=space)
-        write_json(config_path, {"baseline": jsonable(resolved)})
+        config = {"baseline": jsonable(resolved)}
+        check_run_config(out_dir, config, ignore=_RESUMABLE_CHANGES)
+        write_run_config(out_dir, config)
     results: list[dict[str, Any]] = []
     # the workers (Ray or a process pool) stay up for all CMA-ES generations
     with session(kind, cfg.workers):
@@ -437,16 +444,28 @@ def plot_trials(report: dict[str, Any], path: str | os.PathLike) -> None:
 
 
 def run_cli(args) -> int:
-    """``spacebot baselines`` from parsed arguments (options in ``orchid_cli``)."""
+    """``spacebot baselines`` from parsed arguments (options in ``orchid_cli``; ``args.out``
+    is the run folder)."""
+    from warp_spacebot.cli import check_out_folder, user_errors
+
     torch.set_num_threads(1)
     controller = getattr(args, "controller", "ppo")
-    cfg = BaselineConfig(task=args.task, method=args.method, controller=controller,
-                         trials=args.trials, inner_iterations=args.inner_iterations,
-                         points=args.points, seed=args.seed, workers=getattr(args, "workers", 1),
-                         backend=getattr(args, "backend", "auto"))
+    with user_errors():  # every argument is checked before the first trial
+        cfg = BaselineConfig(task=args.task, method=args.method, controller=controller,
+                             trials=args.trials, inner_iterations=args.inner_iterations,
+                             points=args.points, seed=args.seed,
+                             workers=getattr(args, "workers", 1),
+                             backend=getattr(args, "backend", "auto"))
+        cfg.resolved_design_space()
+        cfg.resolved_ppo()
+        resolve_backend(cfg.backend, cfg.workers)
+        if controller == "pid":
+            pid_spec_for(get_task(cfg.task).env_class)
     # PPO searches keep their folder name of before the PID inner loop (they resume there)
     tag = "" if controller == "ppo" else f"_{controller}"
-    out = os.path.join(args.out, f"{args.task}_{args.method}{tag}_s{args.seed}")
+    out = args.out or os.path.join("runs", "baselines",
+                                   f"{args.task}_{args.method}{tag}_s{args.seed}")
+    check_out_folder(out)
     report = run_baseline(cfg, out_dir=out)
     best = report["best"]
     design = ", ".join(f"{k} {v:.3f}" for k, v in best["design"].items())

@@ -6,15 +6,10 @@ import argparse
 import os
 import time
 
+from warp_spacebot.cli import check_out_folder, positive_int, user_errors
+
 #: As ``warp_spacebot.training.parallel.BACKENDS`` (not imported here: parsing stays light).
 BACKENDS = ("auto", "ray", "process", "serial")
-
-
-def _positive_int(text: str) -> int:
-    v = int(text)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{v}; allowed: an int >= 1")
-    return v
 
 
 def _tokens(text: str) -> list[str]:
@@ -29,18 +24,21 @@ def add_arguments(p: argparse.ArgumentParser, name: str) -> None:
     seeds = "thesis 10, quick 2" if name == "orchid" else "thesis 3, quick 2"
     p.add_argument("--preset", default="quick", choices=("quick", "thesis"),
                    help="budget: quick (minutes on 2 cores) or thesis (the thesis's budgets)")
-    p.add_argument("--seeds", type=_positive_int, default=None,
+    p.add_argument("--seeds", type=positive_int, default=None,
                    help=f"seeds per setting (default: {seeds})")
-    p.add_argument("--workers", type=_positive_int, default=1,
+    p.add_argument("--workers", type=positive_int, default=1,
                    help="parallel runs (processes or Ray CPUs)")
     p.add_argument("--backend", default="auto", choices=BACKENDS,
                    help="auto: Ray if installed and workers > 1, else processes, else serial")
-    p.add_argument("--out", default=os.path.join("experiment_runs", name),
+    p.add_argument("--out", default=os.path.join("runs", f"experiment-{name}"),
                    help="experiment folder (a rerun with the same folder resumes)")
+    examples = ("pendulum, pid, orchid-k1, cmaes; a prefix: space; a pattern: "
+                "'cartpole.ppo.orchid-*'" if name == "orchid" else
+                "cartpole-pole, harl-a, hcp; a prefix: bipedal, space; a pattern: "
+                "'cartpole-*.harl'")
     p.add_argument("--only", type=_tokens, default=None,
-                   help="comma-separated settings to run (ids: --list): a full id, one of "
-                        "its '.'-parts (pendulum, pid, orchid-k1, harl-a), a setting prefix "
-                        "(bipedal, space) or a shell pattern ('cartpole.ppo.orchid-*')")
+                   help="comma-separated settings to run (ids: --list): a full id, one of its "
+                        f"'.'-parts or a prefix or shell pattern (e.g. {examples})")
     p.add_argument("--tiny", action="store_true", help="a seconds-long smoke budget")
     p.add_argument("--list", action="store_true",
                    help="print the setting ids (for --only) and exit")
@@ -49,22 +47,22 @@ def add_arguments(p: argparse.ArgumentParser, name: str) -> None:
 def register(subparsers) -> None:
     """Add ``experiment`` with ``orchid`` and ``harl`` to the ``spacebot`` command line."""
     p = subparsers.add_parser(
-        "experiment", help="the thesis's experiments: many seeds, tables and figures"
-    )
-    sub = p.add_subparsers(dest="experiment", required=True)
-    o = sub.add_parser(
-        "orchid", help="sec. 5.2: ORCHID per horizon, ORCHID-PID, PPO alone, grid / random / "
-                       "CMA-ES on CartPole, Pendulum, MountainCar (tables 5.1-5.4, figs. 5.4-5.5)"
-    )
+        "experiment", help="the thesis's experiments: many seeds, tables and figures",
+        description="The thesis's experiments as resumable batches of runs: 'orchid' (sec. "
+                    "5.2) and 'harl' (sec. 6.2), each writing report.json, report.md and the "
+                    "figures into --out.")
+    sub = p.add_subparsers(dest="experiment", required=True, metavar="<experiment>")
+    text = ("sec. 5.2: ORCHID per horizon, ORCHID-PID, PPO alone, grid / random / CMA-ES on "
+            "CartPole, Pendulum, MountainCar (tables 5.1-5.4, figs. 5.4-5.5)")
+    o = sub.add_parser("orchid", help=text, description=text[0].upper() + text[1:] + ".")
     add_arguments(o, "orchid")
     o.add_argument("--starts", default=None, choices=("grid", "init"),
                    help="ORCHID's initial designs: the grid-search designs (thesis, default) "
                         "or the design space's initial value")
     o.set_defaults(func=_run_orchid)
-    h = sub.add_parser(
-        "harl", help="sec. 6.2: HARL-A, HARL, HCP, HCP-A, PPO per setting of table 6.1 "
-                     "(tables 6.2-6.5, figs. 6.4-6.6)"
-    )
+    text = ("sec. 6.2: HARL-A, HARL, HCP, HCP-A, PPO per setting of table 6.1 (tables "
+            "6.2-6.5, figs. 6.4-6.6)")
+    h = sub.add_parser("harl", help=text, description=text[0].upper() + text[1:] + ".")
     add_arguments(h, "harl")
     h.add_argument("--orchid-run", action="append", default=None, metavar="DIR",
                    help="a hard-gated ORCHID mission run folder (repeat for several missions): "
@@ -97,8 +95,13 @@ def _run_orchid(args: argparse.Namespace) -> int:
 
         print("\n".join([*orchid_settings(), *(f"space.mission.{m}" for m in MISSIONS)]))
         return 0
+    from warp_spacebot.training.experiments import MISSIONS, orchid_settings, select
+
     extra = {} if args.starts is None else {"starts": args.starts}
-    cfg = orchid_experiment_config(args.preset, seeds=args.seeds, tiny=args.tiny, **extra)
+    with user_errors():  # every argument before any run
+        cfg = orchid_experiment_config(args.preset, seeds=args.seeds, tiny=args.tiny, **extra)
+        select([*orchid_settings(), *(f"space.mission.{m}" for m in MISSIONS)], args.only)
+    check_out_folder(args.out)
     t0 = time.perf_counter()
     report = run_orchid_experiment(cfg, args.out, only=args.only, workers=args.workers,
                                    backend=args.backend)
@@ -126,8 +129,17 @@ def _run_harl(args: argparse.Namespace) -> int:
             default = args.preset == "thesis" or n in QUICK_HARL_SETTINGS
             print(f"{n}: {', '.join(HARL_ALGOS)}{'' if default else ' (only with --only)'}")
         return 0
+    from warp_spacebot.training.experiments import HARL_ALGOS, harl_setting_names, select
+
     extra = {"orchid_runs": tuple(args.orchid_run)} if args.orchid_run else {}
-    cfg = harl_experiment_config(args.preset, seeds=args.seeds, tiny=args.tiny, **extra)
+    with user_errors():  # every argument (and --orchid-run folder) before any run
+        cfg = harl_experiment_config(args.preset, seeds=args.seeds, tiny=args.tiny, **extra)
+        select([f"{n}.{a}" for n in harl_setting_names() for a in HARL_ALGOS], args.only)
+        if args.orchid_run:
+            from warp_spacebot.training.experiments import orchid_runs_by_mission
+
+            orchid_runs_by_mission(args.orchid_run)
+    check_out_folder(args.out)
     t0 = time.perf_counter()
     report = run_harl_experiment(cfg, args.out, only=args.only, workers=args.workers,
                                  backend=args.backend)

@@ -641,10 +641,8 @@ def ppo_job(*, system: str, control: str, method: str, task: str, seed: int, pre
             out_root: str, key: str) -> dict[str, Any]:
     """PPO alone on the initial design ``start`` with ORCHID's PPO budget (same keys as
     :func:`orchid_job`; ``design`` is ``start``, ``design_std`` zeros)."""
-    import time
-
     from warp_spacebot.envs.registry import get_task
-    from warp_spacebot.training.ppo import evaluate, make_runner
+    from warp_spacebot.training.ppo import evaluate, learn_to, make_runner
 
     _torch_one_thread()
     spec = get_task(task)
@@ -654,11 +652,10 @@ def ppo_job(*, system: str, control: str, method: str, task: str, seed: int, pre
     iterations = ppo.max_iterations if iterations is None else iterations
     overrides = {k: float(v) for k, v in start.items()}
     run_dir = _run_dir(out_root, key)
-    with _console_log(run_dir):
-        runner = make_runner(task, ppo, log_dir=run_dir, env_overrides=overrides)
-        t0 = time.perf_counter()
-        runner.learn(num_learning_iterations=iterations)
-        seconds = time.perf_counter() - t0
+    with _console_log(run_dir):  # a killed job resumes from its newest intact checkpoint
+        runner = make_runner(task, ppo, log_dir=run_dir, env_overrides=overrides, resume=True)
+        learn_to(runner, iterations)
+        seconds = runner.train_seconds  # all iterations, resumed ones included
         env = spec.make_env(num_envs=eval_envs, seed=seed + 1, device=ppo.device, **overrides)
         metrics = evaluate(runner.get_inference_policy(), env)
     return {**_ident(system, control, method, task, seed), "run": key,
@@ -691,9 +688,7 @@ def baseline_job(*, system: str, control: str, method: str, task: str, seed: int
                          inner_iterations=inner_iterations, trials=trials, points=points,
                          eval_envs=eval_envs, seed=seed)
     run_dir = _run_dir(out_root, key)
-    with _console_log(run_dir):
-        write_json(os.path.join(run_dir, "config.json"),
-                   {"baseline": _jsonable(cfg), "preset": preset, "tiny": tiny})
+    with _console_log(run_dir):  # run_baseline writes (and on a rerun checks) config.json
         rep = run_baseline(cfg, out_dir=run_dir)
     best = rep["best"]
     return {**_ident(system, control, method, task, seed), "run": key,
@@ -805,10 +800,13 @@ def _harl_cfg(setting: Mapping[str, Any], algo: str, seed: int, preset: str, tin
 
 
 def _latest_checkpoint(folder: str) -> str:
-    found = glob.glob(os.path.join(folder, "model_*.pt"))
-    if not found:
-        raise FileNotFoundError(f"no model_<it>.pt in {folder}")
-    return max(found, key=lambda p: int(re.findall(r"model_(\d+)\.pt$", p)[0]))
+    """The newest intact ``model_<it>.pt`` of ``folder`` (broken ones skipped)."""
+    from warp_spacebot.training.checkpoint import CheckpointError, latest_intact
+
+    found = latest_intact(folder)
+    if found is None:
+        raise CheckpointError(f"no intact model_<it>.pt in {folder}")
+    return str(found)
 
 
 def expert_job(*, task: str, setting: Mapping[str, Any], preset: str, tiny: bool,
@@ -826,9 +824,9 @@ def expert_job(*, task: str, setting: Mapping[str, Any], preset: str, tiny: bool
     cfg = _harl_cfg(setting, "harl", 0, preset, tiny, overrides)
     run_dir = _run_dir(out_root, key)
     t0 = time.perf_counter()
-    with _console_log(run_dir):
+    with _console_log(run_dir):  # a killed expert job resumes from its newest checkpoint
         train_expert(cfg.task, expert_ppo_config(cfg), cfg.expert_iterations, log_dir=run_dir,
-                     env_overrides=cfg.env_overrides)
+                     env_overrides=cfg.env_overrides, resume=True)
     ckpt = _latest_checkpoint(run_dir)
     return {"experiment": "harl-expert", "task": task, "run": key,
             "checkpoint": os.path.relpath(ckpt, out_root),
@@ -954,7 +952,9 @@ def _write_experiment(out_root: str, name: str, cfg, jobs: Iterable[Job],
             old = json.load(f)
         if old.get("experiment") != name or old.get("budget") != json.loads(
                 json.dumps(_jsonable(budget))):
-            raise ValueError(
+            from warp_spacebot.training.checkpoint import ConfigMismatchError
+
+            raise ConfigMismatchError(
                 f"--out {out_root} holds a {old.get('experiment')!r} experiment with budget "
                 f"{old.get('budget')}; this one is {name!r} with {budget}: use another --out")
     planned = {} if not os.path.isfile(path) else {j["key"]: j for j in old["jobs"]}
@@ -984,8 +984,8 @@ def run_orchid_experiment(cfg: OrchidExperimentConfig, out_root: str, *,
         The report (:func:`aggregate_orchid` of every finished job in the folder) with
         ``"skipped"`` and ``"failures"`` ``{key: traceback}``.
     """
+    jobs, skipped = plan_orchid(cfg, out_root, only)  # bad --only: an error, nothing written
     os.makedirs(out_root, exist_ok=True)
-    jobs, skipped = plan_orchid(cfg, out_root, only)
     for sid, reason in skipped.items():
         print(f"skipping {sid}: {reason}")
     _write_experiment(out_root, "orchid", cfg, jobs, skipped)
@@ -1010,8 +1010,8 @@ def run_harl_experiment(cfg: HarlExperimentConfig, out_root: str, *,
         The report (:func:`aggregate_harl` of every finished run in the folder) with
         ``"skipped"`` and ``"failures"``.
     """
+    experts, runs, skipped = plan_harl(cfg, out_root, only)  # bad --only: nothing written
     os.makedirs(out_root, exist_ok=True)
-    experts, runs, skipped = plan_harl(cfg, out_root, only)
     for sid, reason in skipped.items():
         print(f"skipping {sid}: {reason}")
     _write_experiment(out_root, "harl", cfg, [*experts, *runs], skipped)

@@ -42,6 +42,14 @@ from rsl_rl.models import MLPModel
 from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
 
+from warp_spacebot.training.checkpoint import (
+    CheckpointError,
+    CheckpointRunner,
+    check_run_config,
+    load_checkpoint,
+    save_checkpoint,
+)
+
 from warp_spacebot.envs.adapters import RslRlVecEnv, continuous_to_discrete
 from warp_spacebot.envs.base import BatchedEnv, FailureConfig, check_field
 from warp_spacebot.envs.registry import get_task
@@ -226,9 +234,9 @@ def build_expert(
     expert = cls(obs, {"expert": groups}, "expert", int(output_dim), **kw).to(device)
     if checkpoint is not None:
         if not os.path.isfile(checkpoint):
-            raise ValueError(f"expert_checkpoint={checkpoint!r} is not a file; allowed: an "
-                             "rsl_rl checkpoint (model_<it>.pt) of the expert")  # fmt: skip
-        state_dict = torch.load(checkpoint, weights_only=False, map_location=device)
+            raise CheckpointError(f"expert_checkpoint={checkpoint!r} is not a file; allowed: "
+                                  "an rsl_rl checkpoint (model_<it>.pt) of the expert")
+        state_dict = load_checkpoint(checkpoint, map_location=device)  # weights only
         for k in key_path:
             if not isinstance(state_dict, Mapping) or k not in state_dict:
                 raise ValueError(f"expert_checkpoint={checkpoint!r} has no entry "
@@ -283,16 +291,22 @@ def _nominal_overrides(env_overrides: Mapping[str, Any] | None = None) -> dict[s
 
 def train_expert(
     task: str, cfg: PPOConfig, iterations: int, *, log_dir: str | None = None,
-    env_overrides: Mapping[str, Any] | None = None,
+    env_overrides: Mapping[str, Any] | None = None, resume: bool = False,
+    on_iteration: Callable[[int], None] | None = None,
 ) -> OnPolicyRunner:  # fmt: skip
     """Train the expert with PPO on ``task`` at its nominal design (no design sampling, no
-    failures; ``env_overrides`` otherwise); checkpoints go to ``log_dir`` (``model_<it>.pt``,
-    the last one ``model_<iterations - 1>.pt``) when given."""
-    from warp_spacebot.training.ppo import make_runner
+    failures; ``env_overrides`` otherwise).
 
-    runner = make_runner(task, cfg, log_dir=log_dir,
+    Checkpoints go to ``log_dir`` every ``cfg.save_interval`` iterations (``model_<it>.pt``,
+    the last one ``model_<iterations - 1>.pt``) when given; with ``resume`` an interrupted
+    expert run there continues from its newest intact checkpoint (a complete one returns at
+    once). ``on_iteration(it)`` is called after every PPO iteration.
+    """
+    from warp_spacebot.training.ppo import learn_to, make_runner
+
+    runner = make_runner(task, cfg, log_dir=log_dir, resume=resume, on_iteration=on_iteration,
                          env_overrides=_nominal_overrides(env_overrides))  # fmt: skip
-    runner.learn(num_learning_iterations=iterations)
+    learn_to(runner, iterations)
     return runner
 
 
@@ -807,17 +821,23 @@ def orchid_expert(
             raise ValueError(f"mission_dir={os.fspath(mission_dir)!r} has no "
                              f"{os.path.basename(path)}; allowed: the out_dir of a "
                              "train_mission_orchid run (config.json and checkpoint.pt)")
-    with open(cfg_path) as f:
-        conf = json.load(f)
-    if not all(k in conf for k in ("mission", "mission_orchid", "env", "rsl_rl")):
-        raise ValueError(f"{cfg_path} is not a hard-gated ORCHID mission config (keys "
-                         f"{sorted(conf)}; allowed: one with mission, mission_orchid, env, "
-                         "rsl_rl)")  # fmt: skip
+    try:
+        with open(cfg_path) as f:
+            conf = json.load(f)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CheckpointError(f"{cfg_path} cannot be read ({type(exc).__name__}: {exc}); "
+                              "allowed: the config.json a train_mission_orchid run wrote") from None
+    if not isinstance(conf, dict) or not all(
+            k in conf for k in ("mission", "mission_orchid", "env", "rsl_rl")):
+        keys = sorted(conf) if isinstance(conf, dict) else type(conf).__name__
+        raise CheckpointError(f"{cfg_path} is not a hard-gated ORCHID mission config (keys "
+                              f"{keys}; allowed: one with mission, mission_orchid, env, "
+                              "rsl_rl)")  # fmt: skip
     envs = conf["env"]
     if sub_mission not in envs:
         raise ValueError(f"sub_mission={sub_mission!r} is not in the run {root}; allowed: "
                          f"{sorted(envs)}")  # fmt: skip
-    state = torch.load(ckpt, weights_only=False, map_location="cpu")
+    state = load_checkpoint(ckpt)  # weights only; CheckpointError names a bad file
     if sub_mission not in state.get("runners", {}):
         raise ValueError(f"{ckpt} holds no runner of sub-mission {sub_mission!r} (it has "
                          f"{sorted(state.get('runners', {}))})")  # fmt: skip
@@ -1001,10 +1021,14 @@ def _groups(cfg: HarlConfig) -> tuple[tuple[str, ...], tuple[str, ...]]:
 
 
 def expert_ppo_config(cfg: HarlConfig) -> PPOConfig:
-    """The expert's PPO config: ``cfg.expert_ppo`` reading s (``"policy"`` and the extras)."""
+    """The expert's PPO config: ``cfg.expert_ppo`` reading s (``"policy"`` and the extras),
+    checkpointed at least every ``cfg.policy_iterations`` iterations (as often as the policy,
+    whose run saves after every outer update), so an interrupted expert loses little."""
     extra = tuple(cfg.obs_groups_extra)
+    every = min(cfg.expert_ppo.save_interval, cfg.policy_iterations)
     return dataclasses.replace(cfg.expert_ppo, actor_obs_groups=("policy", *extra),
-                               critic_obs_groups=("critic", *extra))  # fmt: skip
+                               critic_obs_groups=("critic", *extra),
+                               save_interval=every)  # fmt: skip
 
 
 def _env_overrides(cfg: HarlConfig, num_envs: int, seed: int, uniform: bool) -> dict[str, Any]:
@@ -1101,16 +1125,20 @@ EXPERT_SNAPSHOT = "expert_snapshot.pt"
 
 
 def _resolve_expert(
-    cfg: HarlConfig, log_dir: str | None, expert: torch.nn.Module | None, resume: bool
+    cfg: HarlConfig, log_dir: str | None, expert: torch.nn.Module | None, resume: bool,
+    on_iteration: Callable[[int], None] | None = None,
 ) -> tuple[MLPModel | torch.nn.Module, dict[str, Any]]:  # fmt: skip
     """The frozen expert and the :class:`ModificationActor` keywords that rebuild it.
 
     Order: ``expert`` given (saved as ``expert/expert.pt`` under ``log_dir`` so the run's
     config names a file); ``cfg.expert_checkpoint`` (copied to ``log_dir``'s
     :data:`EXPERT_SNAPSHOT`, which the run's config names and a resumed run loads); with
-    ``resume``, the expert of an earlier call with this ``log_dir`` (``expert/expert.pt``, or
-    the last checkpoint of a complete expert run, ``expert/model_<expert_iterations - 1>.pt``);
-    else trained here.
+    ``resume``, the expert given to an earlier call with this ``log_dir``
+    (``expert/expert.pt``); else trained here into ``expert/`` (checkpointed every
+    ``save_interval`` iterations of :func:`expert_ppo_config`; with ``resume`` an interrupted
+    expert run continues from its newest intact checkpoint, a complete one is loaded).
+    ``on_iteration`` is called with -1 when expert training starts, then with each of its
+    PPO iteration indices.
     """
     spec = (dict(cfg.expert_spec) if cfg.expert_spec is not None
             else expert_spec(expert_ppo_config(cfg)))
@@ -1120,8 +1148,7 @@ def _resolve_expert(
         if log_dir is None:
             return expert, {"expert_cfg": spec, "expert_state_dict": expert.state_dict()}
         path = os.path.join(_expert_dir(log_dir), "expert.pt")
-        with atomic_path(path) as tmp:
-            torch.save({"actor_state_dict": expert.state_dict()}, tmp)
+        save_checkpoint(path, {"actor_state_dict": expert.state_dict()})
         return expert, {"expert_cfg": spec, "expert_checkpoint": path}
     if cfg.expert_checkpoint is not None:
         path = cfg.expert_checkpoint
@@ -1139,52 +1166,52 @@ def _resolve_expert(
             # the run's own copy, named by its config: a checkpoint that moves on later (an
             # ORCHID run continued, a PPO run retrained) cannot change this run's expert
             if path != snap:
-                with atomic_path(snap) as tmp:
-                    torch.save({"actor_state_dict": actor.state_dict()}, tmp)
+                save_checkpoint(snap, {"actor_state_dict": actor.state_dict()})
             path, spec = snap, {**spec, "state_dict_key": ["actor_state_dict"]}
         return actor, {"expert_cfg": spec, "expert_checkpoint": path}
     sub = None if log_dir is None else _expert_dir(log_dir)
     last = None if sub is None else os.path.join(sub, f"model_{cfg.expert_iterations - 1}.pt")
+    given = None if sub is None else os.path.join(sub, "expert.pt")
     if resume and sub is not None:
-        for path in (os.path.join(sub, "expert.pt"), last):  # given before, or trained here
+        for path in (given, last):  # an expert given before, or a complete one trained here
             if os.path.isfile(path):
                 return (load_expert(cfg.task, expert_ppo_config(cfg), path, env_overrides=over),
                         {"expert_cfg": spec, "expert_checkpoint": path})  # fmt: skip
+    # trained here, checkpointed like every run: a resumed run goes on from the newest intact
+    # checkpoint of an interrupted expert run in expert/
+    if on_iteration is not None:
+        on_iteration(-1)  # the expert phase starts (a bar can open)
     runner = train_expert(cfg.task, expert_ppo_config(cfg), cfg.expert_iterations, log_dir=sub,
-                          env_overrides=over)  # fmt: skip
+                          env_overrides=over, resume=resume, on_iteration=on_iteration)
     actor = _freeze(runner.alg.actor)
     if last is not None:
         return actor, {"expert_cfg": spec, "expert_checkpoint": last}
     return actor, {"expert_cfg": spec, "expert_state_dict": actor.state_dict()}
 
 
-def _comparable(cfg: HarlConfig) -> dict[str, Any]:
-    """``cfg`` as JSON, less what a resumed run may change (the number of outer updates)."""
-    d = json.loads(json.dumps(jsonable(cfg)))
-    d.pop("system_updates")
-    return d
+#: Fields of the run's config a resumed run may change (its number of outer updates).
+_RESUMABLE_CHANGES = ("harl.system_updates",)
 
 
 def _load_progress(cfg: HarlConfig, log_dir: str) -> dict[str, Any] | None:
-    """The saved progress of an interrupted run in ``log_dir`` (None: nothing to resume);
-    ``ValueError`` if that run was configured differently."""
+    """The saved progress of an interrupted run in ``log_dir`` (None: nothing to resume).
+
+    Raises:
+        ConfigMismatchError: That run was configured differently (``system_updates`` may
+            differ).
+        CheckpointError: ``progress.pt`` or ``config.json`` is unreadable.
+    """
     path = os.path.join(log_dir, PROGRESS_FILE)
     if not os.path.isfile(path):
         return None
-    state = torch.load(path, weights_only=False)
-    saved, now = state["config"], _comparable(cfg)
-    if saved != now:
-        diff = sorted(k for k in set(saved) | set(now) if saved.get(k) != now.get(k))
-        raise ValueError(
-            f"log_dir={log_dir!r} holds a run with a different config (fields {diff}); "
-            "allowed: the same config (system_updates may grow), resume=False, or another dir"
-        )
-    return state
+    check_run_config(log_dir, {"harl": jsonable(cfg)}, ignore=_RESUMABLE_CHANGES)
+    return load_checkpoint(path)
 
 
 def train_harl(
     cfg: HarlConfig, *, log_dir: str | None = None, expert: MLPModel | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None, resume: bool = True,
+    expert_progress: Callable[[int], None] | None = None,
 ) -> HarlResult:  # fmt: skip
     """Train ``cfg.algo`` (algorithm 3 for the adversarial ones).
 
@@ -1213,8 +1240,12 @@ def train_harl(
             policy's rsl_rl cfg), the expert's run under ``expert/``, the flow, the progress.
         expert: A frozen expert actor to use (else loaded or trained as ``cfg`` says); it must
             match ``cfg.expert_ppo``'s network.
-        progress: Called with each outer update's history entry.
+        progress: Called with each outer update's history entry, and with
+            ``{"phase": "updates", "done": k}`` when the outer updates start (after the
+            expert; k were done by an interrupted earlier call).
         resume: Continue an interrupted run found in ``log_dir`` (False: start afresh there).
+        expert_progress: Called while the expert trains here: -1 at the start, then each PPO
+            iteration index.
     """
     t0 = time.perf_counter()
     torch.manual_seed(cfg.seed)
@@ -1223,7 +1254,7 @@ def train_harl(
     state = _load_progress(cfg, log_dir) if (resume and log_dir is not None) else None
     expert_kw: dict[str, Any] | None = None
     if use_expert:
-        expert, expert_kw = _resolve_expert(cfg, log_dir, expert, resume)
+        expert, expert_kw = _resolve_expert(cfg, log_dir, expert, resume, expert_progress)
     actor_groups, critic_groups = _groups(cfg)
     ppo = dataclasses.replace(
         cfg.ppo, seed=cfg.seed, actor_obs_groups=actor_groups, critic_obs_groups=critic_groups
@@ -1249,8 +1280,7 @@ def train_harl(
         history = list(state["history"])
         t0 -= history[-1]["seconds"]  # wall times count on from the interrupted run's
         if adversarial and history:
-            saved = torch.load(os.path.join(log_dir, f"adversary_{len(history) - 1}.pt"),
-                               weights_only=False)  # fmt: skip
+            saved = load_checkpoint(os.path.join(log_dir, f"adversary_{len(history) - 1}.pt"))
             flow.load_state_dict(saved["flow_state_dict"])
             flow_opt.load_state_dict(saved["optimizer_state_dict"])
     env = spec.make_env(**_env_overrides(cfg, ppo.num_envs, cfg.seed, uniform=not adversarial))
@@ -1262,7 +1292,7 @@ def train_harl(
         write_json(os.path.join(log_dir, "config.json"),
                    {"harl": jsonable(cfg), "policy_ppo": jsonable(ppo),
                     "policy_actor": jsonable(shown)})  # fmt: skip
-    runner = OnPolicyRunner(venv, train_cfg, log_dir=log_dir, device=ppo.device)
+    runner = CheckpointRunner(venv, train_cfg, log_dir=log_dir, device=ppo.device)
     if state is not None and history:
         print(f"HARL: resuming {log_dir} after outer update {len(history)} of "
               f"{cfg.system_updates} ({history[-1]['iteration']} PPO iterations)")  # fmt: skip
@@ -1280,8 +1310,10 @@ def train_harl(
         lp_env = spec.make_env(**lp_over)
         lp_venv = MorphologyVecEnv(lp_env, cfg.columns, record=True, gamma=ppo.gamma)
         lp_cfg = harl_rsl_rl_cfg(lp_ppo, **(expert_kw or {}))
-        lp_runner = OnPolicyRunner(lp_venv, lp_cfg, log_dir=None, device=ppo.device)
+        lp_runner = CheckpointRunner(lp_venv, lp_cfg, log_dir=None, device=ppo.device)
         proposal = _uniform_sampler(low, high, gen)
+    if progress is not None:
+        progress({"phase": "updates", "done": len(history)})  # the outer updates start
     for o in range(len(history), cfg.system_updates):
         runner.learn(num_learning_iterations=cfg.policy_iterations)
         # rsl_rl ends a learn() on the index of its last iteration and starts the next learn()
@@ -1309,9 +1341,9 @@ def train_harl(
                     entry["density"] = {"v": grid[:, 0].tolist(),
                                         "p": flow.log_prob(grid).exp().tolist()}  # fmt: skip
             if log_dir is not None:
-                with atomic_path(os.path.join(log_dir, f"adversary_{o}.pt")) as tmp:
-                    torch.save({"flow_state_dict": flow.state_dict(),
-                                "optimizer_state_dict": flow_opt.state_dict()}, tmp)  # fmt: skip
+                save_checkpoint(os.path.join(log_dir, f"adversary_{o}.pt"),
+                                {"flow_state_dict": flow.state_dict(),
+                                 "optimizer_state_dict": flow_opt.state_dict()})  # fmt: skip
         entry["seconds"] = time.perf_counter() - t0
         history.append(entry)
         if log_dir is not None:
@@ -1325,10 +1357,9 @@ def _save_progress(cfg: HarlConfig, log_dir: str, history: list[dict[str, Any]],
                    gen: torch.Generator) -> None:  # fmt: skip
     """``history.json`` (to read) and ``progress.pt`` (to resume; the commit point)."""
     write_json(os.path.join(log_dir, "history.json"), history)
-    state = {"config": _comparable(cfg), "history": history,
-             "torch_rng_state": torch.get_rng_state(), "generator_state": gen.get_state()}
-    with atomic_path(os.path.join(log_dir, PROGRESS_FILE)) as tmp:
-        torch.save(state, tmp)
+    state = {"history": history, "torch_rng_state": torch.get_rng_state(),
+             "generator_state": gen.get_state()}
+    save_checkpoint(os.path.join(log_dir, PROGRESS_FILE), state)
 
 
 #: Overrides of the tiny-budget mode (a seconds-long smoke run of every stage).
@@ -1337,6 +1368,49 @@ TINY_HARL: dict[str, Any] = {
     "adversary_epochs": 2, "adversary_batch": 16, "lp_iterations": 1, "lp_num_envs": 2,
     "lp_steps_per_env": 8, "eval_designs": 4, "sample_pool": 16,
 }
+
+
+class _Bars:
+    """The progress bars of :func:`run_harl`: one over the expert's PPO iterations (while it
+    trains here), then one over the outer updates, each opened when its phase starts, so its
+    rate and ETA measure that phase only (a resumed run's bar starts at its updates done)."""
+
+    def __init__(self, cfg: HarlConfig, show: bool) -> None:
+        self.cfg, self.show, self.bar = cfg, show, None
+
+    def __enter__(self) -> _Bars:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self._close()
+
+    def _close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+    def _open(self, total: int, initial: int, desc: str, unit: str) -> None:
+        from tqdm.auto import tqdm
+
+        self._close()
+        self.bar = tqdm(total=total, initial=initial, desc=desc, unit=unit,
+                        disable=not self.show)  # fmt: skip
+
+    def expert(self, it: int) -> None:
+        """-1: the expert's training starts; else its iteration ``it`` is done."""
+        if it < 0:
+            self._open(self.cfg.expert_iterations, 0, "expert PPO iterations", "it")
+        elif self.bar is not None:
+            self.bar.n = it + 1
+            self.bar.refresh()
+
+    def update(self, entry: dict[str, Any]) -> None:
+        """The outer updates start (``{"phase", "done"}``), or ``entry["update"]`` is done."""
+        if "phase" in entry:
+            self._open(self.cfg.system_updates, int(entry["done"]),
+                       f"{self.cfg.algo} outer updates", "update")
+        elif self.bar is not None:
+            self.bar.update(entry["update"] + 1 - self.bar.n)
 
 
 def run_harl(cfg: HarlConfig, out_dir: str, *, tiny: bool = False,
@@ -1360,17 +1434,10 @@ def run_harl(cfg: HarlConfig, out_dir: str, *, tiny: bool = False,
         cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, **_TINY_PPO),
                                   expert_ppo=dataclasses.replace(cfg.expert_ppo, **_TINY_PPO),
                                   **TINY_HARL)  # fmt: skip
-    from tqdm.auto import tqdm
-
     over = cfg.env_overrides
-    with tqdm(total=cfg.system_updates, desc=f"{cfg.algo} outer updates", unit="update",
-              disable=not show_progress) as bar:  # fmt: skip
-
-        def tick(entry: dict[str, Any]) -> None:
-            bar.n = entry["update"] + 1
-            bar.refresh()
-
-        res = train_harl(cfg, log_dir=out_dir, progress=tick, resume=resume)
+    with _Bars(cfg, show_progress) as bars:
+        res = train_harl(cfg, log_dir=out_dir, progress=bars.update, resume=resume,
+                         expert_progress=bars.expert)
     spec = get_task(cfg.task)
     probe = spec.make_env(num_envs=1, **_nominal_overrides(over))
     steps = max_eval_steps or (50 if tiny else None)

@@ -6,6 +6,9 @@ import argparse
 import importlib.util
 import os
 
+from warp_spacebot.cli import check_in_file, check_out_folder, user_errors
+from warp_spacebot.errors import UsageError
+
 ALGO_CHOICES = ("harl-a", "harl", "hcp", "hcp-a", "ppo")
 
 #: ``--vary`` for the cart-pole tasks (table 6.1): (design columns, low, high).
@@ -62,8 +65,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "BipedalWalker leg scale, whole or per segment (table 6.1)")
     p.add_argument("--failure-modes", action="store_true",
                    help="sec. 6.2.6: vary which sensors fail instead of the morphology")
-    p.add_argument("--expert-checkpoint", default=None,
-                   help="PPO checkpoint of the expert (default: train it at the nominal design)")
+    p.add_argument("--expert-checkpoint", default=None, metavar="FILE",
+                   help="PPO checkpoint (model_<it>.pt) of the expert, read weights-only "
+                        "(default: train it at the nominal design)")
     p.add_argument("--orchid-run", default=None, metavar="DIR",
                    help="with --vary design-2pct: a hard-gated ORCHID mission run folder "
                         "(spacebot orchid --task space-robot/<mission>); the range is centred "
@@ -71,7 +75,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "expert training) and the env settings are the run's (sec. 6.2.7); "
                         "--task defaults to space-robot/<its mission>/relocate")
     p.add_argument("--seed", type=int, default=0, help="seed of torch, envs and samplers")
-    p.add_argument("--out", default="harl_runs", help="parent folder of the run's outputs")
+    p.add_argument("--out", default=None,
+                   help="run folder (a rerun with the same folder resumes; default "
+                        "runs/harl/<task>_<vary>_<algo>_s<seed>)")
     p.add_argument("--no-resume", action="store_true",
                    help="start afresh even if the run folder holds an interrupted run")
     p.add_argument("--tiny", action="store_true", help="a seconds-long smoke run")
@@ -80,8 +86,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def register(subparsers) -> None:
     """Add ``harl`` to the ``spacebot`` command line."""
     p = subparsers.add_parser(
-        "harl", help="HARL / HARL-A: one policy for many morphologies (thesis ch. 6)"
-    )
+        "harl", help="HARL / HARL-A: one policy for many morphologies (thesis ch. 6)",
+        description="HARL (thesis ch. 6): a modification network on top of a frozen expert "
+                    "learns one policy for a range of morphologies; HARL-A draws them from a "
+                    "flow adversary that seeks high learning potential. The expert is trained "
+                    "at the nominal design first (or read from --expert-checkpoint / "
+                    "--orchid-run).")
     add_arguments(p)
     p.set_defaults(func=_run)
 
@@ -116,20 +126,34 @@ def _run(args: argparse.Namespace) -> int:
 
     orchid_run = getattr(args, "orchid_run", None)
     if orchid_run is not None and args.expert_checkpoint is not None:
-        raise ValueError("--orchid-run and --expert-checkpoint are both given; allowed: one "
+        raise UsageError("--orchid-run and --expert-checkpoint are both given; allowed: one "
                          "(--orchid-run's expert is the ORCHID sub-mission policy)")
-    task = args.task or (_orchid_default_task(orchid_run) if orchid_run is not None
-                         else DEFAULT_TASK[args.vary])  # fmt: skip
-    over = setting(args.vary, task, args.preset, orchid_run)
+    if orchid_run is not None and not os.path.isdir(orchid_run):
+        raise UsageError(f"--orchid-run {orchid_run!r} is not a folder; allowed: the run folder "
+                         "of spacebot orchid --task space-robot/<mission>")
     if args.expert_checkpoint is not None:
-        over["expert_checkpoint"] = args.expert_checkpoint
-    cfg = harl_config(algo=args.algo, preset=args.preset, seed=args.seed,
-                      failure_modes=args.failure_modes, **over)  # fmt: skip
+        from warp_spacebot.training.checkpoint import load_checkpoint
+
+        check_in_file(args.expert_checkpoint, "--expert-checkpoint",
+                      "an rsl_rl checkpoint (model_<it>.pt) of the expert")
+        load_checkpoint(args.expert_checkpoint)  # weights only: a crafted pickle stops here
+    with user_errors():  # every argument and input file is checked before the training
+        task = args.task or (_orchid_default_task(orchid_run) if orchid_run is not None
+                             else DEFAULT_TASK[args.vary])  # fmt: skip
+        from warp_spacebot.cli import check_task
+
+        check_task(task, "--task" if args.task else "the task of --vary / --orchid-run")
+        over = setting(args.vary, task, args.preset, orchid_run)
+        if args.expert_checkpoint is not None:
+            over["expert_checkpoint"] = args.expert_checkpoint
+        cfg = harl_config(algo=args.algo, preset=args.preset, seed=args.seed,
+                          failure_modes=args.failure_modes, **over)  # fmt: skip
     what = "failure" if args.failure_modes else args.vary
     if orchid_run is not None:
         what += "-orchid"
     tag = f"{task.replace('/', '-')}_{what}_{args.algo}_s{args.seed}"
-    out = os.path.join(args.out, tag)
+    out = args.out or os.path.join("runs", "harl", tag)
+    check_out_folder(out)
     rep = run_harl(cfg, out, tiny=args.tiny, resume=not args.no_resume)
     expert = rep.get("expert_mean_return")
     extra = "" if expert is None else f" (frozen expert {expert:.1f})"
@@ -145,8 +169,17 @@ def _orchid_default_task(orchid_run: str) -> str:
 
     path = os.path.join(orchid_run, "config.json")
     if not os.path.isfile(path):
-        raise ValueError(f"--orchid-run {orchid_run!r} has no config.json; allowed: the folder "
+        raise UsageError(f"--orchid-run {orchid_run!r} has no config.json; allowed: the folder "
                          "of a hard-gated ORCHID mission run")
-    with open(path) as f:
-        mission = str(json.load(f).get("mission", "")).replace("_", "-")
+    try:
+        with open(path) as f:
+            conf = json.load(f)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise UsageError(f"--orchid-run: {path!r} cannot be read ({type(exc).__name__}: "
+                         f"{exc}); allowed: the config.json of a hard-gated ORCHID mission "
+                         "run") from None
+    if not isinstance(conf, dict) or "mission" not in conf:
+        raise UsageError(f"--orchid-run: {path!r} has no 'mission'; allowed: the config.json "
+                         "of a hard-gated ORCHID mission run")
+    mission = str(conf["mission"]).replace("_", "-")
     return f"space-robot/{mission}/relocate"

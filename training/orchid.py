@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import os
 import time
@@ -68,6 +67,12 @@ from warp_spacebot.training.pid import (
     evaluate_controller,
     integrate_error,
     pid_spec_for,
+)
+from warp_spacebot.training.checkpoint import (
+    CheckpointRunner,
+    check_run_config,
+    resume_runner,
+    write_run_config,
 )
 from warp_spacebot.training.ppo import PPOConfig, jsonable, to_rsl_rl
 
@@ -736,10 +741,25 @@ def orchid_config(task: str = "CartPole-Thesis-v0", preset: str = "quick", **ove
     return OrchidConfig(task=task, ppo=overrides.pop("ppo", ppo), **overrides)
 
 
-def make_orchid_runner(cfg: OrchidConfig, *, log_dir: str | None = None) -> OnPolicyRunner:
-    """An ``OnPolicyRunner`` with :class:`OrchidPPO` on a :class:`DesignVecEnv` of ``cfg.task``.
+def run_config(cfg: OrchidConfig) -> dict[str, Any]:
+    """The run's resolved config as written to ``config.json`` (and compared on resume):
+    ``{"task", "orchid", "design_space", "env"}``."""
+    spec = get_task(cfg.task)
+    p = cfg.ppo
+    own = {"num_envs": p.num_envs, "seed": p.seed, "device": p.device,
+           "design_low": None, "design_high": None}
+    env_cfg = spec.make_env_cfg(**{**own, **dict(cfg.env_overrides)})
+    return {"task": cfg.task, "orchid": jsonable(cfg),
+            "design_space": jsonable(cfg.resolved_design_space()), "env": jsonable(env_cfg)}
 
-    Writes the resolved config to ``log_dir/config.json`` when ``log_dir`` is given.
+
+def make_orchid_runner(cfg: OrchidConfig, *, log_dir: str | None = None) -> OnPolicyRunner:
+    """A runner (:class:`~warp_spacebot.training.checkpoint.CheckpointRunner`: atomic,
+    weights-only checkpoints) with :class:`OrchidPPO` on a :class:`DesignVecEnv` of
+    ``cfg.task``.
+
+    Writes the resolved config (:func:`run_config`) to ``log_dir/config.json`` when
+    ``log_dir`` is given.
     """
     spec = get_task(cfg.task)
     p = cfg.ppo
@@ -753,11 +773,8 @@ def make_orchid_runner(cfg: OrchidConfig, *, log_dir: str | None = None) -> OnPo
     train_cfg = rsl_rl_cfg(cfg)
     if log_dir is not None:
         os.makedirs(log_dir, exist_ok=True)
-        write_json(os.path.join(log_dir, "config.json"), {
-            "task": cfg.task, "orchid": jsonable(cfg), "design_space": jsonable(space),
-            "env": jsonable(env_cfg),
-        })
-    return OnPolicyRunner(env, train_cfg, log_dir=log_dir, device=p.device)
+        write_run_config(log_dir, run_config(cfg))
+    return CheckpointRunner(env, train_cfg, log_dir=log_dir, device=p.device)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -775,8 +792,11 @@ class OrchidResult:
         design_std: Final design std ``{name: value}`` [entry units].
         history: Per-iteration ``{"mean", "std", "J_v", "J_vd", "episodes"}``.
         metrics: :func:`~warp_spacebot.training.ppo.evaluate` with the final design.
-        seconds: Wall time of ``learn`` [s].
-        env_steps: Environment steps collected.
+        seconds: Training time of all ``iterations`` [s] (collection + update of each
+            iteration, as rsl_rl times them; a resumed run counts the iterations of the
+            interrupted call that its checkpoint holds, not the ones it redoes).
+        env_steps: Environment steps of all ``iterations`` (the same span as ``seconds``).
+        resumed_iterations: Iterations loaded from a checkpoint (0 for a fresh run).
     """
 
     runner: OnPolicyRunner
@@ -786,6 +806,7 @@ class OrchidResult:
     metrics: dict[str, float]
     seconds: float
     env_steps: int
+    resumed_iterations: int = 0
 
 
 def plot_design_trajectory(history: Sequence[Mapping[str, Any]], names: Sequence[str],
@@ -830,30 +851,6 @@ def _markdown(report: Mapping[str, Any]) -> str:
     )
 
 
-def _latest_checkpoint(out_dir: str, cfg: OrchidConfig) -> tuple[str, int] | None:
-    """``(path, iteration)`` of the newest ``model_<it>.pt`` in ``out_dir``, or ``None``.
-
-    Raises:
-        ValueError: ``out_dir/config.json`` records another ORCHID config.
-    """
-    if not os.path.isdir(out_dir):
-        return None
-    its = sorted(int(f[6:-3]) for f in os.listdir(out_dir)
-                 if f.startswith("model_") and f.endswith(".pt") and f[6:-3].isdigit())
-    if not its:
-        return None
-    path = os.path.join(out_dir, "config.json")
-    if os.path.isfile(path):
-        with open(path) as f:
-            old = json.load(f).get("orchid")
-        new = json.loads(json.dumps(jsonable(cfg)))
-        if old is not None and old != new:
-            diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
-            raise ValueError(f"out_dir={out_dir!r} holds an ORCHID run of another config "
-                             f"(fields {diff} differ); use another out_dir or resume=False")
-    return os.path.join(out_dir, f"model_{its[-1]}.pt"), its[-1]
-
-
 def train_orchid(
     cfg: OrchidConfig,
     *,
@@ -868,9 +865,12 @@ def train_orchid(
     With ``out_dir``: ``config.json`` (resolved), rsl_rl tensorboard logs and checkpoints
     ``model_<it>.pt`` (design distribution and optimiser included), ``design_trajectory.png``,
     ``report.json`` and ``report.md``. With ``resume`` and an ``out_dir`` that holds
-    checkpoints of the same config, training continues from the latest one (actor, critic,
-    their optimiser, the design distribution, its optimiser and trajectory) up to
-    ``iterations`` in all; the envs start new episodes. ``seconds`` then counts this call only.
+    checkpoints of the same config, training continues from the newest intact one (a truncated
+    or corrupt newer file is skipped with a warning; actor, critic, their optimiser, the design
+    distribution, its optimiser and trajectory, the training clock) up to ``iterations`` in
+    all; the envs start new episodes. ``seconds`` and ``env_steps`` both span all
+    ``iterations`` (the report's ``env_steps_per_s`` is their ratio; ``seconds_this_call``
+    is this call's share).
 
     Args:
         cfg: The run's config.
@@ -881,23 +881,24 @@ def train_orchid(
         resume: Continue from the checkpoints in ``out_dir`` (see above).
 
     Raises:
-        ValueError: ``resume`` and ``out_dir`` holds the checkpoints of another config.
+        ConfigMismatchError: ``resume`` and ``out_dir`` holds the checkpoints of another
+            config (a ``ValueError``).
+        ValueError: ``iterations`` < 1.
     """
     iterations = cfg.ppo.max_iterations if iterations is None else iterations
-    checkpoint = _latest_checkpoint(out_dir, cfg) if resume and out_dir is not None else None
+    if not (isinstance(iterations, int) and not isinstance(iterations, bool) and iterations >= 1):
+        raise ValueError(f"iterations={iterations!r} is invalid; allowed: an int >= 1")
+    resumable = resume and out_dir is not None and check_run_config(out_dir, run_config(cfg))
     runner = make_orchid_runner(cfg, log_dir=out_dir)
     alg: OrchidPPO = runner.alg
     names = alg.design_dist.space.names
     initial = dict(zip(names, alg.design_dist.design().tolist()))
-    done = 0
-    if checkpoint is not None:
-        runner.load(checkpoint[0])
-        done = checkpoint[1] + 1  # model_<it>.pt holds the state after iteration it
-        runner.current_learning_iteration = done  # rsl_rl would redo iteration `it`
+    done = resume_runner(runner, out_dir) if resumable else 0
     t0 = time.perf_counter()
     if iterations > done:
         runner.learn(num_learning_iterations=iterations - done)
-    seconds = time.perf_counter() - t0
+    this_call = time.perf_counter() - t0
+    seconds = runner.train_seconds
     with torch.no_grad():
         design = alg.design_dist.design()
         design_std = alg.design_dist.design_std()
@@ -911,7 +912,7 @@ def train_orchid(
     steps = iterations * cfg.ppo.num_envs * cfg.ppo.num_steps_per_env
     result = OrchidResult(runner, dict(zip(names, design.tolist())),
                           dict(zip(names, design_std.tolist())), list(alg.design_history),
-                          metrics, seconds, steps)
+                          metrics, seconds, steps, done)
     if out_dir is not None:
         plot_design_trajectory(result.history, names,
                                os.path.join(out_dir, "design_trajectory.png"),
@@ -921,6 +922,7 @@ def train_orchid(
             "horizon": cfg.horizon, "seed": cfg.ppo.seed,
             "iterations": iterations, "env_steps": steps, "seconds": seconds,
             "env_steps_per_s": steps / max(seconds, 1e-9),
+            "resumed_iterations": done, "seconds_this_call": this_call,
             "initial_design": initial, "design": result.design, "design_std": result.design_std,
             "metrics": metrics, "history": result.history,
         }
@@ -929,15 +931,30 @@ def train_orchid(
     return result
 
 
+def run_tag(task: str, controller: str, horizon: int | str, seed: int,
+            physics_only: bool = False) -> str:
+    """The default run-folder name of ``spacebot orchid`` (under ``runs/orchid/``)."""
+    tag = "_physics" if physics_only else ""
+    return f"{task.replace('/', '-')}_{controller}_k{horizon}{tag}_s{seed}"
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run ``spacebot orchid`` from parsed arguments."""
+    """Run ``spacebot orchid`` from parsed arguments (``args.out``: the run folder)."""
+    from warp_spacebot.cli import check_out_folder, user_errors
+
     physics = getattr(args, "physics_gradient_only", False)
-    cfg = orchid_config(args.task, args.preset, horizon=args.horizon, controller=args.controller,
-                        critic_design_gradient=not physics)
-    cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, seed=args.seed))
-    tag = "_physics" if physics else ""
-    out = os.path.join(args.out,
-                       f"{args.task}_{args.controller}_k{args.horizon}{tag}_s{args.seed}")
+    with user_errors():  # every argument is checked before the training starts
+        cfg = orchid_config(args.task, args.preset, horizon=args.horizon,
+                            controller=args.controller, critic_design_gradient=not physics)
+        ppo_over = {"seed": args.seed}
+        if getattr(args, "save_interval", None) is not None:
+            ppo_over["save_interval"] = args.save_interval
+        cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, **ppo_over))
+        if args.controller == "pid":
+            pid_spec_for(get_task(args.task).env_class)
+    out = args.out or os.path.join("runs", "orchid", run_tag(args.task, args.controller,
+                                                             args.horizon, args.seed, physics))
+    check_out_folder(out)
     res = train_orchid(cfg, iterations=args.iterations, out_dir=out, preset=args.preset)
     design = ", ".join(f"{k} {v:.3f} (std {res.design_std[k]:.3f})" for k, v in res.design.items())
     print(f"ORCHID {args.task} k={args.horizon}: {res.env_steps} env steps in "

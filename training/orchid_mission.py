@@ -63,7 +63,7 @@ from warp_spacebot.envs.space_robot import (
     default_design,
     task_name,
 )
-from warp_spacebot.io import atomic_path, write_json, write_text
+from warp_spacebot.io import write_json, write_text
 from warp_spacebot.training.design_space import (
     DesignDistribution,
     DesignSpace,
@@ -74,6 +74,13 @@ from warp_spacebot.training.orchid import (
     DesignVecEnv,
     OrchidPPO,
     plot_design_trajectory,
+)
+from warp_spacebot.training.checkpoint import (
+    CheckpointRunner,
+    check_run_config,
+    load_checkpoint,
+    save_checkpoint,
+    write_run_config,
 )
 from warp_spacebot.training.ppo import PPOConfig, jsonable, to_rsl_rl
 
@@ -255,8 +262,13 @@ def mission_orchid_config(mission: str = "inner-bp", preset: str = "quick", **ov
             shortcuts for ``ppo.seed`` and ``ppo.max_iterations``; ``env_overrides`` are
             merged into the preset's.
     """
+    from warp_spacebot.missions import MISSION_NAMES
+
     if preset not in MISSION_PRESETS:
         raise ValueError(f"preset={preset!r}; allowed: {sorted(MISSION_PRESETS)}")
+    if _mission_key(mission) not in MISSION_NAMES:
+        allowed = ", ".join(m.replace("_", "-") for m in MISSION_NAMES)
+        raise ValueError(f"mission={mission!r} is not a thesis mission; allowed: {allowed}")
     make_ppo, env = MISSION_PRESETS[preset]
     ppo = overrides.pop("ppo", make_ppo())
     shortcuts = {}
@@ -384,8 +396,8 @@ class MissionOrchid:
             env = DesignVecEnv(SpaceRobotEnv(env_cfg), self.space, seed=cfg.ppo.seed + k)
             sub_dir = None if log_dir is None else os.path.join(log_dir, key)
             with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints the models
-                runner = OnPolicyRunner(env, _algorithm_cfg(cfg), log_dir=sub_dir,
-                                        device=cfg.ppo.device)
+                runner = CheckpointRunner(env, _algorithm_cfg(cfg), log_dir=sub_dir,
+                                          device=cfg.ppo.device)
             runner.alg.share_design(self.design_dist, self.design_optimizer)
             self.runners[key] = runner
         self.history: list[dict[str, Any]] = []
@@ -491,14 +503,15 @@ class MissionOrchid:
         }
 
     def save(self, path: str | os.PathLike) -> None:
-        """Write :meth:`state_dict` to ``path`` atomically."""
-        with atomic_path(path) as tmp:
-            torch.save(self.state_dict(), tmp)
+        """Write :meth:`state_dict` to ``path`` (atomic and fsync'ed, weights only)."""
+        save_checkpoint(path, self.state_dict())
 
     def load(self, path: str | os.PathLike) -> None:
-        """Restore a :meth:`save` checkpoint; every env then starts a new episode with a
-        design from the restored distribution (env states are not checkpointed)."""
-        d = torch.load(path, weights_only=False, map_location=self.cfg.ppo.device)
+        """Restore a :meth:`save` checkpoint (read weights only; a bad file raises
+        :class:`~warp_spacebot.training.checkpoint.CheckpointError` naming it); every env then
+        starts a new episode with a design from the restored distribution (env states are
+        not checkpointed)."""
+        d = load_checkpoint(path, map_location=self.cfg.ppo.device)
         if list(d["design_names"]) != list(self.space.names) or set(d["runners"]) != set(
                 self.runners):
             raise ValueError(f"checkpoint {path} is for design {d['design_names']} and "
@@ -680,6 +693,10 @@ def _evaluate_chained(cfg: MissionOrchidConfig, design: Mapping[str, float] | No
             for k, s in report.scores().items()}
 
 
+#: Config fields a resumed mission run may change (a longer budget).
+_GROWABLE = ("mission_orchid.ppo.max_iterations", "rsl_rl.save_interval")
+
+
 def train_mission_orchid(
     cfg: MissionOrchidConfig,
     *,
@@ -704,13 +721,15 @@ def train_mission_orchid(
     initial = dict(zip(trainer.space.names, trainer.space.tensor("init").tolist()))
     ckpt = None if out is None else os.path.join(out, CHECKPOINT)
     if out is not None:
-        write_json(os.path.join(out, "config.json"), {
+        config = {
             "mission": cfg.mission, "mission_orchid": jsonable(cfg),
             "design_space": jsonable(trainer.space),
             "env": {k: jsonable(c) for k, c in trainer.env_cfgs.items()},
             "rsl_rl": jsonable(_algorithm_cfg(cfg)),
-        })
-        if os.path.exists(ckpt):
+        }
+        resumable = os.path.exists(ckpt) and check_run_config(out, config, ignore=_GROWABLE)
+        write_run_config(out, config, ignore=_GROWABLE)
+        if resumable:
             trainer.load(ckpt)
     save_every = max(1, cfg.ppo.save_interval)
     for _ in tqdm(range(trainer.iteration, total), desc=f"ORCHID {cfg.mission}",
@@ -778,7 +797,7 @@ def train_mission_ppo(
         log = None if out_dir is None else os.path.join(os.fspath(out_dir), key)
         train_cfg = to_rsl_rl(dataclasses.replace(cfg.ppo, save_interval=max(total, 1)))
         with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints a page per iteration
-            runner = OnPolicyRunner(env, train_cfg, log_dir=log, device=cfg.ppo.device)
+            runner = CheckpointRunner(env, train_cfg, log_dir=log, device=cfg.ppo.device)
             runner.learn(num_learning_iterations=total)
         runners[key] = runner
     return runners, time.perf_counter() - t0
@@ -870,21 +889,34 @@ def is_mission_task(task: str) -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
-    """``spacebot orchid --task space-robot/<mission>`` from parsed arguments."""
+    """``spacebot orchid --task space-robot/<mission>`` from parsed arguments (``args.out``:
+    the run folder, default ``runs/orchid/<task>_k<horizon>_s<seed>``)."""
+    from warp_spacebot.cli import check_out_folder, user_errors
+
     mission = args.task.split("/")[1]
     if getattr(args, "controller", "ppo") != "ppo":
-        raise ValueError(f"--controller {args.controller!r}: the hard-gated mission trains "
+        from warp_spacebot.errors import UsageError
+
+        raise UsageError(f"--controller {args.controller!r}: the hard-gated mission trains "
                          "PPO actors only; allowed: ppo")
     over = {"seed": args.seed, "horizon": args.horizon,
             "critic_design_gradient": not getattr(args, "physics_gradient_only", False)}
+    with user_errors():  # the mission, preset and options, before any training
+        cfg = mission_orchid_config(mission, args.preset, **over)
+        if getattr(args, "save_interval", None) is not None:
+            cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(
+                cfg.ppo, save_interval=args.save_interval))
+    tag = args.task.replace("/", "-")
     if getattr(args, "compare", False):
-        out = os.path.join(args.out, f"{args.task.replace('/', '_')}_compare_s{args.seed}")
-        res = compare_mission(mission, args.preset, args.seed, out_dir=out)
+        out = args.out or os.path.join("runs", "orchid", f"{tag}_compare_s{args.seed}")
+        check_out_folder(out)
+        res = compare_mission(mission, args.preset, args.seed, out_dir=out,
+                              iterations=args.iterations)
         print(_compare_md(res))
         print(f"comparison in {out}")
         return 0
-    cfg = mission_orchid_config(mission, args.preset, **over)
-    out = os.path.join(args.out, f"{args.task.replace('/', '_')}_k{args.horizon}_s{args.seed}")
+    out = args.out or os.path.join("runs", "orchid", f"{tag}_k{args.horizon}_s{args.seed}")
+    check_out_folder(out)
     res = train_mission_orchid(cfg, out_dir=out, iterations=args.iterations)
     design = ", ".join(f"{k} {v:.3f}" for k, v in res.design.items())
     print(f"hard-gated ORCHID {args.task}: {res.report['iterations']} iterations in "

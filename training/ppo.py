@@ -3,7 +3,8 @@
 * :class:`PPOConfig`: the frozen training config (runner, algorithm and model options).
 * :func:`to_rsl_rl`: the one place that knows rsl_rl's cfg dict schema.
 * :func:`make_runner`: env from the task registry -> :class:`~warp_spacebot.envs.RslRlVecEnv`
-  -> ``OnPolicyRunner``.
+  -> ``OnPolicyRunner`` (:class:`~warp_spacebot.training.checkpoint.CheckpointRunner`: atomic,
+  weights-only checkpoints), resumable from its log dir.
 * :func:`evaluate`: deterministic roll-out of a policy, one episode per env.
 * :func:`train` / :func:`main`: the entrypoint, with a tiny-budget mode for tests.
 
@@ -27,11 +28,16 @@ from typing import Any
 import torch
 from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
+from warp_spacebot.training.checkpoint import (
+    CheckpointRunner,
+    check_run_config,
+    resume_runner,
+    write_run_config,
+)
 
 from warp_spacebot.envs.adapters import RslRlVecEnv, continuous_to_discrete
 from warp_spacebot.envs.base import BatchedEnv, check_field
 from warp_spacebot.envs.registry import get_task
-from warp_spacebot.io import write_json
 
 __all__ = [
     "PPOConfig",
@@ -39,6 +45,7 @@ __all__ = [
     "to_rsl_rl",
     "jsonable",
     "make_runner",
+    "learn_to",
     "evaluate",
     "train",
     "main",
@@ -260,8 +267,10 @@ def make_runner(
     *,
     log_dir: str | None = None,
     env_overrides: Mapping[str, Any] | None = None,
-) -> OnPolicyRunner:
-    """An ``OnPolicyRunner`` on ``task`` (a registry name); ``runner.env`` is the adapter.
+    resume: bool = False,
+    on_iteration: Callable[[int], None] | None = None,
+) -> CheckpointRunner:
+    """Build a runner on ``task`` (a registry name); ``runner.env`` is the adapter.
 
     Args:
         task: Registered task name.
@@ -270,20 +279,41 @@ def make_runner(
             ``config.json``. ``None``: no logs, no checkpoints.
         env_overrides: Extra env config fields (``num_envs``, ``seed`` and ``device`` come
             from ``cfg``).
+        resume: Load the newest intact ``model_<it>.pt`` of ``log_dir`` (its next ``learn``
+            continues after it; ``runner.resumed_iterations`` says how many were done). The
+            folder's ``config.json`` must hold the same config.
+        on_iteration: Called with each learning iteration's index (progress bars).
+
+    Raises:
+        ConfigMismatchError: ``resume`` and ``log_dir`` holds a run of another config.
     """
     spec = get_task(task)
     cfg = spec.make_train_cfg() if cfg is None else cfg
     own = {"num_envs": cfg.num_envs, "seed": cfg.seed, "device": cfg.device}
     env_cfg = spec.make_env_cfg(**{**own, **(env_overrides or {})})
+    config = {"task": task, "train": jsonable(cfg), "env": jsonable(env_cfg)}
+    resumable = resume and log_dir is not None and check_run_config(log_dir, config)
     torch.manual_seed(cfg.seed)
     env = RslRlVecEnv(spec.env_class(env_cfg))
     if log_dir is not None:
         os.makedirs(log_dir, exist_ok=True)
-        write_json(
-            os.path.join(log_dir, "config.json"),
-            {"task": task, "train": jsonable(cfg), "env": jsonable(env_cfg)},
-        )
-    return OnPolicyRunner(env, to_rsl_rl(cfg), log_dir=log_dir, device=cfg.device)
+        write_run_config(log_dir, config)
+    runner = CheckpointRunner(env, to_rsl_rl(cfg), log_dir=log_dir, device=cfg.device,
+                              on_iteration=on_iteration)
+    runner.resumed_iterations = resume_runner(runner, log_dir) if resumable else 0
+    return runner
+
+
+def learn_to(runner: OnPolicyRunner, iterations: int) -> int:
+    """Learn until ``iterations`` are done in all (a resumed runner has some already).
+
+    Returns:
+        The iterations learned by this call.
+    """
+    todo = iterations - int(getattr(runner, "resumed_iterations", 0))
+    if todo > 0:
+        runner.learn(num_learning_iterations=todo)
+    return max(todo, 0)
 
 
 @torch.inference_mode()

@@ -196,7 +196,7 @@ def _forbid(monkeypatch, *names):
         monkeypatch.setattr(ex, n, fail)
 
 
-def test_cli_tiny_orchid_experiment_writes_report_and_resumes(tmp_path, monkeypatch):
+def test_cli_tiny_orchid_experiment_writes_report_and_resumes(tmp_path, monkeypatch, capsys):
     out = tmp_path / "orchid"
     argv = ["experiment", "orchid", "--tiny", "--seeds", "2", "--backend", "serial",
             "--only", "pendulum.ppo.orchid-k1,pendulum.ppo.ppo", "--out", str(out)]
@@ -221,8 +221,10 @@ def test_cli_tiny_orchid_experiment_writes_report_and_resumes(tmp_path, monkeypa
     _forbid(monkeypatch, "orchid_job", "ppo_job")
     assert cli.main(argv) == 0  # resumes: every job file is reused
     assert _mtimes(jobs) == before
-    with pytest.raises(ValueError, match="use another --out"):  # another budget, same folder
-        cli.main(argv[:2] + argv[3:])
+    capsys.readouterr()
+    assert cli.main(argv[:2] + argv[3:]) == 2  # another budget, same folder
+    assert "use another --out" in capsys.readouterr().err
+    assert _mtimes(jobs) == before
 
 
 def test_cli_tiny_orchid_experiment_runs_a_pid_baseline(tmp_path):

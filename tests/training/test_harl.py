@@ -232,9 +232,9 @@ def test_cli_tiny_harl_a_writes_config_checkpoints_and_report(tmp_path, capsys, 
     from warp_spacebot.cli import main
 
     failure = vary == "failure"
-    argv = ["harl", "--algo", "harl-a", "--tiny", "--out", str(tmp_path)]
+    run = tmp_path / "run"  # --out is the run folder
+    argv = ["harl", "--algo", "harl-a", "--tiny", "--out", str(run)]
     assert main(argv + (["--failure-modes"] if failure else ["--vary", vary])) == 0
-    run = tmp_path / f"{TASK}_{vary}_harl-a_s0"
     assert "harl-a on" in capsys.readouterr().out
     cfg = json.loads((run / "config.json").read_text())
     assert cfg["harl"]["algo"] == "harl-a" and cfg["harl"]["failure_modes"] == failure

@@ -59,14 +59,14 @@ def test_interrupted_run_resumes_from_its_checkpoints(tmp_path, monkeypatch):
     log = str(tmp_path)
 
     def cut(entry):
-        if entry["update"] == 1:
+        if entry.get("update") == 1:
             raise _Cut
 
     with pytest.raises(_Cut):
         train_harl(cfg, log_dir=log, progress=cut)
     saved_history = json.loads((tmp_path / "history.json").read_text())
     assert [h["update"] for h in saved_history] == [0, 1]
-    saved = torch.load(tmp_path / "adversary_1.pt", weights_only=False)
+    saved = torch.load(tmp_path / "adversary_1.pt", weights_only=True)
     assert saved["optimizer_state_dict"]["state"]  # Adam moments are saved too
 
     def no_retraining(*args, **kwargs):
@@ -98,7 +98,7 @@ def test_interrupted_run_resumes_from_its_checkpoints(tmp_path, monkeypatch):
 
     again = train_harl(cfg, log_dir=log)  # complete: nothing left to train
     assert len(starts) == 1 and _json(again.history) == _json(res.history)
-    with pytest.raises(ValueError, match="different config.*adversary_lr"):
+    with pytest.raises(ValueError, match="another config.*adversary_lr"):
         train_harl(dataclasses.replace(cfg, adversary_lr=1e-2), log_dir=log)
 
 
@@ -131,7 +131,7 @@ def test_modification_network_round_trips_through_an_rsl_rl_checkpoint(tmp_path)
     runner.learn(num_learning_iterations=2)
     actor = runner.alg.actor
     assert not any(p.requires_grad for p in actor.expert.parameters())
-    ckpt = torch.load(tmp_path / "run" / "model_1.pt", weights_only=False)
+    ckpt = torch.load(tmp_path / "run" / "model_1.pt", weights_only=True)
     assert not any("expert" in k for k in ckpt["actor_state_dict"])
     env2 = make_env(TASK, num_envs=4, seed=1, **_nominal_overrides())
     fresh = OnPolicyRunner(MorphologyVecEnv(env2, [1]), copy.deepcopy(cfg), log_dir=None,
@@ -199,9 +199,9 @@ def test_tiny_space_robot_harl_a_keeps_designs_within_2_percent():
 def test_cli_space_robot_design_2pct_tiny(tmp_path):
     from warp_spacebot.cli import main
 
-    argv = ["harl", "--vary", "design-2pct", "--algo", "harl", "--tiny", "--out", str(tmp_path)]
+    run = tmp_path / "run"
+    argv = ["harl", "--vary", "design-2pct", "--algo", "harl", "--tiny", "--out", str(run)]
     assert main(argv) == 0
-    run = tmp_path / f"{SPACE.replace('/', '-')}_design-2pct_harl_s0"
     rep = json.loads((run / "report.json").read_text())
     s = space_robot_setting()
     d = torch.tensor(rep["test_set"]["designs"])
@@ -218,15 +218,12 @@ _BIPEDAL = importlib.util.find_spec("warp_spacebot.envs.bipedal_walker") is not 
 def test_cli_bipedal_walker_legs_tiny(tmp_path, vary):
     """Table 6.1's leg morphologies from the env's ``morphology()``: 1-D (CDF flow, sweep plot)
     and 8-D (RealNVP adversary, no sweep)."""
-    from warp_spacebot.training.harl_cli import DEFAULT_TASK
-
     from warp_spacebot.cli import main
     from warp_spacebot.envs.bipedal_walker import morphology
 
-    argv = ["harl", "--vary", vary, "--algo", "harl-a", "--tiny", "--out", str(tmp_path)]
+    run = tmp_path / "run"
+    argv = ["harl", "--vary", vary, "--algo", "harl-a", "--tiny", "--out", str(run)]
     assert main(argv) == 0
-    task = DEFAULT_TASK[vary]
-    run = tmp_path / f"{task}_{vary}_harl-a_s0"
     rep = json.loads((run / "report.json").read_text())
     dim = int(vary[4])
     columns, low, high = morphology(dim, vary[-1])
@@ -235,6 +232,6 @@ def test_cli_bipedal_walker_legs_tiny(tmp_path, vary):
     d = torch.tensor(rep["history"][0]["designs"])
     assert d.shape[1] == dim
     assert bool(((d >= torch.tensor(low)) & (d <= torch.tensor(high))).all())
-    saved = torch.load(run / "adversary_0.pt", weights_only=False)["flow_state_dict"]
+    saved = torch.load(run / "adversary_0.pt", weights_only=True)["flow_state_dict"]
     assert any(k.endswith("S.0.weight") for k in saved) == (dim == 8)  # RealNVP for 8-D
     assert (run / "return_vs_morphology.png").exists() == (dim == 1)

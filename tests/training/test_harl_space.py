@@ -158,7 +158,7 @@ def test_tiny_harl_a_run_uses_the_orchid_expert_and_trains_none(mission, tmp_pat
     written = json.loads((log / "config.json").read_text())
     snap = log / "expert_snapshot.pt"
     assert written["policy_actor"]["expert_checkpoint"] == str(snap)
-    saved = torch.load(snap, weights_only=False)["actor_state_dict"]
+    saved = torch.load(snap, weights_only=True)["actor_state_dict"]
     for k, v in orchid_expert(out, "relocate").actor.state_dict().items():
         assert torch.equal(saved[k], v)
 
@@ -178,7 +178,7 @@ def test_resumed_harl_run_keeps_its_expert_when_the_orchid_run_moves_on(mission,
     obs = _random_obs(env)
     with torch.no_grad():
         before = first.expert(obs)
-    ck = torch.load(copy / "checkpoint.pt", weights_only=False)
+    ck = torch.load(copy / "checkpoint.pt", weights_only=True)
     sd = ck["runners"]["relocate"]["actor_state_dict"]
     for k, v in sd.items():
         if v.is_floating_point():
@@ -228,18 +228,21 @@ def test_mismatches_raise_clear_errors(mission, tmp_path):
 # ------------------------------------------------------------------------------ CLI, experiment
 
 
-def test_cli_and_experiment_use_the_orchid_run(mission, tmp_path):
+def test_cli_and_experiment_use_the_orchid_run(mission, tmp_path, capsys):
     out, _, _ = mission
+    run = tmp_path / "cli"  # --out is the run folder
     argv = ["harl", "--vary", "design-2pct", "--algo", "harl", "--tiny", "--orchid-run",
-            str(out), "--out", str(tmp_path / "cli")]
+            str(out), "--out", str(run)]
     assert cli.main(argv) == 0
-    run = tmp_path / "cli" / "space-robot-inner-bp-relocate_design-2pct-orchid_harl_s0"
     rep = json.loads((run / "report.json").read_text())
     assert rep["expert_source"]["kind"] == "orchid" and not (run / "expert").exists()
     assert "ORCHID's relocate policy, iteration 2" in (run / "report.md").read_text()
-    with pytest.raises(ValueError, match="needs --vary design-2pct"):
-        cli.main(["harl", "--vary", "pole", "--orchid-run", str(out), "--tiny",
-                  "--out", str(tmp_path / "bad")])
+    capsys.readouterr()
+    assert cli.main(["harl", "--vary", "pole", "--orchid-run", str(out), "--tiny",
+                     "--out", str(tmp_path / "bad")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("spacebot harl: error: --orchid-run needs --vary design-2pct")
+    assert not (tmp_path / "bad").exists()
     # the experiment plan: the run's sub-missions ORCHID-centred with its experts, no expert
     # jobs; the sub-missions the run lacks are skipped with the reason
     cfg = ex.harl_experiment_config("quick", seeds=1, tiny=True, orchid_runs=(str(out),),

@@ -236,7 +236,7 @@ def test_train_orchid_resumes_from_its_checkpoints(tmp_path):
     out = str(tmp_path / "run")
     first = train_orchid(cfg, iterations=2, out_dir=out)
     assert len(first.history) == 2
-    saved = torch.load(tmp_path / "run" / "model_1.pt", weights_only=False)
+    saved = torch.load(tmp_path / "run" / "model_1.pt", weights_only=True)
     assert saved["design_history"] == first.history
     again = train_orchid(cfg, iterations=4, out_dir=out)
     assert again.runner.current_learning_iteration == 3
@@ -244,6 +244,10 @@ def test_train_orchid_resumes_from_its_checkpoints(tmp_path):
     assert (tmp_path / "run" / "model_3.pt").is_file()
     done = train_orchid(cfg, iterations=4, out_dir=out)  # finished: nothing left to train
     assert len(done.history) == 4 and done.history == again.history
+    # steps and seconds span the same 4 iterations (the clock is saved with the checkpoints)
+    assert again.resumed_iterations == 2 and done.resumed_iterations == 4
+    assert again.env_steps == 2 * first.env_steps and again.seconds > first.seconds > 0
+    assert done.seconds == again.seconds
     with pytest.raises(ValueError, match="another config"):
         train_orchid(dataclasses.replace(cfg, design_lr=0.1), iterations=4, out_dir=out)
 
@@ -263,9 +267,9 @@ def test_orchid_refuses_plain_adapters_and_uniform_design_sampling():
 
 def test_cli_orchid_writes_config_checkpoints_figure_and_report(tmp_path, capsys):
     rc = cli.main(["orchid", "--task", "Pendulum-v1", "--horizon", "3", "--preset", "quick",
-                   "--iterations", "2", "--out", str(tmp_path)])
+                   "--iterations", "2", "--out", str(tmp_path / "run")])
     assert rc == 0
-    run = tmp_path / "Pendulum-v1_ppo_k3_s0"
+    run = tmp_path / "run"  # --out is the run folder
     for name in ("config.json", "design_trajectory.png", "report.json", "report.md",
                  "model_1.pt"):
         assert (run / name).is_file(), name
@@ -274,9 +278,9 @@ def test_cli_orchid_writes_config_checkpoints_figure_and_report(tmp_path, capsys
     assert set(report["design"]) == {"mass", "length"}
     assert "final design" in capsys.readouterr().out
     rc = cli.main(["orchid", "--task", "Pendulum-v1", "--iterations", "1", "--out",
-                   str(tmp_path), "--physics-gradient-only"])
+                   str(tmp_path / "physics"), "--physics-gradient-only"])
     assert rc == 0
-    written = json.loads((tmp_path / "Pendulum-v1_ppo_k1_physics_s0" / "config.json").read_text())
+    written = json.loads((tmp_path / "physics" / "config.json").read_text())
     assert written["orchid"]["critic_design_gradient"] is False
 
 

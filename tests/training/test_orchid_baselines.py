@@ -64,10 +64,10 @@ def test_grid_and_cmaes_visit_the_expected_designs():
 
 def test_cli_baselines(tmp_path, capsys):
     rc = cli.main(["baselines", "--task", "MountainCar-v0", "--method", "random", "--trials",
-                   "1", "--inner-iterations", "1", "--out", str(tmp_path), "--workers", "1",
-                   "--backend", "serial"])
+                   "1", "--inner-iterations", "1", "--out", str(tmp_path / "run"), "--workers",
+                   "1", "--backend", "serial"])
     assert rc == 0
-    run = tmp_path / "MountainCar-v0_random_s0"
+    run = tmp_path / "run"  # --out is the run folder
     for name in ("report.json", "config.json", "trials.png", "trials/0000.json"):
         assert (run / name).is_file(), name
     out = capsys.readouterr().out
@@ -134,9 +134,18 @@ def test_cmaes_on_a_one_dimensional_design():
 
 
 def test_resume_refuses_the_folder_of_another_search(tmp_path):
+    """The folder's config.json (its hash) refuses another search before any trial; the
+    stored trials refuse it too where that file is gone (a folder of an older version)."""
     run_baseline(_cfg("random", trials=1), out_dir=str(tmp_path))
+    with pytest.raises(ValueError, match=r"another config \(fields baseline\.seed differ\)"):
+        run_baseline(_cfg("random", trials=1, seed=1), out_dir=str(tmp_path))
+    with pytest.raises(ValueError, match=r"fields baseline\.inner_iterations"):
+        run_baseline(_cfg("random", trials=1, inner_iterations=2), out_dir=str(tmp_path))
+    run_baseline(_cfg("random", trials=1, workers=1, backend="serial"), out_dir=str(tmp_path))
+    (tmp_path / "config.json").unlink()
     with pytest.raises(ValueError, match="belongs to another search"):
         run_baseline(_cfg("random", trials=1, seed=1), out_dir=str(tmp_path))
+    (tmp_path / "config.json").unlink()
     with pytest.raises(ValueError, match="with 32 env steps but .* with 64"):
         run_baseline(_cfg("random", trials=1, inner_iterations=2), out_dir=str(tmp_path))
 
@@ -220,6 +229,10 @@ def test_ppo_and_pid_searches_in_one_folder_do_not_mix(tmp_path, first, second):
     cfg = _pid_cfg(points=1, inner_iterations=1, eval_envs=2)
     run_baseline(dataclasses.replace(cfg, controller=first), out_dir=str(tmp_path),
                  progress=False)
+    with pytest.raises(ValueError, match=r"fields baseline\.controller.* differ"):
+        run_baseline(dataclasses.replace(cfg, controller=second), out_dir=str(tmp_path),
+                     progress=False)
+    (tmp_path / "config.json").unlink()  # the stored trials refuse the mix too
     with pytest.raises(ValueError, match=f"holds a {first} trial .* asks for a {second} trial"
                                          ".*belongs to another search"):
         run_baseline(dataclasses.replace(cfg, controller=second), out_dir=str(tmp_path),
@@ -229,9 +242,9 @@ def test_ppo_and_pid_searches_in_one_folder_do_not_mix(tmp_path, first, second):
 def test_cli_pid_baselines(tmp_path, capsys):
     rc = cli.main(["baselines", "--task", "Pendulum-v1", "--controller", "pid", "--method",
                    "random", "--trials", "1", "--inner-iterations", "1", "--out",
-                   str(tmp_path), "--backend", "serial"])
+                   str(tmp_path / "pid"), "--backend", "serial"])
     assert rc == 0
-    run = tmp_path / "Pendulum-v1_random_pid_s0"  # PPO searches keep <task>_<method>_s<seed>
+    run = tmp_path / "pid"
     trial = json.loads((run / "trials" / "0000.json").read_text())
     assert trial["controller"] == "pid" and set(trial["gains"]) == {"k_P", "k_I", "k_D"}
     assert json.loads((run / "config.json").read_text())["baseline"]["controller"] == "pid"

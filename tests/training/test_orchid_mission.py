@@ -235,9 +235,9 @@ def test_compare_mission_tiny_and_cli(tmp_path):
     assert json.loads((tmp_path / "cmp" / "compare.json").read_text())["wins"] == res["wins"]
     assert (tmp_path / "cmp" / "orchid" / "design.usda").is_file()
     # the CLI: a mission name without sub-mission runs the hard-gated mission
+    out = tmp_path / "cli"  # --out is the run folder
     assert cli.main(["orchid", "--task", "space-robot/pm", "--iterations", "1",
-                     "--out", str(tmp_path / "cli")]) == 0
-    out = tmp_path / "cli" / "space-robot_pm_k1_s0"
+                     "--out", str(out)]) == 0
     report = json.loads((out / "report.json").read_text())
     assert report["mission"] == "pm" and report["iterations"] == 1
 
