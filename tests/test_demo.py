@@ -25,3 +25,13 @@ def test_demo_writes_report_figure_and_rollout(tmp_path, capsys):
     stage = Usd.Stage.Open(str(out / "rollout.usda"))
     assert validate_stage(stage) == []
     assert stage.GetEndTimeCode() - stage.GetStartTimeCode() == 200
+    # the run folder is self-contained: a copy elsewhere still opens the telescope and validates
+    import shutil
+
+    copy = tmp_path / "elsewhere" / "copied"
+    shutil.copytree(out, copy)
+    shutil.rmtree(out)
+    moved = Usd.Stage.Open(str(copy / "rollout.usda"))
+    assert validate_stage(moved) == []
+    assert moved.GetPrimAtPath("/Rollout/Telescope").GetChildren()  # the reference resolved
+    assert "telescope.usda" in report["files"]["telescope"]

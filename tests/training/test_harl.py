@@ -235,7 +235,11 @@ def test_cli_tiny_harl_a_writes_config_checkpoints_and_report(tmp_path, capsys, 
     run = tmp_path / "run"  # --out is the run folder
     argv = ["harl", "--algo", "harl-a", "--tiny", "--out", str(run)]
     assert main(argv + (["--failure-modes"] if failure else ["--vary", vary])) == 0
-    assert "harl-a on" in capsys.readouterr().out
+    out, err = capsys.readouterr()
+    assert "harl-a on" in out
+    # two bars that tell the truth: the expert's iterations, then the outer updates
+    assert "expert PPO iterations: 100%" in err and "harl-a outer updates: 100%" in err
+    assert err.index("expert PPO iterations") < err.index("outer updates")
     cfg = json.loads((run / "config.json").read_text())
     assert cfg["harl"]["algo"] == "harl-a" and cfg["harl"]["failure_modes"] == failure
     assert cfg["policy_ppo"]["actor_obs_groups"][0] == ("failure_mask" if failure else "design")
