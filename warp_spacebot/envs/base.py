@@ -108,6 +108,13 @@ def _is_int(x: Any) -> bool:
     return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
 
 
+def _either(a: torch.Tensor | None, b: torch.Tensor | None) -> torch.Tensor | None:
+    """``a | b`` of two optional ``(N,)`` bool masks (None: no env)."""
+    if a is None:
+        return b
+    return a if b is None else a | b
+
+
 def _short(x: Any, limit: int = 60) -> str:
     """``repr(x)`` cut to ``limit`` characters (for error messages)."""
     text = repr(x)
@@ -299,8 +306,10 @@ class BatchedEnv(abc.ABC):
                              f"{self.state_dim} values > 0, one per state column")
         self._state_bound = torch.tensor(bounds, dtype=self.torch_dtype, device=self.device)
         self._min_bound = min(bounds)
-        cpu = torch.device(self.device).type == "cpu"
-        self._host = (self._state.numpy(), self._obs.numpy()) if cpu else None
+        self._torch_device = self._state.device
+        cpu = self._torch_device.type == "cpu"
+        scratch = np.zeros(tuple(self._state.shape), self._state.numpy().dtype) if cpu else None
+        self._host = (self._state.numpy(), self._obs.numpy(), scratch) if cpu else None
         self._neutral_action = self._make_neutral_action()
 
         low, high = self.initial_state_bounds()
@@ -574,13 +583,17 @@ class BatchedEnv(abc.ABC):
             ValueError: ``actions`` is not numeric, has the wrong shape, or holds a finite
                 ``Discrete`` action that is not an index of the space.
         """
-        a, bad = self._sanitize_actions(actions)
+        a, bad = self._check_actions(actions)
         if self._state_unchecked:  # set_state since the last step: a clip could hide a NaN
-            bad |= self._state_faults()
+            bad = _either(bad, self._find_state_faults())
         self._action.copy_(a)
         self._advance()
-        bad |= self._state_faults()
-        flagged = self._flag_faults(bad)
+        bad = _either(bad, self._find_state_faults())
+        if bad is None:  # the common case: nothing to flag, nothing allocated but the mask
+            self._last_faults = 0
+            flagged = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        else:
+            flagged = self._flag_faults(bad)
         self.episode_length_buf += 1
         torch.ge(self.episode_length_buf, self.max_episode_length, out=self._truncated)
         means = self._terms.mean(dim=0)
@@ -615,14 +628,25 @@ class BatchedEnv(abc.ABC):
             actions: ``(N, A)`` or ``(N,)`` (A = 1): a tensor, array or nested list of numbers.
 
         Returns:
-            ``(a, bad)``: ``a`` ``(N, A)`` in the env dtype (a new tensor when a row was
-            replaced), rows with a NaN or inf entry replaced by the neutral action; ``bad``
+            ``(a, bad)``: ``a`` ``(N, A)`` in the env dtype on the env device, rows with a NaN
+            or inf entry replaced by the neutral action (0, clipped into a ``Box``); ``bad``
             ``(N,)`` bool, True for those rows. Pass ``bad`` on to :meth:`_flag_faults`.
 
         Raises:
             ValueError: Not numeric (strings, objects, bool), the wrong shape, or a finite
                 ``Discrete`` action that is not an integer in ``[0, n)``; the message names
                 ``actions``, the value and what is allowed.
+        """
+        a, bad = self._check_actions(actions)
+        if bad is None:
+            bad = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        return a.to(self.torch_dtype), bad
+
+    def _check_actions(self, actions: Any) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Run :meth:`_sanitize_actions` without allocations in the common case.
+
+        ``bad`` is None when no row is bad, and ``a`` keeps the caller's dtype (copy it into
+        ``_action``).
         """
         n, width = self.num_envs, self.num_actions
         allowed = f"a ({n}, {width}) tensor or array of numbers"
@@ -638,19 +662,21 @@ class BatchedEnv(abc.ABC):
             a = torch.from_numpy(arr)
         if a.dtype == torch.bool or a.is_complex():
             raise ValueError(f"actions of dtype {a.dtype} are invalid; allowed: {allowed}")
-        a = a.to(device=self.device, dtype=self.torch_dtype)
+        if a.device != self._torch_device:
+            a = a.to(self._torch_device)
         if a.shape == (n,) and width == 1:
             a = a.unsqueeze(-1)
         if a.shape != (n, width):
             raise ValueError(f"actions of shape {tuple(a.shape)} are invalid; allowed: {allowed}")
-        bad = torch.zeros(n, dtype=torch.bool, device=self.device)
+        if not (a.is_floating_point() or self.is_discrete):
+            return a, None  # integers into a Box: finite by construction
         # fast paths (NaN and inf fail them; the exact checks below run then), with NumPy on
-        # the CPU for the sum: a small array's reduction costs about half of torch's there
+        # the CPU: a small array's reduction costs about a third of torch's there
         if self.is_discrete:
             k = int(self.single_action_space.n)
             lo, hi = torch.aminmax(a)
             if float(lo) >= 0 and float(hi) < k and torch.equal(torch.floor(a), a):
-                return a, bad
+                return a, None
             finite = torch.isfinite(a)
             wrong = finite & ((a != torch.floor(a)) | (a < 0) | (a >= k))
             if bool(wrong.any()):
@@ -658,14 +684,15 @@ class BatchedEnv(abc.ABC):
                 raise ValueError(
                     f"actions[{row}]={float(a[row, 0])!r} is outside Discrete({k}); allowed: "
                     f"integers in [0, {k}) (NaN or inf flag the env as a fault instead)")
-        elif math.isfinite(float((a.numpy() if a.device.type == "cpu" else a).sum())):
-            return a, bad
         else:
+            total = np.add.reduce(a.numpy(), axis=None) if self._host is not None else a.sum()
+            if math.isfinite(float(total)):
+                return a, None
             finite = torch.isfinite(a)
         bad = ~finite.all(dim=1)
-        if bool(bad.any()):
-            a = torch.where(bad[:, None], self._neutral_action, a)
-        return a, bad
+        if not bool(bad.any()):
+            return a, None
+        return torch.where(bad[:, None], self._neutral_action.to(a.dtype), a), bad
 
     def _state_faults(self) -> torch.Tensor:
         """Find the envs whose state or observation breaks the fault rule, ``(N,)`` bool.
@@ -673,16 +700,26 @@ class BatchedEnv(abc.ABC):
         True where the state (``_state``) has a non-finite entry or one past
         :meth:`state_bounds`, or the observation (``_obs``) a non-finite entry.
         """
-        self._state_unchecked = False
-        if self._host is not None:  # NumPy views of the CPU buffers (see _sanitize_actions)
-            state, obs = self._host
-        else:
-            state, obs = self._state, self._obs
-        biggest = float(abs(state).max()) if self.state_dim else 0.0
-        if biggest <= self._min_bound and math.isfinite(float(obs.sum())):
+        bad = self._find_state_faults()
+        if bad is None:
             return torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        return bad
+
+    def _find_state_faults(self) -> torch.Tensor | None:
+        """Run :meth:`_state_faults`; None when no env is bad (one reduction each then)."""
+        self._state_unchecked = False
+        if self._host is not None:  # NumPy views of the CPU buffers (see _check_actions)
+            state, obs, scratch = self._host
+            biggest = float(np.abs(state, out=scratch).max()) if self.state_dim else 0.0
+            total = np.add.reduce(obs, axis=None)
+        else:
+            biggest = float(self._state.abs().amax()) if self.state_dim else 0.0
+            total = self._obs.sum()
+        if biggest <= self._min_bound and math.isfinite(float(total)):  # NaN fails both
+            return None
         out_of_range = ~(self._state.abs() <= self._state_bound).all(dim=1)  # NaN compares False
-        return out_of_range | ~torch.isfinite(self._obs).all(dim=1)
+        bad = out_of_range | ~torch.isfinite(self._obs).all(dim=1)
+        return bad if bool(bad.any()) else None
 
     def _flag_faults(self, bad: torch.Tensor) -> torch.Tensor:
         """Apply the fault rule to the envs in ``bad`` after their physics step.
