@@ -62,8 +62,15 @@ SCHEDULES = ("adaptive", "fixed")
 NOISE_STD_TYPES = ("scalar", "log")
 
 
+def _is_int(x: Any) -> bool:
+    """An int (also a NumPy integer such as ``np.int64(4)``), not a bool."""
+    import numpy as np
+
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
 def _positive_int(x: Any) -> bool:
-    return isinstance(x, int) and not isinstance(x, bool) and x >= 1
+    return _is_int(x) and x >= 1
 
 
 def _positive_float(x: Any) -> bool:
@@ -174,6 +181,7 @@ class PPOConfig:
         for name in ("num_envs", "num_steps_per_env", "max_iterations", "save_interval",
                      "num_learning_epochs", "num_mini_batches"):  # fmt: skip
             check_field(self, name, _positive_int(getattr(self, name)), "an int >= 1")
+            object.__setattr__(self, name, int(getattr(self, name)))  # np.int64 -> int (JSON)
         for name in ("clip_param", "learning_rate", "max_grad_norm", "desired_kl",
                      "init_noise_std"):  # fmt: skip
             check_field(self, name, _positive_float(getattr(self, name)), "a finite number > 0")
@@ -202,7 +210,8 @@ class PPOConfig:
                 isinstance(v, tuple) and len(v) > 0 and all(isinstance(g, str) for g in v),
                 "a non-empty tuple of observation-group names",
             )
-        check_field(self, "seed", isinstance(self.seed, int), "an int")
+        check_field(self, "seed", _is_int(self.seed), "an int")
+        object.__setattr__(self, "seed", int(self.seed))
 
 
 def to_rsl_rl(cfg: PPOConfig) -> dict[str, Any]:

@@ -175,3 +175,26 @@ def test_env_ids_and_counts_are_checked():
         make_env("CartPole-v1", num_envs=True)
     env = make_env("CartPole-v1", num_envs=np.int64(2), seed=np.int64(3))
     assert env.num_envs == 2 and type(env.cfg.num_envs) is int and type(env.cfg.seed) is int
+    from warp_spacebot.training.ppo import PPOConfig
+
+    ppo = PPOConfig(num_envs=np.int64(8), seed=np.int64(2))
+    assert type(ppo.num_envs) is int and type(ppo.seed) is int
+    with pytest.raises(ValueError, match="PPOConfig.num_envs=True is invalid"):
+        PPOConfig(num_envs=True)
+
+
+def test_bipedal_walker_nan_action_flags_that_walker_alone():
+    """Box2D has no kernel of ours: the same rule through BatchedEnv.step."""
+    clean = make_env("BipedalWalker-v3", num_envs=2, seed=3)
+    faulty = make_env("BipedalWalker-v3", num_envs=2, seed=3)
+    for k in range(4):
+        a = torch.full((2, 4), 0.3)
+        c = clean.step(a)
+        if k == 2:
+            a[0, 1] = math.nan
+        f = faulty.step(a)
+        assert torch.equal(f[0]["critic"][1], c[0]["critic"][1]) and f[1][1] == c[1][1]
+        assert f[4][FAULT_KEY].tolist() == [k == 2, False]
+        if k == 2:
+            assert bool(f[2][0]) and float(f[1][0]) == 0.0
+            assert bool(torch.isfinite(f[0]["critic"]).all())

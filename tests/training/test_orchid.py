@@ -248,6 +248,14 @@ def test_train_orchid_resumes_from_its_checkpoints(tmp_path):
     assert again.resumed_iterations == 2 and done.resumed_iterations == 4
     assert again.env_steps == 2 * first.env_steps and again.seconds > first.seconds > 0
     assert done.seconds == again.seconds
+    # a truncated newest checkpoint (a full disk, a killed copy) is skipped with a warning
+    previous = max(int(p.stem[6:]) for p in (tmp_path / "run").glob("model_*.pt")
+                   if p.name != "model_3.pt")
+    data = (tmp_path / "run" / "model_3.pt").read_bytes()
+    (tmp_path / "run" / "model_3.pt").write_bytes(data[: len(data) // 3])
+    with pytest.warns(UserWarning, match=r"skipping checkpoint '.*model_3\.pt' cannot be loaded"):
+        redone = train_orchid(cfg, iterations=4, out_dir=out)
+    assert redone.resumed_iterations == previous + 1 and len(redone.history) == 4
     with pytest.raises(ValueError, match="another config"):
         train_orchid(dataclasses.replace(cfg, design_lr=0.1), iterations=4, out_dir=out)
 
