@@ -142,13 +142,11 @@ def test_version_and_tasks(capsys, monkeypatch):
     assert "Box(1)" in lines[1] and "gymnasium Pendulum-v1" in lines[1]
 
 
-def test_warp_is_quiet_unless_verbose(tmp_path):
+def test_warp_is_quiet_unless_verbose():
     """No banner, CUDA-driver warning or module-cache lines, unless --verbose."""
-    demo = ["demo", "--form-factors", "3U", "--duration", "0.02", "--no-usd", "--no-plot"]
-    quiet = _run(*demo, "--out", str(tmp_path / "q"))
+    quiet = _run("usd", "validate", str(STAGE))  # every command starts Warp (quietly)
     assert quiet.returncode == 0, quiet.stderr
-    assert "Warp" not in quiet.stdout + quiet.stderr and "CUDA" not in quiet.stderr
-    assert "Module" not in quiet.stdout and quiet.stderr == ""
+    assert quiet.stdout.strip() == f"{STAGE}: ok" and quiet.stderr == ""
     code = ("from warp_spacebot.cli import _quiet_warp\n"
             "with _quiet_warp(verbose=True):\n    import warp; warp.init()")
     loud = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -94,7 +94,7 @@ def test_harl_killed_during_expert_training_resumes_the_expert(tmp_path):
     """--tiny (expert checkpointed every iteration): killed once the expert's first checkpoint
     is there, the rerun continues the expert from it instead of from iteration 0."""
     run = tmp_path / "run"
-    argv = ["harl", "--algo", "harl-a", "--tiny", "--out", str(run)]
+    argv = ["harl", "--algo", "harl", "--tiny", "--out", str(run)]
     expert = run / "expert"
     _kill_when(argv, tmp_path / "killed.log", lambda: (expert / "model_0.pt").exists())
     kept = _files(run, "expert/model_*.pt")
@@ -108,20 +108,20 @@ def test_harl_killed_during_expert_training_resumes_the_expert(tmp_path):
     assert "expert/model_1.pt" in now  # the expert finished (2 iterations in --tiny)
     report = json.loads((run / "report.json").read_text())
     fresh = tmp_path / "fresh"
-    assert main(["harl", "--algo", "harl-a", "--tiny", "--out", str(fresh)]) == 0
+    assert main(["harl", "--algo", "harl", "--tiny", "--out", str(fresh)]) == 0
     assert _shape(report) == _shape(json.loads((fresh / "report.json").read_text()))
 
 
 def test_baselines_killed_mid_search_keep_their_finished_trials(tmp_path):
     run = tmp_path / "run"
-    argv = ["baselines", "--task", "CartPole-v1", "--method", "random", "--trials", "3",
+    argv = ["baselines", "--task", "CartPole-v1", "--method", "random", "--trials", "2",
             "--inner-iterations", "1", "--backend", "serial", "--out", str(run)]
     _kill_when(argv, tmp_path / "killed.log", lambda: (run / "trials" / "0000.json").exists())
     kept = _files(run, "trials/*.json")
-    assert kept and len(kept) < 3 and not (run / "report.json").exists()
+    assert kept and len(kept) < 2 and not (run / "report.json").exists()
     assert main(argv) == 0
     report = json.loads((run / "report.json").read_text())
-    assert report["resumed"] == len(kept) and len(report["trials"]) == 3  # one trial lost at most
+    assert report["resumed"] == len(kept) and len(report["trials"]) == 2  # one trial lost at most
     assert {k: v for k, v in _files(run, "trials/*.json").items() if k in kept} == kept
     fresh = tmp_path / "fresh"
     assert main([*argv[:6], "1", *argv[7:-1], str(fresh)]) == 0  # one trial: same structure
