@@ -278,7 +278,8 @@ def make_runner(
     env_overrides: Mapping[str, Any] | None = None,
     resume: bool = False,
     on_iteration: Callable[[int], None] | None = None,
-) -> CheckpointRunner:
+    runner_class: type[OnPolicyRunner] = CheckpointRunner,
+) -> OnPolicyRunner:
     """Build a runner on ``task`` (a registry name); ``runner.env`` is the adapter.
 
     Args:
@@ -292,6 +293,9 @@ def make_runner(
             continues after it; ``runner.resumed_iterations`` says how many were done). The
             folder's ``config.json`` must hold the same config.
         on_iteration: Called with each learning iteration's index (progress bars).
+        runner_class: :class:`~warp_spacebot.training.checkpoint.CheckpointRunner` or a
+            subclass of it (``resume`` and ``on_iteration`` need one), or another
+            ``OnPolicyRunner`` subclass.
 
     Raises:
         ConfigMismatchError: ``resume`` and ``log_dir`` holds a run of another config.
@@ -307,8 +311,12 @@ def make_runner(
     if log_dir is not None:
         os.makedirs(log_dir, exist_ok=True)
         write_run_config(log_dir, config)
-    runner = CheckpointRunner(env, to_rsl_rl(cfg), log_dir=log_dir, device=cfg.device,
-                              on_iteration=on_iteration)
+    safe = issubclass(runner_class, CheckpointRunner)
+    if not safe and (resume or on_iteration is not None):
+        raise TypeError(f"runner_class={runner_class.__name__} is not a CheckpointRunner; "
+                        "resume and on_iteration need one")
+    kw = {"on_iteration": on_iteration} if safe else {}
+    runner = runner_class(env, to_rsl_rl(cfg), log_dir=log_dir, device=cfg.device, **kw)
     runner.resumed_iterations = resume_runner(runner, log_dir) if resumable else 0
     return runner
 
@@ -498,12 +506,16 @@ def mountain_car_continuous_ppo() -> PPOConfig:
 
 
 def space_robot_ppo() -> PPOConfig:
-    """The space-robot sub-missions (issue 4). Not tuned or verified: a starting point. The
-    actor reads the thesis observation only; add ``"target"`` to ``actor_obs_groups`` (and
-    ``observe_target=True`` to the env) to switch the target group on."""
-    return PPOConfig(num_envs=256, num_steps_per_env=32, max_iterations=300,
+    """The space-robot sub-missions at their registry defaults (``spacebot train``).
+
+    256 envs x 32 steps per iteration, 2 x 128 ELU MLPs, action std 0.3 (the commands are
+    fractions of the actuator limits), no entropy bonus, the adaptive learning rate. Measured
+    (``benchmarks/bench_space_learning.py`` has the table): with the start-radius curriculum
+    inner-BP relocate goes from 0 to 100 % success in about 1.1 M env steps.
+    """
+    return PPOConfig(num_envs=256, num_steps_per_env=32, max_iterations=240,
                      actor_hidden_dims=(128, 128), critic_hidden_dims=(128, 128),
-                     init_noise_std=0.5, entropy_coef=0.0)
+                     init_noise_std=0.3, entropy_coef=0.0)
 
 
 def bipedal_walker_ppo() -> PPOConfig:

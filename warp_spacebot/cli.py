@@ -58,6 +58,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
              "HARL / HARL-A: one policy for many morphologies (thesis ch. 6)"),
     "experiment": ("warp_spacebot.training.experiment_cli",
                    "the thesis's experiments: many seeds, tables and figures"),
+    "train": ("warp_spacebot.training.space_cli",
+              "PPO (rsl_rl) on a task, the oracle beside it (space-robot sub-missions)"),
+    "oracle": ("warp_spacebot.training.space_cli",
+               "the reference controller on a space-robot sub-mission"),
     "tasks": ("warp_spacebot.cli", "list the registered tasks with their observation and "
                                    "action sizes"),
 }
