@@ -91,7 +91,10 @@ def test_task_create_reset_step(name, dtype):
 @pytest.mark.parametrize("name", task_names())
 def test_rsl_rl_adapter(name):
     n = 4
-    vec = RslRlVecEnv(make_env(name, num_envs=n, max_episode_steps=5))
+    # 5-step episodes exercise the autoreset; the space robot refuses episodes shorter than
+    # its feasibility bound unless told not to check it
+    extra = {"check_feasibility": False} if name.startswith("space-robot/") else {}
+    vec = RslRlVecEnv(make_env(name, num_envs=n, max_episode_steps=5, **extra))
     obs = vec.get_observations()
     assert isinstance(obs, TensorDict) and obs.batch_size == torch.Size([n])
     g = torch.Generator().manual_seed(0)

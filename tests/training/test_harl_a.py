@@ -193,7 +193,8 @@ def test_tiny_space_robot_harl_a_keeps_designs_within_2_percent():
         assert bool(((v - 0.5 * (lo + hi)).abs() > 0.01 * (hi - lo)).any())  # not all nominal
     others = [c for c in range(design.shape[1]) if c not in cols]
     assert torch.allclose(design[:, others], nominal[others].expand(len(design), -1))
-    assert res.runner.alg.actor.obs_groups == ["design", "policy", "target"]
+    # the policy reads v, s and the setting's extra groups (none at the registry defaults)
+    assert res.runner.alg.actor.obs_groups == ["design", "policy", *cfg.obs_groups_extra]
 
 
 def test_cli_space_robot_design_2pct_tiny(tmp_path):
