@@ -3,7 +3,8 @@
 * :class:`PPOConfig`: the frozen training config (runner, algorithm and model options).
 * :func:`to_rsl_rl`: the one place that knows rsl_rl's cfg dict schema.
 * :func:`make_runner`: env from the task registry -> :class:`~warp_spacebot.envs.RslRlVecEnv`
-  -> ``OnPolicyRunner``.
+  -> ``OnPolicyRunner`` (:class:`~warp_spacebot.training.checkpoint.CheckpointRunner`: atomic,
+  weights-only checkpoints), resumable from its log dir.
 * :func:`evaluate`: deterministic roll-out of a policy, one episode per env.
 * :func:`train` / :func:`main`: the entrypoint, with a tiny-budget mode for tests.
 
@@ -27,11 +28,16 @@ from typing import Any
 import torch
 from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
+from warp_spacebot.training.checkpoint import (
+    CheckpointRunner,
+    check_run_config,
+    resume_runner,
+    write_run_config,
+)
 
 from warp_spacebot.envs.adapters import RslRlVecEnv, continuous_to_discrete
 from warp_spacebot.envs.base import BatchedEnv, check_field
 from warp_spacebot.envs.registry import get_task
-from warp_spacebot.io import write_json
 
 __all__ = [
     "PPOConfig",
@@ -39,6 +45,7 @@ __all__ = [
     "to_rsl_rl",
     "jsonable",
     "make_runner",
+    "learn_to",
     "evaluate",
     "train",
     "main",
@@ -55,8 +62,15 @@ SCHEDULES = ("adaptive", "fixed")
 NOISE_STD_TYPES = ("scalar", "log")
 
 
+def _is_int(x: Any) -> bool:
+    """An int (also a NumPy integer such as ``np.int64(4)``), not a bool."""
+    import numpy as np
+
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
 def _positive_int(x: Any) -> bool:
-    return isinstance(x, int) and not isinstance(x, bool) and x >= 1
+    return _is_int(x) and x >= 1
 
 
 def _positive_float(x: Any) -> bool:
@@ -167,6 +181,7 @@ class PPOConfig:
         for name in ("num_envs", "num_steps_per_env", "max_iterations", "save_interval",
                      "num_learning_epochs", "num_mini_batches"):  # fmt: skip
             check_field(self, name, _positive_int(getattr(self, name)), "an int >= 1")
+            object.__setattr__(self, name, int(getattr(self, name)))  # np.int64 -> int (JSON)
         for name in ("clip_param", "learning_rate", "max_grad_norm", "desired_kl",
                      "init_noise_std"):  # fmt: skip
             check_field(self, name, _positive_float(getattr(self, name)), "a finite number > 0")
@@ -195,7 +210,8 @@ class PPOConfig:
                 isinstance(v, tuple) and len(v) > 0 and all(isinstance(g, str) for g in v),
                 "a non-empty tuple of observation-group names",
             )
-        check_field(self, "seed", isinstance(self.seed, int), "an int")
+        check_field(self, "seed", _is_int(self.seed), "an int")
+        object.__setattr__(self, "seed", int(self.seed))
 
 
 def to_rsl_rl(cfg: PPOConfig) -> dict[str, Any]:
@@ -260,9 +276,11 @@ def make_runner(
     *,
     log_dir: str | None = None,
     env_overrides: Mapping[str, Any] | None = None,
-    runner_class: type[OnPolicyRunner] = OnPolicyRunner,
+    resume: bool = False,
+    on_iteration: Callable[[int], None] | None = None,
+    runner_class: type[OnPolicyRunner] = CheckpointRunner,
 ) -> OnPolicyRunner:
-    """An ``OnPolicyRunner`` on ``task`` (a registry name); ``runner.env`` is the adapter.
+    """Build a runner on ``task`` (a registry name); ``runner.env`` is the adapter.
 
     Args:
         task: Registered task name.
@@ -271,21 +289,48 @@ def make_runner(
             ``config.json``. ``None``: no logs, no checkpoints.
         env_overrides: Extra env config fields (``num_envs``, ``seed`` and ``device`` come
             from ``cfg``).
-        runner_class: ``OnPolicyRunner`` or a subclass of it.
+        resume: Load the newest intact ``model_<it>.pt`` of ``log_dir`` (its next ``learn``
+            continues after it; ``runner.resumed_iterations`` says how many were done). The
+            folder's ``config.json`` must hold the same config.
+        on_iteration: Called with each learning iteration's index (progress bars).
+        runner_class: :class:`~warp_spacebot.training.checkpoint.CheckpointRunner` or a
+            subclass of it (``resume`` and ``on_iteration`` need one), or another
+            ``OnPolicyRunner`` subclass.
+
+    Raises:
+        ConfigMismatchError: ``resume`` and ``log_dir`` holds a run of another config.
     """
     spec = get_task(task)
     cfg = spec.make_train_cfg() if cfg is None else cfg
     own = {"num_envs": cfg.num_envs, "seed": cfg.seed, "device": cfg.device}
     env_cfg = spec.make_env_cfg(**{**own, **(env_overrides or {})})
+    config = {"task": task, "train": jsonable(cfg), "env": jsonable(env_cfg)}
+    resumable = resume and log_dir is not None and check_run_config(log_dir, config)
     torch.manual_seed(cfg.seed)
     env = RslRlVecEnv(spec.env_class(env_cfg))
     if log_dir is not None:
         os.makedirs(log_dir, exist_ok=True)
-        write_json(
-            os.path.join(log_dir, "config.json"),
-            {"task": task, "train": jsonable(cfg), "env": jsonable(env_cfg)},
-        )
-    return runner_class(env, to_rsl_rl(cfg), log_dir=log_dir, device=cfg.device)
+        write_run_config(log_dir, config)
+    safe = issubclass(runner_class, CheckpointRunner)
+    if not safe and (resume or on_iteration is not None):
+        raise TypeError(f"runner_class={runner_class.__name__} is not a CheckpointRunner; "
+                        "resume and on_iteration need one")
+    kw = {"on_iteration": on_iteration} if safe else {}
+    runner = runner_class(env, to_rsl_rl(cfg), log_dir=log_dir, device=cfg.device, **kw)
+    runner.resumed_iterations = resume_runner(runner, log_dir) if resumable else 0
+    return runner
+
+
+def learn_to(runner: OnPolicyRunner, iterations: int) -> int:
+    """Learn until ``iterations`` are done in all (a resumed runner has some already).
+
+    Returns:
+        The iterations learned by this call.
+    """
+    todo = iterations - int(getattr(runner, "resumed_iterations", 0))
+    if todo > 0:
+        runner.learn(num_learning_iterations=todo)
+    return max(todo, 0)
 
 
 @torch.inference_mode()

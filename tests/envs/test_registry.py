@@ -79,8 +79,11 @@ def test_task_create_reset_step(name, dtype):
         assert all(env.single_observation_space.contains(o) for o in obs["critic"][alive].numpy())
         assert rew.shape == (n,) and rew.dtype == torch.float32 and torch.isfinite(rew).all()
         assert term.dtype == torch.bool and trunc.dtype == torch.bool
-        assert set(extras["log"]) == {f"/reward/{t}" for t in env.reward_terms}
-        total = sum(extras["log"].values())
+        terms = {k: v for k, v in extras["log"].items() if k.startswith("/reward/")}
+        assert set(terms) == {f"/reward/{t}" for t in env.reward_terms}
+        if "/env/nonfinite" in extras["log"]:  # BatchedEnv.step's fault rule: nothing flagged
+            assert extras["log"]["/env/nonfinite"] == 0 and not extras["nonfinite"].any()
+        total = sum(terms.values())
         assert torch.isclose(total, rew.mean(), atol=1e-5)  # the logged terms add up to the reward
     assert env.state.shape == (n, env.state_dim) and env.state.dtype == getattr(torch, dtype)
 
@@ -88,7 +91,10 @@ def test_task_create_reset_step(name, dtype):
 @pytest.mark.parametrize("name", task_names())
 def test_rsl_rl_adapter(name):
     n = 4
-    vec = RslRlVecEnv(make_env(name, num_envs=n, max_episode_steps=5))
+    # 5-step episodes exercise the autoreset; the space robot refuses episodes shorter than
+    # its feasibility bound unless told not to check it
+    extra = {"check_feasibility": False} if name.startswith("space-robot/") else {}
+    vec = RslRlVecEnv(make_env(name, num_envs=n, max_episode_steps=5, **extra))
     obs = vec.get_observations()
     assert isinstance(obs, TensorDict) and obs.batch_size == torch.Size([n])
     g = torch.Generator().manual_seed(0)
@@ -151,8 +157,9 @@ def test_gym_vector_adapter_same_step_mode():
 def test_registry_errors_and_overrides():
     with pytest.raises(ValueError, match=r"task='Nope-v0' is not registered; allowed: \("):
         get_task("Nope-v0")
-    with pytest.raises(ValueError, match="invalid env config override.*allowed fields"):
-        make_env("CartPole-v1", cart_masss=2.0)
+    with pytest.raises(ValueError, match=r"env config override\(s\) \['cart_masss'\] are not "
+                                         r"fields of CartPoleConfig; allowed fields: \["):
+        make_env("CartPole-v1", num_envs=2, cart_masss=2.0)  # num_envs is not blamed
     with pytest.raises(ValueError, match="already registered"):
         register_task("CartPole-v1", CartPole, CartPoleConfig, "mod:fn")
     assert make_env("CartPole-v1", num_envs=2, cart_mass=3.0).design[:, 0].tolist() == [3.0, 3.0]
