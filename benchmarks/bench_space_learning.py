@@ -23,7 +23,6 @@ times depend on what else the machine runs.
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import sys
 from pathlib import Path

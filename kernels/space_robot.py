@@ -72,8 +72,9 @@ as continuous features (no Euler angles, no angle wrap).
 change of a potential ``Phi = -(w_p psi(d) + w_o phi + w_v |v| exp(-d / d_v))`` of the
 position error ``d`` [m] (``psi(d) = d + d0 ln(1 + d / d0)``, steep near the target), the
 axis error ``phi`` [rad] and the moving element's speed ``|v|`` near the target (where the
-requirement has a speed limit), a completion bonus, a latch bonus for the grasp's connection, penalties for
-collisions and hard stops, and a small effort cost ``-w_e mean(a^2)``. A potential-based
+requirement has a speed limit), a completion bonus, a latch bonus for the grasp's
+connection, penalties for collisions and hard stops, and a small effort cost
+``-w_e mean(a^2)``. A potential-based
 term sums to ``Phi(end) - Phi(start)`` over an episode, so ending early never pays and the
 time limit needs no penalty.
 """

@@ -1,106 +1,99 @@
 """``spacebot train``, ``spacebot oracle`` and ``spacebot mission``: options only; the work is
-imported when run."""
+imported when run (:mod:`warp_spacebot.training.space_train`)."""
 
 from __future__ import annotations
 
 import argparse
-import sys
+from pathlib import Path
+
+from warp_spacebot.cli import check_out_file, check_out_folder, check_task, positive_int
+from warp_spacebot.errors import UsageError
 
 __all__ = ["register"]
+
+MISSIONS = ("inner-bp", "outer-bp", "pm")
 
 
 def register(subparsers) -> None:
     """Add ``train``, ``oracle`` and ``mission`` to the ``spacebot`` command line."""
+    fmt = argparse.ArgumentDefaultsHelpFormatter
     t = subparsers.add_parser(
         "train", help="PPO (rsl_rl) on a task, the oracle beside it (space-robot sub-missions)",
-        description="Train PPO on a registered task into a run folder (resumable), then "
-                    "evaluate the policy and, for space-robot tasks, the oracle; writes "
-                    "report.json.", formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        description="Train PPO on a registered task into a run folder (resumable: a rerun "
+                    "with the same folder continues), then evaluate the deterministic policy "
+                    "and, for space-robot tasks, the oracle on the same starts; writes "
+                    "report.json.", formatter_class=fmt)
     t.add_argument("--task", default="space-robot/inner-bp/relocate", help="registered task")
     t.add_argument("--preset", default="quick", choices=("tiny", "quick", "full"),
-                   help="budget: tiny (seconds), quick (~15 min of one core), full (4x quick)")
+                   help="budget: tiny (seconds), quick (about 15 min of one core), full (4x)")
     t.add_argument("--out", default=None,
                    help="run folder (default runs/train/<task>); an existing run resumes")
-    t.add_argument("--iterations", type=int, default=None, help="override the preset's budget")
+    t.add_argument("--iterations", type=positive_int, default=None,
+                   help="override the preset's PPO iterations")
     t.add_argument("--seed", type=int, default=0, help="seed of torch and the envs")
-    t.add_argument("--curriculum", action="store_true",
-                   help="space robot: grow the start radius with the success rate")
+    t.add_argument("--no-curriculum", action="store_true",
+                   help="space robot: train on the full start shell from the first "
+                        "iteration (by default the start radius grows with the success rate)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=_train)
     o = subparsers.add_parser(
         "oracle", help="the reference controller on a space-robot sub-mission",
         description="Run the oracle (warp_spacebot.control.Oracle) on a space-robot task and "
                     "print (and write) its success rate, mean return and final distance.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=fmt)
     o.add_argument("--task", default="space-robot/inner-bp/relocate",
                    help="space-robot/<mission>/<sub-mission>")
-    o.add_argument("--episodes", type=int, default=64, help="episodes (64 envs at a time)")
+    o.add_argument("--episodes", type=positive_int, default=64,
+                   help="episodes (64 envs at a time)")
     o.add_argument("--seed", type=int, default=1, help="seed of the start states")
     o.add_argument("--json", default=None, help="also write the result to this JSON file")
     o.set_defaults(func=_oracle)
     m = subparsers.add_parser(
-        "mission", help="fly a whole mission (four sub-missions, state carried)",
+        "mission", help="fly a whole mission (four sub-missions, state carried) with the "
+                        "oracle or trained policies",
         description="Fly every robot through a mission's four sub-missions with the oracle "
                     "or trained policies; writes mission.json and, for the best successful "
                     "robot, rollout.usda over the telescope and strip.png.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    m.add_argument("--mission", default="inner-bp", choices=("inner-bp", "outer-bp", "pm"))
+        formatter_class=fmt)
+    m.add_argument("--mission", default="inner-bp", choices=MISSIONS)
     m.add_argument("--policies", nargs=4, default=["oracle"] * 4,
                    metavar=("RELOCATE", "GRASP", "RELOCATE_PAYLOAD", "FINE"),
                    help="per sub-mission: 'oracle' or a spacebot train run folder")
-    m.add_argument("--episodes", type=int, default=8, help="robots, one mission each")
+    m.add_argument("--episodes", type=positive_int, default=8, help="robots, one mission each")
     m.add_argument("--seed", type=int, default=1, help="seed of the start states")
     m.add_argument("--out", default="runs/mission", help="run folder")
     m.add_argument("--no-usd", action="store_true", help="no rollout stage and strip")
     m.set_defaults(func=_mission)
 
 
-def _fail(cmd: str, msg: str) -> int:
-    print(f"spacebot {cmd}: error: {msg}", file=sys.stderr)
-    return 2
-
-
 def _train(args) -> int:
-    from pathlib import Path
-
-    from warp_spacebot.envs.registry import task_names
-
-    if args.task not in task_names():
-        return _fail("train", f"--task {args.task!r} is not registered; see `spacebot tasks`")
-    if args.iterations is not None and args.iterations < 1:
-        return _fail("train", f"--iterations {args.iterations}; allowed: an int >= 1")
-    out = Path(args.out or Path("runs") / "train" / args.task.replace("/", "_"))
-    if out.exists() and not out.is_dir():
-        return _fail("train", f"--out {str(out)!r} is a file; allowed: a run folder")
+    task = check_task(args.task)
+    out = check_out_folder(args.out or Path("runs") / "train" / task.replace("/", "_"))
     from warp_spacebot.training.space_train import report_line, train_space
 
-    env = {"curriculum": True} if args.curriculum else {}
-    try:
-        report = train_space(args.task, out, args.preset, seed=args.seed,
-                             iterations=args.iterations, env_overrides=env,
-                             progress=not args.no_progress)
-    except ValueError as exc:
-        return _fail("train", str(exc))
+    env = {} if args.no_curriculum or not task.startswith("space-robot/") else \
+        {"curriculum": True}
+    report = train_space(task, out, args.preset, seed=args.seed, iterations=args.iterations,
+                         env_overrides=env, progress=not args.no_progress)
     print(report_line(report))
     print(f"wrote {out / 'report.json'}")
     return 0
 
 
 def _oracle(args) -> int:
+    task = check_task(args.task)
+    if not task.startswith("space-robot/"):
+        raise UsageError(f"--task {task!r} is not a space-robot task; allowed: "
+                         "space-robot/<mission>/<sub-mission> (see spacebot tasks)")
+    if args.json is not None:
+        check_out_file(args.json, "--json", (".json",))
     import json
 
-    from warp_spacebot.envs.registry import task_names
-
-    if not args.task.startswith("space-robot/") or args.task not in task_names():
-        return _fail("oracle", f"--task {args.task!r}; allowed: a space-robot/<mission>/"
-                               "<sub-mission> task (see `spacebot tasks`)")
-    if args.episodes < 1:
-        return _fail("oracle", f"--episodes {args.episodes}; allowed: an int >= 1")
     from warp_spacebot.io import write_json
     from warp_spacebot.training.space_train import evaluate_oracle
 
-    s = evaluate_oracle(args.task, args.episodes, args.seed)
-    result = {"task": args.task, "episodes": s["episodes"], "success_rate": s["success_rate"],
+    s = evaluate_oracle(task, args.episodes, args.seed)
+    result = {"task": task, "episodes": s["episodes"], "success_rate": s["success_rate"],
               "mean_return": s["mean_return"], "mean_final_distance": s["mean_final_distance"],
               "end_causes": s["end_causes"], "mean_length": s["mean_length"]}
     print(json.dumps(result))
@@ -110,25 +103,16 @@ def _oracle(args) -> int:
 
 
 def _mission(args) -> int:
-    from pathlib import Path
-
-    if args.episodes < 1:
-        return _fail("mission", f"--episodes {args.episodes}; allowed: an int >= 1")
     for p in args.policies:
         if p != "oracle" and not (Path(p) / "run.json").is_file():
-            return _fail("mission", f"--policies {p!r}; allowed: 'oracle' or a spacebot train "
-                                    "run folder (with run.json)")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        return _fail("mission", f"--out {str(out)!r} is a file; allowed: a run folder")
+            raise UsageError(f"--policies {p!r} is neither 'oracle' nor a spacebot train run "
+                             "folder (with run.json); allowed: 'oracle' or such a folder")
+    out = check_out_folder(args.out)
     from warp_spacebot.envs.space_robot import SUB_MISSION_KEYS
     from warp_spacebot.training.space_train import fly_mission
 
-    try:
-        s = fly_mission(args.mission, dict(zip(SUB_MISSION_KEYS, args.policies)), out,
-                        episodes=args.episodes, seed=args.seed, usd=not args.no_usd)
-    except ValueError as exc:
-        return _fail("mission", str(exc))
+    s = fly_mission(args.mission, dict(zip(SUB_MISSION_KEYS, args.policies, strict=True)), out,
+                    episodes=args.episodes, seed=args.seed, usd=not args.no_usd)
     t = s["mean_mission_time"]
     print(f"{args.mission}: mission success {s['mission_success_rate']:.2f} over "
           f"{s['episodes']} robots" + (f", mean time {t:.0f} s" if t is not None else ""))

@@ -12,7 +12,9 @@ evaluation starts and writes the run folder:
 * ``run.json``: task, preset, seed, resolved train and env configs and their hash (a
   resumed run refuses another config; the iterations may grow); ``config.json`` as
   :func:`~warp_spacebot.training.ppo.make_runner` writes it;
-* ``model_<it>.pt``: rsl_rl checkpoints (tensors only; loaded with ``weights_only=True``);
+* ``model_<it>.pt``: checkpoints after ``it`` iterations (plain data, written atomically by
+  :func:`~warp_spacebot.training.checkpoint.save_checkpoint`, loaded with
+  ``weights_only=True``; a truncated newest one is skipped on resume);
 * tensorboard event files (rsl_rl's logger), ``curve.json``;
 * ``report.json``: ``{"task", "episodes", "success_rate", "mean_return",
   "mean_final_distance", "end_causes", "env_steps", "seconds", "iterations", "oracle":
@@ -29,14 +31,11 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import hashlib
 import io
 import json
 import math
 import os
-import re
 import time
-import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,7 +48,14 @@ from tensordict import TensorDict
 
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.envs.rollout import rollout, summarize
-from warp_spacebot.io import atomic_path, write_json
+from warp_spacebot.io import write_json
+from warp_spacebot.training.checkpoint import (
+    check_run_config,
+    latest_intact,
+    load_checkpoint,
+    save_checkpoint,
+    write_run_config,
+)
 from warp_spacebot.training.ppo import PPOConfig, jsonable, make_runner
 
 __all__ = ["PRESETS", "TrainPreset", "train_space", "evaluate_oracle", "policy_fn",
@@ -82,6 +88,10 @@ PRESETS: dict[str, TrainPreset] = {
 }
 
 
+#: The run's config file (``config.json`` is the one :func:`make_runner` writes).
+RUN_FILE = "run.json"
+
+
 class _Runner(OnPolicyRunner):
     """rsl_rl's runner without its own checkpoint files: :func:`train_space` writes them
     (atomically, with the run's wall time) after every chunk."""
@@ -108,31 +118,6 @@ def evaluate_oracle(task: str, episodes: int = 64, seed: int = 1,
 
     env = get_task(task).make_env(num_envs=min(episodes, 64), seed=seed, **env_overrides)
     return summarize(rollout(env, Oracle(env), episodes))
-
-
-def _config_hash(config: Mapping[str, Any]) -> str:
-    text = json.dumps(config, sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def _checkpoints(out: Path) -> list[tuple[int, Path]]:
-    found = []
-    for p in out.glob("model_*.pt"):
-        m = re.fullmatch(r"model_(\d+)\.pt", p.name)
-        if m:
-            found.append((int(m.group(1)), p))
-    return sorted(found)
-
-
-def _latest_intact(out: Path) -> tuple[int, dict] | None:
-    """The newest checkpoint that loads (``weights_only=True``), skipping broken ones."""
-    for it, path in reversed(_checkpoints(out)):
-        try:
-            return it, torch.load(path, weights_only=True, map_location="cpu")
-        except Exception as exc:  # a truncated or foreign file: fall back to an older one
-            warnings.warn(f"checkpoint {path} does not load ({type(exc).__name__}: {exc}); "
-                          "using an older one", stacklevel=2)
-    return None
 
 
 def train_space(task: str, out: str | os.PathLike, preset: str = "quick", *,
@@ -171,26 +156,16 @@ def train_space(task: str, out: str | os.PathLike, preset: str = "quick", *,
                               **dict(p.overrides), **dict(train_overrides or {}))
     env_overrides = dict(env_overrides or {})
     out = Path(out)
-    config = {"task": task, "preset": preset, "seed": seed, "train": jsonable(cfg),
-              "env": jsonable(spec.make_env_cfg(num_envs=cfg.num_envs, seed=seed,
-                                                **env_overrides))}
-    digest = _config_hash(config)  # the iterations may grow on a resume
-    cfg_path = out / "run.json"
-    if cfg_path.exists():
-        try:
-            old = json.loads(cfg_path.read_text())
-        except (OSError, ValueError) as exc:
-            raise ValueError(f"out={str(out)!r} holds an unreadable {cfg_path.name} ({exc}); "
-                             "allowed: an empty folder or a run of the same config") from None
-        if old.get("hash") != digest:
-            raise ValueError(f"out={str(out)!r} holds a run of another config (hash "
-                             f"{old.get('hash')} != {digest}); allowed: an empty folder or a "
-                             "run of the same config")
+    config = {"task": task, "preset": preset, "seed": seed, "iterations": iterations,
+              "train": jsonable(cfg), "env": jsonable(spec.make_env_cfg(
+                  num_envs=cfg.num_envs, seed=seed, **env_overrides))}
+    # refuses a folder of another config; the iterations may grow on a resume
+    check_run_config(out, config, ignore=("iterations",), filename=RUN_FILE)
     out.mkdir(parents=True, exist_ok=True)
     with contextlib.redirect_stdout(io.StringIO()):
         runner = make_runner(task, cfg, log_dir=str(out), env_overrides=env_overrides,
                              runner_class=_Runner)
-    write_json(cfg_path, {**config, "iterations": iterations, "hash": digest})
+    write_run_config(out, config, ignore=("iterations",), filename=RUN_FILE)
     # evaluated on the task's own start distribution (no curriculum)
     eval_overrides = {k: v for k, v in env_overrides.items() if k != "curriculum"}
     eval_env = spec.make_env(num_envs=min(p.eval_episodes, 64), seed=seed + 1,
@@ -199,11 +174,11 @@ def train_space(task: str, out: str | os.PathLike, preset: str = "quick", *,
     curve: list[dict[str, Any]] = (json.loads(curve_path.read_text())
                                    if curve_path.exists() else [])
     done, seconds = 0, 0.0
-    resumed = _latest_intact(out)
-    if resumed is not None:
-        it, state = resumed
+    newest = latest_intact(out)  # a truncated newest file is skipped (with a warning)
+    if newest is not None:
+        state = load_checkpoint(newest)
         runner.alg.load(state, None, True)
-        done = it
+        done = int(state["iter"])
         seconds = float((state.get("infos") or {}).get("seconds", 0.0))
         curve = [c for c in curve if c["iteration"] <= done]
     steps_per_it = cfg.num_envs * cfg.num_steps_per_env
@@ -225,12 +200,8 @@ def train_space(task: str, out: str | os.PathLike, preset: str = "quick", *,
                       "success_rate": s["success_rate"], "mean_return": s["mean_return"],
                       "mean_final_distance": s["mean_final_distance"]})
         runner.alg.train_mode()
-        ckpt = out / f"model_{done}.pt"
-        with atomic_path(ckpt) as tmp:  # rsl_rl's own file is not written atomically
-            torch.save({**runner.alg.save(), "iter": done,
-                        "infos": {"seconds": seconds}}, tmp)
-            with open(tmp, "rb") as fh:
-                os.fsync(fh.fileno())
+        save_checkpoint(out / f"model_{done}.pt", {**runner.alg.save(), "iter": done,
+                                                   "infos": {"seconds": seconds}})
         write_json(curve_path, curve)
         if bar is not None:
             bar.update(chunk)
@@ -273,12 +244,13 @@ def policy_from_run(run_dir: str | os.PathLike) -> Callable[[dict], torch.Tensor
         ValueError: No ``run.json`` or no loadable checkpoint in ``run_dir``.
     """
     run_dir = Path(run_dir)
-    meta = run_dir / "run.json"
+    meta = run_dir / RUN_FILE
     if not meta.is_file():
-        raise ValueError(f"{str(run_dir)!r} has no run.json; allowed: a spacebot train run folder")
+        raise ValueError(f"{str(run_dir)!r} has no {RUN_FILE}; allowed: a spacebot train run "
+                         "folder")
     info = json.loads(meta.read_text())
-    found = _latest_intact(run_dir)
-    if found is None:
+    newest = latest_intact(run_dir)
+    if newest is None:
         raise ValueError(f"{str(run_dir)!r} holds no loadable model_<it>.pt checkpoint")
     cfg = PPOConfig(**{k: tuple(v) if isinstance(v, list) else v
                        for k, v in info["train"].items()
@@ -286,7 +258,7 @@ def policy_from_run(run_dir: str | os.PathLike) -> Callable[[dict], torch.Tensor
     with contextlib.redirect_stdout(io.StringIO()):
         runner = make_runner(info["task"], dataclasses.replace(cfg, num_envs=1),
                              runner_class=_Runner)
-    runner.alg.load(found[1], None, True)
+    runner.alg.load(load_checkpoint(newest), None, True)
     return policy_fn(runner)
 
 

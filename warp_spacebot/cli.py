@@ -62,6 +62,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
               "PPO (rsl_rl) on a task, the oracle beside it (space-robot sub-missions)"),
     "oracle": ("warp_spacebot.training.space_cli",
                "the reference controller on a space-robot sub-mission"),
+    "mission": ("warp_spacebot.training.space_cli",
+                "fly a whole mission (four sub-missions, state carried) with the oracle or "
+                "trained policies"),
     "tasks": ("warp_spacebot.cli", "list the registered tasks with their observation and "
                                    "action sizes"),
 }

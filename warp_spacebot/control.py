@@ -380,8 +380,8 @@ def plan_lattice_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarr
     satellite would sweep it through the satellite), turns about its centre of mass there,
     and goes on in the goal attitude. A node is free if the robot is at least ``clearance``
     from every obstacle there, an edge if it is at a quarter, half and three quarters of
-    the way (``end_clearance`` on the first and the last leg); Dijkstra, then every way point that a straight line (of the same layer) can
-    skip is dropped.
+    the way (``end_clearance`` on the first and the last leg); Dijkstra, then every way
+    point that a straight line (of the same layer) can skip is dropped.
 
     Args:
         env: The :class:`~warp_spacebot.envs.space_robot.SpaceRobotEnv`.
@@ -467,7 +467,8 @@ def plan_lattice_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarr
         adj.setdefault(a, []).append((b, w))
         adj.setdefault(b, []).append((a, w))
 
-    for a, b, g0, g1 in zip(ii.tolist(), jj.tolist(), m0.tolist(), m1.tolist()):
+    for a, b, g0, g1 in zip(ii.tolist(), jj.tolist(), m0.tolist(), m1.tolist(),
+                              strict=True):
         w = float(dist[a, b])
         if g0 and free0[a] and free0[b]:
             link((a, 0), (b, 0), w)

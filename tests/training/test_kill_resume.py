@@ -146,3 +146,26 @@ def test_experiment_killed_mid_job_resumes_the_job(tmp_path):
     fresh = tmp_path / "fresh"
     assert main([*argv[:-1], str(fresh)]) == 0
     assert _shape(report) == _shape(json.loads((fresh / "report.json").read_text()))
+
+
+def test_train_killed_mid_run_resumes_from_its_last_checkpoint(tmp_path):
+    """spacebot train checkpoints after every evaluation chunk (1 iteration in the tiny
+    preset): killed after the first, the rerun keeps it, trains the rest and reports the
+    uninterrupted run's structure; the learning curve holds every chunk once."""
+    run = tmp_path / "run"
+    argv = ["train", "--task", "space-robot/inner-bp/grasp", "--preset", "tiny",
+            "--iterations", "4", "--no-progress", "--out", str(run)]
+    _kill_when(argv, tmp_path / "killed.log", lambda: (run / "model_1.pt").exists())
+    kept = _files(run, "model_*.pt")
+    assert "report.json" not in os.listdir(run) and "model_1.pt" in kept
+    assert main(argv) == 0
+    after = _files(run, "model_*.pt")
+    for name, stamp in kept.items():  # reused, not rewritten
+        assert after[name] == stamp, name
+    assert sorted(after) == [f"model_{i}.pt" for i in range(1, 5)]
+    report = json.loads((run / "report.json").read_text())
+    assert report["iterations"] == 4 and report["env_steps"] == 4 * 4 * 8
+    assert [c["iteration"] for c in report["curve"]] == [1, 2, 3, 4]
+    fresh = tmp_path / "fresh"
+    assert main(argv[:-1] + [str(fresh)]) == 0
+    assert _shape(json.loads((fresh / "report.json").read_text())) == _shape(report)

@@ -113,7 +113,9 @@ class MissionRunner:
                  configs: Mapping[str, SpaceRobotConfig] | None = None, **overrides: Any):
         keys = tuple(SUB_MISSION_KEYS)
         if not isinstance(policies, Mapping):
-            policies = dict(zip(keys, policies))
+            if len(policies) != len(keys):
+                raise ValueError(f"policies has {len(policies)} entries; give one per {keys}")
+            policies = dict(zip(keys, policies, strict=True))
         missing = [k for k in keys if k not in policies]
         if missing:
             raise ValueError(f"policies is missing sub-missions {missing}; give one per {keys}")

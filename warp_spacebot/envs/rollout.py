@@ -60,7 +60,7 @@ def _causes(env, term: torch.Tensor, trunc: torch.Tensor, extras: dict) -> list[
             if bool(trunc[k]) and not bool(term[k]):
                 out.append("time_limit")
                 continue
-            named = [n for n, f in zip(END_CAUSES[1:5], row[1:5]) if f]
+            named = [n for n, f in zip(END_CAUSES[1:5], row[1:5], strict=True) if f]
             if named:
                 out.append(named[0])
                 continue

@@ -142,7 +142,14 @@ import warp as wp
 from warp_spacebot import telescope as tel
 from warp_spacebot.autograd import taped
 from warp_spacebot.design import ActuatorLimits, RobotDesign
-from warp_spacebot.envs.base import BatchedEnv, EnvConfig, _is_finite_number, check_field
+from warp_spacebot.envs.base import (
+    FAULT_KEY,
+    FAULT_LOG_KEY,
+    BatchedEnv,
+    EnvConfig,
+    _is_finite_number,
+    check_field,
+)
 from warp_spacebot.envs.space_robot_task import (
     START_DEFAULTS,
     SUB_MISSION_KEYS,
@@ -535,7 +542,8 @@ class SpaceRobotEnv(BatchedEnv):
             properties the env uses (its own state arrays are not used).
         nm, nq, nv: Joint count and state widths.
         actuators: The resolved :class:`~warp_spacebot.design.ActuatorLimits`.
-        feasibility: The sub-mission's :class:`~warp_spacebot.envs.space_robot_task.FeasibilityBound`.
+        feasibility: The sub-mission's
+            :class:`~warp_spacebot.envs.space_robot_task.FeasibilityBound`.
         episode_time: Time limit [s] (``max_episode_length * control period``).
         attached: ``(N,)`` int32 view, 1 where the payload is rigidly attached.
         phase: ``(N,)`` int32 view, 1 once a grasp sub-mission has latched (0 before).
@@ -612,7 +620,8 @@ class SpaceRobotEnv(BatchedEnv):
 
     def default_design(self) -> np.ndarray:
         """The config's design packed in :class:`DesignLayout` order, payload columns 0."""
-        return self.layout.pack(self.robot_design.replace(payload=type(self.robot_design.payload)()))
+        empty = type(self.robot_design.payload)()
+        return self.layout.pack(self.robot_design.replace(payload=empty))
 
     def initial_state_bounds(self):
         """Unused (resets place the robot from the sub-mission, see the module docstring)."""
@@ -912,7 +921,8 @@ class SpaceRobotEnv(BatchedEnv):
                                 self._design[ids])
         noise = (torch.rand((m, 3 + self.nm), generator=self._gen, dtype=dt) * 2 - 1)
         rows[:, :3] += noise[:, :3] * cfg.reset_noise_position
-        rows[:, 7:] = torch.as_tensor(t.start_joints, dtype=dt) + noise[:, 3:] * cfg.reset_noise_joint
+        rows[:, 7:] = (torch.as_tensor(t.start_joints, dtype=dt)
+                       + noise[:, 3:] * cfg.reset_noise_joint)
         return rows
 
     def _sample_initial_state(self) -> None:
@@ -965,7 +975,8 @@ class SpaceRobotEnv(BatchedEnv):
         if bool(done.any()):
             ev = events[done]
             for row in ev.tolist():
-                cause = next((name for name, flag in zip(_EVENTS, row) if flag), "time_limit")
+                cause = next((name for name, flag in zip(_EVENTS, row, strict=True) if flag),
+                             "time_limit")
                 if row[0]:
                     cause = "success"
                 self.episode_ends.append(cause)
@@ -989,17 +1000,18 @@ class SpaceRobotEnv(BatchedEnv):
         Returns:
             ``(observations, reward (N,) float32, terminated (N,) bool, truncated (N,) bool,
             extras)``. ``extras["log"]``: per-term means ``"/reward/<term>"``, the end causes
-            of the last 100 episodes ``"/episode_end/<cause>"`` and ``"/curriculum/radius"``;
-            ``extras["nonfinite"]``: (N,) bool; ``extras["events"]``: (N, 5) bool (success,
-            collision, actuator_limit, time_limit, nonfinite).
+            of the last 100 episodes ``"/episode_end/<cause>"``, ``"/curriculum/radius"`` and
+            the flagged envs ``"/env/nonfinite"``; ``extras["nonfinite"]``: (N,) bool (the
+            base class's fault rule: a NaN / inf action or state, or a diverged step);
+            ``extras["events"]``: (N, 5) bool (success, collision, actuator_limit,
+            time_limit, nonfinite).
+
+        Raises:
+            ValueError: ``actions`` is not numeric or has the wrong shape.
         """
-        a = torch.as_tensor(actions, device=self.device)
-        if a.shape != (self.num_envs, self.num_actions):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {self.num_actions}), "
-                             f"got {tuple(a.shape)}")
-        bad_action = ~torch.isfinite(a).all(dim=1)
-        if bool(bad_action.any()):  # flagged below like a blown-up step; others untouched
-            a = torch.where(bad_action.unsqueeze(1), torch.zeros_like(a), a)
+        # the base class's fault rule: bad input is an error, a NaN / inf row is flagged
+        # (the kernel then keeps that env's state, zeroes its reward and ends its episode)
+        a, bad_action = self._sanitize_actions(actions)
         self._action.copy_(a)
         n, dev = self.num_envs, self.device
         bodies = self._bodies()
@@ -1040,8 +1052,9 @@ class SpaceRobotEnv(BatchedEnv):
             self.episode_return[done] = 0.0
         means = self._terms.mean(dim=0)
         log = {f"/reward/{name}": means[k] for k, name in enumerate(self.reward_terms)}
+        log[FAULT_LOG_KEY] = float(nonfinite.sum())
         log.update(self._track_episodes(done, events))
-        extras = {"log": log, "nonfinite": nonfinite, "events": events.clone()}
+        extras = {"log": log, FAULT_KEY: nonfinite, "events": events.clone()}
         return self.get_observations(), rew, term, trunc, extras
 
     def get_observations(self) -> dict[str, torch.Tensor]:

@@ -176,7 +176,8 @@ class TaskGeometry:
     """Everything the kernels and the reset need about one sub-mission (numpy, float64).
 
     Attributes:
-        fp, ip: The kernels' float / int parameter arrays (:mod:`~warp_spacebot.kernels.space_robot`).
+        fp, ip: The kernels' float / int parameter arrays
+            (:mod:`~warp_spacebot.kernels.space_robot`).
         anchor_rot: (3, 3) end-effector orientation of the mission's start.
         anchor_point: (3,) where the moving element starts in the mission [m].
         anchor_offset: (3,) the moving element in the end-effector frame [m].
@@ -383,8 +384,9 @@ def default_actuator_limits(design: RobotDesign, mission: str = "inner_bp",
     """The sized actuators of ``design`` for ``mission`` (module docstring).
 
     Thrusters, and wheels plus thruster couples as the base torque, from
-    :data:`~warp_spacebot.design.BASE_ACTUATORS` of the base's form factor; joint torques ``JOINT_TORQUE_MARGIN * JOINT_PEAK_ACCEL_OURS * I_j`` from
-    :func:`joint_loads`; ``overrides`` replace fields.
+    :data:`~warp_spacebot.design.BASE_ACTUATORS` of the base's form factor; joint torques
+    ``JOINT_TORQUE_MARGIN * JOINT_PEAK_ACCEL_OURS * I_j`` from :func:`joint_loads`;
+    ``overrides`` replace fields.
     """
     base = BASE_ACTUATORS[design.form_factor or base_form_factor(design.base_dims)]
     loads = joint_loads(design, mission)
