@@ -5,10 +5,12 @@ Rows (CPU device; a Warp CPU launch is a serial loop on one core; torch on one t
 * ``rsl_rl_step``: :class:`RslRlVecEnv` over :class:`SpaceRobotEnv`
   (``space-robot/inner-bp/grasp``, Ta-DAH 24U + 5-joint arm, float64, random actions in
   [-1, 1], autoreset inside ``step``) at 256, 1024 and 4096 envs (``--quick``: 64);
-* ``dynamics_raw``: the dynamics core's raw RK4 step (``SpaceRobotSim.step``) at the same env
-  count in the same run; ``ratio_env_to_raw`` is the env's rate over it (the env adds the
-  actuator mapping, kinematics, requirement, collision, reward and observation launches and
-  the adapter's TensorDict and resets);
+* ``dynamics_raw``: the dynamics core's raw RK4 steps (``SpaceRobotSim.step``) at the same env
+  count in the same run, as many per env step as the env's control period holds (10 substeps
+  of 0.01 s by default), so both rows simulate the same time; ``ratio_env_to_raw`` is the
+  env's rate over it (the env adds the joint servo's model and a per-substep actuator launch,
+  kinematics, requirement, collision, reward and observation launches and the adapter's
+  TensorDict and resets);
 * ``ppo_iteration``: one rsl_rl ``OnPolicyRunner`` iteration (PPO, 2 x 64 MLPs, 32 steps per
   env) split into rollout ("collection": env + policy inference) and learning time, as rsl_rl
   measures them.
@@ -70,18 +72,19 @@ def bench_env(n: int, steps: int, repeats: int) -> dict[str, Any]:
             vec.step(acts[k])
 
     t_env = _best(env_roll, repeats)
-    sim = SpaceRobotSim(vec.env.robot_design, num_envs=n)
+    substeps = vec.env.cfg.substeps
+    sim = SpaceRobotSim(vec.env.robot_design, num_envs=n, dt=vec.env.cfg.dt)
     tau = torch.zeros((n, sim.nv), dtype=torch.float64)
     tau[:, 6:] = 0.01
     sim.step(tau)
 
     def raw_roll():
-        for _ in range(steps):
+        for _ in range(steps * substeps):
             sim.step(tau)
 
     t_raw = _best(raw_roll, repeats)
     env_rate, raw_rate = n * steps / t_env, n * steps / t_raw
-    return {"envs": n, "steps": steps, "rsl_rl_env_steps_per_s": env_rate,
+    return {"envs": n, "steps": steps, "substeps": substeps, "rsl_rl_env_steps_per_s": env_rate,
             "dynamics_raw_steps_per_s": raw_rate, "ratio_env_to_raw": env_rate / raw_rate}
 
 
@@ -127,10 +130,11 @@ def bench_ppo(n: int, iterations: int) -> dict[str, Any]:
 
 
 def format_table(result: dict[str, Any]) -> str:
-    lines = [f"{'envs':>6} {'rsl_rl env-steps/s':>19} {'raw dynamics steps/s':>21} {'ratio':>6}"]
+    lines = [f"{'envs':>6} {'rsl_rl env-steps/s':>19} {'raw dynamics (same time)/s':>27} "
+             f"{'ratio':>6}"]
     for r in result["env"]:
         lines.append(f"{r['envs']:>6} {r['rsl_rl_env_steps_per_s']:>19,.0f} "
-                     f"{r['dynamics_raw_steps_per_s']:>21,.0f} {r['ratio_env_to_raw']:>6.2f}")
+                     f"{r['dynamics_raw_steps_per_s']:>27,.0f} {r['ratio_env_to_raw']:>6.2f}")
     p = result["ppo"]
     lines.append(f"PPO iteration ({p['envs']} envs x 32 steps): "
                  f"collection {p['collection_s']:.3f} s,"

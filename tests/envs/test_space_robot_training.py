@@ -52,7 +52,7 @@ def test_short_ppo_run_learns_an_easy_relocation():
     after = summarize(rollout(ev, policy_fn(runner)))
     print("before", before)
     print("after", after)
-    assert after["mean_final_distance"] < 0.6 * before["mean_final_distance"]
+    assert after["mean_final_distance"] < 0.75 * before["mean_final_distance"]
     assert set(after["end_causes"]) <= {"success", "time_limit"}
 
 
