@@ -50,6 +50,8 @@ BAD = [
     (["usd", "rollout", "--robot", "nope", "-o", "r.usda"], "--robot 'nope' is not allowed"),
     (["usd", "build-assets", "--out", "afile"], "--out 'afile' is an existing file"),
     (["tadah", "--out", "afile"], "--out 'afile' is an existing file"),
+    (["tadah", "--weights", "1", "1"], "give exactly 5 numbers (w1..w5 for F1..F5, eq. 4.13), "
+                                       "got 2"),
     (["orchid", "--iterations", "-5"], "argument --iterations: -5; allowed: an int >= 1"),
     (["orchid", "--task", "space-robot/mars"], "'mars' is not a thesis mission; allowed: "
                                                "space-robot/inner-bp"),

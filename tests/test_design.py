@@ -88,3 +88,11 @@ def test_body_properties_match_closed_form():
     assert math.isclose(float(props["com"][0, -1, 0]), x_c, rel_tol=1e-12)
     assert (props["inertia"] > 0).all()
     assert torch.equal(props["joint_axis"], torch.tensor([0, 2, 2, 2, 0]))
+
+
+@pytest.mark.parametrize("field, value", [("base_dims", "abc"), ("base_dims", "123"),
+                                          ("link_lengths", 5)])
+def test_non_numeric_sequences_name_the_field(field, value):
+    kw = {"base_dims": (0.4, 0.2, 0.3), "base_mass": 30.0, field: value}
+    with pytest.raises(ValueError, match=rf"{field}=.*is not allowed: give a sequence"):
+        RobotDesign(**kw)

@@ -364,9 +364,17 @@ class RobotDesign:
 
     def __post_init__(self) -> None:
         # Normalise sequences to tuples of floats so designs hash and compare by value.
-        object.__setattr__(self, "base_dims", tuple(float(x) for x in self.base_dims))
-        object.__setattr__(self, "link_lengths", tuple(float(x) for x in self.link_lengths))
-        object.__setattr__(self, "mount_offset", tuple(float(x) for x in self.mount_offset))
+        for name in ("base_dims", "link_lengths", "mount_offset"):
+            value = getattr(self, name)
+            try:
+                numbers = tuple(float(x) for x in value)
+            except (TypeError, ValueError):
+                raise ValueError(f"{name}={value!r} is not allowed: give a sequence of numbers "
+                                 "[m]") from None
+            if isinstance(value, str):
+                raise ValueError(f"{name}={value!r} is not allowed: give a sequence of numbers "
+                                 "[m]")
+            object.__setattr__(self, name, numbers)
         object.__setattr__(
             self,
             "payload",

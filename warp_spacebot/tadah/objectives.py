@@ -75,7 +75,7 @@ def check_weights(weights: Sequence[float]) -> tuple[float, ...]:
         raise ValueError(f"weights={weights!r} is not allowed: give 5 numbers (w1..w5)") from None
     if len(w) != 5:
         raise ValueError(f"weights={weights!r} is not allowed: give exactly 5 numbers (w1..w5 "
-                         "for F1..F5, eq. 4.13), got {len(w)}")
+                         f"for F1..F5, eq. 4.13), got {len(w)}")
     for i, x in enumerate(w):
         if not math.isfinite(x) or x < 0:
             raise ValueError(f"weights[{i}] (w{i + 1})={x!r} is not allowed: weights must be "
