@@ -43,17 +43,20 @@ def register(subparsers) -> None:
     p.add_argument("--maxfev", type=int, default=d.nm_maxfev,
                    help="Nelder-Mead evaluations (0: grid only)")
     p.add_argument("--form-factors", nargs="+", default=list(d.form_factors),
-                   choices=list(FORM_FACTORS))
-    p.add_argument("--arm-form-factor", default=d.arm_form_factor, choices=list(FORM_FACTORS))
-    p.add_argument("--random-trajectories", type=int, default=d.random_trajectories)
-    p.add_argument("--seed", type=int, default=d.seed)
+                   choices=list(FORM_FACTORS),
+                   help="base form factors the base stage tries, smallest first (table 3.4)")
+    p.add_argument("--arm-form-factor", default=d.arm_form_factor, choices=list(FORM_FACTORS),
+                   help="base the arm stage mounts the arm on")
+    p.add_argument("--random-trajectories", type=int, default=d.random_trajectories,
+                   help="random trajectories of the fig. 4.6 / 4.7 form-factor sweep")
+    p.add_argument("--seed", type=int, default=d.seed, help="seed of the random trajectories")
     p.add_argument("--check-power", action="store_true",
                    help="enforce condition 2 (power); reported either way")
     p.add_argument("--no-torque-check", action="store_true", help="disable condition 1")
     p.add_argument("--no-fuel-check", action="store_true", help="disable condition 3")
-    p.add_argument("--no-usd", action="store_true")
-    p.add_argument("--no-plots", action="store_true")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-usd", action="store_true", help="no design.usda of the chosen robot")
+    p.add_argument("--no-plots", action="store_true", help="no figures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_main)
 
 
