@@ -710,20 +710,10 @@ class SpaceRobotEnv(BatchedEnv):
         if self._design_dirty:
             self.sim.set_design_vector(self._design)
             host = self.task.fp.copy()
-            host[K.P_REACH] = self._reach()  # broad-phase radius of the new designs
+            host[K.P_REACH] = self._reach_of(self._design)  # broad phase of the new designs
             wp.copy(self._fp, self._const(host))
             self._design_dirty = False
         return self.sim.body_arrays()
-
-    def _reach(self) -> float:
-        """A radius about the base centre that holds the robot and its payload [m]."""
-        d = self._design
-        lay = self.layout
-        r = (0.5 * torch.linalg.norm(d[:, :3], dim=1) + d[:, lay.link_lengths].sum(1)
-             + self.robot_design.end_effector.height + self.cfg.link_radius)
-        box = self.task.fp[K.P_BOX_C:K.P_BOX_C + 3]
-        half = self.task.fp[K.P_BOX_H:K.P_BOX_H + 3]
-        return float(r.max()) + float(np.linalg.norm(np.abs(box) + half)) + 0.2
 
     def _kinematics(self, q: wp.array, u: wp.array, bodies: list[wp.array]) -> None:
         wp.launch(self._kin.kinematics_kernel, dim=self.num_envs,
@@ -883,6 +873,8 @@ class SpaceRobotEnv(BatchedEnv):
         return wp.to_torch(hit)
 
     def _reach_of(self, design: torch.Tensor) -> float:
+        """A radius about the base centre that holds every robot of ``design`` (B, D) and its
+        payload [m] (the collision kernels' broad phase)."""
         lay = self.layout
         r = (0.5 * torch.linalg.norm(design[:, :3], dim=1) + design[:, lay.link_lengths].sum(1)
              + self.robot_design.end_effector.height + self.cfg.link_radius)
