@@ -52,11 +52,27 @@ def _row(report: dict[str, Any]) -> dict[str, Any]:
             "oracle_final_distance": o.get("mean_final_distance"),
             "ppo_final_distance": report["mean_final_distance"],
             "ppo_end_causes": report["end_causes"], "env_steps": report["env_steps"],
-            "seconds": report["seconds"]}
+            "seconds": report["seconds"],
+            **{f"{k}_at_{int(100 * level)}": v for level in (0.5, 0.8)
+               for k, v in _first_reaching(report.get("curve", []), level).items()}}
+
+
+def _first_reaching(curve: list[dict[str, Any]], level: float) -> dict[str, Any]:
+    """The env steps and wall seconds of the first evaluation with success >= ``level`` (None
+    when none reached it): the issue's "within N minutes" measure, evaluations included."""
+    for c in curve:
+        if c["success_rate"] >= level:
+            return {"env_steps": c["env_steps"], "seconds": c["seconds"]}
+    return {"env_steps": None, "seconds": None}
 
 
 def _fmt(x: Any, spec: str) -> str:
     return "-" if x is None else format(x, spec)
+
+
+def _reached(row: dict[str, Any], pct: int) -> str:
+    steps, sec = row.get(f"env_steps_at_{pct}"), row.get(f"seconds_at_{pct}")
+    return "not reached" if steps is None else f"{steps / 1e6:.2f} M / {sec:.0f}"
 
 
 def markdown(rows: list[dict[str, Any]], preset: str) -> str:
@@ -64,8 +80,9 @@ def markdown(rows: list[dict[str, Any]], preset: str) -> str:
     lines = [f"Space-robot sub-missions, preset `{preset}`: oracle vs PPO (deterministic policy, "
              "evaluated on the task's start distribution).", "",
              "| task | oracle success | PPO success | oracle return | PPO return | oracle final "
-             "distance [m] | PPO final distance [m] | PPO episode ends | env steps | wall [s] |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "distance [m] | PPO final distance [m] | PPO episode ends | env steps | wall [s] | "
+             "PPO >= 50 % at [steps / s] | PPO >= 80 % at [steps / s] |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         ends = ", ".join(f"{k} {v:.2f}" for k, v in r["ppo_end_causes"].items())
         lines.append(
@@ -73,7 +90,7 @@ def markdown(rows: list[dict[str, Any]], preset: str) -> str:
             f"{r['ppo_success_rate']:.2f} | {_fmt(r['oracle_mean_return'], '.1f')} | "
             f"{r['ppo_mean_return']:.1f} | {_fmt(r['oracle_final_distance'], '.3f')} | "
             f"{_fmt(r['ppo_final_distance'], '.3f')} | {ends} | {r['env_steps']} | "
-            f"{r['seconds']:.0f} |")
+            f"{r['seconds']:.0f} | {_reached(r, 50)} | {_reached(r, 80)} |")
     return "\n".join(lines) + "\n"
 
 

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from scipy.spatial.transform import Rotation
 
 from warp_spacebot.torch_reference import quat_to_matrix
 
@@ -130,9 +131,12 @@ class Oracle:
       connections arrive straight and slowly); thrust is ``M (v_des - v) / t_v`` with the
       component across the base-to-centre-of-mass line limited to what the wheels can
       cancel (thrust at the base turns the robot about the system's centre of mass);
-    * attitude: the wheels turn the moving element's axis onto the target's goal axis with
-      a rate profile ``min(w_max, sqrt(2 alpha phi), k phi)`` on the locked-arm inertia, and cancel
-      the thrust's torque about the centre of mass;
+    * attitude: the wheels turn the end effector onto the sub-mission's end attitude
+      (:attr:`~warp_spacebot.envs.space_robot_task.TaskGeometry.end_rot`: the moving
+      element's axis on the target's goal axis, and the roll about it that the next
+      sub-mission approaches in) about the rotation vector of the error, with a rate profile
+      ``min(w_max, sqrt(2 alpha phi), k phi)`` on the locked-arm inertia, and cancel the
+      thrust's torque about the centre of mass;
     * grasp: the same on the grasp iSSI (approach and latch), then on the pull-out point
       (the env moves the target on after the latch);
     * a route: where a relocation's straight way from the episode's start to the target is
@@ -156,6 +160,7 @@ class Oracle:
         self.plan = plan
         self.routes: list[list[tuple[np.ndarray, bool]]] = [[] for _ in range(env.num_envs)]
         self._planned = torch.zeros(env.num_envs, dtype=torch.bool)
+        self._end_rot = torch.as_tensor(env.task.end_rot, dtype=torch.float64)
 
     def __call__(self, obs=None) -> torch.Tensor:
         """Actions (N, nv) for the env's current state (``obs`` is not used)."""
@@ -197,16 +202,24 @@ class Oracle:
             if route:
                 target[i] = torch.as_tensor(route[0][0]) + (ts["moving"][i] - com_now[i])
                 routed[i] = 1.0
-                hold_attitude[i] = float(not route[0][1])
+                # a turn node (the next leg may turn): turn in place there, else the turn
+                # that lets the robot leave it never starts
+                at_turn = (len(route) > 1 and route[1][1]
+                           and float(np.linalg.norm(com_now[i].numpy() - route[0][0])) < 0.3)
+                hold_attitude[i] = float(not route[0][1] and not at_turn)
 
         # --- translation: funnel way point and speed profile
         n = ts["target_axis"]
         rel = ts["moving"] - target
         axial = (rel * n).sum(1, keepdim=True)
         lateral = (rel - axial * n).norm(dim=1, keepdim=True)
-        goal_axis = -n
-        cos_phi = (ts["axis"] * goal_axis).sum(1).clamp(-1.0, 1.0)
-        phi = torch.acos(cos_phi).unsqueeze(1)
+        # attitude error: the rotation vector (world frame) from the end effector's attitude
+        # to the end attitude; phi its angle [rad]
+        ee_rot = quat_to_matrix(ts["ee_pose"][:, 3:]
+                                / ts["ee_pose"][:, 3:].norm(dim=1, keepdim=True))
+        err_rot = (self._end_rot @ ee_rot.transpose(1, 2)).numpy()
+        rot_vec = torch.as_tensor(Rotation.from_matrix(err_rot).as_rotvec())
+        phi = rot_vec.norm(dim=1, keepdim=True)
         needs_axis = self._needs_axis()
         hold = (g.funnel[0] * (lateral - g.funnel_slack)
                 + g.funnel[1] * phi * needs_axis).clamp(min=0.0)
@@ -240,10 +253,8 @@ class Oracle:
         f_body = f_body / over  # keep the direction when the thrust saturates
         f = (R @ f_body.unsqueeze(-1)).squeeze(-1)
 
-        # --- attitude: turn the moving axis onto the goal axis, cancel the thrust torque
-        axis = torch.linalg.cross(ts["axis"], goal_axis)
-        s = axis.norm(dim=1, keepdim=True)
-        turn = torch.where(s > 1e-9, axis / s.clamp(min=1e-12), torch.zeros_like(axis))
+        # --- attitude: turn onto the end attitude, cancel the thrust torque
+        turn = torch.where(phi > 1e-9, rot_vec / phi.clamp(min=1e-12), torch.zeros_like(rot_vec))
         turn = turn * needs_axis * (1.0 - hold_attitude)
         i_max = torch.linalg.eigvalsh(inertia)[:, -1:]
         alpha = g.brake_fraction * self.wheel / i_max
@@ -285,7 +296,8 @@ class Oracle:
             self.routes[i] = plan_route(env, ts["moving"][i].numpy(), ts["target"][i].numpy(),
                                         com[i].numpy(), ts["ee_pose"][i].numpy(),
                                         ts["axis"][i].numpy(), -ts["target_axis"][i].numpy(),
-                                        bool(ts["attached"][i]))
+                                        bool(ts["attached"][i]),
+                                        goal_rot=self._end_rot.numpy())
             self._planned[i] = True
 
     def _needs_axis(self) -> torch.Tensor:
@@ -343,7 +355,8 @@ def _slerp(r0: np.ndarray, r1: np.ndarray, f: float) -> np.ndarray:
 def plan_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarray,
                ee_pose: np.ndarray, axis: np.ndarray, goal_axis: np.ndarray, attached: bool,
                *, margins: tuple[float, ...] = (2.5, 6.0, 11.0), max_nodes: int = 2500,
-               clearance: float = 0.2) -> list[tuple[np.ndarray, bool]]:
+               clearance: float = 0.2, goal_rot: np.ndarray | None = None
+               ) -> list[tuple[np.ndarray, bool]]:
     """:func:`plan_lattice_route` in growing boxes (``margins`` [m], the lattice step grown
     so that a box holds at most ``max_nodes``), first with ``clearance`` on every leg, then
     with 5 cm on the first and last (a payload just off its port sits closer than that to its
@@ -356,7 +369,8 @@ def plan_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarray,
         for end_clearance in (clearance, 0.05):
             route = plan_lattice_route(env, start, target, com, ee_pose, axis, goal_axis,
                                        attached, spacing=spacing, margin=margin,
-                                       clearance=clearance, end_clearance=end_clearance)
+                                       clearance=clearance, end_clearance=end_clearance,
+                                       goal_rot=goal_rot)
             if route is not None:
                 return route
     return []
@@ -365,16 +379,18 @@ def plan_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarray,
 def plan_lattice_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarray,
                        ee_pose: np.ndarray, axis: np.ndarray, goal_axis: np.ndarray,
                        attached: bool, *, spacing: float = 0.75, margin: float = 2.5,
-                       clearance: float = 0.2, end_clearance: float | None = None
+                       clearance: float = 0.2, end_clearance: float | None = None,
+                       goal_rot: np.ndarray | None = None
                        ) -> list[tuple[np.ndarray, bool]] | None:
     """Way points of the robot's centre of mass from now to where the moving element is on
     ``target`` in the goal attitude, around the obstacles, each with whether the robot may
     turn on the way to it; ``[]`` when the straight way is clear in both attitudes.
 
     The robot is a rigid zero-pose body (:meth:`SpaceRobotEnv.collides`) placed by its
-    centre of mass in one of two attitudes: its start attitude, and its goal attitude (the
-    start one turned to put ``axis`` on ``goal_axis``). A lattice of ``spacing`` over the
-    box of the start and goal centres grown by ``margin`` has two layers, one per attitude;
+    centre of mass in one of two attitudes: its start attitude, and its goal attitude
+    (``goal_rot``, or the start one turned to put ``axis`` on ``goal_axis``). A lattice of
+    ``spacing`` over the box of the start and goal centres grown by ``margin`` has two
+    layers, one per attitude;
     the robot first moves in its start attitude to a node where it can turn in place (free
     at 0, 1/4, 1/2, 3/4 and all of the turn: a half turn with a 2 m module next to the
     satellite would sweep it through the satellite), turns about its centre of mass there,
@@ -395,6 +411,8 @@ def plan_lattice_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarr
         clearance: Distance the planned robot keeps from the obstacles [m] (room for the
             controller's tracking error).
         end_clearance: The same on the first and last leg (default ``clearance``).
+        goal_rot: (3, 3) end-effector goal attitude (default: the start's turned by the
+            smallest rotation that puts ``axis`` on ``goal_axis``).
 
     Returns:
         ``[(centre of mass (3,), may_turn), ...]`` without the start, ending before the goal;
@@ -403,7 +421,7 @@ def plan_lattice_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarr
     from warp_spacebot.telescope import quat_to_matrix
 
     r0 = quat_to_matrix(ee_pose[3:])
-    rg = _rotation_between(axis, goal_axis) @ r0
+    rg = _rotation_between(axis, goal_axis) @ r0 if goal_rot is None else np.asarray(goal_rot)
     offset = r0.T @ (start - com)  # moving element from the centre of mass, ee frame
     c0, cg = np.asarray(com, float), target - rg @ offset
 
