@@ -29,6 +29,10 @@ from typing import Any
 
 import warp as wp
 
+# The env-agnostic RNG kernels live in warp_spacebot.kernels.rng; re-exported here for code
+# written before the split (same kernel objects, compiled once).
+from warp_spacebot.kernels.rng import sample_failures, sampling_kernels, seed_rng
+
 __all__ = [
     "cartpole_force",
     "cartpole_pole_mass",
@@ -592,64 +596,3 @@ def mountain_car_kernels(dtype):
         obs[i, 1] = wp.float32(state[i, 1])
 
     return mountain_car_transition, mountain_car_step, mountain_car_observe
-
-
-# ---------------------------------------------------------------------------------------------
-# Env-agnostic reset sampling with one Warp RNG stream per env
-# ---------------------------------------------------------------------------------------------
-
-
-@wp.kernel
-def seed_rng(
-    seed: int,
-    # outputs
-    rng: wp.array(dtype=wp.uint32),
-):
-    """``rng[i] = rand_init(seed, i)``: independent, reproducible streams per env id."""
-    i = wp.tid()
-    rng[i] = wp.rand_init(seed, i)
-
-
-@wp.kernel
-def sample_failures(
-    mask: wp.array(dtype=wp.int32),
-    probability: wp.array(dtype=wp.float32),
-    # outputs
-    rng: wp.array(dtype=wp.uint32),  # advanced in place
-    failed: wp.array2d(dtype=wp.float32),
-):
-    """For masked envs, ``failed[i, j] = 1`` with probability ``probability[j]``, else 0."""
-    i = wp.tid()
-    if mask[i] == 0:
-        return
-    state = rng[i]
-    for j in range(failed.shape[1]):
-        failed[i, j] = 0.0
-        if probability[j] > 0.0:
-            if wp.randf(state) < probability[j]:
-                failed[i, j] = 1.0
-    rng[i] = state
-
-
-@functools.cache
-def sampling_kernels(dtype):
-    """``uniform_rows`` for ``dtype``: masked rows drawn uniformly in ``[low, high)``."""
-
-    @wp.kernel(module="unique")
-    def uniform_rows(
-        mask: wp.array(dtype=wp.int32),
-        low: wp.array(dtype=dtype),
-        high: wp.array(dtype=dtype),
-        # outputs
-        rng: wp.array(dtype=wp.uint32),  # advanced in place
-        out: wp.array2d(dtype=dtype),
-    ):
-        i = wp.tid()
-        if mask[i] == 0:
-            return
-        state = rng[i]
-        for j in range(out.shape[1]):
-            out[i, j] = low[j] + (high[j] - low[j]) * dtype(wp.randf(state))
-        rng[i] = state
-
-    return uniform_rows

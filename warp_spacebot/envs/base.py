@@ -60,7 +60,7 @@ import torch
 import warp as wp
 
 from warp_spacebot.autograd import taped
-from warp_spacebot.kernels import classic as _kernels
+from warp_spacebot.kernels import rng as _rng
 
 __all__ = [
     "DTYPES",
@@ -331,7 +331,7 @@ class BatchedEnv(abc.ABC):
         fail_p[list(entries)] = cfg.failure.probability
         self._fail_prob_wp = wp.array(fail_p, dtype=f32, device=self.device)
 
-        uniform_rows = _kernels.sampling_kernels(self.dtype)
+        uniform_rows = _rng.sampling_kernels(self.dtype)
         self._sample_state_cmd = self._record(
             uniform_rows,
             [self._mask_wp, self._state_low_wp, self._state_high_wp],
@@ -517,7 +517,7 @@ class BatchedEnv(abc.ABC):
     def seed(self, seed: int) -> None:
         """Re-seed the per-env RNG streams: env ``i`` draws from ``rand_init(seed, i)``."""
         wp.launch(
-            _kernels.seed_rng, dim=self.num_envs, inputs=[int(seed)], outputs=[self._rng_wp],
+            _rng.seed_rng, dim=self.num_envs, inputs=[int(seed)], outputs=[self._rng_wp],
             device=self.device,
         )  # fmt: skip
 
@@ -557,7 +557,7 @@ class BatchedEnv(abc.ABC):
             self.set_failure_mask(failure_mask, ids)
         elif self.cfg.failure.probability > 0.0:
             wp.launch(
-                _kernels.sample_failures, dim=self.num_envs,
+                _rng.sample_failures, dim=self.num_envs,
                 inputs=[self._mask_wp, self._fail_prob_wp],
                 outputs=[self._rng_wp, self._failed_wp], device=self.device,
             )  # fmt: skip
