@@ -4,7 +4,7 @@ The ``@wp.func`` blocks are gymnasium 1.4's equations (API_NOTES.md section 5) w
 morphology made explicit, written in the same operation order so that float64 results are
 bit-for-bit those of gymnasium at the default morphology. They are generic in the scalar type
 (float32 or float64). Each env kind has three thin kernels built per dtype by a cached
-factory: a *transition* (fresh output, taped by :func:`warp_spacebot.autograd.taped`), a fused
+factory: a *transition* (fresh output, taped by :func:`warp_spacebot.tape.taped`), a fused
 *step* (dynamics, observation, named reward terms and termination in one launch, in place,
 never taped) and an *observe* kernel (used after resets and ``set_state``).
 

@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from warp_spacebot.validation import is_finite_number
+
 __all__ = [
     "DesignEntry",
     "DesignSpace",
@@ -42,10 +44,6 @@ __all__ = [
     "DESIGN_SPACES",
     "TASK_DESIGN_SPACES",
 ]
-
-
-def _finite(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 @dataclass(frozen=True)
@@ -80,9 +78,10 @@ class DesignEntry:
                              f"{self.low!r} < {self.init!r} < {self.high!r}")
         for key in ("init_std", "scale"):
             v = getattr(self, key)
-            if not (_finite(v) and v > 0):
+            if not (is_finite_number(v, numpy_scalars=False) and v > 0):
                 raise ValueError(f"DesignEntry {self.name!r}: {key}={v!r}; allowed: finite > 0")
-        if self.alpha is not None and not (_finite(self.alpha) and self.alpha > 0):
+        alpha = self.alpha
+        if alpha is not None and not (is_finite_number(alpha, numpy_scalars=False) and alpha > 0):
             raise ValueError(f"DesignEntry {self.name!r}: alpha={self.alpha!r}; allowed: > 0")
         a = self.resolved_alpha
         if math.isfinite(self.low) and math.isfinite(self.high) and 2 * a > self.high - self.low:

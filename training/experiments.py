@@ -63,7 +63,9 @@ import numpy as np
 from warp_spacebot.envs.bipedal_walker import morphology
 from warp_spacebot.io import atomic_path, write_json, write_text
 from warp_spacebot.training.harl import expert_ppo_config
+from warp_spacebot.training.harl_settings import VARY
 from warp_spacebot.training.parallel import Job, JobError, run_jobs
+from warp_spacebot.validation import check_field
 
 __all__ = [
     "HORIZONS",
@@ -157,11 +159,6 @@ def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.=+-]+", "-", text).strip("-.")
 
 
-def _check(cls: str, name: str, ok: bool, allowed: str, value: Any) -> None:
-    if not ok:
-        raise ValueError(f"{cls}.{name}={value!r}; allowed: {allowed}")
-
-
 def _fingerprint(data: Any) -> str:
     return hashlib.sha1(json.dumps(data, sort_keys=True, default=repr).encode()).hexdigest()[:8]
 
@@ -239,21 +236,19 @@ class OrchidExperimentConfig:
     """Space-robot missions of table 5.4."""
 
     def __post_init__(self) -> None:
-        c = "OrchidExperimentConfig"
-        _check(c, "preset", self.preset in PRESETS, str(PRESETS), self.preset)
+        check_field(self, "preset", self.preset in PRESETS, str(PRESETS))
         for name in ("seeds", "baseline_trials", "baseline_inner_iterations", "grid_designs",
                      "eval_envs"):
             v = getattr(self, name)
-            _check(c, name, isinstance(v, int) and v >= 1, "an int >= 1", v)
+            check_field(self, name, isinstance(v, int) and v >= 1, "an int >= 1")
         v = self.iterations
-        _check(c, "iterations", v is None or (isinstance(v, int) and v >= 1),
-               "None or an int >= 1", v)
+        check_field(self, "iterations", v is None or (isinstance(v, int) and v >= 1),
+                    "None or an int >= 1")
         bad = [k for k in self.horizons if k not in HORIZONS]
-        _check(c, "horizons", bool(self.horizons) and not bad, f"a subset of {HORIZONS}",
-               self.horizons)
-        _check(c, "starts", self.starts in ("grid", "init"), "'grid' or 'init'", self.starts)
+        check_field(self, "horizons", bool(self.horizons) and not bad, f"a subset of {HORIZONS}")
+        check_field(self, "starts", self.starts in ("grid", "init"), "'grid' or 'init'")
         bad = [m for m in self.missions if m not in MISSIONS]
-        _check(c, "missions", not bad, f"a subset of {MISSIONS}", self.missions)
+        check_field(self, "missions", not bad, f"a subset of {MISSIONS}")
 
     def budget(self) -> dict[str, Any]:
         """The fields that make two runs of a job comparable (not ``seeds``)."""
@@ -322,20 +317,17 @@ class HarlExperimentConfig:
     (Ta-DAH) design is the centre and the expert is PPO trained there."""
 
     def __post_init__(self) -> None:
-        c = "HarlExperimentConfig"
-        _check(c, "orchid_runs", isinstance(self.orchid_runs, tuple)
-               and all(isinstance(r, str) and r for r in self.orchid_runs),
-               "a tuple of mission run folders", self.orchid_runs)
-        _check(c, "preset", self.preset in PRESETS, str(PRESETS), self.preset)
-        _check(c, "seeds", isinstance(self.seeds, int) and self.seeds >= 1, "an int >= 1",
-               self.seeds)
+        check_field(self, "orchid_runs", isinstance(self.orchid_runs, tuple)
+                    and all(isinstance(r, str) and r for r in self.orchid_runs),
+                    "a tuple of mission run folders")
+        check_field(self, "preset", self.preset in PRESETS, str(PRESETS))
+        check_field(self, "seeds", isinstance(self.seeds, int) and self.seeds >= 1, "an int >= 1")
         bad = [a for a in self.algos if a not in HARL_ALGOS]
-        _check(c, "algos", bool(self.algos) and not bad, f"a subset of {HARL_ALGOS}",
-               self.algos)
+        check_field(self, "algos", bool(self.algos) and not bad, f"a subset of {HARL_ALGOS}")
         fixed = {"task", "algo", "columns", "low", "high", "failure_modes", "seed",
                  "expert_checkpoint"}
-        _check(c, "overrides", not (set(self.overrides) & fixed),
-               f"budget fields only (not {sorted(fixed)})", dict(self.overrides))
+        check_field(self, "overrides", not (set(self.overrides) & fixed),
+                    f"budget fields only (not {sorted(fixed)})")
 
     def budget(self) -> dict[str, Any]:
         """The fields that make two runs of a job comparable (not ``seeds``/``algos``);
@@ -507,8 +499,6 @@ def harl_settings(preset: str = "quick", names: Iterable[str] | None = None,
     Returns:
         ``({name: HarlSetting}, {group or name: reason})``.
     """
-    from warp_spacebot.training.harl_cli import VARY
-
     every, skipped = harl_setting_names(), {}
     wanted = every if names is None else [n for n in every if n in set(names)]
     s: dict[str, HarlSetting] = {}

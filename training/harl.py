@@ -51,7 +51,7 @@ from warp_spacebot.training.checkpoint import (
 )
 
 from warp_spacebot.envs.adapters import RslRlVecEnv, continuous_to_discrete
-from warp_spacebot.envs.base import BatchedEnv, FailureConfig, check_field
+from warp_spacebot.envs.base import BatchedEnv, FailureConfig
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.io import atomic_path, write_json, write_text
 from warp_spacebot.training.flows import (
@@ -63,6 +63,7 @@ from warp_spacebot.training.flows import (
     positive_weights,
 )
 from warp_spacebot.training.ppo import PPOConfig, jsonable, to_rsl_rl
+from warp_spacebot.validation import check_field
 
 __all__ = [
     "ALGOS",

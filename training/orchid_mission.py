@@ -54,7 +54,6 @@ from tqdm.auto import tqdm
 
 from warp_spacebot.design import ActuatorLimits, RobotDesign
 from warp_spacebot.envs.adapters import RslRlVecEnv
-from warp_spacebot.envs.base import check_field
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.envs.space_robot import (
     SUB_MISSION_KEYS,
@@ -82,6 +81,7 @@ from warp_spacebot.training.checkpoint import (
     write_run_config,
 )
 from warp_spacebot.training.ppo import PPOConfig, jsonable, to_rsl_rl
+from warp_spacebot.validation import check_field
 
 __all__ = [
     "MISSION_PRESETS",

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import os
 import sys
 import time
@@ -36,8 +35,9 @@ from warp_spacebot.training.checkpoint import (
 )
 
 from warp_spacebot.envs.adapters import RslRlVecEnv, continuous_to_discrete
-from warp_spacebot.envs.base import BatchedEnv, check_field
+from warp_spacebot.envs.base import BatchedEnv
 from warp_spacebot.envs.registry import get_task
+from warp_spacebot.validation import check_field, is_finite_number, is_int
 
 __all__ = [
     "PPOConfig",
@@ -62,19 +62,12 @@ SCHEDULES = ("adaptive", "fixed")
 NOISE_STD_TYPES = ("scalar", "log")
 
 
-def _is_int(x: Any) -> bool:
-    """An int (also a NumPy integer such as ``np.int64(4)``), not a bool."""
-    import numpy as np
-
-    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
-
-
 def _positive_int(x: Any) -> bool:
-    return _is_int(x) and x >= 1
+    return is_int(x) and x >= 1
 
 
 def _positive_float(x: Any) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0
+    return is_finite_number(x, numpy_scalars=False) and x > 0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -210,7 +203,7 @@ class PPOConfig:
                 isinstance(v, tuple) and len(v) > 0 and all(isinstance(g, str) for g in v),
                 "a non-empty tuple of observation-group names",
             )
-        check_field(self, "seed", _is_int(self.seed), "an int")
+        check_field(self, "seed", is_int(self.seed), "an int")
         object.__setattr__(self, "seed", int(self.seed))
 
 

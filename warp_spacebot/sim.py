@@ -42,6 +42,7 @@ import warp as wp
 
 from warp_spacebot.design import RobotDesign, joint_axes, model_constants
 from warp_spacebot.kernels.integrators import MAX_SPEED, MIN_QUAT_NORM
+from warp_spacebot.tape import taped
 
 __all__ = ["SpaceRobotSim", "DesignLayout", "resolve_dtype", "MAX_SPEED"]
 
@@ -504,8 +505,6 @@ class SpaceRobotSim:
             (gradient 0 there), and :attr:`differentiable_flags` holds the (N,) int32 reasons
             of the call.
         """
-        from warp_spacebot.autograd import taped
-
         q, u = state
         N = q.shape[0]
         if design is None:

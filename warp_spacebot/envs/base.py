@@ -59,8 +59,9 @@ import numpy as np
 import torch
 import warp as wp
 
-from warp_spacebot.autograd import taped
 from warp_spacebot.kernels import rng as _rng
+from warp_spacebot.tape import taped
+from warp_spacebot.validation import check_field, is_finite_number, is_int
 
 __all__ = [
     "DTYPES",
@@ -90,24 +91,6 @@ FAULT_KEY = "nonfinite"
 FAULT_LOG_KEY = "/env/nonfinite"
 
 
-def check_field(owner: Any, name: str, ok: bool, allowed: str) -> None:
-    """Raise ``ValueError`` naming ``owner.name``, its value and what is allowed unless ``ok``.
-
-    Args:
-        owner: The config instance (its class name prefixes the message).
-        name: Field name; its current value is read from ``owner``.
-        ok: Whether the value is valid.
-        allowed: Human-readable description of the valid values.
-    """
-    if not ok:
-        value = getattr(owner, name)
-        raise ValueError(f"{type(owner).__name__}.{name}={value!r} is invalid; allowed: {allowed}")
-
-
-def _is_int(x: Any) -> bool:
-    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
-
-
 def _either(a: torch.Tensor | None, b: torch.Tensor | None) -> torch.Tensor | None:
     """``a | b`` of two optional ``(N,)`` bool masks (None: no env)."""
     if a is None:
@@ -119,10 +102,6 @@ def _short(x: Any, limit: int = 60) -> str:
     """``repr(x)`` cut to ``limit`` characters (for error messages)."""
     text = repr(x)
     return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
-def _is_finite_number(x: Any) -> bool:
-    return isinstance(x, (int, float, np.number)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -139,7 +118,7 @@ class FailureConfig:
         check_field(
             self,
             "probability",
-            _is_finite_number(self.probability) and 0.0 <= self.probability <= 1.0,
+            is_finite_number(self.probability) and 0.0 <= self.probability <= 1.0,
             "a number in [0, 1]",
         )
         check_field(
@@ -148,7 +127,7 @@ class FailureConfig:
             self.entries is None
             or (
                 isinstance(self.entries, tuple)
-                and all(_is_int(j) and j >= 0 for j in self.entries)
+                and all(is_int(j) and j >= 0 for j in self.entries)
                 and len(set(self.entries)) == len(self.entries)
             ),
             "None or a tuple of distinct non-negative observation indices",
@@ -194,26 +173,26 @@ class EnvConfig:
     :meth:`BatchedEnv.state_bounds`."""
 
     def __post_init__(self) -> None:
-        check_field(self, "num_envs", _is_int(self.num_envs) and self.num_envs >= 1, "int >= 1")
+        check_field(self, "num_envs", is_int(self.num_envs) and self.num_envs >= 1, "int >= 1")
         check_field(
             self,
             "max_episode_steps",
             self.max_episode_steps is None
-            or (_is_int(self.max_episode_steps) and self.max_episode_steps >= 1),
+            or (is_int(self.max_episode_steps) and self.max_episode_steps >= 1),
             "int >= 1 (or None where the task derives it)",
         )
         check_field(self, "dtype", self.dtype in DTYPES, f"one of {tuple(DTYPES)}")
         check_field(
             self, "device", isinstance(self.device, str) and bool(self.device), "a device name"
         )
-        check_field(self, "seed", _is_int(self.seed), "an int")
+        check_field(self, "seed", is_int(self.seed), "an int")
         for name in ("num_envs", "max_episode_steps", "seed"):  # np.int64(4) -> 4 (JSON-ready)
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, int(getattr(self, name)))
         check_field(
             self,
             "state_limit",
-            _is_finite_number(self.state_limit) and self.state_limit > 0,
+            is_finite_number(self.state_limit) and self.state_limit > 0,
             "a finite number > 0",
         )
         for name in ("design_low", "design_high"):
@@ -222,7 +201,7 @@ class EnvConfig:
                 self,
                 name,
                 value is None
-                or (isinstance(value, tuple) and all(_is_finite_number(v) for v in value)),
+                or (isinstance(value, tuple) and all(is_finite_number(v) for v in value)),
                 "None or a tuple of finite numbers",
             )
         check_field(
@@ -879,7 +858,7 @@ class BatchedEnv(abc.ABC):
 
         Runs the env's own observe kernel (``self._observe_kernel``, set by envs whose
         observation is a function of the state alone, the classic envs) on a tape
-        (:func:`warp_spacebot.autograd.taped`), so a re-simulated state is observed exactly as
+        (:func:`warp_spacebot.tape.taped`), so a re-simulated state is observed exactly as
         a rolled-out one. Envs whose observation also depends on the design and on per-step
         flags (the space robot) override this and use ``design`` and ``context``.
 

@@ -47,7 +47,8 @@ from Box2D.b2 import fixtureDef, polygonShape, rayCastCallback, revoluteJointDef
 from gymnasium.envs.box2d import bipedal_walker as _bw
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-from warp_spacebot.envs.base import BatchedEnv, EnvConfig, check_field
+from warp_spacebot.envs.base import BatchedEnv, EnvConfig
+from warp_spacebot.validation import check_field
 
 __all__ = [
     "DESIGN_NAMES",

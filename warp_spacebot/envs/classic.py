@@ -26,8 +26,9 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
-from warp_spacebot.envs.base import BatchedEnv, EnvConfig, _is_finite_number, check_field
+from warp_spacebot.envs.base import BatchedEnv, EnvConfig
 from warp_spacebot.kernels import classic as K
+from warp_spacebot.validation import check_field, is_finite_number
 
 __all__ = [
     "CartPole",
@@ -44,12 +45,12 @@ __all__ = [
 def _check_positive(cfg, *names: str) -> None:
     for name in names:
         v = getattr(cfg, name)
-        check_field(cfg, name, _is_finite_number(v) and v > 0, "a finite number > 0")
+        check_field(cfg, name, is_finite_number(v) and v > 0, "a finite number > 0")
 
 
 def _check_finite(cfg, *names: str) -> None:
     for name in names:
-        check_field(cfg, name, _is_finite_number(getattr(cfg, name)), "a finite number")
+        check_field(cfg, name, is_finite_number(getattr(cfg, name)), "a finite number")
 
 
 def _check_bool(cfg, *names: str) -> None:
@@ -123,7 +124,7 @@ class CartPoleConfig(EnvConfig):
         check_field(
             self,
             "init_range",
-            _is_finite_number(self.init_range) and self.init_range >= 0,
+            is_finite_number(self.init_range) and self.init_range >= 0,
             "a finite number >= 0",
         )
         check_field(
@@ -250,7 +251,7 @@ class PendulumConfig(EnvConfig):
         _check_finite(self, "angle_cost", "velocity_cost", "torque_cost")
         for name in ("init_theta", "init_theta_dot"):
             v = getattr(self, name)
-            check_field(self, name, _is_finite_number(v) and v >= 0, "a finite number >= 0")
+            check_field(self, name, is_finite_number(v) and v >= 0, "a finite number >= 0")
         _check_bool(self, "float32_torque_term")
 
 

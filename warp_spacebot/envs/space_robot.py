@@ -140,14 +140,12 @@ import torch
 import warp as wp
 
 from warp_spacebot import telescope as tel
-from warp_spacebot.autograd import taped
 from warp_spacebot.design import ActuatorLimits, RobotDesign
 from warp_spacebot.envs.base import (
     FAULT_KEY,
     FAULT_LOG_KEY,
     BatchedEnv,
     EnvConfig,
-    _is_finite_number,
     check_field,
 )
 from warp_spacebot.envs.space_robot_task import (
@@ -168,7 +166,9 @@ from warp_spacebot.kernels import space_robot as K
 from warp_spacebot.missions.designs import TADAH_FINAL
 from warp_spacebot.missions.missions import ISSI_ANGLE_TOLERANCE_DEG, ISSI_AXIAL_TOLERANCE
 from warp_spacebot.sim import DesignLayout, SpaceRobotSim
+from warp_spacebot.tape import taped
 from warp_spacebot.torch_reference import quat_to_matrix
+from warp_spacebot.validation import is_finite_number
 
 __all__ = [
     "SUB_MISSION_KEYS",
@@ -438,15 +438,15 @@ class SpaceRobotConfig(EnvConfig):
         for name in ("dt", "link_radius", "axial_tolerance", "angle_tolerance_deg",
                      "speed_tolerance", "joint_target_range"):
             v = getattr(self, name)
-            check_field(self, name, _is_finite_number(v) and v > 0, "a finite number > 0")
+            check_field(self, name, is_finite_number(v) and v > 0, "a finite number > 0")
         check_field(self, "angle_tolerance_deg", self.angle_tolerance_deg < 180, "< 180")
         check_field(self, "substeps", isinstance(self.substeps, int)
                     and not isinstance(self.substeps, bool) and self.substeps >= 1, "an int >= 1")
         for name in ("reset_noise_position", "reset_noise_joint", "limit_margin"):
             v = getattr(self, name)
-            check_field(self, name, _is_finite_number(v) and v >= 0, "a finite number >= 0")
+            check_field(self, name, is_finite_number(v) and v >= 0, "a finite number >= 0")
         check_field(self, "tolerance", self.tolerance is None
-                    or (_is_finite_number(self.tolerance) and self.tolerance > 0),
+                    or (is_finite_number(self.tolerance) and self.tolerance > 0),
                     "None or a finite number > 0")
         check_field(self, "action_mode", self.action_mode in K.ACTION_MODES,
                     f"one of {tuple(K.ACTION_MODES)}")
@@ -460,11 +460,11 @@ class SpaceRobotConfig(EnvConfig):
                 r = (float(r), float(r))
                 object.__setattr__(self, "start_radius", r)
             check_field(self, "start_radius", isinstance(r, tuple) and len(r) == 2
-                        and all(_is_finite_number(x) and x > 0 for x in r) and r[0] <= r[1],
+                        and all(is_finite_number(x) and x > 0 for x in r) and r[0] <= r[1],
                         "None, a radius > 0 or (r_min, r_max) with 0 < r_min <= r_max [m]")
         for name, hi in (("start_cone_deg", 90.0), ("start_attitude_deg", 180.0)):
             v = getattr(self, name)
-            check_field(self, name, v is None or (_is_finite_number(v) and 0 <= v <= hi),
+            check_field(self, name, v is None or (is_finite_number(v) and 0 <= v <= hi),
                         f"None or a number in [0, {hi:g}] [deg]")
         for name in ("terminate_on_collision", "terminate_on_actuator_limit", "rate_limit_event",
                      "observe_target",
@@ -481,7 +481,7 @@ class SpaceRobotConfig(EnvConfig):
             check_field(self, name, isinstance(scales, cls), f"a {cls.__name__}")
             for f in dataclasses.fields(cls):
                 v = getattr(scales, f.name)
-                check_field(self, name, _is_finite_number(v) and v >= 0,
+                check_field(self, name, is_finite_number(v) and v >= 0,
                             f"finite scales >= 0 (got {f.name}={v!r})")
         check_field(self, "progress_reward", self.progress_reward.log_scale > 0
                     and self.progress_reward.slow_scale > 0, "log_scale > 0 and slow_scale > 0")
@@ -1167,7 +1167,7 @@ class SpaceRobotEnv(BatchedEnv):
         The same launches as the env's own observation (the articulation's
         ``kinematics_kernel`` on the body properties of ``design``, then
         :func:`~warp_spacebot.kernels.space_robot.observe`), on a tape
-        (:func:`warp_spacebot.autograd.taped`) and on fresh arrays, so a re-simulated state
+        (:func:`warp_spacebot.tape.taped`) and on fresh arrays, so a re-simulated state
         is observed exactly as a rolled-out one.
 
         Args:
