@@ -12,7 +12,8 @@ Pieces, each usable on its own:
   then rsl_rl's unchanged actor-critic epochs. Selected through ``class_name``.
 * :class:`OrchidConfig`, :func:`orchid_config` (presets ``quick`` and ``thesis``),
   :func:`make_orchid_runner`, :func:`train_orchid` (config, logs, checkpoints, design
-  trajectory figure, JSON + Markdown report) and :func:`main` (``spacebot orchid``).
+  trajectory figure, JSON + Markdown report) and :func:`run` (``spacebot orchid``; the
+  options are :mod:`warp_spacebot.training.orchid_cli`'s).
 
 Design loss J_v (eq. 5.11, gradient horizon k of sec. 5.1.4): for every stored transition
 ``(s_t, a_t)`` of the rollout, re-simulate ``s_{t+1}`` through the env's differentiable
@@ -54,7 +55,7 @@ from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
 
 from warp_spacebot.envs.adapters import RslRlVecEnv, continuous_to_discrete
-from warp_spacebot.envs.base import BatchedEnv, check_field
+from warp_spacebot.envs.base import BatchedEnv
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.io import atomic_path, write_json, write_text
 from warp_spacebot.training.design_space import (
@@ -75,6 +76,7 @@ from warp_spacebot.training.checkpoint import (
     write_run_config,
 )
 from warp_spacebot.training.ppo import PPOConfig, jsonable, to_rsl_rl
+from warp_spacebot.validation import check_field
 
 __all__ = [
     "DesignVecEnv",
@@ -89,7 +91,6 @@ __all__ = [
     "plot_design_trajectory",
     "rsl_rl_cfg",
     "run",
-    "main",
     "PRESETS",
     "EPISODE",
     "CONTROLLERS",
@@ -976,16 +977,3 @@ def run(args: argparse.Namespace) -> int:
           f"{res.seconds:.1f} s; final design {design}; eval mean return "
           f"{res.metrics['mean_return']:.1f}; report in {out}")
     return 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m warp_spacebot.training.orchid --task CartPole-Thesis-v0 --preset quick``."""
-    from warp_spacebot.training.orchid_cli import add_arguments
-
-    p = argparse.ArgumentParser(description="ORCHID: co-optimise design and policy.")
-    add_arguments(p)
-    return run(p.parse_args(argv))
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 
 from warp_spacebot.cli import positive_int
 
@@ -115,3 +116,14 @@ def _run_baselines(args: argparse.Namespace) -> int:
     from warp_spacebot.training.baselines import run_cli
 
     return run_cli(args)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m warp_spacebot.training.orchid_cli --task CartPole-Thesis-v0 --preset quick``."""
+    p = argparse.ArgumentParser(description="ORCHID: co-optimise design and policy.")
+    add_arguments(p)
+    return _run(p.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
