@@ -72,7 +72,8 @@ from warp_spacebot.training.orchid import (
 )
 from warp_spacebot.training.parallel import BACKENDS, Job, resolve_backend, run_jobs, session
 from warp_spacebot.training.pid import evaluate_controller, pid_spec_for
-from warp_spacebot.training.ppo import PPOConfig, jsonable, make_runner
+from warp_spacebot.training.ppo import PPOConfig, make_runner
+from warp_spacebot.config_io import to_jsonable
 
 __all__ = ["METHODS", "CONTROLLERS", "FIXED_DESIGN_STD", "BaselineConfig", "search_box",
            "trial_designs", "fixed_design_space", "pid_trial_config", "run_trial",
@@ -364,7 +365,7 @@ def run_baseline(cfg: BaselineConfig, out_dir: str | None = None, progress: bool
         # which ran), anything else is another search (refused; so are stored trials that
         # differ from the ones asked for, below)
         resolved = dataclasses.replace(cfg, ppo=cfg.resolved_ppo(), design_space=space)
-        config = {"baseline": jsonable(resolved)}
+        config = {"baseline": to_jsonable(resolved)}
         check_run_config(out_dir, config, ignore=_RESUMABLE_CHANGES)
         write_run_config(out_dir, config)
     results: list[dict[str, Any]] = []

@@ -60,6 +60,7 @@ from typing import Any
 
 import numpy as np
 
+from warp_spacebot.config_io import json_default_repr, to_jsonable
 from warp_spacebot.envs.bipedal_walker import morphology
 from warp_spacebot.io import atomic_path, write_json, write_text
 from warp_spacebot.training.harl import expert_ppo_config
@@ -690,12 +691,6 @@ def baseline_job(*, system: str, control: str, method: str, task: str, seed: int
                        for t in rep["trials"]]}
 
 
-def _jsonable(x):
-    from warp_spacebot.training.ppo import jsonable
-
-    return jsonable(x)
-
-
 def mission_job(*, mission: str, seed: int, preset: str, tiny: bool, out_root: str, key: str
                 ) -> dict[str, Any]:
     """Table 5.4 for one mission: ``compare_mission`` (ORCHID design vs the Ta-DAH robot)."""
@@ -707,13 +702,7 @@ def mission_job(*, mission: str, seed: int, preset: str, tiny: bool, out_root: s
         scores = compare_mission(mission=mission, preset=preset, seed=seed, out_dir=run_dir,
                                  tiny=tiny)
     return {"experiment": "orchid-mission", "mission": mission, "seed": seed, "run": key,
-            "scores": json.loads(json.dumps(scores, default=_to_list))}
-
-
-def _to_list(o):
-    if hasattr(o, "tolist"):
-        return o.tolist()
-    return repr(o)
+            "scores": json.loads(json.dumps(scores, default=json_default_repr))}
 
 
 def plan_orchid(cfg: OrchidExperimentConfig, out_root: str, only: Sequence[str] | None = None
@@ -864,9 +853,9 @@ def _uses_expert(algo: str) -> bool:
 def _expert_identity(setting: HarlSetting, cfg: HarlExperimentConfig) -> tuple[str, dict]:
     """Key and kwargs of the expert a setting's runs share (one per task and budget)."""
     hc = _harl_cfg(setting.overrides, "harl", 0, cfg.preset, cfg.tiny, cfg.overrides)
-    ident = {"task": hc.task, "expert_ppo": _jsonable(expert_ppo_config(hc)),
+    ident = {"task": hc.task, "expert_ppo": to_jsonable(expert_ppo_config(hc)),
              "expert_iterations": hc.expert_iterations,
-             "env_overrides": _jsonable(getattr(hc, "env_overrides", None))}
+             "env_overrides": to_jsonable(getattr(hc, "env_overrides", None))}
     return f"expert.{_slug(hc.task)}.{_fingerprint(ident)}", ident
 
 
@@ -941,7 +930,7 @@ def _write_experiment(out_root: str, name: str, cfg, jobs: Iterable[Job],
         with open(path) as f:
             old = json.load(f)
         if old.get("experiment") != name or old.get("budget") != json.loads(
-                json.dumps(_jsonable(budget))):
+                json.dumps(to_jsonable(budget))):
             from warp_spacebot.training.checkpoint import ConfigMismatchError
 
             raise ConfigMismatchError(
@@ -949,9 +938,9 @@ def _write_experiment(out_root: str, name: str, cfg, jobs: Iterable[Job],
                 f"{old.get('budget')}; this one is {name!r} with {budget}: use another --out")
     planned = {} if not os.path.isfile(path) else {j["key"]: j for j in old["jobs"]}
     for j in jobs:  # the union over invocations (--only subsets, more --seeds)
-        planned[j.key] = {"key": j.key, "fn": j.fn, "kwargs": _jsonable(dict(j.kwargs))}
-    write_json(path, {"experiment": name, "budget": _jsonable(budget),
-                      "config": _jsonable(cfg), "jobs": list(planned.values()),
+        planned[j.key] = {"key": j.key, "fn": j.fn, "kwargs": to_jsonable(dict(j.kwargs))}
+    write_json(path, {"experiment": name, "budget": to_jsonable(budget),
+                      "config": to_jsonable(cfg), "jobs": list(planned.values()),
                       "skipped": dict(skipped)})
 
 
@@ -982,7 +971,7 @@ def run_orchid_experiment(cfg: OrchidExperimentConfig, out_root: str, *,
     _, failures = _run(jobs, out_root, workers, backend, "orchid runs", progress)
     report = aggregate_orchid(load_results(out_root, "orchid"),
                               load_results(out_root, "orchid-mission"))
-    report.update(config=_jsonable(cfg), skipped=skipped, failures=failures)
+    report.update(config=to_jsonable(cfg), skipped=skipped, failures=failures)
     report["figures"] = plot_orchid(report, out_root)
     write_json(os.path.join(out_root, "report.json"), report)
     write_text(os.path.join(out_root, "report.md"), orchid_markdown(report))
@@ -1016,7 +1005,7 @@ def run_harl_experiment(cfg: HarlExperimentConfig, out_root: str, *,
     _, more = _run(ready, out_root, workers, backend, "harl runs", progress)
     failures.update(more)
     report = aggregate_harl(load_results(out_root, "harl"))
-    report.update(config=_jsonable(cfg), skipped=skipped, failures=failures)
+    report.update(config=to_jsonable(cfg), skipped=skipped, failures=failures)
     report["figures"] = plot_harl(load_results(out_root, "harl"), out_root)
     write_json(os.path.join(out_root, "report.json"), report)
     write_text(os.path.join(out_root, "report.md"), harl_markdown(report))

@@ -62,7 +62,8 @@ from warp_spacebot.training.flows import (
     multinomial_resample,
     positive_weights,
 )
-from warp_spacebot.training.ppo import PPOConfig, jsonable, to_rsl_rl
+from warp_spacebot.training.ppo import PPOConfig, to_rsl_rl
+from warp_spacebot.config_io import from_jsonable, to_jsonable
 from warp_spacebot.validation import check_field
 
 __all__ = [
@@ -210,7 +211,7 @@ def _freeze(model: torch.nn.Module) -> torch.nn.Module:
 def expert_spec(cfg: PPOConfig) -> dict[str, Any]:
     """The ``expert_cfg`` of :class:`ModificationActor` for an expert trained with ``cfg``:
     its rsl_rl actor config plus ``obs_groups`` (its actor groups). JSON-ready."""
-    return {"obs_groups": list(cfg.actor_obs_groups), **jsonable(to_rsl_rl(cfg)["actor"])}
+    return {"obs_groups": list(cfg.actor_obs_groups), **to_jsonable(to_rsl_rl(cfg)["actor"])}
 
 
 def build_expert(
@@ -697,38 +698,8 @@ class OrchidExpert:
     ppo: dict[str, Any]
 
 
-def _from_jsonable(tp: Any, value: Any) -> Any:
-    """``value`` (JSON, as :func:`~warp_spacebot.training.ppo.jsonable` writes configs) as
-    the type ``tp``: dataclasses from dicts (recursively, by their type hints), tuples from
-    lists, ints as floats where a float is declared; other values as they are."""
-    import types
-    import typing
-
-    if value is None:
-        return None
-    origin = typing.get_origin(tp)
-    if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(tp) if a is not type(None)]
-        if isinstance(value, Mapping):
-            args = [a for a in args if dataclasses.is_dataclass(a)] or args
-        elif isinstance(value, list):
-            args = [a for a in args if typing.get_origin(a) in (tuple, list)] or args
-        return _from_jsonable(args[0], value) if len(args) >= 1 else value
-    if isinstance(tp, type) and dataclasses.is_dataclass(tp) and isinstance(value, Mapping):
-        hints = typing.get_type_hints(tp)
-        return tp(**{k: _from_jsonable(hints.get(k, Any), v) for k, v in value.items()})
-    if origin is tuple and isinstance(value, list):
-        args = typing.get_args(tp)
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_from_jsonable(args[0], x) for x in value)
-        return tuple(_from_jsonable(a, x) for a, x in zip(args, value)) if args else tuple(value)
-    if tp is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    return value
-
-
 def _normalised(x: Any) -> Any:
-    return json.loads(json.dumps(jsonable(x)))
+    return json.loads(json.dumps(to_jsonable(x)))
 
 
 def _diff(a: Mapping[str, Any], b: Mapping[str, Any], skip: Sequence[str] = ()) -> dict:
@@ -755,7 +726,7 @@ def _mission_env_overrides(task: str, stored: Mapping[str, Any], where: str) -> 
     if unknown:
         raise ValueError(f"{where}: env fields {unknown} are not fields of {cls.__name__}; the "
                          "run was made with another version of the env config")  # fmt: skip
-    full = {k: _from_jsonable(hints[k], v) for k, v in stored.items()}
+    full = {k: from_jsonable(hints[k], v) for k, v in stored.items()}
     rebuilt = _normalised(spec.make_env_cfg(**full))
     diff = _diff(_normalised(stored), rebuilt)
     if diff:
@@ -1201,7 +1172,7 @@ def _load_progress(cfg: HarlConfig, log_dir: str) -> dict[str, Any] | None:
     path = os.path.join(log_dir, PROGRESS_FILE)
     if not os.path.isfile(path):
         return None
-    check_run_config(log_dir, {"harl": jsonable(cfg)}, ignore=_RESUMABLE_CHANGES)
+    check_run_config(log_dir, {"harl": to_jsonable(cfg)}, ignore=_RESUMABLE_CHANGES)
     return load_checkpoint(path)
 
 
@@ -1287,8 +1258,8 @@ def train_harl(
         os.makedirs(log_dir, exist_ok=True)
         shown = {k: v for k, v in train_cfg["actor"].items() if k != "expert_state_dict"}
         write_json(os.path.join(log_dir, "config.json"),
-                   {"harl": jsonable(cfg), "policy_ppo": jsonable(ppo),
-                    "policy_actor": jsonable(shown)})  # fmt: skip
+                   {"harl": to_jsonable(cfg), "policy_ppo": to_jsonable(ppo),
+                    "policy_actor": to_jsonable(shown)})  # fmt: skip
     runner = CheckpointRunner(venv, train_cfg, log_dir=log_dir, device=ppo.device)
     if state is not None and history:
         print(f"HARL: resuming {log_dir} after outer update {len(history)} of "

@@ -75,7 +75,8 @@ from warp_spacebot.training.checkpoint import (
     resume_runner,
     write_run_config,
 )
-from warp_spacebot.training.ppo import PPOConfig, jsonable, to_rsl_rl
+from warp_spacebot.training.ppo import PPOConfig, to_rsl_rl
+from warp_spacebot.config_io import to_jsonable
 from warp_spacebot.validation import check_field
 
 __all__ = [
@@ -765,8 +766,8 @@ def run_config(cfg: OrchidConfig) -> dict[str, Any]:
     own = {"num_envs": p.num_envs, "seed": p.seed, "device": p.device,
            "design_low": None, "design_high": None}
     env_cfg = spec.make_env_cfg(**{**own, **dict(cfg.env_overrides)})
-    return {"task": cfg.task, "orchid": jsonable(cfg),
-            "design_space": jsonable(cfg.resolved_design_space()), "env": jsonable(env_cfg)}
+    return {"task": cfg.task, "orchid": to_jsonable(cfg),
+            "design_space": to_jsonable(cfg.resolved_design_space()), "env": to_jsonable(env_cfg)}
 
 
 def make_orchid_runner(cfg: OrchidConfig, *, log_dir: str | None = None) -> OnPolicyRunner:

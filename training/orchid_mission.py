@@ -80,7 +80,8 @@ from warp_spacebot.training.checkpoint import (
     save_checkpoint,
     write_run_config,
 )
-from warp_spacebot.training.ppo import PPOConfig, jsonable, to_rsl_rl
+from warp_spacebot.training.ppo import PPOConfig, to_rsl_rl
+from warp_spacebot.config_io import to_jsonable
 from warp_spacebot.validation import check_field
 
 __all__ = [
@@ -703,10 +704,10 @@ def train_mission_orchid(
     ckpt = None if out is None else os.path.join(out, CHECKPOINT)
     if out is not None:
         config = {
-            "mission": cfg.mission, "mission_orchid": jsonable(cfg),
-            "design_space": jsonable(trainer.space),
-            "env": {k: jsonable(c) for k, c in trainer.env_cfgs.items()},
-            "rsl_rl": jsonable(_algorithm_cfg(cfg)),
+            "mission": cfg.mission, "mission_orchid": to_jsonable(cfg),
+            "design_space": to_jsonable(trainer.space),
+            "env": {k: to_jsonable(c) for k, c in trainer.env_cfgs.items()},
+            "rsl_rl": to_jsonable(_algorithm_cfg(cfg)),
         }
         resumable = os.path.exists(ckpt) and check_run_config(out, config, ignore=_GROWABLE)
         write_run_config(out, config, ignore=_GROWABLE)

@@ -39,6 +39,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from warp_spacebot.config_io import json_default
 from warp_spacebot.io import write_json
 
 __all__ = ["BACKENDS", "Job", "JobError", "resolve_backend", "run_jobs", "session", "call"]
@@ -110,12 +111,6 @@ def _guarded(fn: str, kwargs: Mapping[str, Any]) -> tuple[bool, Any]:
         return True, call(fn, kwargs)
     except Exception:  # noqa: BLE001 - reported per job by run_jobs
         return False, traceback.format_exc()
-
-
-def _json_default(o: Any) -> Any:
-    if hasattr(o, "tolist"):  # numpy and torch scalars and arrays, as write_json does
-        return o.tolist()
-    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
 
 
 def _ray_available() -> bool:
@@ -237,7 +232,7 @@ def run_jobs(
     def finish(job: Job, ok: bool, value: Any) -> None:
         if ok:
             try:  # every backend returns what a resumed run reads back: the JSON round trip
-                value = json.loads(json.dumps(value, default=_json_default))
+                value = json.loads(json.dumps(value, default=json_default))
             except (TypeError, ValueError):
                 ok, value = False, traceback.format_exc()
         if not ok:

@@ -36,6 +36,7 @@ from warp_spacebot.training.checkpoint import (
 
 from warp_spacebot.envs.adapters import RslRlVecEnv, continuous_to_discrete
 from warp_spacebot.envs.base import BatchedEnv
+from warp_spacebot.config_io import to_jsonable
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.validation import check_field, is_finite_number, is_int
 
@@ -250,17 +251,9 @@ def to_rsl_rl(cfg: PPOConfig) -> dict[str, Any]:
     }
 
 
-def jsonable(x: Any) -> Any:
-    """A JSON-ready copy of a config: dataclasses as dicts, classes as ``"module:Name"``."""
-    if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        return {f.name: jsonable(getattr(x, f.name)) for f in dataclasses.fields(x)}
-    if isinstance(x, Mapping):
-        return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [jsonable(v) for v in x]
-    if isinstance(x, type):
-        return f"{x.__module__}:{x.__qualname__}"
-    return x if isinstance(x, (str, int, float, bool, type(None))) else repr(x)
+#: A JSON-ready copy of a config (:func:`warp_spacebot.config_io.to_jsonable`, kept here by
+#: its older name).
+jsonable = to_jsonable
 
 
 def make_runner(
@@ -297,7 +290,7 @@ def make_runner(
     cfg = spec.make_train_cfg() if cfg is None else cfg
     own = {"num_envs": cfg.num_envs, "seed": cfg.seed, "device": cfg.device}
     env_cfg = spec.make_env_cfg(**{**own, **(env_overrides or {})})
-    config = {"task": task, "train": jsonable(cfg), "env": jsonable(env_cfg)}
+    config = {"task": task, "train": to_jsonable(cfg), "env": to_jsonable(env_cfg)}
     resumable = resume and log_dir is not None and check_run_config(log_dir, config)
     torch.manual_seed(cfg.seed)
     env = RslRlVecEnv(spec.env_class(env_cfg))

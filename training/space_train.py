@@ -56,7 +56,8 @@ from warp_spacebot.training.checkpoint import (
     save_checkpoint,
     write_run_config,
 )
-from warp_spacebot.training.ppo import PPOConfig, jsonable, make_runner
+from warp_spacebot.training.ppo import PPOConfig, make_runner
+from warp_spacebot.config_io import to_jsonable
 
 __all__ = ["PRESETS", "TrainPreset", "train_space", "evaluate_oracle", "policy_fn",
            "policy_from_run", "fly_mission"]
@@ -157,7 +158,7 @@ def train_space(task: str, out: str | os.PathLike, preset: str = "quick", *,
     env_overrides = dict(env_overrides or {})
     out = Path(out)
     config = {"task": task, "preset": preset, "seed": seed, "iterations": iterations,
-              "train": jsonable(cfg), "env": jsonable(spec.make_env_cfg(
+              "train": to_jsonable(cfg), "env": to_jsonable(spec.make_env_cfg(
                   num_envs=cfg.num_envs, seed=seed, **env_overrides))}
     # refuses a folder of another config; the iterations may grow on a resume
     check_run_config(out, config, ignore=("iterations",), filename=RUN_FILE)

@@ -14,6 +14,8 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+from warp_spacebot.config_io import json_default
+
 __all__ = ["atomic_path", "json_out_path", "write_json", "write_text"]
 
 
@@ -51,12 +53,7 @@ def write_text(path: str | os.PathLike, text: str) -> Path:
 
 def write_json(path: str | os.PathLike, data, indent: int = 2, allow_nan: bool = True) -> Path:
     """Write ``data`` as JSON to ``path`` atomically (numpy scalars and arrays allowed)."""
-    def default(o):
-        if hasattr(o, "tolist"):
-            return o.tolist()
-        raise TypeError(f"{type(o).__name__} is not JSON serialisable")
-
-    text = json.dumps(data, indent=indent, default=default, allow_nan=allow_nan)
+    text = json.dumps(data, indent=indent, default=json_default, allow_nan=allow_nan)
     return write_text(path, text + "\n")
 
 
