@@ -63,6 +63,7 @@ import numpy as np
 from warp_spacebot.config_io import json_default_repr, to_jsonable
 from warp_spacebot.envs.bipedal_walker import morphology
 from warp_spacebot.io import atomic_path, write_json, write_text
+from warp_spacebot.missions.names import MISSION_TASK_NAMES, mission_name
 from warp_spacebot.training.harl import expert_ppo_config
 from warp_spacebot.training.harl_settings import VARY
 from warp_spacebot.training.parallel import Job, JobError, run_jobs
@@ -142,7 +143,7 @@ METHOD_LABELS = {
 }
 
 #: Missions of table 5.4.
-MISSIONS = ("inner-bp", "outer-bp", "pm")
+MISSIONS = MISSION_TASK_NAMES
 
 #: Algorithms of ch. 6, in the thesis's column order.
 HARL_ALGOS = ("ppo", "hcp", "hcp-a", "harl", "harl-a")
@@ -482,7 +483,7 @@ def orchid_runs_by_mission(runs: Iterable[str]) -> dict[str, str]:
                              "folder; allowed: the out_dir of train_mission_orchid (spacebot "
                              "orchid --task space-robot/<mission>), with config.json and "
                              "checkpoint.pt")
-        mission = str(conf["mission"]).replace("_", "-")
+        mission = mission_name(conf["mission"])
         if mission in out:
             raise ValueError(f"--orchid-run {out[mission]!r} and {run!r} are both {mission!r} "
                              "runs; allowed: one run per mission")

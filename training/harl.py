@@ -64,6 +64,7 @@ from warp_spacebot.training.flows import (
 )
 from warp_spacebot.training.ppo import PPOConfig, to_rsl_rl
 from warp_spacebot.config_io import from_jsonable, to_jsonable
+from warp_spacebot.missions.names import mission_name
 from warp_spacebot.validation import check_field
 
 __all__ = [
@@ -812,7 +813,7 @@ def orchid_expert(
     if not state.get("history"):
         raise ValueError(f"{ckpt} holds no finished ORCHID iteration: no trained design yet")
     design = dict(zip(state["design_names"], (float(v) for v in state["history"][-1]["mean"])))
-    mission = str(conf["mission"]).replace("_", "-")
+    mission = mission_name(conf["mission"])
     task = task_name(mission, sub_mission)
     stored = envs[sub_mission]
     env_over = _mission_env_overrides(task, stored, f"{cfg_path} (sub-mission {sub_mission!r})")

@@ -167,5 +167,10 @@ def _orchid_default_task(orchid_run: str) -> str:
     if not isinstance(conf, dict) or "mission" not in conf:
         raise UsageError(f"--orchid-run: {path!r} has no 'mission'; allowed: the config.json "
                          "of a hard-gated ORCHID mission run")
-    mission = str(conf["mission"]).replace("_", "-")
+    from warp_spacebot.missions.names import mission_name
+
+    try:
+        mission = mission_name(conf["mission"])
+    except ValueError as exc:
+        raise UsageError(f"--orchid-run: {path!r}: {exc}") from None
     return f"space-robot/{mission}/relocate"

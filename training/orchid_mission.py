@@ -62,6 +62,7 @@ from warp_spacebot.envs.space_robot import (
     task_name,
 )
 from warp_spacebot.io import write_json, write_text
+from warp_spacebot.missions.names import MISSION_TASK_NAMES, is_mission, mission_key
 from warp_spacebot.training.design_space import (
     DesignDistribution,
     DesignSpace,
@@ -142,10 +143,6 @@ MISSION_PRESETS: dict[str, tuple[Callable[[], PPOConfig], Callable[[], dict[str,
 }
 
 
-def _mission_key(mission: str) -> str:
-    return str(mission).replace("-", "_")
-
-
 # ---------------------------------------------------------------------------------------------
 # Config
 # ---------------------------------------------------------------------------------------------
@@ -191,10 +188,7 @@ class MissionOrchidConfig(DesignUpdateConfig):
     """Name of the preset this config came from (recorded in the report)."""
 
     def __post_init__(self) -> None:
-        from warp_spacebot.missions import MISSION_NAMES
-
-        check_field(self, "mission", _mission_key(self.mission) in MISSION_NAMES,
-                    f"one of {tuple(m.replace('_', '-') for m in MISSION_NAMES)}")
+        check_field(self, "mission", is_mission(self.mission), f"one of {MISSION_TASK_NAMES}")
         subs = self.sub_missions
         check_field(self, "sub_missions",
                     isinstance(subs, tuple) and len(subs) > 0 and len(set(subs)) == len(subs)
@@ -225,13 +219,13 @@ class MissionOrchidConfig(DesignUpdateConfig):
         own = {"num_envs": self.ppo.num_envs, "device": self.ppo.device, "nm": self.nm,
                "seed": self.ppo.seed + list(SUB_MISSION_KEYS).index(key),
                "design_low": None, "design_high": None}
-        return get_task(task_name(_mission_key(self.mission), key)).make_env_cfg(
+        return get_task(task_name(mission_key(self.mission), key)).make_env_cfg(
             **{**own, **over})
 
 
 def mission_design_space(mission: str = "inner-bp", nm: int = 5) -> DesignSpace:
     """Eq. 5.21's space for ``nm`` joints, started at the mission's Ta-DAH robot (table 4.7)."""
-    return space_robot_design_space_at(default_design(_mission_key(mission), nm))
+    return space_robot_design_space_at(default_design(mission_key(mission), nm))
 
 
 def mission_orchid_config(mission: str = "inner-bp", preset: str = "quick", **overrides: Any
@@ -245,13 +239,9 @@ def mission_orchid_config(mission: str = "inner-bp", preset: str = "quick", **ov
             shortcuts for ``ppo.seed`` and ``ppo.max_iterations``; ``env_overrides`` are
             merged into the preset's.
     """
-    from warp_spacebot.missions import MISSION_NAMES
-
     if preset not in MISSION_PRESETS:
         raise ValueError(f"preset={preset!r}; allowed: {sorted(MISSION_PRESETS)}")
-    if _mission_key(mission) not in MISSION_NAMES:
-        allowed = ", ".join(m.replace("_", "-") for m in MISSION_NAMES)
-        raise ValueError(f"mission={mission!r} is not a thesis mission; allowed: {allowed}")
+    mission_key(mission)  # ValueError naming the mission and the allowed ones
     make_ppo, env = MISSION_PRESETS[preset]
     ppo = overrides.pop("ppo", make_ppo())
     shortcuts = {}
@@ -533,7 +523,7 @@ class MissionOrchid:
 def mission_robot(mission: str, design: Mapping[str, float], nm: int = 5) -> RobotDesign:
     """The :class:`RobotDesign` of a design ``{name: value}`` (eq. 5.21 entries; the other
     parameters, e.g. ``l1``, ``l_Nm`` and the link model, are the mission's Ta-DAH robot's)."""
-    base = default_design(_mission_key(mission), nm)
+    base = default_design(mission_key(mission), nm)
     dims = tuple(float(design.get(n, v)) for n, v in zip(("dx", "dy", "dz"), base.base_dims))
     links = tuple(float(design.get(f"l{i + 1}", v)) for i, v in enumerate(base.link_lengths))
     return base.replace(base_dims=dims, base_mass=float(design.get("m_sc", base.base_mass)),
@@ -818,7 +808,7 @@ def compare_mission(mission: str = "inner-bp", preset: str = "quick", seed: int 
                                                                                    "orchid"))
     runners, ppo_seconds = train_mission_ppo(
         cfg, out_dir=None if out is None else os.path.join(out, "tadah"))
-    tadah = default_design(_mission_key(mission), cfg.nm)
+    tadah = default_design(mission_key(mission), cfg.nm)
     tadah_design = dict(zip(["dx", "dy", "dz", "m_sc"], [*tadah.base_dims, tadah.base_mass]))
     tadah_design.update({f"l{i + 1}": v for i, v in enumerate(tadah.link_lengths)})
     tadah_scores = evaluate_mission(cfg, None, {k: r.get_inference_policy()

@@ -215,9 +215,9 @@ def check_task(name: str, arg: str = "--task", missions: bool = False) -> str:
         return name
     parts = str(name).split("/")
     if missions and len(parts) == 2 and parts[0] == "space-robot":
-        from warp_spacebot.missions import MISSION_NAMES
+        from warp_spacebot.missions.names import MISSION_TASK_NAMES
 
-        allowed = [f"space-robot/{m.replace('_', '-')}" for m in MISSION_NAMES]
+        allowed = [f"space-robot/{m}" for m in MISSION_TASK_NAMES]
         if name in allowed:
             return name
         raise UsageError(f"{arg} {name!r}: {parts[1]!r} is not a thesis mission; allowed: "

@@ -11,6 +11,7 @@ import numpy as np
 import torch
 
 from warp_spacebot.envs.space_robot import SUB_MISSION_KEYS, SpaceRobotConfig, SpaceRobotEnv
+from warp_spacebot.missions.names import mission_key
 
 __all__ = ["MissionReport", "MissionRunner", "mission_configs"]
 
@@ -119,7 +120,7 @@ class MissionRunner:
         missing = [k for k in keys if k not in policies]
         if missing:
             raise ValueError(f"policies is missing sub-missions {missing}; give one per {keys}")
-        self.mission = str(mission).replace("-", "_")
+        self.mission = mission_key(mission)
         if configs is None:
             configs = mission_configs(self.mission, num_envs, **overrides)
         elif overrides:

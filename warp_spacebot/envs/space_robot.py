@@ -165,6 +165,7 @@ from warp_spacebot.envs.space_robot_task import (
 from warp_spacebot.kernels import space_robot as K
 from warp_spacebot.missions.designs import TADAH_FINAL
 from warp_spacebot.missions.missions import ISSI_ANGLE_TOLERANCE_DEG, ISSI_AXIAL_TOLERANCE
+from warp_spacebot.missions.names import is_mission, mission_key, mission_name
 from warp_spacebot.sim import DesignLayout, SpaceRobotSim
 from warp_spacebot.tape import taped
 from warp_spacebot.torch_reference import quat_to_matrix
@@ -198,7 +199,7 @@ START_POOL_SIZE = 2048
 def task_name(mission: str, sub_mission: str) -> str:
     """Registry name ``space-robot/<mission>/<sub-mission>``, e.g.
     ``space-robot/inner-bp/grasp``."""
-    return f"space-robot/{mission.replace('_', '-')}/{sub_mission}"
+    return f"space-robot/{mission_name(mission)}/{sub_mission}"
 
 
 def default_design(mission: str = "inner_bp", nm: int = 5) -> RobotDesign:
@@ -418,8 +419,8 @@ class SpaceRobotConfig(EnvConfig):
         super().__post_init__()
         from warp_spacebot.missions import MISSION_NAMES
 
-        mission = str(self.mission).replace("-", "_")
-        check_field(self, "mission", mission in MISSION_NAMES, f"one of {MISSION_NAMES}")
+        check_field(self, "mission", is_mission(self.mission), f"one of {MISSION_NAMES}")
+        mission = mission_key(self.mission)
         sub = _SUB_NAMES.get(self.sub_mission, self.sub_mission)
         check_field(self, "sub_mission", sub in SUB_MISSION_KEYS,
                     f"one of {tuple(SUB_MISSION_KEYS)} (or {tuple(_SUB_NAMES)})")

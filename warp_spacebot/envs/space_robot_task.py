@@ -45,6 +45,7 @@ from warp_spacebot import telescope as tel
 from warp_spacebot.design import BASE_ACTUATORS, ActuatorLimits, RobotDesign, base_form_factor
 from warp_spacebot.kernels import space_robot as K
 from warp_spacebot.missions import Requirement, Task, build_missions, table_3_3_poses
+from warp_spacebot.missions.names import mission_key
 
 __all__ = [
     "SUB_MISSION_KEYS",
@@ -359,7 +360,7 @@ def joint_loads(design: RobotDesign, mission: str) -> tuple[float, ...]:
     without its payload (module docstring), a tuple of Nm floats."""
     from warp_spacebot.sim import SpaceRobotSim
 
-    spec = build_missions()[str(mission).replace("-", "_")].sub_missions[1].payload_spec()
+    spec = build_missions()[mission_key(mission)].sub_missions[1].payload_spec()
     poses = _mission_poses(design.nm)
     best = np.zeros(design.nm)
     for d in (design.replace(payload=type(design.payload)()),

@@ -5,6 +5,8 @@
 * :mod:`~warp_spacebot.missions.missions`: sub-missions and the inner BP, outer BP and PM
   missions with start conditions from :mod:`warp_spacebot.telescope`.
 * :mod:`~warp_spacebot.missions.designs`: the thesis's Ta-DAH and ORCHID robot designs.
+* :mod:`~warp_spacebot.missions.names`: mission keys (``inner_bp``) and task names
+  (``inner-bp``), converted and checked by :func:`mission_key` / :func:`mission_name`.
 """
 
 from warp_spacebot.missions.components import (
@@ -24,6 +26,12 @@ from warp_spacebot.missions.missions import (
     build_missions,
     get_mission,
     make_sub_mission,
+)
+from warp_spacebot.missions.names import (
+    MISSION_TASK_NAMES,
+    is_mission,
+    mission_key,
+    mission_name,
 )
 from warp_spacebot.missions.trajectories import (
     TABLE_3_3,
@@ -46,6 +54,10 @@ __all__ = [
     "orchid_design",
     "thesis_designs",
     "MISSION_NAMES",
+    "MISSION_TASK_NAMES",
+    "is_mission",
+    "mission_key",
+    "mission_name",
     "Mission",
     "StartCondition",
     "SubMission",

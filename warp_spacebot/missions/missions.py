@@ -52,6 +52,7 @@ from warp_spacebot.missions.components import (
     parse_requirement,
     parse_task,
 )
+from warp_spacebot.missions.names import MISSION_NAMES, mission_key
 
 __all__ = [
     "STANDOFF_OURS",
@@ -158,10 +159,6 @@ class Mission:
     payload_source: str
     assembled_before: tuple[str, ...]
     sub_missions: tuple[SubMission, ...]
-
-
-#: The three missions of sec. 3.1.2 / fig. 3.3.
-MISSION_NAMES: tuple[str, ...] = ("inner_bp", "outer_bp", "pm")
 
 
 def _vec(v) -> tuple[float, float, float]:
@@ -284,8 +281,4 @@ def get_mission(name: str) -> Mission:
     Raises:
         ValueError: Unknown mission name (the message lists the allowed names).
     """
-    key = str(name).strip().lower().replace("-", "_").replace(" ", "_")
-    missions = build_missions()
-    if key not in missions:
-        raise ValueError(f"mission={name!r} is not allowed: choose one of {list(MISSION_NAMES)}")
-    return missions[key]
+    return build_missions()[mission_key(name)]

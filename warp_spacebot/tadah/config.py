@@ -23,13 +23,9 @@ DEFAULT_MAX_DURATION = 60.0
 
 def resolve_mission_name(name: str) -> str:
     """``"inner-bp"`` / ``"Inner BP"`` -> ``"inner_bp"``; raises ValueError for unknown ones."""
-    from warp_spacebot.missions import MISSION_NAMES
+    from warp_spacebot.missions.names import mission_key
 
-    key = str(name).strip().lower().replace("-", "_").replace(" ", "_")
-    if key not in MISSION_NAMES:
-        allowed = ", ".join(m.replace("_", "-") for m in MISSION_NAMES)
-        raise ValueError(f"mission={name!r} is not allowed: choose one of {allowed}")
-    return key
+    return mission_key(name)
 
 
 @dataclass(frozen=True)
