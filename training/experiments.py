@@ -60,10 +60,14 @@ from typing import Any
 
 import numpy as np
 
+from warp_spacebot.config_io import json_default_repr, to_jsonable
 from warp_spacebot.envs.bipedal_walker import morphology
 from warp_spacebot.io import atomic_path, write_json, write_text
+from warp_spacebot.missions.names import MISSION_TASK_NAMES, mission_name
 from warp_spacebot.training.harl import expert_ppo_config
+from warp_spacebot.training.harl_settings import VARY
 from warp_spacebot.training.parallel import Job, JobError, run_jobs
+from warp_spacebot.validation import check_field
 
 __all__ = [
     "HORIZONS",
@@ -139,7 +143,7 @@ METHOD_LABELS = {
 }
 
 #: Missions of table 5.4.
-MISSIONS = ("inner-bp", "outer-bp", "pm")
+MISSIONS = MISSION_TASK_NAMES
 
 #: Algorithms of ch. 6, in the thesis's column order.
 HARL_ALGOS = ("ppo", "hcp", "hcp-a", "harl", "harl-a")
@@ -155,11 +159,6 @@ ALGO_LABELS = {"ppo": "PPO", "hcp": "HCP", "hcp-a": "HCP-A", "harl": "HARL", "ha
 def _slug(text: str) -> str:
     """A job-key-safe version of ``text`` (task names contain ``/``)."""
     return re.sub(r"[^A-Za-z0-9_.=+-]+", "-", text).strip("-.")
-
-
-def _check(cls: str, name: str, ok: bool, allowed: str, value: Any) -> None:
-    if not ok:
-        raise ValueError(f"{cls}.{name}={value!r}; allowed: {allowed}")
 
 
 def _fingerprint(data: Any) -> str:
@@ -239,21 +238,19 @@ class OrchidExperimentConfig:
     """Space-robot missions of table 5.4."""
 
     def __post_init__(self) -> None:
-        c = "OrchidExperimentConfig"
-        _check(c, "preset", self.preset in PRESETS, str(PRESETS), self.preset)
+        check_field(self, "preset", self.preset in PRESETS, str(PRESETS))
         for name in ("seeds", "baseline_trials", "baseline_inner_iterations", "grid_designs",
                      "eval_envs"):
             v = getattr(self, name)
-            _check(c, name, isinstance(v, int) and v >= 1, "an int >= 1", v)
+            check_field(self, name, isinstance(v, int) and v >= 1, "an int >= 1")
         v = self.iterations
-        _check(c, "iterations", v is None or (isinstance(v, int) and v >= 1),
-               "None or an int >= 1", v)
+        check_field(self, "iterations", v is None or (isinstance(v, int) and v >= 1),
+                    "None or an int >= 1")
         bad = [k for k in self.horizons if k not in HORIZONS]
-        _check(c, "horizons", bool(self.horizons) and not bad, f"a subset of {HORIZONS}",
-               self.horizons)
-        _check(c, "starts", self.starts in ("grid", "init"), "'grid' or 'init'", self.starts)
+        check_field(self, "horizons", bool(self.horizons) and not bad, f"a subset of {HORIZONS}")
+        check_field(self, "starts", self.starts in ("grid", "init"), "'grid' or 'init'")
         bad = [m for m in self.missions if m not in MISSIONS]
-        _check(c, "missions", not bad, f"a subset of {MISSIONS}", self.missions)
+        check_field(self, "missions", not bad, f"a subset of {MISSIONS}")
 
     def budget(self) -> dict[str, Any]:
         """The fields that make two runs of a job comparable (not ``seeds``)."""
@@ -322,20 +319,17 @@ class HarlExperimentConfig:
     (Ta-DAH) design is the centre and the expert is PPO trained there."""
 
     def __post_init__(self) -> None:
-        c = "HarlExperimentConfig"
-        _check(c, "orchid_runs", isinstance(self.orchid_runs, tuple)
-               and all(isinstance(r, str) and r for r in self.orchid_runs),
-               "a tuple of mission run folders", self.orchid_runs)
-        _check(c, "preset", self.preset in PRESETS, str(PRESETS), self.preset)
-        _check(c, "seeds", isinstance(self.seeds, int) and self.seeds >= 1, "an int >= 1",
-               self.seeds)
+        check_field(self, "orchid_runs", isinstance(self.orchid_runs, tuple)
+                    and all(isinstance(r, str) and r for r in self.orchid_runs),
+                    "a tuple of mission run folders")
+        check_field(self, "preset", self.preset in PRESETS, str(PRESETS))
+        check_field(self, "seeds", isinstance(self.seeds, int) and self.seeds >= 1, "an int >= 1")
         bad = [a for a in self.algos if a not in HARL_ALGOS]
-        _check(c, "algos", bool(self.algos) and not bad, f"a subset of {HARL_ALGOS}",
-               self.algos)
+        check_field(self, "algos", bool(self.algos) and not bad, f"a subset of {HARL_ALGOS}")
         fixed = {"task", "algo", "columns", "low", "high", "failure_modes", "seed",
                  "expert_checkpoint"}
-        _check(c, "overrides", not (set(self.overrides) & fixed),
-               f"budget fields only (not {sorted(fixed)})", dict(self.overrides))
+        check_field(self, "overrides", not (set(self.overrides) & fixed),
+                    f"budget fields only (not {sorted(fixed)})")
 
     def budget(self) -> dict[str, Any]:
         """The fields that make two runs of a job comparable (not ``seeds``/``algos``);
@@ -489,7 +483,7 @@ def orchid_runs_by_mission(runs: Iterable[str]) -> dict[str, str]:
                              "folder; allowed: the out_dir of train_mission_orchid (spacebot "
                              "orchid --task space-robot/<mission>), with config.json and "
                              "checkpoint.pt")
-        mission = str(conf["mission"]).replace("_", "-")
+        mission = mission_name(conf["mission"])
         if mission in out:
             raise ValueError(f"--orchid-run {out[mission]!r} and {run!r} are both {mission!r} "
                              "runs; allowed: one run per mission")
@@ -507,8 +501,6 @@ def harl_settings(preset: str = "quick", names: Iterable[str] | None = None,
     Returns:
         ``({name: HarlSetting}, {group or name: reason})``.
     """
-    from warp_spacebot.training.harl_cli import VARY
-
     every, skipped = harl_setting_names(), {}
     wanted = every if names is None else [n for n in every if n in set(names)]
     s: dict[str, HarlSetting] = {}
@@ -700,12 +692,6 @@ def baseline_job(*, system: str, control: str, method: str, task: str, seed: int
                        for t in rep["trials"]]}
 
 
-def _jsonable(x):
-    from warp_spacebot.training.ppo import jsonable
-
-    return jsonable(x)
-
-
 def mission_job(*, mission: str, seed: int, preset: str, tiny: bool, out_root: str, key: str
                 ) -> dict[str, Any]:
     """Table 5.4 for one mission: ``compare_mission`` (ORCHID design vs the Ta-DAH robot)."""
@@ -717,13 +703,7 @@ def mission_job(*, mission: str, seed: int, preset: str, tiny: bool, out_root: s
         scores = compare_mission(mission=mission, preset=preset, seed=seed, out_dir=run_dir,
                                  tiny=tiny)
     return {"experiment": "orchid-mission", "mission": mission, "seed": seed, "run": key,
-            "scores": json.loads(json.dumps(scores, default=_to_list))}
-
-
-def _to_list(o):
-    if hasattr(o, "tolist"):
-        return o.tolist()
-    return repr(o)
+            "scores": json.loads(json.dumps(scores, default=json_default_repr))}
 
 
 def plan_orchid(cfg: OrchidExperimentConfig, out_root: str, only: Sequence[str] | None = None
@@ -874,9 +854,9 @@ def _uses_expert(algo: str) -> bool:
 def _expert_identity(setting: HarlSetting, cfg: HarlExperimentConfig) -> tuple[str, dict]:
     """Key and kwargs of the expert a setting's runs share (one per task and budget)."""
     hc = _harl_cfg(setting.overrides, "harl", 0, cfg.preset, cfg.tiny, cfg.overrides)
-    ident = {"task": hc.task, "expert_ppo": _jsonable(expert_ppo_config(hc)),
+    ident = {"task": hc.task, "expert_ppo": to_jsonable(expert_ppo_config(hc)),
              "expert_iterations": hc.expert_iterations,
-             "env_overrides": _jsonable(getattr(hc, "env_overrides", None))}
+             "env_overrides": to_jsonable(getattr(hc, "env_overrides", None))}
     return f"expert.{_slug(hc.task)}.{_fingerprint(ident)}", ident
 
 
@@ -951,7 +931,7 @@ def _write_experiment(out_root: str, name: str, cfg, jobs: Iterable[Job],
         with open(path) as f:
             old = json.load(f)
         if old.get("experiment") != name or old.get("budget") != json.loads(
-                json.dumps(_jsonable(budget))):
+                json.dumps(to_jsonable(budget))):
             from warp_spacebot.training.checkpoint import ConfigMismatchError
 
             raise ConfigMismatchError(
@@ -959,9 +939,9 @@ def _write_experiment(out_root: str, name: str, cfg, jobs: Iterable[Job],
                 f"{old.get('budget')}; this one is {name!r} with {budget}: use another --out")
     planned = {} if not os.path.isfile(path) else {j["key"]: j for j in old["jobs"]}
     for j in jobs:  # the union over invocations (--only subsets, more --seeds)
-        planned[j.key] = {"key": j.key, "fn": j.fn, "kwargs": _jsonable(dict(j.kwargs))}
-    write_json(path, {"experiment": name, "budget": _jsonable(budget),
-                      "config": _jsonable(cfg), "jobs": list(planned.values()),
+        planned[j.key] = {"key": j.key, "fn": j.fn, "kwargs": to_jsonable(dict(j.kwargs))}
+    write_json(path, {"experiment": name, "budget": to_jsonable(budget),
+                      "config": to_jsonable(cfg), "jobs": list(planned.values()),
                       "skipped": dict(skipped)})
 
 
@@ -992,7 +972,7 @@ def run_orchid_experiment(cfg: OrchidExperimentConfig, out_root: str, *,
     _, failures = _run(jobs, out_root, workers, backend, "orchid runs", progress)
     report = aggregate_orchid(load_results(out_root, "orchid"),
                               load_results(out_root, "orchid-mission"))
-    report.update(config=_jsonable(cfg), skipped=skipped, failures=failures)
+    report.update(config=to_jsonable(cfg), skipped=skipped, failures=failures)
     report["figures"] = plot_orchid(report, out_root)
     write_json(os.path.join(out_root, "report.json"), report)
     write_text(os.path.join(out_root, "report.md"), orchid_markdown(report))
@@ -1026,7 +1006,7 @@ def run_harl_experiment(cfg: HarlExperimentConfig, out_root: str, *,
     _, more = _run(ready, out_root, workers, backend, "harl runs", progress)
     failures.update(more)
     report = aggregate_harl(load_results(out_root, "harl"))
-    report.update(config=_jsonable(cfg), skipped=skipped, failures=failures)
+    report.update(config=to_jsonable(cfg), skipped=skipped, failures=failures)
     report["figures"] = plot_harl(load_results(out_root, "harl"), out_root)
     write_json(os.path.join(out_root, "report.json"), report)
     write_text(os.path.join(out_root, "report.md"), harl_markdown(report))
