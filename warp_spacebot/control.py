@@ -131,10 +131,10 @@ class Oracle:
       connections arrive straight and slowly); thrust is ``M (v_des - v) / t_v`` with the
       component across the base-to-centre-of-mass line limited to what the wheels can
       cancel (thrust at the base turns the robot about the system's centre of mass);
-    * attitude: the wheels turn the end effector onto the sub-mission's end attitude
-      (:attr:`~warp_spacebot.envs.space_robot_task.TaskGeometry.end_rot`: the moving
-      element's axis on the target's goal axis, and the roll about it that the next
-      sub-mission approaches in) about the rotation vector of the error, with a rate profile
+    * attitude: the wheels turn the moving element's axis onto the target's goal axis (and,
+      where the sub-mission hands an attitude on,
+      :attr:`~warp_spacebot.envs.space_robot_task.TaskGeometry.end_rot`, the roll about it
+      that the next sub-mission approaches in) about the axis of the error, with a rate profile
       ``min(w_max, sqrt(2 alpha phi), k phi)`` on the locked-arm inertia, and cancel the
       thrust's torque about the centre of mass;
     * grasp: the same on the grasp iSSI (approach and latch), then on the pull-out point
@@ -160,7 +160,8 @@ class Oracle:
         self.plan = plan
         self.routes: list[list[tuple[np.ndarray, bool]]] = [[] for _ in range(env.num_envs)]
         self._planned = torch.zeros(env.num_envs, dtype=torch.bool)
-        self._end_rot = torch.as_tensor(env.task.end_rot, dtype=torch.float64)
+        end = env.task.end_rot
+        self._end_rot = None if end is None else torch.as_tensor(end, dtype=torch.float64)
 
     def __call__(self, obs=None) -> torch.Tensor:
         """Actions (N, nv) for the env's current state (``obs`` is not used)."""
@@ -213,13 +214,7 @@ class Oracle:
         rel = ts["moving"] - target
         axial = (rel * n).sum(1, keepdim=True)
         lateral = (rel - axial * n).norm(dim=1, keepdim=True)
-        # attitude error: the rotation vector (world frame) from the end effector's attitude
-        # to the end attitude; phi its angle [rad]
-        ee_rot = quat_to_matrix(ts["ee_pose"][:, 3:]
-                                / ts["ee_pose"][:, 3:].norm(dim=1, keepdim=True))
-        err_rot = (self._end_rot @ ee_rot.transpose(1, 2)).numpy()
-        rot_vec = torch.as_tensor(Rotation.from_matrix(err_rot).as_rotvec())
-        phi = rot_vec.norm(dim=1, keepdim=True)
+        turn, phi = self._attitude_error(ts)
         needs_axis = self._needs_axis()
         hold = (g.funnel[0] * (lateral - g.funnel_slack)
                 + g.funnel[1] * phi * needs_axis).clamp(min=0.0)
@@ -254,7 +249,6 @@ class Oracle:
         f = (R @ f_body.unsqueeze(-1)).squeeze(-1)
 
         # --- attitude: turn onto the end attitude, cancel the thrust torque
-        turn = torch.where(phi > 1e-9, rot_vec / phi.clamp(min=1e-12), torch.zeros_like(rot_vec))
         turn = turn * needs_axis * (1.0 - hold_attitude)
         i_max = torch.linalg.eigvalsh(inertia)[:, -1:]
         alpha = g.brake_fraction * self.wheel / i_max
@@ -297,8 +291,28 @@ class Oracle:
                                         com[i].numpy(), ts["ee_pose"][i].numpy(),
                                         ts["axis"][i].numpy(), -ts["target_axis"][i].numpy(),
                                         bool(ts["attached"][i]),
-                                        goal_rot=self._end_rot.numpy())
+                                        goal_rot=None if self._end_rot is None
+                                        else self._end_rot.numpy())
             self._planned[i] = True
+
+    def _attitude_error(self, ts: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """The attitude turn still to go: ``(N, 3)`` unit axis (world frame) and ``(N, 1)``
+        angle [rad]. With an end attitude (``env.task.end_rot``) the rotation vector from the
+        end effector's attitude to it; else the smallest turn of the moving element's axis
+        onto the goal axis (the roll about it is free: a full attitude would turn the robot
+        further than the requirement asks)."""
+        if self._end_rot is None:
+            phi = torch.acos((ts["axis"] * -ts["target_axis"]).sum(1).clamp(-1.0, 1.0))
+            axis = torch.linalg.cross(ts["axis"], -ts["target_axis"])
+        else:
+            quat = ts["ee_pose"][:, 3:]
+            ee_rot = quat_to_matrix(quat / quat.norm(dim=1, keepdim=True))
+            err = (self._end_rot @ ee_rot.transpose(1, 2)).numpy()
+            axis = torch.as_tensor(Rotation.from_matrix(err).as_rotvec())
+            phi = axis.norm(dim=1)
+        s = axis.norm(dim=1, keepdim=True)
+        turn = torch.where(s > 1e-9, axis / s.clamp(min=1e-12), torch.zeros_like(axis))
+        return turn, phi.unsqueeze(1)
 
     def _needs_axis(self) -> torch.Tensor:
         """(N, 1) 1.0 where the current requirement includes the moving element's axis."""

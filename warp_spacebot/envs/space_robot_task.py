@@ -193,10 +193,10 @@ class TaskGeometry:
         start_axis: (3,) the moving element's axis at the mission start.
         goal_rot: (3, 3) end-effector orientation at the first target: the mission start's
             turned by the smallest rotation that puts ``start_axis`` on ``goal_axis``.
-        end_rot: (3, 3) end-effector orientation the sub-mission hands on: the grasp's
-            (latched on the grasp iSSI) after the first relocation, whose stand-off the
-            grasp approaches from, else ``goal_rot``. The requirement checks only the axis;
-            the roll about it decides whether the next approach clears the payload.
+        end_rot: (3, 3) end-effector orientation the sub-mission hands on, or None: the
+            grasp's (latched on the grasp iSSI) for the first relocation, whose stand-off
+            the grasp approaches from. Its requirement checks only the axis; the roll about
+            it decides whether the grasp's approach clears the payload.
         second_leg: Length of the pull that follows a grasp's connection [m] (0 otherwise).
     """
 
@@ -215,7 +215,7 @@ class TaskGeometry:
     goal_axis: np.ndarray
     start_axis: np.ndarray
     goal_rot: np.ndarray
-    end_rot: np.ndarray
+    end_rot: np.ndarray | None
     second_leg: float
 
 
@@ -341,7 +341,7 @@ def build_task(cfg, design: RobotDesign) -> TaskGeometry:
                         payload_mass=spec.mass, payload_size=tuple(spec.box_size),
                         obstacles=near, shell_centre=shell_centre, approach_axis=approach,
                         goal_axis=goal_axis, start_axis=start_axis,
-                        goal_rot=goal_rot, end_rot=R_stow if k == 0 else goal_rot,
+                        goal_rot=goal_rot, end_rot=R_stow if k == 0 else None,
                         second_leg=second_leg)
 
 
