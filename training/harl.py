@@ -336,7 +336,10 @@ class MorphologyVecEnv(RslRlVecEnv):
     sampling applies (``design_low``/``design_high``, ``FailureConfig``): that is HARL's uniform
     draw. Observations are the env's groups.
 
-    With ``record=True`` every finished episode appends ``(v (len(columns),) or the failure
+    The step is the base adapter's: :meth:`draw` is its
+    :attr:`~warp_spacebot.envs.adapters.RslRlVecEnv.reset_sampler` (``{}`` without samplers,
+    the env's own reset sampling) and :meth:`on_step` tracks the returns. With
+    ``record=True`` every finished episode appends ``(v (len(columns),) or the failure
     sample (O,), return)`` to :attr:`episodes`, in completion order; the return is
     ``sum_t gamma^t r_t`` (eq. 6.2).
     """
@@ -351,7 +354,7 @@ class MorphologyVecEnv(RslRlVecEnv):
         record: bool = False,
         gamma: float = 1.0,
     ) -> None:
-        super().__init__(env)
+        super().__init__(env, reset_sampler=self.draw)
         self.columns = torch.as_tensor(tuple(columns), dtype=torch.long)
         self.sampler, self.failure_sampler = sampler, failure_sampler
         self.record, self.gamma = record, float(gamma)
@@ -373,6 +376,20 @@ class MorphologyVecEnv(RslRlVecEnv):
     def restart(self, ids: torch.Tensor, design: torch.Tensor | None = None,
                 failure_sample: torch.Tensor | None = None) -> None:  # fmt: skip
         """Start new episodes in ``ids`` with the given or freshly sampled ``v``."""
+        self.env.reset(ids, **self.draw(ids, design, failure_sample))
+        self._ret[ids], self._disc[ids] = 0.0, 1.0
+
+    def draw(self, ids: torch.Tensor, design: torch.Tensor | None = None,
+             failure_sample: torch.Tensor | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
+        """The :class:`~warp_spacebot.envs.adapters.ResetSampler` of this adapter: the next
+        episode's ``env.reset`` arguments for ``ids`` ``(M,)``, from ``design`` ``(M,
+        len(columns))`` / ``failure_sample`` ``(M, O)`` if given, else from :attr:`sampler` /
+        :attr:`failure_sampler` (neither: ``{}``, the env's own reset sampling).
+
+        Returns:
+            ``{"design": (M, D_env)}`` (the other columns kept) and/or ``{"failure_mask":
+            (M, O)}`` (``sample <= 0.5``).
+        """
         k = len(ids)
         kw: dict[str, Any] = {}
         if design is not None or self.sampler is not None:
@@ -385,29 +402,19 @@ class MorphologyVecEnv(RslRlVecEnv):
             u = torch.as_tensor(u, dtype=torch.float64).reshape(k, -1)
             self._fail_v[ids] = u
             kw["failure_mask"] = (u <= 0.5).to(torch.float32)
-        self.env.reset(ids, **kw)
-        self._ret[ids], self._disc[ids] = 0.0, 1.0
+        return kw
 
-    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
-        """As :meth:`RslRlVecEnv.step`; finished envs restart with a freshly drawn ``v``."""
-        if self.env.is_discrete:
-            actions = continuous_to_discrete(actions, int(self.env.single_action_space.n))
-        _, rew, term, trunc, extras = self.env.step(actions)
-        self._ret += self._disc * rew.to(torch.float64)
+    def on_step(self, rewards: torch.Tensor, dones: torch.Tensor) -> None:
+        """Add the step's discounted reward; record (with ``record``) and restart the returns
+        of the episodes that ended (before their envs reset)."""
+        self._ret += self._disc * rewards.to(torch.float64)
         self._disc *= self.gamma
-        done = term | trunc
-        if bool(done.any()):
-            ids = done.nonzero().squeeze(-1)
+        if bool(dones.any()):
+            ids = dones.nonzero().squeeze(-1)
             if self.record:
                 v = self.morphology()[ids]
                 self.episodes.extend(zip(v, self._ret[ids].tolist()))
-            if self.sampler is None and self.failure_sampler is None:
-                self.env.reset(mask=done)
-                self._ret[ids], self._disc[ids] = 0.0, 1.0
-            else:
-                self.restart(ids)
-        extras["time_outs"] = trunc & ~term
-        return self.get_observations(), rew, done.to(torch.long), extras
+            self._ret[ids], self._disc[ids] = 0.0, 1.0
 
 
 # ---------------------------------------------------------------------------------------------

@@ -53,7 +53,7 @@ from rsl_rl.algorithms import PPO
 from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
 
-from warp_spacebot.envs.adapters import RslRlVecEnv, continuous_to_discrete
+from warp_spacebot.envs.adapters import RslRlVecEnv
 from warp_spacebot.envs.base import BatchedEnv, check_field
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.io import atomic_path, write_json, write_text
@@ -137,6 +137,10 @@ def differentiable_observation(
 class DesignVecEnv(RslRlVecEnv):
     """:class:`~warp_spacebot.envs.RslRlVecEnv` whose resets draw designs from a sampler.
 
+    The step is the base adapter's; :meth:`set_sampler` installs :meth:`draw` as its
+    :attr:`~warp_spacebot.envs.adapters.RslRlVecEnv.reset_sampler`, :meth:`after_reset` keeps
+    the PID integral and :meth:`observations` adds the groups below.
+
     Besides the env's groups, observations carry ``"state"`` ``(N, S)`` (env dtype, the
     physical state) and ``"design_sample"`` ``(N, D)`` (float64, the unbounded sample ``u`` of
     the current episode's design, entry units). Until :meth:`set_sampler` is called every env
@@ -195,16 +199,28 @@ class DesignVecEnv(RslRlVecEnv):
         fresh draws in every env now."""
         self.sampler = sampler
         self.gain_sampler = gain_sampler
+        self.reset_sampler = self.draw
         every = torch.arange(self.num_envs)
-        self.env.reset(design=self._draw(every))
+        self.env.reset(**self.draw(every))
         if self.pid is not None:
-            self._draw_gains(every)
             self._integrate(self.env.get_observations()["policy"],
                             torch.ones(self.num_envs, dtype=torch.bool))
 
-    def _draw_gains(self, ids: torch.Tensor) -> None:
-        if self.gain_sampler is not None:
-            self._gains[ids] = self.gain_sampler(len(ids), self.generator).to(self._gains)
+    def draw(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The :class:`~warp_spacebot.envs.adapters.ResetSampler` of this adapter: the next
+        episode's designs of ``env_ids`` ``(M,)`` from :attr:`sampler` (and, with PID, their
+        gains from :attr:`gain_sampler`), with the generator of ``seed``.
+
+        Returns:
+            ``{"design": (M, D_env)}`` full design rows (the columns not optimised at
+            :attr:`default_design`).
+        """
+        v, u = self.sampler(len(env_ids), self.generator)
+        self._u[env_ids] = u.to(self._u)
+        full = self.space.full_design(v, self.default_design, self.env.design_names)
+        if self.pid is not None and self.gain_sampler is not None:
+            self._gains[env_ids] = self.gain_sampler(len(env_ids), self.generator).to(self._gains)
+        return {"design": full}
 
     def _integrate(self, policy_obs: torch.Tensor, restart: torch.Tensor) -> None:
         """``pid_integral += e dt``; restarted (``= e dt``) where ``restart`` (N,) is True."""
@@ -212,15 +228,15 @@ class DesignVecEnv(RslRlVecEnv):
         inc = (e * getattr(self.env.cfg, self.pid.dt_field)).to(self._integral).unsqueeze(-1)
         self._integral.copy_(torch.where(restart.unsqueeze(-1), inc, self._integral + inc))
 
-    def _draw(self, ids: torch.Tensor) -> torch.Tensor:
-        v, u = self.sampler(len(ids), self.generator)
-        self._u[ids] = u.to(self._u)
-        return self.space.full_design(v, self.default_design, self.env.design_names)
+    def after_reset(self, groups: dict[str, torch.Tensor], dones: torch.Tensor) -> None:
+        """With PID, ``pid_integral += e dt`` (restarted in the envs just reset)."""
+        if self.pid is not None:
+            self._integrate(groups["policy"], dones)
 
-    def get_observations(self) -> TensorDict:
+    def observations(self, groups: dict[str, torch.Tensor]) -> TensorDict:
         """The env's groups plus ``"state"`` and ``"design_sample"`` (and ``"context"`` for an
         env with ``step_context``), batch size ``[N]``."""
-        obs = self.env.get_observations()
+        obs = dict(groups)
         obs["state"] = self.env.state
         obs["design_sample"] = self._u.clone()
         if hasattr(self.env, "step_context"):
@@ -229,31 +245,6 @@ class DesignVecEnv(RslRlVecEnv):
             obs["pid_gains"] = self._gains.clone()
             obs["pid_integral"] = self._integral.clone()
         return TensorDict(obs, batch_size=[self.num_envs])
-
-    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
-        """As :meth:`RslRlVecEnv.step`; finished envs restart with a freshly drawn design."""
-        if self.env.is_discrete:
-            actions = continuous_to_discrete(actions, int(self.env.single_action_space.n))
-        _, rew, term, trunc, extras = self.env.step(actions)
-        done = term | trunc
-        if bool(done.any()):
-            if self.sampler is None:
-                self.env.reset(mask=done)
-            else:
-                ids = done.nonzero().squeeze(-1)
-                self.env.reset(ids, design=self._draw(ids))
-                if self.pid is not None:
-                    self._draw_gains(ids)
-        if self.pid is not None:
-            self._integrate(self.env.get_observations()["policy"], done)
-        extras["time_outs"] = trunc & ~term
-        return self.get_observations(), rew, done.to(torch.long), extras
-
-    def env_actions(self, actions: torch.Tensor) -> torch.Tensor:
-        """rsl_rl's continuous actions ``(B, A)`` -> the env's (index for ``Discrete``)."""
-        if self.env.is_discrete:
-            return continuous_to_discrete(actions, int(self.env.single_action_space.n))
-        return actions
 
 
 # ---------------------------------------------------------------------------------------------

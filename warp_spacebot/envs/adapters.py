@@ -9,11 +9,14 @@ adapter applies its library's autoreset policy on top:
 * :class:`RslRlVecEnv`: an ``rsl_rl.env.VecEnv`` of torch tensors that resets finished envs
   inside ``step`` and reports ``dones = terminated | truncated`` plus
   ``extras["time_outs"] = truncated & ~terminated`` (rsl_rl bootstraps the value there).
+  ORCHID's and HARL's adapters are this one with a :class:`ResetSampler` (each episode's
+  design drawn at reset) and small hooks, not copies of its ``step``.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Mapping
+from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -25,7 +28,7 @@ from tensordict import TensorDict
 
 from warp_spacebot.envs.base import FAULT_KEY, BatchedEnv
 
-__all__ = ["GymVectorEnv", "RslRlVecEnv", "continuous_to_discrete"]
+__all__ = ["GymVectorEnv", "RslRlVecEnv", "ResetSampler", "continuous_to_discrete"]
 
 
 def continuous_to_discrete(actions: torch.Tensor, n: int) -> torch.Tensor:
@@ -121,6 +124,20 @@ class GymVectorEnv(gym.vector.VectorEnv):
         self.env.close()
 
 
+class ResetSampler(Protocol):
+    """Draws what the envs that reset start their next episode with.
+
+    Called by :class:`RslRlVecEnv` with the ``(M,)`` int64 indices of the envs that reset
+    (ascending), it returns keyword arguments of the native env's ``reset`` for those rows:
+    ``{"design": (M, D)}`` and/or ``{"failure_mask": (M, O)}`` (ORCHID's design distribution,
+    HARL-A's adversary). Any bookkeeping of its own (the sample behind a design) it does here.
+    """
+
+    def __call__(self, env_ids: torch.Tensor) -> Mapping[str, torch.Tensor]:
+        """Reset keyword arguments for ``env_ids``."""
+        ...
+
+
 class RslRlVecEnv(VecEnv):
     """An ``rsl_rl.env.VecEnv`` over a batched Warp env.
 
@@ -130,17 +147,31 @@ class RslRlVecEnv(VecEnv):
     by the fault rule (``extras["nonfinite"]``, counted in ``extras["log"]``) are terminated
     and so reset here: rsl_rl never sees their NaNs and the run goes on.
 
+    The one step skeleton of every rsl_rl adapter (ORCHID's and HARL's plug in here rather
+    than re-writing ``step``):
+
+    1. ``env.step`` (actions through :meth:`env_actions`);
+    2. :meth:`on_step` ``(rewards, dones)``, before any reset (episode-return trackers);
+    3. the finished envs reset: with :attr:`reset_sampler` through
+       ``env.reset(ids, **reset_sampler(ids))``, else with the env's own reset sampling
+       (``env.reset(mask=dones)``);
+    4. :meth:`after_reset` ``(observations, dones)`` (per-episode state kept by the adapter);
+    5. :meth:`observations` of the env's groups (extra groups of a subclass).
+
     Args:
         env: The native env.
+        reset_sampler: Draws each new episode's design / failure mask
+            (:class:`ResetSampler`); ``None``: the env's own reset sampling.
     """
 
-    def __init__(self, env: BatchedEnv):
+    def __init__(self, env: BatchedEnv, reset_sampler: ResetSampler | None = None):
         self.env = env
         self.num_envs = env.num_envs
         self.num_actions = env.num_actions
         self.max_episode_length = env.max_episode_length
         self.device = env.device
         self.cfg = env.cfg
+        self.reset_sampler = reset_sampler
 
     @property
     def episode_length_buf(self) -> torch.Tensor:
@@ -152,17 +183,48 @@ class RslRlVecEnv(VecEnv):
         # rsl_rl assigns a new tensor (init_at_random_ep_len); the env keeps its buffer
         self.env.episode_length_buf.copy_(value)
 
+    def observations(self, groups: dict[str, torch.Tensor]) -> TensorDict:
+        """The env's observation ``groups`` as rsl_rl's ``TensorDict`` (batch size ``[N]``);
+        a subclass adds its own groups here."""
+        return TensorDict(groups, batch_size=[self.num_envs])
+
     def get_observations(self) -> TensorDict:
         """The current observation groups as a ``TensorDict`` with batch size ``[N]``."""
-        return TensorDict(self.env.get_observations(), batch_size=[self.num_envs])
+        return self.observations(self.env.get_observations())
+
+    def env_actions(self, actions: torch.Tensor) -> torch.Tensor:
+        """rsl_rl's continuous actions ``(B, A)`` -> the env's (index for ``Discrete``)."""
+        if self.env.is_discrete:
+            return continuous_to_discrete(actions, int(self.env.single_action_space.n))
+        return actions
+
+    def on_step(self, rewards: torch.Tensor, dones: torch.Tensor) -> None:
+        """Hook after every env step, before the finished envs reset (no-op here).
+
+        Args:
+            rewards: ``(N,)`` float32 rewards of the step.
+            dones: ``(N,)`` bool, True where the episode ended with this step.
+        """
+
+    def after_reset(self, groups: dict[str, torch.Tensor], dones: torch.Tensor) -> None:
+        """Hook after the finished envs reset (no-op here).
+
+        Args:
+            groups: The env's observation groups now (new episodes where ``dones``).
+            dones: ``(N,)`` bool, True for the envs that were just reset.
+        """
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """Step and autoreset; returns ``(obs, rewards (N,), dones (N,) long, extras)``."""
-        if self.env.is_discrete:
-            actions = continuous_to_discrete(actions, int(self.env.single_action_space.n))
-        obs, rew, term, trunc, extras = self.env.step(actions)
+        obs, rew, term, trunc, extras = self.env.step(self.env_actions(actions))
         done = term | trunc
+        self.on_step(rew, done)
         if bool(done.any()):
-            obs, _ = self.env.reset(mask=done)
+            if self.reset_sampler is None:
+                obs, _ = self.env.reset(mask=done)
+            else:
+                ids = done.nonzero().squeeze(-1)
+                obs, _ = self.env.reset(ids, **self.reset_sampler(ids))
+        self.after_reset(obs, done)
         extras["time_outs"] = trunc & ~term
-        return TensorDict(obs, batch_size=[self.num_envs]), rew, done.to(torch.long), extras
+        return self.observations(obs), rew, done.to(torch.long), extras
