@@ -50,9 +50,10 @@ from warp_spacebot.training.checkpoint import (
     save_checkpoint,
 )
 
-from warp_spacebot.envs.adapters import RslRlVecEnv, continuous_to_discrete
+from warp_spacebot.envs.adapters import RslRlVecEnv
 from warp_spacebot.envs.base import BatchedEnv, FailureConfig, check_field
 from warp_spacebot.envs.registry import get_task
+from warp_spacebot.envs.rollout import rollout, rsl_rl_policy
 from warp_spacebot.io import atomic_path, write_json, write_text
 from warp_spacebot.training.flows import (
     MorphologyFlow,
@@ -426,24 +427,14 @@ class MorphologyVecEnv(RslRlVecEnv):
 def rollout_returns(
     policy: Callable[[TensorDict], torch.Tensor], env: BatchedEnv, max_steps: int | None = None
 ) -> torch.Tensor:
-    """Return of one deterministic episode per env from the env's current designs, ``(N,)``.
+    """Return of one deterministic episode per env from the env's current designs, ``(N,)``
+    float64 (the per-episode records of :func:`warp_spacebot.envs.rollout.rollout`).
 
     (As :func:`warp_spacebot.training.ppo.evaluate`, but per env rather than averaged.)
     """
-    obs, _ = env.reset()
-    n = env.num_envs
-    alive = torch.ones(n, dtype=torch.bool, device=env.device)
-    ret = torch.zeros(n, dtype=torch.float64, device=env.device)
-    for _ in range(max_steps or env.max_episode_length):
-        a = policy(TensorDict(obs, batch_size=[n]))
-        if env.is_discrete:
-            a = continuous_to_discrete(a, int(env.single_action_space.n))
-        obs, rew, term, trunc, _ = env.step(a)
-        ret += rew * alive
-        alive &= ~(term | trunc)
-        if not bool(alive.any()):
-            break
-    return ret
+    records = rollout(env, rsl_rl_policy(policy, env), max_steps=max_steps or None)
+    return torch.tensor([r.episode_return for r in records], dtype=torch.float64,
+                        device=env.device)
 
 
 def evaluate_designs(

@@ -56,6 +56,7 @@ from warp_spacebot.design import ActuatorLimits, RobotDesign
 from warp_spacebot.envs.adapters import RslRlVecEnv
 from warp_spacebot.envs.base import check_field
 from warp_spacebot.envs.registry import get_task
+from warp_spacebot.envs.rollout import rollout, rsl_rl_policy
 from warp_spacebot.envs.space_robot import (
     SUB_MISSION_KEYS,
     SpaceRobotEnv,
@@ -577,18 +578,10 @@ def evaluate_mission(
         if design is not None:
             for name, value in design.items():
                 row[env.design_names.index(name)] = value
-        obs, _ = env.reset(design=row)
-        alive = torch.ones(n, dtype=torch.bool)
-        ret = torch.zeros(n, dtype=torch.float64)
-        ok = torch.zeros(n, dtype=torch.bool)
-        for _ in range(env.max_episode_length):
-            act = policies[key](TensorDict(obs, batch_size=[n]))
-            obs, rew, term, trunc, extras = env.step(act)
-            ret += rew.double() * alive
-            ok |= extras["events"][:, 0] & alive
-            alive &= ~(term | trunc)
-            if not bool(alive.any()):
-                break
+        policy = rsl_rl_policy(policies[key], env)
+        records = rollout(env, policy, reset_kwargs={"design": row})
+        ret = torch.tensor([r.episode_return for r in records], dtype=torch.float64)
+        ok = torch.tensor([r.success for r in records], dtype=torch.bool)
         out[key] = {"mean_return": float(ret.mean()), "max_return": float(ret.max()),
                     "success_rate": float(ok.double().mean()), "episodes": n}
     return out

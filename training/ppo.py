@@ -35,9 +35,10 @@ from warp_spacebot.training.checkpoint import (
     write_run_config,
 )
 
-from warp_spacebot.envs.adapters import RslRlVecEnv, continuous_to_discrete
+from warp_spacebot.envs.adapters import RslRlVecEnv
 from warp_spacebot.envs.base import BatchedEnv, check_field
 from warp_spacebot.envs.registry import get_task
+from warp_spacebot.envs.rollout import rollout, rsl_rl_policy
 
 __all__ = [
     "PPOConfig",
@@ -341,30 +342,21 @@ def evaluate(
 
     Args:
         policy: TensorDict of observation groups -> ``(N, A)`` actions (e.g. rsl_rl's
-            inference policy); ``Discrete`` envs get :func:`continuous_to_discrete`.
+            inference policy); ``Discrete`` envs get
+            :func:`~warp_spacebot.envs.adapters.continuous_to_discrete`.
         env: The native env (reset here; its designs and failure masks are kept or redrawn
             as its config says).
         max_steps: Roll-out cap [steps]; default the env's episode length.
 
     Returns:
         ``mean_return``, ``mean_length``, ``min_length`` over the N episodes (an episode still
-        running at ``max_steps`` counts with its length so far).
+        running at ``max_steps`` counts with its length so far): float32 sums and means of the
+        per-episode records of :func:`warp_spacebot.envs.rollout.rollout`.
     """
-    obs, _ = env.reset()
-    n = env.num_envs
-    alive = torch.ones(n, dtype=torch.bool, device=env.device)
-    ret = torch.zeros(n, device=env.device)
-    length = torch.zeros(n, device=env.device)
-    for _ in range(max_steps or env.max_episode_length):
-        a = policy(TensorDict(obs, batch_size=[n]))
-        if env.is_discrete:
-            a = continuous_to_discrete(a, int(env.single_action_space.n))
-        obs, rew, term, trunc, _ = env.step(a)
-        ret += rew * alive
-        length += alive
-        alive &= ~(term | trunc)
-        if not bool(alive.any()):
-            break
+    records = rollout(env, rsl_rl_policy(policy, env), max_steps=max_steps or None,
+                      return_dtype=torch.float32)
+    ret = torch.tensor([r.episode_return for r in records], dtype=torch.float32)
+    length = torch.tensor([r.length for r in records], dtype=torch.float32)
     return {
         "mean_return": float(ret.mean()),
         "mean_length": float(length.mean()),

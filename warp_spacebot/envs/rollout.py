@@ -4,7 +4,12 @@ A policy is any callable ``observations dict -> (N, A) actions`` (rsl_rl's infer
 policy, :class:`warp_spacebot.control.Oracle`, a lambda). :func:`rollout` runs rounds of one
 episode per env (every env reset at the start of a round, finished envs ignored until the
 round ends) and returns one :class:`EpisodeRecord` per episode; :func:`summarize` turns them
-into the numbers every report uses.
+into the numbers every report uses. :func:`rsl_rl_policy` adapts a policy of rsl_rl's
+(``TensorDict -> continuous actions``) to any env, ``Discrete`` ones included.
+
+Every evaluation loop of the package is this one: ``training.ppo.evaluate`` (means),
+``training.harl.rollout_returns`` (per-env returns), ``training.orchid_mission.evaluate_mission``
+and ``training.space_train`` (summaries).
 """
 
 from __future__ import annotations
@@ -17,8 +22,11 @@ from typing import Any
 
 import numpy as np
 import torch
+from tensordict import TensorDict
 
-__all__ = ["EpisodeRecord", "rollout", "summarize", "END_CAUSES"]
+from warp_spacebot.envs.adapters import continuous_to_discrete
+
+__all__ = ["EpisodeRecord", "rollout", "rsl_rl_policy", "summarize", "END_CAUSES"]
 
 #: Episode end causes, in the space robot's event order (other envs: success never,
 #: ``terminated`` -> ``"failure"``).
@@ -68,17 +76,42 @@ def _causes(env, term: torch.Tensor, trunc: torch.Tensor, extras: dict) -> list[
     return out
 
 
+def rsl_rl_policy(policy: Callable[[TensorDict], torch.Tensor], env
+                  ) -> Callable[[dict], torch.Tensor]:
+    """``policy`` (rsl_rl's: a ``TensorDict`` of observation groups -> ``(N, A)`` continuous
+    actions) as an ``obs dict -> env actions`` policy for :func:`rollout` on ``env``: the
+    groups wrapped in a ``TensorDict`` of batch size ``[N]``, the actions of a ``Discrete``
+    env mapped by :func:`~warp_spacebot.envs.adapters.continuous_to_discrete` (as
+    :class:`~warp_spacebot.envs.adapters.RslRlVecEnv` does in training)."""
+    n = env.num_envs
+    discrete = int(env.single_action_space.n) if env.is_discrete else None
+
+    def act(obs: dict) -> torch.Tensor:
+        a = policy(TensorDict(obs, batch_size=[n]))
+        return a if discrete is None else continuous_to_discrete(a, discrete)
+
+    return act
+
+
 def rollout(env, policy: Callable[[dict], torch.Tensor], episodes: int | None = None, *,
-            on_step: Callable[[], None] | None = None) -> list[EpisodeRecord]:
+            on_step: Callable[[], None] | None = None, max_steps: int | None = None,
+            reset_kwargs: dict[str, Any] | None = None,
+            return_dtype: torch.dtype = torch.float64) -> list[EpisodeRecord]:
     """Run ``policy`` on ``env`` (a :class:`~warp_spacebot.envs.base.BatchedEnv`) for
     ``episodes`` episodes (default: one per env), under ``torch.inference_mode``.
 
     Args:
         env: The native env (not an adapter); it is reset at the start of every round.
-        policy: ``obs -> (N, A)`` actions.
+        policy: ``obs -> (N, A)`` actions (an rsl_rl policy through :func:`rsl_rl_policy`).
         episodes: Number of episodes (rounds of ``num_envs``; the last round's extra
             episodes are dropped).
         on_step: Called after every env step (progress bars, recorders).
+        max_steps: Steps per round [steps], default the env's episode length; an episode
+            still running then is recorded with its return and length so far, as a
+            ``"time_limit"`` end.
+        reset_kwargs: Keyword arguments of every round's ``env.reset`` (``design=row``).
+        return_dtype: Dtype of the running return sums (float64; ``ppo.evaluate`` keeps its
+            float32 sums, so that its numbers stay what they were).
 
     Returns:
         The records in env order, round after round.
@@ -87,20 +120,23 @@ def rollout(env, policy: Callable[[dict], torch.Tensor], episodes: int | None = 
     episodes = n if episodes is None else int(episodes)
     if episodes < 1:
         raise ValueError(f"episodes={episodes!r} is not allowed: give an int >= 1")
+    steps = env.max_episode_length if max_steps is None else int(max_steps)
+    if steps < 1:
+        raise ValueError(f"max_steps={max_steps!r} is not allowed: give an int >= 1 or None")
     records: list[EpisodeRecord] = []
     target = getattr(env, "target_observation", None)
     with torch.inference_mode():
         for _ in range(math.ceil(episodes / n)):
-            obs, _ = env.reset()
+            obs, _ = env.reset(**(reset_kwargs or {}))
             done = torch.zeros(n, dtype=torch.bool)
-            ret = torch.zeros(n, dtype=torch.float64)
+            ret = torch.zeros(n, dtype=return_dtype)
             length = torch.zeros(n, dtype=torch.long)
             ends: list[str | None] = [None] * n
             dist = np.full(n, np.nan)
-            for _ in range(env.max_episode_length):
+            for _ in range(steps):
                 obs, rew, term, trunc, extras = env.step(policy(obs))
                 live = ~done
-                ret[live] += rew[live].double().cpu()
+                ret[live] += rew[live].to(return_dtype).cpu()
                 length[live] += 1
                 end = live & (term | trunc).cpu()
                 if bool(end.any()):
