@@ -12,7 +12,7 @@ the task's own start distribution) and evaluates the oracle on the same starts. 
 * ``space_learning.png``: PPO's success rate against env steps, one line per task (the
   oracle's rate as the dashed level);
 * ``<task>/``: each task's run folder (resumable: a rerun continues unfinished runs and
-  reuses finished ones).
+  reuses finished ones; ``--oracle-again`` evaluates the oracle anew beside them).
 
 ``--preset quick`` is the issue's budget (about 15 minutes of one core per task); ``tiny`` is
 the suite's smoke run. ``--workers 2`` trains two tasks at a time (local processes or Ray,
@@ -132,6 +132,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=1, help="tasks trained at a time")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true", help="the tiny preset on two tasks (CI)")
+    p.add_argument("--oracle-again", action="store_true",
+                   help="evaluate the oracle anew on every task (after a change to the "
+                        "controller); the trained runs are reused")
     args = p.parse_args(argv)
     preset = "tiny" if args.quick else args.preset
     tasks = _tasks(args.tasks or (["space-robot/inner-bp/grasp", "space-robot/pm/relocate"]
@@ -151,6 +154,13 @@ def main(argv: list[str] | None = None) -> int:
     results = run_jobs(jobs, out_dir=str(out / "jobs"), workers=args.workers,
                        desc="sub-missions")
     reports = [results[j.key] for j in jobs]
+    if args.oracle_again:
+        from tqdm import tqdm
+
+        from warp_spacebot.training.space_train import evaluate_oracle
+
+        for rep in tqdm(reports, desc="oracle", unit="task"):
+            rep["oracle"] = evaluate_oracle(rep["task"], rep["episodes"], rep["seed"] + 1)
     rows = [_row(r) for r in reports]
     write_json(out / "space_learning.json",
                {"preset": preset, "seed": args.seed, "rows": rows,

@@ -117,6 +117,8 @@ def _mission(args) -> int:
     print(f"{args.mission}: mission success {s['mission_success_rate']:.2f} over "
           f"{s['episodes']} robots" + (f", mean time {t:.0f} s" if t is not None else ""))
     for k, v in s["sub_missions"].items():
-        print(f"  {k:<18} success {v['success_rate']:.2f}  mean return {v['avg']:.1f}")
+        ends = ", ".join(f"{c} {f:.2f}" for c, f in v.get("end_causes", {}).items())
+        print(f"  {k:<18} success {v['success_rate']:.2f}  mean return {v['avg']:.1f}  "
+              f"ends: {ends}")
     print(f"wrote {out / 'mission.json'}")
     return 0

@@ -22,6 +22,7 @@ from warp_spacebot.envs.space_robot_task import (
     default_actuator_limits,
     joint_loads,
 )
+from warp_spacebot.torch_reference import quat_to_matrix
 
 SPACE_TASKS = [n for n in names() if n.startswith("space-robot/")]
 
@@ -88,6 +89,31 @@ def test_oracle_solves_a_short_task():
     print(s)
     assert s["success_rate"] >= 0.9
     assert s["end_causes"].get("collision", 0.0) == 0.0
+
+
+def test_oracle_hands_the_grasp_its_approach_attitude():
+    """The first relocation's requirement checks only the axis; the oracle also turns the roll
+    about it onto the grasp's (``task.end_rot``), or the grasp's approach can hit the payload."""
+    env = make("space-robot/pm/relocate", num_envs=6, seed=3, start_radius=(0.5, 0.6),
+               max_episode_steps=400)
+    oracle = Oracle(env)
+    obs, _ = env.reset()
+    end_rot = torch.as_tensor(env.task.end_rot)
+    angles = {}
+    with torch.inference_mode():
+        for _ in range(env.max_episode_length):
+            obs, _, term, trunc, extras = env.step(oracle(obs))
+            ee = env.task_state()["ee_pose"]
+            for i in (extras["events"][:, 0] & ~torch.tensor([k in angles for k in range(6)])
+                      ).nonzero().flatten().tolist():
+                rot = quat_to_matrix(ee[i, 3:] / ee[i, 3:].norm())
+                cos = ((torch.trace(end_rot.T @ rot) - 1.0) / 2.0).clamp(-1.0, 1.0)
+                angles[i] = math.degrees(math.acos(float(cos)))
+            if len(angles) == 6:
+                break
+    print(angles)
+    assert len(angles) == 6  # every robot arrived
+    assert max(angles.values()) < 5.0  # within 5 deg of the grasp's attitude, roll included
 
 
 def _quat_about(axis: int, angle: float) -> torch.Tensor:

@@ -70,6 +70,7 @@ def test_mission_runner_hard_gating():
     for s in scores.values():
         assert s["avg"] <= s["max"] and s["success_rate"] == 0.0
         assert abs(s["avg"]) < 1.0  # zero action: no progress, no effort, no collision
+        assert s["end_causes"] == {"time_limit": 1.0}
     print(report.table())
     # state carried: the grasp env started where the relocate env ended
     reloc, grasp = runner.envs["relocate"], runner.envs["grasp"]

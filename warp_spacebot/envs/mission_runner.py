@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from warp_spacebot.envs.rollout import END_CAUSES, end_causes
 from warp_spacebot.envs.space_robot import SUB_MISSION_KEYS, SpaceRobotConfig, SpaceRobotEnv
 from warp_spacebot.missions.names import mission_key
 
@@ -27,6 +28,8 @@ class MissionReport:
         success: Key -> (episodes,) bool, requirement completed.
         lengths: Key -> (episodes,) steps each robot spent in the sub-mission.
         control_periods: Key -> seconds per step of that sub-mission.
+        end_causes: Key -> (episodes,) how each robot's episode of that sub-mission ended
+            (:data:`~warp_spacebot.envs.rollout.END_CAUSES`).
     """
 
     mission: str
@@ -35,6 +38,7 @@ class MissionReport:
     success: Mapping[str, np.ndarray]
     lengths: Mapping[str, np.ndarray] = field(default_factory=dict)
     control_periods: Mapping[str, float] = field(default_factory=dict)
+    end_causes: Mapping[str, Sequence[str]] = field(default_factory=dict)
 
     @property
     def mission_success(self) -> np.ndarray:
@@ -49,10 +53,19 @@ class MissionReport:
         return sum(np.asarray(self.lengths[k]) * self.control_periods[k]
                    for k in self.sub_missions)
 
-    def scores(self) -> dict[str, dict[str, float]]:
-        """Key -> ``{"avg", "max", "success_rate"}`` over the episodes (table 5.4's Avg./Max.)."""
-        return {k: {"avg": float(np.mean(self.returns[k])), "max": float(np.max(self.returns[k])),
-                    "success_rate": float(np.mean(self.success[k]))} for k in self.sub_missions}
+    def scores(self) -> dict[str, dict[str, Any]]:
+        """Key -> ``{"avg", "max", "success_rate"}`` over the episodes (table 5.4's Avg./Max.),
+        and ``"end_causes"`` ({cause: fraction}) where known."""
+        out: dict[str, dict[str, Any]] = {}
+        for k in self.sub_missions:
+            out[k] = {"avg": float(np.mean(self.returns[k])),
+                      "max": float(np.max(self.returns[k])),
+                      "success_rate": float(np.mean(self.success[k]))}
+            if k in self.end_causes:
+                causes = list(self.end_causes[k])
+                out[k]["end_causes"] = {c: causes.count(c) / len(causes) for c in END_CAUSES
+                                        if c in causes}
+        return out
 
     def summary(self) -> dict[str, Any]:
         """``{"mission", "episodes", "mission_success_rate", "mean_mission_time" (s, over the
@@ -160,7 +173,7 @@ class MissionRunner:
                 sub-mission key of each frame.
         """
         carried = None
-        returns, success, lengths, periods = {}, {}, {}, {}
+        returns, success, lengths, periods, causes = {}, {}, {}, {}, {}
         frames, phases = [], []
         for key, env in self.envs.items():
             obs, _ = env.reset(design=self.design)
@@ -172,6 +185,7 @@ class MissionRunner:
             ret = torch.zeros(n, dtype=torch.float64)
             ok = torch.zeros(n, dtype=torch.bool)
             length = torch.zeros(n, dtype=torch.long)
+            cause = ["time_limit"] * n  # what an episode still running at the cap is
             final = env.state
             if record:
                 frames.append(final[:, :env.nq].clone())
@@ -185,6 +199,10 @@ class MissionRunner:
                 ok[live] |= extras["events"][live, 0]
                 end = live & (term | trunc)
                 final[end] = env.state[end]
+                if bool(end.any()):
+                    step_causes = end_causes(env, term, trunc, extras)
+                    for i in end.nonzero().flatten().tolist():
+                        cause[i] = step_causes[i]
                 done |= term | trunc
                 if record:
                     frames.append(torch.where(done.unsqueeze(1), final[:, :env.nq],
@@ -196,10 +214,12 @@ class MissionRunner:
             carried = final
             returns[key], success[key] = ret.numpy(), ok.numpy()
             lengths[key], periods[key] = length.numpy(), env.cfg.control_period
+            causes[key] = tuple(cause)
         if record:
             self.trajectory = torch.stack(frames).to(torch.float64)
             self.phases = tuple(phases)
-        return MissionReport(self.mission, tuple(self.envs), returns, success, lengths, periods)
+        return MissionReport(self.mission, tuple(self.envs), returns, success, lengths, periods,
+                             causes)
 
 
 #: Episode length of a whole mission's relocation with the payload [steps]: 300 s at 10 Hz

@@ -26,7 +26,7 @@ from tensordict import TensorDict
 
 from warp_spacebot.envs.adapters import continuous_to_discrete
 
-__all__ = ["EpisodeRecord", "rollout", "rsl_rl_policy", "summarize", "END_CAUSES"]
+__all__ = ["EpisodeRecord", "rollout", "rsl_rl_policy", "summarize", "end_causes", "END_CAUSES"]
 
 #: Episode end causes, in the space robot's event order (other envs: success never,
 #: ``terminated`` -> ``"failure"``).
@@ -56,7 +56,10 @@ class EpisodeRecord:
         return asdict(self)
 
 
-def _causes(env, term: torch.Tensor, trunc: torch.Tensor, extras: dict) -> list[str]:
+def end_causes(env, term: torch.Tensor, trunc: torch.Tensor, extras: dict) -> list[str]:
+    """Each env's episode-end cause (one of :data:`END_CAUSES`) after a step that returned
+    ``term``, ``trunc`` (N,) bool and ``extras`` (the space robot's ``"events"`` name the
+    cause; other envs end by time limit or ``"failure"``); meaningful where an episode ended."""
     events = extras.get("events")
     out = []
     for k in range(env.num_envs):
@@ -140,7 +143,7 @@ def rollout(env, policy: Callable[[dict], torch.Tensor], episodes: int | None = 
                 length[live] += 1
                 end = live & (term | trunc).cpu()
                 if bool(end.any()):
-                    causes = _causes(env, term, trunc, extras)
+                    causes = end_causes(env, term, trunc, extras)
                     d = target()[:, :3].norm(dim=1).cpu().numpy() if target else None
                     for k in end.nonzero().squeeze(-1).tolist():
                         ends[k] = causes[k]
