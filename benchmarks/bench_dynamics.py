@@ -78,17 +78,17 @@ DTYPES = ("float32", "float64")
 DT = 0.01
 FORM_FACTOR = "24U"
 DEFAULT_OUT = Path("bench_results") / "dynamics.json"
-TARGET_FORWARD_F32_1024 = 200_000.0   # robot-steps/s, issue 2
-TARGET_BACKWARD_RATIO = 3.0           # backward cost / forward cost, issue 2
+TARGET_FORWARD_F32_1024 = 200_000.0  # robot-steps/s, issue 2
+TARGET_BACKWARD_RATIO = 3.0  # backward cost / forward cost, issue 2
 # Baselines whose cost grows with robots x steps beyond what one run should hold: at most this
 # many robot-steps per measurement (the steps are scaled down, the row records the steps run).
 # newton forward+backward keeps one solver (per-robot mass matrices and Jacobians with gradients)
 # and one State per step; torch autograd keeps every intermediate of every step.
 ROBOT_STEP_BUDGET = {
     ("newton", "forward"): 1_000_000,
-    ("newton", "forward+backward"): 40_000,      # ~30 kB per robot-step: ~1.2 GB
+    ("newton", "forward+backward"): 40_000,  # ~30 kB per robot-step: ~1.2 GB
     ("torch", "forward"): 1_000_000,
-    ("torch", "forward+backward"): 40_000,       # ~25 kB (float32) per robot-step
+    ("torch", "forward+backward"): 40_000,  # ~25 kB (float32) per robot-step
     ("mujoco", "forward"): 1_000_000,
 }
 AGREEMENT_ROBOTS = 8
@@ -186,26 +186,32 @@ class Problem:
         self.q, self.u, self.tau = q, u, tau
 
     def sim(self, dtype: str, algorithm: str = "crba"):
+        """A :class:`SpaceRobotSim` of this problem's robots in ``dtype`` with ``algorithm``."""
         from warp_spacebot.sim import SpaceRobotSim
 
-        return SpaceRobotSim(self.design, num_envs=self.robots, dtype=dtype, dt=DT,
-                             algorithm=algorithm)
+        return SpaceRobotSim(
+            self.design, num_envs=self.robots, dtype=dtype, dt=DT, algorithm=algorithm
+        )
 
 
 # ---------------------------------------------------------------------------- Warp
 @wp.kernel
-def sum_squares(x: wp.array2d(dtype=Any),
-                # outputs
-                loss: wp.array(dtype=Any)):
+def sum_squares(
+    x: wp.array2d(dtype=Any),
+    # outputs
+    loss: wp.array(dtype=Any),
+):
     """loss[0] += sum of x**2 (the scalar loss on the final state)."""
     i, k = wp.tid()
     wp.atomic_add(loss, 0, x[i, k] * x[i, k])
 
 
 @wp.kernel
-def sum_squares_1d(x: wp.array(dtype=Any),
-                   # outputs
-                   loss: wp.array(dtype=Any)):
+def sum_squares_1d(
+    x: wp.array(dtype=Any),
+    # outputs
+    loss: wp.array(dtype=Any),
+):
     """loss[0] += sum of x**2 over a flat array (newton's joint_q / joint_qd)."""
     i = wp.tid()
     wp.atomic_add(loss, 0, x[i] * x[i])
@@ -263,12 +269,17 @@ def warp_cold_compile(dtypes, timeout: float = 1800.0) -> dict:
     """Cold compile of the design module and the generated modules, fresh cache, subprocess."""
     with tempfile.TemporaryDirectory(prefix="spacebot-warp-cache-") as cache:
         t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-c", _COLD_SCRIPT, cache, *dtypes],
-                              capture_output=True, text=True, timeout=timeout)
+        proc = subprocess.run(
+            [sys.executable, "-c", _COLD_SCRIPT, cache, *dtypes],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+        )
         wall = time.perf_counter() - t0
     if proc.returncode != 0:
-        raise RuntimeError(f"cold-compile subprocess failed ({proc.returncode}):\n"
-                           f"{proc.stderr[-2000:]}")
+        raise RuntimeError(
+            f"cold-compile subprocess failed ({proc.returncode}):\n{proc.stderr[-2000:]}"
+        )
     line = [ln for ln in proc.stdout.splitlines() if ln.startswith("COLD_COMPILE_JSON ")][-1]
     data = json.loads(line.split(" ", 1)[1])
     data["subprocess_wall_s"] = wall
@@ -281,7 +292,6 @@ def bench_warp(problem: Problem, dtype: str, steps: int, algorithm: str = "crba"
     ``algorithm`` is the forward dynamics of the generated step (CRBA + Cholesky, the default,
     or ABA); non-default algorithms get their name in the row's ``path``, e.g. ``simulate-aba``.
     """
-
     sim = problem.sim(dtype, algorithm)
     tag = "" if algorithm == "crba" else f"-{algorithm}"
     n, S = problem.robots, {"float32": wp.float32, "float64": wp.float64}[dtype]
@@ -291,7 +301,7 @@ def bench_warp(problem: Problem, dtype: str, steps: int, algorithm: str = "crba"
     q0 = wp.array(problem.q, dtype=S)
     u0 = wp.array(problem.u, dtype=S)
     tau = wp.array(problem.tau, dtype=S)
-    props = sim.body_arrays()[:4]     # mass, com, inertia, joint_offset: the kernel's inputs
+    props = sim.body_arrays()[:4]  # mass, com, inertia, joint_offset: the kernel's inputs
 
     # Warm-up (module already loaded; first-launch bookkeeping, allocator).
     sim.simulate(q0, u0, [tau, tau])
@@ -301,10 +311,20 @@ def bench_warp(problem: Problem, dtype: str, steps: int, algorithm: str = "crba"
     # shared machine preempting a few steps) gives robot_steps_per_s_median_step.
     def row(path: str, step_fn, reset_fn, **extra) -> dict:
         total, median = _measure_steps(step_fn, reset_fn, steps, reps)
-        return dict(engine="warp", mode="forward", path=path + tag, algorithm=algorithm,
-                    dtype=dtype, robots=n,
-                    steps=steps, seconds=total, robot_steps_per_s=_rate(n, steps, total),
-                    median_step_s=median, robot_steps_per_s_median_step=n / median, **extra)
+        return dict(
+            engine="warp",
+            mode="forward",
+            path=path + tag,
+            algorithm=algorithm,
+            dtype=dtype,
+            robots=n,
+            steps=steps,
+            seconds=total,
+            robot_steps_per_s=_rate(n, steps, total),
+            median_step_s=median,
+            robot_steps_per_s_median_step=n / median,
+            **extra,
+        )
 
     # Raw kernel, preallocated ping-pong buffers.
     kernel = sim.kernels.rk4_step_kernel
@@ -313,8 +333,13 @@ def bench_warp(problem: Problem, dtype: str, steps: int, algorithm: str = "crba"
 
     def kernel_step():
         (qa, ua), (qb, ub) = buf["a"], buf["b"]
-        wp.launch(kernel, dim=n, inputs=[qa, ua, tau, *props, sim.dt], outputs=[qb, ub, flags],
-                  device="cpu")
+        wp.launch(
+            kernel,
+            dim=n,
+            inputs=[qa, ua, tau, *props, sim.dt],
+            outputs=[qb, ub, flags],
+            device="cpu",
+        )
         buf["a"], buf["b"] = buf["b"], buf["a"]
 
     def kernel_reset():
@@ -334,14 +359,14 @@ def bench_warp(problem: Problem, dtype: str, steps: int, algorithm: str = "crba"
         state["q"], state["u"] = q0, u0
 
     r = row("simulate", simulate_step, simulate_reset)
-    r["finite"] = bool(np.isfinite(state["q"].numpy()).all()
-                       and np.isfinite(state["u"].numpy()).all())
+    r["finite"] = bool(
+        np.isfinite(state["q"].numpy()).all() and np.isfinite(state["u"].numpy()).all()
+    )
     rows.append(r)
 
     # SpaceRobotSim.step through the torch API.
     tau_t = wp.to_torch(tau)
-    rows.append(row("step", lambda: sim.step(tau_t),
-                    lambda: sim.set_state(problem.q, problem.u)))
+    rows.append(row("step", lambda: sim.step(tau_t), lambda: sim.set_state(problem.q, problem.u)))
 
     # Taped forward + backward: d loss(final state) / d (q0, u0, tau, design).
     best = None
@@ -363,20 +388,34 @@ def bench_warp(problem: Problem, dtype: str, steps: int, algorithm: str = "crba"
         tape.backward(loss=loss)
         wp.synchronize_device("cpu")
         t2 = time.perf_counter()
-        grads = {k: float(np.linalg.norm(a.grad.numpy())) for k, a in
-                 (("q0", qg), ("u0", ug), ("tau", tg), ("design", dg))}
+        grads = {
+            k: float(np.linalg.norm(a.grad.numpy()))
+            for k, a in (("q0", qg), ("u0", ug), ("tau", tg), ("design", dg))
+        }
         if best is None or (t2 - t0) < best[0] + best[1]:
             best = (t1 - t0, t2 - t1, grads)
         tape.reset()
         del tape, states
         gc.collect()
     tf, tb, grads = best
-    rows.append(dict(engine="warp", mode="forward+backward", path="tape" + tag,
-                     algorithm=algorithm, dtype=dtype, robots=n,
-                     steps=steps, seconds=tf + tb, robot_steps_per_s=_rate(n, steps, tf + tb),
-                     forward_s=tf, backward_s=tb, backward_forward_ratio=tb / tf,
-                     grad_norms=grads,
-                     grads_finite=all(math.isfinite(g) for g in grads.values())))
+    rows.append(
+        dict(
+            engine="warp",
+            mode="forward+backward",
+            path="tape" + tag,
+            algorithm=algorithm,
+            dtype=dtype,
+            robots=n,
+            steps=steps,
+            seconds=tf + tb,
+            robot_steps_per_s=_rate(n, steps, tf + tb),
+            forward_s=tf,
+            backward_s=tb,
+            backward_forward_ratio=tb / tf,
+            grad_norms=grads,
+            grads_finite=all(math.isfinite(g) for g in grads.values()),
+        )
+    )
     return rows
 
 
@@ -388,8 +427,9 @@ def bench_torch(problem: Problem, dtype: str, steps: int, mode: str) -> dict:
 
     sim = problem.sim("float64")
     tdt = {"float32": torch.float32, "float64": torch.float64}[dtype]
-    props = {k: (v.to(tdt) if v.is_floating_point() else v)
-             for k, v in sim.body_properties().items()}
+    props = {
+        k: (v.to(tdt) if v.is_floating_point() else v) for k, v in sim.body_properties().items()
+    }
     n = problem.robots
     q0 = torch.tensor(problem.q, dtype=tdt)
     u0 = torch.tensor(problem.u, dtype=tdt)
@@ -408,13 +448,23 @@ def bench_torch(problem: Problem, dtype: str, steps: int, mode: str) -> dict:
 
             ref.step(q0, u0, tau)
             t = best_time(run, reps)
-            return dict(engine="torch", mode=mode, path="reference", dtype=dtype, robots=n,
-                        steps=run_steps, seconds=t, robot_steps_per_s=_rate(n, run_steps, t))
+            return dict(
+                engine="torch",
+                mode=mode,
+                path="reference",
+                dtype=dtype,
+                robots=n,
+                steps=run_steps,
+                seconds=t,
+                robot_steps_per_s=_rate(n, run_steps, t),
+            )
 
         best = None
         for _ in range(_backward_repeats(reps)):
-            leaf = {k: (v.clone().requires_grad_(True) if v.is_floating_point() else v)
-                    for k, v in props.items()}
+            leaf = {
+                k: (v.clone().requires_grad_(True) if v.is_floating_point() else v)
+                for k, v in props.items()
+            }
             ref = TorchReference(leaf, dt=DT)
             qg, ug, tg = (x.clone().requires_grad_(True) for x in (q0, u0, tau))
             t0 = time.perf_counter()
@@ -430,9 +480,19 @@ def bench_torch(problem: Problem, dtype: str, steps: int, mode: str) -> dict:
             del loss, q, u
             gc.collect()
         tf, tb = best
-        return dict(engine="torch", mode=mode, path="autograd", dtype=dtype, robots=n,
-                    steps=run_steps, seconds=tf + tb, robot_steps_per_s=_rate(n, run_steps, tf + tb),
-                    forward_s=tf, backward_s=tb, backward_forward_ratio=tb / tf)
+        return dict(
+            engine="torch",
+            mode=mode,
+            path="autograd",
+            dtype=dtype,
+            robots=n,
+            steps=run_steps,
+            seconds=tf + tb,
+            robot_steps_per_s=_rate(n, run_steps, tf + tb),
+            forward_s=tf,
+            backward_s=tb,
+            backward_forward_ratio=tb / tf,
+        )
 
 
 # ---------------------------------------------------------------------------- newton
@@ -504,8 +564,16 @@ def bench_newton(problem: Problem, steps: int, mode: str) -> dict:
             wp.synchronize_device("cpu")
 
         t = best_time(run, reps)
-        return dict(engine="newton", mode=mode, path="featherstone", dtype="float32", robots=n,
-                    steps=run_steps, seconds=t, robot_steps_per_s=_rate(n, run_steps, t))
+        return dict(
+            engine="newton",
+            mode=mode,
+            path="featherstone",
+            dtype="float32",
+            robots=n,
+            steps=run_steps,
+            seconds=t,
+            robot_steps_per_s=_rate(n, run_steps, t),
+        )
 
     model, jq, jqd, jf = _newton_setup(problem, True)
     ctrl = model.control()
@@ -513,8 +581,9 @@ def bench_newton(problem: Problem, steps: int, mode: str) -> dict:
     best = None
     for _ in range(_backward_repeats(reps)):
         t0 = time.perf_counter()
-        solvers = [newton.solvers.SolverFeatherstone(model, angular_damping=0.0)
-                   for _ in range(run_steps)]
+        solvers = [
+            newton.solvers.SolverFeatherstone(model, angular_damping=0.0) for _ in range(run_steps)
+        ]
         states = [_newton_state(model, jq, jqd, requires_grad=True)]
         states += [model.state(requires_grad=True) for _ in range(run_steps)]
         loss = wp.zeros(1, dtype=wp.float32, requires_grad=True)
@@ -539,10 +608,21 @@ def bench_newton(problem: Problem, steps: int, mode: str) -> dict:
         del tape, states, solvers
         gc.collect()
     tf, tb, ts, gnorm = best
-    return dict(engine="newton", mode=mode, path="featherstone", dtype="float32", robots=n,
-                steps=run_steps, seconds=tf + tb, robot_steps_per_s=_rate(n, run_steps, tf + tb),
-                forward_s=tf, backward_s=tb, backward_forward_ratio=tb / tf,
-                solver_setup_s=ts, grad_norm_qd0=gnorm)
+    return dict(
+        engine="newton",
+        mode=mode,
+        path="featherstone",
+        dtype="float32",
+        robots=n,
+        steps=run_steps,
+        seconds=tf + tb,
+        robot_steps_per_s=_rate(n, run_steps, tf + tb),
+        forward_s=tf,
+        backward_s=tb,
+        backward_forward_ratio=tb / tf,
+        solver_setup_s=ts,
+        grad_norm_qd0=gnorm,
+    )
 
 
 # ---------------------------------------------------------------------------- MuJoCo
@@ -562,24 +642,30 @@ def mjcf_from_body_properties(props: dict, env: int = 0, dt: float = DT) -> str:
     mass, com, inertia = props["mass"][env], props["com"][env], props["inertia"][env]
     offsets, axes = props["joint_offset"][env], props["joint_axis"]
     nm = len(axes)
-    lines = ['<mujoco model="spacebot">',
-             f'  <option timestep="{dt!r}" integrator="RK4" gravity="0 0 0">',
-             '    <flag contact="disable" constraint="disable"/>',
-             '  </option>',
-             '  <compiler angle="radian" balanceinertia="false" boundmass="0" boundinertia="0"/>',
-             '  <worldbody>',
-             '    <body name="base" pos="0 0 0">',
-             '      <freejoint name="base"/>',
-             f'      <inertial pos="{vec(com[0])}" mass="{float(mass[0])!r}" '
-             f'diaginertia="{vec(inertia[0])}"/>']
+    lines = [
+        '<mujoco model="spacebot">',
+        f'  <option timestep="{dt!r}" integrator="RK4" gravity="0 0 0">',
+        '    <flag contact="disable" constraint="disable"/>',
+        "  </option>",
+        '  <compiler angle="radian" balanceinertia="false" boundmass="0" boundinertia="0"/>',
+        "  <worldbody>",
+        '    <body name="base" pos="0 0 0">',
+        '      <freejoint name="base"/>',
+        f'      <inertial pos="{vec(com[0])}" mass="{float(mass[0])!r}" '
+        f'diaginertia="{vec(inertia[0])}"/>',
+    ]
     indent = "      "
     for j in range(1, nm + 1):
         lines.append(f'{indent}<body name="link{j}" pos="{vec(offsets[j - 1])}">')
         indent += "  "
-        lines.append(f'{indent}<joint name="j{j}" type="hinge" axis="{axis_str[int(axes[j - 1])]}" '
-                     'damping="0" armature="0" frictionloss="0"/>')
-        lines.append(f'{indent}<inertial pos="{vec(com[j])}" mass="{float(mass[j])!r}" '
-                     f'diaginertia="{vec(inertia[j])}"/>')
+        lines.append(
+            f'{indent}<joint name="j{j}" type="hinge" axis="{axis_str[int(axes[j - 1])]}" '
+            'damping="0" armature="0" frictionloss="0"/>'
+        )
+        lines.append(
+            f'{indent}<inertial pos="{vec(com[j])}" mass="{float(mass[j])!r}" '
+            f'diaginertia="{vec(inertia[j])}"/>'
+        )
     for _ in range(nm):
         indent = indent[:-2]
         lines.append(f"{indent}</body>")
@@ -602,23 +688,23 @@ def _mujoco_setup(problem: Problem):
         data.qpos[:] = _to_mujoco_qpos(problem.q[i])
         data.qvel[:] = problem.u[i]
         mujoco.mj_getState(model, data, init[i], spec)
-    ctrl = problem.tau[:, None, :].copy()            # (robots, 1, nv), tiled over the steps
+    ctrl = problem.tau[:, None, :].copy()  # (robots, 1, nv), tiled over the steps
     return model, data, init, ctrl
 
 
 def _to_mujoco_qpos(q: np.ndarray) -> np.ndarray:
     out = q.copy()
-    out[3:7] = q[[6, 3, 4, 5]]                        # xyzw -> wxyz
+    out[3:7] = q[[6, 3, 4, 5]]  # xyzw -> wxyz
     return out
 
 
 def _from_mujoco_state(model, state_row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(q, u) in our layout from one mjSTATE_FULLPHYSICS row (time, qpos, qvel, ...)."""
     nq, nv = model.nq, model.nv
-    qpos = state_row[1:1 + nq]
-    qvel = state_row[1 + nq:1 + nq + nv]
+    qpos = state_row[1 : 1 + nq]
+    qvel = state_row[1 + nq : 1 + nq + nv]
     q = qpos.copy()
-    q[3:7] = qpos[[4, 5, 6, 3]]                       # wxyz -> xyzw
+    q[3:7] = qpos[[4, 5, 6, 3]]  # wxyz -> xyzw
     return q, qvel.copy()
 
 
@@ -637,8 +723,16 @@ def bench_mujoco(problem: Problem, steps: int) -> dict:
 
     run()
     t = best_time(run, _repeats(n, run_steps, cheap=True))
-    return dict(engine="mujoco", mode="forward", path="rollout", dtype="float64",
-                robots=n, steps=run_steps, seconds=t, robot_steps_per_s=_rate(n, run_steps, t))
+    return dict(
+        engine="mujoco",
+        mode="forward",
+        path="rollout",
+        dtype="float64",
+        robots=n,
+        steps=run_steps,
+        seconds=t,
+        robot_steps_per_s=_rate(n, run_steps, t),
+    )
 
 
 # ---------------------------------------------------------------------------- agreement
@@ -654,8 +748,9 @@ def agreement(steps: int, seed: int, engines: set[str]) -> dict:
     sim = problem.sim("float64")
     S = wp.float64
     tau = wp.array(problem.tau, dtype=S)
-    qT, uT = sim.simulate(wp.array(problem.q, dtype=S), wp.array(problem.u, dtype=S),
-                          [tau] * steps)[-1]
+    qT, uT = sim.simulate(
+        wp.array(problem.q, dtype=S), wp.array(problem.u, dtype=S), [tau] * steps
+    )[-1]
     q_ref, u_ref = qT.numpy(), uT.numpy()
     scale_u = float(np.abs(u_ref).max())
 
@@ -663,16 +758,24 @@ def agreement(steps: int, seed: int, engines: set[str]) -> dict:
         q = np.array(q, dtype=np.float64)
         sign = np.sign(np.sum(q[:, 3:7] * q_ref[:, 3:7], axis=1, keepdims=True))
         q[:, 3:7] *= np.where(sign == 0, 1.0, sign)
-        return {"max_abs_dq": float(np.abs(q - q_ref).max()),
-                "max_rel_du": float(np.abs(np.asarray(u) - u_ref).max() / scale_u)}
+        return {
+            "max_abs_dq": float(np.abs(q - q_ref).max()),
+            "max_rel_du": float(np.abs(np.asarray(u) - u_ref).max() / scale_u),
+        }
 
-    out: dict[str, Any] = {"robots": AGREEMENT_ROBOTS, "steps": steps,
-                           "reference": "warp float64 simulate",
-                           "max_abs_u_reference": scale_u}
+    out: dict[str, Any] = {
+        "robots": AGREEMENT_ROBOTS,
+        "steps": steps,
+        "reference": "warp float64 simulate",
+        "max_abs_u_reference": scale_u,
+    }
     sim32 = problem.sim("float32")
     S32 = wp.float32
-    q32, u32 = sim32.simulate(wp.array(problem.q, dtype=S32), wp.array(problem.u, dtype=S32),
-                              [wp.array(problem.tau, dtype=S32)] * steps)[-1]
+    q32, u32 = sim32.simulate(
+        wp.array(problem.q, dtype=S32),
+        wp.array(problem.u, dtype=S32),
+        [wp.array(problem.tau, dtype=S32)] * steps,
+    )[-1]
     out["warp float32"] = errors(q32.numpy(), u32.numpy())
     if "torch" in engines:
         from warp_spacebot.torch_reference import TorchReference
@@ -690,9 +793,14 @@ def agreement(steps: int, seed: int, engines: set[str]) -> dict:
             from mujoco import rollout
 
             model, data, init, ctrl = _mujoco_setup(problem)
-            st, _ = rollout.rollout(model, data, init, ctrl,
-                                    control_spec=mujoco.mjtState.mjSTATE_QFRC_APPLIED,
-                                    nstep=steps)
+            st, _ = rollout.rollout(
+                model,
+                data,
+                init,
+                ctrl,
+                control_spec=mujoco.mjtState.mjSTATE_QFRC_APPLIED,
+                nstep=steps,
+            )
             qs, us = zip(*(_from_mujoco_state(model, st[i, -1]) for i in range(problem.robots)))
             out["mujoco RK4 float64"] = errors(np.stack(qs), np.stack(us))
     if "newton" in engines:
@@ -712,18 +820,23 @@ def agreement(steps: int, seed: int, engines: set[str]) -> dict:
         qn = a.joint_q.numpy().reshape(problem.robots, nq).astype(np.float64)
         un = a.joint_qd.numpy().reshape(problem.robots, nv).astype(np.float64)
         R = quat_to_matrix(torch.tensor(qn[:, 3:7])).numpy()
-        un[:, 3:6] = np.einsum("nji,nj->ni", R, un[:, 3:6])   # world -> base-frame angular
+        un[:, 3:6] = np.einsum("nji,nj->ni", R, un[:, 3:6])  # world -> base-frame angular
         out["newton featherstone float32"] = errors(qn, un)
-        out["newton_note"] = ("semi-implicit Euler with the base torque held in world axes "
-                              "(ours: RK4, base frame): differences of O(dt) are expected")
+        out["newton_note"] = (
+            "semi-implicit Euler with the base torque held in world axes "
+            "(ours: RK4, base frame): differences of O(dt) are expected"
+        )
     return out
 
 
 # ---------------------------------------------------------------------------- report
 def _add_ratios(rows: list[dict]) -> None:
-    base = {r["robots"]: r["robot_steps_per_s"] for r in rows
-            if (r["engine"], r["mode"], r["path"], r["dtype"])
-            == ("warp", "forward", "simulate", "float32")}
+    base = {
+        r["robots"]: r["robot_steps_per_s"]
+        for r in rows
+        if (r["engine"], r["mode"], r["path"], r["dtype"])
+        == ("warp", "forward", "simulate", "float32")
+    }
     for r in rows:
         b = base.get(r["robots"])
         r["ratio_to_warp_f32_forward"] = r["robot_steps_per_s"] / b if b else None
@@ -742,9 +855,15 @@ def _profile(rows: list[dict]) -> dict:
     for r1 in rows:
         if r1["engine"] != "warp" or r1["robots"] != 1:
             continue
-        key = f'{r1["path"]} {r1["dtype"]}'
-        same = sorted((r for r in rows if r["engine"] == "warp" and r["path"] == r1["path"]
-                       and r["dtype"] == r1["dtype"]), key=lambda r: r["robots"])
+        key = f"{r1['path']} {r1['dtype']}"
+        same = sorted(
+            (
+                r
+                for r in rows
+                if r["engine"] == "warp" and r["path"] == r1["path"] and r["dtype"] == r1["dtype"]
+            ),
+            key=lambda r: r["robots"],
+        )
         entry = {"per_step_us_at_1_robot": 1e6 * per_step(r1)}
         if len(same) >= 2 and same[-1]["robots"] > same[-2]["robots"]:
             a, b = same[-2], same[-1]
@@ -757,26 +876,43 @@ def _profile(rows: list[dict]) -> dict:
 
 def _targets(rows: list[dict]) -> dict:
     out = {}
-    fwd = [r for r in rows if (r["engine"], r["mode"], r["path"], r["dtype"], r["robots"])
-           == ("warp", "forward", "simulate", "float32", 1024)]
+    fwd = [
+        r
+        for r in rows
+        if (r["engine"], r["mode"], r["path"], r["dtype"], r["robots"])
+        == ("warp", "forward", "simulate", "float32", 1024)
+    ]
     if fwd:
         v = fwd[0]["robot_steps_per_s"]
         out["forward_float32_1024_robot_steps_per_s"] = {
-            "target": TARGET_FORWARD_F32_1024, "measured": v,
+            "target": TARGET_FORWARD_F32_1024,
+            "measured": v,
             "measured_median_step": fwd[0].get("robot_steps_per_s_median_step"),
-            "met": v >= TARGET_FORWARD_F32_1024}
+            "met": v >= TARGET_FORWARD_F32_1024,
+        }
     for dtype in DTYPES:
-        bw = [r for r in rows if r["engine"] == "warp" and r["mode"] == "forward+backward"
-              and r["dtype"] == dtype]
+        bw = [
+            r
+            for r in rows
+            if r["engine"] == "warp" and r["mode"] == "forward+backward" and r["dtype"] == dtype
+        ]
         if bw:
             big = max(bw, key=lambda r: r["robots"])
-            fw = [r for r in rows if (r["engine"], r["path"], r["dtype"], r["robots"])
-                  == ("warp", "simulate", dtype, big["robots"])]
-            entry = {"target": TARGET_BACKWARD_RATIO, "robots": big["robots"],
-                     "backward_over_taped_forward": big["backward_forward_ratio"]}
+            fw = [
+                r
+                for r in rows
+                if (r["engine"], r["path"], r["dtype"], r["robots"])
+                == ("warp", "simulate", dtype, big["robots"])
+            ]
+            entry = {
+                "target": TARGET_BACKWARD_RATIO,
+                "robots": big["robots"],
+                "backward_over_taped_forward": big["backward_forward_ratio"],
+            }
             if fw:
-                entry["backward_over_forward_simulate"] = big["backward_s"] / fw[0]["seconds"] \
-                    * fw[0]["steps"] / big["steps"]
+                entry["backward_over_forward_simulate"] = (
+                    big["backward_s"] / fw[0]["seconds"] * fw[0]["steps"] / big["steps"]
+                )
             entry["met"] = entry["backward_over_taped_forward"] <= TARGET_BACKWARD_RATIO
             out[f"backward_ratio_{dtype}"] = entry
     return out
@@ -789,12 +925,24 @@ def print_report(result: dict) -> None:
 
     console = Console(width=None if sys.stdout.isatty() else 150)
     table = Table(title=f"Dynamics: {result['config']['robot']}, RK4 dt={DT}, one core")
-    for col in ("engine", "mode", "path", "dtype", "robots", "steps", "robot-steps/s",
-                "(median step)", "bwd/fwd", "x warp f32 fwd"):
+    for col in (
+        "engine",
+        "mode",
+        "path",
+        "dtype",
+        "robots",
+        "steps",
+        "robot-steps/s",
+        "(median step)",
+        "bwd/fwd",
+        "x warp f32 fwd",
+    ):
         table.add_column(col, justify="right" if col not in ("engine", "mode", "path") else "left")
     order = {"warp": 0, "torch": 1, "newton": 2, "mujoco": 3}
-    rows = sorted(result["results"], key=lambda r: (r["robots"], order.get(r["engine"], 9),
-                                                    r["mode"], r["dtype"], r["path"]))
+    rows = sorted(
+        result["results"],
+        key=lambda r: (r["robots"], order.get(r["engine"], 9), r["mode"], r["dtype"], r["path"]),
+    )
     last = None
     for r in rows:
         if last is not None and r["robots"] != last:
@@ -802,12 +950,20 @@ def print_report(result: dict) -> None:
         last = r["robots"]
         ratio = r.get("ratio_to_warp_f32_forward")
         bf = r.get("backward_forward_ratio")
-        table.add_row(r["engine"], r["mode"], r["path"], r["dtype"], str(r["robots"]),
-                      str(r["steps"]), f"{r['robot_steps_per_s']:,.0f}",
-                      f"{r['robot_steps_per_s_median_step']:,.0f}"
-                      if "robot_steps_per_s_median_step" in r else "",
-                      "" if bf is None else f"{bf:.2f}",
-                      "" if ratio is None else f"{ratio:.3g}")
+        table.add_row(
+            r["engine"],
+            r["mode"],
+            r["path"],
+            r["dtype"],
+            str(r["robots"]),
+            str(r["steps"]),
+            f"{r['robot_steps_per_s']:,.0f}",
+            f"{r['robot_steps_per_s_median_step']:,.0f}"
+            if "robot_steps_per_s_median_step" in r
+            else "",
+            "" if bf is None else f"{bf:.2f}",
+            "" if ratio is None else f"{ratio:.3g}",
+        )
     console.print(table)
 
     comp = Table(title="Kernel compile / load")
@@ -815,8 +971,9 @@ def print_report(result: dict) -> None:
         comp.add_column(col)
     for dtype, d in result["compile"]["warp"].items():
         comp.add_row(f"warp articulation nm=5 {dtype}: codegen", f"{d['codegen_s']:.3f}", "")
-        comp.add_row(f"warp articulation nm=5 {dtype}: load", f"{d['load_s']:.3f}",
-                     d["load_status"])
+        comp.add_row(
+            f"warp articulation nm=5 {dtype}: load", f"{d['load_s']:.3f}", d["load_status"]
+        )
     cold = result["compile"].get("warp_cold")
     if isinstance(cold, dict) and "error" not in cold and "skipped" not in cold:
         for k, v in cold.items():
@@ -838,20 +995,41 @@ def print_report(result: dict) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """Command-line options of the dynamics benchmark."""
     p = argparse.ArgumentParser(prog="bench_dynamics", description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true",
-                   help=f"smoke test: {QUICK_SIZES} robots x {QUICK_STEPS} steps, no cold compile")
-    p.add_argument("--out", default=None,
-                   help=f"JSON file, or a directory for dynamics.json (default {DEFAULT_OUT})")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"smoke test: {QUICK_SIZES} robots x {QUICK_STEPS} steps, no cold compile",
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        help=f"JSON file, or a directory for dynamics.json (default {DEFAULT_OUT})",
+    )
     p.add_argument("--robots", type=int, nargs="+", default=None, help=f"sizes (default {SIZES})")
     p.add_argument("--steps", type=int, default=None, help=f"steps per rollout (default {STEPS})")
     p.add_argument("--dtypes", nargs="+", choices=DTYPES, default=list(DTYPES))
-    p.add_argument("--algorithms", nargs="+", choices=["crba", "aba"], default=None,
-                   help="forward-dynamics algorithms of the Warp step to time "
-                        "(default: crba and aba; --quick: crba)")
-    p.add_argument("--baselines", nargs="*", default=["torch", "newton", "mujoco"],
-                   choices=["torch", "newton", "mujoco"], help="reference engines to run")
-    p.add_argument("--cold-compile", dest="cold_compile", action="store_true", default=None,
-                   help="measure a cold compile in a subprocess (default: on unless --quick)")
+    p.add_argument(
+        "--algorithms",
+        nargs="+",
+        choices=["crba", "aba"],
+        default=None,
+        help="forward-dynamics algorithms of the Warp step to time "
+        "(default: crba and aba; --quick: crba)",
+    )
+    p.add_argument(
+        "--baselines",
+        nargs="*",
+        default=["torch", "newton", "mujoco"],
+        choices=["torch", "newton", "mujoco"],
+        help="reference engines to run",
+    )
+    p.add_argument(
+        "--cold-compile",
+        dest="cold_compile",
+        action="store_true",
+        default=None,
+        help="measure a cold compile in a subprocess (default: on unless --quick)",
+    )
     p.add_argument("--no-cold-compile", dest="cold_compile", action="store_false")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-table", action="store_true", help="do not print the rich table")
@@ -881,18 +1059,26 @@ def run(args: argparse.Namespace) -> dict:
     ]
     errors: list[str] = []
     if wp.config.verify_autograd_array_access:
-        notes.append("wp.config.verify_autograd_array_access is on: Warp rebuilds every module "
-                     "and checks every taped launch, so these timings are NOT representative.")
+        notes.append(
+            "wp.config.verify_autograd_array_access is on: Warp rebuilds every module "
+            "and checks every taped launch, so these timings are NOT representative."
+        )
 
-    versions = {"python": platform.python_version(), "warp": wp.config.version,
-                "torch": torch.__version__, "numpy": np.__version__}
+    versions = {
+        "python": platform.python_version(),
+        "warp": wp.config.version,
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+    }
     with contextlib.suppress(Exception):
         import newton
+
         versions["newton"] = newton.__version__
     mujoco_skip = None
     if "mujoco" in engines:
         try:
             import mujoco
+
             versions["mujoco"] = mujoco.__version__
         except ImportError as exc:
             mujoco_skip = f"mujoco not installed (optional extra 'bench'): {exc}"
@@ -900,15 +1086,29 @@ def run(args: argparse.Namespace) -> dict:
             engines.discard("mujoco")
 
     result: dict[str, Any] = {
-        "benchmark": "dynamics", "schema": 1,
-        "config": {"robot": f"{FORM_FACTOR} base + Ta-DAH 5-joint arm", "form_factor": FORM_FACTOR,
-                   "nm": 5, "dt": DT, "robots": list(sizes), "steps": steps,
-                   "dtypes": list(args.dtypes), "algorithms": list(args.algorithms),
-                   "baselines": sorted(set(args.baselines)),
-                   "quick": bool(args.quick), "seed": args.seed,
-                   "robot_step_budget": {f"{e} {m}": v for (e, m), v in ROBOT_STEP_BUDGET.items()}},
-        "machine": {"platform": platform.platform(), "processor": platform.processor(),
-                    "cpu_count": os.cpu_count(), "versions": versions, "threads": 1},
+        "benchmark": "dynamics",
+        "schema": 1,
+        "config": {
+            "robot": f"{FORM_FACTOR} base + Ta-DAH 5-joint arm",
+            "form_factor": FORM_FACTOR,
+            "nm": 5,
+            "dt": DT,
+            "robots": list(sizes),
+            "steps": steps,
+            "dtypes": list(args.dtypes),
+            "algorithms": list(args.algorithms),
+            "baselines": sorted(set(args.baselines)),
+            "quick": bool(args.quick),
+            "seed": args.seed,
+            "robot_step_budget": {f"{e} {m}": v for (e, m), v in ROBOT_STEP_BUDGET.items()},
+        },
+        "machine": {
+            "platform": platform.platform(),
+            "processor": platform.processor(),
+            "cpu_count": os.cpu_count(),
+            "versions": versions,
+            "threads": 1,
+        },
         "compile": {"warp": {}},
         "results": [],
         "notes": notes,
@@ -947,8 +1147,10 @@ def run(args: argparse.Namespace) -> dict:
         out = out if isinstance(out, list) else [out]
         rows.extend(out)
         for r in out:
-            _log(f"  {label}: {r['mode']} {r['path']} {r['dtype']} {r['robots']}x{r['steps']}: "
-                 f"{r['robot_steps_per_s']:,.0f} robot-steps/s")
+            _log(
+                f"  {label}: {r['mode']} {r['path']} {r['dtype']} {r['robots']}x{r['steps']}: "
+                f"{r['robot_steps_per_s']:,.0f} robot-steps/s"
+            )
         _log(f"  ({label} took {time.perf_counter() - t0:.1f} s)")
         gc.collect()
 
@@ -956,34 +1158,42 @@ def run(args: argparse.Namespace) -> dict:
         problem = Problem(n, args.seed)
         for dtype in args.dtypes:
             for alg in args.algorithms:
-                attempt(f"warp {alg} {dtype} n={n}",
-                        lambda: bench_warp(problem, dtype, steps, alg))
+                attempt(f"warp {alg} {dtype} n={n}", lambda: bench_warp(problem, dtype, steps, alg))  # noqa: B023
         if "torch" in engines:
             for dtype in args.dtypes:
                 for mode in ("forward", "forward+backward"):
-                    attempt(f"torch {dtype} {mode} n={n}",
-                            lambda: bench_torch(problem, dtype, steps, mode))
+                    attempt(
+                        f"torch {dtype} {mode} n={n}",
+                        lambda: bench_torch(problem, dtype, steps, mode),  # noqa: B023
+                    )
         if "newton" in engines:
             for mode in ("forward", "forward+backward"):
-                attempt(f"newton {mode} n={n}", lambda: bench_newton(problem, steps, mode))
+                attempt(f"newton {mode} n={n}", lambda: bench_newton(problem, steps, mode))  # noqa: B023
         if "mujoco" in engines:
-            attempt(f"mujoco n={n}", lambda: bench_mujoco(problem, steps))
+            attempt(f"mujoco n={n}", lambda: bench_mujoco(problem, steps))  # noqa: B023
 
     try:
         result["agreement"] = agreement(steps, args.seed, engines)
     except Exception as exc:
         errors.append(f"agreement: {type(exc).__name__}: {exc}")
-    scaled = sorted({f"{r['engine']} {r['mode']} at {r['robots']} robots: {r['steps']} steps"
-                     for r in rows if r["steps"] != steps})
+    scaled = sorted(
+        {
+            f"{r['engine']} {r['mode']} at {r['robots']} robots: {r['steps']} steps"
+            for r in rows
+            if r["steps"] != steps
+        }
+    )
     if scaled:
         notes.append("scaled down to bound memory/time (ROBOT_STEP_BUDGET): " + "; ".join(scaled))
     _add_ratios(rows)
     if load_start is not None:
         result["machine"]["loadavg_start_end"] = [list(load_start), list(os.getloadavg())]
         if load_start[0] > 1.5:
-            notes.append(f"load average {load_start[0]:.1f} at the start on {os.cpu_count()} "
-                         "cores: other processes compete for the CPU; best-of-k repeats "
-                         "reduce, but do not remove, the noise")
+            notes.append(
+                f"load average {load_start[0]:.1f} at the start on {os.cpu_count()} "
+                "cores: other processes compete for the CPU; best-of-k repeats "
+                "reduce, but do not remove, the noise"
+            )
     result["profile"] = _profile(rows)
     result["targets"] = _targets(rows)
     return result

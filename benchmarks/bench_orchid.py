@@ -87,8 +87,16 @@ def baseline_configs(task: str, ppo, iterations: int, trials: int, dim: int, see
         if inner < 1:
             return {}
         out[method] = BaselineConfig(
-            task=task, method=method, ppo=ppo, inner_iterations=inner, trials=n,
-            points=points, popsize=max(2, n // 2), seed=seed, workers=1, backend="serial",
+            task=task,
+            method=method,
+            ppo=ppo,
+            inner_iterations=inner,
+            trials=n,
+            points=points,
+            popsize=max(2, n // 2),
+            seed=seed,
+            workers=1,
+            backend="serial",
         )
     return out
 
@@ -104,19 +112,33 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quick", action="store_true", help="a few iterations, one repeat")
     p.add_argument("--out", default=None, help="JSON file or folder (default bench_results/)")
     p.add_argument("--task", default="CartPole-Thesis-v0")
-    p.add_argument("--iterations", type=int, default=None,
-                   help="ORCHID / PPO iterations, the sample budget (default 20, quick 4)")
+    p.add_argument(
+        "--iterations",
+        type=int,
+        default=None,
+        help="ORCHID / PPO iterations, the sample budget (default 20, quick 4)",
+    )
     p.add_argument("--trials", type=int, default=4, help="designs per baseline search")
-    p.add_argument("--workers", type=int, default=min(4, os.cpu_count() or 1),
-                   help="parallel workers of the baselines' parallel rows")
-    p.add_argument("--backend", default="auto", choices=BACKENDS,
-                   help="backend of the parallel rows (auto: Ray if installed, else processes)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=min(4, os.cpu_count() or 1),
+        help="parallel workers of the baselines' parallel rows",
+    )
+    p.add_argument(
+        "--backend",
+        default="auto",
+        choices=BACKENDS,
+        help="backend of the parallel rows (auto: Ray if installed, else processes)",
+    )
     p.add_argument("--no-baselines", action="store_true", help="ORCHID and PPO only")
     args = p.parse_args(argv)
     iterations = args.iterations or (4 if args.quick else 20)
     if iterations < 1 or args.trials < 1 or args.workers < 1:
-        p.error(f"--iterations {iterations}, --trials {args.trials}, --workers {args.workers}: "
-                "each must be >= 1")
+        p.error(
+            f"--iterations {iterations}, --trials {args.trials}, --workers {args.workers}: "
+            "each must be >= 1"
+        )
     repeats = 1 if args.quick else 3
     torch.set_num_threads(1)
     base = orchid_config(args.task, "quick")
@@ -125,8 +147,15 @@ def main(argv: list[str] | None = None) -> int:
     steps = iterations * batch
     rows, errors = [], []
     ppo_s, _ = _time_learn(lambda: make_runner(args.task, ppo_cfg), iterations, repeats)
-    rows.append({"name": "ppo", "seconds": ppo_s, "env_steps_per_s": steps / ppo_s,
-                 "design_seconds": 0.0, "ratio_to_ppo": 1.0})
+    rows.append(
+        {
+            "name": "ppo",
+            "seconds": ppo_s,
+            "env_steps_per_s": steps / ppo_s,
+            "design_seconds": 0.0,
+            "ratio_to_ppo": 1.0,
+        }
+    )
     _log(f"ppo: {ppo_s:.2f} s")
     for k in (1, 3):
         cfg = dataclasses.replace(base, horizon=k, ppo=ppo_cfg)
@@ -135,20 +164,34 @@ def main(argv: list[str] | None = None) -> int:
         except Exception as exc:  # keep the other rows
             errors.append(f"orchid_k{k}: {exc!r}")
             continue
-        rows.append({"name": f"orchid_k{k}", "seconds": s, "env_steps_per_s": steps / s,
-                     "design_seconds": ds, "ratio_to_ppo": s / ppo_s})
+        rows.append(
+            {
+                "name": f"orchid_k{k}",
+                "seconds": s,
+                "env_steps_per_s": steps / s,
+                "design_seconds": ds,
+                "ratio_to_ppo": s / ppo_s,
+            }
+        )
         _log(f"orchid k={k}: {s:.2f} s (design update {ds:.2f} s), {s / ppo_s:.2f}x PPO")
     orchid_s = next((r["seconds"] for r in rows if r["name"] == "orchid_k1"), math.nan)
 
     baseline_rows, skipped = [], None
     parallel_kind = resolve_backend(args.backend, args.workers)
-    configs = {} if args.no_baselines else baseline_configs(
-        args.task, ppo_cfg, iterations, args.trials, base.resolved_design_space().dim)
+    configs = (
+        {}
+        if args.no_baselines
+        else baseline_configs(
+            args.task, ppo_cfg, iterations, args.trials, base.resolved_design_space().dim
+        )
+    )
     if args.no_baselines:
         skipped = "--no-baselines"
     elif not configs:
-        skipped = (f"budget of {iterations} iteration(s) is below one PPO iteration per trial "
-                   f"({args.trials} trials)")
+        skipped = (
+            f"budget of {iterations} iteration(s) is below one PPO iteration per trial "
+            f"({args.trials} trials)"
+        )
         _log(f"baselines skipped: {skipped}")
     modes = [("serial", 1, "serial")]
     if args.workers > 1:
@@ -164,37 +207,66 @@ def main(argv: list[str] | None = None) -> int:
                 errors.append(f"{name}: {exc!r}")
                 continue
             wall = rep["wall_seconds"]
-            baseline_rows.append({
-                "name": name, "method": method, "workers": workers, "backend": rep["backend"],
-                "trials": len(rep["trials"]), "inner_iterations": bcfg.inner_iterations,
-                "env_steps": rep["env_steps"], "seconds": wall,
-                "inner_seconds": rep["seconds"], "env_steps_per_s": rep["env_steps"] / wall,
-                "ratio_to_orchid": wall / orchid_s, "ratio_to_ppo": wall / ppo_s,
-                "best_mean_return": rep["best"]["mean_return"],
-            })
-            _log(f"{name}: {wall:.2f} s wall ({rep['seconds']:.2f} s of inner runs, "
-                 f"{rep['env_steps']} env steps), {wall / orchid_s:.2f}x ORCHID k=1")
+            baseline_rows.append(
+                {
+                    "name": name,
+                    "method": method,
+                    "workers": workers,
+                    "backend": rep["backend"],
+                    "trials": len(rep["trials"]),
+                    "inner_iterations": bcfg.inner_iterations,
+                    "env_steps": rep["env_steps"],
+                    "seconds": wall,
+                    "inner_seconds": rep["seconds"],
+                    "env_steps_per_s": rep["env_steps"] / wall,
+                    "ratio_to_orchid": wall / orchid_s,
+                    "ratio_to_ppo": wall / ppo_s,
+                    "best_mean_return": rep["best"]["mean_return"],
+                }
+            )
+            _log(
+                f"{name}: {wall:.2f} s wall ({rep['seconds']:.2f} s of inner runs, "
+                f"{rep['env_steps']} env steps), {wall / orchid_s:.2f}x ORCHID k=1"
+            )
     report = {
-        "benchmark": "orchid", "task": args.task, "quick": args.quick,
-        "iterations": iterations, "env_steps": steps, "repeats": repeats,
-        "num_envs": ppo_cfg.num_envs, "num_steps_per_env": ppo_cfg.num_steps_per_env,
-        "machine": {"platform": platform.platform(), "python": platform.python_version(),
-                    "torch_threads": 1, "cpu_count": os.cpu_count()},
+        "benchmark": "orchid",
+        "task": args.task,
+        "quick": args.quick,
+        "iterations": iterations,
+        "env_steps": steps,
+        "repeats": repeats,
+        "num_envs": ppo_cfg.num_envs,
+        "num_steps_per_env": ppo_cfg.num_steps_per_env,
+        "machine": {
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "torch_threads": 1,
+            "cpu_count": os.cpu_count(),
+        },
         "rows": rows,
-        "baselines": {"trials": args.trials, "workers": args.workers,
-                      "parallel_backend": parallel_kind, "skipped": skipped},
-        "baseline_rows": baseline_rows, "errors": errors,
+        "baselines": {
+            "trials": args.trials,
+            "workers": args.workers,
+            "parallel_backend": parallel_kind,
+            "skipped": skipped,
+        },
+        "baseline_rows": baseline_rows,
+        "errors": errors,
     }
     path = json_out_path(args.out, DEFAULT_OUT, "orchid.json")
     write_json(path, report)
     print(f"budget B = {steps} env steps ({iterations} iterations of {batch})")
     for r in rows:
-        print(f"{r['name']:>14}: {r['seconds']:7.2f} s  {r['env_steps_per_s']:8.0f} env steps/s  "
-              f"design {r['design_seconds']:5.2f} s  x{r['ratio_to_ppo']:.2f} PPO")
+        print(
+            f"{r['name']:>14}: {r['seconds']:7.2f} s  {r['env_steps_per_s']:8.0f} env steps/s  "
+            f"design {r['design_seconds']:5.2f} s  x{r['ratio_to_ppo']:.2f} PPO"
+        )
     for r in baseline_rows:
-        print(f"{r['name']:>14}: {r['seconds']:7.2f} s  {r['env_steps_per_s']:8.0f} env steps/s  "
-              f"inner {r['inner_seconds']:6.2f} s  {r['trials']} x {r['inner_iterations']} it  "
-              f"x{r['ratio_to_orchid']:.2f} ORCHID k=1  x{r['ratio_to_ppo']:.2f} PPO")
+        print(
+            f"{r['name']:>14}: {r['seconds']:7.2f} s  {r['env_steps_per_s']:8.0f} env steps/s  "
+            f"inner {r['inner_seconds']:6.2f} s  {r['trials']} x {r['inner_iterations']} it  "
+            f"x{r['ratio_to_orchid']:.2f} ORCHID k=1  x{r['ratio_to_ppo']:.2f} PPO"
+        )
     if skipped:
         print(f"baselines skipped: {skipped}")
     return 1 if errors else 0

@@ -38,23 +38,33 @@ def _tasks(only: list[str] | None) -> list[str]:
     if only:
         bad = [t for t in only if t not in tasks]
         if bad:
-            raise SystemExit(f"bench_space_learning: error: --tasks {bad} are not space-robot "
-                             f"tasks; allowed: {tasks}")
+            raise SystemExit(
+                f"bench_space_learning: error: --tasks {bad} are not space-robot "
+                f"tasks; allowed: {tasks}"
+            )
         tasks = [t for t in tasks if t in only]
     return tasks
 
 
 def _row(report: dict[str, Any]) -> dict[str, Any]:
     o = report.get("oracle", {})
-    return {"task": report["task"], "oracle_success_rate": o.get("success_rate"),
-            "ppo_success_rate": report["success_rate"], "oracle_mean_return": o.get("mean_return"),
-            "ppo_mean_return": report["mean_return"],
-            "oracle_final_distance": o.get("mean_final_distance"),
-            "ppo_final_distance": report["mean_final_distance"],
-            "ppo_end_causes": report["end_causes"], "env_steps": report["env_steps"],
-            "seconds": report["seconds"],
-            **{f"{k}_at_{int(100 * level)}": v for level in (0.5, 0.8)
-               for k, v in _first_reaching(report.get("curve", []), level).items()}}
+    return {
+        "task": report["task"],
+        "oracle_success_rate": o.get("success_rate"),
+        "ppo_success_rate": report["success_rate"],
+        "oracle_mean_return": o.get("mean_return"),
+        "ppo_mean_return": report["mean_return"],
+        "oracle_final_distance": o.get("mean_final_distance"),
+        "ppo_final_distance": report["mean_final_distance"],
+        "ppo_end_causes": report["end_causes"],
+        "env_steps": report["env_steps"],
+        "seconds": report["seconds"],
+        **{
+            f"{k}_at_{int(100 * level)}": v
+            for level in (0.5, 0.8)
+            for k, v in _first_reaching(report.get("curve", []), level).items()
+        },
+    }
 
 
 def _first_reaching(curve: list[dict[str, Any]], level: float) -> dict[str, Any]:
@@ -77,12 +87,15 @@ def _reached(row: dict[str, Any], pct: int) -> str:
 
 def markdown(rows: list[dict[str, Any]], preset: str) -> str:
     """The table as Markdown."""
-    lines = [f"Space-robot sub-missions, preset `{preset}`: oracle vs PPO (deterministic policy, "
-             "evaluated on the task's start distribution).", "",
-             "| task | oracle success | PPO success | oracle return | PPO return | oracle final "
-             "distance [m] | PPO final distance [m] | PPO episode ends | env steps | wall [s] | "
-             "PPO >= 50 % at [steps / s] | PPO >= 80 % at [steps / s] |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = [
+        f"Space-robot sub-missions, preset `{preset}`: oracle vs PPO (deterministic policy, "
+        "evaluated on the task's start distribution).",
+        "",
+        "| task | oracle success | PPO success | oracle return | PPO return | oracle final "
+        "distance [m] | PPO final distance [m] | PPO episode ends | env steps | wall [s] | "
+        "PPO >= 50 % at [steps / s] | PPO >= 80 % at [steps / s] |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
     for r in rows:
         ends = ", ".join(f"{k} {v:.2f}" for k, v in r["ppo_end_causes"].items())
         lines.append(
@@ -90,7 +103,8 @@ def markdown(rows: list[dict[str, Any]], preset: str) -> str:
             f"{r['ppo_success_rate']:.2f} | {_fmt(r['oracle_mean_return'], '.1f')} | "
             f"{r['ppo_mean_return']:.1f} | {_fmt(r['oracle_final_distance'], '.3f')} | "
             f"{_fmt(r['ppo_final_distance'], '.3f')} | {ends} | {r['env_steps']} | "
-            f"{r['seconds']:.0f} | {_reached(r, 50)} | {_reached(r, 80)} |")
+            f"{r['seconds']:.0f} | {_reached(r, 50)} | {_reached(r, 80)} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -107,8 +121,12 @@ def figure(reports: list[dict[str, Any]], path: Path) -> None:
     for k, rep in enumerate(reports):
         color = plt.cm.tab20(k % 20)
         steps = [c["env_steps"] for c in rep["curve"]]
-        ax.plot(steps, [c["success_rate"] for c in rep["curve"]], color=color,
-                label=rep["task"].removeprefix("space-robot/"))
+        ax.plot(
+            steps,
+            [c["success_rate"] for c in rep["curve"]],
+            color=color,
+            label=rep["task"].removeprefix("space-robot/"),
+        )
         if "oracle" in rep:
             ax.axhline(rep["oracle"]["success_rate"], color=color, ls="--", lw=0.6)
     ax.set_xlabel("env steps")
@@ -124,21 +142,27 @@ def figure(reports: list[dict[str, Any]], path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark (module docstring)."""
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
+    )
     p.add_argument("--preset", default="quick", choices=("tiny", "quick", "full"))
     p.add_argument("--tasks", nargs="+", default=None, help="a subset of the 12 tasks")
     p.add_argument("--out", default=str(DEFAULT_OUT), help="output folder")
     p.add_argument("--workers", type=int, default=1, help="tasks trained at a time")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true", help="the tiny preset on two tasks (CI)")
-    p.add_argument("--oracle-again", action="store_true",
-                   help="evaluate the oracle anew on every task (after a change to the "
-                        "controller); the trained runs are reused")
+    p.add_argument(
+        "--oracle-again",
+        action="store_true",
+        help="evaluate the oracle anew on every task (after a change to the "
+        "controller); the trained runs are reused",
+    )
     args = p.parse_args(argv)
     preset = "tiny" if args.quick else args.preset
-    tasks = _tasks(args.tasks or (["space-robot/inner-bp/grasp", "space-robot/pm/relocate"]
-                                  if args.quick else None))
+    tasks = _tasks(
+        args.tasks
+        or (["space-robot/inner-bp/grasp", "space-robot/pm/relocate"] if args.quick else None)
+    )
     if args.workers < 1:
         raise SystemExit(f"bench_space_learning: error: --workers {args.workers}; allowed: >= 1")
     out = Path(args.out)
@@ -147,12 +171,22 @@ def main(argv: list[str] | None = None) -> int:
     from warp_spacebot.io import write_json, write_text
     from warp_spacebot.training.parallel import Job, run_jobs
 
-    jobs = [Job(t.replace("/", "_"), "warp_spacebot.training.space_train:train_space",
-                {"task": t, "out": str(out / t.replace("/", "_")), "preset": preset,
-                 "seed": args.seed, "env_overrides": {"curriculum": preset != "tiny"},
-                 "progress": False}) for t in tasks]
-    results = run_jobs(jobs, out_dir=str(out / "jobs"), workers=args.workers,
-                       desc="sub-missions")
+    jobs = [
+        Job(
+            t.replace("/", "_"),
+            "warp_spacebot.training.space_train:train_space",
+            {
+                "task": t,
+                "out": str(out / t.replace("/", "_")),
+                "preset": preset,
+                "seed": args.seed,
+                "env_overrides": {"curriculum": preset != "tiny"},
+                "progress": False,
+            },
+        )
+        for t in tasks
+    ]
+    results = run_jobs(jobs, out_dir=str(out / "jobs"), workers=args.workers, desc="sub-missions")
     reports = [results[j.key] for j in jobs]
     if args.oracle_again:
         from tqdm import tqdm
@@ -162,10 +196,19 @@ def main(argv: list[str] | None = None) -> int:
         for rep in tqdm(reports, desc="oracle", unit="task"):
             rep["oracle"] = evaluate_oracle(rep["task"], rep["episodes"], rep["seed"] + 1)
     rows = [_row(r) for r in reports]
-    write_json(out / "space_learning.json",
-               {"preset": preset, "seed": args.seed, "rows": rows,
-                "machine": {"python": sys.version.split()[0], "platform": platform.platform(),
-                            "cpus": __import__("os").cpu_count()}})
+    write_json(
+        out / "space_learning.json",
+        {
+            "preset": preset,
+            "seed": args.seed,
+            "rows": rows,
+            "machine": {
+                "python": sys.version.split()[0],
+                "platform": platform.platform(),
+                "cpus": __import__("os").cpu_count(),
+            },
+        },
+    )
     text = markdown(rows, preset)
     write_text(out / "space_learning.md", text)
     figure(reports, out / "space_learning.png")

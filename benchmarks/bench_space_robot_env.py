@@ -84,8 +84,14 @@ def bench_env(n: int, steps: int, repeats: int) -> dict[str, Any]:
 
     t_raw = _best(raw_roll, repeats)
     env_rate, raw_rate = n * steps / t_env, n * steps / t_raw
-    return {"envs": n, "steps": steps, "substeps": substeps, "rsl_rl_env_steps_per_s": env_rate,
-            "dynamics_raw_steps_per_s": raw_rate, "ratio_env_to_raw": env_rate / raw_rate}
+    return {
+        "envs": n,
+        "steps": steps,
+        "substeps": substeps,
+        "rsl_rl_env_steps_per_s": env_rate,
+        "dynamics_raw_steps_per_s": raw_rate,
+        "ratio_env_to_raw": env_rate / raw_rate,
+    }
 
 
 def bench_ppo(n: int, iterations: int) -> dict[str, Any]:
@@ -124,22 +130,33 @@ def bench_ppo(n: int, iterations: int) -> dict[str, Any]:
     coll = times["collection"][k] or [float("nan")]
     learn = times["learn"][k] or [float("nan")]
     c, lr = min(coll), min(learn)
-    return {"envs": n, "steps_per_env": 32, "collection_s": c, "learn_s": lr,
-            "simulation_fraction": c / (c + lr), "iteration_wall_s": min(wall[k]),
-            "env_steps_per_s_in_rollout": n * 32 / c}
+    return {
+        "envs": n,
+        "steps_per_env": 32,
+        "collection_s": c,
+        "learn_s": lr,
+        "simulation_fraction": c / (c + lr),
+        "iteration_wall_s": min(wall[k]),
+        "env_steps_per_s_in_rollout": n * 32 / c,
+    }
 
 
 def format_table(result: dict[str, Any]) -> str:
-    lines = [f"{'envs':>6} {'rsl_rl env-steps/s':>19} {'raw dynamics (same time)/s':>27} "
-             f"{'ratio':>6}"]
+    lines = [
+        f"{'envs':>6} {'rsl_rl env-steps/s':>19} {'raw dynamics (same time)/s':>27} {'ratio':>6}"
+    ]
     for r in result["env"]:
-        lines.append(f"{r['envs']:>6} {r['rsl_rl_env_steps_per_s']:>19,.0f} "
-                     f"{r['dynamics_raw_steps_per_s']:>27,.0f} {r['ratio_env_to_raw']:>6.2f}")
+        lines.append(
+            f"{r['envs']:>6} {r['rsl_rl_env_steps_per_s']:>19,.0f} "
+            f"{r['dynamics_raw_steps_per_s']:>27,.0f} {r['ratio_env_to_raw']:>6.2f}"
+        )
     p = result["ppo"]
-    lines.append(f"PPO iteration ({p['envs']} envs x 32 steps): "
-                 f"collection {p['collection_s']:.3f} s,"
-                 f" learning {p['learn_s']:.3f} s, simulation fraction "
-                 f"{p['simulation_fraction']:.2f}")
+    lines.append(
+        f"PPO iteration ({p['envs']} envs x 32 steps): "
+        f"collection {p['collection_s']:.3f} s,"
+        f" learning {p['learn_s']:.3f} s, simulation fraction "
+        f"{p['simulation_fraction']:.2f}"
+    )
     return "\n".join(lines)
 
 
@@ -171,12 +188,25 @@ def main(argv: list[str] | None = None) -> int:
     rows = [bench_env(n, steps, repeats) for n in sizes]
     ppo = bench_ppo(ppo_envs, 1 if args.quick else 3)
     result = {
-        "benchmark": "space_robot_env", "task": TASK, "quick": bool(args.quick),
-        "config": {"sizes": list(sizes), "steps": steps, "repeats": repeats, "dtype": "float64",
-                   "device": "cpu", "torch_threads": 1},
-        "machine": {"platform": platform.platform(), "python": platform.python_version(),
-                    "cpu_count": os.cpu_count()},
-        "env": rows, "ppo": ppo, "wall_s": time.perf_counter() - t0,
+        "benchmark": "space_robot_env",
+        "task": TASK,
+        "quick": bool(args.quick),
+        "config": {
+            "sizes": list(sizes),
+            "steps": steps,
+            "repeats": repeats,
+            "dtype": "float64",
+            "device": "cpu",
+            "torch_threads": 1,
+        },
+        "machine": {
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "cpu_count": os.cpu_count(),
+        },
+        "env": rows,
+        "ppo": ppo,
+        "wall_s": time.perf_counter() - t0,
     }
     out = _resolve_out(args.out)
     write_json(out, result)

@@ -40,8 +40,9 @@ def build_parser() -> argparse.ArgumentParser:
     """Return the command-line options."""
     p = argparse.ArgumentParser(prog="bench_tadah", description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="tiny configuration, a smoke test")
-    p.add_argument("--out", default=None,
-                   help=f"JSON file, or a directory for tadah.json ({DEFAULT_OUT})")
+    p.add_argument(
+        "--out", default=None, help=f"JSON file, or a directory for tadah.json ({DEFAULT_OUT})"
+    )
     p.add_argument("--repeats", type=int, default=None, help="best of N (default 2, quick 1)")
     p.add_argument("--no-table", action="store_true", help="do not print the table")
     return p
@@ -66,16 +67,32 @@ def run(args) -> dict:
 
     wp.config.log_level = wp.LOG_WARNING
     if args.quick:
-        cfg = TadahConfig(mission="inner_bp", joints=(5,), duration=2.0, dt=0.02,
-                          grid_step=0.1, nm_maxfev=3, random_trajectories=2,
-                          form_factors=("24U", "27U"))
+        cfg = TadahConfig(
+            mission="inner_bp",
+            joints=(5,),
+            duration=2.0,
+            dt=0.02,
+            grid_step=0.1,
+            nm_maxfev=3,
+            random_trajectories=2,
+            form_factors=("24U", "27U"),
+        )
     else:
         cfg = TadahConfig(mission="inner_bp", joints=(5, 6))
     repeats = args.repeats or (1 if args.quick else 2)
-    report = {"benchmark": "tadah", "quick": bool(args.quick), "repeats": repeats,
-              "machine": {"python": platform.python_version(), "platform": platform.platform(),
-                          "warp": wp.__version__},
-              "config": cfg.to_dict(), "results": {}, "errors": []}
+    report = {
+        "benchmark": "tadah",
+        "quick": bool(args.quick),
+        "repeats": repeats,
+        "machine": {
+            "python": platform.python_version(),
+            "platform": platform.platform(),
+            "warp": wp.__version__,
+        },
+        "config": cfg.to_dict(),
+        "results": {},
+        "errors": [],
+    }
     res = report["results"]
     try:
         cases = mission_cases(cfg.mission, 5)
@@ -83,27 +100,35 @@ def run(args) -> dict:
         for nm in cfg.joints:  # compile / warm up every kernel of the run
             evaluate_arms(link_grid(nm, cfg)[:1], mission_cases(cfg.mission, nm), cfg)
         batched = _best(lambda: evaluate_arms(grid, cases, cfg), repeats)
-        sequential = _best(lambda: [evaluate_arms(grid[i:i + 1], cases, cfg)
-                                    for i in range(len(grid))], repeats)
+        sequential = _best(
+            lambda: [evaluate_arms(grid[i : i + 1], cases, cfg) for i in range(len(grid))], repeats
+        )
         steps = round(cfg.duration / cfg.dt)
-        res["grid"] = {"designs": int(len(grid)), "sub_missions": len(cases),
-                       "envs_batched": int(len(grid) * len(cases)), "steps": steps,
-                       "grid_batched_s": batched, "grid_sequential_s": sequential,
-                       "speedup": sequential / batched,
-                       "robot_steps_per_s_batched": len(grid) * len(cases) * steps / batched,
-                       "robot_steps_per_s_sequential":
-                           len(grid) * len(cases) * steps / sequential}
+        res["grid"] = {
+            "designs": int(len(grid)),
+            "sub_missions": len(cases),
+            "envs_batched": int(len(grid) * len(cases)),
+            "steps": steps,
+            "grid_batched_s": batched,
+            "grid_sequential_s": sequential,
+            "speedup": sequential / batched,
+            "robot_steps_per_s_batched": len(grid) * len(cases) * steps / batched,
+            "robot_steps_per_s_sequential": len(grid) * len(cases) * steps / sequential,
+        }
     except Exception:  # noqa: BLE001 - report and continue
         report["errors"].append({"part": "grid", "traceback": traceback.format_exc()})
     try:
         holder = {}
         with tempfile.TemporaryDirectory() as tmp:
-            def full():
-                holder["r"] = run_tadah(cfg.replace(out=tmp), show_progress=False,
-                                        console=False)
 
-            res["full_run"] = {"wall_s": _best(full, 1), "joints": list(cfg.joints),
-                               "torch_threads": torch.get_num_threads()}
+            def full():
+                holder["r"] = run_tadah(cfg.replace(out=tmp), show_progress=False, console=False)
+
+            res["full_run"] = {
+                "wall_s": _best(full, 1),
+                "joints": list(cfg.joints),
+                "torch_threads": torch.get_num_threads(),
+            }
         r = holder["r"]
         res["full_run"]["run_tadah_s"] = r.wall_time_s
         for nm, oc in r.outcomes.items():
@@ -113,9 +138,11 @@ def run(args) -> dict:
                 "final_links_m": [float(x) for x in oc.arm.final_links],
                 "nelder_mead_evaluations": len(oc.arm.nm_history),
                 "form_factor": b.chosen.form_factor if b.chosen else None,
-                "duration_s": b.duration, "fastest": list(b.fastest) if b.fastest else None,
+                "duration_s": b.duration,
+                "fastest": list(b.fastest) if b.fastest else None,
                 "duration_search_robot_steps": b.robot_steps,
-                "duration_search_launches": b.launches}
+                "duration_search_launches": b.launches,
+            }
     except Exception:  # noqa: BLE001
         report["errors"].append({"part": "full_run", "traceback": traceback.format_exc()})
     return report
@@ -124,28 +151,35 @@ def run(args) -> dict:
 def format_table(report: dict) -> str:
     """Return a plain-text table of the results."""
     r = report["results"]
-    lines = [f"Ta-DAH benchmark ({'quick' if report['quick'] else 'full'}), best of "
-             f"{report['repeats']}"]
+    lines = [
+        f"Ta-DAH benchmark ({'quick' if report['quick'] else 'full'}), best of {report['repeats']}"
+    ]
     if "grid" in r:
         g = r["grid"]
-        lines += [f"  grid: {g['designs']} designs x {g['sub_missions']} sub-missions, "
-                  f"{g['steps']} steps",
-                  f"    batched    {g['grid_batched_s']:8.3f} s  "
-                  f"({g['robot_steps_per_s_batched']:,.0f} robot-steps/s)",
-                  f"    sequential {g['grid_sequential_s']:8.3f} s  "
-                  f"({g['robot_steps_per_s_sequential']:,.0f} robot-steps/s)",
-                  f"    speedup    {g['speedup']:8.2f} x"]
+        lines += [
+            f"  grid: {g['designs']} designs x {g['sub_missions']} sub-missions, "
+            f"{g['steps']} steps",
+            f"    batched    {g['grid_batched_s']:8.3f} s  "
+            f"({g['robot_steps_per_s_batched']:,.0f} robot-steps/s)",
+            f"    sequential {g['grid_sequential_s']:8.3f} s  "
+            f"({g['robot_steps_per_s_sequential']:,.0f} robot-steps/s)",
+            f"    speedup    {g['speedup']:8.2f} x",
+        ]
     if "full_run" in r:
         f = r["full_run"]
-        lines.append(f"  full {'+'.join(map(str, f['joints']))}-joint inner-BP run "
-                     f"{f['wall_s']:8.3f} s (run_tadah {f.get('run_tadah_s', np.nan):.2f} s, "
-                     "the rest writes figures and USD)")
+        lines.append(
+            f"  full {'+'.join(map(str, f['joints']))}-joint inner-BP run "
+            f"{f['wall_s']:8.3f} s (run_tadah {f.get('run_tadah_s', np.nan):.2f} s, "
+            "the rest writes figures and USD)"
+        )
         for nm in f["joints"]:
             d = f.get(f"nm{nm}", {})
-            lines.append(f"    {nm} joints: grid {d.get('grid', np.nan):.2f} s, Nelder-Mead "
-                         f"{d.get('nelder_mead', np.nan):.2f} s, base {d.get('base', np.nan):.2f}"
-                         f" s ({d.get('duration_search_robot_steps', 0):,} robot-steps); "
-                         f"{d.get('form_factor')} at {d.get('duration_s')} s")
+            lines.append(
+                f"    {nm} joints: grid {d.get('grid', np.nan):.2f} s, Nelder-Mead "
+                f"{d.get('nelder_mead', np.nan):.2f} s, base {d.get('base', np.nan):.2f}"
+                f" s ({d.get('duration_search_robot_steps', 0):,} robot-steps); "
+                f"{d.get('form_factor')} at {d.get('duration_s')} s"
+            )
     for e in report["errors"]:
         lines.append(f"  ERROR in {e['part']}:\n{e['traceback']}")
     return "\n".join(lines)

@@ -40,8 +40,6 @@ import linecache
 import sys
 import types
 
-import warp as wp
-
 from warp_spacebot.design import joint_axes
 
 __all__ = ["articulation_module", "generated_source"]
@@ -83,7 +81,9 @@ class _Emitter:
             e(f"m{j} = body_mass[tid, {j}]")
             e(f"c{j} = r{j} + R{j} @ body_com[tid, {j}]")
             e(f"h{j} = m{j} * c{j}")
-            e(f"J{j} = inertia_about_point(m{j}, c{j}, rotated_inertia(R{j}, body_inertia[tid, {j}]))")
+            e(
+                f"J{j} = inertia_about_point(m{j}, c{j}, rotated_inertia(R{j}, body_inertia[tid, {j}]))"
+            )
 
     def velocities(self) -> None:
         """Body twists (w_i, v_i) about O."""
@@ -370,20 +370,26 @@ def generated_source(nm: int, dtype: str, algorithm: str = "crba") -> str:
         poses,
     )
 
-    out.append(_KERNELS.format(
-        nq=nq, nv=nv, props=_PROPS, prop_args=_PROP_ARGS,
-        load_q=", ".join(f"q[tid, {k}]" for k in range(nq)),
-        load_u=", ".join(f"u[tid, {k}]" for k in range(nv)),
-        load_tau=", ".join(f"tau[tid, {k}]" for k in range(nv)),
-        load_udot=", ".join(f"udot[tid, {k}]" for k in range(nv)),
-        transf=transf, spv=spv,
-    ))
+    out.append(
+        _KERNELS.format(
+            nq=nq,
+            nv=nv,
+            props=_PROPS,
+            prop_args=_PROP_ARGS,
+            load_q=", ".join(f"q[tid, {k}]" for k in range(nq)),
+            load_u=", ".join(f"u[tid, {k}]" for k in range(nv)),
+            load_tau=", ".join(f"tau[tid, {k}]" for k in range(nv)),
+            load_udot=", ".join(f"udot[tid, {k}]" for k in range(nv)),
+            transf=transf,
+            spv=spv,
+        )
+    )
     return "\n".join(out)
 
 
 # Thin kernels over the generated funcs. The RK4 step kernel lives in kernels/integrators.py
 # and is appended by articulation_module(); these are the evaluation kernels of the sim API.
-_KERNELS = '''
+_KERNELS = """
 @wp.func
 def load_q(q: wp.array2d(dtype=S), tid: int) -> vecq:
     return vecq({load_q})
@@ -439,7 +445,7 @@ def kinematics_kernel(q: wp.array2d(dtype=S), u: wp.array2d(dtype=S), {props}, e
                       ee_vel: wp.array(dtype={spv})):
     tid = wp.tid()
     kinematics_outputs(load_q(q, tid), load_v(u, tid), {prop_args}, ee_offset, tid, body_pose, ee_pose, ee_vel)
-'''
+"""
 
 
 @functools.cache

@@ -110,8 +110,7 @@ def cartpole_step_state(
     polemass_length = pole_mass * half_length
     temp = (force + polemass_length * (theta_dot * theta_dot) * sintheta) / total_mass
     thetaacc = (gravity * sintheta - costheta * temp) / (
-        half_length
-        * (type(x)(4.0) / type(x)(3.0) - pole_mass * (costheta * costheta) / total_mass)
+        half_length * (type(x)(4.0) / type(x)(3.0) - pole_mass * (costheta * costheta) / total_mass)
     )
     xacc = temp - polemass_length * thetaacc * costheta / total_mass
     return (

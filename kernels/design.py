@@ -86,8 +86,9 @@ def bodies_from_design(
         body_inertia[e, 0] = box_inertia(design[e, D_BASE_MASS], dims)
         # The arm mounts at the centre of the +X face (fig. 3.4), plus the design's
         # mount_offset (a study option, zero by default).
-        joint_offset[e, 0] = wp.vector(half * dims[0] + model[e, M_MOUNT_X],
-                                       model[e, M_MOUNT_Y], model[e, M_MOUNT_Z])
+        joint_offset[e, 0] = wp.vector(
+            half * dims[0] + model[e, M_MOUNT_X], model[e, M_MOUNT_Y], model[e, M_MOUNT_Z]
+        )
         return
 
     length = design[e, D_LINK0 + i - 1]
@@ -110,8 +111,9 @@ def bodies_from_design(
         ixx_e, iyy_e = cylinder_x_inertia(m_ee, model[e, M_EE_R], zero, h_ee)
         x_e = length + half * h_ee
         m_p = design[e, D_LINK0 + nm]
-        size = wp.vector(design[e, D_LINK0 + nm + 1], design[e, D_LINK0 + nm + 2],
-                    design[e, D_LINK0 + nm + 3])
+        size = wp.vector(
+            design[e, D_LINK0 + nm + 1], design[e, D_LINK0 + nm + 2], design[e, D_LINK0 + nm + 3]
+        )
         ip = box_inertia(m_p, size)
         x_p = length + h_ee + half * size[0]
         m_sum = m_sum + m_ee + m_p

@@ -15,8 +15,15 @@ touched, since each thread owns one env.
 
 from __future__ import annotations
 
-__all__ = ["rk4_source", "FLAG_OK", "FLAG_BAD_INPUT", "FLAG_BAD_RESULT", "FLAG_DIVERGED",
-           "MAX_SPEED", "MIN_QUAT_NORM"]
+__all__ = [
+    "rk4_source",
+    "FLAG_OK",
+    "FLAG_BAD_INPUT",
+    "FLAG_BAD_RESULT",
+    "FLAG_DIVERGED",
+    "MAX_SPEED",
+    "MIN_QUAT_NORM",
+]
 
 FLAG_OK = 0
 FLAG_BAD_INPUT = 1
@@ -46,7 +53,8 @@ def rk4_source(nm: int) -> str:
     keep_q = "\n".join(f"        q_out[tid, {k}] = q0[{k}]" for k in range(nq))
     keep_u = "\n".join(f"        u_out[tid, {k}] = u0[{k}]" for k in range(nv))
     speed = "    speed = wp.abs(un[0])\n" + "\n".join(
-        f"    speed = wp.max(speed, wp.abs(un[{k}]))" for k in range(1, nv))
+        f"    speed = wp.max(speed, wp.abs(un[{k}]))" for k in range(1, nv)
+    )
     return f'''
 @wp.func
 def state_derivative(q: vecq, u: vecv) -> vecq:

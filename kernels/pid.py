@@ -26,8 +26,16 @@ __all__ = ["pid_kernel"]
 
 
 @wp.func
-def attitude_error(qx: wp.float64, qy: wp.float64, qz: wp.float64, qw: wp.float64,
-                   dx: wp.float64, dy: wp.float64, dz: wp.float64, dw: wp.float64) -> wp.vec3d:
+def attitude_error(
+    qx: wp.float64,
+    qy: wp.float64,
+    qz: wp.float64,
+    qw: wp.float64,
+    dx: wp.float64,
+    dy: wp.float64,
+    dz: wp.float64,
+    dw: wp.float64,
+) -> wp.vec3d:
     """Rotation vector (body frame) [rad] of ``q^-1 (x) q_d``, quaternions (x, y, z, w)."""
     qc = wp.normalize(wp.quatd(qx, qy, qz, qw))
     qd = wp.normalize(wp.quatd(dx, dy, dz, dw))
@@ -44,8 +52,13 @@ def attitude_error(qx: wp.float64, qy: wp.float64, qz: wp.float64, qw: wp.float6
 
 
 @wp.func
-def coordinate_error(q: wp.array2d(dtype=wp.float64), q_des: wp.array2d(dtype=wp.float64),
-                     att: wp.vec3d, tid: int, k: int) -> wp.float64:
+def coordinate_error(
+    q: wp.array2d(dtype=wp.float64),
+    q_des: wp.array2d(dtype=wp.float64),
+    att: wp.vec3d,
+    tid: int,
+    k: int,
+) -> wp.float64:
     """Error of velocity coordinate ``k``: base position (world), attitude (body), joints."""
     if k < 3:
         return q_des[tid, k] - q[tid, k]
@@ -55,14 +68,22 @@ def coordinate_error(q: wp.array2d(dtype=wp.float64), q_des: wp.array2d(dtype=wp
 
 
 @wp.kernel
-def pid_kernel(q: wp.array2d(dtype=wp.float64), u: wp.array2d(dtype=wp.float64),
-               q_des: wp.array2d(dtype=wp.float64), u_des: wp.array2d(dtype=wp.float64),
-               integral: wp.array2d(dtype=wp.float64), shaping: wp.array3d(dtype=wp.float64),
-               kp: wp.array2d(dtype=wp.float64), ki: wp.array2d(dtype=wp.float64),
-               kd: wp.array2d(dtype=wp.float64), base_actuated: wp.array(dtype=wp.int32),
-               dt: wp.float64,
-               # outputs
-               tau: wp.array2d(dtype=wp.float64), integral_out: wp.array2d(dtype=wp.float64)):
+def pid_kernel(
+    q: wp.array2d(dtype=wp.float64),
+    u: wp.array2d(dtype=wp.float64),
+    q_des: wp.array2d(dtype=wp.float64),
+    u_des: wp.array2d(dtype=wp.float64),
+    integral: wp.array2d(dtype=wp.float64),
+    shaping: wp.array3d(dtype=wp.float64),
+    kp: wp.array2d(dtype=wp.float64),
+    ki: wp.array2d(dtype=wp.float64),
+    kd: wp.array2d(dtype=wp.float64),
+    base_actuated: wp.array(dtype=wp.int32),
+    dt: wp.float64,
+    # outputs
+    tau: wp.array2d(dtype=wp.float64),
+    integral_out: wp.array2d(dtype=wp.float64),
+):
     """Eq. 4.1 for env ``tid``: ``tau_i = sum_j M_ij (kp_j e_j + ki_j I_j + kd_j de_j)``.
 
     ``M`` (``shaping``) is the inertia the gains are expressed in (identity: the classic
@@ -71,8 +92,16 @@ def pid_kernel(q: wp.array2d(dtype=wp.float64), u: wp.array2d(dtype=wp.float64),
     """
     tid = wp.tid()
     nv = u.shape[1]
-    att = attitude_error(q[tid, 3], q[tid, 4], q[tid, 5], q[tid, 6],
-                         q_des[tid, 3], q_des[tid, 4], q_des[tid, 5], q_des[tid, 6])
+    att = attitude_error(
+        q[tid, 3],
+        q[tid, 4],
+        q[tid, 5],
+        q[tid, 6],
+        q_des[tid, 3],
+        q_des[tid, 4],
+        q_des[tid, 5],
+        q_des[tid, 6],
+    )
     for j in range(nv):
         e = coordinate_error(q, q_des, att, tid, j)
         integral_out[tid, j] = integral[tid, j] + e * dt
@@ -82,6 +111,7 @@ def pid_kernel(q: wp.array2d(dtype=wp.float64), u: wp.array2d(dtype=wp.float64),
             for j in range(nv):
                 e = coordinate_error(q, q_des, att, tid, j)
                 de = u_des[tid, j] - u[tid, j]
-                acc += shaping[tid, i, j] * (kp[tid, j] * e + ki[tid, j] * integral_out[tid, j]
-                                             + kd[tid, j] * de)
+                acc += shaping[tid, i, j] * (
+                    kp[tid, j] * e + ki[tid, j] * integral_out[tid, j] + kd[tid, j] * de
+                )
         tau[tid, i] = acc

@@ -147,12 +147,26 @@ I_RATE_EVENT = wp.constant(10)  # 1: a joint past its rate limit also counts as 
 NUM_INT_PARAMS = 11
 
 #: Thesis reward term order (columns of ``terms`` and of the ``scales`` array).
-REWARD_TERMS = ("distance", "completion", "actuator_limit", "collision", "time_limit",
-                "final_base_velocity")
+REWARD_TERMS = (
+    "distance",
+    "completion",
+    "actuator_limit",
+    "collision",
+    "time_limit",
+    "final_base_velocity",
+)
 #: Progress reward term order; the scales array holds ``(w_p [1/m], w_o [1/rad], w_v
 #: [s/m], completion, latch, collision, actuator_limit, w_e)``.
-PROGRESS_TERMS = ("progress", "orientation", "slow_down", "completion", "latch", "collision",
-                  "actuator_limit", "effort")
+PROGRESS_TERMS = (
+    "progress",
+    "orientation",
+    "slow_down",
+    "completion",
+    "latch",
+    "collision",
+    "actuator_limit",
+    "effort",
+)
 NUM_TERMS = 8
 #: Speed [m/s or rad/s] above which a step counts as diverged (handled like a non-finite one).
 DIVERGED = wp.constant(1.0e4)
@@ -178,8 +192,9 @@ def rate_envelope(theta: Any, rate_max: Any, limit: Any, brake_accel: Any):
 
 
 @wp.func
-def servo_acceleration(mode: int, a: Any, theta: Any, rate: Any, rate_max: Any,
-                       target_range: Any, w_n: Any, zeta: Any):
+def servo_acceleration(
+    mode: int, a: Any, theta: Any, rate: Any, rate_max: Any, target_range: Any, w_n: Any, zeta: Any
+):
     """Joint acceleration [rad/s^2] the servo asks for from a normalised target ``a``."""
     two = a - a + type(a)(2.0)
     if mode == ACTION_POSITION:
@@ -229,8 +244,14 @@ def actuate(
     i = wp.tid()
     one = base_limits[0] / base_limits[0]
     quat = wp.normalize(wp.quaternion(q[i, 3], q[i, 4], q[i, 5], q[i, 6]))
-    thrust = wp.vector(wp.clamp(action[i, 0], -one, one), wp.clamp(action[i, 1], -one, one),
-                       wp.clamp(action[i, 2], -one, one)) * base_limits[0]
+    thrust = (
+        wp.vector(
+            wp.clamp(action[i, 0], -one, one),
+            wp.clamp(action[i, 1], -one, one),
+            wp.clamp(action[i, 2], -one, one),
+        )
+        * base_limits[0]
+    )
     f = wp.quat_rotate(quat, thrust)
     tau[i, 0] = f[0]
     tau[i, 1] = f[1]
@@ -242,13 +263,15 @@ def actuate(
         th = q[i, 7 + j]
         w = u[i, 6 + j]
         a = wp.clamp(action[i, 6 + j], -one, one)
-        lo, hi = rate_envelope(th, joint_rate[j], joint_limit[j],
-                               brake * joint_torque[j] / arm_inertia[i, j, j])
+        lo, hi = rate_envelope(
+            th, joint_rate[j], joint_limit[j], brake * joint_torque[j] / arm_inertia[i, j, j]
+        )
         if mode == ACTION_TORQUE:
             t = a * joint_torque[j]
             if servo == 1:
-                t = wp.clamp(t, free_inertia[i, j] * (lo - w) / t_s,
-                             free_inertia[i, j] * (hi - w) / t_s)
+                t = wp.clamp(
+                    t, free_inertia[i, j] * (lo - w) / t_s, free_inertia[i, j] * (hi - w) / t_s
+                )
             tau[i, 6 + j] = wp.clamp(t, -joint_torque[j], joint_torque[j])
         else:
             acc = servo_acceleration(mode, a, th, w, joint_rate[j], target_range[j], w_n, zeta)
@@ -291,10 +314,30 @@ def arm_inertia(
     """
     i, j, k = wp.tid()
     m = D[i, 0, 0]
-    B = wp.matrix(D[i, 0, 3], D[i, 0, 4], D[i, 0, 5], D[i, 1, 3], D[i, 1, 4], D[i, 1, 5],
-                  D[i, 2, 3], D[i, 2, 4], D[i, 2, 5], shape=(3, 3))
-    C = wp.matrix(D[i, 3, 3], D[i, 3, 4], D[i, 3, 5], D[i, 4, 3], D[i, 4, 4], D[i, 4, 5],
-                  D[i, 5, 3], D[i, 5, 4], D[i, 5, 5], shape=(3, 3))
+    B = wp.matrix(
+        D[i, 0, 3],
+        D[i, 0, 4],
+        D[i, 0, 5],
+        D[i, 1, 3],
+        D[i, 1, 4],
+        D[i, 1, 5],
+        D[i, 2, 3],
+        D[i, 2, 4],
+        D[i, 2, 5],
+        shape=(3, 3),
+    )
+    C = wp.matrix(
+        D[i, 3, 3],
+        D[i, 3, 4],
+        D[i, 3, 5],
+        D[i, 4, 3],
+        D[i, 4, 4],
+        D[i, 4, 5],
+        D[i, 5, 3],
+        D[i, 5, 4],
+        D[i, 5, 5],
+        shape=(3, 3),
+    )
     S = C - wp.transpose(B) @ B / m
     tj = wp.vector(D[i, 0, 6 + j], D[i, 1, 6 + j], D[i, 2, 6 + j])
     rj = wp.vector(D[i, 3, 6 + j], D[i, 4, 6 + j], D[i, 5, 6 + j])
@@ -375,9 +418,14 @@ def obstacle_sdf(p: Any, kind: int, centre: Any, rot: Any, half: Any):
 
 
 @wp.func
-def scene_sdf(p: Any, near: int, obs_kind: wp.array(dtype=int),
-              obs_pos: wp.array(dtype=Any), obs_rot: wp.array(dtype=Any),
-              obs_half: wp.array(dtype=Any)):
+def scene_sdf(
+    p: Any,
+    near: int,
+    obs_kind: wp.array(dtype=int),
+    obs_pos: wp.array(dtype=Any),
+    obs_rot: wp.array(dtype=Any),
+    obs_half: wp.array(dtype=Any),
+):
     """Smallest signed distance [m] of a world point to the static obstacles whose bit is
     set in ``near`` (at most 31 obstacles; see :func:`near_obstacles`)."""
     x = p[0]
@@ -389,8 +437,9 @@ def scene_sdf(p: Any, near: int, obs_kind: wp.array(dtype=int),
 
 
 @wp.func
-def near_obstacles(c: Any, radius: Any, obs_pos: wp.array(dtype=Any),
-                   obs_bound: wp.array(dtype=Any)):
+def near_obstacles(
+    c: Any, radius: Any, obs_pos: wp.array(dtype=Any), obs_bound: wp.array(dtype=Any)
+):
     """Bit mask of the obstacles whose bounding sphere meets the sphere (c, radius): a cheap
     broad phase so that the point tests only visit obstacles next to the robot."""
     mask = int(0)
@@ -411,10 +460,17 @@ def box_point(c: Any, rot: Any, half: Any, a: int, b: int, e: int):
 
 
 @wp.func
-def box_hits_scene(c: Any, rot: Any, half: Any, near: int,
-                   obs_kind: wp.array(dtype=int), obs_pos: wp.array(dtype=Any),
-                   obs_rot: wp.array(dtype=Any), obs_half: wp.array(dtype=Any),
-                   clearance: Any):
+def box_hits_scene(
+    c: Any,
+    rot: Any,
+    half: Any,
+    near: int,
+    obs_kind: wp.array(dtype=int),
+    obs_pos: wp.array(dtype=Any),
+    obs_rot: wp.array(dtype=Any),
+    obs_half: wp.array(dtype=Any),
+    clearance: Any,
+):
     """1 if any of the box's 27 sample points lies inside an obstacle (or closer to one than
     ``clearance`` [m]), else 0."""
     for a in range(-1, 2):
@@ -433,17 +489,29 @@ def box_hits_box(c: Any, rot: Any, half: Any, oc: Any, orot: Any, ohalf: Any, cl
     for a in range(-1, 2):
         for b in range(-1, 2):
             for e in range(-1, 2):
-                if obstacle_sdf(box_point(c, rot, half, a, b, e), OBSTACLE_BOX, oc, orot,
-                                ohalf) < clearance:
+                if (
+                    obstacle_sdf(box_point(c, rot, half, a, b, e), OBSTACLE_BOX, oc, orot, ohalf)
+                    < clearance
+                ):
                     return 1
     return 0
 
 
 @wp.func
-def capsule_hits(p0: Any, p1: Any, radius: Any, near: int,
-                 obs_kind: wp.array(dtype=int), obs_pos: wp.array(dtype=Any),
-                 obs_rot: wp.array(dtype=Any), obs_half: wp.array(dtype=Any),
-                 has_box: int, bc: Any, brot: Any, bhalf: Any):
+def capsule_hits(
+    p0: Any,
+    p1: Any,
+    radius: Any,
+    near: int,
+    obs_kind: wp.array(dtype=int),
+    obs_pos: wp.array(dtype=Any),
+    obs_rot: wp.array(dtype=Any),
+    obs_half: wp.array(dtype=Any),
+    has_box: int,
+    bc: Any,
+    brot: Any,
+    bhalf: Any,
+):
     """1 if the capsule p0-p1 (sampled at 4 points) touches an obstacle or the extra box."""
     for k in range(4):
         p = p0 + (p1 - p0) * (type(radius)(float(k)) / type(radius)(3.0))
@@ -531,8 +599,9 @@ def effort_cost(action: wp.array2d(dtype=Any), i: int, nv: int):
 
 # ----------------------------------------------------------------------------- helpers
 @wp.func
-def moving_element(moving: int, ee_p: Any, ee_rot: Any, ee_w: Any, ee_v: Any,
-                   fp: wp.array(dtype=Any)):
+def moving_element(
+    moving: int, ee_p: Any, ee_rot: Any, ee_w: Any, ee_v: Any, fp: wp.array(dtype=Any)
+):
     """Position, outward axis and velocity (world) of the requirement's moving element."""
     if moving == MOVING_PAYLOAD_IFACE:
         r = ee_rot @ pvec3(fp, P_CONN_E)
@@ -541,13 +610,20 @@ def moving_element(moving: int, ee_p: Any, ee_rot: Any, ee_w: Any, ee_v: Any,
 
 
 @wp.func
-def current_target(grasp_phase: int, phase: int, ee_p: Any, ee_rot: Any, ee_w: Any, ee_v: Any,
-                   fp: wp.array(dtype=Any), ip: wp.array(dtype=int)):
+def current_target(
+    grasp_phase: int,
+    phase: int,
+    ee_p: Any,
+    ee_rot: Any,
+    ee_w: Any,
+    ee_v: Any,
+    fp: wp.array(dtype=Any),
+    ip: wp.array(dtype=int),
+):
     """The element that must move and where to: (position, axis, velocity, target, target
     axis, mode) with mode -1 for the grasp connection (phase 0), else the requirement code."""
     if grasp_phase == 1 and phase == 0:
-        return (ee_p, wp.transpose(ee_rot)[0], ee_v, pvec3(fp, P_GRASP), pvec3(fp, P_GRASP_N),
-                -1)
+        return (ee_p, wp.transpose(ee_rot)[0], ee_v, pvec3(fp, P_GRASP), pvec3(fp, P_GRASP_N), -1)
     mp, mn, mv = moving_element(ip[I_MOVING], ee_p, ee_rot, ee_w, ee_v, fp)
     req = ip[I_REQUIREMENT]
     if req == REQ_DISCONNECT:
@@ -603,8 +679,16 @@ def connected(p: Any, n: Any, v: Any, target: Any, target_n: Any, fp: wp.array(d
 
 
 @wp.func
-def requirement_met(mode: int, mp: Any, mn: Any, mv: Any, target: Any, target_n: Any,
-                    fp: wp.array(dtype=Any), ip: wp.array(dtype=int)):
+def requirement_met(
+    mode: int,
+    mp: Any,
+    mn: Any,
+    mv: Any,
+    target: Any,
+    target_n: Any,
+    fp: wp.array(dtype=Any),
+    ip: wp.array(dtype=int),
+):
     """1 when the requirement of ``mode`` (``current_target``) holds; the grasp connection
     (mode -1) is the connect test."""
     if mode == REQ_DISCONNECT:
@@ -622,9 +706,17 @@ def requirement_met(mode: int, mp: Any, mn: Any, mv: Any, target: Any, target_n:
 
 
 @wp.func
-def write_observation(i: int, q: wp.array2d(dtype=Any), u: wp.array2d(dtype=Any),
-                      nm: int, has_payload: int, pay_c: Any, pay_q: Any,
-                      fp: wp.array(dtype=Any), obs: wp.array2d(dtype=float)):
+def write_observation(
+    i: int,
+    q: wp.array2d(dtype=Any),
+    u: wp.array2d(dtype=Any),
+    nm: int,
+    has_payload: int,
+    pay_c: Any,
+    pay_q: Any,
+    fp: wp.array(dtype=Any),
+    obs: wp.array2d(dtype=float),
+):
     """Thesis observation (2N + 10, N = 6 + Nm), see SpaceRobotEnv for the order."""
     n = 6 + nm
     e = quat_to_euler_zyx(q[i, 3], q[i, 4], q[i, 5], q[i, 6])
@@ -656,9 +748,20 @@ def write_vec(obs: wp.array2d(dtype=float), i: int, k: int, v: Any):
 
 
 @wp.func
-def write_relative_observation(i: int, q: wp.array2d(dtype=Any), u: wp.array2d(dtype=Any),
-                               nm: int, mp: Any, mn: Any, mv: Any, target: Any, target_n: Any,
-                               attached: int, phase: int, obs: wp.array2d(dtype=float)):
+def write_relative_observation(
+    i: int,
+    q: wp.array2d(dtype=Any),
+    u: wp.array2d(dtype=Any),
+    nm: int,
+    mp: Any,
+    mn: Any,
+    mv: Any,
+    target: Any,
+    target_n: Any,
+    attached: int,
+    phase: int,
+    obs: wp.array2d(dtype=float),
+):
     """Default observation (27 + 3 Nm + 2), see SpaceRobotEnv for the order: base-frame
     vectors, the attitude as two columns of its rotation matrix, joints as sin / cos."""
     rot = wp.quat_to_matrix(wp.normalize(wp.quaternion(q[i, 3], q[i, 4], q[i, 5], q[i, 6])))
@@ -689,21 +792,35 @@ def payload_frame(attached: int, ee_p: Any, ee_q: Any, fp: wp.array(dtype=Any)):
     """Payload frame (origin, quaternion): the end-effector frame when attached, else stowed."""
     if attached == 1:
         return ee_p, ee_q
-    return pvec3(fp, P_STOW_P), wp.quaternion(fp[P_STOW_Q], fp[P_STOW_Q + 1], fp[P_STOW_Q + 2],
-                                              fp[P_STOW_Q + 3])
+    return pvec3(fp, P_STOW_P), wp.quaternion(
+        fp[P_STOW_Q], fp[P_STOW_Q + 1], fp[P_STOW_Q + 2], fp[P_STOW_Q + 3]
+    )
 
 
 @wp.func
-def observe_env(i: int, q: wp.array2d(dtype=Any), u: wp.array2d(dtype=Any), nm: int,
-                ee_p: Any, ee_q: Any, ee_w: Any, ee_v: Any, attached: int, phase: int,
-                fp: wp.array(dtype=Any), ip: wp.array(dtype=int), obs: wp.array2d(dtype=float),
-                tobs: wp.array2d(dtype=float), progress: wp.array2d(dtype=float)):
+def observe_env(
+    i: int,
+    q: wp.array2d(dtype=Any),
+    u: wp.array2d(dtype=Any),
+    nm: int,
+    ee_p: Any,
+    ee_q: Any,
+    ee_w: Any,
+    ee_v: Any,
+    attached: int,
+    phase: int,
+    fp: wp.array(dtype=Any),
+    ip: wp.array(dtype=int),
+    obs: wp.array2d(dtype=float),
+    tobs: wp.array2d(dtype=float),
+    progress: wp.array2d(dtype=float),
+):
     """Write env ``i``'s observation, target group and progress state ``(d, phi, s)``."""
     mp, mn, mv, target, target_n, mode = current_target(
-        ip[I_GRASP_PHASE], phase, ee_p, wp.quat_to_matrix(ee_q), ee_w, ee_v, fp, ip)
+        ip[I_GRASP_PHASE], phase, ee_p, wp.quat_to_matrix(ee_q), ee_w, ee_v, fp, ip
+    )
     if ip[I_OBS] == OBS_RELATIVE:
-        write_relative_observation(i, q, u, nm, mp, mn, mv, target, target_n, attached, phase,
-                                   obs)
+        write_relative_observation(i, q, u, nm, mp, mn, mv, target, target_n, attached, phase, obs)
     else:
         pp, pq = payload_frame(attached, ee_p, ee_q, fp)
         pc = pp + wp.quat_rotate(pq, pvec3(fp, P_BOX_C))
@@ -721,11 +838,22 @@ def observe_env(i: int, q: wp.array2d(dtype=Any), u: wp.array2d(dtype=Any), nm: 
 
 
 @wp.func
-def robot_collides(body_pose: wp.array2d(dtype=Any), i: int, nm: int, ee_p: Any, ee_q: Any,
-                   attached: int, dims: Any, fp: wp.array(dtype=Any), ip: wp.array(dtype=int),
-                   obs_kind: wp.array(dtype=int), obs_pos: wp.array(dtype=Any),
-                   obs_rot: wp.array(dtype=Any), obs_half: wp.array(dtype=Any),
-                   obs_bound: wp.array(dtype=Any)):
+def robot_collides(
+    body_pose: wp.array2d(dtype=Any),
+    i: int,
+    nm: int,
+    ee_p: Any,
+    ee_q: Any,
+    attached: int,
+    dims: Any,
+    fp: wp.array(dtype=Any),
+    ip: wp.array(dtype=int),
+    obs_kind: wp.array(dtype=int),
+    obs_pos: wp.array(dtype=Any),
+    obs_rot: wp.array(dtype=Any),
+    obs_half: wp.array(dtype=Any),
+    obs_bound: wp.array(dtype=Any),
+):
     """1 if env ``i``'s base box, link capsules or carried payload touch an obstacle (or the
     base / links touch the still-stowed payload), else 0. ``dims``: base box (dx, dy, dz)."""
     base_p = wp.transform_get_translation(body_pose[i, 0])
@@ -741,8 +869,12 @@ def robot_collides(body_pose: wp.array2d(dtype=Any), i: int, nm: int, ee_p: Any,
         stowed_obstacle = 1
     base_half = dims * (dims[0] - dims[0] + type(dims[0])(0.5))
     clear = fp[P_CLEARANCE]
-    if box_hits_scene(base_p, base_rot, base_half, n_obs, obs_kind, obs_pos, obs_rot,
-                      obs_half, clear) == 1:
+    if (
+        box_hits_scene(
+            base_p, base_rot, base_half, n_obs, obs_kind, obs_pos, obs_rot, obs_half, clear
+        )
+        == 1
+    ):
         return 1
     if stowed_obstacle == 1:
         if box_hits_box(base_p, base_rot, base_half, pc, prot, phalf, clear) == 1:
@@ -753,20 +885,41 @@ def robot_collides(body_pose: wp.array2d(dtype=Any), i: int, nm: int, ee_p: Any,
         b = ee_p
         if j < nm:
             b = wp.transform_get_translation(body_pose[i, j + 1])
-        if capsule_hits(a, b, radius, n_obs, obs_kind, obs_pos, obs_rot, obs_half,
-                        stowed_obstacle, pc, prot, phalf) == 1:
+        if (
+            capsule_hits(
+                a,
+                b,
+                radius,
+                n_obs,
+                obs_kind,
+                obs_pos,
+                obs_rot,
+                obs_half,
+                stowed_obstacle,
+                pc,
+                prot,
+                phalf,
+            )
+            == 1
+        ):
             return 1
     if has_payload == 1 and attached == 1:
-        if box_hits_scene(pc, prot, phalf, n_obs, obs_kind, obs_pos, obs_rot, obs_half,
-                          clear) == 1:
+        if box_hits_scene(pc, prot, phalf, n_obs, obs_kind, obs_pos, obs_rot, obs_half, clear) == 1:
             return 1
     return 0
 
 
 @wp.func
-def joints_exceeded(q: wp.array2d(dtype=Any), u: wp.array2d(dtype=Any), i: int, nm: int,
-                    joint_limit: wp.array(dtype=Any), joint_rate: wp.array(dtype=Any),
-                    margin: Any, rate_event: int):
+def joints_exceeded(
+    q: wp.array2d(dtype=Any),
+    u: wp.array2d(dtype=Any),
+    i: int,
+    nm: int,
+    joint_limit: wp.array(dtype=Any),
+    joint_rate: wp.array(dtype=Any),
+    margin: Any,
+    rate_event: int,
+):
     """1 if an arm joint is past ``(1 + margin)`` times its position limit (its hard stop),
     or, with ``rate_event``, its rate limit (the thesis's "exceeding the actuator limits")."""
     one = margin - margin + type(margin)(1.0)
@@ -800,9 +953,23 @@ def observe(
     i = wp.tid()
     ee_w = wp.vector(ee_vel[i][0], ee_vel[i][1], ee_vel[i][2])
     ee_v = wp.vector(ee_vel[i][3], ee_vel[i][4], ee_vel[i][5])
-    observe_env(i, q, u, nm, wp.transform_get_translation(ee_pose[i]),
-                wp.transform_get_rotation(ee_pose[i]), ee_w, ee_v, attached[i], phase[i], fp,
-                ip, obs, tobs, progress)
+    observe_env(
+        i,
+        q,
+        u,
+        nm,
+        wp.transform_get_translation(ee_pose[i]),
+        wp.transform_get_rotation(ee_pose[i]),
+        ee_w,
+        ee_v,
+        attached[i],
+        phase[i],
+        fp,
+        ip,
+        obs,
+        tobs,
+        progress,
+    )
 
 
 @wp.kernel
@@ -826,9 +993,22 @@ def pose_collisions(
     start-state check of the reset (:func:`robot_collides`)."""
     i = wp.tid()
     dims = wp.vector(design[i, 0], design[i, 1], design[i, 2])
-    hit[i] = robot_collides(body_pose, i, nm, wp.transform_get_translation(ee_pose[i]),
-                            wp.transform_get_rotation(ee_pose[i]), attached[i], dims, fp, ip,
-                            obs_kind, obs_pos, obs_rot, obs_half, obs_bound)
+    hit[i] = robot_collides(
+        body_pose,
+        i,
+        nm,
+        wp.transform_get_translation(ee_pose[i]),
+        wp.transform_get_rotation(ee_pose[i]),
+        attached[i],
+        dims,
+        fp,
+        ip,
+        obs_kind,
+        obs_pos,
+        obs_rot,
+        obs_half,
+        obs_bound,
+    )
 
 
 @wp.kernel
@@ -907,8 +1087,9 @@ def env_post_step(
     success = int(0)
     latched = int(0)
     attach_request[i] = 0
-    mp, mn, mv, target, target_n, mode = current_target(ip[I_GRASP_PHASE], phase[i], ee_p,
-                                                        ee_rot, ee_w, ee_v, fp, ip)
+    mp, mn, mv, target, target_n, mode = current_target(
+        ip[I_GRASP_PHASE], phase[i], ee_p, ee_rot, ee_w, ee_v, fp, ip
+    )
     distance = wp.length(mp - target)
     phi = float(0.0)
     slow = float(0.0)
@@ -925,11 +1106,26 @@ def env_post_step(
             else:
                 success = 1
 
-    exceeded = joints_exceeded(q_new, u_new, i, nm, joint_limit, joint_rate, fp[P_LIMIT_MARGIN],
-                               ip[I_RATE_EVENT])
+    exceeded = joints_exceeded(
+        q_new, u_new, i, nm, joint_limit, joint_rate, fp[P_LIMIT_MARGIN], ip[I_RATE_EVENT]
+    )
     dims = wp.vector(design[i, 0], design[i, 1], design[i, 2])
-    collided = robot_collides(body_pose, i, nm, ee_p, ee_q, attached[i], dims, fp, ip, obs_kind,
-                              obs_pos, obs_rot, obs_half, obs_bound)
+    collided = robot_collides(
+        body_pose,
+        i,
+        nm,
+        ee_p,
+        ee_q,
+        attached[i],
+        dims,
+        fp,
+        ip,
+        obs_kind,
+        obs_pos,
+        obs_rot,
+        obs_half,
+        obs_bound,
+    )
 
     # --- episode end and reward
     timed_out = 0
@@ -948,8 +1144,9 @@ def env_post_step(
     t = wp.vector(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     if nonfinite == 0:  # else the state was kept; no meaningful reward
         if ip[I_REWARD] == REWARD_PROGRESS:
-            t[0] = scales[0] * progress_reward(progress[i, 0], float(distance),
-                                                 float(fp[P_LOG_SCALE]))
+            t[0] = scales[0] * progress_reward(
+                progress[i, 0], float(distance), float(fp[P_LOG_SCALE])
+            )
             t[1] = scales[1] * orientation_reward(progress[i, 1], phi)
             t[2] = scales[2] * slow_down_reward(progress[i, 2], slow)
             t[3] = scales[3] * completion_reward(success)
@@ -982,8 +1179,9 @@ def env_post_step(
     events[i, 3] = time_pen
     events[i, 4] = nonfinite
     # observation, target and progress state of the new state (after a latch: the new target)
-    observe_env(i, q, u, nm, ee_p, ee_q, ee_w, ee_v, attached[i], phase[i], fp, ip, obs, tobs,
-                progress)
+    observe_env(
+        i, q, u, nm, ee_p, ee_q, ee_w, ee_v, attached[i], phase[i], fp, ip, obs, tobs, progress
+    )
 
 
 # ----------------------------------------------------------------------------- overloads
@@ -1002,22 +1200,62 @@ def _declare_overloads() -> None:
         v6 = wp.array(dtype=wp.types.vector(6, S))
         v3 = wp.array(dtype=wp.types.vector(3, S))
         m33 = wp.array(dtype=wp.types.matrix((3, 3), S))
-        wp.overload(actuate, {"q": a2, "u": a2, "action": a2,
-                              "arm_inertia": wp.array3d(dtype=S), "free_inertia": a2,
-                              "base_limits": a1, "joint_torque": a1, "joint_rate": a1,
-                              "joint_limit": a1, "target_range": a1, "servo_params": a1,
-                              "accel": a2, "tau": a2})
+        wp.overload(
+            actuate,
+            {
+                "q": a2,
+                "u": a2,
+                "action": a2,
+                "arm_inertia": wp.array3d(dtype=S),
+                "free_inertia": a2,
+                "base_limits": a1,
+                "joint_torque": a1,
+                "joint_rate": a1,
+                "joint_limit": a1,
+                "target_range": a1,
+                "servo_params": a1,
+                "accel": a2,
+                "tau": a2,
+            },
+        )
         wp.overload(split_state, {"state": a2, "q": a2, "u": a2})
         wp.overload(arm_inertia, {"D": wp.array3d(dtype=S), "arm": wp.array3d(dtype=S)})
         wp.overload(join_state, {"q": a2, "u": a2, "state": a2})
         wp.overload(observe, {"q": a2, "u": a2, "ee_pose": tf, "ee_vel": v6, "fp": a1})
-        wp.overload(pose_collisions, {"body_pose": tf2, "ee_pose": tf, "design": a2, "fp": a1,
-                                      "obs_pos": v3, "obs_rot": m33, "obs_half": v3,
-                                      "obs_bound": a1})
-        wp.overload(env_post_step, {
-            "q_new": a2, "u_new": a2, "body_pose": tf2, "ee_pose": tf, "ee_vel": v6,
-            "design": a2, "action": a2, "fp": a1, "joint_limit": a1, "joint_rate": a1,
-            "obs_pos": v3, "obs_rot": m33, "obs_half": v3, "obs_bound": a1, "q": a2, "u": a2})
+        wp.overload(
+            pose_collisions,
+            {
+                "body_pose": tf2,
+                "ee_pose": tf,
+                "design": a2,
+                "fp": a1,
+                "obs_pos": v3,
+                "obs_rot": m33,
+                "obs_half": v3,
+                "obs_bound": a1,
+            },
+        )
+        wp.overload(
+            env_post_step,
+            {
+                "q_new": a2,
+                "u_new": a2,
+                "body_pose": tf2,
+                "ee_pose": tf,
+                "ee_vel": v6,
+                "design": a2,
+                "action": a2,
+                "fp": a1,
+                "joint_limit": a1,
+                "joint_rate": a1,
+                "obs_pos": v3,
+                "obs_rot": m33,
+                "obs_half": v3,
+                "obs_bound": a1,
+                "q": a2,
+                "u": a2,
+            },
+        )
 
 
 _declare_overloads()

@@ -22,7 +22,8 @@ def rotated_inertia(R: Any, diag: Any):
 
 @wp.func
 def inertia_about_point(m: Any, c: Any, I_c: Any):
-    """Rotational inertia about O of a body with mass ``m``, COM ``c`` (from O), COM inertia ``I_c``."""
+    """Rotational inertia about O of a body with mass ``m``, COM ``c`` (from O), COM inertia
+    ``I_c``."""
     s = wp.skew(c)
     return I_c - m * (s @ s)
 

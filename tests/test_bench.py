@@ -68,8 +68,12 @@ def test_warp_rows(report):
 def test_baseline_rows(report):
     _, data = report
     engines = {(r["engine"], r["mode"]) for r in data["results"]}
-    assert {("torch", "forward"), ("torch", "forward+backward"),
-            ("newton", "forward"), ("newton", "forward+backward")} <= engines
+    assert {
+        ("torch", "forward"),
+        ("torch", "forward+backward"),
+        ("newton", "forward"),
+        ("newton", "forward+backward"),
+    } <= engines
     if importlib.util.find_spec("mujoco") is not None:
         assert ("mujoco", "forward") in engines
     else:

@@ -50,11 +50,15 @@ BAD = [
     (["usd", "rollout", "--robot", "nope", "-o", "r.usda"], "--robot 'nope' is not allowed"),
     (["usd", "build-assets", "--out", "afile"], "--out 'afile' is an existing file"),
     (["tadah", "--out", "afile"], "--out 'afile' is an existing file"),
-    (["tadah", "--weights", "1", "1"], "give exactly 5 numbers (w1..w5 for F1..F5, eq. 4.13), "
-                                       "got 2"),
+    (
+        ["tadah", "--weights", "1", "1"],
+        "give exactly 5 numbers (w1..w5 for F1..F5, eq. 4.13), got 2",
+    ),
     (["orchid", "--iterations", "-5"], "argument --iterations: -5; allowed: an int >= 1"),
-    (["orchid", "--task", "space-robot/mars"], "'mars' is not a thesis mission; allowed: "
-                                               "space-robot/inner-bp"),
+    (
+        ["orchid", "--task", "space-robot/mars"],
+        "'mars' is not a thesis mission; allowed: space-robot/inner-bp",
+    ),
     (["orchid", "--task", "Nope-v0"], "--task 'Nope-v0' is not a registered task"),
     (["orchid", "--horizon", "0"], "argument --horizon: '0'; allowed: an int >= 1 or 'episode'"),
     (["orchid", "--out", "afile"], "--out 'afile' is an existing file"),
@@ -64,12 +68,18 @@ BAD = [
     (["baselines", "--workers", "x"], "argument --workers: 'x' is not an int"),
     (["baselines", "--out", "afile"], "--out 'afile' is an existing file"),
     (["harl", "--expert-checkpoint", "missing.pt"], "--expert-checkpoint 'missing.pt' is missing"),
-    (["harl", "--expert-checkpoint", "evil.pt"], "checkpoint 'evil.pt' cannot be loaded: it "
-                                                 "holds pickled objects"),
-    (["harl", "--vary", "design-2pct", "--orchid-run", "broken_run"],
-     "config.json' cannot be read (UnicodeDecodeError"),
-    (["harl", "--orchid-run", "nowhere", "--vary", "design-2pct"], "--orchid-run 'nowhere' is "
-                                                                   "not a folder"),
+    (
+        ["harl", "--expert-checkpoint", "evil.pt"],
+        "checkpoint 'evil.pt' cannot be loaded: it holds pickled objects",
+    ),
+    (
+        ["harl", "--vary", "design-2pct", "--orchid-run", "broken_run"],
+        "config.json' cannot be read (UnicodeDecodeError",
+    ),
+    (
+        ["harl", "--orchid-run", "nowhere", "--vary", "design-2pct"],
+        "--orchid-run 'nowhere' is not a folder",
+    ),
     (["harl", "--task", "Nope-v0"], "--task 'Nope-v0' is not a registered task"),
     (["harl", "--out", "afile"], "--out 'afile' is an existing file"),
     (["experiment", "orchid", "--only", "nosuch"], "--only 'nosuch' selects nothing"),
@@ -83,8 +93,10 @@ BAD = [
     (["oracle", "--episodes", "0"], "argument --episodes: 0; allowed: an int >= 1"),
     (["oracle", "--json", "x.txt"], "--json 'x.txt' has the suffix '.txt'"),
     (["mission", "--mission", "mars"], "argument --mission: invalid choice: 'mars'"),
-    (["mission", "--policies", "oracle", "nowhere", "oracle", "oracle"],
-     "--policies 'nowhere' is neither 'oracle' nor a spacebot train run folder"),
+    (
+        ["mission", "--policies", "oracle", "nowhere", "oracle", "oracle"],
+        "--policies 'nowhere' is neither 'oracle' nor a spacebot train run folder",
+    ),
     (["mission", "--out", "afile"], "--out 'afile' is an existing file"),
     (["tasks", "--bogus"], "unrecognized arguments: --bogus"),
     (["nosuch"], "argument <command>: invalid choice: 'nosuch'"),
@@ -92,8 +104,7 @@ BAD = [
 
 
 @pytest.mark.parametrize(("argv", "text"), BAD, ids=[" ".join(a) for a, _ in BAD])
-def test_bad_arguments_give_one_line_exit_code_2_and_write_nothing(workdir, capsys, argv,
-                                                                   text):
+def test_bad_arguments_give_one_line_exit_code_2_and_write_nothing(workdir, capsys, argv, text):
     before = sorted(p.relative_to(workdir) for p in workdir.rglob("*"))
     assert main(argv) == 2
     out, err = capsys.readouterr()
@@ -116,27 +127,48 @@ def test_debug_shows_the_traceback(workdir):
 
 
 def _run(*argv, env=None):
-    return subprocess.run([sys.executable, "-m", "warp_spacebot.cli", *argv],
-                          capture_output=True, text=True, timeout=120, env=env)
+    return subprocess.run(
+        [sys.executable, "-m", "warp_spacebot.cli", *argv],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
 
 
 def test_help_is_fast_plain_and_shows_defaults():
     """--help imports neither torch nor Warp (they cost seconds); option defaults are shown,
     reST markup is not."""
-    code = ("import sys; from warp_spacebot.cli import main; "
-            "[main([*a.split(), '--help']) for a in sys.argv[1:]]; "
-            "print(sorted(m for m in ('torch', 'warp', 'pxr') if m in sys.modules))")
-    cmds = ["", "orchid", "baselines", "harl", "experiment", "experiment harl", "usd",
-            "usd render", "bench", "demo"]
-    r = subprocess.run([sys.executable, "-c", code, *cmds], capture_output=True, text=True,
-                       timeout=120)
+    code = (
+        "import sys; from warp_spacebot.cli import main; "
+        "[main([*a.split(), '--help']) for a in sys.argv[1:]]; "
+        "print(sorted(m for m in ('torch', 'warp', 'pxr') if m in sys.modules))"
+    )
+    cmds = [
+        "",
+        "orchid",
+        "baselines",
+        "harl",
+        "experiment",
+        "experiment harl",
+        "usd",
+        "usd render",
+        "bench",
+        "demo",
+    ]
+    r = subprocess.run(
+        [sys.executable, "-c", code, *cmds], capture_output=True, text=True, timeout=120
+    )
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip().splitlines()[-1] == "[]"
     text = r.stdout
     assert "``" not in text and ":func:" not in text
-    for needle in ("--duration DURATION", "motion duration [s] (default: 2.0)",
-                   "--seed SEED           seed of torch and the envs (default: 0)",
-                   "run folder (a rerun with the same folder resumes"):
+    for needle in (
+        "--duration DURATION",
+        "motion duration [s] (default: 2.0)",
+        "--seed SEED           seed of torch and the envs (default: 0)",
+        "run folder (a rerun with the same folder resumes",
+    ):
         assert needle in text, needle
     assert "orchid-k1" not in text.split("usage: spacebot experiment harl")[1]  # HARL ids
 
@@ -159,8 +191,11 @@ def test_warp_is_quiet_unless_verbose():
     quiet = _run("usd", "validate", str(STAGE))  # every command starts Warp (quietly)
     assert quiet.returncode == 0, quiet.stderr
     assert quiet.stdout.strip() == f"{STAGE}: ok" and quiet.stderr == ""
-    code = ("from warp_spacebot.cli import _quiet_warp\n"
-            "with _quiet_warp(verbose=True):\n    import warp; warp.init()")
-    loud = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120)  # what --verbose does: Warp's own start
+    code = (
+        "from warp_spacebot.cli import _quiet_warp\n"
+        "with _quiet_warp(verbose=True):\n    import warp; warp.init()"
+    )
+    loud = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120
+    )  # what --verbose does: Warp's own start
     assert loud.returncode == 0 and "Warp 1." in loud.stdout + loud.stderr

@@ -29,9 +29,11 @@ def _training_configs():
     from warp_spacebot.training.orchid import orchid_config
     from warp_spacebot.training.ppo import PPOConfig
 
-    return [PPOConfig(), orchid_config("CartPole-Thesis-v0", "quick"),
-            harl_config(task="CartPoleSameMaterial-Thesis-v0", columns=(1,), low=(0.5,),
-                        high=(10.0,))]
+    return [
+        PPOConfig(),
+        orchid_config("CartPole-Thesis-v0", "quick"),
+        harl_config(task="CartPoleSameMaterial-Thesis-v0", columns=(1,), low=(0.5,), high=(10.0,)),
+    ]
 
 
 def test_to_jsonable_writes_what_older_runs_wrote():
@@ -56,8 +58,9 @@ def test_env_configs_round_trip_through_json(name):
 def test_from_jsonable_types_fields_by_their_hints():
     from warp_spacebot.envs.base import EnvConfig, FailureConfig
 
-    cfg = from_jsonable(EnvConfig, {"design_low": [1, 2], "design_high": [3, 4],
-                                    "failure": {"probability": 0}})
+    cfg = from_jsonable(
+        EnvConfig, {"design_low": [1, 2], "design_high": [3, 4], "failure": {"probability": 0}}
+    )
     assert cfg.design_low == (1.0, 2.0) and isinstance(cfg.design_low[0], float)
     assert isinstance(cfg.failure, FailureConfig) and cfg.failure.probability == 0.0
     assert from_jsonable(tuple[float, ...] | None, [1, 2]) == (1.0, 2.0)
@@ -73,8 +76,9 @@ def test_from_jsonable_names_an_unknown_field():
 
 
 def test_json_defaults():
-    assert json.loads(json.dumps({"x": np.arange(2), "y": np.float32(0.5)}, default=json_default)
-                      ) == {"x": [0, 1], "y": 0.5}
+    assert json.loads(
+        json.dumps({"x": np.arange(2), "y": np.float32(0.5)}, default=json_default)
+    ) == {"x": [0, 1], "y": 0.5}
     with pytest.raises(TypeError, match="object is not JSON serialisable"):
         json.dumps(object(), default=json_default)
     assert json.dumps(object, default=json_default_repr) == json.dumps(repr(object))

@@ -38,16 +38,26 @@ def test_default_arm_meets_requirements():
         (dict(base_dims=(0.1, 0.1, 0.1), base_mass=float("nan")), r"base_mass=nan.*finite"),
         (dict(base_dims=(0.1, 0.1, float("inf")), base_mass=5.0), r"base_dims\.dz=inf.*finite"),
         (dict(base_dims=(0.1, 0.1, 0.1), base_mass=5.0, link_lengths=(0.0,)), r"Nm >= 2"),
-        (dict(base_dims=(0.1, 0.1, 0.1), base_mass=5.0, link_lengths=(0.0, -0.2, 0.1)),
-         r"l_2\)=-0\.2.*>= 0"),
-        (dict(base_dims=(0.1, 0.1, 0.1), base_mass=5.0, link_lengths=(0.1, 0.2, 0.1)),
-         r"l_1\)=0\.1.*must be 0"),
-        (dict(base_dims=(0.1, 0.1, 0.1), base_mass=5.0, payload=Payload(-1.0, (0.1, 0.1, 0.1))),
-         r"payload\.mass=-1\.0"),
-        (dict(base_dims=(0.1, 0.1, 0.1), base_mass=5.0, payload=Payload(2.0, (0.0, 0.1, 0.1))),
-         r"payload\.size\.x=0\.0"),
-        (dict(base_dims=(0.1, 0.1, 0.1), base_mass=5.0, link_lengths=(0.0, float("nan"), 0.1)),
-         r"l_2\)=nan"),
+        (
+            dict(base_dims=(0.1, 0.1, 0.1), base_mass=5.0, link_lengths=(0.0, -0.2, 0.1)),
+            r"l_2\)=-0\.2.*>= 0",
+        ),
+        (
+            dict(base_dims=(0.1, 0.1, 0.1), base_mass=5.0, link_lengths=(0.1, 0.2, 0.1)),
+            r"l_1\)=0\.1.*must be 0",
+        ),
+        (
+            dict(base_dims=(0.1, 0.1, 0.1), base_mass=5.0, payload=Payload(-1.0, (0.1, 0.1, 0.1))),
+            r"payload\.mass=-1\.0",
+        ),
+        (
+            dict(base_dims=(0.1, 0.1, 0.1), base_mass=5.0, payload=Payload(2.0, (0.0, 0.1, 0.1))),
+            r"payload\.size\.x=0\.0",
+        ),
+        (
+            dict(base_dims=(0.1, 0.1, 0.1), base_mass=5.0, link_lengths=(0.0, float("nan"), 0.1)),
+            r"l_2\)=nan",
+        ),
     ],
 )
 def test_bad_designs_raise_with_field_value_and_range(kwargs, match):
@@ -82,16 +92,20 @@ def test_body_properties_match_closed_form():
     assert np.allclose(ee, [d.link_lengths[-1] + d.end_effector.height, 0, 0])
     # Last body: the payload box centre sits half its x size past the iSSI face.
     lm = d.link_model
-    parts = [(lm.actuator_mass, 0.0), (0.9, d.link_lengths[-1] + 0.024),
-             (13.2, d.link_lengths[-1] + 0.048 + 0.25)]
+    parts = [
+        (lm.actuator_mass, 0.0),
+        (0.9, d.link_lengths[-1] + 0.024),
+        (13.2, d.link_lengths[-1] + 0.048 + 0.25),
+    ]
     x_c = sum(mi * xi for mi, xi in parts) / sum(mi for mi, _ in parts)
     assert math.isclose(float(props["com"][0, -1, 0]), x_c, rel_tol=1e-12)
     assert (props["inertia"] > 0).all()
     assert torch.equal(props["joint_axis"], torch.tensor([0, 2, 2, 2, 0]))
 
 
-@pytest.mark.parametrize("field, value", [("base_dims", "abc"), ("base_dims", "123"),
-                                          ("link_lengths", 5)])
+@pytest.mark.parametrize(
+    "field, value", [("base_dims", "abc"), ("base_dims", "123"), ("link_lengths", 5)]
+)
 def test_non_numeric_sequences_name_the_field(field, value):
     kw = {"base_dims": (0.4, 0.2, 0.3), "base_mass": 30.0, field: value}
     with pytest.raises(ValueError, match=rf"{field}=.*is not allowed: give a sequence"):

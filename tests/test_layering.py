@@ -132,8 +132,13 @@ def graph() -> dict[str, set[str]]:
 
 def test_the_graph_sees_the_package(graph):
     """Guard against a vacuous pass: the walk finds the modules and their imports."""
-    assert {"warp_spacebot.kernels.rng", "warp_spacebot.envs.base", "warp_spacebot.validation",
-            "warp_spacebot.training.harl", "warp_spacebot.training.harl_cli"} <= set(graph)
+    assert {
+        "warp_spacebot.kernels.rng",
+        "warp_spacebot.envs.base",
+        "warp_spacebot.validation",
+        "warp_spacebot.training.harl",
+        "warp_spacebot.training.harl_cli",
+    } <= set(graph)
     assert "warp_spacebot.kernels.rng" in graph["warp_spacebot.envs.base"]
     assert "warp_spacebot.validation" in graph["warp_spacebot.training.ppo"]
     assert "warp_spacebot.training.orchid" in graph["warp_spacebot.training.orchid_cli"]
@@ -141,8 +146,13 @@ def test_the_graph_sees_the_package(graph):
 
 def test_kernels_import_only_kernels_and_core(graph):
     """Kernels sit at the bottom: no envs, missions, training or CLI above them."""
-    above = _in("warp_spacebot.envs", "warp_spacebot.missions", "warp_spacebot.training",
-                "warp_spacebot.tadah", "warp_spacebot.cli")
+    above = _in(
+        "warp_spacebot.envs",
+        "warp_spacebot.missions",
+        "warp_spacebot.training",
+        "warp_spacebot.tadah",
+        "warp_spacebot.cli",
+    )
     assert _violations(graph, _in("warp_spacebot.kernels"), lambda t: above(t) or is_cli(t)) == []
 
 
@@ -167,9 +177,12 @@ def test_no_new_import_cycles(graph):
 
 def test_the_checks_can_fail():
     """The helpers report an upward edge and a cycle in a made-up graph."""
-    g = {"warp_spacebot.envs.a": {"warp_spacebot.training.b"},
-         "warp_spacebot.training.b": {"warp_spacebot.training.b_cli"},
-         "warp_spacebot.training.b_cli": {"warp_spacebot.training.b"}}
+    g = {
+        "warp_spacebot.envs.a": {"warp_spacebot.training.b"},
+        "warp_spacebot.training.b": {"warp_spacebot.training.b_cli"},
+        "warp_spacebot.training.b_cli": {"warp_spacebot.training.b"},
+    }
     assert _violations(g, lambda m: not is_cli(m), is_cli) == [
-        "warp_spacebot.training.b imports warp_spacebot.training.b_cli"]
+        "warp_spacebot.training.b imports warp_spacebot.training.b_cli"
+    ]
     assert cycles(g) == [frozenset({"warp_spacebot.training.b", "warp_spacebot.training.b_cli"})]

@@ -14,8 +14,9 @@ TEL = T.build_telescope()
 
 
 def _hex_normals(angle):
-    return np.array([[math.cos(angle + k * math.pi / 3), math.sin(angle + k * math.pi / 3)]
-                     for k in range(3)])
+    return np.array(
+        [[math.cos(angle + k * math.pi / 3), math.sin(angle + k * math.pi / 3)] for k in range(3)]
+    )
 
 
 def test_counts():
@@ -99,7 +100,7 @@ def test_subassembly_masses_match_table_a3():
     for n, tab in T.SUBASSEMBLY_MASS_TABLE.items():
         items = T.subassembly_mass_items(n)
         assert sum(it.total for it in items) == pytest.approx(tab["total"], abs=1e-12)
-        for (name, unit, qty, printed), it in zip(tab["rows"], items):
+        for (name, _unit, _qty, printed), it in zip(tab["rows"], items):
             assert it.name == name and it.total == pytest.approx(printed, abs=0.0101)
         rows = sum(u * q for _, u, q, _ in tab["rows"])
         assert abs(tab["total"] - rows) < 0.2  # the one thesis slip (n=3) is 0.19 kg
@@ -110,8 +111,13 @@ def test_subassembly_masses_match_table_a3():
         assert qty["iSSI module"] == 2 * n == len(T.subassembly_interfaces_local(n))
         assert qty["PM segment and wave front control sensing"] == n
         assert qty["iSSI support column"] == n
-    assert abs(sum(it.total for it in T.subassembly_mass_items(4))
-               - sum(u * q for _, u, q, _ in T.SUBASSEMBLY_MASS_TABLE[4]["rows"])) < 1e-12
+    assert (
+        abs(
+            sum(it.total for it in T.subassembly_mass_items(4))
+            - sum(u * q for _, u, q, _ in T.SUBASSEMBLY_MASS_TABLE[4]["rows"])
+        )
+        < 1e-12
+    )
     for p in TEL.subassemblies:
         n = len(p.info["segments"])
         assert p.mass.mass == T.SUBASSEMBLY_MASS_TABLE[n]["total"]
@@ -132,7 +138,7 @@ def test_bp_module_mass_and_interfaces():
 def test_mass_properties_physical():
     parts = [TEL.parts["bp00"], TEL.subassemblies[0], TEL.subassemblies[5]]
     for p in parts:
-        I = sorted(p.mass.inertia)
+        I = sorted(p.mass.inertia)  # noqa: E741 - the inertia's symbol
         assert I[0] > 0 and I[0] + I[1] >= I[2] - 1e-9  # triangle inequality
     # two point masses: I = m r^2 / 2 about the perpendicular axes through their COM
     mp = T.MassProperties.from_points([1.0, 1.0], [[-1, 0, 0], [1, 0, 0]])
@@ -149,8 +155,9 @@ def test_connections_mate_and_structure():
         np.testing.assert_allclose(A.normal, -B.normal, atol=1e-9)
     # interface poses are the part frame applied to the local poses
     for itf in TEL.interfaces.values():
-        np.testing.assert_allclose(TEL.parts[itf.part].to_world(itf.local_position),
-                                   itf.position, atol=1e-9)
+        np.testing.assert_allclose(
+            TEL.parts[itf.part].to_world(itf.local_position), itf.position, atol=1e-9
+        )
     # inner ring on the hub, outer ring touching BP modules only, all reachable from the hub
     graph = {}
     for a, b in pairs:
@@ -191,8 +198,9 @@ def test_bp_modules_and_hub_do_not_overlap():
 
 def test_stowed_cargo_on_the_satellites():
     for cargo, sat in (("bp_stowed", "sat_bp"), ("pm_stowed", "sat_pm")):
-        held = [i for i in TEL.parts[cargo].interfaces
-                if TEL.interfaces[i].mate == f"{sat}/issi_port"]
+        held = [
+            i for i in TEL.parts[cargo].interfaces if TEL.interfaces[i].mate == f"{sat}/issi_port"
+        ]
         assert len(held) == 1
         assert TEL.interfaces[f"{sat}/issi_dock"].mate.startswith("hub/")
     assert TEL.parts["sat_bp"].info["cargo_count"] == 18

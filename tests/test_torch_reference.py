@@ -97,8 +97,12 @@ def test_rollout_20_steps(pair):
     assert _rel(u_ref[-1], u_sim[-1]) < RTOL
     assert _rel(q_ref.transpose(0, 1), q_sim.transpose(0, 1)) < RTOL
     # The quaternion stays a unit quaternion.
-    torch.testing.assert_close(q_ref[-1, :, 3:7].norm(dim=1), torch.ones(sim.num_envs,
-                               dtype=torch.float64), rtol=0, atol=1e-14)
+    torch.testing.assert_close(
+        q_ref[-1, :, 3:7].norm(dim=1),
+        torch.ones(sim.num_envs, dtype=torch.float64),
+        rtol=0,
+        atol=1e-14,
+    )
 
 
 def test_quat_to_matrix_is_rotation():
@@ -114,7 +118,9 @@ def test_autograd_matches_warp_tape():
     sim = SpaceRobotSim(_designs(5)[:3], dtype="float64")
     ref = TorchReference.from_sim(sim)
     q, u, tau = _random_state(sim, 6)
-    w = torch.randn(sim.nq + sim.nv, dtype=torch.float64, generator=torch.Generator().manual_seed(7))
+    w = torch.randn(
+        sim.nq + sim.nv, dtype=torch.float64, generator=torch.Generator().manual_seed(7)
+    )
 
     def loss_and_grads(step):
         u0 = u.clone().requires_grad_(True)

@@ -112,8 +112,11 @@ def test_telescope_stage_composition_and_interfaces():
     # masses on the simulated parts, variants on the BP modules
     for pid, prim in parts.items():
         part = TEL.parts[pid]
-        mass = UsdPhysics.MassAPI(prim).GetMassAttr().Get() if prim.HasAPI(UsdPhysics.MassAPI) \
+        mass = (
+            UsdPhysics.MassAPI(prim).GetMassAttr().Get()
+            if prim.HasAPI(UsdPhysics.MassAPI)
             else None
+        )
         if part.mass is None:
             assert mass is None
         else:
@@ -137,8 +140,7 @@ def test_module_mass_api_matches_data():
         assert m.GetMassAttr().Get() == pytest.approx(T.SUBASSEMBLY_MASS_TABLE[n]["total"])
         np.testing.assert_allclose(m.GetDiagonalInertiaAttr().Get(), mp.inertia, rtol=1e-6)
         R = T.quat_to_matrix(usd.from_gf_quat(m.GetPrincipalAxesAttr().Get()))
-        np.testing.assert_allclose(R @ np.diag(mp.inertia) @ R.T, mp.inertia_tensor(),
-                                   atol=1e-5)
+        np.testing.assert_allclose(R @ np.diag(mp.inertia) @ R.T, mp.inertia_tensor(), atol=1e-5)
 
 
 def _designs_for_round_trip():
@@ -148,7 +150,8 @@ def _designs_for_round_trip():
     from warp_spacebot.design import RobotDesign
 
     out["six_joint"] = RobotDesign.from_form_factor(
-        "27U", link_lengths=(0.0, 0.246, 0.158, 0.21, 0.151, 0.0))
+        "27U", link_lengths=(0.0, 0.246, 0.158, 0.21, 0.151, 0.0)
+    )
     return out
 
 
@@ -192,14 +195,17 @@ def test_newton_round_trip(tmp_path):
         np.testing.assert_allclose(np.array(b.body_mass), props["mass"], rtol=1e-6)
         np.testing.assert_allclose(np.array(b.body_com), props["com"], atol=1e-6)
         for i in range(d.num_bodies):
-            np.testing.assert_allclose(np.array(b.body_inertia[i]).reshape(3, 3),
-                                       np.diag(props["inertia"][i]),
-                                       rtol=1e-5, atol=1e-9)
+            np.testing.assert_allclose(
+                np.array(b.body_inertia[i]).reshape(3, 3),
+                np.diag(props["inertia"][i]),
+                rtol=1e-5,
+                atol=1e-9,
+            )
         from warp_spacebot.design import joint_axes
 
-        axes = np.array(b.joint_axis)[-d.nm:]
+        axes = np.array(b.joint_axis)[-d.nm :]
         np.testing.assert_allclose(axes, np.eye(3)[list(joint_axes(d.nm))], atol=1e-7)
-        lim = np.array(b.joint_limit_upper)[-d.nm:]
+        lim = np.array(b.joint_limit_upper)[-d.nm :]
         np.testing.assert_allclose(lim, d.joint_limits, rtol=1e-6)
         model = b.finalize(device="cpu")
         nv = d.nv
@@ -211,8 +217,12 @@ def test_newton_round_trip(tmp_path):
             q[7:] = rng.uniform(-math.pi, math.pi, d.nm)
             D = sim.mass_matrix(torch.as_tensor(q[None])).numpy()[0]
             state = model.state()
-            newton.eval_fk(model, wp.array(q.astype(np.float32), dtype=wp.float32),
-                           wp.zeros(model.joint_dof_count, dtype=wp.float32), state)
+            newton.eval_fk(
+                model,
+                wp.array(q.astype(np.float32), dtype=wp.float32),
+                wp.zeros(model.joint_dof_count, dtype=wp.float32),
+                state,
+            )
             H = newton.eval_mass_matrix(model, state).numpy()[0].astype(np.float64)
             # newton's free joint takes a world-frame angular velocity, ours a body-frame
             # one: omega_w = R omega_b, so D_ours = T^T H T with T = diag(I, R, I)
@@ -239,8 +249,15 @@ def test_rollout_stage(tmp_path):
     tau = torch.as_tensor(rng.normal(scale=0.2, size=(20, 2, sim.nv)))
     q_traj, _ = sim.rollout(tau)
     place = np.array([1.0, 2.0, -4.0, 0.0, 0.0, math.sin(0.3), math.cos(0.3)])
-    path = usd.write_rollout_stage(tmp_path / "r.usda", designs, q_traj, 0.01, env_ids=[1],
-                                   telescope=ASSETS / "telescope.usda", placement=place)
+    path = usd.write_rollout_stage(
+        tmp_path / "r.usda",
+        designs,
+        q_traj,
+        0.01,
+        env_ids=[1],
+        telescope=ASSETS / "telescope.usda",
+        placement=place,
+    )
     stage = Usd.Stage.Open(str(path))
     assert stage.GetTimeCodesPerSecond() == pytest.approx(100.0)
     assert stage.GetStartTimeCode() == 0 and stage.GetEndTimeCode() == 20
@@ -252,8 +269,9 @@ def test_rollout_stage(tmp_path):
     R = T.quat_to_matrix(place[3:])
     cache = UsdGeom.XformCache(Usd.TimeCode(13))
     for b, name in enumerate(["Base"] + [f"Link{i}" for i in range(1, 6)]):
-        M = np.array(cache.GetLocalToWorldTransform(
-            stage.GetPrimAtPath(f"/Rollout/Robots/env_0001/{name}"))).T
+        M = np.array(
+            cache.GetLocalToWorldTransform(stage.GetPrimAtPath(f"/Rollout/Robots/env_0001/{name}"))
+        ).T
         np.testing.assert_allclose(M[:3, 3], R @ poses[b, :3] + place[:3], atol=1e-6)
         np.testing.assert_allclose(M[:3, :3], R @ T.quat_to_matrix(poses[b, 3:]), atol=1e-6)
     # bad input
@@ -285,16 +303,50 @@ def test_failed_export_leaves_no_file(tmp_path, monkeypatch):
 def test_render_and_cli(tmp_path):
     import matplotlib.image as mpimg
 
-    assert cli_main(["usd", "robot", "--thesis", "orchid_pm", "--payload", "bp_module",
-                     "-o", str(tmp_path / "robot.usda")]) == 0
+    assert (
+        cli_main(
+            [
+                "usd",
+                "robot",
+                "--thesis",
+                "orchid_pm",
+                "--payload",
+                "bp_module",
+                "-o",
+                str(tmp_path / "robot.usda"),
+            ]
+        )
+        == 0
+    )
     assert cli_main(["usd", "robot", "--thesis", "nope", "-o", str(tmp_path / "x.usda")]) == 2
-    assert cli_main(["usd", "rollout", "--robot", "tadah_inner_bp", "--robot", "tadah_pm",
-                     "--task", "grasp", "--duration", "0.2", "--telescope",
-                     str(ASSETS / "telescope.usda"), "-o", str(tmp_path / "roll.usda")]) == 0
+    assert (
+        cli_main(
+            [
+                "usd",
+                "rollout",
+                "--robot",
+                "tadah_inner_bp",
+                "--robot",
+                "tadah_pm",
+                "--task",
+                "grasp",
+                "--duration",
+                "0.2",
+                "--telescope",
+                str(ASSETS / "telescope.usda"),
+                "-o",
+                str(tmp_path / "roll.usda"),
+            ]
+        )
+        == 0
+    )
     assert cli_main(["usd", "rollout", "--task", "dance", "-o", str(tmp_path / "y.usda")]) == 2
     assert not (tmp_path / "x.usda").exists() and not (tmp_path / "y.usda").exists()
-    for stage in (ASSETS / "modules" / "pm_subassembly_4.usda", tmp_path / "robot.usda",
-                  tmp_path / "roll.usda"):
+    for stage in (
+        ASSETS / "modules" / "pm_subassembly_4.usda",
+        tmp_path / "robot.usda",
+        tmp_path / "roll.usda",
+    ):
         png = tmp_path / f"{stage.stem}.png"
         assert cli_main(["usd", "render", str(stage), "-o", str(png), "--frames", "3"]) == 0
         img = mpimg.imread(png)

@@ -60,6 +60,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from warp_spacebot.config_io import to_jsonable
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.io import atomic_path, write_json
 from warp_spacebot.training.checkpoint import check_run_config, write_run_config
@@ -73,11 +74,21 @@ from warp_spacebot.training.orchid import (
 from warp_spacebot.training.parallel import BACKENDS, Job, resolve_backend, run_jobs, session
 from warp_spacebot.training.pid import evaluate_controller, pid_spec_for
 from warp_spacebot.training.ppo import PPOConfig, make_runner
-from warp_spacebot.config_io import to_jsonable
 
-__all__ = ["METHODS", "CONTROLLERS", "FIXED_DESIGN_STD", "BaselineConfig", "search_box",
-           "trial_designs", "fixed_design_space", "pid_trial_config", "run_trial",
-           "run_baseline", "plot_trials", "run_cli"]
+__all__ = [
+    "METHODS",
+    "CONTROLLERS",
+    "FIXED_DESIGN_STD",
+    "BaselineConfig",
+    "search_box",
+    "trial_designs",
+    "fixed_design_space",
+    "pid_trial_config",
+    "run_trial",
+    "run_baseline",
+    "plot_trials",
+    "run_cli",
+]
 
 METHODS = ("grid", "random", "cmaes")
 
@@ -147,15 +158,17 @@ class BaselineConfig:
         if self.method not in METHODS:
             raise ValueError(f"BaselineConfig.method={self.method!r}; allowed: {METHODS}")
         if self.controller not in CONTROLLERS:
-            raise ValueError(f"BaselineConfig.controller={self.controller!r}; allowed: "
-                             f"{CONTROLLERS}")
+            raise ValueError(
+                f"BaselineConfig.controller={self.controller!r}; allowed: {CONTROLLERS}"
+            )
         if self.controller == "pid":
             env_class = get_task(self.task).env_class
             try:
                 pid_spec_for(env_class)
             except ValueError as exc:
-                raise ValueError(f"BaselineConfig.controller='pid' on task {self.task!r}: "
-                                 f"{exc}") from None
+                raise ValueError(
+                    f"BaselineConfig.controller='pid' on task {self.task!r}: {exc}"
+                ) from None
         for name in ("inner_iterations", "trials", "points", "popsize", "eval_envs", "workers"):
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
@@ -163,8 +176,7 @@ class BaselineConfig:
         if self.backend not in BACKENDS:
             raise ValueError(f"BaselineConfig.backend={self.backend!r}; allowed: {BACKENDS}")
         if not (isinstance(self.sigma0, (int, float)) and 0 < self.sigma0 < math.inf):
-            raise ValueError(f"BaselineConfig.sigma0={self.sigma0!r}; allowed: a finite "
-                             "number > 0")
+            raise ValueError(f"BaselineConfig.sigma0={self.sigma0!r}; allowed: a finite number > 0")
 
     def resolved_ppo(self) -> PPOConfig:
         """``ppo`` or the task's training config."""
@@ -172,8 +184,7 @@ class BaselineConfig:
 
     def resolved_design_space(self) -> DesignSpace:
         """``design_space`` or the task's ORCHID design space."""
-        return self.design_space if self.design_space is not None else \
-            design_space_for(self.task)
+        return self.design_space if self.design_space is not None else design_space_for(self.task)
 
     @property
     def steps_per_trial(self) -> int:
@@ -186,8 +197,9 @@ class BaselineConfig:
 def search_box(space: DesignSpace, unbounded_high: float) -> tuple[np.ndarray, np.ndarray]:
     """``(low, high)`` ``(D,)`` of the searched box [entry units]."""
     low = np.array([e.low for e in space.entries], float)
-    high = np.array([e.high if math.isfinite(e.high) else unbounded_high
-                     for e in space.entries], float)
+    high = np.array(
+        [e.high if math.isfinite(e.high) else unbounded_high for e in space.entries], float
+    )
     if not np.isfinite(low).all() or not (high > low).all():
         raise ValueError(f"need finite low < high for every searched entry, got {low}, {high}")
     return low, high
@@ -201,14 +213,17 @@ def trial_designs(cfg: BaselineConfig) -> np.ndarray:
     low, high = search_box(cfg.resolved_design_space(), cfg.unbounded_high)
     if cfg.method == "grid":
         # interior points: the bounds themselves are excluded (open design box)
-        axes = [lo + (hi - lo) * (np.arange(cfg.points) + 0.5) / cfg.points
-                for lo, hi in zip(low, high, strict=True)]
+        axes = [
+            lo + (hi - lo) * (np.arange(cfg.points) + 0.5) / cfg.points
+            for lo, hi in zip(low, high, strict=True)
+        ]
         return np.array(list(itertools.product(*axes)), float)
     if cfg.method == "random":
         rng = np.random.default_rng(cfg.seed)
         return np.stack([rng.uniform(low, high) for _ in range(cfg.trials)])
-    raise ValueError(f"trial_designs: method {cfg.method!r} has no fixed designs; "
-                     "allowed: 'grid', 'random'")
+    raise ValueError(
+        f"trial_designs: method {cfg.method!r} has no fixed designs; allowed: 'grid', 'random'"
+    )
 
 
 def fixed_design_space(space: DesignSpace, design: Sequence[float]) -> DesignSpace:
@@ -223,12 +238,18 @@ def fixed_design_space(space: DesignSpace, design: Sequence[float]) -> DesignSpa
         design: ``(D,)`` the trial's design [entry units, in the order of ``space``].
     """
     if len(design) != space.dim:
-        raise ValueError(f"fixed_design_space: design has {len(design)} entries; the space "
-                         f"{space.names} needs {space.dim}")
-    return DesignSpace(tuple(
-        DesignEntry(e.name, -math.inf, math.inf, float(v), FIXED_DESIGN_STD * e.scale,
-                    scale=e.scale)
-        for e, v in zip(space.entries, design, strict=True)))
+        raise ValueError(
+            f"fixed_design_space: design has {len(design)} entries; the space "
+            f"{space.names} needs {space.dim}"
+        )
+    return DesignSpace(
+        tuple(
+            DesignEntry(
+                e.name, -math.inf, math.inf, float(v), FIXED_DESIGN_STD * e.scale, scale=e.scale
+            )
+            for e, v in zip(space.entries, design, strict=True)
+        )
+    )
 
 
 def pid_trial_config(cfg: BaselineConfig, design: Sequence[float], index: int) -> OrchidConfig:
@@ -244,9 +265,14 @@ def pid_trial_config(cfg: BaselineConfig, design: Sequence[float], index: int) -
     ppo = dataclasses.replace(cfg.resolved_ppo(), seed=cfg.seed + index)
     fixed = fixed_design_space(space, design)
     return OrchidConfig(
-        task=cfg.task, controller="pid", ppo=ppo, design_space=fixed,
+        task=cfg.task,
+        controller="pid",
+        ppo=ppo,
+        design_space=fixed,
         env_overrides={e.name: e.init for e in fixed.entries},
-        value_design_coef=0.0, direct_design_coef=0.0, design_min_std=FIXED_DESIGN_STD,
+        value_design_coef=0.0,
+        direct_design_coef=0.0,
+        design_min_std=FIXED_DESIGN_STD,
     )
 
 
@@ -269,8 +295,10 @@ def run_trial(cfg: BaselineConfig, design: Sequence[float], index: int) -> dict[
     spec = get_task(cfg.task)
     ppo = dataclasses.replace(cfg.resolved_ppo(), seed=cfg.seed + index)
     if len(design) != space.dim:
-        raise ValueError(f"run_trial: design has {len(design)} entries; the space "
-                         f"{space.names} needs {space.dim}")
+        raise ValueError(
+            f"run_trial: design has {len(design)} entries; the space "
+            f"{space.names} needs {space.dim}"
+        )
     overrides = {e.name: float(v) for e, v in zip(space.entries, design, strict=True)}
     t0 = time.perf_counter()
     with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints every iteration
@@ -280,13 +308,17 @@ def run_trial(cfg: BaselineConfig, design: Sequence[float], index: int) -> dict[
             runner = make_runner(cfg.task, ppo, env_overrides=overrides)
         runner.learn(num_learning_iterations=cfg.inner_iterations)
     seconds = time.perf_counter() - t0
-    eval_env = spec.make_env(num_envs=cfg.eval_envs, seed=ppo.seed + 1, device=ppo.device,
-                             **overrides)
+    eval_env = spec.make_env(
+        num_envs=cfg.eval_envs, seed=ppo.seed + 1, device=ppo.device, **overrides
+    )
     policy = runner.get_inference_policy()
     metrics = evaluate_controller(policy, eval_env)  # PID: with the error integral
     out = {
-        "index": index, "controller": cfg.controller, "design": overrides,
-        "mean_return": metrics["mean_return"], "mean_length": metrics["mean_length"],
+        "index": index,
+        "controller": cfg.controller,
+        "design": overrides,
+        "mean_return": metrics["mean_return"],
+        "mean_length": metrics["mean_length"],
         "seconds": seconds,
         "env_steps": cfg.inner_iterations * ppo.num_envs * ppo.num_steps_per_env,
     }
@@ -313,22 +345,42 @@ def _key(index: int) -> str:
     return f"{index:04d}"
 
 
-def _run_trials(cfg: BaselineConfig, designs: np.ndarray, first: int,
-                trials_dir: str | None, desc: str, progress: bool) -> list[dict[str, Any]]:
+def _run_trials(
+    cfg: BaselineConfig,
+    designs: np.ndarray,
+    first: int,
+    trials_dir: str | None,
+    desc: str,
+    progress: bool,
+) -> list[dict[str, Any]]:
     """Trials ``first, first + 1, ...`` on ``designs`` ``(M, D)`` through ``run_jobs``."""
-    jobs = [Job(_key(first + j), TRIAL_FN,
-                {"cfg": cfg, "design": [float(x) for x in d], "index": first + j})
-            for j, d in enumerate(designs)]
-    done = run_jobs(jobs, out_dir=trials_dir, workers=cfg.workers, backend=cfg.backend,
-                    desc=desc, progress=progress)
+    jobs = [
+        Job(
+            _key(first + j),
+            TRIAL_FN,
+            {"cfg": cfg, "design": [float(x) for x in d], "index": first + j},
+        )
+        for j, d in enumerate(designs)
+    ]
+    done = run_jobs(
+        jobs,
+        out_dir=trials_dir,
+        workers=cfg.workers,
+        backend=cfg.backend,
+        desc=desc,
+        progress=progress,
+    )
     results = [done[j.key] for j in jobs]
     names = cfg.resolved_design_space().names
     steps = cfg.steps_per_trial
     for r, d in zip(results, designs, strict=True):
         got = np.array([r["design"].get(n, math.nan) for n in names], float)
         controller = r.get("controller", "ppo")  # trials stored before PID existed were PPO
-        if (not np.allclose(got, d, rtol=1e-9, atol=0.0) or r["env_steps"] != steps
-                or controller != cfg.controller):
+        if (
+            not np.allclose(got, d, rtol=1e-9, atol=0.0)
+            or r["env_steps"] != steps
+            or controller != cfg.controller
+        ):
             asked = dict(zip(names, d.tolist(), strict=True))
             raise ValueError(
                 f"{trials_dir}/{_key(r['index'])}.json holds a {controller} trial of design "
@@ -339,8 +391,9 @@ def _run_trials(cfg: BaselineConfig, designs: np.ndarray, first: int,
     return results
 
 
-def run_baseline(cfg: BaselineConfig, out_dir: str | None = None, progress: bool = True
-                 ) -> dict[str, Any]:
+def run_baseline(
+    cfg: BaselineConfig, out_dir: str | None = None, progress: bool = True
+) -> dict[str, Any]:
     """Run the search, trials through :func:`~warp_spacebot.training.parallel.run_jobs`.
 
     With ``out_dir``: per-trial JSON (resumable), ``config.json``, ``report.json`` and
@@ -358,8 +411,11 @@ def run_baseline(cfg: BaselineConfig, out_dir: str | None = None, progress: bool
     low, high = search_box(space, cfg.unbounded_high)
     kind = resolve_backend(cfg.backend, cfg.workers)
     trials_dir = None if out_dir is None else os.path.join(out_dir, "trials")
-    resumed = 0 if trials_dir is None or not os.path.isdir(trials_dir) else \
-        sum(n.endswith(".json") for n in os.listdir(trials_dir))
+    resumed = (
+        0
+        if trials_dir is None or not os.path.isdir(trials_dir)
+        else sum(n.endswith(".json") for n in os.listdir(trials_dir))
+    )
     if out_dir is not None:
         # the run's config; a resumed run may change workers and backend (the report says
         # which ran), anything else is another search (refused; so are stored trials that
@@ -376,8 +432,12 @@ def run_baseline(cfg: BaselineConfig, out_dir: str | None = None, progress: bool
         else:
             import cma
 
-            opts = {"bounds": [0.0, 1.0], "popsize": cfg.popsize, "seed": cfg.seed + 1,
-                    "verbose": -9}
+            opts = {
+                "bounds": [0.0, 1.0],
+                "popsize": cfg.popsize,
+                "seed": cfg.seed + 1,
+                "verbose": -9,
+            }
             if len(low) == 1:
                 # cma 4.x cannot cap the std of a one-dimensional search (its maxstd rescaling
                 # raises "not yet initialized"), e.g. MountainCar's flat -200 returns grow the
@@ -388,17 +448,22 @@ def run_baseline(cfg: BaselineConfig, out_dir: str | None = None, progress: bool
             while len(results) < cfg.trials:
                 xs = es.ask()[: cfg.trials - len(results)]
                 designs = low + (high - low) * np.asarray(xs)
-                rs = _run_trials(cfg, designs, len(results), trials_dir, f"cmaes gen {gen}",
-                                 progress)
+                rs = _run_trials(
+                    cfg, designs, len(results), trials_dir, f"cmaes gen {gen}", progress
+                )
                 results.extend(rs)
                 if len(xs) == cfg.popsize:
                     es.tell(xs, [-r["mean_return"] for r in rs])  # cma minimises
                 gen += 1
     best = max(results, key=lambda r: r["mean_return"])
     report = {
-        "task": cfg.task, "method": cfg.method, "controller": cfg.controller,
-        "workers": cfg.workers, "backend": kind,
-        "trials": results, "best": best,
+        "task": cfg.task,
+        "method": cfg.method,
+        "controller": cfg.controller,
+        "workers": cfg.workers,
+        "backend": kind,
+        "trials": results,
+        "best": best,
         "seconds": sum(r["seconds"] for r in results),
         "wall_seconds": time.perf_counter() - t0,
         "env_steps": sum(r["env_steps"] for r in results),
@@ -452,11 +517,17 @@ def run_cli(args) -> int:
     torch.set_num_threads(1)
     controller = getattr(args, "controller", "ppo")
     with user_errors():  # every argument is checked before the first trial
-        cfg = BaselineConfig(task=args.task, method=args.method, controller=controller,
-                             trials=args.trials, inner_iterations=args.inner_iterations,
-                             points=args.points, seed=args.seed,
-                             workers=getattr(args, "workers", 1),
-                             backend=getattr(args, "backend", "auto"))
+        cfg = BaselineConfig(
+            task=args.task,
+            method=args.method,
+            controller=controller,
+            trials=args.trials,
+            inner_iterations=args.inner_iterations,
+            points=args.points,
+            seed=args.seed,
+            workers=getattr(args, "workers", 1),
+            backend=getattr(args, "backend", "auto"),
+        )
         cfg.resolved_design_space()
         cfg.resolved_ppo()
         resolve_backend(cfg.backend, cfg.workers)
@@ -464,15 +535,18 @@ def run_cli(args) -> int:
             pid_spec_for(get_task(cfg.task).env_class)
     # PPO searches keep their folder name of before the PID inner loop (they resume there)
     tag = "" if controller == "ppo" else f"_{controller}"
-    out = args.out or os.path.join("runs", "baselines",
-                                   f"{args.task}_{args.method}{tag}_s{args.seed}")
+    out = args.out or os.path.join(
+        "runs", "baselines", f"{args.task}_{args.method}{tag}_s{args.seed}"
+    )
     check_out_folder(out)
     report = run_baseline(cfg, out_dir=out)
     best = report["best"]
     design = ", ".join(f"{k} {v:.3f}" for k, v in best["design"].items())
-    print(f"{args.method} ({controller.upper()}) on {args.task}: {len(report['trials'])} trials, "
-          f"{report['env_steps']} env steps, {report['seconds']:.1f} s of inner runs in "
-          f"{report['wall_seconds']:.1f} s wall ({report['backend']}, {cfg.workers} "
-          f"worker(s)); best design {design} (mean return {best['mean_return']:.1f}); "
-          f"report in {out}")
+    print(
+        f"{args.method} ({controller.upper()}) on {args.task}: {len(report['trials'])} trials, "
+        f"{report['env_steps']} env steps, {report['seconds']:.1f} s of inner runs in "
+        f"{report['wall_seconds']:.1f} s wall ({report['backend']}, {cfg.workers} "
+        f"worker(s)); best design {design} (mean return {best['mean_return']:.1f}); "
+        f"report in {out}"
+    )
     return 0

@@ -89,17 +89,20 @@ def _check_payload(x: Any, where: str) -> None:
     if isinstance(x, Mapping):
         for k, v in x.items():
             if not isinstance(k, (str, int)):
-                raise TypeError(f"{where}: key {k!r} is a {type(k).__name__}; allowed: str "
-                                "or int keys")
+                raise TypeError(
+                    f"{where}: key {k!r} is a {type(k).__name__}; allowed: str or int keys"
+                )
             _check_payload(v, f"{where}[{k!r}]")
         return
     if isinstance(x, (list, tuple)):
         for i, v in enumerate(x):
             _check_payload(v, f"{where}[{i}]")
         return
-    raise TypeError(f"{where} is a {type(x).__module__}.{type(x).__qualname__}; allowed in a "
-                    "checkpoint: tensors, dicts, lists, tuples, numbers, strings and None "
-                    "(write configs as JSON beside the weights)")
+    raise TypeError(
+        f"{where} is a {type(x).__module__}.{type(x).__qualname__}; allowed in a "
+        "checkpoint: tensors, dicts, lists, tuples, numbers, strings and None "
+        "(write configs as JSON beside the weights)"
+    )
 
 
 def save_checkpoint(path: str | os.PathLike, payload: dict) -> Path:
@@ -123,8 +126,10 @@ def save_checkpoint(path: str | os.PathLike, payload: dict) -> Path:
     """
     path = Path(path)
     if not isinstance(payload, dict):
-        raise TypeError(f"save_checkpoint({str(path)!r}): payload is a "
-                        f"{type(payload).__name__}; allowed: a dict")
+        raise TypeError(
+            f"save_checkpoint({str(path)!r}): payload is a "
+            f"{type(payload).__name__}; allowed: a dict"
+        )
     _check_payload(payload, "payload")
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -150,8 +155,9 @@ def save_checkpoint(path: str | os.PathLike, payload: dict) -> Path:
     return path
 
 
-def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device | None = "cpu"
-                    ) -> dict:
+def load_checkpoint(
+    path: str | os.PathLike, map_location: str | torch.device | None = "cpu"
+) -> dict:
     """Read a checkpoint with ``torch.load(weights_only=True)``: no pickled code runs.
 
     Args:
@@ -168,8 +174,10 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device | 
     """
     path = Path(path)
     if not path.is_file():
-        raise CheckpointError(f"checkpoint {str(path)!r} is not a file; allowed: a "
-                              "checkpoint written by this package (model_<it>.pt, ...)")
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} is not a file; allowed: a "
+            "checkpoint written by this package (model_<it>.pt, ...)"
+        )
     try:
         with warnings.catch_warnings():  # a pickle of another protocol is refused below anyway
             warnings.filterwarnings("ignore", message="Detected pickle protocol")
@@ -177,14 +185,17 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device | 
     except Exception as exc:  # truncated, corrupt or unsafe: all mean "cannot use this file"
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
         if "weights_only" in str(exc) or "Unsupported global" in str(exc):
-            why = "it holds pickled objects other than tensors, containers and numbers " \
-                  "(refused: loading it could run code)"
+            why = (
+                "it holds pickled objects other than tensors, containers and numbers "
+                "(refused: loading it could run code)"
+            )
         else:
             why = f"it is truncated or corrupt ({type(exc).__name__}: {first[:120]})"
         raise CheckpointError(f"checkpoint {str(path)!r} cannot be loaded: {why}") from None
     if not isinstance(data, dict):
-        raise CheckpointError(f"checkpoint {str(path)!r} holds a {type(data).__name__}; "
-                              "allowed: a dict")
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} holds a {type(data).__name__}; allowed: a dict"
+        )
     return data
 
 
@@ -275,8 +286,13 @@ def _diff(a: Any, b: Any, prefix: str = "") -> list[str]:
     return [] if a == b else [prefix or "<root>"]
 
 
-def write_run_config(folder: str | os.PathLike, config: Mapping[str, Any], *,
-                     ignore: Sequence[str] = (), filename: str = "config.json") -> Path:
+def write_run_config(
+    folder: str | os.PathLike,
+    config: Mapping[str, Any],
+    *,
+    ignore: Sequence[str] = (),
+    filename: str = "config.json",
+) -> Path:
     """Write ``config`` and its :func:`config_hash` atomically to ``folder/filename``.
 
     The hash goes under ``"config_hash"``; returns the path.
@@ -285,8 +301,13 @@ def write_run_config(folder: str | os.PathLike, config: Mapping[str, Any], *,
     return write_json(Path(folder) / filename, data)
 
 
-def check_run_config(folder: str | os.PathLike, config: Mapping[str, Any], *,
-                     ignore: Sequence[str] = (), filename: str = "config.json") -> bool:
+def check_run_config(
+    folder: str | os.PathLike,
+    config: Mapping[str, Any],
+    *,
+    ignore: Sequence[str] = (),
+    filename: str = "config.json",
+) -> bool:
     """Whether ``folder`` holds a run of ``config`` (call before resuming there).
 
     Args:
@@ -312,11 +333,14 @@ def check_run_config(folder: str | os.PathLike, config: Mapping[str, Any], *,
     try:
         stored = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CheckpointError(f"run config {str(path)!r} cannot be read ({type(exc).__name__}: "
-                              f"{exc}); allowed: the JSON file the run wrote") from None
+        raise CheckpointError(
+            f"run config {str(path)!r} cannot be read ({type(exc).__name__}: "
+            f"{exc}); allowed: the JSON file the run wrote"
+        ) from None
     if not isinstance(stored, dict):
-        raise CheckpointError(f"run config {str(path)!r} holds a {type(stored).__name__}; "
-                              "allowed: a JSON object")
+        raise CheckpointError(
+            f"run config {str(path)!r} holds a {type(stored).__name__}; allowed: a JSON object"
+        )
     stored = {k: stored.get(k) for k in config}
     if config_hash(stored, ignore) == config_hash(config, ignore):
         return True
@@ -324,7 +348,8 @@ def check_run_config(folder: str | os.PathLike, config: Mapping[str, Any], *,
     shown = ", ".join(fields[:8]) + (f" and {len(fields) - 8} more" if len(fields) > 8 else "")
     raise ConfigMismatchError(
         f"run folder {str(Path(folder))!r} holds a run of another config (fields {shown} "
-        "differ); allowed: the same config to resume, another folder, or no resume")
+        "differ); allowed: the same config to resume, another folder, or no resume"
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -350,8 +375,15 @@ class CheckpointRunner(OnPolicyRunner):
         on_iteration: Optional callback ``(iteration index) -> None``.
     """
 
-    def __init__(self, env, train_cfg: dict, log_dir: str | None = None, device: str = "cpu",
-                 *, on_iteration: Callable[[int], None] | None = None) -> None:
+    def __init__(
+        self,
+        env,
+        train_cfg: dict,
+        log_dir: str | None = None,
+        device: str = "cpu",
+        *,
+        on_iteration: Callable[[int], None] | None = None,
+    ) -> None:
         super().__init__(env, train_cfg, log_dir=log_dir, device=device)
         self.train_seconds = 0.0
         self.on_iteration = on_iteration
@@ -359,7 +391,8 @@ class CheckpointRunner(OnPolicyRunner):
 
         def logged(**kw: Any) -> None:
             self.train_seconds += float(kw.get("collect_time", 0.0)) + float(
-                kw.get("learn_time", 0.0))
+                kw.get("learn_time", 0.0)
+            )
             log(**kw)
             if self.on_iteration is not None:
                 self.on_iteration(int(kw["it"]))
@@ -375,8 +408,13 @@ class CheckpointRunner(OnPolicyRunner):
         save_checkpoint(path, saved)
         self.logger.save_model(path, self.current_learning_iteration)
 
-    def load(self, path: str, load_cfg: dict | None = None, strict: bool = True,
-             map_location: str | None = None) -> dict:
+    def load(
+        self,
+        path: str,
+        load_cfg: dict | None = None,
+        strict: bool = True,
+        map_location: str | None = None,
+    ) -> dict:
         """rsl_rl's load from a :func:`load_checkpoint` dict (weights only)."""
         loaded = load_checkpoint(path, map_location=map_location)
         if self.alg.load(loaded, load_cfg, strict):
@@ -385,8 +423,9 @@ class CheckpointRunner(OnPolicyRunner):
         return loaded.get("infos")
 
 
-def resume_runner(runner: OnPolicyRunner, folder: str | os.PathLike,
-                  pattern: str = "model_*.pt") -> int:
+def resume_runner(
+    runner: OnPolicyRunner, folder: str | os.PathLike, pattern: str = "model_*.pt"
+) -> int:
     """Load the newest intact checkpoint of ``folder`` into ``runner``.
 
     ``model_<it>.pt`` holds the state after iteration ``it``; the runner's next ``learn``

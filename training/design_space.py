@@ -74,8 +74,10 @@ class DesignEntry:
 
     def __post_init__(self) -> None:
         if not (self.low < self.init < self.high):
-            raise ValueError(f"DesignEntry {self.name!r}: need low < init < high, got "
-                             f"{self.low!r} < {self.init!r} < {self.high!r}")
+            raise ValueError(
+                f"DesignEntry {self.name!r}: need low < init < high, got "
+                f"{self.low!r} < {self.init!r} < {self.high!r}"
+            )
         for key in ("init_std", "scale"):
             v = getattr(self, key)
             if not (is_finite_number(v, numpy_scalars=False) and v > 0):
@@ -136,8 +138,9 @@ class DesignSpace:
         """Indices of the entries in the env's design columns; ``ValueError`` if one is absent."""
         missing = [n for n in self.names if n not in env_design_names]
         if missing:
-            raise ValueError(f"design entries {missing} are not env design columns "
-                             f"{tuple(env_design_names)}")
+            raise ValueError(
+                f"design entries {missing} are not env design columns {tuple(env_design_names)}"
+            )
         return [list(env_design_names).index(n) for n in self.names]
 
     def full_design(
@@ -277,8 +280,9 @@ class DesignDistribution(nn.Module):
         """``(...,)`` Gaussian log density of the unbounded samples ``u`` (of ``u / scale``)."""
         z = u.to(self.mean.dtype) / self.scale
         std = self.std
-        return (-0.5 * ((z - self.mean) / std) ** 2 - torch.log(std)
-                - 0.5 * math.log(2 * math.pi)).sum(-1)
+        return (
+            -0.5 * ((z - self.mean) / std) ** 2 - torch.log(std) - 0.5 * math.log(2 * math.pi)
+        ).sum(-1)
 
     def design(self) -> torch.Tensor:
         """The final design ``bound(scale * mean)``, ``(D,)`` [entry units] (sec. 5.1.3)."""
@@ -298,19 +302,23 @@ INF = math.inf
 
 def _cartpole() -> DesignSpace:
     """CartPole [cart_mass [kg], pole_length [m] (full)], gymnasium's design as the start."""
-    return DesignSpace((
-        DesignEntry("cart_mass", 0.1, 20.0, 1.0, 0.1, alpha=0.05),
-        DesignEntry("pole_length", 0.1, 20.0, 1.0, 0.1, alpha=0.05),
-    ))
+    return DesignSpace(
+        (
+            DesignEntry("cart_mass", 0.1, 20.0, 1.0, 0.1, alpha=0.05),
+            DesignEntry("pole_length", 0.1, 20.0, 1.0, 0.1, alpha=0.05),
+        )
+    )
 
 
 def _pendulum() -> DesignSpace:
     """Pendulum [mass [kg], length [m]], gymnasium's design as the start (sec. 5.2.1)."""
-    return DesignSpace((
-        DesignEntry("mass", 0.05, 20.0, 1.0, 0.1, alpha=0.025),
-        # no upper bound: the thesis found lengths beyond 45 units (sec. 5.2.4)
-        DesignEntry("length", 0.1, INF, 1.0, 0.1, alpha=0.05),
-    ))
+    return DesignSpace(
+        (
+            DesignEntry("mass", 0.05, 20.0, 1.0, 0.1, alpha=0.025),
+            # no upper bound: the thesis found lengths beyond 45 units (sec. 5.2.4)
+            DesignEntry("length", 0.1, INF, 1.0, 0.1, alpha=0.05),
+        )
+    )
 
 
 def _mountain_car() -> DesignSpace:
@@ -350,8 +358,10 @@ def space_robot_design_space(num_joints: int = 5, init=None) -> DesignSpace:
     base = tuple(entry(f"d{ax}", 0.1, 2.0, 0.3, 0.05, 0.1, 0.02) for ax in "xyz")
     mass = entry("m_sc", 1.0, 150.0, 20.0, 2.0, 10.0)
     if init:
-        raise ValueError(f"init has entries {sorted(init)} that are not in the space-robot "
-                         f"design space for {num_joints} joints")
+        raise ValueError(
+            f"init has entries {sorted(init)} that are not in the space-robot "
+            f"design space for {num_joints} joints"
+        )
     return DesignSpace(links + base + (mass,))
 
 
@@ -397,5 +407,7 @@ def design_space_for(task: str) -> DesignSpace:
             return TASK_DESIGN_SPACES[klass.__name__](spec)
         if klass.__name__ in DESIGN_SPACES:
             return DESIGN_SPACES[klass.__name__]()
-    raise ValueError(f"task {task!r} ({cls.__name__}) has no ORCHID design space; known env "
-                     f"classes: {sorted({**DESIGN_SPACES, **TASK_DESIGN_SPACES})}")
+    raise ValueError(
+        f"task {task!r} ({cls.__name__}) has no ORCHID design space; known env "
+        f"classes: {sorted({**DESIGN_SPACES, **TASK_DESIGN_SPACES})}"
+    )

@@ -22,61 +22,97 @@ def _tokens(text: str) -> list[str]:
 def add_arguments(p: argparse.ArgumentParser, name: str) -> None:
     """The options shared by ``experiment orchid`` and ``experiment harl``."""
     seeds = "thesis 10, quick 2" if name == "orchid" else "thesis 3, quick 2"
-    p.add_argument("--preset", default="quick", choices=("quick", "thesis"),
-                   help="budget: quick (minutes on 2 cores) or thesis (the thesis's budgets)")
-    p.add_argument("--seeds", type=positive_int, default=None,
-                   help=f"seeds per setting (default: {seeds})")
-    p.add_argument("--workers", type=positive_int, default=1,
-                   help="parallel runs (processes or Ray CPUs)")
-    p.add_argument("--backend", default="auto", choices=BACKENDS,
-                   help="auto: Ray if installed and workers > 1, else processes, else serial")
-    p.add_argument("--out", default=os.path.join("runs", f"experiment-{name}"),
-                   help="experiment folder (a rerun with the same folder resumes)")
-    examples = ("pendulum, pid, orchid-k1, cmaes; a prefix: space; a pattern: "
-                "'cartpole.ppo.orchid-*'" if name == "orchid" else
-                "cartpole-pole, harl-a, hcp; a prefix: bipedal, space; a pattern: "
-                "'cartpole-*.harl'")
-    p.add_argument("--only", type=_tokens, default=None,
-                   help="comma-separated settings to run (ids: --list): a full id, one of its "
-                        f"'.'-parts or a prefix or shell pattern (e.g. {examples})")
+    p.add_argument(
+        "--preset",
+        default="quick",
+        choices=("quick", "thesis"),
+        help="budget: quick (minutes on 2 cores) or thesis (the thesis's budgets)",
+    )
+    p.add_argument(
+        "--seeds", type=positive_int, default=None, help=f"seeds per setting (default: {seeds})"
+    )
+    p.add_argument(
+        "--workers", type=positive_int, default=1, help="parallel runs (processes or Ray CPUs)"
+    )
+    p.add_argument(
+        "--backend",
+        default="auto",
+        choices=BACKENDS,
+        help="auto: Ray if installed and workers > 1, else processes, else serial",
+    )
+    p.add_argument(
+        "--out",
+        default=os.path.join("runs", f"experiment-{name}"),
+        help="experiment folder (a rerun with the same folder resumes)",
+    )
+    examples = (
+        "pendulum, pid, orchid-k1, cmaes; a prefix: space; a pattern: 'cartpole.ppo.orchid-*'"
+        if name == "orchid"
+        else "cartpole-pole, harl-a, hcp; a prefix: bipedal, space; a pattern: 'cartpole-*.harl'"
+    )
+    p.add_argument(
+        "--only",
+        type=_tokens,
+        default=None,
+        help="comma-separated settings to run (ids: --list): a full id, one of its "
+        f"'.'-parts or a prefix or shell pattern (e.g. {examples})",
+    )
     p.add_argument("--tiny", action="store_true", help="a seconds-long smoke budget")
-    p.add_argument("--list", action="store_true",
-                   help="print the setting ids (for --only) and exit")
+    p.add_argument(
+        "--list", action="store_true", help="print the setting ids (for --only) and exit"
+    )
 
 
 def register(subparsers) -> None:
     """Add ``experiment`` with ``orchid`` and ``harl`` to the ``spacebot`` command line."""
     p = subparsers.add_parser(
-        "experiment", help="the thesis's experiments: many seeds, tables and figures",
+        "experiment",
+        help="the thesis's experiments: many seeds, tables and figures",
         description="The thesis's experiments as resumable batches of runs: 'orchid' (sec. "
-                    "5.2) and 'harl' (sec. 6.2), each writing report.json, report.md and the "
-                    "figures into --out.")
+        "5.2) and 'harl' (sec. 6.2), each writing report.json, report.md and the "
+        "figures into --out.",
+    )
     sub = p.add_subparsers(dest="experiment", required=True, metavar="<experiment>")
-    text = ("sec. 5.2: ORCHID per horizon, ORCHID-PID, PPO alone, grid / random / CMA-ES on "
-            "CartPole, Pendulum, MountainCar (tables 5.1-5.4, figs. 5.4-5.5)")
+    text = (
+        "sec. 5.2: ORCHID per horizon, ORCHID-PID, PPO alone, grid / random / CMA-ES on "
+        "CartPole, Pendulum, MountainCar (tables 5.1-5.4, figs. 5.4-5.5)"
+    )
     o = sub.add_parser("orchid", help=text, description=text[0].upper() + text[1:] + ".")
     add_arguments(o, "orchid")
-    o.add_argument("--starts", default=None, choices=("grid", "init"),
-                   help="ORCHID's initial designs: the grid-search designs (thesis, default) "
-                        "or the design space's initial value")
+    o.add_argument(
+        "--starts",
+        default=None,
+        choices=("grid", "init"),
+        help="ORCHID's initial designs: the grid-search designs (thesis, default) "
+        "or the design space's initial value",
+    )
     o.set_defaults(func=_run_orchid)
-    text = ("sec. 6.2: HARL-A, HARL, HCP, HCP-A, PPO per setting of table 6.1 (tables "
-            "6.2-6.5, figs. 6.4-6.6)")
+    text = (
+        "sec. 6.2: HARL-A, HARL, HCP, HCP-A, PPO per setting of table 6.1 (tables "
+        "6.2-6.5, figs. 6.4-6.6)"
+    )
     h = sub.add_parser("harl", help=text, description=text[0].upper() + text[1:] + ".")
     add_arguments(h, "harl")
-    h.add_argument("--orchid-run", action="append", default=None, metavar="DIR",
-                   help="a hard-gated ORCHID mission run folder (repeat for several missions): "
-                        "table 6.5's settings of its mission are centred on its final design "
-                        "and use its sub-mission policies as frozen experts (sec. 6.2.7); the "
-                        "other missions' space-robot settings are skipped. Default: the "
-                        "nominal design and a PPO expert trained there")
+    h.add_argument(
+        "--orchid-run",
+        action="append",
+        default=None,
+        metavar="DIR",
+        help="a hard-gated ORCHID mission run folder (repeat for several missions): "
+        "table 6.5's settings of its mission are centred on its final design "
+        "and use its sub-mission policies as frozen experts (sec. 6.2.7); the "
+        "other missions' space-robot settings are skipped. Default: the "
+        "nominal design and a PPO expert trained there",
+    )
     h.set_defaults(func=_run_harl)
 
 
 def _finish(report: dict, out: str, seconds: float) -> int:
     n = report.get("runs", 0)
-    print(f"{n} finished run(s) in the report; this command took {seconds:.1f} s; report in "
-          f"{os.path.join(out, 'report.md')}")
+    print(
+        f"{n} finished run(s) in the report; this command took {seconds:.1f} s; report in "
+        f"{os.path.join(out, 'report.md')}"
+    )
     failures = report.get("failures") or {}
     for key, tb in failures.items():
         last = tb.strip().splitlines()[-1] if tb.strip() else "?"
@@ -103,8 +139,9 @@ def _run_orchid(args: argparse.Namespace) -> int:
         select([*orchid_settings(), *(f"space.mission.{m}" for m in MISSIONS)], args.only)
     check_out_folder(args.out)
     t0 = time.perf_counter()
-    report = run_orchid_experiment(cfg, args.out, only=args.only, workers=args.workers,
-                                   backend=args.backend)
+    report = run_orchid_experiment(
+        cfg, args.out, only=args.only, workers=args.workers, backend=args.backend
+    )
     return _finish(report, args.out, time.perf_counter() - t0)
 
 
@@ -123,8 +160,11 @@ def _run_harl(args: argparse.Namespace) -> int:
             from warp_spacebot.training.experiments import orchid_runs_by_mission
 
             runs = orchid_runs_by_mission(args.orchid_run)
-            names = [n for n in names if not n.startswith("space-")
-                     or any(n.startswith(f"space-{m}-") for m in runs)]
+            names = [
+                n
+                for n in names
+                if not n.startswith("space-") or any(n.startswith(f"space-{m}-") for m in runs)
+            ]
         for n in names:
             default = args.preset == "thesis" or n in QUICK_HARL_SETTINGS
             print(f"{n}: {', '.join(HARL_ALGOS)}{'' if default else ' (only with --only)'}")
@@ -141,6 +181,7 @@ def _run_harl(args: argparse.Namespace) -> int:
             orchid_runs_by_mission(args.orchid_run)
     check_out_folder(args.out)
     t0 = time.perf_counter()
-    report = run_harl_experiment(cfg, args.out, only=args.only, workers=args.workers,
-                                 backend=args.backend)
+    report = run_harl_experiment(
+        cfg, args.out, only=args.only, workers=args.workers, backend=args.backend
+    )
     return _finish(report, args.out, time.perf_counter() - t0)

@@ -113,8 +113,7 @@ HORIZONS: tuple[int | str, ...] = (1, 3, 5, 10, "episode")
 #: uses the thesis variant (1000 steps, +-15 deg); its PID controller needs the continuous-force
 #: twin. MountainCar is the continuous one ("a negative reward for all engine output").
 ORCHID_SYSTEMS: dict[str, tuple[str, dict[str, str]]] = {
-    "cartpole": ("Cart Pole", {"ppo": "CartPole-Thesis-v0",
-                               "pid": "CartPoleContinuous-Thesis-v0"}),
+    "cartpole": ("Cart Pole", {"ppo": "CartPole-Thesis-v0", "pid": "CartPoleContinuous-Thesis-v0"}),
     "pendulum": ("Pendulum", {"ppo": "Pendulum-v1", "pid": "Pendulum-v1"}),
     "mountaincar": ("Mountain Car", {"ppo": "MountainCarContinuous-v0"}),
 }
@@ -178,8 +177,11 @@ def _console_log(run_dir: str):
     followed with ``tail -f``; results go through atomic writes.
     """
     os.makedirs(run_dir, exist_ok=True)
-    with (open(os.path.join(run_dir, "console.log"), "w") as f, contextlib.redirect_stdout(f),
-          contextlib.redirect_stderr(f)):
+    with (
+        open(os.path.join(run_dir, "console.log"), "w") as f,
+        contextlib.redirect_stdout(f),
+        contextlib.redirect_stderr(f),
+    ):
         yield
 
 
@@ -239,13 +241,19 @@ class OrchidExperimentConfig:
 
     def __post_init__(self) -> None:
         check_field(self, "preset", self.preset in PRESETS, str(PRESETS))
-        for name in ("seeds", "baseline_trials", "baseline_inner_iterations", "grid_designs",
-                     "eval_envs"):
+        for name in (
+            "seeds",
+            "baseline_trials",
+            "baseline_inner_iterations",
+            "grid_designs",
+            "eval_envs",
+        ):
             v = getattr(self, name)
             check_field(self, name, isinstance(v, int) and v >= 1, "an int >= 1")
         v = self.iterations
-        check_field(self, "iterations", v is None or (isinstance(v, int) and v >= 1),
-                    "None or an int >= 1")
+        check_field(
+            self, "iterations", v is None or (isinstance(v, int) and v >= 1), "None or an int >= 1"
+        )
         bad = [k for k in self.horizons if k not in HORIZONS]
         check_field(self, "horizons", bool(self.horizons) and not bad, f"a subset of {HORIZONS}")
         check_field(self, "starts", self.starts in ("grid", "init"), "'grid' or 'init'")
@@ -259,8 +267,9 @@ class OrchidExperimentConfig:
         return d
 
 
-def orchid_experiment_config(preset: str = "quick", *, seeds: int | None = None,
-                             tiny: bool = False, **overrides: Any) -> OrchidExperimentConfig:
+def orchid_experiment_config(
+    preset: str = "quick", *, seeds: int | None = None, tiny: bool = False, **overrides: Any
+) -> OrchidExperimentConfig:
     """The ORCHID experiment budget of a preset.
 
     ``quick``: 2 seeds; ORCHID/PPO 30 iterations of 32 x 64 steps (61k steps), baselines 4
@@ -278,14 +287,30 @@ def orchid_experiment_config(preset: str = "quick", *, seeds: int | None = None,
     if preset not in PRESETS:
         raise ValueError(f"preset={preset!r}; allowed: {PRESETS}")
     if preset == "thesis":
-        base = dict(seeds=10, baseline_trials=20, baseline_inner_iterations=400,
-                    grid_designs=10, eval_envs=100)
+        base = dict(
+            seeds=10,
+            baseline_trials=20,
+            baseline_inner_iterations=400,
+            grid_designs=10,
+            eval_envs=100,
+        )
     else:
-        base = dict(seeds=2, iterations=30, baseline_trials=4, baseline_inner_iterations=8,
-                    grid_designs=4, eval_envs=16)
+        base = dict(
+            seeds=2,
+            iterations=30,
+            baseline_trials=4,
+            baseline_inner_iterations=8,
+            grid_designs=4,
+            eval_envs=16,
+        )
     if tiny:
-        base.update(iterations=2, baseline_trials=2, baseline_inner_iterations=1,
-                    grid_designs=1, eval_envs=2)
+        base.update(
+            iterations=2,
+            baseline_trials=2,
+            baseline_inner_iterations=1,
+            grid_designs=1,
+            eval_envs=2,
+        )
     if seeds is not None:
         base["seeds"] = seeds
     return OrchidExperimentConfig(preset=preset, tiny=tiny, **{**base, **overrides})
@@ -319,17 +344,33 @@ class HarlExperimentConfig:
     (Ta-DAH) design is the centre and the expert is PPO trained there."""
 
     def __post_init__(self) -> None:
-        check_field(self, "orchid_runs", isinstance(self.orchid_runs, tuple)
-                    and all(isinstance(r, str) and r for r in self.orchid_runs),
-                    "a tuple of mission run folders")
+        check_field(
+            self,
+            "orchid_runs",
+            isinstance(self.orchid_runs, tuple)
+            and all(isinstance(r, str) and r for r in self.orchid_runs),
+            "a tuple of mission run folders",
+        )
         check_field(self, "preset", self.preset in PRESETS, str(PRESETS))
         check_field(self, "seeds", isinstance(self.seeds, int) and self.seeds >= 1, "an int >= 1")
         bad = [a for a in self.algos if a not in HARL_ALGOS]
         check_field(self, "algos", bool(self.algos) and not bad, f"a subset of {HARL_ALGOS}")
-        fixed = {"task", "algo", "columns", "low", "high", "failure_modes", "seed",
-                 "expert_checkpoint"}
-        check_field(self, "overrides", not (set(self.overrides) & fixed),
-                    f"budget fields only (not {sorted(fixed)})")
+        fixed = {
+            "task",
+            "algo",
+            "columns",
+            "low",
+            "high",
+            "failure_modes",
+            "seed",
+            "expert_checkpoint",
+        }
+        check_field(
+            self,
+            "overrides",
+            not (set(self.overrides) & fixed),
+            f"budget fields only (not {sorted(fixed)})",
+        )
 
     def budget(self) -> dict[str, Any]:
         """The fields that make two runs of a job comparable (not ``seeds``/``algos``);
@@ -345,13 +386,17 @@ class HarlExperimentConfig:
 #: and F = 5 learning-potential pairs of 1 iteration per adversary update (harl_config's
 #: quick HARL-A takes ~140 s a run; this one ~15 s on an idle core, HARL ~6 s).
 QUICK_HARL_OVERRIDES: dict[str, Any] = {
-    "system_updates": 10, "policy_iterations": 5, "adversary_pairs": 5, "lp_iterations": 1,
+    "system_updates": 10,
+    "policy_iterations": 5,
+    "adversary_pairs": 5,
+    "lp_iterations": 1,
     "eval_designs": 64,
 }
 
 
-def harl_experiment_config(preset: str = "quick", *, seeds: int | None = None,
-                           tiny: bool = False, **fields: Any) -> HarlExperimentConfig:
+def harl_experiment_config(
+    preset: str = "quick", *, seeds: int | None = None, tiny: bool = False, **fields: Any
+) -> HarlExperimentConfig:
     """The HARL experiment budget of a preset.
 
     ``quick``: 2 seeds, :data:`QUICK_HARL_OVERRIDES`. ``thesis``: 3 seeds and harl_config's
@@ -375,8 +420,12 @@ def harl_experiment_config(preset: str = "quick", *, seeds: int | None = None,
 
 def orchid_settings() -> list[str]:
     """Every ORCHID setting id ``"<system>.<control>.<method>"`` (without missions)."""
-    return [f"{s}.{c}.{m}" for s, (_, tasks) in ORCHID_SYSTEMS.items() for c in tasks
-            for m in ORCHID_METHODS[c]]
+    return [
+        f"{s}.{c}.{m}"
+        for s, (_, tasks) in ORCHID_SYSTEMS.items()
+        for c in tasks
+        for m in ORCHID_METHODS[c]
+    ]
 
 
 def select(ids: Sequence[str], only: Sequence[str] | None) -> list[str]:
@@ -392,9 +441,14 @@ def select(ids: Sequence[str], only: Sequence[str] | None) -> list[str]:
         return list(ids)
     chosen: set[str] = set()
     for token in only:
-        hit = [i for i in ids
-               if token == i or token in i.split(".") or i.split(".")[0].startswith(token + "-")
-               or fnmatch.fnmatchcase(i, token)]
+        hit = [
+            i
+            for i in ids
+            if token == i
+            or token in i.split(".")
+            or i.split(".")[0].startswith(token + "-")
+            or fnmatch.fnmatchcase(i, token)
+        ]
         if not hit:
             raise ValueError(f"--only {token!r} selects nothing; known settings: {list(ids)}")
         chosen.update(hit)
@@ -421,8 +475,10 @@ class HarlSetting:
     @property
     def one_d(self) -> bool:
         """A 1-D morphology (figs. 6.4-6.6 are drawn for these)."""
-        return (not self.overrides.get("failure_modes", False)
-                and len(self.overrides.get("columns", (1,))) == 1)
+        return (
+            not self.overrides.get("failure_modes", False)
+            and len(self.overrides.get("columns", (1,))) == 1
+        )
 
 
 _CARTPOLE_TASK = "CartPoleSameMaterial-Thesis-v0"
@@ -442,8 +498,9 @@ def _space_robot_tasks() -> dict[str, str]:
     return out
 
 
-def _space_robot_setting(name: str, task: str, preset: str,
-                         orchid_run: str | None = None) -> HarlSetting:
+def _space_robot_setting(
+    name: str, task: str, preset: str, orchid_run: str | None = None
+) -> HarlSetting:
     """Table 6.5's setting from ``harl.space_robot_setting`` (centre: the env's nominal design,
     or with ``orchid_run`` the ORCHID run's final design, its sub-mission policy the expert;
     +-2 %)."""
@@ -479,21 +536,25 @@ def orchid_runs_by_mission(runs: Iterable[str]) -> dict[str, str]:
             with open(path) as f:
                 conf = json.load(f)
         if not isinstance(conf, dict) or "mission_orchid" not in conf or "mission" not in conf:
-            raise ValueError(f"--orchid-run {run!r} is not a hard-gated ORCHID mission run "
-                             "folder; allowed: the out_dir of train_mission_orchid (spacebot "
-                             "orchid --task space-robot/<mission>), with config.json and "
-                             "checkpoint.pt")
+            raise ValueError(
+                f"--orchid-run {run!r} is not a hard-gated ORCHID mission run "
+                "folder; allowed: the out_dir of train_mission_orchid (spacebot "
+                "orchid --task space-robot/<mission>), with config.json and "
+                "checkpoint.pt"
+            )
         mission = mission_name(conf["mission"])
         if mission in out:
-            raise ValueError(f"--orchid-run {out[mission]!r} and {run!r} are both {mission!r} "
-                             "runs; allowed: one run per mission")
+            raise ValueError(
+                f"--orchid-run {out[mission]!r} and {run!r} are both {mission!r} "
+                "runs; allowed: one run per mission"
+            )
         out[mission] = os.path.abspath(run)
     return out
 
 
-def harl_settings(preset: str = "quick", names: Iterable[str] | None = None,
-                  orchid_runs: Sequence[str] = ()
-                  ) -> tuple[dict[str, HarlSetting], dict[str, str]]:
+def harl_settings(
+    preset: str = "quick", names: Iterable[str] | None = None, orchid_runs: Sequence[str] = ()
+) -> tuple[dict[str, HarlSetting], dict[str, str]]:
     """The settings ``names`` (default: all of :func:`harl_setting_names`) and, per
     unavailable group or setting, the reason it is skipped. With ``orchid_runs``
     (:attr:`HarlExperimentConfig.orchid_runs`) the space-robot settings are ORCHID-centred.
@@ -505,37 +566,59 @@ def harl_settings(preset: str = "quick", names: Iterable[str] | None = None,
     wanted = every if names is None else [n for n in every if n in set(names)]
     s: dict[str, HarlSetting] = {}
     cols, lo, hi = VARY["pole"]
-    s["cartpole-pole"] = HarlSetting("cartpole-pole", "Cart Pole / Pole / C", "morphology",
-                                     {"task": _CARTPOLE_TASK, "columns": cols, "low": lo,
-                                      "high": hi})
+    s["cartpole-pole"] = HarlSetting(
+        "cartpole-pole",
+        "Cart Pole / Pole / C",
+        "morphology",
+        {"task": _CARTPOLE_TASK, "columns": cols, "low": lo, "high": hi},
+    )
     cols, lo, hi = VARY["cart-pole"]
-    s["cartpole-2d"] = HarlSetting("cartpole-2d", "Cart Pole / Cart, Pole / C", "morphology",
-                                   {"task": _CARTPOLE_TASK, "columns": cols, "low": lo,
-                                    "high": hi})
-    s["cartpole-failure"] = HarlSetting("cartpole-failure", "Cart Pole", "failure",
-                                        {"task": _CARTPOLE_TASK, "failure_modes": True})
+    s["cartpole-2d"] = HarlSetting(
+        "cartpole-2d",
+        "Cart Pole / Cart, Pole / C",
+        "morphology",
+        {"task": _CARTPOLE_TASK, "columns": cols, "low": lo, "high": hi},
+    )
+    s["cartpole-failure"] = HarlSetting(
+        "cartpole-failure", "Cart Pole", "failure", {"task": _CARTPOLE_TASK, "failure_modes": True}
+    )
     for dim, word in ((1, "whole"), (8, "individual")):
         for rng in ("A", "B", "C"):
             cols, lo, hi = morphology(dim, rng)
             name = f"bipedal-{word}-{rng}"
             s[name] = HarlSetting(
-                name, f"Bipedal Walker / {word.capitalize()} / {rng}", "morphology",
-                {"task": _BIPEDAL_TASK, "columns": tuple(int(c) for c in cols),
-                 "low": tuple(float(x) for x in lo), "high": tuple(float(x) for x in hi)})
+                name,
+                f"Bipedal Walker / {word.capitalize()} / {rng}",
+                "morphology",
+                {
+                    "task": _BIPEDAL_TASK,
+                    "columns": tuple(int(c) for c in cols),
+                    "low": tuple(float(x) for x in lo),
+                    "high": tuple(float(x) for x in hi),
+                },
+            )
     cols, lo, hi = morphology(1, "C")
     s["bipedal-failure"] = HarlSetting(
-        "bipedal-failure", "Bipedal Walker", "failure",
-        {"task": _BIPEDAL_TASK, "failure_modes": True,
-         "columns": tuple(int(c) for c in cols), "low": tuple(float(x) for x in lo),
-         "high": tuple(float(x) for x in hi)})
+        "bipedal-failure",
+        "Bipedal Walker",
+        "failure",
+        {
+            "task": _BIPEDAL_TASK,
+            "failure_modes": True,
+            "columns": tuple(int(c) for c in cols),
+            "low": tuple(float(x) for x in lo),
+            "high": tuple(float(x) for x in hi),
+        },
+    )
     space = _space_robot_tasks()
     by_mission = orchid_runs_by_mission(orchid_runs)
     for name, task in space.items():
         if name in wanted:
             mission = task.split("/")[1]
             if by_mission and mission not in by_mission:
-                skipped[name] = (f"no --orchid-run of the {mission} mission (given: "
-                                 f"{sorted(by_mission)})")
+                skipped[name] = (
+                    f"no --orchid-run of the {mission} mission (given: {sorted(by_mission)})"
+                )
                 continue
             try:
                 s[name] = _space_robot_setting(name, task, preset, by_mission.get(mission))
@@ -585,27 +668,55 @@ def _tiny_ppo(ppo):
     return dataclasses.replace(ppo, **{k: v for k, v in TINY.items() if k != "max_iterations"})
 
 
-def _orchid_cfg(task: str, controller: str, horizon, seed: int, preset: str, tiny: bool,
-                start: Mapping[str, float]):
+def _orchid_cfg(
+    task: str,
+    controller: str,
+    horizon,
+    seed: int,
+    preset: str,
+    tiny: bool,
+    start: Mapping[str, float],
+):
     from warp_spacebot.training.orchid import orchid_config
 
     cfg = orchid_config(task, preset, horizon=horizon, controller=controller)
     ppo = _tiny_ppo(cfg.ppo) if tiny else cfg.ppo
     space = cfg.resolved_design_space()
     entries = tuple(dataclasses.replace(e, init=float(start[e.name])) for e in space.entries)
-    return dataclasses.replace(cfg, ppo=dataclasses.replace(ppo, seed=seed),
-                               design_space=dataclasses.replace(space, entries=entries))
+    return dataclasses.replace(
+        cfg,
+        ppo=dataclasses.replace(ppo, seed=seed),
+        design_space=dataclasses.replace(space, entries=entries),
+    )
 
 
 def _ident(system: str, control: str, method: str, task: str, seed: int) -> dict[str, Any]:
-    return {"experiment": "orchid", "system": system, "control": control, "method": method,
-            "task": task, "seed": seed}
+    return {
+        "experiment": "orchid",
+        "system": system,
+        "control": control,
+        "method": method,
+        "task": task,
+        "seed": seed,
+    }
 
 
-def orchid_job(*, system: str, control: str, method: str, task: str, horizon: int | str,
-               seed: int, preset: str, tiny: bool, iterations: int | None,
-               start: Mapping[str, float], eval_envs: int, out_root: str, key: str
-               ) -> dict[str, Any]:
+def orchid_job(
+    *,
+    system: str,
+    control: str,
+    method: str,
+    task: str,
+    horizon: int | str,
+    seed: int,
+    preset: str,
+    tiny: bool,
+    iterations: int | None,
+    start: Mapping[str, float],
+    eval_envs: int,
+    out_root: str,
+    key: str,
+) -> dict[str, Any]:
     """One ORCHID run (:func:`~warp_spacebot.training.orchid.train_orchid`) into
     ``out_root/runs/key``.
 
@@ -620,17 +731,38 @@ def orchid_job(*, system: str, control: str, method: str, task: str, horizon: in
     cfg = _orchid_cfg(task, control, horizon, seed, preset, tiny, start)
     run_dir = _run_dir(out_root, key)
     with _console_log(run_dir):
-        res = train_orchid(cfg, iterations=iterations, out_dir=run_dir, preset=preset,
-                           eval_envs=eval_envs)
-    return {**_ident(system, control, method, task, seed), "horizon": horizon, "run": key,
-            "final_return": float(res.metrics["mean_return"]), "metrics": res.metrics,
-            "initial_design": dict(start), "design": res.design, "design_std": res.design_std,
-            "seconds": res.seconds, "env_steps": res.env_steps}
+        res = train_orchid(
+            cfg, iterations=iterations, out_dir=run_dir, preset=preset, eval_envs=eval_envs
+        )
+    return {
+        **_ident(system, control, method, task, seed),
+        "horizon": horizon,
+        "run": key,
+        "final_return": float(res.metrics["mean_return"]),
+        "metrics": res.metrics,
+        "initial_design": dict(start),
+        "design": res.design,
+        "design_std": res.design_std,
+        "seconds": res.seconds,
+        "env_steps": res.env_steps,
+    }
 
 
-def ppo_job(*, system: str, control: str, method: str, task: str, seed: int, preset: str,
-            tiny: bool, iterations: int | None, start: Mapping[str, float], eval_envs: int,
-            out_root: str, key: str) -> dict[str, Any]:
+def ppo_job(
+    *,
+    system: str,
+    control: str,
+    method: str,
+    task: str,
+    seed: int,
+    preset: str,
+    tiny: bool,
+    iterations: int | None,
+    start: Mapping[str, float],
+    eval_envs: int,
+    out_root: str,
+    key: str,
+) -> dict[str, Any]:
     """PPO alone on the initial design ``start`` with ORCHID's PPO budget (same keys as
     :func:`orchid_job`; ``design`` is ``start``, ``design_std`` zeros)."""
     from warp_spacebot.envs.registry import get_task
@@ -650,16 +782,35 @@ def ppo_job(*, system: str, control: str, method: str, task: str, seed: int, pre
         seconds = runner.train_seconds  # all iterations, resumed ones included
         env = spec.make_env(num_envs=eval_envs, seed=seed + 1, device=ppo.device, **overrides)
         metrics = evaluate(runner.get_inference_policy(), env)
-    return {**_ident(system, control, method, task, seed), "run": key,
-            "final_return": float(metrics["mean_return"]), "metrics": metrics,
-            "initial_design": dict(start), "design": dict(overrides),
-            "design_std": {k: 0.0 for k in overrides}, "seconds": seconds,
-            "env_steps": iterations * ppo.num_envs * ppo.num_steps_per_env}
+    return {
+        **_ident(system, control, method, task, seed),
+        "run": key,
+        "final_return": float(metrics["mean_return"]),
+        "metrics": metrics,
+        "initial_design": dict(start),
+        "design": dict(overrides),
+        "design_std": {k: 0.0 for k in overrides},
+        "seconds": seconds,
+        "env_steps": iterations * ppo.num_envs * ppo.num_steps_per_env,
+    }
 
 
-def baseline_job(*, system: str, control: str, method: str, task: str, seed: int, preset: str,
-                 tiny: bool, inner_iterations: int, trials: int, points: int, eval_envs: int,
-                 out_root: str, key: str) -> dict[str, Any]:
+def baseline_job(
+    *,
+    system: str,
+    control: str,
+    method: str,
+    task: str,
+    seed: int,
+    preset: str,
+    tiny: bool,
+    inner_iterations: int,
+    trials: int,
+    points: int,
+    eval_envs: int,
+    out_root: str,
+    key: str,
+) -> dict[str, Any]:
     """One design search (:func:`~warp_spacebot.training.baselines.run_baseline`) whose inner
     loop is the controller ``control`` (``"ppo"`` or ``"pid"``) trained with ORCHID's PPO of
     the preset for that controller (without the design critic input: the design is fixed).
@@ -676,38 +827,64 @@ def baseline_job(*, system: str, control: str, method: str, task: str, seed: int
     spec = get_task(task)
     ocfg = _orchid_cfg(task, control, 1, seed, preset, tiny, _start_design(task, "init", 0, 1))
     ppo = dataclasses.replace(ocfg.ppo, critic_obs_groups=spec.make_train_cfg().critic_obs_groups)
-    cfg = BaselineConfig(task=task, method=method, controller=control, ppo=ppo,
-                         inner_iterations=inner_iterations, trials=trials, points=points,
-                         eval_envs=eval_envs, seed=seed)
+    cfg = BaselineConfig(
+        task=task,
+        method=method,
+        controller=control,
+        ppo=ppo,
+        inner_iterations=inner_iterations,
+        trials=trials,
+        points=points,
+        eval_envs=eval_envs,
+        seed=seed,
+    )
     run_dir = _run_dir(out_root, key)
     with _console_log(run_dir):  # run_baseline writes (and on a rerun checks) config.json
         rep = run_baseline(cfg, out_dir=run_dir)
     best = rep["best"]
-    return {**_ident(system, control, method, task, seed), "run": key,
-            "final_return": float(best["mean_return"]), "design": dict(best["design"]),
-            "design_std": None, "seconds": float(rep["seconds"]),
-            "env_steps": int(rep["env_steps"]),
-            "trials": [{"design": t["design"], "mean_return": t["mean_return"],
-                        **({"gains": t["gains"]} if "gains" in t else {})}
-                       for t in rep["trials"]]}
+    return {
+        **_ident(system, control, method, task, seed),
+        "run": key,
+        "final_return": float(best["mean_return"]),
+        "design": dict(best["design"]),
+        "design_std": None,
+        "seconds": float(rep["seconds"]),
+        "env_steps": int(rep["env_steps"]),
+        "trials": [
+            {
+                "design": t["design"],
+                "mean_return": t["mean_return"],
+                **({"gains": t["gains"]} if "gains" in t else {}),
+            }
+            for t in rep["trials"]
+        ],
+    }
 
 
-def mission_job(*, mission: str, seed: int, preset: str, tiny: bool, out_root: str, key: str
-                ) -> dict[str, Any]:
+def mission_job(
+    *, mission: str, seed: int, preset: str, tiny: bool, out_root: str, key: str
+) -> dict[str, Any]:
     """Table 5.4 for one mission: ``compare_mission`` (ORCHID design vs the Ta-DAH robot)."""
     from warp_spacebot.training.orchid_mission import compare_mission
 
     _torch_one_thread()
     run_dir = _run_dir(out_root, key)
     with _console_log(run_dir):
-        scores = compare_mission(mission=mission, preset=preset, seed=seed, out_dir=run_dir,
-                                 tiny=tiny)
-    return {"experiment": "orchid-mission", "mission": mission, "seed": seed, "run": key,
-            "scores": json.loads(json.dumps(scores, default=json_default_repr))}
+        scores = compare_mission(
+            mission=mission, preset=preset, seed=seed, out_dir=run_dir, tiny=tiny
+        )
+    return {
+        "experiment": "orchid-mission",
+        "mission": mission,
+        "seed": seed,
+        "run": key,
+        "scores": json.loads(json.dumps(scores, default=json_default_repr)),
+    }
 
 
-def plan_orchid(cfg: OrchidExperimentConfig, out_root: str, only: Sequence[str] | None = None
-                ) -> tuple[list[Job], dict[str, str]]:
+def plan_orchid(
+    cfg: OrchidExperimentConfig, out_root: str, only: Sequence[str] | None = None
+) -> tuple[list[Job], dict[str, str]]:
     """The jobs of the ORCHID experiment and the skipped parts with their reasons.
 
     ``only`` (see :func:`select`) chooses settings ``"<system>.<control>.<method>"``; the
@@ -716,9 +893,15 @@ def plan_orchid(cfg: OrchidExperimentConfig, out_root: str, only: Sequence[str] 
     """
     out_root = os.path.abspath(out_root)
     methods_k = {_horizon_method(k) for k in cfg.horizons}
-    ids = [i for i in orchid_settings()
-           if not (i.split(".")[2].startswith("orchid-") and i.split(".")[1] == "ppo"
-                   and i.split(".")[2] not in methods_k)]
+    ids = [
+        i
+        for i in orchid_settings()
+        if not (
+            i.split(".")[2].startswith("orchid-")
+            and i.split(".")[1] == "ppo"
+            and i.split(".")[2] not in methods_k
+        )
+    ]
     mission_ids = [f"space.mission.{m}" for m in cfg.missions]
     if not only and cfg.preset == "quick":
         mission_ids = []  # table 5.4 trains space robots: with --only space in quick
@@ -730,30 +913,72 @@ def plan_orchid(cfg: OrchidExperimentConfig, out_root: str, only: Sequence[str] 
             system, control, method = sid.split(".")
             key = f"{sid}.s{seed}"
             if system == "space":
-                jobs.append(Job(key, f"{_THIS}:mission_job",
-                                {"mission": method, "seed": seed, "preset": cfg.preset,
-                                 "tiny": cfg.tiny, "out_root": out_root, "key": key}))
+                jobs.append(
+                    Job(
+                        key,
+                        f"{_THIS}:mission_job",
+                        {
+                            "mission": method,
+                            "seed": seed,
+                            "preset": cfg.preset,
+                            "tiny": cfg.tiny,
+                            "out_root": out_root,
+                            "key": key,
+                        },
+                    )
+                )
                 continue
             task = ORCHID_SYSTEMS[system][1][control]
-            common = {"system": system, "control": control, "method": method, "task": task,
-                      "seed": seed, "preset": cfg.preset, "tiny": cfg.tiny,
-                      "eval_envs": cfg.eval_envs, "out_root": out_root, "key": key}
+            common = {
+                "system": system,
+                "control": control,
+                "method": method,
+                "task": task,
+                "seed": seed,
+                "preset": cfg.preset,
+                "tiny": cfg.tiny,
+                "eval_envs": cfg.eval_envs,
+                "out_root": out_root,
+                "key": key,
+            }
             start = _start_design(task, cfg.starts, seed, cfg.grid_designs)
             if method.startswith("orchid-"):
-                k = method[len("orchid-k"):] if method != "orchid-episode" else "episode"
+                k = method[len("orchid-k") :] if method != "orchid-episode" else "episode"
                 horizon = int(k) if k != "episode" else "episode"
-                jobs.append(Job(key, f"{_THIS}:orchid_job",
-                                {**common, "horizon": horizon, "iterations": cfg.iterations,
-                                 "start": start}))
+                jobs.append(
+                    Job(
+                        key,
+                        f"{_THIS}:orchid_job",
+                        {
+                            **common,
+                            "horizon": horizon,
+                            "iterations": cfg.iterations,
+                            "start": start,
+                        },
+                    )
+                )
             elif method == "ppo":
-                jobs.append(Job(key, f"{_THIS}:ppo_job",
-                                {**common, "iterations": cfg.iterations, "start": start}))
+                jobs.append(
+                    Job(
+                        key,
+                        f"{_THIS}:ppo_job",
+                        {**common, "iterations": cfg.iterations, "start": start},
+                    )
+                )
             else:
                 dim = len(start)
-                jobs.append(Job(key, f"{_THIS}:baseline_job",
-                                {**common, "inner_iterations": cfg.baseline_inner_iterations,
-                                 "trials": cfg.baseline_trials,
-                                 "points": _grid_points(dim, cfg.grid_designs)}))
+                jobs.append(
+                    Job(
+                        key,
+                        f"{_THIS}:baseline_job",
+                        {
+                            **common,
+                            "inner_iterations": cfg.baseline_inner_iterations,
+                            "trials": cfg.baseline_trials,
+                            "points": _grid_points(dim, cfg.grid_designs),
+                        },
+                    )
+                )
     return jobs, skipped
 
 
@@ -762,8 +987,15 @@ def plan_orchid(cfg: OrchidExperimentConfig, out_root: str, only: Sequence[str] 
 # ---------------------------------------------------------------------------------------------
 
 
-def _harl_cfg(setting: Mapping[str, Any], algo: str, seed: int, preset: str, tiny: bool,
-              overrides: Mapping[str, Any], expert_checkpoint: str | None = None):
+def _harl_cfg(
+    setting: Mapping[str, Any],
+    algo: str,
+    seed: int,
+    preset: str,
+    tiny: bool,
+    overrides: Mapping[str, Any],
+    expert_checkpoint: str | None = None,
+):
     """The run's :class:`HarlConfig`. ``tiny`` is applied here (not through ``run_harl``'s
     flag) so that a shared expert is trained with exactly the config its runs load it with."""
     from warp_spacebot.training.harl import TINY_HARL, harl_config
@@ -772,8 +1004,9 @@ def _harl_cfg(setting: Mapping[str, Any], algo: str, seed: int, preset: str, tin
     task = over.pop("task")
     cfg = harl_config(task, algo, preset, seed=seed, **{**dict(overrides), **over})
     if tiny:
-        cfg = dataclasses.replace(cfg, ppo=_tiny_ppo(cfg.ppo), expert_ppo=_tiny_ppo(cfg.expert_ppo),
-                                  **TINY_HARL)
+        cfg = dataclasses.replace(
+            cfg, ppo=_tiny_ppo(cfg.ppo), expert_ppo=_tiny_ppo(cfg.expert_ppo), **TINY_HARL
+        )
     if expert_checkpoint is not None:
         cfg = dataclasses.replace(cfg, expert_checkpoint=expert_checkpoint)
     return cfg
@@ -789,8 +1022,16 @@ def _latest_checkpoint(folder: str) -> str:
     return str(found)
 
 
-def expert_job(*, task: str, setting: Mapping[str, Any], preset: str, tiny: bool,
-               overrides: Mapping[str, Any], out_root: str, key: str) -> dict[str, Any]:
+def expert_job(
+    *,
+    task: str,
+    setting: Mapping[str, Any],
+    preset: str,
+    tiny: bool,
+    overrides: Mapping[str, Any],
+    out_root: str,
+    key: str,
+) -> dict[str, Any]:
     """Train the frozen expert of ``task`` at its nominal design (seed 0, shared by all runs).
 
     Returns:
@@ -805,17 +1046,39 @@ def expert_job(*, task: str, setting: Mapping[str, Any], preset: str, tiny: bool
     run_dir = _run_dir(out_root, key)
     t0 = time.perf_counter()
     with _console_log(run_dir):  # a killed expert job resumes from its newest checkpoint
-        train_expert(cfg.task, expert_ppo_config(cfg), cfg.expert_iterations, log_dir=run_dir,
-                     env_overrides=cfg.env_overrides, resume=True)
+        train_expert(
+            cfg.task,
+            expert_ppo_config(cfg),
+            cfg.expert_iterations,
+            log_dir=run_dir,
+            env_overrides=cfg.env_overrides,
+            resume=True,
+        )
     ckpt = _latest_checkpoint(run_dir)
-    return {"experiment": "harl-expert", "task": task, "run": key,
-            "checkpoint": os.path.relpath(ckpt, out_root),
-            "seconds": time.perf_counter() - t0}
+    return {
+        "experiment": "harl-expert",
+        "task": task,
+        "run": key,
+        "checkpoint": os.path.relpath(ckpt, out_root),
+        "seconds": time.perf_counter() - t0,
+    }
 
 
-def harl_job(*, setting: str, label: str, table: str, overrides_setting: Mapping[str, Any],
-             algo: str, seed: int, preset: str, tiny: bool, overrides: Mapping[str, Any],
-             expert_key: str | None, out_root: str, key: str) -> dict[str, Any]:
+def harl_job(
+    *,
+    setting: str,
+    label: str,
+    table: str,
+    overrides_setting: Mapping[str, Any],
+    algo: str,
+    seed: int,
+    preset: str,
+    tiny: bool,
+    overrides: Mapping[str, Any],
+    expert_key: str | None,
+    out_root: str,
+    key: str,
+) -> dict[str, Any]:
     """One :func:`~warp_spacebot.training.harl.run_harl` into ``out_root/runs/key``, with the
     shared expert of the finished job ``expert_key`` (its ``jobs/<expert_key>.json`` names the
     checkpoint), or none.
@@ -836,13 +1099,24 @@ def harl_job(*, setting: str, label: str, table: str, overrides_setting: Mapping
     run_dir = _run_dir(out_root, key)
     with _console_log(run_dir):  # run_jobs' bar is the experiment's progress
         rep = run_harl(cfg, run_dir, max_eval_steps=50 if tiny else None, show_progress=False)
-    return {"experiment": "harl", "setting": setting, "label": label, "table": table,
-            "algo": algo, "seed": seed, "task": cfg.task, "run": key,
-            "mean_return": float(rep["mean_return"]), "returns": rep["returns"],
-            "expert_mean_return": rep.get("expert_mean_return"), "sweep": rep.get("sweep"),
-            "expert_source": rep.get("expert_source"),
-            "history": rep["history"], "seconds": float(rep["seconds"]),
-            "env_steps": int(rep["env_steps"])}
+    return {
+        "experiment": "harl",
+        "setting": setting,
+        "label": label,
+        "table": table,
+        "algo": algo,
+        "seed": seed,
+        "task": cfg.task,
+        "run": key,
+        "mean_return": float(rep["mean_return"]),
+        "returns": rep["returns"],
+        "expert_mean_return": rep.get("expert_mean_return"),
+        "sweep": rep.get("sweep"),
+        "expert_source": rep.get("expert_source"),
+        "history": rep["history"],
+        "seconds": float(rep["seconds"]),
+        "env_steps": int(rep["env_steps"]),
+    }
 
 
 def _uses_expert(algo: str) -> bool:
@@ -854,14 +1128,18 @@ def _uses_expert(algo: str) -> bool:
 def _expert_identity(setting: HarlSetting, cfg: HarlExperimentConfig) -> tuple[str, dict]:
     """Key and kwargs of the expert a setting's runs share (one per task and budget)."""
     hc = _harl_cfg(setting.overrides, "harl", 0, cfg.preset, cfg.tiny, cfg.overrides)
-    ident = {"task": hc.task, "expert_ppo": to_jsonable(expert_ppo_config(hc)),
-             "expert_iterations": hc.expert_iterations,
-             "env_overrides": to_jsonable(getattr(hc, "env_overrides", None))}
+    ident = {
+        "task": hc.task,
+        "expert_ppo": to_jsonable(expert_ppo_config(hc)),
+        "expert_iterations": hc.expert_iterations,
+        "env_overrides": to_jsonable(getattr(hc, "env_overrides", None)),
+    }
     return f"expert.{_slug(hc.task)}.{_fingerprint(ident)}", ident
 
 
-def plan_harl(cfg: HarlExperimentConfig, out_root: str, only: Sequence[str] | None = None
-              ) -> tuple[list[Job], list[Job], dict[str, str]]:
+def plan_harl(
+    cfg: HarlExperimentConfig, out_root: str, only: Sequence[str] | None = None
+) -> tuple[list[Job], list[Job], dict[str, str]]:
     """``(expert jobs, run jobs, skipped)`` of the HARL experiment.
 
     ``only`` (see :func:`select`) chooses among ``"<setting>.<algo>"``; without it the quick
@@ -874,12 +1152,16 @@ def plan_harl(cfg: HarlExperimentConfig, out_root: str, only: Sequence[str] | No
     if not only and cfg.preset == "quick":
         # with ORCHID runs given, their missions' table 6.5 settings are what was asked for
         missions = orchid_runs_by_mission(cfg.orchid_runs)
-        names = [n for n in names if n in QUICK_HARL_SETTINGS
-                 or any(n.startswith(f"space-{m}-") for m in missions)]
+        names = [
+            n
+            for n in names
+            if n in QUICK_HARL_SETTINGS or any(n.startswith(f"space-{m}-") for m in missions)
+        ]
     ids = [f"{n}.{a}" for n in names for a in cfg.algos]
     chosen = select(ids, only) if only else ids
-    settings, skipped = harl_settings(cfg.preset, {i.rsplit(".", 1)[0] for i in chosen},
-                                      cfg.orchid_runs)
+    settings, skipped = harl_settings(
+        cfg.preset, {i.rsplit(".", 1)[0] for i in chosen}, cfg.orchid_runs
+    )
     chosen = [i for i in chosen if i.rsplit(".", 1)[0] in settings]
     experts: dict[str, Job] = {}
     runs: list[Job] = []
@@ -890,17 +1172,43 @@ def plan_harl(cfg: HarlExperimentConfig, out_root: str, only: Sequence[str] | No
             ekey = None
             if _uses_expert(algo) and "expert_checkpoint" not in st.overrides:
                 ekey, ident = _expert_identity(st, cfg)
-                experts.setdefault(ekey, Job(ekey, f"{_THIS}:expert_job", {
-                    "task": ident["task"], "setting": dict(st.overrides),
-                    "preset": cfg.preset, "tiny": cfg.tiny, "overrides": dict(cfg.overrides),
-                    "out_root": out_root, "key": ekey}))
+                experts.setdefault(
+                    ekey,
+                    Job(
+                        ekey,
+                        f"{_THIS}:expert_job",
+                        {
+                            "task": ident["task"],
+                            "setting": dict(st.overrides),
+                            "preset": cfg.preset,
+                            "tiny": cfg.tiny,
+                            "overrides": dict(cfg.overrides),
+                            "out_root": out_root,
+                            "key": ekey,
+                        },
+                    ),
+                )
             key = f"{sid}.s{seed}"
-            runs.append(Job(key, f"{_THIS}:harl_job", {
-                "setting": name, "label": st.label, "table": st.table,
-                "overrides_setting": dict(st.overrides), "algo": algo, "seed": seed,
-                "preset": cfg.preset, "tiny": cfg.tiny, "overrides": dict(cfg.overrides),
-                "expert_key": ekey,
-                "out_root": out_root, "key": key}))
+            runs.append(
+                Job(
+                    key,
+                    f"{_THIS}:harl_job",
+                    {
+                        "setting": name,
+                        "label": st.label,
+                        "table": st.table,
+                        "overrides_setting": dict(st.overrides),
+                        "algo": algo,
+                        "seed": seed,
+                        "preset": cfg.preset,
+                        "tiny": cfg.tiny,
+                        "overrides": dict(cfg.overrides),
+                        "expert_key": ekey,
+                        "out_root": out_root,
+                        "key": key,
+                    },
+                )
+            )
     return list(experts.values()), runs, skipped
 
 
@@ -921,8 +1229,9 @@ def load_results(out_root: str, experiment: str) -> list[dict[str, Any]]:
     return out
 
 
-def _write_experiment(out_root: str, name: str, cfg, jobs: Iterable[Job],
-                      skipped: Mapping[str, str]) -> None:
+def _write_experiment(
+    out_root: str, name: str, cfg, jobs: Iterable[Job], skipped: Mapping[str, str]
+) -> None:
     """Write ``experiment.json``; refuse a folder that holds the same experiment at another
     budget (its finished jobs would be reused as if they were comparable)."""
     path = os.path.join(out_root, "experiment.json")
@@ -931,33 +1240,55 @@ def _write_experiment(out_root: str, name: str, cfg, jobs: Iterable[Job],
         with open(path) as f:
             old = json.load(f)
         if old.get("experiment") != name or old.get("budget") != json.loads(
-                json.dumps(to_jsonable(budget))):
+            json.dumps(to_jsonable(budget))
+        ):
             from warp_spacebot.training.checkpoint import ConfigMismatchError
 
             raise ConfigMismatchError(
                 f"--out {out_root} holds a {old.get('experiment')!r} experiment with budget "
-                f"{old.get('budget')}; this one is {name!r} with {budget}: use another --out")
+                f"{old.get('budget')}; this one is {name!r} with {budget}: use another --out"
+            )
     planned = {} if not os.path.isfile(path) else {j["key"]: j for j in old["jobs"]}
     for j in jobs:  # the union over invocations (--only subsets, more --seeds)
         planned[j.key] = {"key": j.key, "fn": j.fn, "kwargs": to_jsonable(dict(j.kwargs))}
-    write_json(path, {"experiment": name, "budget": to_jsonable(budget),
-                      "config": to_jsonable(cfg), "jobs": list(planned.values()),
-                      "skipped": dict(skipped)})
+    write_json(
+        path,
+        {
+            "experiment": name,
+            "budget": to_jsonable(budget),
+            "config": to_jsonable(cfg),
+            "jobs": list(planned.values()),
+            "skipped": dict(skipped),
+        },
+    )
 
 
-def _run(jobs: list[Job], out_root: str, workers: int, backend: str, desc: str,
-         progress: bool) -> tuple[dict[str, dict], dict[str, str]]:
+def _run(
+    jobs: list[Job], out_root: str, workers: int, backend: str, desc: str, progress: bool
+) -> tuple[dict[str, dict], dict[str, str]]:
     """run_jobs, with the failures returned rather than raised."""
     try:
-        return run_jobs(jobs, out_dir=os.path.join(out_root, "jobs"), workers=workers,
-                        backend=backend, progress=progress, desc=desc), {}
+        return run_jobs(
+            jobs,
+            out_dir=os.path.join(out_root, "jobs"),
+            workers=workers,
+            backend=backend,
+            progress=progress,
+            desc=desc,
+        ), {}
     except JobError as exc:
         return {}, exc.failures
 
 
-def run_orchid_experiment(cfg: OrchidExperimentConfig, out_root: str, *,
-                          only: Sequence[str] | None = None, workers: int = 1,
-                          backend: str = "auto", progress: bool = True) -> dict[str, Any]:
+def run_orchid_experiment(
+    cfg: OrchidExperimentConfig,
+    out_root: str,
+    *,
+    only: Sequence[str] | None = None,
+    workers: int = 1,
+    backend: str = "auto",
+    progress: bool = True,
+) -> dict[str, Any]:
     """Run (or resume) the ORCHID experiment into ``out_root`` and write its report.
 
     Returns:
@@ -970,8 +1301,9 @@ def run_orchid_experiment(cfg: OrchidExperimentConfig, out_root: str, *,
         print(f"skipping {sid}: {reason}")
     _write_experiment(out_root, "orchid", cfg, jobs, skipped)
     _, failures = _run(jobs, out_root, workers, backend, "orchid runs", progress)
-    report = aggregate_orchid(load_results(out_root, "orchid"),
-                              load_results(out_root, "orchid-mission"))
+    report = aggregate_orchid(
+        load_results(out_root, "orchid"), load_results(out_root, "orchid-mission")
+    )
     report.update(config=to_jsonable(cfg), skipped=skipped, failures=failures)
     report["figures"] = plot_orchid(report, out_root)
     write_json(os.path.join(out_root, "report.json"), report)
@@ -979,9 +1311,15 @@ def run_orchid_experiment(cfg: OrchidExperimentConfig, out_root: str, *,
     return report
 
 
-def run_harl_experiment(cfg: HarlExperimentConfig, out_root: str, *,
-                        only: Sequence[str] | None = None, workers: int = 1,
-                        backend: str = "auto", progress: bool = True) -> dict[str, Any]:
+def run_harl_experiment(
+    cfg: HarlExperimentConfig,
+    out_root: str,
+    *,
+    only: Sequence[str] | None = None,
+    workers: int = 1,
+    backend: str = "auto",
+    progress: bool = True,
+) -> dict[str, Any]:
     """Run (or resume) the HARL experiment into ``out_root`` and write its report.
 
     Experts first (one per task and budget), then every (setting, algo, seed) run.
@@ -1048,8 +1386,9 @@ def _system_order(s: str) -> int:
     return keys.index(s) if s in keys else len(keys)
 
 
-def aggregate_orchid(results: Sequence[Mapping[str, Any]],
-                     missions: Sequence[Mapping[str, Any]] = ()) -> dict[str, Any]:
+def aggregate_orchid(
+    results: Sequence[Mapping[str, Any]], missions: Sequence[Mapping[str, Any]] = ()
+) -> dict[str, Any]:
     """Tables 5.1-5.4 from job results (:func:`orchid_job` / :func:`ppo_job` /
     :func:`baseline_job` / :func:`mission_job` dicts).
 
@@ -1062,20 +1401,25 @@ def aggregate_orchid(results: Sequence[Mapping[str, Any]],
     cells = []
     groups = _group(results, "system", "control", "method")
     for (system, control, method), rs in sorted(
-            groups.items(), key=lambda kv: (_system_order(kv[0][0]), kv[0][1],
-                                            _method_order(kv[0][2]))):
+        groups.items(), key=lambda kv: (_system_order(kv[0][0]), kv[0][1], _method_order(kv[0][2]))
+    ):
         names = list(rs[0]["design"])
         design = {n: summarise(r["design"][n] for r in rs) for n in names}
         own = {n: summarise((r.get("design_std") or {}).get(n) for r in rs) for n in names}
-        cells.append({
-            "system": system, "control": control, "method": method, "task": rs[0]["task"],
-            "seeds": [r["seed"] for r in rs],
-            "return": summarise(r["final_return"] for r in rs),
-            "seconds": summarise(r["seconds"] for r in rs),
-            "env_steps": summarise(r["env_steps"] for r in rs),
-            "design": design,
-            "design_std_mean": {n: s["mean"] for n, s in own.items()},
-        })
+        cells.append(
+            {
+                "system": system,
+                "control": control,
+                "method": method,
+                "task": rs[0]["task"],
+                "seeds": [r["seed"] for r in rs],
+                "return": summarise(r["final_return"] for r in rs),
+                "seconds": summarise(r["seconds"] for r in rs),
+                "env_steps": summarise(r["env_steps"] for r in rs),
+                "design": design,
+                "design_std_mean": {n: s["mean"] for n, s in own.items()},
+            }
+        )
     t51: dict[str, dict[str, Any]] = {}
     for c in cells:
         if c["control"] == "ppo" and c["method"].startswith("orchid-"):
@@ -1083,8 +1427,12 @@ def aggregate_orchid(results: Sequence[Mapping[str, Any]],
     by_mission: dict[str, list] = {}
     for m in sorted(missions, key=lambda r: (r["mission"], r["seed"])):
         by_mission.setdefault(m["mission"], []).append({"seed": m["seed"], **m["scores"]})
-    return {"cells": cells, "table_5_1": t51, "missions": by_mission,
-            "runs": len(results) + len(missions)}
+    return {
+        "cells": cells,
+        "table_5_1": t51,
+        "missions": by_mission,
+        "runs": len(results) + len(missions),
+    }
 
 
 def _fmt(s: Mapping[str, Any] | None, digits: int = 1) -> str:
@@ -1128,48 +1476,84 @@ def orchid_markdown(report: Mapping[str, Any]) -> str:
     lines = ["# ORCHID experiment (thesis sec. 5.2)", ""]
     cfg = report.get("config")
     if cfg:
-        lines += [f"Preset `{cfg['preset']}`{' (tiny)' if cfg.get('tiny') else ''}, "
-                  f"{cfg['seeds']} seed(s); {report['runs']} finished run(s). Mean +- sample "
-                  "std over seeds.", ""]
-    lines += ["## Final return (figs. 5.4-5.5)", "",
-              "| system | control | method | return | run time | env steps | seeds |",
-              "| --- | --- | --- | --- | --- | --- | --- |"]
+        lines += [
+            f"Preset `{cfg['preset']}`{' (tiny)' if cfg.get('tiny') else ''}, "
+            f"{cfg['seeds']} seed(s); {report['runs']} finished run(s). Mean +- sample "
+            "std over seeds.",
+            "",
+        ]
+    lines += [
+        "## Final return (figs. 5.4-5.5)",
+        "",
+        "| system | control | method | return | run time | env steps | seeds |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
     for c in cells:
-        lines.append(f"| {_label(c['system'])} | {c['control'].upper()} | "
-                     f"{METHOD_LABELS.get(c['method'], c['method'])} | {_fmt(c['return'])} | "
-                     f"{_hms(c['seconds']['mean'])} | {c['env_steps']['mean']:.0f} | "
-                     f"{c['return']['n']} |")
+        lines.append(
+            f"| {_label(c['system'])} | {c['control'].upper()} | "
+            f"{METHOD_LABELS.get(c['method'], c['method'])} | {_fmt(c['return'])} | "
+            f"{_hms(c['seconds']['mean'])} | {c['env_steps']['mean']:.0f} | "
+            f"{c['return']['n']} |"
+        )
     t51 = report["table_5_1"]
     if t51:
-        horizons = [m for m in ORCHID_METHODS["ppo"] if m.startswith("orchid-")
-                    and any(m in row for row in t51.values())]
-        lines += ["", "## Table 5.1: ORCHID run time per gradient horizon k (mean over seeds)",
-                  "", "| system | " + " | ".join(
-                      m.replace("orchid-k", "k=").replace("orchid-", "k=") for m in horizons)
-                  + " |", "| --- |" + " --- |" * len(horizons)]
+        horizons = [
+            m
+            for m in ORCHID_METHODS["ppo"]
+            if m.startswith("orchid-") and any(m in row for row in t51.values())
+        ]
+        lines += [
+            "",
+            "## Table 5.1: ORCHID run time per gradient horizon k (mean over seeds)",
+            "",
+            "| system | "
+            + " | ".join(m.replace("orchid-k", "k=").replace("orchid-", "k=") for m in horizons)
+            + " |",
+            "| --- |" + " --- |" * len(horizons),
+        ]
         for system, row in t51.items():
-            lines.append(f"| {_label(system)} | " + " | ".join(
-                _hms(row[m]["mean"]) if m in row else "n/a" for m in horizons) + " |")
+            lines.append(
+                f"| {_label(system)} | "
+                + " | ".join(_hms(row[m]["mean"]) if m in row else "n/a" for m in horizons)
+                + " |"
+            )
     base = ("grid", "cmaes", "random", "orchid-k1", "ppo")
     t52 = [c for c in cells if c["method"] in base]
     if t52:
-        lines += ["", "## Table 5.2: run time of ORCHID and the baselines (mean over seeds; a "
-                  "grid search is the whole grid)", "",
-                  "| system | control | " + " | ".join(METHOD_LABELS[m] for m in base) + " |",
-                  "| --- | --- |" + " --- |" * len(base)]
+        lines += [
+            "",
+            "## Table 5.2: run time of ORCHID and the baselines (mean over seeds; a "
+            "grid search is the whole grid)",
+            "",
+            "| system | control | " + " | ".join(METHOD_LABELS[m] for m in base) + " |",
+            "| --- | --- |" + " --- |" * len(base),
+        ]
         for (system, control), rs in _group(t52, "system", "control").items():
             by = {c["method"]: c for c in rs}
-            lines.append(f"| {_label(system)} | {control.upper()} | " + " | ".join(
-                _hms(by[m]["seconds"]["mean"]) if m in by else "n/a" for m in base) + " |")
-    lines += ["", "## Table 5.3: final designs (mean +- std across seeds; the std marked: "
-              "smallest **bold**, next *italic*)", ""]
+            lines.append(
+                f"| {_label(system)} | {control.upper()} | "
+                + " | ".join(_hms(by[m]["seconds"]["mean"]) if m in by else "n/a" for m in base)
+                + " |"
+            )
+    lines += [
+        "",
+        "## Table 5.3: final designs (mean +- std across seeds; the std marked: "
+        "smallest **bold**, next *italic*)",
+        "",
+    ]
     t53 = [c for c in cells if c["method"] in ("cmaes", "random", "orchid-k1")]
     for (system, control), rs in _group(t53, "system", "control").items():
         rs = sorted(rs, key=lambda c: _method_order(c["method"]))
-        lines += [f"### {_label(system)}, {control.upper()}", "",
-                  "| entry | " + " | ".join(METHOD_LABELS[c["method"]] for c in rs)
-                  + " | std: " + " | std: ".join(METHOD_LABELS[c["method"]] for c in rs) + " |",
-                  "| --- |" + " --- |" * (2 * len(rs))]
+        lines += [
+            f"### {_label(system)}, {control.upper()}",
+            "",
+            "| entry | "
+            + " | ".join(METHOD_LABELS[c["method"]] for c in rs)
+            + " | std: "
+            + " | std: ".join(METHOD_LABELS[c["method"]] for c in rs)
+            + " |",
+            "| --- |" + " --- |" * (2 * len(rs)),
+        ]
         for name in rs[0]["design"]:
             means = [f"{c['design'][name]['mean']:.3g}" for c in rs]
             stds = _mark_smallest([c["design"][name]["std"] for c in rs])
@@ -1181,15 +1565,20 @@ def orchid_markdown(report: Mapping[str, Any]) -> str:
         for mission, rows in missions.items():
             lines += _mission_table(mission, rows)
     else:
-        reason = "; ".join(f"{k}: {v}" for k, v in (report.get("skipped") or {}).items()
-                           if k.startswith("space."))
-        why = reason or ("the quick preset runs the missions only when asked: "
-                         "`--only space`")
+        reason = "; ".join(
+            f"{k}: {v}" for k, v in (report.get("skipped") or {}).items() if k.startswith("space.")
+        )
+        why = reason or ("the quick preset runs the missions only when asked: `--only space`")
         lines += [f"Not run: {why}.", ""]
     if report.get("failures"):
-        lines += ["## Failed jobs", ""] + [
-            f"- `{k}`: {v.strip().splitlines()[-1] if v.strip() else '?'}"
-            for k, v in report["failures"].items()] + [""]
+        lines += (
+            ["## Failed jobs", ""]
+            + [
+                f"- `{k}`: {v.strip().splitlines()[-1] if v.strip() else '?'}"
+                for k, v in report["failures"].items()
+            ]
+            + [""]
+        )
     return "\n".join(lines).rstrip() + "\n"
 
 
@@ -1199,9 +1588,12 @@ def _mission_table(mission: str, rows: Sequence[Mapping[str, Any]]) -> list[str]
     scores are not in ``compare_mission``'s documented form."""
     try:
         subs = list(rows[0]["orchid"]["scores"])
-        out = [f"### {mission}", "",
-               "| robot | " + " | ".join(f"{s} avg | {s} max" for s in subs) + " | wins |",
-               "| --- |" + " --- | --- |" * len(subs) + " --- |"]
+        out = [
+            f"### {mission}",
+            "",
+            "| robot | " + " | ".join(f"{s} avg | {s} max" for s in subs) + " | wins |",
+            "| --- |" + " --- | --- |" * len(subs) + " --- |",
+        ]
         for robot, label in (("tadah", "Ta-DAH Design"), ("orchid", "ORCHID")):
             cells = []
             for sub in subs:
@@ -1212,8 +1604,14 @@ def _mission_table(mission: str, rows: Sequence[Mapping[str, Any]]) -> list[str]
             out.append(f"| {label} | " + " | ".join(cells) + f" | {_fmt(wins)} |")
         return out + [""]
     except (KeyError, IndexError, TypeError):
-        return [f"### {mission}", "", "```json", json.dumps(list(rows), indent=1,
-                                                            default=str)[:4000], "```", ""]
+        return [
+            f"### {mission}",
+            "",
+            "```json",
+            json.dumps(list(rows), indent=1, default=str)[:4000],
+            "```",
+            "",
+        ]
 
 
 def _pyplot():
@@ -1237,8 +1635,9 @@ def _panels(n: int, ncols: int, width: float, height: float):
     plt = _pyplot()
     cols = min(n, ncols)
     rows = -(-n // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(width * cols, height * rows), squeeze=False,
-                             constrained_layout=True)
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(width * cols, height * rows), squeeze=False, constrained_layout=True
+    )
     flat = list(axes.ravel())
     for ax in flat[n:]:
         ax.set_visible(False)
@@ -1266,29 +1665,49 @@ def plot_orchid(report: Mapping[str, Any], out_root: str) -> list[str]:
     plt = _pyplot()
     cells = report["cells"]
     paths = []
-    horizon_cells = [c for c in cells if c["control"] == "ppo" and c["method"].startswith(
-        "orchid-")]
+    horizon_cells = [
+        c for c in cells if c["control"] == "ppo" and c["method"].startswith("orchid-")
+    ]
     if horizon_cells:
         systems = sorted({c["system"] for c in horizon_cells}, key=_system_order)
-        fig, axes = plt.subplots(1, len(systems), figsize=(4.2 * len(systems), 3.6),
-                                 squeeze=False, constrained_layout=True)
+        fig, axes = plt.subplots(
+            1,
+            len(systems),
+            figsize=(4.2 * len(systems), 3.6),
+            squeeze=False,
+            constrained_layout=True,
+        )
         for ax, system in zip(axes[0], systems):
             cs = [c for c in horizon_cells if c["system"] == system]
-            _boxes(ax, [c["return"]["values"] for c in cs],
-                   [c["method"].replace("orchid-k", "k=").replace("orchid-", "") for c in cs])
+            _boxes(
+                ax,
+                [c["return"]["values"] for c in cs],
+                [c["method"].replace("orchid-k", "k=").replace("orchid-", "") for c in cs],
+            )
             ax.set(title=_label(system), ylabel="return")
         fig.suptitle("ORCHID per gradient horizon (fig. 5.4)")
         paths.append(_save(fig, os.path.join(out_root, "fig_5_4_horizons.png")))
-    main = [c for c in cells if not (c["control"] == "ppo" and c["method"].startswith(
-        "orchid-") and c["method"] != "orchid-k1")]
+    main = [
+        c
+        for c in cells
+        if not (
+            c["control"] == "ppo"
+            and c["method"].startswith("orchid-")
+            and c["method"] != "orchid-k1"
+        )
+    ]
     if main:
-        panels = sorted({(c["system"], c["control"]) for c in main},
-                        key=lambda p: (_system_order(p[0]), p[1]))
+        panels = sorted(
+            {(c["system"], c["control"]) for c in main}, key=lambda p: (_system_order(p[0]), p[1])
+        )
         fig, axes = _panels(len(panels), 3, 4.6, 3.8)
         for ax, (system, control) in zip(axes, panels):
             cs = [c for c in main if (c["system"], c["control"]) == (system, control)]
-            _boxes(ax, [c["return"]["values"] for c in cs],
-                   [METHOD_LABELS.get(c["method"], c["method"]) for c in cs])
+            _boxes(
+                ax,
+                [c["return"]["values"] for c in cs],
+                [METHOD_LABELS.get(c["method"], c["method"]) for c in cs],
+            )
             ax.set(title=f"{_label(system)}, {control.upper()}", ylabel="return")
         fig.suptitle("ORCHID and baselines (fig. 5.5)")
         paths.append(_save(fig, os.path.join(out_root, "fig_5_5_methods.png")))
@@ -1302,14 +1721,27 @@ def plot_orchid(report: Mapping[str, Any], out_root: str) -> list[str]:
             cs = sorted(cs, key=lambda c: _method_order(c["method"]))
             for i, c in enumerate(cs):
                 ys = c["design"][name]["values"]
-                ax.plot(np.full(len(ys), i) + 0.06 * np.linspace(-1, 1, len(ys)), ys, "o",
-                        alpha=0.7)
-                ax.errorbar(i + 0.25, c["design"][name]["mean"], c["design"][name]["std"],
-                            fmt="k_", capsize=4)
-            ax.set_xticks(range(len(cs)), [METHOD_LABELS.get(c["method"], c["method"])
-                                           for c in cs], rotation=30, ha="right")
-            ax.set(title=f"{_label(system)}, {control.upper()}", ylabel=name,
-                   xlim=(-0.5, len(cs) - 0.5))
+                ax.plot(
+                    np.full(len(ys), i) + 0.06 * np.linspace(-1, 1, len(ys)), ys, "o", alpha=0.7
+                )
+                ax.errorbar(
+                    i + 0.25,
+                    c["design"][name]["mean"],
+                    c["design"][name]["std"],
+                    fmt="k_",
+                    capsize=4,
+                )
+            ax.set_xticks(
+                range(len(cs)),
+                [METHOD_LABELS.get(c["method"], c["method"]) for c in cs],
+                rotation=30,
+                ha="right",
+            )
+            ax.set(
+                title=f"{_label(system)}, {control.upper()}",
+                ylabel=name,
+                xlim=(-0.5, len(cs) - 0.5),
+            )
             ax.grid(alpha=0.3, axis="y")
         fig.suptitle("Final designs across seeds (table 5.3: mean +- std)")
         paths.append(_save(fig, os.path.join(out_root, "final_designs.png")))
@@ -1322,21 +1754,34 @@ def plot_orchid(report: Mapping[str, Any], out_root: str) -> list[str]:
 
 #: The thesis's HARL tables: (key, title, setting table, algos).
 HARL_TABLES = (
-    ("table_6_2", "Table 6.2: HARL against the baselines (uniform morphology)", "morphology",
-     ("ppo", "hcp", "harl")),
-    ("table_6_3", "Table 6.3: intelligent morphology sampling", "morphology",
-     ("hcp", "hcp-a", "harl", "harl-a")),
+    (
+        "table_6_2",
+        "Table 6.2: HARL against the baselines (uniform morphology)",
+        "morphology",
+        ("ppo", "hcp", "harl"),
+    ),
+    (
+        "table_6_3",
+        "Table 6.3: intelligent morphology sampling",
+        "morphology",
+        ("hcp", "hcp-a", "harl", "harl-a"),
+    ),
     ("table_6_4", "Table 6.4: failure modes", "failure", HARL_ALGOS),
-    ("table_6_5", "Table 6.5: space robot, every design entry within +-2 % of the centre "
-     "design", "space",
-     HARL_ALGOS),
+    (
+        "table_6_5",
+        "Table 6.5: space robot, every design entry within +-2 % of the centre design",
+        "space",
+        HARL_ALGOS,
+    ),
 )
 
 
 #: Row order of the HARL tables (table 6.1's order); other settings follow by name.
-_SETTING_ORDER = (*_CHEAP_SETTINGS,
-                  *(f"bipedal-{w}-{r}" for w in ("whole", "individual") for r in "ABC"),
-                  "bipedal-failure")
+_SETTING_ORDER = (
+    *_CHEAP_SETTINGS,
+    *(f"bipedal-{w}-{r}" for w in ("whole", "individual") for r in "ABC"),
+    "bipedal-failure",
+)
 
 
 def _setting_order(name: str) -> tuple[int, str]:
@@ -1356,13 +1801,15 @@ def aggregate_harl(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     cells: dict[str, dict[str, Any]] = {}
     expert: dict[str, Any] = {}
     meta: dict[str, dict[str, str]] = {}
-    for (setting,), rs in sorted(_group(results, "setting").items(),
-                                 key=lambda kv: _setting_order(kv[0][0])):
+    for (setting,), rs in sorted(
+        _group(results, "setting").items(), key=lambda kv: _setting_order(kv[0][0])
+    ):
         meta[setting] = {"label": rs[0]["label"], "table": rs[0]["table"]}
         cells[setting] = {}
-        for (algo,), ars in sorted(_group(rs, "algo").items(),
-                                   key=lambda kv: HARL_ALGOS.index(kv[0][0])
-                                   if kv[0][0] in HARL_ALGOS else 99):
+        for (algo,), ars in sorted(
+            _group(rs, "algo").items(),
+            key=lambda kv: HARL_ALGOS.index(kv[0][0]) if kv[0][0] in HARL_ALGOS else 99,
+        ):
             cells[setting][algo] = summarise(r["mean_return"] for r in ars)
         # one frozen expert per task: every expert run scores it on the same test set
         ex = [r for r in rs if r.get("expert_mean_return") is not None]
@@ -1373,8 +1820,13 @@ def aggregate_harl(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         rows = [s for s, m in meta.items() if m["table"] == kind]
         if rows:
             tables[key] = {"title": title, "algos": list(algos), "rows": rows}
-    return {"cells": cells, "expert": expert, "settings": meta, "tables": tables,
-            "runs": len(results)}
+    return {
+        "cells": cells,
+        "expert": expert,
+        "settings": meta,
+        "tables": tables,
+        "runs": len(results),
+    }
 
 
 def harl_markdown(report: Mapping[str, Any]) -> str:
@@ -1382,48 +1834,68 @@ def harl_markdown(report: Mapping[str, Any]) -> str:
     lines = ["# HARL experiment (thesis sec. 6.2)", ""]
     cfg = report.get("config")
     if cfg:
-        lines += [f"Preset `{cfg['preset']}`{' (tiny)' if cfg.get('tiny') else ''}, "
-                  f"{cfg['seeds']} seed(s); {report['runs']} finished run(s). Each cell: mean "
-                  "+- sample std over seeds of the deterministic mean return on the fixed "
-                  "seeded test set of morphologies (sec. 6.2.2).", ""]
+        lines += [
+            f"Preset `{cfg['preset']}`{' (tiny)' if cfg.get('tiny') else ''}, "
+            f"{cfg['seeds']} seed(s); {report['runs']} finished run(s). Each cell: mean "
+            "+- sample std over seeds of the deterministic mean return on the fixed "
+            "seeded test set of morphologies (sec. 6.2.2).",
+            "",
+        ]
     cells, expert, meta = report["cells"], report["expert"], report["settings"]
     for key, t in report["tables"].items():
         algos = t["algos"]
-        lines += [f"## {t['title']}", "",
-                  "| experiment | " + " | ".join(ALGO_LABELS[a] for a in algos)
-                  + " | frozen expert |", "| --- |" + " --- |" * (len(algos) + 1)]
+        lines += [
+            f"## {t['title']}",
+            "",
+            "| experiment | " + " | ".join(ALGO_LABELS[a] for a in algos) + " | frozen expert |",
+            "| --- |" + " --- |" * (len(algos) + 1),
+        ]
         for s in t["rows"]:
-            lines.append(f"| {meta[s]['label']} | " + " | ".join(
-                _fmt(cells[s].get(a)) for a in algos) + f" | {_fmt(expert.get(s))} |")
+            lines.append(
+                f"| {meta[s]['label']} | "
+                + " | ".join(_fmt(cells[s].get(a)) for a in algos)
+                + f" | {_fmt(expert.get(s))} |"
+            )
         lines.append("")
         if key == "table_6_5":
             lines += [_space_centre_note((cfg or {}).get("orchid_runs")), ""]
-    lines += ["## Every setting and algorithm", "",
-              "| setting | experiment | algo | mean return | seeds |",
-              "| --- | --- | --- | --- | --- |"]
+    lines += [
+        "## Every setting and algorithm",
+        "",
+        "| setting | experiment | algo | mean return | seeds |",
+        "| --- | --- | --- | --- | --- |",
+    ]
     for s, row in cells.items():
         for a, summ in row.items():
-            lines.append(f"| {s} | {meta[s]['label']} | {ALGO_LABELS.get(a, a)} | "
-                         f"{_fmt(summ)} | {summ['n']} |")
+            lines.append(
+                f"| {s} | {meta[s]['label']} | {ALGO_LABELS.get(a, a)} | "
+                f"{_fmt(summ)} | {summ['n']} |"
+            )
     if report.get("skipped"):
         lines += ["", "## Skipped", ""] + [f"- {k}: {v}" for k, v in report["skipped"].items()]
     if report.get("failures"):
         lines += ["", "## Failed jobs", ""] + [
             f"- `{k}`: {v.strip().splitlines()[-1] if v.strip() else '?'}"
-            for k, v in report["failures"].items()]
+            for k, v in report["failures"].items()
+        ]
     return "\n".join(lines).rstrip() + "\n"
 
 
 def _space_centre_note(orchid_runs: Sequence[str] | None) -> str:
     """Table 6.5's centre design and expert, in words."""
     if orchid_runs:
-        return ("Centre design and expert: each mission's hard-gated ORCHID run (its final "
-                "design is the centre of the +-2 % range, its sub-mission policy the frozen "
-                "expert, its env settings the env's; sec. 6.2.7): "
-                + ", ".join(f"`{r}`" for r in orchid_runs) + ".")
-    return ("Centre design and expert: the env's nominal (Ta-DAH) design, and a PPO expert "
-            "trained there (no `--orchid-run` given; the thesis uses ORCHID's designs and "
-            "policies, sec. 6.2.7).")
+        return (
+            "Centre design and expert: each mission's hard-gated ORCHID run (its final "
+            "design is the centre of the +-2 % range, its sub-mission policy the frozen "
+            "expert, its env settings the env's; sec. 6.2.7): "
+            + ", ".join(f"`{r}`" for r in orchid_runs)
+            + "."
+        )
+    return (
+        "Centre design and expert: the env's nominal (Ta-DAH) design, and a PPO expert "
+        "trained there (no `--orchid-run` given; the thesis uses ORCHID's designs and "
+        "policies, sec. 6.2.7)."
+    )
 
 
 def plot_harl(results: Sequence[Mapping[str, Any]], out_root: str) -> list[str]:
@@ -1450,27 +1922,32 @@ def plot_harl(results: Sequence[Mapping[str, Any]], out_root: str) -> list[str]:
                 curves.setdefault(r["algo"], []).append(sw[r["algo"]])
                 if "expert" in sw:
                     curves.setdefault("expert", []).append(sw["expert"])
-            order = [a for a in HARL_ALGOS if a in curves] + (["expert"] if "expert" in curves
-                                                             else [])
+            order = [a for a in HARL_ALGOS if a in curves] + (
+                ["expert"] if "expert" in curves else []
+            )
             for a in order:
                 ys = np.asarray(curves[a], float)
                 m, s = ys.mean(0), ys.std(0, ddof=1) if len(ys) > 1 else np.zeros(len(v))
                 style = dict(ls="--", c="k") if a == "expert" else {}
-                (line,) = ax.plot(v, m, marker=".", label=ALGO_LABELS.get(a, "frozen expert"),
-                                  **style)
+                (line,) = ax.plot(
+                    v, m, marker=".", label=ALGO_LABELS.get(a, "frozen expert"), **style
+                )
                 ax.fill_between(v, m - s, m + s, alpha=0.12, color=line.get_color(), lw=0)
             for x in sweeps[0]["sweep"]["range"]:
                 ax.axvline(x, ls=":", c="k")
-            ax.set(xlabel="morphology v", ylabel="return",
-                   title=f"{rs[0]['label']}: return against morphology (figs. 6.4-6.5)")
+            ax.set(
+                xlabel="morphology v",
+                ylabel="return",
+                title=f"{rs[0]['label']}: return against morphology (figs. 6.4-6.5)",
+            )
             ax.legend()
             ax.grid(alpha=0.3)
             paths.append(_save(fig, os.path.join(out_root, f"fig_6_4_6_5_{setting}.png")))
-        adv = [r for r in rs if r["algo"] == "harl-a"
-               and any("density" in h for h in r["history"])]
+        adv = [r for r in rs if r["algo"] == "harl-a" and any("density" in h for h in r["history"])]
         if adv:
-            dens = [h["density"] for h in min(adv, key=lambda r: r["seed"])["history"]
-                    if "density" in h]
+            dens = [
+                h["density"] for h in min(adv, key=lambda r: r["seed"])["history"] if "density" in h
+            ]
             parts = [("all updates", dens), ("first 10", dens[:10]), ("last 10", dens[-10:])]
             fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), constrained_layout=True)
             for ax, (title, ds) in zip(axes, parts):

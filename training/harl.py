@@ -42,6 +42,13 @@ from rsl_rl.models import MLPModel
 from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
 
+from warp_spacebot.config_io import from_jsonable, to_jsonable
+from warp_spacebot.envs.adapters import RslRlVecEnv
+from warp_spacebot.envs.base import BatchedEnv, FailureConfig
+from warp_spacebot.envs.registry import get_task
+from warp_spacebot.envs.rollout import rollout, rsl_rl_policy
+from warp_spacebot.io import atomic_path, write_json, write_text
+from warp_spacebot.missions.names import mission_name
 from warp_spacebot.training.checkpoint import (
     CheckpointError,
     CheckpointRunner,
@@ -49,12 +56,6 @@ from warp_spacebot.training.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
-
-from warp_spacebot.envs.adapters import RslRlVecEnv
-from warp_spacebot.envs.base import BatchedEnv, FailureConfig
-from warp_spacebot.envs.registry import get_task
-from warp_spacebot.envs.rollout import rollout, rsl_rl_policy
-from warp_spacebot.io import atomic_path, write_json, write_text
 from warp_spacebot.training.flows import (
     MorphologyFlow,
     fit_flow,
@@ -64,8 +65,6 @@ from warp_spacebot.training.flows import (
     positive_weights,
 )
 from warp_spacebot.training.ppo import PPOConfig, to_rsl_rl
-from warp_spacebot.config_io import from_jsonable, to_jsonable
-from warp_spacebot.missions.names import mission_name
 from warp_spacebot.validation import check_field
 
 __all__ = [
@@ -190,13 +189,17 @@ class ModificationActor(MLPModel):
 
     def as_jit(self):
         """Not supported: rsl_rl's exporter copies a plain MLP and would drop the expert."""
-        raise NotImplementedError("ModificationActor cannot be exported with rsl_rl's JIT "
-                                  "exporter (the frozen expert is not part of the copy)")
+        raise NotImplementedError(
+            "ModificationActor cannot be exported with rsl_rl's JIT "
+            "exporter (the frozen expert is not part of the copy)"
+        )
 
     def as_onnx(self, verbose: bool = False):
         """Not supported (see :meth:`as_jit`)."""
-        raise NotImplementedError("ModificationActor cannot be exported with rsl_rl's ONNX "
-                                  "exporter (the frozen expert is not part of the copy)")
+        raise NotImplementedError(
+            "ModificationActor cannot be exported with rsl_rl's ONNX "
+            "exporter (the frozen expert is not part of the copy)"
+        )
 
 
 #: ``class_name`` of the modification network in rsl_rl configs.
@@ -238,21 +241,30 @@ def build_expert(
     expert = cls(obs, {"expert": groups}, "expert", int(output_dim), **kw).to(device)
     if checkpoint is not None:
         if not os.path.isfile(checkpoint):
-            raise CheckpointError(f"expert_checkpoint={checkpoint!r} is not a file; allowed: "
-                                  "an rsl_rl checkpoint (model_<it>.pt) of the expert")
+            raise CheckpointError(
+                f"expert_checkpoint={checkpoint!r} is not a file; allowed: "
+                "an rsl_rl checkpoint (model_<it>.pt) of the expert"
+            )
         state_dict = load_checkpoint(checkpoint, map_location=device)  # weights only
         for k in key_path:
             if not isinstance(state_dict, Mapping) or k not in state_dict:
-                raise ValueError(f"expert_checkpoint={checkpoint!r} has no entry "
-                                 f"{list(key_path)} (state_dict_key of the expert spec)")
+                raise ValueError(
+                    f"expert_checkpoint={checkpoint!r} has no entry "
+                    f"{list(key_path)} (state_dict_key of the expert spec)"
+                )
             state_dict = state_dict[k]
     _check_state_dict_shapes(expert, state_dict, groups, obs, int(output_dim))
     expert.load_state_dict(state_dict)
     return _freeze(expert)
 
 
-def _check_state_dict_shapes(model: torch.nn.Module, state_dict: Mapping[str, torch.Tensor],
-                             groups: Sequence[str], obs: TensorDict, output_dim: int) -> None:
+def _check_state_dict_shapes(
+    model: torch.nn.Module,
+    state_dict: Mapping[str, torch.Tensor],
+    groups: Sequence[str],
+    obs: TensorDict,
+    output_dim: int,
+) -> None:
     """``ValueError`` naming the tensors whose shapes differ between the expert built on this
     env (obs groups ``groups``, ``output_dim`` actions) and the weights to load: the expert
     was trained on an env with other observation widths or another action count."""
@@ -436,8 +448,7 @@ def rollout_returns(
     (As :func:`warp_spacebot.training.ppo.evaluate`, but per env rather than averaged.)
     """
     records = rollout(env, rsl_rl_policy(policy, env), max_steps=max_steps or None)
-    return torch.tensor([r.episode_return for r in records], dtype=torch.float64,
-                        device=env.device)
+    return torch.tensor([r.episode_return for r in records], dtype=torch.float64, device=env.device)
 
 
 def evaluate_designs(
@@ -709,8 +720,16 @@ def _diff(a: Mapping[str, Any], b: Mapping[str, Any], skip: Sequence[str] = ()) 
 
 #: Env config fields a mission run's env sets that HARL sets itself (batch, seeds, device,
 #: design sampling, failures) or that the task name fixes.
-_HARL_OWN_ENV_FIELDS = ("num_envs", "seed", "device", "design_low", "design_high", "failure",
-                        "mission", "sub_mission")
+_HARL_OWN_ENV_FIELDS = (
+    "num_envs",
+    "seed",
+    "device",
+    "design_low",
+    "design_high",
+    "failure",
+    "mission",
+    "sub_mission",
+)
 
 
 def _mission_env_overrides(task: str, stored: Mapping[str, Any], where: str) -> dict[str, Any]:
@@ -785,17 +804,22 @@ def orchid_expert(
     cfg_path, ckpt = os.path.join(root, "config.json"), os.path.join(root, CHECKPOINT)
     for path in (cfg_path, ckpt):
         if not os.path.isfile(path):
-            raise ValueError(f"mission_dir={os.fspath(mission_dir)!r} has no "
-                             f"{os.path.basename(path)}; allowed: the out_dir of a "
-                             "train_mission_orchid run (config.json and checkpoint.pt)")
+            raise ValueError(
+                f"mission_dir={os.fspath(mission_dir)!r} has no "
+                f"{os.path.basename(path)}; allowed: the out_dir of a "
+                "train_mission_orchid run (config.json and checkpoint.pt)"
+            )
     try:
         with open(cfg_path) as f:
             conf = json.load(f)
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CheckpointError(f"{cfg_path} cannot be read ({type(exc).__name__}: {exc}); "
-                              "allowed: the config.json a train_mission_orchid run wrote") from None
+        raise CheckpointError(
+            f"{cfg_path} cannot be read ({type(exc).__name__}: {exc}); "
+            "allowed: the config.json a train_mission_orchid run wrote"
+        ) from None
     if not isinstance(conf, dict) or not all(
-            k in conf for k in ("mission", "mission_orchid", "env", "rsl_rl")):
+        k in conf for k in ("mission", "mission_orchid", "env", "rsl_rl")
+    ):
         keys = sorted(conf) if isinstance(conf, dict) else type(conf).__name__
         raise CheckpointError(f"{cfg_path} is not a hard-gated ORCHID mission config (keys "
                               f"{keys}; allowed: one with mission, mission_orchid, env, "
@@ -828,8 +852,9 @@ def orchid_expert(
     env = spec_task.make_env(num_envs=1, **_nominal_overrides(env_over))
     obs = TensorDict(env.get_observations(), batch_size=[1])
     try:
-        actor = build_expert(obs, env.num_actions, spec,
-                             state_dict=state["runners"][sub_mission]["actor_state_dict"])
+        actor = build_expert(
+            obs, env.num_actions, spec, state_dict=state["runners"][sub_mission]["actor_state_dict"]
+        )
     except ValueError as exc:
         differs = _diff(_normalised(stored), _normalised(env.cfg),
                         skip=(*_HARL_OWN_ENV_FIELDS, "design"))  # fmt: skip
@@ -897,8 +922,10 @@ def space_robot_setting(
         raise ValueError(f"fraction={fraction!r} is invalid; allowed: a number in (0, 1)")
     spec = get_task(task)
     if not (isinstance(task, str) and task.startswith("space-robot/") and task.count("/") == 2):
-        raise ValueError(f"task={task!r} is invalid; allowed: a space-robot task "
-                         "(space-robot/<mission>/<sub-mission>)")
+        raise ValueError(
+            f"task={task!r} is invalid; allowed: a space-robot task "
+            "(space-robot/<mission>/<sub-mission>)"
+        )
     orchid = None
     if orchid_run is not None:
         if design is not None:
@@ -907,9 +934,11 @@ def space_robot_setting(
         _, mission, sub_mission = task.split("/")
         orchid = orchid_expert(orchid_run, sub_mission)
         if orchid.task != task:
-            raise ValueError(f"orchid_run={os.fspath(orchid_run)!r} is a {orchid.mission!r} "
-                             f"mission run; task={task!r} is of mission {mission!r}; allowed: "
-                             f"a task space-robot/{orchid.mission}/<sub-mission>")
+            raise ValueError(
+                f"orchid_run={os.fspath(orchid_run)!r} is a {orchid.mission!r} "
+                f"mission run; task={task!r} is of mission {mission!r}; allowed: "
+                f"a task space-robot/{orchid.mission}/<sub-mission>"
+            )
         env_over = dict(orchid.env_overrides)
         design = orchid.design
     else:
@@ -947,8 +976,11 @@ def space_robot_setting(
         for k in ("expert_ppo", "expert_iterations"):
             out.pop(k, None)
         # the policy observes s as the expert does: its groups after "policy"
-        out.update(expert_checkpoint=orchid.checkpoint, expert_spec=dict(orchid.spec),
-                   obs_groups_extra=tuple(g for g in orchid.obs_groups if g != "policy"))
+        out.update(
+            expert_checkpoint=orchid.checkpoint,
+            expert_spec=dict(orchid.spec),
+            obs_groups_extra=tuple(g for g in orchid.obs_groups if g != "policy"),
+        )
     return out
 
 
@@ -1107,8 +1139,11 @@ def _resolve_expert(
     ``on_iteration`` is called with -1 when expert training starts, then with each of its
     PPO iteration indices.
     """
-    spec = (dict(cfg.expert_spec) if cfg.expert_spec is not None
-            else expert_spec(expert_ppo_config(cfg)))
+    spec = (
+        dict(cfg.expert_spec)
+        if cfg.expert_spec is not None
+        else expert_spec(expert_ppo_config(cfg))
+    )
     over = cfg.env_overrides
     if expert is not None:
         _freeze(expert)
@@ -1148,8 +1183,15 @@ def _resolve_expert(
     # checkpoint of an interrupted expert run in expert/
     if on_iteration is not None:
         on_iteration(-1)  # the expert phase starts (a bar can open)
-    runner = train_expert(cfg.task, expert_ppo_config(cfg), cfg.expert_iterations, log_dir=sub,
-                          env_overrides=over, resume=resume, on_iteration=on_iteration)
+    runner = train_expert(
+        cfg.task,
+        expert_ppo_config(cfg),
+        cfg.expert_iterations,
+        log_dir=sub,
+        env_overrides=over,
+        resume=resume,
+        on_iteration=on_iteration,
+    )
     actor = _freeze(runner.alg.actor)
     if last is not None:
         return actor, {"expert_cfg": spec, "expert_checkpoint": last}
@@ -1324,16 +1366,27 @@ def _save_progress(cfg: HarlConfig, log_dir: str, history: list[dict[str, Any]],
                    gen: torch.Generator) -> None:  # fmt: skip
     """``history.json`` (to read) and ``progress.pt`` (to resume; the commit point)."""
     write_json(os.path.join(log_dir, "history.json"), history)
-    state = {"history": history, "torch_rng_state": torch.get_rng_state(),
-             "generator_state": gen.get_state()}
+    state = {
+        "history": history,
+        "torch_rng_state": torch.get_rng_state(),
+        "generator_state": gen.get_state(),
+    }
     save_checkpoint(os.path.join(log_dir, PROGRESS_FILE), state)
 
 
 #: Overrides of the tiny-budget mode (a seconds-long smoke run of every stage).
 TINY_HARL: dict[str, Any] = {
-    "expert_iterations": 2, "system_updates": 1, "policy_iterations": 1, "adversary_pairs": 2,
-    "adversary_epochs": 2, "adversary_batch": 16, "lp_iterations": 1, "lp_num_envs": 2,
-    "lp_steps_per_env": 8, "eval_designs": 4, "sample_pool": 16,
+    "expert_iterations": 2,
+    "system_updates": 1,
+    "policy_iterations": 1,
+    "adversary_pairs": 2,
+    "adversary_epochs": 2,
+    "adversary_batch": 16,
+    "lp_iterations": 1,
+    "lp_num_envs": 2,
+    "lp_steps_per_env": 8,
+    "eval_designs": 4,
+    "sample_pool": 16,
 }
 
 
@@ -1374,8 +1427,12 @@ class _Bars:
     def update(self, entry: dict[str, Any]) -> None:
         """The outer updates start (``{"phase", "done"}``), or ``entry["update"]`` is done."""
         if "phase" in entry:
-            self._open(self.cfg.system_updates, int(entry["done"]),
-                       f"{self.cfg.algo} outer updates", "update")
+            self._open(
+                self.cfg.system_updates,
+                int(entry["done"]),
+                f"{self.cfg.algo} outer updates",
+                "update",
+            )
         elif self.bar is not None:
             self.bar.update(entry["update"] + 1 - self.bar.n)
 
@@ -1403,8 +1460,9 @@ def run_harl(cfg: HarlConfig, out_dir: str, *, tiny: bool = False,
                                   **TINY_HARL)  # fmt: skip
     over = cfg.env_overrides
     with _Bars(cfg, show_progress) as bars:
-        res = train_harl(cfg, log_dir=out_dir, progress=bars.update, resume=resume,
-                         expert_progress=bars.expert)
+        res = train_harl(
+            cfg, log_dir=out_dir, progress=bars.update, resume=resume, expert_progress=bars.expert
+        )
     spec = get_task(cfg.task)
     probe = spec.make_env(num_envs=1, **_nominal_overrides(over))
     steps = max_eval_steps or (50 if tiny else None)
@@ -1418,14 +1476,22 @@ def run_harl(cfg: HarlConfig, out_dir: str, *, tiny: bool = False,
                                   failure_samples=fail, max_steps=steps,
                                   env_overrides=over)  # fmt: skip
     report: dict[str, Any] = {
-        "task": cfg.task, "algo": cfg.algo, "failure_modes": cfg.failure_modes, "seed": cfg.seed,
+        "task": cfg.task,
+        "algo": cfg.algo,
+        "failure_modes": cfg.failure_modes,
+        "seed": cfg.seed,
         "seconds": res.seconds,
         "policy_iterations": cfg.system_updates * cfg.policy_iterations,
-        "env_steps": cfg.system_updates * cfg.policy_iterations * cfg.ppo.num_envs
+        "env_steps": cfg.system_updates
+        * cfg.policy_iterations
+        * cfg.ppo.num_envs
         * cfg.ppo.num_steps_per_env,
-        "test_set": {"designs": designs.tolist(), "failure_samples": None if fail is None
-                     else fail.tolist()},
-        "mean_return": float(policy_ret.mean()), "returns": policy_ret.tolist(),
+        "test_set": {
+            "designs": designs.tolist(),
+            "failure_samples": None if fail is None else fail.tolist(),
+        },
+        "mean_return": float(policy_ret.mean()),
+        "returns": policy_ret.tolist(),
         "history": res.history,
     }
     if res.expert is not None:
@@ -1521,8 +1587,11 @@ def _markdown(rep: Mapping[str, Any]) -> str:
     ]
     if "expert_mean_return" in rep:
         src = rep.get("expert_source") or {}
-        what = (f" (ORCHID's {src['sub_mission']} policy, iteration {src['iteration']})"
-                if src.get("kind") == "orchid" else "")
+        what = (
+            f" (ORCHID's {src['sub_mission']} policy, iteration {src['iteration']})"
+            if src.get("kind") == "orchid"
+            else ""
+        )
         lines.append(f"| frozen expert{what} | {rep['expert_mean_return']:.1f} |")
     lines += ["", f"Test set: {len(rep['returns'])} morphologies, seeded, uniform in the range."]
     return "\n".join(lines) + "\n"

@@ -6,6 +6,8 @@ import argparse
 import importlib.util
 import os
 
+from warp_spacebot.cli import check_in_file, check_out_folder, user_errors
+from warp_spacebot.errors import UsageError
 from warp_spacebot.training.harl_settings import (
     BIPEDAL_MODULE,
     BIPEDAL_VARY,
@@ -13,9 +15,6 @@ from warp_spacebot.training.harl_settings import (
     SPACE_ROBOT_VARY,
     VARY,
 )
-
-from warp_spacebot.cli import check_in_file, check_out_folder, user_errors
-from warp_spacebot.errors import UsageError
 
 ALGO_CHOICES = ("harl-a", "harl", "hcp", "hcp-a", "ppo")
 
@@ -39,45 +38,76 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", default=None,
                    help="registered task (default: the --vary setting's, "
                         "CartPoleSameMaterial-Thesis-v0 for pole / cart-pole)")  # fmt: skip
-    p.add_argument("--algo", default="harl-a", choices=ALGO_CHOICES,
-                   help="harl-a / hcp-a: flow adversary on learning potential (sec. 6.1.2); "
-                        "harl / hcp / ppo: morphology uniform per episode (sec. 6.2.3)")
-    p.add_argument("--preset", default="quick", choices=("quick", "thesis"),
-                   help="budget: quick (minutes) or thesis (sec. 6.1.3, 1e6 steps)")
-    p.add_argument("--vary", default="pole", choices=vary_choices(),
-                   help="morphology: cart-pole pole length, or cart mass and pole length, in "
-                        "[0.5, 10] (table 6.1); design-2pct: the space robot's [l2, l3, l4, dx, "
-                        "dy, dz, m_sc] within +-2 %% (sec. 6.2.7); leg-<1|8>d-<A|B|C>: "
-                        "BipedalWalker leg scale, whole or per segment (table 6.1)")
-    p.add_argument("--failure-modes", action="store_true",
-                   help="sec. 6.2.6: vary which sensors fail instead of the morphology")
-    p.add_argument("--expert-checkpoint", default=None, metavar="FILE",
-                   help="PPO checkpoint (model_<it>.pt) of the expert, read weights-only "
-                        "(default: train it at the nominal design)")
-    p.add_argument("--orchid-run", default=None, metavar="DIR",
-                   help="with --vary design-2pct: a hard-gated ORCHID mission run folder "
-                        "(spacebot orchid --task space-robot/<mission>); the range is centred "
-                        "on its final design, the expert is its frozen sub-mission policy (no "
-                        "expert training) and the env settings are the run's (sec. 6.2.7); "
-                        "--task defaults to space-robot/<its mission>/relocate")
+    p.add_argument(
+        "--algo",
+        default="harl-a",
+        choices=ALGO_CHOICES,
+        help="harl-a / hcp-a: flow adversary on learning potential (sec. 6.1.2); "
+        "harl / hcp / ppo: morphology uniform per episode (sec. 6.2.3)",
+    )
+    p.add_argument(
+        "--preset",
+        default="quick",
+        choices=("quick", "thesis"),
+        help="budget: quick (minutes) or thesis (sec. 6.1.3, 1e6 steps)",
+    )
+    p.add_argument(
+        "--vary",
+        default="pole",
+        choices=vary_choices(),
+        help="morphology: cart-pole pole length, or cart mass and pole length, in "
+        "[0.5, 10] (table 6.1); design-2pct: the space robot's [l2, l3, l4, dx, "
+        "dy, dz, m_sc] within +-2 %% (sec. 6.2.7); leg-<1|8>d-<A|B|C>: "
+        "BipedalWalker leg scale, whole or per segment (table 6.1)",
+    )
+    p.add_argument(
+        "--failure-modes",
+        action="store_true",
+        help="sec. 6.2.6: vary which sensors fail instead of the morphology",
+    )
+    p.add_argument(
+        "--expert-checkpoint",
+        default=None,
+        metavar="FILE",
+        help="PPO checkpoint (model_<it>.pt) of the expert, read weights-only "
+        "(default: train it at the nominal design)",
+    )
+    p.add_argument(
+        "--orchid-run",
+        default=None,
+        metavar="DIR",
+        help="with --vary design-2pct: a hard-gated ORCHID mission run folder "
+        "(spacebot orchid --task space-robot/<mission>); the range is centred "
+        "on its final design, the expert is its frozen sub-mission policy (no "
+        "expert training) and the env settings are the run's (sec. 6.2.7); "
+        "--task defaults to space-robot/<its mission>/relocate",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of torch, envs and samplers")
-    p.add_argument("--out", default=None,
-                   help="run folder (a rerun with the same folder resumes; default "
-                        "runs/harl/<task>_<vary>_<algo>_s<seed>)")
-    p.add_argument("--no-resume", action="store_true",
-                   help="start afresh even if the run folder holds an interrupted run")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="run folder (a rerun with the same folder resumes; default "
+        "runs/harl/<task>_<vary>_<algo>_s<seed>)",
+    )
+    p.add_argument(
+        "--no-resume",
+        action="store_true",
+        help="start afresh even if the run folder holds an interrupted run",
+    )
     p.add_argument("--tiny", action="store_true", help="a seconds-long smoke run")
 
 
 def register(subparsers) -> None:
     """Add ``harl`` to the ``spacebot`` command line."""
     p = subparsers.add_parser(
-        "harl", help="HARL / HARL-A: one policy for many morphologies (thesis ch. 6)",
+        "harl",
+        help="HARL / HARL-A: one policy for many morphologies (thesis ch. 6)",
         description="HARL (thesis ch. 6): a modification network on top of a frozen expert "
-                    "learns one policy for a range of morphologies; HARL-A draws them from a "
-                    "flow adversary that seeks high learning potential. The expert is trained "
-                    "at the nominal design first (or read from --expert-checkpoint / "
-                    "--orchid-run).")
+        "learns one policy for a range of morphologies; HARL-A draws them from a "
+        "flow adversary that seeks high learning potential. The expert is trained "
+        "at the nominal design first (or read from --expert-checkpoint / "
+        "--orchid-run).",
+    )
     add_arguments(p)
     p.set_defaults(func=_run)
 
@@ -93,8 +123,9 @@ def setting(vary: str, task: str, preset: str, orchid_run: str | None = None) ->
     if vary == SPACE_ROBOT_VARY:
         from warp_spacebot.training.harl import space_robot_setting
 
-        return space_robot_setting(task, fraction=0.02, quick=preset == "quick",
-                                   orchid_run=orchid_run)
+        return space_robot_setting(
+            task, fraction=0.02, quick=preset == "quick", orchid_run=orchid_run
+        )
     if vary in BIPEDAL_VARY:
         if not _bipedal_available():
             raise ValueError(f"--vary {vary} needs {BIPEDAL_MODULE}, which is not installed")
@@ -102,8 +133,12 @@ def setting(vary: str, task: str, preset: str, orchid_run: str | None = None) ->
 
         dim, name = BIPEDAL_VARY[vary]
         columns, low, high = importlib.import_module(BIPEDAL_MODULE).morphology(dim, name)
-        return {"task": task, "columns": tuple(int(c) for c in columns),
-                "low": tuple(float(x) for x in low), "high": tuple(float(x) for x in high)}
+        return {
+            "task": task,
+            "columns": tuple(int(c) for c in columns),
+            "low": tuple(float(x) for x in low),
+            "high": tuple(float(x) for x in high),
+        }
     raise ValueError(f"--vary {vary!r} is invalid; allowed: {vary_choices()}")
 
 
@@ -112,16 +147,23 @@ def _run(args: argparse.Namespace) -> int:
 
     orchid_run = getattr(args, "orchid_run", None)
     if orchid_run is not None and args.expert_checkpoint is not None:
-        raise UsageError("--orchid-run and --expert-checkpoint are both given; allowed: one "
-                         "(--orchid-run's expert is the ORCHID sub-mission policy)")
+        raise UsageError(
+            "--orchid-run and --expert-checkpoint are both given; allowed: one "
+            "(--orchid-run's expert is the ORCHID sub-mission policy)"
+        )
     if orchid_run is not None and not os.path.isdir(orchid_run):
-        raise UsageError(f"--orchid-run {orchid_run!r} is not a folder; allowed: the run folder "
-                         "of spacebot orchid --task space-robot/<mission>")
+        raise UsageError(
+            f"--orchid-run {orchid_run!r} is not a folder; allowed: the run folder "
+            "of spacebot orchid --task space-robot/<mission>"
+        )
     if args.expert_checkpoint is not None:
         from warp_spacebot.training.checkpoint import load_checkpoint
 
-        check_in_file(args.expert_checkpoint, "--expert-checkpoint",
-                      "an rsl_rl checkpoint (model_<it>.pt) of the expert")
+        check_in_file(
+            args.expert_checkpoint,
+            "--expert-checkpoint",
+            "an rsl_rl checkpoint (model_<it>.pt) of the expert",
+        )
         load_checkpoint(args.expert_checkpoint)  # weights only: a crafted pickle stops here
     with user_errors():  # every argument and input file is checked before the training
         task = args.task or (_orchid_default_task(orchid_run) if orchid_run is not None
@@ -143,9 +185,11 @@ def _run(args: argparse.Namespace) -> int:
     rep = run_harl(cfg, out, tiny=args.tiny, resume=not args.no_resume)
     expert = rep.get("expert_mean_return")
     extra = "" if expert is None else f" (frozen expert {expert:.1f})"
-    print(f"{args.algo} on {task}: {rep['policy_iterations']} PPO iterations in "
-          f"{rep['seconds']:.1f} s; mean return on {len(rep['returns'])} test morphologies "
-          f"{rep['mean_return']:.1f}{extra}; report in {os.path.join(out, 'report.json')}")
+    print(
+        f"{args.algo} on {task}: {rep['policy_iterations']} PPO iterations in "
+        f"{rep['seconds']:.1f} s; mean return on {len(rep['returns'])} test morphologies "
+        f"{rep['mean_return']:.1f}{extra}; report in {os.path.join(out, 'report.json')}"
+    )
     return 0
 
 
@@ -155,18 +199,24 @@ def _orchid_default_task(orchid_run: str) -> str:
 
     path = os.path.join(orchid_run, "config.json")
     if not os.path.isfile(path):
-        raise UsageError(f"--orchid-run {orchid_run!r} has no config.json; allowed: the folder "
-                         "of a hard-gated ORCHID mission run")
+        raise UsageError(
+            f"--orchid-run {orchid_run!r} has no config.json; allowed: the folder "
+            "of a hard-gated ORCHID mission run"
+        )
     try:
         with open(path) as f:
             conf = json.load(f)
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise UsageError(f"--orchid-run: {path!r} cannot be read ({type(exc).__name__}: "
-                         f"{exc}); allowed: the config.json of a hard-gated ORCHID mission "
-                         "run") from None
+        raise UsageError(
+            f"--orchid-run: {path!r} cannot be read ({type(exc).__name__}: "
+            f"{exc}); allowed: the config.json of a hard-gated ORCHID mission "
+            "run"
+        ) from None
     if not isinstance(conf, dict) or "mission" not in conf:
-        raise UsageError(f"--orchid-run: {path!r} has no 'mission'; allowed: the config.json "
-                         "of a hard-gated ORCHID mission run")
+        raise UsageError(
+            f"--orchid-run: {path!r} has no 'mission'; allowed: the config.json "
+            "of a hard-gated ORCHID mission run"
+        )
     from warp_spacebot.missions.names import mission_name
 
     try:

@@ -54,10 +54,17 @@ from rsl_rl.algorithms import PPO
 from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
 
+from warp_spacebot.config_io import to_jsonable
 from warp_spacebot.envs.adapters import RslRlVecEnv
 from warp_spacebot.envs.base import BatchedEnv
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.io import atomic_path, write_json, write_text
+from warp_spacebot.training.checkpoint import (
+    CheckpointRunner,
+    check_run_config,
+    resume_runner,
+    write_run_config,
+)
 from warp_spacebot.training.design_space import (
     DesignDistribution,
     DesignSpace,
@@ -69,14 +76,7 @@ from warp_spacebot.training.pid import (
     integrate_error,
     pid_spec_for,
 )
-from warp_spacebot.training.checkpoint import (
-    CheckpointRunner,
-    check_run_config,
-    resume_runner,
-    write_run_config,
-)
 from warp_spacebot.training.ppo import PPOConfig, to_rsl_rl
-from warp_spacebot.config_io import to_jsonable
 from warp_spacebot.validation import check_field
 
 __all__ = [
@@ -107,6 +107,7 @@ CONTROLLERS = ("ppo", "pid")
 # ---------------------------------------------------------------------------------------------
 # Differentiable observations
 # ---------------------------------------------------------------------------------------------
+
 
 def differentiable_observation(
     env: BatchedEnv,
@@ -205,8 +206,9 @@ class DesignVecEnv(RslRlVecEnv):
         every = torch.arange(self.num_envs)
         self.env.reset(**self.draw(every))
         if self.pid is not None:
-            self._integrate(self.env.get_observations()["policy"],
-                            torch.ones(self.num_envs, dtype=torch.bool))
+            self._integrate(
+                self.env.get_observations()["policy"], torch.ones(self.num_envs, dtype=torch.bool)
+            )
 
     def draw(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
         """The :class:`~warp_spacebot.envs.adapters.ResetSampler` of this adapter: the next
@@ -386,8 +388,9 @@ class OrchidPPO(PPO):
     def _context(stored: TensorDict) -> torch.Tensor | None:
         return stored["context"] if "context" in stored.keys() else None
 
-    def _groups(self, state: torch.Tensor, design: torch.Tensor, stored: TensorDict,
-                model: torch.nn.Module) -> TensorDict:
+    def _groups(
+        self, state: torch.Tensor, design: torch.Tensor, stored: TensorDict, model: torch.nn.Module
+    ) -> TensorDict:
         """The observation groups ``model`` reads, for re-simulated ``state`` ``(B, S)`` with
         ``design`` ``(B, D_env)``, in the model's dtype; groups that depend on neither are
         taken from ``stored`` (as are the env's per-step flags, ``"context"``)."""
@@ -444,8 +447,9 @@ class OrchidPPO(PPO):
         design = self.design_rows(u.reshape(b, -1))
         valid: dict[str, torch.Tensor] = {}
         if design.requires_grad:  # rows whose step blew up send no gradient (below)
-            design.register_hook(lambda g: torch.where(valid["ok"].unsqueeze(1), g,
-                                                       torch.zeros_like(g)))
+            design.register_hook(
+                lambda g: torch.where(valid["ok"].unsqueeze(1), g, torch.zeros_like(g))
+            )
         # the step's own flags (payload attached, grasp phase): the next state is simulated
         # and observed with them (an attach *during* the step is not part of P)
         design_t = self._with_context(design, self._context(flat))
@@ -455,8 +459,9 @@ class OrchidPPO(PPO):
                 states.reshape(b, -1), self.env.env_actions(actions.reshape(b, -1)), design_t
             )
         else:
-            s_next = self._resimulate(states, design, observations, actions, dones,
-                                      action_mean, action_std, k)
+            s_next = self._resimulate(
+                states, design, observations, actions, dones, action_mean, action_std, k
+            )
         critic_design = design_t if self.critic_design_gradient else design_t.detach()
         # a re-simulated step that blew up (a sampled design the env would flag as diverged)
         # adds nothing: its value and gradient would be those of a non-physical state
@@ -466,8 +471,9 @@ class OrchidPPO(PPO):
             ok &= s_next.detach().abs().amax(dim=1).nan_to_num(float("inf")) < speed
         valid["ok"] = ok
         if not bool(ok.all()):
-            s_next = torch.where(ok.unsqueeze(1), s_next,
-                                 states.reshape(b, -1).to(s_next.dtype).detach())
+            s_next = torch.where(
+                ok.unsqueeze(1), s_next, states.reshape(b, -1).to(s_next.dtype).detach()
+            )
         nxt = self._groups(s_next, critic_design, flat, self.critic)
         values = self.critic(nxt).to(torch.float64).squeeze(-1)
         return (values * ok).sum() / ok.sum().clamp(min=1)
@@ -503,8 +509,9 @@ class OrchidPPO(PPO):
             else:
                 grp = self._groups(x, design_j, flat_obs[rows], self.actor)
                 if pid:  # the stored gains of that step, the re-simulated integral
-                    integral = integrate_error(self.actor.spec, integral,
-                                               grp["policy"].to(x.dtype), dt)
+                    integral = integrate_error(
+                        self.actor.spec, integral, grp["policy"].to(x.dtype), dt
+                    )
                     grp["pid_integral"] = integral.to(grp["policy"].dtype)
                     a = self.actor.pid_action(grp).to(x.dtype)
                 else:
@@ -572,11 +579,17 @@ class OrchidPPO(PPO):
         j_v, j_vd = j_v.detach(), j_vd.detach()
         with torch.no_grad():
             design, design_std = dist.design(), dist.design_std()
-        self.design_history.append({
-            "mean": design.tolist(), "std": design_std.tolist(),
-            "J_v": float(j_v), "J_vd": float(j_vd), "episodes": episodes,
-            "grad_J_v": grad_v.tolist(), "grad_J_vd": grad_vd.tolist(),
-        })
+        self.design_history.append(
+            {
+                "mean": design.tolist(),
+                "std": design_std.tolist(),
+                "J_v": float(j_v),
+                "J_vd": float(j_vd),
+                "episodes": episodes,
+                "grad_J_v": grad_v.tolist(),
+                "grad_J_vd": grad_vd.tolist(),
+            }
+        )
         out = {"design_J_v": float(j_v), "design_J_vd": float(j_vd)}
         for name, m, s in zip(dist.space.names, design.tolist(), design_std.tolist()):
             out[f"design_{name}"] = m
@@ -610,8 +623,7 @@ class OrchidPPO(PPO):
             self.design_dist.load_state_dict(loaded_dict["design_state_dict"], strict=strict)
             self.design_optimizer.load_state_dict(loaded_dict["design_optimizer_state_dict"])
             self.design_history = list(loaded_dict.get("design_history", []))
-            self.env.set_sampler(self.design_dist.sample,
-                                 getattr(self.actor, "sample_gains", None))
+            self.env.set_sampler(self.design_dist.sample, getattr(self.actor, "sample_gains", None))
         return result
 
 
@@ -650,16 +662,28 @@ class DesignUpdateConfig:
             self.horizon == EPISODE or (isinstance(self.horizon, int) and self.horizon >= 1),
             f"an int >= 1 or {EPISODE!r}",
         )  # fmt: skip
-        check_field(self, "critic_design_gradient", isinstance(self.critic_design_gradient, bool),
-                    "True or False")
+        check_field(
+            self,
+            "critic_design_gradient",
+            isinstance(self.critic_design_gradient, bool),
+            "True or False",
+        )
         for name in ("design_lr", "design_min_std"):
             v = getattr(self, name)
-            check_field(self, name, isinstance(v, (int, float)) and math.isfinite(v) and v > 0,
-                        "a finite number > 0")
+            check_field(
+                self,
+                name,
+                isinstance(v, (int, float)) and math.isfinite(v) and v > 0,
+                "a finite number > 0",
+            )
         for name in ("value_design_coef", "direct_design_coef"):
             v = getattr(self, name)
-            check_field(self, name, isinstance(v, (int, float)) and math.isfinite(v) and v >= 0,
-                        "a finite number >= 0")
+            check_field(
+                self,
+                name,
+                isinstance(v, (int, float)) and math.isfinite(v) and v >= 0,
+                "a finite number >= 0",
+            )
 
     def design_kwargs(self) -> dict[str, Any]:
         """The :class:`OrchidPPO` keyword arguments of these fields."""
@@ -706,8 +730,11 @@ def rsl_rl_cfg(cfg: OrchidConfig) -> dict[str, Any]:
     (and, for ``controller="pid"``, the PID actor on its observation groups)."""
     base = cfg.ppo
     if cfg.controller == "pid":
-        base = dataclasses.replace(base, actor_class=PIDController,
-                                   actor_obs_groups=("policy", "pid_gains", "pid_integral"))
+        base = dataclasses.replace(
+            base,
+            actor_class=PIDController,
+            actor_obs_groups=("policy", "pid_gains", "pid_integral"),
+        )
     ppo = dataclasses.replace(
         base,
         algorithm_class=OrchidPPO,
@@ -724,17 +751,24 @@ def rsl_rl_cfg(cfg: OrchidConfig) -> dict[str, Any]:
 #: on 2 cores, for tests and first looks.
 PRESETS: dict[str, dict[str, Any]] = {
     "thesis": {
-        "num_envs": 25, "num_steps_per_env": 100, "max_iterations": 4000,
-        "num_learning_epochs": 4, "learning_rate": 7e-4, "schedule": "fixed",
-        "actor_hidden_dims": (64, 64, 64), "critic_hidden_dims": (64, 64, 64),
-        "activation": "tanh", "save_interval": 100,
+        "num_envs": 25,
+        "num_steps_per_env": 100,
+        "max_iterations": 4000,
+        "num_learning_epochs": 4,
+        "learning_rate": 7e-4,
+        "schedule": "fixed",
+        "actor_hidden_dims": (64, 64, 64),
+        "critic_hidden_dims": (64, 64, 64),
+        "activation": "tanh",
+        "save_interval": 100,
     },
     "quick": {"num_envs": 32, "num_steps_per_env": 64, "max_iterations": 40, "save_interval": 10},
 }
 
 
-def orchid_config(task: str = "CartPole-Thesis-v0", preset: str = "quick", **overrides: Any
-                  ) -> OrchidConfig:
+def orchid_config(
+    task: str = "CartPole-Thesis-v0", preset: str = "quick", **overrides: Any
+) -> OrchidConfig:
     """An :class:`OrchidConfig` for ``task`` from the task's PPO config and a preset.
 
     Args:
@@ -754,11 +788,20 @@ def run_config(cfg: OrchidConfig) -> dict[str, Any]:
     ``{"task", "orchid", "design_space", "env"}``."""
     spec = get_task(cfg.task)
     p = cfg.ppo
-    own = {"num_envs": p.num_envs, "seed": p.seed, "device": p.device,
-           "design_low": None, "design_high": None}
+    own = {
+        "num_envs": p.num_envs,
+        "seed": p.seed,
+        "device": p.device,
+        "design_low": None,
+        "design_high": None,
+    }
     env_cfg = spec.make_env_cfg(**{**own, **dict(cfg.env_overrides)})
-    return {"task": cfg.task, "orchid": to_jsonable(cfg),
-            "design_space": to_jsonable(cfg.resolved_design_space()), "env": to_jsonable(env_cfg)}
+    return {
+        "task": cfg.task,
+        "orchid": to_jsonable(cfg),
+        "design_space": to_jsonable(cfg.resolved_design_space()),
+        "env": to_jsonable(env_cfg),
+    }
 
 
 def make_orchid_runner(cfg: OrchidConfig, *, log_dir: str | None = None) -> OnPolicyRunner:
@@ -771,8 +814,13 @@ def make_orchid_runner(cfg: OrchidConfig, *, log_dir: str | None = None) -> OnPo
     """
     spec = get_task(cfg.task)
     p = cfg.ppo
-    own = {"num_envs": p.num_envs, "seed": p.seed, "device": p.device,
-           "design_low": None, "design_high": None}
+    own = {
+        "num_envs": p.num_envs,
+        "seed": p.seed,
+        "device": p.device,
+        "design_low": None,
+        "design_high": None,
+    }
     env_cfg = spec.make_env_cfg(**{**own, **dict(cfg.env_overrides)})
     space = cfg.resolved_design_space()
     torch.manual_seed(p.seed)
@@ -817,8 +865,12 @@ class OrchidResult:
     resumed_iterations: int = 0
 
 
-def plot_design_trajectory(history: Sequence[Mapping[str, Any]], names: Sequence[str],
-                           path: str | os.PathLike, title: str = "") -> None:
+def plot_design_trajectory(
+    history: Sequence[Mapping[str, Any]],
+    names: Sequence[str],
+    path: str | os.PathLike,
+    title: str = "",
+) -> None:
     """Figure of the design mean +- std per iteration, one panel per entry (PNG, atomic)."""
     import matplotlib
 
@@ -831,8 +883,7 @@ def plot_design_trajectory(history: Sequence[Mapping[str, Any]], names: Sequence
     fig, axes = plt.subplots(1, len(names), figsize=(4 * len(names), 3), squeeze=False)
     for j, (ax, name) in enumerate(zip(axes[0], names)):
         ax.plot(it, mean[:, j], color="C0")
-        ax.fill_between(it, mean[:, j] - std[:, j], mean[:, j] + std[:, j], alpha=0.3,
-                        color="C0")
+        ax.fill_between(it, mean[:, j] - std[:, j], mean[:, j] + std[:, j], alpha=0.3, color="C0")
         ax.set_xlabel("iteration")
         ax.set_ylabel(name)
     fig.suptitle(title or "ORCHID design trajectory (mean +- std)")
@@ -845,7 +896,8 @@ def plot_design_trajectory(history: Sequence[Mapping[str, Any]], names: Sequence
 def _markdown(report: Mapping[str, Any]) -> str:
     rows = "\n".join(
         f"| {n} | {report['initial_design'][n]:.4g} | {report['design'][n]:.4g} | "
-        f"{report['design_std'][n]:.4g} |" for n in report["design"]
+        f"{report['design_std'][n]:.4g} |"
+        for n in report["design"]
     )
     m = report["metrics"]
     return (
@@ -911,36 +963,63 @@ def train_orchid(
         design = alg.design_dist.design()
         design_std = alg.design_dist.design_std()
     spec = get_task(cfg.task)
-    eval_env = spec.make_env(num_envs=eval_envs, seed=cfg.ppo.seed + 1, device=cfg.ppo.device,
-                             design_low=None, design_high=None, **dict(cfg.env_overrides))
-    full = alg.env.space.full_design(design.unsqueeze(0), alg.env.default_design,
-                                     eval_env.design_names)[0]
+    eval_env = spec.make_env(
+        num_envs=eval_envs,
+        seed=cfg.ppo.seed + 1,
+        device=cfg.ppo.device,
+        design_low=None,
+        design_high=None,
+        **dict(cfg.env_overrides),
+    )
+    full = alg.env.space.full_design(
+        design.unsqueeze(0), alg.env.default_design, eval_env.design_names
+    )[0]
     eval_env.set_design(full)
     metrics = evaluate_controller(runner.get_inference_policy(), eval_env)  # PID: with I
     steps = iterations * cfg.ppo.num_envs * cfg.ppo.num_steps_per_env
-    result = OrchidResult(runner, dict(zip(names, design.tolist())),
-                          dict(zip(names, design_std.tolist())), list(alg.design_history),
-                          metrics, seconds, steps, done)
+    result = OrchidResult(
+        runner,
+        dict(zip(names, design.tolist())),
+        dict(zip(names, design_std.tolist())),
+        list(alg.design_history),
+        metrics,
+        seconds,
+        steps,
+        done,
+    )
     if out_dir is not None:
-        plot_design_trajectory(result.history, names,
-                               os.path.join(out_dir, "design_trajectory.png"),
-                               title=f"ORCHID {cfg.task}, k = {cfg.horizon}")
+        plot_design_trajectory(
+            result.history,
+            names,
+            os.path.join(out_dir, "design_trajectory.png"),
+            title=f"ORCHID {cfg.task}, k = {cfg.horizon}",
+        )
         report = {
-            "task": cfg.task, "controller": cfg.controller, "preset": preset,
-            "horizon": cfg.horizon, "seed": cfg.ppo.seed,
-            "iterations": iterations, "env_steps": steps, "seconds": seconds,
+            "task": cfg.task,
+            "controller": cfg.controller,
+            "preset": preset,
+            "horizon": cfg.horizon,
+            "seed": cfg.ppo.seed,
+            "iterations": iterations,
+            "env_steps": steps,
+            "seconds": seconds,
             "env_steps_per_s": steps / max(seconds, 1e-9),
-            "resumed_iterations": done, "seconds_this_call": this_call,
-            "initial_design": initial, "design": result.design, "design_std": result.design_std,
-            "metrics": metrics, "history": result.history,
+            "resumed_iterations": done,
+            "seconds_this_call": this_call,
+            "initial_design": initial,
+            "design": result.design,
+            "design_std": result.design_std,
+            "metrics": metrics,
+            "history": result.history,
         }
         write_json(os.path.join(out_dir, "report.json"), report)
         write_text(os.path.join(out_dir, "report.md"), _markdown(report))
     return result
 
 
-def run_tag(task: str, controller: str, horizon: int | str, seed: int,
-            physics_only: bool = False) -> str:
+def run_tag(
+    task: str, controller: str, horizon: int | str, seed: int, physics_only: bool = False
+) -> str:
     """The default run-folder name of ``spacebot orchid`` (under ``runs/orchid/``)."""
     tag = "_physics" if physics_only else ""
     return f"{task.replace('/', '-')}_{controller}_k{horizon}{tag}_s{seed}"
@@ -952,20 +1031,28 @@ def run(args: argparse.Namespace) -> int:
 
     physics = getattr(args, "physics_gradient_only", False)
     with user_errors():  # every argument is checked before the training starts
-        cfg = orchid_config(args.task, args.preset, horizon=args.horizon,
-                            controller=args.controller, critic_design_gradient=not physics)
+        cfg = orchid_config(
+            args.task,
+            args.preset,
+            horizon=args.horizon,
+            controller=args.controller,
+            critic_design_gradient=not physics,
+        )
         ppo_over = {"seed": args.seed}
         if getattr(args, "save_interval", None) is not None:
             ppo_over["save_interval"] = args.save_interval
         cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, **ppo_over))
         if args.controller == "pid":
             pid_spec_for(get_task(args.task).env_class)
-    out = args.out or os.path.join("runs", "orchid", run_tag(args.task, args.controller,
-                                                             args.horizon, args.seed, physics))
+    out = args.out or os.path.join(
+        "runs", "orchid", run_tag(args.task, args.controller, args.horizon, args.seed, physics)
+    )
     check_out_folder(out)
     res = train_orchid(cfg, iterations=args.iterations, out_dir=out, preset=args.preset)
     design = ", ".join(f"{k} {v:.3f} (std {res.design_std[k]:.3f})" for k, v in res.design.items())
-    print(f"ORCHID {args.task} k={args.horizon}: {res.env_steps} env steps in "
-          f"{res.seconds:.1f} s; final design {design}; eval mean return "
-          f"{res.metrics['mean_return']:.1f}; report in {out}")
+    print(
+        f"ORCHID {args.task} k={args.horizon}: {res.env_steps} env steps in "
+        f"{res.seconds:.1f} s; final design {design}; eval mean return "
+        f"{res.metrics['mean_return']:.1f}; report in {out}"
+    )
     return 0

@@ -52,7 +52,8 @@ from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
 from tqdm.auto import tqdm
 
-from warp_spacebot.design import ActuatorLimits, RobotDesign
+from warp_spacebot.config_io import to_jsonable
+from warp_spacebot.design import RobotDesign
 from warp_spacebot.envs.adapters import RslRlVecEnv
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.envs.rollout import rollout, rsl_rl_policy
@@ -64,6 +65,13 @@ from warp_spacebot.envs.space_robot import (
 )
 from warp_spacebot.io import write_json, write_text
 from warp_spacebot.missions.names import MISSION_TASK_NAMES, is_mission, mission_key
+from warp_spacebot.training.checkpoint import (
+    CheckpointRunner,
+    check_run_config,
+    load_checkpoint,
+    save_checkpoint,
+    write_run_config,
+)
 from warp_spacebot.training.design_space import (
     DesignDistribution,
     DesignSpace,
@@ -75,15 +83,7 @@ from warp_spacebot.training.orchid import (
     OrchidPPO,
     plot_design_trajectory,
 )
-from warp_spacebot.training.checkpoint import (
-    CheckpointRunner,
-    check_run_config,
-    load_checkpoint,
-    save_checkpoint,
-    write_run_config,
-)
 from warp_spacebot.training.ppo import PPOConfig, to_rsl_rl
-from warp_spacebot.config_io import to_jsonable
 from warp_spacebot.validation import check_field
 
 __all__ = [
@@ -112,8 +112,7 @@ def _mission_ppo(**kw: Any) -> PPOConfig:
     at a mission-run budget; the critic also reads the design."""
     from warp_spacebot.training.ppo import space_robot_ppo
 
-    base = dict(max_iterations=40, save_interval=10, seed=0,
-                critic_obs_groups=("critic", "design"))
+    base = dict(max_iterations=40, save_interval=10, seed=0, critic_obs_groups=("critic", "design"))
     return dataclasses.replace(space_robot_ppo(), **{**base, **kw})
 
 
@@ -131,16 +130,35 @@ def _thesis_env() -> dict[str, Any]:
 #: L_a = L_c = 7e-4).
 MISSION_PRESETS: dict[str, tuple[Callable[[], PPOConfig], Callable[[], dict[str, Any]]]] = {
     "quick": (lambda: _mission_ppo(), dict),
-    "tiny": (lambda: _mission_ppo(num_envs=4, num_steps_per_env=8, max_iterations=2,
-                                  save_interval=1, actor_hidden_dims=(16,),
-                                  critic_hidden_dims=(16,), num_mini_batches=2),
-             lambda: {"max_episode_steps": 8, "check_feasibility": False}),
-    "thesis": (lambda: PPOConfig(num_envs=25, num_steps_per_env=100, max_iterations=4000,
-                                 num_learning_epochs=4, learning_rate=7e-4, schedule="fixed",
-                                 actor_hidden_dims=(64, 64, 64),
-                                 critic_hidden_dims=(64, 64, 64), activation="tanh",
-                                 save_interval=100, init_noise_std=0.5,
-                                 critic_obs_groups=("critic", "design")), _thesis_env),
+    "tiny": (
+        lambda: _mission_ppo(
+            num_envs=4,
+            num_steps_per_env=8,
+            max_iterations=2,
+            save_interval=1,
+            actor_hidden_dims=(16,),
+            critic_hidden_dims=(16,),
+            num_mini_batches=2,
+        ),
+        lambda: {"max_episode_steps": 8, "check_feasibility": False},
+    ),
+    "thesis": (
+        lambda: PPOConfig(
+            num_envs=25,
+            num_steps_per_env=100,
+            max_iterations=4000,
+            num_learning_epochs=4,
+            learning_rate=7e-4,
+            schedule="fixed",
+            actor_hidden_dims=(64, 64, 64),
+            critic_hidden_dims=(64, 64, 64),
+            activation="tanh",
+            save_interval=100,
+            init_noise_std=0.5,
+            critic_obs_groups=("critic", "design"),
+        ),
+        _thesis_env,
+    ),
 }
 
 
@@ -177,8 +195,7 @@ class MissionOrchidConfig(DesignUpdateConfig):
     """:class:`~warp_spacebot.envs.space_robot.SpaceRobotConfig` fields for every
     sub-mission."""
 
-    sub_mission_overrides: Mapping[str, Mapping[str, Any]] = dataclasses.field(
-        default_factory=dict)
+    sub_mission_overrides: Mapping[str, Mapping[str, Any]] = dataclasses.field(default_factory=dict)
     """Sub-mission key -> extra config fields for that sub-mission only (e.g. a
     ``start_radius``)."""
 
@@ -191,21 +208,36 @@ class MissionOrchidConfig(DesignUpdateConfig):
     def __post_init__(self) -> None:
         check_field(self, "mission", is_mission(self.mission), f"one of {MISSION_TASK_NAMES}")
         subs = self.sub_missions
-        check_field(self, "sub_missions",
-                    isinstance(subs, tuple) and len(subs) > 0 and len(set(subs)) == len(subs)
-                    and all(s in SUB_MISSION_KEYS for s in subs),
-                    f"a non-empty tuple of distinct keys of {tuple(SUB_MISSION_KEYS)}")
+        check_field(
+            self,
+            "sub_missions",
+            isinstance(subs, tuple)
+            and len(subs) > 0
+            and len(set(subs)) == len(subs)
+            and all(s in SUB_MISSION_KEYS for s in subs),
+            f"a non-empty tuple of distinct keys of {tuple(SUB_MISSION_KEYS)}",
+        )
         check_field(self, "nm", isinstance(self.nm, int) and 5 <= self.nm <= 7, "5, 6 or 7")
         check_field(self, "ppo", isinstance(self.ppo, PPOConfig), "a PPOConfig")
         super().__post_init__()
-        check_field(self, "eval_episodes",
-                    isinstance(self.eval_episodes, int) and self.eval_episodes >= 1, "an int >= 1")
-        check_field(self, "sub_mission_overrides",
-                    all(k in SUB_MISSION_KEYS for k in self.sub_mission_overrides),
-                    f"keys among {tuple(SUB_MISSION_KEYS)}")
-        check_field(self, "design_space",
-                    self.design_space is None or isinstance(self.design_space, DesignSpace),
-                    "None or a DesignSpace")
+        check_field(
+            self,
+            "eval_episodes",
+            isinstance(self.eval_episodes, int) and self.eval_episodes >= 1,
+            "an int >= 1",
+        )
+        check_field(
+            self,
+            "sub_mission_overrides",
+            all(k in SUB_MISSION_KEYS for k in self.sub_mission_overrides),
+            f"keys among {tuple(SUB_MISSION_KEYS)}",
+        )
+        check_field(
+            self,
+            "design_space",
+            self.design_space is None or isinstance(self.design_space, DesignSpace),
+            "None or a DesignSpace",
+        )
 
     def resolved_design_space(self) -> DesignSpace:
         """``design_space`` or :func:`mission_design_space` for the mission and ``nm``."""
@@ -215,13 +247,20 @@ class MissionOrchidConfig(DesignUpdateConfig):
 
     def env_cfg(self, key: str, **extra: Any):
         """The :class:`SpaceRobotConfig` of sub-mission ``key`` (``extra`` replaces fields)."""
-        over = {**dict(self.env_overrides), **dict(self.sub_mission_overrides.get(key, {})),
-                **extra}
-        own = {"num_envs": self.ppo.num_envs, "device": self.ppo.device, "nm": self.nm,
-               "seed": self.ppo.seed + list(SUB_MISSION_KEYS).index(key),
-               "design_low": None, "design_high": None}
-        return get_task(task_name(mission_key(self.mission), key)).make_env_cfg(
-            **{**own, **over})
+        over = {
+            **dict(self.env_overrides),
+            **dict(self.sub_mission_overrides.get(key, {})),
+            **extra,
+        }
+        own = {
+            "num_envs": self.ppo.num_envs,
+            "device": self.ppo.device,
+            "nm": self.nm,
+            "seed": self.ppo.seed + list(SUB_MISSION_KEYS).index(key),
+            "design_low": None,
+            "design_high": None,
+        }
+        return get_task(task_name(mission_key(self.mission), key)).make_env_cfg(**{**own, **over})
 
 
 def mission_design_space(mission: str = "inner-bp", nm: int = 5) -> DesignSpace:
@@ -229,8 +268,9 @@ def mission_design_space(mission: str = "inner-bp", nm: int = 5) -> DesignSpace:
     return space_robot_design_space_at(default_design(mission_key(mission), nm))
 
 
-def mission_orchid_config(mission: str = "inner-bp", preset: str = "quick", **overrides: Any
-                          ) -> MissionOrchidConfig:
+def mission_orchid_config(
+    mission: str = "inner-bp", preset: str = "quick", **overrides: Any
+) -> MissionOrchidConfig:
     """A :class:`MissionOrchidConfig` for ``mission`` from a preset (:data:`MISSION_PRESETS`).
 
     Args:
@@ -256,8 +296,14 @@ def mission_orchid_config(mission: str = "inner-bp", preset: str = "quick", **ov
     subs = dict(overrides.pop("sub_mission_overrides", {}))
     if preset == "thesis":  # table 5.4's scores are averages of 100 episodes
         overrides.setdefault("eval_episodes", 100)
-    return MissionOrchidConfig(mission=mission, ppo=ppo, env_overrides=env, preset=preset,
-                               sub_mission_overrides=subs, **overrides)
+    return MissionOrchidConfig(
+        mission=mission,
+        ppo=ppo,
+        env_overrides=env,
+        preset=preset,
+        sub_mission_overrides=subs,
+        **overrides,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -295,8 +341,11 @@ class MissionOrchidPPO(OrchidPPO):
         j_v = self.value_objective(u, obs, actions, dones, mean, std)
         j_vd, episodes = self.direct_objective()
         total = self.value_design_coef * j_v + self.direct_design_coef * j_vd
-        return total, {"J_v": float(j_v.detach()), "J_vd": float(j_vd.detach()),
-                       "episodes": episodes}
+        return total, {
+            "J_v": float(j_v.detach()),
+            "J_vd": float(j_vd.detach()),
+            "episodes": episodes,
+        }
 
     def update(self) -> dict[str, float]:
         """rsl_rl's PPO epochs only (the design step is the mission's)."""
@@ -328,8 +377,11 @@ def mission_design_objective(
 
 def _algorithm_cfg(cfg: MissionOrchidConfig) -> dict[str, Any]:
     """rsl_rl train cfg of one sub-mission runner (a fresh dict: rsl_rl mutates it)."""
-    ppo = dataclasses.replace(cfg.ppo, algorithm_class=MissionOrchidPPO, algorithm_kwargs={
-        **dict(cfg.ppo.algorithm_kwargs), **cfg.design_kwargs()})
+    ppo = dataclasses.replace(
+        cfg.ppo,
+        algorithm_class=MissionOrchidPPO,
+        algorithm_kwargs={**dict(cfg.ppo.algorithm_kwargs), **cfg.design_kwargs()},
+    )
     return to_rsl_rl(ppo)
 
 
@@ -358,8 +410,7 @@ class MissionOrchid:
         self.space = cfg.resolved_design_space()
         torch.manual_seed(cfg.ppo.seed)
         self.design_dist = DesignDistribution(self.space, min_std=cfg.design_min_std)
-        self.design_optimizer = torch.optim.Adam(self.design_dist.parameters(),
-                                                 lr=cfg.design_lr)
+        self.design_optimizer = torch.optim.Adam(self.design_dist.parameters(), lr=cfg.design_lr)
         self.runners: dict[str, OnPolicyRunner] = {}
         self.env_cfgs = {}
         for k, key in enumerate(cfg.sub_missions):
@@ -369,8 +420,9 @@ class MissionOrchid:
             env = DesignVecEnv(SpaceRobotEnv(env_cfg), self.space, seed=cfg.ppo.seed + k)
             sub_dir = None if log_dir is None else os.path.join(log_dir, key)
             with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints the models
-                runner = CheckpointRunner(env, _algorithm_cfg(cfg), log_dir=sub_dir,
-                                          device=cfg.ppo.device)
+                runner = CheckpointRunner(
+                    env, _algorithm_cfg(cfg), log_dir=sub_dir, device=cfg.ppo.device
+                )
             runner.alg.share_design(self.design_dist, self.design_optimizer)
             self.runners[key] = runner
         self.history: list[dict[str, Any]] = []
@@ -416,9 +468,13 @@ class MissionOrchid:
         with torch.no_grad():
             design, std = dist.design(), dist.design_std()
         grad_mean = grads[0] if grads[0] is not None else torch.zeros_like(dist.mean)
-        return {"mean": design.tolist(), "std": std.tolist(), "objective": float(total.detach()),
-                "grad": grad_mean.tolist(),
-                "sub_missions": {k: dict(info) for k, (_, info) in parts.items()}}
+        return {
+            "mean": design.tolist(),
+            "std": std.tolist(),
+            "objective": float(total.detach()),
+            "grad": grad_mean.tolist(),
+            "sub_missions": {k: dict(info) for k, (_, info) in parts.items()},
+        }
 
     def iterate(self) -> dict[str, Any]:
         """One mission iteration (module docstring): rollouts, design step, PPO updates."""
@@ -446,14 +502,20 @@ class MissionOrchid:
             runner.current_learning_iteration = it
             returns = runner.env.env.pop_completed_returns()
             entry["sub_missions"][key]["mean_episode_return"] = (
-                float(np.mean(returns)) if returns else float("nan"))
+                float(np.mean(returns)) if returns else float("nan")
+            )
             with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints a page per call
-                runner.logger.log(it=it, start_it=0, total_it=max(self.cfg.ppo.max_iterations,
-                                                                  it + 1),
-                                  collect_time=collect[key], learn_time=learn_time,
-                                  loss_dict=losses, learning_rate=runner.alg.learning_rate,
-                                  action_std=runner.alg.get_policy().output_std,
-                                  rnd_weight=None)
+                runner.logger.log(
+                    it=it,
+                    start_it=0,
+                    total_it=max(self.cfg.ppo.max_iterations, it + 1),
+                    collect_time=collect[key],
+                    learn_time=learn_time,
+                    loss_dict=losses,
+                    learning_rate=runner.alg.learning_rate,
+                    action_std=runner.alg.get_policy().output_std,
+                    rnd_weight=None,
+                )
         self.history.append(entry)
         self.iteration += 1
         self.seconds += time.perf_counter() - t0
@@ -471,8 +533,9 @@ class MissionOrchid:
             "design_optimizer_state_dict": self.design_optimizer.state_dict(),
             "history": list(self.history),
             "design_names": list(self.space.names),
-            "runners": {k: {**r.alg.save(), "iter": self.iteration}
-                        for k, r in self.runners.items()},
+            "runners": {
+                k: {**r.alg.save(), "iter": self.iteration} for k, r in self.runners.items()
+            },
         }
 
     def save(self, path: str | os.PathLike) -> None:
@@ -486,10 +549,13 @@ class MissionOrchid:
         not checkpointed)."""
         d = load_checkpoint(path, map_location=self.cfg.ppo.device)
         if list(d["design_names"]) != list(self.space.names) or set(d["runners"]) != set(
-                self.runners):
-            raise ValueError(f"checkpoint {path} is for design {d['design_names']} and "
-                             f"sub-missions {sorted(d['runners'])}; this run has "
-                             f"{list(self.space.names)} and {sorted(self.runners)}")
+            self.runners
+        ):
+            raise ValueError(
+                f"checkpoint {path} is for design {d['design_names']} and "
+                f"sub-missions {sorted(d['runners'])}; this run has "
+                f"{list(self.space.names)} and {sorted(self.runners)}"
+            )
         for key, runner in self.runners.items():
             runner.alg.load(d["runners"][key], None, True)
             runner.current_learning_iteration = d["iteration"]
@@ -527,8 +593,12 @@ def mission_robot(mission: str, design: Mapping[str, float], nm: int = 5) -> Rob
     base = default_design(mission_key(mission), nm)
     dims = tuple(float(design.get(n, v)) for n, v in zip(("dx", "dy", "dz"), base.base_dims))
     links = tuple(float(design.get(f"l{i + 1}", v)) for i, v in enumerate(base.link_lengths))
-    return base.replace(base_dims=dims, base_mass=float(design.get("m_sc", base.base_mass)),
-                        link_lengths=links, form_factor=None)
+    return base.replace(
+        base_dims=dims,
+        base_mass=float(design.get("m_sc", base.base_mass)),
+        link_lengths=links,
+        form_factor=None,
+    )
 
 
 @torch.inference_mode()
@@ -573,8 +643,12 @@ def evaluate_mission(
         records = rollout(env, policy, reset_kwargs={"design": row})
         ret = torch.tensor([r.episode_return for r in records], dtype=torch.float64)
         ok = torch.tensor([r.success for r in records], dtype=torch.bool)
-        out[key] = {"mean_return": float(ret.mean()), "max_return": float(ret.max()),
-                    "success_rate": float(ok.double().mean()), "episodes": n}
+        out[key] = {
+            "mean_return": float(ret.mean()),
+            "max_return": float(ret.max()),
+            "success_rate": float(ok.double().mean()),
+            "episodes": n,
+        }
     return out
 
 
@@ -598,14 +672,18 @@ class MissionOrchidResult:
 
 
 def _scores_md(scores: Mapping[str, Mapping[str, float]]) -> str:
-    rows = "\n".join(f"| {k} | {s['mean_return']:.2f} | {s['max_return']:.2f} | "
-                     f"{s['success_rate']:.2f} |" for k, s in scores.items())
+    rows = "\n".join(
+        f"| {k} | {s['mean_return']:.2f} | {s['max_return']:.2f} | {s['success_rate']:.2f} |"
+        for k, s in scores.items()
+    )
     return f"| sub-mission | mean return | max return | success |\n|---|---|---|---|\n{rows}\n"
 
 
 def _report_md(r: Mapping[str, Any]) -> str:
-    rows = "\n".join(f"| {n} | {r['initial_design'][n]:.4g} | {r['design'][n]:.4g} | "
-                     f"{r['design_std'][n]:.4g} |" for n in r["design"])
+    rows = "\n".join(
+        f"| {n} | {r['initial_design'][n]:.4g} | {r['design'][n]:.4g} | {r['design_std'][n]:.4g} |"
+        for n in r["design"]
+    )
     return (
         f"# Hard-gated ORCHID on the {r['mission']} mission\n\n"
         f"Preset `{r['preset']}`, seed {r['seed']}, horizon k = {r['horizon']}: "
@@ -614,9 +692,12 @@ def _report_md(r: Mapping[str, Any]) -> str:
         f"| entry | initial (Ta-DAH) | final mean | final std |\n|---|---|---|---|\n{rows}\n\n"
         f"Evaluation of the final design with the sub-mission policies "
         f"({r['eval_episodes']} episodes each):\n\n{_scores_md(r['scores'])}\n"
-        + ("" if not r.get("scores_chained") else
-           "The whole mission per robot (each sub-mission starts where the previous one ended; "
-           f"hard gating picks the policy):\n\n{_scores_md(r['scores_chained'])}\n")
+        + (
+            ""
+            if not r.get("scores_chained")
+            else "The whole mission per robot (each sub-mission starts where the previous one "
+            f"ended; hard gating picks the policy):\n\n{_scores_md(r['scores_chained'])}\n"
+        )
         + f"Env settings: {r['env_note']}\n"
     )
 
@@ -624,24 +705,32 @@ def _report_md(r: Mapping[str, Any]) -> str:
 def _env_note(cfg: MissionOrchidConfig) -> str:
     if not cfg.env_overrides and not cfg.sub_mission_overrides:
         return "the thesis defaults (sec. 3.2.4)."
-    subs = "; ".join(f"{k}: " + ", ".join(f"{n}={v!r}" for n, v in o.items())
-                     for k, o in cfg.sub_mission_overrides.items())
-    return ("easier than the thesis (the space-robot PPO test's settings): "
-            + ", ".join(f"{k}={v!r}" for k, v in cfg.env_overrides.items())
-            + (f"; per sub-mission {subs}" if subs else "") + ".")
+    subs = "; ".join(
+        f"{k}: " + ", ".join(f"{n}={v!r}" for n, v in o.items())
+        for k, o in cfg.sub_mission_overrides.items()
+    )
+    return (
+        "easier than the thesis (the space-robot PPO test's settings): "
+        + ", ".join(f"{k}={v!r}" for k, v in cfg.env_overrides.items())
+        + (f"; per sub-mission {subs}" if subs else "")
+        + "."
+    )
 
 
-def _evaluate_chained(cfg: MissionOrchidConfig, design: Mapping[str, float] | None,
-                      policies: Mapping[str, Callable[[TensorDict], torch.Tensor]], n: int,
-                      seed: int) -> dict[str, dict[str, float]]:
+def _evaluate_chained(
+    cfg: MissionOrchidConfig,
+    design: Mapping[str, float] | None,
+    policies: Mapping[str, Callable[[TensorDict], torch.Tensor]],
+    n: int,
+    seed: int,
+) -> dict[str, dict[str, float]]:
     """:func:`evaluate_mission` with ``carry_state``: the whole mission per env."""
     from warp_spacebot.envs.space_robot import MissionRunner
 
     keys = tuple(SUB_MISSION_KEYS)
     missing = [k for k in keys if k not in cfg.sub_missions]
     if missing:
-        raise ValueError(f"carry_state needs every sub-mission; cfg.sub_missions lacks "
-                         f"{missing}")
+        raise ValueError(f"carry_state needs every sub-mission; cfg.sub_missions lacks {missing}")
     configs = {k: cfg.env_cfg(k, num_envs=n, seed=seed + i) for i, k in enumerate(keys)}
     row = None
     if design is not None:
@@ -649,13 +738,19 @@ def _evaluate_chained(cfg: MissionOrchidConfig, design: Mapping[str, float] | No
         row = probe.design[0].clone()
         for name, value in design.items():
             row[probe.design_names.index(name)] = value
-    wrapped = {k: (lambda obs, p=policies[k]: p(TensorDict(obs, batch_size=[n])))
-               for k in keys}
-    report = MissionRunner(cfg.mission, wrapped, carry_state=True, design=row,
-                           configs=configs).run()
-    return {k: {"mean_return": s["avg"], "max_return": s["max"],
-                "success_rate": s["success_rate"], "episodes": n}
-            for k, s in report.scores().items()}
+    wrapped = {k: (lambda obs, p=policies[k]: p(TensorDict(obs, batch_size=[n]))) for k in keys}
+    report = MissionRunner(
+        cfg.mission, wrapped, carry_state=True, design=row, configs=configs
+    ).run()
+    return {
+        k: {
+            "mean_return": s["avg"],
+            "max_return": s["max"],
+            "success_rate": s["success_rate"],
+            "episodes": n,
+        }
+        for k, s in report.scores().items()
+    }
 
 
 #: Config fields a resumed mission run may change (a longer budget).
@@ -687,7 +782,8 @@ def train_mission_orchid(
     ckpt = None if out is None else os.path.join(out, CHECKPOINT)
     if out is not None:
         config = {
-            "mission": cfg.mission, "mission_orchid": to_jsonable(cfg),
+            "mission": cfg.mission,
+            "mission_orchid": to_jsonable(cfg),
             "design_space": to_jsonable(trainer.space),
             "env": {k: to_jsonable(c) for k, c in trainer.env_cfgs.items()},
             "rsl_rl": to_jsonable(_algorithm_cfg(cfg)),
@@ -697,8 +793,9 @@ def train_mission_orchid(
         if resumable:
             trainer.load(ckpt)
     save_every = max(1, cfg.ppo.save_interval)
-    for _ in tqdm(range(trainer.iteration, total), desc=f"ORCHID {cfg.mission}",
-                  disable=None, leave=False):
+    for _ in tqdm(
+        range(trainer.iteration, total), desc=f"ORCHID {cfg.mission}", disable=None, leave=False
+    ):
         trainer.iterate()
         if ckpt is not None and trainer.iteration % save_every == 0:
             trainer.save(ckpt)
@@ -715,21 +812,34 @@ def train_mission_orchid(
     p = cfg.ppo
     steps = trainer.iteration * p.num_envs * p.num_steps_per_env * len(cfg.sub_missions)
     report = {
-        "mission": cfg.mission, "preset": cfg.preset, "seed": p.seed, "horizon": cfg.horizon,
-        "sub_missions": list(cfg.sub_missions), "iterations": trainer.iteration,
-        "env_steps": steps, "seconds": trainer.seconds,
-        "initial_design": initial, "design": design, "design_std": design_std,
-        "scores": scores, "scores_chained": chained, "eval_episodes": cfg.eval_episodes,
-        "env_note": _env_note(cfg), "history": trainer.history,
+        "mission": cfg.mission,
+        "preset": cfg.preset,
+        "seed": p.seed,
+        "horizon": cfg.horizon,
+        "sub_missions": list(cfg.sub_missions),
+        "iterations": trainer.iteration,
+        "env_steps": steps,
+        "seconds": trainer.seconds,
+        "initial_design": initial,
+        "design": design,
+        "design_std": design_std,
+        "scores": scores,
+        "scores_chained": chained,
+        "eval_episodes": cfg.eval_episodes,
+        "env_note": _env_note(cfg),
+        "history": trainer.history,
     }
     if out is not None:
         from warp_spacebot.usd import write_robot_stage
 
         names = list(trainer.space.names)
         if trainer.history:
-            plot_design_trajectory(trainer.history, names,
-                                   os.path.join(out, "design_trajectory.png"),
-                                   title=f"Hard-gated ORCHID, {cfg.mission} mission")
+            plot_design_trajectory(
+                trainer.history,
+                names,
+                os.path.join(out, "design_trajectory.png"),
+                title=f"Hard-gated ORCHID, {cfg.mission} mission",
+            )
         robot = mission_robot(cfg.mission, design, cfg.nm)
         write_robot_stage(os.path.join(out, "design.usda"), robot, name="OrchidRobot")
         report["usd"] = "design.usda"
@@ -744,7 +854,9 @@ def train_mission_orchid(
 
 
 def train_mission_ppo(
-    cfg: MissionOrchidConfig, *, out_dir: str | os.PathLike | None = None,
+    cfg: MissionOrchidConfig,
+    *,
+    out_dir: str | os.PathLike | None = None,
     iterations: int | None = None,
 ) -> tuple[dict[str, OnPolicyRunner], float]:
     """Plain rsl_rl PPO per sub-mission on the mission's Ta-DAH robot (the env default),
@@ -768,9 +880,15 @@ def train_mission_ppo(
     return runners, time.perf_counter() - t0
 
 
-def compare_mission(mission: str = "inner-bp", preset: str = "quick", seed: int = 0,
-                    out_dir: str | os.PathLike | None = None, tiny: bool = False, *,
-                    iterations: int | None = None) -> dict[str, Any]:
+def compare_mission(
+    mission: str = "inner-bp",
+    preset: str = "quick",
+    seed: int = 0,
+    out_dir: str | os.PathLike | None = None,
+    tiny: bool = False,
+    *,
+    iterations: int | None = None,
+) -> dict[str, Any]:
     """Table 5.4 for one mission: the ORCHID robot and policies vs the Ta-DAH robot + PPO.
 
     Both train for the same iterations of the same PPO config on the same env settings;
@@ -797,26 +915,33 @@ def compare_mission(mission: str = "inner-bp", preset: str = "quick", seed: int 
         extra["iterations"] = iterations
     cfg = mission_orchid_config(mission, name, seed=seed, **extra)
     out = None if out_dir is None else os.fspath(out_dir)
-    orchid = train_mission_orchid(cfg, out_dir=None if out is None else os.path.join(out,
-                                                                                   "orchid"))
+    orchid = train_mission_orchid(cfg, out_dir=None if out is None else os.path.join(out, "orchid"))
     runners, ppo_seconds = train_mission_ppo(
-        cfg, out_dir=None if out is None else os.path.join(out, "tadah"))
+        cfg, out_dir=None if out is None else os.path.join(out, "tadah")
+    )
     tadah = default_design(mission_key(mission), cfg.nm)
     tadah_design = dict(zip(["dx", "dy", "dz", "m_sc"], [*tadah.base_dims, tadah.base_mass]))
     tadah_design.update({f"l{i + 1}": v for i, v in enumerate(tadah.link_lengths)})
-    tadah_scores = evaluate_mission(cfg, None, {k: r.get_inference_policy()
-                                                for k, r in runners.items()})
+    tadah_scores = evaluate_mission(
+        cfg, None, {k: r.get_inference_policy() for k, r in runners.items()}
+    )
     o_scores = orchid.report["scores"]
     result = {
-        "mission": cfg.mission, "preset": name, "seed": seed,
+        "mission": cfg.mission,
+        "preset": name,
+        "seed": seed,
         "iterations": cfg.ppo.max_iterations,
         "env_steps_per_run": orchid.report["env_steps"],
         "env_note": _env_note(cfg),
         "orchid": {"design": orchid.design, "scores": o_scores, "seconds": orchid.seconds},
-        "tadah": {"design": {n: tadah_design[n] for n in orchid.design},
-                  "scores": tadah_scores, "seconds": ppo_seconds},
-        "wins": sum(o_scores[k]["mean_return"] > tadah_scores[k]["mean_return"]
-                    for k in cfg.sub_missions),
+        "tadah": {
+            "design": {n: tadah_design[n] for n in orchid.design},
+            "scores": tadah_scores,
+            "seconds": ppo_seconds,
+        },
+        "wins": sum(
+            o_scores[k]["mean_return"] > tadah_scores[k]["mean_return"] for k in cfg.sub_missions
+        ),
     }
     if out is not None:
         write_json(os.path.join(out, "compare.json"), result)
@@ -825,20 +950,27 @@ def compare_mission(mission: str = "inner-bp", preset: str = "quick", seed: int 
 
 
 def _compare_md(r: Mapping[str, Any]) -> str:
-    lines = [f"# {r['mission']}: ORCHID vs Ta-DAH Design + PPO (table 5.4 style)\n",
-             f"Preset `{r['preset']}`, seed {r['seed']}, {r['iterations']} iterations per run "
-             f"({r['env_steps_per_run']} env steps over the sub-missions in each run). "
-             f"Env: {r['env_note']}\n",
-             "| sub-mission | Ta-DAH mean | Ta-DAH max | Ta-DAH success | ORCHID mean | "
-             "ORCHID max | ORCHID success |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        f"# {r['mission']}: ORCHID vs Ta-DAH Design + PPO (table 5.4 style)\n",
+        f"Preset `{r['preset']}`, seed {r['seed']}, {r['iterations']} iterations per run "
+        f"({r['env_steps_per_run']} env steps over the sub-missions in each run). "
+        f"Env: {r['env_note']}\n",
+        "| sub-mission | Ta-DAH mean | Ta-DAH max | Ta-DAH success | ORCHID mean | "
+        "ORCHID max | ORCHID success |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for k, t in r["tadah"]["scores"].items():
         o = r["orchid"]["scores"][k]
-        lines.append(f"| {k} | {t['mean_return']:.2f} | {t['max_return']:.2f} | "
-                     f"{t['success_rate']:.2f} | {o['mean_return']:.2f} | "
-                     f"{o['max_return']:.2f} | {o['success_rate']:.2f} |")
+        lines.append(
+            f"| {k} | {t['mean_return']:.2f} | {t['max_return']:.2f} | "
+            f"{t['success_rate']:.2f} | {o['mean_return']:.2f} | "
+            f"{o['max_return']:.2f} | {o['success_rate']:.2f} |"
+        )
     design = ", ".join(f"{n} {v:.3f}" for n, v in r["orchid"]["design"].items())
-    lines.append(f"\nORCHID design: {design}. ORCHID has the higher mean return in "
-                 f"{r['wins']}/{len(r['tadah']['scores'])} sub-missions.\n")
+    lines.append(
+        f"\nORCHID design: {design}. ORCHID has the higher mean return in "
+        f"{r['wins']}/{len(r['tadah']['scores'])} sub-missions.\n"
+    )
     return "\n".join(lines)
 
 
@@ -862,21 +994,28 @@ def run(args: argparse.Namespace) -> int:
     if getattr(args, "controller", "ppo") != "ppo":
         from warp_spacebot.errors import UsageError
 
-        raise UsageError(f"--controller {args.controller!r}: the hard-gated mission trains "
-                         "PPO actors only; allowed: ppo")
-    over = {"seed": args.seed, "horizon": args.horizon,
-            "critic_design_gradient": not getattr(args, "physics_gradient_only", False)}
+        raise UsageError(
+            f"--controller {args.controller!r}: the hard-gated mission trains "
+            "PPO actors only; allowed: ppo"
+        )
+    over = {
+        "seed": args.seed,
+        "horizon": args.horizon,
+        "critic_design_gradient": not getattr(args, "physics_gradient_only", False),
+    }
     with user_errors():  # the mission, preset and options, before any training
         cfg = mission_orchid_config(mission, args.preset, **over)
         if getattr(args, "save_interval", None) is not None:
-            cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(
-                cfg.ppo, save_interval=args.save_interval))
+            cfg = dataclasses.replace(
+                cfg, ppo=dataclasses.replace(cfg.ppo, save_interval=args.save_interval)
+            )
     tag = args.task.replace("/", "-")
     if getattr(args, "compare", False):
         out = args.out or os.path.join("runs", "orchid", f"{tag}_compare_s{args.seed}")
         check_out_folder(out)
-        res = compare_mission(mission, args.preset, args.seed, out_dir=out,
-                              iterations=args.iterations)
+        res = compare_mission(
+            mission, args.preset, args.seed, out_dir=out, iterations=args.iterations
+        )
         print(_compare_md(res))
         print(f"comparison in {out}")
         return 0
@@ -884,7 +1023,9 @@ def run(args: argparse.Namespace) -> int:
     check_out_folder(out)
     res = train_mission_orchid(cfg, out_dir=out, iterations=args.iterations)
     design = ", ".join(f"{k} {v:.3f}" for k, v in res.design.items())
-    print(f"hard-gated ORCHID {args.task}: {res.report['iterations']} iterations in "
-          f"{res.seconds:.1f} s; final design {design}\n{_scores_md(res.report['scores'])}"
-          f"report in {out}")
+    print(
+        f"hard-gated ORCHID {args.task}: {res.report['iterations']} iterations in "
+        f"{res.seconds:.1f} s; final design {design}\n{_scores_md(res.report['scores'])}"
+        f"report in {out}"
+    )
     return 0

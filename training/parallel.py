@@ -65,8 +65,10 @@ class Job:
 
     def __post_init__(self) -> None:
         if not (isinstance(self.key, str) and _KEY.match(self.key)):
-            raise ValueError(f"Job.key={self.key!r}; allowed: letters, digits and _.=+- "
-                             "(not starting with a punctuation mark)")
+            raise ValueError(
+                f"Job.key={self.key!r}; allowed: letters, digits and _.=+- "
+                "(not starting with a punctuation mark)"
+            )
         if not (isinstance(self.fn, str) and self.fn.count(":") == 1):
             raise ValueError(f"Job.fn={self.fn!r}; allowed: 'module:function'")
 
@@ -128,8 +130,10 @@ def resolve_backend(backend: str, workers: int) -> str:
     if not (isinstance(workers, int) and workers >= 1):
         raise ValueError(f"workers={workers!r}; allowed: an int >= 1")
     if backend == "ray" and not _ray_available():
-        raise ValueError("backend='ray' but ray is not installed; pip install "
-                         "'warp-spacebot[ray]' or use backend='process'")
+        raise ValueError(
+            "backend='ray' but ray is not installed; pip install "
+            "'warp-spacebot[ray]' or use backend='process'"
+        )
     if backend != "auto":
         return backend
     if workers == 1:
@@ -148,8 +152,9 @@ _POOLS: list[tuple[int, cf.ProcessPoolExecutor]] = []
 
 
 def _spawn_pool(workers: int) -> cf.ProcessPoolExecutor:
-    return cf.ProcessPoolExecutor(max_workers=workers,
-                                  mp_context=multiprocessing.get_context("spawn"))
+    return cf.ProcessPoolExecutor(
+        max_workers=workers, mp_context=multiprocessing.get_context("spawn")
+    )
 
 
 @contextlib.contextmanager
@@ -182,8 +187,9 @@ def session(backend: str, workers: int) -> Iterator[None]:
 
     started = not ray.is_initialized()
     if started:
-        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
-                 configure_logging=False)
+        ray.init(
+            num_cpus=workers, include_dashboard=False, log_to_driver=False, configure_logging=False
+        )
     try:
         yield
     finally:

@@ -33,8 +33,15 @@ from torch import nn
 from warp_spacebot.envs.base import BatchedEnv
 from warp_spacebot.training.ppo import evaluate
 
-__all__ = ["PIDSpec", "PID_SPECS", "PIDController", "pid_spec_for", "integrate_error",
-           "IntegratingPolicy", "evaluate_controller"]
+__all__ = [
+    "PIDSpec",
+    "PID_SPECS",
+    "PIDController",
+    "pid_spec_for",
+    "integrate_error",
+    "IntegratingPolicy",
+    "evaluate_controller",
+]
 
 
 def _cartpole_error(obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -97,8 +104,16 @@ class PIDController(nn.Module):
 
     is_recurrent = False
 
-    def __init__(self, obs: TensorDict, obs_groups: dict, obs_set: str, output_dim: int,
-                 pid_task: str = "CartPole", min_std: float = 1e-3, **unused) -> None:
+    def __init__(
+        self,
+        obs: TensorDict,
+        obs_groups: dict,
+        obs_set: str,
+        output_dim: int,
+        pid_task: str = "CartPole",
+        min_std: float = 1e-3,
+        **unused,
+    ) -> None:
         super().__init__()
         if output_dim != 1:
             raise ValueError(f"PIDController drives one actuator, got output_dim={output_dim}")
@@ -134,15 +149,22 @@ class PIDController(nn.Module):
         dtype = self.gain_mean.dtype
         e, de = (t.to(dtype) for t in self.spec.error(x))
         if gains is None:
-            gains = obs["pid_gains"].to(dtype) if "pid_gains" in obs.keys() else \
-                self.gain_mean.expand(x.shape[0], 3)
-        integral = obs["pid_integral"][:, 0].to(dtype) if "pid_integral" in obs.keys() else \
-            torch.zeros_like(e)
+            gains = (
+                obs["pid_gains"].to(dtype)
+                if "pid_gains" in obs.keys()
+                else self.gain_mean.expand(x.shape[0], 3)
+            )
+        integral = (
+            obs["pid_integral"][:, 0].to(dtype)
+            if "pid_integral" in obs.keys()
+            else torch.zeros_like(e)
+        )
         a = gains[:, 0] * e + gains[:, 1] * integral + gains[:, 2] * de
         return (self.spec.sign * a).unsqueeze(-1)
 
-    def forward(self, obs: TensorDict, masks=None, hidden_state=None,
-                stochastic_output: bool = False) -> torch.Tensor:
+    def forward(
+        self, obs: TensorDict, masks=None, hidden_state=None, stochastic_output: bool = False
+    ) -> torch.Tensor:
         """``(B, 1)`` PID action; with ``stochastic_output`` the stored episode gains are used
         and remembered for :meth:`get_output_log_prob`, else the mean gains."""
         n = obs["policy"].shape[0]
@@ -206,8 +228,9 @@ class PIDController(nn.Module):
 # ---------------------------------------------------------------------------------------------
 
 
-def integrate_error(spec: PIDSpec, integral: torch.Tensor | None, policy_obs: torch.Tensor,
-                    dt: float) -> torch.Tensor:
+def integrate_error(
+    spec: PIDSpec, integral: torch.Tensor | None, policy_obs: torch.Tensor, dt: float
+) -> torch.Tensor:
     """``I + e dt`` for the next observation (``e dt`` at an episode's first, ``integral=None``).
 
     Differentiable in ``policy_obs`` (the error path of a re-simulated window).
@@ -257,15 +280,17 @@ class IntegratingPolicy:
     def __call__(self, obs: TensorDict) -> torch.Tensor:
         """``(N, 1)`` action for ``obs`` (the ``"policy"`` group is read)."""
         x = obs["policy"]
-        self.integral = integrate_error(self.actor.spec, self.integral, x.to(torch.float32),
-                                        self.dt)
+        self.integral = integrate_error(
+            self.actor.spec, self.integral, x.to(torch.float32), self.dt
+        )
         groups = {k: obs[k] for k in obs.keys()}
         groups["pid_integral"] = self.integral
         return self.actor(TensorDict(groups, batch_size=[x.shape[0]]))
 
 
-def evaluate_controller(policy: Callable[[TensorDict], torch.Tensor], env: BatchedEnv,
-                        max_steps: int | None = None) -> dict[str, float]:
+def evaluate_controller(
+    policy: Callable[[TensorDict], torch.Tensor], env: BatchedEnv, max_steps: int | None = None
+) -> dict[str, float]:
     """:func:`~warp_spacebot.training.ppo.evaluate`, with the error integral for a PID actor.
 
     A :class:`PIDController` runs through an :class:`IntegratingPolicy` (its ``k_I`` term

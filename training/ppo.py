@@ -27,19 +27,19 @@ from typing import Any
 import torch
 from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
+
+from warp_spacebot.config_io import to_jsonable
+from warp_spacebot.envs.adapters import RslRlVecEnv
+from warp_spacebot.envs.base import BatchedEnv
+from warp_spacebot.envs.registry import get_task
+from warp_spacebot.envs.rollout import rollout, rsl_rl_policy
 from warp_spacebot.training.checkpoint import (
     CheckpointRunner,
     check_run_config,
     resume_runner,
     write_run_config,
 )
-
-from warp_spacebot.envs.adapters import RslRlVecEnv
-from warp_spacebot.envs.base import BatchedEnv
-from warp_spacebot.config_io import to_jsonable
-from warp_spacebot.envs.registry import get_task
 from warp_spacebot.validation import check_field, is_finite_number, is_int
-from warp_spacebot.envs.rollout import rollout, rsl_rl_policy
 
 __all__ = [
     "PPOConfig",
@@ -300,8 +300,10 @@ def make_runner(
         write_run_config(log_dir, config)
     safe = issubclass(runner_class, CheckpointRunner)
     if not safe and (resume or on_iteration is not None):
-        raise TypeError(f"runner_class={runner_class.__name__} is not a CheckpointRunner; "
-                        "resume and on_iteration need one")
+        raise TypeError(
+            f"runner_class={runner_class.__name__} is not a CheckpointRunner; "
+            "resume and on_iteration need one"
+        )
     kw = {"on_iteration": on_iteration} if safe else {}
     runner = runner_class(env, to_rsl_rl(cfg), log_dir=log_dir, device=cfg.device, **kw)
     runner.resumed_iterations = resume_runner(runner, log_dir) if resumable else 0
@@ -339,8 +341,9 @@ def evaluate(
         running at ``max_steps`` counts with its length so far): float32 sums and means of the
         per-episode records of :func:`warp_spacebot.envs.rollout.rollout`.
     """
-    records = rollout(env, rsl_rl_policy(policy, env), max_steps=max_steps or None,
-                      return_dtype=torch.float32)
+    records = rollout(
+        env, rsl_rl_policy(policy, env), max_steps=max_steps or None, return_dtype=torch.float32
+    )
     ret = torch.tensor([r.episode_return for r in records], dtype=torch.float32)
     length = torch.tensor([r.length for r in records], dtype=torch.float32)
     return {
@@ -491,9 +494,15 @@ def space_robot_ppo() -> PPOConfig:
     (``benchmarks/bench_space_learning.py`` has the table): with the start-radius curriculum
     inner-BP relocate goes from 0 to 100 % success in about 1.1 M env steps.
     """
-    return PPOConfig(num_envs=256, num_steps_per_env=32, max_iterations=240,
-                     actor_hidden_dims=(128, 128), critic_hidden_dims=(128, 128),
-                     init_noise_std=0.3, entropy_coef=0.0)
+    return PPOConfig(
+        num_envs=256,
+        num_steps_per_env=32,
+        max_iterations=240,
+        actor_hidden_dims=(128, 128),
+        critic_hidden_dims=(128, 128),
+        init_noise_std=0.3,
+        entropy_coef=0.0,
+    )
 
 
 def bipedal_walker_ppo() -> PPOConfig:
@@ -504,9 +513,16 @@ def bipedal_walker_ppo() -> PPOConfig:
     lambda 0.95, adaptive learning rate from 3e-4, a small entropy bonus and action std 0.5
     (the hip/knee commands live in [-1, 1]).
     """
-    return PPOConfig(num_envs=32, num_steps_per_env=128, max_iterations=500,
-                     learning_rate=3e-4, entropy_coef=0.001, init_noise_std=0.5,
-                     actor_hidden_dims=(128, 128), critic_hidden_dims=(128, 128))
+    return PPOConfig(
+        num_envs=32,
+        num_steps_per_env=128,
+        max_iterations=500,
+        learning_rate=3e-4,
+        entropy_coef=0.001,
+        init_noise_std=0.5,
+        actor_hidden_dims=(128, 128),
+        critic_hidden_dims=(128, 128),
+    )
 
 
 if __name__ == "__main__":

@@ -46,6 +46,7 @@ import torch
 from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
 
+from warp_spacebot.config_io import to_jsonable
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.envs.rollout import rollout, summarize
 from warp_spacebot.io import write_json
@@ -57,10 +58,16 @@ from warp_spacebot.training.checkpoint import (
     write_run_config,
 )
 from warp_spacebot.training.ppo import PPOConfig, make_runner
-from warp_spacebot.config_io import to_jsonable
 
-__all__ = ["PRESETS", "TrainPreset", "train_space", "evaluate_oracle", "policy_fn",
-           "policy_from_run", "fly_mission"]
+__all__ = [
+    "PRESETS",
+    "TrainPreset",
+    "train_space",
+    "evaluate_oracle",
+    "policy_fn",
+    "policy_from_run",
+    "fly_mission",
+]
 
 
 @dataclass(frozen=True)
@@ -82,8 +89,17 @@ class TrainPreset:
 
 #: Budgets. ``quick``: 2.6 M env steps (320 iterations of 256 x 32).
 PRESETS: dict[str, TrainPreset] = {
-    "tiny": TrainPreset(2, 1, 4, {"num_envs": 4, "num_steps_per_env": 8,
-                                  "actor_hidden_dims": (16,), "critic_hidden_dims": (16,)}),
+    "tiny": TrainPreset(
+        2,
+        1,
+        4,
+        {
+            "num_envs": 4,
+            "num_steps_per_env": 8,
+            "actor_hidden_dims": (16,),
+            "critic_hidden_dims": (16,),
+        },
+    ),
     "quick": TrainPreset(320, 20, 64),
     "full": TrainPreset(1280, 40, 100),
 }
@@ -112,8 +128,9 @@ def policy_fn(runner) -> Callable[[dict], torch.Tensor]:
     return act
 
 
-def evaluate_oracle(task: str, episodes: int = 64, seed: int = 1,
-                    **env_overrides: Any) -> dict[str, Any]:
+def evaluate_oracle(
+    task: str, episodes: int = 64, seed: int = 1, **env_overrides: Any
+) -> dict[str, Any]:
     """The oracle's :func:`~warp_spacebot.envs.rollout.summarize` on ``task``."""
     from warp_spacebot.control import Oracle
 
@@ -121,11 +138,18 @@ def evaluate_oracle(task: str, episodes: int = 64, seed: int = 1,
     return summarize(rollout(env, Oracle(env), episodes))
 
 
-def train_space(task: str, out: str | os.PathLike, preset: str = "quick", *,
-                seed: int = 0, iterations: int | None = None,
-                env_overrides: Mapping[str, Any] | None = None,
-                train_overrides: Mapping[str, Any] | None = None,
-                oracle: bool = True, progress: bool = True) -> dict[str, Any]:
+def train_space(
+    task: str,
+    out: str | os.PathLike,
+    preset: str = "quick",
+    *,
+    seed: int = 0,
+    iterations: int | None = None,
+    env_overrides: Mapping[str, Any] | None = None,
+    train_overrides: Mapping[str, Any] | None = None,
+    oracle: bool = True,
+    progress: bool = True,
+) -> dict[str, Any]:
     """Train PPO on ``task`` into the run folder ``out`` (module docstring).
 
     Args:
@@ -153,27 +177,36 @@ def train_space(task: str, out: str | os.PathLike, preset: str = "quick", *,
         raise ValueError(f"iterations={iterations!r} is not allowed: give an int >= 1")
     spec = get_task(task)
     cfg: PPOConfig = spec.make_train_cfg()
-    cfg = dataclasses.replace(cfg, seed=seed, save_interval=p.eval_every,
-                              **dict(p.overrides), **dict(train_overrides or {}))
+    cfg = dataclasses.replace(
+        cfg,
+        seed=seed,
+        save_interval=p.eval_every,
+        **dict(p.overrides),
+        **dict(train_overrides or {}),
+    )
     env_overrides = dict(env_overrides or {})
     out = Path(out)
-    config = {"task": task, "preset": preset, "seed": seed, "iterations": iterations,
-              "train": to_jsonable(cfg), "env": to_jsonable(spec.make_env_cfg(
-                  num_envs=cfg.num_envs, seed=seed, **env_overrides))}
+    config = {
+        "task": task,
+        "preset": preset,
+        "seed": seed,
+        "iterations": iterations,
+        "train": to_jsonable(cfg),
+        "env": to_jsonable(spec.make_env_cfg(num_envs=cfg.num_envs, seed=seed, **env_overrides)),
+    }
     # refuses a folder of another config; the iterations may grow on a resume
     check_run_config(out, config, ignore=("iterations",), filename=RUN_FILE)
     out.mkdir(parents=True, exist_ok=True)
     with contextlib.redirect_stdout(io.StringIO()):
-        runner = make_runner(task, cfg, log_dir=str(out), env_overrides=env_overrides,
-                             runner_class=_Runner)
+        runner = make_runner(
+            task, cfg, log_dir=str(out), env_overrides=env_overrides, runner_class=_Runner
+        )
     write_run_config(out, config, ignore=("iterations",), filename=RUN_FILE)
     # evaluated on the task's own start distribution (no curriculum)
     eval_overrides = {k: v for k, v in env_overrides.items() if k != "curriculum"}
-    eval_env = spec.make_env(num_envs=min(p.eval_episodes, 64), seed=seed + 1,
-                             **eval_overrides)
+    eval_env = spec.make_env(num_envs=min(p.eval_episodes, 64), seed=seed + 1, **eval_overrides)
     curve_path = out / "curve.json"
-    curve: list[dict[str, Any]] = (json.loads(curve_path.read_text())
-                                   if curve_path.exists() else [])
+    curve: list[dict[str, Any]] = json.loads(curve_path.read_text()) if curve_path.exists() else []
     done, seconds = 0, 0.0
     newest = latest_intact(out)  # a truncated newest file is skipped (with a warning)
     if newest is not None:
@@ -197,12 +230,21 @@ def train_space(task: str, out: str | os.PathLike, preset: str = "quick", *,
         seconds += time.perf_counter() - t0
         done += chunk
         s = summarize(rollout(eval_env, policy_fn(runner), p.eval_episodes))
-        curve.append({"iteration": done, "env_steps": done * steps_per_it, "seconds": seconds,
-                      "success_rate": s["success_rate"], "mean_return": s["mean_return"],
-                      "mean_final_distance": s["mean_final_distance"]})
+        curve.append(
+            {
+                "iteration": done,
+                "env_steps": done * steps_per_it,
+                "seconds": seconds,
+                "success_rate": s["success_rate"],
+                "mean_return": s["mean_return"],
+                "mean_final_distance": s["mean_final_distance"],
+            }
+        )
         runner.alg.train_mode()
-        save_checkpoint(out / f"model_{done}.pt", {**runner.alg.save(), "iter": done,
-                                                   "infos": {"seconds": seconds}})
+        save_checkpoint(
+            out / f"model_{done}.pt",
+            {**runner.alg.save(), "iter": done, "infos": {"seconds": seconds}},
+        )
         write_json(curve_path, curve)
         if bar is not None:
             bar.update(chunk)
@@ -210,9 +252,16 @@ def train_space(task: str, out: str | os.PathLike, preset: str = "quick", *,
     if bar is not None:
         bar.close()
     final = summarize(rollout(eval_env, policy_fn(runner), p.eval_episodes))
-    report: dict[str, Any] = {"task": task, **final, "env_steps": done * steps_per_it,
-                              "seconds": seconds, "iterations": done, "preset": preset,
-                              "seed": seed, "curve": curve}
+    report: dict[str, Any] = {
+        "task": task,
+        **final,
+        "env_steps": done * steps_per_it,
+        "seconds": seconds,
+        "iterations": done,
+        "preset": preset,
+        "seed": seed,
+        "curve": curve,
+    }
     if oracle and task.startswith("space-robot/"):
         report["oracle"] = evaluate_oracle(task, p.eval_episodes, seed + 1, **eval_overrides)
     write_json(out / "report.json", report, allow_nan=False)
@@ -222,10 +271,12 @@ def train_space(task: str, out: str | os.PathLike, preset: str = "quick", *,
 def report_line(report: Mapping[str, Any]) -> str:
     """One line: policy (and oracle) success, return, distance, steps, time."""
     dist = report["mean_final_distance"]
-    line = (f"{report['task']}: success {report['success_rate']:.2f}, return "
-            f"{report['mean_return']:.1f}, final distance "
-            f"{'n/a' if dist is None or math.isnan(dist) else f'{dist:.3f} m'}, "
-            f"{report['env_steps']} env steps, {report['seconds']:.0f} s")
+    line = (
+        f"{report['task']}: success {report['success_rate']:.2f}, return "
+        f"{report['mean_return']:.1f}, final distance "
+        f"{'n/a' if dist is None or math.isnan(dist) else f'{dist:.3f} m'}, "
+        f"{report['env_steps']} env steps, {report['seconds']:.0f} s"
+    )
     if "oracle" in report:
         o = report["oracle"]
         line += f"; oracle success {o['success_rate']:.2f}, return {o['mean_return']:.1f}"
@@ -247,24 +298,37 @@ def policy_from_run(run_dir: str | os.PathLike) -> Callable[[dict], torch.Tensor
     run_dir = Path(run_dir)
     meta = run_dir / RUN_FILE
     if not meta.is_file():
-        raise ValueError(f"{str(run_dir)!r} has no {RUN_FILE}; allowed: a spacebot train run "
-                         "folder")
+        raise ValueError(
+            f"{str(run_dir)!r} has no {RUN_FILE}; allowed: a spacebot train run folder"
+        )
     info = json.loads(meta.read_text())
     newest = latest_intact(run_dir)
     if newest is None:
         raise ValueError(f"{str(run_dir)!r} holds no loadable model_<it>.pt checkpoint")
-    cfg = PPOConfig(**{k: tuple(v) if isinstance(v, list) else v
-                       for k, v in info["train"].items()
-                       if k not in ("algorithm_kwargs",)})
+    cfg = PPOConfig(
+        **{
+            k: tuple(v) if isinstance(v, list) else v
+            for k, v in info["train"].items()
+            if k not in ("algorithm_kwargs",)
+        }
+    )
     with contextlib.redirect_stdout(io.StringIO()):
-        runner = make_runner(info["task"], dataclasses.replace(cfg, num_envs=1),
-                             runner_class=_Runner)
+        runner = make_runner(
+            info["task"], dataclasses.replace(cfg, num_envs=1), runner_class=_Runner
+        )
     runner.alg.load(load_checkpoint(newest), None, True)
     return policy_fn(runner)
 
 
-def fly_mission(mission: str, policies: Mapping[str, Any], out: str | os.PathLike | None = None,
-                *, episodes: int = 8, seed: int = 1, usd: bool = True) -> dict[str, Any]:
+def fly_mission(
+    mission: str,
+    policies: Mapping[str, Any],
+    out: str | os.PathLike | None = None,
+    *,
+    episodes: int = 8,
+    seed: int = 1,
+    usd: bool = True,
+) -> dict[str, Any]:
     """Fly whole missions (:class:`~warp_spacebot.envs.mission_runner.MissionRunner`):
     every robot through the four sub-missions, the state carried.
 
@@ -303,10 +367,18 @@ def fly_mission(mission: str, policies: Mapping[str, Any], out: str | os.PathLik
             best = int(np.argmin(np.where(ok, report.mission_time, np.inf)))
             env = runner.envs["relocate"]
             design = env.robot_design.replace(payload=type(env.robot_design.payload)())
-            stage = write_rollout_stage(out / "rollout.usda", design, runner.trajectory,
-                                        env.cfg.control_period, env_ids=[best],
-                                        placement=np.array([0, 0, 0, 0, 0, 0, 1.0]))
-            summary["rollout"] = {"robot": best, "stage": str(stage),
-                                  "strip": str(render_stage(stage, out / "strip.png"))}
+            stage = write_rollout_stage(
+                out / "rollout.usda",
+                design,
+                runner.trajectory,
+                env.cfg.control_period,
+                env_ids=[best],
+                placement=np.array([0, 0, 0, 0, 0, 0, 1.0]),
+            )
+            summary["rollout"] = {
+                "robot": best,
+                "stage": str(stage),
+                "strip": str(render_stage(stage, out / "strip.png")),
+            }
         write_json(out / "mission.json", summary)
     return summary

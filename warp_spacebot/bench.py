@@ -23,13 +23,29 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-__all__ = ["BENCHMARKS", "benchmarks_dir", "load_benchmark", "register", "run", "best_time",
-           "add_ratios", "ratio_table", "machine_info", "load_note", "finish"]
+__all__ = [
+    "BENCHMARKS",
+    "benchmarks_dir",
+    "load_benchmark",
+    "register",
+    "run",
+    "best_time",
+    "add_ratios",
+    "ratio_table",
+    "machine_info",
+    "load_note",
+    "finish",
+]
 
 #: Benchmark name -> script file in ``benchmarks/``.
-BENCHMARKS = {"dynamics": "bench_dynamics.py", "classic": "bench_classic.py",
-              "space_robot": "bench_space_robot_env.py", "tadah": "bench_tadah.py",
-              "orchid": "bench_orchid.py", "bipedal": "bench_bipedal.py"}
+BENCHMARKS = {
+    "dynamics": "bench_dynamics.py",
+    "classic": "bench_classic.py",
+    "space_robot": "bench_space_robot_env.py",
+    "tadah": "bench_tadah.py",
+    "orchid": "bench_orchid.py",
+    "bipedal": "bench_bipedal.py",
+}
 DEFAULT_OUT = Path("bench_results")
 
 
@@ -59,7 +75,7 @@ def load_benchmark(name: str) -> ModuleType | None:
         return sys.modules[mod_name]
     spec = importlib.util.spec_from_file_location(mod_name, path)
     module = importlib.util.module_from_spec(spec)
-    sys.modules[mod_name] = module   # Warp names kernel modules after the defining module
+    sys.modules[mod_name] = module  # Warp names kernel modules after the defining module
     try:
         spec.loader.exec_module(module)
     except BaseException:
@@ -81,8 +97,7 @@ def best_time(fn: Callable[[], Any], repeats: int) -> float:
     return best
 
 
-def add_ratios(rows: list[dict[str, Any]], ours: Sequence[str],
-               baselines: Sequence[str]) -> None:
+def add_ratios(rows: list[dict[str, Any]], ours: Sequence[str], baselines: Sequence[str]) -> None:
     """Add ``ratio_to_<baseline>`` (env-steps/s of ours over the baseline's at the same
     ``envs``) to every row of ``ours``, in place."""
     base = {(r["backend"], r["envs"]): r["env_steps_per_s"] for r in rows
@@ -95,8 +110,9 @@ def add_ratios(rows: list[dict[str, Any]], ours: Sequence[str],
                     r[f"ratio_to_{b}"] = r["env_steps_per_s"] / ref
 
 
-def ratio_table(result: dict[str, Any], ours: Sequence[str], baselines: Sequence[str],
-                width: int = 14) -> str:
+def ratio_table(
+    result: dict[str, Any], ours: Sequence[str], baselines: Sequence[str], width: int = 14
+) -> str:
     """Plain-text table of ``result["results"]`` rows (``backend``, ``envs``,
     ``env_steps_per_s``, ``ratio_to_<baseline>``): env-steps/s per contender and size, then
     the ratios of ``ours`` to every baseline."""
@@ -105,8 +121,7 @@ def ratio_table(result: dict[str, Any], ours: Sequence[str], baselines: Sequence
     lines = [f"{'env-steps/s':<18}" + "".join(f"{f'{n} envs':>{width}}" for n in sizes)]
     for name in [*ours, *baselines]:
         cells = [by.get((name, n)) for n in sizes]
-        row = (f"{c['env_steps_per_s']:>{width},.0f}" if c else f"{'-':>{width}}"
-               for c in cells)
+        row = (f"{c['env_steps_per_s']:>{width},.0f}" if c else f"{'-':>{width}}" for c in cells)
         lines.append(f"{name:<18}" + "".join(row))
     for b in baselines:
         lines.append(f"ratio to {b}:")
@@ -122,8 +137,10 @@ def machine_info(load_start: tuple[float, ...] | None, **versions: str) -> dict[
     ``versions`` and the load average at the start and now (None where unknown)."""
     end = os.getloadavg() if hasattr(os, "getloadavg") else None
     return {
-        "platform": platform.platform(), "python": platform.python_version(),
-        "cpu_count": os.cpu_count(), **versions,
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "cpu_count": os.cpu_count(),
+        **versions,
         "loadavg_start_end": [list(load_start), list(end)] if load_start and end else None,
     }
 
@@ -132,13 +149,20 @@ def load_note(load_start: tuple[float, ...] | None) -> str | None:
     """A note for the result when the machine was busy at the start (load average > 1.5)."""
     if load_start is None or load_start[0] <= 1.5:
         return None
-    return (f"load average {load_start[0]:.1f} at the start on {os.cpu_count()} cores: other "
-            "processes compete for the CPU; best-of-k repeats reduce, but do not remove, the "
-            "noise")
+    return (
+        f"load average {load_start[0]:.1f} at the start on {os.cpu_count()} cores: other "
+        "processes compete for the CPU; best-of-k repeats reduce, but do not remove, the "
+        "noise"
+    )
 
 
-def finish(args: argparse.Namespace, result: dict[str, Any], default_out: Path,
-           filename: str, format_table: Callable[[dict[str, Any]], str]) -> int:
+def finish(
+    args: argparse.Namespace,
+    result: dict[str, Any],
+    default_out: Path,
+    filename: str,
+    format_table: Callable[[dict[str, Any]], str],
+) -> int:
     """The end of every script's ``main``: write the JSON (atomic) to ``args.out`` (a file, a
     folder, or ``default_out``), print the table unless ``args.no_table``; 0 on success, 1 if
     ``result["errors"]`` lists a failed part."""
@@ -180,11 +204,21 @@ def run(args: argparse.Namespace) -> int:
 def register(subparsers) -> None:
     """Add ``spacebot bench`` to the CLI."""
     p = subparsers.add_parser(
-        "bench", help="run the benchmarks (robot-steps/s of the Warp dynamics and baselines)",
-        description=__doc__.splitlines()[0])
-    p.add_argument("which", nargs="?", default="dynamics", choices=[*BENCHMARKS, "all"],
-                   help="which benchmark (default: dynamics)")
+        "bench",
+        help="run the benchmarks (robot-steps/s of the Warp dynamics and baselines)",
+        description=__doc__.splitlines()[0],
+    )
+    p.add_argument(
+        "which",
+        nargs="?",
+        default="dynamics",
+        choices=[*BENCHMARKS, "all"],
+        help="which benchmark (default: dynamics)",
+    )
     p.add_argument("--quick", action="store_true", help="tiny sizes, a smoke test")
-    p.add_argument("--out", default=str(DEFAULT_OUT),
-                   help=f"directory for the JSON results (default {DEFAULT_OUT}/)")
+    p.add_argument(
+        "--out",
+        default=str(DEFAULT_OUT),
+        help=f"directory for the JSON results (default {DEFAULT_OUT}/)",
+    )
     p.set_defaults(func=run)

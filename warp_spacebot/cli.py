@@ -34,39 +34,72 @@ from typing import Any
 
 from warp_spacebot.errors import UsageError, UserError
 
-__all__ = ["COMMANDS", "build_parser", "main", "check_out_folder", "check_out_file",
-           "check_in_file", "check_task", "user_errors", "positive_int", "nonnegative_int",
-           "positive_float"]
+__all__ = [
+    "COMMANDS",
+    "build_parser",
+    "main",
+    "check_out_folder",
+    "check_out_file",
+    "check_in_file",
+    "check_task",
+    "user_errors",
+    "positive_int",
+    "nonnegative_int",
+    "positive_float",
+]
 
 #: Subcommand -> (module defining ``register(subparsers)``, one-line help). A module may
 #: register several commands (``orchid_cli``: ``orchid`` and ``baselines``).
 COMMANDS: dict[str, tuple[str, str]] = {
-    "demo": ("warp_spacebot.demo",
-             "dynamic coupling across base form factors (thesis figs. 4.5, 4.6)"),
-    "bench": ("warp_spacebot.bench",
-              "run the benchmarks (robot-steps/s of the Warp dynamics and baselines)"),
-    "usd": ("warp_spacebot.usd_cli",
-            "write, render and validate USD stages (telescope, robots, rollouts)"),
-    "tadah": ("warp_spacebot.tadah.cli",
-              "Ta-DAH Design: arm and base sizing for a mission (thesis ch. 4)"),
-    "orchid": ("warp_spacebot.training.orchid_cli",
-               "ORCHID: co-optimise a task's design and its policy (thesis ch. 5)"),
-    "baselines": ("warp_spacebot.training.orchid_cli",
-                  "design search with a PPO or PID inner loop: grid, CMA-ES, random "
-                  "(thesis sec. 5.2.2)"),
-    "harl": ("warp_spacebot.training.harl_cli",
-             "HARL / HARL-A: one policy for many morphologies (thesis ch. 6)"),
-    "experiment": ("warp_spacebot.training.experiment_cli",
-                   "the thesis's experiments: many seeds, tables and figures"),
-    "train": ("warp_spacebot.training.space_cli",
-              "PPO (rsl_rl) on a task, the oracle beside it (space-robot sub-missions)"),
-    "oracle": ("warp_spacebot.training.space_cli",
-               "the reference controller on a space-robot sub-mission"),
-    "mission": ("warp_spacebot.training.space_cli",
-                "fly a whole mission (four sub-missions, state carried) with the oracle or "
-                "trained policies"),
-    "tasks": ("warp_spacebot.cli", "list the registered tasks with their observation and "
-                                   "action sizes"),
+    "demo": (
+        "warp_spacebot.demo",
+        "dynamic coupling across base form factors (thesis figs. 4.5, 4.6)",
+    ),
+    "bench": (
+        "warp_spacebot.bench",
+        "run the benchmarks (robot-steps/s of the Warp dynamics and baselines)",
+    ),
+    "usd": (
+        "warp_spacebot.usd_cli",
+        "write, render and validate USD stages (telescope, robots, rollouts)",
+    ),
+    "tadah": (
+        "warp_spacebot.tadah.cli",
+        "Ta-DAH Design: arm and base sizing for a mission (thesis ch. 4)",
+    ),
+    "orchid": (
+        "warp_spacebot.training.orchid_cli",
+        "ORCHID: co-optimise a task's design and its policy (thesis ch. 5)",
+    ),
+    "baselines": (
+        "warp_spacebot.training.orchid_cli",
+        "design search with a PPO or PID inner loop: grid, CMA-ES, random (thesis sec. 5.2.2)",
+    ),
+    "harl": (
+        "warp_spacebot.training.harl_cli",
+        "HARL / HARL-A: one policy for many morphologies (thesis ch. 6)",
+    ),
+    "experiment": (
+        "warp_spacebot.training.experiment_cli",
+        "the thesis's experiments: many seeds, tables and figures",
+    ),
+    "train": (
+        "warp_spacebot.training.space_cli",
+        "PPO (rsl_rl) on a task, the oracle beside it (space-robot sub-missions)",
+    ),
+    "oracle": (
+        "warp_spacebot.training.space_cli",
+        "the reference controller on a space-robot sub-mission",
+    ),
+    "mission": (
+        "warp_spacebot.training.space_cli",
+        "fly a whole mission (four sub-missions, state carried) with the oracle or "
+        "trained policies",
+    ),
+    "tasks": (
+        "warp_spacebot.cli",
+        "list the registered tasks with their observation and action sizes",
+    ),
 }
 
 _ROLES = re.compile(r":(?:func|class|meth|mod|attr|data|obj|exc):`~?([^`]+)`")
@@ -74,6 +107,7 @@ _ROLES = re.compile(r":(?:func|class|meth|mod|attr|data|obj|exc):`~?([^`]+)`")
 
 def _plain(text: str) -> str:
     """Turn reST into plain text: ``x`` -> x, :func:`~a.b.c` -> c (a.b.c without the tilde)."""
+
     def role(m: re.Match) -> str:
         target = m.group(1)
         return target.rsplit(".", 1)[-1] if m.group(0).find("`~") >= 0 else target
@@ -88,8 +122,12 @@ class HelpFormatter(argparse.HelpFormatter):
         text = action.help or ""
         default = action.default
         shown = not (default is None or default is False or default == argparse.SUPPRESS)
-        if (shown and action.option_strings and "%(default)" not in text
-                and "default" not in text.lower()):
+        if (
+            shown
+            and action.option_strings
+            and "%(default)" not in text
+            and "default" not in text.lower()
+        ):
             text = f"{text} (default: %(default)s)" if text else "(default: %(default)s)"
         return text or None
 
@@ -146,8 +184,9 @@ def positive_float(text: str) -> float:
     try:
         v = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number; allowed: a finite number "
-                                         "> 0") from None
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a number; allowed: a finite number > 0"
+        ) from None
     if not (math.isfinite(v) and v > 0):
         raise argparse.ArgumentTypeError(f"{v}; allowed: a finite number > 0")
     return v
@@ -168,12 +207,16 @@ def check_out_folder(path: str | os.PathLike, arg: str = "--out") -> Path:
     """
     p = Path(path)
     if p.exists() and not p.is_dir():
-        raise UsageError(f"{arg} {str(p)!r} is an existing file; allowed: a folder (new, or a "
-                         "run folder to resume)")
+        raise UsageError(
+            f"{arg} {str(p)!r} is an existing file; allowed: a folder (new, or a "
+            "run folder to resume)"
+        )
     anchor = p if p.exists() else _first_existing_parent(p)
     if not anchor.is_dir():
-        raise UsageError(f"{arg} {str(p)!r} lies under the file {str(anchor)!r}; allowed: a "
-                         "path whose parents are folders")
+        raise UsageError(
+            f"{arg} {str(p)!r} lies under the file {str(anchor)!r}; allowed: a "
+            "path whose parents are folders"
+        )
     if not os.access(anchor, os.W_OK | os.X_OK):
         raise UsageError(f"{arg} {str(p)!r}: the folder {str(anchor)!r} is not writable")
     return p
@@ -183,8 +226,9 @@ def check_out_file(path: str | os.PathLike, arg: str, suffixes: Sequence[str] = 
     """``UsageError`` unless ``path`` can be written as a file (checked before any work)."""
     p = Path(path)
     if suffixes and p.suffix.lower() not in suffixes:
-        raise UsageError(f"{arg} {str(p)!r} has the suffix {p.suffix!r}; allowed: "
-                         f"{', '.join(suffixes)}")
+        raise UsageError(
+            f"{arg} {str(p)!r} has the suffix {p.suffix!r}; allowed: {', '.join(suffixes)}"
+        )
     if p.is_dir():
         raise UsageError(f"{arg} {str(p)!r} is a folder; allowed: a file path")
     check_out_folder(p.parent if str(p.parent) else ".", arg=f"{arg}'s folder")
@@ -220,11 +264,14 @@ def check_task(name: str, arg: str = "--task", missions: bool = False) -> str:
         allowed = [f"space-robot/{m}" for m in MISSION_TASK_NAMES]
         if name in allowed:
             return name
-        raise UsageError(f"{arg} {name!r}: {parts[1]!r} is not a thesis mission; allowed: "
-                         f"{', '.join(allowed)}")
+        raise UsageError(
+            f"{arg} {name!r}: {parts[1]!r} is not a thesis mission; allowed: {', '.join(allowed)}"
+        )
     extra = " or space-robot/<mission>" if missions else ""
-    raise UsageError(f"{arg} {name!r} is not a registered task; allowed: {', '.join(known)}"
-                     f"{extra} (see spacebot tasks)")
+    raise UsageError(
+        f"{arg} {name!r} is not a registered task; allowed: {', '.join(known)}"
+        f"{extra} (see spacebot tasks)"
+    )
 
 
 @contextlib.contextmanager
@@ -249,9 +296,12 @@ def user_errors() -> Iterator[None]:
 
 def register(subparsers) -> None:
     """Add ``spacebot tasks``."""
-    p = subparsers.add_parser("tasks", help=COMMANDS["tasks"][1],
-                              description="The task registry, one task per line: name, "
-                                          "observation and action sizes, description.")
+    p = subparsers.add_parser(
+        "tasks",
+        help=COMMANDS["tasks"][1],
+        description="The task registry, one task per line: name, "
+        "observation and action sizes, description.",
+    )
     p.set_defaults(func=_tasks)
 
 
@@ -265,8 +315,11 @@ def _tasks(args: argparse.Namespace) -> int:
         spec = get_task(name)
         env = spec.make_env(num_envs=1)
         space = env.single_action_space
-        act = (f"Discrete({space.n})" if isinstance(space, gym.spaces.Discrete)
-               else f"Box({env.num_actions})")
+        act = (
+            f"Discrete({space.n})"
+            if isinstance(space, gym.spaces.Discrete)
+            else f"Box({env.num_actions})"
+        )
         rows.append((name, f"obs {env.obs_dim}", f"act {act}", spec.description))
         env.close()
     width = [max(len(r[k]) for r in rows) for k in range(3)]
@@ -292,10 +345,12 @@ def _version() -> str:
 
 
 def _top_parser() -> tuple[Parser, Any]:
-    parser = Parser(prog="spacebot",
-                    description="Design and control free-flying space robots (Warp dynamics, "
-                                "Ta-DAH, ORCHID, HARL).",
-                    epilog="Run 'spacebot <command> --help' for a command's options.")
+    parser = Parser(
+        prog="spacebot",
+        description="Design and control free-flying space robots (Warp dynamics, "
+        "Ta-DAH, ORCHID, HARL).",
+        epilog="Run 'spacebot <command> --help' for a command's options.",
+    )
     parser.add_argument("--version", action="version", version=f"spacebot {_version()}")
     _global_options(parser, False)
     sub = parser.add_subparsers(dest="command", required=True, metavar="<command>")
@@ -303,10 +358,15 @@ def _top_parser() -> tuple[Parser, Any]:
 
 
 def _global_options(parser: argparse.ArgumentParser, default: Any) -> None:
-    parser.add_argument("--debug", action="store_true", default=default,
-                        help="show the full traceback of any error")
-    parser.add_argument("--verbose", action="store_true", default=default,
-                        help="let Warp print its banner and module-cache lines")
+    parser.add_argument(
+        "--debug", action="store_true", default=default, help="show the full traceback of any error"
+    )
+    parser.add_argument(
+        "--verbose",
+        action="store_true",
+        default=default,
+        help="let Warp print its banner and module-cache lines",
+    )
 
 
 def _walk(parser: argparse.ArgumentParser) -> Iterator[argparse.ArgumentParser]:

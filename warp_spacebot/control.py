@@ -30,8 +30,13 @@ from scipy.spatial.transform import Rotation
 
 from warp_spacebot.torch_reference import quat_to_matrix
 
-__all__ = ["free_floating_joint_torques", "track_joint_trajectory", "Oracle", "OracleGains",
-           "plan_route"]
+__all__ = [
+    "free_floating_joint_torques",
+    "track_joint_trajectory",
+    "Oracle",
+    "OracleGains",
+    "plan_route",
+]
 
 
 def free_floating_joint_torques(sim, joint_acc: torch.Tensor) -> torch.Tensor:
@@ -51,8 +56,9 @@ def free_floating_joint_torques(sim, joint_acc: torch.Tensor) -> torch.Tensor:
     return tau
 
 
-def track_joint_trajectory(sim, theta_d, theta_dot_d, theta_dd_d, kp: float = 400.0,
-                           kd: float = 40.0):
+def track_joint_trajectory(
+    sim, theta_d, theta_dot_d, theta_dd_d, kp: float = 400.0, kd: float = 40.0
+):
     """Drive every env's arm along a joint trajectory with the base free-floating.
 
     Args:
@@ -64,6 +70,7 @@ def track_joint_trajectory(sim, theta_d, theta_dot_d, theta_dd_d, kp: float = 40
     Returns:
         ``(q_traj, u_traj, tau_traj)``: (T+1, N, nq), (T+1, N, nv) and (T, N, nv).
     """
+
     def per_env(x):
         x = torch.as_tensor(x, dtype=sim.torch_dtype, device=sim.torch_device)
         return x.unsqueeze(1).expand(-1, sim.num_envs, -1) if x.ndim == 2 else x
@@ -168,13 +175,12 @@ class Oracle:
         env, g = self.env, self.gains
         ts = env.task_state()
         state = env.state.to(torch.float64)
-        q, u = state[:, :env.nq], state[:, env.nq:]
+        q, u = state[:, : env.nq], state[:, env.nq :]
         env._bodies()
         D = env.sim.mass_matrix(q).to(torch.float64)
         com = env.sim.system_com(q).to(torch.float64)
         mass = D[:, 0, 0]
-        inertia = D[:, 3:6, 3:6] - D[:, 3:6, :3] @ torch.linalg.solve(D[:, :3, :3],
-                                                                     D[:, :3, 3:6])
+        inertia = D[:, 3:6, 3:6] - D[:, 3:6, :3] @ torch.linalg.solve(D[:, :3, :3], D[:, :3, 3:6])
         R = quat_to_matrix(q[:, 3:7] / q[:, 3:7].norm(dim=1, keepdim=True))
         Rt = R.transpose(1, 2)
         # rigid-body rates from the momenta: wheel torque and thrust change these directly,
@@ -193,20 +199,26 @@ class Oracle:
         if any(self.routes):
             state = env.state.to(torch.float64)
             env._bodies()
-            com_now = env.sim.system_com(state[:, :env.nq]).to(torch.float64)
+            com_now = env.sim.system_com(state[:, : env.nq]).to(torch.float64)
         for i, route in enumerate(self.routes):
             # a way point is the centre of mass's; it is passed within 0.3 m, and a turn
             # point only once the turn is done
-            while route and float(np.linalg.norm(com_now[i].numpy() - route[0][0])) < 0.3 \
-                    and (len(route) == 1 or route[1][1] is False or self._turned(ts, i)):
+            while (
+                route
+                and float(np.linalg.norm(com_now[i].numpy() - route[0][0])) < 0.3
+                and (len(route) == 1 or route[1][1] is False or self._turned(ts, i))
+            ):
                 route.pop(0)
             if route:
                 target[i] = torch.as_tensor(route[0][0]) + (ts["moving"][i] - com_now[i])
                 routed[i] = 1.0
                 # a turn node (the next leg may turn): turn in place there, else the turn
                 # that lets the robot leave it never starts
-                at_turn = (len(route) > 1 and route[1][1]
-                           and float(np.linalg.norm(com_now[i].numpy() - route[0][0])) < 0.3)
+                at_turn = (
+                    len(route) > 1
+                    and route[1][1]
+                    and float(np.linalg.norm(com_now[i].numpy() - route[0][0])) < 0.3
+                )
                 hold_attitude[i] = float(not route[0][1] and not at_turn)
 
         # --- translation: funnel way point and speed profile
@@ -216,8 +228,9 @@ class Oracle:
         lateral = (rel - axial * n).norm(dim=1, keepdim=True)
         turn, phi = self._attitude_error(ts)
         needs_axis = self._needs_axis()
-        hold = (g.funnel[0] * (lateral - g.funnel_slack)
-                + g.funnel[1] * phi * needs_axis).clamp(min=0.0)
+        hold = (g.funnel[0] * (lateral - g.funnel_slack) + g.funnel[1] * phi * needs_axis).clamp(
+            min=0.0
+        )
         hold = torch.minimum(hold, axial.clamp(min=0.0)) * (1.0 - routed)
         waypoint = target + hold * n
         err = waypoint - ts["moving"]
@@ -232,11 +245,15 @@ class Oracle:
         along = (direction * r_hat).sum(1, keepdim=True).abs()
         across = (1.0 - along * along).clamp(min=0.0).sqrt()
         reach = 1.0 / torch.maximum(along / self.force, across / cap).clamp(min=1e-12)
-        a_max = g.brake_fraction * torch.minimum(reach, torch.full_like(reach, self.force)) \
+        a_max = (
+            g.brake_fraction
+            * torch.minimum(reach, torch.full_like(reach, self.force))
             / mass.unsqueeze(1)
-        speed = torch.minimum(torch.full_like(dist, g.max_speed),
-                              torch.minimum(torch.sqrt(2.0 * a_max * dist),
-                                            g.final_gain * dist))
+        )
+        speed = torch.minimum(
+            torch.full_like(dist, g.max_speed),
+            torch.minimum(torch.sqrt(2.0 * a_max * dist), g.final_gain * dist),
+        )
         v_des = direction * speed
         f = mass.unsqueeze(1) * (v_des - v_rigid) / g.velocity_time
         f_par = (f * r_hat).sum(1, keepdim=True) * r_hat
@@ -252,8 +269,10 @@ class Oracle:
         turn = turn * needs_axis * (1.0 - hold_attitude)
         i_max = torch.linalg.eigvalsh(inertia)[:, -1:]
         alpha = g.brake_fraction * self.wheel / i_max
-        rate = torch.minimum(torch.full_like(phi, g.max_rate),
-                             torch.minimum(torch.sqrt(2.0 * alpha * phi), g.final_gain * phi))
+        rate = torch.minimum(
+            torch.full_like(phi, g.max_rate),
+            torch.minimum(torch.sqrt(2.0 * alpha * phi), g.final_gain * phi),
+        )
         w_des = (Rt @ (turn * rate).unsqueeze(-1)).squeeze(-1)
         w = (Rt @ w_sys.unsqueeze(-1)).squeeze(-1)
         torque = (inertia @ ((w_des - w) / g.rate_time).unsqueeze(-1)).squeeze(-1)
@@ -285,14 +304,19 @@ class Oracle:
             return
         state = env.state.to(torch.float64)
         env._bodies()
-        com = env.sim.system_com(state[:, :env.nq]).to(torch.float64)
+        com = env.sim.system_com(state[:, : env.nq]).to(torch.float64)
         for i in todo:
-            self.routes[i] = plan_route(env, ts["moving"][i].numpy(), ts["target"][i].numpy(),
-                                        com[i].numpy(), ts["ee_pose"][i].numpy(),
-                                        ts["axis"][i].numpy(), -ts["target_axis"][i].numpy(),
-                                        bool(ts["attached"][i]),
-                                        goal_rot=None if self._end_rot is None
-                                        else self._end_rot.numpy())
+            self.routes[i] = plan_route(
+                env,
+                ts["moving"][i].numpy(),
+                ts["target"][i].numpy(),
+                com[i].numpy(),
+                ts["ee_pose"][i].numpy(),
+                ts["axis"][i].numpy(),
+                -ts["target_axis"][i].numpy(),
+                bool(ts["attached"][i]),
+                goal_rot=None if self._end_rot is None else self._end_rot.numpy(),
+            )
             self._planned[i] = True
 
     def _attitude_error(self, ts: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
@@ -334,14 +358,12 @@ class Oracle:
         if self.mode == "joint_velocity":
             return -2.0 * theta / torch.as_tensor(self._joint["rate"])
         lim = env.actuators
-        env._servo_inertia(env._q_view, env._bodies(), env._arm_inertia_wp,
-                           env._free_inertia_wp)
+        env._servo_inertia(env._q_view, env._bodies(), env._arm_inertia_wp, env._free_inertia_wp)
         inertia = env._arm_inertia.to(torch.float64)
         wn, zeta = lim.servo_bandwidth, lim.servo_damping
         acc = -wn * wn * theta - 2.0 * zeta * wn * rate
         tau = (inertia @ acc.unsqueeze(-1)).squeeze(-1)
         return tau / torch.as_tensor(self._joint["torque"])
-
 
 
 def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -366,11 +388,21 @@ def _slerp(r0: np.ndarray, r1: np.ndarray, f: float) -> np.ndarray:
     return r0 @ (np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * (K @ K))
 
 
-def plan_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarray,
-               ee_pose: np.ndarray, axis: np.ndarray, goal_axis: np.ndarray, attached: bool,
-               *, margins: tuple[float, ...] = (2.5, 6.0, 11.0), max_nodes: int = 2500,
-               clearance: float = 0.2, goal_rot: np.ndarray | None = None
-               ) -> list[tuple[np.ndarray, bool]]:
+def plan_route(
+    env,
+    start: np.ndarray,
+    target: np.ndarray,
+    com: np.ndarray,
+    ee_pose: np.ndarray,
+    axis: np.ndarray,
+    goal_axis: np.ndarray,
+    attached: bool,
+    *,
+    margins: tuple[float, ...] = (2.5, 6.0, 11.0),
+    max_nodes: int = 2500,
+    clearance: float = 0.2,
+    goal_rot: np.ndarray | None = None,
+) -> list[tuple[np.ndarray, bool]]:
     """:func:`plan_lattice_route` in growing boxes (``margins`` [m], the lattice step grown
     so that a box holds at most ``max_nodes``), first with ``clearance`` on every leg, then
     with 5 cm on the first and last (a payload just off its port sits closer than that to its
@@ -381,21 +413,42 @@ def plan_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarray,
         hi = np.maximum(com, target) + margin
         spacing = max(0.75, float(np.prod(hi - lo) / max_nodes) ** (1.0 / 3.0))
         for end_clearance in (clearance, 0.05):
-            route = plan_lattice_route(env, start, target, com, ee_pose, axis, goal_axis,
-                                       attached, spacing=spacing, margin=margin,
-                                       clearance=clearance, end_clearance=end_clearance,
-                                       goal_rot=goal_rot)
+            route = plan_lattice_route(
+                env,
+                start,
+                target,
+                com,
+                ee_pose,
+                axis,
+                goal_axis,
+                attached,
+                spacing=spacing,
+                margin=margin,
+                clearance=clearance,
+                end_clearance=end_clearance,
+                goal_rot=goal_rot,
+            )
             if route is not None:
                 return route
     return []
 
 
-def plan_lattice_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarray,
-                       ee_pose: np.ndarray, axis: np.ndarray, goal_axis: np.ndarray,
-                       attached: bool, *, spacing: float = 0.75, margin: float = 2.5,
-                       clearance: float = 0.2, end_clearance: float | None = None,
-                       goal_rot: np.ndarray | None = None
-                       ) -> list[tuple[np.ndarray, bool]] | None:
+def plan_lattice_route(
+    env,
+    start: np.ndarray,
+    target: np.ndarray,
+    com: np.ndarray,
+    ee_pose: np.ndarray,
+    axis: np.ndarray,
+    goal_axis: np.ndarray,
+    attached: bool,
+    *,
+    spacing: float = 0.75,
+    margin: float = 2.5,
+    clearance: float = 0.2,
+    end_clearance: float | None = None,
+    goal_rot: np.ndarray | None = None,
+) -> list[tuple[np.ndarray, bool]] | None:
     """Way points of the robot's centre of mass from now to where the moving element is on
     ``target`` in the goal attitude, around the obstacles, each with whether the robot may
     turn on the way to it; ``[]`` when the straight way is clear in both attitudes.
@@ -439,8 +492,7 @@ def plan_lattice_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarr
     offset = r0.T @ (start - com)  # moving element from the centre of mass, ee frame
     c0, cg = np.asarray(com, float), target - rg @ offset
 
-    def free(centres: np.ndarray, rots: list[np.ndarray], clear_m: float = clearance
-             ) -> np.ndarray:
+    def free(centres: np.ndarray, rots: list[np.ndarray], clear_m: float = clearance) -> np.ndarray:
         c = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
         m = len(c)
         if m == 0:
@@ -499,8 +551,7 @@ def plan_lattice_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarr
         adj.setdefault(a, []).append((b, w))
         adj.setdefault(b, []).append((a, w))
 
-    for a, b, g0, g1 in zip(ii.tolist(), jj.tolist(), m0.tolist(), m1.tolist(),
-                              strict=True):
+    for a, b, g0, g1 in zip(ii.tolist(), jj.tolist(), m0.tolist(), m1.tolist(), strict=True):
         w = float(dist[a, b])
         if g0 and free0[a] and free0[b]:
             link((a, 0), (b, 0), w)
@@ -543,8 +594,10 @@ def plan_lattice_route(env, start: np.ndarray, target: np.ndarray, com: np.ndarr
     out, k = [], 0
     while k < len(pts) - 1:
         j = len(pts) - 1
-        while j > k + 1 and not (all(pts[q][1] == pts[k + 1][1] for q in range(k + 1, j + 1))
-                                 and clear(pts[k][0], pts[j][0], rots[pts[j][1]])):
+        while j > k + 1 and not (
+            all(pts[q][1] == pts[k + 1][1] for q in range(k + 1, j + 1))
+            and clear(pts[k][0], pts[j][0], rots[pts[j][1]])
+        ):
             j -= 1
         out.append(pts[j])
         k = j

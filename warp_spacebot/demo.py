@@ -65,8 +65,9 @@ def run_demo(cfg: DemoConfig, console=None) -> dict:
     from warp_spacebot.missions.trajectories import task_trajectory
     from warp_spacebot.sim import SpaceRobotSim
 
-    designs = [RobotDesign.from_form_factor(f, link_lengths=cfg.link_lengths)
-               for f in cfg.form_factors]
+    designs = [
+        RobotDesign.from_form_factor(f, link_lengths=cfg.link_lengths) for f in cfg.form_factors
+    ]
     traj = task_trajectory(cfg.task, len(cfg.link_lengths), duration=cfg.duration, dt=cfg.dt)
     t0 = time.perf_counter()
     sim = SpaceRobotSim(designs, dt=cfg.dt, dtype=cfg.dtype)
@@ -74,8 +75,9 @@ def run_demo(cfg: DemoConfig, console=None) -> dict:
     q[:, 7:] = torch.as_tensor(traj.q[0, 7:])
     P0, H0 = (x.clone() for x in sim.momentum())
     E0 = sim.kinetic_energy().clone()
-    qs, us, taus = track_joint_trajectory(sim, traj.q[:, 7:], traj.u[:, 6:], traj.udot[:, 6:],
-                                          kp=cfg.kp, kd=cfg.kd)
+    qs, us, taus = track_joint_trajectory(
+        sim, traj.q[:, 7:], traj.u[:, 6:], traj.udot[:, 6:], kp=cfg.kp, kd=cfg.kd
+    )
     wall = time.perf_counter() - t0
     P1, H1 = sim.momentum()
 
@@ -84,19 +86,21 @@ def run_demo(cfg: DemoConfig, console=None) -> dict:
     track = (qs[:, :, 7:] - torch.as_tensor(traj.q[:, None, 7:])).abs().amax(dim=(0, 2))
     robots = []
     for e, d in enumerate(designs):
-        robots.append({
-            "form_factor": d.form_factor,
-            "base_mass_kg": d.base_mass,
-            "total_mass_kg": d.total_mass,
-            "max_base_position_deviation_m": float(pos_dev[:, e].max()),
-            "max_base_attitude_deviation_deg": math.degrees(float(att_dev[:, e].max())),
-            "final_base_position_deviation_m": float(pos_dev[-1, e]),
-            "max_joint_tracking_error_rad": float(track[e]),
-            "max_joint_torque_Nm": float(taus[:, e, 6:].abs().max()),
-            "linear_momentum_drift_Ns": float((P1[e] - P0[e]).norm()),
-            "angular_momentum_drift_Nms": float((H1[e] - H0[e]).norm()),
-            "initial_kinetic_energy_J": float(E0[e]),
-        })
+        robots.append(
+            {
+                "form_factor": d.form_factor,
+                "base_mass_kg": d.base_mass,
+                "total_mass_kg": d.total_mass,
+                "max_base_position_deviation_m": float(pos_dev[:, e].max()),
+                "max_base_attitude_deviation_deg": math.degrees(float(att_dev[:, e].max())),
+                "final_base_position_deviation_m": float(pos_dev[-1, e]),
+                "max_joint_tracking_error_rad": float(track[e]),
+                "max_joint_torque_Nm": float(taus[:, e, 6:].abs().max()),
+                "linear_momentum_drift_Ns": float((P1[e] - P0[e]).norm()),
+                "angular_momentum_drift_Nms": float((H1[e] - H0[e]).norm()),
+                "initial_kinetic_energy_J": float(E0[e]),
+            }
+        )
     out = Path(cfg.out)
     report = {
         "config": dataclasses.asdict(cfg),
@@ -106,8 +110,9 @@ def run_demo(cfg: DemoConfig, console=None) -> dict:
         "files": {},
     }
     if cfg.plot:
-        report["files"]["figure"] = str(_plot(out / "base_deviation.png", traj.t, pos_dev,
-                                              att_dev, designs, cfg.task))
+        report["files"]["figure"] = str(
+            _plot(out / "base_deviation.png", traj.t, pos_dev, att_dev, designs, cfg.task)
+        )
     if cfg.usd:
         from warp_spacebot.usd import default_telescope, flatten_stage, write_rollout_stage
 
@@ -118,9 +123,9 @@ def run_demo(cfg: DemoConfig, console=None) -> dict:
         if telescope is not None:  # the run folder's own copy: no path into the checkout
             telescope = flatten_stage(telescope, out / "telescope.usda")
             report["files"]["telescope"] = str(telescope)
-        report["files"]["rollout"] = str(write_rollout_stage(out / "rollout.usda", designs,
-                                                              q_vis, cfg.dt,
-                                                              telescope=telescope))
+        report["files"]["rollout"] = str(
+            write_rollout_stage(out / "rollout.usda", designs, q_vis, cfg.dt, telescope=telescope)
+        )
     report["files"]["report"] = str(out / "report.json")
     write_json(out / "report.json", report)
     _print_table(report, console)
@@ -137,8 +142,11 @@ def _plot(path: Path, t, pos_dev, att_dev, designs, task) -> Path:
     for e, d in enumerate(designs):
         a1.plot(t, 1e3 * pos_dev[:, e].numpy(), label=d.form_factor)
         a2.plot(t, np.degrees(att_dev[:, e].numpy()), label=d.form_factor)
-    a1.set(xlabel="time [s]", ylabel="base position deviation [mm]",
-           title=f"free-floating base, task: {task}")
+    a1.set(
+        xlabel="time [s]",
+        ylabel="base position deviation [mm]",
+        title=f"free-floating base, task: {task}",
+    )
     a2.set(xlabel="time [s]", ylabel="base attitude deviation [deg]")
     a1.legend(title="form factor")
     for a in (a1, a2):
@@ -155,41 +163,61 @@ def _print_table(report: dict, console=None) -> None:
 
     console = console or Console()
     cfg = report["config"]
-    table = Table(title=f"Free-floating base, task '{cfg['task']}': {report['steps']} RK4 "
-                        f"steps of {cfg['dt']} s ({cfg['dtype']}); max base position and "
-                        "attitude deviation, momentum drift")
+    table = Table(
+        title=f"Free-floating base, task '{cfg['task']}': {report['steps']} RK4 "
+        f"steps of {cfg['dt']} s ({cfg['dtype']}); max base position and "
+        "attitude deviation, momentum drift"
+    )
     cols = ["base", "mass kg", "dev. mm", "att. deg", "joint err rad", "|dP| Ns", "|dH| Nms"]
     for c in cols:
         table.add_column(c, justify="right")
     for r in report["robots"]:
-        table.add_row(r["form_factor"], f"{r['base_mass_kg']:.1f}",
-                      f"{1e3 * r['max_base_position_deviation_m']:.3f}",
-                      f"{r['max_base_attitude_deviation_deg']:.3f}",
-                      f"{r['max_joint_tracking_error_rad']:.1e}",
-                      f"{r['linear_momentum_drift_Ns']:.1e}",
-                      f"{r['angular_momentum_drift_Nms']:.1e}")
+        table.add_row(
+            r["form_factor"],
+            f"{r['base_mass_kg']:.1f}",
+            f"{1e3 * r['max_base_position_deviation_m']:.3f}",
+            f"{r['max_base_attitude_deviation_deg']:.3f}",
+            f"{r['max_joint_tracking_error_rad']:.1e}",
+            f"{r['linear_momentum_drift_Ns']:.1e}",
+            f"{r['angular_momentum_drift_Nms']:.1e}",
+        )
     console.print(table)
-    console.print(f"wall time {report['wall_time_s']:.2f} s; files: "
-                  + ", ".join(report["files"].values()))
+    console.print(
+        f"wall time {report['wall_time_s']:.2f} s; files: " + ", ".join(report["files"].values())
+    )
 
 
 def register(subparsers) -> None:
     """Add ``spacebot demo``."""
     from warp_spacebot.cli import positive_float
 
-    p = subparsers.add_parser("demo", help="dynamic coupling across base form factors",
-                              description=__doc__.split("\n\n")[0])
+    p = subparsers.add_parser(
+        "demo",
+        help="dynamic coupling across base form factors",
+        description=__doc__.split("\n\n")[0],
+    )
     d = DemoConfig()
-    p.add_argument("--task", default=d.task, choices=["grasp", "fine_manipulation", "relocate"],
-                   help="table 3.3 arm motion")
-    p.add_argument("--form-factors", nargs="+", default=list(d.form_factors),
-                   choices=list(FORM_FACTORS), metavar="FF",
-                   help=f"base form factors, one robot each ({', '.join(FORM_FACTORS)})")
-    p.add_argument("--duration", type=positive_float, default=d.duration,
-                   help="motion duration [s]")
+    p.add_argument(
+        "--task",
+        default=d.task,
+        choices=["grasp", "fine_manipulation", "relocate"],
+        help="table 3.3 arm motion",
+    )
+    p.add_argument(
+        "--form-factors",
+        nargs="+",
+        default=list(d.form_factors),
+        choices=list(FORM_FACTORS),
+        metavar="FF",
+        help=f"base form factors, one robot each ({', '.join(FORM_FACTORS)})",
+    )
+    p.add_argument(
+        "--duration", type=positive_float, default=d.duration, help="motion duration [s]"
+    )
     p.add_argument("--dt", type=positive_float, default=d.dt, help="integration step [s]")
-    p.add_argument("--dtype", default=d.dtype, choices=["float32", "float64"],
-                   help="simulation scalar type")
+    p.add_argument(
+        "--dtype", default=d.dtype, choices=["float32", "float64"], help="simulation scalar type"
+    )
     p.add_argument("--out", default=d.out, help="run folder")
     p.add_argument("--no-usd", action="store_true", help="skip the USD rollout stage")
     p.add_argument("--no-plot", action="store_true", help="skip the figure")
@@ -200,10 +228,18 @@ def _main(args) -> int:
     from warp_spacebot.cli import UsageError
 
     if args.dt > args.duration:
-        raise UsageError(f"--dt {args.dt} is longer than --duration {args.duration}; allowed: "
-                         "dt <= duration")
-    cfg = DemoConfig(task=args.task, form_factors=tuple(args.form_factors),
-                     duration=args.duration, dt=args.dt, dtype=args.dtype, out=args.out,
-                     usd=not args.no_usd, plot=not args.no_plot)
+        raise UsageError(
+            f"--dt {args.dt} is longer than --duration {args.duration}; allowed: dt <= duration"
+        )
+    cfg = DemoConfig(
+        task=args.task,
+        form_factors=tuple(args.form_factors),
+        duration=args.duration,
+        dt=args.dt,
+        dtype=args.dtype,
+        out=args.out,
+        usd=not args.no_usd,
+        plot=not args.no_plot,
+    )
     run_demo(cfg)
     return 0

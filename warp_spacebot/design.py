@@ -181,10 +181,14 @@ SMALL_WHEEL_TORQUE_OURS = 1.5e-3
 
 #: Table 4.4 wheel per form factor: the strongest whose "required form factor" the base
 #: meets (UniSat-7 / SatBus 4RW0 need 12U, RSI 12-75 / HoneyBee 24U, Bradford 27U).
-_WHEELS = {"3U": ("CubeSat 0.5U wheel (ours)", SMALL_WHEEL_TORQUE_OURS),
-           "6U": ("CubeSat 0.5U wheel (ours)", SMALL_WHEEL_TORQUE_OURS),
-           "12U": ("SatBus 4RW0", 5.9e-3), "18U": ("SatBus 4RW0", 5.9e-3),
-           "24U": ("HoneyBee Robotics", 112e-3), "27U": ("Bradford RW", 265e-3)}
+_WHEELS = {
+    "3U": ("CubeSat 0.5U wheel (ours)", SMALL_WHEEL_TORQUE_OURS),
+    "6U": ("CubeSat 0.5U wheel (ours)", SMALL_WHEEL_TORQUE_OURS),
+    "12U": ("SatBus 4RW0", 5.9e-3),
+    "18U": ("SatBus 4RW0", 5.9e-3),
+    "24U": ("HoneyBee Robotics", 112e-3),
+    "27U": ("Bradford RW", 265e-3),
+}
 
 #: Form factor -> base actuators (tests check the wheels against
 #: :mod:`warp_spacebot.tadah.components`). Why thruster couples: the thrust acts at the
@@ -192,8 +196,9 @@ _WHEELS = {"3U": ("CubeSat 0.5U wheel (ours)", SMALL_WHEEL_TORQUE_OURS),
 #: payload is held, so sideways thrust turns the robot with ``r x F`` (0.25-3 N m at 5 N),
 #: which the wheels alone (at most 0.265 N m) cannot hold; a cold-gas cluster's couples can.
 BASE_ACTUATORS: dict[str, BaseActuators] = {
-    ff.name: BaseActuators(ff.name, THRUSTER_FORCE_OURS, *_WHEELS[ff.name],
-                           THRUSTER_FORCE_OURS * 0.5 * min(ff.dims))
+    ff.name: BaseActuators(
+        ff.name, THRUSTER_FORCE_OURS, *_WHEELS[ff.name], THRUSTER_FORCE_OURS * 0.5 * min(ff.dims)
+    )
     for ff in FORM_FACTORS.values()
 }
 
@@ -215,8 +220,9 @@ def _per_joint(name: str, value, nm: int) -> np.ndarray:
     if arr.size == 1:
         arr = np.full(nm, float(arr[0]))
     if arr.size != nm:
-        raise ValueError(f"{name}={value!r} is not allowed: give one number or one per joint "
-                         f"({nm} values)")
+        raise ValueError(
+            f"{name}={value!r} is not allowed: give one number or one per joint ({nm} values)"
+        )
     if not np.all(np.isfinite(arr) & (arr > 0)):
         raise ValueError(f"{name}={value!r} is not allowed: every entry must be finite and > 0")
     return arr
@@ -278,16 +284,25 @@ class ActuatorLimits:
             v = getattr(self, name)
             if isinstance(v, (list, np.ndarray)):
                 object.__setattr__(self, name, tuple(float(x) for x in v))
-        for name in ("base_force", "base_torque", "servo_bandwidth", "servo_damping",
-                     "rate_time_constant", "brake_fraction"):
+        for name in (
+            "base_force",
+            "base_torque",
+            "servo_bandwidth",
+            "servo_damping",
+            "rate_time_constant",
+            "brake_fraction",
+        ):
             _check_finite_positive(f"ActuatorLimits.{name}", getattr(self, name))
         if self.brake_fraction > 1.0:
-            raise ValueError(f"ActuatorLimits.brake_fraction={self.brake_fraction!r} is not "
-                             "allowed: it must be in (0, 1]")
+            raise ValueError(
+                f"ActuatorLimits.brake_fraction={self.brake_fraction!r} is not "
+                "allowed: it must be in (0, 1]"
+            )
         if not isinstance(self.servo, bool):
             raise ValueError(f"ActuatorLimits.servo={self.servo!r} is not allowed: True or False")
         for name in ("joint_torque", "joint_rate") + (
-                ("joint_limit",) if self.joint_limit is not None else ()):
+            ("joint_limit",) if self.joint_limit is not None else ()
+        ):
             v = getattr(self, name)
             _per_joint(f"ActuatorLimits.{name}", v, np.asarray(v).size)
 
@@ -296,8 +311,9 @@ class ActuatorLimits:
         """The thesis-era settings: one 30 N m limit for every joint (PR_02: 50 N at a 0.6 m
         reach), 5 N thrusters, table 4.4's strongest wheel (265 mN m), a 2 rad/s joint rate
         (ours) and no servo: exceeding a limit is an event of the env."""
-        return cls(base_force=5.0, base_torque=0.265, joint_torque=30.0, joint_rate=2.0,
-                   servo=False)
+        return cls(
+            base_force=5.0, base_torque=0.265, joint_torque=30.0, joint_rate=2.0, servo=False
+        )
 
     def joint_arrays(self, nm: int, design_limit: float) -> dict[str, np.ndarray]:
         """``{"torque", "rate", "limit"}``, (Nm,) float64 each [N m, rad/s, rad].
@@ -306,9 +322,11 @@ class ActuatorLimits:
             ValueError: A tuple whose length is not ``nm``.
         """
         limit = design_limit if self.joint_limit is None else self.joint_limit
-        return {"torque": _per_joint("ActuatorLimits.joint_torque", self.joint_torque, nm),
-                "rate": _per_joint("ActuatorLimits.joint_rate", self.joint_rate, nm),
-                "limit": _per_joint("ActuatorLimits.joint_limit", limit, nm)}
+        return {
+            "torque": _per_joint("ActuatorLimits.joint_torque", self.joint_torque, nm),
+            "rate": _per_joint("ActuatorLimits.joint_rate", self.joint_rate, nm),
+            "limit": _per_joint("ActuatorLimits.joint_limit", limit, nm),
+        }
 
 
 def joint_axes(nm: int) -> tuple[int, ...]:
@@ -369,11 +387,11 @@ class RobotDesign:
             try:
                 numbers = tuple(float(x) for x in value)
             except (TypeError, ValueError):
-                raise ValueError(f"{name}={value!r} is not allowed: give a sequence of numbers "
-                                 "[m]") from None
+                raise ValueError(
+                    f"{name}={value!r} is not allowed: give a sequence of numbers [m]"
+                ) from None
             if isinstance(value, str):
-                raise ValueError(f"{name}={value!r} is not allowed: give a sequence of numbers "
-                                 "[m]")
+                raise ValueError(f"{name}={value!r} is not allowed: give a sequence of numbers [m]")
             object.__setattr__(self, name, numbers)
         object.__setattr__(
             self,
@@ -455,8 +473,14 @@ class RobotDesign:
             )
         lm = self.link_model
         # The actuator keeps every link body massive, also the zero-length shoulder link.
-        for name in ("tube_density", "tube_outer_radius", "tube_wall", "actuator_mass",
-                     "actuator_radius", "actuator_length"):
+        for name in (
+            "tube_density",
+            "tube_outer_radius",
+            "tube_wall",
+            "actuator_mass",
+            "actuator_radius",
+            "actuator_length",
+        ):
             _check_finite_positive(f"link_model.{name}", getattr(lm, name))
         if lm.tube_wall > lm.tube_outer_radius:
             raise ValueError(
@@ -468,15 +492,19 @@ class RobotDesign:
             _check_finite_positive(f"end_effector.{name}", getattr(ee, name))
         _check_finite_positive("payload.mass", self.payload.mass, allow_zero=True)
         if len(self.payload.size) != 3:
-            raise ValueError(f"payload.size={self.payload.size!r} is not allowed: give 3 values in m")
+            raise ValueError(
+                f"payload.size={self.payload.size!r} is not allowed: give 3 values in m"
+            )
         for name, v in zip("xyz", self.payload.size):
             if self.payload.mass > 0.0:
                 _check_finite_positive(f"payload.size.{name}", v)
             else:
                 _check_finite_positive(f"payload.size.{name}", v, allow_zero=True)
         if len(self.mount_offset) != 3 or not all(math.isfinite(v) for v in self.mount_offset):
-            raise ValueError(f"mount_offset={self.mount_offset!r} is not allowed: give 3 finite "
-                             "numbers (x, y, z) in m, relative to the centre of the +X face")
+            raise ValueError(
+                f"mount_offset={self.mount_offset!r} is not allowed: give 3 finite "
+                "numbers (x, y, z) in m, relative to the centre of the +X face"
+            )
         _check_finite_positive("joint_limits", self.joint_limits)
 
     # ------------------------------------------------------------------ sizes
@@ -509,8 +537,11 @@ class RobotDesign:
     def arm_mass(self) -> float:
         """Arm mass without payload: links, actuators and the iSSI [kg] (DR_02: < 10 kg)."""
         lm = self.link_model
-        return float(self.nm * lm.actuator_mass + lm.tube_linear_density * self.reach
-                     + self.end_effector.mass)
+        return float(
+            self.nm * lm.actuator_mass
+            + lm.tube_linear_density * self.reach
+            + self.end_effector.mass
+        )
 
     @property
     def total_mass(self) -> float:
@@ -545,9 +576,18 @@ class RobotDesign:
 
 #: Order of the constants in :func:`model_constants`.
 MODEL_CONSTANT_NAMES = (
-    "tube_linear_density", "tube_outer_radius", "tube_inner_radius", "actuator_mass",
-    "actuator_radius", "actuator_length", "ee_mass", "ee_radius", "ee_height",
-    "mount_x", "mount_y", "mount_z",
+    "tube_linear_density",
+    "tube_outer_radius",
+    "tube_inner_radius",
+    "actuator_mass",
+    "actuator_radius",
+    "actuator_length",
+    "ee_mass",
+    "ee_radius",
+    "ee_height",
+    "mount_x",
+    "mount_y",
+    "mount_z",
 )
 
 
@@ -556,9 +596,16 @@ def model_constants(design: RobotDesign) -> np.ndarray:
     lm, ee = design.link_model, design.end_effector
     return np.array(
         [
-            lm.tube_linear_density, lm.tube_outer_radius, lm.tube_outer_radius - lm.tube_wall,
-            lm.actuator_mass, lm.actuator_radius, lm.actuator_length,
-            ee.mass, 0.5 * ee.diameter, ee.height, *design.mount_offset,
+            lm.tube_linear_density,
+            lm.tube_outer_radius,
+            lm.tube_outer_radius - lm.tube_wall,
+            lm.actuator_mass,
+            lm.actuator_radius,
+            lm.actuator_length,
+            ee.mass,
+            0.5 * ee.diameter,
+            ee.height,
+            *design.mount_offset,
         ],
         dtype=np.float64,
     )

@@ -37,7 +37,9 @@ def newton_model(sim, *, requires_grad: bool = False, device: str | None = None)
     """
     import newton
 
-    props = {k: v.detach().cpu().numpy().astype(np.float64) for k, v in sim.body_properties().items()}
+    props = {
+        k: v.detach().cpu().numpy().astype(np.float64) for k, v in sim.body_properties().items()
+    }
     axes = {0: newton.Axis.X, 2: newton.Axis.Z}
     scene = newton.ModelBuilder(gravity=(0.0, 0.0, 0.0))
     scene.default_shape_cfg.density = 0.0
@@ -46,16 +48,27 @@ def newton_model(sim, *, requires_grad: bool = False, device: str | None = None)
         bodies = []
         for i in range(sim.num_bodies):
             inertia = wp.mat33(np.diag(props["inertia"][e, i]).astype(np.float32))
-            bodies.append(b.add_link(mass=float(props["mass"][e, i]),
-                                     com=wp.vec3(*props["com"][e, i].astype(np.float32)),
-                                     inertia=inertia, label=f"env{e}_body{i}"))
+            bodies.append(
+                b.add_link(
+                    mass=float(props["mass"][e, i]),
+                    com=wp.vec3(*props["com"][e, i].astype(np.float32)),
+                    inertia=inertia,
+                    label=f"env{e}_body{i}",
+                )
+            )
         joints = [b.add_joint_free(bodies[0])]
         for j in range(sim.nm):
             off = props["joint_offset"][e, j].astype(np.float32)
-            joints.append(b.add_joint_revolute(
-                bodies[j], bodies[j + 1], axis=axes[int(props["joint_axis"][j])],
-                parent_xform=wp.transform(wp.vec3(*off), wp.quat_identity()),
-                child_xform=wp.transform_identity(), armature=0.0))
+            joints.append(
+                b.add_joint_revolute(
+                    bodies[j],
+                    bodies[j + 1],
+                    axis=axes[int(props["joint_axis"][j])],
+                    parent_xform=wp.transform(wp.vec3(*off), wp.quat_identity()),
+                    child_xform=wp.transform_identity(),
+                    armature=0.0,
+                )
+            )
         b.add_articulation(joints)
     return scene.finalize(device=device or str(sim.device), requires_grad=requires_grad)
 

@@ -53,10 +53,17 @@ _TORCH = {"float32": torch.float32, "float64": torch.float64}
 def resolve_dtype(dtype) -> str:
     """Normalise a dtype given as a string, Warp, torch or numpy type to "float32"/"float64"."""
     table = {
-        "float32": "float32", "float64": "float64", "f4": "float32", "f8": "float64",
-        wp.float32: "float32", wp.float64: "float64",
-        torch.float32: "float32", torch.float64: "float64",
-        np.float32: "float32", np.float64: "float64", float: "float64",
+        "float32": "float32",
+        "float64": "float64",
+        "f4": "float32",
+        "f8": "float64",
+        wp.float32: "float32",
+        wp.float64: "float64",
+        torch.float32: "float32",
+        torch.float64: "float64",
+        np.float32: "float32",
+        np.float64: "float64",
+        float: "float64",
     }
     try:
         return table[dtype]
@@ -107,13 +114,24 @@ class DesignLayout:
 
     def names(self) -> list[str]:
         """Column names, e.g. for reports and ORCHID design spaces."""
-        return (["dx", "dy", "dz", "m_sc"] + [f"l{i + 1}" for i in range(self.nm)]
-                + ["m_payload", "px", "py", "pz"])
+        return (
+            ["dx", "dy", "dz", "m_sc"]
+            + [f"l{i + 1}" for i in range(self.nm)]
+            + ["m_payload", "px", "py", "pz"]
+        )
 
     def pack(self, design: RobotDesign) -> np.ndarray:
         """The design vector of one :class:`RobotDesign` (float64, (8 + Nm,))."""
-        return np.array([*design.base_dims, design.base_mass, *design.link_lengths,
-                         design.payload.mass, *design.payload.size], dtype=np.float64)
+        return np.array(
+            [
+                *design.base_dims,
+                design.base_mass,
+                *design.link_lengths,
+                design.payload.mass,
+                *design.payload.size,
+            ],
+            dtype=np.float64,
+        )
 
 
 class SpaceRobotSim:
@@ -133,14 +151,23 @@ class SpaceRobotSim:
         ValueError: Mixed joint counts, a non-positive or non-finite ``dt``, bad ``num_envs``.
     """
 
-    def __init__(self, designs: RobotDesign | Sequence[RobotDesign], num_envs: int | None = None,
-                 device: str = "cpu", dt: float = 0.01, dtype="float64",
-                 algorithm: str = "crba"):
+    def __init__(
+        self,
+        designs: RobotDesign | Sequence[RobotDesign],
+        num_envs: int | None = None,
+        device: str = "cpu",
+        dt: float = 0.01,
+        dtype="float64",
+        algorithm: str = "crba",
+    ):
         from warp_spacebot.kernels.articulation import articulation_module
 
         if num_envs is not None:
-            if not (isinstance(num_envs, (int, np.integer))
-                    and not isinstance(num_envs, (bool, np.bool_)) and num_envs >= 1):
+            if not (
+                isinstance(num_envs, (int, np.integer))
+                and not isinstance(num_envs, (bool, np.bool_))
+                and num_envs >= 1
+            ):
                 raise ValueError(f"num_envs={num_envs!r} is not allowed: give an int >= 1")
             num_envs = int(num_envs)
         if isinstance(designs, RobotDesign):
@@ -152,7 +179,8 @@ class SpaceRobotSim:
                 raise ValueError("designs=[] is not allowed: give at least one RobotDesign")
             if num_envs is not None and num_envs != len(designs):
                 raise ValueError(
-                    f"num_envs={num_envs!r} is not allowed: it must match len(designs)={len(designs)}"
+                    f"num_envs={num_envs!r} is not allowed: it must match "
+                    f"len(designs)={len(designs)}"
                 )
             for k, d in enumerate(designs):
                 if not isinstance(d, RobotDesign):
@@ -228,11 +256,22 @@ class SpaceRobotSim:
 
         model = self._model
         if model.shape[0] != N:  # a design batch of another size (rare): repeat env 0's model
-            model = wp.array(np.repeat(self._model.numpy()[:1], N, axis=0), dtype=S,
-                             device=self.device)
-        wp.launch(bodies_from_design, dim=(N, nb), inputs=[self.nm, design, model],
-                  outputs=[out["mass"], out["com"], out["inertia"], out["joint_offset"],
-                           out["ee_offset"]], device=self.device)
+            model = wp.array(
+                np.repeat(self._model.numpy()[:1], N, axis=0), dtype=S, device=self.device
+            )
+        wp.launch(
+            bodies_from_design,
+            dim=(N, nb),
+            inputs=[self.nm, design, model],
+            outputs=[
+                out["mass"],
+                out["com"],
+                out["inertia"],
+                out["joint_offset"],
+                out["ee_offset"],
+            ],
+            device=self.device,
+        )
         return out
 
     def _props(self, bodies=None) -> list[wp.array]:
@@ -242,8 +281,10 @@ class SpaceRobotSim:
     def _as_tensor(self, name: str, x, shape: tuple[int, ...]) -> torch.Tensor:
         if isinstance(x, torch.Tensor):
             if x.dtype == torch.bool or x.is_complex():
-                raise ValueError(f"{name} of dtype {x.dtype} is not allowed: expected an array "
-                                 f"of real numbers of shape {shape}")
+                raise ValueError(
+                    f"{name} of dtype {x.dtype} is not allowed: expected an array "
+                    f"of real numbers of shape {shape}"
+                )
             t = x.to(dtype=self.torch_dtype, device=self.torch_device)
         else:
             try:
@@ -252,8 +293,9 @@ class SpaceRobotSim:
                 arr = np.asarray(None, dtype=object)
             if arr.dtype.kind not in "iuf":
                 text = repr(x) if len(repr(x)) <= 60 else repr(x)[:57] + "..."
-                raise ValueError(f"{name}={text} is not allowed: expected an array of numbers of "
-                                 f"shape {shape}")
+                raise ValueError(
+                    f"{name}={text} is not allowed: expected an array of numbers of shape {shape}"
+                )
             t = torch.as_tensor(arr, dtype=self.torch_dtype, device=self.torch_device)
         if tuple(t.shape) != shape:
             raise ValueError(f"{name} has shape {tuple(t.shape)}: expected {shape}")
@@ -265,15 +307,19 @@ class SpaceRobotSim:
         try:
             raw = torch.as_tensor(env_ids, device=self.torch_device).reshape(-1)
         except (TypeError, ValueError, RuntimeError):
-            raise ValueError(f"env_ids={env_ids!r} is not allowed: give integer env indices in "
-                             f"[0, {n})") from None
+            raise ValueError(
+                f"env_ids={env_ids!r} is not allowed: give integer env indices in [0, {n})"
+            ) from None
         if raw.dtype == torch.bool or raw.is_floating_point() or raw.is_complex():
-            raise ValueError(f"env_ids={env_ids!r} is not allowed: give integer env indices in "
-                             f"[0, {n})")
+            raise ValueError(
+                f"env_ids={env_ids!r} is not allowed: give integer env indices in [0, {n})"
+            )
         ids = raw.to(torch.long)
         if ids.numel() and (int(ids.min()) < 0 or int(ids.max()) >= n):
-            raise ValueError(f"env_ids={ids.tolist()} is not allowed: indices must lie in "
-                             f"[0, {n}) (negative indices are not accepted)")
+            raise ValueError(
+                f"env_ids={ids.tolist()} is not allowed: indices must lie in "
+                f"[0, {n}) (negative indices are not accepted)"
+            )
         if ids.unique().numel() != ids.numel():
             raise ValueError(f"env_ids={ids.tolist()} is not allowed: an index appears twice")
         return ids
@@ -284,9 +330,11 @@ class SpaceRobotSim:
         bad = norm < MIN_QUAT_NORM  # NaN rows pass here and are flagged by step
         if bool(bad.any()):
             row = int(bad.nonzero()[0])
-            raise ValueError(f"{name}[{row}, 3:7]={q[row, 3:7].tolist()} is not allowed: the base "
-                             f"quaternion (x, y, z, w) needs a norm >= {MIN_QUAT_NORM} (it is "
-                             "normalised; a zero quaternion is no rotation)")
+            raise ValueError(
+                f"{name}[{row}, 3:7]={q[row, 3:7].tolist()} is not allowed: the base "
+                f"quaternion (x, y, z, w) needs a norm >= {MIN_QUAT_NORM} (it is "
+                "normalised; a zero quaternion is no rotation)"
+            )
 
     def _wp(self, t: torch.Tensor) -> wp.array:
         return wp.from_torch(t.detach(), dtype=self._wp_dtype)
@@ -312,8 +360,11 @@ class SpaceRobotSim:
                 length (the same rules as :class:`RobotDesign`).
         """
         cur = wp.to_torch(self._design)
-        ids = torch.arange(self.num_envs, device=cur.device) if env_ids is None else \
-            self._ids(env_ids)
+        ids = (
+            torch.arange(self.num_envs, device=cur.device)
+            if env_ids is None
+            else self._ids(env_ids)
+        )
         d = self._as_tensor("design", design, (len(ids), self.layout.size))
         self._check_design(d)
         cur[ids] = d
@@ -326,8 +377,10 @@ class SpaceRobotSim:
         positive = list(range(0, 4))
         nonneg = list(range(lay.link_lengths.start, lay.link_lengths.stop)) + [lay.payload_mass]
         nonneg += list(range(lay.payload_size.start, lay.payload_size.stop))
-        for cols, test, rule in ((positive, lambda x: x <= 0, "> 0"),
-                                 (nonneg, lambda x: x < 0, ">= 0")):
+        for cols, test, rule in (
+            (positive, lambda x: x <= 0, "> 0"),
+            (nonneg, lambda x: x < 0, ">= 0"),
+        ):
             for c in cols:
                 bad[:, c] |= test(d[:, c])
                 if bad[:, c].any():
@@ -348,7 +401,8 @@ class SpaceRobotSim:
                 raise ValueError(
                     f"design[{row}].{names[c]}={float(d[row, c])!r} is not allowed: a payload "
                     f"of m_payload={float(d[row, lay.payload_mass])!r} kg needs a size > 0 "
-                    "(m_payload = 0 means no payload)")
+                    "(m_payload = 0 means no payload)"
+                )
 
     def body_arrays(self) -> list[wp.array]:
         """The derived body-property Warp arrays ``[mass, com, inertia, joint_offset,
@@ -423,10 +477,13 @@ class SpaceRobotSim:
         # argument packing costs more than the physics (benchmarks/bench_dynamics.py profile).
         if self._step_cmd is None or self._step_cmd_bodies is not self._bodies:
             self._step_cmd = wp.launch(
-                self.kernels.rk4_step_kernel, dim=self.num_envs,
+                self.kernels.rk4_step_kernel,
+                dim=self.num_envs,
                 inputs=[self._q, self._u, self._tau, *self._props(), self.dt],
-                outputs=[self._q_next, self._u_next, self._flags], device=self.device,
-                record_cmd=True)
+                outputs=[self._q_next, self._u_next, self._flags],
+                device=self.device,
+                record_cmd=True,
+            )
             self._step_cmd_bodies = self._bodies
         self._step_cmd.launch()
         self._q_t.copy_(self._q_next_t)
@@ -444,13 +501,16 @@ class SpaceRobotSim:
         taus = torch.as_tensor(tau_sequence, dtype=self.torch_dtype, device=self.torch_device)
         if taus.ndim != 3 or tuple(taus.shape[1:]) != (self.num_envs, self.nv):
             raise ValueError(
-                f"tau_sequence has shape {tuple(taus.shape)}: expected (T, {self.num_envs}, {self.nv})"
+                f"tau_sequence has shape {tuple(taus.shape)}: expected "
+                f"(T, {self.num_envs}, {self.nv})"
             )
         T = taus.shape[0]
-        qs = torch.empty((T + 1, self.num_envs, self.nq), dtype=self.torch_dtype,
-                         device=self.torch_device)
-        us = torch.empty((T + 1, self.num_envs, self.nv), dtype=self.torch_dtype,
-                         device=self.torch_device)
+        qs = torch.empty(
+            (T + 1, self.num_envs, self.nq), dtype=self.torch_dtype, device=self.torch_device
+        )
+        us = torch.empty(
+            (T + 1, self.num_envs, self.nv), dtype=self.torch_dtype, device=self.torch_device
+        )
         qs[0], us[0] = self._q_t, self._u_t
         flagged = torch.zeros_like(self.nonfinite)
         for k in range(T):
@@ -461,8 +521,9 @@ class SpaceRobotSim:
         return qs, us
 
     # ------------------------------------------------------------------ differentiable
-    def simulate(self, q: wp.array, u: wp.array, taus: Sequence[wp.array],
-                 design: wp.array | None = None) -> list[tuple[wp.array, wp.array]]:
+    def simulate(
+        self, q: wp.array, u: wp.array, taus: Sequence[wp.array], design: wp.array | None = None
+    ) -> list[tuple[wp.array, wp.array]]:
         """Taped-friendly rollout on Warp arrays: fresh arrays for every step.
 
         Args:
@@ -477,14 +538,22 @@ class SpaceRobotSim:
         bodies = self._bodies if design is None else self.compute_bodies(design)
         out = []
         for tau in taus:
-            rg = q.requires_grad or u.requires_grad or tau.requires_grad or (
-                design is not None and design.requires_grad)
+            rg = (
+                q.requires_grad
+                or u.requires_grad
+                or tau.requires_grad
+                or (design is not None and design.requires_grad)
+            )
             qn = wp.zeros(q.shape, dtype=self._wp_dtype, device=self.device, requires_grad=rg)
             un = wp.zeros(u.shape, dtype=self._wp_dtype, device=self.device, requires_grad=rg)
             flags = wp.zeros(q.shape[0], dtype=wp.int32, device=self.device)
-            wp.launch(self.kernels.rk4_step_kernel, dim=q.shape[0],
-                      inputs=[q, u, tau, *self._props(bodies), self.dt],
-                      outputs=[qn, un, flags], device=self.device)
+            wp.launch(
+                self.kernels.rk4_step_kernel,
+                dim=q.shape[0],
+                inputs=[q, u, tau, *self._props(bodies), self.dt],
+                outputs=[qn, un, flags],
+                device=self.device,
+            )
             out.append((qn, un))
             q, u = qn, un
         return out
@@ -513,8 +582,12 @@ class SpaceRobotSim:
         u = u.to(self.torch_dtype)
         tau = tau.to(self.torch_dtype)
         design = design.to(self.torch_dtype)
-        for name, t, shape in (("q", q, (N, self.nq)), ("u", u, (N, self.nv)),
-                               ("tau", tau, (N, self.nv)), ("design", design, (N, self.layout.size))):
+        for name, t, shape in (
+            ("q", q, (N, self.nq)),
+            ("u", u, (N, self.nv)),
+            ("tau", tau, (N, self.nv)),
+            ("design", design, (N, self.layout.size)),
+        ):
             if tuple(t.shape) != shape:
                 raise ValueError(f"{name} has shape {tuple(t.shape)}: expected {shape}")
         step_dt = self.dt if dt is None else float(dt)
@@ -525,9 +598,13 @@ class SpaceRobotSim:
             qn = wp.zeros(wq.shape, dtype=self._wp_dtype, device=self.device, requires_grad=True)
             un = wp.zeros(wu.shape, dtype=self._wp_dtype, device=self.device, requires_grad=True)
             flags = wp.zeros(N, dtype=wp.int32, device=self.device)
-            wp.launch(self.kernels.rk4_step_kernel, dim=N,
-                      inputs=[wq, wu, wtau, *self._props(bodies), step_dt],
-                      outputs=[qn, un, flags], device=self.device)
+            wp.launch(
+                self.kernels.rk4_step_kernel,
+                dim=N,
+                inputs=[wq, wu, wtau, *self._props(bodies), step_dt],
+                outputs=[qn, un, flags],
+                device=self.device,
+            )
             out_flags.append(flags)
             return qn, un
 
@@ -546,8 +623,13 @@ class SpaceRobotSim:
         qa, ua = self._state_arrays(q, u)
         t = self._as_tensor("tau", tau, (self.num_envs, self.nv))
         out = wp.zeros((self.num_envs, self.nv), dtype=self._wp_dtype, device=self.device)
-        wp.launch(self.kernels.forward_dynamics_kernel, dim=self.num_envs,
-                  inputs=[qa, ua, self._wp(t), *self._props()], outputs=[out], device=self.device)
+        wp.launch(
+            self.kernels.forward_dynamics_kernel,
+            dim=self.num_envs,
+            inputs=[qa, ua, self._wp(t), *self._props()],
+            outputs=[out],
+            device=self.device,
+        )
         return wp.to_torch(out)
 
     def inverse_dynamics(self, udot, q=None, u=None) -> torch.Tensor:
@@ -555,22 +637,33 @@ class SpaceRobotSim:
         qa, ua = self._state_arrays(q, u)
         a = self._as_tensor("udot", udot, (self.num_envs, self.nv))
         out = wp.zeros((self.num_envs, self.nv), dtype=self._wp_dtype, device=self.device)
-        wp.launch(self.kernels.inverse_dynamics_kernel, dim=self.num_envs,
-                  inputs=[qa, ua, self._wp(a), *self._props()], outputs=[out], device=self.device)
+        wp.launch(
+            self.kernels.inverse_dynamics_kernel,
+            dim=self.num_envs,
+            inputs=[qa, ua, self._wp(a), *self._props()],
+            outputs=[out],
+            device=self.device,
+        )
         return wp.to_torch(out)
 
     def bias_forces(self, q=None, u=None) -> torch.Tensor:
         """Velocity-product forces ``C(q, u) u``, (N, nv)."""
-        zeros = torch.zeros((self.num_envs, self.nv), dtype=self.torch_dtype,
-                            device=self.torch_device)
+        zeros = torch.zeros(
+            (self.num_envs, self.nv), dtype=self.torch_dtype, device=self.torch_device
+        )
         return self.inverse_dynamics(zeros, q, u)
 
     def mass_matrix(self, q=None) -> torch.Tensor:
         """Generalized inertia ``D(q)`` (N, nv, nv), symmetric positive definite."""
         qa, _ = self._state_arrays(q, None)
         out = wp.zeros((self.num_envs, self.nv, self.nv), dtype=self._wp_dtype, device=self.device)
-        wp.launch(self.kernels.mass_matrix_kernel, dim=self.num_envs,
-                  inputs=[qa, *self._props()], outputs=[out], device=self.device)
+        wp.launch(
+            self.kernels.mass_matrix_kernel,
+            dim=self.num_envs,
+            inputs=[qa, *self._props()],
+            outputs=[out],
+            device=self.device,
+        )
         return wp.to_torch(out)
 
     def _momentum(self, q=None, u=None):
@@ -580,8 +673,13 @@ class SpaceRobotSim:
         ang = wp.zeros(N, dtype=v3, device=self.device)
         energy = wp.zeros(N, dtype=self._wp_dtype, device=self.device)
         com = wp.zeros(N, dtype=v3, device=self.device)
-        wp.launch(self.kernels.momentum_kernel, dim=N, inputs=[qa, ua, *self._props()],
-                  outputs=[lin, ang, energy, com], device=self.device)
+        wp.launch(
+            self.kernels.momentum_kernel,
+            dim=N,
+            inputs=[qa, ua, *self._props()],
+            outputs=[lin, ang, energy, com],
+            device=self.device,
+        )
         return wp.to_torch(lin), wp.to_torch(ang), wp.to_torch(energy), wp.to_torch(com)
 
     def momentum(self, q=None, u=None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -605,9 +703,13 @@ class SpaceRobotSim:
         poses = wp.zeros((N, self.num_bodies), dtype=tf, device=self.device)
         ee = wp.zeros(N, dtype=tf, device=self.device)
         ee_vel = wp.zeros(N, dtype=wp.types.vector(6, S), device=self.device)
-        wp.launch(self.kernels.kinematics_kernel, dim=N,
-                  inputs=[qa, ua, *self._props(), self._bodies["ee_offset"]],
-                  outputs=[poses, ee, ee_vel], device=self.device)
+        wp.launch(
+            self.kernels.kinematics_kernel,
+            dim=N,
+            inputs=[qa, ua, *self._props(), self._bodies["ee_offset"]],
+            outputs=[poses, ee, ee_vel],
+            device=self.device,
+        )
         return wp.to_torch(poses), wp.to_torch(ee), wp.to_torch(ee_vel)
 
     def body_poses(self, q=None) -> torch.Tensor:
@@ -635,6 +737,7 @@ class SpaceRobotSim:
 
         qa, _ = self._state_arrays(q, None)
         out = wp.zeros(self.num_envs, dtype=self._vec3, device=self.device)
-        wp.launch(euler_zyx_kernel, dim=self.num_envs, inputs=[qa], outputs=[out],
-                  device=self.device)
+        wp.launch(
+            euler_zyx_kernel, dim=self.num_envs, inputs=[qa], outputs=[out], device=self.device
+        )
         return wp.to_torch(out)

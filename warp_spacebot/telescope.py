@@ -92,14 +92,40 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = [
-    "ISSI_DIAMETER", "ISSI_HEIGHT", "ISSI_MASS",
-    "SEGMENT_FLAT_TO_FLAT", "SEGMENT_MASS", "NUM_SEGMENTS", "NUM_GROUPS", "GROUP_SIZE",
-    "NUM_SUBASSEMBLIES", "BP_FLAT_TO_FLAT", "BP_DEPTH", "BP_TRUSS_MASS", "BP_ISSI_UNIT_MASS",
-    "BP_MODULE_MASS", "SM_DIAMETER", "SM_DISTANCE", "GROUP_PARTITION",
-    "MassItem", "MassProperties", "Interface", "Part", "Telescope", "PayloadSpec",
-    "SUBASSEMBLY_MASS_TABLE", "BP_MODULE_MASS_TABLE", "build_telescope", "payload_spec",
-    "subassembly_mass", "subassembly_mass_items", "subassembly_local_layout",
-    "quat_from_matrix", "quat_to_matrix", "hexagon_vertices", "frame_quat",
+    "ISSI_DIAMETER",
+    "ISSI_HEIGHT",
+    "ISSI_MASS",
+    "SEGMENT_FLAT_TO_FLAT",
+    "SEGMENT_MASS",
+    "NUM_SEGMENTS",
+    "NUM_GROUPS",
+    "GROUP_SIZE",
+    "NUM_SUBASSEMBLIES",
+    "BP_FLAT_TO_FLAT",
+    "BP_DEPTH",
+    "BP_TRUSS_MASS",
+    "BP_ISSI_UNIT_MASS",
+    "BP_MODULE_MASS",
+    "SM_DIAMETER",
+    "SM_DISTANCE",
+    "GROUP_PARTITION",
+    "MassItem",
+    "MassProperties",
+    "Interface",
+    "Part",
+    "Telescope",
+    "PayloadSpec",
+    "SUBASSEMBLY_MASS_TABLE",
+    "BP_MODULE_MASS_TABLE",
+    "build_telescope",
+    "payload_spec",
+    "subassembly_mass",
+    "subassembly_mass_items",
+    "subassembly_local_layout",
+    "quat_from_matrix",
+    "quat_to_matrix",
+    "hexagon_vertices",
+    "frame_quat",
 ]
 
 # ----------------------------------------------------------------------------- thesis numbers
@@ -323,8 +349,9 @@ class MassProperties:
         c = (m[:, None] * p).sum(0) / M
         d = p - c
         eye = np.eye(3)
-        inertia = np.einsum("k,kij->ij", m, (d * d).sum(1)[:, None, None] * eye
-                            - d[:, :, None] * d[:, None, :])
+        inertia = np.einsum(
+            "k,kij->ij", m, (d * d).sum(1)[:, None, None] * eye - d[:, :, None] * d[:, None, :]
+        )
         if own_inertia is not None:
             inertia = inertia + np.asarray(own_inertia, dtype=np.float64).sum(0)
         vals, vecs = np.linalg.eigh(0.5 * (inertia + inertia.T))
@@ -463,11 +490,11 @@ def subassembly_interfaces_local(n: int) -> list[tuple[str, str, np.ndarray, np.
         spare = "" if k == lay["mount"] else "_spare"
         suffix = "" if k == lay["mount"] else f"_s{k}"
         bp_pos = np.array([c[0], c[1], Z_PM_BP_MATE])
-        out.append((f"issi_bp{suffix}", f"pm_backplane{spare}", bp_pos,
-                    frame_quat([0, 0, -1], [1, 0, 0])))
+        out.append(
+            (f"issi_bp{suffix}", f"pm_backplane{spare}", bp_pos, frame_quat([0, 0, -1], [1, 0, 0]))
+        )
         gr_pos = np.array([c[0], c[1], z_mid]) + g * (COLUMN_RADIUS_OURS + ISSI_HEIGHT)
-        out.append((f"issi_grasp{suffix}", f"pm_grasp{spare}", gr_pos,
-                    frame_quat(g, [0, 0, 1])))
+        out.append((f"issi_grasp{suffix}", f"pm_grasp{spare}", gr_pos, frame_quat(g, [0, 0, 1])))
     return out
 
 
@@ -512,8 +539,9 @@ def bp_module_node_points() -> np.ndarray:
     the front face (z = 0) and the rear face (z = -2 m). The frame's origin is the centre of
     the front face, +x towards the first flat."""
     v = hexagon_vertices(BP_FLAT_TO_FLAT)
-    return np.vstack([np.column_stack([v, np.zeros(6)]),
-                      np.column_stack([v, np.full(6, -BP_DEPTH)])])
+    return np.vstack(
+        [np.column_stack([v, np.zeros(6)]), np.column_stack([v, np.full(6, -BP_DEPTH)])]
+    )
 
 
 @dataclass(frozen=True)
@@ -572,8 +600,7 @@ def payload_spec(kind: str) -> PayloadSpec:
     R = quat_to_matrix(gq)
     lay = subassembly_local_layout(n)
     hexv = hexagon_vertices(SEGMENT_FLAT_TO_FLAT, lay["segment_angle"])
-    pts = [np.r_[c[:2] + v, z] for c in lay["segments"] for v in hexv
-           for z in (Z_PM, Z_COLUMN_END)]
+    pts = [np.r_[c[:2] + v, z] for c in lay["segments"] for v in hexv for z in (Z_PM, Z_COLUMN_END)]
     local = (np.asarray(pts) - gpos) @ R  # into the grasp frame
     # end-effector x = -z of the grasp frame (into the part)
     ext_x = float(-local[:, 2].min())
@@ -609,8 +636,11 @@ class Telescope:
     def parts_of_kind(self, *kinds: str, stowed: bool | None = False) -> list[Part]:
         """Parts of the given kinds in scene order: assembled ones (``stowed=False``, the
         default), the stowed cargo (``True``) or both (``None``)."""
-        return [p for p in self.parts.values() if p.kind in kinds
-                and (stowed is None or bool(p.info.get("stowed", False)) == stowed)]
+        return [
+            p
+            for p in self.parts.values()
+            if p.kind in kinds and (stowed is None or bool(p.info.get("stowed", False)) == stowed)
+        ]
 
     @property
     def subassemblies(self) -> list[Part]:
@@ -624,8 +654,9 @@ class Telescope:
 
     def connections(self) -> list[tuple[str, str]]:
         """Every connected interface pair ``(a, b)`` once, with a < b."""
-        return sorted({tuple(sorted((i.id, i.mate))) for i in self.interfaces.values()
-                       if i.mate is not None})
+        return sorted(
+            {tuple(sorted((i.id, i.mate))) for i in self.interfaces.values() if i.mate is not None}
+        )
 
     def interface(self, interface_id: str) -> Interface:
         """The interface ``interface_id``.
@@ -662,8 +693,7 @@ def _add_interface(store, part_id, name, role, local_pos, local_quat, part_pos, 
     lp, lq = np.asarray(local_pos, float), np.asarray(local_quat, float)
     wpos = part_R @ lp + part_pos
     wq = quat_from_matrix(part_R @ quat_to_matrix(lq))
-    store[iid] = Interface(iid, part_id, role, _tuple3(wpos), _tuple4(wq), _tuple3(lp),
-                           _tuple4(lq))
+    store[iid] = Interface(iid, part_id, role, _tuple3(wpos), _tuple4(wq), _tuple3(lp), _tuple4(lq))
     return iid
 
 
@@ -685,8 +715,14 @@ def bp_module_interfaces_local(ring: str, pm_mounts: np.ndarray, faces: dict[str
         role = {"issi_hub": "bp_hub", "issi_inner": "bp_inner"}.get(name, "bp_neighbour")
         out.append((name, role, pos, frame_quat(n, [0, 0, 1])))
     for k, (x, y) in enumerate(pm_mounts):
-        out.append((f"issi_pm{k}", "bp_pm", np.array([x, y, ISSI_HEIGHT]),
-                    frame_quat([0, 0, 1], [1, 0, 0])))
+        out.append(
+            (
+                f"issi_pm{k}",
+                "bp_pm",
+                np.array([x, y, ISSI_HEIGHT]),
+                frame_quat([0, 0, 1], [1, 0, 0]),
+            )
+        )
     return out
 
 
@@ -700,12 +736,23 @@ def hub_interfaces_local() -> list[tuple[str, str, np.ndarray, np.ndarray]]:
         pos = n * (0.5 * BP_FLAT_TO_FLAT + half_gap) + np.array([0, 0, -0.5 * BP_DEPTH])
         out.append((f"issi_bp{k}", "hub_bp", pos, frame_quat(n, [0, 0, 1])))
     for name, sx in (("issi_dock_bp", -1.0), ("issi_dock_pm", 1.0)):
-        out.append((name, "hub_dock", np.array([sx * SATELLITE_OFFSET_OURS, 0.0,
-                                                -HUB_DEPTH_OURS - ISSI_HEIGHT]),
-                    frame_quat([0, 0, -1], [1, 0, 0])))
+        out.append(
+            (
+                name,
+                "hub_dock",
+                np.array([sx * SATELLITE_OFFSET_OURS, 0.0, -HUB_DEPTH_OURS - ISSI_HEIGHT]),
+                frame_quat([0, 0, -1], [1, 0, 0]),
+            )
+        )
     # where a robot waits between missions (ours), clear of the docked satellites
-    out.append(("issi_robot", "hub_robot_dock", np.array([0.0, 1.5, -HUB_DEPTH_OURS - ISSI_HEIGHT]),
-                frame_quat([0, 0, -1], [1, 0, 0])))
+    out.append(
+        (
+            "issi_robot",
+            "hub_robot_dock",
+            np.array([0.0, 1.5, -HUB_DEPTH_OURS - ISSI_HEIGHT]),
+            frame_quat([0, 0, -1], [1, 0, 0]),
+        )
+    )
     return out
 
 
@@ -714,10 +761,18 @@ def satellite_interfaces_local() -> list[tuple[str, str, np.ndarray, np.ndarray]
     iSSI on the +z face, the hand-over port on the outer (-x) side face."""
     sx, sy, sz = SATELLITE_SIZE_OURS
     return [
-        ("issi_dock", "satellite_dock", np.array([0, 0, 0.5 * sz + ISSI_HEIGHT]),
-         frame_quat([0, 0, 1], [1, 0, 0])),
-        ("issi_port", "satellite_port", np.array([-0.5 * sx - ISSI_HEIGHT, 0.0, 0.0]),
-         frame_quat([-1, 0, 0], [0, 0, 1])),
+        (
+            "issi_dock",
+            "satellite_dock",
+            np.array([0, 0, 0.5 * sz + ISSI_HEIGHT]),
+            frame_quat([0, 0, 1], [1, 0, 0]),
+        ),
+        (
+            "issi_port",
+            "satellite_port",
+            np.array([-0.5 * sx - ISSI_HEIGHT, 0.0, 0.0]),
+            frame_quat([-1, 0, 0], [0, 0, 1]),
+        ),
     ]
 
 
@@ -727,29 +782,47 @@ def bp_stowed_interfaces_local() -> list[tuple[str, str, np.ndarray, np.ndarray]
     grasping at +x."""
     L = BP_STOWED_SIZE_OURS[0]
     return [
-        ("issi_connect", "bp_stowed_connect", np.array([-0.5 * L - ISSI_HEIGHT, 0, 0]),
-         frame_quat([-1, 0, 0], [0, 0, 1])),
-        ("issi_grasp", "bp_stowed_grasp", np.array([0.5 * L + ISSI_HEIGHT, 0, 0]),
-         frame_quat([1, 0, 0], [0, 0, 1])),
+        (
+            "issi_connect",
+            "bp_stowed_connect",
+            np.array([-0.5 * L - ISSI_HEIGHT, 0, 0]),
+            frame_quat([-1, 0, 0], [0, 0, 1]),
+        ),
+        (
+            "issi_grasp",
+            "bp_stowed_grasp",
+            np.array([0.5 * L + ISSI_HEIGHT, 0, 0]),
+            frame_quat([1, 0, 0], [0, 0, 1]),
+        ),
     ]
 
 
 def sm_interfaces_local() -> list[tuple[str, str, np.ndarray, np.ndarray]]:
     """The SM's service iSSI in its frame (origin at the mirror's vertex, +z away from the
     PM), on the rear of the module (sec. A.6)."""
-    return [("issi_service", "sm_service", np.array([0, 0, SM_THICKNESS_OURS + ISSI_HEIGHT]),
-             frame_quat([0, 0, 1], [1, 0, 0]))]
+    return [
+        (
+            "issi_service",
+            "sm_service",
+            np.array([0, 0, SM_THICKNESS_OURS + ISSI_HEIGHT]),
+            frame_quat([0, 0, 1], [1, 0, 0]),
+        )
+    ]
 
 
 def sm_truss_feet_and_heads() -> tuple[np.ndarray, np.ndarray]:
     """Tripod legs: feet (3, 3) on the hub front face and heads (3, 3) at the SM rim, in the
     telescope frame [m]."""
     ang = math.pi / 2 + np.arange(3) * 2 * math.pi / 3
-    feet = np.column_stack([TRUSS_FOOT_RADIUS_OURS * np.cos(ang),
-                            TRUSS_FOOT_RADIUS_OURS * np.sin(ang), np.full(3, Z_BP_FRONT)])
+    feet = np.column_stack(
+        [
+            TRUSS_FOOT_RADIUS_OURS * np.cos(ang),
+            TRUSS_FOOT_RADIUS_OURS * np.sin(ang),
+            np.full(3, Z_BP_FRONT),
+        ]
+    )
     r = 0.5 * SM_DIAMETER
-    heads = np.column_stack([r * np.cos(ang), r * np.sin(ang),
-                             np.full(3, Z_PM + SM_DISTANCE)])
+    heads = np.column_stack([r * np.cos(ang), r * np.sin(ang), np.full(3, Z_PM + SM_DISTANCE)])
     return feet, heads
 
 
@@ -761,10 +834,12 @@ def build_telescope() -> Telescope:
 
     def add_part(pid, kind, pos, R, mass, local_ifaces, **info):
         pos = np.asarray(pos, dtype=np.float64)
-        ids = tuple(_add_interface(ifaces, pid, n, role, lp, lq, pos, R)
-                    for n, role, lp, lq in local_ifaces)
-        parts[pid] = Part(pid, kind, _tuple3(pos), _tuple4(quat_from_matrix(R)), mass, ids,
-                          dict(info))
+        ids = tuple(
+            _add_interface(ifaces, pid, n, role, lp, lq, pos, R) for n, role, lp, lq in local_ifaces
+        )
+        parts[pid] = Part(
+            pid, kind, _tuple3(pos), _tuple4(quat_from_matrix(R)), mass, ids, dict(info)
+        )
         return parts[pid]
 
     # hub
@@ -789,16 +864,26 @@ def build_telescope() -> Telescope:
             R = Rg @ _rot_z(_PIECE_AXIS_ANGLE)
             pid = f"pm{g:02d}_{s}"
             pieces.append((pid, mount))
-            add_part(pid, f"pm_subassembly_{n}", mount, R, subassembly_mass(n),
-                     subassembly_interfaces_local(n), group=g, ring=ring, piece=s,
-                     segments=tuple(range(len(seg_centers), len(seg_centers) + n)))
+            add_part(
+                pid,
+                f"pm_subassembly_{n}",
+                mount,
+                R,
+                subassembly_mass(n),
+                subassembly_interfaces_local(n),
+                group=g,
+                ring=ring,
+                piece=s,
+                segments=tuple(range(len(seg_centers), len(seg_centers) + n)),
+            )
             for p in seg_world:
                 seg_centers.append(p)
                 seg_group.append(g)
                 seg_sub.append(pid)
         pm_parts_by_group.append(pieces)
     assert sorted(map(tuple, np.round(_axial_to_xy(cells), 9))) == sorted(
-        map(tuple, np.round(_axial_to_xy([c for p in GROUP_PARTITION for c in p]), 9)))
+        map(tuple, np.round(_axial_to_xy([c for p in GROUP_PARTITION for c in p]), 9))
+    )
 
     # BP modules: faces toward hub / inner module / neighbours (module frame = group frame
     # rotated so +x points radially outward along the super-lattice direction of k).
@@ -810,37 +895,74 @@ def build_telescope() -> Telescope:
         if ring == "inner":
             faces = {"issi_hub": math.pi, "issi_nb0": 0.0, "issi_nb1": math.pi / 3}
         elif (g - 6) % 2 == 0:  # corner module C_k: inner I_k at -D_k, E_{k-1} at -D_{k+1},
-            faces = {"issi_inner": math.pi, "issi_nb0": math.pi + math.pi / 3,
-                     "issi_nb1": 2 * math.pi / 3}  # E_k at D_{k+2}
+            faces = {
+                "issi_inner": math.pi,
+                "issi_nb0": math.pi + math.pi / 3,
+                "issi_nb1": 2 * math.pi / 3,
+            }  # E_k at D_{k+2}
         else:  # edge module E_k (frame rotated by k): I_k at -D_{k+1}, C_k at -D_{k+2},
-            faces = {"issi_inner": math.pi + math.pi / 3, "issi_nb0": math.pi + 2 * math.pi / 3,
-                     "issi_nb1": 2 * math.pi / 3}  # C_{k+1} at D_{k+2}
+            faces = {
+                "issi_inner": math.pi + math.pi / 3,
+                "issi_nb0": math.pi + 2 * math.pi / 3,
+                "issi_nb1": 2 * math.pi / 3,
+            }  # C_{k+1} at D_{k+2}
         mounts = np.array([Rm.T @ (m - pos) for _, m in pm_parts_by_group[g]])[:, :2]
         node = bp_module_node_points()
         iface_local = bp_module_interfaces_local(ring, mounts, faces)
         masses = [BP_TRUSS_MASS / 12.0] * 12 + [BP_ISSI_UNIT_MASS] * 9
-        pts = list(node) + [p - quat_to_matrix(q)[:, 2] * 0.5 * ISSI_HEIGHT
-                            for _, _, p, q in iface_local]
-        add_part(f"bp{g:02d}", "bp_module", pos, Rm, MassProperties.from_points(masses, pts),
-                 iface_local, group=g, ring=ring, ring_index=k, connection=connection)
+        pts = list(node) + [
+            p - quat_to_matrix(q)[:, 2] * 0.5 * ISSI_HEIGHT for _, _, p, q in iface_local
+        ]
+        add_part(
+            f"bp{g:02d}",
+            "bp_module",
+            pos,
+            Rm,
+            MassProperties.from_points(masses, pts),
+            iface_local,
+            group=g,
+            ring=ring,
+            ring_index=k,
+            connection=connection,
+        )
 
     # SM with its tripod, satellites, stowed cargo
-    add_part("sm", "secondary_mirror", [0.0, 0.0, Z_PM + SM_DISTANCE], np.eye(3), None,
-             sm_interfaces_local())
+    add_part(
+        "sm",
+        "secondary_mirror",
+        [0.0, 0.0, Z_PM + SM_DISTANCE],
+        np.eye(3),
+        None,
+        sm_interfaces_local(),
+    )
     sx, sy, sz = SATELLITE_SIZE_OURS
     for name, side in (("sat_bp", -1.0), ("sat_pm", 1.0)):
         R = np.eye(3) if side < 0 else _rot_z(math.pi)  # port faces away from the axis
         dock = ifaces[f"hub/issi_dock_{name[4:]}"]
         centre = np.array(dock.position) - np.array([0, 0, ISSI_HEIGHT + 0.5 * sz])
-        add_part(name, "transport_satellite", centre, R, None, satellite_interfaces_local(),
-                 cargo=name[4:], cargo_count=SATELLITE_CARGO[name])
+        add_part(
+            name,
+            "transport_satellite",
+            centre,
+            R,
+            None,
+            satellite_interfaces_local(),
+            cargo=name[4:],
+            cargo_count=SATELLITE_CARGO[name],
+        )
     port = ifaces["sat_bp/issi_port"]
     n = port.normal
     L = BP_STOWED_SIZE_OURS[0]
     R = np.column_stack([n, np.cross([0, 0, 1], n), [0, 0, 1]])
-    add_part("bp_stowed", "bp_module_stowed", np.array(port.position) + n * (ISSI_HEIGHT + 0.5 * L),
-             R, MassProperties.from_points([BP_MODULE_MASS], [[0, 0, 0]]),
-             bp_stowed_interfaces_local(), stowed=True)
+    add_part(
+        "bp_stowed",
+        "bp_module_stowed",
+        np.array(port.position) + n * (ISSI_HEIGHT + 0.5 * L),
+        R,
+        MassProperties.from_points([BP_MODULE_MASS], [[0, 0, 0]]),
+        bp_stowed_interfaces_local(),
+        stowed=True,
+    )
     # PM sub-assembly 3 held on the PM satellite's port by its back-plane iSSI.
     port = ifaces["sat_pm/issi_port"]
     n = port.normal
@@ -848,13 +970,26 @@ def build_telescope() -> Telescope:
     # rotation that takes the local bp-iSSI normal (0, 0, -1) onto -n (facing the port)
     R = np.column_stack([[0, 0, 1], np.cross(n, [0, 0, 1]), n])
     pos = np.array(port.position) - R @ bp_local[2]
-    add_part("pm_stowed", "pm_subassembly_3", pos, R, subassembly_mass(3),
-             subassembly_interfaces_local(3), stowed=True)
+    add_part(
+        "pm_stowed",
+        "pm_subassembly_3",
+        pos,
+        R,
+        subassembly_mass(3),
+        subassembly_interfaces_local(3),
+        stowed=True,
+    )
 
     _connect_all(ifaces)
-    tel = Telescope(parts=parts, interfaces=ifaces, segment_centers=np.asarray(seg_centers),
-                    segment_group=np.asarray(seg_group), segment_subassembly=tuple(seg_sub),
-                    segment_angle=LATTICE_ANGLE, group_centers=np.asarray(group_centers))
+    tel = Telescope(
+        parts=parts,
+        interfaces=ifaces,
+        segment_centers=np.asarray(seg_centers),
+        segment_group=np.asarray(seg_group),
+        segment_subassembly=tuple(seg_sub),
+        segment_angle=LATTICE_ANGLE,
+        group_centers=np.asarray(group_centers),
+    )
     tel.segment_centers.setflags(write=False)
     tel.segment_group.setflags(write=False)
     tel.group_centers.setflags(write=False)
@@ -875,13 +1010,24 @@ def _connect_all(ifaces: dict[str, Interface]) -> None:
     for g in range(NUM_GROUPS):
         for s in range(len(GROUP_PARTITION)):
             pairs.append((f"bp{g:02d}/issi_pm{s}", f"pm{g:02d}_{s}/issi_bp"))
-    pairs += [("hub/issi_dock_bp", "sat_bp/issi_dock"), ("hub/issi_dock_pm", "sat_pm/issi_dock"),
-              ("sat_bp/issi_port", "bp_stowed/issi_connect"),
-              ("sat_pm/issi_port", "pm_stowed/issi_bp")]
+    pairs += [
+        ("hub/issi_dock_bp", "sat_bp/issi_dock"),
+        ("hub/issi_dock_pm", "sat_pm/issi_dock"),
+        ("sat_bp/issi_port", "bp_stowed/issi_connect"),
+        ("sat_pm/issi_port", "pm_stowed/issi_bp"),
+    ]
     for a, b in pairs:
         for x, y in ((a, b), (b, a)):
             old = ifaces[x]
             if old.mate is not None:
                 raise AssertionError(f"{x} is connected twice")
-            ifaces[x] = Interface(old.id, old.part, old.role, old.position, old.quat,
-                                  old.local_position, old.local_quat, y)
+            ifaces[x] = Interface(
+                old.id,
+                old.part,
+                old.role,
+                old.position,
+                old.quat,
+                old.local_position,
+                old.local_quat,
+                y,
+            )

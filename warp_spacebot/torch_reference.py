@@ -62,11 +62,20 @@ def quat_to_matrix(quat: torch.Tensor) -> torch.Tensor:
     The quaternion is normalised first, as the kernels do.
     """
     x, y, z, w = (quat / quat.norm(dim=-1, keepdim=True)).unbind(-1)
-    return torch.stack([
-        1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-        2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-        2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
-    ], dim=-1).reshape(*quat.shape[:-1], 3, 3)
+    return torch.stack(
+        [
+            1 - 2 * (y * y + z * z),
+            2 * (x * y - z * w),
+            2 * (x * z + y * w),
+            2 * (x * y + z * w),
+            1 - 2 * (x * x + z * z),
+            2 * (y * z - x * w),
+            2 * (x * z - y * w),
+            2 * (y * z + x * w),
+            1 - 2 * (x * x + y * y),
+        ],
+        dim=-1,
+    ).reshape(*quat.shape[:-1], 3, 3)
 
 
 def _axis_rotation(axis: int, theta: torch.Tensor) -> torch.Tensor:
@@ -86,16 +95,18 @@ def _cross_motion(V: torch.Tensor, X: torch.Tensor) -> torch.Tensor:
     """Spatial motion cross product ``V x X`` of twists (N, 6)."""
     w, v = V[:, :3], V[:, 3:]
     xw, xv = X[:, :3], X[:, 3:]
-    return torch.cat([torch.linalg.cross(w, xw), torch.linalg.cross(w, xv)
-                      + torch.linalg.cross(v, xw)], dim=-1)
+    return torch.cat(
+        [torch.linalg.cross(w, xw), torch.linalg.cross(w, xv) + torch.linalg.cross(v, xw)], dim=-1
+    )
 
 
 def _cross_force(V: torch.Tensor, F: torch.Tensor) -> torch.Tensor:
     """Spatial force cross product ``V x* F`` of a twist and a wrench (N, 6)."""
     w, v = V[:, :3], V[:, 3:]
     n, f = F[:, :3], F[:, 3:]
-    return torch.cat([torch.linalg.cross(w, n) + torch.linalg.cross(v, f),
-                      torch.linalg.cross(w, f)], dim=-1)
+    return torch.cat(
+        [torch.linalg.cross(w, n) + torch.linalg.cross(v, f), torch.linalg.cross(w, f)], dim=-1
+    )
 
 
 def _matvec(M: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
@@ -117,8 +128,9 @@ class TorchReference:
     The tensors in ``props`` may require grad: every output then back-propagates into them.
     """
 
-    def __init__(self, props: Mapping[str, torch.Tensor], dt: float = 0.01,
-                 dtype: torch.dtype | None = None):
+    def __init__(
+        self, props: Mapping[str, torch.Tensor], dt: float = 0.01, dtype: torch.dtype | None = None
+    ):
         dtype = props["mass"].dtype if dtype is None else dtype
         self.dtype = dtype
         self.dt = float(dt)
@@ -167,8 +179,15 @@ class TorchReference:
             sc = skew(c)
             J = Rs[b] @ torch.diag_embed(self.inertia[:, b]) @ Rs[b].transpose(-1, -2) - m * sc @ sc
             sh = m * sc
-            Is.append(torch.cat([torch.cat([J, sh], dim=-1),
-                                 torch.cat([sh.transpose(-1, -2), m * eye], dim=-1)], dim=-2))
+            Is.append(
+                torch.cat(
+                    [
+                        torch.cat([J, sh], dim=-1),
+                        torch.cat([sh.transpose(-1, -2), m * eye], dim=-1),
+                    ],
+                    dim=-2,
+                )
+            )
         return {"R": Rs, "r": rs, "S": Ss, "I": Is}
 
     def _subspace(self, kin) -> torch.Tensor:
@@ -184,22 +203,26 @@ class TorchReference:
         """Generalized inertia ``D(q)`` (N, nv, nv) by composite rigid bodies."""
         return self._mass_matrix_from(self.kinematics(q))
 
-    def inverse_dynamics(self, q: torch.Tensor, u: torch.Tensor, udot: torch.Tensor,
-                         kin=None) -> torch.Tensor:
+    def inverse_dynamics(
+        self, q: torch.Tensor, u: torch.Tensor, udot: torch.Tensor, kin=None
+    ) -> torch.Tensor:
         """``tau = D udot + C u`` (eq. 3.2) by recursive Newton-Euler, (N, nv)."""
         kin = self.kinematics(q) if kin is None else kin
         R0 = kin["R"][0]
         w0 = _matvec(R0, u[:, 3:6])
         v0 = u[:, 0:3]
         V = [torch.cat([w0, v0], dim=-1)]
-        A = [torch.cat([_matvec(R0, udot[:, 3:6]), udot[:, 0:3] - torch.linalg.cross(w0, v0)],
-                       dim=-1)]
+        A = [
+            torch.cat(
+                [_matvec(R0, udot[:, 3:6]), udot[:, 0:3] - torch.linalg.cross(w0, v0)], dim=-1
+            )
+        ]
         for j in range(1, self.nm + 1):
             S = kin["S"][j]
             qd, qdd = u[:, 5 + j, None], udot[:, 5 + j, None]
             V.append(V[-1] + S * qd)
             A.append(A[-1] + S * qdd + _cross_motion(V[-1], S * qd))
-        F = [_matvec(I, a) + _cross_force(v, _matvec(I, v)) for I, v, a in zip(kin["I"], V, A)]
+        F = [_matvec(I, a) + _cross_force(v, _matvec(I, v)) for I, v, a in zip(kin["I"], V, A)]  # noqa: E741
         for j in range(self.nm - 1, -1, -1):
             F[j] = F[j] + F[j + 1]
         joints = [(kin["S"][j] * F[j]).sum(-1, keepdim=True) for j in range(1, self.nm + 1)]
@@ -223,11 +246,12 @@ class TorchReference:
         composite = [kin["I"][-1]]
         for b in range(self.nm - 1, -1, -1):
             composite.append(composite[-1] + kin["I"][b])
-        composite.reverse()                                   # composite[b] = sum_{k >= b} I_k
-        body_of = [0] * 6 + list(range(1, self.nm + 1))       # body moved by each velocity
-        F = torch.stack([_matvec(composite[body_of[k]], S[:, :, k]) for k in range(self.nv)],
-                        dim=-1)                               # (N, 6, nv): Ic_{b(k)} S_k
-        full = S.transpose(-1, -2) @ F                        # (i, k) = S_i . Ic_{b(k)} S_k
+        composite.reverse()  # composite[b] = sum_{k >= b} I_k
+        body_of = [0] * 6 + list(range(1, self.nm + 1))  # body moved by each velocity
+        F = torch.stack(
+            [_matvec(composite[body_of[k]], S[:, :, k]) for k in range(self.nv)], dim=-1
+        )  # (N, 6, nv): Ic_{b(k)} S_k
+        full = S.transpose(-1, -2) @ F  # (i, k) = S_i . Ic_{b(k)} S_k
         # For i <= k, b(i) <= b(k), so the upper triangle uses the right composite.
         return torch.triu(full) + torch.triu(full, 1).transpose(-1, -2)
 
@@ -241,8 +265,9 @@ class TorchReference:
         dw = -0.5 * (qv * w).sum(-1, keepdim=True)
         return torch.cat([u[:, 0:3], dvec, dw, u[:, 6:]], dim=-1)
 
-    def step(self, q: torch.Tensor, u: torch.Tensor, tau: torch.Tensor
-             ) -> tuple[torch.Tensor, torch.Tensor]:
+    def step(
+        self, q: torch.Tensor, u: torch.Tensor, tau: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """One classic RK4 step of ``dt`` under ``tau`` held constant; returns ``(q', u')``."""
         dt, h = self.dt, 0.5 * self.dt
         k1u, k1q = self.forward_dynamics(q, u, tau), self.state_derivative(q, u)
@@ -257,8 +282,9 @@ class TorchReference:
         quat = qs[:, 3:7] / qs[:, 3:7].norm(dim=-1, keepdim=True)
         return torch.cat([qs[:, :3], quat, qs[:, 7:]], dim=-1), un
 
-    def rollout(self, q: torch.Tensor, u: torch.Tensor, taus: torch.Tensor
-                ) -> tuple[torch.Tensor, torch.Tensor]:
+    def rollout(
+        self, q: torch.Tensor, u: torch.Tensor, taus: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Step through ``taus`` (T, N, nv); returns ``q_traj`` (T+1, N, nq), ``u_traj``.
 
         The initial state comes first, as in :meth:`SpaceRobotSim.rollout`.

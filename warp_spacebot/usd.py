@@ -135,8 +135,11 @@ def validate_stage(stage) -> list[str]:
         stage = Usd.Stage.Open(str(stage))
     validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
     errors = UsdValidation.ValidationContext(validators).Validate(stage)
-    return [f"{e.GetName()}: {e.GetMessage()}" for e in errors
-            if e.GetType() == UsdValidation.ValidationErrorType.Error]
+    return [
+        f"{e.GetName()}: {e.GetMessage()}"
+        for e in errors
+        if e.GetType() == UsdValidation.ValidationErrorType.Error
+    ]
 
 
 _LIVE: list = []  # stage files being authored (discarded if their builder fails)
@@ -144,6 +147,7 @@ _LIVE: list = []  # stage files being authored (discarded if their builder fails
 
 def _authoring(fn):
     """Discard the temporary files of a builder that raises."""
+
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         mark = len(_LIVE)
@@ -155,6 +159,7 @@ def _authoring(fn):
             raise
         finally:
             del _LIVE[mark:]
+
     return wrapper
 
 
@@ -165,8 +170,9 @@ class _StageFile:
     def __init__(self, path, root_name: str, stage_kind: str, doc: str):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.stem}.", suffix=".usda",
-                                   dir=self.path.parent)
+        fd, tmp = tempfile.mkstemp(
+            prefix=f".{self.path.stem}.", suffix=".usda", dir=self.path.parent
+        )
         os.close(fd)
         os.unlink(tmp)
         self.tmp = tmp
@@ -203,8 +209,9 @@ class _StageFile:
             if validate:
                 errors = validate_stage(self.stage)
                 if errors:
-                    raise RuntimeError(f"{self.path.name} fails USD validation: "
-                                       + "; ".join(errors[:5]))
+                    raise RuntimeError(
+                        f"{self.path.name} fails USD validation: " + "; ".join(errors[:5])
+                    )
             os.replace(self.tmp, self.path)
         except BaseException:
             self.discard()
@@ -212,8 +219,12 @@ class _StageFile:
         return self.path
 
 
-_SDF_TYPES = {str: Sdf.ValueTypeNames.String, float: Sdf.ValueTypeNames.Double,
-              int: Sdf.ValueTypeNames.Int, bool: Sdf.ValueTypeNames.Bool}
+_SDF_TYPES = {
+    str: Sdf.ValueTypeNames.String,
+    float: Sdf.ValueTypeNames.Double,
+    int: Sdf.ValueTypeNames.Int,
+    bool: Sdf.ValueTypeNames.Bool,
+}
 
 
 def _attr(prim: Usd.Prim, name: str, value, type_name=None) -> None:
@@ -329,11 +340,22 @@ def _issi_ref(stage, path, name, role, position, quat, issi_asset):
 # ----------------------------------------------------------------------------- modules
 @_authoring
 def _issi_stage(path, validate: bool = True):
-    sf = _StageFile(path, "ISSI", "module", "iSSI standard interface (thesis table A.1). "
-                             "Frame: mating-face centre, +z out of the face.")
+    sf = _StageFile(
+        path,
+        "ISSI",
+        "module",
+        "iSSI standard interface (thesis table A.1). "
+        "Frame: mating-face centre, +z out of the face.",
+    )
     stage, root = sf.stage, sf.root
-    _cylinder(stage, "/ISSI/Body", tel_data.ISSI_DIAMETER / 2, tel_data.ISSI_HEIGHT,
-              center=(0, 0, -tel_data.ISSI_HEIGHT / 2), color="issi")
+    _cylinder(
+        stage,
+        "/ISSI/Body",
+        tel_data.ISSI_DIAMETER / 2,
+        tel_data.ISSI_HEIGHT,
+        center=(0, 0, -tel_data.ISSI_HEIGHT / 2),
+        color="issi",
+    )
     _attr(root, "moduleKind", "issi")
     _attr(root, "mass", tel_data.ISSI_MASS)
     _attr(root, "diameter", tel_data.ISSI_DIAMETER)
@@ -342,16 +364,24 @@ def _issi_stage(path, validate: bool = True):
 
 
 def _mass_items_attr(root, items) -> None:
-    _attr(root, "massItems", [f"{it.name}: {it.quantity} x {it.unit_mass:g} kg ({it.source})"
-                              for it in items])
+    _attr(
+        root,
+        "massItems",
+        [f"{it.name}: {it.quantity} x {it.unit_mass:g} kg ({it.source})" for it in items],
+    )
 
 
 @_authoring
 def _subassembly_stage(path, n: int, validate: bool = True):
     name = "PMSubAssembly"
-    sf = _StageFile(path, name, "module", f"PM sub-assembly of {n} segments (thesis table "
-                             "A.3, option a of table A.2). Frame: mount segment centre on the "
-                             "mirror surface, +x along the piece, +z the optical axis.")
+    sf = _StageFile(
+        path,
+        name,
+        "module",
+        f"PM sub-assembly of {n} segments (thesis table "
+        "A.3, option a of table A.2). Frame: mount segment centre on the "
+        "mirror surface, +x along the piece, +z the optical axis.",
+    )
     stage, root = sf.stage, sf.root
     lay = tel_data.subassembly_local_layout(n)
     _attr(root, "moduleKind", f"pm_subassembly_{n}")
@@ -361,16 +391,27 @@ def _subassembly_stage(path, n: int, validate: bool = True):
     # one hexagon plate mesh, instanced n times
     inst = UsdGeom.PointInstancer.Define(stage, f"/{name}/Segments")
     hexv = tel_data.hexagon_vertices(tel_data.SEGMENT_FLAT_TO_FLAT, lay["segment_angle"])
-    proto = _prism_mesh(stage, f"/{name}/Segments/Prototypes/Segment", hexv,
-                        tel_data.Z_SEGMENT_REAR, tel_data.Z_PM, "mirror" if n == 3 else "mirror4")
+    proto = _prism_mesh(
+        stage,
+        f"/{name}/Segments/Prototypes/Segment",
+        hexv,
+        tel_data.Z_SEGMENT_REAR,
+        tel_data.Z_PM,
+        "mirror" if n == 3 else "mirror4",
+    )
     inst.CreatePrototypesRel().SetTargets([proto.GetPath()])
     inst.CreateProtoIndicesAttr([0] * n)
     inst.CreatePositionsAttr(Vt.Vec3fArray([_vec3f(c) for c in lay["segments"]]))
     _attr(inst.GetPrim(), "segmentMass", tel_data.SEGMENT_MASS)
     col_len = tel_data.Z_SEGMENT_REAR - tel_data.Z_COLUMN_END
     for k, c in enumerate(lay["segments"]):
-        _cylinder(stage, f"/{name}/Columns/Column{k}", tel_data.COLUMN_RADIUS_OURS, col_len,
-                  center=(c[0], c[1], 0.5 * (tel_data.Z_SEGMENT_REAR + tel_data.Z_COLUMN_END)))
+        _cylinder(
+            stage,
+            f"/{name}/Columns/Column{k}",
+            tel_data.COLUMN_RADIUS_OURS,
+            col_len,
+            center=(c[0], c[1], 0.5 * (tel_data.Z_SEGMENT_REAR + tel_data.Z_COLUMN_END)),
+        )
     UsdGeom.Scope.Define(stage, f"/{name}/Interfaces")
     for iname, role, pos, q in tel_data.subassembly_interfaces_local(n):
         _issi_ref(stage, f"/{name}/Interfaces/{iname}", iname, role, pos, q, "./issi.usda")
@@ -388,8 +429,7 @@ def bp_connection_kinds(telescope: tel_data.Telescope | None = None) -> dict[str
     out: dict[str, dict] = {}
     for p in tel.bp_modules:
         variant = p.info["connection"]
-        entry = out.setdefault(variant, {"faces": {}, "mass": p.mass, "modules": [],
-                                         "pm": {}})
+        entry = out.setdefault(variant, {"faces": {}, "mass": p.mass, "modules": [], "pm": {}})
         entry["modules"].append(p.id)
         for iid in p.interfaces:
             itf = tel.interfaces[iid]
@@ -405,9 +445,14 @@ def bp_connection_kinds(telescope: tel_data.Telescope | None = None) -> dict[str
 @_authoring
 def _bp_module_stage(path, validate: bool = True):
     name = "BPModule"
-    sf = _StageFile(path, name, "module", "Deployed back-plane module: hexagonal PacTruss, "
-                             "4 m flat-to-flat, 2 m deep, 13.2 kg (thesis sec. A.5). Frame: "
-                             "front-face centre, +x towards the first flat, +z towards the PM.")
+    sf = _StageFile(
+        path,
+        name,
+        "module",
+        "Deployed back-plane module: hexagonal PacTruss, "
+        "4 m flat-to-flat, 2 m deep, 13.2 kg (thesis sec. A.5). Frame: "
+        "front-face centre, +x towards the first flat, +z towards the PM.",
+    )
     stage, root = sf.stage, sf.root
     _attr(root, "moduleKind", "bp_module")
     _mass_items_attr(root, tel_data.BP_MODULE_MASS_TABLE)
@@ -431,8 +476,7 @@ def _bp_module_stage(path, validate: bool = True):
         with vset.GetVariantEditContext():
             _mass_api(root, variants[vname]["mass"])
             for iname, (pos, q, role) in sorted(variants[vname]["faces"].items()):
-                _issi_ref(stage, f"/{name}/Interfaces/{iname}", iname, role, pos, q,
-                          "./issi.usda")
+                _issi_ref(stage, f"/{name}/Interfaces/{iname}", iname, role, pos, q, "./issi.usda")
     vset.SetVariantSelection("inner")
     return sf.commit(validate)
 
@@ -440,15 +484,23 @@ def _bp_module_stage(path, validate: bool = True):
 @_authoring
 def _bp_stowed_stage(path, validate: bool = True):
     name = "BPModuleStowed"
-    sf = _StageFile(path, name, "module", "Stowed back-plane module: a 2.0 x 0.4 x 0.4 m "
-                             "bundle (ours), 13.2 kg. Frame: bundle centre, +x along it.")
+    sf = _StageFile(
+        path,
+        name,
+        "module",
+        "Stowed back-plane module: a 2.0 x 0.4 x 0.4 m "
+        "bundle (ours), 13.2 kg. Frame: bundle centre, +x along it.",
+    )
     stage, root = sf.stage, sf.root
     _attr(root, "moduleKind", "bp_module_stowed")
     L, w, h = tel_data.BP_STOWED_SIZE_OURS
     m = tel_data.BP_MODULE_MASS
-    mp = tel_data.MassProperties(m, (0.0, 0.0, 0.0),
-                                 (m * (w * w + h * h) / 12, m * (L * L + h * h) / 12,
-                                  m * (L * L + w * w) / 12), (0.0, 0.0, 0.0, 1.0))
+    mp = tel_data.MassProperties(
+        m,
+        (0.0, 0.0, 0.0),
+        (m * (w * w + h * h) / 12, m * (L * L + h * h) / 12, m * (L * L + w * w) / 12),
+        (0.0, 0.0, 0.0, 1.0),
+    )
     _mass_api(root, mp)
     _box(stage, f"/{name}/Bundle", (L, w, h), color="cargo")
     UsdGeom.Scope.Define(stage, f"/{name}/Interfaces")
@@ -460,8 +512,13 @@ def _bp_stowed_stage(path, validate: bool = True):
 @_authoring
 def _hub_stage(path, validate: bool = True):
     name = "Hub"
-    sf = _StageFile(path, name, "module", "Telescope hub (ours: 4 m flat-to-flat, 3 m deep). "
-                             "Frame: front-face centre on the optical axis.")
+    sf = _StageFile(
+        path,
+        name,
+        "module",
+        "Telescope hub (ours: 4 m flat-to-flat, 3 m deep). "
+        "Frame: front-face centre on the optical axis.",
+    )
     stage, root = sf.stage, sf.root
     _attr(root, "moduleKind", "hub")
     _attr(root, "massNote", "the thesis gives no hub mass")
@@ -476,17 +533,23 @@ def _hub_stage(path, validate: bool = True):
 @_authoring
 def _sm_stage(path, validate: bool = True):
     name = "SecondaryMirror"
-    sf = _StageFile(path, name, "module", "Secondary mirror, 2.4 m, 4.55 m in front of the "
-                             "PM, on a triangular truss (thesis sec. A.6). Frame: mirror vertex, "
-                             "+z away from the PM.")
+    sf = _StageFile(
+        path,
+        name,
+        "module",
+        "Secondary mirror, 2.4 m, 4.55 m in front of the "
+        "PM, on a triangular truss (thesis sec. A.6). Frame: mirror vertex, "
+        "+z away from the PM.",
+    )
     stage, root = sf.stage, sf.root
     _attr(root, "moduleKind", "secondary_mirror")
     _attr(root, "diameter", tel_data.SM_DIAMETER)
     _attr(root, "distanceFromPrimary", tel_data.SM_DISTANCE)
     _attr(root, "massNote", "the thesis gives no SM or truss mass")
     t = tel_data.SM_THICKNESS_OURS
-    _cylinder(stage, f"/{name}/Mirror", tel_data.SM_DIAMETER / 2, t, center=(0, 0, t / 2),
-              color="sm")
+    _cylinder(
+        stage, f"/{name}/Mirror", tel_data.SM_DIAMETER / 2, t, center=(0, 0, t / 2), color="sm"
+    )
     feet, heads = tel_data.sm_truss_feet_and_heads()
     origin = np.array([0.0, 0.0, tel_data.Z_PM + tel_data.SM_DISTANCE])
     legs = np.stack([feet - origin, heads - origin], axis=1)
@@ -500,8 +563,13 @@ def _sm_stage(path, validate: bool = True):
 @_authoring
 def _satellite_stage(path, validate: bool = True):
     name = "TransportSatellite"
-    sf = _StageFile(path, name, "module", "Transport satellite (ours: 1.8 x 1.8 x 4.0 m box) "
-                             "with a docking iSSI (+z) and a hand-over port (-x).")
+    sf = _StageFile(
+        path,
+        name,
+        "module",
+        "Transport satellite (ours: 1.8 x 1.8 x 4.0 m box) "
+        "with a docking iSSI (+z) and a hand-over port (-x).",
+    )
     stage, root = sf.stage, sf.root
     _attr(root, "moduleKind", "transport_satellite")
     _attr(root, "massNote", "the thesis gives no satellite mass")
@@ -554,9 +622,14 @@ def write_telescope_stage(path, modules_dir="modules", validate: bool = True) ->
         validate: Run :func:`validate_stage` on the result before moving it into place.
     """
     tel = tel_data.build_telescope()
-    sf = _StageFile(path, "Telescope", "telescope", "The modular space telescope of thesis "
-                             "appendix A (warp_spacebot.telescope). Frame: PM surface centre, "
-                             "+z towards the SM.")
+    sf = _StageFile(
+        path,
+        "Telescope",
+        "telescope",
+        "The modular space telescope of thesis "
+        "appendix A (warp_spacebot.telescope). Frame: PM surface centre, "
+        "+z towards the SM.",
+    )
     stage, root = sf.stage, sf.root
     scene = UsdPhysics.Scene.Define(stage, "/Telescope/PhysicsScene")
     scene.CreateGravityMagnitudeAttr(0.0)
@@ -564,31 +637,42 @@ def write_telescope_stage(path, modules_dir="modules", validate: bool = True) ->
     _attr(root, "subassemblyCount", len(tel.subassemblies))
     _attr(root, "bpModuleCount", len(tel.bp_modules))
     groups = {
-        "hub": "Hub", "secondary_mirror": "SecondaryMirror", "bp_module": "BackPlane",
-        "pm_subassembly_3": "PrimaryMirror", "pm_subassembly_4": "PrimaryMirror",
-        "transport_satellite": "TransportSatellites", "bp_module_stowed": "Cargo",
+        "hub": "Hub",
+        "secondary_mirror": "SecondaryMirror",
+        "bp_module": "BackPlane",
+        "pm_subassembly_3": "PrimaryMirror",
+        "pm_subassembly_4": "PrimaryMirror",
+        "transport_satellite": "TransportSatellites",
+        "bp_module_stowed": "Cargo",
     }
     for scope in ("BackPlane", "PrimaryMirror", "TransportSatellites", "Cargo"):
         UsdGeom.Xform.Define(stage, f"/Telescope/{scope}")
     for part in tel.parts.values():
         scope = "Cargo" if part.info.get("stowed") else groups[part.kind]
-        ppath = f"/Telescope/{scope}" if scope in ("Hub", "SecondaryMirror") else \
-            f"/Telescope/{scope}/{part.id}"
+        ppath = (
+            f"/Telescope/{scope}"
+            if scope in ("Hub", "SecondaryMirror")
+            else f"/Telescope/{scope}/{part.id}"
+        )
         x = UsdGeom.Xform.Define(stage, ppath)
         _place(x, part.position, part.quat)
         prim = x.GetPrim()
         prim.GetReferences().AddReference(f"./{modules_dir}/{MODULE_FILES[part.kind]}")
         if part.kind == "bp_module":
             prim.GetVariantSets().GetVariantSet("connection").SetVariantSelection(
-                part.info["connection"])
+                part.info["connection"]
+            )
         prim.SetInstanceable(True)
         _attr(prim, "partId", part.id)
         _attr(prim, "partKind", part.kind)
         for key in ("ring", "group", "cargo", "cargo_count"):
             if key in part.info:
                 val = part.info[key]
-                _attr(prim, "".join(w.capitalize() if i else w
-                                    for i, w in enumerate(key.split("_"))), val)
+                _attr(
+                    prim,
+                    "".join(w.capitalize() if i else w for i, w in enumerate(key.split("_"))),
+                    val,
+                )
         if part.info.get("stowed"):
             _attr(prim, "state", "stowed")
         if part.mass is not None:
@@ -620,18 +704,43 @@ def _robot_visuals(stage, body_paths: list[str], design: RobotDesign) -> None:
     for i in range(nm):
         b = body_paths[i + 1]
         length = design.link_lengths[i]
-        _cylinder(stage, f"{b}/Actuator", lm.actuator_radius, lm.actuator_length, axis="X",
-                  color="actuator")
+        _cylinder(
+            stage,
+            f"{b}/Actuator",
+            lm.actuator_radius,
+            lm.actuator_length,
+            axis="X",
+            color="actuator",
+        )
         if length > 0:
-            _cylinder(stage, f"{b}/Tube", lm.tube_outer_radius, length, axis="X",
-                      center=(0.5 * length, 0, 0), color="link")
+            _cylinder(
+                stage,
+                f"{b}/Tube",
+                lm.tube_outer_radius,
+                length,
+                axis="X",
+                center=(0.5 * length, 0, 0),
+                color="link",
+            )
         if i == nm - 1:
-            _cylinder(stage, f"{b}/EndEffector", 0.5 * ee.diameter, ee.height, axis="X",
-                      center=(length + 0.5 * ee.height, 0, 0), color="issi")
+            _cylinder(
+                stage,
+                f"{b}/EndEffector",
+                0.5 * ee.diameter,
+                ee.height,
+                axis="X",
+                center=(length + 0.5 * ee.height, 0, 0),
+                color="issi",
+            )
             if design.payload.mass > 0:
                 size = design.payload.size
-                _box(stage, f"{b}/Payload", size,
-                     center=(length + ee.height + 0.5 * size[0], 0, 0), color="payload")
+                _box(
+                    stage,
+                    f"{b}/Payload",
+                    size,
+                    center=(length + ee.height + 0.5 * size[0], 0, 0),
+                    color="payload",
+                )
 
 
 def _body_names(nm: int) -> list[str]:
@@ -650,8 +759,9 @@ def _design_attrs(prim, design: RobotDesign) -> None:
 
 
 @_authoring
-def write_robot_stage(path, design: RobotDesign, name: str = "Robot", q=None,
-                      validate: bool = True) -> Path:
+def write_robot_stage(
+    path, design: RobotDesign, name: str = "Robot", q=None, validate: bool = True
+) -> Path:
     """Write a robot design as a ``UsdPhysics`` articulation (module docstring).
 
     Args:
@@ -662,15 +772,22 @@ def write_robot_stage(path, design: RobotDesign, name: str = "Robot", q=None,
         validate: Validate before moving the file into place.
     """
     if not Sdf.Path.IsValidIdentifier(name):
-        raise ValueError(f"name={name!r} is not allowed: it must be a USD identifier "
-                         "(letters, digits, underscores, not starting with a digit)")
+        raise ValueError(
+            f"name={name!r} is not allowed: it must be a USD identifier "
+            "(letters, digits, underscores, not starting with a digit)"
+        )
     props = robot_body_properties(design)
     nm = design.nm
     names = _body_names(nm)
-    sf = _StageFile(path, name, "robot", "A free-flying space robot (warp_spacebot "
-                             "RobotDesign) as a UsdPhysics articulation; body frames as in "
-                             "SpaceRobotSim (base frame at the base COM, link i frame at "
-                             "joint i).")
+    sf = _StageFile(
+        path,
+        name,
+        "robot",
+        "A free-flying space robot (warp_spacebot "
+        "RobotDesign) as a UsdPhysics articulation; body frames as in "
+        "SpaceRobotSim (base frame at the base COM, link i frame at "
+        "joint i).",
+    )
     stage, root = sf.stage, sf.root
     UsdPhysics.ArticulationRootAPI.Apply(root)
     _design_attrs(root, design)
@@ -683,8 +800,12 @@ def write_robot_stage(path, design: RobotDesign, name: str = "Robot", q=None,
         x = UsdGeom.Xform.Define(stage, bpath)
         _place(x, poses[i, :3], poses[i, 3:])
         prim = x.GetPrim()
-        mp = tel_data.MassProperties(float(props["mass"][0, i]), tuple(props["com"][0, i]),
-                                     tuple(props["inertia"][0, i]), (0.0, 0.0, 0.0, 1.0))
+        mp = tel_data.MassProperties(
+            float(props["mass"][0, i]),
+            tuple(props["com"][0, i]),
+            tuple(props["inertia"][0, i]),
+            (0.0, 0.0, 0.0, 1.0),
+        )
         _mass_api(prim, mp)
         body_paths.append(bpath)
     _robot_visuals(stage, body_paths, design)
@@ -730,8 +851,10 @@ def _body_poses(designs, q_frames) -> np.ndarray:
     from warp_spacebot.sim import SpaceRobotSim
 
     designs = [designs] if isinstance(designs, RobotDesign) else list(designs)
-    q = np.asarray(q_frames.detach().cpu().numpy() if isinstance(q_frames, torch.Tensor)
-                   else q_frames, dtype=np.float64)
+    q = np.asarray(
+        q_frames.detach().cpu().numpy() if isinstance(q_frames, torch.Tensor) else q_frames,
+        dtype=np.float64,
+    )
     if q.ndim == 1:
         q = q[None, None]
     elif q.ndim == 2:
@@ -764,8 +887,15 @@ def _compose(placement: np.ndarray, poses: np.ndarray) -> np.ndarray:
     pos = poses[..., :3] @ R.T + placement[:3]
     px, py, pz, pw = placement[3:]
     x, y, z, w = np.moveaxis(poses[..., 3:], -1, 0)
-    quat = np.stack([pw * x + px * w + py * z - pz * y, pw * y - px * z + py * w + pz * x,
-                     pw * z + px * y - py * x + pz * w, pw * w - px * x - py * y - pz * z], -1)
+    quat = np.stack(
+        [
+            pw * x + px * w + py * z - pz * y,
+            pw * y - px * z + py * w + pz * x,
+            pw * z + px * y - py * x + pz * w,
+            pw * w - px * x - py * y - pz * z,
+        ],
+        -1,
+    )
     return np.concatenate([pos, quat], axis=-1)
 
 
@@ -800,9 +930,16 @@ def flatten_stage(source, path) -> Path:
     return path
 
 
-def write_rollout_stage(path, designs: RobotDesign | Sequence[RobotDesign], q_traj, dt: float,
-                        env_ids: Sequence[int] | None = None, telescope="default",
-                        placement=None, validate: bool = True) -> Path:
+def write_rollout_stage(
+    path,
+    designs: RobotDesign | Sequence[RobotDesign],
+    q_traj,
+    dt: float,
+    env_ids: Sequence[int] | None = None,
+    telescope="default",
+    placement=None,
+    validate: bool = True,
+) -> Path:
     """Write a batch rollout as an animated stage over a reference to the telescope.
 
     Args:
@@ -845,14 +982,21 @@ def write_rollout_stage(path, designs: RobotDesign | Sequence[RobotDesign], q_tr
         raise ValueError("env_ids=[] is not allowed: give at least one env")
     if not np.all(np.isfinite(q_traj[:, ids])):
         raise ValueError("q_traj has non-finite values in the chosen envs")
-    placement = default_robot_placement() if placement is None else \
-        np.asarray(placement, dtype=np.float64).reshape(7)
+    placement = (
+        default_robot_placement()
+        if placement is None
+        else np.asarray(placement, dtype=np.float64).reshape(7)
+    )
     path = Path(path)
     if isinstance(telescope, str) and telescope == "default":
         telescope = default_telescope()
 
-    sf = _StageFile(path, "Rollout", "rollout", "A batch rollout of warp_spacebot robots "
-                             "over the telescope scene.")
+    sf = _StageFile(
+        path,
+        "Rollout",
+        "rollout",
+        "A batch rollout of warp_spacebot robots over the telescope scene.",
+    )
     stage, root = sf.stage, sf.root
     stage.SetTimeCodesPerSecond(1.0 / dt)
     stage.SetFramesPerSecond(1.0 / dt)
@@ -907,18 +1051,21 @@ def build_assets(folder, validate: bool = True) -> list[Path]:
     out.append(write_telescope_stage(folder / "telescope.usda", validate=validate))
     for name, design in thesis_designs().items():
         prim = "".join(w.capitalize() for w in name.split("_"))
-        out.append(write_robot_stage(folder / "robots" / f"{name}.usda", design, name=prim,
-                                     validate=validate))
+        out.append(
+            write_robot_stage(
+                folder / "robots" / f"{name}.usda", design, name=prim, validate=validate
+            )
+        )
     return out
 
 
 # ----------------------------------------------------------------------------- reading back
-def world_transforms(stage, time=Usd.TimeCode.Default()) -> dict[str, np.ndarray]:
+def world_transforms(stage, time=None) -> dict[str, np.ndarray]:
     """World 4x4 matrices (column-vector convention) of every xformable prim, instance
-    proxies included, keyed by prim path."""
+    proxies included, keyed by prim path, at ``time`` (a time code; None: the default)."""
     if not isinstance(stage, Usd.Stage):
         stage = Usd.Stage.Open(str(stage))
-    cache = UsdGeom.XformCache(time)
+    cache = UsdGeom.XformCache(Usd.TimeCode.Default() if time is None else time)
     out = {}
     for prim in stage.Traverse(Usd.TraverseInstanceProxies()):
         if prim.IsA(UsdGeom.Xformable):
@@ -928,6 +1075,7 @@ def world_transforms(stage, time=Usd.TimeCode.Default()) -> dict[str, np.ndarray
 
 def _gprim_polygons(prim, M: np.ndarray) -> list[tuple[np.ndarray, tuple]]:
     """World-space polygons (K, 3) with colours approximating a gprim."""
+
     def color():
         c = UsdGeom.Gprim(prim).GetDisplayColorAttr().Get()
         return tuple(c[0]) if c else (0.6, 0.6, 0.6)
@@ -940,8 +1088,7 @@ def _gprim_polygons(prim, M: np.ndarray) -> list[tuple[np.ndarray, tuple]]:
     if prim.IsA(UsdGeom.Cube):
         s = 0.5 * UsdGeom.Cube(prim).GetSizeAttr().Get()
         c = np.array([[x, y, z] for x in (-s, s) for y in (-s, s) for z in (-s, s)])
-        faces = [(0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 4),
-                 (1, 3, 7, 5)]
+        faces = [(0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5)]
         w = tf(c)
         polys += [(w[list(f)], color()) for f in faces]
     elif prim.IsA(UsdGeom.Cylinder):
@@ -955,8 +1102,14 @@ def _gprim_polygons(prim, M: np.ndarray) -> list[tuple[np.ndarray, tuple]]:
             polys.append((tf(loc), color()))
         # a long cylinder also as a side quad through its axis, so struts show up
         for d in ((1, 0), (0, 1)):
-            q = np.array([[d[0] * r, d[1] * r, -h / 2], [d[0] * r, d[1] * r, h / 2],
-                          [-d[0] * r, -d[1] * r, h / 2], [-d[0] * r, -d[1] * r, -h / 2]])
+            q = np.array(
+                [
+                    [d[0] * r, d[1] * r, -h / 2],
+                    [d[0] * r, d[1] * r, h / 2],
+                    [-d[0] * r, -d[1] * r, h / 2],
+                    [-d[0] * r, -d[1] * r, -h / 2],
+                ]
+            )
             polys.append((tf(q[:, perm]), color()))
     elif prim.IsA(UsdGeom.Mesh):
         mesh = UsdGeom.Mesh(prim)
@@ -964,14 +1117,14 @@ def _gprim_polygons(prim, M: np.ndarray) -> list[tuple[np.ndarray, tuple]]:
         counts, idx = mesh.GetFaceVertexCountsAttr().Get(), mesh.GetFaceVertexIndicesAttr().Get()
         k = 0
         for n in counts:
-            polys.append((pts[list(idx[k:k + n])], color()))
+            polys.append((pts[list(idx[k : k + n])], color()))
             k += n
     elif prim.IsA(UsdGeom.BasisCurves):
         crv = UsdGeom.BasisCurves(prim)
         pts = tf(np.asarray(crv.GetPointsAttr().Get()))
         k = 0
         for n in crv.GetCurveVertexCountsAttr().Get():
-            polys.append((pts[k:k + n], color()))
+            polys.append((pts[k : k + n], color()))
             k += n
     return polys
 
@@ -991,8 +1144,11 @@ def _stage_polygons(stage, time) -> list[tuple[np.ndarray, tuple]]:
                 M = M_pi @ np.array(m).T
                 for sub in Usd.PrimRange(proto, Usd.TraverseInstanceProxies()):
                     if sub.IsA(UsdGeom.Gprim):
-                        Ml = M @ np.array(cache.ComputeRelativeTransform(sub, proto)[0]).T \
-                            if sub != proto else M
+                        Ml = (
+                            M @ np.array(cache.ComputeRelativeTransform(sub, proto)[0]).T
+                            if sub != proto
+                            else M
+                        )
                         polys += _gprim_polygons(sub, Ml)
             continue
         if not prim.IsA(UsdGeom.Gprim):
@@ -1035,8 +1191,7 @@ def _draw(ax, polys, view: str, title: str) -> None:
             ecol.append((0.0, 0.0, 0.0))
             lw.append(0.2)
     if faces:
-        ax.add_collection(PolyCollection(faces, facecolors=fcol, edgecolors=ecol,
-                                         linewidths=lw))
+        ax.add_collection(PolyCollection(faces, facecolors=fcol, edgecolors=ecol, linewidths=lw))
     allp = np.concatenate([p[0][:, [u, v]] for p in polys]) if polys else np.zeros((1, 2))
     lo, hi = allp.min(0), allp.max(0)
     pad = 0.05 * max(float((hi - lo).max()), 0.1)
@@ -1100,8 +1255,11 @@ def render_stage(stage_path, png_path, frames: int = 6, dpi: int = 110) -> Path:
         polys = _stage_polygons(stage, Usd.TimeCode.Default())
         if not polys:
             raise ValueError(f"stage {stage_path!r} has no geometry to draw")
-        views = (("side", "side (x-z)"), ("top", "top (x-y)")) if kind == "robot" else \
-            (("front", "front (x-y, along -z)"), ("side", "side (x-z)"))
+        views = (
+            (("side", "side (x-z)"), ("top", "top (x-y)"))
+            if kind == "robot"
+            else (("front", "front (x-y, along -z)"), ("side", "side (x-z)"))
+        )
         fig, axs = plt.subplots(1, 2, figsize=(10, 5))
         for ax, (view, title) in zip(axs, views):
             _draw(ax, polys, view, f"{root.GetName()}: {title}")

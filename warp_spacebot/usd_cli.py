@@ -56,8 +56,9 @@ def _design_from_args(args):
     if args.thesis is not None:
         designs = thesis_designs()
         if args.thesis not in designs:
-            raise ValueError(f"--thesis {args.thesis!r} is not allowed: choose one of "
-                             f"{sorted(designs)}")
+            raise ValueError(
+                f"--thesis {args.thesis!r} is not allowed: choose one of {sorted(designs)}"
+            )
         design = designs[args.thesis].replace(**kw) if kw else designs[args.thesis]
     elif args.form_factor is not None:
         design = RobotDesign.from_form_factor(args.form_factor, base_mass=args.base_mass, **kw)
@@ -87,7 +88,8 @@ def _cmd_robot(args) -> int:
     with user_errors():
         design = _design_from_args(args)
     name = args.name or (
-        "".join(w.capitalize() for w in args.thesis.split("_")) if args.thesis else "Robot")
+        "".join(w.capitalize() for w in args.thesis.split("_")) if args.thesis else "Robot"
+    )
     print(write_robot_stage(args.output, design, name=name))
     return 0
 
@@ -124,8 +126,10 @@ def simulate_reference(designs, task: str, duration: float, dt: float):
         u = torch.as_tensor(np.repeat(ref.u[k][None], N, 0))
         a = torch.as_tensor(np.repeat(0.5 * (ref.udot[k] + ref.udot[k + 1])[None], N, 0))
         taus.append(sim.inverse_dynamics(a, q, u).clone())
-    sim.set_state(torch.as_tensor(np.repeat(ref.q[0][None], N, 0)),
-                  torch.as_tensor(np.repeat(ref.u[0][None], N, 0)))
+    sim.set_state(
+        torch.as_tensor(np.repeat(ref.q[0][None], N, 0)),
+        torch.as_tensor(np.repeat(ref.u[0][None], N, 0)),
+    )
     q_traj, _ = sim.rollout(torch.stack(taus))
     return q_traj.cpu().numpy(), ref
 
@@ -138,8 +142,9 @@ def _cmd_rollout(args) -> int:
     if args.telescope is not None:
         check_in_file(args.telescope, "--telescope", "a telescope stage (.usda)")
     if args.task not in ROLLOUT_TASKS:
-        raise UsageError(f"--task {args.task!r} is not allowed; allowed: "
-                         f"{', '.join(ROLLOUT_TASKS)}")
+        raise UsageError(
+            f"--task {args.task!r} is not allowed; allowed: {', '.join(ROLLOUT_TASKS)}"
+        )
     known = thesis_designs()
     names = args.robot or ["tadah_inner_bp"]
     for n in names:
@@ -148,12 +153,17 @@ def _cmd_rollout(args) -> int:
     designs = [known[n] for n in names]
     for i in args.env_ids or ():
         if not 0 <= i < len(designs):
-            raise UsageError(f"--env-ids {i} is not allowed: choose from 0..{len(designs) - 1} "
-                             "(one env per --robot)")
+            raise UsageError(
+                f"--env-ids {i} is not allowed: choose from 0..{len(designs) - 1} "
+                "(one env per --robot)"
+            )
     q_traj, _ = simulate_reference(designs, args.task, args.duration, args.dt)
     telescope = None if args.no_telescope else (args.telescope or "default")
-    print(write_rollout_stage(args.output, designs, q_traj, args.dt, env_ids=args.env_ids,
-                              telescope=telescope))
+    print(
+        write_rollout_stage(
+            args.output, designs, q_traj, args.dt, env_ids=args.env_ids, telescope=telescope
+        )
+    )
     return 0
 
 
@@ -209,27 +219,39 @@ ROLLOUT_TASKS = ("fine_manipulation", "grasp", "relocate")
 
 def register(subparsers) -> None:
     """Add the ``usd`` command and its subcommands to the ``spacebot`` parser."""
-    usd = subparsers.add_parser("usd", help="write, render and validate USD stages (telescope, "
-                                "robots, rollouts)",
-                                description="Write, render and validate the package's USD "
-                                            "stages: the telescope and module assets, robot "
-                                            "designs, simulated rollouts.")
+    usd = subparsers.add_parser(
+        "usd",
+        help="write, render and validate USD stages (telescope, robots, rollouts)",
+        description="Write, render and validate the package's USD "
+        "stages: the telescope and module assets, robot "
+        "designs, simulated rollouts.",
+    )
     sub = usd.add_subparsers(dest="usd_command", required=True, metavar="<usd command>")
 
-    p = sub.add_parser("build-assets", help="regenerate usd_assets/",
-                       description="Regenerate the committed usd_assets/ tree (module stages, "
-                                   "the telescope, the thesis robots).")
+    p = sub.add_parser(
+        "build-assets",
+        help="regenerate usd_assets/",
+        description="Regenerate the committed usd_assets/ tree (module stages, "
+        "the telescope, the thesis robots).",
+    )
     p.add_argument("--out", help="output folder (default: usd_assets/ of this checkout)")
     p.set_defaults(func=_cmd_build_assets)
 
-    p = sub.add_parser("robot", help="write one robot design as a UsdPhysics articulation",
-                       description="Write one robot design (a thesis design, a form factor or "
-                                   "explicit base dims and mass) as a UsdPhysics articulation.")
-    p.add_argument("--thesis", help="a thesis design: tadah_inner_bp, tadah_outer_bp, tadah_pm, "
-                   "orchid_inner_bp, orchid_outer_bp, orchid_pm")
+    p = sub.add_parser(
+        "robot",
+        help="write one robot design as a UsdPhysics articulation",
+        description="Write one robot design (a thesis design, a form factor or "
+        "explicit base dims and mass) as a UsdPhysics articulation.",
+    )
+    p.add_argument(
+        "--thesis",
+        help="a thesis design: tadah_inner_bp, tadah_outer_bp, tadah_pm, "
+        "orchid_inner_bp, orchid_outer_bp, orchid_pm",
+    )
     p.add_argument("--form-factor", help="table 3.4 form factor, e.g. 24U")
-    p.add_argument("--base-dims", type=positive_float, nargs=3, metavar=("DX", "DY", "DZ"),
-                   help="base box [m]")
+    p.add_argument(
+        "--base-dims", type=positive_float, nargs=3, metavar=("DX", "DY", "DZ"), help="base box [m]"
+    )
     p.add_argument("--base-mass", type=positive_float, help="base mass [kg]")
     p.add_argument("--links", type=float, nargs="+", help="link lengths l1..lNm [m] (l1 = 0)")
     p.add_argument("--payload", help="none, bp_module, pm_subassembly_3, pm_subassembly_4")
@@ -237,35 +259,49 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", required=True, help="output .usda")
     p.set_defaults(func=_cmd_robot)
 
-    p = sub.add_parser("rollout", help="simulate a table 3.3 trajectory and write it as USD",
-                       description="Simulate a table 3.3 trajectory with computed-torque "
-                                   "feed-forward (one env per robot) and write the rollout "
-                                   "over the telescope.")
-    p.add_argument("--robot", action="append", help="thesis design name (repeat: one env "
-                   "each; default tadah_inner_bp)")
-    p.add_argument("--task", default="fine_manipulation", choices=ROLLOUT_TASKS,
-                   help="table 3.3 trajectory")
+    p = sub.add_parser(
+        "rollout",
+        help="simulate a table 3.3 trajectory and write it as USD",
+        description="Simulate a table 3.3 trajectory with computed-torque "
+        "feed-forward (one env per robot) and write the rollout "
+        "over the telescope.",
+    )
+    p.add_argument(
+        "--robot",
+        action="append",
+        help="thesis design name (repeat: one env each; default tadah_inner_bp)",
+    )
+    p.add_argument(
+        "--task", default="fine_manipulation", choices=ROLLOUT_TASKS, help="table 3.3 trajectory"
+    )
     p.add_argument("--duration", type=positive_float, default=2.0, help="duration [s]")
     p.add_argument("--dt", type=positive_float, default=0.01, help="step [s]")
     p.add_argument("--env-ids", type=int, nargs="+", help="envs to write (default all)")
-    p.add_argument("--telescope", help="telescope stage to reference (default: usd_assets/"
-                                       "telescope.usda of this checkout)")
+    p.add_argument(
+        "--telescope",
+        help="telescope stage to reference (default: usd_assets/telescope.usda of this checkout)",
+    )
     p.add_argument("--no-telescope", action="store_true", help="robots only")
     p.add_argument("-o", "--output", required=True, help="output .usda")
     p.set_defaults(func=_cmd_rollout)
 
-    p = sub.add_parser("render", help="a matplotlib picture of a stage",
-                       description="Render a stage to a PNG with matplotlib (a strip of frames "
-                                   "for a rollout).")
+    p = sub.add_parser(
+        "render",
+        help="a matplotlib picture of a stage",
+        description="Render a stage to a PNG with matplotlib (a strip of frames for a rollout).",
+    )
     p.add_argument("stage", help="a .usda written by spacebot")
     p.add_argument("-o", "--output", required=True, help="output .png")
     p.add_argument("--frames", type=positive_int, default=6, help="frames in a rollout strip")
     p.set_defaults(func=_cmd_render)
 
-    p = sub.add_parser("validate", help="run every UsdValidation validator",
-                       description="Run every UsdValidation validator on each stage and report "
-                                   "it (exit code 0: all clean, 1: validation errors, 2: a stage "
-                                   "could not be opened).")
+    p = sub.add_parser(
+        "validate",
+        help="run every UsdValidation validator",
+        description="Run every UsdValidation validator on each stage and report "
+        "it (exit code 0: all clean, 1: validation errors, 2: a stage "
+        "could not be opened).",
+    )
     p.add_argument("stages", nargs="+", metavar="STAGE", help="stage files")
     p.set_defaults(func=_cmd_validate)
 

@@ -24,6 +24,8 @@ def mixed_designs(nm: int) -> list[RobotDesign]:
     """Three different designs with ``nm`` joints: small/large bases, with and without payload."""
     lengths = (0.0,) + tuple(0.1 + 0.05 * k for k in range(nm - 2)) + (0.03,)
     a = RobotDesign.from_form_factor("3U", link_lengths=lengths)
-    b = RobotDesign.from_form_factor("24U", link_lengths=lengths).with_payload(13.2, (0.4, 0.35, 0.2))
+    b = RobotDesign.from_form_factor("24U", link_lengths=lengths).with_payload(
+        13.2, (0.4, 0.35, 0.2)
+    )
     c = RobotDesign(base_dims=(0.25, 0.15, 0.35), base_mass=20.0, link_lengths=lengths)
     return [a, b, c]

@@ -6,11 +6,10 @@ import textwrap
 
 import pytest
 import torch
+from dynamics_helpers import mixed_designs, random_state
 
 import warp_spacebot.autograd as wsa
 from warp_spacebot.sim import SpaceRobotSim
-
-from dynamics_helpers import mixed_designs, random_state
 
 
 @pytest.mark.parametrize("k", [1, 10])

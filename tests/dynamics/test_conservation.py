@@ -11,18 +11,18 @@ the measured values.
 
 import pytest
 import torch
+from dynamics_helpers import mixed_designs, random_state
 
 from warp_spacebot import RobotDesign
 from warp_spacebot.sim import SpaceRobotSim
-
-from dynamics_helpers import mixed_designs, random_state
 
 
 def _joint_torques(sim, steps, seed, scale=1.0):
     g = torch.Generator().manual_seed(seed)
     tau = torch.zeros(steps, sim.num_envs, sim.nv, dtype=sim.torch_dtype)
-    tau[:, :, 6:] = scale * (2 * torch.rand(steps, sim.num_envs, sim.nm, generator=g,
-                                            dtype=sim.torch_dtype) - 1)
+    tau[:, :, 6:] = scale * (
+        2 * torch.rand(steps, sim.num_envs, sim.nm, generator=g, dtype=sim.torch_dtype) - 1
+    )
     return tau
 
 

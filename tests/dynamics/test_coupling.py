@@ -43,7 +43,9 @@ def _base_deviation(designs, task="grasp"):
 def test_small_base_deviates_more_than_large_base(task):
     names = list(FORM_FACTORS)
     position, attitude = _base_deviation([RobotDesign.from_form_factor(f) for f in names], task)
-    print(task, dict(zip(names, np.round(position * 1e3, 3))), dict(zip(names, np.round(attitude, 4))))
+    print(
+        task, dict(zip(names, np.round(position * 1e3, 3))), dict(zip(names, np.round(attitude, 4)))
+    )
     assert position[0] > 2.5 * position[-1]
     assert attitude[0] > 2.0 * attitude[-1]
     assert np.all(np.diff(attitude[:5]) < 0), "attitude deviation must fall from 3U to 24U"

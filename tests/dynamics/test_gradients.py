@@ -13,11 +13,10 @@ import numpy as np
 import pytest
 import torch
 import warp as wp
+from dynamics_helpers import random_state
 
 from warp_spacebot import RobotDesign
 from warp_spacebot.sim import SpaceRobotSim
-
-from dynamics_helpers import random_state
 
 EPS = 1e-6
 
@@ -25,7 +24,8 @@ EPS = 1e-6
 def _design(nm):
     lengths = (0.0,) + tuple(0.3 - 0.04 * k for k in range(nm - 2)) + (0.02,)
     return RobotDesign.from_form_factor("12U", link_lengths=lengths).with_payload(
-        5.0, (0.3, 0.2, 0.2))
+        5.0, (0.3, 0.2, 0.2)
+    )
 
 
 class _Problem:
@@ -34,7 +34,8 @@ class _Problem:
         q, u = random_state(self.sim, 40 + nm, joint_scale=0.3, vel_scale=0.2, far=False)
         g = torch.Generator().manual_seed(50 + k)
         self.x = {
-            "q0": q.numpy(), "u0": u.numpy(),
+            "q0": q.numpy(),
+            "u0": u.numpy(),
             "tau": (torch.rand(k, 2, self.sim.nv, generator=g, dtype=torch.float64) - 0.5).numpy(),
             "design": self.sim.design_vector().numpy(),
         }
@@ -56,8 +57,9 @@ class _Problem:
         tape = wp.Tape()
         with tape:
             qT, uT = self.sim.simulate(a["q0"], a["u0"], a["tau"], a["design"])[-1]
-        tape.backward(grads={qT: wp.array(self.wq, dtype=wp.float64),
-                             uT: wp.array(self.wu, dtype=wp.float64)})
+        tape.backward(
+            grads={qT: wp.array(self.wq, dtype=wp.float64), uT: wp.array(self.wu, dtype=wp.float64)}
+        )
         g = {n: a[n].grad.numpy().copy() for n in ("q0", "u0", "design")}
         g["tau"] = np.stack([t.grad.numpy() for t in a["tau"]])
         tape.zero()

@@ -7,11 +7,10 @@ energy is summed from the body properties, 0.5 m |v_c|^2 + 0.5 w^T I w.
 
 import pytest
 import torch
+from dynamics_helpers import mixed_designs, random_state
 
 from warp_spacebot.newton_bridge import quat_to_matrix
 from warp_spacebot.sim import SpaceRobotSim
-
-from dynamics_helpers import mixed_designs, random_state
 
 
 @pytest.mark.parametrize("nm", [5, 6, 7])
@@ -40,12 +39,15 @@ def _advance(q, u, h):
     dq = torch.cat([axis * torch.sin(angle / 2), torch.cos(angle / 2)], dim=1)
     x1, y1, z1, w1 = q[:, 3:7].unbind(1)
     x2, y2, z2, w2 = dq.unbind(1)
-    qn[:, 3:7] = torch.stack([  # q (x) dq: body-frame rotation increment
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-    ], dim=1)
+    qn[:, 3:7] = torch.stack(
+        [  # q (x) dq: body-frame rotation increment
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        ],
+        dim=1,
+    )
     return qn
 
 
@@ -64,8 +66,9 @@ def test_quadratic_form_equals_body_kinetic_energies(nm):
     W = dR @ R0.transpose(-1, -2)  # skew(w) in the world frame
     w = torch.stack([W[..., 2, 1], W[..., 0, 2], W[..., 1, 0]], dim=-1)
     w_body = torch.einsum("nbji,nbj->nbi", R0, w)
-    energy = 0.5 * (props["mass"] * (v * v).sum(-1)).sum(1) \
-        + 0.5 * (props["inertia"] * w_body * w_body).sum(-1).sum(1)
+    energy = 0.5 * (props["mass"] * (v * v).sum(-1)).sum(1) + 0.5 * (
+        props["inertia"] * w_body * w_body
+    ).sum(-1).sum(1)
     D = sim.mass_matrix(q)
     quad = 0.5 * torch.einsum("ni,nij,nj->n", u, D, u)
     assert torch.allclose(quad, energy, rtol=1e-7), (quad, energy)

@@ -12,11 +12,10 @@ import numpy as np
 import pytest
 import torch
 import warp as wp
+from dynamics_helpers import mixed_designs, random_state
 
 from warp_spacebot.newton_bridge import newton_model, to_newton_velocity, velocity_map
 from warp_spacebot.sim import SpaceRobotSim
-
-from dynamics_helpers import mixed_designs, random_state
 
 
 def _newton_state(model, q, u):
@@ -41,12 +40,14 @@ def test_mass_matrix_and_bias_match_newton(nm):
     H = wp.zeros((N, nv, nv), dtype=wp.float32)
     Cu = wp.zeros(N * nv, dtype=wp.float32)
     G = wp.zeros(N * nv, dtype=wp.float32)
-    newton.eval_inverse_dynamics_passive(model, state, mass_matrix=H, gravity_force=G,
-                                         coriolis_force=Cu)
+    newton.eval_inverse_dynamics_passive(
+        model, state, mass_matrix=H, gravity_force=G, coriolis_force=Cu
+    )
     T = velocity_map(q)
     D_newton = T.transpose(1, 2) @ torch.tensor(H.numpy(), dtype=torch.float64) @ T
-    C_newton = torch.einsum("nji,nj->ni", T, torch.tensor(Cu.numpy().reshape(N, nv),
-                                                          dtype=torch.float64))
+    C_newton = torch.einsum(
+        "nji,nj->ni", T, torch.tensor(Cu.numpy().reshape(N, nv), dtype=torch.float64)
+    )
     err_d, err_c = _rel(sim.mass_matrix(q), D_newton), _rel(sim.bias_forces(q, u), C_newton)
     print(f"nm={nm}: relative error vs newton: D {err_d:.1e}, C u {err_c:.1e}")
     assert err_d < 1e-5 and err_c < 1e-4
@@ -65,9 +66,13 @@ def test_accelerations_match_newton_featherstone():
     s_in, s_out = _newton_state(model, q, u), model.state()
     control = model.control()
     T = velocity_map(q)
-    control.joint_f.assign(torch.einsum("nij,nj->ni", T, tau).numpy().reshape(-1).astype(np.float32))
+    control.joint_f.assign(
+        torch.einsum("nij,nj->ni", T, tau).numpy().reshape(-1).astype(np.float32)
+    )
     dt = 1e-2
-    newton.solvers.SolverFeatherstone(model, angular_damping=0.0).step(s_in, s_out, control, None, dt)
+    newton.solvers.SolverFeatherstone(model, angular_damping=0.0).step(
+        s_in, s_out, control, None, dt
+    )
     qd0 = torch.tensor(s_in.joint_qd.numpy().reshape(sim.num_envs, -1), dtype=torch.float64)
     qd1 = torch.tensor(s_out.joint_qd.numpy().reshape(sim.num_envs, -1), dtype=torch.float64)
     udot_newton = torch.einsum("nji,nj->ni", T, (qd1 - qd0) / dt)  # T^-1 = T^T

@@ -1,16 +1,16 @@
-"""SpaceRobotSim API: input errors, NaN isolation (test 6 of issue 2), zero-copy views, kinematics."""
+"""SpaceRobotSim API: input errors, NaN isolation (test 6 of issue 2), zero-copy views,
+kinematics."""
 
 import math
 
 import numpy as np
 import pytest
 import torch
-
+from dynamics_helpers import mixed_designs, random_state
 from tests_support import cuda_available
+
 from warp_spacebot import RobotDesign
 from warp_spacebot.sim import SpaceRobotSim
-
-from dynamics_helpers import mixed_designs, random_state
 
 
 def test_constructor_errors():
@@ -96,8 +96,12 @@ def test_end_effector_and_euler_angles():
     qy = np.array([0, math.sin(pitch / 2), 0, math.cos(pitch / 2)])
     x1, y1, z1, w1 = qz
     x2, y2, z2, w2 = qy
-    prod = [w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2, w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2, w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2]
+    prod = [
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+    ]
     q[0, 3:7] = torch.tensor(prod)
     assert np.allclose(sim.euler_angles()[0].numpy(), [0.0, pitch, yaw])
 

@@ -79,15 +79,18 @@ def test_bad_arguments_name_the_field():
     q, u = (t.clone() for t in sim.state())
     for ids in ([-1], [3], [0, 0], [True, False, True], [0.5]):
         with pytest.raises(ValueError, match="env_ids="):
-            sim.set_state(q[:len(ids)], u[:len(ids)], env_ids=ids)
+            sim.set_state(q[: len(ids)], u[: len(ids)], env_ids=ids)
     d = sim.design_vector()
     with pytest.raises(ValueError, match="env_ids=\\[-1\\] is not allowed"):
         sim.set_design_vector(d[:1], env_ids=[-1])
     lay = sim.layout
     heavy = d.clone()
     heavy[:, lay.payload_mass] = 5.0  # as RobotDesign: mass without a size is refused
-    with pytest.raises(ValueError, match=r"design\[0\].px=0.0 is not allowed: a payload of "
-                                         r"m_payload=5.0 kg needs a size > 0"):
+    with pytest.raises(
+        ValueError,
+        match=r"design\[0\].px=0.0 is not allowed: a payload of "
+        r"m_payload=5.0 kg needs a size > 0",
+    ):
         sim.set_design_vector(heavy)
     heavy[:, lay.payload_size] = 0.2
     sim.set_design_vector(heavy)  # a real payload is fine

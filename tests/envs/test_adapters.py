@@ -13,8 +13,9 @@ TASK = "CartPole-Thesis-v0"  # Discrete(2), design [cart_mass, pole_length]
 
 
 def _env(n=3, steps=4):
-    return make_env(TASK, num_envs=n, seed=0, design_low=None, design_high=None,
-                    max_episode_steps=steps)
+    return make_env(
+        TASK, num_envs=n, seed=0, design_low=None, design_high=None, max_episode_steps=steps
+    )
 
 
 def test_reset_sampler_draws_the_design_of_the_envs_that_reset_and_hooks_run_in_order():
@@ -35,8 +36,9 @@ def test_reset_sampler_draws_the_design_of_the_envs_that_reset_and_hooks_run_in_
             calls.append(("after_reset", int(dones.sum()), float(groups["design"][0, 1])))
 
         def observations(self, groups):
-            return TensorDict({**groups, "extra": torch.ones(self.num_envs, 1)},
-                              batch_size=[self.num_envs])
+            return TensorDict(
+                {**groups, "extra": torch.ones(self.num_envs, 1)}, batch_size=[self.num_envs]
+            )
 
     venv = Traced(env, reset_sampler=sampler)
     nominal = float(env.design[0, 1])
@@ -47,8 +49,7 @@ def test_reset_sampler_draws_the_design_of_the_envs_that_reset_and_hooks_run_in_
     assert done.tolist() == [1, 1, 1] and extras["time_outs"].all()
     assert env.design[:, 1].tolist() == [2.0, 3.0, 4.0]
     assert obs["design"][:, 1].tolist() == [2.0, 3.0, 4.0] and obs["extra"].shape == (3, 1)
-    assert calls[-3:] == [("on_step", 3, nominal), ("sample", [0, 1, 2]),
-                          ("after_reset", 3, 2.0)]
+    assert calls[-3:] == [("on_step", 3, nominal), ("sample", [0, 1, 2]), ("after_reset", 3, 2.0)]
     assert env.episode_length_buf.tolist() == [0, 0, 0]
 
 

@@ -196,9 +196,9 @@ def test_transition_gradients_match_finite_differences(case):
         loss(*inputs, horizon).backward()
         with torch.no_grad():
             fds = [
-                _fd_grad(lambda x: loss(x, a, d, horizon), s),
-                _fd_grad(lambda x: loss(s, x, d, horizon), a),
-                _fd_grad(lambda x: loss(s, a, x, horizon), d),
+                _fd_grad(lambda x: loss(x, a, d, horizon), s),  # noqa: B023 - called at once
+                _fd_grad(lambda x: loss(s, x, d, horizon), a),  # noqa: B023
+                _fd_grad(lambda x: loss(s, a, x, horizon), d),  # noqa: B023
             ]
         for name, x, fd in zip(("state", "action", "design"), inputs, fds):
             msg = f"{case} {name} horizon {horizon}"
@@ -422,8 +422,10 @@ def test_float32_env_tracks_float64_env():
 @pytest.mark.parametrize(
     ("make", "words"),
     [
-        (lambda: CartPoleConfig(pole_mass_model="wood"),
-         ["pole_mass_model", "'wood'", "same_material"]),
+        (
+            lambda: CartPoleConfig(pole_mass_model="wood"),
+            ["pole_mass_model", "'wood'", "same_material"],
+        ),
         (lambda: CartPoleConfig(cart_mass=-1.0), ["cart_mass", "-1.0", "> 0"]),
         (lambda: CartPoleConfig(continuous="yes"), ["continuous", "'yes'", "True or False"]),
         (lambda: PendulumConfig(length=float("nan")), ["length", "nan", "finite"]),
@@ -433,12 +435,18 @@ def test_float32_env_tracks_float64_env():
         (lambda: EnvConfig(num_envs=0), ["num_envs", "0", "int >= 1"]),
         (lambda: EnvConfig(design_low=(1.0,)), ["design_high", "both or neither"]),
         (lambda: FailureConfig(probability=1.5), ["probability", "1.5", "[0, 1]"]),
-        (lambda: CartPole(CartPoleConfig(design_low=(1.0,), design_high=(2.0,))),
-         ["design_low", "2 values"]),
-        (lambda: CartPole(CartPoleConfig(design_low=(-1.0, 1.0), design_high=(2.0, 2.0))),
-         ["design_low", "(-1.0, 1.0)", "cart_mass", "> 0"]),
-        (lambda: Pendulum(PendulumConfig(failure=FailureConfig(entries=(5,)))),
-         ["entries", "(5,)", "below"]),
+        (
+            lambda: CartPole(CartPoleConfig(design_low=(1.0,), design_high=(2.0,))),
+            ["design_low", "2 values"],
+        ),
+        (
+            lambda: CartPole(CartPoleConfig(design_low=(-1.0, 1.0), design_high=(2.0, 2.0))),
+            ["design_low", "(-1.0, 1.0)", "cart_mass", "> 0"],
+        ),
+        (
+            lambda: Pendulum(PendulumConfig(failure=FailureConfig(entries=(5,)))),
+            ["entries", "(5,)", "below"],
+        ),
         (lambda: CartPole().set_design([1.0, -2.0]), ["pole_length", "-2.0", "> 0"]),
         (lambda: CartPole().set_failure_mask([0.5, 0, 0, 0]), ["failure_mask", "0 or 1"]),
         (lambda: CartPole().step(torch.zeros(3, 1)), ["actions", "(1, 1)"]),

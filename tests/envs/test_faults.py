@@ -16,8 +16,13 @@ from warp_spacebot.envs import make_env
 from warp_spacebot.envs.adapters import GymVectorEnv, RslRlVecEnv, continuous_to_discrete
 from warp_spacebot.envs.base import FAULT_KEY, FAULT_LOG_KEY
 
-CLASSIC = ["CartPole-v1", "CartPoleContinuous-v1", "Pendulum-v1", "MountainCar-v0",
-           "MountainCarContinuous-v0"]
+CLASSIC = [
+    "CartPole-v1",
+    "CartPoleContinuous-v1",
+    "Pendulum-v1",
+    "MountainCar-v0",
+    "MountainCarContinuous-v0",
+]
 
 
 def _actions(env, steps: int) -> list[torch.Tensor]:
@@ -27,8 +32,10 @@ def _actions(env, steps: int) -> list[torch.Tensor]:
         n = int(env.single_action_space.n)
         return [torch.randint(0, n, (env.num_envs, 1), generator=g).double() for _ in range(steps)]
     high = float(env.single_action_space.high[0])
-    return [high * (2 * torch.rand(env.num_envs, 1, generator=g, dtype=torch.float64) - 1)
-            for _ in range(steps)]
+    return [
+        high * (2 * torch.rand(env.num_envs, 1, generator=g, dtype=torch.float64) - 1)
+        for _ in range(steps)
+    ]
 
 
 @pytest.mark.parametrize("task", CLASSIC)
@@ -109,8 +116,7 @@ def test_gym_adapter_reports_and_resets_a_flagged_env(mode):
     assert np.isfinite(obs).all() and np.isfinite(rew).all()
     if mode == AutoresetMode.SAME_STEP:
         assert info["_final_obs"].tolist() == [False, True, False]
-    assert vec.env.episode_length_buf.tolist()[1] == (0 if mode == AutoresetMode.SAME_STEP
-                                                      else 1)
+    assert vec.env.episode_length_buf.tolist()[1] == (0 if mode == AutoresetMode.SAME_STEP else 1)
 
 
 def test_rsl_rl_training_goes_on_when_one_env_keeps_failing():
@@ -120,6 +126,7 @@ def test_rsl_rl_training_goes_on_when_one_env_keeps_failing():
     import dataclasses
 
     from rsl_rl.runners import OnPolicyRunner
+
     from warp_spacebot.training.ppo import TINY, PPOConfig, to_rsl_rl
 
     class Poisoned(RslRlVecEnv):
@@ -146,12 +153,14 @@ def test_rsl_rl_training_goes_on_when_one_env_keeps_failing():
 
 def test_discrete_actions_outside_the_space_and_bad_types_are_errors():
     env = make_env("CartPole-v1", num_envs=2)
-    for bad, what in (([[2.0], [0.0]], "actions[0]=2.0 is outside Discrete(2)"),
-                      ([[0.5], [0.0]], "actions[0]=0.5 is outside Discrete(2)"),
-                      ([[1.0], [-1.0]], "actions[1]=-1.0 is outside Discrete(2)"),
-                      ("abc", "actions='abc' is invalid"),
-                      ([[1.0]], "actions of shape (1, 1) are invalid"),
-                      (torch.ones(2, 1, dtype=torch.bool), "dtype torch.bool")):
+    for bad, what in (
+        ([[2.0], [0.0]], "actions[0]=2.0 is outside Discrete(2)"),
+        ([[0.5], [0.0]], "actions[0]=0.5 is outside Discrete(2)"),
+        ([[1.0], [-1.0]], "actions[1]=-1.0 is outside Discrete(2)"),
+        ("abc", "actions='abc' is invalid"),
+        ([[1.0]], "actions of shape (1, 1) are invalid"),
+        (torch.ones(2, 1, dtype=torch.bool), "dtype torch.bool"),
+    ):
         with pytest.raises(ValueError, match=re.escape(what)):
             env.step(bad)
     assert env.nonfinite_count == 0 and int(env.episode_length_buf.sum()) == 0

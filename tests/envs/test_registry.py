@@ -157,8 +157,11 @@ def test_gym_vector_adapter_same_step_mode():
 def test_registry_errors_and_overrides():
     with pytest.raises(ValueError, match=r"task='Nope-v0' is not registered; allowed: \("):
         get_task("Nope-v0")
-    with pytest.raises(ValueError, match=r"env config override\(s\) \['cart_masss'\] are not "
-                                         r"fields of CartPoleConfig; allowed fields: \["):
+    with pytest.raises(
+        ValueError,
+        match=r"env config override\(s\) \['cart_masss'\] are not "
+        r"fields of CartPoleConfig; allowed fields: \[",
+    ):
         make_env("CartPole-v1", num_envs=2, cart_masss=2.0)  # num_envs is not blamed
     with pytest.raises(ValueError, match="already registered"):
         register_task("CartPole-v1", CartPole, CartPoleConfig, "mod:fn")

@@ -62,8 +62,9 @@ def test_one_step_away_is_not_complete():
     assert not term.any() and abs(d0 - 0.3) < 1e-6
     assert float(rew[0]) == pytest.approx(-0.3, abs=1e-3)
     # 2 mm off axis but 20 deg tilted: outside table A.1's 15 deg, so no connection
-    cfg_ok = SpaceRobotEnv(num_envs=1, sub_mission="fine-manipulation", angle_tolerance_deg=25.0,
-                           **QUIET)
+    cfg_ok = SpaceRobotEnv(
+        num_envs=1, sub_mission="fine-manipulation", angle_tolerance_deg=25.0, **QUIET
+    )
     for e, expect in ((env, False), (cfg_ok, True)):
         e.reset()
         s = e.state
@@ -78,10 +79,14 @@ def test_one_step_away_is_not_complete():
         qz = torch.tensor([0, 0, math.sin(ang / 2), math.cos(ang / 2)], dtype=torch.float64)
         x1, y1, z1, w1 = qz
         x2, y2, z2, w2 = s[0, 3:7]
-        s[0, 3:7] = torch.stack([w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                                 w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                                 w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-                                 w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2])
+        s[0, 3:7] = torch.stack(
+            [
+                w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+                w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            ]
+        )
         e.set_state(s)
         assert float(e.target_observation()[0, :3].norm()) < 2e-3
         _, _, term, _, ex = e.step(torch.zeros(1, e.nv))
@@ -95,7 +100,7 @@ def test_link_inside_transport_satellite_collides():
     # base axes = world axes, zero arm: the arm points along +x, at the satellite's -x face
     s = env.state
     s[:, 3:7] = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=torch.float64)
-    s[:, 7:env.nq] = 0.0
+    s[:, 7 : env.nq] = 0.0
     env.set_state(s)
     ee = env.end_effector_pose()[:, :3]
     face_x = sat.position[0] - 0.5 * tel.SATELLITE_SIZE_OURS[0]
@@ -114,8 +119,9 @@ def test_link_inside_transport_satellite_collides():
 
 
 def test_time_limit_penalty_and_final_velocity():
-    env = SpaceRobotEnv(num_envs=1, sub_mission="fine-manipulation", **{**QUIET,
-                                                                        "max_episode_steps": 3})
+    env = SpaceRobotEnv(
+        num_envs=1, sub_mission="fine-manipulation", **{**QUIET, "max_episode_steps": 3}
+    )
     act = torch.zeros(1, env.nv)
     act[0, 0] = 1.0  # thrusters: the base moves, so the final-velocity term is nonzero
     for _ in range(2):
@@ -123,7 +129,7 @@ def test_time_limit_penalty_and_final_velocity():
         assert not term.any() and not trunc.any() and _terms(ex)["time_limit"] == 0.0
     _, rew, term, trunc, ex = env.step(act)
     terms = _terms(ex)
-    speed = float(env.state[0, env.nq:env.nq + 3].norm())
+    speed = float(env.state[0, env.nq : env.nq + 3].norm())
     assert trunc.all() and not term.any()
     assert terms["time_limit"] == -30.0
     assert terms["final_base_velocity"] == pytest.approx(-speed, rel=1e-5) and speed > 0
@@ -152,8 +158,9 @@ def test_sizes(nm):
     obs = env.get_observations()
     assert obs["policy"].shape == (3, 2 * n + 10) and "target" not in obs  # off by default
     assert env.target_observation().shape == (3, 6)
-    with_target = make("space-robot/inner-bp/grasp", num_envs=3, nm=nm, observe_target=True,
-                       **THESIS_SETTINGS)
+    with_target = make(
+        "space-robot/inner-bp/grasp", num_envs=3, nm=nm, observe_target=True, **THESIS_SETTINGS
+    )
     assert with_target.get_observations()["target"].shape == (3, 6)
     assert env.single_observation_space.shape == (2 * n + 10,)
     assert env.single_action_space.shape == (n,) and env.num_actions == n
@@ -186,8 +193,11 @@ def test_registry_names_and_overrides():
 
 
 def test_autoreset_gym_next_step():
-    vec = make_gym("space-robot/inner-bp/relocate", num_envs=2, **{**THESIS_SETTINGS, **QUIET,
-                   "max_episode_steps": 2})
+    vec = make_gym(
+        "space-robot/inner-bp/relocate",
+        num_envs=2,
+        **{**THESIS_SETTINGS, **QUIET, "max_episode_steps": 2},
+    )
     assert vec.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
     obs0, _ = vec.reset(seed=1)
     a = np.zeros((2, vec.env.nv), np.float32)
@@ -202,8 +212,11 @@ def test_autoreset_gym_next_step():
 
 
 def test_autoreset_rsl_rl():
-    vec = make_rsl_rl("space-robot/inner-bp/relocate", num_envs=2,
-                      **{**THESIS_SETTINGS, **QUIET, "max_episode_steps": 2})
+    vec = make_rsl_rl(
+        "space-robot/inner-bp/relocate",
+        num_envs=2,
+        **{**THESIS_SETTINGS, **QUIET, "max_episode_steps": 2},
+    )
     first = vec.get_observations()["policy"].clone()
     a = torch.zeros(2, vec.num_actions)
     a[:, 0] = 1.0
@@ -235,7 +248,7 @@ def test_nonfinite_env_is_flagged_and_reset_alone():
 def _latched_grasp_env(rate=0.0):
     env = SpaceRobotEnv(num_envs=1, sub_mission="grasp", **QUIET)
     s = env.state
-    s[:, 7:env.nq] = 0.0  # zero arm pose: the end effector mates the grasp iSSI
+    s[:, 7 : env.nq] = 0.0  # zero arm pose: the end effector mates the grasp iSSI
     s[0, env.nq + 6 + 1] = rate  # a slow shoulder rate: a small relative velocity
     env.set_state(s)
     return env
@@ -277,30 +290,30 @@ def test_grasp_changes_the_dynamics():
     held.step(torch.zeros(1, held.nv))
     assert int(held.attached[0]) == 1
     s = held.state
-    s[:, 7:held.nq] += 0.3  # off the grasp iSSI: the free robot must not latch this step
+    s[:, 7 : held.nq] += 0.3  # off the grasp iSSI: the free robot must not latch this step
     act = torch.zeros(1, free.nv)
     act[0, 0] = 1.0  # thrusters along the base x axis
     moved = {}
     for name, env in (("free", free), ("held", held)):
         env.set_state(s)
         env.momentum()  # syncs the body properties
-        c0 = env.sim.system_com(env.state[:, :env.nq]).clone()
+        c0 = env.sim.system_com(env.state[:, : env.nq]).clone()
         env.step(act)
-        c1 = env.sim.system_com(env.state[:, :env.nq])
+        c1 = env.sim.system_com(env.state[:, : env.nq])
         moved[name] = float((c1 - c0).norm())
     assert int(free.attached[0]) == 0
     m_robot = free.robot_design.total_mass
     ratio = m_robot / (m_robot + 13.2)
     print("COM displacement free / holding", moved, "ratio", moved["held"] / moved["free"], ratio)
     assert moved["held"] / moved["free"] == pytest.approx(ratio, rel=1e-3)
-    assert not torch.allclose(free.state[0, free.nq + 6:], held.state[0, held.nq + 6:],
-                              rtol=0.05)
+    assert not torch.allclose(free.state[0, free.nq + 6 :], held.state[0, held.nq + 6 :], rtol=0.05)
 
 
 def test_per_env_designs_differ_and_match_single_sims():
     d0 = RobotDesign.from_form_factor("24U", link_lengths=(0.0, 0.298, 0.252, 0.052, 0.0))
-    d1 = RobotDesign(base_dims=(0.8, 0.8, 0.3), base_mass=97.0,
-                     link_lengths=(0.0, 0.2, 0.4, 0.5, 0.0))
+    d1 = RobotDesign(
+        base_dims=(0.8, 0.8, 0.3), base_mass=97.0, link_lengths=(0.0, 0.2, 0.4, 0.5, 0.0)
+    )
     env = SpaceRobotEnv(num_envs=2, sub_mission="relocate", **QUIET)
     rows = torch.tensor(np.stack([env.layout.pack(d0), env.layout.pack(d1)]))
     env.reset(design=rows)
@@ -309,10 +322,10 @@ def test_per_env_designs_differ_and_match_single_sims():
     s0 = env.state.clone()
     env.step(act)
     s1 = env.state
-    assert not torch.allclose(s1[0, env.nq:], s1[1, env.nq:], atol=1e-6)
+    assert not torch.allclose(s1[0, env.nq :], s1[1, env.nq :], atol=1e-6)
     for k, d in enumerate((d0, d1)):
         sim = SpaceRobotSim(d, num_envs=1)
-        sim.set_state(s0[k:k + 1, :env.nq], s0[k:k + 1, env.nq:])
+        sim.set_state(s0[k : k + 1, : env.nq], s0[k : k + 1, env.nq :])
         tau = torch.zeros(1, env.nv, dtype=torch.float64)
         from warp_spacebot.telescope import quat_to_matrix
 
@@ -329,7 +342,7 @@ def test_transition_matches_finite_differences():
     env = SpaceRobotEnv(num_envs=2, sub_mission="relocate-payload", **QUIET)
     g = torch.Generator().manual_seed(0)
     s = env.state.clone()
-    s[:, env.nq:] = 0.05 * torch.randn(2, env.nv, generator=g, dtype=torch.float64)
+    s[:, env.nq :] = 0.05 * torch.randn(2, env.nv, generator=g, dtype=torch.float64)
     a = (0.3 * torch.randn(2, env.nv, generator=g, dtype=torch.float64)).clamp(-0.9, 0.9)
     d = env.design.clone()
     w = torch.randn(2, env.state_dim, generator=g, dtype=torch.float64)
@@ -341,8 +354,9 @@ def test_transition_matches_finite_differences():
     gs, ga, gd = torch.autograd.grad(loss(s_, a_, d_), (s_, a_, d_))
     eps = 1e-5  # the loss sums metre-sized positions: smaller steps hit round-off
     lay = env.layout
-    checks = [("design", d, gd, (0, c)) for c in (0, 2, 3, 5, 6, lay.payload_mass,
-                                                 lay.payload_size.start)]
+    checks = [
+        ("design", d, gd, (0, c)) for c in (0, 2, 3, 5, 6, lay.payload_mass, lay.payload_size.start)
+    ]
     checks += [("state", s, gs, (1, c)) for c in (0, 4, 8, env.nq + 1, env.nq + 4, env.nq + 8)]
     checks += [("action", a, ga, (0, c)) for c in (0, 4, 7)]
     with torch.no_grad():
@@ -387,7 +401,7 @@ def test_every_sub_mission_starts_clear_and_can_be_completed(mission):
         assert ex["events"][0].tolist() == [True, False, False, False, False], (mission, sub)
     env = SpaceRobotEnv(num_envs=1, mission=mission, sub_mission="grasp", **QUIET)
     s = env.state
-    s[:, 7:env.nq] = 0.0
+    s[:, 7 : env.nq] = 0.0
     env.set_state(s)
     _, rew, term, _, ex = env.step(torch.zeros(1, env.nv))
     assert int(env.attached[0]) == 1 and not ex["events"].any() and not term.any()
@@ -395,15 +409,17 @@ def test_every_sub_mission_starts_clear_and_can_be_completed(mission):
     port_n = torch.tensor(env.task.fp[15:18])
     s = env.state
     s[0, :3] += 0.15 * port_n
-    s[0, env.nq:] = 0.0
+    s[0, env.nq :] = 0.0
     env.set_state(s)
     _, rew, term, _, ex = env.step(torch.zeros(1, env.nv))
     assert ex["events"][0].tolist() == [True, False, False, False, False] and term[0]
     assert float(rew[0]) > 999.0
 
 
-@pytest.mark.parametrize("offset, speed, connects", [(0.002, 0.0, True), (0.004, 0.0, False),
-                                                     (0.0, 0.02, True), (0.0, 0.1, False)])
+@pytest.mark.parametrize(
+    "offset, speed, connects",
+    [(0.002, 0.0, True), (0.004, 0.0, False), (0.0, 0.02, True), (0.0, 0.1, False)],
+)
 def test_connect_tolerances(offset, speed, connects):
     """Table A.1: within 3 mm of the destination iSSI; and (ours) slower than 0.05 m/s."""
     env = SpaceRobotEnv(num_envs=1, sub_mission="fine-manipulation", **QUIET)
@@ -411,7 +427,7 @@ def test_connect_tolerances(offset, speed, connects):
     s = env.state
     side = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)  # across the hub's +x normal
     s[0, :3] += offset * side
-    s[0, env.nq:env.nq + 3] = speed * side  # the whole robot drifts sideways
+    s[0, env.nq : env.nq + 3] = speed * side  # the whole robot drifts sideways
     env.set_state(s)
     _, rew, term, _, ex = env.step(torch.zeros(1, env.nv))
     assert bool(ex["events"][0, 0]) is connects and bool(term[0]) is connects

@@ -16,7 +16,7 @@ from warp_spacebot.control import Oracle
 from warp_spacebot.design import BASE_ACTUATORS, ActuatorLimits
 from warp_spacebot.envs.factory import make, names
 from warp_spacebot.envs.rollout import rollout, summarize
-from warp_spacebot.envs.space_robot import SpaceRobotConfig, SpaceRobotEnv, default_design
+from warp_spacebot.envs.space_robot import SpaceRobotEnv, default_design
 from warp_spacebot.envs.space_robot_task import (
     EPISODE_MARGIN,
     default_actuator_limits,
@@ -64,8 +64,11 @@ def test_defaults_are_feasible_and_random_is_worse_than_zero(task):
 
 
 def test_infeasible_config_names_the_bound():
-    with pytest.raises(ValueError, match=r"cannot be completed in max_episode_steps=20 x 0.1 s"
-                                         r".*feasibility bound is .*translation"):
+    with pytest.raises(
+        ValueError,
+        match=r"cannot be completed in max_episode_steps=20 x 0.1 s"
+        r".*feasibility bound is .*translation",
+    ):
         SpaceRobotEnv(num_envs=1, max_episode_steps=20)
     env = SpaceRobotEnv(num_envs=1, max_episode_steps=20, check_feasibility=False)
     assert env.max_episode_length == 20
@@ -94,8 +97,13 @@ def test_oracle_solves_a_short_task():
 def test_oracle_hands_the_grasp_its_approach_attitude():
     """The first relocation's requirement checks only the axis; the oracle also turns the roll
     about it onto the grasp's (``task.end_rot``), or the grasp's approach can hit the payload."""
-    env = make("space-robot/pm/relocate", num_envs=6, seed=3, start_radius=(0.5, 0.6),
-               max_episode_steps=400)
+    env = make(
+        "space-robot/pm/relocate",
+        num_envs=6,
+        seed=3,
+        start_radius=(0.5, 0.6),
+        max_episode_steps=400,
+    )
     oracle = Oracle(env)
     obs, _ = env.reset()
     end_rot = torch.as_tensor(env.task.end_rot)
@@ -104,8 +112,12 @@ def test_oracle_hands_the_grasp_its_approach_attitude():
         for _ in range(env.max_episode_length):
             obs, _, term, trunc, extras = env.step(oracle(obs))
             ee = env.task_state()["ee_pose"]
-            for i in (extras["events"][:, 0] & ~torch.tensor([k in angles for k in range(6)])
-                      ).nonzero().flatten().tolist():
+            for i in (
+                (extras["events"][:, 0] & ~torch.tensor([k in angles for k in range(6)]))
+                .nonzero()
+                .flatten()
+                .tolist()
+            ):
                 rot = quat_to_matrix(ee[i, 3:] / ee[i, 3:].norm())
                 cos = ((torch.trace(end_rot.T @ rot) - 1.0) / 2.0).clamp(-1.0, 1.0)
                 angles[i] = math.degrees(math.acos(float(cos)))
@@ -126,8 +138,14 @@ def _quat_about(axis: int, angle: float) -> torch.Tensor:
 def _qmul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     x1, y1, z1, w1 = a
     x2, y2, z2, w2 = b
-    return torch.stack([w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2, w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2, w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2])
+    return torch.stack(
+        [
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        ]
+    )
 
 
 @pytest.mark.parametrize("where", ["pitch+90", "pitch-90", "yaw+180", "yaw-180"])
@@ -135,8 +153,12 @@ def test_default_observation_is_continuous(where):
     """1e-3 rad of attitude change moves the default observation by less than 1e-2 at the
     Euler singularity (pitch +-90 deg) and at the yaw wrap (+-180 deg); the thesis's Euler
     angles jump there (which shows the check can fail)."""
-    axis, angle = {"pitch+90": (1, math.pi / 2), "pitch-90": (1, -math.pi / 2),
-                   "yaw+180": (2, math.pi - 5e-4), "yaw-180": (2, -math.pi + 5e-4)}[where]
+    axis, angle = {
+        "pitch+90": (1, math.pi / 2),
+        "pitch-90": (1, -math.pi / 2),
+        "yaw+180": (2, math.pi - 5e-4),
+        "yaw-180": (2, -math.pi + 5e-4),
+    }[where]
     base = _quat_about(axis, angle)
     g = torch.Generator().manual_seed(6)
     jumps = {}
@@ -147,8 +169,9 @@ def test_default_observation_is_continuous(where):
         for k in range(1, 8):  # 1e-3 rad about random axes
             ax = torch.randn(3, generator=g, dtype=torch.float64)
             ax = ax / ax.norm()
-            dq = torch.cat([math.sin(5e-4) * ax, torch.tensor([math.cos(5e-4)],
-                                                             dtype=torch.float64)])
+            dq = torch.cat(
+                [math.sin(5e-4) * ax, torch.tensor([math.cos(5e-4)], dtype=torch.float64)]
+            )
             s[k, 3:7] = _qmul(dq, base)
             s[k, :3] = s[0, :3]
         env.set_state(s)
@@ -172,14 +195,22 @@ def test_servo_holds_the_rate_and_position_limits():
         _, _, _, _, ex = env.step(a)
         assert float(env.state[:, env.nq + 6 + 4].abs().max()) <= rate[4] * 1.02
         assert not ex["events"][:, 2].any()
-    off = SpaceRobotEnv(num_envs=1, action_mode="torque", check_feasibility=False,
-                        actuator_limits=ActuatorLimits(joint_torque=env.actuators.joint_torque,
-                                                       servo=False))
+    off = SpaceRobotEnv(
+        num_envs=1,
+        action_mode="torque",
+        check_feasibility=False,
+        actuator_limits=ActuatorLimits(joint_torque=env.actuators.joint_torque, servo=False),
+    )
     off.step(a[:1])
     assert float(off.state[0, off.nq + 6 + 4].abs()) > 2.0 * rate[4]
     lim = env.robot_design.joint_limits
-    pos = SpaceRobotEnv(num_envs=1, joint_target_range=math.pi, check_feasibility=False,
-                        start_radius=(3.0, 3.0), max_episode_steps=400)
+    pos = SpaceRobotEnv(
+        num_envs=1,
+        joint_target_range=math.pi,
+        check_feasibility=False,
+        start_radius=(3.0, 3.0),
+        max_episode_steps=400,
+    )
     a = torch.zeros(1, pos.nv, dtype=torch.float64)
     a[0, 6 + 4] = 1.0  # target pi, beyond the 170 deg limit
     peak = 0.0
@@ -195,15 +226,16 @@ def test_position_target_is_tracked():
     a[:, 6:] = torch.tensor([0.1, -0.2, 0.15, 0.05, -0.1])
     for _ in range(40):
         env.step(a)
-    theta = env.state[:, 7:env.nq]
-    np.testing.assert_allclose(theta.numpy(), (a[:, 6:] * env.cfg.joint_target_range).numpy(),
-                               atol=2e-3)
+    theta = env.state[:, 7 : env.nq]
+    np.testing.assert_allclose(
+        theta.numpy(), (a[:, 6:] * env.cfg.joint_target_range).numpy(), atol=2e-3
+    )
 
 
 def test_arm_inertia_kernel_is_the_schur_complement():
     env = SpaceRobotEnv(num_envs=3, sub_mission="relocate-payload")
     env.step(torch.rand(3, env.nv, dtype=torch.float64) * 2 - 1)
-    q = env.state[:, :env.nq]
+    q = env.state[:, : env.nq]
     D = env.sim.mass_matrix(q)
     dbm = D[:, :6, 6:]
     ref = D[:, 6:, 6:] - dbm.transpose(1, 2) @ torch.linalg.solve(D[:, :6, :6], dbm)
@@ -246,15 +278,19 @@ def test_hovering_near_the_target_beats_crashing_into_it():
     """Fine manipulation 5 cm in front of the hub's iSSI, 30 deg off its axis (no
     connection): staying put earns more than thrusting into the hub; every failure penalty
     exceeds the effort an episode can cost."""
-    env = SpaceRobotEnv(num_envs=2, sub_mission="fine-manipulation", start_radius=(0.05, 0.05),
-                        start_attitude_deg=0.0)
+    env = SpaceRobotEnv(
+        num_envs=2,
+        sub_mission="fine-manipulation",
+        start_radius=(0.05, 0.05),
+        start_attitude_deg=0.0,
+    )
     a = torch.zeros(2, env.nv, dtype=torch.float64)
     ts = env.task_state()
     toward = -ts["target_axis"][1]  # into the hub
     R = env.task_state()["ee_pose"]  # the base frame is the end-effector frame at zero pose
     from warp_spacebot.torch_reference import quat_to_matrix
 
-    a[1, :3] = (quat_to_matrix(R[1:2, 3:])[0].T @ toward)
+    a[1, :3] = quat_to_matrix(R[1:2, 3:])[0].T @ toward
     ret = torch.zeros(2, dtype=torch.float64)
     alive = torch.ones(2, dtype=torch.bool)
     crashed = False
@@ -322,7 +358,7 @@ def test_default_transition_matches_finite_differences():
     env = SpaceRobotEnv(num_envs=2, sub_mission="relocate-payload", seed=3)
     g = torch.Generator().manual_seed(0)
     s = env.state.clone()
-    s[:, env.nq:] = 0.002 * torch.randn(2, env.nv, generator=g, dtype=torch.float64)
+    s[:, env.nq :] = 0.002 * torch.randn(2, env.nv, generator=g, dtype=torch.float64)
     # small commands: no torque limit or rate envelope clips (their kinks break the check)
     a = 0.003 * torch.randn(2, env.nv, generator=g, dtype=torch.float64)
     d = env.design.clone()

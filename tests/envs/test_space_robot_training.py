@@ -12,15 +12,18 @@ from warp_spacebot.envs.space_robot import SUB_MISSION_KEYS, MissionRunner, task
 from warp_spacebot.missions import MISSION_NAMES
 from warp_spacebot.training.ppo import TINY, PPOConfig, make_runner
 
-
 pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/conftest.py
 
 
 @pytest.mark.parametrize("task", [task_name(m, k) for m in MISSION_NAMES for k in SUB_MISSION_KEYS])
 def test_runner_three_iterations_save_load(task, tmp_path):
     cfg = dataclasses.replace(PPOConfig(**TINY), max_iterations=3)
-    runner = make_runner(task, cfg, log_dir=str(tmp_path),
-                         env_overrides={"max_episode_steps": 6, "check_feasibility": False})
+    runner = make_runner(
+        task,
+        cfg,
+        log_dir=str(tmp_path),
+        env_overrides={"max_episode_steps": 6, "check_feasibility": False},
+    )
     runner.learn(num_learning_iterations=3)
     ckpts = sorted(p.name for p in tmp_path.glob("model_*.pt"))
     assert "model_2.pt" in ckpts
@@ -42,8 +45,14 @@ def test_short_ppo_run_learns_an_easy_relocation():
     from warp_spacebot.training.ppo import space_robot_ppo
     from warp_spacebot.training.space_train import policy_fn
 
-    cfg = dataclasses.replace(space_robot_ppo(), num_envs=64, num_steps_per_env=32, seed=0,
-                              actor_hidden_dims=(64, 64), critic_hidden_dims=(64, 64))
+    cfg = dataclasses.replace(
+        space_robot_ppo(),
+        num_envs=64,
+        num_steps_per_env=32,
+        seed=0,
+        actor_hidden_dims=(64, 64),
+        critic_hidden_dims=(64, 64),
+    )
     over = dict(start_radius=(0.3, 0.5), start_attitude_deg=10.0)
     runner = make_runner("space-robot/inner-bp/relocate", cfg, env_overrides=over)
     ev = envs.make("space-robot/inner-bp/relocate", num_envs=32, seed=9, **over)
@@ -62,8 +71,9 @@ def _zero_policy(nv):
 
 def test_mission_runner_hard_gating():
     nv = 11
-    runner = MissionRunner("inner-bp", [_zero_policy(nv)] * 4, num_envs=3, max_episode_steps=5,
-                           check_feasibility=False)
+    runner = MissionRunner(
+        "inner-bp", [_zero_policy(nv)] * 4, num_envs=3, max_episode_steps=5, check_feasibility=False
+    )
     report = runner.run()
     scores = report.scores()
     assert list(scores) == list(SUB_MISSION_KEYS)

@@ -36,8 +36,12 @@ def test_table_3_1_components():
 
 @pytest.mark.parametrize(
     "fn, name, allowed",
-    [(parse_task, "dance", "grasp"), (parse_payload, "rock", "bp_module"),
-     (parse_requirement, "hover", "move_within"), (parse_task, 3, "relocate")],
+    [
+        (parse_task, "dance", "grasp"),
+        (parse_payload, "rock", "bp_module"),
+        (parse_requirement, "hover", "move_within"),
+        (parse_task, 3, "relocate"),
+    ],
 )
 def test_unknown_names_raise(fn, name, allowed):
     with pytest.raises(ValueError) as exc:
@@ -47,15 +51,21 @@ def test_unknown_names_raise(fn, name, allowed):
 
 def test_sequences_follow_table_5_4():
     assert tuple(MISSIONS) == MISSION_NAMES
-    payload = {"inner_bp": PayloadKind.BP_MODULE, "outer_bp": PayloadKind.BP_MODULE,
-               "pm": PayloadKind.PM_SUBASSEMBLY_3}
+    payload = {
+        "inner_bp": PayloadKind.BP_MODULE,
+        "outer_bp": PayloadKind.BP_MODULE,
+        "pm": PayloadKind.PM_SUBASSEMBLY_3,
+    }
     for name, m in MISSIONS.items():
         tasks = [s.task for s in m.sub_missions]
         assert tasks == [Task.RELOCATE, Task.GRASP, Task.RELOCATE, Task.FINE_MANIPULATION]
         assert [s.payload for s in m.sub_missions] == [PayloadKind.NONE] + [payload[name]] * 3
         assert [s.requirement for s in m.sub_missions] == [
-            Requirement.MOVE_WITHIN, Requirement.DISCONNECT_ISSI, Requirement.MOVE_WITHIN,
-            Requirement.CONNECT_ISSI]
+            Requirement.MOVE_WITHIN,
+            Requirement.DISCONNECT_ISSI,
+            Requirement.MOVE_WITHIN,
+            Requirement.CONNECT_ISSI,
+        ]
 
 
 def test_missions_reference_interfaces_that_exist_and_fit_the_telescope():
@@ -87,8 +97,9 @@ def test_missions_reference_interfaces_that_exist_and_fit_the_telescope():
         # the end effector goes to the payload's grasp iSSI, and holds it afterwards
         g = TEL.interfaces[relocate.interfaces[1]]
         assert g.part == m.payload_source and "grasp" in g.role
-        assert all(s.start.end_effector_at == g.id and s.start.latched
-                   for s in (grasp, carry, connect))
+        assert all(
+            s.start.end_effector_at == g.id and s.start.latched for s in (grasp, carry, connect)
+        )
         # the same iSSI that held the payload on the satellite connects it at the end
         assert carry.interfaces[0] == connect.interfaces[0] == grasp.interfaces[0]
         assert connect.interfaces[1] == m.destination
@@ -128,8 +139,9 @@ def test_make_sub_mission_bad_input():
     with pytest.raises(ValueError, match="end_effector"):
         make_sub_mission("grasp", "bp_module", "connect_issi", ("end_effector", "hub/issi_bp0"))
     with pytest.raises(ValueError, match="tolerance"):
-        make_sub_mission("grasp", "bp_module", "connect_issi", ("bp00/issi_hub", "hub/issi_bp0"),
-                         tolerance=-1.0)
+        make_sub_mission(
+            "grasp", "bp_module", "connect_issi", ("bp00/issi_hub", "hub/issi_bp0"), tolerance=-1.0
+        )
     with pytest.raises(ValueError, match="payload='rock'"):
         make_sub_mission("grasp", "rock", "connect_issi", ("bp00/issi_hub", "hub/issi_bp0"))
     with pytest.raises(ValueError, match="inner_bp"):

@@ -29,8 +29,11 @@ def test_the_names_are_the_mission_data_and_the_cli_choices():
 @pytest.mark.parametrize("bad", ["mars", "", None, 3, "inner"])
 def test_an_unknown_mission_is_a_clear_error(bad):
     assert not is_mission(bad)
-    with pytest.raises(ValueError, match=r"mission=.* is not a thesis mission; allowed: "
-                                         r"inner-bp, outer-bp, pm"):
+    with pytest.raises(
+        ValueError,
+        match=r"mission=.* is not a thesis mission; allowed: "
+        r"inner-bp, outer-bp, pm",
+    ):
         mission_key(bad)
     with pytest.raises(ValueError, match="not a thesis mission"):
         mission_name(bad)

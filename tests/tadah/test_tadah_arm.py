@@ -86,7 +86,7 @@ def test_batched_and_single_evaluations_agree():
     links = link_grid(5, cfg)[[0, 4, 8]]
     batched = evaluate_arms(links, cases, cfg).F
     for i in range(3):
-        single = evaluate_arms(links[i:i + 1], cases, cfg).F[0]
+        single = evaluate_arms(links[i : i + 1], cases, cfg).F[0]
         np.testing.assert_allclose(single.numpy(), batched[i].numpy(), rtol=1e-12)
 
 
@@ -133,8 +133,9 @@ def test_five_versus_six_joints_under_common_normalisers(small):
     cfg, cases, grids, arms = small
     pooled = analysis.pooled_f_max(grids.values())
     assert np.all(pooled >= grids[5].f_max) and np.all(pooled >= grids[6].f_max)
-    cost = {nm: float(analysis.pooled_cost(arms[nm].final_F, pooled, cfg.weights)[0])
-            for nm in (5, 6)}
+    cost = {
+        nm: float(analysis.pooled_cost(arms[nm].final_F, pooled, cfg.weights)[0]) for nm in (5, 6)
+    }
     for nm in (5, 6):
         ev = evaluate_arms(arms[nm].final_links[None], cases[nm], cfg)
         assert np.nanmax(ev.joint_error) < 5e-3, nm  # rad: no instability to penalise

@@ -21,23 +21,31 @@ SUBS = ["a", "b"]
 
 def _req(torque, impulse=1.0, power=1.0):
     t = torch.tensor([torque, 0.5 * torque], dtype=torch.float64)
-    return {"torque": t, "impulse": torch.tensor([impulse, impulse], dtype=torch.float64),
-            "arm_power": torch.tensor([power, power], dtype=torch.float64),
-            "fires": torch.tensor([True, False])}
+    return {
+        "torque": t,
+        "impulse": torch.tensor([impulse, impulse], dtype=torch.float64),
+        "arm_power": torch.tensor([power, power], dtype=torch.float64),
+        "fires": torch.tensor([True, False]),
+    }
 
 
 def _checks(cfg, **req):
-    return [check_form_factor(f, FORM_FACTORS[f].default_mass, _req(**req), True, cfg, SUBS)
-            for f in cfg.form_factors]
+    return [
+        check_form_factor(f, FORM_FACTORS[f].default_mass, _req(**req), True, cfg, SUBS)
+        for f in cfg.form_factors
+    ]
 
 
-@pytest.mark.parametrize("torque,form_factor,wheel", [
-    (0.001, "12U", "UniSat-7"),           # 3U, 6U have no wheel (table 4.4 starts at 12U)
-    (0.005, "12U", "SatBus 4RW0"),
-    (0.08, "24U", "RSI 12-75"),
-    (0.1, "24U", "HoneyBee Robotics"),
-    (0.2, "27U", "Bradford RW"),
-])
+@pytest.mark.parametrize(
+    "torque,form_factor,wheel",
+    [
+        (0.001, "12U", "UniSat-7"),  # 3U, 6U have no wheel (table 4.4 starts at 12U)
+        (0.005, "12U", "SatBus 4RW0"),
+        (0.08, "24U", "RSI 12-75"),
+        (0.1, "24U", "HoneyBee Robotics"),
+        (0.2, "27U", "Bradford RW"),
+    ],
+)
 def test_smallest_feasible_form_factor(torque, form_factor, wheel):
     """The smallest base whose table 4.4 wheel suffices wins, with the weakest such wheel."""
     chosen, msg = select_form_factor(_checks(TadahConfig(), torque=torque))
@@ -111,8 +119,9 @@ def test_power_and_fuel_pick_one_thruster_that_meets_both():
     req = _req(torque=0.0, impulse=1.0, power=4.0)
     c = check_form_factor("18U", FORM_FACTORS["18U"].default_mass, req, True, cfg, SUBS)
     assert c.thruster == "NASA's C-Pod Micro" and c.conditions["2_power"] and c.passed
-    off = check_form_factor("18U", FORM_FACTORS["18U"].default_mass, req, True,
-                            cfg.replace(check_power=False), SUBS)
+    off = check_form_factor(
+        "18U", FORM_FACTORS["18U"].default_mass, req, True, cfg.replace(check_power=False), SUBS
+    )
     assert off.thruster == "CuSP" and not off.conditions["2_power"]
     assert off.margins["2_power"] == pytest.approx((13.7 - 15.0) / 13.7)
 
@@ -124,8 +133,10 @@ def test_mount_offset_moves_joint_one():
 
     for f in ("3U", "24U", "27U"):
         dx = FORM_FACTORS[f].dims[0]
-        designs = [RobotDesign.from_form_factor(f, mount_offset=mount_offset(f, m))
-                   for m in ("face_centre", "base_com")]
+        designs = [
+            RobotDesign.from_form_factor(f, mount_offset=mount_offset(f, m))
+            for m in ("face_centre", "base_com")
+        ]
         j1 = SpaceRobotSim(designs).body_properties()["joint_offset"][:, 0]
         assert torch.allclose(j1[0], torch.tensor([dx / 2, 0, 0], dtype=torch.float64))
         assert torch.allclose(j1[1], torch.zeros(3, dtype=torch.float64), atol=1e-15)
@@ -176,12 +187,19 @@ def test_stiffer_base_rotates_less_and_translates_more():
             dims = (0.4 * s_, 0.2 * s_, 0.3 * s_)
             off = (-0.2 * s_, 0.0, 0.0) if com_mount else (0.0, 0.0, 0.0)
             for c in cases:
-                designs.append(RobotDesign(base_dims=dims, base_mass=32.5,
-                                           link_lengths=cfg.sweep_links, mount_offset=off))
+                designs.append(
+                    RobotDesign(
+                        base_dims=dims,
+                        base_mass=32.5,
+                        link_lengths=cfg.sweep_links,
+                        mount_offset=off,
+                    )
+                )
                 start.append(c.start)
                 final.append(c.final)
-        run = tracked_runs(designs, np.stack(start), np.stack(final), cfg.duration, cfg.dt,
-                           mode="free_floating")
+        run = tracked_runs(
+            designs, np.stack(start), np.stack(final), cfg.duration, cfg.dt, mode="free_floating"
+        )
         att = run["base_attitude_error"].numpy().reshape(len(scales), -1)
         lin = run["base_position_error"].numpy().reshape(len(scales), -1)
         assert np.all(np.diff(att, axis=0) < 0), att
@@ -190,6 +208,7 @@ def test_stiffer_base_rotates_less_and_translates_more():
 
 def test_component_tables_as_printed():
     """Tables 4.4 and 4.6 as printed."""
-    assert [w.max_torque for w in REACTION_WHEELS if w.max_torque] == \
-        pytest.approx([3.7e-3, 5.9e-3, 90e-3, 112e-3, 265e-3])
+    assert [w.max_torque for w in REACTION_WHEELS if w.max_torque] == pytest.approx(
+        [3.7e-3, 5.9e-3, 90e-3, 112e-3, 265e-3]
+    )
     assert {t.name: t.isp for t in THRUSTERS}["AFRL Propulsion Unit"] == 70.0

@@ -9,8 +9,22 @@ from warp_spacebot.cli import main
 from warp_spacebot.tadah import TadahConfig, run_tadah
 from warp_spacebot.tadah.report import expected_files
 
-TINY = ["--duration", "2.0", "--dt", "0.02", "--grid-step", "0.1", "--maxfev", "3",
-        "--random-trajectories", "2", "--form-factors", "24U", "27U", "--no-progress"]
+TINY = [
+    "--duration",
+    "2.0",
+    "--dt",
+    "0.02",
+    "--grid-step",
+    "0.1",
+    "--maxfev",
+    "3",
+    "--random-trajectories",
+    "2",
+    "--form-factors",
+    "24U",
+    "27U",
+    "--no-progress",
+]
 
 
 def test_cli_writes_every_promised_file(tmp_path, capsys):
@@ -43,22 +57,35 @@ def test_cli_writes_every_promised_file(tmp_path, capsys):
     assert (out / "robot_nm5.usda").read_text().startswith("#usda")
 
     # the Python API gives the same result object
-    api = run_tadah(TadahConfig(mission="inner-bp", joints=(5,), duration=2.0, dt=0.02,
-                                grid_step=0.1, nm_maxfev=3, random_trajectories=2,
-                                form_factors=("24U", "27U")),
-                    show_progress=False, console=False)
+    api = run_tadah(
+        TadahConfig(
+            mission="inner-bp",
+            joints=(5,),
+            duration=2.0,
+            dt=0.02,
+            grid_step=0.1,
+            nm_maxfev=3,
+            random_trajectories=2,
+            form_factors=("24U", "27U"),
+        ),
+        show_progress=False,
+        console=False,
+    )
     np.testing.assert_allclose(api.outcomes[5].arm.final_links, oc["arm"]["final_links_m"])
     assert api.to_dict()["outcomes"]["5"]["base"]["checks"][0]["form_factor"] == "24U"
     assert api.outcomes[5].base.duration == pytest.approx(chosen["duration_s"])
 
 
-@pytest.mark.parametrize("args,needle", [
-    (["--mission", "mars"], "mission"),
-    (["--weights", "1", "1", "-1", "1", "1"], "weights"),
-    (["--weights", "1", "1"], "weights"),
-    (["--max-duration", "-5"], "max_duration"),
-    (["--max-duration", "100", "--duration-search-max", "50"], "max_duration"),
-])
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--mission", "mars"], "mission"),
+        (["--weights", "1", "1", "-1", "1", "1"], "weights"),
+        (["--weights", "1", "1"], "weights"),
+        (["--max-duration", "-5"], "max_duration"),
+        (["--max-duration", "100", "--duration-search-max", "50"], "max_duration"),
+    ],
+)
 def test_cli_clear_errors(tmp_path, capsys, args, needle):
     """Bad input exits with status 2 and a message naming the field."""
     rc = main(["tadah", "--out", str(tmp_path / "x"), *args, *TINY])
@@ -78,10 +105,22 @@ def test_api_errors():
 
 def test_impossible_constraints_give_a_report_not_a_crash(tmp_path):
     """An impossible DR_01 gives a report with the reasons, not an exception."""
-    cfg = TadahConfig(mission="outer_bp", joints=(5,), duration=2.0, dt=0.02, grid_step=0.1,
-                      nm_maxfev=0, random_trajectories=1, check_torque=False,
-                      max_base_mass=1.0, out=str(tmp_path / "r"), usd=False, plots=False,
-                      form_factors=("3U", "27U"), mounts=("face_centre",))
+    cfg = TadahConfig(
+        mission="outer_bp",
+        joints=(5,),
+        duration=2.0,
+        dt=0.02,
+        grid_step=0.1,
+        nm_maxfev=0,
+        random_trajectories=1,
+        check_torque=False,
+        max_base_mass=1.0,
+        out=str(tmp_path / "r"),
+        usd=False,
+        plots=False,
+        form_factors=("3U", "27U"),
+        mounts=("face_centre",),
+    )
     res = run_tadah(cfg, show_progress=False, console=False)
     base = res.outcomes[5].base
     assert base.chosen is None
@@ -115,8 +154,19 @@ def test_progress_never_goes_backwards(monkeypatch):
             seen.append(self)
 
     monkeypatch.setattr(pipeline, "Progress", Recording)
-    run_tadah(TadahConfig(joints=(5,), duration=2.0, dt=0.02, grid_step=0.1, nm_maxfev=3,
-                          random_trajectories=1, form_factors=("27U",), max_duration=60.0),
-              show_progress=False, console=False)
+    run_tadah(
+        TadahConfig(
+            joints=(5,),
+            duration=2.0,
+            dt=0.02,
+            grid_step=0.1,
+            nm_maxfev=3,
+            random_trajectories=1,
+            form_factors=("27U",),
+            max_duration=60.0,
+        ),
+        show_progress=False,
+        console=False,
+    )
     pos = seen[0].positions
     assert len(pos) > 10 and pos == sorted(pos) and pos[-1] == pipeline.Progress.TOTAL

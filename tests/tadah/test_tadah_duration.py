@@ -22,8 +22,13 @@ LINKS = (0.0, 0.3, 0.25, 0.05, 0.0)  # table 4.7's 5-joint 'Pre' arm
 @pytest.fixture(scope="module")
 def cfg():
     """Return a small base-stage config: three form factors, dt = 0.02 s, 100 s searched."""
-    return TadahConfig(mission="inner_bp", dt=0.02, form_factors=("18U", "24U", "27U"),
-                       max_duration=60.0, duration_search_max=100.0)
+    return TadahConfig(
+        mission="inner_bp",
+        dt=0.02,
+        form_factors=("18U", "24U", "27U"),
+        max_duration=60.0,
+        duration_search_max=100.0,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -106,8 +111,9 @@ def test_chosen_base_meets_every_condition_and_fails_at_nine_tenths(cfg, cases):
     s = DurationSearch(LINKS, cases, cfg)
     for T, want in ((res.duration, True), (0.9 * T_min, False)):
         ev = s.evaluation("24U", T)
-        check = check_form_factor("24U", FORM_FACTORS["24U"].default_mass, ev.loads(),
-                                  ev.stable, cfg, names, ev.duration)
+        check = check_form_factor(
+            "24U", FORM_FACTORS["24U"].default_mass, ev.loads(), ev.stable, cfg, names, ev.duration
+        )
         assert check.passed is want, (T, check.failed)
         if not want:
             assert "condition 1" in check.failed[0]
@@ -129,8 +135,12 @@ def test_margins_from_known_loads():
     """Fractional margins of conditions 1-3 from loads worked out by hand."""
     cfg = TadahConfig(check_power=True)
     lim = form_factor_limits("24U", cfg)
-    loads = {"torque": np.array([0.056, 0.01]), "impulse": np.array([7.0, 7.0]),
-             "power": np.array([1.0, 2.0]), "fires": np.array([True, True])}
+    loads = {
+        "torque": np.array([0.056, 0.01]),
+        "impulse": np.array([7.0, 7.0]),
+        "power": np.array([1.0, 2.0]),
+        "fires": np.array([True, True]),
+    }
     m = margins(lim, loads, True, cfg)
     assert m["1_torque"] == pytest.approx(0.5)  # 56 of the HoneyBee's 112 mN m
     # power: the 5 W C-Pod + 2 W of 17.9 W; fuel: lightest wet + fuel of 100 - 32.5 kg
@@ -161,9 +171,14 @@ def test_config_validates_the_duration_fields():
     """Duration fields are validated with messages that name them."""
     assert TadahConfig().search_max == 300.0
     assert TadahConfig(max_duration=100.0).search_max == 500.0
-    for bad in (dict(max_duration=0.0), dict(max_duration=math.nan),
-                dict(max_duration=50.0, duration_search_max=40.0),
-                dict(duration_search_min=0.0), dict(duration_rtol=0.2),
-                dict(duration_sweep=()), dict(nm_radius=-1.0)):
+    for bad in (
+        dict(max_duration=0.0),
+        dict(max_duration=math.nan),
+        dict(max_duration=50.0, duration_search_max=40.0),
+        dict(duration_search_min=0.0),
+        dict(duration_rtol=0.2),
+        dict(duration_sweep=()),
+        dict(nm_radius=-1.0),
+    ):
         with pytest.raises(ValueError, match=next(iter(bad)).split("_")[0]):
             TadahConfig(**bad)

@@ -18,14 +18,16 @@ def test_reach_is_sum_of_links():
     assert torch.allclose(obj.reach(links), torch.tensor([0.6, 0.3], dtype=torch.float64))
 
 
-@pytest.mark.parametrize("l2,l3,th2,th3", [(0.3, 0.2, 0.1, 0.7), (0.25, 0.15, -1.0, 2.5),
-                                           (0.2, 0.3, 0.4, 0.0)])
+@pytest.mark.parametrize(
+    "l2,l3,th2,th3", [(0.3, 0.2, 0.1, 0.7), (0.25, 0.15, -1.0, 2.5), (0.2, 0.3, 0.4, 0.0)]
+)
 def test_planar_two_link_manipulability_formula(l2, l3, th2, th3):
     """Yoshikawa's measure of a planar two-link arm is l2 l3 |sin theta3|."""
     s2, c2 = math.sin(th2), math.cos(th2)
     s23, c23 = math.sin(th2 + th3), math.cos(th2 + th3)
-    J = torch.tensor([[-l2 * s2 - l3 * s23, -l3 * s23], [l2 * c2 + l3 * c23, l3 * c23]],
-                     dtype=torch.float64)
+    J = torch.tensor(
+        [[-l2 * s2 - l3 * s23, -l3 * s23], [l2 * c2 + l3 * c23, l3 * c23]], dtype=torch.float64
+    )
     assert float(obj.manipulability(J)) == pytest.approx(l2 * l3 * abs(math.sin(th3)), abs=1e-7)
 
 
@@ -70,8 +72,7 @@ def test_manipulability_convention_for_fewer_joints_than_rows():
 def _held_base_motion(design, payload_masses):
     """Generalized forces along the grasp joint motion with the base held still (T, N, nv)."""
     tr = task_trajectory("grasp", 5, duration=0.5, dt=0.01)
-    designs = [design.with_payload(m, (0.4, 0.4, 0.4)) if m > 0 else design
-               for m in payload_masses]
+    designs = [design.with_payload(m, (0.4, 0.4, 0.4)) if m > 0 else design for m in payload_masses]
     sim = SpaceRobotSim(designs)
     N = len(designs)
     q = torch.as_tensor(tr.q)[:, None].expand(-1, N, -1)
@@ -108,16 +109,19 @@ def test_recorded_forces_equal_inverse_dynamics_of_the_motion():
     sim = SpaceRobotSim(RobotDesign.from_form_factor("12U"), num_envs=1)
     res = track(sim, tr.q, tr.u, pid_gains(1, sim.nv, "free_flying"))
     T = res.tau.shape[0]
-    udot = torch.stack([sim.forward_dynamics(res.tau[k], res.q[k], res.u[k]).clone()
-                        for k in range(T)])
+    udot = torch.stack(
+        [sim.forward_dynamics(res.tau[k], res.q[k], res.u[k]).clone() for k in range(T)]
+    )
     tau_id = obj.generalized_forces(sim, res.q[:T], res.u[:T], udot)
     assert torch.allclose(tau_id, res.tau, atol=1e-8, rtol=1e-8)
 
 
 def test_normalise_and_cost():
     """Eq. 4.12 normalisation and the eq. 4.13 signs and weights."""
-    F = torch.tensor([[1.0, 2.0, 3.0, 4.0, 5.0], [2.0, 4.0, 6.0, 8.0, 10.0],
-                      [math.nan, 1.0, 1.0, 1.0, 1.0]], dtype=torch.float64)
+    F = torch.tensor(
+        [[1.0, 2.0, 3.0, 4.0, 5.0], [2.0, 4.0, 6.0, 8.0, 10.0], [math.nan, 1.0, 1.0, 1.0, 1.0]],
+        dtype=torch.float64,
+    )
     Fb, fmax = obj.normalise(F)
     assert torch.allclose(fmax, F[1])
     assert torch.allclose(Fb[0], torch.full((5,), 0.5, dtype=torch.float64))
@@ -131,8 +135,9 @@ def test_normalise_and_cost():
     assert torch.all(obj.normalise(Fz)[0][:, 3] == 0)
 
 
-@pytest.mark.parametrize("bad", [(1, 1, 1, 1), (1, 1, 1, 1, -1), (0, 0, 0, 0, 0),
-                                 (1, 1, math.nan, 1, 1), "abc"])
+@pytest.mark.parametrize(
+    "bad", [(1, 1, 1, 1), (1, 1, 1, 1, -1), (0, 0, 0, 0, 0), (1, 1, math.nan, 1, 1), "abc"]
+)
 def test_bad_weights_are_rejected(bad):
     """Weights must be five finite numbers >= 0, not all zero."""
     with pytest.raises(ValueError, match="weights"):
@@ -150,8 +155,11 @@ def test_fig_4_2_arms_never_have_rank_six(nm):
     """
     from warp_spacebot.missions import table_3_3_poses
 
-    links = {5: (0, .3, .25, .05, 0), 6: (0, .25, .15, .2, .15, 0),
-             7: (0, .2, .15, .15, .15, .1, 0)}[nm]
+    links = {
+        5: (0, 0.3, 0.25, 0.05, 0),
+        6: (0, 0.25, 0.15, 0.2, 0.15, 0),
+        7: (0, 0.2, 0.15, 0.15, 0.15, 0.1, 0),
+    }[nm]
     sim = SpaceRobotSim(RobotDesign.from_form_factor("24U", link_lengths=links), num_envs=4)
     q = torch.zeros(4, sim.nq, dtype=torch.float64)
     q[:, 6] = 1.0

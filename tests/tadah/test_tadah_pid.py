@@ -20,8 +20,10 @@ def _slow(nm=5, duration=2.0, dt=0.01):
 def test_pid_tracks_a_slow_trajectory_closely(mode):
     """The PID tracks a slow motion to well under 1 % in both base modes."""
     tr = _slow()
-    designs = [RobotDesign.from_form_factor("24U"),
-               RobotDesign.from_form_factor("6U").with_payload(13.2, (2.0, 0.4, 0.4))]
+    designs = [
+        RobotDesign.from_form_factor("24U"),
+        RobotDesign.from_form_factor("6U").with_payload(13.2, (2.0, 0.4, 0.4)),
+    ]
     sim = SpaceRobotSim(designs)
     res = track(sim, tr.q, tr.u, pid_gains(2, sim.nv, mode), mode=mode)
     assert not res.nonfinite.any()

@@ -18,9 +18,12 @@ DT = 0.02
 
 
 def _cases():
-    designs = [RobotDesign.from_form_factor("6U", link_lengths=(0, .3, .25, .05, 0)),
-               RobotDesign.from_form_factor("24U", link_lengths=(0, .3, .25, .05, 0))
-               .with_payload(13.2, (2.0, 0.4, 0.4))]
+    designs = [
+        RobotDesign.from_form_factor("6U", link_lengths=(0, 0.3, 0.25, 0.05, 0)),
+        RobotDesign.from_form_factor("24U", link_lengths=(0, 0.3, 0.25, 0.05, 0)).with_payload(
+            13.2, (2.0, 0.4, 0.4)
+        ),
+    ]
     r0, r1 = table_3_3_poses("relocate", 5)
     g0, g1 = table_3_3_poses("grasp", 5)
     return designs, np.stack([r0, g0]), np.stack([r1, g1])
@@ -46,20 +49,27 @@ def test_one_launch_equals_the_step_by_step_loop(mode):
     np.testing.assert_allclose(run.q_final, res.q[-1], rtol=0, atol=1e-10)
     req = base_requirements(res.tau, res.u, DT)
     F4, F5 = obj.coupling_objectives(res.tau)
-    ref = {"torque": req["torque"], "impulse": req["impulse"], "power": req["arm_power"],
-           "F4": F4, "F5": F5, "F3_full": obj.end_effector_error(res.ee_pos, res.ee_pos_des),
-           "max_force": res.tau[:, :, :3].norm(dim=-1).amax(0),
-           "max_torque_norm": res.tau[:, :, 3:6].norm(dim=-1).amax(0),
-           "base_position_error": (res.q[:, :, :3] - qd[:, :, :3]).norm(dim=-1).amax(0),
-           "joint_error": (res.q[:, :, 7:] - qd[:, :, 7:]).abs().amax(dim=(0, 2))}
+    ref = {
+        "torque": req["torque"],
+        "impulse": req["impulse"],
+        "power": req["arm_power"],
+        "F4": F4,
+        "F5": F5,
+        "F3_full": obj.end_effector_error(res.ee_pos, res.ee_pos_des),
+        "max_force": res.tau[:, :, :3].norm(dim=-1).amax(0),
+        "max_torque_norm": res.tau[:, :, 3:6].norm(dim=-1).amax(0),
+        "base_position_error": (res.q[:, :, :3] - qd[:, :, :3]).norm(dim=-1).amax(0),
+        "joint_error": (res.q[:, :, 7:] - qd[:, :, 7:]).abs().amax(dim=(0, 2)),
+    }
     for name, want in ref.items():
         np.testing.assert_allclose(run[name], want, rtol=1e-9, atol=1e-12, err_msg=name)
     # F3 (eq. 4.6): the arm's configuration on the reference base
     mixed = qd.clone()
     mixed[:, :, 7:] = res.q[:, :, 7:]
     ee = torch.stack([sim.end_effector_pose(mixed[k])[:, :3] for k in range(len(mixed))])
-    np.testing.assert_allclose(run["F3_arm"], obj.end_effector_error(ee, res.ee_pos_des),
-                               rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(
+        run["F3_arm"], obj.end_effector_error(ee, res.ee_pos_des), rtol=1e-9, atol=1e-14
+    )
     if mode == "free_floating":
         assert torch.all(run["F4"] == 0) and torch.all(run["base_position_error"] > 0)
     else:
@@ -73,7 +83,7 @@ def test_envs_of_different_durations_share_a_launch():
     designs, start, final = _cases()
     both = tracked_runs(designs, start, final, [1.0, 3.0], DT)
     for i, T in enumerate((1.0, 3.0)):
-        one = tracked_runs(designs[i:i + 1], start[i:i + 1], final[i:i + 1], T, DT)
+        one = tracked_runs(designs[i : i + 1], start[i : i + 1], final[i : i + 1], T, DT)
         np.testing.assert_allclose(both.values[i], one.values[0], rtol=1e-12, atol=0)
     assert list(both.steps) == [50, 150] and np.allclose(both.durations, [1.0, 3.0])
     assert float(both["power"][1]) == pytest.approx(float(both["power_sum"][1]) / 150)

@@ -8,6 +8,7 @@ import warnings
 
 import pytest
 import torch
+
 from warp_spacebot.training.checkpoint import (
     CheckpointError,
     ConfigMismatchError,
@@ -43,16 +44,19 @@ def _crafted(path, marker, via_torch: bool):
 def test_a_crafted_pickle_runs_nothing_and_the_error_names_the_file(tmp_path, via_torch):
     path, marker = tmp_path / "model_7.pt", tmp_path / "PWNED"
     _crafted(path, marker, via_torch)
-    with pytest.raises(CheckpointError, match=r"checkpoint '.*model_7\.pt' cannot be loaded: "
-                                              r"it holds pickled objects"):
+    with pytest.raises(
+        CheckpointError,
+        match=r"checkpoint '.*model_7\.pt' cannot be loaded: "
+        r"it holds pickled objects",
+    ):
         load_checkpoint(path)
     assert not marker.exists()
     # the loaders that used weights_only=False: the expert of HARL, rsl_rl's runner
     from tensordict import TensorDict
-    from warp_spacebot.training.harl import build_expert, expert_spec
-    from warp_spacebot.training.ppo import TINY, PPOConfig
 
     from warp_spacebot.envs import make_env
+    from warp_spacebot.training.harl import build_expert, expert_spec
+    from warp_spacebot.training.ppo import TINY, PPOConfig
 
     env = make_env("CartPole-v1", num_envs=1)
     obs = TensorDict(env.get_observations(), batch_size=[1])
@@ -76,8 +80,11 @@ def test_save_is_atomic_and_round_trips_what_rsl_rl_saves(tmp_path):
     assert saved["train_seconds"] > 0 and saved["iter"] == 1
     path = tmp_path / "c.pt"
     save_checkpoint(path, {"x": torch.arange(3), "h": [{"a": 1.5}], "t": (0.9, 0.99)})
-    with pytest.raises(TypeError, match=r"payload\['cfg'\] is a .*PPOConfig; allowed in a "
-                                        "checkpoint: tensors"):
+    with pytest.raises(
+        TypeError,
+        match=r"payload\['cfg'\] is a .*PPOConfig; allowed in a "
+        "checkpoint: tensors",
+    ):
         save_checkpoint(path, {"cfg": PPOConfig()})  # configs go to JSON
     assert torch.equal(load_checkpoint(path)["x"], torch.arange(3))  # the old file stayed
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no temp file
@@ -109,8 +116,11 @@ def test_a_run_folder_of_another_config_is_refused(tmp_path):
     assert check_run_config(tmp_path, {"other": (1, 2), "harl": dict(config["harl"])})
     longer = {"harl": {**config["harl"], "system_updates": 9}}
     assert check_run_config(tmp_path, longer, ignore=("harl.system_updates",))
-    with pytest.raises(ConfigMismatchError, match=r"holds a run of another config \(fields "
-                                                  r"harl\.lr differ\)"):
+    with pytest.raises(
+        ConfigMismatchError,
+        match=r"holds a run of another config \(fields "
+        r"harl\.lr differ\)",
+    ):
         check_run_config(tmp_path, {"harl": {**config["harl"], "lr": 1e-2}})
     (tmp_path / "config.json").write_bytes(b"\xff\xfe{")
     with pytest.raises(CheckpointError, match=r"run config '.*config\.json' cannot be read"):

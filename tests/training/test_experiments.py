@@ -18,10 +18,19 @@ def _is_png(path) -> bool:
 
 
 def _orchid_result(method, seed, ret, design, seconds, control="ppo", system="cartpole"):
-    return {"experiment": "orchid", "system": system, "control": control, "method": method,
-            "task": "CartPole-Thesis-v0", "seed": seed, "final_return": ret,
-            "design": design, "design_std": None if method in ("grid", "random") else
-            {k: 0.1 for k in design}, "seconds": seconds, "env_steps": 1000}
+    return {
+        "experiment": "orchid",
+        "system": system,
+        "control": control,
+        "method": method,
+        "task": "CartPole-Thesis-v0",
+        "seed": seed,
+        "final_return": ret,
+        "design": design,
+        "design_std": None if method in ("grid", "random") else {k: 0.1 for k in design},
+        "seconds": seconds,
+        "env_steps": 1000,
+    }
 
 
 def test_orchid_tables_are_mean_and_std_over_seeds(tmp_path):
@@ -31,9 +40,15 @@ def test_orchid_tables_are_mean_and_std_over_seeds(tmp_path):
         rets, masses, secs = rng.normal(500, 50, 3), rng.uniform(0.5, 5, 3), rng.uniform(1, 9, 3)
         truth[method] = (rets, masses, secs)
         for s in range(3):
-            results.append(_orchid_result(method, s, float(rets[s]),
-                                          {"cart_mass": float(masses[s]), "pole_length": 1.0},
-                                          float(secs[s])))
+            results.append(
+                _orchid_result(
+                    method,
+                    s,
+                    float(rets[s]),
+                    {"cart_mass": float(masses[s]), "pole_length": 1.0},
+                    float(secs[s]),
+                )
+            )
     rep = ex.aggregate_orchid(results)
     cells = {c["method"]: c for c in rep["cells"]}
     assert list(cells) == ["orchid-k1", "orchid-k3", "ppo", "grid", "random"]  # thesis order
@@ -48,8 +63,9 @@ def test_orchid_tables_are_mean_and_std_over_seeds(tmp_path):
     assert set(rep["table_5_1"]["cartpole"]) == {"orchid-k1", "orchid-k3"}
     md = ex.orchid_markdown(rep)
     for label in ("ORCHID", "ORCHID k=3", "PPO (initial design)", "Grid Search", "RS"):
-        assert sum(line.startswith(f"| Cart Pole | PPO | {label} |")
-                   for line in md.splitlines()) == 1
+        assert (
+            sum(line.startswith(f"| Cart Pole | PPO | {label} |") for line in md.splitlines()) == 1
+        )
     row = next(line for line in md.splitlines() if line.startswith("| Cart Pole | PPO | RS |"))
     assert f"{truth['random'][0].mean():.1f} +- {truth['random'][0].std(ddof=1):.1f}" in row
     # table 5.3 marks the smallest design spread in bold
@@ -59,7 +75,10 @@ def test_orchid_tables_are_mean_and_std_over_seeds(tmp_path):
     assert f"**{stds[best]:.3g}**" in t53
     paths = ex.plot_orchid(rep, str(tmp_path))
     assert sorted(os.path.basename(p) for p in paths) == [
-        "fig_5_4_horizons.png", "fig_5_5_methods.png", "final_designs.png"]
+        "fig_5_4_horizons.png",
+        "fig_5_5_methods.png",
+        "final_designs.png",
+    ]
     assert all(_is_png(p) for p in paths)
 
 
@@ -88,8 +107,16 @@ def test_orchid_aggregation_puts_the_pid_baselines_in_the_pid_rows(tmp_path):
         for i, method in enumerate(("orchid-k1", "grid", "random", "cmaes")):
             for s in range(2):
                 design = {"cart_mass": 1.0 + i + s * (i + 1), "pole_length": 2.0}
-                results.append(_orchid_result(method, s, offset + 10 * i + s, design,
-                                              100 * (i + 1) + offset + s, control=control))
+                results.append(
+                    _orchid_result(
+                        method,
+                        s,
+                        offset + 10 * i + s,
+                        design,
+                        100 * (i + 1) + offset + s,
+                        control=control,
+                    )
+                )
     rep = ex.aggregate_orchid(results)
     pid = {c["method"]: c for c in rep["cells"] if c["control"] == "pid"}
     assert list(pid) == ["orchid-k1", "grid", "random", "cmaes"]
@@ -99,50 +126,80 @@ def test_orchid_aggregation_puts_the_pid_baselines_in_the_pid_rows(tmp_path):
     assert "| Cart Pole | PID | Grid Search | 1010.5 +- 0.7 |" in "\n".join(md)
     assert "| Cart Pole | PPO | Grid Search | 10.5 +- 0.7 |" in "\n".join(md)
     # table 5.2: the PID row has every baseline's time (the seeds' mean), no PPO-alone
-    t52 = next(ln for ln in md if ln.startswith("| Cart Pole | PID |") and "s |" in ln
-               and "+-" not in ln)
+    t52 = next(
+        ln for ln in md if ln.startswith("| Cart Pole | PID |") and "s |" in ln and "+-" not in ln
+    )
     assert t52 == "| Cart Pole | PID | 1200.5 s | 1400.5 s | 1300.5 s | 1100.5 s | n/a |"
     # table 5.3: a PID block with ORCHID, RS and CMA-ES columns, the smallest spread in bold
     at = md.index("### Cart Pole, PID")
-    assert md[at + 2] == ("| entry | ORCHID | RS | CMA-ES | std: ORCHID | std: RS | "
-                          "std: CMA-ES |")
+    assert md[at + 2] == ("| entry | ORCHID | RS | CMA-ES | std: ORCHID | std: RS | std: CMA-ES |")
     assert md[at + 4] == "| cart_mass | 1.5 | 4.5 | 6 | **0.707** | *2.12* | 2.83 |"
     paths = ex.plot_orchid(rep, str(tmp_path))
     assert all(_is_png(p) for p in paths)
 
 
 def _harl_result(setting, table, algo, seed, ret, expert=None, one_d=True):
-    r = {"experiment": "harl", "setting": setting, "label": setting, "table": table,
-         "algo": algo, "seed": seed, "task": "CartPoleSameMaterial-Thesis-v0",
-         "mean_return": ret, "returns": [ret], "expert_mean_return": expert, "sweep": None,
-         "history": [], "seconds": 1.0, "env_steps": 10}
+    r = {
+        "experiment": "harl",
+        "setting": setting,
+        "label": setting,
+        "table": table,
+        "algo": algo,
+        "seed": seed,
+        "task": "CartPoleSameMaterial-Thesis-v0",
+        "mean_return": ret,
+        "returns": [ret],
+        "expert_mean_return": expert,
+        "sweep": None,
+        "history": [],
+        "seconds": 1.0,
+        "env_steps": 10,
+    }
     if one_d:
         v = [0.25, 5.0, 15.0]
         r["sweep"] = {"v": v, "range": [0.5, 10.0], algo: [ret - 1, ret, ret + 1]}
         if expert is not None:
             r["sweep"]["expert"] = [expert] * 3
         if algo == "harl-a":
-            r["history"] = [{"update": o, "density": {"v": v, "p": [0.1 * o, 0.2, 0.1]}}
-                            for o in range(3)]
+            r["history"] = [
+                {"update": o, "density": {"v": v, "p": [0.1 * o, 0.2, 0.1]}} for o in range(3)
+            ]
     return r
 
 
 def test_harl_tables_are_mean_and_std_over_seeds(tmp_path):
-    rets = {"ppo": [100.0, 140.0, 120.0], "harl": [600.0, 650.0, 700.0],
-            "harl-a": [640.0, 660.0, 650.0]}
-    results = [_harl_result("cartpole-pole", "morphology", a, s, v[s],
-                            expert=400.0 if a.startswith("harl") else None)
-               for a, v in rets.items() for s in range(3)]
-    results += [_harl_result("cartpole-failure", "failure", "harl", s, 300.0 + 10 * s,
-                             expert=250.0, one_d=False) for s in range(2)]
+    rets = {
+        "ppo": [100.0, 140.0, 120.0],
+        "harl": [600.0, 650.0, 700.0],
+        "harl-a": [640.0, 660.0, 650.0],
+    }
+    results = [
+        _harl_result(
+            "cartpole-pole",
+            "morphology",
+            a,
+            s,
+            v[s],
+            expert=400.0 if a.startswith("harl") else None,
+        )
+        for a, v in rets.items()
+        for s in range(3)
+    ]
+    results += [
+        _harl_result(
+            "cartpole-failure", "failure", "harl", s, 300.0 + 10 * s, expert=250.0, one_d=False
+        )
+        for s in range(2)
+    ]
     rep = ex.aggregate_harl(results)
     for a, v in rets.items():
         cell = rep["cells"]["cartpole-pole"][a]
         assert cell["mean"] == pytest.approx(np.mean(v))
         assert cell["std"] == pytest.approx(np.std(v, ddof=1))
     assert rep["expert"]["cartpole-pole"]["mean"] == 400.0
-    assert rep["cells"]["cartpole-failure"]["harl"]["std"] == pytest.approx(np.std([300, 310],
-                                                                                   ddof=1))
+    assert rep["cells"]["cartpole-failure"]["harl"]["std"] == pytest.approx(
+        np.std([300, 310], ddof=1)
+    )
     assert set(rep["tables"]) == {"table_6_2", "table_6_3", "table_6_4"}
     md = ex.harl_markdown(rep)
     lines = md.splitlines()
@@ -153,7 +210,9 @@ def test_harl_tables_are_mean_and_std_over_seeds(tmp_path):
     assert len(every) == 2 + 3  # tables 6.2 and 6.3, then one row per algo
     paths = ex.plot_harl(results, str(tmp_path))
     assert sorted(os.path.basename(p) for p in paths) == [
-        "fig_6_4_6_5_cartpole-pole.png", "fig_6_6_cartpole-pole.png"]
+        "fig_6_4_6_5_cartpole-pole.png",
+        "fig_6_6_cartpole-pole.png",
+    ]
     assert all(_is_png(p) for p in paths)
 
 
@@ -161,14 +220,22 @@ def test_only_selects_by_id_part_or_pattern():
     ids = ex.orchid_settings()
     assert ex.select(ids, None) == ids
     assert ex.select(ids, ["pendulum.pid.orchid-k1"]) == ["pendulum.pid.orchid-k1"]
-    assert ex.select(ids, ["pid"]) == [f"{s}.pid.{m}" for s in ("cartpole", "pendulum")
-                                       for m in ("orchid-k1", "grid", "random", "cmaes")]
+    assert ex.select(ids, ["pid"]) == [
+        f"{s}.pid.{m}"
+        for s in ("cartpole", "pendulum")
+        for m in ("orchid-k1", "grid", "random", "cmaes")
+    ]
     assert ex.select(ids, ["mountaincar.*.orchid-k*"]) == [
-        f"mountaincar.ppo.orchid-k{k}" for k in (1, 3, 5, 10)]
+        f"mountaincar.ppo.orchid-k{k}" for k in (1, 3, 5, 10)
+    ]
     with pytest.raises(ValueError, match="selects nothing"):
         ex.select(ids, ["acrobot"])
-    harl_ids = ["cartpole-pole.harl", "cartpole-pole.harl-a", "cartpole-2d.harl",
-                "bipedal-whole-A.ppo"]
+    harl_ids = [
+        "cartpole-pole.harl",
+        "cartpole-pole.harl-a",
+        "cartpole-2d.harl",
+        "bipedal-whole-A.ppo",
+    ]
     assert ex.select(harl_ids, ["harl"]) == ["cartpole-pole.harl", "cartpole-2d.harl"]
     assert ex.select(harl_ids, ["cartpole"]) == harl_ids[:3]  # a setting-name prefix
     assert ex.select(harl_ids, ["cartpole-pole.harl-a", "bipedal"]) == harl_ids[1::2]
@@ -198,12 +265,24 @@ def _forbid(monkeypatch, *names):
 
 def test_cli_tiny_orchid_experiment_writes_report_and_resumes(tmp_path, monkeypatch, capsys):
     out = tmp_path / "orchid"
-    argv = ["experiment", "orchid", "--tiny", "--seeds", "2", "--backend", "serial",
-            "--only", "pendulum.ppo.orchid-k1,pendulum.ppo.ppo", "--out", str(out)]
+    argv = [
+        "experiment",
+        "orchid",
+        "--tiny",
+        "--seeds",
+        "2",
+        "--backend",
+        "serial",
+        "--only",
+        "pendulum.ppo.orchid-k1,pendulum.ppo.ppo",
+        "--out",
+        str(out),
+    ]
     assert cli.main(argv) == 0
     jobs = out / "jobs"
-    assert sorted(os.listdir(jobs)) == [f"pendulum.ppo.{m}.s{s}.json" for m in
-                                        ("orchid-k1", "ppo") for s in (0, 1)]
+    assert sorted(os.listdir(jobs)) == [
+        f"pendulum.ppo.{m}.s{s}.json" for m in ("orchid-k1", "ppo") for s in (0, 1)
+    ]
     runs = [json.loads((jobs / f).read_text()) for f in sorted(os.listdir(jobs))]
     for r in runs:  # each run has its own folder with its config and checkpoints
         assert (out / "runs" / r["run"] / "config.json").is_file()
@@ -213,8 +292,9 @@ def test_cli_tiny_orchid_experiment_writes_report_and_resumes(tmp_path, monkeypa
     report = json.loads((out / "report.json").read_text())
     assert report["runs"] == 4 and not report["failures"]
     cell = next(c for c in report["cells"] if c["method"] == "orchid-k1")
-    assert cell["return"]["mean"] == pytest.approx(np.mean(
-        [r["final_return"] for r in runs if r["method"] == "orchid-k1"]))
+    assert cell["return"]["mean"] == pytest.approx(
+        np.mean([r["final_return"] for r in runs if r["method"] == "orchid-k1"])
+    )
     assert "| Pendulum | PPO | ORCHID |" in (out / "report.md").read_text()
     assert all(_is_png(out / f) for f in ("fig_5_5_methods.png", "final_designs.png"))
     before = _mtimes(jobs)
@@ -229,45 +309,72 @@ def test_cli_tiny_orchid_experiment_writes_report_and_resumes(tmp_path, monkeypa
 
 def test_cli_tiny_orchid_experiment_runs_a_pid_baseline(tmp_path):
     out = tmp_path / "orchid"
-    argv = ["experiment", "orchid", "--tiny", "--seeds", "1", "--backend", "serial",
-            "--only", "pendulum.pid.grid,pendulum.pid.orchid-k1", "--out", str(out)]
+    argv = [
+        "experiment",
+        "orchid",
+        "--tiny",
+        "--seeds",
+        "1",
+        "--backend",
+        "serial",
+        "--only",
+        "pendulum.pid.grid,pendulum.pid.orchid-k1",
+        "--out",
+        str(out),
+    ]
     assert cli.main(argv) == 0
     job = json.loads((out / "jobs" / "pendulum.pid.grid.s0.json").read_text())
     assert (job["control"], job["method"], job["task"]) == ("pid", "grid", "Pendulum-v1")
     (trial,) = job["trials"]  # tiny: one grid design, the centre of the search box
     assert trial["design"] == pytest.approx({"mass": 10.025, "length": 20.05})
     assert set(trial["gains"]) == {"k_P", "k_I", "k_D"}
-    stored = json.loads((out / "runs" / "pendulum.pid.grid.s0" / "trials" / "0000.json")
-                        .read_text())
+    stored = json.loads(
+        (out / "runs" / "pendulum.pid.grid.s0" / "trials" / "0000.json").read_text()
+    )
     assert stored["controller"] == "pid" and stored["design_drift"] == 0.0
     assert job["final_return"] == stored["mean_return"]
     report = json.loads((out / "report.json").read_text())
     assert not report["failures"]
     assert {(c["control"], c["method"]) for c in report["cells"]} == {
-        ("pid", "grid"), ("pid", "orchid-k1")}
+        ("pid", "grid"),
+        ("pid", "orchid-k1"),
+    }
     md = (out / "report.md").read_text()
     assert "| Pendulum | PID | Grid Search |" in md and "| Pendulum | PID | ORCHID |" in md
 
 
 def test_cli_tiny_harl_experiment_writes_report_and_resumes(tmp_path, monkeypatch):
     out = tmp_path / "harl"
-    argv = ["experiment", "harl", "--tiny", "--seeds", "2", "--backend", "serial",
-            "--only", "cartpole-pole.harl,cartpole-pole.ppo", "--out", str(out)]
+    argv = [
+        "experiment",
+        "harl",
+        "--tiny",
+        "--seeds",
+        "2",
+        "--backend",
+        "serial",
+        "--only",
+        "cartpole-pole.harl,cartpole-pole.ppo",
+        "--out",
+        str(out),
+    ]
     assert cli.main(argv) == 0
     jobs = out / "jobs"
     names = sorted(os.listdir(jobs))
     experts = [n for n in names if n.startswith("expert.")]
     assert len(experts) == 1  # one frozen expert shared by both harl seeds
     assert [n for n in names if not n.startswith("expert.")] == [
-        f"cartpole-pole.{a}.s{s}.json" for a in ("harl", "ppo") for s in (0, 1)]
+        f"cartpole-pole.{a}.s{s}.json" for a in ("harl", "ppo") for s in (0, 1)
+    ]
     runs = {n: json.loads((jobs / n).read_text()) for n in names if n not in experts}
     # both harl runs load that expert: its score on the (seeded) test set is the same
     ex_scores = {r["expert_mean_return"] for r in runs.values() if r["algo"] == "harl"}
     assert len(ex_scores) == 1
     report = json.loads((out / "report.json").read_text())
     assert report["runs"] == 4 and not report["failures"]
-    assert report["cells"]["cartpole-pole"]["harl"]["mean"] == pytest.approx(np.mean(
-        [r["mean_return"] for r in runs.values() if r["algo"] == "harl"]))
+    assert report["cells"]["cartpole-pole"]["harl"]["mean"] == pytest.approx(
+        np.mean([r["mean_return"] for r in runs.values() if r["algo"] == "harl"])
+    )
     assert report["expert"]["cartpole-pole"]["mean"] == pytest.approx(ex_scores.pop())
     assert "| Cart Pole / Pole / C |" in (out / "report.md").read_text()
     assert _is_png(out / "fig_6_4_6_5_cartpole-pole.png")
@@ -280,8 +387,19 @@ def test_cli_tiny_harl_experiment_writes_report_and_resumes(tmp_path, monkeypatc
 def test_cli_tiny_mission_job_fills_table_5_4(tmp_path):
     pytest.importorskip("warp_spacebot.training.orchid_mission")
     out = tmp_path / "mission"
-    argv = ["experiment", "orchid", "--tiny", "--seeds", "1", "--backend", "serial",
-            "--only", "space.mission.inner-bp", "--out", str(out)]
+    argv = [
+        "experiment",
+        "orchid",
+        "--tiny",
+        "--seeds",
+        "1",
+        "--backend",
+        "serial",
+        "--only",
+        "space.mission.inner-bp",
+        "--out",
+        str(out),
+    ]
     assert cli.main(argv) == 0
     job = json.loads((out / "jobs" / "space.mission.inner-bp.s0.json").read_text())
     report = json.loads((out / "report.json").read_text())

@@ -18,7 +18,6 @@ from warp_spacebot.training.flows import (
 )
 
 
-
 def _randomised(block: torch.nn.Module, seed: int, scale: float = 0.5) -> torch.nn.Module:
     """A float64 block with random parameters (fresh RealNVP blocks are the identity)."""
     g = torch.Generator().manual_seed(seed)
@@ -206,7 +205,9 @@ def test_adversary_update_moves_samples_towards_high_learning_potential():
     batch = multinomial_resample(v, positive_weights(lp), 512, generator=g)
     fit_flow(flow, batch, epochs=200, lr=1e-2, generator=g)
     after = flow.sample(4000, generator=g)
-    print(f"\nmean sampled length {before.mean():.2f} -> {after.mean():.2f} m "
-          f"(weighted target mean {float((positive_weights(lp) * v[:, 0]).sum()):.2f} m)")
+    print(
+        f"\nmean sampled length {before.mean():.2f} -> {after.mean():.2f} m "
+        f"(weighted target mean {float((positive_weights(lp) * v[:, 0]).sum()):.2f} m)"
+    )
     assert float(after.mean()) > float(before.mean()) + 1.5
     assert float((after > 7.0).double().mean()) > 2 * float((before > 7.0).double().mean())

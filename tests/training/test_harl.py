@@ -173,7 +173,8 @@ def test_quick_harl_beats_the_frozen_expert_off_nominal(expert_run):
     print(f"{'mean':>15} | {e.mean():13.1f} | {h.mean():11.1f}")
     assert int(imperfect.sum()) >= 2, (
         f"the expert reaches 90 % of {best:.0f} at {OFF_NOMINAL} but at most one length: "
-        "there is nothing off nominal to beat it on")
+        "there is nothing off nominal to beat it on"
+    )
     assert h[imperfect].mean() > e[imperfect].mean() + 50
     assert bool((h[imperfect] > e[imperfect]).all())  # where the expert falls
     assert h.mean() >= e.mean()
@@ -199,11 +200,14 @@ def test_learning_potential_copy_leaves_the_policy_untouched(expert_run):
 
     lp_venv = MorphologyVecEnv(lp_runner_env, [1], record=True)
     ppo = dataclasses.replace(
-        tiny.ppo, actor_obs_groups=("design", "policy"), critic_obs_groups=("critic", "design"),
+        tiny.ppo,
+        actor_obs_groups=("design", "policy"),
+        critic_obs_groups=("critic", "design"),
         num_envs=4,
     )
-    lp_cfg = harl_rsl_rl_cfg(ppo, expert_spec(cfg.expert_ppo),
-                             expert_state_dict=expert_runner.alg.actor.state_dict())
+    lp_cfg = harl_rsl_rl_cfg(
+        ppo, expert_spec(cfg.expert_ppo), expert_state_dict=expert_runner.alg.actor.state_dict()
+    )
     lp_runner = OnPolicyRunner(lp_venv, lp_cfg, log_dir=None, device="cpu")
     lp, episodes = estimate_learning_potential(res.runner, lp_runner, torch.tensor([9.0]), 2)
     after = res.runner.alg.actor.state_dict()

@@ -79,9 +79,15 @@ def test_orchid_expert_acts_as_the_mission_runners_actor(mission):
         assert torch.equal(mine, theirs)
         assert mine.shape == (6, env.num_actions) and float(mine.std(0).max()) > 1e-4
         # an actor of the same spec with fresh weights acts differently: the weights matter
-        fresh = build_expert(obs, env.num_actions, oe.spec, state_dict={
-            k: v * 1.5 + 0.1 if v.is_floating_point() else v
-            for k, v in oe.actor.state_dict().items()})
+        fresh = build_expert(
+            obs,
+            env.num_actions,
+            oe.spec,
+            state_dict={
+                k: v * 1.5 + 0.1 if v.is_floating_point() else v
+                for k, v in oe.actor.state_dict().items()
+            },
+        )
         with torch.no_grad():
             assert not torch.allclose(fresh(obs), mine)
         # the same weights through the checkpoint path the HARL config records
@@ -118,8 +124,9 @@ def test_setting_range_is_2_percent_of_the_final_design(mission):
     out, _, res = mission
     report = json.loads((out / "report.json").read_text())
     s = space_robot_setting(RELOCATE, orchid_run=str(out))
-    centre = torch.tensor([report["design"][n] for n in SPACE_ROBOT_MORPHOLOGY],
-                          dtype=torch.float64)
+    centre = torch.tensor(
+        [report["design"][n] for n in SPACE_ROBOT_MORPHOLOGY], dtype=torch.float64
+    )
     assert torch.allclose(torch.tensor(s["low"], dtype=torch.float64), 0.98 * centre, rtol=1e-12)
     assert torch.allclose(torch.tensor(s["high"], dtype=torch.float64), 1.02 * centre, rtol=1e-12)
     # the ORCHID design differs from Ta-DAH's: the centre really moved
@@ -231,22 +238,46 @@ def test_mismatches_raise_clear_errors(mission, tmp_path):
 def test_cli_and_experiment_use_the_orchid_run(mission, tmp_path, capsys):
     out, _, _ = mission
     run = tmp_path / "cli"  # --out is the run folder
-    argv = ["harl", "--vary", "design-2pct", "--algo", "harl", "--tiny", "--orchid-run",
-            str(out), "--out", str(run)]
+    argv = [
+        "harl",
+        "--vary",
+        "design-2pct",
+        "--algo",
+        "harl",
+        "--tiny",
+        "--orchid-run",
+        str(out),
+        "--out",
+        str(run),
+    ]
     assert cli.main(argv) == 0
     rep = json.loads((run / "report.json").read_text())
     assert rep["expert_source"]["kind"] == "orchid" and not (run / "expert").exists()
     assert "ORCHID's relocate policy, iteration 2" in (run / "report.md").read_text()
     capsys.readouterr()
-    assert cli.main(["harl", "--vary", "pole", "--orchid-run", str(out), "--tiny",
-                     "--out", str(tmp_path / "bad")]) == 2
+    assert (
+        cli.main(
+            [
+                "harl",
+                "--vary",
+                "pole",
+                "--orchid-run",
+                str(out),
+                "--tiny",
+                "--out",
+                str(tmp_path / "bad"),
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert err.startswith("spacebot harl: error: --orchid-run needs --vary design-2pct")
     assert not (tmp_path / "bad").exists()
     # the experiment plan: the run's sub-missions ORCHID-centred with its experts, no expert
     # jobs; the sub-missions the run lacks are skipped with the reason
-    cfg = ex.harl_experiment_config("quick", seeds=1, tiny=True, orchid_runs=(str(out),),
-                                    algos=("harl",))
+    cfg = ex.harl_experiment_config(
+        "quick", seeds=1, tiny=True, orchid_runs=(str(out),), algos=("harl",)
+    )
     experts, runs, skipped = ex.plan_harl(cfg, str(tmp_path / "plan"))
     space = {j.kwargs["setting"]: j for j in runs if j.kwargs["setting"].startswith("space-")}
     assert all(j.kwargs["task"] == "CartPoleSameMaterial-Thesis-v0" for j in experts)
@@ -255,18 +286,38 @@ def test_cli_and_experiment_use_the_orchid_run(mission, tmp_path, capsys):
         assert j.kwargs["overrides_setting"]["expert_checkpoint"] == str(out / "checkpoint.pt")
         assert j.kwargs["expert_key"] is None
     assert "sub_mission='fine-manipulation'" in skipped["space-inner-bp-fine-manipulation"]
-    assert "orchid_runs" in cfg.budget() and "orchid_runs" not in ex.harl_experiment_config(
-        "quick").budget()
+    assert (
+        "orchid_runs" in cfg.budget()
+        and "orchid_runs" not in ex.harl_experiment_config("quick").budget()
+    )
     # one tiny run through the experiment CLI: table 6.5 says where centre and expert came from
     eo = tmp_path / "exp"
-    assert cli.main(["experiment", "harl", "--tiny", "--seeds", "1", "--backend", "serial",
-                     "--orchid-run", str(out), "--only", "space-inner-bp-relocate.harl",
-                     "--out", str(eo)]) == 0
+    assert (
+        cli.main(
+            [
+                "experiment",
+                "harl",
+                "--tiny",
+                "--seeds",
+                "1",
+                "--backend",
+                "serial",
+                "--orchid-run",
+                str(out),
+                "--only",
+                "space-inner-bp-relocate.harl",
+                "--out",
+                str(eo),
+            ]
+        )
+        == 0
+    )
     assert sorted(os.listdir(eo / "jobs")) == ["space-inner-bp-relocate.harl.s0.json"]
     job = json.loads((eo / "jobs" / "space-inner-bp-relocate.harl.s0.json").read_text())
     assert job["expert_source"]["kind"] == "orchid" and job["expert_mean_return"] is not None
     md = (eo / "report.md").read_text()
     assert "Table 6.5" in md and "hard-gated ORCHID run" in md and str(out) in md
-    nominal = ex.harl_markdown({**ex.aggregate_harl([job]), "config": {"preset": "quick",
-                                                                       "seeds": 1}})
+    nominal = ex.harl_markdown(
+        {**ex.aggregate_harl([job]), "config": {"preset": "quick", "seeds": 1}}
+    )
     assert "no `--orchid-run` given" in nominal

@@ -31,8 +31,11 @@ def _shape(x):
 
 def _files(folder: Path, pattern: str) -> dict[str, tuple[int, int]]:
     """``{relative path: (inode, mtime_ns)}``: a rewritten file (atomic replace) changes both."""
-    return {str(p.relative_to(folder)): (p.stat().st_ino, p.stat().st_mtime_ns)
-            for p in folder.glob(pattern) if p.is_file()}
+    return {
+        str(p.relative_to(folder)): (p.stat().st_ino, p.stat().st_mtime_ns)
+        for p in folder.glob(pattern)
+        if p.is_file()
+    }
 
 
 def _kill_when(argv: list[str], log: Path, ready, timeout: float = 240.0) -> str:
@@ -43,8 +46,12 @@ def _kill_when(argv: list[str], log: Path, ready, timeout: float = 240.0) -> str
     """
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     with open(log, "w") as out:
-        proc = subprocess.Popen([sys.executable, "-m", "warp_spacebot.cli", *argv], stdout=out,
-                                stderr=subprocess.STDOUT, env=env)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "warp_spacebot.cli", *argv],
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            env=env,
+        )
         t0 = time.monotonic()
         try:
             while not ready():
@@ -71,8 +78,17 @@ def test_orchid_killed_mid_run_resumes_from_its_last_checkpoint(tmp_path):
     """Checkpoints every iteration: killed after iteration 1's checkpoint, the rerun loads
     the newest one, keeps every checkpoint there and trains the remaining iterations only."""
     run = tmp_path / "run"
-    argv = ["orchid", "--task", "Pendulum-v1", "--iterations", "4", "--save-interval", "1",
-            "--out", str(run)]
+    argv = [
+        "orchid",
+        "--task",
+        "Pendulum-v1",
+        "--iterations",
+        "4",
+        "--save-interval",
+        "1",
+        "--out",
+        str(run),
+    ]
     console = _kill_when(argv, tmp_path / "killed.log", lambda: (run / "model_1.pt").exists())
     started = _iterations_started(console)
     kept = _files(run, "model_*.pt")
@@ -85,8 +101,7 @@ def test_orchid_killed_mid_run_resumes_from_its_last_checkpoint(tmp_path):
     assert report["iterations"] == 4 and len(report["history"]) == 4
     assert report["env_steps_per_s"] == pytest.approx(report["env_steps"] / report["seconds"])
     fresh = tmp_path / "fresh"
-    assert main(["orchid", "--task", "Pendulum-v1", "--iterations", "1", "--out",
-                 str(fresh)]) == 0
+    assert main(["orchid", "--task", "Pendulum-v1", "--iterations", "1", "--out", str(fresh)]) == 0
     assert _shape(report) == _shape(json.loads((fresh / "report.json").read_text()))
 
 
@@ -102,8 +117,11 @@ def test_harl_killed_during_expert_training_resumes_the_expert(tmp_path):
         kept.update({**_files(run, "model_*.pt"), **_files(run, "adversary_*.pt")})
     assert not (run / "report.json").exists()
     assert main(argv) == 0
-    now = {**_files(run, "expert/model_*.pt"), **_files(run, "model_*.pt"),
-           **_files(run, "adversary_*.pt")}
+    now = {
+        **_files(run, "expert/model_*.pt"),
+        **_files(run, "model_*.pt"),
+        **_files(run, "adversary_*.pt"),
+    }
     assert {k: v for k, v in now.items() if k in kept} == kept  # nothing redone
     assert "expert/model_1.pt" in now  # the expert finished (2 iterations in --tiny)
     report = json.loads((run / "report.json").read_text())
@@ -114,8 +132,21 @@ def test_harl_killed_during_expert_training_resumes_the_expert(tmp_path):
 
 def test_baselines_killed_mid_search_keep_their_finished_trials(tmp_path):
     run = tmp_path / "run"
-    argv = ["baselines", "--task", "CartPole-v1", "--method", "random", "--trials", "2",
-            "--inner-iterations", "1", "--backend", "serial", "--out", str(run)]
+    argv = [
+        "baselines",
+        "--task",
+        "CartPole-v1",
+        "--method",
+        "random",
+        "--trials",
+        "2",
+        "--inner-iterations",
+        "1",
+        "--backend",
+        "serial",
+        "--out",
+        str(run),
+    ]
     _kill_when(argv, tmp_path / "killed.log", lambda: (run / "trials" / "0000.json").exists())
     kept = _files(run, "trials/*.json")
     assert kept and len(kept) < 2 and not (run / "report.json").exists()
@@ -132,8 +163,19 @@ def test_experiment_killed_mid_job_resumes_the_job(tmp_path):
     """A PPO job (checkpoints every iteration in --tiny) killed after its second checkpoint:
     the rerun resumes it from its newest checkpoint, keeping every earlier one."""
     run = tmp_path / "run"
-    argv = ["experiment", "orchid", "--tiny", "--seeds", "1", "--backend", "serial",
-            "--only", "pendulum.ppo.ppo", "--out", str(run)]
+    argv = [
+        "experiment",
+        "orchid",
+        "--tiny",
+        "--seeds",
+        "1",
+        "--backend",
+        "serial",
+        "--only",
+        "pendulum.ppo.ppo",
+        "--out",
+        str(run),
+    ]
     job = run / "runs" / "pendulum.ppo.ppo.s0"
     _kill_when(argv, tmp_path / "killed.log", lambda: (job / "model_1.pt").exists())
     kept = _files(job, "model_*.pt")
@@ -153,8 +195,18 @@ def test_train_killed_mid_run_resumes_from_its_last_checkpoint(tmp_path):
     preset): killed after the first, the rerun keeps it, trains the rest and reports the
     uninterrupted run's structure; the learning curve holds every chunk once."""
     run = tmp_path / "run"
-    argv = ["train", "--task", "space-robot/inner-bp/grasp", "--preset", "tiny",
-            "--iterations", "4", "--no-progress", "--out", str(run)]
+    argv = [
+        "train",
+        "--task",
+        "space-robot/inner-bp/grasp",
+        "--preset",
+        "tiny",
+        "--iterations",
+        "4",
+        "--no-progress",
+        "--out",
+        str(run),
+    ]
     _kill_when(argv, tmp_path / "killed.log", lambda: (run / "model_1.pt").exists())
     kept = _files(run, "model_*.pt")
     assert "report.json" not in os.listdir(run) and "model_1.pt" in kept

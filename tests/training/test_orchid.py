@@ -29,7 +29,6 @@ from warp_spacebot.training.orchid import (
 from warp_spacebot.training.ppo import TINY
 
 
-
 def _tiny(task, **kw):
     """An ORCHID config with the PPO smoke budget."""
     cfg = orchid_config(task, "quick", **kw)
@@ -48,8 +47,13 @@ def _collect(runner):
             alg.process_env_step(obs, rew, dones, extras)
     st = alg.storage
     mean, std = (p.clone() for p in st.distribution_params[:2])
-    return (st.observations.clone(), st.actions.clone(), st.dones.clone().bool().squeeze(-1),
-            mean, std)
+    return (
+        st.observations.clone(),
+        st.actions.clone(),
+        st.dones.clone().bool().squeeze(-1),
+        mean,
+        std,
+    )
 
 
 # ------------------------------------------------------------------------------ design space
@@ -60,8 +64,18 @@ def test_celu_keeps_designs_in_bounds_with_nonzero_gradients():
     high = torch.tensor([20.0, math.inf, 2.0])
     alpha = torch.tensor([0.05, 0.1, 0.2])
     # beyond ~30 alpha the exponential tail rounds onto the bound in float64; stay inside that
-    u = torch.stack([torch.linspace(-1.0, 21.0, 2001), torch.linspace(-2.0, 30.0, 2001),
-                     torch.linspace(-30.0, 7.0, 2001)], -1).double().requires_grad_(True)
+    u = (
+        torch.stack(
+            [
+                torch.linspace(-1.0, 21.0, 2001),
+                torch.linspace(-2.0, 30.0, 2001),
+                torch.linspace(-30.0, 7.0, 2001),
+            ],
+            -1,
+        )
+        .double()
+        .requires_grad_(True)
+    )
     v = celu_bound(u, low, high, alpha)
     assert bool((v > low.double()).all() and (v < high.double()).all())
     (g,) = torch.autograd.grad(v.sum(), u)
@@ -79,8 +93,12 @@ def test_celu_keeps_designs_in_bounds_with_nonzero_gradients():
 
 
 def test_design_distribution_starts_at_the_initial_design_and_samples_in_bounds():
-    space = DesignSpace((DesignEntry("pole_length", 0.1, 20.0, 0.12, 0.5, alpha=0.05),
-                         DesignEntry("cart_mass", 0.1, 20.0, 1.0, 0.1)))
+    space = DesignSpace(
+        (
+            DesignEntry("pole_length", 0.1, 20.0, 0.12, 0.5, alpha=0.05),
+            DesignEntry("cart_mass", 0.1, 20.0, 1.0, 0.1),
+        )
+    )
     dist = DesignDistribution(space)
     assert torch.allclose(dist.design(), torch.tensor([0.12, 1.0], dtype=torch.float64))
     v, u = dist.sample(10_000, torch.Generator().manual_seed(0))
@@ -145,8 +163,9 @@ def test_critic_design_gradient_switch_removes_exactly_the_critic_input_path():
     delta = torch.zeros(2, dtype=torch.float64, requires_grad=True)
     design = alg.design_rows((base + delta).reshape(b, -1))
     with torch.no_grad():
-        s_next = alg.env.env.transition(obs["state"].reshape(b, -1),
-                                        alg.env.env_actions(actions.reshape(b, -1)), design)
+        s_next = alg.env.env.transition(
+            obs["state"].reshape(b, -1), alg.env.env_actions(actions.reshape(b, -1)), design
+        )
     nxt = alg._groups(s_next, design, obs.reshape(b), alg.critic)
     critic_path = torch.autograd.grad(alg.critic(nxt).mean(), delta)[0]
     print(f"dJ_v/dv full {full.tolist()} physics {physics.tolist()} critic {critic_path.tolist()}")
@@ -165,14 +184,19 @@ def test_horizon_three_adds_the_policy_path():
     grads = []
     for k in (1, 3, "episode"):
         delta = torch.zeros(2, dtype=torch.float64, requires_grad=True)
-        j = alg.value_objective(obs["design_sample"] + delta, obs, actions, dones, mean, std,
-                                horizon=k)
+        j = alg.value_objective(
+            obs["design_sample"] + delta, obs, actions, dones, mean, std, horizon=k
+        )
         grads.append(torch.autograd.grad(j, delta)[0])
     print("dJ_v/dv for k = 1, 3, episode:", [g.tolist() for g in grads])
     assert not torch.allclose(grads[0], grads[1], rtol=1e-3)
     # the first stored step has a one-step window for every k
-    one = {k: alg.value_objective(obs["design_sample"][:1], obs[:1], actions[:1], dones[:1],
-                                  mean[:1], std[:1], horizon=k) for k in (1, 3)}
+    one = {
+        k: alg.value_objective(
+            obs["design_sample"][:1], obs[:1], actions[:1], dones[:1], mean[:1], std[:1], horizon=k
+        )
+        for k in (1, 3)
+    }
     assert torch.allclose(one[1], one[3])
 
 
@@ -249,8 +273,9 @@ def test_train_orchid_resumes_from_its_checkpoints(tmp_path):
     assert again.env_steps == 2 * first.env_steps and again.seconds > first.seconds > 0
     assert done.seconds == again.seconds
     # a truncated newest checkpoint (a full disk, a killed copy) is skipped with a warning
-    previous = max(int(p.stem[6:]) for p in (tmp_path / "run").glob("model_*.pt")
-                   if p.name != "model_3.pt")
+    previous = max(
+        int(p.stem[6:]) for p in (tmp_path / "run").glob("model_*.pt") if p.name != "model_3.pt"
+    )
     data = (tmp_path / "run" / "model_3.pt").read_bytes()
     (tmp_path / "run" / "model_3.pt").write_bytes(data[: len(data) // 3])
     with pytest.warns(UserWarning, match=r"skipping checkpoint '.*model_3\.pt' cannot be loaded"):
@@ -269,24 +294,47 @@ def test_orchid_refuses_plain_adapters_and_uniform_design_sampling():
     with pytest.raises(TypeError, match="DesignVecEnv"):
         OnPolicyRunner(RslRlVecEnv(make_env("CartPole-Thesis-v0", num_envs=4)), rsl_rl_cfg(cfg))
     with pytest.raises(ValueError, match="design_low"):
-        DesignVecEnv(make_env("CartPoleSameMaterial-Thesis-v0", num_envs=4),
-                     design_space_for("CartPole-v1"))
+        DesignVecEnv(
+            make_env("CartPoleSameMaterial-Thesis-v0", num_envs=4), design_space_for("CartPole-v1")
+        )
 
 
 def test_cli_orchid_writes_config_checkpoints_figure_and_report(tmp_path, capsys):
-    rc = cli.main(["orchid", "--task", "Pendulum-v1", "--horizon", "3", "--preset", "quick",
-                   "--iterations", "2", "--out", str(tmp_path / "run")])
+    rc = cli.main(
+        [
+            "orchid",
+            "--task",
+            "Pendulum-v1",
+            "--horizon",
+            "3",
+            "--preset",
+            "quick",
+            "--iterations",
+            "2",
+            "--out",
+            str(tmp_path / "run"),
+        ]
+    )
     assert rc == 0
     run = tmp_path / "run"  # --out is the run folder
-    for name in ("config.json", "design_trajectory.png", "report.json", "report.md",
-                 "model_1.pt"):
+    for name in ("config.json", "design_trajectory.png", "report.json", "report.md", "model_1.pt"):
         assert (run / name).is_file(), name
     report = json.loads((run / "report.json").read_text())
     assert report["horizon"] == 3 and len(report["history"]) == 2
     assert set(report["design"]) == {"mass", "length"}
     assert "final design" in capsys.readouterr().out
-    rc = cli.main(["orchid", "--task", "Pendulum-v1", "--iterations", "1", "--out",
-                   str(tmp_path / "physics"), "--physics-gradient-only"])
+    rc = cli.main(
+        [
+            "orchid",
+            "--task",
+            "Pendulum-v1",
+            "--iterations",
+            "1",
+            "--out",
+            str(tmp_path / "physics"),
+            "--physics-gradient-only",
+        ]
+    )
     assert rc == 0
     written = json.loads((tmp_path / "physics" / "config.json").read_text())
     assert written["orchid"]["critic_design_gradient"] is False
@@ -298,15 +346,21 @@ def test_cli_orchid_writes_config_checkpoints_figure_and_report(tmp_path, capsys
 def test_cartpole_orchid_lengthens_a_short_pole():
     """Longer poles fall more slowly (angular acceleration ~ 1 / length), so balancing gets
     easier: from a short 0.4 m pole ORCHID should lengthen it."""
-    space = DesignSpace((DesignEntry("cart_mass", 0.1, 20.0, 1.0, 0.1, alpha=0.05),
-                         DesignEntry("pole_length", 0.1, 20.0, 0.4, 0.05, alpha=0.05)))
+    space = DesignSpace(
+        (
+            DesignEntry("cart_mass", 0.1, 20.0, 1.0, 0.1, alpha=0.05),
+            DesignEntry("pole_length", 0.1, 20.0, 0.4, 0.05, alpha=0.05),
+        )
+    )
     cfg = orchid_config("CartPole-Thesis-v0", "quick", design_space=space)
     cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, seed=1))
     res = train_orchid(cfg, iterations=20)
     lengths = [h["mean"][1] for h in res.history]
-    print(f"pole length [m]: start 0.400, after 10 iterations {lengths[9]:.3f}, after 20 "
-          f"{lengths[-1]:.3f} (std {res.design_std['pole_length']:.3f}); cart mass "
-          f"{res.design['cart_mass']:.3f} kg; eval mean return {res.metrics['mean_return']:.0f}")
+    print(
+        f"pole length [m]: start 0.400, after 10 iterations {lengths[9]:.3f}, after 20 "
+        f"{lengths[-1]:.3f} (std {res.design_std['pole_length']:.3f}); cart mass "
+        f"{res.design['cart_mass']:.3f} kg; eval mean return {res.metrics['mean_return']:.0f}"
+    )
     assert lengths[-1] > 0.4 + 0.3
 
 
@@ -336,12 +390,14 @@ def test_pid_gains_are_per_episode_and_drive_the_actions():
     assert bool(same[~dones[:-1]].all())  # constant within an episode
     assert bool((~same[dones[:-1]]).all())  # redrawn at every reset
     x = obs["policy"]
-    law = gains[..., 0] * x[..., 2] + gains[..., 1] * obs["pid_integral"][..., 0] \
+    law = (
+        gains[..., 0] * x[..., 2]
+        + gains[..., 1] * obs["pid_integral"][..., 0]
         + gains[..., 2] * x[..., 3]
+    )
     assert torch.allclose(actions[..., 0], law, atol=1e-6)
     # the re-simulated J_v runs with the PID law inside the window
-    j = runner.alg.value_objective(obs["design_sample"], obs, actions, dones, mean, std,
-                                   horizon=3)
+    j = runner.alg.value_objective(obs["design_sample"], obs, actions, dones, mean, std, horizon=3)
     assert torch.isfinite(j)
 
 
@@ -357,8 +413,9 @@ def test_pid_resimulation_integrates_the_error_along_the_window():
     starts[0] = True
     starts[1:] = dones[:-1]
     corrupt = obs.clone()
-    corrupt["pid_integral"] = torch.where(starts.unsqueeze(-1), obs["pid_integral"],
-                                          obs["pid_integral"] + 5.0)
+    corrupt["pid_integral"] = torch.where(
+        starts.unsqueeze(-1), obs["pid_integral"], obs["pid_integral"] + 5.0
+    )
     alg = runner.alg
     t_len, n = actions.shape[:2]
     design = alg.design_rows(obs["design_sample"].reshape(t_len * n, -1))
@@ -397,8 +454,10 @@ def test_pid_gains_move_on_cartpole():
     actor = res.runner.alg.actor
     start = torch.tensor([1.0, 0.0, 0.1])
     moved = (actor.gain_mean.detach() - start).abs()
-    print(f"PID gains (k_P, k_I, k_D) {actor.gain_mean.tolist()} from {start.tolist()}; design "
-          f"{res.design}; eval mean return {res.metrics['mean_return']:.0f}")
+    print(
+        f"PID gains (k_P, k_I, k_D) {actor.gain_mean.tolist()} from {start.tolist()}; design "
+        f"{res.design}; eval mean return {res.metrics['mean_return']:.0f}"
+    )
     assert float(moved.max()) > 0.2
 
 

@@ -88,8 +88,9 @@ def test_differentiable_observation_equals_the_env_observation(setting):
         groups = env.differentiable_observation(env.state, env.design, ctx)
         assert torch.equal(groups["critic"], obs["critic"])
         assert torch.equal(groups["target"], env.target_observation())
-        assert torch.equal(differentiable_observation(env, env.state, env.design, ctx),
-                           obs["critic"])
+        assert torch.equal(
+            differentiable_observation(env, env.state, env.design, ctx), obs["critic"]
+        )
         # the flags matter: without the payload attached its box sits stowed (thesis), the
         # moving element is the end effector and the target is the grasp iSSI (default)
         free = differentiable_observation(env, env.state, env.design, torch.zeros_like(ctx))
@@ -115,8 +116,9 @@ def test_space_robot_value_gradient_matches_finite_differences(horizon, setting)
     difference, not the gradient)."""
     from warp_spacebot.envs.space_robot import THESIS_SETTINGS
 
-    over = {"env_overrides": dict(THESIS_SETTINGS, max_episode_steps=8)} \
-        if setting == "thesis" else {}
+    over = (
+        {"env_overrides": dict(THESIS_SETTINGS, max_episode_steps=8)} if setting == "thesis" else {}
+    )
     cfg = _tiny(("relocate-payload",), **over)
     tr = MissionOrchid(cfg)
     alg = tr.algs["relocate-payload"]
@@ -136,8 +138,9 @@ def test_space_robot_value_gradient_matches_finite_differences(horizon, setting)
     u0 = obs["design_sample"].to(torch.float64)
 
     def j_v(shift):
-        return alg.value_objective(u0 + shift, obs, actions.double(), dones, mean, std,
-                                   horizon=horizon)
+        return alg.value_objective(
+            u0 + shift, obs, actions.double(), dones, mean, std, horizon=horizon
+        )
 
     shift = torch.zeros(u0.shape[-1], dtype=torch.float64, requires_grad=True)
     (grad,) = torch.autograd.grad(j_v(shift), shift)
@@ -189,8 +192,14 @@ def test_tiny_mission_run_writes_outputs_usd_and_resumes(tmp_path):
 
     cfg = _tiny()
     res = train_mission_orchid(cfg, out_dir=tmp_path)
-    for name in ("config.json", "report.json", "report.md", "design.usda",
-                 "design_trajectory.png", "checkpoint.pt"):
+    for name in (
+        "config.json",
+        "report.json",
+        "report.md",
+        "design.usda",
+        "design_trajectory.png",
+        "checkpoint.pt",
+    ):
         assert (tmp_path / name).is_file(), name
     for key in SUB_MISSION_KEYS:
         assert list((tmp_path / key).glob("events.out.tfevents.*")), key
@@ -257,8 +266,10 @@ def test_compare_mission_tiny_and_cli(tmp_path):
     assert (tmp_path / "cmp" / "orchid" / "design.usda").is_file()
     # the CLI: a mission name without sub-mission runs the hard-gated mission
     out = tmp_path / "cli"  # --out is the run folder
-    assert cli.main(["orchid", "--task", "space-robot/pm", "--iterations", "1",
-                     "--out", str(out)]) == 0
+    assert (
+        cli.main(["orchid", "--task", "space-robot/pm", "--iterations", "1", "--out", str(out)])
+        == 0
+    )
     report = json.loads((out / "report.json").read_text())
     assert report["mission"] == "pm" and report["iterations"] == 1
 
@@ -269,8 +280,11 @@ def test_single_sub_mission_orchid_runs_on_the_space_robot():
     from warp_spacebot.training.orchid import orchid_config, train_orchid
     from warp_spacebot.training.ppo import TINY
 
-    cfg = orchid_config("space-robot/outer-bp/grasp", "quick",
-                        env_overrides={"max_episode_steps": 8, "check_feasibility": False})
+    cfg = orchid_config(
+        "space-robot/outer-bp/grasp",
+        "quick",
+        env_overrides={"max_episode_steps": 8, "check_feasibility": False},
+    )
     cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, **TINY))
     res = train_orchid(cfg, eval_envs=2)
     assert set(res.design) == set(NAMES)
@@ -296,16 +310,24 @@ def test_chained_evaluation_flies_the_whole_mission_with_one_robot():
     chained = evaluate_mission(cfg, None, pols, carry_state=True)
     assert list(chained) == list(SUB_MISSION_KEYS)
     assert chained["relocate"] == plain["relocate"]
-    later = [k for k in tuple(SUB_MISSION_KEYS)[1:]
-             if chained[k]["mean_return"] != pytest.approx(plain[k]["mean_return"], rel=1e-6)]
+    later = [
+        k
+        for k in tuple(SUB_MISSION_KEYS)[1:]
+        if chained[k]["mean_return"] != pytest.approx(plain[k]["mean_return"], rel=1e-6)
+    ]
     assert later, (plain, chained)
     with pytest.raises(ValueError, match="every sub-mission"):
-        evaluate_mission(dataclasses.replace(cfg, sub_missions=("relocate",)), None, pols,
-                         carry_state=True)
-    configs = {k: SpaceRobotConfig(mission="inner_bp", sub_mission=k, num_envs=2)
-               for k in SUB_MISSION_KEYS}
+        evaluate_mission(
+            dataclasses.replace(cfg, sub_missions=("relocate",)), None, pols, carry_state=True
+        )
+    configs = {
+        k: SpaceRobotConfig(mission="inner_bp", sub_mission=k, num_envs=2) for k in SUB_MISSION_KEYS
+    }
     with pytest.raises(ValueError, match="not both"):
         MissionRunner("inner-bp", pols, configs=configs, max_episode_steps=5)
     with pytest.raises(ValueError, match="num_envs differ"):
-        MissionRunner("inner-bp", pols, configs={**configs, "grasp": dataclasses.replace(
-            configs["grasp"], num_envs=3)})
+        MissionRunner(
+            "inner-bp",
+            pols,
+            configs={**configs, "grasp": dataclasses.replace(configs["grasp"], num_envs=3)},
+        )

@@ -14,16 +14,14 @@ from warp_spacebot.training.parallel import Job, JobError, resolve_backend, run_
 
 
 def _jobs():
-    return [Job(f"j{i}", "json:loads", {"s": json.dumps({"i": i, "sq": i * i})})
-            for i in range(3)]
+    return [Job(f"j{i}", "json:loads", {"s": json.dumps({"i": i, "sq": i * i})}) for i in range(3)]
 
 
 def test_process_backend_returns_what_serial_returns(tmp_path):
     serial = run_jobs(_jobs(), backend="serial", progress=False)
     with session("process", 2):  # one pool for both calls
         ((_, pool),) = parallel._POOLS
-        procs = run_jobs(_jobs(), out_dir=tmp_path, workers=2, backend="process",
-                         progress=False)
+        procs = run_jobs(_jobs(), out_dir=tmp_path, workers=2, backend="process", progress=False)
         workers = set(pool._processes)
         again = run_jobs(_jobs(), workers=2, backend="process", progress=False)
         assert workers and set(pool._processes) == workers  # no new processes
@@ -34,11 +32,13 @@ def test_process_backend_returns_what_serial_returns(tmp_path):
 
 
 def test_failures_are_reported_by_key_and_the_others_kept(tmp_path):
-    jobs = [Job("ok1", "json:loads", {"s": '{"a": 1}'}),
-            Job("bad", "json:loads", {"s": "not json"}),
-            Job("list", "json:loads", {"s": "[1, 2]"}),  # not a dict
-            Job("obj", "builtins:dict", {"x": object()}),  # not JSON
-            Job("ok2", "builtins:dict", {"t": (1, 2)})]
+    jobs = [
+        Job("ok1", "json:loads", {"s": '{"a": 1}'}),
+        Job("bad", "json:loads", {"s": "not json"}),
+        Job("list", "json:loads", {"s": "[1, 2]"}),  # not a dict
+        Job("obj", "builtins:dict", {"x": object()}),  # not JSON
+        Job("ok2", "builtins:dict", {"t": (1, 2)}),
+    ]
     with pytest.raises(JobError) as err:
         run_jobs(jobs, out_dir=tmp_path, progress=False)
     failures = err.value.failures
@@ -50,7 +50,10 @@ def test_failures_are_reported_by_key_and_the_others_kept(tmp_path):
     assert json.loads((tmp_path / "ok2.json").read_text()) == {"t": [1, 2]}
     fixed = [Job("bad", "json:loads", {"s": '{"b": 2}'}), *jobs[:1], jobs[-1]]
     assert run_jobs(fixed, out_dir=tmp_path, progress=False) == {
-        "bad": {"b": 2}, "ok1": {"a": 1}, "ok2": {"t": [1, 2]}}
+        "bad": {"b": 2},
+        "ok1": {"a": 1},
+        "ok2": {"t": [1, 2]},
+    }
 
 
 def test_resume_skips_finished_keys(tmp_path):
@@ -60,8 +63,7 @@ def test_resume_skips_finished_keys(tmp_path):
     assert out["j0"] == {"i": 0, "sq": 0} and (tmp_path / "j2.json").is_file()
     # everything done: no job runs (a failing function would raise otherwise)
     again = [Job(j.key, "json:loads", {"s": "not json"}) for j in _jobs()]
-    assert run_jobs(again, out_dir=tmp_path, workers=2, backend="process",
-                    progress=False) == out
+    assert run_jobs(again, out_dir=tmp_path, workers=2, backend="process", progress=False) == out
 
 
 def test_bad_keys_functions_backends_and_workers_raise():

@@ -56,7 +56,9 @@ def test_pid_evaluation_uses_the_integral_term():
     with torch.no_grad():
         actor.gain_mean.copy_(torch.tensor([1.0, 5.0, 0.1]))
     plain, with_integral = evaluate(actor, _eval_env()), evaluate_controller(actor, _eval_env())
-    print(f"k = (1, 5, 0.1): mean length without the integral {plain['mean_length']:.1f}, "
-          f"with it {with_integral['mean_length']:.1f} (k_I = 0: {no_ki['mean_length']:.1f})")
+    print(
+        f"k = (1, 5, 0.1): mean length without the integral {plain['mean_length']:.1f}, "
+        f"with it {with_integral['mean_length']:.1f} (k_I = 0: {no_ki['mean_length']:.1f})"
+    )
     assert plain == no_ki  # the plain evaluation silently drops k_I
     assert abs(plain["mean_length"] - with_integral["mean_length"]) > 10.0

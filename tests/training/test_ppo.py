@@ -19,7 +19,6 @@ from warp_spacebot.training.ppo import (
 )
 
 
-
 def test_runner_learns_saves_and_loads(tmp_path):
     """Contract with rsl_rl 5.5.1: build, learn two iterations, checkpoint, load, infer."""
     cfg = dataclasses.replace(PPOConfig(**TINY), actor_obs_groups=("policy", "design"))

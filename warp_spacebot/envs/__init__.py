@@ -18,6 +18,12 @@
 
 from warp_spacebot.envs.adapters import GymVectorEnv, RslRlVecEnv, continuous_to_discrete
 from warp_spacebot.envs.base import BatchedEnv, EnvConfig, FailureConfig
+
+# registers BipedalWalker-v3 and BipedalWalker-Thesis-v0
+from warp_spacebot.envs.bipedal_walker import (  # noqa: E402
+    BipedalWalkerConfig,
+    BipedalWalkerEnv,
+)
 from warp_spacebot.envs.classic import (
     CartPole,
     CartPoleConfig,
@@ -28,6 +34,7 @@ from warp_spacebot.envs.classic import (
     Pendulum,
     PendulumConfig,
 )
+from warp_spacebot.envs.factory import make, make_gym, make_rsl_rl, names  # noqa: E402
 from warp_spacebot.envs.registry import (
     TaskSpec,
     get_task,
@@ -43,13 +50,6 @@ from warp_spacebot.envs.space_robot import (  # noqa: E402
     MissionRunner,
     SpaceRobotConfig,
     SpaceRobotEnv,
-)
-from warp_spacebot.envs.factory import make, make_gym, make_rsl_rl, names  # noqa: E402
-
-# registers BipedalWalker-v3 and BipedalWalker-Thesis-v0
-from warp_spacebot.envs.bipedal_walker import (  # noqa: E402
-    BipedalWalkerConfig,
-    BipedalWalkerEnv,
 )
 
 __all__ = [

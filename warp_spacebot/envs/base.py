@@ -256,8 +256,10 @@ class BatchedEnv(abc.ABC):
         self.device = cfg.device
         self.dtype, self.torch_dtype = DTYPES[cfg.dtype]
         if cfg.max_episode_steps is None:
-            raise ValueError(f"{type(cfg).__name__}.max_episode_steps=None is invalid for "
-                             f"{type(self).__name__}; allowed: int >= 1")
+            raise ValueError(
+                f"{type(cfg).__name__}.max_episode_steps=None is invalid for "
+                f"{type(self).__name__}; allowed: int >= 1"
+            )
         self.max_episode_length = cfg.max_episode_steps
         self.single_observation_space, self.single_action_space = self._make_spaces()
         self.is_discrete = isinstance(self.single_action_space, gym.spaces.Discrete)
@@ -288,8 +290,10 @@ class BatchedEnv(abc.ABC):
         self._state_unchecked = False
         bounds = [float(b) for b in self.state_bounds()]
         if len(bounds) != self.state_dim or not all(b > 0 for b in bounds):
-            raise ValueError(f"{type(self).__name__}.state_bounds() gave {bounds}; allowed: "
-                             f"{self.state_dim} values > 0, one per state column")
+            raise ValueError(
+                f"{type(self).__name__}.state_bounds() gave {bounds}; allowed: "
+                f"{self.state_dim} values > 0, one per state column"
+            )
         self._state_bound = torch.tensor(bounds, dtype=self.torch_dtype, device=self.device)
         self._min_bound = min(bounds)
         self._torch_device = self._state.device
@@ -464,15 +468,20 @@ class BatchedEnv(abc.ABC):
         try:
             raw = torch.as_tensor(env_ids, device=self.device).reshape(-1)
         except (TypeError, ValueError, RuntimeError):
-            raise ValueError(f"env_ids={env_ids!r} is invalid; allowed: integer env indices "
-                             f"in [0, {n})") from None
+            raise ValueError(
+                f"env_ids={env_ids!r} is invalid; allowed: integer env indices in [0, {n})"
+            ) from None
         if raw.dtype == torch.bool or raw.is_floating_point() or raw.is_complex():
-            raise ValueError(f"env_ids={env_ids!r} is invalid; allowed: integer env indices in "
-                             f"[0, {n}) (a boolean selection goes to mask=)")
+            raise ValueError(
+                f"env_ids={env_ids!r} is invalid; allowed: integer env indices in "
+                f"[0, {n}) (a boolean selection goes to mask=)"
+            )
         ids = raw.to(torch.long)
         if ids.numel() and (int(ids.min()) < 0 or int(ids.max()) >= n):
-            raise ValueError(f"env_ids={ids.tolist()} is invalid; allowed: indices in "
-                             f"[0, {n}) (negative indices are not accepted)")
+            raise ValueError(
+                f"env_ids={ids.tolist()} is invalid; allowed: indices in "
+                f"[0, {n}) (negative indices are not accepted)"
+            )
         m = torch.zeros(n, dtype=torch.bool, device=self.device)
         m[ids] = True
         return ids, m
@@ -669,7 +678,8 @@ class BatchedEnv(abc.ABC):
                 row = int(wrong.nonzero()[0, 0])
                 raise ValueError(
                     f"actions[{row}]={float(a[row, 0])!r} is outside Discrete({k}); allowed: "
-                    f"integers in [0, {k}) (NaN or inf flag the env as a fault instead)")
+                    f"integers in [0, {k}) (NaN or inf flag the env as a fault instead)"
+                )
         else:
             total = np.add.reduce(a.numpy(), axis=None) if self._host is not None else a.sum()
             if math.isfinite(float(total)):
@@ -851,7 +861,9 @@ class BatchedEnv(abc.ABC):
         return taped(self._transition_arrays, s, a, d)[0]
 
     def differentiable_observation(
-        self, state: torch.Tensor, design: torch.Tensor | None = None,
+        self,
+        state: torch.Tensor,
+        design: torch.Tensor | None = None,
         context: torch.Tensor | None = None,
     ) -> dict[str, torch.Tensor]:
         """The observation groups of arbitrary states, differentiable in ``state``.
@@ -878,14 +890,18 @@ class BatchedEnv(abc.ABC):
             raise NotImplementedError(f"{type(self).__name__} has no differentiable observation")
 
         def fn(s: wp.array):
-            out = wp.zeros((s.shape[0], self.obs_dim), dtype=wp.float32, device=self.device,
-                           requires_grad=s.requires_grad)
+            out = wp.zeros(
+                (s.shape[0], self.obs_dim),
+                dtype=wp.float32,
+                device=self.device,
+                requires_grad=s.requires_grad,
+            )
             wp.launch(kernel, dim=s.shape[0], inputs=[s], outputs=[out], device=self.device)
             return (out,)
 
         return {"critic": taped(fn, state.to(self.torch_dtype).contiguous())[0]}
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - an optional hook: most envs have nothing to release
         """Nothing to release (buffers are freed with the env)."""
 
     def __repr__(self) -> str:

@@ -36,21 +36,28 @@ def _overrides(num_envs: int | None, device: str | None, overrides: dict) -> dic
     return out
 
 
-def make(name: str, num_envs: int | None = None, device: str | None = None,
-         **overrides: Any) -> BatchedEnv:
+def make(
+    name: str, num_envs: int | None = None, device: str | None = None, **overrides: Any
+) -> BatchedEnv:
     """The native batched env of task ``name`` (see :func:`names`)."""
     return get_task(name).make_env(**_overrides(num_envs, device, overrides))
 
 
-def make_gym(name: str, num_envs: int | None = None, device: str | None = None, *,
-             autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP,
-             **overrides: Any) -> GymVectorEnv:
+def make_gym(
+    name: str,
+    num_envs: int | None = None,
+    device: str | None = None,
+    *,
+    autoreset_mode: AutoresetMode = AutoresetMode.NEXT_STEP,
+    **overrides: Any,
+) -> GymVectorEnv:
     """Task ``name`` as a ``gymnasium.vector.VectorEnv`` (autoreset mode in its metadata)."""
     return GymVectorEnv(make(name, num_envs, device, **overrides), autoreset_mode=autoreset_mode)
 
 
-def make_rsl_rl(name: str, num_envs: int | None = None, device: str | None = None,
-                **overrides: Any) -> RslRlVecEnv:
+def make_rsl_rl(
+    name: str, num_envs: int | None = None, device: str | None = None, **overrides: Any
+) -> RslRlVecEnv:
     """Task ``name`` as an ``rsl_rl.env.VecEnv`` (TensorDict groups, dones, time_outs)."""
     return RslRlVecEnv(make(name, num_envs, device, **overrides))
 

@@ -50,21 +50,23 @@ class MissionReport:
         """(episodes,) seconds each robot took for the whole mission (NaN where unknown)."""
         if not self.lengths:
             return np.full(len(self.mission_success), np.nan)
-        return sum(np.asarray(self.lengths[k]) * self.control_periods[k]
-                   for k in self.sub_missions)
+        return sum(np.asarray(self.lengths[k]) * self.control_periods[k] for k in self.sub_missions)
 
     def scores(self) -> dict[str, dict[str, Any]]:
         """Key -> ``{"avg", "max", "success_rate"}`` over the episodes (table 5.4's Avg./Max.),
         and ``"end_causes"`` ({cause: fraction}) where known."""
         out: dict[str, dict[str, Any]] = {}
         for k in self.sub_missions:
-            out[k] = {"avg": float(np.mean(self.returns[k])),
-                      "max": float(np.max(self.returns[k])),
-                      "success_rate": float(np.mean(self.success[k]))}
+            out[k] = {
+                "avg": float(np.mean(self.returns[k])),
+                "max": float(np.max(self.returns[k])),
+                "success_rate": float(np.mean(self.success[k])),
+            }
             if k in self.end_causes:
                 causes = list(self.end_causes[k])
-                out[k]["end_causes"] = {c: causes.count(c) / len(causes) for c in END_CAUSES
-                                        if c in causes}
+                out[k]["end_causes"] = {
+                    c: causes.count(c) / len(causes) for c in END_CAUSES if c in causes
+                }
         return out
 
     def summary(self) -> dict[str, Any]:
@@ -72,20 +74,27 @@ class MissionReport:
         successful robots, None if none), "sub_missions": scores()}``."""
         ok = self.mission_success
         times = self.mission_time[ok]
-        return {"mission": self.mission, "episodes": int(len(ok)),
-                "mission_success_rate": float(np.mean(ok)),
-                "mean_mission_time": float(np.mean(times)) if times.size else None,
-                "sub_missions": self.scores()}
+        return {
+            "mission": self.mission,
+            "episodes": int(len(ok)),
+            "mission_success_rate": float(np.mean(ok)),
+            "mean_mission_time": float(np.mean(times)) if times.size else None,
+            "sub_missions": self.scores(),
+        }
 
     def table(self) -> str:
         """A plain-text table: one row per sub-mission, Avg. / Max. / success rate, and the
         whole mission's success rate."""
         lines = [f"{self.mission}: {'sub-mission':<20} {'Avg.':>9} {'Max.':>9} {'success':>8}"]
         for k, s in self.scores().items():
-            lines.append(f"{'':<{len(self.mission) + 2}}{k:<20} {s['avg']:9.1f} {s['max']:9.1f} "
-                         f"{s['success_rate']:8.2f}")
-        lines.append(f"{'':<{len(self.mission) + 2}}{'whole mission':<20} {'':>9} {'':>9} "
-                     f"{float(np.mean(self.mission_success)):8.2f}")
+            lines.append(
+                f"{'':<{len(self.mission) + 2}}{k:<20} {s['avg']:9.1f} {s['max']:9.1f} "
+                f"{s['success_rate']:8.2f}"
+            )
+        lines.append(
+            f"{'':<{len(self.mission) + 2}}{'whole mission':<20} {'':>9} {'':>9} "
+            f"{float(np.mean(self.mission_success)):8.2f}"
+        )
         return "\n".join(lines)
 
 
@@ -122,9 +131,17 @@ class MissionRunner:
         **overrides: :class:`SpaceRobotConfig` fields shared by all sub-missions.
     """
 
-    def __init__(self, mission: str, policies: Mapping[str, Policy] | Sequence[Policy],
-                 num_envs: int = 16, *, carry_state: bool = True, design: Any = None,
-                 configs: Mapping[str, SpaceRobotConfig] | None = None, **overrides: Any):
+    def __init__(
+        self,
+        mission: str,
+        policies: Mapping[str, Policy] | Sequence[Policy],
+        num_envs: int = 16,
+        *,
+        carry_state: bool = True,
+        design: Any = None,
+        configs: Mapping[str, SpaceRobotConfig] | None = None,
+        **overrides: Any,
+    ):
         keys = tuple(SUB_MISSION_KEYS)
         if not isinstance(policies, Mapping):
             if len(policies) != len(keys):
@@ -137,24 +154,33 @@ class MissionRunner:
         if configs is None:
             configs = mission_configs(self.mission, num_envs, **overrides)
         elif overrides:
-            raise ValueError(f"give configs or config overrides, not both (got configs and "
-                             f"{sorted(overrides)})")
-        bad = [k for k in keys if k not in configs or configs[k].mission != self.mission
-               or configs[k].sub_mission != k]
+            raise ValueError(
+                f"give configs or config overrides, not both (got configs and {sorted(overrides)})"
+            )
+        bad = [
+            k
+            for k in keys
+            if k not in configs or configs[k].mission != self.mission or configs[k].sub_mission != k
+        ]
         if bad:
-            raise ValueError(f"configs must hold this mission's config for every sub-mission "
-                             f"{keys}; wrong or missing: {bad}")
+            raise ValueError(
+                f"configs must hold this mission's config for every sub-mission "
+                f"{keys}; wrong or missing: {bad}"
+            )
         if len({configs[k].num_envs for k in keys}) != 1:
-            raise ValueError(f"configs num_envs differ: {[configs[k].num_envs for k in keys]}; "
-                             "allowed: one robot per env through the whole mission")
+            raise ValueError(
+                f"configs num_envs differ: {[configs[k].num_envs for k in keys]}; "
+                "allowed: one robot per env through the whole mission"
+            )
         self.envs = {k: SpaceRobotEnv(configs[k]) for k in keys}
         self.policies: dict[str, Callable] = {}
         for k in keys:
             p = policies[k]
             if isinstance(p, str):
                 if p != "oracle":
-                    raise ValueError(f"policies[{k!r}]={p!r} is not allowed: a callable or "
-                                     "'oracle'")
+                    raise ValueError(
+                        f"policies[{k!r}]={p!r} is not allowed: a callable or 'oracle'"
+                    )
                 from warp_spacebot.control import Oracle
 
                 p = Oracle(self.envs[k])
@@ -188,7 +214,7 @@ class MissionRunner:
             cause = ["time_limit"] * n  # what an episode still running at the cap is
             final = env.state
             if record:
-                frames.append(final[:, :env.nq].clone())
+                frames.append(final[:, : env.nq].clone())
                 phases.append(key)
             for _ in range(env.max_episode_length):
                 act = self.policies[key](obs)
@@ -205,8 +231,11 @@ class MissionRunner:
                         cause[i] = step_causes[i]
                 done |= term | trunc
                 if record:
-                    frames.append(torch.where(done.unsqueeze(1), final[:, :env.nq],
-                                              env.state[:, :env.nq]).clone())
+                    frames.append(
+                        torch.where(
+                            done.unsqueeze(1), final[:, : env.nq], env.state[:, : env.nq]
+                        ).clone()
+                    )
                     phases.append(key)
                 if bool(done.all()):
                     break
@@ -218,8 +247,9 @@ class MissionRunner:
         if record:
             self.trajectory = torch.stack(frames).to(torch.float64)
             self.phases = tuple(phases)
-        return MissionReport(self.mission, tuple(self.envs), returns, success, lengths, periods,
-                             causes)
+        return MissionReport(
+            self.mission, tuple(self.envs), returns, success, lengths, periods, causes
+        )
 
 
 #: Episode length of a whole mission's relocation with the payload [steps]: 300 s at 10 Hz
@@ -228,8 +258,9 @@ class MissionRunner:
 MISSION_RELOCATE_PAYLOAD_STEPS = 3000
 
 
-def mission_configs(mission: str, num_envs: int = 16, **overrides: Any
-                    ) -> dict[str, SpaceRobotConfig]:
+def mission_configs(
+    mission: str, num_envs: int = 16, **overrides: Any
+) -> dict[str, SpaceRobotConfig]:
     """The sub-mission configs of a whole-mission flight: the registry defaults (each
     sub-mission after the first starts where the previous one ended, which its default
     start shell covers), except the relocation with payload, which flies the mission's own
@@ -240,6 +271,7 @@ def mission_configs(mission: str, num_envs: int = 16, **overrides: Any
         own: dict[str, Any] = {}
         if k == "relocate-payload":
             own = {"start": "mission", "max_episode_steps": MISSION_RELOCATE_PAYLOAD_STEPS}
-        out[k] = SpaceRobotConfig(mission=mission, sub_mission=k, num_envs=num_envs,
-                                  **{**own, **overrides})
+        out[k] = SpaceRobotConfig(
+            mission=mission, sub_mission=k, num_envs=num_envs, **{**own, **overrides}
+        )
     return out

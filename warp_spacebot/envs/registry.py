@@ -47,8 +47,10 @@ def _check_override_names(task: str, kind: str, cfg: Any, overrides: dict[str, A
     fields = sorted(f.name for f in dataclasses.fields(cfg))
     unknown = sorted(set(overrides) - set(fields))
     if unknown:
-        raise ValueError(f"task {task!r}: {kind} config override(s) {unknown} are not fields of "
-                         f"{type(cfg).__name__}; allowed fields: {fields}")
+        raise ValueError(
+            f"task {task!r}: {kind} config override(s) {unknown} are not fields of "
+            f"{type(cfg).__name__}; allowed fields: {fields}"
+        )
 
 
 @dataclass(frozen=True)

@@ -79,8 +79,9 @@ def end_causes(env, term: torch.Tensor, trunc: torch.Tensor, extras: dict) -> li
     return out
 
 
-def rsl_rl_policy(policy: Callable[[TensorDict], torch.Tensor], env
-                  ) -> Callable[[dict], torch.Tensor]:
+def rsl_rl_policy(
+    policy: Callable[[TensorDict], torch.Tensor], env
+) -> Callable[[dict], torch.Tensor]:
     """``policy`` (rsl_rl's: a ``TensorDict`` of observation groups -> ``(N, A)`` continuous
     actions) as an ``obs dict -> env actions`` policy for :func:`rollout` on ``env``: the
     groups wrapped in a ``TensorDict`` of batch size ``[N]``, the actions of a ``Discrete``
@@ -96,10 +97,16 @@ def rsl_rl_policy(policy: Callable[[TensorDict], torch.Tensor], env
     return act
 
 
-def rollout(env, policy: Callable[[dict], torch.Tensor], episodes: int | None = None, *,
-            on_step: Callable[[], None] | None = None, max_steps: int | None = None,
-            reset_kwargs: dict[str, Any] | None = None,
-            return_dtype: torch.dtype = torch.float64) -> list[EpisodeRecord]:
+def rollout(
+    env,
+    policy: Callable[[dict], torch.Tensor],
+    episodes: int | None = None,
+    *,
+    on_step: Callable[[], None] | None = None,
+    max_steps: int | None = None,
+    reset_kwargs: dict[str, Any] | None = None,
+    return_dtype: torch.dtype = torch.float64,
+) -> list[EpisodeRecord]:
     """Run ``policy`` on ``env`` (a :class:`~warp_spacebot.envs.base.BatchedEnv`) for
     ``episodes`` episodes (default: one per env), under ``torch.inference_mode``.
 
@@ -155,9 +162,15 @@ def rollout(env, policy: Callable[[dict], torch.Tensor], episodes: int | None = 
                 if bool(done.all()):
                     break
             for k in range(n):
-                records.append(EpisodeRecord(float(ret[k]), int(length[k]),
-                                             ends[k] == "success", ends[k] or "time_limit",
-                                             float(dist[k])))
+                records.append(
+                    EpisodeRecord(
+                        float(ret[k]),
+                        int(length[k]),
+                        ends[k] == "success",
+                        ends[k] or "time_limit",
+                        float(dist[k]),
+                    )
+                )
     return records[:episodes]
 
 

@@ -236,7 +236,7 @@ class RewardScales:
         """The scales in :data:`warp_spacebot.kernels.space_robot.REWARD_TERMS` order, padded
         to the kernel's term count."""
         out = np.zeros(K.NUM_TERMS, dtype=np.float32)
-        out[:len(K.REWARD_TERMS)] = [getattr(self, n) for n in K.REWARD_TERMS]
+        out[: len(K.REWARD_TERMS)] = [getattr(self, n) for n in K.REWARD_TERMS]
         return out
 
 
@@ -273,9 +273,19 @@ class ProgressRewardScales:
 
     def as_array(self) -> np.ndarray:
         """The scales in :data:`~warp_spacebot.kernels.space_robot.PROGRESS_TERMS` order."""
-        return np.array([self.position, self.orientation, self.slow_down, self.completion,
-                         self.latch, self.collision, self.actuator_limit, self.effort],
-                        dtype=np.float32)
+        return np.array(
+            [
+                self.position,
+                self.orientation,
+                self.slow_down,
+                self.completion,
+                self.latch,
+                self.collision,
+                self.actuator_limit,
+                self.effort,
+            ],
+            dtype=np.float32,
+        )
 
 
 #: The fields :meth:`SpaceRobotConfig.thesis` sets (sec. 3.2.4): 200 steps of 0.01 s, joint
@@ -283,13 +293,26 @@ class ProgressRewardScales:
 #: position or rate limit ends the episode), the mission's start, the 2N + 10 observation and
 #: the thesis reward; its relocations cannot be reached in 2 s, so no feasibility check.
 THESIS_SETTINGS: dict[str, Any] = dict(
-    max_episode_steps=200, substeps=1, action_mode="torque",
-    actuator_limits=ActuatorLimits.thesis(), limit_margin=0.0, relocate_pose=False,
-    terminate_on_actuator_limit=True, rate_limit_event=True, observation="thesis",
-    reward="thesis", start="mission", check_feasibility=False)
+    max_episode_steps=200,
+    substeps=1,
+    action_mode="torque",
+    actuator_limits=ActuatorLimits.thesis(),
+    limit_margin=0.0,
+    relocate_pose=False,
+    terminate_on_actuator_limit=True,
+    rate_limit_event=True,
+    observation="thesis",
+    reward="thesis",
+    start="mission",
+    check_feasibility=False,
+)
 
-_SUB_NAMES = {"relocate_to_payload": "relocate", "grasp_payload": "grasp",
-              "relocate_payload": "relocate-payload", "connect_payload": "fine-manipulation"}
+_SUB_NAMES = {
+    "relocate_to_payload": "relocate",
+    "grasp_payload": "grasp",
+    "relocate_payload": "relocate-payload",
+    "connect_payload": "fine-manipulation",
+}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -422,37 +445,70 @@ class SpaceRobotConfig(EnvConfig):
         check_field(self, "mission", is_mission(self.mission), f"one of {MISSION_NAMES}")
         mission = mission_key(self.mission)
         sub = _SUB_NAMES.get(self.sub_mission, self.sub_mission)
-        check_field(self, "sub_mission", sub in SUB_MISSION_KEYS,
-                    f"one of {tuple(SUB_MISSION_KEYS)} (or {tuple(_SUB_NAMES)})")
+        check_field(
+            self,
+            "sub_mission",
+            sub in SUB_MISSION_KEYS,
+            f"one of {tuple(SUB_MISSION_KEYS)} (or {tuple(_SUB_NAMES)})",
+        )
         object.__setattr__(self, "mission", mission)
         object.__setattr__(self, "sub_mission", sub)
-        check_field(self, "design", self.design is None or isinstance(self.design, RobotDesign),
-                    "None or a RobotDesign")
+        check_field(
+            self,
+            "design",
+            self.design is None or isinstance(self.design, RobotDesign),
+            "None or a RobotDesign",
+        )
         # nm stays as given (None: follow the design), so that replace(design=...) works
         if self.design is None:
-            check_field(self, "nm", self.nm is None or (isinstance(self.nm, int)
-                                                         and 5 <= self.nm <= 7),
-                        "None, 5, 6 or 7 (the default designs)")
+            check_field(
+                self,
+                "nm",
+                self.nm is None or (isinstance(self.nm, int) and 5 <= self.nm <= 7),
+                "None, 5, 6 or 7 (the default designs)",
+            )
         else:
-            check_field(self, "nm", self.nm is None or self.nm == self.design.nm,
-                        f"None or the joint count of design ({self.design.nm})")
-        for name in ("dt", "link_radius", "axial_tolerance", "angle_tolerance_deg",
-                     "speed_tolerance", "joint_target_range"):
+            check_field(
+                self,
+                "nm",
+                self.nm is None or self.nm == self.design.nm,
+                f"None or the joint count of design ({self.design.nm})",
+            )
+        for name in (
+            "dt",
+            "link_radius",
+            "axial_tolerance",
+            "angle_tolerance_deg",
+            "speed_tolerance",
+            "joint_target_range",
+        ):
             v = getattr(self, name)
             check_field(self, name, is_finite_number(v) and v > 0, "a finite number > 0")
         check_field(self, "angle_tolerance_deg", self.angle_tolerance_deg < 180, "< 180")
-        check_field(self, "substeps", isinstance(self.substeps, int)
-                    and not isinstance(self.substeps, bool) and self.substeps >= 1, "an int >= 1")
+        check_field(
+            self,
+            "substeps",
+            isinstance(self.substeps, int)
+            and not isinstance(self.substeps, bool)
+            and self.substeps >= 1,
+            "an int >= 1",
+        )
         for name in ("reset_noise_position", "reset_noise_joint", "limit_margin"):
             v = getattr(self, name)
             check_field(self, name, is_finite_number(v) and v >= 0, "a finite number >= 0")
-        check_field(self, "tolerance", self.tolerance is None
-                    or (is_finite_number(self.tolerance) and self.tolerance > 0),
-                    "None or a finite number > 0")
-        check_field(self, "action_mode", self.action_mode in K.ACTION_MODES,
-                    f"one of {tuple(K.ACTION_MODES)}")
-        check_field(self, "observation", self.observation in OBSERVATIONS,
-                    f"one of {OBSERVATIONS}")
+        check_field(
+            self,
+            "tolerance",
+            self.tolerance is None or (is_finite_number(self.tolerance) and self.tolerance > 0),
+            "None or a finite number > 0",
+        )
+        check_field(
+            self,
+            "action_mode",
+            self.action_mode in K.ACTION_MODES,
+            f"one of {tuple(K.ACTION_MODES)}",
+        )
+        check_field(self, "observation", self.observation in OBSERVATIONS, f"one of {OBSERVATIONS}")
         check_field(self, "reward", self.reward in REWARDS, f"one of {REWARDS}")
         check_field(self, "start", self.start in STARTS, f"one of {STARTS}")
         r = self.start_radius
@@ -460,32 +516,65 @@ class SpaceRobotConfig(EnvConfig):
             if isinstance(r, (int, float)) and not isinstance(r, bool):
                 r = (float(r), float(r))
                 object.__setattr__(self, "start_radius", r)
-            check_field(self, "start_radius", isinstance(r, tuple) and len(r) == 2
-                        and all(is_finite_number(x) and x > 0 for x in r) and r[0] <= r[1],
-                        "None, a radius > 0 or (r_min, r_max) with 0 < r_min <= r_max [m]")
+            check_field(
+                self,
+                "start_radius",
+                isinstance(r, tuple)
+                and len(r) == 2
+                and all(is_finite_number(x) and x > 0 for x in r)
+                and r[0] <= r[1],
+                "None, a radius > 0 or (r_min, r_max) with 0 < r_min <= r_max [m]",
+            )
         for name, hi in (("start_cone_deg", 90.0), ("start_attitude_deg", 180.0)):
             v = getattr(self, name)
-            check_field(self, name, v is None or (is_finite_number(v) and 0 <= v <= hi),
-                        f"None or a number in [0, {hi:g}] [deg]")
-        for name in ("terminate_on_collision", "terminate_on_actuator_limit", "rate_limit_event",
-                     "observe_target",
-                     "relocate_pose", "curriculum", "check_feasibility"):
+            check_field(
+                self,
+                name,
+                v is None or (is_finite_number(v) and 0 <= v <= hi),
+                f"None or a number in [0, {hi:g}] [deg]",
+            )
+        for name in (
+            "terminate_on_collision",
+            "terminate_on_actuator_limit",
+            "rate_limit_event",
+            "observe_target",
+            "relocate_pose",
+            "curriculum",
+            "check_feasibility",
+        ):
             check_field(self, name, isinstance(getattr(self, name), bool), "True or False")
-        check_field(self, "curriculum", not self.curriculum or self.start == "shell",
-                    "False unless start='shell' (the curriculum grows the shell radius)")
-        check_field(self, "actuator_limits", self.actuator_limits is None
-                    or isinstance(self.actuator_limits, ActuatorLimits),
-                    "None or an ActuatorLimits")
-        for name, cls in (("thesis_reward", RewardScales),
-                          ("progress_reward", ProgressRewardScales)):
+        check_field(
+            self,
+            "curriculum",
+            not self.curriculum or self.start == "shell",
+            "False unless start='shell' (the curriculum grows the shell radius)",
+        )
+        check_field(
+            self,
+            "actuator_limits",
+            self.actuator_limits is None or isinstance(self.actuator_limits, ActuatorLimits),
+            "None or an ActuatorLimits",
+        )
+        for name, cls in (
+            ("thesis_reward", RewardScales),
+            ("progress_reward", ProgressRewardScales),
+        ):
             scales = getattr(self, name)
             check_field(self, name, isinstance(scales, cls), f"a {cls.__name__}")
             for f in dataclasses.fields(cls):
                 v = getattr(scales, f.name)
-                check_field(self, name, is_finite_number(v) and v >= 0,
-                            f"finite scales >= 0 (got {f.name}={v!r})")
-        check_field(self, "progress_reward", self.progress_reward.log_scale > 0
-                    and self.progress_reward.slow_scale > 0, "log_scale > 0 and slow_scale > 0")
+                check_field(
+                    self,
+                    name,
+                    is_finite_number(v) and v >= 0,
+                    f"finite scales >= 0 (got {f.name}={v!r})",
+                )
+        check_field(
+            self,
+            "progress_reward",
+            self.progress_reward.log_scale > 0 and self.progress_reward.slow_scale > 0,
+            "log_scale > 0 and slow_scale > 0",
+        )
 
     @property
     def control_period(self) -> float:
@@ -502,17 +591,19 @@ class SpaceRobotConfig(EnvConfig):
         """``actuator_limits`` or the sized defaults of the mission's Ta-DAH robot."""
         if self.actuator_limits is not None:
             return self.actuator_limits
-        return default_actuator_limits(default_design(self.mission, self.resolved_design().nm),
-                                       self.mission)
+        return default_actuator_limits(
+            default_design(self.mission, self.resolved_design().nm), self.mission
+        )
 
     def start_spec(self) -> StartSpec:
         """The shell start of this sub-mission: :data:`START_DEFAULTS` with this config's
         ``start_radius`` / ``start_cone_deg`` / ``start_attitude_deg`` where given."""
         d = START_DEFAULTS[self.sub_mission]
-        return StartSpec(self.start_radius or d.radius,
-                         d.cone_deg if self.start_cone_deg is None else self.start_cone_deg,
-                         d.attitude_deg if self.start_attitude_deg is None
-                         else self.start_attitude_deg)
+        return StartSpec(
+            self.start_radius or d.radius,
+            d.cone_deg if self.start_cone_deg is None else self.start_cone_deg,
+            d.attitude_deg if self.start_attitude_deg is None else self.start_attitude_deg,
+        )
 
 
 class _Call:
@@ -525,14 +616,20 @@ class _Call:
 
 def _relative_names(nm: int) -> tuple[str, ...]:
     xyz = ("x", "y", "z")
-    return (tuple(f"error_{c}" for c in xyz) + tuple(f"error_dir_{c}" for c in xyz)
-            + tuple(f"goal_axis_{c}" for c in xyz) + tuple(f"axis_{c}" for c in xyz)
-            + tuple(f"R{r}{c}" for c in (0, 1) for r in range(3))
-            + tuple(f"v_{c}" for c in xyz) + tuple(f"w_{c}" for c in xyz)
-            + tuple(f"v_moving_{c}" for c in xyz)
-            + tuple(f"sin_theta{j + 1}" for j in range(nm))
-            + tuple(f"cos_theta{j + 1}" for j in range(nm))
-            + tuple(f"dtheta{j + 1}" for j in range(nm)) + ("attached", "phase"))
+    return (
+        tuple(f"error_{c}" for c in xyz)
+        + tuple(f"error_dir_{c}" for c in xyz)
+        + tuple(f"goal_axis_{c}" for c in xyz)
+        + tuple(f"axis_{c}" for c in xyz)
+        + tuple(f"R{r}{c}" for c in (0, 1) for r in range(3))
+        + tuple(f"v_{c}" for c in xyz)
+        + tuple(f"w_{c}" for c in xyz)
+        + tuple(f"v_moving_{c}" for c in xyz)
+        + tuple(f"sin_theta{j + 1}" for j in range(nm))
+        + tuple(f"cos_theta{j + 1}" for j in range(nm))
+        + tuple(f"dtheta{j + 1}" for j in range(nm))
+        + ("attached", "phase")
+    )
 
 
 class SpaceRobotEnv(BatchedEnv):
@@ -563,8 +660,11 @@ class SpaceRobotEnv(BatchedEnv):
     diverged_speed = 1.0e4
 
     def __init__(self, cfg: SpaceRobotConfig | None = None, **overrides: Any) -> None:
-        cfg = SpaceRobotConfig(**overrides) if cfg is None else (
-            dataclasses.replace(cfg, **overrides) if overrides else cfg)
+        cfg = (
+            SpaceRobotConfig(**overrides)
+            if cfg is None
+            else (dataclasses.replace(cfg, **overrides) if overrides else cfg)
+        )
         if not isinstance(cfg, SpaceRobotConfig):
             raise TypeError(f"SpaceRobotEnv needs a SpaceRobotConfig, got {type(cfg).__name__}")
         self.robot_design = cfg.resolved_design()
@@ -574,11 +674,13 @@ class SpaceRobotEnv(BatchedEnv):
         self.actuators = cfg.resolved_actuators()
         self._joint = self.actuators.joint_arrays(self.nm, self.robot_design.joint_limits)
         self.task = build_task(cfg, self.robot_design)
-        self.feasibility: FeasibilityBound = feasibility_bound(cfg, self.robot_design, self.task,
-                                                               self.actuators)
+        self.feasibility: FeasibilityBound = feasibility_bound(
+            cfg, self.robot_design, self.task, self.actuators
+        )
         if cfg.max_episode_steps is None:
-            cfg = dataclasses.replace(cfg, max_episode_steps=episode_steps(
-                self.feasibility, cfg.control_period))
+            cfg = dataclasses.replace(
+                cfg, max_episode_steps=episode_steps(self.feasibility, cfg.control_period)
+            )
             self.task.ip[K.I_MAX_STEPS] = cfg.max_episode_steps
         self.episode_time = cfg.max_episode_steps * cfg.control_period
         if cfg.check_feasibility and self.episode_time < self.feasibility.total:
@@ -588,19 +690,34 @@ class SpaceRobotEnv(BatchedEnv):
                 f"{self.episode_time:.1f} s: the feasibility bound is "
                 f"{self.feasibility.describe()}; allowed: at least "
                 f"{math.ceil(self.feasibility.total / cfg.control_period)} steps (or "
-                "check_feasibility=False)")
+                "check_feasibility=False)"
+            )
         n = self.nv
         self.state_names = (
-            ("x", "y", "z", "qx", "qy", "qz", "qw") + tuple(f"theta{j + 1}" for j in range(self.nm))
-            + ("vx", "vy", "vz", "wx", "wy", "wz") + tuple(f"dtheta{j + 1}" for j in range(self.nm))
+            ("x", "y", "z", "qx", "qy", "qz", "qw")
+            + tuple(f"theta{j + 1}" for j in range(self.nm))
+            + ("vx", "vy", "vz", "wx", "wy", "wz")
+            + tuple(f"dtheta{j + 1}" for j in range(self.nm))
         )
         self.design_names = tuple(self.layout.names())
         if cfg.observation == "thesis":
             self.observation_names = (
-                ("x", "y", "z", "alpha", "beta", "gamma") + self.state_names[7:self.nq]
-                + self.state_names[self.nq:]
-                + ("payload_x", "payload_y", "payload_z", "payload_alpha", "payload_beta",
-                   "payload_gamma", "payload_sx", "payload_sy", "payload_sz", "payload_mass"))
+                ("x", "y", "z", "alpha", "beta", "gamma")
+                + self.state_names[7 : self.nq]
+                + self.state_names[self.nq :]
+                + (
+                    "payload_x",
+                    "payload_y",
+                    "payload_z",
+                    "payload_alpha",
+                    "payload_beta",
+                    "payload_gamma",
+                    "payload_sx",
+                    "payload_sy",
+                    "payload_sz",
+                    "payload_mass",
+                )
+            )
             assert len(self.observation_names) == 2 * n + 10
         else:
             self.observation_names = _relative_names(self.nm)
@@ -643,20 +760,25 @@ class SpaceRobotEnv(BatchedEnv):
                 bad, rule = ~(torch.isfinite(v) & (v >= 0)), "finite values >= 0"
             if bool(bad.any()):
                 row = int(bad.nonzero()[0])
-                raise ValueError(f"SpaceRobotEnv design column {name!r} got {float(v[row])!r} "
-                                 f"in row {row}; allowed: {rule}")
+                raise ValueError(
+                    f"SpaceRobotEnv design column {name!r} got {float(v[row])!r} "
+                    f"in row {row}; allowed: {rule}"
+                )
 
     def _build_launches(self) -> None:
         cfg, n, S, dev = self.cfg, self.num_envs, self.dtype, self.device
-        self.sim = SpaceRobotSim(self.robot_design, num_envs=n, device=dev, dt=cfg.dt,
-                                 dtype=cfg.dtype)
+        self.sim = SpaceRobotSim(
+            self.robot_design, num_envs=n, device=dev, dt=cfg.dt, dtype=cfg.dtype
+        )
         self._kin = self.sim.kernels
-        self._q_view = wp.from_torch(self._state[:, :self.nq], dtype=S)
-        self._u_view = wp.from_torch(self._state[:, self.nq:], dtype=S)
+        self._q_view = wp.from_torch(self._state[:, : self.nq], dtype=S)
+        self._u_view = wp.from_torch(self._state[:, self.nq :], dtype=S)
         self._tau_wp = wp.zeros((n, self.nv), dtype=S, device=dev)
         # ping-pong substep buffers: the env's own state is written back only if finite
-        self._qa, self._ua = wp.zeros((n, self.nq), dtype=S, device=dev), wp.zeros(
-            (n, self.nv), dtype=S, device=dev)
+        self._qa, self._ua = (
+            wp.zeros((n, self.nq), dtype=S, device=dev),
+            wp.zeros((n, self.nv), dtype=S, device=dev),
+        )
         self._qb, self._ub = wp.zeros_like(self._qa), wp.zeros_like(self._ua)
         self._flags_wp, self._flags = self._alloc((n,), wp.int32)
         self._bad_wp, self._bad = self._alloc((n,), wp.int32)
@@ -686,9 +808,14 @@ class SpaceRobotEnv(BatchedEnv):
         self._joint_rate = self._const(self._joint["rate"])
         self._joint_limit = self._const(self._joint["limit"])
         self._target_range = self._const(np.full(self.nm, cfg.joint_target_range))
-        self._servo_params = self._const([lim.servo_bandwidth, lim.servo_damping,
-                                          max(lim.rate_time_constant, cfg.dt),
-                                          lim.brake_fraction])
+        self._servo_params = self._const(
+            [
+                lim.servo_bandwidth,
+                lim.servo_damping,
+                max(lim.rate_time_constant, cfg.dt),
+                lim.brake_fraction,
+            ]
+        )
         self._mode = K.ACTION_MODES[cfg.action_mode]
         v3, m33 = wp.types.vector(3, S), wp.types.matrix((3, 3), S)
         obs = self.task.obstacles
@@ -717,42 +844,95 @@ class SpaceRobotEnv(BatchedEnv):
         return self.sim.body_arrays()
 
     def _kinematics(self, q: wp.array, u: wp.array, bodies: list[wp.array]) -> None:
-        wp.launch(self._kin.kinematics_kernel, dim=self.num_envs,
-                  inputs=[q, u, *bodies], outputs=[self._body_pose, self._ee_pose, self._ee_vel],
-                  device=self.device)
+        wp.launch(
+            self._kin.kinematics_kernel,
+            dim=self.num_envs,
+            inputs=[q, u, *bodies],
+            outputs=[self._body_pose, self._ee_pose, self._ee_vel],
+            device=self.device,
+        )
 
     def _observe(self) -> None:
         self._kinematics(self._q_view, self._u_view, self._bodies())
-        wp.launch(K.observe, dim=self.num_envs,
-                  inputs=[self._q_view, self._u_view, self._ee_pose, self._ee_vel,
-                          self._attached_wp, self._phase_wp, self._fp, self._ip, self.nm],
-                  outputs=[self._obs_wp, self._tobs_wp, self._progress_wp], device=self.device)
+        wp.launch(
+            K.observe,
+            dim=self.num_envs,
+            inputs=[
+                self._q_view,
+                self._u_view,
+                self._ee_pose,
+                self._ee_vel,
+                self._attached_wp,
+                self._phase_wp,
+                self._fp,
+                self._ip,
+                self.nm,
+            ],
+            outputs=[self._obs_wp, self._tobs_wp, self._progress_wp],
+            device=self.device,
+        )
 
-    def _servo_inertia(self, q: wp.array, props: list[wp.array], arm: wp.array,
-                       free: wp.array) -> None:
+    def _servo_inertia(
+        self, q: wp.array, props: list[wp.array], arm: wp.array, free: wp.array
+    ) -> None:
         """The joint servo's model for this control step, from ``q`` (B, nq): the arm's
         inertia with the base free into ``arm`` (B, Nm, Nm) (a kernel, differentiable on a
         tape), and each joint's inertia with everything else free,
         ``1 / (arm^-1)_jj``, into ``free`` (B, Nm) [kg m^2] (torque mode's rate window; not
         differentiated)."""
         b, rg = q.shape[0], q.requires_grad or props[0].requires_grad
-        D = self._mass_matrix if (b == self.num_envs and not rg) else wp.zeros(
-            (b, self.nv, self.nv), dtype=self.dtype, device=self.device, requires_grad=rg)
-        wp.launch(self._kin.mass_matrix_kernel, dim=b, inputs=[q, *props[:4]], outputs=[D],
-                  device=self.device)
-        wp.launch(K.arm_inertia, dim=(b, self.nm, self.nm), inputs=[D], outputs=[arm],
-                  device=self.device)
+        D = (
+            self._mass_matrix
+            if (b == self.num_envs and not rg)
+            else wp.zeros(
+                (b, self.nv, self.nv), dtype=self.dtype, device=self.device, requires_grad=rg
+            )
+        )
+        wp.launch(
+            self._kin.mass_matrix_kernel,
+            dim=b,
+            inputs=[q, *props[:4]],
+            outputs=[D],
+            device=self.device,
+        )
+        wp.launch(
+            K.arm_inertia, dim=(b, self.nm, self.nm), inputs=[D], outputs=[arm], device=self.device
+        )
         m = wp.to_torch(arm).detach()
-        torch.reciprocal(torch.diagonal(torch.linalg.inv(m), dim1=1, dim2=2),
-                         out=wp.to_torch(free))
+        torch.reciprocal(torch.diagonal(torch.linalg.inv(m), dim1=1, dim2=2), out=wp.to_torch(free))
 
-    def _actuate(self, q: wp.array, u: wp.array, action: wp.array, arm: wp.array,
-                 free: wp.array, accel: wp.array, tau: wp.array) -> None:
-        wp.launch(K.actuate, dim=q.shape[0],
-                  inputs=[q, u, action, arm, free, self._base_limits, self._joint_torque,
-                          self._joint_rate, self._joint_limit, self._target_range,
-                          self._servo_params, self._mode, int(self.actuators.servo), self.nm],
-                  outputs=[accel, tau], device=self.device)
+    def _actuate(
+        self,
+        q: wp.array,
+        u: wp.array,
+        action: wp.array,
+        arm: wp.array,
+        free: wp.array,
+        accel: wp.array,
+        tau: wp.array,
+    ) -> None:
+        wp.launch(
+            K.actuate,
+            dim=q.shape[0],
+            inputs=[
+                q,
+                u,
+                action,
+                arm,
+                free,
+                self._base_limits,
+                self._joint_torque,
+                self._joint_rate,
+                self._joint_limit,
+                self._target_range,
+                self._servo_params,
+                self._mode,
+                int(self.actuators.servo),
+                self.nm,
+            ],
+            outputs=[accel, tau],
+            device=self.device,
+        )
 
     def seed(self, seed: int) -> None:
         """Re-seed the Warp RNG streams (design sampling) and the reset generator."""
@@ -769,12 +949,15 @@ class SpaceRobotEnv(BatchedEnv):
         lay = self.layout
         t = self.task
         if attached:
-            vals = torch.tensor([t.payload_mass, *t.payload_size], dtype=self.torch_dtype,
-                                device=self.device)
+            vals = torch.tensor(
+                [t.payload_mass, *t.payload_size], dtype=self.torch_dtype, device=self.device
+            )
         else:
             vals = torch.zeros(4, dtype=self.torch_dtype, device=self.device)
-        cols = torch.tensor([lay.payload_mass, *range(lay.payload_size.start,
-                                                      lay.payload_size.stop)], device=self.device)
+        cols = torch.tensor(
+            [lay.payload_mass, *range(lay.payload_size.start, lay.payload_size.stop)],
+            device=self.device,
+        )
         if bool((self._design[ids.unsqueeze(1), cols] != vals).any()):
             self._design[ids.unsqueeze(1), cols] = vals  # the body properties are recomputed
             self._design_dirty = True
@@ -788,24 +971,33 @@ class SpaceRobotEnv(BatchedEnv):
         gen = np.random.default_rng(self.cfg.seed + 7919)
         m = START_POOL_SIZE
         lo, hi = spec.radius
-        radius = shell_radii(gen, m, (lo * CURRICULUM_FIRST, hi) if self.cfg.curriculum
-                             else spec.radius)
-        points = t.shell_centre + radius[:, None] * start_directions(gen, m, t.approach_axis,
-                                                                     spec.cone_deg)
+        radius = shell_radii(
+            gen, m, (lo * CURRICULUM_FIRST, hi) if self.cfg.curriculum else spec.radius
+        )
+        points = t.shell_centre + radius[:, None] * start_directions(
+            gen, m, t.approach_axis, spec.cone_deg
+        )
         rots = random_rotations(gen, m, math.radians(spec.attitude_deg)) @ t.goal_rot
         ok = np.ones(m, dtype=bool)
         for frac in (0.0, 1.0 / 3.0, 2.0 / 3.0):
             ok &= ~self.collides(points + frac * (t.shell_centre - points), rots).numpy()
         if not ok.any():
-            raise ValueError(f"SpaceRobotConfig: no collision-free shell start for "
-                             f"{self.cfg.mission}/{self.cfg.sub_mission} with {spec}; allowed: a "
-                             "start_radius / start_cone_deg with a clear approach")
+            raise ValueError(
+                f"SpaceRobotConfig: no collision-free shell start for "
+                f"{self.cfg.mission}/{self.cfg.sub_mission} with {spec}; allowed: a "
+                "start_radius / start_cone_deg with a clear approach"
+            )
         keep = np.nonzero(ok)[0]
-        return {"point": torch.as_tensor(points[keep]), "rot": torch.as_tensor(rots[keep]),
-                "radius": torch.as_tensor(radius[keep]), "rejected": int(m - keep.size)}
+        return {
+            "point": torch.as_tensor(points[keep]),
+            "rot": torch.as_tensor(rots[keep]),
+            "radius": torch.as_tensor(radius[keep]),
+            "rejected": int(m - keep.size),
+        }
 
-    def collides(self, points, rotations, attached: bool | None = None,
-                 clearance: float = 0.0) -> torch.Tensor:
+    def collides(
+        self, points, rotations, attached: bool | None = None, clearance: float = 0.0
+    ) -> torch.Tensor:
         """Whether the config's robot (nominal design, zero arm pose) collides with its moving
         element at ``points`` (M, 3) [m] and its end effector turned to ``rotations``
         (M, 3, 3) (world): (M,) bool. ``attached``: whether it carries the payload (default
@@ -817,37 +1009,47 @@ class SpaceRobotEnv(BatchedEnv):
         points = torch.as_tensor(np.asarray(points, np.float64))
         rots = torch.as_tensor(np.asarray(rotations, np.float64))
         m = points.shape[0]
-        nominal = self.robot_design.with_payload(t.payload_mass, t.payload_size) \
-            if attached else self.robot_design.replace(payload=type(self.robot_design.payload)())
+        nominal = (
+            self.robot_design.with_payload(t.payload_mass, t.payload_size)
+            if attached
+            else self.robot_design.replace(payload=type(self.robot_design.payload)())
+        )
         key = (m, attached)
         cache = self.__dict__.setdefault("_collision_sims", {})
         if key not in cache:
             cache.clear()  # one size at a time: the sims hold M robots each
-            cache[key] = SpaceRobotSim(nominal, num_envs=m, device=self.device,
-                                       dtype=self.cfg.dtype)
+            cache[key] = SpaceRobotSim(
+                nominal, num_envs=m, device=self.device, dtype=self.cfg.dtype
+            )
         row = torch.as_tensor(self.layout.pack(nominal), dtype=torch.float64).expand(m, -1)
         q = self._placements(points, rots, row)
         flags = torch.full((m,), int(attached), dtype=torch.int32)
         return self._collisions(q, cache[key], row, flags, clearance).cpu().bool()
 
-    def _placements(self, points: torch.Tensor, rots: torch.Tensor,
-                    design: torch.Tensor) -> torch.Tensor:
+    def _placements(
+        self, points: torch.Tensor, rots: torch.Tensor, design: torch.Tensor
+    ) -> torch.Tensor:
         """Base poses (M, nq) [position, quaternion, zero joints] that put the zero-pose
         arm's moving element at ``points`` (M, 3) with end-effector attitude ``rots``."""
         t, lay, dt = self.task, self.layout, torch.float64
         d = design.to("cpu", dt)
-        reach = (0.5 * d[:, 0] + d[:, lay.link_lengths].sum(1)
-                 + self.robot_design.end_effector.height)
+        reach = (
+            0.5 * d[:, 0] + d[:, lay.link_lengths].sum(1) + self.robot_design.end_effector.height
+        )
         off = torch.as_tensor(t.anchor_offset, dtype=dt)
         ee = points.to(dt) - rots.to(dt) @ off
         base = ee - reach.unsqueeze(1) * rots[:, :, 0].to(dt)
-        quat = torch.as_tensor(np.stack([tel.quat_from_matrix(r) for r in rots.numpy()]),
-                               dtype=dt)
+        quat = torch.as_tensor(np.stack([tel.quat_from_matrix(r) for r in rots.numpy()]), dtype=dt)
         return torch.cat([base, quat, torch.zeros((len(points), self.nm), dtype=dt)], dim=1)
 
-    def _collisions(self, q: torch.Tensor, sim: SpaceRobotSim, design: torch.Tensor,
-                    attached: torch.Tensor | None = None, clearance: float = 0.0
-                    ) -> torch.Tensor:
+    def _collisions(
+        self,
+        q: torch.Tensor,
+        sim: SpaceRobotSim,
+        design: torch.Tensor,
+        attached: torch.Tensor | None = None,
+        clearance: float = 0.0,
+    ) -> torch.Tensor:
         """Collision flag (M,) int32 of the poses ``q`` (M, nq) of ``sim``'s robots (a shape
         closer than ``clearance`` [m] to an obstacle counts as touching it)."""
         m, S, dev = q.shape[0], self.dtype, self.device
@@ -857,8 +1059,13 @@ class SpaceRobotEnv(BatchedEnv):
         poses = wp.zeros((m, self.nm + 1), dtype=tf, device=dev)
         ee = wp.zeros(m, dtype=tf, device=dev)
         vel = wp.zeros(m, dtype=wp.types.vector(6, S), device=dev)
-        wp.launch(self._kin.kinematics_kernel, dim=m, inputs=[qa, ua, *sim.body_arrays()],
-                  outputs=[poses, ee, vel], device=dev)
+        wp.launch(
+            self._kin.kinematics_kernel,
+            dim=m,
+            inputs=[qa, ua, *sim.body_arrays()],
+            outputs=[poses, ee, vel],
+            device=dev,
+        )
         if attached is None:
             attached = torch.full((m,), int(self.task.attached), dtype=torch.int32)
         hit = wp.zeros(m, dtype=wp.int32, device=dev)
@@ -866,21 +1073,36 @@ class SpaceRobotEnv(BatchedEnv):
         host[K.P_REACH] = self._reach_of(design)
         host[K.P_CLEARANCE] = clearance
         fp = self._const(host)
-        wp.launch(K.pose_collisions, dim=m,
-                  inputs=[poses, ee, wp.from_torch(attached.to(dev).contiguous()),
-                          wp.from_torch(design.to(dev, self.torch_dtype).contiguous(), dtype=S),
-                          fp, self._ip, *self._obstacles, self.nm],
-                  outputs=[hit], device=dev)
+        wp.launch(
+            K.pose_collisions,
+            dim=m,
+            inputs=[
+                poses,
+                ee,
+                wp.from_torch(attached.to(dev).contiguous()),
+                wp.from_torch(design.to(dev, self.torch_dtype).contiguous(), dtype=S),
+                fp,
+                self._ip,
+                *self._obstacles,
+                self.nm,
+            ],
+            outputs=[hit],
+            device=dev,
+        )
         return wp.to_torch(hit)
 
     def _reach_of(self, design: torch.Tensor) -> float:
         """A radius about the base centre that holds every robot of ``design`` (B, D) and its
         payload [m] (the collision kernels' broad phase)."""
         lay = self.layout
-        r = (0.5 * torch.linalg.norm(design[:, :3], dim=1) + design[:, lay.link_lengths].sum(1)
-             + self.robot_design.end_effector.height + self.cfg.link_radius)
-        box = self.task.fp[K.P_BOX_C:K.P_BOX_C + 3]
-        half = self.task.fp[K.P_BOX_H:K.P_BOX_H + 3]
+        r = (
+            0.5 * torch.linalg.norm(design[:, :3], dim=1)
+            + design[:, lay.link_lengths].sum(1)
+            + self.robot_design.end_effector.height
+            + self.cfg.link_radius
+        )
+        box = self.task.fp[K.P_BOX_C : K.P_BOX_C + 3]
+        half = self.task.fp[K.P_BOX_H : K.P_BOX_H + 3]
         return float(r.max()) + float(np.linalg.norm(np.abs(box) + half)) + 0.2
 
     @property
@@ -910,12 +1132,14 @@ class SpaceRobotEnv(BatchedEnv):
     def _mission_rows(self, ids: torch.Tensor) -> torch.Tensor:
         t, cfg, dt, m = self.task, self.cfg, torch.float64, ids.numel()
         rot = torch.as_tensor(t.anchor_rot, dtype=dt).expand(m, 3, 3)
-        rows = self._placements(torch.as_tensor(t.anchor_point, dtype=dt).expand(m, 3), rot,
-                                self._design[ids])
-        noise = (torch.rand((m, 3 + self.nm), generator=self._gen, dtype=dt) * 2 - 1)
+        rows = self._placements(
+            torch.as_tensor(t.anchor_point, dtype=dt).expand(m, 3), rot, self._design[ids]
+        )
+        noise = torch.rand((m, 3 + self.nm), generator=self._gen, dtype=dt) * 2 - 1
         rows[:, :3] += noise[:, :3] * cfg.reset_noise_position
-        rows[:, 7:] = (torch.as_tensor(t.start_joints, dtype=dt)
-                       + noise[:, 3:] * cfg.reset_noise_joint)
+        rows[:, 7:] = (
+            torch.as_tensor(t.start_joints, dtype=dt) + noise[:, 3:] * cfg.reset_noise_joint
+        )
         return rows
 
     def _sample_initial_state(self) -> None:
@@ -938,10 +1162,13 @@ class SpaceRobotEnv(BatchedEnv):
             self._bodies()
             todo = torch.arange(ids.numel())
             for _ in range(10):
-                full = self._state[:, :self.nq].to("cpu", torch.float64).clone()
+                full = self._state[:, : self.nq].to("cpu", torch.float64).clone()
                 full[ids[todo]] = rows[todo]
-                hit = self._collisions(full, self.sim, self._design,
-                                       self.attached.cpu())[ids[todo]].bool().cpu()
+                hit = (
+                    self._collisions(full, self.sim, self._design, self.attached.cpu())[ids[todo]]
+                    .bool()
+                    .cpu()
+                )
                 todo = todo[hit]
                 if todo.numel() == 0:
                     break
@@ -953,14 +1180,14 @@ class SpaceRobotEnv(BatchedEnv):
     def _attach(self, ids: torch.Tensor) -> None:
         """Attach the payload in ``ids``: design columns, then ``u+ = D_new^-1 D_old u-`` (a
         perfectly inelastic capture of a payload at rest, which conserves momentum)."""
-        q = self._state[:, :self.nq].clone()
+        q = self._state[:, : self.nq].clone()
         d_old = self.sim.mass_matrix(q)[ids].clone()
         self._set_payload_columns(ids, True)
         self._bodies()
         d_new = self.sim.mass_matrix(q)[ids]
-        u = self._state[ids, self.nq:]
+        u = self._state[ids, self.nq :]
         u_new = torch.linalg.solve(d_new, (d_old @ u.unsqueeze(-1))).squeeze(-1)
-        self._state[ids, self.nq:] = u_new
+        self._state[ids, self.nq :] = u_new
         self._observe()
 
     def _track_episodes(self, done: torch.Tensor, events: torch.Tensor) -> dict[str, float]:
@@ -968,8 +1195,9 @@ class SpaceRobotEnv(BatchedEnv):
         if bool(done.any()):
             ev = events[done]
             for row in ev.tolist():
-                cause = next((name for name, flag in zip(_EVENTS, row, strict=True) if flag),
-                             "time_limit")
+                cause = next(
+                    (name for name, flag in zip(_EVENTS, row, strict=True) if flag), "time_limit"
+                )
                 if row[0]:
                     cause = "success"
                 self.episode_ends.append(cause)
@@ -981,8 +1209,10 @@ class SpaceRobotEnv(BatchedEnv):
                     self._curriculum_level += 1
                 self._curriculum_window.clear()
         ends = list(self.episode_ends)
-        log = {f"/episode_end/{name}": (ends.count(name) / len(ends) if ends else 0.0)
-               for name in _EVENTS}
+        log = {
+            f"/episode_end/{name}": (ends.count(name) / len(ends) if ends else 0.0)
+            for name in _EVENTS
+        }
         log["/curriculum/radius"] = self.start_radius
         return log
 
@@ -1013,23 +1243,63 @@ class SpaceRobotEnv(BatchedEnv):
         self._bad.copy_(bad_action.to(torch.int32))
         for s in range(self.cfg.substeps):
             qn, un = (self._qa, self._ua) if s % 2 == 0 else (self._qb, self._ub)
-            self._actuate(q, u, self._action_wp, self._arm_inertia_wp, self._free_inertia_wp,
-                          self._accel_wp, self._tau_wp)
-            wp.launch(self._kin.rk4_step_kernel, dim=n,
-                      inputs=[q, u, self._tau_wp, *bodies[:4], self.sim.dt],
-                      outputs=[qn, un, self._flags_wp], device=dev)
+            self._actuate(
+                q,
+                u,
+                self._action_wp,
+                self._arm_inertia_wp,
+                self._free_inertia_wp,
+                self._accel_wp,
+                self._tau_wp,
+            )
+            wp.launch(
+                self._kin.rk4_step_kernel,
+                dim=n,
+                inputs=[q, u, self._tau_wp, *bodies[:4], self.sim.dt],
+                outputs=[qn, un, self._flags_wp],
+                device=dev,
+            )
             self._bad.bitwise_or_(self._flags)
             q, u = qn, un
         self._kinematics(q, u, bodies)
-        wp.launch(K.env_post_step, dim=n,
-                  inputs=[q, u, self._bad_wp, self._body_pose, self._ee_pose,
-                          self._ee_vel, self._steps_wp, self._design_wp, self._action_wp,
-                          self._fp, self._ip, self._joint_limit, self._joint_rate, self._scales,
-                          *self._obstacles, self.nm],
-                  outputs=[self._q_view, self._u_view, self._attached_wp, self._phase_wp,
-                           self._attach_req_wp, self._progress_wp, self._obs_wp,
-                           self._reward_wp, self._terminated_wp, self._truncated_wp,
-                           self._terms_wp, self._events_wp, self._tobs_wp], device=dev)
+        wp.launch(
+            K.env_post_step,
+            dim=n,
+            inputs=[
+                q,
+                u,
+                self._bad_wp,
+                self._body_pose,
+                self._ee_pose,
+                self._ee_vel,
+                self._steps_wp,
+                self._design_wp,
+                self._action_wp,
+                self._fp,
+                self._ip,
+                self._joint_limit,
+                self._joint_rate,
+                self._scales,
+                *self._obstacles,
+                self.nm,
+            ],
+            outputs=[
+                self._q_view,
+                self._u_view,
+                self._attached_wp,
+                self._phase_wp,
+                self._attach_req_wp,
+                self._progress_wp,
+                self._obs_wp,
+                self._reward_wp,
+                self._terminated_wp,
+                self._truncated_wp,
+                self._terms_wp,
+                self._events_wp,
+                self._tobs_wp,
+            ],
+            device=dev,
+        )
         if bool(self._attach_req.any()):
             self._attach(self._attach_req.nonzero().squeeze(-1))
         self.episode_length_buf += 1
@@ -1077,15 +1347,22 @@ class SpaceRobotEnv(BatchedEnv):
         payload = torch.full((self.num_envs,), bool(t.ip[K.I_MOVING]))
         if t.ip[K.I_GRASP_PHASE]:
             payload &= self.phase.cpu().bool()
-        r = rot @ torch.as_tensor(t.fp[K.P_CONN_E:K.P_CONN_E + 3], dtype=torch.float64)
-        n_pay = rot @ torch.as_tensor(t.fp[K.P_CONN_N_E:K.P_CONN_N_E + 3], dtype=torch.float64)
+        r = rot @ torch.as_tensor(t.fp[K.P_CONN_E : K.P_CONN_E + 3], dtype=torch.float64)
+        n_pay = rot @ torch.as_tensor(t.fp[K.P_CONN_N_E : K.P_CONN_N_E + 3], dtype=torch.float64)
         sel = payload.unsqueeze(1)
         p = ee[:, :3] + torch.where(sel, r, torch.zeros_like(r))
         axis = torch.where(sel, n_pay, rot[:, :, 0])
         v = vel[:, 3:] + torch.where(sel, torch.linalg.cross(vel[:, :3], r), torch.zeros_like(r))
-        return {"moving": p, "axis": axis, "velocity": v, "target": p + tobs[:, :3],
-                "target_axis": tobs[:, 3:], "ee_pose": ee, "attached": self.attached.clone(),
-                "phase": self.phase.clone()}
+        return {
+            "moving": p,
+            "axis": axis,
+            "velocity": v,
+            "target": p + tobs[:, :3],
+            "target_axis": tobs[:, 3:],
+            "ee_pose": ee,
+            "attached": self.attached.clone(),
+            "phase": self.phase.clone(),
+        }
 
     def pop_completed_returns(self) -> list[float]:
         """Returns of the episodes finished since the last call, and forget them."""
@@ -1103,8 +1380,13 @@ class SpaceRobotEnv(BatchedEnv):
         rg = state.requires_grad or action.requires_grad or design.requires_grad
         q = wp.zeros((b, self.nq), dtype=S, device=dev, requires_grad=rg)
         u = wp.zeros((b, self.nv), dtype=S, device=dev, requires_grad=rg)
-        wp.launch(K.split_state, dim=(b, self.state_dim), inputs=[state, self.nq],
-                  outputs=[q, u], device=dev)
+        wp.launch(
+            K.split_state,
+            dim=(b, self.state_dim),
+            inputs=[state, self.nq],
+            outputs=[q, u],
+            device=dev,
+        )
         bodies = self.sim.compute_bodies(design)
         props = [bodies["mass"], bodies["com"], bodies["inertia"], bodies["joint_offset"]]
         arm = wp.zeros((b, self.nm, self.nm), dtype=S, device=dev, requires_grad=rg)
@@ -1117,12 +1399,18 @@ class SpaceRobotEnv(BatchedEnv):
             qn = wp.zeros((b, self.nq), dtype=S, device=dev, requires_grad=rg)
             un = wp.zeros((b, self.nv), dtype=S, device=dev, requires_grad=rg)
             flags = wp.zeros(b, dtype=wp.int32, device=dev)
-            wp.launch(self._kin.rk4_step_kernel, dim=b, inputs=[q, u, tau, *props, self.sim.dt],
-                      outputs=[qn, un, flags], device=dev)
+            wp.launch(
+                self._kin.rk4_step_kernel,
+                dim=b,
+                inputs=[q, u, tau, *props, self.sim.dt],
+                outputs=[qn, un, flags],
+                device=dev,
+            )
             q, u = qn, un
         out = wp.zeros(state.shape, dtype=S, device=dev, requires_grad=rg)
-        wp.launch(K.join_state, dim=(b, self.state_dim), inputs=[q, u, self.nq], outputs=[out],
-                  device=dev)
+        wp.launch(
+            K.join_state, dim=(b, self.state_dim), inputs=[q, u, self.nq], outputs=[out], device=dev
+        )
         return (out,)
 
     # ------------------------------------------------------------------ ORCHID hooks
@@ -1154,13 +1442,16 @@ class SpaceRobotEnv(BatchedEnv):
         """
         lay = self.layout
         t = self.task
-        payload = torch.tensor([t.payload_mass, *t.payload_size], dtype=design.dtype,
-                               device=design.device)
+        payload = torch.tensor(
+            [t.payload_mass, *t.payload_size], dtype=design.dtype, device=design.device
+        )
         att = context[:, :1].to(design.dtype)
-        return torch.cat([design[:, :lay.payload_mass], att * payload], dim=1)
+        return torch.cat([design[:, : lay.payload_mass], att * payload], dim=1)
 
     def differentiable_observation(
-        self, state: torch.Tensor, design: torch.Tensor | None = None,
+        self,
+        state: torch.Tensor,
+        design: torch.Tensor | None = None,
         context: torch.Tensor | None = None,
     ) -> dict[str, torch.Tensor]:
         """The observation groups of arbitrary states, differentiable in state and design.
@@ -1186,13 +1477,17 @@ class SpaceRobotEnv(BatchedEnv):
         b = state.shape[0]
         if design is None:
             if b != self.num_envs:
-                raise ValueError(f"design=None needs a batch of num_envs={self.num_envs} "
-                                 f"states, got {b}; pass the design rows")
+                raise ValueError(
+                    f"design=None needs a batch of num_envs={self.num_envs} "
+                    f"states, got {b}; pass the design rows"
+                )
             design = self._design
         if state.shape[1] != self.state_dim or design.shape != (b, self.design_dim):
-            raise ValueError(f"state must be (B, {self.state_dim}) and design (B, "
-                             f"{self.design_dim}), got {tuple(state.shape)} and "
-                             f"{tuple(design.shape)}")
+            raise ValueError(
+                f"state must be (B, {self.state_dim}) and design (B, "
+                f"{self.design_dim}), got {tuple(state.shape)} and "
+                f"{tuple(design.shape)}"
+            )
         if context is None:
             flags = torch.zeros(b, 2, dtype=torch.int32, device=self.device)
             flags[:, 0] = int(self.task.attached)
@@ -1206,27 +1501,48 @@ class SpaceRobotEnv(BatchedEnv):
             rg = s.requires_grad or d.requires_grad
             q = wp.zeros((b, self.nq), dtype=S, device=dev, requires_grad=rg)
             u = wp.zeros((b, self.nv), dtype=S, device=dev, requires_grad=rg)
-            wp.launch(K.split_state, dim=(b, self.state_dim), inputs=[s, self.nq],
-                      outputs=[q, u], device=dev)
+            wp.launch(
+                K.split_state,
+                dim=(b, self.state_dim),
+                inputs=[s, self.nq],
+                outputs=[q, u],
+                device=dev,
+            )
             bodies = self.sim.compute_bodies(d)
             tf = wp.types.transformation(S)
             poses = wp.zeros((b, self.nm + 1), dtype=tf, device=dev, requires_grad=rg)
             ee = wp.zeros(b, dtype=tf, device=dev, requires_grad=rg)
             ee_vel = wp.zeros(b, dtype=wp.types.vector(6, S), device=dev, requires_grad=rg)
-            wp.launch(self._kin.kinematics_kernel, dim=b,
-                      inputs=[q, u, bodies["mass"], bodies["com"], bodies["inertia"],
-                              bodies["joint_offset"], bodies["ee_offset"]],
-                      outputs=[poses, ee, ee_vel], device=dev)
+            wp.launch(
+                self._kin.kinematics_kernel,
+                dim=b,
+                inputs=[
+                    q,
+                    u,
+                    bodies["mass"],
+                    bodies["com"],
+                    bodies["inertia"],
+                    bodies["joint_offset"],
+                    bodies["ee_offset"],
+                ],
+                outputs=[poses, ee, ee_vel],
+                device=dev,
+            )
             obs = wp.zeros((b, self.obs_dim), dtype=wp.float32, device=dev, requires_grad=rg)
             tobs = wp.zeros((b, 6), dtype=wp.float32, device=dev, requires_grad=rg)
             progress = wp.zeros((b, 3), dtype=wp.float32, device=dev)
-            wp.launch(K.observe, dim=b,
-                      inputs=[q, u, ee, ee_vel, att, phase, self._fp, self._ip, self.nm],
-                      outputs=[obs, tobs, progress], device=dev)
+            wp.launch(
+                K.observe,
+                dim=b,
+                inputs=[q, u, ee, ee_vel, att, phase, self._fp, self._ip, self.nm],
+                outputs=[obs, tobs, progress],
+                device=dev,
+            )
             return obs, tobs
 
-        obs, tobs = taped(fn, state.to(self.torch_dtype).contiguous(),
-                          design.to(self.torch_dtype).contiguous())
+        obs, tobs = taped(
+            fn, state.to(self.torch_dtype).contiguous(), design.to(self.torch_dtype).contiguous()
+        )
         return {"critic": obs, "target": tobs}
 
     def end_effector_pose(self) -> torch.Tensor:
@@ -1242,7 +1558,7 @@ class SpaceRobotEnv(BatchedEnv):
         that the momentum of robot + payload at rest can be compared across a grasp.
         """
         self._bodies()
-        q, u = self._state[:, :self.nq].clone(), self._state[:, self.nq:].clone()
+        q, u = self._state[:, : self.nq].clone(), self._state[:, self.nq :].clone()
         P, H = self.sim.momentum(q, u)
         com = self.sim.system_com(q)
         return P.clone(), H + torch.linalg.cross(com, P)
@@ -1264,7 +1580,8 @@ def _register() -> None:
             if name in known:
                 continue
             register_task(
-                name, SpaceRobotEnv,
+                name,
+                SpaceRobotEnv,
                 (lambda m=mission, k=key: SpaceRobotConfig(mission=m, sub_mission=k)),
                 "warp_spacebot.training.ppo:space_robot_ppo",
                 f"space robot, {mission} mission, sub-mission {key} (thesis sec. 5.2.1)",

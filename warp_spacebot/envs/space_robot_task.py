@@ -64,7 +64,10 @@ __all__ = [
 
 #: Registry key -> index of the sub-mission in every mission (table 5.4 order).
 SUB_MISSION_KEYS: dict[str, int] = {
-    "relocate": 0, "grasp": 1, "relocate-payload": 2, "fine-manipulation": 3,
+    "relocate": 0,
+    "grasp": 1,
+    "relocate-payload": 2,
+    "fine-manipulation": 3,
 }
 #: End-effector frame in the frame of the interface it mates (x_ee = -z, y_ee = y, z_ee = x).
 _MATE = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
@@ -159,8 +162,12 @@ def _cargo_points(part: tel.Part) -> np.ndarray:
     n = 3 if part.kind == "pm_subassembly_3" else 4
     lay = tel.subassembly_local_layout(n)
     hexv = tel.hexagon_vertices(tel.SEGMENT_FLAT_TO_FLAT, lay["segment_angle"])
-    pts = [np.r_[c[:2] + v, z] for c in lay["segments"] for v in hexv
-           for z in (tel.Z_PM, tel.Z_SEGMENT_REAR)]
+    pts = [
+        np.r_[c[:2] + v, z]
+        for c in lay["segments"]
+        for v in hexv
+        for z in (tel.Z_PM, tel.Z_SEGMENT_REAR)
+    ]
     return part.to_world(np.asarray(pts))
 
 
@@ -267,8 +274,11 @@ def build_task(cfg, design: RobotDesign) -> TaskGeometry:
     fp[K.P_LOG_SCALE] = cfg.progress_reward.log_scale
     fp[K.P_SLOW_SCALE] = cfg.progress_reward.slow_scale
     put(K.P_DISC_TARGET, np.asarray(port.position) + (tol + 0.02) * port.normal)
-    ip[K.I_REQUIREMENT] = {Requirement.MOVE_WITHIN: 0, Requirement.CONNECT_ISSI: 1,
-                           Requirement.DISCONNECT_ISSI: 2}[sub.requirement]
+    ip[K.I_REQUIREMENT] = {
+        Requirement.MOVE_WITHIN: 0,
+        Requirement.CONNECT_ISSI: 1,
+        Requirement.DISCONNECT_ISSI: 2,
+    }[sub.requirement]
     ip[K.I_GRASP_PHASE] = int(sub.task is Task.GRASP)
     moving_payload = sub.interfaces[0] != "end_effector"
     ip[K.I_MOVING] = int(moving_payload)
@@ -320,29 +330,47 @@ def build_task(cfg, design: RobotDesign) -> TaskGeometry:
     for part in telescope.parts.values():
         R = tel.quat_to_matrix(part.quat)
         if part.kind == "transport_satellite":
-            obstacles.append((0, np.asarray(part.position), R,
-                              0.5 * np.asarray(tel.SATELLITE_SIZE_OURS)))
-        elif part.kind == "hub" or (part.kind == "bp_module"
-                                    and part.id in mission.assembled_before):
+            obstacles.append(
+                (0, np.asarray(part.position), R, 0.5 * np.asarray(tel.SATELLITE_SIZE_OURS))
+            )
+        elif part.kind == "hub" or (
+            part.kind == "bp_module" and part.id in mission.assembled_before
+        ):
             depth = tel.HUB_DEPTH_OURS if part.kind == "hub" else tel.BP_DEPTH
             centre = np.asarray(part.position) + R @ np.array([0.0, 0.0, -0.5 * depth])
-            obstacles.append((1, centre, R, np.array([0.5 * tel.BP_FLAT_TO_FLAT, 0.0,
-                                                      0.5 * depth])))
+            obstacles.append(
+                (1, centre, R, np.array([0.5 * tel.BP_FLAT_TO_FLAT, 0.0, 0.5 * depth]))
+            )
     # keep those within NEAR_TASK_OURS of the starts or the target (the kernels' broad phase
     # then skips the ones away from each robot at every step)
     here = np.stack([anchor_point, shell_centre, np.asarray(sub.target_position)])
     reach = NEAR_TASK_OURS + (cfg.start_spec().radius[1] if cfg.start == "shell" else 0.0)
-    near = [o for o in obstacles
-            if np.min(np.linalg.norm(here - o[1], axis=1)) < reach + obstacle_bound(o)]
+    near = [
+        o
+        for o in obstacles
+        if np.min(np.linalg.norm(here - o[1], axis=1)) < reach + obstacle_bound(o)
+    ]
     if len(near) > 31:
         raise ValueError(f"{len(near)} obstacles near the task: the kernels handle at most 31")
-    return TaskGeometry(fp, ip, anchor_rot, anchor_point, offset, np.asarray(start_joints, float),
-                        attached=has_payload and sub.task is not Task.GRASP,
-                        payload_mass=spec.mass, payload_size=tuple(spec.box_size),
-                        obstacles=near, shell_centre=shell_centre, approach_axis=approach,
-                        goal_axis=goal_axis, start_axis=start_axis,
-                        goal_rot=goal_rot, end_rot=R_stow if k == 0 else None,
-                        second_leg=second_leg)
+    return TaskGeometry(
+        fp,
+        ip,
+        anchor_rot,
+        anchor_point,
+        offset,
+        np.asarray(start_joints, float),
+        attached=has_payload and sub.task is not Task.GRASP,
+        payload_mass=spec.mass,
+        payload_size=tuple(spec.box_size),
+        obstacles=near,
+        shell_centre=shell_centre,
+        approach_axis=approach,
+        goal_axis=goal_axis,
+        start_axis=start_axis,
+        goal_rot=goal_rot,
+        end_rot=R_stow if k == 0 else None,
+        second_leg=second_leg,
+    )
 
 
 # ---------------------------------------------------------------------------- sizing
@@ -370,8 +398,10 @@ def joint_loads(design: RobotDesign, mission: str) -> tuple[float, ...]:
     spec = build_missions()[mission_key(mission)].sub_missions[1].payload_spec()
     poses = _mission_poses(design.nm)
     best = np.zeros(design.nm)
-    for d in (design.replace(payload=type(design.payload)()),
-              design.with_payload(spec.mass, spec.box_size)):
+    for d in (
+        design.replace(payload=type(design.payload)()),
+        design.with_payload(spec.mass, spec.box_size),
+    ):
         sim = SpaceRobotSim(d, num_envs=len(poses))
         q = torch.zeros(len(poses), d.nq, dtype=torch.float64)
         q[:, 6] = 1.0
@@ -387,8 +417,9 @@ def _round_up(x: float, digits: int = 2) -> float:
     return round(math.ceil(x / 10.0**e - 1e-9) * 10.0**e, 12)
 
 
-def default_actuator_limits(design: RobotDesign, mission: str = "inner_bp",
-                            **overrides) -> ActuatorLimits:
+def default_actuator_limits(
+    design: RobotDesign, mission: str = "inner_bp", **overrides
+) -> ActuatorLimits:
     """The sized actuators of ``design`` for ``mission`` (module docstring).
 
     Thrusters, and wheels plus thruster couples as the base torque, from
@@ -399,8 +430,9 @@ def default_actuator_limits(design: RobotDesign, mission: str = "inner_bp",
     base = BASE_ACTUATORS[design.form_factor or base_form_factor(design.base_dims)]
     loads = joint_loads(design, mission)
     torque = tuple(_round_up(JOINT_TORQUE_MARGIN * JOINT_PEAK_ACCEL_OURS * x) for x in loads)
-    lim = ActuatorLimits(base_force=base.thruster_force, base_torque=base.base_torque,
-                         joint_torque=torque)
+    lim = ActuatorLimits(
+        base_force=base.thruster_force, base_torque=base.base_torque, joint_torque=torque
+    )
     return dataclasses.replace(lim, **overrides) if overrides else lim
 
 
@@ -432,10 +464,12 @@ class FeasibilityBound:
 
     def describe(self) -> str:
         """One line with every part of the bound."""
-        return (f"{self.total:.1f} s (translation {self.translation:.1f} s over "
-                f"{self.distance:.2f} m, rotation {self.rotation:.1f} s through "
-                f"{math.degrees(self.rotation_angle):.0f} deg, arm {self.arm:.1f} s, pull "
-                f"{self.second_leg:.1f} s)")
+        return (
+            f"{self.total:.1f} s (translation {self.translation:.1f} s over "
+            f"{self.distance:.2f} m, rotation {self.rotation:.1f} s through "
+            f"{math.degrees(self.rotation_angle):.0f} deg, arm {self.arm:.1f} s, pull "
+            f"{self.second_leg:.1f} s)"
+        )
 
 
 def _bang_bang(distance: float, accel: float) -> float:
@@ -456,8 +490,9 @@ def _locked_inertia(design: RobotDesign, joints: np.ndarray) -> tuple[float, np.
     return float(D[0, 0]), rot.numpy()
 
 
-def feasibility_bound(cfg, design: RobotDesign, task: TaskGeometry,
-                      limits: ActuatorLimits) -> FeasibilityBound:
+def feasibility_bound(
+    cfg, design: RobotDesign, task: TaskGeometry, limits: ActuatorLimits
+) -> FeasibilityBound:
     """The :class:`FeasibilityBound` of ``cfg``'s sub-mission for ``design`` and ``limits``."""
     carried = design.with_payload(task.payload_mass, task.payload_size)
     moving = carried if task.attached else design.replace(payload=type(design.payload)())
@@ -483,22 +518,25 @@ def feasibility_bound(cfg, design: RobotDesign, task: TaskGeometry,
     arm = float(np.max(np.abs(task.start_joints) / joints["rate"]))
     leg = 0.0
     if task.second_leg > 0:
-        leg = _bang_bang(task.second_leg, limits.base_force / _locked_inertia(carried,
-                                                                              task.start_joints)[0])
+        leg = _bang_bang(
+            task.second_leg, limits.base_force / _locked_inertia(carried, task.start_joints)[0]
+        )
     total = max(translation, rotation, arm) + leg
     return FeasibilityBound(dist, translation, angle, rotation, arm, leg, total)
 
 
-def episode_steps(bound: FeasibilityBound, control_period: float,
-                  margin: float = EPISODE_MARGIN) -> int:
+def episode_steps(
+    bound: FeasibilityBound, control_period: float, margin: float = EPISODE_MARGIN
+) -> int:
     """Registry default episode length [steps]: ``margin`` times the bound, at least
     :data:`MIN_EPISODE_TIME_OURS`, rounded up to 10 steps."""
     t = max(margin * bound.total, MIN_EPISODE_TIME_OURS)
     return int(10 * math.ceil(t / control_period / 10.0 - 1e-9))
 
 
-def start_directions(gen: np.random.Generator, n: int, axis: np.ndarray,
-                     cone_deg: float) -> np.ndarray:
+def start_directions(
+    gen: np.random.Generator, n: int, axis: np.ndarray, cone_deg: float
+) -> np.ndarray:
     """``n`` unit vectors (n, 3) uniform on the spherical cap of half-angle ``cone_deg``
     about ``axis``."""
     cos_max = math.cos(math.radians(cone_deg))

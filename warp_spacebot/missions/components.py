@@ -77,9 +77,7 @@ def _parse(enum_cls, kind: str, name):
     for member in enum_cls:
         if member.value == key:
             return member
-    raise ValueError(
-        f"{kind}={name!r} is not allowed: choose one of {[m.value for m in enum_cls]}"
-    )
+    raise ValueError(f"{kind}={name!r} is not allowed: choose one of {[m.value for m in enum_cls]}")
 
 
 def parse_task(name: str | Task) -> Task:

@@ -49,7 +49,8 @@ def thesis_designs() -> dict[str, RobotDesign]:
     out = {}
     for mission, (ff, (l2, l3, l4)) in TADAH_FINAL.items():
         out[f"tadah_{mission}"] = RobotDesign.from_form_factor(
-            ff, link_lengths=(0.0, l2, l3, l4, 0.0))
+            ff, link_lengths=(0.0, l2, l3, l4, 0.0)
+        )
     for mission, v in ORCHID_V.items():
         out[f"orchid_{mission}"] = orchid_design(v)
     return out

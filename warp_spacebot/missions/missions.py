@@ -165,10 +165,18 @@ def _vec(v) -> tuple[float, float, float]:
     return tuple(float(x) for x in np.asarray(v, dtype=np.float64).reshape(3))
 
 
-def make_sub_mission(task, payload, requirement, interfaces: Sequence[str], *,
-                     telescope: tel_data.Telescope | None = None, name: str | None = None,
-                     tolerance: float | None = None, start: StartCondition | None = None,
-                     standoff: float = STANDOFF_OURS) -> SubMission:
+def make_sub_mission(
+    task,
+    payload,
+    requirement,
+    interfaces: Sequence[str],
+    *,
+    telescope: tel_data.Telescope | None = None,
+    name: str | None = None,
+    tolerance: float | None = None,
+    start: StartCondition | None = None,
+    standoff: float = STANDOFF_OURS,
+) -> SubMission:
     """A sub-mission from names, checked against table 3.1 and the telescope.
 
     Args:
@@ -197,14 +205,18 @@ def make_sub_mission(task, payload, requirement, interfaces: Sequence[str], *,
     fixed_itf = tel.interface(fixed)
     if moving == "end_effector":
         if r is not Requirement.MOVE_WITHIN:
-            raise ValueError(f"moving='end_effector' is not allowed with requirement {r.value}: "
-                             "connect / disconnect name two telescope interfaces")
+            raise ValueError(
+                f"moving='end_effector' is not allowed with requirement {r.value}: "
+                "connect / disconnect name two telescope interfaces"
+            )
     else:
         tel.interface(moving)
     if tolerance is None:
-        tolerance = {Requirement.CONNECT_ISSI: ISSI_AXIAL_TOLERANCE,
-                     Requirement.DISCONNECT_ISSI: DISCONNECT_DISTANCE_OURS,
-                     Requirement.MOVE_WITHIN: MOVE_TOLERANCE_OURS}[r]
+        tolerance = {
+            Requirement.CONNECT_ISSI: ISSI_AXIAL_TOLERANCE,
+            Requirement.DISCONNECT_ISSI: DISCONNECT_DISTANCE_OURS,
+            Requirement.MOVE_WITHIN: MOVE_TOLERANCE_OURS,
+        }[r]
     if not (np.isfinite(tolerance) and tolerance > 0):
         raise ValueError(f"tolerance={tolerance!r} is not allowed: it must be a finite number > 0")
     n = fixed_itf.normal
@@ -212,45 +224,94 @@ def make_sub_mission(task, payload, requirement, interfaces: Sequence[str], *,
     if r is Requirement.MOVE_WITHIN:
         target = target + standoff * n
     if start is None:
-        start = StartCondition(fixed, False, _vec(np.asarray(fixed_itf.position) + standoff * n),
-                               None, ())
-    return SubMission(name or f"{t.value}_{p.value}_{r.value}", t, p, r, (moving, fixed),
-                      _vec(target), _vec(n), float(tolerance), start)
+        start = StartCondition(
+            fixed, False, _vec(np.asarray(fixed_itf.position) + standoff * n), None, ()
+        )
+    return SubMission(
+        name or f"{t.value}_{p.value}_{r.value}",
+        t,
+        p,
+        r,
+        (moving, fixed),
+        _vec(target),
+        _vec(n),
+        float(tolerance),
+        start,
+    )
 
 
-def _mission(tel, name, description, part, destination, part_interface, cargo, port,
-             payload, assembled) -> Mission:
+def _mission(
+    tel, name, description, part, destination, part_interface, cargo, port, payload, assembled
+) -> Mission:
     stowed = tel.parts[cargo]
-    grasp = next(i for i in stowed.interfaces if "grasp" in tel.interfaces[i].role
-                 and not tel.interfaces[i].role.endswith("_spare"))
+    grasp = next(
+        i
+        for i in stowed.interfaces
+        if "grasp" in tel.interfaces[i].role and not tel.interfaces[i].role.endswith("_spare")
+    )
     connect = next(i for i in stowed.interfaces if tel.interfaces[i].mate == port)
     dock = tel.interfaces["hub/issi_robot"]
     dest = tel.interfaces[destination]
     conn = tel.interfaces[connect]
     port_itf = tel.interfaces[port]
-    s0 = StartCondition("hub/issi_robot", False, _vec(np.asarray(dock.position)
-                                                     + STANDOFF_OURS * dock.normal), port,
-                        assembled)
+    s0 = StartCondition(
+        "hub/issi_robot",
+        False,
+        _vec(np.asarray(dock.position) + STANDOFF_OURS * dock.normal),
+        port,
+        assembled,
+    )
     # grasp: latched onto the grasp iSSI, the payload still on the port
     s1 = StartCondition(grasp, True, conn.position, port, assembled)
     # relocate: the payload has left the port by the disconnect distance
-    s2 = StartCondition(grasp, True, _vec(np.asarray(port_itf.position)
-                                          + DISCONNECT_DISTANCE_OURS * port_itf.normal),
-                        None, assembled)
+    s2 = StartCondition(
+        grasp,
+        True,
+        _vec(np.asarray(port_itf.position) + DISCONNECT_DISTANCE_OURS * port_itf.normal),
+        None,
+        assembled,
+    )
     # fine manipulation: the connecting iSSI at the stand-off of its destination
-    s3 = StartCondition(grasp, True, _vec(np.asarray(dest.position)
-                                          + STANDOFF_OURS * dest.normal), None, assembled)
+    s3 = StartCondition(
+        grasp, True, _vec(np.asarray(dest.position) + STANDOFF_OURS * dest.normal), None, assembled
+    )
     subs = (
-        make_sub_mission(Task.RELOCATE, PayloadKind.NONE, Requirement.MOVE_WITHIN,
-                         ("end_effector", grasp), telescope=tel, name="relocate_to_payload",
-                         start=s0),
-        make_sub_mission(Task.GRASP, payload, Requirement.DISCONNECT_ISSI, (connect, port),
-                         telescope=tel, name="grasp_payload", start=s1),
-        make_sub_mission(Task.RELOCATE, payload, Requirement.MOVE_WITHIN, (connect, destination),
-                         telescope=tel, name="relocate_payload", start=s2),
-        make_sub_mission(Task.FINE_MANIPULATION, payload, Requirement.CONNECT_ISSI,
-                         (connect, destination), telescope=tel, name="connect_payload",
-                         start=s3),
+        make_sub_mission(
+            Task.RELOCATE,
+            PayloadKind.NONE,
+            Requirement.MOVE_WITHIN,
+            ("end_effector", grasp),
+            telescope=tel,
+            name="relocate_to_payload",
+            start=s0,
+        ),
+        make_sub_mission(
+            Task.GRASP,
+            payload,
+            Requirement.DISCONNECT_ISSI,
+            (connect, port),
+            telescope=tel,
+            name="grasp_payload",
+            start=s1,
+        ),
+        make_sub_mission(
+            Task.RELOCATE,
+            payload,
+            Requirement.MOVE_WITHIN,
+            (connect, destination),
+            telescope=tel,
+            name="relocate_payload",
+            start=s2,
+        ),
+        make_sub_mission(
+            Task.FINE_MANIPULATION,
+            payload,
+            Requirement.CONNECT_ISSI,
+            (connect, destination),
+            telescope=tel,
+            name="connect_payload",
+            start=s3,
+        ),
     )
     return Mission(name, description, part, destination, part_interface, cargo, assembled, subs)
 
@@ -262,16 +323,42 @@ def build_missions(telescope: tel_data.Telescope | None = None) -> dict[str, Mis
     all_bp = tuple(p.id for p in tel.bp_modules)
     first_outer = tel.interfaces["bp00/issi_nb0"].mate.split("/")[0]
     return {
-        "inner_bp": _mission(tel, "inner_bp", "a BP module from its transport satellite onto "
-                             "the hub (inner ring)", "bp00", "hub/issi_bp0", "bp00/issi_hub",
-                             "bp_stowed", "sat_bp/issi_port", PayloadKind.BP_MODULE, ()),
-        "outer_bp": _mission(tel, "outer_bp", "a BP module from its transport satellite onto "
-                             "the inner ring (outer ring)", first_outer, "bp00/issi_nb0",
-                             f"{first_outer}/issi_inner", "bp_stowed", "sat_bp/issi_port",
-                             PayloadKind.BP_MODULE, inner),
-        "pm": _mission(tel, "pm", "a 3-segment PM sub-assembly from its transport satellite "
-                       "onto a BP module", "pm00_0", "bp00/issi_pm0", "pm00_0/issi_bp",
-                       "pm_stowed", "sat_pm/issi_port", PayloadKind.PM_SUBASSEMBLY_3, all_bp),
+        "inner_bp": _mission(
+            tel,
+            "inner_bp",
+            "a BP module from its transport satellite onto the hub (inner ring)",
+            "bp00",
+            "hub/issi_bp0",
+            "bp00/issi_hub",
+            "bp_stowed",
+            "sat_bp/issi_port",
+            PayloadKind.BP_MODULE,
+            (),
+        ),
+        "outer_bp": _mission(
+            tel,
+            "outer_bp",
+            "a BP module from its transport satellite onto the inner ring (outer ring)",
+            first_outer,
+            "bp00/issi_nb0",
+            f"{first_outer}/issi_inner",
+            "bp_stowed",
+            "sat_bp/issi_port",
+            PayloadKind.BP_MODULE,
+            inner,
+        ),
+        "pm": _mission(
+            tel,
+            "pm",
+            "a 3-segment PM sub-assembly from its transport satellite onto a BP module",
+            "pm00_0",
+            "bp00/issi_pm0",
+            "pm00_0/issi_bp",
+            "pm_stowed",
+            "sat_pm/issi_port",
+            PayloadKind.PM_SUBASSEMBLY_3,
+            all_bp,
+        ),
     }
 
 

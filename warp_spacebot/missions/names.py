@@ -42,8 +42,10 @@ def mission_key(name: Any) -> str:
     """
     key = _normalise(name)
     if key not in MISSION_NAMES:
-        raise ValueError(f"mission={name!r} is not a thesis mission; allowed: "
-                         f"{', '.join(MISSION_TASK_NAMES)} (or {', '.join(MISSION_NAMES)})")
+        raise ValueError(
+            f"mission={name!r} is not a thesis mission; allowed: "
+            f"{', '.join(MISSION_TASK_NAMES)} (or {', '.join(MISSION_NAMES)})"
+        )
     return key
 
 

@@ -202,9 +202,7 @@ def body_rates_from_angle_rates(angles: np.ndarray, rates: np.ndarray) -> np.nda
     a, r = np.asarray(angles, np.float64), np.asarray(rates, np.float64)
     sa, ca, sb, cb = np.sin(a[..., 0]), np.cos(a[..., 0]), np.sin(a[..., 1]), np.cos(a[..., 1])
     da, db, dg = r[..., 0], r[..., 1], r[..., 2]
-    return np.stack(
-        [da - dg * sb, db * ca + dg * sa * cb, -db * sa + dg * ca * cb], axis=-1
-    )
+    return np.stack([da - dg * sb, db * ca + dg * sa * cb, -db * sa + dg * ca * cb], axis=-1)
 
 
 def body_accels_from_angle_rates(
@@ -224,8 +222,8 @@ def body_accels_from_angle_rates(
     da, db, dg = r[..., 0], r[..., 1], r[..., 2]
     dda, ddb, ddg = dd[..., 0], dd[..., 1], dd[..., 2]
     wx = dda - ddg * sb - dg * db * cb
-    wy = (ddb * ca - db * da * sa + ddg * sa * cb + dg * da * ca * cb - dg * db * sa * sb)
-    wz = (-ddb * sa - db * da * ca + ddg * ca * cb - dg * da * sa * cb - dg * db * ca * sb)
+    wy = ddb * ca - db * da * sa + ddg * sa * cb + dg * da * ca * cb - dg * db * sa * sb
+    wz = -ddb * sa - db * da * ca + ddg * ca * cb - dg * da * sa * cb - dg * db * ca * sb
     return np.stack([wx, wy, wz], axis=-1)
 
 
@@ -356,8 +354,11 @@ def quintic_trajectory(
         [rate[:, :3], body_rates_from_angle_rates(ang, rate[:, 3:6]), rate[:, 6:]], axis=1
     )
     udot = np.concatenate(
-        [accel[:, :3], body_accels_from_angle_rates(ang, rate[:, 3:6], accel[:, 3:6]),
-         accel[:, 6:]],
+        [
+            accel[:, :3],
+            body_accels_from_angle_rates(ang, rate[:, 3:6], accel[:, 3:6]),
+            accel[:, 6:],
+        ],
         axis=1,
     )
     return Trajectory(t=t, pose=pose, q=pose_to_q(pose), u=u, udot=udot, dt=float(dt), task=task)

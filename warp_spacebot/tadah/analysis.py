@@ -39,8 +39,14 @@ import torch
 
 from warp_spacebot.tadah import objectives as obj
 
-__all__ = ["reach_slopes", "w1_interior_band", "pooled_f_max", "cost_bound", "pooled_cost",
-           "thesis_cost_ratio"]
+__all__ = [
+    "reach_slopes",
+    "w1_interior_band",
+    "pooled_f_max",
+    "cost_bound",
+    "pooled_cost",
+    "thesis_cost_ratio",
+]
 
 
 def _normalised(grid):
@@ -70,8 +76,12 @@ def reach_slopes(grid, weights=obj.DEFAULT_WEIGHTS) -> dict:
     slopes = np.linalg.lstsq(A, X, rcond=None)[0][1]
     w = np.asarray(obj.check_weights(weights)) * np.asarray(obj.COST_SIGNS)
     terms = slopes * w
-    return {"slopes": slopes.tolist(), "terms": terms.tolist(), "cost_slope": float(terms.sum()),
-            "ranges": (X.max(0) - X.min(0)).tolist()}
+    return {
+        "slopes": slopes.tolist(),
+        "terms": terms.tolist(),
+        "cost_slope": float(terms.sum()),
+        "ranges": (X.max(0) - X.min(0)).tolist(),
+    }
 
 
 def _interior(links: np.ndarray, lo: float, hi: float) -> bool:
@@ -113,9 +123,14 @@ def w1_interior_band(grid, weights=obj.DEFAULT_WEIGHTS, w1_values=None, grid_ran
     reach.pop()
     links.pop()
     band = [float(x) for x, i in zip(w1_values, inter, strict=True) if i]
-    return {"w1": w1_values.tolist(), "reach": reach, "links": links, "interior": inter,
-            "band": (min(band), max(band)) if band else None,
-            "interior_at_weights": at_weights}
+    return {
+        "w1": w1_values.tolist(),
+        "reach": reach,
+        "links": links,
+        "interior": inter,
+        "band": (min(band), max(band)) if band else None,
+        "interior_at_weights": at_weights,
+    }
 
 
 def pooled_f_max(grids) -> np.ndarray:

@@ -43,10 +43,24 @@ import torch
 from warp_spacebot.design import RobotDesign
 from warp_spacebot.tadah import objectives as obj
 
-__all__ = ["PENALTY", "SubMissionCase", "ArmEvaluation", "GridResult", "ArmResult",
-           "mission_cases", "case_design", "link_grid", "free_links", "full_links",
-           "arm_constraints", "evaluate_arms", "grid_search", "refine_arm", "optimise_arm",
-           "refinement_bounds"]
+__all__ = [
+    "PENALTY",
+    "SubMissionCase",
+    "ArmEvaluation",
+    "GridResult",
+    "ArmResult",
+    "mission_cases",
+    "case_design",
+    "link_grid",
+    "free_links",
+    "full_links",
+    "arm_constraints",
+    "evaluate_arms",
+    "grid_search",
+    "refine_arm",
+    "optimise_arm",
+    "refinement_bounds",
+]
 
 #: Cost given to infeasible Nelder-Mead points (plus the size of the violation).
 PENALTY = 1.0e3
@@ -89,8 +103,17 @@ def mission_cases(mission: str, nm: int) -> list[SubMissionCase]:
     for sub in get_mission(mission).sub_missions:
         spec = sub.payload_spec()
         start, final = table_3_3_poses(sub.task, nm)
-        out.append(SubMissionCase(sub.name, sub.task.value, spec.kind, float(spec.mass),
-                                  tuple(float(x) for x in spec.box_size), start, final))
+        out.append(
+            SubMissionCase(
+                sub.name,
+                sub.task.value,
+                spec.kind,
+                float(spec.mass),
+                tuple(float(x) for x in spec.box_size),
+                start,
+                final,
+            )
+        )
     return out
 
 
@@ -125,11 +148,17 @@ def arm_constraints(links, cfg, base: RobotDesign | None = None) -> dict:
     ref = base or RobotDesign.from_form_factor(cfg.arm_form_factor)
     mass = ref.replace(link_lengths=tuple(np.clip(links, 0.0, None))).arm_mass
     r = float(links.sum())
-    violation = max(0.0, r - cfg.max_reach) + max(0.0, mass - cfg.max_arm_mass) \
+    violation = (
+        max(0.0, r - cfg.max_reach)
+        + max(0.0, mass - cfg.max_arm_mass)
         + float(np.clip(-links, 0.0, None).sum())
-    return {"reach_m": r, "arm_mass_kg": mass, "feasible": bool(
-        r < cfg.max_reach and mass < cfg.max_arm_mass and (links >= 0).all()),
-        "violation": violation}
+    )
+    return {
+        "reach_m": r,
+        "arm_mass_kg": mass,
+        "feasible": bool(r < cfg.max_reach and mass < cfg.max_arm_mass and (links >= 0).all()),
+        "violation": violation,
+    }
 
 
 @dataclass
@@ -153,8 +182,13 @@ class ArmEvaluation:
     joint_error: np.ndarray | None = None
 
 
-def evaluate_arms(links, cases: list[SubMissionCase], cfg, base: RobotDesign | None = None,
-                  duration: float | None = None) -> ArmEvaluation:
+def evaluate_arms(
+    links,
+    cases: list[SubMissionCase],
+    cfg,
+    base: RobotDesign | None = None,
+    duration: float | None = None,
+) -> ArmEvaluation:
     """Simulate every design on every sub-mission in one batched run; objectives F1-F5.
 
     Args:
@@ -175,16 +209,18 @@ def evaluate_arms(links, cases: list[SubMissionCase], cfg, base: RobotDesign | N
     final = np.tile(np.stack([c.final for c in cases]), (M, 1))
     from warp_spacebot.tadah.rollout import tracked_runs
 
-    run = tracked_runs(designs, start, final, duration, cfg.dt, cfg.pid, mode=cfg.arm_mode,
-                       objectives=True)
+    run = tracked_runs(
+        designs, start, final, duration, cfg.dt, cfg.pid, mode=cfg.arm_mode, objectives=True
+    )
     sim, q_final, bad = run.sim, run.q_final, run.nonfinite
     F1 = obj.reach(torch.as_tensor(links)).repeat_interleave(S)
     F2 = obj.manipulability(obj.arm_jacobian(sim, q_final), rank=obj.arm_rank(nm))
     F_env = torch.stack([F1, F2, run["F3_arm"], run["F4"], run["F5"]], dim=1)
     F_env[bad] = math.nan
     F_sub = F_env.reshape(M, S, 5)
-    return ArmEvaluation(links, F_sub.sum(1), F_sub, run.launches, M * S,
-                         run["joint_error"].reshape(M, S).numpy())
+    return ArmEvaluation(
+        links, F_sub.sum(1), F_sub, run.launches, M * S, run["joint_error"].reshape(M, S).numpy()
+    )
 
 
 @dataclass
@@ -236,9 +272,11 @@ def grid_search(nm: int, cases: list[SubMissionCase], cfg) -> GridResult:
     cost = np.full(len(grid), math.inf)
     cost[feasible] = obj.cost(Fb, cfg.weights).numpy()
     if not np.isfinite(cost).any():
-        raise RuntimeError(f"no grid point of the {nm}-joint arm is feasible (PR_03 reach < "
-                           f"{cfg.max_reach} m, DR_02 arm mass < {cfg.max_arm_mass} kg) and "
-                           "stable under the PID")
+        raise RuntimeError(
+            f"no grid point of the {nm}-joint arm is feasible (PR_03 reach < "
+            f"{cfg.max_reach} m, DR_02 arm mass < {cfg.max_arm_mass} kg) and "
+            "stable under the PID"
+        )
     return GridResult(nm, grid, F, F_sub, feasible, f_max.numpy(), cost, launches, batch)
 
 
@@ -284,26 +322,37 @@ class ArmResult:
         if self.nm_bounds is None:
             return []
         x = free_links(self.final_links)
-        return [f"l{i + 2}" for i, (v, (lo, hi)) in enumerate(zip(x, self.nm_bounds,
-                                                                   strict=True))
-                if min(abs(v - lo), abs(v - hi)) < 1e-6]
+        return [
+            f"l{i + 2}"
+            for i, (v, (lo, hi)) in enumerate(zip(x, self.nm_bounds, strict=True))
+            if min(abs(v - lo), abs(v - hi)) < 1e-6
+        ]
 
     def to_dict(self) -> dict:
         """JSON-ready summary (table 4.7 row)."""
         return {
-            "nm": self.nm, "pre_links_m": self.pre_links.tolist(), "pre_cost": self.pre_cost,
+            "nm": self.nm,
+            "pre_links_m": self.pre_links.tolist(),
+            "pre_cost": self.pre_cost,
             "pre_reach_m": float(self.pre_links.sum()),
-            "final_links_m": self.final_links.tolist(), "final_cost": self.final_cost,
+            "final_links_m": self.final_links.tolist(),
+            "final_cost": self.final_cost,
             "final_reach_m": float(self.final_links.sum()),
             "final_objectives": dict(zip(obj.OBJECTIVE_NAMES, self.final_F.tolist(), strict=True)),
             "normalisers_f_max": dict(zip(obj.OBJECTIVE_NAMES, self.f_max.tolist(), strict=True)),
-            "grid": {"links_m": self.grid_links.tolist(), "cost": self.grid_cost.tolist(),
-                     "launches": self.grid_launches, "batch_size": self.grid_batch_size},
-            "nelder_mead": {"evaluations": len(self.nm_history), "history": self.nm_history,
-                            "message": self.nm_message,
-                            "bounds_m": None if self.nm_bounds is None
-                            else self.nm_bounds.tolist(),
-                            "on_bound": self.on_refinement_bound()},
+            "grid": {
+                "links_m": self.grid_links.tolist(),
+                "cost": self.grid_cost.tolist(),
+                "launches": self.grid_launches,
+                "batch_size": self.grid_batch_size,
+            },
+            "nelder_mead": {
+                "evaluations": len(self.nm_history),
+                "history": self.nm_history,
+                "message": self.nm_message,
+                "bounds_m": None if self.nm_bounds is None else self.nm_bounds.tolist(),
+                "on_bound": self.on_refinement_bound(),
+            },
             "constraints": self.constraints,
         }
 
@@ -317,8 +366,7 @@ def refinement_bounds(x0: np.ndarray, cfg) -> np.ndarray:
     return np.stack([np.clip(x0 - r, 0.0, None), x0 + r], axis=1)
 
 
-def refine_arm(grid: GridResult, cases: list[SubMissionCase], cfg,
-               progress=None) -> ArmResult:
+def refine_arm(grid: GridResult, cases: list[SubMissionCase], cfg, progress=None) -> ArmResult:
     """Nelder-Mead from the best grid point, normalised by the grid's maxima.
 
     Args:
@@ -362,18 +410,42 @@ def refine_arm(grid: GridResult, cases: list[SubMissionCase], cfg,
     x0 = free_links(pre_links)
     bounds = refinement_bounds(x0, cfg)
     if cfg.nm_maxfev > 0:
-        res = minimize(f, x0, method="Nelder-Mead", bounds=[tuple(b) for b in bounds],
-                       options={"maxfev": cfg.nm_maxfev, "xatol": cfg.nm_xatol,
-                                "fatol": cfg.nm_fatol, "initial_simplex": _simplex(x0, cfg)})
+        res = minimize(
+            f,
+            x0,
+            method="Nelder-Mead",
+            bounds=[tuple(b) for b in bounds],
+            options={
+                "maxfev": cfg.nm_maxfev,
+                "xatol": cfg.nm_xatol,
+                "fatol": cfg.nm_fatol,
+                "initial_simplex": _simplex(x0, cfg),
+            },
+        )
         message = str(res.message)
         if float(res.fun) <= pre_cost:
             final_links, final_cost = full_links(res.x), float(res.fun)
     key = tuple(np.round(final_links, 12))
     final_F = cache[key][1] if key in cache else grid.F[best]
-    return ArmResult(nm, grid.links, grid.F, grid.cost, grid.f_max, pre_links, pre_cost,
-                     final_links, final_cost, np.asarray(final_F), history, message, bounds,
-                     grid.launches, grid.batch_size, arm_constraints(final_links, cfg, base),
-                     grid.F_sub)
+    return ArmResult(
+        nm,
+        grid.links,
+        grid.F,
+        grid.cost,
+        grid.f_max,
+        pre_links,
+        pre_cost,
+        final_links,
+        final_cost,
+        np.asarray(final_F),
+        history,
+        message,
+        bounds,
+        grid.launches,
+        grid.batch_size,
+        arm_constraints(final_links, cfg, base),
+        grid.F_sub,
+    )
 
 
 def optimise_arm(nm: int, cases: list[SubMissionCase], cfg, progress=None) -> ArmResult:

@@ -47,9 +47,17 @@ from warp_spacebot.tadah.components import (
     form_factor_units,
 )
 
-__all__ = ["FormFactorCheck", "BaseResult", "base_requirements", "check_form_factor",
-           "size_base", "select_form_factor", "random_cases", "coupling_sweep",
-           "mount_offset"]
+__all__ = [
+    "FormFactorCheck",
+    "BaseResult",
+    "base_requirements",
+    "check_form_factor",
+    "size_base",
+    "select_form_factor",
+    "random_cases",
+    "coupling_sweep",
+    "mount_offset",
+]
 
 
 @dataclass
@@ -133,18 +141,29 @@ class BaseResult:
         """JSON-ready summary."""
         import dataclasses
 
-        return {"chosen": None if self.chosen is None else {
-                    "form_factor": self.chosen.form_factor, "wheel": self.chosen.wheel,
-                    "thruster": self.chosen.thruster, "duration_s": self.duration,
-                    "margins": self.chosen.margins},
-                "message": self.message, "sub_missions": self.sub_missions,
-                "launches": self.launches, "batch_size": self.batch_size,
-                "budget_s": self.budget, "check_duration_s": self.check_duration,
-                "fastest": None if self.fastest is None else {
-                    "form_factor": self.fastest[0], "duration_s": self.fastest[1]},
-                "robot_steps": self.robot_steps,
-                "durations": {k: v.to_dict() for k, v in self.durations.items()},
-                "checks": [{**dataclasses.asdict(c), "passed": c.passed} for c in self.checks]}
+        return {
+            "chosen": None
+            if self.chosen is None
+            else {
+                "form_factor": self.chosen.form_factor,
+                "wheel": self.chosen.wheel,
+                "thruster": self.chosen.thruster,
+                "duration_s": self.duration,
+                "margins": self.chosen.margins,
+            },
+            "message": self.message,
+            "sub_missions": self.sub_missions,
+            "launches": self.launches,
+            "batch_size": self.batch_size,
+            "budget_s": self.budget,
+            "check_duration_s": self.check_duration,
+            "fastest": None
+            if self.fastest is None
+            else {"form_factor": self.fastest[0], "duration_s": self.fastest[1]},
+            "robot_steps": self.robot_steps,
+            "durations": {k: v.to_dict() for k, v in self.durations.items()},
+            "checks": [{**dataclasses.asdict(c), "passed": c.passed} for c in self.checks],
+        }
 
 
 def base_requirements(tau, u, dt: float) -> dict:
@@ -165,18 +184,30 @@ def base_requirements(tau, u, dt: float) -> dict:
     u = torch.as_tensor(u, dtype=torch.float64)[:-1]
     torque = tau[:, :, 3:6].abs().amax(dim=(0, 2))
     impulse = dt * tau[:, :, :3].abs().sum(dim=(0, 2))
-    power = ((tau[:, :, 6:] * u[:, :, 6:]).abs().sum(-1)
-             + (tau[:, :, 3:6] * u[:, :, 3:6]).sum(-1).abs()).mean(0)
-    return {"torque": torque, "impulse": impulse, "arm_power": power,
-            "fires": tau[:, :, :3].abs().amax(dim=(0, 2)) > 0}
+    power = (
+        (tau[:, :, 6:] * u[:, :, 6:]).abs().sum(-1) + (tau[:, :, 3:6] * u[:, :, 3:6]).sum(-1).abs()
+    ).mean(0)
+    return {
+        "torque": torque,
+        "impulse": impulse,
+        "arm_power": power,
+        "fires": tau[:, :, :3].abs().amax(dim=(0, 2)) > 0,
+    }
 
 
 def _frac(available: float, required: float) -> float:
     return (available - required) / available if available > 0 else -math.inf
 
 
-def check_form_factor(form_factor: str, base_mass: float, req: dict, stable: bool, cfg,
-                      sub_names: list, duration: float | None = None) -> FormFactorCheck:
+def check_form_factor(
+    form_factor: str,
+    base_mass: float,
+    req: dict,
+    stable: bool,
+    cfg,
+    sub_names: list,
+    duration: float | None = None,
+) -> FormFactorCheck:
     """Check conditions 1-3 of one form factor from its per-sub-mission requirements.
 
     ``req`` holds (S,) arrays ``torque``, ``impulse``, ``arm_power``, ``fires`` (module
@@ -185,12 +216,16 @@ def check_form_factor(form_factor: str, base_mass: float, req: dict, stable: boo
     units = form_factor_units(form_factor)
     as_np = {k: np.asarray(v.numpy() if hasattr(v, "numpy") else v) for k, v in req.items()}
     torque = float(as_np["torque"].max()) if stable else math.inf
-    wheels = [w for w in REACTION_WHEELS if w.max_torque is not None
-              and w.required_u is not None and w.required_u <= units]
+    wheels = [
+        w
+        for w in REACTION_WHEELS
+        if w.max_torque is not None and w.required_u is not None and w.required_u <= units
+    ]
     ok_wheels = sorted((w for w in wheels if w.max_torque >= torque), key=lambda w: w.max_torque)
     wheel = ok_wheels[0].name if ok_wheels else None
-    best_wheel = ok_wheels[0].max_torque if ok_wheels else max(
-        (w.max_torque for w in wheels), default=0.0)
+    best_wheel = (
+        ok_wheels[0].max_torque if ok_wheels else max((w.max_torque for w in wheels), default=0.0)
+    )
     impulse = as_np["impulse"] if stable else np.full(len(sub_names), math.inf)
     fires = as_np["fires"]
     available = FORM_FACTOR_POWER[form_factor]
@@ -198,36 +233,63 @@ def check_form_factor(form_factor: str, base_mass: float, req: dict, stable: boo
     for th in THRUSTERS:
         fuel = impulse / th.isp
         mass = th.wet_mass + float(fuel.sum())
-        power = (as_np["arm_power"] + np.where(fires, th.max_power, 0.0)) if stable \
+        power = (
+            (as_np["arm_power"] + np.where(fires, th.max_power, 0.0))
+            if stable
             else np.full(len(sub_names), math.inf)
+        )
         ok_fuel = stable and base_mass + mass <= cfg.max_base_mass
         ok_power = stable and float(power.max()) <= available
         meets = (ok_fuel or not cfg.check_fuel) and (ok_power or not cfg.check_power)
         options.append((not meets, mass, th, fuel, power, ok_fuel, ok_power))
     options.sort(key=lambda o: (o[0], o[1]))
     _, total, th, fuel, power, fuel_ok, power_ok = options[0]
-    conditions = {"1_torque": bool(stable and wheel is not None),
-                  "2_power": bool(power_ok), "3_fuel": bool(fuel_ok)}
+    conditions = {
+        "1_torque": bool(stable and wheel is not None),
+        "2_power": bool(power_ok),
+        "3_fuel": bool(fuel_ok),
+    }
     enabled = {"1_torque": cfg.check_torque, "2_power": cfg.check_power, "3_fuel": cfg.check_fuel}
-    margins = {"1_torque": _frac(best_wheel, torque) if stable else -math.inf,
-               "2_power": _frac(available, float(power.max())) if stable else -math.inf,
-               "3_fuel": _frac(cfg.max_base_mass - base_mass, total) if stable else -math.inf}
+    margins = {
+        "1_torque": _frac(best_wheel, torque) if stable else -math.inf,
+        "2_power": _frac(available, float(power.max())) if stable else -math.inf,
+        "3_fuel": _frac(cfg.max_base_mass - base_mass, total) if stable else -math.inf,
+    }
     failed = []
     if not stable:
         failed.append("unstable: the PID could not hold the base on its trajectory")
     if enabled["1_torque"] and not conditions["1_torque"] and stable:
         best = max((w.max_torque for w in wheels), default=0.0)
-        failed.append(f"condition 1: needs {torque * 1e3:.1f} mN m, the strongest wheel that "
-                      f"fits {form_factor} gives {best * 1e3:.1f} mN m (table 4.4)")
+        failed.append(
+            f"condition 1: needs {torque * 1e3:.1f} mN m, the strongest wheel that "
+            f"fits {form_factor} gives {best * 1e3:.1f} mN m (table 4.4)"
+        )
     if enabled["2_power"] and not conditions["2_power"] and stable:
-        failed.append(f"condition 2: needs {float(power.max()):.1f} W, {form_factor} gives "
-                      f"{available} W (table 4.5)")
+        failed.append(
+            f"condition 2: needs {float(power.max()):.1f} W, {form_factor} gives "
+            f"{available} W (table 4.5)"
+        )
     if enabled["3_fuel"] and not conditions["3_fuel"] and stable:
-        failed.append(f"condition 3: base {base_mass:.1f} kg + {th.name} {total:.2f} kg "
-                      f"(wet mass + fuel) > DR_01 {cfg.max_base_mass} kg")
-    return FormFactorCheck(form_factor, bool(stable), torque, wheel, power.tolist(), available,
-                           fuel.tolist(), float(fuel.sum()), th.name, conditions, enabled,
-                           failed, margins, duration)
+        failed.append(
+            f"condition 3: base {base_mass:.1f} kg + {th.name} {total:.2f} kg "
+            f"(wet mass + fuel) > DR_01 {cfg.max_base_mass} kg"
+        )
+    return FormFactorCheck(
+        form_factor,
+        bool(stable),
+        torque,
+        wheel,
+        power.tolist(),
+        available,
+        fuel.tolist(),
+        float(fuel.sum()),
+        th.name,
+        conditions,
+        enabled,
+        failed,
+        margins,
+        duration,
+    )
 
 
 def size_base(links, cases, cfg, progress=None) -> BaseResult:
@@ -246,8 +308,11 @@ def size_base(links, cases, cfg, progress=None) -> BaseResult:
     durations = search.run()
     names = [c.name for c in cases]
     feasible = {f: d.minima["all"] for f, d in durations.items() if d.minima["all"].feasible}
-    within = [f for f in cfg.form_factors if f in feasible
-              and feasible[f].duration <= cfg.max_duration + 1e-9]
+    within = [
+        f
+        for f in cfg.form_factors
+        if f in feasible and feasible[f].duration <= cfg.max_duration + 1e-9
+    ]
     fastest = min(feasible.items(), key=lambda kv: kv[1].duration) if feasible else None
     fastest = None if fastest is None else (fastest[0], fastest[1].duration)
     chosen_ff = within[0] if within else None
@@ -256,16 +321,29 @@ def size_base(links, cases, cfg, progress=None) -> BaseResult:
     checks = []
     for f in cfg.form_factors:
         ev = search.evaluation(f, T)
-        checks.append(check_form_factor(f, FORM_FACTORS[f].default_mass, ev.loads(), ev.stable,
-                                        cfg, names, ev.duration))
+        checks.append(
+            check_form_factor(
+                f, FORM_FACTORS[f].default_mass, ev.loads(), ev.stable, cfg, names, ev.duration
+            )
+        )
     chosen = next((c for c in checks if c.form_factor == chosen_ff), None)
     if chosen is not None and not chosen.passed:  # pragma: no cover - the search verified it
         raise RuntimeError(f"{chosen_ff} failed at its own minimum duration {T} s")
     msg = "" if chosen else _no_base_message(durations, cfg, fastest)
-    return BaseResult(checks, chosen, names, msg, search.launches,
-                      len(cfg.form_factors) * len(cases), T if chosen else None,
-                      checks[0].duration, cfg.max_duration, durations, fastest,
-                      search.robot_steps)
+    return BaseResult(
+        checks,
+        chosen,
+        names,
+        msg,
+        search.launches,
+        len(cfg.form_factors) * len(cases),
+        T if chosen else None,
+        checks[0].duration,
+        cfg.max_duration,
+        durations,
+        fastest,
+        search.robot_steps,
+    )
 
 
 def _no_base_message(durations: dict, cfg, fastest) -> str:
@@ -277,14 +355,25 @@ def _no_base_message(durations: dict, cfg, fastest) -> str:
         elif m.status == "beyond_search":
             parts.append(f"{f}: {m.reason}")
         else:
-            binding = [c for c in ("1_torque", "2_power", "3_fuel")
-                       if d.minima[c].feasible and d.minima[c].duration >= m.duration - 1e-9]
-            parts.append(f"{f}: needs {m.duration:.1f} s (" + (", ".join(
-                f"condition {c[0]}" for c in binding) or "all conditions") + ")")
-    tail = (f"; fastest feasible base: {fastest[0]} at {fastest[1]:.1f} s" if fastest
-            else "; no form factor is feasible at any searched duration")
-    return (f"no form factor satisfies the enabled conditions within max_duration = "
-            f"{cfg.max_duration:g} s: " + "; ".join(parts) + tail)
+            binding = [
+                c
+                for c in ("1_torque", "2_power", "3_fuel")
+                if d.minima[c].feasible and d.minima[c].duration >= m.duration - 1e-9
+            ]
+            parts.append(
+                f"{f}: needs {m.duration:.1f} s ("
+                + (", ".join(f"condition {c[0]}" for c in binding) or "all conditions")
+                + ")"
+            )
+    tail = (
+        f"; fastest feasible base: {fastest[0]} at {fastest[1]:.1f} s"
+        if fastest
+        else "; no form factor is feasible at any searched duration"
+    )
+    return (
+        f"no form factor satisfies the enabled conditions within max_duration = "
+        f"{cfg.max_duration:g} s: " + "; ".join(parts) + tail
+    )
 
 
 def select_form_factor(checks: list) -> tuple:
@@ -293,9 +382,14 @@ def select_form_factor(checks: list) -> tuple:
     The message names the failed conditions of every form factor.
     """
     chosen = next((c for c in checks if c.passed), None)
-    msg = "" if chosen else ("no form factor satisfies the enabled conditions: "
-                             + "; ".join(f"{c.form_factor}: {', '.join(c.failed) or 'failed'}"
-                                         for c in checks))
+    msg = (
+        ""
+        if chosen
+        else (
+            "no form factor satisfies the enabled conditions: "
+            + "; ".join(f"{c.form_factor}: {', '.join(c.failed) or 'failed'}" for c in checks)
+        )
+    )
     return chosen, msg
 
 
@@ -311,10 +405,14 @@ def random_cases(nm: int, cfg) -> list:
     out = []
     for k in range(cfg.random_trajectories):
         final = np.zeros(6 + nm)
-        final[6:] = np.radians(rng.uniform(-cfg.random_joint_range_deg,
-                                           cfg.random_joint_range_deg, nm))
-        out.append(SubMissionCase(f"random_{k}", "random", "none", 0.0, (0.0, 0.0, 0.0),
-                                  np.zeros(6 + nm), final))
+        final[6:] = np.radians(
+            rng.uniform(-cfg.random_joint_range_deg, cfg.random_joint_range_deg, nm)
+        )
+        out.append(
+            SubMissionCase(
+                f"random_{k}", "random", "none", 0.0, (0.0, 0.0, 0.0), np.zeros(6 + nm), final
+            )
+        )
     return out
 
 
@@ -351,8 +449,11 @@ def coupling_sweep(links, cfg, mount: str = "face_centre", progress=None) -> dic
     cases = random_cases(nm, cfg)
     ffs = list(cfg.form_factors)
     F, R = len(ffs), len(cases)
-    designs = [case_design(RobotDesign.from_form_factor(f, mount_offset=mount_offset(f, mount)),
-                           links, c) for f in ffs for c in cases]
+    designs = [
+        case_design(RobotDesign.from_form_factor(f, mount_offset=mount_offset(f, mount)), links, c)
+        for f in ffs
+        for c in cases
+    ]
     start = np.tile(np.stack([c.start for c in cases]), (F, 1))
     final = np.tile(np.stack([c.final for c in cases]), (F, 1))
     out = {"form_factors": ffs, "mount": mount, "links_m": links.tolist()}
@@ -361,8 +462,9 @@ def coupling_sweep(links, cfg, mount: str = "face_centre", progress=None) -> dic
         if mode == "free_floating":
             att = np.degrees(run["base_attitude_error"].numpy())
             out["max_attitude_deviation_deg"] = att.reshape(F, R).tolist()
-            out["max_translation_deviation_m"] = \
+            out["max_translation_deviation_m"] = (
                 run["base_position_error"].numpy().reshape(F, R).tolist()
+            )
         else:
             out["max_control_torque_Nm"] = run["max_torque_norm"].numpy().reshape(F, R).tolist()
             out["max_control_force_N"] = run["max_force"].numpy().reshape(F, R).tolist()

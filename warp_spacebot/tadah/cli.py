@@ -17,41 +17,86 @@ def register(subparsers) -> None:
     from warp_spacebot.tadah.config import TadahConfig
 
     d = TadahConfig()
-    p = subparsers.add_parser("tadah", help="Ta-DAH Design: arm and base sizing for a mission",
-                              description=__doc__.split("\n\n")[0])
-    p.add_argument("--mission", default="inner-bp",
-                   help="inner-bp, outer-bp or pm (default inner-bp)")
-    p.add_argument("--joints", type=int, nargs="+", default=list(d.joints),
-                   help="arm joint counts to design (5, 6, 7)")
+    p = subparsers.add_parser(
+        "tadah",
+        help="Ta-DAH Design: arm and base sizing for a mission",
+        description=__doc__.split("\n\n")[0],
+    )
+    p.add_argument(
+        "--mission", default="inner-bp", help="inner-bp, outer-bp or pm (default inner-bp)"
+    )
+    p.add_argument(
+        "--joints",
+        type=int,
+        nargs="+",
+        default=list(d.joints),
+        help="arm joint counts to design (5, 6, 7)",
+    )
     p.add_argument("--out", default="runs/tadah", help="run folder")
-    p.add_argument("--weights", type=float, nargs="+", default=list(d.weights),
-                   help="eq. 4.13 weights w1..w5 (default all 1)")
-    p.add_argument("--duration", type=float, default=d.duration,
-                   help="arm-stage and fig. 4.6 trajectory duration [s] (default "
-                        f"{d.duration:g}: the thesis's 200 steps)")
-    p.add_argument("--max-duration", type=float, default=d.max_duration,
-                   help="mission time budget: the longest a sub-mission trajectory may take "
-                        f"[s] (default {d.max_duration:g}: 504 trajectories = 8.4 h of motion "
-                        "for the whole telescope; see TadahConfig.max_duration)")
-    p.add_argument("--duration-search-max", type=float, default=None,
-                   help="longest duration the minimum-duration search tries [s] (default: "
-                        "5 x --max-duration)")
-    p.add_argument("--nm-radius", type=float, default=d.nm_radius,
-                   help="Nelder-Mead box around the grid optimum, in grid steps (0: none)")
+    p.add_argument(
+        "--weights",
+        type=float,
+        nargs="+",
+        default=list(d.weights),
+        help="eq. 4.13 weights w1..w5 (default all 1)",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=d.duration,
+        help="arm-stage and fig. 4.6 trajectory duration [s] (default "
+        f"{d.duration:g}: the thesis's 200 steps)",
+    )
+    p.add_argument(
+        "--max-duration",
+        type=float,
+        default=d.max_duration,
+        help="mission time budget: the longest a sub-mission trajectory may take "
+        f"[s] (default {d.max_duration:g}: 504 trajectories = 8.4 h of motion "
+        "for the whole telescope; see TadahConfig.max_duration)",
+    )
+    p.add_argument(
+        "--duration-search-max",
+        type=float,
+        default=None,
+        help="longest duration the minimum-duration search tries [s] (default: 5 x --max-duration)",
+    )
+    p.add_argument(
+        "--nm-radius",
+        type=float,
+        default=d.nm_radius,
+        help="Nelder-Mead box around the grid optimum, in grid steps (0: none)",
+    )
     p.add_argument("--dt", type=float, default=d.dt, help="integration step [s]")
     p.add_argument("--grid-step", type=float, default=d.grid_step, help="grid step [m]")
-    p.add_argument("--maxfev", type=int, default=d.nm_maxfev,
-                   help="Nelder-Mead evaluations (0: grid only)")
-    p.add_argument("--form-factors", nargs="+", default=list(d.form_factors),
-                   choices=list(FORM_FACTORS),
-                   help="base form factors the base stage tries, smallest first (table 3.4)")
-    p.add_argument("--arm-form-factor", default=d.arm_form_factor, choices=list(FORM_FACTORS),
-                   help="base the arm stage mounts the arm on")
-    p.add_argument("--random-trajectories", type=int, default=d.random_trajectories,
-                   help="random trajectories of the fig. 4.6 / 4.7 form-factor sweep")
+    p.add_argument(
+        "--maxfev", type=int, default=d.nm_maxfev, help="Nelder-Mead evaluations (0: grid only)"
+    )
+    p.add_argument(
+        "--form-factors",
+        nargs="+",
+        default=list(d.form_factors),
+        choices=list(FORM_FACTORS),
+        help="base form factors the base stage tries, smallest first (table 3.4)",
+    )
+    p.add_argument(
+        "--arm-form-factor",
+        default=d.arm_form_factor,
+        choices=list(FORM_FACTORS),
+        help="base the arm stage mounts the arm on",
+    )
+    p.add_argument(
+        "--random-trajectories",
+        type=int,
+        default=d.random_trajectories,
+        help="random trajectories of the fig. 4.6 / 4.7 form-factor sweep",
+    )
     p.add_argument("--seed", type=int, default=d.seed, help="seed of the random trajectories")
-    p.add_argument("--check-power", action="store_true",
-                   help="enforce condition 2 (power); reported either way")
+    p.add_argument(
+        "--check-power",
+        action="store_true",
+        help="enforce condition 2 (power); reported either way",
+    )
     p.add_argument("--no-torque-check", action="store_true", help="disable condition 1")
     p.add_argument("--no-fuel-check", action="store_true", help="disable condition 3")
     p.add_argument("--no-usd", action="store_true", help="no design.usda of the chosen robot")
@@ -66,16 +111,27 @@ def _main(args) -> int:
 
     try:
         cfg = TadahConfig(
-            mission=args.mission, joints=tuple(args.joints), weights=tuple(args.weights),
-            duration=args.duration, max_duration=args.max_duration,
-            duration_search_max=args.duration_search_max, nm_radius=args.nm_radius,
-            dt=args.dt, grid_step=args.grid_step,
-            nm_maxfev=args.maxfev, form_factors=tuple(args.form_factors),
+            mission=args.mission,
+            joints=tuple(args.joints),
+            weights=tuple(args.weights),
+            duration=args.duration,
+            max_duration=args.max_duration,
+            duration_search_max=args.duration_search_max,
+            nm_radius=args.nm_radius,
+            dt=args.dt,
+            grid_step=args.grid_step,
+            nm_maxfev=args.maxfev,
+            form_factors=tuple(args.form_factors),
             arm_form_factor=args.arm_form_factor,
-            random_trajectories=args.random_trajectories, seed=args.seed,
-            check_power=args.check_power, check_torque=not args.no_torque_check,
-            check_fuel=not args.no_fuel_check, out=args.out, usd=not args.no_usd,
-            plots=not args.no_plots)
+            random_trajectories=args.random_trajectories,
+            seed=args.seed,
+            check_power=args.check_power,
+            check_torque=not args.no_torque_check,
+            check_fuel=not args.no_fuel_check,
+            out=args.out,
+            usd=not args.no_usd,
+            plots=not args.no_plots,
+        )
         run_tadah(cfg, show_progress=not args.no_progress)
     except (ValueError, RuntimeError) as exc:
         print(f"spacebot tadah: error: {exc}", file=sys.stderr)

@@ -15,8 +15,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["ReactionWheel", "Thruster", "REACTION_WHEELS", "FORM_FACTOR_POWER", "THRUSTERS",
-           "form_factor_units", "THESIS_TABLE_4_7", "THESIS_TABLE_4_8"]
+__all__ = [
+    "ReactionWheel",
+    "Thruster",
+    "REACTION_WHEELS",
+    "FORM_FACTOR_POWER",
+    "THRUSTERS",
+    "form_factor_units",
+    "THESIS_TABLE_4_7",
+    "THESIS_TABLE_4_8",
+]
 
 
 @dataclass(frozen=True)
@@ -67,7 +75,12 @@ REACTION_WHEELS: tuple[ReactionWheel, ...] = (
 
 #: Table 4.5: orbit-average power of body-mounted panels in GEO per form factor [W].
 FORM_FACTOR_POWER: dict[str, float] = {
-    "3U": 4.76, "6U": 8.97, "12U": 9.52, "18U": 13.7, "24U": 17.9, "27U": 14.28,
+    "3U": 4.76,
+    "6U": 8.97,
+    "12U": 9.52,
+    "18U": 13.7,
+    "24U": 17.9,
+    "27U": 14.28,
 }
 
 #: Table 4.6: cold-gas thrusters (wet mass converted from g to kg).
@@ -89,26 +102,51 @@ def form_factor_units(name: str) -> int:
 #: noted in :mod:`warp_spacebot.missions.designs`); ``reach`` is the printed value.
 THESIS_TABLE_4_7: dict[str, dict[int, dict]] = {
     m: {
-        5: {"pre": (0.3, 0.25, 0.05), "final": (0.298, 0.252, 0.052), "pre_cost": 436.0,
-            "final_cost": 424.0, "reach": 0.602},
-        6: {"pre": (0.25, 0.15, 0.2, 0.15), "final": (0.246, 0.158, 0.21, 0.151),
-            "pre_cost": 6685.0, "final_cost": 1673.0, "reach": 0.765},
-    } for m in ("inner_bp", "outer_bp")
+        5: {
+            "pre": (0.3, 0.25, 0.05),
+            "final": (0.298, 0.252, 0.052),
+            "pre_cost": 436.0,
+            "final_cost": 424.0,
+            "reach": 0.602,
+        },
+        6: {
+            "pre": (0.25, 0.15, 0.2, 0.15),
+            "final": (0.246, 0.158, 0.21, 0.151),
+            "pre_cost": 6685.0,
+            "final_cost": 1673.0,
+            "reach": 0.765,
+        },
+    }
+    for m in ("inner_bp", "outer_bp")
 }
 THESIS_TABLE_4_7["pm"] = {
-    5: {"pre": (0.3, 0.15, 0.05), "final": (0.315, 0.151, 0.049), "pre_cost": 500.0,
-        "final_cost": 439.0, "reach": 0.615},
-    6: {"pre": (0.25, 0.15, 0.15, 0.15), "final": (0.263, 0.151, 0.151, 0.139),
-        "pre_cost": 4270.0, "final_cost": 1475.0, "reach": 0.704},
+    5: {
+        "pre": (0.3, 0.15, 0.05),
+        "final": (0.315, 0.151, 0.049),
+        "pre_cost": 500.0,
+        "final_cost": 439.0,
+        "reach": 0.615,
+    },
+    6: {
+        "pre": (0.25, 0.15, 0.15, 0.15),
+        "final": (0.263, 0.151, 0.151, 0.139),
+        "pre_cost": 4270.0,
+        "final_cost": 1475.0,
+        "reach": 0.704,
+    },
 }
 
 #: Table 4.8 as printed: ``THESIS_TABLE_4_8[mission][nm]`` = ((power [W], fuel [kg]) per
 #: sub-task: relocate, grasp, relocate, fine manipulation). The thesis lists the grasp
 #: without payload; ours carries it (table 5.4, :mod:`warp_spacebot.missions.missions`).
 THESIS_TABLE_4_8: dict[str, dict[int, tuple]] = {
-    m: {5: ((297, 5.9), (94, 0.3), (297, 4.2), (73, 0.2)),
-        6: ((441, 2.1), (26418, 16.5), (441, 2.4), (309650, 10.63))}
+    m: {
+        5: ((297, 5.9), (94, 0.3), (297, 4.2), (73, 0.2)),
+        6: ((441, 2.1), (26418, 16.5), (441, 2.4), (309650, 10.63)),
+    }
     for m in ("inner_bp", "outer_bp")
 }
-THESIS_TABLE_4_8["pm"] = {5: ((297, 6.3), (89, 0.2), (297, 4.5), (272, 0.18)),
-                          6: ((441, 2.5), (33034, 11.9), (442, 1.83), (755890, 10.59))}
+THESIS_TABLE_4_8["pm"] = {
+    5: ((297, 6.3), (89, 0.2), (297, 4.5), (272, 0.18)),
+    6: ((441, 2.5), (33034, 11.9), (442, 1.83), (755890, 10.59)),
+}

@@ -134,23 +134,38 @@ class TadahConfig:
         object.__setattr__(self, "weights", check_weights(self.weights))
         joints = tuple(int(j) for j in self.joints)
         if not joints or any(j not in (5, 6, 7) for j in joints):
-            raise ValueError(f"joints={self.joints!r} is not allowed: table 3.3 gives "
-                             "trajectories for 5, 6 and 7 joints")
+            raise ValueError(
+                f"joints={self.joints!r} is not allowed: table 3.3 gives "
+                "trajectories for 5, 6 and 7 joints"
+            )
         object.__setattr__(self, "joints", joints)
         ffs = tuple(self.form_factors)
         for f in (*ffs, self.arm_form_factor):
             if f not in FORM_FACTORS:
-                raise ValueError(f"form factor {f!r} is not allowed: choose from "
-                                 f"{list(FORM_FACTORS)}")
+                raise ValueError(
+                    f"form factor {f!r} is not allowed: choose from {list(FORM_FACTORS)}"
+                )
         if not ffs:
             raise ValueError("form_factors=() is not allowed: give at least one")
         order = list(FORM_FACTORS)
         object.__setattr__(self, "form_factors", tuple(sorted(ffs, key=order.index)))
         if self.arm_mode not in BASE_MODES:
             raise ValueError(f"arm_mode={self.arm_mode!r} is not allowed: {list(BASE_MODES)}")
-        names = ["duration", "max_duration", "duration_search_min", "duration_rtol", "dt",
-                 "grid_min", "grid_max", "grid_step", "max_reach", "max_arm_mass",
-                 "max_base_mass", "nm_xatol", "nm_fatol"]
+        names = [
+            "duration",
+            "max_duration",
+            "duration_search_min",
+            "duration_rtol",
+            "dt",
+            "grid_min",
+            "grid_max",
+            "grid_step",
+            "max_reach",
+            "max_arm_mass",
+            "max_base_mass",
+            "nm_xatol",
+            "nm_fatol",
+        ]
         if self.duration_search_max is not None:
             names.append("duration_search_max")
         for name in names:
@@ -159,33 +174,52 @@ class TadahConfig:
                 raise ValueError(f"{name}={v!r} is not allowed: give a finite number > 0")
         hi = self.search_max
         if not self.duration_search_min < hi:
-            raise ValueError(f"duration_search_min={self.duration_search_min} must be < "
-                             f"duration_search_max={hi}")
+            raise ValueError(
+                f"duration_search_min={self.duration_search_min} must be < duration_search_max={hi}"
+            )
         if not self.duration_search_min <= self.max_duration <= hi:
-            raise ValueError(f"max_duration={self.max_duration} is not allowed: it must lie in "
-                             f"[duration_search_min, duration_search_max] = "
-                             f"[{self.duration_search_min}, {hi}] s")
+            raise ValueError(
+                f"max_duration={self.max_duration} is not allowed: it must lie in "
+                f"[duration_search_min, duration_search_max] = "
+                f"[{self.duration_search_min}, {hi}] s"
+            )
         if self.duration_rtol >= 0.05:
-            raise ValueError(f"duration_rtol={self.duration_rtol} is not allowed: give < 0.05 "
-                             "(the chosen base must fail at 0.9x its minimum duration)")
+            raise ValueError(
+                f"duration_rtol={self.duration_rtol} is not allowed: give < 0.05 "
+                "(the chosen base must fail at 0.9x its minimum duration)"
+            )
         for name in ("duration", "max_duration", "duration_search_min"):
             if getattr(self, name) < self.dt:
-                raise ValueError(f"{name}={getattr(self, name)} is not allowed: it must be at "
-                                 f"least one step dt={self.dt} s")
+                raise ValueError(
+                    f"{name}={getattr(self, name)} is not allowed: it must be at "
+                    f"least one step dt={self.dt} s"
+                )
         sweep = tuple(float(x) for x in self.duration_sweep)
         if not sweep or any(not (math.isfinite(x) and x >= self.dt) for x in sweep):
-            raise ValueError(f"duration_sweep={self.duration_sweep!r} is not allowed: give "
-                             f"one or more finite durations >= dt = {self.dt} s")
+            raise ValueError(
+                f"duration_sweep={self.duration_sweep!r} is not allowed: give "
+                f"one or more finite durations >= dt = {self.dt} s"
+            )
         object.__setattr__(self, "duration_sweep", tuple(sorted(set(sweep))))
-        if not (isinstance(self.nm_radius, (int, float)) and math.isfinite(self.nm_radius)
-                and self.nm_radius >= 0):
-            raise ValueError(f"nm_radius={self.nm_radius!r} is not allowed: give a finite "
-                             "number of grid steps >= 0 (0: no refinement box)")
+        if not (
+            isinstance(self.nm_radius, (int, float))
+            and math.isfinite(self.nm_radius)
+            and self.nm_radius >= 0
+        ):
+            raise ValueError(
+                f"nm_radius={self.nm_radius!r} is not allowed: give a finite "
+                "number of grid steps >= 0 (0: no refinement box)"
+            )
         links = tuple(float(x) for x in self.sweep_links)
-        if len(links) < 2 or links[0] != 0.0 or any(not (math.isfinite(x) and x >= 0)
-                                                     for x in links):
-            raise ValueError(f"sweep_links={self.sweep_links!r} is not allowed: give Nm >= 2 "
-                             "finite lengths >= 0 [m] with l1 = 0 (fig. 4.2)")
+        if (
+            len(links) < 2
+            or links[0] != 0.0
+            or any(not (math.isfinite(x) and x >= 0) for x in links)
+        ):
+            raise ValueError(
+                f"sweep_links={self.sweep_links!r} is not allowed: give Nm >= 2 "
+                "finite lengths >= 0 [m] with l1 = 0 (fig. 4.2)"
+            )
         object.__setattr__(self, "sweep_links", links)
         mounts = tuple(self.mounts)
         if not mounts or any(m not in MOUNTS for m in mounts):
@@ -199,8 +233,11 @@ class TadahConfig:
     @property
     def search_max(self) -> float:
         """The resolved ``duration_search_max`` [s] (5 x ``max_duration`` when None)."""
-        return 5.0 * float(self.max_duration) if self.duration_search_max is None \
+        return (
+            5.0 * float(self.max_duration)
+            if self.duration_search_max is None
             else float(self.duration_search_max)
+        )
 
     def replace(self, **changes) -> TadahConfig:
         """Return a validated copy with some fields changed."""

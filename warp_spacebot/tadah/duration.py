@@ -54,9 +54,19 @@ from warp_spacebot.tadah.components import (
     form_factor_units,
 )
 
-__all__ = ["CONDITIONS", "SCALING_EXPONENTS", "LAW_TOLERANCE", "Limits", "Evaluation",
-           "MinimumDuration", "FormFactorDurations", "form_factor_limits", "margins",
-           "DurationSearch", "power_law_fit"]
+__all__ = [
+    "CONDITIONS",
+    "SCALING_EXPONENTS",
+    "LAW_TOLERANCE",
+    "Limits",
+    "Evaluation",
+    "MinimumDuration",
+    "FormFactorDurations",
+    "form_factor_limits",
+    "margins",
+    "DurationSearch",
+    "power_law_fit",
+]
 
 #: Base conditions of table 4.3 (keys as in :class:`~warp_spacebot.tadah.base.FormFactorCheck`)
 #: and ``"all"``, every enabled one together.
@@ -94,12 +104,20 @@ def form_factor_limits(form_factor: str, cfg) -> Limits:
     """:class:`Limits` of ``form_factor`` at its mid-range mass."""
     base = RobotDesign.from_form_factor(form_factor)
     units = form_factor_units(form_factor)
-    wheels = [w for w in REACTION_WHEELS if w.max_torque is not None
-              and w.required_u is not None and w.required_u <= units]
+    wheels = [
+        w
+        for w in REACTION_WHEELS
+        if w.max_torque is not None and w.required_u is not None and w.required_u <= units
+    ]
     best = max(wheels, key=lambda w: w.max_torque, default=None)
-    return Limits(form_factor, base.base_mass, best.max_torque if best else 0.0,
-                  best.name if best else None, FORM_FACTOR_POWER[form_factor],
-                  cfg.max_base_mass - base.base_mass)
+    return Limits(
+        form_factor,
+        base.base_mass,
+        best.max_torque if best else 0.0,
+        best.name if best else None,
+        FORM_FACTOR_POWER[form_factor],
+        cfg.max_base_mass - base.base_mass,
+    )
 
 
 def _frac(available: float, required: float) -> float:
@@ -133,8 +151,7 @@ def margins(lim: Limits, ev_loads: dict, stable: bool, cfg) -> dict:
     for th in THRUSTERS:
         p_req = float(np.max(ev_loads["power"] + np.where(ev_loads["fires"], th.max_power, 0.0)))
         f_req = th.wet_mass + float(np.sum(ev_loads["impulse"])) / th.isp
-        per_th.append((th, _frac(lim.power_available, p_req), _frac(lim.mass_budget, f_req),
-                       f_req))
+        per_th.append((th, _frac(lim.power_available, p_req), _frac(lim.mass_budget, f_req), f_req))
     m_power = max(p for _, p, _, _ in per_th)
     m_fuel = max(f for _, _, f, _ in per_th)
     on = {"1_torque": cfg.check_torque, "2_power": cfg.check_power, "3_fuel": cfg.check_fuel}
@@ -146,8 +163,13 @@ def margins(lim: Limits, ev_loads: dict, stable: bool, cfg) -> dict:
     best = max(per_th, key=lambda t: (joint(t[1], t[2]), -t[3]))
     m_all = min([m_torque] if on["1_torque"] else [math.inf])
     m_all = min(m_all, joint(best[1], best[2]))
-    return {"1_torque": m_torque, "2_power": m_power, "3_fuel": m_fuel, "all": m_all,
-            "thruster": best[0].name}
+    return {
+        "1_torque": m_torque,
+        "2_power": m_power,
+        "3_fuel": m_fuel,
+        "all": m_all,
+        "thruster": best[0].name,
+    }
 
 
 def _log_margin(frac: float) -> float:
@@ -183,8 +205,13 @@ class Evaluation:
 
     def loads(self) -> dict:
         """Return the load arrays as :func:`margins` and the base checks take them."""
-        return {"torque": self.torque, "impulse": self.impulse, "arm_power": self.power,
-                "power": self.power, "fires": self.fires}
+        return {
+            "torque": self.torque,
+            "impulse": self.impulse,
+            "arm_power": self.power,
+            "power": self.power,
+            "fires": self.fires,
+        }
 
 
 @dataclass
@@ -217,9 +244,13 @@ class MinimumDuration:
 
     def to_dict(self) -> dict:
         """JSON-ready."""
-        return {"status": self.status, "duration_s": self.duration,
-                "bracket_s": list(self.bracket), "reason": self.reason,
-                "predicted_by_scaling_law_s": self.predicted}
+        return {
+            "status": self.status,
+            "duration_s": self.duration,
+            "bracket_s": list(self.bracket),
+            "reason": self.reason,
+            "predicted_by_scaling_law_s": self.predicted,
+        }
 
 
 @dataclass
@@ -245,15 +276,23 @@ class FormFactorDurations:
 
     def to_dict(self) -> dict:
         """JSON-ready."""
-        return {"form_factor": self.form_factor, "limits": self.limits.__dict__,
-                "minima": {k: v.to_dict() for k, v in self.minima.items()},
-                "evaluations": [{"duration_s": e.duration, "stable": e.stable,
-                                 "torque_Nm": float(np.max(e.torque)) if e.stable else None,
-                                 "max_power_W": float(np.max(e.power)) if e.stable else None,
-                                 "impulse_Ns": float(np.sum(e.impulse)) if e.stable else None,
-                                 "margins": {k: v for k, v in e.margins.items()}}
-                                for e in self.evaluations],
-                "torque_fit": self.fit}
+        return {
+            "form_factor": self.form_factor,
+            "limits": self.limits.__dict__,
+            "minima": {k: v.to_dict() for k, v in self.minima.items()},
+            "evaluations": [
+                {
+                    "duration_s": e.duration,
+                    "stable": e.stable,
+                    "torque_Nm": float(np.max(e.torque)) if e.stable else None,
+                    "max_power_W": float(np.max(e.power)) if e.stable else None,
+                    "impulse_Ns": float(np.sum(e.impulse)) if e.stable else None,
+                    "margins": {k: v for k, v in e.margins.items()},
+                }
+                for e in self.evaluations
+            ],
+            "torque_fit": self.fit,
+        }
 
 
 #: Tolerance of "the 1/T^2 law holds": relative deviation from the law [-].
@@ -277,8 +316,16 @@ def power_law_fit(durations, values, tol: float = LAW_TOLERANCE) -> dict:
     ok = np.isfinite(T) & np.isfinite(v) & (T > 0) & (v > 0)
     order = np.argsort(T[ok])
     T, v = T[ok][order], v[ok][order]
-    out = {"durations_s": T.tolist(), "deviation": [], "holds_from_s": None, "exponent": None,
-           "r2": None, "exponent_all": None, "max_rel_dev": None, "tolerance": tol}
+    out = {
+        "durations_s": T.tolist(),
+        "deviation": [],
+        "holds_from_s": None,
+        "exponent": None,
+        "r2": None,
+        "exponent_all": None,
+        "max_rel_dev": None,
+        "tolerance": tol,
+    }
     if len(T) < 2:
         return out
     dev = v * T**2 / (v[-1] * T[-1] ** 2) - 1.0
@@ -348,8 +395,9 @@ class DurationSearch:
             start += [c.start for c in self.cases]
             final += [c.final for c in self.cases]
             durations += [n * self.cfg.dt] * S
-        run = tracked_runs(designs, np.stack(start), np.stack(final), durations, self.cfg.dt,
-                           self.cfg.pid)
+        run = tracked_runs(
+            designs, np.stack(start), np.stack(final), durations, self.cfg.dt, self.cfg.pid
+        )
         self.launches += run.launches
         self.robot_steps += int(run.steps.sum())
         torque, impulse = run["torque"].numpy(), run["impulse"].numpy()
@@ -358,11 +406,22 @@ class DurationSearch:
         for i, (f, n) in enumerate(todo):
             sl = slice(i * S, (i + 1) * S)
             stable = not bool(bad[sl].any())
-            loads = {"torque": torque[sl], "impulse": impulse[sl], "power": power[sl],
-                     "fires": fmax[sl] > 0}
-            self.cache[f][n] = Evaluation(n * self.cfg.dt, n, stable, torque[sl], impulse[sl],
-                                          power[sl], fmax[sl] > 0,
-                                          margins(self.limits[f], loads, stable, self.cfg))
+            loads = {
+                "torque": torque[sl],
+                "impulse": impulse[sl],
+                "power": power[sl],
+                "fires": fmax[sl] > 0,
+            }
+            self.cache[f][n] = Evaluation(
+                n * self.cfg.dt,
+                n,
+                stable,
+                torque[sl],
+                impulse[sl],
+                power[sl],
+                fmax[sl] > 0,
+                margins(self.limits[f], loads, stable, self.cfg),
+            )
         if self.progress:
             self.progress(self.robot_steps)
 
@@ -377,24 +436,45 @@ class DurationSearch:
     def infeasible_reason(self, form_factor: str, condition: str) -> str:
         """Why no duration can satisfy ``condition`` on ``form_factor``, or ""."""
         lim, cfg = self.limits[form_factor], self.cfg
-        torque = (f"no table 4.4 wheel fits {form_factor}" if lim.wheel_torque <= 0 else "")
+        torque = f"no table 4.4 wheel fits {form_factor}" if lim.wheel_torque <= 0 else ""
         p_min = min(t.max_power for t in THRUSTERS)
-        power = (f"the least thruster power ({p_min} W) alone reaches the {lim.power_available}"
-                 f" W of {form_factor} (table 4.5)" if p_min >= lim.power_available else "")
+        power = (
+            f"the least thruster power ({p_min} W) alone reaches the {lim.power_available}"
+            f" W of {form_factor} (table 4.5)"
+            if p_min >= lim.power_available
+            else ""
+        )
         w_min = min(t.wet_mass for t in THRUSTERS)
-        fuel = (f"base {lim.base_mass} kg + lightest thruster {w_min} kg already reach DR_01 "
-                f"{cfg.max_base_mass} kg" if w_min >= lim.mass_budget else "")
+        fuel = (
+            f"base {lim.base_mass} kg + lightest thruster {w_min} kg already reach DR_01 "
+            f"{cfg.max_base_mass} kg"
+            if w_min >= lim.mass_budget
+            else ""
+        )
         if condition == "1_torque":
             return torque
         if condition == "2_power":
             return power
         if condition == "3_fuel":
             return fuel
-        reasons = [r for r, on in ((torque, cfg.check_torque), (power, cfg.check_power),
-                                   (fuel, cfg.check_fuel)) if on and r]
-        if not reasons and cfg.check_power and cfg.check_fuel and not any(
+        reasons = [
+            r
+            for r, on in (
+                (torque, cfg.check_torque),
+                (power, cfg.check_power),
+                (fuel, cfg.check_fuel),
+            )
+            if on and r
+        ]
+        if (
+            not reasons
+            and cfg.check_power
+            and cfg.check_fuel
+            and not any(
                 t.max_power < lim.power_available and t.wet_mass < lim.mass_budget
-                for t in THRUSTERS):
+                for t in THRUSTERS
+            )
+        ):
             reasons.append("no thruster meets conditions 2 and 3 together")
         return "; ".join(reasons)
 
@@ -425,17 +505,27 @@ class DurationSearch:
         lo, hi = cfg.duration_search_min, cfg.search_max
         _, t_fail, t_pass = self._points(form_factor, condition)
         while t_pass is None:  # grow upwards from the longest failing try
-            last = max(e.duration for e in self.cache[form_factor].values()) \
-                if self.cache[form_factor] else lo
+            last = (
+                max(e.duration for e in self.cache[form_factor].values())
+                if self.cache[form_factor]
+                else lo
+            )
             if last >= hi - 1e-9:
-                return MinimumDuration("beyond_search", bracket=(last, None), reason=(
-                    f"fails at the longest searched duration {hi:g} s"))
+                return MinimumDuration(
+                    "beyond_search",
+                    bracket=(last, None),
+                    reason=(f"fails at the longest searched duration {hi:g} s"),
+                )
             self.simulate([(form_factor, min(hi, self._predict(form_factor, condition, last)))])
             _, t_fail, t_pass = self._points(form_factor, condition)
         while t_fail is None:  # grow downwards from the shortest passing try
             if t_pass <= lo + 1e-9:
-                return MinimumDuration("holds_at_min", t_pass, (None, t_pass), (
-                    f"holds at the shortest searched duration {lo:g} s"))
+                return MinimumDuration(
+                    "holds_at_min",
+                    t_pass,
+                    (None, t_pass),
+                    (f"holds at the shortest searched duration {lo:g} s"),
+                )
             self.simulate([(form_factor, max(lo, t_pass / 2.0))])
             _, t_fail, t_pass = self._points(form_factor, condition)
         if t_pass / t_fail - 1.0 > cfg.duration_rtol:
@@ -444,14 +534,19 @@ class DurationSearch:
                 return _log_margin(self.evaluation(form_factor, math.exp(x)).margins[condition])
 
             try:
-                brentq(g, math.log(t_fail), math.log(t_pass),
-                       xtol=0.25 * math.log1p(cfg.duration_rtol), rtol=1e-12, maxiter=60)
+                brentq(
+                    g,
+                    math.log(t_fail),
+                    math.log(t_pass),
+                    xtol=0.25 * math.log1p(cfg.duration_rtol),
+                    rtol=1e-12,
+                    maxiter=60,
+                )
             except ValueError:  # pragma: no cover - the bracket holds a sign change by build
                 pass
             _, t_fail, t_pass = self._points(form_factor, condition)
             for _ in range(20):  # close what Brent's last steps left open (bisection)
-                if t_pass / t_fail - 1.0 <= cfg.duration_rtol or \
-                        t_pass - t_fail <= 1.5 * cfg.dt:
+                if t_pass / t_fail - 1.0 <= cfg.duration_rtol or t_pass - t_fail <= 1.5 * cfg.dt:
                     break
                 self.simulate([(form_factor, math.sqrt(t_fail * t_pass))])
                 _, t_fail, t_pass = self._points(form_factor, condition)
@@ -476,15 +571,19 @@ class DurationSearch:
             for c, mn in minima.items():
                 if ref.stable and math.isfinite(ref.margins[c]) and mn.status != "infeasible":
                     mn.predicted = ref.duration * math.exp(
-                        -_log_margin(ref.margins[c]) / SCALING_EXPONENTS[c])
+                        -_log_margin(ref.margins[c]) / SCALING_EXPONENTS[c]
+                    )
             evs = sorted(self.cache[f].values(), key=lambda e: e.duration)
-            fit = power_law_fit([e.duration for e in evs if e.stable],
-                                [float(np.max(e.torque)) for e in evs if e.stable])
+            fit = power_law_fit(
+                [e.duration for e in evs if e.stable],
+                [float(np.max(e.torque)) for e in evs if e.stable],
+            )
             fit["reference_s"] = ref.duration
             fit["deviation_at_reference"] = None
             for T, dev in zip(fit["durations_s"], fit["deviation"], strict=True):
                 if abs(T - ref.duration) < 1e-9:
                     fit["deviation_at_reference"] = dev
-            out[f] = FormFactorDurations(self.limits[f], {c: minima[c] for c in CONDITIONS},
-                                         evs, fit)
+            out[f] = FormFactorDurations(
+                self.limits[f], {c: minima[c] for c in CONDITIONS}, evs, fit
+            )
         return out

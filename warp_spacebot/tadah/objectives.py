@@ -54,8 +54,13 @@ __all__ = [
 ]
 
 #: Objective names in the order of table 4.2.
-OBJECTIVE_NAMES = ("F1_reach", "F2_manipulability", "F3_ee_error", "F4_base_wrench",
-                   "F5_joint_torque")
+OBJECTIVE_NAMES = (
+    "F1_reach",
+    "F2_manipulability",
+    "F3_ee_error",
+    "F4_base_wrench",
+    "F5_joint_torque",
+)
 #: Eq. 4.13 weights w_1..w_5 (all 1, as the thesis uses).
 DEFAULT_WEIGHTS = (1.0, 1.0, 1.0, 1.0, 1.0)
 #: Sign of each normalised objective in eq. 4.13 (reach and manipulability are maximised).
@@ -74,12 +79,16 @@ def check_weights(weights: Sequence[float]) -> tuple[float, ...]:
     except (TypeError, ValueError):
         raise ValueError(f"weights={weights!r} is not allowed: give 5 numbers (w1..w5)") from None
     if len(w) != 5:
-        raise ValueError(f"weights={weights!r} is not allowed: give exactly 5 numbers (w1..w5 "
-                         f"for F1..F5, eq. 4.13), got {len(w)}")
+        raise ValueError(
+            f"weights={weights!r} is not allowed: give exactly 5 numbers (w1..w5 "
+            f"for F1..F5, eq. 4.13), got {len(w)}"
+        )
     for i, x in enumerate(w):
         if not math.isfinite(x) or x < 0:
-            raise ValueError(f"weights[{i}] (w{i + 1})={x!r} is not allowed: weights must be "
-                             "finite and >= 0 (the signs of eq. 4.13 are applied for you)")
+            raise ValueError(
+                f"weights[{i}] (w{i + 1})={x!r} is not allowed: weights must be "
+                "finite and >= 0 (the signs of eq. 4.13 are applied for you)"
+            )
     if not any(w):
         raise ValueError(f"weights={w!r} is not allowed: at least one weight must be > 0")
     return w
@@ -167,8 +176,9 @@ def generalized_forces(sim, q, u, udot) -> torch.Tensor:
     One batched inverse-dynamics launch per sample. Inputs (T, N, nq), (T, N, nv), (T, N, nv).
     """
     q, u, udot = (torch.as_tensor(x, dtype=sim.torch_dtype) for x in (q, u, udot))
-    return torch.stack([sim.inverse_dynamics(udot[k], q[k], u[k]).clone()
-                        for k in range(q.shape[0])])
+    return torch.stack(
+        [sim.inverse_dynamics(udot[k], q[k], u[k]).clone() for k in range(q.shape[0])]
+    )
 
 
 def coupling_objectives(tau: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

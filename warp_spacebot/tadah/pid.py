@@ -114,8 +114,18 @@ def pid_gains(num_envs: int, nv: int, mode: str, cfg: PIDConfig = PIDConfig()):
     return kp, kp * w * cfg.integral_ratio, 2.0 * cfg.zeta * w
 
 
-def track(sim, q_des, u_des, gains, *, mode: str = "free_flying", scale_by_inertia: bool = True,
-          q0=None, u0=None, progress=None) -> TrackResult:
+def track(
+    sim,
+    q_des,
+    u_des,
+    gains,
+    *,
+    mode: str = "free_flying",
+    scale_by_inertia: bool = True,
+    q0=None,
+    u0=None,
+    progress=None,
+) -> TrackResult:
     """Run the PID along per-env references, every step one launch set over all envs.
 
     Args:
@@ -146,8 +156,10 @@ def track(sim, q_des, u_des, gains, *, mode: str = "free_flying", scale_by_inert
     if ud.ndim == 2:
         ud = ud.unsqueeze(1).expand(-1, N, -1)
     if qd.shape[1:] != (N, nq) or ud.shape[1:] != (N, nv) or qd.shape[0] != ud.shape[0]:
-        raise ValueError(f"q_des {tuple(qd.shape)} / u_des {tuple(ud.shape)} do not match "
-                         f"(T+1, {N}, {nq}) / (T+1, {N}, {nv})")
+        raise ValueError(
+            f"q_des {tuple(qd.shape)} / u_des {tuple(ud.shape)} do not match "
+            f"(T+1, {N}, {nq}) / (T+1, {N}, {nv})"
+        )
     T = qd.shape[0] - 1
     dev = sim.device
     f64 = wp.float64
@@ -161,14 +173,17 @@ def track(sim, q_des, u_des, gains, *, mode: str = "free_flying", scale_by_inert
     integ = [wp.zeros((N, nv), dtype=f64, device=dev) for _ in range(2)]
     if mode not in BASE_MODES:
         raise ValueError(f"mode={mode!r} is not allowed: choose one of {list(BASE_MODES)}")
-    kp, ki, kd = (wp.from_torch(torch.as_tensor(g, dtype=torch.float64).expand(N, nv)
-                                .contiguous(), dtype=f64) for g in gains)
+    kp, ki, kd = (
+        wp.from_torch(torch.as_tensor(g, dtype=torch.float64).expand(N, nv).contiguous(), dtype=f64)
+        for g in gains
+    )
     actuated = wp.full(N, 1 if mode == "free_flying" else 0, dtype=wp.int32, device=dev)
     if scale_by_inertia:
         shaping = wp.zeros((N, nv, nv), dtype=f64, device=dev)
     else:
-        shaping = wp.from_torch(torch.eye(nv, dtype=torch.float64).expand(N, nv, nv)
-                                .contiguous(), dtype=f64)
+        shaping = wp.from_torch(
+            torch.eye(nv, dtype=torch.float64).expand(N, nv, nv).contiguous(), dtype=f64
+        )
     flags = wp.zeros(N, dtype=wp.int32, device=dev)
     bad = torch.zeros(N, dtype=torch.bool)
     mass, com, inertia, joint_offset, ee_offset = sim.body_arrays()
@@ -182,8 +197,13 @@ def track(sim, q_des, u_des, gains, *, mode: str = "free_flying", scale_by_inert
     launches = 0
 
     def kin(qa, ua, out):
-        wp.launch(k_mod.kinematics_kernel, dim=N, inputs=[qa, ua, *props, ee_offset],
-                  outputs=[poses, out, ee_vel], device=dev)
+        wp.launch(
+            k_mod.kinematics_kernel,
+            dim=N,
+            inputs=[qa, ua, *props, ee_offset],
+            outputs=[poses, out, ee_vel],
+            device=dev,
+        )
 
     dt = sim.dt
     for k in range(T + 1):
@@ -193,8 +213,13 @@ def track(sim, q_des, u_des, gains, *, mode: str = "free_flying", scale_by_inert
         if k == T:
             break
         if scale_by_inertia:
-            wp.launch(k_mod.mass_matrix_kernel, dim=N, inputs=[wq_des[k], *props],
-                      outputs=[shaping], device=dev)
+            wp.launch(
+                k_mod.mass_matrix_kernel,
+                dim=N,
+                inputs=[wq_des[k], *props],
+                outputs=[shaping],
+                device=dev,
+            )
             launches += 1
             if mode == "free_floating":
                 # the arm's inertia with the base free: H = D_mm - D_mb D_bb^-1 D_bm (eq. 3.4)
@@ -202,19 +227,43 @@ def track(sim, q_des, u_des, gains, *, mode: str = "free_flying", scale_by_inert
                 H = Dt[:, 6:, 6:] - Dt[:, 6:, :6] @ torch.linalg.solve(Dt[:, :6, :6], Dt[:, :6, 6:])
                 Dt.zero_()
                 Dt[:, 6:, 6:] = H
-        wp.launch(pid_kernel, dim=N,
-                  inputs=[q_all[k], u_all[k], wq_des[k], wu_des[k], integ[k % 2], shaping,
-                          kp, ki, kd, actuated, dt],
-                  outputs=[tau_all[k], integ[(k + 1) % 2]], device=dev)
-        wp.launch(k_mod.rk4_step_kernel, dim=N,
-                  inputs=[q_all[k], u_all[k], tau_all[k], *props, dt],
-                  outputs=[q_all[k + 1], u_all[k + 1], flags], device=dev)
+        wp.launch(
+            pid_kernel,
+            dim=N,
+            inputs=[
+                q_all[k],
+                u_all[k],
+                wq_des[k],
+                wu_des[k],
+                integ[k % 2],
+                shaping,
+                kp,
+                ki,
+                kd,
+                actuated,
+                dt,
+            ],
+            outputs=[tau_all[k], integ[(k + 1) % 2]],
+            device=dev,
+        )
+        wp.launch(
+            k_mod.rk4_step_kernel,
+            dim=N,
+            inputs=[q_all[k], u_all[k], tau_all[k], *props, dt],
+            outputs=[q_all[k + 1], u_all[k + 1], flags],
+            device=dev,
+        )
         launches += 2
         bad |= wp.to_torch(flags) != 0
         if progress is not None:
             progress(k + 1)
     return TrackResult(
-        q=wp.to_torch(q_all), u=wp.to_torch(u_all), tau=wp.to_torch(tau_all),
+        q=wp.to_torch(q_all),
+        u=wp.to_torch(u_all),
+        tau=wp.to_torch(tau_all),
         ee_pos=wp.to_torch(ee_all)[..., :3].clone(),
         ee_pos_des=wp.to_torch(ee_des_all)[..., :3].clone(),
-        nonfinite=bad, launches=launches, batch_size=N)
+        nonfinite=bad,
+        launches=launches,
+        batch_size=N,
+    )

@@ -68,9 +68,15 @@ class DesignOutcome:
 
     def to_dict(self) -> dict:
         """JSON-ready."""
-        return {"nm": self.nm, "arm": self.arm.to_dict(), "base": self.base.to_dict(),
-                "comparison": self.comparison, "analysis": self.analysis,
-                "sub_missions": self.sub_missions, "wall_time_s": self.wall_time_s}
+        return {
+            "nm": self.nm,
+            "arm": self.arm.to_dict(),
+            "base": self.base.to_dict(),
+            "comparison": self.comparison,
+            "analysis": self.analysis,
+            "sub_missions": self.sub_missions,
+            "wall_time_s": self.wall_time_s,
+        }
 
 
 @dataclass
@@ -94,12 +100,14 @@ class TadahResult:
 
     def to_dict(self) -> dict:
         """JSON-ready (what ``result.json`` holds)."""
-        return {"config": self.config.to_dict(),
-                "outcomes": {str(k): v.to_dict() for k, v in self.outcomes.items()},
-                "sweeps": self.sweeps,
-                "pooled_f_max": None if self.pooled_f_max is None
-                else self.pooled_f_max.tolist(),
-                "wall_time_s": self.wall_time_s, "files": self.files}
+        return {
+            "config": self.config.to_dict(),
+            "outcomes": {str(k): v.to_dict() for k, v in self.outcomes.items()},
+            "sweeps": self.sweeps,
+            "pooled_f_max": None if self.pooled_f_max is None else self.pooled_f_max.tolist(),
+            "wall_time_s": self.wall_time_s,
+            "files": self.files,
+        }
 
 
 class Progress:
@@ -115,8 +123,13 @@ class Progress:
     def __init__(self, enabled: bool, weights: dict):
         from tqdm.auto import tqdm
 
-        self.bar = tqdm(total=self.TOTAL, desc="Ta-DAH", disable=not enabled, leave=False,
-                        bar_format="{l_bar}{bar}| {elapsed}<{remaining}")
+        self.bar = tqdm(
+            total=self.TOTAL,
+            desc="Ta-DAH",
+            disable=not enabled,
+            leave=False,
+            bar_format="{l_bar}{bar}| {elapsed}<{remaining}",
+        )
         total = float(sum(weights.values())) or 1.0
         self._start, acc = {}, 0.0
         for name, w in weights.items():
@@ -142,6 +155,7 @@ class Progress:
 
         def cb(done):
             self._show(a + (b - a) * min(1.0, max(0.0, float(done) / expected)))
+
         return cb
 
     def end(self, name: str) -> None:
@@ -168,8 +182,9 @@ def _weights(cfg: TadahConfig, cases: dict) -> dict:
         sweep = sum(round(T / cfg.dt) for T in cfg.duration_sweep)
         out[f"{nm} joints: duration search"] = 2.5 * len(cfg.form_factors) * S * sweep
     for m in cfg.mounts:
-        out[f"fig. 4.6 sweep, {m}"] = 2.0 * 2 * len(cfg.form_factors) * \
-            cfg.random_trajectories * steps
+        out[f"fig. 4.6 sweep, {m}"] = (
+            2.0 * 2 * len(cfg.form_factors) * cfg.random_trajectories * steps
+        )
     return out
 
 
@@ -177,8 +192,10 @@ def _compare_with_thesis(nm: int, arm: ArmResult, cases, cfg, pooled) -> dict:
     """Table 4.7's arms (if any for this mission and joint count) evaluated like ours."""
     from warp_spacebot.tadah.components import THESIS_TABLE_4_7
 
-    rows = {"ours_pre": (arm.pre_links, arm.grid_F[int(np.argmin(arm.grid_cost))]),
-            "ours_final": (arm.final_links, arm.final_F)}
+    rows = {
+        "ours_pre": (arm.pre_links, arm.grid_F[int(np.argmin(arm.grid_cost))]),
+        "ours_final": (arm.final_links, arm.final_F),
+    }
     thesis = THESIS_TABLE_4_7.get(cfg.mission, {}).get(nm)
     if thesis:
         links = np.stack([full_links(thesis["pre"]), full_links(thesis["final"])])
@@ -188,22 +205,27 @@ def _compare_with_thesis(nm: int, arm: ArmResult, cases, cfg, pooled) -> dict:
     out = {}
     for key, (links, F) in rows.items():
         F = np.asarray(F, dtype=np.float64)
-        out[key] = {"links_m": np.asarray(links).tolist(), "reach_m": float(np.sum(links)),
-                    "F": F.tolist(),
-                    "F_normalised": (F / np.where(arm.f_max > 0, arm.f_max, 1.0)).tolist(),
-                    "cost": float(analysis.pooled_cost(F, arm.f_max, cfg.weights)[0]),
-                    "pooled_cost": float(analysis.pooled_cost(F, pooled, cfg.weights)[0])}
+        out[key] = {
+            "links_m": np.asarray(links).tolist(),
+            "reach_m": float(np.sum(links)),
+            "F": F.tolist(),
+            "F_normalised": (F / np.where(arm.f_max > 0, arm.f_max, 1.0)).tolist(),
+            "cost": float(analysis.pooled_cost(F, arm.f_max, cfg.weights)[0]),
+            "pooled_cost": float(analysis.pooled_cost(F, pooled, cfg.weights)[0]),
+        }
     if thesis:
-        out["thesis_printed"] = {"pre_cost": thesis["pre_cost"],
-                                 "final_cost": thesis["final_cost"],
-                                 "reach_m": thesis["reach"],
-                                 "times_eq_4_13_bound": analysis.thesis_cost_ratio(
-                                     thesis["final_cost"], cfg.weights)}
+        out["thesis_printed"] = {
+            "pre_cost": thesis["pre_cost"],
+            "final_cost": thesis["final_cost"],
+            "reach_m": thesis["reach"],
+            "times_eq_4_13_bound": analysis.thesis_cost_ratio(thesis["final_cost"], cfg.weights),
+        }
     return out
 
 
-def run_tadah(cfg: TadahConfig | None = None, *, show_progress: bool = True,
-              console=None, **overrides) -> TadahResult:
+def run_tadah(
+    cfg: TadahConfig | None = None, *, show_progress: bool = True, console=None, **overrides
+) -> TadahResult:
     """Run Ta-DAH Design (fig. 4.1) for every joint count of ``cfg``.
 
     Args:
@@ -252,18 +274,36 @@ def run_tadah(cfg: TadahConfig | None = None, *, show_progress: bool = True,
             prog.end(f"{nm} joints: table 4.7 arms")
             times[nm]["table_4_7"] = time.perf_counter() - t0
             t0 = time.perf_counter()
-            expected = 2.5 * len(cfg.form_factors) * S[nm] * sum(
-                round(T / cfg.dt) for T in cfg.duration_sweep)
-            base = size_base(arms[nm].final_links, cases[nm], cfg,
-                             progress=prog.stage(f"{nm} joints: duration search", expected))
+            expected = (
+                2.5
+                * len(cfg.form_factors)
+                * S[nm]
+                * sum(round(T / cfg.dt) for T in cfg.duration_sweep)
+            )
+            base = size_base(
+                arms[nm].final_links,
+                cases[nm],
+                cfg,
+                progress=prog.stage(f"{nm} joints: duration search", expected),
+            )
             prog.end(f"{nm} joints: duration search")
             times[nm]["base"] = time.perf_counter() - t0
-            info = {"reach_slopes": analysis.reach_slopes(grids[nm], cfg.weights),
-                    "w1_interior_band": analysis.w1_interior_band(
-                        grids[nm], cfg.weights, grid_range=(cfg.grid_min, cfg.grid_max)),
-                    "eq_4_13_bound_per_design": analysis.cost_bound(cfg.weights)}
-            subs = [{"name": c.name, "task": c.task, "payload": c.payload_kind,
-                     "payload_mass_kg": c.payload_mass} for c in cases[nm]]
+            info = {
+                "reach_slopes": analysis.reach_slopes(grids[nm], cfg.weights),
+                "w1_interior_band": analysis.w1_interior_band(
+                    grids[nm], cfg.weights, grid_range=(cfg.grid_min, cfg.grid_max)
+                ),
+                "eq_4_13_bound_per_design": analysis.cost_bound(cfg.weights),
+            }
+            subs = [
+                {
+                    "name": c.name,
+                    "task": c.task,
+                    "payload": c.payload_kind,
+                    "payload_mass_kg": c.payload_mass,
+                }
+                for c in cases[nm]
+            ]
             outcomes[nm] = DesignOutcome(nm, arms[nm], base, comparison, info, subs, times[nm])
         for m in cfg.mounts:
             name = f"fig. 4.6 sweep, {m}"

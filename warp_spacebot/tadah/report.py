@@ -38,8 +38,7 @@ def expected_files(joints, mounts=True) -> list[str]:
     if mounts:
         names += ["base_deviation.png", "control_forces.png"]
     for nm in joints:
-        names += [f"cost_landscape_nm{nm}.png", f"duration_torque_nm{nm}.png",
-                  f"robot_nm{nm}.usda"]
+        names += [f"cost_landscape_nm{nm}.png", f"duration_torque_nm{nm}.png", f"robot_nm{nm}.usda"]
     return names
 
 
@@ -50,20 +49,25 @@ def write_run_folder(result, out) -> dict:
     files = {}
     for nm, oc in result.outcomes.items():
         if cfg.plots:
-            files[f"cost_landscape_nm{nm}"] = str(_plot_landscape(
-                out / f"cost_landscape_nm{nm}.png", oc))
-            files[f"duration_torque_nm{nm}"] = str(_plot_duration(
-                out / f"duration_torque_nm{nm}.png", oc, cfg))
+            files[f"cost_landscape_nm{nm}"] = str(
+                _plot_landscape(out / f"cost_landscape_nm{nm}.png", oc)
+            )
+            files[f"duration_torque_nm{nm}"] = str(
+                _plot_duration(out / f"duration_torque_nm{nm}.png", oc, cfg)
+            )
         if cfg.usd:
             from warp_spacebot.usd import write_robot_stage
 
-            files[f"robot_nm{nm}"] = str(write_robot_stage(out / f"robot_nm{nm}.usda",
-                                                           oc.design(), name=f"TadahRobot{nm}"))
+            files[f"robot_nm{nm}"] = str(
+                write_robot_stage(out / f"robot_nm{nm}.usda", oc.design(), name=f"TadahRobot{nm}")
+            )
     if cfg.plots and result.sweeps:
-        files["base_deviation"] = str(_plot_sweep(out / "base_deviation.png", result.sweeps,
-                                                  "free_floating"))
-        files["control_forces"] = str(_plot_sweep(out / "control_forces.png", result.sweeps,
-                                                  "free_flying"))
+        files["base_deviation"] = str(
+            _plot_sweep(out / "base_deviation.png", result.sweeps, "free_floating")
+        )
+        files["control_forces"] = str(
+            _plot_sweep(out / "control_forces.png", result.sweeps, "free_flying")
+        )
     files["config"] = str(write_json(out / "config.json", cfg.to_dict()))
     files["report"] = str(write_text(out / "report.md", markdown_report(result)))
     result.files = files
@@ -101,12 +105,16 @@ def _minimum(m) -> str:
 def markdown_report(result) -> str:
     """Return the Markdown report (module docstring)."""
     cfg = result.config
-    L = [f"# Ta-DAH Design: mission `{cfg.mission}`", "",
-         f"Joint counts: {', '.join(map(str, cfg.joints))}; weights w1..w5 = "
-         f"{list(cfg.weights)}; arm stage: {round(cfg.duration / cfg.dt)} steps of {cfg.dt} s "
-         f"per sub-mission on a {cfg.arm_form_factor} base, {cfg.arm_mode}; base stage: "
-         f"mission time budget `max_duration` = {cfg.max_duration:g} s per sub-mission "
-         f"trajectory; wall time {result.wall_time_s:.1f} s.", ""]
+    L = [
+        f"# Ta-DAH Design: mission `{cfg.mission}`",
+        "",
+        f"Joint counts: {', '.join(map(str, cfg.joints))}; weights w1..w5 = "
+        f"{list(cfg.weights)}; arm stage: {round(cfg.duration / cfg.dt)} steps of {cfg.dt} s "
+        f"per sub-mission on a {cfg.arm_form_factor} base, {cfg.arm_mode}; base stage: "
+        f"mission time budget `max_duration` = {cfg.max_duration:g} s per sub-mission "
+        f"trajectory; wall time {result.wall_time_s:.1f} s.",
+        "",
+    ]
     L += _arm_section(result)
     L += _objective_section(result)
     L += _duration_section(result)
@@ -115,12 +123,16 @@ def markdown_report(result) -> str:
     L += _sweep_section(result)
     L += ["## Figures", ""]
     for nm in result.outcomes:
-        L.append(f"- {nm} joints: fig. 4.3 form `cost_landscape_nm{nm}.png`; torque against "
-                 f"duration `duration_torque_nm{nm}.png`; robot `robot_nm{nm}.usda`")
+        L.append(
+            f"- {nm} joints: fig. 4.3 form `cost_landscape_nm{nm}.png`; torque against "
+            f"duration `duration_torque_nm{nm}.png`; robot `robot_nm{nm}.usda`"
+        )
     if result.sweeps:
-        L.append(f"- fig. 4.6 form `base_deviation.png`, fig. 4.7 form `control_forces.png` "
-                 f"({cfg.random_trajectories} random trajectories, mounts "
-                 f"{', '.join(result.sweeps)})")
+        L.append(
+            f"- fig. 4.6 form `base_deviation.png`, fig. 4.7 form `control_forces.png` "
+            f"({cfg.random_trajectories} random trajectories, mounts "
+            f"{', '.join(result.sweeps)})"
+        )
     return "\n".join(L) + "\n"
 
 
@@ -129,37 +141,55 @@ def _arm_section(result) -> list:
     L = ["## Arm (table 4.7 form)", ""]
     nmax = max(cfg.joints)
     link_cols = [f"l{i}" for i in range(2, nmax)]
-    L.append("| d.o.f. | stage | " + " | ".join(link_cols)
-             + " | reach (m) | cost | cost, common normalisers |")
+    L.append(
+        "| d.o.f. | stage | "
+        + " | ".join(link_cols)
+        + " | reach (m) | cost | cost, common normalisers |"
+    )
     L.append("|---|---|" + "---|" * len(link_cols) + "---|---|---|")
     for nm, oc in result.outcomes.items():
         a, cmp_ = oc.arm, oc.comparison
-        for stage, links, c, key in (("Pre", a.pre_links, a.pre_cost, "ours_pre"),
-                                     ("Final", a.final_links, a.final_cost, "ours_final")):
+        for stage, links, c, key in (
+            ("Pre", a.pre_links, a.pre_cost, "ours_pre"),
+            ("Final", a.final_links, a.final_cost, "ours_final"),
+        ):
             free = [f"{x:.3f}" for x in links[1:-1]] + ["-"] * (len(link_cols) - (nm - 2))
-            L.append(f"| {nm} | {stage} | " + " | ".join(free)
-                     + f" | {links.sum():.3f} | {_fmt(c)} | {_fmt(cmp_[key]['pooled_cost'])} |")
-    L += ["", "Cost: eq. 4.13 of the objectives normalised by the joint count's grid maxima "
-          "(eq. 4.12), what the optimiser minimises; comparable within one joint count. "
-          "Common normalisers: the maxima over every joint count's grid of this run, so 5 and "
-          "6 d.o.f. compare (sec. 4.4.3 compares them).", ""]
+            L.append(
+                f"| {nm} | {stage} | "
+                + " | ".join(free)
+                + f" | {links.sum():.3f} | {_fmt(c)} | {_fmt(cmp_[key]['pooled_cost'])} |"
+            )
+    L += [
+        "",
+        "Cost: eq. 4.13 of the objectives normalised by the joint count's grid maxima "
+        "(eq. 4.12), what the optimiser minimises; comparable within one joint count. "
+        "Common normalisers: the maxima over every joint count's grid of this run, so 5 and "
+        "6 d.o.f. compare (sec. 4.4.3 compares them).",
+        "",
+    ]
     for nm, oc in result.outcomes.items():
         a = oc.arm
         bound = a.on_refinement_bound()
-        L.append(f"- {nm} joints: grid of {len(a.grid_links)} designs in one batched run "
-                 f"({a.grid_batch_size} envs, {a.grid_launches} launch); Nelder-Mead "
-                 f"{len(a.nm_history)} evaluations ({a.nm_message}) in the box "
-                 f"{_box(a.nm_bounds)} around the grid optimum"
-                 + (f", ending on its bound in {', '.join(bound)}" if bound else "")
-                 + f"; arm mass {a.constraints['arm_mass_kg']:.2f} kg (DR_02 < "
-                 f"{cfg.max_arm_mass}), reach {a.constraints['reach_m']:.3f} m (PR_03 < "
-                 f"{cfg.max_reach}).")
+        L.append(
+            f"- {nm} joints: grid of {len(a.grid_links)} designs in one batched run "
+            f"({a.grid_batch_size} envs, {a.grid_launches} launch); Nelder-Mead "
+            f"{len(a.nm_history)} evaluations ({a.nm_message}) in the box "
+            f"{_box(a.nm_bounds)} around the grid optimum"
+            + (f", ending on its bound in {', '.join(bound)}" if bound else "")
+            + f"; arm mass {a.constraints['arm_mass_kg']:.2f} kg (DR_02 < "
+            f"{cfg.max_arm_mass}), reach {a.constraints['reach_m']:.3f} m (PR_03 < "
+            f"{cfg.max_reach})."
+        )
     if len(result.outcomes) > 1:
-        costs = {nm: oc.comparison["ours_final"]["pooled_cost"]
-                 for nm, oc in result.outcomes.items()}
+        costs = {
+            nm: oc.comparison["ours_final"]["pooled_cost"] for nm, oc in result.outcomes.items()
+        }
         best = min(costs, key=costs.get)
-        L.append(f"- Cheapest joint count under common normalisers: **{best}** ("
-                 + ", ".join(f"{nm}: {c:.3f}" for nm, c in costs.items()) + ").")
+        L.append(
+            f"- Cheapest joint count under common normalisers: **{best}** ("
+            + ", ".join(f"{nm}: {c:.3f}" for nm, c in costs.items())
+            + ")."
+        )
     L.append("")
     return L
 
@@ -174,100 +204,147 @@ def _objective_section(result) -> list:
     from warp_spacebot.tadah.objectives import OBJECTIVE_NAMES
 
     cfg = result.config
-    L = ["## Arm objective: our arms against table 4.7's", "",
-         "F1 reach [m], F2 manipulability (product of the 5 nonzero singular values of J), "
-         "F3 worst end-effector error with the base at its reference [m], F4 / F5 sums of the "
-         "base wrench / joint torque norms over the samples; each summed over the "
-         "sub-missions and simulated the same way (arm-stage duration, "
-         f"{cfg.arm_form_factor} base). F-bar: normalised by the joint count's grid maxima.",
-         ""]
-    head = "| d.o.f. | arm | links (m) | reach | " + " | ".join(
-        n.split("_")[0] for n in OBJECTIVE_NAMES) + " | " + " | ".join(
-        n.split("_")[0] + "-bar" for n in OBJECTIVE_NAMES) + " | cost | common cost |"
+    L = [
+        "## Arm objective: our arms against table 4.7's",
+        "",
+        "F1 reach [m], F2 manipulability (product of the 5 nonzero singular values of J), "
+        "F3 worst end-effector error with the base at its reference [m], F4 / F5 sums of the "
+        "base wrench / joint torque norms over the samples; each summed over the "
+        "sub-missions and simulated the same way (arm-stage duration, "
+        f"{cfg.arm_form_factor} base). F-bar: normalised by the joint count's grid maxima.",
+        "",
+    ]
+    head = (
+        "| d.o.f. | arm | links (m) | reach | "
+        + " | ".join(n.split("_")[0] for n in OBJECTIVE_NAMES)
+        + " | "
+        + " | ".join(n.split("_")[0] + "-bar" for n in OBJECTIVE_NAMES)
+        + " | cost | common cost |"
+    )
     L += [head, "|" + "---|" * (4 + 2 * len(OBJECTIVE_NAMES) + 2)]
-    labels = {"ours_pre": "ours, Pre", "ours_final": "ours, Final",
-              "thesis_pre": "table 4.7, Pre", "thesis_final": "table 4.7, Final"}
+    labels = {
+        "ours_pre": "ours, Pre",
+        "ours_final": "ours, Final",
+        "thesis_pre": "table 4.7, Pre",
+        "thesis_final": "table 4.7, Final",
+    }
     for nm, oc in result.outcomes.items():
         for key, label in labels.items():
             r = oc.comparison.get(key)
             if r is None:
                 continue
-            L.append(f"| {nm} | {label} | " + ", ".join(f"{x:.3f}" for x in r["links_m"][1:-1])
-                     + f" | {r['reach_m']:.3f} | " + " | ".join(_g(x) for x in r["F"]) + " | "
-                     + " | ".join(_fmt(x) for x in r["F_normalised"])
-                     + f" | {_fmt(r['cost'])} | {_fmt(r['pooled_cost'])} |")
+            L.append(
+                f"| {nm} | {label} | "
+                + ", ".join(f"{x:.3f}" for x in r["links_m"][1:-1])
+                + f" | {r['reach_m']:.3f} | "
+                + " | ".join(_g(x) for x in r["F"])
+                + " | "
+                + " | ".join(_fmt(x) for x in r["F_normalised"])
+                + f" | {_fmt(r['cost'])} | {_fmt(r['pooled_cost'])} |"
+            )
     L.append("")
     for nm, oc in result.outcomes.items():
         info, cmp_ = oc.analysis, oc.comparison
         sl = info["reach_slopes"]
         band = info["w1_interior_band"]
         lo, hi = info["eq_4_13_bound_per_design"]
-        L.append(f"**{nm} joints.** Over the grid, d F-bar / d reach = "
-                 + ", ".join(f"{n.split('_')[0]} {s:+.2f}" for n, s in zip(
-                     OBJECTIVE_NAMES, sl["slopes"], strict=True))
-                 + f" per m; signed and weighted the cost changes by {sl['cost_slope']:+.2f} "
-                 f"per m of reach (ranges of F-bar over the grid: "
-                 + ", ".join(f"{r:.2f}" for r in sl["ranges"]) + ").")
+        L.append(
+            f"**{nm} joints.** Over the grid, d F-bar / d reach = "
+            + ", ".join(
+                f"{n.split('_')[0]} {s:+.2f}"
+                for n, s in zip(OBJECTIVE_NAMES, sl["slopes"], strict=True)
+            )
+            + f" per m; signed and weighted the cost changes by {sl['cost_slope']:+.2f} "
+            f"per m of reach (ranges of F-bar over the grid: "
+            + ", ".join(f"{r:.2f}" for r in sl["ranges"])
+            + ")."
+        )
         if sl["cost_slope"] < 0:
-            L.append("The cost falls with reach at these weights: without the refinement box "
-                     "Nelder-Mead walks to the PR_03 bound.")
+            L.append(
+                "The cost falls with reach at these weights: without the refinement box "
+                "Nelder-Mead walks to the PR_03 bound."
+            )
         b = band["band"]
-        L.append("The grid optimum has every searched link strictly inside the grid for w1 in "
-                 + (f"[{b[0]:.3g}, {b[1]:.3g}]" if b else "no tested value")
-                 + f" (others as given; w1 scanned over {band['w1'][0]:.2g}..{band['w1'][-1]:.2g})"
-                 f"; at the given weights its searched links are "
-                 + ("inside" if band["interior_at_weights"] else "on the grid's bounds")
-                 + ". Any eq. 4.12 normalisation by constants acts as such a reweighting.")
+        L.append(
+            "The grid optimum has every searched link strictly inside the grid for w1 in "
+            + (f"[{b[0]:.3g}, {b[1]:.3g}]" if b else "no tested value")
+            + f" (others as given; w1 scanned over {band['w1'][0]:.2g}..{band['w1'][-1]:.2g})"
+            f"; at the given weights its searched links are "
+            + ("inside" if band["interior_at_weights"] else "on the grid's bounds")
+            + ". Any eq. 4.12 normalisation by constants acts as such a reweighting."
+        )
         t = cmp_.get("thesis_printed")
         if t:
-            L.append(f"Table 4.7 prints costs {t['pre_cost']:g} (Pre) and {t['final_cost']:g} "
-                     f"(Final); eqs. 4.12-4.13 bound a normalised cost to [{lo:g}, {hi:g}] "
-                     f"({t['times_eq_4_13_bound']:.0f}x over), so the thesis did not normalise "
-                     "by the maxima of the designs it searched.")
+            L.append(
+                f"Table 4.7 prints costs {t['pre_cost']:g} (Pre) and {t['final_cost']:g} "
+                f"(Final); eqs. 4.12-4.13 bound a normalised cost to [{lo:g}, {hi:g}] "
+                f"({t['times_eq_4_13_bound']:.0f}x over), so the thesis did not normalise "
+                "by the maxima of the designs it searched."
+            )
         L.append("")
     return L
 
 
 def _duration_section(result) -> list:
     cfg = result.config
-    L = ["## Base: trajectory duration as a design output", "",
-         "Minimum duration [s] at which each condition holds, found by simulation (sweep + "
-         f"Brent bracketing to {100 * cfg.duration_rtol:g} %; 'never': impossible at any "
-         f"duration; '> x': fails at the longest searched {cfg.search_max:g} s). "
-         f"Enabled: torque {cfg.check_torque}, power {cfg.check_power}, fuel {cfg.check_fuel}.",
-         ""]
+    L = [
+        "## Base: trajectory duration as a design output",
+        "",
+        "Minimum duration [s] at which each condition holds, found by simulation (sweep + "
+        f"Brent bracketing to {100 * cfg.duration_rtol:g} %; 'never': impossible at any "
+        f"duration; '> x': fails at the longest searched {cfg.search_max:g} s). "
+        f"Enabled: torque {cfg.check_torque}, power {cfg.check_power}, fuel {cfg.check_fuel}.",
+        "",
+    ]
     for nm, oc in result.outcomes.items():
         b = oc.base
         L.append(f"### {nm} joints")
         L.append("")
         T0 = f"{cfg.duration:g} s"
-        L += ["| form factor | strongest wheel (mN m) | cond. 1 torque | cond. 2 power | "
-              "cond. 3 fuel | all enabled | torque within 2 % of 1/T^2 from (s) | p fitted "
-              f"there | torque at {T0} vs 1/T^2 | T_min(1) by 1/T^2 from the {T0} run (error) |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+        L += [
+            "| form factor | strongest wheel (mN m) | cond. 1 torque | cond. 2 power | "
+            "cond. 3 fuel | all enabled | torque within 2 % of 1/T^2 from (s) | p fitted "
+            f"there | torque at {T0} vs 1/T^2 | T_min(1) by 1/T^2 from the {T0} run (error) |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for f, d in b.durations.items():
             m = d.minima
             fit = d.fit
             pred = m["1_torque"].predicted
-            L.append(f"| {f} | {d.limits.wheel_torque * 1e3:.1f} | {_minimum(m['1_torque'])} | "
-                     f"{_minimum(m['2_power'])} | {_minimum(m['3_fuel'])} | "
-                     f"{_minimum(m['all'])} | {_fmt(fit['holds_from_s'], 2)} | "
-                     f"{_fmt(fit['exponent'])} | {_pct(fit.get('deviation_at_reference'))} | "
-                     f"{_fmt(pred, 2)}"
-                     + (f" ({_pct(pred / m['1_torque'].duration - 1)})"
-                        if pred and m["1_torque"].status == "found" else "") + " |")
-        L += ["", "The deviation is ``tau(T) T^2 / (tau_ref T_ref^2) - 1`` against the longest "
-              "simulated duration; the PID's gains are fixed (not rescaled with T), which is "
-              "what can break the law at short durations.", ""]
+            L.append(
+                f"| {f} | {d.limits.wheel_torque * 1e3:.1f} | {_minimum(m['1_torque'])} | "
+                f"{_minimum(m['2_power'])} | {_minimum(m['3_fuel'])} | "
+                f"{_minimum(m['all'])} | {_fmt(fit['holds_from_s'], 2)} | "
+                f"{_fmt(fit['exponent'])} | {_pct(fit.get('deviation_at_reference'))} | "
+                f"{_fmt(pred, 2)}"
+                + (
+                    f" ({_pct(pred / m['1_torque'].duration - 1)})"
+                    if pred and m["1_torque"].status == "found"
+                    else ""
+                )
+                + " |"
+            )
+        L += [
+            "",
+            "The deviation is ``tau(T) T^2 / (tau_ref T_ref^2) - 1`` against the longest "
+            "simulated duration; the PID's gains are fixed (not rescaled with T), which is "
+            "what can break the law at short durations.",
+            "",
+        ]
         L.append("")
         if b.chosen:
             c = b.chosen
-            L.append(f"**Chosen: {c.form_factor}** with the {c.wheel} reaction wheels and the "
-                     f"{c.thruster} thruster at **{b.duration:.2f} s** per sub-mission "
-                     f"trajectory (its minimum; budget {b.budget:g} s). Margins at that "
-                     "duration: " + ", ".join(
-                         f"condition {k[0]} {_pct(v)}" + ("" if c.enabled[k] else " (off)")
-                         for k, v in c.margins.items()) + ".")
+            L.append(
+                f"**Chosen: {c.form_factor}** with the {c.wheel} reaction wheels and the "
+                f"{c.thruster} thruster at **{b.duration:.2f} s** per sub-mission "
+                f"trajectory (its minimum; budget {b.budget:g} s). Margins at that "
+                "duration: "
+                + ", ".join(
+                    f"condition {k[0]} {_pct(v)}" + ("" if c.enabled[k] else " (off)")
+                    for k, v in c.margins.items()
+                )
+                + "."
+            )
         else:
             L.append(f"**No form factor is feasible within {b.budget:g} s.** {b.message}")
         if b.fastest:
@@ -281,21 +358,31 @@ def _checks_section(result) -> list:
     L = ["## Base checks at the chosen duration", ""]
     for nm, oc in result.outcomes.items():
         b = oc.base
-        L.append(f"{nm} joints, every form factor at {_fmt(b.check_duration, 2)} s"
-                 + ("" if b.chosen else " (the budget; none passed)") + ":")
-        L += ["", "| form factor | stable | torque needed (mN m) | wheel | cond. 1 | "
-              "max power (W) / available | cond. 2 | fuel (kg) | cond. 3 | passed | why not |",
-              "|---|---|---|---|---|---|---|---|---|---|---|"]
+        L.append(
+            f"{nm} joints, every form factor at {_fmt(b.check_duration, 2)} s"
+            + ("" if b.chosen else " (the budget; none passed)")
+            + ":"
+        )
+        L += [
+            "",
+            "| form factor | stable | torque needed (mN m) | wheel | cond. 1 | "
+            "max power (W) / available | cond. 2 | fuel (kg) | cond. 3 | passed | why not |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for c in b.checks:
+
             def flag(k, c=c):
                 s = "yes" if c.conditions[k] else "no"
                 return s if c.enabled[k] else f"({s}, off)"
-            L.append(f"| {c.form_factor} | {'yes' if c.stable else 'no'} | "
-                     f"{_fmt(c.torque_required * 1e3, 2)} | {c.wheel or '-'} | "
-                     f"{flag('1_torque')} | {_fmt(max(c.power_required), 2)} / "
-                     f"{c.power_available} | {flag('2_power')} | {_fmt(c.fuel_total, 3)} | "
-                     f"{flag('3_fuel')} | {'yes' if c.passed else 'no'} | "
-                     f"{'; '.join(c.failed) or '-'} |")
+
+            L.append(
+                f"| {c.form_factor} | {'yes' if c.stable else 'no'} | "
+                f"{_fmt(c.torque_required * 1e3, 2)} | {c.wheel or '-'} | "
+                f"{flag('1_torque')} | {_fmt(max(c.power_required), 2)} / "
+                f"{c.power_available} | {flag('2_power')} | {_fmt(c.fuel_total, 3)} | "
+                f"{flag('3_fuel')} | {'yes' if c.passed else 'no'} | "
+                f"{'; '.join(c.failed) or '-'} |"
+            )
         L.append("")
     return L
 
@@ -309,16 +396,24 @@ def _table_4_8_section(result) -> list:
         b = oc.base
         c = b.chosen or b.checks[-1]
         label = c.form_factor + ("" if b.chosen else " (largest tried; none passed)")
-        L.append(f"{nm} joints on {label} at {_fmt(c.duration, 2)} s, thruster {c.thruster}; "
-                 "thesis: table 4.8 as printed (its durations are not given):")
-        L += ["", "| sub-task | payload | power (W) | fuel (kg) | thesis power (W) | "
-              "thesis fuel (kg) |", "|---|---|---|---|---|---|"]
+        L.append(
+            f"{nm} joints on {label} at {_fmt(c.duration, 2)} s, thruster {c.thruster}; "
+            "thesis: table 4.8 as printed (its durations are not given):"
+        )
+        L += [
+            "",
+            "| sub-task | payload | power (W) | fuel (kg) | thesis power (W) | thesis fuel (kg) |",
+            "|---|---|---|---|---|---|",
+        ]
         thesis = THESIS_TABLE_4_8.get(cfg.mission, {}).get(nm)
-        for i, (s, p, f) in enumerate(zip(oc.sub_missions, c.power_required,
-                                          c.fuel_per_subtask, strict=True)):
+        for i, (s, p, f) in enumerate(
+            zip(oc.sub_missions, c.power_required, c.fuel_per_subtask, strict=True)
+        ):
             tp, tf = thesis[i] if thesis else ("-", "-")
-            L.append(f"| {s['name']} ({s['task']}) | {s['payload']} | {_fmt(p, 2)} | "
-                     f"{_fmt(f, 4)} | {tp} | {tf} |")
+            L.append(
+                f"| {s['name']} ({s['task']}) | {s['payload']} | {_fmt(p, 2)} | "
+                f"{_fmt(f, 4)} | {tp} | {tf} |"
+            )
         L.append("")
     return L
 
@@ -338,8 +433,7 @@ def _sweep_summary(sweep: dict, key: str) -> tuple[list, list, str]:
         trend = "rises"
     else:
         lo, hi = int(np.nanargmin(med)), int(np.nanargmax(med))
-        trend = (f"mixed: min at {sweep['form_factors'][lo]}, max at "
-                 f"{sweep['form_factors'][hi]}")
+        trend = f"mixed: min at {sweep['form_factors'][lo]}, max at {sweep['form_factors'][hi]}"
     return med.tolist(), Y.tolist(), trend
 
 
@@ -349,22 +443,29 @@ def _sweep_section(result) -> list:
     cfg = result.config
     first = next(iter(result.sweeps.values()))
     ffs = first["form_factors"]
-    L = ["## Figs. 4.6 / 4.7: base deviation and control effort against form factor", "",
-         f"Sec. 4.4.2's arm (links {first['links_m']} m), {cfg.random_trajectories} random "
-         f"joint trajectories (+-{cfg.random_joint_range_deg:g} deg, {cfg.duration:g} s), no "
-         "payload; median over the trajectories. Mounts: `face_centre` = joint 1 at the "
-         "centre of the +X face, dx / 2 from the base centre (the text's mount, sec. 4.3.2); "
-         "`base_com` = joint 1 at the base centre of mass.", "",
-         "| quantity | mount | " + " | ".join(ffs) + " | trend 3U..27U |",
-         "|---|---|" + "---|" * len(ffs) + "---|"]
-    for key, label, scale in (("max_attitude_deviation_deg", "attitude dev. (deg)", 1.0),
-                              ("max_translation_deviation_m", "translation dev. (mm)", 1e3),
-                              ("max_control_torque_Nm", "control torque (N m)", 1.0),
-                              ("max_control_force_N", "control force (N)", 1.0)):
+    L = [
+        "## Figs. 4.6 / 4.7: base deviation and control effort against form factor",
+        "",
+        f"Sec. 4.4.2's arm (links {first['links_m']} m), {cfg.random_trajectories} random "
+        f"joint trajectories (+-{cfg.random_joint_range_deg:g} deg, {cfg.duration:g} s), no "
+        "payload; median over the trajectories. Mounts: `face_centre` = joint 1 at the "
+        "centre of the +X face, dx / 2 from the base centre (the text's mount, sec. 4.3.2); "
+        "`base_com` = joint 1 at the base centre of mass.",
+        "",
+        "| quantity | mount | " + " | ".join(ffs) + " | trend 3U..27U |",
+        "|---|---|" + "---|" * len(ffs) + "---|",
+    ]
+    for key, label, scale in (
+        ("max_attitude_deviation_deg", "attitude dev. (deg)", 1.0),
+        ("max_translation_deviation_m", "translation dev. (mm)", 1e3),
+        ("max_control_torque_Nm", "control torque (N m)", 1.0),
+        ("max_control_force_N", "control force (N)", 1.0),
+    ):
         for m, sw in result.sweeps.items():
             med, _, trend = _sweep_summary(sw, key)
-            L.append(f"| {label} | {m} | " + " | ".join(_g(v * scale) for v in med)
-                     + f" | {trend} |")
+            L.append(
+                f"| {label} | {m} | " + " | ".join(_g(v * scale) for v in med) + f" | {trend} |"
+            )
     L.append("")
     return L
 
@@ -396,20 +497,27 @@ def _plot_landscape(path: Path, oc) -> Path:
         i, j = 2, 3  # l3, l4 (link 2 is fixed on the grid)
         best = G[int(np.argmin(C))]
         others = [k for k in range(2, G.shape[1] - 1) if k not in (i, j)]
-        mask = np.all([np.isclose(G[:, k], best[k]) for k in others], axis=0) if others \
+        mask = (
+            np.all([np.isclose(G[:, k], best[k]) for k in others], axis=0)
+            if others
             else np.ones(len(G), bool)
+        )
         xs, ys = np.unique(G[mask, i]), np.unique(G[mask, j])
         Z = np.full((len(ys), len(xs)), np.nan)
         for g, c in zip(G[mask], C[mask], strict=True):
-            Z[np.searchsorted(ys, g[j]), np.searchsorted(xs, g[i])] = c if math.isfinite(c) \
-                else np.nan
+            Z[np.searchsorted(ys, g[j]), np.searchsorted(xs, g[i])] = (
+                c if math.isfinite(c) else np.nan
+            )
         m = ax.pcolormesh(xs, ys, Z, shading="nearest", cmap="viridis")
         if len(xs) > 1 and len(ys) > 1 and np.isfinite(Z).sum() > 3:
             ax.contour(xs, ys, Z, colors="w", linewidths=0.6)
         fig.colorbar(m, ax=ax, label="cost (eq. 4.13)")
         ax.plot(a.final_links[i], a.final_links[j], "r*", ms=12, label="Nelder-Mead final")
-        ax.set(xlabel="l3 [m]", ylabel="l4 [m]",
-               title=f"cost landscape, {oc.nm} joints (l2 = {G[0, 1]:.3f} m)")
+        ax.set(
+            xlabel="l3 [m]",
+            ylabel="l4 [m]",
+            title=f"cost landscape, {oc.nm} joints (l2 = {G[0, 1]:.3f} m)",
+        )
         ax.legend(loc="upper right", fontsize=8)
     else:
         ax.plot(G[:, 2], C, "o-")
@@ -438,16 +546,31 @@ def _plot_duration(path: Path, oc, cfg) -> Path:
     for w in REACTION_WHEELS:
         if w.max_torque:
             ax.axhline(w.max_torque, color="0.4", lw=0.8, ls="--")
-            ax.text(x_text, w.max_torque * 1.04, f"{w.name} ({w.max_torque * 1e3:g} mN m, "
-                    f">= {w.required_u}U)", fontsize=6.5, color="0.3", ha="right",
-                    va="bottom")
+            ax.text(
+                x_text,
+                w.max_torque * 1.04,
+                f"{w.name} ({w.max_torque * 1e3:g} mN m, >= {w.required_u}U)",
+                fontsize=6.5,
+                color="0.3",
+                ha="right",
+                va="bottom",
+            )
     ax.axvline(cfg.max_duration, color="r", lw=1, ls=":", label=f"budget {cfg.max_duration:g} s")
     if b.chosen:
-        ax.plot([b.duration], [b.chosen.torque_required], "kX", ms=9,
-                label=f"chosen: {b.chosen.form_factor}, {b.duration:.1f} s")
-    ax.set(xscale="log", yscale="log", xlabel="trajectory duration per sub-mission [s]",
-           ylabel="required wheel torque, worst axis and sub-mission [N m]",
-           title=f"condition 1 against duration, {oc.nm} joints (stars: minimum durations)")
+        ax.plot(
+            [b.duration],
+            [b.chosen.torque_required],
+            "kX",
+            ms=9,
+            label=f"chosen: {b.chosen.form_factor}, {b.duration:.1f} s",
+        )
+    ax.set(
+        xscale="log",
+        yscale="log",
+        xlabel="trajectory duration per sub-mission [s]",
+        ylabel="required wheel torque, worst axis and sub-mission [N m]",
+        title=f"condition 1 against duration, {oc.nm} joints (stars: minimum durations)",
+    )
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, loc="upper right")
     return _save(fig, path)
@@ -456,13 +579,21 @@ def _plot_duration(path: Path, oc, cfg) -> Path:
 def _plot_sweep(path: Path, sweeps: dict, mode: str) -> Path:
     plt = _pyplot()
     if mode == "free_floating":
-        keys = [("max_attitude_deviation_deg", "max attitude deviation [deg]", "(a) attitude", 1.0),
-                ("max_translation_deviation_m", "max translation deviation [mm]",
-                 "(b) translation", 1e3)]
+        keys = [
+            ("max_attitude_deviation_deg", "max attitude deviation [deg]", "(a) attitude", 1.0),
+            (
+                "max_translation_deviation_m",
+                "max translation deviation [mm]",
+                "(b) translation",
+                1e3,
+            ),
+        ]
         title = "free-floating base deviation (fig. 4.6)"
     else:
-        keys = [("max_control_torque_Nm", "max control torque [N m]", "(a) attitude", 1.0),
-                ("max_control_force_N", "max control force [N]", "(b) translation", 1.0)]
+        keys = [
+            ("max_control_torque_Nm", "max control torque [N m]", "(a) attitude", 1.0),
+            ("max_control_force_N", "max control force [N]", "(b) translation", 1.0),
+        ]
         title = "free-flying control effort (fig. 4.7)"
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
     for ax, (k, ylabel, sub, scale) in zip(axes, keys, strict=True):
@@ -471,9 +602,8 @@ def _plot_sweep(path: Path, sweeps: dict, mode: str) -> Path:
             med, Y, _ = _sweep_summary(sw, k)
             Y = np.asarray(Y) * scale
             x = np.arange(len(ffs))
-            line, = ax.plot(x, np.asarray(med) * scale, "o-", label=f"{mount} (median)")
-            ax.fill_between(x, np.nanmin(Y, 1), np.nanmax(Y, 1), color=line.get_color(),
-                            alpha=0.15)
+            (line,) = ax.plot(x, np.asarray(med) * scale, "o-", label=f"{mount} (median)")
+            ax.fill_between(x, np.nanmin(Y, 1), np.nanmax(Y, 1), color=line.get_color(), alpha=0.15)
             ax.set_xticks(x, ffs)
         ax.set(xlabel="form factor", ylabel=ylabel, title=sub)
         ax.grid(alpha=0.3)
@@ -489,19 +619,34 @@ def print_summary(result, console=None) -> None:
 
     console = console or Console()
     t = Table(title=f"Ta-DAH Design, mission {result.config.mission}")
-    for c in ("d.o.f.", "final links (m)", "reach (m)", "cost", "common cost", "base",
-              "duration (s)", "wheel", "thruster", "fastest base"):
+    for c in (
+        "d.o.f.",
+        "final links (m)",
+        "reach (m)",
+        "cost",
+        "common cost",
+        "base",
+        "duration (s)",
+        "wheel",
+        "thruster",
+        "fastest base",
+    ):
         t.add_column(c, justify="right")
     for nm, oc in result.outcomes.items():
         a, b = oc.arm, oc.base
         ch = b.chosen
-        t.add_row(str(nm), " ".join(f"{x:.3f}" for x in a.final_links[1:-1]),
-                  f"{a.final_links.sum():.3f}", _fmt(a.final_cost),
-                  _fmt(oc.comparison["ours_final"]["pooled_cost"]),
-                  ch.form_factor if ch else "none feasible",
-                  _fmt(b.duration, 1) if ch else "-", ch.wheel if ch else "-",
-                  ch.thruster if ch else "-",
-                  f"{b.fastest[0]} {b.fastest[1]:.1f} s" if b.fastest else "-")
+        t.add_row(
+            str(nm),
+            " ".join(f"{x:.3f}" for x in a.final_links[1:-1]),
+            f"{a.final_links.sum():.3f}",
+            _fmt(a.final_cost),
+            _fmt(oc.comparison["ours_final"]["pooled_cost"]),
+            ch.form_factor if ch else "none feasible",
+            _fmt(b.duration, 1) if ch else "-",
+            ch.wheel if ch else "-",
+            ch.thruster if ch else "-",
+            f"{b.fastest[0]} {b.fastest[1]:.1f} s" if b.fastest else "-",
+        )
     console.print(t)
     for nm, oc in result.outcomes.items():
         if oc.base.chosen is None:

@@ -49,18 +49,18 @@ __all__ = ["COLUMNS", "RunSummary", "tracked_runs", "rollout_module", "steps_for
 
 #: Output columns of the kernel, in order.
 COLUMNS = (
-    "torque",            # max over t and the 3 axes of |tau_b| (eq. 4.16, A = I) [N m]
-    "impulse",           # dt sum_t sum_c |F_c| (eq. 4.17 numerator) [N s]
-    "power_sum",         # sum_t (sum_j |tau_j thetadot_j| + |tau_b . w_b|) [W], / n = mean
-    "max_force",         # max_t |F| [N]
-    "max_torque_norm",   # max_t |tau_b| [N m]
-    "F4",                # sum_t |tau_{1:6}| (eq. 4.9) [N, N m]
-    "F5",                # sum_t |tau_{7:}| (eq. 4.11) [N m]
-    "F3_arm",            # max_t |p_ee(q_d) - p_ee(base of q_d, arm of q)| (eq. 4.6/4.7) [m]
-    "F3_full",           # max_t |p_ee(q_d) - p_ee(q)| [m]
+    "torque",  # max over t and the 3 axes of |tau_b| (eq. 4.16, A = I) [N m]
+    "impulse",  # dt sum_t sum_c |F_c| (eq. 4.17 numerator) [N s]
+    "power_sum",  # sum_t (sum_j |tau_j thetadot_j| + |tau_b . w_b|) [W], / n = mean
+    "max_force",  # max_t |F| [N]
+    "max_torque_norm",  # max_t |tau_b| [N m]
+    "F4",  # sum_t |tau_{1:6}| (eq. 4.9) [N, N m]
+    "F5",  # sum_t |tau_{7:}| (eq. 4.11) [N m]
+    "F3_arm",  # max_t |p_ee(q_d) - p_ee(base of q_d, arm of q)| (eq. 4.6/4.7) [m]
+    "F3_full",  # max_t |p_ee(q_d) - p_ee(q)| [m]
     "base_position_error",  # max_t |p - p_d| [m]
     "base_attitude_error",  # max_t rotation angle of q^-1 q_d [rad]
-    "joint_error",       # max_t max_j |theta_j - theta_d,j| [rad]
+    "joint_error",  # max_t max_j |theta_j - theta_d,j| [rad]
 )
 _COL = {name: i for i, name in enumerate(COLUMNS)}
 
@@ -98,8 +98,11 @@ def _schur_source(nm: int) -> str:
     for r in range(nm):
         terms = []
         for c in range(nm):
-            h = f"(M[{6 + r}, {6 + c}] - (" + " + ".join(
-                f"M[{6 + r}, {i}] * x{i}_{c}" for i in range(6)) + "))"
+            h = (
+                f"(M[{6 + r}, {6 + c}] - ("
+                + " + ".join(f"M[{6 + r}, {i}] * x{i}_{c}" for i in range(6))
+                + "))"
+            )
             terms.append(f"{h} * g[{6 + c}]")
         e(f"    f{r} = " + " + ".join(terms))
         rows.append(f"f{r}")
@@ -117,20 +120,33 @@ def _source(nm: int, articulation_name: str) -> str:
     load_p0 = vec("vecp", "pose0[tid, {k}]", npose)
     load_p1 = vec("vecp", "pose1[tid, {k}]", npose)
     load = {g: vec("vecv", g + "[tid, {k}]", nv) for g in ("kp", "ki", "kd")}
-    q_ref = ("vecq(pose[0], pose[1], pose[2], x, y, z, w, "
-             + ", ".join(f"pose[{6 + j}]" for j in range(nm)) + ")")
-    u_ref = ("vecv(rate[0], rate[1], rate[2], wx, wy, wz, "
-             + ", ".join(f"rate[{6 + j}]" for j in range(nm)) + ")")
-    err = ("vecv(qd[0] - q[0], qd[1] - q[1], qd[2] - q[2], att[0], att[1], att[2], "
-           + ", ".join(f"qd[{7 + j}] - q[{7 + j}]" for j in range(nm)) + ")")
-    mixed = ("vecq(qd[0], qd[1], qd[2], qd[3], qd[4], qd[5], qd[6], "
-             + ", ".join(f"q[{7 + j}]" for j in range(nm)) + ")")
+    q_ref = (
+        "vecq(pose[0], pose[1], pose[2], x, y, z, w, "
+        + ", ".join(f"pose[{6 + j}]" for j in range(nm))
+        + ")"
+    )
+    u_ref = (
+        "vecv(rate[0], rate[1], rate[2], wx, wy, wz, "
+        + ", ".join(f"rate[{6 + j}]" for j in range(nm))
+        + ")"
+    )
+    err = (
+        "vecv(qd[0] - q[0], qd[1] - q[1], qd[2] - q[2], att[0], att[1], att[2], "
+        + ", ".join(f"qd[{7 + j}] - q[{7 + j}]" for j in range(nm))
+        + ")"
+    )
+    mixed = (
+        "vecq(qd[0], qd[1], qd[2], qd[3], qd[4], qd[5], qd[6], "
+        + ", ".join(f"q[{7 + j}]" for j in range(nm))
+        + ")"
+    )
     rest = ", ".join(f"qs[{7 + j}]" for j in range(nm))
     gtail = ", ".join(f"g[{6 + j}]" for j in range(nm))
     joint_power = " + ".join(f"wp.abs(f[{6 + j}] * u[{6 + j}])" for j in range(nm))
     joint_norm2 = " + ".join(f"f[{6 + j}] * f[{6 + j}]" for j in range(nm))
-    joint_err = "\n".join(f"        je = wp.max(je, wp.abs(q[{7 + j}] - qd[{7 + j}]))"
-                          for j in range(nm))
+    joint_err = "\n".join(
+        f"        je = wp.max(je, wp.abs(q[{7 + j}] - qd[{7 + j}]))" for j in range(nm)
+    )
     store_q = "\n".join(f"    q_final[tid, {k}] = q[{k}]" for k in range(nq))
     ncol = len(COLUMNS)
     c = _COL
@@ -357,8 +373,9 @@ class RunSummary:
     def __getitem__(self, name: str) -> torch.Tensor:
         """Column ``name`` of :data:`COLUMNS`, (N,); ``"power"`` is the mean power [W]."""
         if name == "power":
-            return self.values[:, _COL["power_sum"]] / torch.as_tensor(self.steps,
-                                                                         dtype=torch.float64)
+            return self.values[:, _COL["power_sum"]] / torch.as_tensor(
+                self.steps, dtype=torch.float64
+            )
         return self.values[:, _COL[name]]
 
     @property
@@ -367,8 +384,17 @@ class RunSummary:
         return self.values.shape[0]
 
 
-def tracked_runs(designs, start, final, durations, dt: float, pid=None, *,
-                 mode: str = "free_flying", objectives: bool = False) -> RunSummary:
+def tracked_runs(
+    designs,
+    start,
+    final,
+    durations,
+    dt: float,
+    pid=None,
+    *,
+    mode: str = "free_flying",
+    objectives: bool = False,
+) -> RunSummary:
     """PID runs of N designs along quintics ``start -> final``, one launch.
 
     Args:
@@ -399,21 +425,30 @@ def tracked_runs(designs, start, final, durations, dt: float, pid=None, *,
     pid = pid or PIDConfig()
     sim = SpaceRobotSim(list(designs), dt=dt, dtype="float64")
     N, nm = sim.num_envs, sim.nm
-    p0 = np.broadcast_to(np.asarray(start, dtype=np.float64), (N, 6 + nm)) \
-        if np.ndim(start) == 1 else np.asarray(start, dtype=np.float64)
-    p1 = np.broadcast_to(np.asarray(final, dtype=np.float64), (N, 6 + nm)) \
-        if np.ndim(final) == 1 else np.asarray(final, dtype=np.float64)
+    p0 = (
+        np.broadcast_to(np.asarray(start, dtype=np.float64), (N, 6 + nm))
+        if np.ndim(start) == 1
+        else np.asarray(start, dtype=np.float64)
+    )
+    p1 = (
+        np.broadcast_to(np.asarray(final, dtype=np.float64), (N, 6 + nm))
+        if np.ndim(final) == 1
+        else np.asarray(final, dtype=np.float64)
+    )
     if p0.shape != (N, 6 + nm) or p1.shape != (N, 6 + nm):
-        raise ValueError(f"start {p0.shape} / final {p1.shape} are not allowed: give "
-                         f"(N, 6 + Nm) = ({N}, {6 + nm}) poses")
+        raise ValueError(
+            f"start {p0.shape} / final {p1.shape} are not allowed: give "
+            f"(N, 6 + Nm) = ({N}, {6 + nm}) poses"
+        )
     d = np.broadcast_to(np.asarray(durations, dtype=np.float64), (N,))
     steps = np.array([steps_for(float(x), dt) for x in d], dtype=np.int32)
     dur = steps.astype(np.float64) * float(dt)
     mod = rollout_module(nm)
     dev = sim.device
     f64 = wp.float64
-    kp, ki, kd = (wp.array(g.numpy(), dtype=f64, device=dev)
-                  for g in pid_gains(N, sim.nv, mode, pid))
+    kp, ki, kd = (
+        wp.array(g.numpy(), dtype=f64, device=dev) for g in pid_gains(N, sim.nv, mode, pid)
+    )
     mass, com, inertia, joint_offset, ee_offset = sim.body_arrays()
     out = wp.zeros((N, len(COLUMNS)), dtype=f64, device=dev)
     q_final = wp.zeros((N, sim.nq), dtype=f64, device=dev)
@@ -422,15 +457,30 @@ def tracked_runs(designs, start, final, durations, dt: float, pid=None, *,
     body_pose = wp.zeros((N, sim.num_bodies), dtype=tf, device=dev)
     ee_pose = wp.zeros(N, dtype=tf, device=dev)
     ee_vel = wp.zeros(N, dtype=sp, device=dev)
-    wp.launch(mod.tracked_run_kernel, dim=N,
-              inputs=[wp.array(np.ascontiguousarray(p0), dtype=f64, device=dev),
-                      wp.array(np.ascontiguousarray(p1), dtype=f64, device=dev),
-                      wp.array(steps, dtype=wp.int32, device=dev),
-                      wp.array(dur, dtype=f64, device=dev), float(dt), kp, ki, kd,
-                      int(pid.scale_by_inertia), int(mode == "free_floating"),
-                      int(objectives), mass, com, inertia,
-                      joint_offset, ee_offset],
-              outputs=[out, q_final, flags, body_pose, ee_pose, ee_vel], device=dev)
+    wp.launch(
+        mod.tracked_run_kernel,
+        dim=N,
+        inputs=[
+            wp.array(np.ascontiguousarray(p0), dtype=f64, device=dev),
+            wp.array(np.ascontiguousarray(p1), dtype=f64, device=dev),
+            wp.array(steps, dtype=wp.int32, device=dev),
+            wp.array(dur, dtype=f64, device=dev),
+            float(dt),
+            kp,
+            ki,
+            kd,
+            int(pid.scale_by_inertia),
+            int(mode == "free_floating"),
+            int(objectives),
+            mass,
+            com,
+            inertia,
+            joint_offset,
+            ee_offset,
+        ],
+        outputs=[out, q_final, flags, body_pose, ee_pose, ee_vel],
+        device=dev,
+    )
     values = wp.to_torch(out).clone()
     bad = wp.to_torch(flags).clone() != 0
     values[bad] = math.nan
