@@ -113,7 +113,7 @@ class OracleGains:
         funnel_slack: Lateral error the final approach tolerates [m] (half of the 3 mm).
     """
 
-    brake_fraction: float = 0.4
+    brake_fraction: float = 0.55
     max_speed: float = 0.4
     max_rate: float = 0.15
     velocity_time: float = 0.6
