@@ -201,25 +201,19 @@ class Oracle:
             env._bodies()
             com_now = env.sim.system_com(state[:, : env.nq]).to(torch.float64)
         for i, route in enumerate(self.routes):
-            # a way point is the centre of mass's; it is passed within 0.3 m, and a turn
-            # point only once the turn is done
-            while (
-                route
-                and float(np.linalg.norm(com_now[i].numpy() - route[0][0])) < 0.3
-                and (len(route) == 1 or route[1][1] is False or self._turned(ts, i))
-            ):
+            # a way point is the centre of mass's, passed within 0.3 m; where the leg after
+            # it may turn (the last leg, to the goal, always flies in the goal attitude) the
+            # robot turns in place there and leaves once turned, as the route was planned
+            while route:
+                near = float(np.linalg.norm(com_now[i].numpy() - route[0][0])) < 0.3
+                turn_next = len(route) == 1 or route[1][1]
+                if not near or (turn_next and not self._turned(ts, i)):
+                    break
                 route.pop(0)
             if route:
                 target[i] = torch.as_tensor(route[0][0]) + (ts["moving"][i] - com_now[i])
                 routed[i] = 1.0
-                # a turn node (the next leg may turn): turn in place there, else the turn
-                # that lets the robot leave it never starts
-                at_turn = (
-                    len(route) > 1
-                    and route[1][1]
-                    and float(np.linalg.norm(com_now[i].numpy() - route[0][0])) < 0.3
-                )
-                hold_attitude[i] = float(not route[0][1] and not at_turn)
+                hold_attitude[i] = float(not route[0][1] and not (near and turn_next))
 
         # --- translation: funnel way point and speed profile
         n = ts["target_axis"]
