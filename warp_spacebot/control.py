@@ -111,6 +111,8 @@ class OracleGains:
             radian of axis error [m/m, m/rad]: the moving element approaches an interface
             along its axis.
         funnel_slack: Lateral error the final approach tolerates [m] (half of the 3 mm).
+        turn_tolerance: Axis error at which a route's turn node is left [deg] (the rest of
+            the turn is done on the next leg).
     """
 
     brake_fraction: float = 0.55
@@ -121,6 +123,7 @@ class OracleGains:
     final_gain: float = 1.0
     funnel: tuple[float, float] = (4.0, 0.8)
     funnel_slack: float = 0.0015
+    turn_tolerance: float = 10.0
 
 
 class Oracle:
@@ -278,10 +281,10 @@ class Oracle:
         act[:, 6:] = self._arm(q, u, env)
         return act.clamp(-1.0, 1.0).to(env.torch_dtype)
 
-    @staticmethod
-    def _turned(ts: dict[str, torch.Tensor], i: int) -> bool:
-        """The moving element's axis is within 10 deg of its goal axis."""
-        return float((ts["axis"][i] * -ts["target_axis"][i]).sum()) > np.cos(np.radians(10.0))
+    def _turned(self, ts: dict[str, torch.Tensor], i: int) -> bool:
+        """The moving element's axis is within ``gains.turn_tolerance`` of its goal axis."""
+        cos = float((ts["axis"][i] * -ts["target_axis"][i]).sum())
+        return cos > np.cos(np.radians(self.gains.turn_tolerance))
 
     def _update_routes(self, ts: dict[str, torch.Tensor]) -> None:
         """Plan a route for every env that has just started an episode (or a grasp's pull)
