@@ -1,0 +1,127 @@
+"""Gradient checks of the space-robot env kernels (kernels/space_robot.py) that its taped
+transition and differentiable observation launch: ``split_state``, ``join_state``,
+``arm_inertia``, ``actuate`` and ``observe``. Not checked: ``pose_collisions`` and
+``env_post_step`` (flags, rewards and in-place state write-back, never taped)."""
+
+import numpy as np
+import pytest
+import warp as wp
+from kernel_checks import (
+    assert_gradcheck,
+    assert_tape_matches_fd,
+    named,
+    random_state,
+    rng,
+    zeros,
+)
+
+from warp_spacebot.kernels import space_robot as K
+
+
+def test_split_and_join_state_gradcheck(sim):
+    q, u = random_state(sim, 40)
+    n, nq, nv = sim.num_envs, sim.nq, sim.nv
+    state = np.concatenate([q, u], axis=1)
+    assert_gradcheck(
+        K.split_state,
+        dim=(n, nq + nv),
+        inputs=[named(state), nq],
+        outputs=[zeros((n, nq)), zeros((n, nv))],
+    )
+    assert_gradcheck(
+        K.join_state,
+        dim=(n, nq + nv),
+        inputs=[named(q), named(u), nq],
+        outputs=[zeros((n, nq + nv))],
+    )
+
+
+def _mass_matrix(sim, q):
+    n, nv = sim.num_envs, sim.nv
+    D = wp.zeros((n, nv, nv), dtype=wp.float64, device="cpu")
+    wp.launch(
+        sim.kernels.mass_matrix_kernel, dim=n, inputs=[named(q), *sim.body_arrays()[:4]],
+        outputs=[D], device="cpu",
+    )  # fmt: skip
+    return D.numpy()
+
+
+def test_arm_inertia_gradcheck(sim):
+    q, _ = random_state(sim, 41)
+    n, nm = sim.num_envs, sim.nm
+    assert_gradcheck(
+        K.arm_inertia, dim=(n, nm, nm), inputs=[named(_mass_matrix(sim, q))],
+        outputs=[zeros((n, nm, nm))],
+    )  # fmt: skip
+
+
+# FINDING: in the target modes the adjoint of ``actuate`` disagrees with finite differences
+# (here and on a plain wp.Tape) wherever the joint torques are scaled down together (``scale``,
+# a min over joints updated in a dynamic ``for j in range(nm)`` loop): d tau / d action is
+# nonzero where tau sits on its limit, d tau / d arm_inertia is 0. Every env here saturates.
+_SATURATED = pytest.mark.xfail(strict=True, reason="actuate's adjoint through the torque scale")
+
+
+@pytest.mark.parametrize(
+    "mode",
+    ["torque", pytest.param("joint_position", marks=_SATURATED),
+     pytest.param("joint_velocity", marks=_SATURATED)],
+)  # fmt: skip
+def test_actuate_gradcheck(sim, env, mode):
+    """All three action modes with the servo on (the env's constants)."""
+    g = rng(42)
+    q, u = random_state(sim, 43)
+    n, nm, nv = sim.num_envs, sim.nm, sim.nv
+    action = g.uniform(-0.8, 0.8, (n, nv))
+    arm = np.stack([_mass_matrix(sim, q)[i, 6:, 6:] for i in range(n)])  # SPD, pose-like
+    free = 1.0 / np.diagonal(np.linalg.inv(arm), axis1=1, axis2=2)
+    consts = [
+        env._base_limits, env._joint_torque, env._joint_rate, env._joint_limit,
+        env._target_range, env._servo_params,
+    ]  # fmt: skip
+    assert_gradcheck(
+        K.actuate,
+        dim=n,
+        inputs=[
+            named(q),
+            named(u),
+            named(action),
+            named(arm),
+            named(free, requires_grad=False),
+            *consts,
+            K.ACTION_MODES[mode],
+            1,
+            nm,
+        ],  # fmt: skip
+        outputs=[zeros((n, nm)), zeros((n, nv))],
+    )
+
+
+@pytest.mark.parametrize("obs_mode", [K.OBS_RELATIVE, K.OBS_THESIS])
+def test_observe_tape_matches_finite_differences(sim, env, obs_mode):
+    """``observe`` writes float32 observations from float64 states: gradcheck's FD of float32
+    outputs would be round-off over ``eps``, so the tape's adjoint is compared to central
+    differences of float64 sums of the outputs with a larger step (kernel_checks)."""
+    g = rng(44)
+    n = env.num_envs
+    q, u = random_state(sim, 45)
+    q, u = q[:n], u[:n]
+    pose = np.concatenate([g.standard_normal((n, 3)), q[:, 3:7]], axis=1)  # p, quat xyzw
+    ip = env._ip.numpy().copy()
+    ip[K.I_OBS] = obs_mode
+    ints = [wp.array(v, dtype=wp.int32, device="cpu") for v in ([0, 1], [0, 0])]  # attached, phase
+    consts = [env._fp, wp.array(ip, dtype=wp.int32, device="cpu"), env.nm]
+
+    def launch(q, u, ee_pose, ee_vel):
+        obs = wp.zeros((n, env.obs_dim), dtype=wp.float32, device="cpu", requires_grad=True)
+        tobs = wp.zeros((n, 6), dtype=wp.float32, device="cpu", requires_grad=True)
+        progress = wp.zeros((n, 3), dtype=wp.float32, device="cpu")  # not differentiated
+        wp.launch(
+            K.observe, dim=n, inputs=[q, u, ee_pose, ee_vel, *ints, *consts],
+            outputs=[obs, tobs, progress], device="cpu",
+        )  # fmt: skip
+        return obs, tobs
+
+    inputs = [named(q), named(u), named(pose, 7), named(0.2 * g.standard_normal((n, 6)), 6)]
+    # quaternion normalisation and atan2 curve strongly: the step's truncation error is ~2e-4
+    assert_tape_matches_fd(launch, inputs, seed=46, atol=1e-3, rtol=1e-3)
