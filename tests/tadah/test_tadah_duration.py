@@ -7,7 +7,6 @@ import pytest
 
 from warp_spacebot.design import FORM_FACTORS
 from warp_spacebot.tadah.arm import mission_cases
-from warp_spacebot.tadah.base import check_form_factor, size_base
 from warp_spacebot.tadah.config import TadahConfig
 from warp_spacebot.tadah.duration import (
     DurationSearch,
@@ -15,6 +14,7 @@ from warp_spacebot.tadah.duration import (
     margins,
     power_law_fit,
 )
+from warp_spacebot.tadah.spacecraft import check_form_factor, size_base
 
 LINKS = (0.0, 0.3, 0.25, 0.05, 0.0)  # table 4.7's 5-joint 'Pre' arm
 

@@ -10,9 +10,9 @@ from warp_spacebot.design import RobotDesign
 from warp_spacebot.missions import quintic_trajectory, table_3_3_poses
 from warp_spacebot.sim import SpaceRobotSim
 from warp_spacebot.tadah import objectives as obj
-from warp_spacebot.tadah.base import base_requirements
 from warp_spacebot.tadah.pid import pid_gains, track
 from warp_spacebot.tadah.rollout import steps_for, tracked_runs
+from warp_spacebot.tadah.spacecraft import base_requirements
 
 DT = 0.02
 

@@ -6,7 +6,7 @@
 * :mod:`~warp_spacebot.tadah.arm`: grid (one batched simulation) + Nelder-Mead (sec. 4.4.1);
 * :mod:`~warp_spacebot.tadah.analysis`: why the arm optimum lies where it does (table 4.7);
 * :mod:`~warp_spacebot.tadah.duration`: minimum trajectory duration per base and condition;
-* :mod:`~warp_spacebot.tadah.base`: base sizing, conditions 1-3 (eqs. 4.14-4.17), sweeps;
+* :mod:`~warp_spacebot.tadah.spacecraft`: base sizing, conditions 1-3 (eqs. 4.14-4.17), sweeps;
 * :mod:`~warp_spacebot.tadah.components`: tables 4.4-4.6 (and 4.7, 4.8 as printed);
 * :mod:`~warp_spacebot.tadah.pipeline`: :func:`run_tadah` (the Python API);
 * :mod:`~warp_spacebot.tadah.report`: the run folder; :mod:`~warp_spacebot.tadah.cli`.

@@ -68,8 +68,9 @@ __all__ = [
     "power_law_fit",
 ]
 
-#: Base conditions of table 4.3 (keys as in :class:`~warp_spacebot.tadah.base.FormFactorCheck`)
-#: and ``"all"``, every enabled one together.
+#: Base conditions of table 4.3 (keys as in
+#: :class:`~warp_spacebot.tadah.spacecraft.FormFactorCheck`) and ``"all"``, every enabled one
+#: together.
 CONDITIONS = ("1_torque", "2_power", "3_fuel", "all")
 
 #: Exponent p of ``required ~ T^-p`` for an exactly time-scaled quintic (used only to guess

@@ -6,7 +6,7 @@
 2. Nelder-Mead around each grid optimum (:mod:`~warp_spacebot.tadah.arm`);
 3. the table 4.7 arms of the thesis evaluated like ours, and every arm's cost under
    normalisers common to the joint counts (:mod:`~warp_spacebot.tadah.analysis`);
-4. the base stage with the trajectory duration as a design output (:mod:`.base`,
+4. the base stage with the trajectory duration as a design output (:mod:`.spacecraft`,
    :mod:`.duration`);
 5. the figs. 4.6 / 4.7 sweep with sec. 4.4.2's arm, once per arm mount.
 
@@ -30,8 +30,8 @@ from warp_spacebot.tadah.arm import (
     mission_cases,
     refine_arm,
 )
-from warp_spacebot.tadah.base import BaseResult, coupling_sweep, size_base
 from warp_spacebot.tadah.config import TadahConfig
+from warp_spacebot.tadah.spacecraft import BaseResult, coupling_sweep, size_base
 
 __all__ = ["DesignOutcome", "TadahResult", "Progress", "run_tadah"]
 
@@ -85,7 +85,7 @@ class TadahResult:
 
     Attributes:
         config: The resolved :class:`TadahConfig`; outcomes: joint count -> outcome;
-        sweeps: mount -> :func:`~warp_spacebot.tadah.base.coupling_sweep` (figs. 4.6 / 4.7);
+        sweeps: mount -> :func:`~warp_spacebot.tadah.spacecraft.coupling_sweep` (figs. 4.6 / 4.7);
         pooled_f_max: (5,) normalisers common to the joint counts; wall_time_s: total;
         files: name -> path of the files written (empty without ``cfg.out``).
 

@@ -22,7 +22,7 @@ or free-floating mode (the base wrench zero, the joint gains shaped by the arm's
 with the base free, as in :func:`~.pid.track`).
 
 Outputs per env (:data:`COLUMNS`, SI units): the base requirements of
-:func:`warp_spacebot.tadah.base.base_requirements` (worst wheel torque, thruster impulse,
+:func:`warp_spacebot.tadah.spacecraft.base_requirements` (worst wheel torque, thruster impulse,
 mean mechanical power, peak force / torque norms), the objectives F3 (both readings), F4, F5
 of :mod:`~warp_spacebot.tadah.objectives`, and the worst tracking errors. F3 costs three
 forward-kinematics evaluations per step and is computed only with ``objectives=True``.

@@ -7,14 +7,14 @@ import pytest
 import torch
 
 from warp_spacebot.design import FORM_FACTORS, RobotDesign
-from warp_spacebot.tadah.base import (
+from warp_spacebot.tadah.components import REACTION_WHEELS, THRUSTERS
+from warp_spacebot.tadah.config import TadahConfig
+from warp_spacebot.tadah.spacecraft import (
     base_requirements,
     check_form_factor,
     coupling_sweep,
     select_form_factor,
 )
-from warp_spacebot.tadah.components import REACTION_WHEELS, THRUSTERS
-from warp_spacebot.tadah.config import TadahConfig
 
 SUBS = ["a", "b"]
 
@@ -129,7 +129,7 @@ def test_power_and_fuel_pick_one_thruster_that_meets_both():
 def test_mount_offset_moves_joint_one():
     """The mount option puts joint 1 at the +X face centre or at the base centre."""
     from warp_spacebot.sim import SpaceRobotSim
-    from warp_spacebot.tadah.base import mount_offset
+    from warp_spacebot.tadah.spacecraft import mount_offset
 
     for f in ("3U", "24U", "27U"):
         dx = FORM_FACTORS[f].dims[0]
@@ -175,8 +175,8 @@ def test_stiffer_base_rotates_less_and_translates_more():
     inertia, not the mount: at a fixed base mass, a larger box (more inertia) rotates less
     under the same arm motion and so translates more.
     """
-    from warp_spacebot.tadah.base import random_cases
     from warp_spacebot.tadah.rollout import tracked_runs
+    from warp_spacebot.tadah.spacecraft import random_cases
 
     cfg = TadahConfig(random_trajectories=2, dt=0.02)
     cases = random_cases(5, cfg)
