@@ -2,9 +2,10 @@
 
 "The same baselines are used for the PPO and PID control options": every trial fixes one
 design, trains a controller on it from scratch and scores it by the deterministic controller's
-mean evaluation return on that design (:func:`~warp_spacebot.training.pid.evaluate_controller`:
-a PID actor keeps its error integral, any other policy is evaluated as
-:func:`~warp_spacebot.training.ppo.evaluate` does). ``controller`` of :class:`BaselineConfig`:
+mean evaluation return on that design
+(:func:`~warp_spacebot.training.pid_policy.evaluate_controller`: a PID actor keeps its error
+integral, any other policy is evaluated as :func:`~warp_spacebot.training.ppo.evaluate`
+does). ``controller`` of :class:`BaselineConfig`:
 
 * ``"ppo"``: rsl_rl PPO with the MLP actor (the package's
   :func:`~warp_spacebot.training.ppo.make_runner`);
@@ -72,7 +73,7 @@ from warp_spacebot.training.orchid import (
     make_orchid_runner,
 )
 from warp_spacebot.training.parallel import BACKENDS, Job, resolve_backend, run_jobs, session
-from warp_spacebot.training.pid import evaluate_controller, pid_spec_for
+from warp_spacebot.training.pid_policy import evaluate_controller, pid_spec_for
 from warp_spacebot.training.ppo import PPOConfig, make_runner
 
 __all__ = [

@@ -70,7 +70,7 @@ from warp_spacebot.training.design_space import (
     DesignSpace,
     design_space_for,
 )
-from warp_spacebot.training.pid import (
+from warp_spacebot.training.pid_policy import (
     PIDController,
     evaluate_controller,
     integrate_error,
@@ -157,8 +157,8 @@ class DesignVecEnv(RslRlVecEnv):
     phase) adds the group ``"context"`` ``(N, C)``, so that re-simulation uses the flags of
     the stored rollout.
 
-    With a :class:`~warp_spacebot.training.pid.PIDSpec` (the PID controller of algorithm
-    2) it also keeps ``"pid_gains"`` ``(N, 3)``, drawn per episode like the design, and
+    With a :class:`~warp_spacebot.training.pid_policy.PIDSpec` (the PID controller of
+    algorithm 2) it also keeps ``"pid_gains"`` ``(N, 3)``, drawn per episode like the design, and
     ``"pid_integral"`` ``(N, 1)``, the running ``sum e dt`` of the episode's error.
 
     Args:
@@ -704,7 +704,8 @@ class OrchidConfig(DesignUpdateConfig):
 
     controller: str = "ppo"
     """``"ppo"``: rsl_rl's MLP actor (algorithm 1); ``"pid"``: a Gaussian over PID gains
-    sampled per episode (algorithm 2, :class:`~warp_spacebot.training.pid.PIDController`)."""
+    sampled per episode (algorithm 2,
+    :class:`~warp_spacebot.training.pid_policy.PIDController`)."""
 
     ppo: PPOConfig = dataclasses.field(default_factory=PPOConfig)
     """Actor-critic training (its ``critic_obs_groups`` should include ``"design"``)."""

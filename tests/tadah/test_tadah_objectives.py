@@ -103,7 +103,7 @@ def test_f4_grows_with_payload_mass():
 
 def test_recorded_forces_equal_inverse_dynamics_of_the_motion():
     """Eq. 4.9 by inverse dynamics equals the recorded PID forces (what the pipeline sums)."""
-    from warp_spacebot.tadah.pid import pid_gains, track
+    from warp_spacebot.tadah.tracking import pid_gains, track
 
     tr = task_trajectory("fine_manipulation", 5, duration=0.1, dt=0.01)
     sim = SpaceRobotSim(RobotDesign.from_form_factor("12U"), num_envs=1)

@@ -1,4 +1,4 @@
-"""The whole-trajectory PID kernel (tadah.rollout) against the step loop (pid.track)."""
+"""The whole-trajectory PID kernel (tadah.rollout) against the step loop (tracking.track)."""
 
 import math
 
@@ -10,9 +10,9 @@ from warp_spacebot.design import RobotDesign
 from warp_spacebot.missions import quintic_trajectory, table_3_3_poses
 from warp_spacebot.sim import SpaceRobotSim
 from warp_spacebot.tadah import objectives as obj
-from warp_spacebot.tadah.pid import pid_gains, track
 from warp_spacebot.tadah.rollout import steps_for, tracked_runs
 from warp_spacebot.tadah.spacecraft import base_requirements
+from warp_spacebot.tadah.tracking import pid_gains, track
 
 DT = 0.02
 
@@ -40,7 +40,7 @@ def _reference(designs, start, final, duration, mode):
 
 @pytest.mark.parametrize("mode", ["free_flying", "free_floating"])
 def test_one_launch_equals_the_step_by_step_loop(mode):
-    """One launch reproduces pid.track's loads, objectives and final state to 1e-9."""
+    """One launch reproduces tracking.track's loads, objectives and final state to 1e-9."""
     designs, start, final = _cases()
     run = tracked_runs(designs, start, final, 2.0, DT, mode=mode, objectives=True)
     sim, qd, res = _reference(designs, start, final, 2.0, mode)

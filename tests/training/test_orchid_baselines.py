@@ -19,7 +19,7 @@ from warp_spacebot.training.baselines import (
 )
 from warp_spacebot.training.design_space import design_space_for
 from warp_spacebot.training.orchid import make_orchid_runner
-from warp_spacebot.training.pid import evaluate_controller
+from warp_spacebot.training.pid_policy import evaluate_controller
 from warp_spacebot.training.ppo import TINY, PPOConfig
 
 PID_TASK = "CartPoleContinuous-Thesis-v0"

@@ -1,6 +1,6 @@
 """Ta-DAH Design (thesis ch. 4): task-driven automated sizing of arm and base.
 
-* :mod:`~warp_spacebot.tadah.pid`: batched PID tracking (eq. 4.1), free-flying / free-floating;
+* :mod:`~warp_spacebot.tadah.tracking`: batched PID tracking (eq. 4.1), free-flying or floating;
 * :mod:`~warp_spacebot.tadah.rollout`: the same closed loop, whole trajectories in one launch;
 * :mod:`~warp_spacebot.tadah.objectives`: F1-F5 (eqs. 4.4-4.11), eq. 4.12, eq. 4.13;
 * :mod:`~warp_spacebot.tadah.arm`: grid (one batched simulation) + Nelder-Mead (sec. 4.4.1);
@@ -13,7 +13,7 @@
 """
 
 from warp_spacebot.tadah.config import TadahConfig
-from warp_spacebot.tadah.pid import PIDConfig
 from warp_spacebot.tadah.pipeline import DesignOutcome, TadahResult, run_tadah
+from warp_spacebot.tadah.tracking import PIDConfig
 
 __all__ = ["TadahConfig", "PIDConfig", "TadahResult", "DesignOutcome", "run_tadah"]

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 from warp_spacebot.design import FORM_FACTORS
 from warp_spacebot.tadah.objectives import DEFAULT_WEIGHTS, check_weights
-from warp_spacebot.tadah.pid import BASE_MODES, PIDConfig
+from warp_spacebot.tadah.tracking import BASE_MODES, PIDConfig
 
 __all__ = ["TadahConfig", "resolve_mission_name", "MOUNTS", "DEFAULT_MAX_DURATION"]
 

@@ -4,8 +4,8 @@ The thesis flies every sub-mission in "200 timesteps" of a variable-step Simulin
 not give the duration in seconds. The loads that size the base fall with the duration T: for a
 quintic path the inverse dynamics scale exactly as 1/T^2 (torques and forces), the mechanical
 power as 1/T^3 and the thruster impulse (fuel, eq. 4.17) as 1/T. The PID (one tuning for all,
-:mod:`~warp_spacebot.tadah.pid`) is *not* rescaled with T, so its tracking transients break
-the law at short durations; how well the law holds is measured, never assumed.
+:mod:`~warp_spacebot.tadah.tracking`) is *not* rescaled with T, so its tracking transients
+break the law at short durations; how well the law holds is measured, never assumed.
 
 For one form factor (base of table 3.4 with the chosen arm, every sub-mission of the mission,
 free-flying) and one condition, the **minimum duration** is the shortest T at which the

@@ -85,7 +85,8 @@ class TadahResult:
 
     Attributes:
         config: The resolved :class:`TadahConfig`; outcomes: joint count -> outcome;
-        sweeps: mount -> :func:`~warp_spacebot.tadah.spacecraft.coupling_sweep` (figs. 4.6 / 4.7);
+        sweeps: mount -> :func:`~warp_spacebot.tadah.spacecraft.coupling_sweep`
+            (figs. 4.6 / 4.7);
         pooled_f_max: (5,) normalisers common to the joint counts; wall_time_s: total;
         files: name -> path of the files written (empty without ``cfg.out``).
 

@@ -3,8 +3,8 @@
 One thread flies one robot through its whole quintic trajectory and keeps only running sums
 and maxima.
 
-:func:`warp_spacebot.tadah.pid.track` records every state (a Python loop of five launches per
-step); it is the reference and serves the free-floating mode and the figures. The design
+:func:`warp_spacebot.tadah.tracking.track` records every state (a Python loop of five launches
+per step); it is the reference and serves the free-floating mode and the figures. The design
 loops only need a few numbers per run, so :func:`tracked_runs` computes exactly the same
 closed loop (same reference samples, same PID law, same RK4 step, same order of operations up
 to round-off; the tests compare both to 1e-9) inside **one** kernel launch whose threads loop
@@ -17,15 +17,16 @@ have different durations (``steps`` per env), which is what the duration search 
 Per env and step k (0 <= k < n): the reference ``q_d(t_k), u_d(t_k)`` is the quintic of
 :func:`warp_spacebot.missions.quintic_trajectory` evaluated in the kernel from the start and
 final poses (no (T, N, nq) reference arrays); gains are shaped by ``D(q_d(t_k))`` (the default
-of :mod:`~warp_spacebot.tadah.pid`) or not; the PID force is held over one RK4 step. Free-flying
-or free-floating mode (the base wrench zero, the joint gains shaped by the arm's inertia
-with the base free, as in :func:`~.pid.track`).
+of :mod:`~warp_spacebot.tadah.tracking`) or not; the PID force is held over one RK4 step.
+Free-flying or free-floating mode (the base wrench zero, the joint gains shaped by the arm's inertia
+with the base free, as in :func:`~.tracking.track`).
 
 Outputs per env (:data:`COLUMNS`, SI units): the base requirements of
-:func:`warp_spacebot.tadah.spacecraft.base_requirements` (worst wheel torque, thruster impulse,
-mean mechanical power, peak force / torque norms), the objectives F3 (both readings), F4, F5
-of :mod:`~warp_spacebot.tadah.objectives`, and the worst tracking errors. F3 costs three
-forward-kinematics evaluations per step and is computed only with ``objectives=True``.
+:func:`warp_spacebot.tadah.spacecraft.base_requirements` (worst wheel torque, thruster
+impulse, mean mechanical power, peak force / torque norms), the objectives F3 (both
+readings), F4, F5 of :mod:`~warp_spacebot.tadah.objectives`, and the worst tracking errors.
+F3 costs three forward-kinematics evaluations per step and is computed only with
+``objectives=True``.
 
 The kernel source is generated per joint count (like :mod:`warp_spacebot.kernels.articulation`,
 whose generated functions it calls) and lives with Ta-DAH because it is Ta-DAH's closed loop.
@@ -154,7 +155,7 @@ def _source(nm: int, articulation_name: str) -> str:
 import warp as wp
 from {articulation_name} import (S, vec3, quatS, transformS, spatialS, vecq, vecv, matv,
     forward_dynamics, mass_matrix, state_derivative, kinematics_outputs)
-from warp_spacebot.kernels.pid import attitude_error
+from warp_spacebot.kernels.pid_tracking import attitude_error
 
 # Forward only: these runs are never differentiated (halves the compile).
 wp.set_module_options({{"enable_backward": False}})
@@ -404,10 +405,11 @@ def tracked_runs(
         durations: (N,) or scalar trajectory durations [s]; each is rounded up to whole
             steps of ``dt`` (:func:`steps_for`), the simulated one is ``steps * dt``.
         dt: Step [s].
-        pid: A :class:`~warp_spacebot.tadah.pid.PIDConfig` (default tuning).
+        pid: A :class:`~warp_spacebot.tadah.tracking.PIDConfig` (default tuning).
         mode: ``"free_flying"`` (the base held on its reference) or ``"free_floating"``
             (zero base wrench; the joint gains shaped by the arm's inertia with the base
-            free, ``D_mm - D_mb D_bb^-1 D_bm``, as :func:`~warp_spacebot.tadah.pid.track`).
+            free, ``D_mm - D_mb D_bb^-1 D_bm``, as
+            :func:`~warp_spacebot.tadah.tracking.track`).
         objectives: Also compute F3 (three forward kinematics per step).
 
     Returns:
@@ -418,7 +420,7 @@ def tracked_runs(
 
     """
     from warp_spacebot.sim import SpaceRobotSim
-    from warp_spacebot.tadah.pid import BASE_MODES, PIDConfig, pid_gains
+    from warp_spacebot.tadah.tracking import BASE_MODES, PIDConfig, pid_gains
 
     if mode not in BASE_MODES:
         raise ValueError(f"mode={mode!r} is not allowed: choose one of {list(BASE_MODES)}")

@@ -6,7 +6,7 @@ import torch
 
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.training.orchid import make_orchid_runner, orchid_config
-from warp_spacebot.training.pid import IntegratingPolicy, evaluate_controller
+from warp_spacebot.training.pid_policy import IntegratingPolicy, evaluate_controller
 from warp_spacebot.training.ppo import TINY, evaluate
 
 TASK = "CartPoleContinuous-Thesis-v0"

@@ -7,7 +7,7 @@ import torch
 from warp_spacebot.design import RobotDesign
 from warp_spacebot.missions import quintic_trajectory
 from warp_spacebot.sim import SpaceRobotSim
-from warp_spacebot.tadah.pid import PIDConfig, pid_gains, track
+from warp_spacebot.tadah.tracking import PIDConfig, pid_gains, track
 
 
 def _slow(nm=5, duration=2.0, dt=0.01):
