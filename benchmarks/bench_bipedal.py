@@ -61,10 +61,10 @@ def _make(name: str, n: int, seed: int):
     """``(step(actions), reset(), kind)`` for contender ``name`` at ``n`` envs."""
     import gymnasium as gym
 
-    from warp_spacebot.envs import GymVectorEnv, RslRlVecEnv, make_env
+    from warp_spacebot.envs import GymVectorEnv, RslRlVecEnv, make
 
     if name.startswith("ours"):
-        env = make_env(TASK, num_envs=n, seed=seed)
+        env = make(TASK, num_envs=n, seed=seed)
         if name == "ours_native":
 
             def step(actions):

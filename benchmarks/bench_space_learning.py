@@ -32,9 +32,9 @@ DEFAULT_OUT = Path("bench_results") / "space_learning"
 
 
 def _tasks(only: list[str] | None) -> list[str]:
-    from warp_spacebot.envs.registry import task_names
+    from warp_spacebot.envs.registry import names
 
-    tasks = [n for n in task_names() if n.startswith("space-robot/")]
+    tasks = [n for n in names() if n.startswith("space-robot/")]
     if only:
         bad = [t for t in only if t not in tasks]
         if bad:

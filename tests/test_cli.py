@@ -179,7 +179,7 @@ def test_version_and_tasks(capsys, monkeypatch):
 
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.strip() == f"spacebot {warp_spacebot.__version__}"
-    monkeypatch.setattr(envs, "task_names", lambda: ("CartPole-v1", "Pendulum-v1"))
+    monkeypatch.setattr(envs, "names", lambda: ("CartPole-v1", "Pendulum-v1"))
     assert main(["tasks"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     assert lines[0].split()[:4] == ["CartPole-v1", "obs", "4", "act"] and "Discrete(2)" in lines[0]

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from warp_spacebot.config_io import from_jsonable, json_default, json_default_repr, to_jsonable
-from warp_spacebot.envs.registry import get_task, task_names
+from warp_spacebot.envs.registry import get_task, names
 
 
 def _jsonable_before(x):
@@ -38,7 +38,7 @@ def _training_configs():
 
 def test_to_jsonable_writes_what_older_runs_wrote():
     """The run-config hash is over this output: any change would refuse older run folders."""
-    configs = [get_task(n).make_env_cfg() for n in task_names()] + _training_configs()
+    configs = [get_task(n).make_env_cfg() for n in names()] + _training_configs()
     for cfg in configs:
         assert to_jsonable(cfg) == _jsonable_before(cfg), type(cfg).__name__
     odd = {"a": (1, 2.5, None), 3: [np.float32(1.5), np.int64(2)], "cls": dict}
@@ -48,7 +48,7 @@ def test_to_jsonable_writes_what_older_runs_wrote():
     assert jsonable is to_jsonable  # the older name still works
 
 
-@pytest.mark.parametrize("name", task_names())
+@pytest.mark.parametrize("name", names())
 def test_env_configs_round_trip_through_json(name):
     cfg = get_task(name).make_env_cfg()
     data = json.loads(json.dumps(to_jsonable(cfg)))

@@ -252,9 +252,9 @@ def check_task(name: str, arg: str = "--task", missions: bool = False) -> str:
     With ``missions``, a ``space-robot/<mission>`` of the hard-gated mission runs is allowed
     too.
     """
-    from warp_spacebot.envs.registry import task_names
+    from warp_spacebot.envs.registry import names
 
-    known = task_names()
+    known = names()
     if name in known:
         return name
     parts = str(name).split("/")
@@ -308,10 +308,10 @@ def register(subparsers) -> None:
 def _tasks(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
-    from warp_spacebot.envs import get_task, task_names
+    from warp_spacebot.envs import get_task, names
 
     rows = []
-    for name in task_names():
+    for name in names():
         spec = get_task(name)
         env = spec.make_env(num_envs=1)
         space = env.single_action_space

@@ -5,7 +5,7 @@ rsl_rl_policy)."""
 import torch
 from tensordict import TensorDict
 
-from warp_spacebot.envs import make_env
+from warp_spacebot.envs import make
 from warp_spacebot.envs.adapters import RslRlVecEnv
 from warp_spacebot.envs.rollout import rollout, rsl_rl_policy
 
@@ -13,7 +13,7 @@ TASK = "CartPole-Thesis-v0"  # Discrete(2), design [cart_mass, pole_length]
 
 
 def _env(n=3, steps=4):
-    return make_env(
+    return make(
         TASK, num_envs=n, seed=0, design_low=None, design_high=None, max_episode_steps=steps
     )
 

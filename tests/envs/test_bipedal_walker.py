@@ -10,7 +10,7 @@ import pytest
 import torch
 from gymnasium.envs.box2d import bipedal_walker as bw
 
-from warp_spacebot.envs import FailureConfig, RslRlVecEnv, get_task, make_env
+from warp_spacebot.envs import FailureConfig, RslRlVecEnv, get_task, make
 from warp_spacebot.envs.bipedal_walker import (
     DESIGN_NAMES,
     MORPHOLOGY_RANGES,
@@ -39,7 +39,7 @@ def test_nominal_design_equals_gymnasium_step_for_step(hardcore):
     the resets after them.
     """
     seed, steps = 7, 400
-    env = make_env(TASK, num_envs=2, seed=seed, hardcore=hardcore)
+    env = make(TASK, num_envs=2, seed=seed, hardcore=hardcore)
     refs = [gym.make("BipedalWalker-v3", hardcore=hardcore) for _ in range(2)]
     ref_obs = [r.reset(seed=seed + i)[0] for i, r in enumerate(refs)]
     obs = env.get_observations()["critic"].numpy()
@@ -64,7 +64,7 @@ def test_nominal_design_equals_gymnasium_step_for_step(hardcore):
 
 
 def test_truncation_at_max_episode_steps():
-    env = make_env(TASK, num_envs=1, max_episode_steps=3)
+    env = make(TASK, num_envs=1, max_episode_steps=3)
     flags = [env.step(torch.zeros(1, 4))[3].item() for _ in range(3)]
     assert flags == [False, False, True]
     assert get_task("BipedalWalker-Thesis-v0").make_env_cfg().max_episode_steps == 250
@@ -79,7 +79,7 @@ def _half_extents(body) -> tuple[float, float]:
 
 
 def test_box2d_leg_fixtures_have_the_scaled_sizes_per_column():
-    env = make_env(TASK, num_envs=2)
+    env = make(TASK, num_envs=2)
     env.reset(design=torch.tensor([[1.0] * 9, DESIGN_8D], dtype=torch.float64))
     base = {"upper": (bw.LEG_W, bw.LEG_H), "lower": (0.8 * bw.LEG_W, bw.LEG_H)}
     for row, walker in zip(([1.0] * 9, DESIGN_8D), env.walkers, strict=True):
@@ -117,7 +117,7 @@ def test_box2d_leg_fixtures_have_the_scaled_sizes_per_column():
 
 
 def test_legs_change_only_at_reset():
-    env = make_env(TASK, num_envs=1)
+    env = make(TASK, num_envs=1)
     before = _half_extents(env.walkers[0].legs[0])
     env.set_design([1.0] * 8 + [1.2])
     assert _half_extents(env.walkers[0].legs[0]) == before
@@ -137,7 +137,7 @@ def test_walker_starts_standing_on_the_ground(design):
     above the ground as the nominal walker's relative to the longer leg, and nothing falls
     through or ends in the first 30 steps (it slowly folds later, as gymnasium's does).
     """
-    env = make_env(TASK, num_envs=2, seed=1)
+    env = make(TASK, num_envs=2, seed=1)
     env.reset(design=torch.tensor([(1.0,) * 9, design], dtype=torch.float64))
     scale = leg_scales(np.array([(1.0,) * 9, design]))
     longest = np.maximum(scale[:, 0] + scale[:, 2], scale[:, 4] + scale[:, 6]) * bw.LEG_H
@@ -157,7 +157,7 @@ def test_walker_starts_standing_on_the_ground(design):
 @pytest.mark.parametrize("bad", [0.0, -0.5, float("nan"), float("inf")])
 @pytest.mark.parametrize("col", [3, 8])
 def test_design_validation_names_the_column(bad, col):
-    env = make_env(TASK, num_envs=2)
+    env = make(TASK, num_envs=2)
     design = torch.ones(2, 9, dtype=torch.float64)
     design[1, col] = bad
     with pytest.raises(ValueError, match=rf"{DESIGN_NAMES[col]!r} got .* in row 1; allowed"):
@@ -166,13 +166,13 @@ def test_design_validation_names_the_column(bad, col):
         env.set_design(design[1])
     low = tuple(1.0 if c != col else bad for c in range(9))
     with pytest.raises(ValueError, match="design_low"):
-        make_env(TASK, num_envs=1, design_low=low, design_high=(2.0,) * 9)
+        make(TASK, num_envs=1, design_low=low, design_high=(2.0,) * 9)
     scales = np.ones(8)
     scales[col % 8] = bad
     with pytest.raises(ValueError, match=SEGMENT_NAMES[col % 8]):
         MorphologyBipedalWalker(morphology=scales)
     with pytest.raises(ValueError, match="9 values"):
-        make_env(TASK, num_envs=1, design_low=(1.0,) * 8, design_high=(1.0,) * 8)
+        make(TASK, num_envs=1, design_low=(1.0,) * 8, design_high=(1.0,) * 8)
 
 
 def test_design_sampling_at_reset_and_morphology_ranges():
@@ -187,7 +187,7 @@ def test_design_sampling_at_reset_and_morphology_ranges():
         morphology(1, "D")
     lo, hi = [1.0] * 9, [1.0] * 9
     lo[8], hi[8] = low[0], high[0]
-    env = make_env(TASK, num_envs=4, design_low=tuple(lo), design_high=tuple(hi))
+    env = make(TASK, num_envs=4, design_low=tuple(lo), design_high=tuple(hi))
     d = env.design
     assert (d[:, :8] == 1).all() and ((d[:, 8] >= 0.75) & (d[:, 8] < 1.25)).all()
     assert len(set(d[:, 8].tolist())) == 4
@@ -196,7 +196,7 @@ def test_design_sampling_at_reset_and_morphology_ranges():
 
 
 def test_failure_mask_zeroes_the_masked_sensors():
-    env = make_env(TASK, num_envs=2)
+    env = make(TASK, num_envs=2)
     mask = torch.zeros(2, 24)
     mask[0, [0, 8, 23]] = 1.0
     env.set_failure_mask(mask)
@@ -206,7 +206,7 @@ def test_failure_mask_zeroes_the_masked_sensors():
     keep = mask[0] == 0
     assert torch.equal(obs["policy"][0, keep], obs["critic"][0, keep])
     assert torch.equal(obs["policy"][1], obs["critic"][1])
-    sampled = make_env(TASK, num_envs=3, failure=FailureConfig(probability=1.0, entries=(4, 9)))
+    sampled = make(TASK, num_envs=3, failure=FailureConfig(probability=1.0, entries=(4, 9)))
     o = sampled.get_observations()
     assert (o["policy"][:, [4, 9]] == 0).all() and (o["failure_mask"].sum(dim=1) == 2).all()
 
@@ -223,7 +223,7 @@ def test_harl_morphology_vec_env_and_evaluate_designs():
         draws.append(v)
         return v
 
-    env = make_env(TASK, num_envs=3, max_episode_steps=4)
+    env = make(TASK, num_envs=3, max_episode_steps=4)
     venv = MorphologyVecEnv(env, cols, sampler=sampler, record=True)
     assert torch.equal(env.design[:, 8:], draws[0]) and (env.design[:, :8] == 1).all()
     with torch.inference_mode():
@@ -240,7 +240,7 @@ def test_harl_morphology_vec_env_and_evaluate_designs():
     ret = evaluate_designs(policy, TASK, designs, cols, max_steps=20)
     assert ret.shape == (3,) and torch.isfinite(ret).all() and len(set(ret.tolist())) == 3
     # the same as rolling out one walker with that design and evaluate_designs' seed
-    one = make_env(TASK, num_envs=1, seed=12345 + 2)
+    one = make(TASK, num_envs=1, seed=12345 + 2)
     one.set_design([1.0] * 8 + [1.2])
     one.reset()
     total = sum(one.step(torch.full((1, 4), 0.5))[1].double() for _ in range(20))
@@ -261,7 +261,7 @@ def test_two_ppo_iterations_through_rsl_rl(tmp_path):
 
 
 def test_state_and_transition_are_explicit_about_box2d():
-    env = make_env(TASK, num_envs=1)
+    env = make(TASK, num_envs=1)
     s = env.state
     assert s.shape == (1, 6) and s[0, 0] == pytest.approx(bw.TERRAIN_STEP * bw.TERRAIN_STARTPAD / 2,
                                                          abs=0.1)  # fmt: skip
@@ -279,13 +279,13 @@ def test_gym_vector_adapter_seeds_like_gymnasium_and_torch_copy_path_agrees():
     """
     from warp_spacebot.envs import GymVectorEnv
 
-    vec = GymVectorEnv(make_env(TASK, num_envs=2))
+    vec = GymVectorEnv(make(TASK, num_envs=2))
     obs, _ = vec.reset(seed=11)
     ref = gym.vector.SyncVectorEnv([lambda: gym.make("BipedalWalker-v3")] * 2)
     ref_obs, _ = ref.reset(seed=11)
     np.testing.assert_array_equal(obs, ref_obs)
     acts = _random_actions(1, 30, 2)
-    copies = make_env(TASK, num_envs=2, seed=11)
+    copies = make(TASK, num_envs=2, seed=11)
     copies._np = None  # as on a CUDA device: torch copies instead of host views
     for t in range(30):
         o, r, te, _, _ = vec.step(acts[t])

@@ -12,7 +12,7 @@ import pytest
 import torch
 from gymnasium.vector import AutoresetMode
 
-from warp_spacebot.envs import make_env
+from warp_spacebot.envs import make
 from warp_spacebot.envs.adapters import GymVectorEnv, RslRlVecEnv, continuous_to_discrete
 from warp_spacebot.envs.base import FAULT_KEY, FAULT_LOG_KEY
 
@@ -45,7 +45,7 @@ def test_nonfinite_action_flags_that_env_alone(task, bad):
     its step ran with the neutral action; envs 0 and 2 match a clean run bit for bit at every
     step.
     """
-    clean, faulty = make_env(task, num_envs=3, seed=4), make_env(task, num_envs=3, seed=4)
+    clean, faulty = make(task, num_envs=3, seed=4), make(task, num_envs=3, seed=4)
     for k, a in enumerate(_actions(clean, 6)):
         c = clean.step(a)
         fa = a.clone()
@@ -76,7 +76,7 @@ UNCLIPPED = {"CartPole-v1": 1, "CartPoleContinuous-v1": 1, "Pendulum-v1": 0}
 
 @pytest.mark.parametrize("task", CLASSIC)
 def test_nonfinite_or_diverged_state_flags_and_terminates(task):
-    env = make_env(task, num_envs=3, seed=0, state_limit=1e3)
+    env = make(task, num_envs=3, seed=0, state_limit=1e3)
     s = env.state
     s[0, 0] = math.nan  # e.g. written through set_state or produced by an extreme design
     col = UNCLIPPED.get(task)
@@ -94,7 +94,7 @@ def test_nonfinite_or_diverged_state_flags_and_terminates(task):
 
 def test_cartpole_nan_state_no_longer_runs_for_499_steps():
     """The issue's case: a NaN cart-pole used to give NaN observations and +1 for 499 steps."""
-    vec = GymVectorEnv(make_env("CartPole-v1", num_envs=2, seed=0))
+    vec = GymVectorEnv(make("CartPole-v1", num_envs=2, seed=0))
     vec.reset(seed=0)
     s = vec.env.state
     s[1] = math.nan
@@ -109,7 +109,7 @@ def test_cartpole_nan_state_no_longer_runs_for_499_steps():
 
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
 def test_gym_adapter_reports_and_resets_a_flagged_env(mode):
-    vec = GymVectorEnv(make_env("Pendulum-v1", num_envs=3, seed=1), autoreset_mode=mode)
+    vec = GymVectorEnv(make("Pendulum-v1", num_envs=3, seed=1), autoreset_mode=mode)
     vec.reset(seed=1)
     obs, rew, term, trunc, info = vec.step(np.array([[0.0], [np.nan], [1.0]]))
     assert info[FAULT_KEY].tolist() == [False, True, False] and term.tolist() == [0, 1, 0]
@@ -143,7 +143,7 @@ def test_rsl_rl_training_goes_on_when_one_env_keeps_failing():
             return obs, rew, done, extras
 
     for task in ("CartPole-v1", "Pendulum-v1"):
-        venv = Poisoned(make_env(task, num_envs=4, seed=0))
+        venv = Poisoned(make(task, num_envs=4, seed=0))
         cfg = dataclasses.replace(PPOConfig(**TINY), check_for_nan=True)
         runner = OnPolicyRunner(venv, to_rsl_rl(cfg), log_dir=None, device="cpu")
         runner.learn(num_learning_iterations=2)
@@ -152,7 +152,7 @@ def test_rsl_rl_training_goes_on_when_one_env_keeps_failing():
 
 
 def test_discrete_actions_outside_the_space_and_bad_types_are_errors():
-    env = make_env("CartPole-v1", num_envs=2)
+    env = make("CartPole-v1", num_envs=2)
     for bad, what in (
         ([[2.0], [0.0]], "actions[0]=2.0 is outside Discrete(2)"),
         ([[0.5], [0.0]], "actions[0]=0.5 is outside Discrete(2)"),
@@ -164,7 +164,7 @@ def test_discrete_actions_outside_the_space_and_bad_types_are_errors():
         with pytest.raises(ValueError, match=re.escape(what)):
             env.step(bad)
     assert env.nonfinite_count == 0 and int(env.episode_length_buf.sum()) == 0
-    cont = make_env("Pendulum-v1", num_envs=2)
+    cont = make("Pendulum-v1", num_envs=2)
     with pytest.raises(ValueError, match="actions='abc' is invalid; allowed: a \\(2, 1\\)"):
         cont.step("abc")
     cont.step(np.array([[np.int64(1)], [0]]))  # integer arrays are numbers too
@@ -176,13 +176,13 @@ def test_continuous_to_discrete_keeps_nonfinite_as_nan():
 
 
 def test_env_ids_and_counts_are_checked():
-    env = make_env("CartPole-v1", num_envs=3)
+    env = make("CartPole-v1", num_envs=3)
     for ids in ([-1], [3], [True, False, True], [0.5], "abc"):
         with pytest.raises(ValueError, match="env_ids="):
             env.set_state(env.state[:1].expand(len(ids) if ids != "abc" else 1, -1), ids)
     with pytest.raises(ValueError, match=r"num_envs=True is invalid; allowed: int >= 1"):
-        make_env("CartPole-v1", num_envs=True)
-    env = make_env("CartPole-v1", num_envs=np.int64(2), seed=np.int64(3))
+        make("CartPole-v1", num_envs=True)
+    env = make("CartPole-v1", num_envs=np.int64(2), seed=np.int64(3))
     assert env.num_envs == 2 and type(env.cfg.num_envs) is int and type(env.cfg.seed) is int
     from warp_spacebot.training.ppo import PPOConfig
 
@@ -194,8 +194,8 @@ def test_env_ids_and_counts_are_checked():
 
 def test_bipedal_walker_nan_action_flags_that_walker_alone():
     """Box2D has no kernel of ours: the same rule through BatchedEnv.step."""
-    clean = make_env("BipedalWalker-v3", num_envs=2, seed=3)
-    faulty = make_env("BipedalWalker-v3", num_envs=2, seed=3)
+    clean = make("BipedalWalker-v3", num_envs=2, seed=3)
+    faulty = make("BipedalWalker-v3", num_envs=2, seed=3)
     for k in range(4):
         a = torch.full((2, 4), 0.3)
         c = clean.step(a)

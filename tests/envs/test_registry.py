@@ -13,9 +13,9 @@ from warp_spacebot.envs import (
     RslRlVecEnv,
     continuous_to_discrete,
     get_task,
-    make_env,
+    make,
+    names,
     register_task,
-    task_names,
 )
 from warp_spacebot.envs.classic import CartPole
 
@@ -23,14 +23,14 @@ GYMNASIUM_NAMES = ("CartPole-v1", "Pendulum-v1", "MountainCarContinuous-v0", "Mo
 
 
 def test_gymnasium_and_thesis_names_are_registered():
-    names = task_names()
-    assert set(GYMNASIUM_NAMES) <= set(names)
+    registered = names()
+    assert set(GYMNASIUM_NAMES) <= set(registered)
     thesis = {
         "CartPole-Thesis-v0",
         "CartPoleContinuous-Thesis-v0",
         "CartPoleSameMaterial-Thesis-v0",
     }
-    assert thesis <= set(names)
+    assert thesis <= set(registered)
 
 
 def test_thesis_cartpole_variants():
@@ -42,7 +42,7 @@ def test_thesis_cartpole_variants():
     same = get_task("CartPoleSameMaterial-Thesis-v0").make_env_cfg()
     assert same.pole_mass_model == "same_material"
     assert (same.design_low, same.design_high) == ((0.5, 0.5), (10.0, 10.0))
-    env = make_env("CartPole-Thesis-v0", num_envs=2)
+    env = make("CartPole-Thesis-v0", num_envs=2)
     env.set_state(np.array([[0.0, 0.0, 0.25, 0.0], [0.0, 0.0, 0.0, 0.0]]))  # 14.3 deg and upright
     _, rew, term, _, _ = env.step(torch.tensor([[1.0], [1.0]]))
     assert rew.tolist() == [1.0, 1.0] and not term.any()
@@ -52,10 +52,10 @@ def test_thesis_cartpole_variants():
 
 
 @pytest.mark.parametrize("dtype", ["float64", "float32"])
-@pytest.mark.parametrize("name", task_names())
+@pytest.mark.parametrize("name", names())
 def test_task_create_reset_step(name, dtype):
     n = 3
-    env = make_env(name, num_envs=n, dtype=dtype)
+    env = make(name, num_envs=n, dtype=dtype)
     assert isinstance(env, BatchedEnv)
     obs, _ = env.reset()
     assert set(obs) == {"policy", "critic", "design", "failure_mask"}
@@ -88,13 +88,13 @@ def test_task_create_reset_step(name, dtype):
     assert env.state.shape == (n, env.state_dim) and env.state.dtype == getattr(torch, dtype)
 
 
-@pytest.mark.parametrize("name", task_names())
+@pytest.mark.parametrize("name", names())
 def test_rsl_rl_adapter(name):
     n = 4
     # 5-step episodes exercise the autoreset; the space robot refuses episodes shorter than
     # its feasibility bound unless told not to check it
     extra = {"check_feasibility": False} if name.startswith("space-robot/") else {}
-    vec = RslRlVecEnv(make_env(name, num_envs=n, max_episode_steps=5, **extra))
+    vec = RslRlVecEnv(make(name, num_envs=n, max_episode_steps=5, **extra))
     obs = vec.get_observations()
     assert isinstance(obs, TensorDict) and obs.batch_size == torch.Size([n])
     g = torch.Generator().manual_seed(0)
@@ -130,7 +130,7 @@ def test_continuous_to_discrete_bins():
 
 @pytest.mark.parametrize("name", GYMNASIUM_NAMES)
 def test_gym_vector_adapter_spaces_and_step(name):
-    vec = GymVectorEnv(make_env(name, num_envs=3))
+    vec = GymVectorEnv(make(name, num_envs=3))
     obs, info = vec.reset(seed=1)
     assert obs.dtype == np.float32 and obs.shape == vec.observation_space.shape
     assert vec.observation_space.contains(obs)
@@ -140,7 +140,7 @@ def test_gym_vector_adapter_spaces_and_step(name):
         assert obs.shape == (3, vec.single_observation_space.shape[0]) and rew.shape == (3,)
         assert term.dtype == np.bool_ and trunc.dtype == np.bool_
     again, _ = vec.reset(seed=1)
-    first, _ = GymVectorEnv(make_env(name, num_envs=3)).reset(seed=1)
+    first, _ = GymVectorEnv(make(name, num_envs=3)).reset(seed=1)
     np.testing.assert_array_equal(again, first)  # seeding makes resets reproducible
 
 
@@ -162,15 +162,27 @@ def test_registry_errors_and_overrides():
         match=r"env config override\(s\) \['cart_masss'\] are not "
         r"fields of CartPoleConfig; allowed fields: \[",
     ):
-        make_env("CartPole-v1", num_envs=2, cart_masss=2.0)  # num_envs is not blamed
+        make("CartPole-v1", num_envs=2, cart_masss=2.0)  # num_envs is not blamed
     with pytest.raises(ValueError, match="already registered"):
         register_task("CartPole-v1", CartPole, CartPoleConfig, "mod:fn")
-    assert make_env("CartPole-v1", num_envs=2, cart_mass=3.0).design[:, 0].tolist() == [3.0, 3.0]
+    assert make("CartPole-v1", num_envs=2, cart_mass=3.0).design[:, 0].tolist() == [3.0, 3.0]
 
 
-@pytest.mark.parametrize("name", task_names())
+@pytest.mark.parametrize("name", names())
 def test_train_config_factory_resolves(name):
     from warp_spacebot.training.ppo import PPOConfig
 
     cfg = get_task(name).make_train_cfg(seed=3)
     assert isinstance(cfg, PPOConfig) and cfg.seed == 3
+
+
+def test_older_names_are_aliases():
+    """``make_env`` and ``task_names`` are the same functions as ``make`` and ``names``."""
+    from warp_spacebot import envs
+    from warp_spacebot.envs import factory, registry
+
+    for mod in (envs, factory, registry):
+        assert mod.make is registry.make and mod.names is registry.names
+    for mod in (envs, registry):
+        assert mod.make_env is registry.make and mod.task_names is registry.names
+    assert registry.make("CartPole-v1", 2, cart_mass=3.0).design[:, 0].tolist() == [3.0, 3.0]

@@ -54,11 +54,11 @@ def test_a_crafted_pickle_runs_nothing_and_the_error_names_the_file(tmp_path, vi
     # the loaders that used weights_only=False: the expert of HARL, rsl_rl's runner
     from tensordict import TensorDict
 
-    from warp_spacebot.envs import make_env
+    from warp_spacebot.envs import make
     from warp_spacebot.training.harl import build_expert, expert_spec
     from warp_spacebot.training.ppo import TINY, PPOConfig
 
-    env = make_env("CartPole-v1", num_envs=1)
+    env = make("CartPole-v1", num_envs=1)
     obs = TensorDict(env.get_observations(), batch_size=[1])
     with pytest.raises(CheckpointError, match="model_7.pt"):
         build_expert(obs, 1, expert_spec(PPOConfig(**TINY)), checkpoint=str(path))

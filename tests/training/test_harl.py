@@ -7,7 +7,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from warp_spacebot.envs import make_env
+from warp_spacebot.envs import make
 from warp_spacebot.training.harl import (
     MODIFICATION_ACTOR,
     ModificationActor,
@@ -48,7 +48,7 @@ def test_modification_network_input_is_v_then_s_then_expert_action(tmp_path):
     state_dict."""
     from rsl_rl.utils import resolve_class
 
-    env = make_env(TASK, num_envs=5, seed=3)
+    env = make(TASK, num_envs=5, seed=3)
     obs = TensorDict(env.get_observations(), batch_size=[5])
     expert_cfg = PPOConfig(actor_hidden_dims=(8,))
     expert = _random_expert(obs, expert_cfg)
@@ -86,7 +86,7 @@ def test_modification_network_input_is_v_then_s_then_expert_action(tmp_path):
 
 
 def test_morphology_env_draws_v_per_episode_and_records_returns():
-    env = make_env(TASK, num_envs=4, seed=0, **_nominal_overrides())
+    env = make(TASK, num_envs=4, seed=0, **_nominal_overrides())
     later = [torch.full((k, 1), 9.0) for k in range(1, 5)] * 50
     draws = iter([torch.full((4, 1), 3.0), torch.full((1, 1), 7.5), *later])
     venv = MorphologyVecEnv(env, [1], sampler=lambda k: next(draws)[:k], record=True)
@@ -106,7 +106,7 @@ def test_morphology_env_draws_v_per_episode_and_records_returns():
 
 
 def test_failure_mask_follows_the_thresholded_sample():
-    env = make_env(TASK, num_envs=2, seed=0, **_nominal_overrides())
+    env = make(TASK, num_envs=2, seed=0, **_nominal_overrides())
     u = torch.tensor([[0.9, 0.2, 0.6, 0.5], [0.1, 0.7, 0.8, 0.95]], dtype=torch.float64)
     venv = MorphologyVecEnv(env, [1], failure_sampler=lambda k: u[:k])
     mask = env.failure_mask
@@ -163,7 +163,7 @@ def test_quick_harl_beats_the_frozen_expert_off_nominal(expert_run):
 
     e = per_length(expert_runner.get_inference_policy())
     h = per_length(res.runner.get_inference_policy())
-    best = float(make_env(TASK, num_envs=1).max_episode_length)  # +1 per upright step
+    best = float(make(TASK, num_envs=1).max_episode_length)  # +1 per upright step
     imperfect = e < 0.9 * best
     print(f"\nexpert {expert_s:.1f} s, HARL {time.perf_counter() - t0:.1f} s "
           f"({cfg.system_updates * cfg.policy_iterations} PPO iterations)")  # fmt: skip
@@ -195,7 +195,7 @@ def test_learning_potential_copy_leaves_the_policy_untouched(expert_run):
     s = res.flow.sample(100)
     assert s.shape == (100, 1) and bool(((s >= 0.5) & (s <= 10.0)).all())
     before = {k: v.clone() for k, v in res.runner.alg.actor.state_dict().items()}
-    lp_runner_env = make_env(TASK, num_envs=4, seed=5, **_nominal_overrides())
+    lp_runner_env = make(TASK, num_envs=4, seed=5, **_nominal_overrides())
     from rsl_rl.runners import OnPolicyRunner
 
     lp_venv = MorphologyVecEnv(lp_runner_env, [1], record=True)

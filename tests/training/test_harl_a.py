@@ -11,7 +11,7 @@ import torch
 from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
 
-from warp_spacebot.envs import make_env
+from warp_spacebot.envs import make
 from warp_spacebot.training import harl
 from warp_spacebot.training.harl import (
     SPACE_ROBOT_MORPHOLOGY,
@@ -116,7 +116,7 @@ def test_modification_network_round_trips_through_an_rsl_rl_checkpoint(tmp_path)
     """Runner built from a cfg that names the class and the expert's file: learn, save, load
     into a fresh runner from the same cfg, and the actions match; the expert is frozen and not
     in the checkpoint."""
-    env = make_env(TASK, num_envs=4, seed=0, **_nominal_overrides())
+    env = make(TASK, num_envs=4, seed=0, **_nominal_overrides())
     obs = TensorDict(env.get_observations(), batch_size=[4])
     expert_cfg = PPOConfig(**TINY)
     _expert_checkpoint(tmp_path / "expert.pt", obs, expert_cfg)
@@ -133,7 +133,7 @@ def test_modification_network_round_trips_through_an_rsl_rl_checkpoint(tmp_path)
     assert not any(p.requires_grad for p in actor.expert.parameters())
     ckpt = torch.load(tmp_path / "run" / "model_1.pt", weights_only=True)
     assert not any("expert" in k for k in ckpt["actor_state_dict"])
-    env2 = make_env(TASK, num_envs=4, seed=1, **_nominal_overrides())
+    env2 = make(TASK, num_envs=4, seed=1, **_nominal_overrides())
     fresh = OnPolicyRunner(MorphologyVecEnv(env2, [1]), copy.deepcopy(cfg), log_dir=None,
                            device="cpu")  # fmt: skip
     obs = runner.env.get_observations()
@@ -156,7 +156,7 @@ def test_quick_preset_evaluates_on_the_thesis_test_set():
 
 def test_space_robot_setting_is_eq_5_21_within_2_percent():
     s = space_robot_setting()
-    env = make_env(SPACE, num_envs=1, **s["env_overrides"])
+    env = make(SPACE, num_envs=1, **s["env_overrides"])
     names = env.design_names
     assert [names[c] for c in s["columns"]] == list(SPACE_ROBOT_MORPHOLOGY)
     nominal = env.design[0, list(s["columns"])].double()
@@ -186,7 +186,7 @@ def test_tiny_space_robot_harl_a_keeps_designs_within_2_percent():
     lo, hi = torch.tensor(cfg.low), torch.tensor(cfg.high)
     cols = list(cfg.columns)
     design = res.runner.env.env.design.double()
-    nominal = make_env(SPACE, num_envs=1, **cfg.env_overrides).design[0].double()
+    nominal = make(SPACE, num_envs=1, **cfg.env_overrides).design[0].double()
     assert res.flow.dim == 7
     for v in (design[:, cols], torch.tensor(res.history[0]["designs"]), res.flow.sample(2000)):
         assert bool(((v >= lo - 1e-9) & (v <= hi + 1e-9)).all())

@@ -14,7 +14,7 @@ import torch
 from tensordict import TensorDict
 
 from warp_spacebot import cli
-from warp_spacebot.envs import make_env
+from warp_spacebot.envs import make
 from warp_spacebot.envs.space_robot import SpaceRobotEnv
 from warp_spacebot.training import experiments as ex
 from warp_spacebot.training.harl import (
@@ -71,7 +71,7 @@ def test_orchid_expert_acts_as_the_mission_runners_actor(mission):
         assert oe.task == f"space-robot/inner-bp/{sub}"
         assert all(not p.requires_grad for p in oe.actor.parameters()) and not oe.actor.training
         # the HARL env (the run's settings, the ORCHID robot) and the runner's own env
-        env = make_env(oe.task, num_envs=6, seed=3, **_nominal_overrides(oe.env_overrides))
+        env = make(oe.task, num_envs=6, seed=3, **_nominal_overrides(oe.env_overrides))
         obs = _random_obs(env)
         runner_actor = res.trainer.runners[sub].get_inference_policy()  # eval mode
         with torch.no_grad():
@@ -101,7 +101,7 @@ def test_harl_env_at_the_centre_is_the_orchid_env_at_the_final_design(mission):
     with the final design written into its columns (ORCHID's DesignVecEnv path)."""
     out, cfg, res = mission
     s = space_robot_setting(RELOCATE, orchid_run=str(out))
-    harl_env = make_env(RELOCATE, num_envs=3, seed=11, **_nominal_overrides(s["env_overrides"]))
+    harl_env = make(RELOCATE, num_envs=3, seed=11, **_nominal_overrides(s["env_overrides"]))
     orchid_env = SpaceRobotEnv(cfg.env_cfg("relocate", num_envs=3, seed=11))
     row = orchid_env.design[0].clone()
     for name, value in res.design.items():
@@ -150,7 +150,7 @@ def test_tiny_harl_a_run_uses_the_orchid_expert_and_trains_none(mission, tmp_pat
     result = train_harl(cfg, log_dir=str(log))
     assert not (log / "expert").exists()  # no expert run
     assert (log / "model_0.pt").is_file() and (log / "progress.pt").is_file()
-    env = make_env(RELOCATE, num_envs=4, seed=5, **_nominal_overrides(cfg.env_overrides))
+    env = make(RELOCATE, num_envs=4, seed=5, **_nominal_overrides(cfg.env_overrides))
     obs = _random_obs(env)
     policy_actor = result.runner.alg.actor
     runner_actor = res.trainer.runners["relocate"].get_inference_policy()
@@ -181,7 +181,7 @@ def test_resumed_harl_run_keeps_its_expert_when_the_orchid_run_moves_on(mission,
     cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, **TINY), **TINY_A)
     log = tmp_path / "harl"
     first = train_harl(cfg, log_dir=str(log))
-    env = make_env(RELOCATE, num_envs=4, seed=5, **_nominal_overrides(cfg.env_overrides))
+    env = make(RELOCATE, num_envs=4, seed=5, **_nominal_overrides(cfg.env_overrides))
     obs = _random_obs(env)
     with torch.no_grad():
         before = first.expert(obs)

@@ -10,7 +10,7 @@ import torch
 
 from warp_spacebot import cli
 from warp_spacebot.envs.adapters import RslRlVecEnv
-from warp_spacebot.envs.registry import make_env
+from warp_spacebot.envs.registry import make
 from warp_spacebot.training.design_space import (
     DesignDistribution,
     DesignEntry,
@@ -292,10 +292,10 @@ def test_orchid_refuses_plain_adapters_and_uniform_design_sampling():
     from warp_spacebot.training.orchid import rsl_rl_cfg
 
     with pytest.raises(TypeError, match="DesignVecEnv"):
-        OnPolicyRunner(RslRlVecEnv(make_env("CartPole-Thesis-v0", num_envs=4)), rsl_rl_cfg(cfg))
+        OnPolicyRunner(RslRlVecEnv(make("CartPole-Thesis-v0", num_envs=4)), rsl_rl_cfg(cfg))
     with pytest.raises(ValueError, match="design_low"):
         DesignVecEnv(
-            make_env("CartPoleSameMaterial-Thesis-v0", num_envs=4), design_space_for("CartPole-v1")
+            make("CartPoleSameMaterial-Thesis-v0", num_envs=4), design_space_for("CartPole-v1")
         )
 
 

@@ -101,8 +101,8 @@ def test_ppo_trains_cartpole_to_max_episode_length():
 
 
 def test_evaluate_counts_episode_lengths():
-    from warp_spacebot.envs import make_env
+    from warp_spacebot.envs import make
 
-    env = make_env("CartPole-v1", num_envs=4)
+    env = make("CartPole-v1", num_envs=4)
     m = evaluate(lambda obs: torch.ones(4, 1), env)  # always push right: falls in ~10 steps
     assert 5 <= m["min_length"] <= m["mean_length"] < 30 and m["mean_return"] == m["mean_length"]

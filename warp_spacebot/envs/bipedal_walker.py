@@ -557,9 +557,9 @@ class BipedalWalkerEnv(BatchedEnv):
 
 
 def _register() -> None:
-    from warp_spacebot.envs.registry import register_task, task_names
+    from warp_spacebot.envs.registry import names, register_task
 
-    known = set(task_names())
+    known = set(names())
     for name, cfg, doc in (
         ("BipedalWalker-v3", BipedalWalkerConfig,
          "gymnasium BipedalWalker-v3 with per-env leg scales (thesis sec. 6.2.1)"),

@@ -1,5 +1,6 @@
 """``make``, ``make_gym``, ``make_rsl_rl``, ``names``: the user-facing front of the one task
-registry (:mod:`warp_spacebot.envs.registry`) for every task, classic and space robot.
+registry (:mod:`warp_spacebot.envs.registry`, where ``make`` and ``names`` are defined) for
+every task, classic and space robot.
 
 Example::
 
@@ -21,26 +22,9 @@ from gymnasium.vector import AutoresetMode
 
 import warp_spacebot.envs.space_robot  # noqa: F401  (registers the space-robot tasks)
 from warp_spacebot.envs.adapters import GymVectorEnv, RslRlVecEnv
-from warp_spacebot.envs.base import BatchedEnv
-from warp_spacebot.envs.registry import get_task, task_names
+from warp_spacebot.envs.registry import make, names
 
 __all__ = ["make", "make_gym", "make_rsl_rl", "names"]
-
-
-def _overrides(num_envs: int | None, device: str | None, overrides: dict) -> dict:
-    out = dict(overrides)
-    if num_envs is not None:
-        out["num_envs"] = num_envs
-    if device is not None:
-        out["device"] = device
-    return out
-
-
-def make(
-    name: str, num_envs: int | None = None, device: str | None = None, **overrides: Any
-) -> BatchedEnv:
-    """The native batched env of task ``name`` (see :func:`names`)."""
-    return get_task(name).make_env(**_overrides(num_envs, device, overrides))
 
 
 def make_gym(
@@ -60,8 +44,3 @@ def make_rsl_rl(
 ) -> RslRlVecEnv:
     """Task ``name`` as an ``rsl_rl.env.VecEnv`` (TensorDict groups, dones, time_outs)."""
     return RslRlVecEnv(make(name, num_envs, device, **overrides))
-
-
-def names() -> tuple[str, ...]:
-    """Every registered task name (classic-control first, then ``space-robot/...``)."""
-    return task_names()

@@ -7,8 +7,12 @@ asked for, so this module (the env layer) never imports the training code.
 
 Example::
 
-    env = make_env("CartPole-v1", num_envs=64)          # overrides go to dataclasses.replace
+    env = make("CartPole-v1", num_envs=64)              # overrides go to dataclasses.replace
     train_cfg = get_task("CartPole-v1").make_train_cfg()
+
+:func:`make` and :func:`names` are also exported by :mod:`warp_spacebot.envs.factory` and
+:mod:`warp_spacebot.envs`; ``make_env`` and ``task_names`` are their older names (aliases,
+the same functions).
 """
 
 from __future__ import annotations
@@ -32,7 +36,16 @@ from warp_spacebot.envs.classic import (
     PendulumConfig,
 )
 
-__all__ = ["TaskSpec", "register_task", "get_task", "task_names", "make_env", "make_env_cfg"]
+__all__ = [
+    "TaskSpec",
+    "register_task",
+    "get_task",
+    "names",
+    "make",
+    "make_env_cfg",
+    "task_names",
+    "make_env",
+]
 
 
 def _resolve(ref: str | Callable[..., Any]) -> Callable[..., Any]:
@@ -111,12 +124,17 @@ def get_task(name: str) -> TaskSpec:
     try:
         return _TASKS[name]
     except KeyError:
-        raise ValueError(f"task={name!r} is not registered; allowed: {task_names()}") from None
+        raise ValueError(f"task={name!r} is not registered; allowed: {names()}") from None
 
 
-def task_names() -> tuple[str, ...]:
-    """All registered task names, in registration order."""
+def names() -> tuple[str, ...]:
+    """Every registered task name, in registration order (classic control first, then
+    ``space-robot/...``)."""
     return tuple(_TASKS)
+
+
+#: The older name of :func:`names` (an alias: the same function).
+task_names = names
 
 
 def make_env_cfg(name: str, **overrides: Any) -> EnvConfig:
@@ -124,9 +142,28 @@ def make_env_cfg(name: str, **overrides: Any) -> EnvConfig:
     return get_task(name).make_env_cfg(**overrides)
 
 
-def make_env(name: str, **overrides: Any) -> BatchedEnv:
-    """Shorthand for ``get_task(name).make_env(**overrides)``."""
-    return get_task(name).make_env(**overrides)
+def _overrides(num_envs: int | None, device: str | None, overrides: dict) -> dict:
+    out = dict(overrides)
+    if num_envs is not None:
+        out["num_envs"] = num_envs
+    if device is not None:
+        out["device"] = device
+    return out
+
+
+def make(
+    name: str, num_envs: int | None = None, device: str | None = None, **overrides: Any
+) -> BatchedEnv:
+    """The native batched env of task ``name`` (see :func:`names`).
+
+    ``get_task(name).make_env(**overrides)``, with ``num_envs`` and ``device`` (when given)
+    among the overrides.
+    """
+    return get_task(name).make_env(**_overrides(num_envs, device, overrides))
+
+
+#: The older name of :func:`make` (an alias: the same function).
+make_env = make
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1570,10 +1570,10 @@ class SpaceRobotEnv(BatchedEnv):
 
 
 def _register() -> None:
-    from warp_spacebot.envs.registry import register_task, task_names
+    from warp_spacebot.envs.registry import names, register_task
     from warp_spacebot.missions import MISSION_NAMES
 
-    known = set(task_names())
+    known = set(names())
     for mission in MISSION_NAMES:
         for key in SUB_MISSION_KEYS:
             name = task_name(mission, key)
