@@ -4,8 +4,8 @@ The thesis flies every sub-mission in "200 timesteps" of a variable-step Simulin
 not give the duration in seconds. The loads that size the base fall with the duration T: for a
 quintic path the inverse dynamics scale exactly as 1/T^2 (torques and forces), the mechanical
 power as 1/T^3 and the thruster impulse (fuel, eq. 4.17) as 1/T. The PID (one tuning for all,
-:mod:`~warp_spacebot.tadah.pid`) is *not* rescaled with T, so its tracking transients break
-the law at short durations; how well the law holds is measured, never assumed.
+:mod:`~warp_spacebot.tadah.tracking`) is *not* rescaled with T, so its tracking transients
+break the law at short durations; how well the law holds is measured, never assumed.
 
 For one form factor (base of table 3.4 with the chosen arm, every sub-mission of the mission,
 free-flying) and one condition, the **minimum duration** is the shortest T at which the
@@ -68,8 +68,9 @@ __all__ = [
     "power_law_fit",
 ]
 
-#: Base conditions of table 4.3 (keys as in :class:`~warp_spacebot.tadah.base.FormFactorCheck`)
-#: and ``"all"``, every enabled one together.
+#: Base conditions of table 4.3 (keys as in
+#: :class:`~warp_spacebot.tadah.spacecraft.FormFactorCheck`) and ``"all"``, every enabled one
+#: together.
 CONDITIONS = ("1_torque", "2_power", "3_fuel", "all")
 
 #: Exponent p of ``required ~ T^-p`` for an exactly time-scaled quintic (used only to guess
