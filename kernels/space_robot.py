@@ -96,6 +96,9 @@ OBSTACLE_HEX = wp.constant(1)
 ACTION_TORQUE = wp.constant(0)
 ACTION_POSITION = wp.constant(1)
 ACTION_VELOCITY = wp.constant(2)
+#: Most arm joints the target modes' servo drives: its loops run to this constant, so that
+#: Warp unrolls them (see ``actuate``).
+SERVO_JOINTS = wp.constant(8)
 OBS_THESIS = wp.constant(0)
 OBS_RELATIVE = wp.constant(1)
 REWARD_THESIS = wp.constant(0)
@@ -202,6 +205,42 @@ def servo_acceleration(
     return w_n * (a * rate_max - rate)
 
 
+@wp.func
+def servo_joint_accel(
+    i: int,
+    j: int,
+    q: wp.array2d(dtype=Any),
+    u: wp.array2d(dtype=Any),
+    action: wp.array2d(dtype=Any),
+    arm_inertia: wp.array3d(dtype=Any),
+    joint_torque: wp.array(dtype=Any),
+    joint_rate: wp.array(dtype=Any),
+    joint_limit: wp.array(dtype=Any),
+    target_range: wp.array(dtype=Any),
+    servo_params: wp.array(dtype=Any),
+    mode: int,
+    servo: int,
+):
+    """Env ``i``'s joint ``j``: the acceleration the target-mode servo requests [rad/s^2],
+    clipped to the rate envelope when ``servo`` is 1 (``actuate``)."""
+    one = servo_params[0] / servo_params[0]
+    th = q[i, 7 + j]
+    w = u[i, 6 + j]
+    a = wp.clamp(action[i, 6 + j], -one, one)
+    acc = servo_acceleration(
+        mode, a, th, w, joint_rate[j], target_range[j], servo_params[0], servo_params[1]
+    )
+    if servo == 1:
+        lo, hi = rate_envelope(
+            th,
+            joint_rate[j],
+            joint_limit[j],
+            servo_params[3] * joint_torque[j] / arm_inertia[i, j, j],
+        )
+        acc = wp.clamp(acc, (lo - w) / servo_params[2], (hi - w) / servo_params[2])
+    return acc
+
+
 @wp.kernel
 def actuate(
     q: wp.array2d(dtype=Any),
@@ -274,27 +313,73 @@ def actuate(
                 )
             tau[i, 6 + j] = wp.clamp(t, -joint_torque[j], joint_torque[j])
         else:
-            acc = servo_acceleration(mode, a, th, w, joint_rate[j], target_range[j], w_n, zeta)
-            if servo == 1:
-                acc = wp.clamp(acc, (lo - w) / t_s, (hi - w) / t_s)
-            accel[i, j] = acc
+            accel[i, j] = servo_joint_accel(
+                i,
+                j,
+                q,
+                u,
+                action,
+                arm_inertia,
+                joint_torque,
+                joint_rate,
+                joint_limit,
+                target_range,
+                servo_params,
+                mode,
+                servo,
+            )
     if mode != ACTION_TORQUE:
         # torques of the requested accelerations, scaled down together when one would pass
         # its limit (clipping them one by one would break the decoupling: the coaxial roll
         # joints of the zero pose would drift apart in their null motion)
-        # (the product is formed twice: reading tau back would break the kernel's adjoint)
+        # (the accelerations are computed anew, never read back from ``accel``, the product
+        # is formed twice, and the loops are unrolled: Warp's adjoint of an array read after
+        # a write in the same kernel, and of a value carried across the iterations of a
+        # run-time loop, is wrong, which the kernel's gradcheck found)
         scale = one
-        for j in range(nm):
-            t = arm_inertia[i, j, 0] * accel[i, 0]
-            for k in range(1, nm):
-                t += arm_inertia[i, j, k] * accel[i, k]
-            if wp.abs(t) > joint_torque[j]:
-                scale = wp.min(scale, joint_torque[j] / wp.abs(t))
-        for j in range(nm):
-            t = arm_inertia[i, j, 0] * accel[i, 0]
-            for k in range(1, nm):
-                t += arm_inertia[i, j, k] * accel[i, k]
-            tau[i, 6 + j] = t * scale
+        for j in range(SERVO_JOINTS):
+            if j < nm:
+                t = one - one
+                for k in range(SERVO_JOINTS):
+                    if k < nm:
+                        t += arm_inertia[i, j, k] * servo_joint_accel(
+                            i,
+                            k,
+                            q,
+                            u,
+                            action,
+                            arm_inertia,
+                            joint_torque,
+                            joint_rate,
+                            joint_limit,
+                            target_range,
+                            servo_params,
+                            mode,
+                            servo,
+                        )
+                if wp.abs(t) > joint_torque[j]:
+                    scale = wp.min(scale, joint_torque[j] / wp.abs(t))
+        for j in range(SERVO_JOINTS):
+            if j < nm:
+                t = one - one
+                for k in range(SERVO_JOINTS):
+                    if k < nm:
+                        t += arm_inertia[i, j, k] * servo_joint_accel(
+                            i,
+                            k,
+                            q,
+                            u,
+                            action,
+                            arm_inertia,
+                            joint_torque,
+                            joint_rate,
+                            joint_limit,
+                            target_range,
+                            servo_params,
+                            mode,
+                            servo,
+                        )
+                tau[i, 6 + j] = t * scale
 
 
 @wp.kernel

@@ -55,18 +55,10 @@ def test_arm_inertia_gradcheck(sim):
     )  # fmt: skip
 
 
-# FINDING: in the target modes the adjoint of ``actuate`` disagrees with finite differences
-# (here and on a plain wp.Tape) wherever the joint torques are scaled down together (``scale``,
-# a min over joints updated in a dynamic ``for j in range(nm)`` loop): d tau / d action is
-# nonzero where tau sits on its limit, d tau / d arm_inertia is 0. Every env here saturates.
-_SATURATED = pytest.mark.xfail(strict=True, reason="actuate's adjoint through the torque scale")
-
-
-@pytest.mark.parametrize(
-    "mode",
-    ["torque", pytest.param("joint_position", marks=_SATURATED),
-     pytest.param("joint_velocity", marks=_SATURATED)],
-)  # fmt: skip
+# Every env here saturates: the target modes' torques are scaled down together (``scale`` in
+# ``actuate``), the case whose adjoint was wrong before the kernel's loops were unrolled and
+# its accelerations no longer read back from ``accel``.
+@pytest.mark.parametrize("mode", ["torque", "joint_position", "joint_velocity"])
 def test_actuate_gradcheck(sim, env, mode):
     """All three action modes with the servo on (the env's constants)."""
     g = rng(42)
