@@ -297,7 +297,7 @@ def actuate(
     tau[i, 2] = f[2]
     for k in range(3, 6):
         tau[i, k] = wp.clamp(action[i, k], -one, one) * base_limits[1]
-    w_n, zeta, t_s, brake = servo_params[0], servo_params[1], servo_params[2], servo_params[3]
+    t_s, brake = servo_params[2], servo_params[3]
     for j in range(nm):
         th = q[i, 7 + j]
         w = u[i, 6 + j]
