@@ -22,6 +22,7 @@ from warp_spacebot.envs.space_robot_task import (
     default_actuator_limits,
     joint_loads,
 )
+from warp_spacebot.kernels import space_robot as K
 from warp_spacebot.torch_reference import quat_to_matrix
 
 SPACE_TASKS = [n for n in names() if n.startswith("space-robot/")]
@@ -264,6 +265,13 @@ def test_base_actuators_follow_table_4_4():
         assert b.base_torque == pytest.approx(b.wheel_torque + b.thruster_couple)
     assert BASE_ACTUATORS["24U"].wheel == "HoneyBee Robotics"
     assert BASE_ACTUATORS["27U"].wheel == "Bradford RW"
+
+
+def test_joint_servo_refuses_an_arm_longer_than_its_unrolled_loops():
+    nm = int(K.SERVO_JOINTS) + 1
+    design = default_design("inner_bp", nm)
+    with pytest.raises(ValueError, match="action_mode='joint_position'.*at most"):
+        SpaceRobotEnv(num_envs=1, design=design)
 
 
 def test_per_joint_limits_accept_a_scalar_and_name_a_bad_tuple():

@@ -669,6 +669,12 @@ class SpaceRobotEnv(BatchedEnv):
             raise TypeError(f"SpaceRobotEnv needs a SpaceRobotConfig, got {type(cfg).__name__}")
         self.robot_design = cfg.resolved_design()
         self.nm = self.robot_design.nm
+        if cfg.action_mode != "torque" and self.nm > int(K.SERVO_JOINTS):
+            raise ValueError(
+                f"action_mode={cfg.action_mode!r} is not allowed for a {self.nm}-joint arm: the "
+                f"joint servo drives at most {int(K.SERVO_JOINTS)} joints; allowed: "
+                "action_mode='torque', or a shorter arm"
+            )
         self.nq, self.nv = 7 + self.nm, 6 + self.nm
         self.layout = DesignLayout(self.nm)
         self.actuators = cfg.resolved_actuators()
