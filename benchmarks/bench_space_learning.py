@@ -193,8 +193,9 @@ def main(argv: list[str] | None = None) -> int:
 
         from warp_spacebot.training.space_train import evaluate_oracle
 
-        for rep in tqdm(reports, desc="oracle", unit="task"):
+        for job, rep in zip(tqdm(jobs, desc="oracle", unit="task"), reports):
             rep["oracle"] = evaluate_oracle(rep["task"], rep["episodes"], rep["seed"] + 1)
+            write_json(out / "jobs" / f"{job.key}.json", rep)  # later runs reuse it
     rows = [_row(r) for r in reports]
     write_json(
         out / "space_learning.json",
