@@ -241,6 +241,47 @@ def servo_joint_accel(
     return acc
 
 
+@wp.func
+def servo_joint_torque(
+    i: int,
+    j: int,
+    nm: int,
+    q: wp.array2d(dtype=Any),
+    u: wp.array2d(dtype=Any),
+    action: wp.array2d(dtype=Any),
+    arm_inertia: wp.array3d(dtype=Any),
+    joint_torque: wp.array(dtype=Any),
+    joint_rate: wp.array(dtype=Any),
+    joint_limit: wp.array(dtype=Any),
+    target_range: wp.array(dtype=Any),
+    servo_params: wp.array(dtype=Any),
+    mode: int,
+    servo: int,
+):
+    """Env ``i``'s joint ``j``: the torque of the servo's requested accelerations through the
+    arm's inertia, ``sum_k arm_inertia[i, j, k] acc_k`` [N m], before the common scaling
+    (the loop runs to the constant ``SERVO_JOINTS`` so Warp unrolls it, see ``actuate``)."""
+    t = servo_params[0] - servo_params[0]
+    for k in range(SERVO_JOINTS):
+        if k < nm:
+            t += arm_inertia[i, j, k] * servo_joint_accel(
+                i,
+                k,
+                q,
+                u,
+                action,
+                arm_inertia,
+                joint_torque,
+                joint_rate,
+                joint_limit,
+                target_range,
+                servo_params,
+                mode,
+                servo,
+            )
+    return t
+
+
 @wp.kernel
 def actuate(
     q: wp.array2d(dtype=Any),
@@ -339,47 +380,42 @@ def actuate(
         scale = one
         for j in range(SERVO_JOINTS):
             if j < nm:
-                t = one - one
-                for k in range(SERVO_JOINTS):
-                    if k < nm:
-                        t += arm_inertia[i, j, k] * servo_joint_accel(
-                            i,
-                            k,
-                            q,
-                            u,
-                            action,
-                            arm_inertia,
-                            joint_torque,
-                            joint_rate,
-                            joint_limit,
-                            target_range,
-                            servo_params,
-                            mode,
-                            servo,
-                        )
+                t = servo_joint_torque(
+                    i,
+                    j,
+                    nm,
+                    q,
+                    u,
+                    action,
+                    arm_inertia,
+                    joint_torque,
+                    joint_rate,
+                    joint_limit,
+                    target_range,
+                    servo_params,
+                    mode,
+                    servo,
+                )
                 if wp.abs(t) > joint_torque[j]:
                     scale = wp.min(scale, joint_torque[j] / wp.abs(t))
         for j in range(SERVO_JOINTS):
             if j < nm:
-                t = one - one
-                for k in range(SERVO_JOINTS):
-                    if k < nm:
-                        t += arm_inertia[i, j, k] * servo_joint_accel(
-                            i,
-                            k,
-                            q,
-                            u,
-                            action,
-                            arm_inertia,
-                            joint_torque,
-                            joint_rate,
-                            joint_limit,
-                            target_range,
-                            servo_params,
-                            mode,
-                            servo,
-                        )
-                tau[i, 6 + j] = t * scale
+                tau[i, 6 + j] = scale * servo_joint_torque(
+                    i,
+                    j,
+                    nm,
+                    q,
+                    u,
+                    action,
+                    arm_inertia,
+                    joint_torque,
+                    joint_rate,
+                    joint_limit,
+                    target_range,
+                    servo_params,
+                    mode,
+                    servo,
+                )
 
 
 @wp.kernel
