@@ -15,7 +15,8 @@ evaluation starts and writes the run folder:
 * ``model_<it>.pt``: checkpoints after ``it`` iterations (plain data, written atomically by
   :func:`~warp_spacebot.training.checkpoint.save_checkpoint`, loaded with
   ``weights_only=True``; a truncated newest one is skipped on resume);
-* tensorboard event files (rsl_rl's logger), ``curve.json``;
+* tensorboard event files (rsl_rl's logger), ``curve.json`` (the learning curve to read; the
+  checkpoint holds the same curve and is what a resume trusts);
 * ``report.json``: ``{"task", "episodes", "success_rate", "mean_return",
   "mean_final_distance", "end_causes", "env_steps", "seconds", "iterations", "oracle":
   {...}, "curve": [...]}``.
@@ -206,15 +207,18 @@ def train_space(
     eval_overrides = {k: v for k, v in env_overrides.items() if k != "curriculum"}
     eval_env = spec.make_env(num_envs=min(p.eval_episodes, 64), seed=seed + 1, **eval_overrides)
     curve_path = out / "curve.json"
-    curve: list[dict[str, Any]] = json.loads(curve_path.read_text()) if curve_path.exists() else []
+    curve: list[dict[str, Any]] = []
     done, seconds = 0, 0.0
     newest = latest_intact(out)  # a truncated newest file is skipped (with a warning)
     if newest is not None:
         state = load_checkpoint(newest)
         runner.alg.load(state, None, True)
         done = int(state["iter"])
-        seconds = float((state.get("infos") or {}).get("seconds", 0.0))
-        curve = [c for c in curve if c["iteration"] <= done]
+        infos = state.get("infos") or {}
+        seconds = float(infos.get("seconds", 0.0))
+        # the checkpoint is the commit point: the curve travels in it, so a kill between the
+        # checkpoint and curve.json (a view for readers) loses no entry
+        curve = [dict(c) for c in infos.get("curve", [])]
     steps_per_it = cfg.num_envs * cfg.num_steps_per_env
     bar = None
     if progress:
@@ -243,7 +247,7 @@ def train_space(
         runner.alg.train_mode()
         save_checkpoint(
             out / f"model_{done}.pt",
-            {**runner.alg.save(), "iter": done, "infos": {"seconds": seconds}},
+            {**runner.alg.save(), "iter": done, "infos": {"seconds": seconds, "curve": curve}},
         )
         write_json(curve_path, curve)
         if bar is not None:

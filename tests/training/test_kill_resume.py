@@ -193,7 +193,8 @@ def test_experiment_killed_mid_job_resumes_the_job(tmp_path):
 def test_train_killed_mid_run_resumes_from_its_last_checkpoint(tmp_path):
     """spacebot train checkpoints after every evaluation chunk (1 iteration in the tiny
     preset): killed after the first, the rerun keeps it, trains the rest and reports the
-    uninterrupted run's structure; the learning curve holds every chunk once."""
+    uninterrupted run's structure; the learning curve holds every chunk once, also when the
+    kill came between a checkpoint and ``curve.json`` (the race CI once hit)."""
     run = tmp_path / "run"
     argv = [
         "train",
@@ -210,6 +211,8 @@ def test_train_killed_mid_run_resumes_from_its_last_checkpoint(tmp_path):
     _kill_when(argv, tmp_path / "killed.log", lambda: (run / "model_1.pt").exists())
     kept = _files(run, "model_*.pt")
     assert "report.json" not in os.listdir(run) and "model_1.pt" in kept
+    # the kill may land after model_1.pt and before curve.json: make that the case
+    (run / "curve.json").unlink(missing_ok=True)
     assert main(argv) == 0
     after = _files(run, "model_*.pt")
     for name, stamp in kept.items():  # reused, not rewritten
