@@ -286,7 +286,8 @@ def test_rollout_stage(tmp_path):
 
 
 def test_failed_export_leaves_no_file(tmp_path, monkeypatch):
-    monkeypatch.setattr(usd, "validate_stage", lambda stage: ["fake: broken"])
+    # patched where they are looked up: the stage file validates, the robot stage draws
+    monkeypatch.setattr(usd.stage, "validate_stage", lambda stage: ["fake: broken"])
     with pytest.raises(RuntimeError, match="fails USD validation"):
         usd.write_robot_stage(tmp_path / "robot.usda", thesis_designs()["tadah_pm"])
     monkeypatch.undo()
@@ -294,7 +295,7 @@ def test_failed_export_leaves_no_file(tmp_path, monkeypatch):
     def boom(*a, **k):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(usd, "_robot_visuals", boom)
+    monkeypatch.setattr(usd.robots, "_robot_visuals", boom)
     with pytest.raises(RuntimeError, match="boom"):
         usd.write_robot_stage(tmp_path / "robot.usda", thesis_designs()["tadah_pm"])
     assert list(tmp_path.iterdir()) == []
