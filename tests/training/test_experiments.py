@@ -251,6 +251,17 @@ def test_orchid_starts_are_the_grid_designs():
     assert ex._start_design("MountainCarContinuous-v0", "init", 3, 4) == {"car_mass": 1.0}
 
 
+def test_jobs_name_the_package_that_re_exports_them(tmp_path):
+    """``Job.fn`` names ``warp_spacebot.training.experiments`` (not the module that defines the
+    job): experiment folders keep naming the same functions, and a job runs the package's."""
+    orchid, _ = ex.plan_orchid(ex.orchid_experiment_config("quick", tiny=True), str(tmp_path))
+    experts, runs, _ = ex.plan_harl(ex.harl_experiment_config("quick", tiny=True), str(tmp_path))
+    assert orchid and experts and runs
+    for job in [*orchid, *experts, *runs]:
+        module, name = job.fn.split(":")
+        assert module == ex.__name__ and callable(getattr(ex, name)), job.fn
+
+
 def _mtimes(folder):
     return {p: os.stat(os.path.join(folder, p)).st_mtime_ns for p in sorted(os.listdir(folder))}
 

@@ -1,0 +1,268 @@
+"""What both experiments share: run folders, the experiment folder, ``--only``, tables, plots.
+
+* run folders: a job's ``runs/<key>`` folder with its ``console.log``, job keys, one torch
+  thread per job, the tiny PPO budget;
+* :func:`select`: the ``--only`` tokens;
+* the experiment folder: ``experiment.json`` (the planned jobs, the budget check), the
+  finished jobs (:func:`load_results`), running the planned jobs;
+* tables: :func:`summarise` (mean and sample std over seeds), grouping, formatting;
+* plotting: matplotlib without a display, atomic PNG writes, panels, box plots.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import fnmatch
+import glob
+import hashlib
+import json
+import os
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from warp_spacebot.config_io import to_jsonable
+from warp_spacebot.io import atomic_path, write_json
+from warp_spacebot.training.parallel import Job, JobError, run_jobs
+
+__all__ = [
+    "PRESETS",
+    "select",
+    "load_results",
+    "summarise",
+]
+
+#: The module a job's :attr:`~warp_spacebot.training.parallel.Job.fn` names: the package
+#: :mod:`warp_spacebot.training.experiments`, which re-exports every job function (so
+#: ``experiment.json`` names ``warp_spacebot.training.experiments:<job>``, wherever the job
+#: function is defined).
+_PACKAGE = __name__.rpartition(".")[0]
+
+#: The experiments' presets (:func:`~warp_spacebot.training.experiments.orchid_experiment_config`,
+#: :func:`~warp_spacebot.training.experiments.harl_experiment_config`).
+PRESETS = ("quick", "thesis")
+
+
+# ---------------------------------------------------------------------------------------------
+# Run folders and jobs
+# ---------------------------------------------------------------------------------------------
+
+
+def _slug(text: str) -> str:
+    """A job-key-safe version of ``text`` (task names contain ``/``)."""
+    return re.sub(r"[^A-Za-z0-9_.=+-]+", "-", text).strip("-.")
+
+
+def _fingerprint(data: Any) -> str:
+    return hashlib.sha1(json.dumps(data, sort_keys=True, default=repr).encode()).hexdigest()[:8]
+
+
+def _run_dir(out_root: str, key: str) -> str:
+    return os.path.join(out_root, "runs", key)
+
+
+@contextlib.contextmanager
+def _console_log(run_dir: str):
+    """Send the run's console output to ``run_dir/console.log``: rsl_rl prints every
+    iteration, and the runs' own tqdm bars (stderr) would garble the experiment's bar.
+
+    A streamed log, not a result: it is written as the run goes so that a long run can be
+    followed with ``tail -f``; results go through atomic writes.
+    """
+    os.makedirs(run_dir, exist_ok=True)
+    with (
+        open(os.path.join(run_dir, "console.log"), "w") as f,
+        contextlib.redirect_stdout(f),
+        contextlib.redirect_stderr(f),
+    ):
+        yield
+
+
+def _torch_one_thread() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def _tiny_ppo(ppo):
+    from warp_spacebot.training.ppo import TINY
+
+    return dataclasses.replace(ppo, **{k: v for k, v in TINY.items() if k != "max_iterations"})
+
+
+# ---------------------------------------------------------------------------------------------
+# Selection
+# ---------------------------------------------------------------------------------------------
+
+
+def select(ids: Sequence[str], only: Sequence[str] | None) -> list[str]:
+    """The ids that ``only`` selects (all of them for ``None``).
+
+    A token selects an id when it equals the id, equals one of its ``.``-separated parts
+    (``cartpole``, ``pid``, ``orchid-k1``, ``harl-a``, ``cartpole-pole``), is the first part's
+    ``-``-separated prefix (``bipedal`` for ``bipedal-whole-A.*``, ``space`` for
+    ``space-pm-grasp.*``), or matches it as a shell pattern (``cartpole.ppo.orchid-*``). A token
+    that selects nothing is an error.
+    """
+    if not only:
+        return list(ids)
+    chosen: set[str] = set()
+    for token in only:
+        hit = [
+            i
+            for i in ids
+            if token == i
+            or token in i.split(".")
+            or i.split(".")[0].startswith(token + "-")
+            or fnmatch.fnmatchcase(i, token)
+        ]
+        if not hit:
+            raise ValueError(f"--only {token!r} selects nothing; known settings: {list(ids)}")
+        chosen.update(hit)
+    return [i for i in ids if i in chosen]
+
+
+# ---------------------------------------------------------------------------------------------
+# The experiment folder
+# ---------------------------------------------------------------------------------------------
+
+
+def load_results(out_root: str, experiment: str) -> list[dict[str, Any]]:
+    """Every finished job result in ``out_root/jobs`` whose ``experiment`` is ``experiment``,
+    sorted by file name."""
+    out = []
+    for path in sorted(glob.glob(os.path.join(out_root, "jobs", "*.json"))):
+        with open(path) as f:
+            d = json.load(f)
+        if d.get("experiment") == experiment:
+            out.append(d)
+    return out
+
+
+def _write_experiment(
+    out_root: str, name: str, cfg, jobs: Iterable[Job], skipped: Mapping[str, str]
+) -> None:
+    """Write ``experiment.json``; refuse a folder that holds the same experiment at another
+    budget (its finished jobs would be reused as if they were comparable)."""
+    path = os.path.join(out_root, "experiment.json")
+    budget = cfg.budget()
+    if os.path.isfile(path):
+        with open(path) as f:
+            old = json.load(f)
+        if old.get("experiment") != name or old.get("budget") != json.loads(
+            json.dumps(to_jsonable(budget))
+        ):
+            from warp_spacebot.training.checkpoint import ConfigMismatchError
+
+            raise ConfigMismatchError(
+                f"--out {out_root} holds a {old.get('experiment')!r} experiment with budget "
+                f"{old.get('budget')}; this one is {name!r} with {budget}: use another --out"
+            )
+    planned = {} if not os.path.isfile(path) else {j["key"]: j for j in old["jobs"]}
+    for j in jobs:  # the union over invocations (--only subsets, more --seeds)
+        planned[j.key] = {"key": j.key, "fn": j.fn, "kwargs": to_jsonable(dict(j.kwargs))}
+    write_json(
+        path,
+        {
+            "experiment": name,
+            "budget": to_jsonable(budget),
+            "config": to_jsonable(cfg),
+            "jobs": list(planned.values()),
+            "skipped": dict(skipped),
+        },
+    )
+
+
+def _run(
+    jobs: list[Job], out_root: str, workers: int, backend: str, desc: str, progress: bool
+) -> tuple[dict[str, dict], dict[str, str]]:
+    """run_jobs, with the failures returned rather than raised."""
+    try:
+        return run_jobs(
+            jobs,
+            out_dir=os.path.join(out_root, "jobs"),
+            workers=workers,
+            backend=backend,
+            progress=progress,
+            desc=desc,
+        ), {}
+    except JobError as exc:
+        return {}, exc.failures
+
+
+# ---------------------------------------------------------------------------------------------
+# Tables
+# ---------------------------------------------------------------------------------------------
+
+
+def summarise(values: Iterable[float | None]) -> dict[str, Any]:
+    """``{"mean", "std" (ddof 1; 0 for one value), "n", "values"}`` of the non-None values
+    (mean and std None when there are none)."""
+    vals = [float(v) for v in values if v is not None]
+    if not vals:
+        return {"mean": None, "std": None, "n": 0, "values": []}
+    arr = np.asarray(vals)
+    std = float(arr.std(ddof=1)) if len(arr) > 1 else 0.0
+    return {"mean": float(arr.mean()), "std": std, "n": len(vals), "values": vals}
+
+
+def _group(results: Iterable[Mapping[str, Any]], *fields_: str) -> dict[tuple, list]:
+    out: dict[tuple, list] = {}
+    for r in results:
+        out.setdefault(tuple(r[f] for f in fields_), []).append(r)
+    for rs in out.values():
+        rs.sort(key=lambda r: r.get("seed", 0))
+    return out
+
+
+def _fmt(s: Mapping[str, Any] | None, digits: int = 1) -> str:
+    if not s or s.get("mean") is None:
+        return "n/a"
+    return f"{s['mean']:.{digits}f} +- {s['std']:.{digits}f}"
+
+
+# ---------------------------------------------------------------------------------------------
+# Plotting
+# ---------------------------------------------------------------------------------------------
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: str) -> str:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    _pyplot().close(fig)
+    return path
+
+
+def _panels(n: int, ncols: int, width: float, height: float):
+    """A figure with ``n`` panels in rows of at most ``ncols`` (unused panels hidden)."""
+    plt = _pyplot()
+    cols = min(n, ncols)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(width * cols, height * rows), squeeze=False, constrained_layout=True
+    )
+    flat = list(axes.ravel())
+    for ax in flat[n:]:
+        ax.set_visible(False)
+    return fig, flat[:n]
+
+
+def _boxes(ax, data: list[list[float]], labels: list[str]) -> None:
+    ax.boxplot(data, showmeans=True)
+    ax.set_xticks(range(1, len(labels) + 1), labels, rotation=30, ha="right")
+    for i, ys in enumerate(data, start=1):  # the runs themselves, jittered
+        xs = i + 0.08 * np.linspace(-1, 1, len(ys)) if len(ys) > 1 else [i]
+        ax.plot(xs, ys, "k.", alpha=0.5)
+    ax.grid(alpha=0.3, axis="y")

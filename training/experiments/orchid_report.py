@@ -1,0 +1,362 @@
+"""The ORCHID experiment's report (sec. 5.2): tables 5.1-5.4 and figs. 5.4-5.5 from job results.
+
+:func:`aggregate_orchid` (the tables as a dict), :func:`orchid_markdown` (``report.md``) and
+:func:`plot_orchid` (the PNG figures) work on job result dicts alone.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from warp_spacebot.training.experiments.common import (
+    _boxes,
+    _fmt,
+    _group,
+    _panels,
+    _pyplot,
+    _save,
+    summarise,
+)
+from warp_spacebot.training.experiments.orchid_config import (
+    METHOD_LABELS,
+    ORCHID_METHODS,
+    ORCHID_SYSTEMS,
+)
+
+__all__ = [
+    "aggregate_orchid",
+    "orchid_markdown",
+    "plot_orchid",
+]
+
+
+def _method_order(m: str) -> int:
+    order = ORCHID_METHODS["ppo"]
+    return order.index(m) if m in order else len(order)
+
+
+def _system_order(s: str) -> int:
+    keys = list(ORCHID_SYSTEMS)
+    return keys.index(s) if s in keys else len(keys)
+
+
+def aggregate_orchid(
+    results: Sequence[Mapping[str, Any]], missions: Sequence[Mapping[str, Any]] = ()
+) -> dict[str, Any]:
+    """Tables 5.1-5.4 from job results (:func:`orchid_job` / :func:`ppo_job` /
+    :func:`baseline_job` / :func:`mission_job` dicts).
+
+    Returns:
+        ``{"cells": [{system, control, method, task, return, seconds, env_steps, design {name:
+        summary over seeds of the final design}, design_std_mean {name: mean of the runs' own
+        design std}}], "table_5_1": {system: {method: seconds summary}}, "missions":
+        {mission: [scores per seed]}, "runs": n}``; summaries are :func:`summarise` dicts.
+    """
+    cells = []
+    groups = _group(results, "system", "control", "method")
+    for (system, control, method), rs in sorted(
+        groups.items(), key=lambda kv: (_system_order(kv[0][0]), kv[0][1], _method_order(kv[0][2]))
+    ):
+        names = list(rs[0]["design"])
+        design = {n: summarise(r["design"][n] for r in rs) for n in names}
+        own = {n: summarise((r.get("design_std") or {}).get(n) for r in rs) for n in names}
+        cells.append(
+            {
+                "system": system,
+                "control": control,
+                "method": method,
+                "task": rs[0]["task"],
+                "seeds": [r["seed"] for r in rs],
+                "return": summarise(r["final_return"] for r in rs),
+                "seconds": summarise(r["seconds"] for r in rs),
+                "env_steps": summarise(r["env_steps"] for r in rs),
+                "design": design,
+                "design_std_mean": {n: s["mean"] for n, s in own.items()},
+            }
+        )
+    t51: dict[str, dict[str, Any]] = {}
+    for c in cells:
+        if c["control"] == "ppo" and c["method"].startswith("orchid-"):
+            t51.setdefault(c["system"], {})[c["method"]] = c["seconds"]
+    by_mission: dict[str, list] = {}
+    for m in sorted(missions, key=lambda r: (r["mission"], r["seed"])):
+        by_mission.setdefault(m["mission"], []).append({"seed": m["seed"], **m["scores"]})
+    return {
+        "cells": cells,
+        "table_5_1": t51,
+        "missions": by_mission,
+        "runs": len(results) + len(missions),
+    }
+
+
+def _hms(seconds: float | None) -> str:
+    if seconds is None:
+        return "n/a"
+    if seconds < 3600:
+        return f"{seconds:.1f} s"
+    s = int(round(seconds))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+def _label(system: str) -> str:
+    return ORCHID_SYSTEMS.get(system, (system,))[0]
+
+
+def _mark_smallest(values: Sequence[float | None]) -> list[str]:
+    """Table 5.3's marks: the smallest in bold, the next smallest in italics."""
+    finite = sorted({v for v in values if v is not None})
+    out = []
+    for v in values:
+        if v is None:
+            out.append("n/a")
+        elif v == finite[0]:
+            out.append(f"**{v:.3g}**")
+        elif len(finite) > 1 and v == finite[1]:
+            out.append(f"*{v:.3g}*")
+        else:
+            out.append(f"{v:.3g}")
+    return out
+
+
+def orchid_markdown(report: Mapping[str, Any]) -> str:
+    """``report.md``: tables in the form of 5.1-5.4 (one row per system, method or entry)."""
+    cells = report["cells"]
+    lines = ["# ORCHID experiment (thesis sec. 5.2)", ""]
+    cfg = report.get("config")
+    if cfg:
+        lines += [
+            f"Preset `{cfg['preset']}`{' (tiny)' if cfg.get('tiny') else ''}, "
+            f"{cfg['seeds']} seed(s); {report['runs']} finished run(s). Mean +- sample "
+            "std over seeds.",
+            "",
+        ]
+    lines += [
+        "## Final return (figs. 5.4-5.5)",
+        "",
+        "| system | control | method | return | run time | env steps | seeds |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for c in cells:
+        lines.append(
+            f"| {_label(c['system'])} | {c['control'].upper()} | "
+            f"{METHOD_LABELS.get(c['method'], c['method'])} | {_fmt(c['return'])} | "
+            f"{_hms(c['seconds']['mean'])} | {c['env_steps']['mean']:.0f} | "
+            f"{c['return']['n']} |"
+        )
+    t51 = report["table_5_1"]
+    if t51:
+        horizons = [
+            m
+            for m in ORCHID_METHODS["ppo"]
+            if m.startswith("orchid-") and any(m in row for row in t51.values())
+        ]
+        lines += [
+            "",
+            "## Table 5.1: ORCHID run time per gradient horizon k (mean over seeds)",
+            "",
+            "| system | "
+            + " | ".join(m.replace("orchid-k", "k=").replace("orchid-", "k=") for m in horizons)
+            + " |",
+            "| --- |" + " --- |" * len(horizons),
+        ]
+        for system, row in t51.items():
+            lines.append(
+                f"| {_label(system)} | "
+                + " | ".join(_hms(row[m]["mean"]) if m in row else "n/a" for m in horizons)
+                + " |"
+            )
+    base = ("grid", "cmaes", "random", "orchid-k1", "ppo")
+    t52 = [c for c in cells if c["method"] in base]
+    if t52:
+        lines += [
+            "",
+            "## Table 5.2: run time of ORCHID and the baselines (mean over seeds; a "
+            "grid search is the whole grid)",
+            "",
+            "| system | control | " + " | ".join(METHOD_LABELS[m] for m in base) + " |",
+            "| --- | --- |" + " --- |" * len(base),
+        ]
+        for (system, control), rs in _group(t52, "system", "control").items():
+            by = {c["method"]: c for c in rs}
+            lines.append(
+                f"| {_label(system)} | {control.upper()} | "
+                + " | ".join(_hms(by[m]["seconds"]["mean"]) if m in by else "n/a" for m in base)
+                + " |"
+            )
+    lines += [
+        "",
+        "## Table 5.3: final designs (mean +- std across seeds; the std marked: "
+        "smallest **bold**, next *italic*)",
+        "",
+    ]
+    t53 = [c for c in cells if c["method"] in ("cmaes", "random", "orchid-k1")]
+    for (system, control), rs in _group(t53, "system", "control").items():
+        rs = sorted(rs, key=lambda c: _method_order(c["method"]))
+        lines += [
+            f"### {_label(system)}, {control.upper()}",
+            "",
+            "| entry | "
+            + " | ".join(METHOD_LABELS[c["method"]] for c in rs)
+            + " | std: "
+            + " | std: ".join(METHOD_LABELS[c["method"]] for c in rs)
+            + " |",
+            "| --- |" + " --- |" * (2 * len(rs)),
+        ]
+        for name in rs[0]["design"]:
+            means = [f"{c['design'][name]['mean']:.3g}" for c in rs]
+            stds = _mark_smallest([c["design"][name]["std"] for c in rs])
+            lines.append(f"| {name} | " + " | ".join(means) + " | " + " | ".join(stds) + " |")
+        lines.append("")
+    missions = report.get("missions") or {}
+    lines += ["## Table 5.4: space robot (ORCHID design vs Ta-DAH design, PPO)", ""]
+    if missions:
+        for mission, rows in missions.items():
+            lines += _mission_table(mission, rows)
+    else:
+        reason = "; ".join(
+            f"{k}: {v}" for k, v in (report.get("skipped") or {}).items() if k.startswith("space.")
+        )
+        why = reason or ("the quick preset runs the missions only when asked: `--only space`")
+        lines += [f"Not run: {why}.", ""]
+    if report.get("failures"):
+        lines += (
+            ["## Failed jobs", ""]
+            + [
+                f"- `{k}`: {v.strip().splitlines()[-1] if v.strip() else '?'}"
+                for k, v in report["failures"].items()
+            ]
+            + [""]
+        )
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def _mission_table(mission: str, rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """Table 5.4's block of one mission: per robot and sub-mission the evaluation's average
+    return (mean +- std over seeds) and maximum return (max over seeds); the raw JSON if the
+    scores are not in ``compare_mission``'s documented form."""
+    try:
+        subs = list(rows[0]["orchid"]["scores"])
+        out = [
+            f"### {mission}",
+            "",
+            "| robot | " + " | ".join(f"{s} avg | {s} max" for s in subs) + " | wins |",
+            "| --- |" + " --- | --- |" * len(subs) + " --- |",
+        ]
+        for robot, label in (("tadah", "Ta-DAH Design"), ("orchid", "ORCHID")):
+            cells = []
+            for sub in subs:
+                sc = [r[robot]["scores"][sub] for r in rows]
+                cells.append(_fmt(summarise(x["mean_return"] for x in sc)))
+                cells.append(f"{max(x['max_return'] for x in sc):.1f}")
+            wins = summarise(r.get("wins") for r in rows) if robot == "orchid" else None
+            out.append(f"| {label} | " + " | ".join(cells) + f" | {_fmt(wins)} |")
+        return out + [""]
+    except (KeyError, IndexError, TypeError):
+        return [
+            f"### {mission}",
+            "",
+            "```json",
+            json.dumps(list(rows), indent=1, default=str)[:4000],
+            "```",
+            "",
+        ]
+
+
+def plot_orchid(report: Mapping[str, Any], out_root: str) -> list[str]:
+    """Figures of the ORCHID experiment as PNG files in ``out_root``; returns their paths.
+
+    * ``fig_5_4_horizons.png``: returns over seeds per gradient horizon, one panel per system;
+    * ``fig_5_5_methods.png``: returns per method (ORCHID k=1, PPO alone, baselines, PID), one
+      panel per (system, controller);
+    * ``final_designs.png``: each run's final design per method, one panel per (system, design
+      entry): the spread of table 5.3.
+    """
+    plt = _pyplot()
+    cells = report["cells"]
+    paths = []
+    horizon_cells = [
+        c for c in cells if c["control"] == "ppo" and c["method"].startswith("orchid-")
+    ]
+    if horizon_cells:
+        systems = sorted({c["system"] for c in horizon_cells}, key=_system_order)
+        fig, axes = plt.subplots(
+            1,
+            len(systems),
+            figsize=(4.2 * len(systems), 3.6),
+            squeeze=False,
+            constrained_layout=True,
+        )
+        for ax, system in zip(axes[0], systems):
+            cs = [c for c in horizon_cells if c["system"] == system]
+            _boxes(
+                ax,
+                [c["return"]["values"] for c in cs],
+                [c["method"].replace("orchid-k", "k=").replace("orchid-", "") for c in cs],
+            )
+            ax.set(title=_label(system), ylabel="return")
+        fig.suptitle("ORCHID per gradient horizon (fig. 5.4)")
+        paths.append(_save(fig, os.path.join(out_root, "fig_5_4_horizons.png")))
+    main = [
+        c
+        for c in cells
+        if not (
+            c["control"] == "ppo"
+            and c["method"].startswith("orchid-")
+            and c["method"] != "orchid-k1"
+        )
+    ]
+    if main:
+        panels = sorted(
+            {(c["system"], c["control"]) for c in main}, key=lambda p: (_system_order(p[0]), p[1])
+        )
+        fig, axes = _panels(len(panels), 3, 4.6, 3.8)
+        for ax, (system, control) in zip(axes, panels):
+            cs = [c for c in main if (c["system"], c["control"]) == (system, control)]
+            _boxes(
+                ax,
+                [c["return"]["values"] for c in cs],
+                [METHOD_LABELS.get(c["method"], c["method"]) for c in cs],
+            )
+            ax.set(title=f"{_label(system)}, {control.upper()}", ylabel="return")
+        fig.suptitle("ORCHID and baselines (fig. 5.5)")
+        paths.append(_save(fig, os.path.join(out_root, "fig_5_5_methods.png")))
+    if cells:
+        panels = []
+        for (system, control), cs in _group(main or cells, "system", "control").items():
+            for name in cs[0]["design"]:
+                panels.append((system, control, name, cs))
+        fig, axes = _panels(len(panels), 4, 4.2, 3.6)
+        for ax, (system, control, name, cs) in zip(axes, panels):
+            cs = sorted(cs, key=lambda c: _method_order(c["method"]))
+            for i, c in enumerate(cs):
+                ys = c["design"][name]["values"]
+                ax.plot(
+                    np.full(len(ys), i) + 0.06 * np.linspace(-1, 1, len(ys)), ys, "o", alpha=0.7
+                )
+                ax.errorbar(
+                    i + 0.25,
+                    c["design"][name]["mean"],
+                    c["design"][name]["std"],
+                    fmt="k_",
+                    capsize=4,
+                )
+            ax.set_xticks(
+                range(len(cs)),
+                [METHOD_LABELS.get(c["method"], c["method"]) for c in cs],
+                rotation=30,
+                ha="right",
+            )
+            ax.set(
+                title=f"{_label(system)}, {control.upper()}",
+                ylabel=name,
+                xlim=(-0.5, len(cs) - 0.5),
+            )
+            ax.grid(alpha=0.3, axis="y")
+        fig.suptitle("Final designs across seeds (table 5.3: mean +- std)")
+        paths.append(_save(fig, os.path.join(out_root, "final_designs.png")))
+    return paths
