@@ -282,7 +282,13 @@ def test_rollout_stage(tmp_path):
             usd.write_rollout_stage(tmp_path / "bad.usda", **args)
     with pytest.raises(ValueError, match="expected"):
         usd.write_rollout_stage(tmp_path / "bad.usda", designs, q_traj[0], 0.01, telescope=None)
+    with pytest.raises(ValueError):  # found after the stage file was opened
+        usd.write_rollout_stage(
+            tmp_path / "bad.usda", designs, q_traj[:, :, :3], 0.01, telescope=None
+        )
     assert not (tmp_path / "bad.usda").exists()
+    assert not list(tmp_path.glob(".bad.*")), "a failed rollout left its temporary file"
+    assert not usd.stage._LIVE, "a rollout's stage file stays referenced after the call"
 
 
 def test_failed_export_leaves_no_file(tmp_path, monkeypatch):

@@ -17,7 +17,7 @@ from warp_spacebot import telescope as tel_data
 from warp_spacebot.design import RobotDesign
 from warp_spacebot.usd.assets import default_telescope
 from warp_spacebot.usd.robots import _body_names, _body_poses, _design_attrs, _robot_visuals
-from warp_spacebot.usd.stage import _attr, _StageFile, _vec3d, to_gf_quat
+from warp_spacebot.usd.stage import _attr, _authoring, _StageFile, _vec3d, to_gf_quat
 
 
 def default_robot_placement() -> np.ndarray:
@@ -47,6 +47,7 @@ def _compose(placement: np.ndarray, poses: np.ndarray) -> np.ndarray:
     return np.concatenate([pos, quat], axis=-1)
 
 
+@_authoring
 def write_rollout_stage(
     path,
     designs: RobotDesign | Sequence[RobotDesign],
