@@ -12,7 +12,6 @@ from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
 
 from warp_spacebot.envs import make
-from warp_spacebot.training import harl
 from warp_spacebot.training.harl import (
     SPACE_ROBOT_MORPHOLOGY,
     MorphologyVecEnv,
@@ -24,6 +23,8 @@ from warp_spacebot.training.harl import (
     test_designs,
     train_harl,
 )
+from warp_spacebot.training.harl import adversary as harl_adversary
+from warp_spacebot.training.harl import expert as harl_expert
 from warp_spacebot.training.ppo import TINY, PPOConfig
 
 TASK = "CartPoleSameMaterial-Thesis-v0"
@@ -73,15 +74,16 @@ def test_interrupted_run_resumes_from_its_checkpoints(tmp_path, monkeypatch):
         raise AssertionError("the expert was retrained instead of loaded")
 
     starts = []
-    real_fit = harl.fit_flow
+    real_fit = harl_adversary.fit_flow
 
     def spy(flow, *args, optimizer=None, **kwargs):
         starts.append(({k: v.clone() for k, v in flow.state_dict().items()},
                        copy.deepcopy(optimizer.state_dict())))  # fmt: skip
         return real_fit(flow, *args, optimizer=optimizer, **kwargs)
 
-    monkeypatch.setattr(harl, "train_expert", no_retraining)
-    monkeypatch.setattr(harl, "fit_flow", spy)
+    # patched where train_harl's steps look them up (the run's expert, the adversary update)
+    monkeypatch.setattr(harl_expert, "train_expert", no_retraining)
+    monkeypatch.setattr(harl_adversary, "fit_flow", spy)
     res = train_harl(cfg, log_dir=log)
     assert len(res.history) == 3 and _json(res.history[:2]) == saved_history
     assert [h["iteration"] for h in res.history] == [2, 4, 6]

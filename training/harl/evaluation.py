@@ -1,0 +1,74 @@
+"""Evaluation of HARL policies: deterministic returns per morphology (tables 6.2-6.5, figs.
+6.4-6.5) and the fixed seeded test set (sec. 6.2.2)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import torch
+from tensordict import TensorDict
+
+from warp_spacebot.envs.base import BatchedEnv
+from warp_spacebot.envs.registry import get_task
+from warp_spacebot.envs.rollout import rollout, rsl_rl_policy
+from warp_spacebot.training.harl.env import _nominal_overrides
+
+__all__ = ["rollout_returns", "evaluate_designs", "test_designs"]
+
+
+@torch.inference_mode()
+def rollout_returns(
+    policy: Callable[[TensorDict], torch.Tensor], env: BatchedEnv, max_steps: int | None = None
+) -> torch.Tensor:
+    """Return of one deterministic episode per env from the env's current designs, ``(N,)``
+    float64 (the per-episode records of :func:`warp_spacebot.envs.rollout.rollout`).
+
+    (As :func:`warp_spacebot.training.ppo.evaluate`, but per env rather than averaged.)
+    """
+    records = rollout(env, rsl_rl_policy(policy, env), max_steps=max_steps or None)
+    return torch.tensor([r.episode_return for r in records], dtype=torch.float64, device=env.device)
+
+
+def evaluate_designs(
+    policy: Callable[[TensorDict], torch.Tensor],
+    task: str,
+    designs: torch.Tensor,
+    columns: Sequence[int],
+    *,
+    failure_samples: torch.Tensor | None = None,
+    seed: int = 12345,
+    max_steps: int | None = None,
+    env_overrides: Mapping[str, Any] | None = None,
+) -> torch.Tensor:
+    """Deterministic return of ``policy`` on each morphology, ``(M,)``.
+
+    Args:
+        policy: rsl_rl inference policy (TensorDict -> actions).
+        task: Registered task; its nominal design fills the other columns.
+        designs: ``(M, len(columns))`` morphologies.
+        columns: Design columns that ``designs`` set.
+        failure_samples: ``(M, O)`` in [0, 1]; entries <= 0.5 disable sensors.
+        seed: Env seed (initial states).
+        max_steps: Episode cap [steps] (default the task's).
+        env_overrides: Env config fields of the setting (:attr:`HarlConfig.env_overrides`).
+    """
+    designs = torch.as_tensor(designs, dtype=torch.float64)
+    m = designs.shape[0]
+    env = get_task(task).make_env(num_envs=m, seed=seed, **_nominal_overrides(env_overrides))
+    full = env.design
+    full[:, list(columns)] = designs.to(full.dtype)
+    env.set_design(full)
+    if failure_samples is not None:
+        env.set_failure_mask((torch.as_tensor(failure_samples) <= 0.5).to(torch.float32))
+    return rollout_returns(policy, env, max_steps)
+
+
+def test_designs(low: Sequence[float], high: Sequence[float], n: int = 500, seed: int = 0):
+    """The fixed seeded test set (sec. 6.2.2): ``n`` morphologies uniform in the range, (n, D)."""
+    g = torch.Generator().manual_seed(seed)
+    lo, hi = torch.tensor(low, dtype=torch.float64), torch.tensor(high, dtype=torch.float64)
+    return lo + (hi - lo) * torch.rand(n, len(lo), generator=g, dtype=torch.float64)
+
+
+test_designs.__test__ = False  # not a pytest test
