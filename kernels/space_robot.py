@@ -10,7 +10,11 @@ One env step (a control period of ``substeps`` RK4 steps) is, over ``N`` envs, p
 :func:`actuate` (commands -> generalized forces) and the RK4 step of the dynamics core (one
 launch for all robots), then the articulation's ``kinematics_kernel`` (body and end-effector
 poses) and :func:`env_post_step` (requirement, collision, reward, observation, state
-write-back).
+write-back), a thin kernel over the ``@wp.func`` blocks :func:`write_back_state`,
+:func:`check_requirement`, :func:`joints_exceeded`, :func:`robot_collides`,
+:func:`episode_end`, :func:`progress_terms` / :func:`thesis_terms` and :func:`observe_env`.
+The task's parameters reach the kernels as one :data:`TaskParams` struct (built on the host
+by :func:`task_params` from the ``fp`` / ``ip`` arrays of the task's geometry).
 
 **Actuator models** (:func:`actuate`, limits from
 :class:`warp_spacebot.design.ActuatorLimits`), launched before every RK4 substep so the
@@ -48,10 +52,10 @@ Self-collision of the arm is not modelled.
 **Requirements** (thesis table 3.1, iSSI tolerances table A.1):
 
 * ``REQ_MOVE_WITHIN``: the moving element (end-effector face, or the payload's connecting
-  iSSI) within ``tolerance`` [m] of the target point; with the pose flag (``I_POSE``, the
-  default relocations) also facing its target (its axis within the angle tolerance of the
-  opposite of the target interface's axis) and slower than the speed tolerance, so that the
-  next sub-mission starts where it expects;
+  iSSI) within ``tolerance`` [m] of the target point; with the pose flag
+  (``TaskParams.pose``, the default relocations) also facing its target (its axis within the
+  angle tolerance of the opposite of the target interface's axis) and slower than the speed
+  tolerance, so that the next sub-mission starts where it expects;
 * ``REQ_CONNECT``: the moving interface's centre within ``axial_tolerance`` (3 mm) of the
   target interface's centre, its outward axis within ``angle_tolerance`` (15 deg) of the
   opposite of the target's axis (the roll about the axis is free: the iSSI captures at any
@@ -62,12 +66,12 @@ Self-collision of the arm is not modelled.
   env attaches the payload (the design vector's payload entries, so the dynamics include it),
   after which the sub-mission's own requirement (phase 1) must be met.
 
-**Observations** (``I_OBS``): ``OBS_THESIS``, the thesis's 2N + 10 layout
+**Observations** (``TaskParams.observation``): ``OBS_THESIS``, the thesis's 2N + 10 layout
 (:func:`write_observation`), or ``OBS_RELATIVE`` (:func:`write_relative_observation`), the
 default: everything relative to the target and in the base frame, attitude and joint angles
 as continuous features (no Euler angles, no angle wrap).
 
-**Rewards** (``I_REWARD``): ``REWARD_THESIS``, the six terms of sec. 3.2.4
+**Rewards** (``TaskParams.reward``): ``REWARD_THESIS``, the six terms of sec. 3.2.4
 (:data:`REWARD_TERMS`), or ``REWARD_PROGRESS`` (:data:`PROGRESS_TERMS`), the default: the
 change of a potential ``Phi = -(w_p psi(d) + w_o phi + w_v |v| exp(-d / d_v))`` of the
 position error ``d`` [m] (``psi(d) = d + d0 ln(1 + d / d0)``, steep near the target), the
@@ -106,48 +110,126 @@ REWARD_PROGRESS = wp.constant(1)
 #: Action modes by name (``SpaceRobotConfig.action_mode``).
 ACTION_MODES = {"torque": 0, "joint_position": 1, "joint_velocity": 2}
 
-# ----------------------------------------------------------------------------- float params
-#: Layout of the per-task float parameter array ``fp`` (env dtype), see SpaceRobotEnv.
-P_TARGET = wp.constant(0)  # target point of the main requirement, world [m]
-P_TARGET_N = wp.constant(3)  # target interface outward axis, world
-P_GRASP = wp.constant(6)  # payload grasp iSSI centre (stowed), world [m]
-P_GRASP_N = wp.constant(9)  # its outward axis
-P_PORT = wp.constant(12)  # port the payload is held on (disconnect), world [m]
-P_PORT_N = wp.constant(15)
-P_CONN_E = wp.constant(18)  # payload connecting iSSI centre in the payload (= ee) frame [m]
-P_CONN_N_E = wp.constant(21)  # its outward axis in the payload frame
-P_BOX_C = wp.constant(24)  # payload collision box centre in the payload frame [m]
-P_BOX_H = wp.constant(27)  # its half extents [m]
-P_STOW_P = wp.constant(30)  # payload frame origin while stowed, world [m]
-P_STOW_Q = wp.constant(33)  # payload frame orientation while stowed, quaternion xyzw
-P_TOL = wp.constant(37)  # move-within / disconnect distance [m]
-P_AXIAL = wp.constant(38)  # connect: axial tolerance [m]
-P_COS_ANGLE = wp.constant(39)  # connect: cos(angle tolerance)
-P_SPEED = wp.constant(40)  # connect: speed tolerance [m/s]
-P_LINK_R = wp.constant(41)  # link capsule radius [m]
-P_MASS = wp.constant(42)  # payload mass for the observation [kg]
-P_SIZE = wp.constant(43)  # payload size for the observation (3) [m]
-P_LIMIT_MARGIN = wp.constant(46)  # relative margin past a joint limit that counts as exceeded
-P_LOG_SCALE = wp.constant(47)  # d0 of the progress potential [m]
-P_SLOW_SCALE = wp.constant(52)  # d_v of the speed potential [m]
-P_CLEARANCE = wp.constant(53)  # distance closer than which a shape counts as touching [m]
-P_DISC_TARGET = wp.constant(48)  # disconnect shaping target of the connecting iSSI (3) [m]
-P_REACH = wp.constant(51)  # radius about the base centre that bounds robot and payload [m]
+# ----------------------------------------------------------------------------- task parameters
+# Host-side layout of :attr:`TaskGeometry.fp <warp_spacebot.envs.space_robot_task.TaskGeometry>`
+# (float64) and ``TaskGeometry.ip`` (int32): the Python view of a task's parameters, which
+# :func:`task_params` packs into the kernels' :data:`TaskParams` struct.
+P_TARGET = 0  # target point of the main requirement, world [m]
+P_TARGET_N = 3  # target interface outward axis, world
+P_GRASP = 6  # payload grasp iSSI centre (stowed), world [m]
+P_GRASP_N = 9  # its outward axis
+P_PORT = 12  # port the payload is held on (disconnect), world [m]
+P_PORT_N = 15
+P_CONN_E = 18  # payload connecting iSSI centre in the payload (= ee) frame [m]
+P_CONN_N_E = 21  # its outward axis in the payload frame
+P_BOX_C = 24  # payload collision box centre in the payload frame [m]
+P_BOX_H = 27  # its half extents [m]
+P_STOW_P = 30  # payload frame origin while stowed, world [m]
+P_STOW_Q = 33  # payload frame orientation while stowed, quaternion xyzw
+P_TOL = 37  # move-within / disconnect distance [m]
+P_AXIAL = 38  # connect: axial tolerance [m]
+P_COS_ANGLE = 39  # connect: cos(angle tolerance)
+P_SPEED = 40  # connect: speed tolerance [m/s]
+P_LINK_R = 41  # link capsule radius [m]
+P_MASS = 42  # payload mass for the observation [kg]
+P_SIZE = 43  # payload size for the observation (3) [m]
+P_LIMIT_MARGIN = 46  # relative margin past a joint limit that counts as exceeded
+P_LOG_SCALE = 47  # d0 of the progress potential [m]
+P_DISC_TARGET = 48  # disconnect shaping target of the connecting iSSI (3) [m]
+P_REACH = 51  # radius about the base centre that bounds robot and payload [m]
+P_SLOW_SCALE = 52  # d_v of the speed potential [m]
+P_CLEARANCE = 53  # distance closer than which a shape counts as touching [m]
 NUM_FLOAT_PARAMS = 54
 
-# ----------------------------------------------------------------------------- int params
-I_REQUIREMENT = wp.constant(0)
-I_GRASP_PHASE = wp.constant(1)  # 1: the sub-mission starts with a grasp (phase 0)
-I_MOVING = wp.constant(2)  # moving element of the main requirement
-I_HAS_PAYLOAD = wp.constant(3)
-I_POSE = wp.constant(4)  # 1: move-within also needs the axis and the speed (module docstring)
-I_TERM_COLLISION = wp.constant(5)
-I_TERM_LIMIT = wp.constant(6)
-I_MAX_STEPS = wp.constant(7)
-I_OBS = wp.constant(8)  # OBS_THESIS or OBS_RELATIVE
-I_REWARD = wp.constant(9)  # REWARD_THESIS or REWARD_PROGRESS
-I_RATE_EVENT = wp.constant(10)  # 1: a joint past its rate limit also counts as exceeded
+I_REQUIREMENT = 0
+I_GRASP_PHASE = 1  # 1: the sub-mission starts with a grasp (phase 0)
+I_MOVING = 2  # moving element of the main requirement
+I_HAS_PAYLOAD = 3
+I_POSE = 4  # 1: move-within also needs the axis and the speed (module docstring)
+I_TERM_COLLISION = 5
+I_TERM_LIMIT = 6
+I_MAX_STEPS = 7
+I_OBS = 8  # OBS_THESIS or OBS_RELATIVE
+I_REWARD = 9  # REWARD_THESIS or REWARD_PROGRESS
+I_RATE_EVENT = 10  # 1: a joint past its rate limit also counts as exceeded
 NUM_INT_PARAMS = 11
+
+#: :data:`TaskParams` field -> (offset in ``fp``, width: 1 scalar, 3 vector, 4 quaternion).
+FLOAT_FIELDS = {
+    "target": (P_TARGET, 3),
+    "target_n": (P_TARGET_N, 3),
+    "grasp": (P_GRASP, 3),
+    "grasp_n": (P_GRASP_N, 3),
+    "port": (P_PORT, 3),
+    "port_n": (P_PORT_N, 3),
+    "conn_e": (P_CONN_E, 3),
+    "conn_n_e": (P_CONN_N_E, 3),
+    "box_c": (P_BOX_C, 3),
+    "box_h": (P_BOX_H, 3),
+    "stow_p": (P_STOW_P, 3),
+    "stow_q": (P_STOW_Q, 4),
+    "tolerance": (P_TOL, 1),
+    "axial_tolerance": (P_AXIAL, 1),
+    "cos_angle": (P_COS_ANGLE, 1),
+    "speed_tolerance": (P_SPEED, 1),
+    "link_radius": (P_LINK_R, 1),
+    "payload_mass": (P_MASS, 1),
+    "payload_size": (P_SIZE, 3),
+    "limit_margin": (P_LIMIT_MARGIN, 1),
+    "log_scale": (P_LOG_SCALE, 1),
+    "disc_target": (P_DISC_TARGET, 3),
+    "reach": (P_REACH, 1),
+    "slow_scale": (P_SLOW_SCALE, 1),
+    "clearance": (P_CLEARANCE, 1),
+}
+#: :data:`TaskParams` int field -> offset in ``ip``.
+INT_FIELDS = {
+    "requirement": I_REQUIREMENT,
+    "grasp_phase": I_GRASP_PHASE,
+    "moving": I_MOVING,
+    "has_payload": I_HAS_PAYLOAD,
+    "pose": I_POSE,
+    "terminate_on_collision": I_TERM_COLLISION,
+    "terminate_on_limit": I_TERM_LIMIT,
+    "max_steps": I_MAX_STEPS,
+    "observation": I_OBS,
+    "reward": I_REWARD,
+    "rate_event": I_RATE_EVENT,
+}
+
+
+def _field_type(S: type, width: int) -> type:
+    return {1: S, 3: wp.types.vector(3, S), 4: wp.types.quaternion(S)}[width]
+
+
+def _task_params_struct(S: type) -> Any:
+    """The :data:`TaskParams` struct of scalar type ``S`` (the fields' meaning: the ``P_*`` /
+    ``I_*`` comments above; vectors and quaternions in ``S``, codes and flags ``int``)."""
+    fields = {name: _field_type(S, w) for name, (_, w) in FLOAT_FIELDS.items()}
+    fields.update(dict.fromkeys(INT_FIELDS, int))
+    name = f"TaskParams_{S.__name__}"
+    cls = type(name, (), {"__annotations__": fields, "__module__": __name__, "__qualname__": name})
+    return wp.struct(cls)
+
+
+#: One task's parameters as the kernels take them (a ``wp.struct`` per env dtype, passed by
+#: value): the requirement's targets and tolerances, the payload geometry, the flags that
+#: choose the requirement, observation and reward. Build one with :func:`task_params`.
+TaskParams = {S: _task_params_struct(S) for S in (wp.float32, wp.float64)}
+
+
+def task_params(fp: Any, ip: Any, dtype: type) -> Any:
+    """The :data:`TaskParams` of the host arrays ``fp`` (``NUM_FLOAT_PARAMS``,) and ``ip``
+    (``NUM_INT_PARAMS``,) (layout above) for the env dtype ``dtype`` (``wp.float32`` or
+    ``wp.float64``); the one place where the host view becomes the kernels' struct."""
+    p = TaskParams[dtype]()
+    for name, (k, w) in FLOAT_FIELDS.items():
+        values = [float(x) for x in fp[k : k + w]]
+        setattr(p, name, values[0] if w == 1 else _field_type(dtype, w)(*values))
+    for name, k in INT_FIELDS.items():
+        setattr(p, name, int(ip[k]))
+    return p
+
 
 #: Thesis reward term order (columns of ``terms`` and of the ``scales`` array).
 REWARD_TERMS = (
@@ -173,12 +255,6 @@ PROGRESS_TERMS = (
 NUM_TERMS = 8
 #: Speed [m/s or rad/s] above which a step counts as diverged (handled like a non-finite one).
 DIVERGED = wp.constant(1.0e4)
-
-
-@wp.func
-def pvec3(fp: wp.array(dtype=Any), i: int):
-    """Three consecutive entries of a parameter array as a vector."""
-    return wp.vector(fp[i], fp[i + 1], fp[i + 2])
 
 
 # ----------------------------------------------------------------------------- actuators
@@ -720,13 +796,11 @@ def effort_cost(action: wp.array2d(dtype=Any), i: int, nv: int):
 
 # ----------------------------------------------------------------------------- helpers
 @wp.func
-def moving_element(
-    moving: int, ee_p: Any, ee_rot: Any, ee_w: Any, ee_v: Any, fp: wp.array(dtype=Any)
-):
+def moving_element(moving: int, ee_p: Any, ee_rot: Any, ee_w: Any, ee_v: Any, task: Any):
     """Position, outward axis and velocity (world) of the requirement's moving element."""
     if moving == MOVING_PAYLOAD_IFACE:
-        r = ee_rot @ pvec3(fp, P_CONN_E)
-        return ee_p + r, ee_rot @ pvec3(fp, P_CONN_N_E), ee_v + wp.cross(ee_w, r)
+        r = ee_rot @ task.conn_e
+        return ee_p + r, ee_rot @ task.conn_n_e, ee_v + wp.cross(ee_w, r)
     return ee_p, wp.transpose(ee_rot)[0], ee_v
 
 
@@ -738,26 +812,25 @@ def current_target(
     ee_rot: Any,
     ee_w: Any,
     ee_v: Any,
-    fp: wp.array(dtype=Any),
-    ip: wp.array(dtype=int),
+    task: Any,
 ):
     """The element that must move and where to: (position, axis, velocity, target, target
     axis, mode) with mode -1 for the grasp connection (phase 0), else the requirement code."""
     if grasp_phase == 1 and phase == 0:
-        return (ee_p, wp.transpose(ee_rot)[0], ee_v, pvec3(fp, P_GRASP), pvec3(fp, P_GRASP_N), -1)
-    mp, mn, mv = moving_element(ip[I_MOVING], ee_p, ee_rot, ee_w, ee_v, fp)
-    req = ip[I_REQUIREMENT]
+        return (ee_p, wp.transpose(ee_rot)[0], ee_v, task.grasp, task.grasp_n, -1)
+    mp, mn, mv = moving_element(task.moving, ee_p, ee_rot, ee_w, ee_v, task)
+    req = task.requirement
     if req == REQ_DISCONNECT:
-        return mp, mn, mv, pvec3(fp, P_DISC_TARGET), pvec3(fp, P_PORT_N), req
-    return mp, mn, mv, pvec3(fp, P_TARGET), pvec3(fp, P_TARGET_N), req
+        return mp, mn, mv, task.disc_target, task.port_n, req
+    return mp, mn, mv, task.target, task.target_n, req
 
 
 @wp.func
-def axis_matters(mode: int, ip: wp.array(dtype=int)):
+def axis_matters(mode: int, task: Any):
     """1 where the requirement includes the moving element's axis (connect, grasp, pose)."""
     if mode == -1 or mode == REQ_CONNECT:
         return 1
-    if mode == REQ_MOVE_WITHIN and ip[I_POSE] == 1:
+    if mode == REQ_MOVE_WITHIN and task.pose == 1:
         return 1
     return 0
 
@@ -789,12 +862,12 @@ def write_target(i: int, mp: Any, target: Any, target_n: Any, tobs: wp.array2d(d
 
 
 @wp.func
-def connected(p: Any, n: Any, v: Any, target: Any, target_n: Any, fp: wp.array(dtype=Any)):
+def connected(p: Any, n: Any, v: Any, target: Any, target_n: Any, task: Any):
     """Table A.1 connection test of an interface (p, n, v) against a fixed target (1/0)."""
     ok = int(0)
-    if wp.length(p - target) <= fp[P_AXIAL]:
-        if -wp.dot(n, target_n) >= fp[P_COS_ANGLE]:
-            if wp.length(v) <= fp[P_SPEED]:
+    if wp.length(p - target) <= task.axial_tolerance:
+        if -wp.dot(n, target_n) >= task.cos_angle:
+            if wp.length(v) <= task.speed_tolerance:
                 ok = 1
     return ok
 
@@ -807,21 +880,20 @@ def requirement_met(
     mv: Any,
     target: Any,
     target_n: Any,
-    fp: wp.array(dtype=Any),
-    ip: wp.array(dtype=int),
+    task: Any,
 ):
     """1 when the requirement of ``mode`` (``current_target``) holds; the grasp connection
     (mode -1) is the connect test."""
     if mode == REQ_DISCONNECT:
-        if wp.length(mp - pvec3(fp, P_PORT)) > fp[P_TOL]:
+        if wp.length(mp - task.port) > task.tolerance:
             return 1
         return 0
     if mode == REQ_CONNECT or mode == -1:
-        return connected(mp, mn, mv, target, target_n, fp)
-    if wp.length(mp - target) < fp[P_TOL]:
-        if ip[I_POSE] == 0:
+        return connected(mp, mn, mv, target, target_n, task)
+    if wp.length(mp - target) < task.tolerance:
+        if task.pose == 0:
             return 1
-        if -wp.dot(mn, target_n) >= fp[P_COS_ANGLE] and wp.length(mv) <= fp[P_SPEED]:
+        if -wp.dot(mn, target_n) >= task.cos_angle and wp.length(mv) <= task.speed_tolerance:
             return 1
     return 0
 
@@ -835,7 +907,7 @@ def write_observation(
     has_payload: int,
     pay_c: Any,
     pay_q: Any,
-    fp: wp.array(dtype=Any),
+    task: Any,
     obs: wp.array2d(dtype=float),
 ):
     """Thesis observation (2N + 10, N = 6 + Nm), see SpaceRobotEnv for the order."""
@@ -854,8 +926,8 @@ def write_observation(
         for k in range(3):
             obs[i, b + k] = float(pay_c[k])
             obs[i, b + 3 + k] = float(pe[k])
-            obs[i, b + 6 + k] = float(fp[P_SIZE + k])
-        obs[i, b + 9] = float(fp[P_MASS])
+            obs[i, b + 6 + k] = float(task.payload_size[k])
+        obs[i, b + 9] = float(task.payload_mass)
     else:
         for k in range(10):
             obs[i, b + k] = 0.0
@@ -909,13 +981,11 @@ def write_relative_observation(
 
 
 @wp.func
-def payload_frame(attached: int, ee_p: Any, ee_q: Any, fp: wp.array(dtype=Any)):
+def payload_frame(attached: int, ee_p: Any, ee_q: Any, task: Any):
     """Payload frame (origin, quaternion): the end-effector frame when attached, else stowed."""
     if attached == 1:
         return ee_p, ee_q
-    return pvec3(fp, P_STOW_P), wp.quaternion(
-        fp[P_STOW_Q], fp[P_STOW_Q + 1], fp[P_STOW_Q + 2], fp[P_STOW_Q + 3]
-    )
+    return task.stow_p, task.stow_q
 
 
 @wp.func
@@ -930,30 +1000,29 @@ def observe_env(
     ee_v: Any,
     attached: int,
     phase: int,
-    fp: wp.array(dtype=Any),
-    ip: wp.array(dtype=int),
+    task: Any,
     obs: wp.array2d(dtype=float),
     tobs: wp.array2d(dtype=float),
     progress: wp.array2d(dtype=float),
 ):
     """Write env ``i``'s observation, target group and progress state ``(d, phi, s)``."""
     mp, mn, mv, target, target_n, mode = current_target(
-        ip[I_GRASP_PHASE], phase, ee_p, wp.quat_to_matrix(ee_q), ee_w, ee_v, fp, ip
+        task.grasp_phase, phase, ee_p, wp.quat_to_matrix(ee_q), ee_w, ee_v, task
     )
-    if ip[I_OBS] == OBS_RELATIVE:
+    if task.observation == OBS_RELATIVE:
         write_relative_observation(i, q, u, nm, mp, mn, mv, target, target_n, attached, phase, obs)
     else:
-        pp, pq = payload_frame(attached, ee_p, ee_q, fp)
-        pc = pp + wp.quat_rotate(pq, pvec3(fp, P_BOX_C))
-        write_observation(i, q, u, nm, ip[I_HAS_PAYLOAD], pc, pq, fp, obs)
+        pp, pq = payload_frame(attached, ee_p, ee_q, task)
+        pc = pp + wp.quat_rotate(pq, task.box_c)
+        write_observation(i, q, u, nm, task.has_payload, pc, pq, task, obs)
     write_target(i, mp, target, target_n, tobs)
     d = float(safe_length(target - mp))
     progress[i, 0] = d
     phi = float(0.0)
     slow = float(0.0)
-    if axis_matters(mode, ip) == 1:
+    if axis_matters(mode, task) == 1:
         phi = axis_error(mn, target_n)
-        slow = float(safe_length(mv)) * wp.exp(-d / float(fp[P_SLOW_SCALE]))
+        slow = float(safe_length(mv)) * wp.exp(-d / float(task.slow_scale))
     progress[i, 1] = phi
     progress[i, 2] = slow
 
@@ -967,8 +1036,7 @@ def robot_collides(
     ee_q: Any,
     attached: int,
     dims: Any,
-    fp: wp.array(dtype=Any),
-    ip: wp.array(dtype=int),
+    task: Any,
     obs_kind: wp.array(dtype=int),
     obs_pos: wp.array(dtype=Any),
     obs_rot: wp.array(dtype=Any),
@@ -979,17 +1047,17 @@ def robot_collides(
     base / links touch the still-stowed payload), else 0. ``dims``: base box (dx, dy, dz)."""
     base_p = wp.transform_get_translation(body_pose[i, 0])
     base_rot = wp.quat_to_matrix(wp.transform_get_rotation(body_pose[i, 0]))
-    n_obs = near_obstacles(base_p, fp[P_REACH] + fp[P_CLEARANCE], obs_pos, obs_bound)
-    has_payload = ip[I_HAS_PAYLOAD]
-    pp, pq = payload_frame(attached, ee_p, ee_q, fp)
+    n_obs = near_obstacles(base_p, task.reach + task.clearance, obs_pos, obs_bound)
+    has_payload = task.has_payload
+    pp, pq = payload_frame(attached, ee_p, ee_q, task)
     prot = wp.quat_to_matrix(pq)
-    pc = pp + prot @ pvec3(fp, P_BOX_C)
-    phalf = pvec3(fp, P_BOX_H)
+    pc = pp + prot @ task.box_c
+    phalf = task.box_h
     stowed_obstacle = 0
     if has_payload == 1 and attached == 0:
         stowed_obstacle = 1
     base_half = dims * (dims[0] - dims[0] + type(dims[0])(0.5))
-    clear = fp[P_CLEARANCE]
+    clear = task.clearance
     if (
         box_hits_scene(
             base_p, base_rot, base_half, n_obs, obs_kind, obs_pos, obs_rot, obs_half, clear
@@ -1000,7 +1068,7 @@ def robot_collides(
     if stowed_obstacle == 1:
         if box_hits_box(base_p, base_rot, base_half, pc, prot, phalf, clear) == 1:
             return 1
-    radius = fp[P_LINK_R] + clear
+    radius = task.link_radius + clear
     for j in range(1, nm + 1):
         a = wp.transform_get_translation(body_pose[i, j])
         b = ee_p
@@ -1052,6 +1120,164 @@ def joints_exceeded(
     return 0
 
 
+# ----------------------------------------------------------------------------- post-step blocks
+@wp.func
+def write_back_state(
+    i: int,
+    q_new: wp.array2d(dtype=Any),
+    u_new: wp.array2d(dtype=Any),
+    flag: int,
+    nm: int,
+    # outputs
+    q: wp.array2d(dtype=Any),
+    u: wp.array2d(dtype=Any),
+):
+    """Copy env ``i``'s new state ``(q_new, u_new)`` into ``(q, u)`` unless the step was
+    non-finite: ``flag`` set (a NaN / inf action or RK4 result) or a speed beyond
+    ``DIVERGED`` [m/s or rad/s] (a blown-up integration); then the previous state stays.
+    Returns 1 for a non-finite step, else 0."""
+    nonfinite = int(0)
+    if flag != 0:
+        nonfinite = 1
+    x = u_new[i, 0]
+    diverged = type(x)(DIVERGED)
+    for k in range(6 + nm):
+        if wp.abs(u_new[i, k]) > diverged:
+            nonfinite = 1
+    if nonfinite == 0:  # the other envs are untouched either way
+        for k in range(7 + nm):
+            q[i, k] = q_new[i, k]
+        for k in range(6 + nm):
+            u[i, k] = u_new[i, k]
+    return nonfinite
+
+
+@wp.func
+def check_requirement(
+    task: Any, phase: int, nonfinite: int, ee_p: Any, ee_rot: Any, ee_w: Any, ee_v: Any
+):
+    """The requirement of the current target (:func:`current_target`) after a step.
+
+    Returns ``(success, latched, d, phi, s)``: ``success`` 1 where the sub-mission's
+    requirement holds, ``latched`` 1 where the grasp's connection holds (phase 0: the
+    target moves on), both 0 after a non-finite step; the progress state of the reward,
+    ``d = |target - moving|`` [m], the axis error ``phi`` [rad] and the near-target speed
+    ``s = |v| exp(-d / d_v)`` [m/s] (``phi = s = 0`` where the axis does not matter).
+    """
+    mp, mn, mv, target, target_n, mode = current_target(
+        task.grasp_phase, phase, ee_p, ee_rot, ee_w, ee_v, task
+    )
+    d = float(wp.length(mp - target))
+    phi = float(0.0)
+    s = float(0.0)
+    if axis_matters(mode, task) == 1:
+        phi = axis_error(mn, target_n)
+        s = float(wp.length(mv)) * wp.exp(-d / float(task.slow_scale))
+    success = int(0)
+    latched = int(0)
+    if nonfinite == 0:
+        if requirement_met(mode, mp, mn, mv, target, target_n, task) == 1:
+            if mode == -1:
+                latched = 1
+            else:
+                success = 1
+    return success, latched, d, phi, s
+
+
+@wp.func
+def episode_end(
+    task: Any, steps: wp.int64, success: int, collided: int, exceeded: int, nonfinite: int
+):
+    """``(terminated, timed_out, time_penalty)`` of a step taken after ``steps`` steps of its
+    episode: success, a non-finite step, and (where the task says so) a collision or a joint
+    past its limits end the episode; the time limit truncates it (and earns the thesis
+    reward's time penalty) unless it also terminated."""
+    timed_out = int(0)
+    if steps + wp.int64(1) >= wp.int64(task.max_steps):
+        timed_out = 1
+    term = success
+    if task.terminate_on_collision == 1 and collided == 1:
+        term = 1
+    if task.terminate_on_limit == 1 and exceeded == 1:
+        term = 1
+    if nonfinite == 1:
+        term = 1
+    time_penalty = int(0)
+    if timed_out == 1 and term == 0:
+        time_penalty = 1
+    return term, timed_out, time_penalty
+
+
+@wp.func
+def progress_terms(
+    scales: wp.array(dtype=float),
+    prev: wp.vec3,
+    now: wp.vec3,
+    log_scale: float,
+    success: int,
+    latched: int,
+    collided: int,
+    exceeded: int,
+    effort: float,
+):
+    """The scaled :data:`PROGRESS_TERMS` (8,) from the progress state ``(d, phi, s)`` of the
+    previous step ``prev`` and of this one ``now`` (module docstring) and ``effort``
+    (:func:`effort_cost`)."""
+    return wp.vector(
+        scales[0] * progress_reward(prev[0], now[0], log_scale),
+        scales[1] * orientation_reward(prev[1], now[1]),
+        scales[2] * slow_down_reward(prev[2], now[2]),
+        scales[3] * completion_reward(success),
+        scales[4] * float(latched),
+        scales[5] * collision_penalty(collided),
+        scales[6] * actuator_limit_penalty(exceeded),
+        scales[7] * effort,
+    )
+
+
+@wp.func
+def thesis_terms(
+    scales: wp.array(dtype=float),
+    d: float,
+    success: int,
+    exceeded: int,
+    collided: int,
+    time_penalty: int,
+    final: int,
+    base_speed: Any,
+):
+    """The scaled :data:`REWARD_TERMS` (sec. 3.2.4) in the first 6 of 8 entries (the rest
+    0); ``final`` 1 on the episode's last step, ``base_speed`` [m/s]."""
+    return wp.vector(
+        scales[0] * distance_reward(d),
+        scales[1] * completion_reward(success),
+        scales[2] * actuator_limit_penalty(exceeded),
+        scales[3] * collision_penalty(collided),
+        scales[4] * time_limit_penalty(time_penalty),
+        scales[5] * final_base_velocity_penalty(final, base_speed),
+        0.0,
+        0.0,
+    )
+
+
+@wp.func
+def write_reward(
+    i: int,
+    t: Any,
+    # outputs
+    reward: wp.array(dtype=float),
+    terms: wp.array2d(dtype=float),
+):
+    """Env ``i``'s reward, the sum of its terms ``t`` (8,), and the terms themselves (the
+    thesis reward has 6, the progress reward 8: as many as ``terms`` has columns)."""
+    total = float(0.0)
+    for k in range(NUM_TERMS):
+        total += t[k]
+    for k in range(terms.shape[1]):
+        terms[i, k] = t[k]
+    reward[i] = total
+
+
 # ----------------------------------------------------------------------------- kernels
 @wp.kernel
 def observe(
@@ -1061,8 +1287,7 @@ def observe(
     ee_vel: wp.array(dtype=Any),
     attached: wp.array(dtype=int),
     phase: wp.array(dtype=int),
-    fp: wp.array(dtype=Any),
-    ip: wp.array(dtype=int),
+    task: Any,
     nm: int,
     # outputs
     obs: wp.array2d(dtype=float),
@@ -1085,8 +1310,7 @@ def observe(
         ee_v,
         attached[i],
         phase[i],
-        fp,
-        ip,
+        task,
         obs,
         tobs,
         progress,
@@ -1099,8 +1323,7 @@ def pose_collisions(
     ee_pose: wp.array(dtype=Any),
     attached: wp.array(dtype=int),
     design: wp.array2d(dtype=Any),
-    fp: wp.array(dtype=Any),
-    ip: wp.array(dtype=int),
+    task: Any,
     obs_kind: wp.array(dtype=int),
     obs_pos: wp.array(dtype=Any),
     obs_rot: wp.array(dtype=Any),
@@ -1122,8 +1345,7 @@ def pose_collisions(
         wp.transform_get_rotation(ee_pose[i]),
         attached[i],
         dims,
-        fp,
-        ip,
+        task,
         obs_kind,
         obs_pos,
         obs_rot,
@@ -1143,8 +1365,7 @@ def env_post_step(
     steps: wp.array(dtype=wp.int64),
     design: wp.array2d(dtype=Any),
     action: wp.array2d(dtype=Any),
-    fp: wp.array(dtype=Any),
-    ip: wp.array(dtype=int),
+    task: Any,
     joint_limit: wp.array(dtype=Any),
     joint_rate: wp.array(dtype=Any),
     scales: wp.array(dtype=float),
@@ -1173,136 +1394,78 @@ def env_post_step(
     requirement, collisions and joint limits, fuse the reward terms and write the
     observation.
 
-    ``design`` (N, 8 + Nm) gives the base box (dx, dy, dz); ``action`` (N, nv) the commands
-    of this step (effort cost); ``progress`` (N, 3) the ``(d, phi, s)`` of the previous step,
-    overwritten with this step's. ``events`` (N, 5) int: success, collision, actuator limit,
-    time limit, non-finite (a non-finite result or a speed above ``DIVERGED``; the env's
-    state is then kept). ``attach_request`` is 1 where the grasp connected this step (the
-    env attaches the payload after the launch). ``steps`` is the episode step count before
-    this step.
+    ``task`` is the env's :data:`TaskParams`; ``design`` (N, 8 + Nm) gives the base box
+    (dx, dy, dz); ``action`` (N, nv) the commands of this step (effort cost); ``progress``
+    (N, 3) the ``(d, phi, s)`` of the previous step, overwritten with this step's.
+    ``events`` (N, 5) int: success, collision, actuator limit, time limit, non-finite (a
+    non-finite result or a speed above ``DIVERGED``; the env's state is then kept).
+    ``attach_request`` is 1 where the grasp connected this step (the env attaches the
+    payload after the launch). ``steps`` is the episode step count before this step.
     """
     i = wp.tid()
-    nq = 7 + nm
-    nv = 6 + nm
-    zero = fp[0] - fp[0]
-    nonfinite = int(0)
-    if flags[i] != 0:
-        nonfinite = 1
-    # a speed beyond DIVERGED (m/s or rad/s) is a blown-up integration, treated as non-finite
-    for k in range(nv):
-        if wp.abs(u_new[i, k]) > zero + type(zero)(DIVERGED):
-            nonfinite = 1
-    if nonfinite == 0:  # else the previous state stays (the other envs are untouched)
-        for k in range(nq):
-            q[i, k] = q_new[i, k]
-        for k in range(nv):
-            u[i, k] = u_new[i, k]
-
+    nonfinite = write_back_state(i, q_new, u_new, flags[i], nm, q, u)
     ee_p = wp.transform_get_translation(ee_pose[i])
     ee_q = wp.transform_get_rotation(ee_pose[i])
-    ee_rot = wp.quat_to_matrix(ee_q)
     ee_w = wp.vector(ee_vel[i][0], ee_vel[i][1], ee_vel[i][2])
     ee_v = wp.vector(ee_vel[i][3], ee_vel[i][4], ee_vel[i][5])
 
-    # --- requirement (the grasp's connection latches and moves the target on)
-    success = int(0)
-    latched = int(0)
-    attach_request[i] = 0
-    mp, mn, mv, target, target_n, mode = current_target(
-        ip[I_GRASP_PHASE], phase[i], ee_p, ee_rot, ee_w, ee_v, fp, ip
+    # requirement (the grasp's connection latches the payload and moves the target on)
+    ph = phase[i]
+    att = attached[i]
+    success, latched, d, phi, s = check_requirement(
+        task, ph, nonfinite, ee_p, wp.quat_to_matrix(ee_q), ee_w, ee_v
     )
-    distance = wp.length(mp - target)
-    phi = float(0.0)
-    slow = float(0.0)
-    if axis_matters(mode, ip) == 1:
-        phi = axis_error(mn, target_n)
-        slow = float(wp.length(mv)) * wp.exp(-float(distance) / float(fp[P_SLOW_SCALE]))
-    if nonfinite == 0:
-        if requirement_met(mode, mp, mn, mv, target, target_n, fp, ip) == 1:
-            if mode == -1:
-                latched = 1
-                attach_request[i] = 1
-                phase[i] = 1
-                attached[i] = 1
-            else:
-                success = 1
-
+    attach_request[i] = latched
+    if latched == 1:
+        ph = 1
+        att = 1
+        phase[i] = 1
+        attached[i] = 1
     exceeded = joints_exceeded(
-        q_new, u_new, i, nm, joint_limit, joint_rate, fp[P_LIMIT_MARGIN], ip[I_RATE_EVENT]
+        q_new, u_new, i, nm, joint_limit, joint_rate, task.limit_margin, task.rate_event
     )
     dims = wp.vector(design[i, 0], design[i, 1], design[i, 2])
     collided = robot_collides(
-        body_pose,
-        i,
-        nm,
-        ee_p,
-        ee_q,
-        attached[i],
-        dims,
-        fp,
-        ip,
-        obs_kind,
-        obs_pos,
-        obs_rot,
-        obs_half,
-        obs_bound,
-    )
+        body_pose, i, nm, ee_p, ee_q, att, dims, task,
+        obs_kind, obs_pos, obs_rot, obs_half, obs_bound,
+    )  # fmt: skip
 
-    # --- episode end and reward
-    timed_out = 0
-    if steps[i] + wp.int64(1) >= wp.int64(ip[I_MAX_STEPS]):
-        timed_out = 1
-    term = success
-    if ip[I_TERM_COLLISION] == 1 and collided == 1:
-        term = 1
-    if ip[I_TERM_LIMIT] == 1 and exceeded == 1:
-        term = 1
-    if nonfinite == 1:
-        term = 1
-    time_pen = 0
-    if timed_out == 1 and term == 0:
-        time_pen = 1
+    # episode end and reward (none after a non-finite step: the state was kept)
+    term, timed_out, time_penalty = episode_end(
+        task, steps[i], success, collided, exceeded, nonfinite
+    )
     t = wp.vector(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    if nonfinite == 0:  # else the state was kept; no meaningful reward
-        if ip[I_REWARD] == REWARD_PROGRESS:
-            t[0] = scales[0] * progress_reward(
-                progress[i, 0], float(distance), float(fp[P_LOG_SCALE])
+    if nonfinite == 0:
+        if task.reward == REWARD_PROGRESS:
+            t = progress_terms(
+                scales,
+                wp.vec3(progress[i, 0], progress[i, 1], progress[i, 2]),
+                wp.vec3(d, phi, s),
+                float(task.log_scale),
+                success,
+                latched,
+                collided,
+                exceeded,
+                effort_cost(action, i, 6 + nm),
             )
-            t[1] = scales[1] * orientation_reward(progress[i, 1], phi)
-            t[2] = scales[2] * slow_down_reward(progress[i, 2], slow)
-            t[3] = scales[3] * completion_reward(success)
-            t[4] = scales[4] * float(latched)
-            t[5] = scales[5] * collision_penalty(collided)
-            t[6] = scales[6] * actuator_limit_penalty(exceeded)
-            t[7] = scales[7] * effort_cost(action, i, nv)
         else:
-            final = 0
+            final = int(0)
             if term == 1 or timed_out == 1:
                 final = 1
             base_speed = wp.length(wp.vector(u_new[i, 0], u_new[i, 1], u_new[i, 2]))
-            t[0] = scales[0] * distance_reward(float(distance))
-            t[1] = scales[1] * completion_reward(success)
-            t[2] = scales[2] * actuator_limit_penalty(exceeded)
-            t[3] = scales[3] * collision_penalty(collided)
-            t[4] = scales[4] * time_limit_penalty(time_pen)
-            t[5] = scales[5] * final_base_velocity_penalty(final, base_speed)
-    total = float(0.0)
-    for k in range(NUM_TERMS):
-        total += t[k]
-    for k in range(terms.shape[1]):  # the thesis reward has 6 terms, the progress reward 8
-        terms[i, k] = t[k]
-    reward[i] = total
+            t = thesis_terms(
+                scales, d, success, exceeded, collided, time_penalty, final, base_speed
+            )
+    write_reward(i, t, reward, terms)
     terminated[i] = term == 1
     truncated[i] = timed_out == 1 and term == 0
     events[i, 0] = success
     events[i, 1] = collided
     events[i, 2] = exceeded
-    events[i, 3] = time_pen
+    events[i, 3] = time_penalty
     events[i, 4] = nonfinite
     # observation, target and progress state of the new state (after a latch: the new target)
-    observe_env(
-        i, q, u, nm, ee_p, ee_q, ee_w, ee_v, attached[i], phase[i], fp, ip, obs, tobs, progress
-    )
+    observe_env(i, q, u, nm, ee_p, ee_q, ee_w, ee_v, att, ph, task, obs, tobs, progress)
 
 
 # ----------------------------------------------------------------------------- overloads
@@ -1342,14 +1505,14 @@ def _declare_overloads() -> None:
         wp.overload(split_state, {"state": a2, "q": a2, "u": a2})
         wp.overload(arm_inertia, {"D": wp.array3d(dtype=S), "arm": wp.array3d(dtype=S)})
         wp.overload(join_state, {"q": a2, "u": a2, "state": a2})
-        wp.overload(observe, {"q": a2, "u": a2, "ee_pose": tf, "ee_vel": v6, "fp": a1})
+        wp.overload(observe, {"q": a2, "u": a2, "ee_pose": tf, "ee_vel": v6, "task": TaskParams[S]})
         wp.overload(
             pose_collisions,
             {
                 "body_pose": tf2,
                 "ee_pose": tf,
                 "design": a2,
-                "fp": a1,
+                "task": TaskParams[S],
                 "obs_pos": v3,
                 "obs_rot": m33,
                 "obs_half": v3,
@@ -1366,7 +1529,7 @@ def _declare_overloads() -> None:
                 "ee_vel": v6,
                 "design": a2,
                 "action": a2,
-                "fp": a1,
+                "task": TaskParams[S],
                 "joint_limit": a1,
                 "joint_rate": a1,
                 "obs_pos": v3,

@@ -1,7 +1,8 @@
 """Gradient checks of the space-robot env kernels (kernels/space_robot.py) that its taped
 transition and differentiable observation launch: ``split_state``, ``join_state``,
 ``arm_inertia``, ``actuate`` and ``observe``. Not checked: ``pose_collisions`` and
-``env_post_step`` (flags, rewards and in-place state write-back, never taped)."""
+``env_post_step`` (flags, rewards and in-place state write-back, never taped; its
+step is pinned bit for bit by ``tests/envs/test_space_robot_regression.py``)."""
 
 import numpy as np
 import pytest
@@ -99,10 +100,10 @@ def test_observe_tape_matches_finite_differences(sim, env, obs_mode):
     q, u = random_state(sim, 45)
     q, u = q[:n], u[:n]
     pose = np.concatenate([g.standard_normal((n, 3)), q[:, 3:7]], axis=1)  # p, quat xyzw
-    ip = env._ip.numpy().copy()
+    ip = env.task.ip.copy()
     ip[K.I_OBS] = obs_mode
     ints = [wp.array(v, dtype=wp.int32, device="cpu") for v in ([0, 1], [0, 0])]  # attached, phase
-    consts = [env._fp, wp.array(ip, dtype=wp.int32, device="cpu"), env.nm]
+    consts = [K.task_params(env.task.fp, ip, env.dtype), env.nm]
 
     def launch(q, u, ee_pose, ee_vel):
         obs = wp.zeros((n, env.obs_dim), dtype=wp.float32, device="cpu", requires_grad=True)

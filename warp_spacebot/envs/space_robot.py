@@ -804,8 +804,7 @@ class SpaceRobotEnv(BatchedEnv):
         self._tobs_wp, self._tobs = self._alloc((n, 6), wp.float32)
         self._progress_wp, self._progress = self._alloc((n, 3), wp.float32)
         self._hit_wp, self._hit = self._alloc((n,), wp.int32)
-        self._fp = self._const(self.task.fp)
-        self._ip = wp.array(self.task.ip, dtype=wp.int32, device=dev)
+        self._task_params = K.task_params(self.task.fp, self.task.ip, S)
         scales = cfg.thesis_reward if cfg.reward == "thesis" else cfg.progress_reward
         self._scales = wp.array(scales.as_array(), dtype=wp.float32, device=dev)
         lim = self.actuators
@@ -845,7 +844,7 @@ class SpaceRobotEnv(BatchedEnv):
             self.sim.set_design_vector(self._design)
             host = self.task.fp.copy()
             host[K.P_REACH] = self._reach_of(self._design)  # broad phase of the new designs
-            wp.copy(self._fp, self._const(host))
+            self._task_params = K.task_params(host, self.task.ip, self.dtype)
             self._design_dirty = False
         return self.sim.body_arrays()
 
@@ -870,8 +869,7 @@ class SpaceRobotEnv(BatchedEnv):
                 self._ee_vel,
                 self._attached_wp,
                 self._phase_wp,
-                self._fp,
-                self._ip,
+                self._task_params,
                 self.nm,
             ],
             outputs=[self._obs_wp, self._tobs_wp, self._progress_wp],
@@ -1078,7 +1076,6 @@ class SpaceRobotEnv(BatchedEnv):
         host = self.task.fp.copy()
         host[K.P_REACH] = self._reach_of(design)
         host[K.P_CLEARANCE] = clearance
-        fp = self._const(host)
         wp.launch(
             K.pose_collisions,
             dim=m,
@@ -1087,8 +1084,7 @@ class SpaceRobotEnv(BatchedEnv):
                 ee,
                 wp.from_torch(attached.to(dev).contiguous()),
                 wp.from_torch(design.to(dev, self.torch_dtype).contiguous(), dtype=S),
-                fp,
-                self._ip,
+                K.task_params(host, self.task.ip, S),
                 *self._obstacles,
                 self.nm,
             ],
@@ -1281,8 +1277,7 @@ class SpaceRobotEnv(BatchedEnv):
                 self._steps_wp,
                 self._design_wp,
                 self._action_wp,
-                self._fp,
-                self._ip,
+                self._task_params,
                 self._joint_limit,
                 self._joint_rate,
                 self._scales,
@@ -1540,7 +1535,7 @@ class SpaceRobotEnv(BatchedEnv):
             wp.launch(
                 K.observe,
                 dim=b,
-                inputs=[q, u, ee, ee_vel, att, phase, self._fp, self._ip, self.nm],
+                inputs=[q, u, ee, ee_vel, att, phase, self._task_params, self.nm],
                 outputs=[obs, tobs, progress],
                 device=dev,
             )

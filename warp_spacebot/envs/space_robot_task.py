@@ -184,8 +184,10 @@ class TaskGeometry:
     """Everything the kernels and the reset need about one sub-mission (numpy, float64).
 
     Attributes:
-        fp, ip: The kernels' float / int parameter arrays
-            (:mod:`~warp_spacebot.kernels.space_robot`).
+        fp, ip: The task's float / int parameters, the host view in the ``P_*`` / ``I_*``
+            layout of :mod:`~warp_spacebot.kernels.space_robot`, which
+            :func:`~warp_spacebot.kernels.space_robot.task_params` packs into the kernels'
+            ``TaskParams`` struct.
         anchor_rot: (3, 3) end-effector orientation of the mission's start.
         anchor_point: (3,) where the moving element starts in the mission [m].
         anchor_offset: (3,) the moving element in the end-effector frame [m].
