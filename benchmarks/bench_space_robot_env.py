@@ -100,18 +100,17 @@ def bench_ppo(n: int, iterations: int) -> dict[str, Any]:
 
     import warp_spacebot.envs.factory  # noqa: F401  (registers the tasks)
     from warp_spacebot.training.ppo import PPOConfig, make_runner
+    from warp_spacebot.training.rsl_compat import after_each_log
 
     cfg = PPOConfig(num_envs=n, num_steps_per_env=32, max_iterations=1, logger="tensorboard")
     runner = make_runner(TASK, cfg)
     times = {"collection": [], "learn": []}
-    orig = runner.logger.log
 
-    def log(*args, **kwargs):  # rsl_rl hands its own rollout / update timings to logger.log
-        times["collection"].append(float(kwargs.get("collect_time", float("nan"))))
-        times["learn"].append(float(kwargs.get("learn_time", float("nan"))))
-        return orig(*args, **kwargs)
+    def log(it: int, collect_time: float, learn_time: float) -> None:  # rsl_rl's own timings
+        times["collection"].append(collect_time)
+        times["learn"].append(learn_time)
 
-    runner.logger.log = log
+    after_each_log(runner, log)
     wall = []
     devnull = open(os.devnull, "w")  # noqa: SIM115
     stdout = sys.stdout

@@ -48,6 +48,12 @@ from rsl_rl.runners import OnPolicyRunner
 
 from warp_spacebot.errors import UserError
 from warp_spacebot.io import write_json
+from warp_spacebot.training.rsl_compat import (
+    after_each_log,
+    last_iteration,
+    start_next_learn_at,
+    upload_checkpoint,
+)
 
 __all__ = [
     "CheckpointError",
@@ -387,26 +393,21 @@ class CheckpointRunner(OnPolicyRunner):
         super().__init__(env, train_cfg, log_dir=log_dir, device=device)
         self.train_seconds = 0.0
         self.on_iteration = on_iteration
-        log = self.logger.log
+        after_each_log(self, self._logged)
 
-        def logged(**kw: Any) -> None:
-            self.train_seconds += float(kw.get("collect_time", 0.0)) + float(
-                kw.get("learn_time", 0.0)
-            )
-            log(**kw)
-            if self.on_iteration is not None:
-                self.on_iteration(int(kw["it"]))
-
-        self.logger.log = logged
+    def _logged(self, it: int, collect_time: float, learn_time: float) -> None:
+        self.train_seconds += collect_time + learn_time
+        if self.on_iteration is not None:
+            self.on_iteration(it)
 
     def save(self, path: str, infos: dict | None = None) -> None:
         """rsl_rl's checkpoint dict plus ``train_seconds``, via :func:`save_checkpoint`."""
         saved = self.alg.save()
-        saved["iter"] = self.current_learning_iteration
+        saved["iter"] = last_iteration(self)
         saved["infos"] = infos
         saved["train_seconds"] = self.train_seconds
         save_checkpoint(path, saved)
-        self.logger.save_model(path, self.current_learning_iteration)
+        upload_checkpoint(self, path)
 
     def load(
         self,
@@ -418,7 +419,7 @@ class CheckpointRunner(OnPolicyRunner):
         """rsl_rl's load from a :func:`load_checkpoint` dict (weights only)."""
         loaded = load_checkpoint(path, map_location=map_location)
         if self.alg.load(loaded, load_cfg, strict):
-            self.current_learning_iteration = loaded["iter"]
+            start_next_learn_at(self, loaded["iter"])
         self.train_seconds = float(loaded.get("train_seconds", 0.0))
         return loaded.get("infos")
 
@@ -439,5 +440,5 @@ def resume_runner(
         return 0
     runner.load(str(path))
     done = (checkpoint_iteration(path) or 0) + 1
-    runner.current_learning_iteration = done
+    start_next_learn_at(runner, done)
     return done

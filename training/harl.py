@@ -65,6 +65,7 @@ from warp_spacebot.training.flows import (
     positive_weights,
 )
 from warp_spacebot.training.ppo import PPOConfig, to_rsl_rl
+from warp_spacebot.training.rsl_compat import step_past_last_iteration
 from warp_spacebot.validation import check_field
 
 __all__ = [
@@ -1306,7 +1307,7 @@ def train_harl(
         print(f"HARL: resuming {log_dir} after outer update {len(history)} of "
               f"{cfg.system_updates} ({history[-1]['iteration']} PPO iterations)")  # fmt: skip
         runner.load(os.path.join(log_dir, f"model_{history[-1]['iteration'] - 1}.pt"))
-        runner.current_learning_iteration += 1
+        step_past_last_iteration(runner)
         torch.set_rng_state(state["torch_rng_state"])
         gen.set_state(state["generator_state"])
     lp_runner = None
@@ -1327,8 +1328,7 @@ def train_harl(
         runner.learn(num_learning_iterations=cfg.policy_iterations)
         # rsl_rl ends a learn() on the index of its last iteration and starts the next learn()
         # there again; step past it so indices (and checkpoint names) never repeat
-        runner.current_learning_iteration += 1
-        entry: dict[str, Any] = {"update": o, "iteration": runner.current_learning_iteration}
+        entry: dict[str, Any] = {"update": o, "iteration": step_past_last_iteration(runner)}
         if adversarial:
             vs = proposal(cfg.adversary_pairs)
             pairs = [

@@ -59,6 +59,7 @@ from warp_spacebot.training.checkpoint import (
     write_run_config,
 )
 from warp_spacebot.training.ppo import PPOConfig, make_runner
+from warp_spacebot.training.rsl_compat import start_next_learn_at
 
 __all__ = [
     "PRESETS",
@@ -227,7 +228,7 @@ def train_space(
         bar = tqdm(total=iterations, initial=done, desc=task, unit="it", leave=False)
     while done < iterations:
         chunk = min(p.eval_every, iterations - done)
-        runner.current_learning_iteration = done  # rsl_rl would redo the last one
+        start_next_learn_at(runner, done)  # rsl_rl would redo the last one
         t0 = time.perf_counter()
         with contextlib.redirect_stdout(io.StringIO()):
             runner.learn(num_learning_iterations=chunk)
