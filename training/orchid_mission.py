@@ -3,17 +3,37 @@
 One robot for a whole mission: the design distribution of eq. 5.21 ``[l2, l3, l4, dx, dy,
 dz, m_sc]`` is shared by every sub-mission (relocate, grasp, relocate-payload,
 fine-manipulation), while every sub-mission has its own actor and critic (hard gating,
-inspired by Progressive NNs): one rsl_rl ``OnPolicyRunner`` with :class:`MissionOrchidPPO` on
-its own :class:`~warp_spacebot.training.orchid.DesignVecEnv` per sub-mission.
+inspired by Progressive NNs): one rsl_rl runner with :class:`MissionOrchidPPO` (its
+``class_name``) on its own :class:`~warp_spacebot.training.orchid.DesignVecEnv` per
+sub-mission.
 
-One iteration (:meth:`MissionOrchid.iterate`):
+One iteration (:meth:`MissionOrchid.iterate`), all under one design distribution (each env
+draws its design per episode):
 
-1. every sub-mission collects one rsl_rl rollout, all under the same design distribution
-   (each env draws its design per episode);
-2. the design objective ``sum_k (J_v,k + J_vd,k)`` (eqs. 5.11, 5.12 of every sub-mission k,
-   :func:`mission_design_objective`) gets one gradient-ascent step of the shared Adam
-   optimiser;
-3. every sub-mission's actor and critic get rsl_rl's own PPO update.
+1. every sub-mission's runner runs one iteration of rsl_rl's own ``learn``
+   (``learn(num_learning_iterations=1)``): its rollout, then ``alg.update()``, where
+   :class:`MissionOrchidPPO` first evaluates the sub-mission's design objective
+   ``J_v,k + J_vd,k`` (eqs. 5.11, 5.12) on the rollout with the critic that collected it and
+   records its gradient in the shared distribution's parameters, then runs rsl_rl's PPO
+   update of the actor and critic;
+2. the shared Adam optimiser takes one gradient-ascent step on the sum of the recorded
+   gradients, i.e. on ``sum_k (J_v,k + J_vd,k)`` (:func:`mission_design_objective`).
+
+Why this shape: the design distribution is one object shared by all sub-missions and gets
+one step per iteration from all of them, so the step cannot live inside any one runner's
+``update`` (as single-task ORCHID's does, :class:`~warp_spacebot.training.orchid.OrchidPPO`)
+and needs an outer loop; everything else (rollout, PPO update, logging, timings) is rsl_rl's
+``learn`` through ``class_name``. The runner is
+:class:`~warp_spacebot.training.rsl_compat.OuterLoopRunner`, the one ``OnPolicyRunner``
+subclass for such a loop: it keeps one log writer across the per-iteration ``learn`` calls
+and writes no ``model_<it>.pt`` (``checkpoint.pt`` below is the run's commit point).
+Compared with a single rollout-then-update loop over all sub-missions, sub-mission k's PPO
+update now runs before sub-mission k+1's rollout; the sub-missions share nothing but the
+distribution, which stays fixed until the design step, so every rollout, objective and
+update is the same computation (only the order in which they draw random numbers differs).
+Each objective still sees its own critic before that critic's update. The ``design_<name>``
+scalars a sub-mission logs at iteration ``it`` are the distribution its rollout was drawn
+from (the design before that iteration's step; ``history[it]["mean"]`` is the one after).
 
 Outputs of :func:`train_mission_orchid` with an ``out_dir``: ``config.json`` (resolved),
 rsl_rl tensorboard logs per sub-mission (``<sub-mission>/``), the resumable ``checkpoint.pt``
@@ -84,11 +104,13 @@ from warp_spacebot.training.orchid import (
     plot_design_trajectory,
 )
 from warp_spacebot.training.ppo import PPOConfig, to_rsl_rl
+from warp_spacebot.training.rsl_compat import OuterLoopRunner
 from warp_spacebot.validation import check_field
 
 __all__ = [
     "MISSION_PRESETS",
     "MissionOrchidConfig",
+    "DesignRecord",
     "MissionOrchidPPO",
     "MissionOrchid",
     "MissionOrchidResult",
@@ -311,14 +333,37 @@ def mission_orchid_config(
 # ---------------------------------------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class DesignRecord:
+    """What one sub-mission's :meth:`MissionOrchidPPO.update` keeps for the mission's design
+    step.
+
+    Attributes:
+        objective: ``value_design_coef * J_v + direct_design_coef * J_vd`` of the rollout.
+        grads: Its gradient in each of the shared distribution's parameters (``None``: it
+            does not depend on that parameter), in ``parameters()`` order.
+        info: The log entries of :meth:`MissionOrchidPPO.design_objective`.
+    """
+
+    objective: float
+    grads: tuple[torch.Tensor | None, ...]
+    info: dict[str, Any]
+
+
 class MissionOrchidPPO(OrchidPPO):
     """:class:`OrchidPPO` of one sub-mission, with a design distribution shared by all.
 
-    :meth:`update` is rsl_rl's PPO update only: the design step belongs to the mission
-    (:meth:`MissionOrchid.iterate`), which sums :meth:`design_objective` over the
-    sub-missions. :meth:`share_design` swaps the algorithm's own distribution for the shared
-    one (and lets its env draw from it).
+    rsl_rl calls :meth:`update` at the end of each ``learn`` iteration, after the rollout:
+    it evaluates :meth:`design_objective` on that rollout (actor and critic as they collected
+    it), keeps the objective and its gradient in the shared parameters in
+    :attr:`design_record`, then runs rsl_rl's PPO update only. The design step belongs to the
+    mission (:meth:`MissionOrchid.design_step`), which sums the records of all sub-missions.
+    :meth:`share_design` swaps the algorithm's own distribution for the shared one (and lets
+    its env draw from it).
     """
+
+    design_record: DesignRecord | None = None
+    """The last :meth:`update`'s record; the mission's design step takes it (and clears it)."""
 
     def share_design(self, dist: DesignDistribution, optimizer: torch.optim.Optimizer) -> None:
         """Use the mission's distribution and optimiser; every env starts a new episode."""
@@ -347,15 +392,43 @@ class MissionOrchidPPO(OrchidPPO):
             "episodes": episodes,
         }
 
+    def record_design_objective(self) -> DesignRecord:
+        """:meth:`design_objective` of the stored rollout and its gradient, as
+        :attr:`design_record`."""
+        total, info = self.design_objective()
+        params = list(self.design_dist.parameters())
+        if total.requires_grad:
+            grads = torch.autograd.grad(total, params, allow_unused=True)
+        else:
+            grads = (None,) * len(params)
+        self.design_record = DesignRecord(float(total.detach()), tuple(grads), info)
+        return self.design_record
+
     def update(self) -> dict[str, float]:
-        """rsl_rl's PPO epochs only (the design step is the mission's)."""
-        return PPO.update(self)
+        """:meth:`record_design_objective`, then rsl_rl's PPO epochs (the design step is the
+        mission's); the losses rsl_rl logs gain the sub-mission's J_v and J_vd and the
+        design distribution the rollout was drawn from."""
+        info = self.record_design_objective().info
+        dist = self.design_dist
+        with torch.no_grad():
+            design, std = dist.design().tolist(), dist.design_std().tolist()
+        losses = PPO.update(self)
+        losses["design_objective"] = info["J_v"]
+        losses["design_J_vd"] = info["J_vd"]
+        for n, m, s in zip(dist.space.names, design, std):
+            losses[f"design_{n}"] = m
+            losses[f"design_{n}_std"] = s
+        return losses
 
 
 def mission_design_objective(
     algs: Mapping[str, MissionOrchidPPO],
 ) -> tuple[torch.Tensor, dict[str, tuple[torch.Tensor, dict[str, float]]]]:
     """The mission's design objective: the sum over sub-missions of their objectives.
+
+    :meth:`MissionOrchid.design_step` ascends its gradient as the sum of the gradients the
+    sub-missions recorded (:class:`DesignRecord`), one term per ``learn`` iteration; this
+    function is the same objective on the algorithms' stored rollouts in one graph.
 
     Args:
         algs: Sub-mission key -> its algorithm (all sharing one distribution), each with a
@@ -393,7 +466,8 @@ class MissionOrchid:
         space: The design space.
         design_dist: The shared :class:`DesignDistribution`.
         design_optimizer: Its Adam optimiser (one step per :meth:`iterate`).
-        runners: Sub-mission key -> ``OnPolicyRunner`` (``runner.alg`` a
+        runners: Sub-mission key -> its rsl_rl runner (an
+            :class:`~warp_spacebot.training.rsl_compat.OuterLoopRunner`; ``runner.alg`` a
             :class:`MissionOrchidPPO`, ``runner.env`` a :class:`DesignVecEnv`).
         history: Per iteration ``{"mean", "std", "objective", "grad", "sub_missions":
             {key: {"J_v", "J_vd", "episodes", "mean_episode_return"}}}``.
@@ -411,7 +485,7 @@ class MissionOrchid:
         torch.manual_seed(cfg.ppo.seed)
         self.design_dist = DesignDistribution(self.space, min_std=cfg.design_min_std)
         self.design_optimizer = torch.optim.Adam(self.design_dist.parameters(), lr=cfg.design_lr)
-        self.runners: dict[str, OnPolicyRunner] = {}
+        self.runners: dict[str, OuterLoopRunner] = {}
         self.env_cfgs = {}
         for k, key in enumerate(cfg.sub_missions):
             env_cfg = cfg.env_cfg(key)
@@ -420,7 +494,7 @@ class MissionOrchid:
             env = DesignVecEnv(SpaceRobotEnv(env_cfg), self.space, seed=cfg.ppo.seed + k)
             sub_dir = None if log_dir is None else os.path.join(log_dir, key)
             with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints the models
-                runner = CheckpointRunner(
+                runner = OuterLoopRunner(
                     env, _algorithm_cfg(cfg), log_dir=sub_dir, device=cfg.ppo.device
                 )
             runner.alg.share_design(self.design_dist, self.design_optimizer)
@@ -428,98 +502,74 @@ class MissionOrchid:
         self.history: list[dict[str, Any]] = []
         self.iteration = 0
         self.seconds = 0.0
-        self._writers = False
 
     @property
     def algs(self) -> dict[str, MissionOrchidPPO]:
         """Sub-mission key -> algorithm."""
         return {k: r.alg for k, r in self.runners.items()}
 
-    def collect(self, key: str) -> float:
-        """One rsl_rl rollout of sub-mission ``key`` into its storage (as
-        ``OnPolicyRunner.learn`` does it, returns computed), and the collection time [s]."""
-        runner = self.runners[key]
-        alg, env = runner.alg, runner.env
-        t0 = time.perf_counter()
-        alg.train_mode()
-        obs = env.get_observations().to(runner.device)
-        with torch.inference_mode():
-            for _ in range(runner.cfg["num_steps_per_env"]):
-                actions = alg.act(obs)
-                obs, rewards, dones, extras = env.step(actions.to(env.device))
-                alg.process_env_step(obs, rewards, dones, extras)
-                runner.logger.process_env_step(rewards, dones, extras, None)
-            alg.compute_returns(obs)
-        return time.perf_counter() - t0
+    def learn_sub_missions(self) -> dict[str, float]:
+        """Step 1 of an iteration (module docstring): every runner's rsl_rl ``learn``
+        iteration (rollout, recorded design objective, PPO update), logged under index
+        :attr:`iteration`; returns key -> mean return of the episodes that ended in it."""
+        returns = {}
+        for key, runner in self.runners.items():
+            with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints a page per call
+                runner.learn_iteration(self.iteration)
+            done = runner.env.env.pop_completed_returns()
+            returns[key] = float(np.mean(done)) if done else float("nan")
+        return returns
 
     def design_step(self) -> dict[str, Any]:
-        """One Adam step ascending the summed objective; returns the history entry."""
-        total, parts = mission_design_objective(self.algs)
+        """Step 2: one Adam step ascending the summed objective (the sum of the gradients the
+        sub-missions recorded in this iteration's updates); returns the history entry."""
+        records = {k: a.design_record for k, a in self.algs.items()}
+        missing = [k for k, r in records.items() if r is None]
+        if missing:
+            raise RuntimeError(
+                f"design_step: no design objective recorded for {missing}; every sub-mission "
+                "needs an update (learn_sub_missions) before the step"
+            )
         dist = self.design_dist
         params = list(dist.parameters())
-        if total.requires_grad:
-            grads = torch.autograd.grad(total, params, allow_unused=True)
-        else:
-            grads = (None,) * len(params)
+        grads = []  # d/dparam of sum_k objective_k = sum_k d objective_k/dparam
+        for i in range(len(params)):
+            parts = [r.grads[i] for r in records.values() if r.grads[i] is not None]
+            grads.append(sum(parts[1:], parts[0]) if parts else None)
         self.design_optimizer.zero_grad()
         for p, g in zip(params, grads):  # gradient *ascent*: the optimiser minimises -J
             p.grad = torch.zeros_like(p) if g is None else -g
         self.design_optimizer.step()
+        for alg in self.algs.values():
+            alg.design_record = None
         with torch.no_grad():
             design, std = dist.design(), dist.design_std()
         grad_mean = grads[0] if grads[0] is not None else torch.zeros_like(dist.mean)
         return {
             "mean": design.tolist(),
             "std": std.tolist(),
-            "objective": float(total.detach()),
+            "objective": sum(r.objective for r in records.values()),
             "grad": grad_mean.tolist(),
-            "sub_missions": {k: dict(info) for k, (_, info) in parts.items()},
+            "sub_missions": {k: dict(r.info) for k, r in records.items()},
         }
 
     def iterate(self) -> dict[str, Any]:
-        """One mission iteration (module docstring): rollouts, design step, PPO updates."""
+        """One mission iteration (module docstring): :meth:`learn_sub_missions`, then
+        :meth:`design_step`."""
         t0 = time.perf_counter()
-        if not self._writers:  # once per trainer (rsl_rl does it in every learn())
-            for r in self.runners.values():
-                with contextlib.redirect_stdout(io.StringIO()):
-                    r.logger.init_logging_writer()
-            self._writers = True
-        collect = {k: self.collect(k) for k in self.runners}
-        t1 = time.perf_counter()
+        returns = self.learn_sub_missions()
         entry = self.design_step()
-        design_time = time.perf_counter() - t1
-        it = self.iteration
-        names = self.space.names
-        for key, runner in self.runners.items():
-            t2 = time.perf_counter()
-            losses = runner.alg.update()
-            losses["design_objective"] = entry["sub_missions"][key]["J_v"]
-            losses["design_J_vd"] = entry["sub_missions"][key]["J_vd"]
-            for n, m, s in zip(names, entry["mean"], entry["std"]):
-                losses[f"design_{n}"] = m
-                losses[f"design_{n}_std"] = s
-            learn_time = time.perf_counter() - t2 + design_time / len(self.runners)
-            runner.current_learning_iteration = it
-            returns = runner.env.env.pop_completed_returns()
-            entry["sub_missions"][key]["mean_episode_return"] = (
-                float(np.mean(returns)) if returns else float("nan")
-            )
-            with contextlib.redirect_stdout(io.StringIO()):  # rsl_rl prints a page per call
-                runner.logger.log(
-                    it=it,
-                    start_it=0,
-                    total_it=max(self.cfg.ppo.max_iterations, it + 1),
-                    collect_time=collect[key],
-                    learn_time=learn_time,
-                    loss_dict=losses,
-                    learning_rate=runner.alg.learning_rate,
-                    action_std=runner.alg.get_policy().output_std,
-                    rnd_weight=None,
-                )
+        for key, ret in returns.items():
+            entry["sub_missions"][key]["mean_episode_return"] = ret
         self.history.append(entry)
         self.iteration += 1
         self.seconds += time.perf_counter() - t0
         return entry
+
+    def close_logs(self) -> None:
+        """Flush and stop every runner's log writer (the end of a run)."""
+        for runner in self.runners.values():
+            runner.close_logs()
 
     # ------------------------------------------------------------------ checkpoints
 
@@ -558,7 +608,6 @@ class MissionOrchid:
             )
         for key, runner in self.runners.items():
             runner.alg.load(d["runners"][key], None, True)
-            runner.current_learning_iteration = d["iteration"]
         self.design_dist.load_state_dict(d["design_state_dict"])
         self.design_optimizer.load_state_dict(d["design_optimizer_state_dict"])
         self.history = list(d["history"])
@@ -801,9 +850,7 @@ def train_mission_orchid(
             trainer.save(ckpt)
     if ckpt is not None:
         trainer.save(ckpt)
-        for r in trainer.runners.values():
-            if r.logger.writer is not None:
-                r.logger.writer.flush()
+    trainer.close_logs()
     design, design_std = trainer.design(), trainer.design_std()
     scores = evaluate_mission(cfg, design, trainer.policies())
     chained = None  # the whole mission per robot, state carried (needs every sub-mission)

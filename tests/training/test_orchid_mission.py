@@ -1,13 +1,15 @@
 """Hard-gated ORCHID on the space robot (thesis sec. 5.1, 5.2.1, 5.2.7): the design space on
 the env's columns, the differentiable observation against the env's own, J_v against finite
-differences, the summed mission objective, a tiny mission run (config, report, USD, resume),
-the comparison against Ta-DAH + PPO and the CLI."""
+differences, the summed mission objective and its one design step, a tiny mission run
+(config, report, tensorboard logs, USD, resume), the comparison against Ta-DAH + PPO and the
+CLI."""
 
 import dataclasses
 import json
 
 import pytest
 import torch
+from rsl_rl.algorithms import PPO
 
 from warp_spacebot import cli
 from warp_spacebot.envs.registry import get_task
@@ -31,6 +33,15 @@ NAMES = ("l2", "l3", "l4", "dx", "dy", "dz", "m_sc")
 
 def _tiny(subs=tuple(SUB_MISSION_KEYS), **kw):
     return mission_orchid_config("inner-bp", "tiny", sub_missions=subs, eval_episodes=2, **kw)
+
+
+def _rollouts_only(tr, monkeypatch):
+    """Every sub-mission's rsl_rl ``learn`` iteration with the PPO epochs skipped: each
+    storage keeps its rollout, and actor, critic and the shared distribution stay as they
+    collected it (the design objective is still recorded)."""
+    monkeypatch.setattr(PPO, "update", lambda self: (self.storage.clear(), {})[1])
+    tr.learn_sub_missions()
+    monkeypatch.undo()
 
 
 # ------------------------------------------------------------------------------ design space
@@ -107,7 +118,7 @@ def test_differentiable_observation_equals_the_env_observation(setting):
 
 @pytest.mark.parametrize("setting", ["thesis", "default"])
 @pytest.mark.parametrize("horizon", [1, 3])
-def test_space_robot_value_gradient_matches_finite_differences(horizon, setting):
+def test_space_robot_value_gradient_matches_finite_differences(horizon, setting, monkeypatch):
     """J_v (k = 1, and k = 3 with policy-recomputed actions) of the payload-carrying relocate
     sub-mission through the differentiable observation and transition, float64 physics,
     actor and critic (the observation itself is float32). The thesis's joint torques are
@@ -128,7 +139,7 @@ def test_space_robot_value_gradient_matches_finite_differences(horizon, setting)
             last.weight.mul_(0.01)
             last.bias.mul_(0.01)
             alg.actor.distribution.std_param.fill_(1e-3)
-    tr.collect("relocate-payload")
+    _rollouts_only(tr, monkeypatch)
     alg.critic.double().eval()
     alg.actor.double().eval()
     st = alg.storage
@@ -160,28 +171,47 @@ def test_space_robot_value_gradient_matches_finite_differences(horizon, setting)
 # ------------------------------------------------------------------------------ mission objective
 
 
-def test_mission_objective_sums_every_sub_mission_gradient():
-    cfg = _tiny()
+def test_mission_design_step_ascends_the_summed_sub_mission_gradient(monkeypatch):
+    """Each sub-mission's update records the gradient of its objective on its rollout; the
+    design step sums them: the gradient of the summed objective on the same rollouts in one
+    graph (:func:`mission_design_objective`). J_vd is left out here (its episodes are used up
+    by the recording), J_v is the whole objective."""
+    cfg = _tiny(direct_design_coef=0.0)
     tr = MissionOrchid(cfg)
     assert all(a.design_dist is tr.design_dist for a in tr.algs.values())
-    for key in tr.runners:
-        tr.collect(key)
+    _rollouts_only(tr, monkeypatch)
+    recorded = {k: a.design_record for k, a in tr.algs.items()}
     total, parts = mission_design_objective(tr.algs)
     mean = tr.design_dist.mean
     per = {k: torch.autograd.grad(p[0], mean, retain_graph=True)[0] for k, p in parts.items()}
     (grad_total,) = torch.autograd.grad(total, mean)
     for k, g in per.items():
         assert g.abs().sum() > 0, f"no design gradient from {k}"
+        assert torch.allclose(recorded[k].grads[0], g, rtol=1e-9, atol=1e-12), k
+        assert recorded[k].objective == pytest.approx(float(parts[k][0].detach()), rel=1e-12)
+        assert recorded[k].info["J_v"] == pytest.approx(parts[k][1]["J_v"], rel=1e-12)
     assert torch.allclose(grad_total, sum(per.values()), rtol=1e-9, atol=1e-12)
     assert not torch.allclose(per["relocate"], per["fine-manipulation"])
-    for alg in tr.algs.values():  # rsl_rl's update empties the rollout storage
-        alg.update()
-    # one mission iteration: one optimiser step of the shared design
+    # the design step: one Adam step on the sum of the recorded gradients
     before = mean.detach().clone()
-    tr.iterate()
-    state = tr.design_optimizer.state[mean]
-    assert int(state["step"]) == 1
+    entry = tr.design_step()
+    assert entry["grad"] == pytest.approx(grad_total.tolist(), rel=1e-9, abs=1e-12)
+    assert entry["objective"] == pytest.approx(float(total.detach()), rel=1e-12)
+    assert int(tr.design_optimizer.state[mean]["step"]) == 1
     assert not torch.equal(before, mean.detach())
+    assert torch.equal(torch.sign(mean.detach() - before), torch.sign(grad_total))  # ascent
+    with pytest.raises(RuntimeError, match="no design objective recorded"):
+        tr.design_step()  # the records were used up
+    # one whole mission iteration (rsl_rl's learn with the PPO update): one more step
+    tr.iterate()
+    assert int(tr.design_optimizer.state[mean]["step"]) == 2
+    assert tr.iteration == 1 and len(tr.history) == 1
+    assert set(tr.history[0]["sub_missions"]["grasp"]) == {
+        "J_v",
+        "J_vd",
+        "episodes",
+        "mean_episode_return",
+    }
 
 
 # ------------------------------------------------------------------------------ run, outputs
@@ -201,10 +231,35 @@ def test_tiny_mission_run_writes_outputs_usd_and_resumes(tmp_path):
         "checkpoint.pt",
     ):
         assert (tmp_path / name).is_file(), name
-    for key in SUB_MISSION_KEYS:
-        assert list((tmp_path / key).glob("events.out.tfevents.*")), key
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["iterations"] == 2 and len(report["history"]) == 2
+    # rsl_rl's tensorboard logs: one event file per sub-mission for the whole run (not one
+    # per learn call), rsl_rl's own scalars plus the design entries, no model_<it>.pt
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    for key in SUB_MISSION_KEYS:
+        events = list((tmp_path / key).glob("events.out.tfevents.*"))
+        assert len(events) == 1, key
+        assert not list((tmp_path / key).glob("model_*.pt")), key
+        acc = EventAccumulator(str(events[0]))
+        acc.Reload()
+        tags = set(acc.Tags()["scalars"])
+        assert {
+            "Loss/value",
+            "Loss/design_objective",
+            "Loss/design_J_vd",
+            "Loss/design_l2",
+            "Loss/design_m_sc_std",
+            "Perf/collection_time",
+        } <= tags, key
+        j_v = acc.Scalars("Loss/design_objective")
+        assert [e.step for e in j_v] == [0, 1]
+        assert [e.value for e in j_v] == pytest.approx(
+            [h["sub_missions"][key]["J_v"] for h in report["history"]], rel=1e-6
+        )
+        # iteration 1's rollout was drawn from the design after iteration 0's step
+        l2 = acc.Scalars("Loss/design_l2")[1].value
+        assert l2 == pytest.approx(report["history"][0]["mean"][NAMES.index("l2")], rel=1e-6)
     assert set(report["scores"]) == set(SUB_MISSION_KEYS)
     config = json.loads((tmp_path / "config.json").read_text())
     assert config["mission_orchid"]["ppo"]["num_envs"] == cfg.ppo.num_envs
@@ -234,6 +289,13 @@ def test_tiny_mission_run_writes_outputs_usd_and_resumes(tmp_path):
     res2 = train_mission_orchid(cfg, out_dir=tmp_path, iterations=3)
     assert res2.report["iterations"] == 3 and len(res2.report["history"]) == 3
     assert res2.report["history"][:2] == report["history"]
+    assert int(res2.trainer.design_optimizer.state[res2.trainer.design_dist.mean]["step"]) == 3
+    steps = set()  # the resumed run logs iteration 2 (a new event file of the new runner)
+    for f in (tmp_path / "grasp").glob("events.out.tfevents.*"):
+        acc = EventAccumulator(str(f))
+        acc.Reload()
+        steps |= {e.step for e in acc.Scalars("Loss/design_objective")}
+    assert steps == {0, 1, 2}
 
 
 def test_config_checks_fields():
