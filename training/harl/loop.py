@@ -46,6 +46,7 @@ from warp_spacebot.training.harl.expert import (
     harl_rsl_rl_cfg,
 )
 from warp_spacebot.training.ppo import PPOConfig
+from warp_spacebot.training.rsl_compat import step_past_last_iteration
 
 __all__ = ["HarlResult", "train_harl", "PROGRESS_FILE"]
 
@@ -187,8 +188,7 @@ def train_harl(
         runner.learn(num_learning_iterations=cfg.policy_iterations)
         # rsl_rl ends a learn() on the index of its last iteration and starts the next learn()
         # there again; step past it so indices (and checkpoint names) never repeat
-        runner.current_learning_iteration += 1
-        entry: dict[str, Any] = {"update": o, "iteration": runner.current_learning_iteration}
+        entry: dict[str, Any] = {"update": o, "iteration": step_past_last_iteration(runner)}
         if adversarial:
             entry.update(_update_adversary(cfg, o, runner, lp_runner, proposal, flow, flow_opt,
                                            pool, gen, low, high, log_dir))  # fmt: skip
@@ -235,7 +235,7 @@ def _restore_policy(
     print(f"HARL: resuming {log_dir} after outer update {len(history)} of "
           f"{cfg.system_updates} ({history[-1]['iteration']} PPO iterations)")  # fmt: skip
     runner.load(os.path.join(log_dir, f"model_{history[-1]['iteration'] - 1}.pt"))
-    runner.current_learning_iteration += 1
+    step_past_last_iteration(runner)
     torch.set_rng_state(state["torch_rng_state"])
     gen.set_state(state["generator_state"])
 
