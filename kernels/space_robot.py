@@ -7,16 +7,17 @@ every joint count; they read the body poses that the generated articulation modu
 the joint count at compile time.
 
 One env step (a control period of ``substeps`` RK4 steps) is, over ``N`` envs, per substep
-:func:`actuate` (commands -> generalized forces) and the RK4 step of the dynamics core (one
-launch for all robots), then the articulation's ``kinematics_kernel`` (body and end-effector
-poses) and :func:`env_post_step` (requirement, collision, reward, observation, state
-write-back), a thin kernel over the ``@wp.func`` blocks :func:`write_back_state`,
+:func:`actuate` (commands -> generalized forces; in the target modes after
+:func:`servo_accelerations`, the servo's joint accelerations) and the RK4 step of the
+dynamics core (one launch for all robots), then the articulation's ``kinematics_kernel``
+(body and end-effector poses) and :func:`env_post_step` (requirement, collision, reward,
+observation, state write-back), a thin kernel over the ``@wp.func`` blocks :func:`write_back_state`,
 :func:`check_requirement`, :func:`joints_exceeded`, :func:`robot_collides`,
 :func:`episode_end`, :func:`progress_terms` / :func:`thesis_terms` and :func:`observe_env`.
 The task's parameters reach the kernels as one :data:`TaskParams` struct (built on the host
 by :func:`task_params` from the ``fp`` / ``ip`` arrays of the task's geometry).
 
-**Actuator models** (:func:`actuate`, limits from
+**Actuator models** (:func:`servo_accelerations` and :func:`actuate`, limits from
 :class:`warp_spacebot.design.ActuatorLimits`), launched before every RK4 substep so the
 joint servo runs at the integration rate. Normalised commands ``a`` in [-1, 1] (clipped):
 
@@ -100,8 +101,8 @@ OBSTACLE_HEX = wp.constant(1)
 ACTION_TORQUE = wp.constant(0)
 ACTION_POSITION = wp.constant(1)
 ACTION_VELOCITY = wp.constant(2)
-#: Most arm joints the target modes' servo drives: its loops run to this constant, so that
-#: Warp unrolls them (see ``actuate``).
+#: Most arm joints the target modes' servo drives: the torque loops of ``actuate`` run to this
+#: constant, so that Warp unrolls them (their adjoint is wrong as run-time loops).
 SERVO_JOINTS = wp.constant(8)
 OBS_THESIS = wp.constant(0)
 OBS_RELATIVE = wp.constant(1)
@@ -319,9 +320,42 @@ def servo_joint_accel(
 
 @wp.func
 def servo_joint_torque(
+    i: int, j: int, nm: int, arm_inertia: wp.array3d(dtype=Any), accel: wp.array2d(dtype=Any)
+):
+    """Env ``i``'s joint ``j``: the torque of the servo's requested accelerations through the
+    arm's inertia, ``sum_k arm_inertia[i, j, k] accel[i, k]`` [N m], before the common
+    scaling (``actuate``; ``accel`` is :func:`servo_accelerations`' output)."""
+    t = type(arm_inertia[i, j, 0])(0.0)
+    for k in range(SERVO_JOINTS):
+        if k < nm:
+            t += arm_inertia[i, j, k] * accel[i, k]
+    return t
+
+
+@wp.func
+def servo_torque_scale(
     i: int,
-    j: int,
     nm: int,
+    arm_inertia: wp.array3d(dtype=Any),
+    joint_torque: wp.array(dtype=Any),
+    accel: wp.array2d(dtype=Any),
+):
+    """Env ``i``: the common factor (in (0, 1]) that keeps every servo torque
+    (:func:`servo_joint_torque`) within its limit ``joint_torque`` [N m] (``actuate``).
+
+    The loop runs to the constant ``SERVO_JOINTS`` so Warp unrolls it: the adjoint of the
+    running minimum, a value carried across the iterations of a run-time loop, is wrong."""
+    scale = type(joint_torque[0])(1.0)
+    for j in range(SERVO_JOINTS):
+        if j < nm:
+            t = servo_joint_torque(i, j, nm, arm_inertia, accel)
+            if wp.abs(t) > joint_torque[j]:
+                scale = wp.min(scale, joint_torque[j] / wp.abs(t))
+    return scale
+
+
+@wp.kernel
+def servo_accelerations(
     q: wp.array2d(dtype=Any),
     u: wp.array2d(dtype=Any),
     action: wp.array2d(dtype=Any),
@@ -333,29 +367,34 @@ def servo_joint_torque(
     servo_params: wp.array(dtype=Any),
     mode: int,
     servo: int,
+    # outputs
+    accel: wp.array2d(dtype=Any),
 ):
-    """Env ``i``'s joint ``j``: the torque of the servo's requested accelerations through the
-    arm's inertia, ``sum_k arm_inertia[i, j, k] acc_k`` [N m], before the common scaling
-    (the loop runs to the constant ``SERVO_JOINTS`` so Warp unrolls it, see ``actuate``)."""
-    t = servo_params[0] - servo_params[0]
-    for k in range(SERVO_JOINTS):
-        if k < nm:
-            t += arm_inertia[i, j, k] * servo_joint_accel(
-                i,
-                k,
-                q,
-                u,
-                action,
-                arm_inertia,
-                joint_torque,
-                joint_rate,
-                joint_limit,
-                target_range,
-                servo_params,
-                mode,
-                servo,
-            )
-    return t
+    """Target modes' first launch, one thread per env and joint (dim (N, Nm)): the joint
+    accelerations the computed-torque servo requests (:func:`servo_joint_accel`), which
+    :func:`actuate` turns into torques.
+
+    Shapes: q (N, nq), u (N, nv), action (N, nv) in [-1, 1] (clipped), arm_inertia
+    (N, Nm, Nm) [kg m^2] (its diagonal sets the braking acceleration), joint_torque /
+    joint_rate / joint_limit / target_range (Nm,) [N m, rad/s, rad, rad], servo_params (4,)
+    as in :func:`actuate`; mode ``ACTION_POSITION`` or ``ACTION_VELOCITY``. Output: accel
+    (N, Nm) [rad/s^2]."""
+    i, j = wp.tid()
+    accel[i, j] = servo_joint_accel(
+        i,
+        j,
+        q,
+        u,
+        action,
+        arm_inertia,
+        joint_torque,
+        joint_rate,
+        joint_limit,
+        target_range,
+        servo_params,
+        mode,
+        servo,
+    )
 
 
 @wp.kernel
@@ -365,6 +404,7 @@ def actuate(
     action: wp.array2d(dtype=Any),
     arm_inertia: wp.array3d(dtype=Any),
     free_inertia: wp.array2d(dtype=Any),
+    accel: wp.array2d(dtype=Any),
     base_limits: wp.array(dtype=Any),
     joint_torque: wp.array(dtype=Any),
     joint_rate: wp.array(dtype=Any),
@@ -375,7 +415,6 @@ def actuate(
     servo: int,
     nm: int,
     # outputs
-    accel: wp.array2d(dtype=Any),
     tau: wp.array2d(dtype=Any),
 ):
     """Normalised commands -> generalized forces (module docstring), one thread per env.
@@ -383,12 +422,13 @@ def actuate(
     Shapes: q (N, nq), u (N, nv); action (N, nv) in [-1, 1] (clipped here); arm_inertia
     (N, Nm, Nm) the arm's inertia with the base free, ``D_mm - D_mb D_bb^-1 D_bm``
     [kg m^2], and free_inertia (N, Nm) each joint's inertia with everything else free,
-    ``1 / (arm_inertia^-1)_jj`` (the env computes both once per control step);
-    base_limits (2,) ``[F_max [N], T_max [N m]]``; joint_torque / joint_rate / joint_limit
-    / target_range (Nm,) [N m, rad/s, rad, rad]; servo_params (4,) ``[w_n [rad/s], zeta,
-    t_s [s], brake fraction]``. Outputs: accel (N, Nm) the servo's joint accelerations
-    (scratch); tau (N, nv) base force in world [N], base torque in the base frame [N m],
-    joint torques [N m].
+    ``1 / (arm_inertia^-1)_jj`` (the env computes both once per control step); accel
+    (N, Nm) [rad/s^2] the servo's joint accelerations, written by
+    :func:`servo_accelerations` just before in the target modes (read only, never written
+    here; not read in torque mode); base_limits (2,) ``[F_max [N], T_max [N m]]``;
+    joint_torque / joint_rate / joint_limit / target_range (Nm,) [N m, rad/s, rad, rad];
+    servo_params (4,) ``[w_n [rad/s], zeta, t_s [s], brake fraction]``. Output: tau (N, nv)
+    base force in world [N], base torque in the base frame [N m], joint torques [N m].
 
     Target modes run a computed-torque servo: the requested joint accelerations (clipped to
     the rate envelope, reached in ``t_s``) times ``arm_inertia``, so the joints respond
@@ -414,84 +454,32 @@ def actuate(
     tau[i, 2] = f[2]
     for k in range(3, 6):
         tau[i, k] = wp.clamp(action[i, k], -one, one) * base_limits[1]
-    t_s, brake = servo_params[2], servo_params[3]
-    for j in range(nm):
-        th = q[i, 7 + j]
-        w = u[i, 6 + j]
-        a = wp.clamp(action[i, 6 + j], -one, one)
-        lo, hi = rate_envelope(
-            th, joint_rate[j], joint_limit[j], brake * joint_torque[j] / arm_inertia[i, j, j]
-        )
-        if mode == ACTION_TORQUE:
+    if mode == ACTION_TORQUE:
+        t_s, brake = servo_params[2], servo_params[3]
+        for j in range(nm):
+            th = q[i, 7 + j]
+            w = u[i, 6 + j]
+            a = wp.clamp(action[i, 6 + j], -one, one)
+            lo, hi = rate_envelope(
+                th, joint_rate[j], joint_limit[j], brake * joint_torque[j] / arm_inertia[i, j, j]
+            )
             t = a * joint_torque[j]
             if servo == 1:
                 t = wp.clamp(
                     t, free_inertia[i, j] * (lo - w) / t_s, free_inertia[i, j] * (hi - w) / t_s
                 )
             tau[i, 6 + j] = wp.clamp(t, -joint_torque[j], joint_torque[j])
-        else:
-            accel[i, j] = servo_joint_accel(
-                i,
-                j,
-                q,
-                u,
-                action,
-                arm_inertia,
-                joint_torque,
-                joint_rate,
-                joint_limit,
-                target_range,
-                servo_params,
-                mode,
-                servo,
-            )
-    if mode != ACTION_TORQUE:
+    else:
         # torques of the requested accelerations, scaled down together when one would pass
         # its limit (clipping them one by one would break the decoupling: the coaxial roll
-        # joints of the zero pose would drift apart in their null motion)
-        # (the accelerations are computed anew, never read back from ``accel``, the product
-        # is formed twice, and the loops are unrolled: Warp's adjoint of an array read after
-        # a write in the same kernel, and of a value carried across the iterations of a
-        # run-time loop, is wrong, which the kernel's gradcheck found)
-        scale = one
+        # joints of the zero pose would drift apart in their null motion); the product is
+        # formed twice, never carried from the first loop, and both loops are unrolled
+        # (Warp's adjoint of a value carried across the iterations of a run-time loop is
+        # wrong, which the kernel's gradcheck found)
+        scale = servo_torque_scale(i, nm, arm_inertia, joint_torque, accel)
         for j in range(SERVO_JOINTS):
             if j < nm:
-                t = servo_joint_torque(
-                    i,
-                    j,
-                    nm,
-                    q,
-                    u,
-                    action,
-                    arm_inertia,
-                    joint_torque,
-                    joint_rate,
-                    joint_limit,
-                    target_range,
-                    servo_params,
-                    mode,
-                    servo,
-                )
-                if wp.abs(t) > joint_torque[j]:
-                    scale = wp.min(scale, joint_torque[j] / wp.abs(t))
-        for j in range(SERVO_JOINTS):
-            if j < nm:
-                tau[i, 6 + j] = scale * servo_joint_torque(
-                    i,
-                    j,
-                    nm,
-                    q,
-                    u,
-                    action,
-                    arm_inertia,
-                    joint_torque,
-                    joint_rate,
-                    joint_limit,
-                    target_range,
-                    servo_params,
-                    mode,
-                    servo,
-                )
+                tau[i, 6 + j] = scale * servo_joint_torque(i, j, nm, arm_inertia, accel)
 
 
 @wp.kernel

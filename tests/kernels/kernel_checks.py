@@ -63,9 +63,10 @@ def zeros(shape, length: int = 1, dtype=None) -> wp.array:
 
 
 def assert_gradcheck(
-    kernel, dim, inputs, outputs, *, eps=EPS, atol=ATOL, rtol=RTOL, **kwargs
+    kernel, dim, inputs, outputs=None, *, eps=EPS, atol=ATOL, rtol=RTOL, **kwargs
 ) -> None:
-    """``wp.autograd.gradcheck`` of one launch; its summary table is printed on failure."""
+    """``wp.autograd.gradcheck`` of one launch, or of a function of ``inputs`` that launches
+    kernels and returns its outputs; its summary table is printed on failure."""
     ok = wp.autograd.gradcheck(
         kernel,
         dim=dim,
@@ -79,7 +80,8 @@ def assert_gradcheck(
         device="cpu",
         **kwargs,
     )
-    assert ok, f"gradcheck of {kernel.key} failed (table above)"
+    name = getattr(kernel, "key", getattr(kernel, "__name__", kernel))
+    assert ok, f"gradcheck of {name} failed (table above)"
 
 
 def assert_tape_matches_fd(launch, inputs, seed: int, *, eps=1e-3, atol=1e-5, rtol=1e-4):

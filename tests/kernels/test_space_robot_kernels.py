@@ -56,37 +56,65 @@ def test_arm_inertia_gradcheck(sim):
     )  # fmt: skip
 
 
-# Every env here saturates: the target modes' torques are scaled down together (``scale`` in
+# Envs here saturate: the target modes' torques are scaled down together (``scale`` in
 # ``actuate``), the case whose adjoint was wrong before the kernel's loops were unrolled and
-# its accelerations no longer read back from ``accel``.
+# its accelerations no longer read back from its own output (now ``servo_accelerations``
+# writes them in a launch of its own and ``actuate`` only reads them).
 @pytest.mark.parametrize("mode", ["torque", "joint_position", "joint_velocity"])
 def test_actuate_gradcheck(sim, env, mode):
-    """All three action modes with the servo on (the env's constants)."""
+    """All three action modes with the servo on (the env's constants): each launch, and in
+    the target modes ``servo_accelerations`` -> ``actuate`` composed as the env runs them."""
     g = rng(42)
     q, u = random_state(sim, 43)
     n, nm, nv = sim.num_envs, sim.nm, sim.nv
     action = g.uniform(-0.8, 0.8, (n, nv))
     arm = np.stack([_mass_matrix(sim, q)[i, 6:, 6:] for i in range(n)])  # SPD, pose-like
     free = 1.0 / np.diagonal(np.linalg.inv(arm), axis1=1, axis2=2)
-    consts = [
-        env._base_limits, env._joint_torque, env._joint_rate, env._joint_limit,
-        env._target_range, env._servo_params,
+    joint = [
+        env._joint_torque, env._joint_rate, env._joint_limit, env._target_range,
+        env._servo_params,
     ]  # fmt: skip
+    m = K.ACTION_MODES[mode]
+
+    def actuate_inputs(q, u, action, arm, accel):
+        return [
+            q, u, action, arm, named(free, requires_grad=False), accel, env._base_limits,
+            *joint, m, 1, nm,
+        ]  # fmt: skip
+
+    accel = np.zeros((n, nm))
+    if mode != "torque":
+        servo_inputs = [named(q), named(u), named(action), named(arm), *joint, m, 1]
+        assert_gradcheck(
+            K.servo_accelerations, dim=(n, nm), inputs=servo_inputs, outputs=[zeros((n, nm))]
+        )
+        out = zeros((n, nm))
+        wp.launch(
+            K.servo_accelerations, dim=(n, nm), inputs=servo_inputs, outputs=[out], device="cpu"
+        )
+        accel = out.numpy()
+        torques = np.einsum("njk,nk->nj", arm, accel)
+        assert np.any(np.abs(torques) > joint[0].numpy())  # the common scaling is on
+
+        def composed(q, u, action, arm):
+            acc = wp.zeros((n, nm), dtype=q.dtype, device="cpu", requires_grad=True)
+            tau = wp.zeros((n, nv), dtype=q.dtype, device="cpu", requires_grad=True)
+            wp.launch(
+                K.servo_accelerations, dim=(n, nm), inputs=[q, u, action, arm, *joint, m, 1],
+                outputs=[acc], device="cpu",
+            )  # fmt: skip
+            wp.launch(
+                K.actuate, dim=n, inputs=actuate_inputs(q, u, action, arm, acc),
+                outputs=[tau], device="cpu",
+            )  # fmt: skip
+            return [tau]
+
+        assert_gradcheck(composed, None, [named(x) for x in (q, u, action, arm)])
     assert_gradcheck(
         K.actuate,
         dim=n,
-        inputs=[
-            named(q),
-            named(u),
-            named(action),
-            named(arm),
-            named(free, requires_grad=False),
-            *consts,
-            K.ACTION_MODES[mode],
-            1,
-            nm,
-        ],  # fmt: skip
-        outputs=[zeros((n, nm)), zeros((n, nv))],
+        inputs=actuate_inputs(named(q), named(u), named(action), named(arm), named(accel)),
+        outputs=[zeros((n, nv))],
     )
 
 

@@ -915,6 +915,25 @@ class SpaceRobotEnv(BatchedEnv):
         accel: wp.array,
         tau: wp.array,
     ) -> None:
+        """Actuators of one substep: in the target modes :func:`K.servo_accelerations`
+        writes the servo's joint accelerations ``accel`` (N, Nm), then :func:`K.actuate`
+        forms ``tau`` (N, nv) from them (in torque mode from the commands alone)."""
+        joint = [
+            self._joint_torque,
+            self._joint_rate,
+            self._joint_limit,
+            self._target_range,
+            self._servo_params,
+        ]
+        servo = int(self.actuators.servo)
+        if self._mode != int(K.ACTION_TORQUE):
+            wp.launch(
+                K.servo_accelerations,
+                dim=(q.shape[0], self.nm),
+                inputs=[q, u, action, arm, *joint, self._mode, servo],
+                outputs=[accel],
+                device=self.device,
+            )
         wp.launch(
             K.actuate,
             dim=q.shape[0],
@@ -924,17 +943,14 @@ class SpaceRobotEnv(BatchedEnv):
                 action,
                 arm,
                 free,
+                accel,
                 self._base_limits,
-                self._joint_torque,
-                self._joint_rate,
-                self._joint_limit,
-                self._target_range,
-                self._servo_params,
+                *joint,
                 self._mode,
-                int(self.actuators.servo),
+                servo,
                 self.nm,
             ],
-            outputs=[accel, tau],
+            outputs=[tau],
             device=self.device,
         )
 
