@@ -64,7 +64,8 @@ def rsl_internals(source: str, filename: str = "<string>") -> list[str]:
     found = []
     for node in ast.walk(ast.parse(source, filename)):
         what = None
-        if isinstance(node, ast.Attribute):
+        if isinstance(node, ast.Attribute) and node.attr in INTERNAL_ATTRS | ROLLOUT_STEPS:
+            # the source segment only for the few candidates: it re-reads the source each time
             segment = ast.get_source_segment(source, node)
             if node.attr in INTERNAL_ATTRS and (filename, segment) not in ALLOWED:
                 what = f"rsl_rl internal attribute {segment}"
