@@ -113,10 +113,6 @@ class OracleGains:
         funnel_slack: Lateral error the final approach tolerates [m] (half of the 3 mm).
         turn_tolerance: Axis error at which a route's turn node is left [deg] (the rest of
             the turn is done on the next leg).
-        cross_fraction: Share of the base torque that may cancel the turn of thrust across
-            the line from the base to the centre of mass [-] (the rest holds the attitude).
-            That thrust is what limits a carried PM sub-assembly: its approach lies across
-            the line, and at 0.5 seven of 64 starts ran out of time.
     """
 
     brake_fraction: float = 0.55
@@ -128,7 +124,6 @@ class OracleGains:
     funnel: tuple[float, float] = (4.0, 0.8)
     funnel_slack: float = 0.0015
     turn_tolerance: float = 10.0
-    cross_fraction: float = 0.75
 
 
 class Oracle:
@@ -243,7 +238,7 @@ class Oracle:
         r = q[:, :3] - com
         r_len = r.norm(dim=1, keepdim=True).clamp(min=1e-9)
         r_hat = r / r_len
-        cap = g.cross_fraction * self.wheel / r_len
+        cap = 0.5 * self.wheel / r_len
         along = (direction * r_hat).sum(1, keepdim=True).abs()
         across = (1.0 - along * along).clamp(min=0.0).sqrt()
         reach = 1.0 / torch.maximum(along / self.force, across / cap).clamp(min=1e-12)
