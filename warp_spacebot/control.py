@@ -113,6 +113,13 @@ class OracleGains:
         funnel_slack: Lateral error the final approach tolerates [m] (half of the 3 mm).
         turn_tolerance: Axis error at which a route's turn node is left [deg] (the rest of
             the turn is done on the next leg).
+        cross_plan: Share of the wheel torque the speed profile assumes cancels the torque
+            of thrust across the base-to-centre-of-mass line [-].
+        cross_max: Largest share of the wheel torque that cross thrust may take when the
+            attitude loop leaves it unused [-] (never less than ``cross_plan``). The attitude
+            loop has priority: a share fixed at 0.75 starved it (relocate-payload and fine
+            manipulation stopped settling), one fixed at 0.5 left PM relocate-payload short of
+            time (its approach lies across that line).
     """
 
     brake_fraction: float = 0.55
@@ -124,6 +131,8 @@ class OracleGains:
     funnel: tuple[float, float] = (4.0, 0.8)
     funnel_slack: float = 0.0015
     turn_tolerance: float = 10.0
+    cross_plan: float = 0.6
+    cross_max: float = 0.9
 
 
 class Oracle:
@@ -139,8 +148,9 @@ class Oracle:
       rest-to-rest speed profile ``min(v_max, sqrt(2 a d), k d)`` to a way point on
       the target interface's axis that recedes with the lateral and axis errors (a funnel, so
       connections arrive straight and slowly); thrust is ``M (v_des - v) / t_v`` with the
-      component across the base-to-centre-of-mass line limited to what the wheels can
-      cancel (thrust at the base turns the robot about the system's centre of mass);
+      component across the base-to-centre-of-mass line limited to what the wheel torque that
+      the attitude loop leaves can cancel (thrust at the base turns the robot about the
+      system's centre of mass);
     * attitude: the wheels turn the moving element's axis onto the target's goal axis (and,
       where the sub-mission hands an attitude on,
       :attr:`~warp_spacebot.envs.space_robot_task.TaskGeometry.end_rot`, the roll about it
@@ -233,12 +243,28 @@ class Oracle:
         err = waypoint - ts["moving"]
         dist = err.norm(dim=1, keepdim=True)
         direction = err / dist.clamp(min=1e-9)
-        # thrust across the base -> COM line turns the robot (thrust acts at the base): keep
-        # what the base torque can cancel, and plan the speed with what is left
+        # --- attitude (first: it has priority on the wheels): turn onto the end attitude
+        turn = turn * needs_axis * (1.0 - hold_attitude)
+        i_max = torch.linalg.eigvalsh(inertia)[:, -1:]
+        alpha = g.brake_fraction * self.wheel / i_max
+        rate = torch.minimum(
+            torch.full_like(phi, g.max_rate),
+            torch.minimum(torch.sqrt(2.0 * alpha * phi), g.final_gain * phi),
+        )
+        w_des = (Rt @ (turn * rate).unsqueeze(-1)).squeeze(-1)
+        w = (Rt @ w_sys.unsqueeze(-1)).squeeze(-1)
+        torque = (inertia @ ((w_des - w) / g.rate_time).unsqueeze(-1)).squeeze(-1)
+        # --- translation thrust. Thrust across the base -> COM line turns the robot (thrust
+        # acts at the base): keep what the wheel torque the attitude loop leaves can cancel,
+        # at least the cross_plan share, and plan the speed with that share
         r = q[:, :3] - com
         r_len = r.norm(dim=1, keepdim=True).clamp(min=1e-9)
         r_hat = r / r_len
-        cap = 0.5 * self.wheel / r_len
+        cap = g.cross_plan * self.wheel / r_len
+        spare = (self.wheel - torque.abs().amax(1, keepdim=True)).clamp(
+            min=0.0, max=g.cross_max * self.wheel
+        )
+        cap_now = torch.maximum(cap, spare / r_len)
         along = (direction * r_hat).sum(1, keepdim=True).abs()
         across = (1.0 - along * along).clamp(min=0.0).sqrt()
         reach = 1.0 / torch.maximum(along / self.force, across / cap).clamp(min=1e-12)
@@ -255,24 +281,13 @@ class Oracle:
         f = mass.unsqueeze(1) * (v_des - v_rigid) / g.velocity_time
         f_par = (f * r_hat).sum(1, keepdim=True) * r_hat
         f_perp = f - f_par
-        scale = torch.clamp(cap / f_perp.norm(dim=1, keepdim=True).clamp(min=1e-12), max=1.0)
+        scale = torch.clamp(cap_now / f_perp.norm(dim=1, keepdim=True).clamp(min=1e-12), max=1.0)
         f = f_par + f_perp * scale
         f_body = (Rt @ f.unsqueeze(-1)).squeeze(-1)
         over = (f_body.abs().amax(1, keepdim=True) / self.force).clamp(min=1.0)
         f_body = f_body / over  # keep the direction when the thrust saturates
         f = (R @ f_body.unsqueeze(-1)).squeeze(-1)
-
-        # --- attitude: turn onto the end attitude, cancel the thrust torque
-        turn = turn * needs_axis * (1.0 - hold_attitude)
-        i_max = torch.linalg.eigvalsh(inertia)[:, -1:]
-        alpha = g.brake_fraction * self.wheel / i_max
-        rate = torch.minimum(
-            torch.full_like(phi, g.max_rate),
-            torch.minimum(torch.sqrt(2.0 * alpha * phi), g.final_gain * phi),
-        )
-        w_des = (Rt @ (turn * rate).unsqueeze(-1)).squeeze(-1)
-        w = (Rt @ w_sys.unsqueeze(-1)).squeeze(-1)
-        torque = (inertia @ ((w_des - w) / g.rate_time).unsqueeze(-1)).squeeze(-1)
+        # the wheels cancel the thrust's torque about the centre of mass
         torque = torque - (Rt @ torch.linalg.cross(r, f).unsqueeze(-1)).squeeze(-1)
 
         act = torch.zeros((env.num_envs, env.nv), dtype=torch.float64)

@@ -95,6 +95,33 @@ def test_oracle_solves_a_short_task():
     assert s["end_causes"].get("collision", 0.0) == 0.0
 
 
+@pytest.mark.parametrize("share", [None, 0.6])
+def test_oracle_gives_cross_thrust_the_wheel_torque_attitude_leaves(share):
+    """PM relocate-payload's approach lies across the base -> centre-of-mass line, so its
+    thrust torques the robot. At rest in the goal attitude the attitude loop asks for no
+    torque, and the oracle lets the cross thrust take up to ``cross_max`` of the wheels (more
+    than the ``cross_plan`` share its speed profile assumes); with both shares equal it
+    keeps to that share."""
+    from warp_spacebot.control import OracleGains
+
+    env = make("space-robot/pm/relocate-payload", num_envs=16, seed=3, start_attitude_deg=0.0)
+    env.reset()
+    g = OracleGains() if share is None else OracleGains(cross_plan=share, cross_max=share)
+    act = Oracle(env, g)().to(torch.float64)
+    q = env.state.to(torch.float64)[:, : env.nq]
+    env._bodies()
+    r = q[:, :3] - env.sim.system_com(q).to(torch.float64)
+    R = quat_to_matrix(q[:, 3:7] / q[:, 3:7].norm(dim=1, keepdim=True))
+    f = (R @ (act[:, :3] * env.actuators.base_force).unsqueeze(-1)).squeeze(-1)
+    used = torch.linalg.cross(r, f).norm(dim=1) / env.actuators.base_torque
+    assert torch.all(act.abs() <= 1.0)
+    assert torch.all(used <= g.cross_max + 1e-6), used
+    if share is None:
+        # the starts need more cross thrust than the planned share: the spare torque is used
+        assert float(used.max()) > g.cross_plan + 0.1, used
+        assert float(used.max()) == pytest.approx(g.cross_max, abs=0.02), used
+
+
 def test_oracle_hands_the_grasp_its_approach_attitude():
     """The first relocation's requirement checks only the axis; the oracle also turns the roll
     about it onto the grasp's (``task.end_rot``), or the grasp's approach can hit the payload."""
