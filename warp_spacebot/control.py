@@ -29,6 +29,7 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from warp_spacebot.torch_reference import quat_to_matrix
+from warp_spacebot.validation import check_field
 
 __all__ = [
     "free_floating_joint_torques",
@@ -133,6 +134,15 @@ class OracleGains:
     turn_tolerance: float = 10.0
     cross_plan: float = 0.6
     cross_max: float = 0.9
+
+    def __post_init__(self) -> None:
+        check_field(self, "cross_plan", 0.0 < self.cross_plan <= 1.0, "a share in (0, 1]")
+        check_field(
+            self,
+            "cross_max",
+            self.cross_plan <= self.cross_max <= 1.0,
+            f"a share in [cross_plan={self.cross_plan}, 1]",
+        )
 
 
 class Oracle:

@@ -122,6 +122,22 @@ def test_oracle_gives_cross_thrust_the_wheel_torque_attitude_leaves(share):
         assert float(used.max()) == pytest.approx(g.cross_max, abs=0.02), used
 
 
+@pytest.mark.parametrize(
+    ("kw", "text"),
+    [
+        ({"cross_plan": 0.0}, "OracleGains.cross_plan=0.0 is invalid; allowed: a share in (0, 1]"),
+        ({"cross_max": 0.5}, "OracleGains.cross_max=0.5 is invalid; allowed: a share in [cross"),
+        ({"cross_max": 1.5}, "OracleGains.cross_max=1.5 is invalid"),
+    ],
+)
+def test_oracle_gains_name_a_bad_share(kw, text):
+    from warp_spacebot.control import OracleGains
+
+    with pytest.raises(ValueError) as err:
+        OracleGains(**kw)
+    assert text in str(err.value)
+
+
 def test_oracle_hands_the_grasp_its_approach_attitude():
     """The first relocation's requirement checks only the axis; the oracle also turns the roll
     about it onto the grasp's (``task.end_rot``), or the grasp's approach can hit the payload."""
