@@ -75,6 +75,10 @@ def test_modification_network_input_is_v_then_s_then_expert_action(tmp_path):
     assert not any(p.requires_grad for p in actor.expert.parameters())
     actor.train()
     assert not actor.expert.training
+    # rsl_rl's exporters copy a plain MLP and would drop the expert: they are refused
+    for export in (actor.as_jit, actor.as_onnx):
+        with pytest.raises(NotImplementedError, match="frozen expert is not part of the copy"):
+            export()
     # thesis layouts: actor v (+) s, critic s (+) v; PPO has no v; failure modes use the mask
     cfg = harl_config(algo="harl")
     assert _groups(cfg) == (("design", "policy"), ("critic", "design"))
