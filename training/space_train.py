@@ -89,7 +89,9 @@ class TrainPreset:
     overrides: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
 
-#: Budgets. ``quick``: 2.6 M env steps (320 iterations of 256 x 32).
+#: Budgets. ``quick``: 3.3 M env steps (400 iterations of 256 x 32), about 13 minutes of one
+#: free core (1.6 s an iteration and 7 s an evaluation of 64 episodes, measured on
+#: outer-BP relocate-payload); relocate-payload was still climbing at 320.
 PRESETS: dict[str, TrainPreset] = {
     "tiny": TrainPreset(
         2,
@@ -102,7 +104,7 @@ PRESETS: dict[str, TrainPreset] = {
             "critic_hidden_dims": (16,),
         },
     ),
-    "quick": TrainPreset(320, 20, 64),
+    "quick": TrainPreset(400, 20, 64),
     "full": TrainPreset(1280, 40, 100),
 }
 
