@@ -19,6 +19,7 @@ from warp_spacebot.envs.rollout import rollout, summarize
 from warp_spacebot.envs.space_robot import SpaceRobotEnv, default_design
 from warp_spacebot.envs.space_robot_task import (
     EPISODE_MARGIN,
+    START_DEFAULTS,
     default_actuator_limits,
     joint_loads,
 )
@@ -386,6 +387,58 @@ def test_curriculum_grows_the_start_radius():
     failures = torch.zeros(128, 5, dtype=torch.bool)
     env._track_episodes(torch.ones(128, dtype=torch.bool), failures)  # 0 % success: no growth
     assert env.start_radius == pytest.approx(scale * hi)
+
+
+def _start_turns_deg(env: SpaceRobotEnv) -> np.ndarray:
+    """Each env's end-effector rotation away from the goal attitude [deg] (N,)."""
+    rot = quat_to_matrix(env.end_effector_pose()[:, 3:7].double()).numpy()
+    rel = rot @ env.task.goal_rot.T
+    cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    return np.degrees(np.arccos(cos))
+
+
+def _grow_fully(env: SpaceRobotEnv) -> None:
+    wins = torch.zeros(env.num_envs, 5, dtype=torch.bool)
+    wins[:, 0] = True
+    for _ in range(5):
+        env._track_episodes(torch.ones(env.num_envs, dtype=torch.bool), wins)
+    env.reset()
+
+
+def test_fine_manipulation_curriculum_also_shrinks_the_start_turn():
+    full = START_DEFAULTS["fine-manipulation"].attitude_deg
+    env = SpaceRobotEnv(
+        num_envs=128, mission="pm", sub_mission="fine-manipulation", curriculum=True, seed=3
+    )
+    first = _start_turns_deg(env)
+    assert first.max() < 0.08 * full + 0.01 and first.max() > 0.5 * 0.08 * full
+    _grow_fully(env)
+    assert env.curriculum_scale == pytest.approx(1.0)
+    assert full + 0.01 > _start_turns_deg(env).max() > 0.8 * full
+
+
+def test_relocate_payload_curriculum_keeps_the_full_start_turn():
+    full = START_DEFAULTS["relocate-payload"].attitude_deg
+    env = SpaceRobotEnv(
+        num_envs=128, mission="pm", sub_mission="relocate-payload", curriculum=True, seed=3
+    )
+    assert not env.cfg.start_spec().curriculum_turn
+    assert _start_turns_deg(env).max() > 0.8 * full  # the first, 0.08-scaled shell
+
+
+def test_registry_fine_manipulation_weights_the_axis_error_more():
+    from warp_spacebot.envs.mission_runner import mission_configs
+    from warp_spacebot.envs.registry import get_task
+    from warp_spacebot.envs.space_robot import REGISTRY_OVERRIDES, ProgressRewardScales
+
+    fine = REGISTRY_OVERRIDES["fine-manipulation"]["progress_reward"]
+    assert fine.orientation > ProgressRewardScales().orientation
+    for mission in ("inner-bp", "outer-bp", "pm"):
+        for key in ("relocate", "grasp", "relocate-payload", "fine-manipulation"):
+            cfg = get_task(f"space-robot/{mission}/{key}").make_env_cfg()
+            want = fine if key == "fine-manipulation" else ProgressRewardScales()
+            assert cfg.progress_reward == want
+            assert mission_configs(mission, num_envs=1)[key].progress_reward == want
 
 
 def test_nonfinite_action_flags_only_that_env():

@@ -36,20 +36,21 @@ CASES += [("space-robot/inner-bp/grasp", "float32"), ("space-robot/pm/relocate",
 NUM_ENVS, STEPS = 3, 12
 
 #: sha256 (first 16 hex digits) per ``task|variant``, recorded with the env before the
-#: post-step kernel took its task parameters as a struct.
+#: post-step kernel took its task parameters as a struct; the three fine-manipulation
+#: defaults re-recorded when the registry gave them the axis weight 10 (no other changed).
 RECORDED = {
     "space-robot/inner-bp/relocate|default": "271cabf615c5d427",
     "space-robot/inner-bp/grasp|default": "1c3c35c1e6fc7073",
     "space-robot/inner-bp/relocate-payload|default": "8ca9b5f41b2f4fb4",
-    "space-robot/inner-bp/fine-manipulation|default": "94a1b91adbf9b595",
+    "space-robot/inner-bp/fine-manipulation|default": "572978013bee4e55",
     "space-robot/outer-bp/relocate|default": "271cabf615c5d427",
     "space-robot/outer-bp/grasp|default": "1c3c35c1e6fc7073",
     "space-robot/outer-bp/relocate-payload|default": "8ca9b5f41b2f4fb4",
-    "space-robot/outer-bp/fine-manipulation|default": "94a1b91adbf9b595",
+    "space-robot/outer-bp/fine-manipulation|default": "572978013bee4e55",
     "space-robot/pm/relocate|default": "f888cfacb8049322",
     "space-robot/pm/grasp|default": "f783661048b9be05",
     "space-robot/pm/relocate-payload|default": "e932f1ec5f3b8c17",
-    "space-robot/pm/fine-manipulation|default": "00c3e94aab1b5c61",
+    "space-robot/pm/fine-manipulation|default": "06a3badf30976ce1",
     "space-robot/inner-bp/relocate|thesis": "0a3cc173d072af8a",
     "space-robot/inner-bp/grasp|thesis": "5c38cf2dcf33603f",
     "space-robot/inner-bp/relocate-payload|thesis": "d6b1970e942a022f",

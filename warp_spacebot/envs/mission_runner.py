@@ -11,7 +11,12 @@ import numpy as np
 import torch
 
 from warp_spacebot.envs.rollout import END_CAUSES, end_causes
-from warp_spacebot.envs.space_robot import SUB_MISSION_KEYS, SpaceRobotConfig, SpaceRobotEnv
+from warp_spacebot.envs.space_robot import (
+    REGISTRY_OVERRIDES,
+    SUB_MISSION_KEYS,
+    SpaceRobotConfig,
+    SpaceRobotEnv,
+)
 from warp_spacebot.missions.names import mission_key
 
 __all__ = ["MissionReport", "MissionRunner", "mission_configs"]
@@ -272,6 +277,9 @@ def mission_configs(
         if k == "relocate-payload":
             own = {"start": "mission", "max_episode_steps": MISSION_RELOCATE_PAYLOAD_STEPS}
         out[k] = SpaceRobotConfig(
-            mission=mission, sub_mission=k, num_envs=num_envs, **{**own, **overrides}
+            mission=mission,
+            sub_mission=k,
+            num_envs=num_envs,
+            **{**REGISTRY_OVERRIDES.get(k, {}), **own, **overrides},
         )
     return out

@@ -115,9 +115,9 @@ the arm in its zero pose, at rest. The pool of
 such starts is checked collision-free along the straight path to the target when the env is
 built (nominal design), every start pose again at reset for the env's own design. With
 ``curriculum`` the shell starts scaled by 0.08 (a grasp 2-3 cm from its iSSI) and grows to
-full size as the success rate rises. ``start="mission"``:
-the mission's start condition (the thesis; table 3.3's arm pose for the grasp) with
-``reset_noise_*``.
+full size as the success rate rises (fine manipulation's start turn with it).
+``start="mission"``: the mission's start condition (the thesis; table 3.3's arm pose for
+the grasp) with ``reset_noise_*``.
 
 Non-finite states or actions (or a speed above 1e4 m/s or rad/s, a blown-up integration)
 terminate the env (its previous state is kept, its reward is 0), are flagged in
@@ -138,6 +138,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 import warp as wp
+from scipy.spatial.transform import Rotation
 
 from warp_spacebot import telescope as tel
 from warp_spacebot.design import ActuatorLimits, RobotDesign
@@ -178,6 +179,7 @@ __all__ = [
     "SpaceRobotConfig",
     "SpaceRobotEnv",
     "THESIS_SETTINGS",
+    "REGISTRY_OVERRIDES",
     "MissionRunner",
     "MissionReport",
     "default_design",
@@ -287,6 +289,16 @@ class ProgressRewardScales:
             dtype=np.float32,
         )
 
+
+#: Registry defaults that differ by sub-mission (``space-robot/<mission>/<sub-mission>`` and
+#: whole-mission flights; a ``SpaceRobotConfig`` built by hand keeps the field defaults).
+#: Fine manipulation weights the axis error 10 per rad (not 2): PM's 3 m sub-assembly meets
+#: its neighbours near the port once tilted about 10 deg, inside the connect test's 15 deg,
+#: and at weight 2 PPO's first episodes there drifted to 12 deg and ended in collisions
+#: (PM fine manipulation 0.02 success at 2.6 M steps; 0.89 with weight 10, measured).
+REGISTRY_OVERRIDES: dict[str, dict[str, Any]] = {
+    "fine-manipulation": {"progress_reward": ProgressRewardScales(orientation=10.0)},
+}
 
 #: The fields :meth:`SpaceRobotConfig.thesis` sets (sec. 3.2.4): 200 steps of 0.01 s, joint
 #: torques with the single 30 N m limit and no servo, the thesis's events (a joint past its
@@ -417,7 +429,8 @@ class SpaceRobotConfig(EnvConfig):
     curriculum: bool = False
     """Start on a shell scaled by 0.08 and grow it to ``start_radius`` in 5 steps, one each
     time the success rate over 128 episodes reaches 0.7 (logged as ``/curriculum/radius``,
-    the largest start radius drawn now)."""
+    the largest start radius drawn now); for fine manipulation the start turn away from the
+    goal attitude is scaled alike (:data:`START_DEFAULTS`)."""
 
     reset_noise_position: float = 0.01
     """``start="mission"``: uniform noise on the base start position per axis [m]."""
@@ -603,6 +616,7 @@ class SpaceRobotConfig(EnvConfig):
             self.start_radius or d.radius,
             d.cone_deg if self.start_cone_deg is None else self.start_cone_deg,
             d.attitude_deg if self.start_attitude_deg is None else self.start_attitude_deg,
+            d.curriculum_turn,
         )
 
 
@@ -986,7 +1000,9 @@ class SpaceRobotEnv(BatchedEnv):
     def _start_pool(self) -> dict[str, torch.Tensor]:
         """Shell starts (moving element point, attitude, radius) whose zero-pose robot of
         the nominal design is clear of every obstacle at the start and at 1/3 and 2/3 of
-        the straight way to the target."""
+        the straight way to the target; ``"turn"`` (M, 3) is each start attitude's rotation
+        vector away from the goal attitude (world) [rad], which the curriculum scales where
+        the sub-mission's :class:`StartSpec` says so."""
         spec, t = self.cfg.start_spec(), self.task
         gen = np.random.default_rng(self.cfg.seed + 7919)
         m = START_POOL_SIZE
@@ -1011,6 +1027,7 @@ class SpaceRobotEnv(BatchedEnv):
         return {
             "point": torch.as_tensor(points[keep]),
             "rot": torch.as_tensor(rots[keep]),
+            "turn": torch.as_tensor(Rotation.from_matrix(rots[keep] @ t.goal_rot.T).as_rotvec()),
             "radius": torch.as_tensor(radius[keep]),
             "rejected": int(m - keep.size),
         }
@@ -1139,13 +1156,18 @@ class SpaceRobotEnv(BatchedEnv):
     def _shell_rows(self, ids: torch.Tensor) -> torch.Tensor:
         pool = self._pool
         f = self.curriculum_scale
-        lo, hi = self.cfg.start_spec().radius
+        spec = self.cfg.start_spec()
+        lo, hi = spec.radius
         r = pool["radius"]
         eligible = ((r <= hi * f + 1e-9) & (r >= lo * f - 1e-9)).nonzero().squeeze(-1)
         if eligible.numel() == 0:
             eligible = torch.argmin(pool["radius"]).reshape(1)
         pick = eligible[torch.randint(eligible.numel(), (ids.numel(),), generator=self._gen)]
-        return self._placements(pool["point"][pick], pool["rot"][pick], self._design[ids])
+        rot = pool["rot"][pick]
+        if spec.curriculum_turn and f < 1.0:
+            turn = Rotation.from_rotvec(f * pool["turn"][pick].numpy()).as_matrix()
+            rot = torch.as_tensor(turn @ self.task.goal_rot)
+        return self._placements(pool["point"][pick], rot, self._design[ids])
 
     def _mission_rows(self, ids: torch.Tensor) -> torch.Tensor:
         t, cfg, dt, m = self.task, self.cfg, torch.float64, ids.numel()
@@ -1599,7 +1621,11 @@ def _register() -> None:
             register_task(
                 name,
                 SpaceRobotEnv,
-                (lambda m=mission, k=key: SpaceRobotConfig(mission=m, sub_mission=k)),
+                (
+                    lambda m=mission, k=key: SpaceRobotConfig(
+                        mission=m, sub_mission=k, **REGISTRY_OVERRIDES.get(k, {})
+                    )
+                ),
                 "warp_spacebot.training.ppo:space_robot_ppo",
                 f"space robot, {mission} mission, sub-mission {key} (thesis sec. 5.2.1)",
             )

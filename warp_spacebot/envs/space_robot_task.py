@@ -97,11 +97,14 @@ class StartSpec:
             normal, the side the stand-off lies on) the start directions are drawn in [deg].
         attitude_deg: Largest random rotation of the start attitude away from the goal
             attitude (the one the requirement ends in) about a random axis [deg].
+        curriculum_turn: With the env's start curriculum, also scale each start's rotation
+            away from the goal attitude by the curriculum's scale (not only the radius).
     """
 
     radius: tuple[float, float]
     cone_deg: float
     attitude_deg: float
+    curriculum_turn: bool = False
 
 
 #: Default starts per sub-mission (ours). Relocations start 0.5-3 m (with the payload 2.5 m)
@@ -110,12 +113,16 @@ class StartSpec:
 #: own start lies 3.3-9.8 m away, behind obstacles for two of them, and turned 90-180 deg:
 #: see the env docstring); the grasp starts where a relocation ends (the 0.3 m stand-off,
 #: within its 0.05 m and 15 deg tolerances); fine manipulation where a relocation with
-#: payload ends.
+#: payload ends. Fine manipulation's curriculum also shrinks the start turn: the curriculum's
+#: first shell lies 2-3 cm from the port, where PM's 3 m sub-assembly meets its neighbours
+#: when tilted 10 deg, so full 15 deg turns there ended most of PPO's first episodes in
+#: collisions (measured); for relocate-payload the same scaling measured worse (0.52-0.55
+#: against 0.66-0.95 on inner and outer BP), so it is fine manipulation's alone.
 START_DEFAULTS: dict[str, StartSpec] = {
     "relocate": StartSpec((0.5, 3.0), 30.0, 90.0),
     "grasp": StartSpec((0.25, 0.35), 10.0, 15.0),
     "relocate-payload": StartSpec((0.5, 2.5), 30.0, 60.0),
-    "fine-manipulation": StartSpec((0.25, 0.35), 10.0, 15.0),
+    "fine-manipulation": StartSpec((0.25, 0.35), 10.0, 15.0, curriculum_turn=True),
 }
 
 
