@@ -68,8 +68,9 @@ def _row(report: dict[str, Any]) -> dict[str, Any]:
 
 
 def _first_reaching(curve: list[dict[str, Any]], level: float) -> dict[str, Any]:
-    """The env steps and wall seconds of the first evaluation with success >= ``level`` (None
-    when none reached it): the issue's "within N minutes" measure, evaluations included."""
+    """The env steps and training seconds of the first evaluation with success >= ``level``
+    (None when none reached it): the issue's "within N minutes" measure (the curve's clock
+    counts the PPO iterations, not the evaluations between them)."""
     for c in curve:
         if c["success_rate"] >= level:
             return {"env_steps": c["env_steps"], "seconds": c["seconds"]}
