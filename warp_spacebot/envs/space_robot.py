@@ -254,7 +254,8 @@ class ProgressRewardScales:
     position: float = 10.0
     """Per metre of the shaped distance ``psi(d) = d + d0 ln(1 + d / d0)`` gained [1/m]."""
     orientation: float = 2.0
-    """Per radian of axis error gained [1/rad] (sub-missions whose requirement has an axis)."""
+    """Per radian of axis error gained [1/rad] (sub-missions whose requirement has an axis;
+    the registry's fine manipulation uses 10, :data:`REGISTRY_OVERRIDES`)."""
     slow_down: float = 10.0
     """Per m/s of near-target speed ``|v| exp(-d / slow_scale)`` given up [s/m] (the same
     sub-missions: they must also arrive slowly)."""
@@ -295,7 +296,7 @@ class ProgressRewardScales:
 #: Fine manipulation weights the axis error 10 per rad (not 2): PM's 3 m sub-assembly meets
 #: its neighbours near the port once tilted about 10 deg, inside the connect test's 15 deg,
 #: and at weight 2 PPO's first episodes there drifted to 12 deg and ended in collisions
-#: (PM fine manipulation 0.02 success at 2.6 M steps; 0.89 with weight 10, measured).
+#: (PM fine manipulation: 0.02 success at 2.6 M steps; with weight 10 0.89, and 1.00 at 3.3 M).
 REGISTRY_OVERRIDES: dict[str, dict[str, Any]] = {
     "fine-manipulation": {"progress_reward": ProgressRewardScales(orientation=10.0)},
 }
