@@ -113,11 +113,13 @@ class StartSpec:
 #: own start lies 3.3-9.8 m away, behind obstacles for two of them, and turned 90-180 deg:
 #: see the env docstring); the grasp starts where a relocation ends (the 0.3 m stand-off,
 #: within its 0.05 m and 15 deg tolerances); fine manipulation where a relocation with
-#: payload ends. Fine manipulation's curriculum also shrinks the start turn: the curriculum's
-#: first shell lies 2-3 cm from the port, where PM's 3 m sub-assembly meets its neighbours
-#: when tilted 10 deg, so full 15 deg turns there ended most of PPO's first episodes in
-#: collisions (measured); for relocate-payload the same scaling measured worse (0.52-0.55
-#: against 0.66-0.95 on inner and outer BP), so it is fine manipulation's alone.
+#: payload ends. Fine manipulation's curriculum also shrinks the start turn (1.2 deg on the
+#: first shell, 2-3 cm from the port, where PM's 3 m sub-assembly meets its neighbours when
+#: tilted about 10 deg). Measured together with the axis weight 10 of
+#: ``envs.space_robot.REGISTRY_OVERRIDES`` (PM 0.02 -> 1.00); the scaling alone still left
+#: 67-85 % of the first shell's episodes in collisions, the weight alone was not tried. For
+#: relocate-payload the scaling measured worse (0.52-0.55 against 0.66-0.95 on inner and
+#: outer BP), so it is fine manipulation's alone.
 START_DEFAULTS: dict[str, StartSpec] = {
     "relocate": StartSpec((0.5, 3.0), 30.0, 90.0),
     "grasp": StartSpec((0.25, 0.35), 10.0, 15.0),
