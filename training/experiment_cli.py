@@ -1,4 +1,5 @@
-"""``spacebot experiment orchid|harl``: options only; the experiments are imported when run."""
+"""``spacebot experiment orchid|harl|space``: options only; the experiments are imported when
+run."""
 
 from __future__ import annotations
 
@@ -20,14 +21,23 @@ def _tokens(text: str) -> list[str]:
 
 
 def add_arguments(p: argparse.ArgumentParser, name: str) -> None:
-    """The options shared by ``experiment orchid`` and ``experiment harl``."""
-    seeds = "thesis 10, quick 2" if name == "orchid" else "thesis 3, quick 2"
-    p.add_argument(
-        "--preset",
-        default="quick",
-        choices=("quick", "thesis"),
-        help="budget: quick (minutes on 2 cores) or thesis (the thesis's budgets)",
-    )
+    """The options shared by ``experiment orchid``, ``harl`` and ``space``."""
+    seeds = {"orchid": "thesis 10, quick 2", "harl": "thesis 3, quick 2", "space": "3"}[name]
+    if name == "space":
+        p.add_argument(
+            "--preset",
+            default="medium",
+            choices=("medium", "thesis"),
+            help="budget: medium (about 2 h of 2 cores for the three missions) or thesis "
+            "(sec. 5.1.6, a cluster's)",
+        )
+    else:
+        p.add_argument(
+            "--preset",
+            default="quick",
+            choices=("quick", "thesis"),
+            help="budget: quick (minutes on 2 cores) or thesis (the thesis's budgets)",
+        )
     p.add_argument(
         "--seeds", type=positive_int, default=None, help=f"seeds per setting (default: {seeds})"
     )
@@ -45,11 +55,12 @@ def add_arguments(p: argparse.ArgumentParser, name: str) -> None:
         default=os.path.join("runs", f"experiment-{name}"),
         help="experiment folder (a rerun with the same folder resumes)",
     )
-    examples = (
-        "pendulum, pid, orchid-k1, cmaes; a prefix: space; a pattern: 'cartpole.ppo.orchid-*'"
-        if name == "orchid"
-        else "cartpole-pole, harl-a, hcp; a prefix: bipedal, space; a pattern: 'cartpole-*.harl'"
-    )
+    examples = {
+        "orchid": "pendulum, pid, orchid-k1, cmaes; a pattern: 'cartpole.ppo.orchid-*'",
+        "harl": "cartpole-pole, harl-a, hcp; a prefix: bipedal, space; a pattern: "
+        "'cartpole-*.harl'",
+        "space": "inner-bp, orchid, tadah, pm.orchid",
+    }[name]
     p.add_argument(
         "--only",
         type=_tokens,
@@ -61,6 +72,11 @@ def add_arguments(p: argparse.ArgumentParser, name: str) -> None:
     p.add_argument(
         "--list", action="store_true", help="print the setting ids (for --only) and exit"
     )
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="check every argument, print the runs it would start, run and write nothing",
+    )
 
 
 def register(subparsers) -> None:
@@ -69,13 +85,14 @@ def register(subparsers) -> None:
         "experiment",
         help="the thesis's experiments: many seeds, tables and figures",
         description="The thesis's experiments as resumable batches of runs: 'orchid' (sec. "
-        "5.2) and 'harl' (sec. 6.2), each writing report.json, report.md and the "
-        "figures into --out.",
+        "5.2 on the classic tasks), 'harl' (sec. 6.2) and 'space' (table 5.4, the space "
+        "robot), each writing report.json, report.md and the figures into --out.",
     )
     sub = p.add_subparsers(dest="experiment", required=True, metavar="<experiment>")
     text = (
         "sec. 5.2: ORCHID per horizon, ORCHID-PID, PPO alone, grid / random / CMA-ES on "
-        "CartPole, Pendulum, MountainCar (tables 5.1-5.4, figs. 5.4-5.5)"
+        "CartPole, Pendulum, MountainCar (tables 5.1-5.3, figs. 5.4-5.5; table 5.4 is "
+        "'experiment space')"
     )
     o = sub.add_parser("orchid", help=text, description=text[0].upper() + text[1:] + ".")
     add_arguments(o, "orchid")
@@ -105,6 +122,15 @@ def register(subparsers) -> None:
         "nominal design and a PPO expert trained there",
     )
     h.set_defaults(func=_run_harl)
+    text = (
+        "table 5.4 and sec. 5.2.7 on the space robot: hard-gated ORCHID against the Ta-DAH "
+        "robot with PPO at the same env-step budget, per mission and seed, both beside the "
+        "oracle, whole missions flown by both; the final designs as a table, USD robots and "
+        "figures"
+    )
+    sp = sub.add_parser("space", help=text, description=text[0].upper() + text[1:] + ".")
+    add_arguments(sp, "space")
+    sp.set_defaults(func=_run_space)
 
 
 def _finish(report: dict, out: str, seconds: float) -> int:
@@ -120,26 +146,58 @@ def _finish(report: dict, out: str, seconds: float) -> int:
     return 1 if failures else 0
 
 
+def _dry_run(jobs, out: str) -> int:
+    print(f"dry run: {len(jobs)} run(s) into {out}; nothing run or written")
+    for j in jobs:
+        print(f"  {j.key}")
+    return 0
+
+
 def _run_orchid(args: argparse.Namespace) -> int:
     from warp_spacebot.training.experiments import (
         orchid_experiment_config,
+        orchid_settings,
+        plan_orchid,
         run_orchid_experiment,
+        select,
     )
 
     if args.list:
-        from warp_spacebot.training.experiments import MISSIONS, orchid_settings
-
-        print("\n".join([*orchid_settings(), *(f"space.mission.{m}" for m in MISSIONS)]))
+        print("\n".join(orchid_settings()))
         return 0
-    from warp_spacebot.training.experiments import MISSIONS, orchid_settings, select
-
     extra = {} if args.starts is None else {"starts": args.starts}
     with user_errors():  # every argument before any run
         cfg = orchid_experiment_config(args.preset, seeds=args.seeds, tiny=args.tiny, **extra)
-        select([*orchid_settings(), *(f"space.mission.{m}" for m in MISSIONS)], args.only)
+        select(orchid_settings(), args.only)
     check_out_folder(args.out)
+    if args.dry_run:
+        return _dry_run(plan_orchid(cfg, args.out, args.only)[0], args.out)
     t0 = time.perf_counter()
     report = run_orchid_experiment(
+        cfg, args.out, only=args.only, workers=args.workers, backend=args.backend
+    )
+    return _finish(report, args.out, time.perf_counter() - t0)
+
+
+def _run_space(args: argparse.Namespace) -> int:
+    from warp_spacebot.training.experiments import (
+        plan_space,
+        run_space_experiment,
+        space_experiment_config,
+        space_settings,
+    )
+
+    if args.list:
+        print("\n".join(space_settings()))
+        return 0
+    with user_errors():  # every argument before any run
+        cfg = space_experiment_config(args.preset, seeds=args.seeds, tiny=args.tiny)
+        jobs = plan_space(cfg, args.out, args.only)
+    check_out_folder(args.out)
+    if args.dry_run:
+        return _dry_run(jobs, args.out)
+    t0 = time.perf_counter()
+    report = run_space_experiment(
         cfg, args.out, only=args.only, workers=args.workers, backend=args.backend
     )
     return _finish(report, args.out, time.perf_counter() - t0)
@@ -180,6 +238,11 @@ def _run_harl(args: argparse.Namespace) -> int:
 
             orchid_runs_by_mission(args.orchid_run)
     check_out_folder(args.out)
+    if args.dry_run:
+        from warp_spacebot.training.experiments import plan_harl
+
+        experts, runs, _ = plan_harl(cfg, args.out, args.only)
+        return _dry_run([*experts, *runs], args.out)
     t0 = time.perf_counter()
     report = run_harl_experiment(
         cfg, args.out, only=args.only, workers=args.workers, backend=args.backend

@@ -683,11 +683,8 @@ def evaluate_mission(
         return _evaluate_chained(cfg, design, policies, n, seed)
     out = {}
     for k, key in enumerate(cfg.sub_missions):
-        env = SpaceRobotEnv(cfg.env_cfg(key, num_envs=n, seed=seed + k))
-        row = env.design[0]
-        if design is not None:
-            for name, value in design.items():
-                row[env.design_names.index(name)] = value
+        env = SpaceRobotEnv(cfg.env_cfg(key, num_envs=n, seed=seed + k, curriculum=False))
+        row = env.design_row(design or {})
         policy = rsl_rl_policy(policies[key], env)
         records = rollout(env, policy, reset_kwargs={"design": row})
         ret = torch.tensor([r.episode_return for r in records], dtype=torch.float64)
@@ -780,13 +777,12 @@ def _evaluate_chained(
     missing = [k for k in keys if k not in cfg.sub_missions]
     if missing:
         raise ValueError(f"carry_state needs every sub-mission; cfg.sub_missions lacks {missing}")
-    configs = {k: cfg.env_cfg(k, num_envs=n, seed=seed + i) for i, k in enumerate(keys)}
+    configs = {
+        k: cfg.env_cfg(k, num_envs=n, seed=seed + i, curriculum=False) for i, k in enumerate(keys)
+    }
     row = None
     if design is not None:
-        probe = SpaceRobotEnv(dataclasses.replace(configs[keys[0]], num_envs=1))
-        row = probe.design[0].clone()
-        for name, value in design.items():
-            row[probe.design_names.index(name)] = value
+        row = SpaceRobotEnv(dataclasses.replace(configs[keys[0]], num_envs=1)).design_row(design)
     wrapped = {k: (lambda obs, p=policies[k]: p(TensorDict(obs, batch_size=[n]))) for k in keys}
     report = MissionRunner(
         cfg.mission, wrapped, carry_state=True, design=row, configs=configs
@@ -811,6 +807,7 @@ def train_mission_orchid(
     *,
     out_dir: str | os.PathLike | None = None,
     iterations: int | None = None,
+    evaluate: bool = True,
 ) -> MissionOrchidResult:
     """Train hard-gated ORCHID on ``cfg.mission`` and evaluate the final robot.
 
@@ -821,6 +818,9 @@ def train_mission_orchid(
         cfg: The config.
         out_dir: Output folder, or ``None`` for nothing on disk.
         iterations: Total iterations (default ``cfg.ppo.max_iterations``).
+        evaluate: Score the final robot (:func:`evaluate_mission`, per sub-mission and
+            chained); ``False`` leaves the report's ``scores`` empty (``spacebot experiment
+            space`` scores it its own way, beside the oracle).
     """
     total = cfg.ppo.max_iterations if iterations is None else int(iterations)
     if total < 0:
@@ -852,9 +852,9 @@ def train_mission_orchid(
         trainer.save(ckpt)
     trainer.close_logs()
     design, design_std = trainer.design(), trainer.design_std()
-    scores = evaluate_mission(cfg, design, trainer.policies())
+    scores = evaluate_mission(cfg, design, trainer.policies()) if evaluate else {}
     chained = None  # the whole mission per robot, state carried (needs every sub-mission)
-    if set(SUB_MISSION_KEYS) <= set(cfg.sub_missions):
+    if evaluate and set(SUB_MISSION_KEYS) <= set(cfg.sub_missions):
         chained = evaluate_mission(cfg, design, trainer.policies(), carry_state=True)
     p = cfg.ppo
     steps = trainer.iteration * p.num_envs * p.num_steps_per_env * len(cfg.sub_missions)

@@ -335,6 +335,8 @@ def fly_mission(
     episodes: int = 8,
     seed: int = 1,
     usd: bool = True,
+    design: Mapping[str, float] | None = None,
+    overrides: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Fly whole missions (:class:`~warp_spacebot.envs.mission_runner.MissionRunner`):
     every robot through the four sub-missions, the state carried.
@@ -348,6 +350,12 @@ def fly_mission(
         episodes: Robots (one mission each, in parallel).
         seed: Seed of the start states.
         usd: Write the rollout stage and its picture strip.
+        design: Design entries ``{name: value}`` of
+            :attr:`~warp_spacebot.envs.space_robot.SpaceRobotEnv.design_names` (e.g. an
+            ORCHID design: ``l2``, ``dx``, ``m_sc``) that every robot flies with, set at each
+            reset as in ORCHID's training; ``None``: the mission's Ta-DAH robot.
+        overrides: :class:`~warp_spacebot.envs.space_robot.SpaceRobotConfig` fields for
+            every sub-mission (:func:`~warp_spacebot.envs.mission_runner.mission_configs`).
 
     Returns:
         :meth:`MissionReport.summary` plus ``"policies"`` (what flew each sub-mission) and
@@ -361,9 +369,17 @@ def fly_mission(
             pols[key], names[key] = policy_from_run(p), str(p)
         else:
             pols[key], names[key] = p, (p if isinstance(p, str) else "callable")
-    runner = MissionRunner(mission, pols, num_envs=episodes, seed=seed)
+    runner = MissionRunner(mission, pols, num_envs=episodes, seed=seed, **dict(overrides or {}))
+    robot = runner.envs["relocate"].robot_design
+    if design is not None:
+        from warp_spacebot.training.orchid_mission import mission_robot
+
+        runner.design = runner.envs["relocate"].design_row(design)
+        robot = mission_robot(mission, design, robot.nm)
     report = runner.run(record=usd and out is not None)
     summary = {**report.summary(), "policies": names, "seed": seed}
+    if design is not None:
+        summary["design"] = dict(design)
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -373,10 +389,9 @@ def fly_mission(
 
             best = int(np.argmin(np.where(ok, report.mission_time, np.inf)))
             env = runner.envs["relocate"]
-            design = env.robot_design.replace(payload=type(env.robot_design.payload)())
             stage = write_rollout_stage(
                 out / "rollout.usda",
-                design,
+                robot.replace(payload=type(robot.payload)()),
                 runner.trajectory,
                 env.cfg.control_period,
                 env_ids=[best],

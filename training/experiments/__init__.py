@@ -11,8 +11,13 @@ sec. 5.2 and every seed, one job per method:
   (:func:`~warp_spacebot.training.baselines.run_baseline`), with a PPO inner loop and, where
   ORCHID-PID runs, with a PID inner loop too ("the same baselines are used for the PPO and
   PID control options"); their results fill the PID rows of tables 5.2-5.3 and fig. 5.5;
-* table 5.4 (space robot): one job per (mission, seed) through
-  ``warp_spacebot.training.orchid_mission.compare_mission`` (ORCHID design vs the Ta-DAH robot).
+
+``spacebot experiment space`` (table 5.4 and sec. 5.2.7 on the space robot) runs, per mission
+and seed, hard-gated ORCHID and the Ta-DAH robot with plain PPO at the same env-step budget
+(:func:`space_job`), scores both sub-mission by sub-mission beside the oracle on the same
+robot, flies whole missions with both, and writes table 5.4, the final designs (a table, USD
+robots, one design-trajectory figure per mission) and the best ORCHID inner-BP mission as a
+USD rollout with a picture strip.
 
 ``spacebot experiment harl`` (tables 6.2-6.5, figs. 6.4-6.6) runs, per setting of table 6.1
 (cart-pole pole length, cart-pole cart mass and pole length, failure modes, BipedalWalker 1-D
@@ -34,7 +39,7 @@ Layout of an experiment folder ``out``::
     *.png                  the figures
 
 Every job is a :class:`~warp_spacebot.training.parallel.Job` of a module-level function of this
-package (``orchid_job``, ``ppo_job``, ``baseline_job``, ``mission_job``, ``expert_job``,
+package (``orchid_job``, ``ppo_job``, ``baseline_job``, ``space_job``, ``expert_job``,
 ``harl_job``; ``Job.fn`` names them through the package, which re-exports them) returning a
 JSON-able dict that names its setting (``system``/``control``/``method`` or ``setting``/
 ``algo``) and ``seed``, so the aggregation works on the job files alone. The aggregation
@@ -53,7 +58,10 @@ The modules (their public names are re-exported here):
   methods and missions, :class:`OrchidExperimentConfig`;
 * :mod:`~warp_spacebot.training.experiments.orchid_jobs`: the ORCHID jobs,
   :func:`plan_orchid`, :func:`run_orchid_experiment`;
-* :mod:`~warp_spacebot.training.experiments.orchid_report`: tables 5.1-5.4, figs. 5.4-5.5;
+* :mod:`~warp_spacebot.training.experiments.orchid_report`: tables 5.1-5.3, figs. 5.4-5.5;
+* :mod:`~warp_spacebot.training.experiments.space_config`, ``space_jobs``, ``space_report``:
+  the space-robot experiment (:class:`SpaceExperimentConfig`, :func:`run_space_experiment`,
+  table 5.4, :func:`parse_markdown_tables`);
 * :mod:`~warp_spacebot.training.experiments.harl_config`: the HARL algorithms,
   :class:`HarlExperimentConfig`, the settings of tables 6.1 and 6.5 (:class:`HarlSetting`);
 * :mod:`~warp_spacebot.training.experiments.harl_jobs`: the HARL jobs, :func:`plan_harl`,
@@ -108,7 +116,6 @@ from warp_spacebot.training.experiments.orchid_config import METHOD_LABELS as ME
 from warp_spacebot.training.experiments.orchid_jobs import _start_design as _start_design
 from warp_spacebot.training.experiments.orchid_jobs import (
     baseline_job,
-    mission_job,
     orchid_job,
     plan_orchid,
     ppo_job,
@@ -119,6 +126,24 @@ from warp_spacebot.training.experiments.orchid_report import (
     orchid_markdown,
     plot_orchid,
 )
+from warp_spacebot.training.experiments.space_config import (
+    SPACE_METHODS,
+    SpaceExperimentConfig,
+    space_experiment_config,
+    space_settings,
+)
+from warp_spacebot.training.experiments.space_config import THESIS_DESIGNS as THESIS_DESIGNS
+from warp_spacebot.training.experiments.space_jobs import (
+    plan_space,
+    run_space_experiment,
+    space_job,
+)
+from warp_spacebot.training.experiments.space_jobs import write_space_report as write_space_report
+from warp_spacebot.training.experiments.space_report import (
+    aggregate_space,
+    parse_markdown_tables,
+    space_markdown,
+)
 
 __all__ = [
     "HORIZONS",
@@ -126,7 +151,16 @@ __all__ = [
     "ORCHID_METHODS",
     "HARL_ALGOS",
     "MISSIONS",
+    "SPACE_METHODS",
     "OrchidExperimentConfig",
+    "SpaceExperimentConfig",
+    "space_experiment_config",
+    "space_settings",
+    "plan_space",
+    "run_space_experiment",
+    "aggregate_space",
+    "space_markdown",
+    "parse_markdown_tables",
     "HarlExperimentConfig",
     "HarlSetting",
     "orchid_experiment_config",
@@ -142,7 +176,7 @@ __all__ = [
     "orchid_job",
     "ppo_job",
     "baseline_job",
-    "mission_job",
+    "space_job",
     "expert_job",
     "harl_job",
     "summarise",

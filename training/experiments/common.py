@@ -30,6 +30,7 @@ from warp_spacebot.training.parallel import Job, JobError, run_jobs
 
 __all__ = [
     "PRESETS",
+    "provenance",
     "select",
     "load_results",
     "summarise",
@@ -91,6 +92,50 @@ def _tiny_ppo(ppo):
     from warp_spacebot.training.ppo import TINY
 
     return dataclasses.replace(ppo, **{k: v for k, v in TINY.items() if k != "max_iterations"})
+
+
+def provenance(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    """What produced a report: ``{"command", "commit", "machine", "versions", "finished"}``.
+
+    ``command`` is the ``spacebot`` command line (from ``argv``, default ``sys.argv``; a run
+    that did not come from the console script names its program); ``commit`` the git HEAD of
+    the package's checkout with ``-dirty`` when tracked files differ from it (None outside a
+    checkout); ``machine`` the platform and CPU count; ``finished`` the UTC time.
+    """
+    import platform
+    import shlex
+    import subprocess
+    import sys
+    from datetime import datetime, timezone
+
+    argv = list(sys.argv if argv is None else argv)
+    prog = os.path.basename(argv[0]) if argv else "?"
+    command = shlex.join(["spacebot" if prog == "spacebot" else prog, *argv[1:]])
+    here = os.path.dirname(os.path.abspath(__file__))
+    commit = None
+    try:
+        git = ["git", "-C", here]
+        head = subprocess.run([*git, "rev-parse", "HEAD"], capture_output=True, text=True)
+        if head.returncode == 0:
+            dirty = subprocess.run(
+                [*git, "status", "--porcelain", "--untracked-files=no"],
+                capture_output=True,
+                text=True,
+            ).stdout.strip()
+            commit = head.stdout.strip() + ("-dirty" if dirty else "")
+    except OSError:
+        pass
+    import torch
+    import warp
+
+    return {
+        "command": command,
+        "commit": commit,
+        "machine": f"{platform.system()} {platform.machine()}, {os.cpu_count()} CPUs, "
+        f"{platform.python_implementation()} {platform.python_version()}",
+        "versions": {"torch": torch.__version__, "warp": warp.config.version},
+        "finished": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+    }
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,7 +1,8 @@
 """The ORCHID experiment's tables and budget (sec. 5.2): systems, methods, missions, presets.
 
 :data:`ORCHID_SYSTEMS` (sec. 5.2.1), the gradient horizons :data:`HORIZONS` (sec. 5.2.3), the
-methods per controller :data:`ORCHID_METHODS` and their table labels, the missions of table 5.4,
+methods per controller :data:`ORCHID_METHODS` and their table labels, the missions of table 5.4
+(:data:`MISSIONS`, run by ``spacebot experiment space``),
 :class:`OrchidExperimentConfig` with its presets (:func:`orchid_experiment_config`) and the
 setting ids :func:`orchid_settings`.
 """
@@ -62,7 +63,7 @@ METHOD_LABELS = {
     "cmaes": "CMA-ES",
 }
 
-#: Missions of table 5.4.
+#: Missions of table 5.4 (``spacebot experiment space``).
 MISSIONS = MISSION_TASK_NAMES
 
 
@@ -104,9 +105,6 @@ class OrchidExperimentConfig:
     eval_envs: int = 16
     """Evaluation episodes of each final policy (and of each baseline trial)."""
 
-    missions: tuple[str, ...] = MISSIONS
-    """Space-robot missions of table 5.4."""
-
     def __post_init__(self) -> None:
         check_field(self, "preset", self.preset in PRESETS, str(PRESETS))
         for name in (
@@ -125,8 +123,6 @@ class OrchidExperimentConfig:
         bad = [k for k in self.horizons if k not in HORIZONS]
         check_field(self, "horizons", bool(self.horizons) and not bad, f"a subset of {HORIZONS}")
         check_field(self, "starts", self.starts in ("grid", "init"), "'grid' or 'init'")
-        bad = [m for m in self.missions if m not in MISSIONS]
-        check_field(self, "missions", not bad, f"a subset of {MISSIONS}")
 
     def budget(self) -> dict[str, Any]:
         """The fields that make two runs of a job comparable (not ``seeds``)."""

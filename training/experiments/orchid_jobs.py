@@ -2,7 +2,7 @@
 
 One job per (setting, seed): :func:`orchid_job` (ORCHID at a gradient horizon, or ORCHID-PID),
 :func:`ppo_job` (PPO alone on the initial design), :func:`baseline_job` (a design search with
-a PPO or PID inner loop) and :func:`mission_job` (table 5.4); :func:`plan_orchid` lists them
+a PPO or PID inner loop); :func:`plan_orchid` lists them
 and :func:`run_orchid_experiment` runs (or resumes) them into an experiment folder and writes
 the report.
 """
@@ -10,14 +10,13 @@ the report.
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from warp_spacebot.config_io import json_default_repr, to_jsonable
+from warp_spacebot.config_io import to_jsonable
 from warp_spacebot.io import write_json, write_text
 from warp_spacebot.training.experiments.common import (
     _PACKAGE,
@@ -47,7 +46,6 @@ __all__ = [
     "orchid_job",
     "ppo_job",
     "baseline_job",
-    "mission_job",
     "plan_orchid",
     "run_orchid_experiment",
 ]
@@ -272,35 +270,13 @@ def baseline_job(
     }
 
 
-def mission_job(
-    *, mission: str, seed: int, preset: str, tiny: bool, out_root: str, key: str
-) -> dict[str, Any]:
-    """Table 5.4 for one mission: ``compare_mission`` (ORCHID design vs the Ta-DAH robot)."""
-    from warp_spacebot.training.orchid_mission import compare_mission
-
-    _torch_one_thread()
-    run_dir = _run_dir(out_root, key)
-    with _console_log(run_dir):
-        scores = compare_mission(
-            mission=mission, preset=preset, seed=seed, out_dir=run_dir, tiny=tiny
-        )
-    return {
-        "experiment": "orchid-mission",
-        "mission": mission,
-        "seed": seed,
-        "run": key,
-        "scores": json.loads(json.dumps(scores, default=json_default_repr)),
-    }
-
-
 def plan_orchid(
     cfg: OrchidExperimentConfig, out_root: str, only: Sequence[str] | None = None
 ) -> tuple[list[Job], dict[str, str]]:
     """The jobs of the ORCHID experiment and the skipped parts with their reasons.
 
-    ``only`` (see :func:`select`) chooses settings ``"<system>.<control>.<method>"``; the
-    missions of table 5.4 are settings ``"space.mission.<mission>"`` (run by default with the
-    thesis preset only; the quick preset runs them with ``only=["space"]``).
+    ``only`` (see :func:`select`) chooses settings ``"<system>.<control>.<method>"`` (table
+    5.4, the space robot, is ``spacebot experiment space``'s: :func:`plan_space`).
     """
     out_root = os.path.abspath(out_root)
     methods_k = {_horizon_method(k) for k in cfg.horizons}
@@ -313,32 +289,13 @@ def plan_orchid(
             and i.split(".")[2] not in methods_k
         )
     ]
-    mission_ids = [f"space.mission.{m}" for m in cfg.missions]
-    if not only and cfg.preset == "quick":
-        mission_ids = []  # table 5.4 trains space robots: with --only space in quick
-    chosen = select(ids + mission_ids, only)
+    chosen = select(ids, only)
     skipped: dict[str, str] = {}
     jobs: list[Job] = []
     for seed in range(cfg.seeds):
         for sid in chosen:
             system, control, method = sid.split(".")
             key = f"{sid}.s{seed}"
-            if system == "space":
-                jobs.append(
-                    Job(
-                        key,
-                        f"{_PACKAGE}:mission_job",
-                        {
-                            "mission": method,
-                            "seed": seed,
-                            "preset": cfg.preset,
-                            "tiny": cfg.tiny,
-                            "out_root": out_root,
-                            "key": key,
-                        },
-                    )
-                )
-                continue
             task = ORCHID_SYSTEMS[system][1][control]
             common = {
                 "system": system,
@@ -414,9 +371,7 @@ def run_orchid_experiment(
         print(f"skipping {sid}: {reason}")
     _write_experiment(out_root, "orchid", cfg, jobs, skipped)
     _, failures = _run(jobs, out_root, workers, backend, "orchid runs", progress)
-    report = aggregate_orchid(
-        load_results(out_root, "orchid"), load_results(out_root, "orchid-mission")
-    )
+    report = aggregate_orchid(load_results(out_root, "orchid"))
     report.update(config=to_jsonable(cfg), skipped=skipped, failures=failures)
     report["figures"] = plot_orchid(report, out_root)
     write_json(os.path.join(out_root, "report.json"), report)

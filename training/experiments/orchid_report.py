@@ -1,4 +1,7 @@
-"""The ORCHID experiment's report (sec. 5.2): tables 5.1-5.4 and figs. 5.4-5.5 from job results.
+"""The ORCHID experiment's report (sec. 5.2): tables 5.1-5.3 and figs. 5.4-5.5 from job results.
+
+Table 5.4 (the space robot) is ``spacebot experiment space``'s
+(:mod:`~warp_spacebot.training.experiments.space_report`).
 
 :func:`aggregate_orchid` (the tables as a dict), :func:`orchid_markdown` (``report.md``) and
 :func:`plot_orchid` (the PNG figures) work on job result dicts alone.
@@ -6,7 +9,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -45,17 +47,15 @@ def _system_order(s: str) -> int:
     return keys.index(s) if s in keys else len(keys)
 
 
-def aggregate_orchid(
-    results: Sequence[Mapping[str, Any]], missions: Sequence[Mapping[str, Any]] = ()
-) -> dict[str, Any]:
-    """Tables 5.1-5.4 from job results (:func:`orchid_job` / :func:`ppo_job` /
-    :func:`baseline_job` / :func:`mission_job` dicts).
+def aggregate_orchid(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Tables 5.1-5.3 from job results (:func:`orchid_job` / :func:`ppo_job` /
+    :func:`baseline_job` dicts).
 
     Returns:
         ``{"cells": [{system, control, method, task, return, seconds, env_steps, design {name:
         summary over seeds of the final design}, design_std_mean {name: mean of the runs' own
-        design std}}], "table_5_1": {system: {method: seconds summary}}, "missions":
-        {mission: [scores per seed]}, "runs": n}``; summaries are :func:`summarise` dicts.
+        design std}}], "table_5_1": {system: {method: seconds summary}}, "runs": n}``;
+        summaries are :func:`summarise` dicts.
     """
     cells = []
     groups = _group(results, "system", "control", "method")
@@ -83,14 +83,10 @@ def aggregate_orchid(
     for c in cells:
         if c["control"] == "ppo" and c["method"].startswith("orchid-"):
             t51.setdefault(c["system"], {})[c["method"]] = c["seconds"]
-    by_mission: dict[str, list] = {}
-    for m in sorted(missions, key=lambda r: (r["mission"], r["seed"])):
-        by_mission.setdefault(m["mission"], []).append({"seed": m["seed"], **m["scores"]})
     return {
         "cells": cells,
         "table_5_1": t51,
-        "missions": by_mission,
-        "runs": len(results) + len(missions),
+        "runs": len(results),
     }
 
 
@@ -124,7 +120,7 @@ def _mark_smallest(values: Sequence[float | None]) -> list[str]:
 
 
 def orchid_markdown(report: Mapping[str, Any]) -> str:
-    """``report.md``: tables in the form of 5.1-5.4 (one row per system, method or entry)."""
+    """``report.md``: tables in the form of 5.1-5.3 (one row per system, method or entry)."""
     cells = report["cells"]
     lines = ["# ORCHID experiment (thesis sec. 5.2)", ""]
     cfg = report.get("config")
@@ -212,17 +208,6 @@ def orchid_markdown(report: Mapping[str, Any]) -> str:
             stds = _mark_smallest([c["design"][name]["std"] for c in rs])
             lines.append(f"| {name} | " + " | ".join(means) + " | " + " | ".join(stds) + " |")
         lines.append("")
-    missions = report.get("missions") or {}
-    lines += ["## Table 5.4: space robot (ORCHID design vs Ta-DAH design, PPO)", ""]
-    if missions:
-        for mission, rows in missions.items():
-            lines += _mission_table(mission, rows)
-    else:
-        reason = "; ".join(
-            f"{k}: {v}" for k, v in (report.get("skipped") or {}).items() if k.startswith("space.")
-        )
-        why = reason or ("the quick preset runs the missions only when asked: `--only space`")
-        lines += [f"Not run: {why}.", ""]
     if report.get("failures"):
         lines += (
             ["## Failed jobs", ""]
@@ -233,38 +218,6 @@ def orchid_markdown(report: Mapping[str, Any]) -> str:
             + [""]
         )
     return "\n".join(lines).rstrip() + "\n"
-
-
-def _mission_table(mission: str, rows: Sequence[Mapping[str, Any]]) -> list[str]:
-    """Table 5.4's block of one mission: per robot and sub-mission the evaluation's average
-    return (mean +- std over seeds) and maximum return (max over seeds); the raw JSON if the
-    scores are not in ``compare_mission``'s documented form."""
-    try:
-        subs = list(rows[0]["orchid"]["scores"])
-        out = [
-            f"### {mission}",
-            "",
-            "| robot | " + " | ".join(f"{s} avg | {s} max" for s in subs) + " | wins |",
-            "| --- |" + " --- | --- |" * len(subs) + " --- |",
-        ]
-        for robot, label in (("tadah", "Ta-DAH Design"), ("orchid", "ORCHID")):
-            cells = []
-            for sub in subs:
-                sc = [r[robot]["scores"][sub] for r in rows]
-                cells.append(_fmt(summarise(x["mean_return"] for x in sc)))
-                cells.append(f"{max(x['max_return'] for x in sc):.1f}")
-            wins = summarise(r.get("wins") for r in rows) if robot == "orchid" else None
-            out.append(f"| {label} | " + " | ".join(cells) + f" | {_fmt(wins)} |")
-        return out + [""]
-    except (KeyError, IndexError, TypeError):
-        return [
-            f"### {mission}",
-            "",
-            "```json",
-            json.dumps(list(rows), indent=1, default=str)[:4000],
-            "```",
-            "",
-        ]
 
 
 def plot_orchid(report: Mapping[str, Any], out_root: str) -> list[str]:

@@ -130,7 +130,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -761,6 +761,23 @@ class SpaceRobotEnv(BatchedEnv):
         """The config's design packed in :class:`DesignLayout` order, payload columns 0."""
         empty = type(self.robot_design.payload)()
         return self.layout.pack(self.robot_design.replace(payload=empty))
+
+    def design_row(self, entries: Mapping[str, float]) -> torch.Tensor:
+        """Env 0's design row ``(8 + Nm,)`` with the named entries replaced (e.g. an ORCHID
+        design ``{"l2": 0.3, "m_sc": 40.0}``), for ``reset(design=row)``.
+
+        Raises:
+            ValueError: A name that is not one of :attr:`design_names`.
+        """
+        bad = [k for k in entries if k not in self.design_names]
+        if bad:
+            raise ValueError(
+                f"design entries {bad} are not allowed: choose among {list(self.design_names)}"
+            )
+        row = self.design[0].clone()
+        for name, value in entries.items():
+            row[self.design_names.index(name)] = float(value)
+        return row
 
     def initial_state_bounds(self):
         """Unused (resets place the robot from the sub-mission, see the module docstring)."""

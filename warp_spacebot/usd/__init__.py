@@ -45,8 +45,9 @@ properties, iSSI references), :mod:`~warp_spacebot.usd.modules` (module stages),
 
 from __future__ import annotations
 
-# ``default_telescope``, ``flatten_stage`` and ``bp_connection_kinds`` are public but not in
-# ``__all__`` (the demo and ``spacebot train`` import the first two): re-exported by alias
+# ``default_telescope``, ``flatten_stage``, ``copy_stage`` and ``bp_connection_kinds`` are public
+# but not in ``__all__`` (the demo, ``spacebot train`` and ``experiment space`` import the first
+# three): re-exported by alias
 from warp_spacebot.usd.assets import build_assets
 from warp_spacebot.usd.assets import default_telescope as default_telescope
 from warp_spacebot.usd.modules import MODULE_FILES, write_module_stages
@@ -54,6 +55,7 @@ from warp_spacebot.usd.modules import bp_connection_kinds as bp_connection_kinds
 from warp_spacebot.usd.render import render_stage, world_transforms
 from warp_spacebot.usd.robots import robot_body_properties, write_robot_stage
 from warp_spacebot.usd.rollouts import default_robot_placement, write_rollout_stage
+from warp_spacebot.usd.stage import copy_stage as copy_stage
 from warp_spacebot.usd.stage import flatten_stage as flatten_stage
 from warp_spacebot.usd.stage import from_gf_quat, to_gf_quat, validate_stage
 from warp_spacebot.usd.telescope import write_telescope_stage

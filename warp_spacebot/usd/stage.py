@@ -4,8 +4,8 @@ Quaternion and vector conversion to ``Gf`` types (:func:`to_gf_quat` and
 :func:`from_gf_quat`, the one place that converts to and from ``Gf.Quatf(w, x, y, z)``),
 ``spacebot:`` attributes, validation (:func:`validate_stage`), the atomic stage file
 (``_StageFile``: authored in a temporary file next to its destination, moved into place with
-``os.replace``; ``_authoring`` discards it when its builder raises) and
-:func:`flatten_stage`.
+``os.replace``; ``_authoring`` discards it when its builder raises), :func:`flatten_stage`
+and :func:`copy_stage`.
 """
 
 from __future__ import annotations
@@ -184,6 +184,40 @@ def flatten_stage(source, path) -> Path:
         raise ValueError(f"stage {str(source)!r} cannot be opened")
     layer = stage.Flatten()
     path = Path(path)
+    with atomic_path(path) as tmp:
+        if not layer.Export(str(tmp)):
+            raise OSError(f"cannot write {path}")
+    return path
+
+
+def copy_stage(source, path) -> Path:
+    """Copy the layer ``source`` to ``path`` (atomic), its relative asset paths (references,
+    sublayers) rewritten to point from ``path``'s folder at the same files.
+
+    Unlike :func:`flatten_stage` the copy still references the telescope (a rollout stays
+    small); it needs the referenced files where they were.
+
+    Args:
+        source: A ``.usda`` file.
+        path: Output ``.usda``.
+
+    Returns:
+        ``Path(path)``.
+    """
+    from pxr import UsdUtils
+
+    source, path = Path(source).resolve(), Path(path)
+    layer = Sdf.Layer.OpenAsAnonymous(str(source))
+    if layer is None:
+        raise ValueError(f"stage {str(source)!r} cannot be opened")
+    here = path.resolve().parent
+
+    def move(asset: str) -> str:
+        if not asset or os.path.isabs(asset) or ":" in asset.split("/")[0]:
+            return asset  # absolute, or a URI / search path: as it was
+        return os.path.relpath(source.parent / asset, here).replace(os.sep, "/")
+
+    UsdUtils.ModifyAssetPaths(layer, move)
     with atomic_path(path) as tmp:
         if not layer.Export(str(tmp)):
             raise OSError(f"cannot write {path}")

@@ -1,0 +1,140 @@
+"""The space-robot experiment's budget (``spacebot experiment space``, table 5.4 and sec. 5.2.7).
+
+:class:`SpaceExperimentConfig` with its presets (:func:`space_experiment_config`), the methods
+compared (:data:`SPACE_METHODS`), the thesis's ORCHID designs (:data:`THESIS_DESIGNS`) and the
+setting ids :func:`space_settings` (``"<mission>.<method>"``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+from warp_spacebot.missions.names import MISSION_TASK_NAMES
+from warp_spacebot.validation import check_field
+
+__all__ = [
+    "SPACE_PRESETS",
+    "SPACE_METHODS",
+    "THESIS_DESIGNS",
+    "SpaceExperimentConfig",
+    "space_experiment_config",
+    "space_settings",
+]
+
+#: Presets of ``experiment space``: ``medium`` (about 2 h of the 2-core machine for all three
+#: missions, see :func:`space_experiment_config`) and ``thesis`` (sec. 5.1.6 on a cluster).
+SPACE_PRESETS = ("medium", "thesis")
+
+#: The two robots of table 5.4: ``orchid`` (hard-gated ORCHID: one design shared by the four
+#: sub-missions, one actor-critic each) and ``tadah`` (the mission's Ta-DAH robot, table 4.7,
+#: with plain PPO per sub-mission at the same env-step budget).
+SPACE_METHODS = ("orchid", "tadah")
+
+#: ORCHID's final designs in the thesis (sec. 5.2.7), eq. 5.21's order ``[l2, l3, l4, dx, dy,
+#: dz, m_sc]`` [m, m, m, m, m, m, kg].
+THESIS_DESIGNS: dict[str, dict[str, float]] = {
+    "inner-bp": dict(l2=0.0, l3=0.0, l4=0.5, dx=0.8, dy=0.8, dz=0.3, m_sc=97.0),
+    "outer-bp": dict(l2=0.4, l3=0.4, l4=0.1, dx=1.3, dy=1.1, dz=0.7, m_sc=80.0),
+    "pm": dict(l2=0.6, l3=0.0, l4=0.0, dx=1.5, dy=1.8, dz=1.3, m_sc=81.0),
+}
+
+
+@dataclass(frozen=True, kw_only=True)
+class SpaceExperimentConfig:
+    """Budget of the space-robot experiment; variants by ``dataclasses.replace``."""
+
+    preset: str = "medium"
+    """``"medium"`` or ``"thesis"`` (:data:`SPACE_PRESETS`)."""
+
+    seeds: int = 3
+    """Independent runs per (mission, method)."""
+
+    tiny: bool = False
+    """A seconds-long smoke budget (8-step episodes, every stage and output)."""
+
+    iterations: int = 80
+    """Learning iterations per run; every sub-mission of both robots gets this many rollouts of
+    ``num_envs x num_steps_per_env`` env steps (the same env-step budget for ORCHID and
+    Ta-DAH + PPO)."""
+
+    eval_episodes: int = 100
+    """Episodes per sub-mission of every evaluation (table 5.4: averages of 100 episodes)."""
+
+    mission_robots: int = 16
+    """Robots flying the whole mission (state carried) per run, with the policies and with
+    the oracle."""
+
+    curriculum: bool = True
+    """Train with the start-radius curriculum (as ``spacebot train``); evaluations never use
+    it. The thesis preset trains without ("without any additional aids", sec. 5.2.7)."""
+
+    missions: tuple[str, ...] = MISSION_TASK_NAMES
+    """Missions of table 5.4."""
+
+    def __post_init__(self) -> None:
+        check_field(self, "preset", self.preset in SPACE_PRESETS, str(SPACE_PRESETS))
+        for name in ("seeds", "iterations", "eval_episodes", "mission_robots"):
+            v = getattr(self, name)
+            check_field(self, name, isinstance(v, int) and v >= 1, "an int >= 1")
+        bad = [m for m in self.missions if m not in MISSION_TASK_NAMES]
+        check_field(
+            self, "missions", bool(self.missions) and not bad, f"a subset of {MISSION_TASK_NAMES}"
+        )
+
+    @property
+    def mission_preset(self) -> str:
+        """The :data:`~warp_spacebot.training.orchid_mission.MISSION_PRESETS` key of the runs'
+        PPO config and env settings."""
+        return "tiny" if self.tiny else ("thesis" if self.preset == "thesis" else "quick")
+
+    def budget(self) -> dict[str, Any]:
+        """The fields that make two runs of a job comparable (not ``seeds``)."""
+        d = dataclasses.asdict(self)
+        d.pop("seeds")
+        d.pop("missions")
+        return d
+
+
+def space_experiment_config(
+    preset: str = "medium", *, seeds: int | None = None, tiny: bool = False, **overrides: Any
+) -> SpaceExperimentConfig:
+    """The space-robot experiment budget of a preset.
+
+    ``medium``: 3 seeds x 3 missions x 2 robots, 80 iterations of 256 x 32 steps per
+    sub-mission (0.66 M env steps each, 2.6 M per run), the registry's sub-missions trained
+    with the start curriculum, 100 evaluation episodes per sub-mission and 16 whole-mission
+    robots. Measured on the 2-core machine (one torch thread a run): an ORCHID mission
+    iteration takes about 17.5 s (its design gradient through the simulator is about 2/3 of
+    it), a Ta-DAH + PPO iteration of the four sub-missions about 6.3 s, so a seed of one
+    mission costs about 32 min of one core for ORCHID and 8.5 min for Ta-DAH + PPO plus
+    about 4 min of evaluations each: about 2 h 10 min for everything with ``--workers 2``.
+
+    ``thesis``: the thesis env and sec. 5.1.6's budget (4000 updates of 25 x 100 steps per
+    sub-mission), no curriculum, 100 evaluation episodes and 100 whole-mission robots; 3
+    seeds (the thesis does not say how many runs table 5.4 averages). Days of one core per
+    run: a cluster's budget.
+
+    Args:
+        preset: ``"medium"`` or ``"thesis"``.
+        seeds: Seeds (default 3).
+        tiny: Seconds-long smoke budget (1 seed, 1 iteration, 2 episodes, 2 robots).
+        **overrides: Other :class:`SpaceExperimentConfig` fields.
+    """
+    if preset not in SPACE_PRESETS:
+        raise ValueError(f"preset={preset!r}; allowed: {SPACE_PRESETS}")
+    if preset == "thesis":
+        base: dict[str, Any] = dict(iterations=4000, mission_robots=100, curriculum=False)
+    else:
+        base = dict(iterations=80)
+    if tiny:
+        base.update(seeds=1, iterations=1, eval_episodes=2, mission_robots=2)
+    if seeds is not None:
+        base["seeds"] = seeds
+    return SpaceExperimentConfig(preset=preset, tiny=tiny, **{**base, **overrides})
+
+
+def space_settings(missions: tuple[str, ...] = MISSION_TASK_NAMES) -> list[str]:
+    """Every setting id ``"<mission>.<method>"`` of ``missions``."""
+    return [f"{m}.{method}" for m in missions for method in SPACE_METHODS]

@@ -1,0 +1,292 @@
+"""The space-robot experiment's jobs (table 5.4, sec. 5.2.7), their plan and the experiment run.
+
+One job per (mission, robot, seed), :func:`space_job`:
+
+* ``orchid``: hard-gated ORCHID on the mission
+  (:func:`~warp_spacebot.training.orchid_mission.train_mission_orchid`; one design shared by
+  the four sub-missions, one actor-critic each, the run's checkpoint resumes);
+* ``tadah``: the mission's Ta-DAH robot with plain PPO per sub-mission
+  (:func:`~warp_spacebot.training.orchid_mission.train_mission_ppo`), the same PPO config, env
+  settings and iterations.
+
+Both are then scored the same way, on the same evaluation starts (seeded by the run's seed):
+every sub-mission from its own starts with the learned policy and with the oracle
+(:class:`~warp_spacebot.control.Oracle`) on the same robot (how much of a gap is the design,
+how much the controller), and the whole mission flown by ``mission_robots`` robots with the
+state carried (:func:`~warp_spacebot.training.space_train.fly_mission`), with the policies
+and with the oracle. ORCHID's robots fly with the final design set at every reset, as in
+its training. An ORCHID job writes the best whole-mission flight of its policies as a USD
+rollout over the telescope with a picture strip.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from warp_spacebot.config_io import to_jsonable
+from warp_spacebot.io import write_json, write_text
+from warp_spacebot.training.experiments.common import (
+    _PACKAGE,
+    _console_log,
+    _run,
+    _run_dir,
+    _torch_one_thread,
+    _write_experiment,
+    load_results,
+    provenance,
+    select,
+)
+from warp_spacebot.training.experiments.space_config import SpaceExperimentConfig, space_settings
+from warp_spacebot.training.experiments.space_report import (
+    aggregate_space,
+    plot_space,
+    space_markdown,
+    write_design_stages,
+)
+from warp_spacebot.training.parallel import Job
+
+__all__ = ["space_job", "plan_space", "run_space_experiment"]
+
+#: Offset of the evaluation seeds (run seed s evaluates on starts seeded 1000 + s).
+EVAL_SEED = 1000
+
+
+def _summary_row(s: Mapping[str, Any]) -> dict[str, Any]:
+    keep = ("episodes", "success_rate", "mean_return", "max_return", "mean_final_distance")
+    return {**{k: s[k] for k in keep}, "end_causes": dict(s["end_causes"])}
+
+
+def _score(cfg, design, policies, episodes: int, seed: int) -> dict[str, dict[str, Any]]:
+    """Per sub-mission ``{"ppo": summary, "oracle": summary}`` on the same starts."""
+    from tensordict import TensorDict
+
+    from warp_spacebot.control import Oracle
+    from warp_spacebot.envs.rollout import rollout, summarize
+    from warp_spacebot.envs.space_robot import SpaceRobotEnv
+
+    out = {}
+    n = min(episodes, 100)
+    for k, key in enumerate(cfg.sub_missions):
+        row = {}
+        for who in ("ppo", "oracle"):  # a fresh env each: both see the same seeded starts
+            env = SpaceRobotEnv(cfg.env_cfg(key, num_envs=n, seed=seed + k, curriculum=False))
+            reset = {"design": env.design_row(design or {})}
+            if who == "ppo":
+                pol = policies[key]
+                policy = lambda obs, p=pol, m=n: p(TensorDict(obs, batch_size=[m]))  # noqa: E731
+            else:
+                policy = Oracle(env)
+            row[who] = _summary_row(summarize(rollout(env, policy, episodes, reset_kwargs=reset)))
+        out[key] = row
+    return out
+
+
+def _fly(mission, design, policies, robots: int, seed: int, overrides, out, usd: bool):
+    """Whole missions with the policies and with the oracle (``fly_mission``'s summaries)."""
+    from tensordict import TensorDict
+
+    from warp_spacebot.training.space_train import fly_mission
+
+    wrapped = {
+        k: (lambda obs, p=p: p(TensorDict(obs, batch_size=[robots]))) for k, p in policies.items()
+    }
+    res = {}
+    for who, pols in (("ppo", wrapped), ("oracle", {k: "oracle" for k in policies})):
+        s = fly_mission(
+            mission,
+            pols,
+            None if out is None else os.path.join(out, f"mission-{who}"),
+            episodes=robots,
+            seed=seed,
+            usd=usd and who == "ppo",
+            design=design,
+            overrides=overrides,
+        )
+        s.pop("policies", None)
+        res[who] = s
+    return res
+
+
+def space_job(
+    *,
+    mission: str,
+    method: str,
+    seed: int,
+    preset: str,
+    iterations: int,
+    eval_episodes: int,
+    mission_robots: int,
+    curriculum: bool,
+    out_root: str,
+    key: str,
+) -> dict[str, Any]:
+    """One robot of table 5.4 on one mission and seed: train, score, fly (module docstring).
+
+    Args:
+        mission: Mission name.
+        method: ``"orchid"`` or ``"tadah"``.
+        seed: Seed of the training (sub-mission k: ``seed + k``) and of the evaluation starts
+            (``EVAL_SEED + seed``).
+        preset: :data:`~warp_spacebot.training.orchid_mission.MISSION_PRESETS` key.
+        iterations: Learning iterations per sub-mission.
+        eval_episodes: Episodes per sub-mission evaluation.
+        mission_robots: Robots of the whole-mission flights.
+        curriculum: Train with the start-radius curriculum.
+        out_root: Experiment folder.
+        key: Job key (its run folder ``runs/<key>``).
+
+    Returns:
+        ``{"experiment": "space", "mission", "method", "seed", "iterations",
+        "env_steps_per_sub_mission", "seconds", "nm", "initial_design", "design", "design_std",
+        "trajectory", "design_names", "sub_missions": {key: {"ppo", "oracle"}},
+        "whole_mission": {"ppo", "oracle"}, "run"}``.
+    """
+    from warp_spacebot.training.orchid_mission import (
+        mission_orchid_config,
+        train_mission_orchid,
+        train_mission_ppo,
+    )
+
+    _torch_one_thread()
+    run_dir = _run_dir(out_root, key)
+    env = {"curriculum": True} if curriculum else {}
+    cfg = mission_orchid_config(
+        mission,
+        preset,
+        seed=seed,
+        iterations=iterations,
+        eval_episodes=eval_episodes,
+        env_overrides=env,
+    )
+    space = cfg.resolved_design_space()
+    initial = dict(zip(space.names, space.tensor("init").tolist()))
+    with _console_log(run_dir):
+        if method == "orchid":
+            res = train_mission_orchid(cfg, out_dir=run_dir, evaluate=False)
+            design, design_std, seconds = res.design, res.design_std, res.seconds
+            policies = res.trainer.policies()
+            trajectory = [h["mean"] for h in res.trainer.history]
+        elif method == "tadah":
+            runners, seconds = train_mission_ppo(cfg, out_dir=run_dir)
+            design, design_std, trajectory = dict(initial), {n: 0.0 for n in initial}, []
+            policies = {k: r.get_inference_policy() for k, r in runners.items()}
+        else:
+            raise ValueError(f"method={method!r}; allowed: 'orchid', 'tadah'")
+        eval_seed = EVAL_SEED + seed
+        scores = _score(
+            cfg, design if method == "orchid" else None, policies, eval_episodes, eval_seed
+        )
+        overrides = {k: v for k, v in cfg.env_overrides.items() if k != "curriculum"}
+        whole = _fly(
+            mission,
+            design if method == "orchid" else None,
+            policies,
+            mission_robots,
+            eval_seed,
+            overrides,
+            run_dir,
+            usd=method == "orchid",
+        )
+    roll = whole["ppo"].get("rollout")
+    if roll:  # paths relative to the experiment folder (it may move, results/ is committed)
+        for k in ("stage", "strip"):
+            roll[k] = os.path.relpath(roll[k], out_root).replace(os.sep, "/")
+    p = cfg.ppo
+    return to_jsonable(
+        {
+            "experiment": "space",
+            "mission": mission,
+            "method": method,
+            "seed": seed,
+            "run": key,
+            "iterations": iterations,
+            "env_steps_per_sub_mission": iterations * p.num_envs * p.num_steps_per_env,
+            "seconds": seconds,
+            "nm": cfg.nm,
+            "design_names": list(space.names),
+            "initial_design": initial,
+            "design": design,
+            "design_std": design_std,
+            "trajectory": trajectory,
+            "sub_missions": scores,
+            "whole_mission": whole,
+        }
+    )
+
+
+def plan_space(
+    cfg: SpaceExperimentConfig, out_root: str, only: Sequence[str] | None = None
+) -> list[Job]:
+    """The jobs of the space-robot experiment; ``only`` (see
+    :func:`~warp_spacebot.training.experiments.select`) chooses settings
+    ``"<mission>.<method>"`` (e.g. ``inner-bp``, ``orchid``, ``pm.tadah``)."""
+    out_root = os.path.abspath(out_root)
+    chosen = select(space_settings(cfg.missions), only)
+    jobs = []
+    for seed in range(cfg.seeds):
+        for sid in chosen:
+            mission, method = sid.split(".")
+            key = f"{sid}.s{seed}"
+            kwargs = {
+                "mission": mission,
+                "method": method,
+                "seed": seed,
+                "preset": cfg.mission_preset,
+                "iterations": cfg.iterations,
+                "eval_episodes": cfg.eval_episodes,
+                "mission_robots": cfg.mission_robots,
+                "curriculum": cfg.curriculum,
+                "out_root": out_root,
+                "key": key,
+            }
+            jobs.append(Job(key, f"{_PACKAGE}:space_job", kwargs))
+    # the ORCHID runs first: they are the long ones (the pool then fills with Ta-DAH runs)
+    jobs.sort(key=lambda j: j.kwargs["method"] != "orchid")
+    return jobs
+
+
+def write_space_report(out_root: str, cfg: SpaceExperimentConfig, **extra: Any) -> dict[str, Any]:
+    """Aggregate every finished job in ``out_root`` into ``report.json``, ``report.md``, the
+    figures and the final ORCHID designs as USD robots (``designs/``); returns the report."""
+    report = aggregate_space(load_results(out_root, "space"))
+    report.update(config=to_jsonable(cfg), **extra)
+    report["figures"] = plot_space(report, out_root)
+    report["usd_designs"] = write_design_stages(report, out_root)
+    write_json(os.path.join(out_root, "report.json"), report)
+    write_text(os.path.join(out_root, "report.md"), space_markdown(report))
+    return report
+
+
+def run_space_experiment(
+    cfg: SpaceExperimentConfig,
+    out_root: str,
+    *,
+    only: Sequence[str] | None = None,
+    workers: int = 1,
+    backend: str = "auto",
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run (or resume) the space-robot experiment into ``out_root`` and write its report.
+
+    Returns:
+        The report (:func:`aggregate_space` of every finished job in the folder) with
+        ``"failures"`` ``{key: traceback}``, ``"provenance"``
+        (:func:`~warp_spacebot.training.experiments.common.provenance`: command, commit,
+        machine), ``"wall_seconds"`` of this invocation and ``"workers"``.
+    """
+    t0 = time.perf_counter()
+    jobs = plan_space(cfg, out_root, only)  # bad --only: an error, nothing written
+    os.makedirs(out_root, exist_ok=True)
+    _write_experiment(out_root, "space", cfg, jobs, {})
+    _, failures = _run(jobs, out_root, workers, backend, "space runs", progress)
+    return write_space_report(
+        out_root,
+        cfg,
+        failures=failures,
+        provenance=provenance(),
+        wall_seconds=time.perf_counter() - t0,
+        workers=workers,
+    )
