@@ -299,6 +299,10 @@ class OrchidPPO(PPO):
             step the physics path is small (ds'/dv ~ 1e-4 on CartPole) and the critic's
             slope in v dominates J_v; ``False`` isolates what the simulator says.
         design_min_std: Floor of the design std [units of ``scale``].
+        design_samples: J_v over this many of the rollout's transitions, drawn at random
+            without replacement from torch's generator (an unbiased estimate of the
+            rollout's mean, at a fraction of the re-simulation's cost); ``None``: all of
+            them. Horizon 1 only.
         **kwargs: rsl_rl PPO arguments.
     """
 
@@ -313,11 +317,14 @@ class OrchidPPO(PPO):
         direct_design_coef: float = 1.0,
         design_min_std: float = 1e-3,
         critic_design_gradient: bool = True,
+        design_samples: int | None = None,
         **kwargs: Any,
     ) -> None:
         super().__init__(actor, critic, storage, **kwargs)
         if not (horizon == EPISODE or (isinstance(horizon, int) and horizon >= 1)):
             raise ValueError(f"horizon={horizon!r}; allowed: an int >= 1 or {EPISODE!r}")
+        _check_design_samples(design_samples, horizon)
+        self.design_samples = design_samples
         self.design_lr = design_lr
         self.horizon = horizon
         self.value_design_coef = value_design_coef
@@ -444,7 +451,14 @@ class OrchidPPO(PPO):
         b = t_len * n
         states = observations["state"]
         flat = observations.reshape(b)
-        design = self.design_rows(u.reshape(b, -1))
+        u_rows = u.reshape(b, -1)
+        if self.design_samples is not None and self.design_samples < b and k == 1:
+            # a random subset of the transitions (the one-step J_v is a mean over them)
+            idx = torch.randperm(b)[: self.design_samples]
+            b, flat, u_rows = len(idx), flat[idx], u_rows[idx]
+            states = states.reshape(t_len * n, -1)[idx]
+            actions = actions.reshape(t_len * n, -1)[idx]
+        design = self.design_rows(u_rows)
         valid: dict[str, torch.Tensor] = {}
         if design.requires_grad:  # rows whose step blew up send no gradient (below)
             design.register_hook(
@@ -632,6 +646,18 @@ class OrchidPPO(PPO):
 # ---------------------------------------------------------------------------------------------
 
 
+def _check_design_samples(v: Any, horizon: int | str, owner: str = "OrchidPPO") -> None:
+    if v is None:
+        return
+    if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+        raise ValueError(f"{owner}.design_samples={v!r} is not allowed: None or an int >= 1")
+    if horizon != 1:
+        raise ValueError(
+            f"{owner}.design_samples={v!r} with horizon={horizon!r} is not allowed: "
+            "subsampling is for horizon 1 (a k-step window needs its whole episode)"
+        )
+
+
 @dataclass(frozen=True, kw_only=True)
 class DesignUpdateConfig:
     """The design update's options (:class:`OrchidPPO`'s keyword arguments), shared by
@@ -656,7 +682,12 @@ class DesignUpdateConfig:
     """J_v's gradient also flows through the critic's design input (see :class:`OrchidPPO`);
     ``False``: through the re-simulated physics only."""
 
+    design_samples: int | None = None
+    """J_v over this many random transitions of each rollout (horizon 1); ``None``: all
+    (see :class:`OrchidPPO`)."""
+
     def __post_init__(self) -> None:
+        _check_design_samples(self.design_samples, self.horizon, type(self).__name__)
         check_field(
             self, "horizon",
             self.horizon == EPISODE or (isinstance(self.horizon, int) and self.horizon >= 1),

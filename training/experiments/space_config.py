@@ -66,6 +66,11 @@ class SpaceExperimentConfig:
     """Robots flying the whole mission (state carried) per run, with the policies and with
     the oracle."""
 
+    design_samples: int | None = 2048
+    """ORCHID's J_v over this many random transitions of each 8192-step rollout
+    (:class:`~warp_spacebot.training.orchid.OrchidPPO`; the thesis's rollouts were 2500
+    steps); ``None``: all of them. It halves the ORCHID iteration's time."""
+
     curriculum: bool = True
     """Train with the start-radius curriculum (as ``spacebot train``); evaluations never use
     it. The thesis preset trains without ("without any additional aids", sec. 5.2.7)."""
@@ -78,6 +83,13 @@ class SpaceExperimentConfig:
         for name in ("seeds", "iterations", "eval_episodes", "mission_robots"):
             v = getattr(self, name)
             check_field(self, name, isinstance(v, int) and v >= 1, "an int >= 1")
+        v = self.design_samples
+        check_field(
+            self,
+            "design_samples",
+            v is None or (isinstance(v, int) and v >= 1),
+            "None or an int >= 1",
+        )
         bad = [m for m in self.missions if m not in MISSION_TASK_NAMES]
         check_field(
             self, "missions", bool(self.missions) and not bad, f"a subset of {MISSION_TASK_NAMES}"
@@ -104,32 +116,37 @@ def space_experiment_config(
 
     ``medium``: 3 seeds x 3 missions x 2 robots, 80 iterations of 256 x 32 steps per
     sub-mission (0.66 M env steps each, 2.6 M per run), the registry's sub-missions trained
-    with the start curriculum, 100 evaluation episodes per sub-mission and 16 whole-mission
-    robots. Measured on the 2-core machine (one torch thread a run): an ORCHID mission
-    iteration takes about 17.5 s (its design gradient through the simulator is about 2/3 of
-    it), a Ta-DAH + PPO iteration of the four sub-missions about 6.3 s, so a seed of one
-    mission costs about 32 min of one core for ORCHID and 8.5 min for Ta-DAH + PPO plus
-    about 4 min of evaluations each: about 2 h 10 min for everything with ``--workers 2``.
+    with the start curriculum, ORCHID's J_v on 2048 transitions per rollout, 100 evaluation
+    episodes per sub-mission and 16 whole-mission robots. Measured on the 2-core machine
+    (one torch thread a run, inner BP): an ORCHID mission iteration takes about 9.8 s (17.5
+    s with J_v on all 8192 transitions: its re-simulation through the differentiable
+    simulator and the backward pass), a Ta-DAH + PPO iteration of the four sub-missions
+    about 6.3 s. So a seed of one mission costs about 13 min of one core for ORCHID and
+    8.5 min for Ta-DAH + PPO, plus the evaluations of each run (the README's results table
+    gives the measured times): about 2 h for everything with ``--workers 2``.
 
     ``thesis``: the thesis env and sec. 5.1.6's budget (4000 updates of 25 x 100 steps per
-    sub-mission), no curriculum, 100 evaluation episodes and 100 whole-mission robots; 3
-    seeds (the thesis does not say how many runs table 5.4 averages). Days of one core per
-    run: a cluster's budget.
+    sub-mission, J_v on the whole rollout), no curriculum, 100 evaluation episodes and 100
+    whole-mission robots; 3 seeds (the thesis does not say how many runs table 5.4
+    averages). Days of one core per run: a cluster's budget.
 
     Args:
         preset: ``"medium"`` or ``"thesis"``.
         seeds: Seeds (default 3).
-        tiny: Seconds-long smoke budget (1 seed, 1 iteration, 2 episodes, 2 robots).
+        tiny: Seconds-long smoke budget (1 seed, 1 iteration, 2 episodes, 2 robots, J_v on
+            8 transitions).
         **overrides: Other :class:`SpaceExperimentConfig` fields.
     """
     if preset not in SPACE_PRESETS:
         raise ValueError(f"preset={preset!r}; allowed: {SPACE_PRESETS}")
     if preset == "thesis":
-        base: dict[str, Any] = dict(iterations=4000, mission_robots=100, curriculum=False)
+        base: dict[str, Any] = dict(
+            iterations=4000, mission_robots=100, curriculum=False, design_samples=None
+        )
     else:
         base = dict(iterations=80)
     if tiny:
-        base.update(seeds=1, iterations=1, eval_episodes=2, mission_robots=2)
+        base.update(seeds=1, iterations=1, eval_episodes=2, mission_robots=2, design_samples=8)
     if seeds is not None:
         base["seeds"] = seeds
     return SpaceExperimentConfig(preset=preset, tiny=tiny, **{**base, **overrides})

@@ -120,6 +120,7 @@ def space_job(
     eval_episodes: int,
     mission_robots: int,
     curriculum: bool,
+    design_samples: int | None,
     out_root: str,
     key: str,
 ) -> dict[str, Any]:
@@ -135,6 +136,7 @@ def space_job(
         eval_episodes: Episodes per sub-mission evaluation.
         mission_robots: Robots of the whole-mission flights.
         curriculum: Train with the start-radius curriculum.
+        design_samples: ORCHID's J_v transitions per rollout (None: all).
         out_root: Experiment folder.
         key: Job key (its run folder ``runs/<key>``).
 
@@ -160,6 +162,7 @@ def space_job(
         iterations=iterations,
         eval_episodes=eval_episodes,
         env_overrides=env,
+        design_samples=design_samples,
     )
     space = cfg.resolved_design_space()
     initial = dict(zip(space.names, space.tensor("init").tolist()))
@@ -226,8 +229,10 @@ def plan_space(
     out_root = os.path.abspath(out_root)
     chosen = select(space_settings(cfg.missions), only)
     jobs = []
-    for seed in range(cfg.seeds):
-        for sid in chosen:
+    # mission by mission (a cut-short experiment has whole missions), ORCHID first in each
+    # (the long runs start first)
+    for sid in chosen:
+        for seed in range(cfg.seeds):
             mission, method = sid.split(".")
             key = f"{sid}.s{seed}"
             kwargs = {
@@ -239,12 +244,11 @@ def plan_space(
                 "eval_episodes": cfg.eval_episodes,
                 "mission_robots": cfg.mission_robots,
                 "curriculum": cfg.curriculum,
+                "design_samples": cfg.design_samples,
                 "out_root": out_root,
                 "key": key,
             }
             jobs.append(Job(key, f"{_PACKAGE}:space_job", kwargs))
-    # the ORCHID runs first: they are the long ones (the pool then fills with Ta-DAH runs)
-    jobs.sort(key=lambda j: j.kwargs["method"] != "orchid")
     return jobs
 
 
