@@ -237,6 +237,26 @@ def test_newton_round_trip(tmp_path):
     assert worst > 0.0  # a real comparison happened
 
 
+def test_copy_stage_keeps_the_telescope_reference(tmp_path):
+    import torch
+
+    from warp_spacebot.sim import SpaceRobotSim
+
+    design = thesis_designs()["tadah_inner_bp"]
+    sim = SpaceRobotSim(design, dt=0.01, dtype="float64")
+    q_traj, _ = sim.rollout(torch.zeros(4, 1, sim.nv, dtype=torch.float64))
+    src = usd.write_rollout_stage(
+        tmp_path / "a" / "b" / "r.usda", design, q_traj, 0.01, telescope=ASSETS / "telescope.usda"
+    )
+    dst = usd.copy_stage(src, tmp_path / "c" / "r.usda")
+    assert "../" in dst.read_text() and str(tmp_path) not in dst.read_text()  # still relative
+    stage = Usd.Stage.Open(str(dst))
+    assert stage.GetPrimAtPath("/Rollout/Telescope/PrimaryMirror/pm00_0").IsValid()
+    assert stage.GetEndTimeCode() == 4 and usd.validate_stage(stage) == []
+    with pytest.raises(ValueError, match="cannot be opened"):
+        usd.copy_stage(tmp_path / "missing.usda", tmp_path / "x.usda")
+
+
 def test_rollout_stage(tmp_path):
     import torch
 

@@ -198,7 +198,12 @@ def _run_space(args: argparse.Namespace) -> int:
         return _dry_run(jobs, args.out)
     t0 = time.perf_counter()
     report = run_space_experiment(
-        cfg, args.out, only=args.only, workers=args.workers, backend=args.backend
+        cfg,
+        args.out,
+        only=args.only,
+        workers=args.workers,
+        backend=args.backend,
+        command=getattr(args, "command_line", None),
     )
     return _finish(report, args.out, time.perf_counter() - t0)
 

@@ -456,6 +456,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # --help, --version, or a one-line argparse error (code 2)
         return exc.code if isinstance(exc.code, int) else 0 if exc.code is None else 2
     prog = leaf.prog
+    args.command_line = ["spacebot", *argv]  # what the reports record as their command
     debug = bool(getattr(args, "debug", False))
     try:
         out = getattr(args, "out", None)

@@ -431,3 +431,17 @@ def test_connect_tolerances(offset, speed, connects):
     env.set_state(s)
     _, rew, term, _, ex = env.step(torch.zeros(1, env.nv))
     assert bool(ex["events"][0, 0]) is connects and bool(term[0]) is connects
+
+
+def test_design_row_sets_named_entries_for_a_reset():
+    env = SpaceRobotEnv(num_envs=2, sub_mission="relocate", **QUIET)
+    row = env.design_row({"l2": 0.4, "m_sc": 50.0})
+    names = list(env.design_names)
+    assert float(row[names.index("l2")]) == 0.4 and float(row[names.index("m_sc")]) == 50.0
+    untouched = [i for i, n in enumerate(names) if n not in ("l2", "m_sc")]
+    assert torch.equal(row[untouched], env.design[0][untouched])
+    env.reset(design=row)
+    assert torch.equal(env.design[1], row)
+    assert torch.equal(env.design_row({}), env.design[0])
+    with pytest.raises(ValueError, match=r"design entries \['l9'\] are not allowed"):
+        env.design_row({"l9": 0.1})

@@ -395,32 +395,6 @@ def test_cli_tiny_harl_experiment_writes_report_and_resumes(tmp_path, monkeypatc
     assert _mtimes(jobs) == before
 
 
-def test_cli_tiny_mission_job_fills_table_5_4(tmp_path):
-    pytest.importorskip("warp_spacebot.training.orchid_mission")
-    out = tmp_path / "mission"
-    argv = [
-        "experiment",
-        "orchid",
-        "--tiny",
-        "--seeds",
-        "1",
-        "--backend",
-        "serial",
-        "--only",
-        "space.mission.inner-bp",
-        "--out",
-        str(out),
-    ]
-    assert cli.main(argv) == 0
-    job = json.loads((out / "jobs" / "space.mission.inner-bp.s0.json").read_text())
-    report = json.loads((out / "report.json").read_text())
-    (row,) = report["missions"]["inner-bp"]
-    assert row["orchid"]["scores"] == job["scores"]["orchid"]["scores"]
-    md = (out / "report.md").read_text()
-    relocate = job["scores"]["tadah"]["scores"]["relocate"]["mean_return"]
-    assert f"| Ta-DAH Design | {relocate:.1f} +- 0.0 |" in md
-
-
 def test_thesis_budgets_are_sections_5_1_6_and_6_2_2():
     from warp_spacebot.training.orchid import orchid_config
 

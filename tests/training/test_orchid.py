@@ -200,6 +200,36 @@ def test_horizon_three_adds_the_policy_path():
     assert torch.allclose(one[1], one[3])
 
 
+def test_design_samples_estimates_j_v_on_a_random_subset():
+    """J_v on all transitions when the subset covers them, a seeded (reproducible) estimate
+    of the same mean on fewer, a clear error off horizon 1."""
+    runner = make_orchid_runner(_tiny("Pendulum-v1"))
+    alg = runner.alg
+    obs, actions, dones, mean, std = _collect(runner)
+    alg.actor.double()
+    alg.critic.double()
+    u = obs["design_sample"].clone().requires_grad_(True)
+    full = alg.value_objective(u, obs, actions, dones, mean, std)
+    b = actions.shape[0] * actions.shape[1]
+    alg.design_samples = b  # every transition, in another order
+    assert float(alg.value_objective(u, obs, actions, dones, mean, std).detach()) == pytest.approx(
+        float(full.detach()), rel=1e-12
+    )
+    alg.design_samples = b // 4
+    estimates = []
+    for seed in (0, 0, 1):
+        torch.manual_seed(seed)
+        j = alg.value_objective(u, obs, actions, dones, mean, std)
+        (g,) = torch.autograd.grad(j, u)
+        assert bool(torch.isfinite(g).all()) and int((g.abs().sum(-1) > 0).sum()) <= b // 4
+        estimates.append(float(j.detach()))
+    assert estimates[0] == estimates[1] != estimates[2]  # seeded; another seed, other rows
+    with pytest.raises(ValueError, match="design_samples=8 with horizon=3"):
+        orchid_config("Pendulum-v1", "quick", horizon=3, design_samples=8)
+    with pytest.raises(ValueError, match="design_samples"):
+        orchid_config("Pendulum-v1", "quick", design_samples=0)
+
+
 def test_design_step_with_frozen_networks_raises_value_objective():
     cfg = dataclasses.replace(_tiny("Pendulum-v1"), direct_design_coef=0.0, design_lr=1e-2)
     runner = make_orchid_runner(cfg)

@@ -272,6 +272,7 @@ def run_space_experiment(
     workers: int = 1,
     backend: str = "auto",
     progress: bool = True,
+    command: Sequence[str] | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) the space-robot experiment into ``out_root`` and write its report.
 
@@ -279,7 +280,8 @@ def run_space_experiment(
         The report (:func:`aggregate_space` of every finished job in the folder) with
         ``"failures"`` ``{key: traceback}``, ``"provenance"``
         (:func:`~warp_spacebot.training.experiments.common.provenance`: command, commit,
-        machine), ``"wall_seconds"`` of this invocation and ``"workers"``.
+        machine; ``command``: the command line as a list, default ``sys.argv``),
+        ``"wall_seconds"`` of this invocation and ``"workers"``.
     """
     t0 = time.perf_counter()
     jobs = plan_space(cfg, out_root, only)  # bad --only: an error, nothing written
@@ -290,7 +292,7 @@ def run_space_experiment(
         out_root,
         cfg,
         failures=failures,
-        provenance=provenance(),
+        provenance=provenance(command),
         wall_seconds=time.perf_counter() - t0,
         workers=workers,
     )
