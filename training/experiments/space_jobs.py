@@ -284,6 +284,7 @@ def run_space_experiment(
         ``"wall_seconds"`` of this invocation and ``"workers"``.
     """
     t0 = time.perf_counter()
+    prov = provenance(command)  # the code that runs is the checkout's at the start
     jobs = plan_space(cfg, out_root, only)  # bad --only: an error, nothing written
     os.makedirs(out_root, exist_ok=True)
     _write_experiment(out_root, "space", cfg, jobs, {})
@@ -292,7 +293,7 @@ def run_space_experiment(
         out_root,
         cfg,
         failures=failures,
-        provenance=provenance(command),
+        provenance={**prov, "finished": provenance(command)["finished"]},
         wall_seconds=time.perf_counter() - t0,
         workers=workers,
     )
