@@ -130,6 +130,13 @@ def register(subparsers) -> None:
     )
     sp = sub.add_parser("space", help=text, description=text[0].upper() + text[1:] + ".")
     add_arguments(sp, "space")
+    sp.add_argument(
+        "--design-gradients",
+        action="store_true",
+        help="after the runs, measure where each final ORCHID design's gradient comes from "
+        "(J_v through the critic's design input vs the physics alone, J_vd; about 30 s a "
+        "run) and add it to the report",
+    )
     sp.set_defaults(func=_run_space)
 
 
@@ -204,6 +211,7 @@ def _run_space(args: argparse.Namespace) -> int:
         workers=args.workers,
         backend=args.backend,
         command=getattr(args, "command_line", None),
+        design_gradients=args.design_gradients,
     )
     return _finish(report, args.out, time.perf_counter() - t0)
 

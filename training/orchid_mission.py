@@ -119,6 +119,7 @@ __all__ = [
     "mission_design_objective",
     "mission_robot",
     "evaluate_mission",
+    "design_gradient_split",
     "train_mission_orchid",
     "train_mission_ppo",
     "compare_mission",
@@ -648,6 +649,71 @@ def mission_robot(mission: str, design: Mapping[str, float], nm: int = 5) -> Rob
         link_lengths=links,
         form_factor=None,
     )
+
+
+def design_gradient_split(trainer: MissionOrchid) -> dict[str, dict[str, Any]]:
+    """Where each sub-mission's design gradient comes from, at the trainer's current state.
+
+    Every sub-mission collects one rollout with its rsl_rl runner (no PPO update, no design
+    step), then the gradients in the design distribution's mean of: J_v (eq. 5.11) as trained
+    (through the re-simulated physics and the critic's design input), J_v through the
+    physics alone (the critic sees the design detached, ``--physics-gradient-only``), and
+    J_vd (eq. 5.12) over the episodes that ended in the rollout.
+
+    Returns:
+        Key -> ``{"j_v", "j_v_physics", "j_vd"}`` (gradients, one entry per design entry, in
+        ``trainer.space.names`` order), ``"physics_share"`` (``|g_physics| / |g_v|``),
+        ``"cosine"`` (of ``g_v`` and ``g_physics``) and ``"episodes"`` (J_vd's).
+    """
+    out: dict[str, dict[str, Any]] = {}
+    mean = trainer.design_dist.mean
+    for key, runner in trainer.runners.items():
+        alg = runner.alg
+        got: dict[str, Any] = {}
+
+        def probe(alg=alg, got=got) -> dict[str, float]:
+            st = alg.storage
+            obs, actions = st.observations.clone(), st.actions.clone()
+            dones = st.dones.clone().bool().squeeze(-1)
+            a_mean, a_std = (p.clone() for p in st.distribution_params[:2])
+            own = alg.critic_design_gradient
+            try:
+                for name, through_critic in (("j_v", True), ("j_v_physics", False)):
+                    alg.critic_design_gradient = through_critic
+                    u = alg.design_dist.reparameterise(obs["design_sample"])
+                    j = alg.value_objective(u, obs, actions, dones, a_mean, a_std)
+                    (g,) = torch.autograd.grad(j, mean, allow_unused=True)
+                    got[name] = torch.zeros_like(mean) if g is None else g
+            finally:
+                alg.critic_design_gradient = own
+            j_vd, got["episodes"] = alg.direct_objective()
+            g = (
+                torch.autograd.grad(j_vd, mean, allow_unused=True)[0]
+                if j_vd.requires_grad
+                else None
+            )
+            got["j_vd"] = torch.zeros_like(mean) if g is None else g
+            return {}
+
+        alg.update = probe  # the rollout only: this iteration trains nothing
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):
+                runner.learn_iteration(trainer.iteration)
+        finally:
+            del alg.update
+        g_v, g_p = got["j_v"].double(), got["j_v_physics"].double()
+        norm_v = float(g_v.norm())
+        out[key] = {
+            "j_v": g_v.tolist(),
+            "j_v_physics": g_p.tolist(),
+            "j_vd": got["j_vd"].double().tolist(),
+            "physics_share": float(g_p.norm()) / norm_v if norm_v > 0 else None,
+            "cosine": float(torch.nn.functional.cosine_similarity(g_v, g_p, dim=0))
+            if norm_v > 0 and float(g_p.norm()) > 0
+            else None,
+            "episodes": int(got["episodes"]),
+        }
+    return out
 
 
 @torch.inference_mode()

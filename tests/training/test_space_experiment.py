@@ -22,7 +22,7 @@ def space_run(tmp_path_factory):
     """One tiny experiment on the inner-BP mission, both robots (run in-process)."""
     out = tmp_path_factory.mktemp("space") / "exp"
     argv = ["experiment", "space", "--tiny", "--only", "inner-bp", "--backend", "serial"]
-    argv += ["--out", str(out)]
+    argv += ["--design-gradients", "--out", str(out)]
     assert cli.main(argv) == 0
     return out, argv
 
@@ -65,10 +65,18 @@ def test_tiny_experiment_writes_every_table_figure_and_robot(space_run):
     assert (out / "design_inner-bp.png").read_bytes()[:8] == PNG
     md = (out / "report.md").read_text()
     tables = ex.parse_markdown_tables(md)
-    assert len(tables) == 3  # table 5.4, the whole mission, the designs
+    # table 5.4, the whole mission, the designs, the gradient split
     assert [r["sub-mission"] for r in tables[0]] == [s for s in subs for _ in range(2)]
     assert {r["controller"] for r in tables[1]} == {"ppo", "oracle"}
     assert report["usd_designs"]["designs"] == ["designs/inner-bp_s0.usda"]
+    # --design-gradients: J_v through the critic and the physics alone, J_vd, per sub-mission
+    split = report["design_gradients"]["inner-bp.orchid.s0"]
+    assert split["names"] == job["design_names"] and set(split["sub_missions"]) == set(subs)
+    for g in split["sub_missions"].values():
+        assert len(g["j_v"]) == len(g["j_v_physics"]) == len(g["j_vd"]) == 7
+        assert np.isfinite(g["j_v"]).all() and np.linalg.norm(g["j_v"]) > 0
+        assert 0 <= g["physics_share"] and -1 <= g["cosine"] <= 1
+    assert len(tables) == 4 and "physics share" in tables[3][0]
 
 
 def test_the_design_table_matches_the_usd_robots(space_run):
@@ -76,6 +84,7 @@ def test_the_design_table_matches_the_usd_robots(space_run):
     report = json.loads((out / "report.json").read_text())
     design = report["missions"]["inner-bp"]["orchid_designs"][0]["design"]
     rows = ex.parse_markdown_tables((out / "report.md").read_text())[2]
+    assert "ORCHID final" in rows[0]
     table = {r["entry"]: float(r["ORCHID final"].split(" +- ")[0]) for r in rows}
     assert table == pytest.approx({k: round(v, 3) for k, v in design.items()}, abs=1e-9)
     usd = _robot_attrs(out / "designs" / "inner-bp_s0.usda")

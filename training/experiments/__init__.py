@@ -133,6 +133,7 @@ from warp_spacebot.training.experiments.space_config import (
     space_settings,
 )
 from warp_spacebot.training.experiments.space_config import THESIS_DESIGNS as THESIS_DESIGNS
+from warp_spacebot.training.experiments.space_jobs import gradient_split as gradient_split
 from warp_spacebot.training.experiments.space_jobs import (
     plan_space,
     run_space_experiment,

@@ -48,7 +48,7 @@ from warp_spacebot.training.experiments.space_report import (
 )
 from warp_spacebot.training.parallel import Job
 
-__all__ = ["space_job", "plan_space", "run_space_experiment"]
+__all__ = ["space_job", "plan_space", "run_space_experiment", "gradient_split"]
 
 #: Offset of the evaluation seeds (run seed s evaluates on starts seeded 1000 + s).
 EVAL_SEED = 1000
@@ -110,6 +110,22 @@ def _fly(mission, design, policies, robots: int, seed: int, overrides, out, usd:
     return res
 
 
+def _mission_cfg(mission, seed, preset, iterations, eval_episodes, curriculum, design_samples):
+    """The :class:`~warp_spacebot.training.orchid_mission.MissionOrchidConfig` of a job (both
+    robots train with its PPO config and env settings)."""
+    from warp_spacebot.training.orchid_mission import mission_orchid_config
+
+    return mission_orchid_config(
+        mission,
+        preset,
+        seed=seed,
+        iterations=iterations,
+        eval_episodes=eval_episodes,
+        env_overrides={"curriculum": True} if curriculum else {},
+        design_samples=design_samples,
+    )
+
+
 def space_job(
     *,
     mission: str,
@@ -146,24 +162,11 @@ def space_job(
         "trajectory", "design_names", "sub_missions": {key: {"ppo", "oracle"}},
         "whole_mission": {"ppo", "oracle"}, "run"}``.
     """
-    from warp_spacebot.training.orchid_mission import (
-        mission_orchid_config,
-        train_mission_orchid,
-        train_mission_ppo,
-    )
+    from warp_spacebot.training.orchid_mission import train_mission_orchid, train_mission_ppo
 
     _torch_one_thread()
     run_dir = _run_dir(out_root, key)
-    env = {"curriculum": True} if curriculum else {}
-    cfg = mission_orchid_config(
-        mission,
-        preset,
-        seed=seed,
-        iterations=iterations,
-        eval_episodes=eval_episodes,
-        env_overrides=env,
-        design_samples=design_samples,
-    )
+    cfg = _mission_cfg(mission, seed, preset, iterations, eval_episodes, curriculum, design_samples)
     space = cfg.resolved_design_space()
     initial = dict(zip(space.names, space.tensor("init").tolist()))
     with _console_log(run_dir):
@@ -220,6 +223,58 @@ def space_job(
     )
 
 
+def gradient_split(out_root: str, seed: int = 0) -> dict[str, Any]:
+    """Where the final ORCHID designs' gradients come from: for every finished ORCHID run of
+    the experiment folder (its checkpoint in ``runs/<key>``),
+    :func:`~warp_spacebot.training.orchid_mission.design_gradient_split` at its final state,
+    written to ``design_gradients.json`` (the report shows it when present).
+
+    Args:
+        out_root: The experiment folder.
+        seed: Torch seed of the probing rollouts.
+
+    Returns:
+        Job key -> sub-mission -> the split.
+    """
+    import json
+
+    import torch
+
+    from warp_spacebot.training.orchid_mission import (
+        CHECKPOINT,
+        MissionOrchid,
+        design_gradient_split,
+    )
+
+    with open(os.path.join(out_root, "experiment.json")) as f:
+        planned = json.load(f)["jobs"]
+    out = {}
+    for job in planned:
+        kw = job["kwargs"]
+        ckpt = os.path.join(_run_dir(out_root, job["key"]), CHECKPOINT)
+        done = os.path.isfile(os.path.join(out_root, "jobs", f"{job['key']}.json"))
+        if kw["method"] != "orchid" or not done or not os.path.isfile(ckpt):
+            continue
+        cfg = _mission_cfg(
+            kw["mission"],
+            kw["seed"],
+            kw["preset"],
+            kw["iterations"],
+            kw["eval_episodes"],
+            kw["curriculum"],
+            kw["design_samples"],
+        )
+        torch.manual_seed(seed)
+        trainer = MissionOrchid(cfg)
+        trainer.load(ckpt)
+        out[job["key"]] = {
+            "names": list(trainer.space.names),
+            "sub_missions": design_gradient_split(trainer),
+        }
+    write_json(os.path.join(out_root, "design_gradients.json"), out)
+    return out
+
+
 def plan_space(
     cfg: SpaceExperimentConfig, out_root: str, only: Sequence[str] | None = None
 ) -> list[Job]:
@@ -257,6 +312,12 @@ def write_space_report(out_root: str, cfg: SpaceExperimentConfig, **extra: Any) 
     figures and the final ORCHID designs as USD robots (``designs/``); returns the report."""
     report = aggregate_space(load_results(out_root, "space"))
     report.update(config=to_jsonable(cfg), **extra)
+    grads = os.path.join(out_root, "design_gradients.json")
+    if os.path.isfile(grads):  # gradient_split's, where it was run
+        import json
+
+        with open(grads) as f:
+            report["design_gradients"] = json.load(f)
     report["figures"] = plot_space(report, out_root)
     report["usd_designs"] = write_design_stages(report, out_root)
     write_json(os.path.join(out_root, "report.json"), report)
@@ -273,6 +334,7 @@ def run_space_experiment(
     backend: str = "auto",
     progress: bool = True,
     command: Sequence[str] | None = None,
+    design_gradients: bool = False,
 ) -> dict[str, Any]:
     """Run (or resume) the space-robot experiment into ``out_root`` and write its report.
 
@@ -281,7 +343,9 @@ def run_space_experiment(
         ``"failures"`` ``{key: traceback}``, ``"provenance"``
         (:func:`~warp_spacebot.training.experiments.common.provenance`: command, commit,
         machine; ``command``: the command line as a list, default ``sys.argv``),
-        ``"wall_seconds"`` of this invocation and ``"workers"``.
+        ``"wall_seconds"`` of this invocation and ``"workers"``. With ``design_gradients``
+        :func:`gradient_split` runs on the finished ORCHID runs first (about half a minute a
+        run) and the report shows it.
     """
     t0 = time.perf_counter()
     prov = provenance(command)  # the code that runs is the checkout's at the start
@@ -289,6 +353,8 @@ def run_space_experiment(
     os.makedirs(out_root, exist_ok=True)
     _write_experiment(out_root, "space", cfg, jobs, {})
     _, failures = _run(jobs, out_root, workers, backend, "space runs", progress)
+    if design_gradients:
+        gradient_split(out_root)
     return write_space_report(
         out_root,
         cfg,

@@ -223,6 +223,7 @@ def space_markdown(report: Mapping[str, Any]) -> str:
                 f"{d['thesis'].get(n, float('nan')):.3f} |"
             )
         lines.append("")
+    lines += _gradient_lines(report.get("design_gradients") or {})
     c = report["claims"]
     lines += [
         "## The thesis's claims at this budget",
@@ -249,6 +250,31 @@ def space_markdown(report: Mapping[str, Any]) -> str:
     for fig in report.get("figures", []):
         lines += [f"![{fig}]({fig})", ""]
     return "\n".join(lines)
+
+
+def _gradient_lines(grads: Mapping[str, Any]) -> list[str]:
+    if not grads:
+        return []
+    lines = [
+        "## Where the final ORCHID designs' gradients come from",
+        "",
+        "One probing rollout per sub-mission at the final state (`--design-gradients`): the "
+        "norm of J_v's gradient in the design mean as trained, the share of it that the "
+        "re-simulated physics alone gives (the critic's design input detached, as "
+        "`--physics-gradient-only` trains), the cosine of the two, and J_vd's norm.",
+        "",
+        "| run | sub-mission | norm J_v | physics share | cosine | norm J_vd | J_vd episodes |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for key, run in grads.items():
+        for sub, g in run["sub_missions"].items():
+            share = "n/a" if g["physics_share"] is None else f"{g['physics_share']:.3f}"
+            cos = "n/a" if g["cosine"] is None else f"{g['cosine']:.2f}"
+            lines.append(
+                f"| {key} | {sub} | {np.linalg.norm(g['j_v']):.3g} | {share} | {cos} | "
+                f"{np.linalg.norm(g['j_vd']):.3g} | {g['episodes']} |"
+            )
+    return [*lines, ""]
 
 
 def plot_space(report: Mapping[str, Any], out_root: str) -> list[str]:
