@@ -321,3 +321,33 @@ def test_cli_and_experiment_use_the_orchid_run(mission, tmp_path, capsys):
         {**ex.aggregate_harl([job]), "config": {"preset": "quick", "seeds": 1}}
     )
     assert "no `--orchid-run` given" in nominal
+
+
+def test_evaluation_drops_a_training_start_curriculum(monkeypatch):
+    """An ORCHID run's env settings carry its start curriculum; HARL's test morphologies are
+    scored on the task's own starts."""
+    from warp_spacebot.envs.registry import get_task
+    from warp_spacebot.training.harl import evaluation
+
+    seen = []
+
+    class Spy:
+        def __init__(self, spec):
+            self.spec = spec
+
+        def make_env(self, **kw):
+            env = self.spec.make_env(**kw)
+            seen.append(env.cfg.curriculum)
+            return env
+
+    monkeypatch.setattr(evaluation, "get_task", lambda t: Spy(get_task(t)))
+    task = "space-robot/inner-bp/relocate"
+    over = {"curriculum": True, "max_episode_steps": 2, "check_feasibility": False}
+
+    def policy(obs):
+        return torch.zeros(obs.batch_size[0], 11)
+
+    ret = evaluation.evaluate_designs(
+        policy, task, torch.tensor([[32.5], [33.0]]), [3], env_overrides=over
+    )
+    assert seen == [False] and ret.shape == (2,) and bool(torch.isfinite(ret).all())

@@ -55,7 +55,10 @@ def evaluate_designs(
     """
     designs = torch.as_tensor(designs, dtype=torch.float64)
     m = designs.shape[0]
-    env = get_task(task).make_env(num_envs=m, seed=seed, **_nominal_overrides(env_overrides))
+    over = _nominal_overrides(env_overrides)
+    if over.get("curriculum"):  # a training aid (an ORCHID run's start curriculum): tests
+        over["curriculum"] = False  # score the task's own start distribution
+    env = get_task(task).make_env(num_envs=m, seed=seed, **over)
     full = env.design
     full[:, list(columns)] = designs.to(full.dtype)
     env.set_design(full)
