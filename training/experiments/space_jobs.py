@@ -15,8 +15,9 @@ every sub-mission from its own starts with the learned policy and with the oracl
 how much the controller), and the whole mission flown by ``mission_robots`` robots with the
 state carried (:func:`~warp_spacebot.training.space_train.fly_mission`), with the policies
 and with the oracle. ORCHID's robots fly with the final design set at every reset, as in
-its training. An ORCHID job writes the best whole-mission flight of its policies as a USD
-rollout over the telescope with a picture strip.
+its training. An ORCHID job writes the best whole-mission flight of its policies and of the
+oracle (where a robot completed the mission) as USD rollouts over the telescope with picture
+strips.
 """
 
 from __future__ import annotations
@@ -101,7 +102,7 @@ def _fly(mission, design, policies, robots: int, seed: int, overrides, out, usd:
             None if out is None else os.path.join(out, f"mission-{who}"),
             episodes=robots,
             seed=seed,
-            usd=usd and who == "ppo",
+            usd=usd,
             design=design,
             overrides=overrides,
         )
@@ -196,10 +197,11 @@ def space_job(
             run_dir,
             usd=method == "orchid",
         )
-    roll = whole["ppo"].get("rollout")
-    if roll:  # paths relative to the experiment folder (it may move, results/ is committed)
-        for k in ("stage", "strip"):
-            roll[k] = os.path.relpath(roll[k], out_root).replace(os.sep, "/")
+    for flight in whole.values():
+        roll = flight.get("rollout")
+        if roll:  # paths relative to the experiment folder (it may move; results/ is committed)
+            for k in ("stage", "strip"):
+                roll[k] = os.path.relpath(roll[k], out_root).replace(os.sep, "/")
     p = cfg.ppo
     return to_jsonable(
         {

@@ -128,11 +128,13 @@ def aggregate_space(results: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
             "orchid_flights": [
                 {
                     "seed": r["seed"],
-                    "mission_success_rate": r["whole_mission"]["ppo"]["mission_success_rate"],
-                    "mean_mission_time": r["whole_mission"]["ppo"]["mean_mission_time"],
-                    "rollout": r["whole_mission"]["ppo"].get("rollout"),
+                    "controller": who,
+                    "mission_success_rate": r["whole_mission"][who]["mission_success_rate"],
+                    "mean_mission_time": r["whole_mission"][who]["mean_mission_time"],
+                    "rollout": r["whole_mission"][who].get("rollout"),
                 }
                 for r in orchid
+                for who in ("ppo", "oracle")
             ],
         }
     out["claims"] = {
@@ -239,10 +241,15 @@ def space_markdown(report: Mapping[str, Any]) -> str:
         lines += [f"- `{p}`" for p in report["usd_designs"].get("designs", [])]
         best = report["usd_designs"].get("best_rollout")
         if best:
+            who = (
+                "the learned policies"
+                if best["controller"] == "ppo"
+                else "the oracle: no learned policy completed one"
+            )
             lines += [
                 "",
-                f"Best ORCHID inner-BP whole mission (seed {best['seed']}, robot "
-                f"{best['robot']}): `{best['stage']}`",
+                f"Best ORCHID inner-BP whole mission (seed {best['seed']}, flown by {who}, "
+                f"robot {best['robot']}): `{best['stage']}`",
                 "",
                 f"![ORCHID inner-BP mission]({best['strip']})",
             ]
@@ -307,14 +314,15 @@ def plot_space(report: Mapping[str, Any], out_root: str) -> list[str]:
 
 def write_design_stages(report: Mapping[str, Any], out_root: str) -> dict[str, Any]:
     """The final ORCHID design of every run as a USD robot, ``designs/<mission>_s<seed>.usda``,
-    and the best ORCHID inner-BP whole-mission flight (the run with the highest mission
-    success rate, then the shortest mean mission time; its fastest successful robot) copied
+    and the best ORCHID inner-BP whole-mission flight (the learned policies' where any
+    completed a mission, else the oracle's on the ORCHID robot; the run with the highest
+    mission success rate, then the shortest mean mission time; its fastest robot) copied
     next to the report as ``inner-bp_orchid_mission.usda`` (still referencing the telescope)
     and its picture strip ``inner-bp_orchid_mission.png``.
 
     Returns:
-        ``{"designs": [paths relative to out_root], "best_rollout": {"seed", "robot",
-        "stage", "strip"} or None}``.
+        ``{"designs": [paths relative to out_root], "best_rollout": {"seed", "controller",
+        "robot", "stage", "strip"} or None}``.
     """
     from warp_spacebot.training.orchid_mission import mission_robot
     from warp_spacebot.usd import copy_stage, write_robot_stage
@@ -330,6 +338,8 @@ def write_design_stages(report: Mapping[str, Any], out_root: str) -> dict[str, A
     flights = [
         f for f in report["missions"].get("inner-bp", {}).get("orchid_flights", []) if f["rollout"]
     ]
+    if any(f["controller"] == "ppo" for f in flights):  # the learned policies' where they flew
+        flights = [f for f in flights if f["controller"] == "ppo"]
     if flights:
         f = min(flights, key=lambda f: (-f["mission_success_rate"], f["mean_mission_time"]))
         roll = f["rollout"]
@@ -339,6 +349,7 @@ def write_design_stages(report: Mapping[str, Any], out_root: str) -> dict[str, A
         shutil.copyfile(os.path.join(out_root, roll["strip"]), strip)
         best = {
             "seed": f["seed"],
+            "controller": f["controller"],
             "robot": roll["robot"],
             "stage": os.path.basename(stage),
             "strip": os.path.basename(strip),
