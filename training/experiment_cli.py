@@ -28,7 +28,7 @@ def add_arguments(p: argparse.ArgumentParser, name: str) -> None:
             "--preset",
             default="medium",
             choices=("medium", "thesis"),
-            help="budget: medium (about 2 h of 2 cores for the three missions) or thesis "
+            help="budget: medium (about 2.5 h of 2 cores for the three missions) or thesis "
             "(sec. 5.1.6, a cluster's)",
         )
     else:

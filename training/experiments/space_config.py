@@ -23,7 +23,7 @@ __all__ = [
     "space_settings",
 ]
 
-#: Presets of ``experiment space``: ``medium`` (about 2 h of the 2-core machine for all three
+#: Presets of ``experiment space``: ``medium`` (about 2.5 h of the 2-core machine for all three
 #: missions, see :func:`space_experiment_config`) and ``thesis`` (sec. 5.1.6 on a cluster).
 SPACE_PRESETS = ("medium", "thesis")
 
@@ -118,12 +118,12 @@ def space_experiment_config(
     sub-mission (0.66 M env steps each, 2.6 M per run), the registry's sub-missions trained
     with the start curriculum, ORCHID's J_v on 2048 transitions per rollout, 100 evaluation
     episodes per sub-mission and 16 whole-mission robots. Measured on the 2-core machine
-    (one torch thread a run, inner BP): an ORCHID mission iteration takes about 9.8 s (17.5
-    s with J_v on all 8192 transitions: its re-simulation through the differentiable
-    simulator and the backward pass), a Ta-DAH + PPO iteration of the four sub-missions
-    about 6.3 s. So a seed of one mission costs about 13 min of one core for ORCHID and
-    8.5 min for Ta-DAH + PPO, plus the evaluations of each run (the README's results table
-    gives the measured times): about 2 h for everything with ``--workers 2``.
+    with ``--workers 2`` (``results/space-medium``): an ORCHID run trains in 825-1030 s (an
+    iteration about 10.5 s with two runs at a time, 9.8 s alone, 17.5 s with J_v on all
+    8192 transitions: the re-simulation through the differentiable simulator and its
+    backward pass), a Ta-DAH + PPO run in 509-782 s, and each run's evaluations take about
+    2.5 min. Inner and outer BP (12 runs) took 97 min, so all three missions take about
+    2.5 h; the sub-missions are not learned at this budget (relocate at most, 17-27 %).
 
     ``thesis``: the thesis env and sec. 5.1.6's budget (4000 updates of 25 x 100 steps per
     sub-mission, J_v on the whole rollout), no curriculum, 100 evaluation episodes and 100
