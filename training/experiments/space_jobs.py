@@ -22,6 +22,7 @@ strips.
 
 from __future__ import annotations
 
+import json
 import os
 import time
 from collections.abc import Mapping, Sequence
@@ -62,10 +63,8 @@ def _summary_row(s: Mapping[str, Any]) -> dict[str, Any]:
 
 def _score(cfg, design, policies, episodes: int, seed: int) -> dict[str, dict[str, Any]]:
     """Per sub-mission ``{"ppo": summary, "oracle": summary}`` on the same starts."""
-    from tensordict import TensorDict
-
     from warp_spacebot.control import Oracle
-    from warp_spacebot.envs.rollout import rollout, summarize
+    from warp_spacebot.envs.rollout import rollout, rsl_rl_policy, summarize
     from warp_spacebot.envs.space_robot import SpaceRobotEnv
 
     out = {}
@@ -75,11 +74,7 @@ def _score(cfg, design, policies, episodes: int, seed: int) -> dict[str, dict[st
         for who in ("ppo", "oracle"):  # a fresh env each: both see the same seeded starts
             env = SpaceRobotEnv(cfg.env_cfg(key, num_envs=n, seed=seed + k, curriculum=False))
             reset = {"design": env.design_row(design or {})}
-            if who == "ppo":
-                pol = policies[key]
-                policy = lambda obs, p=pol, m=n: p(TensorDict(obs, batch_size=[m]))  # noqa: E731
-            else:
-                policy = Oracle(env)
+            policy = rsl_rl_policy(policies[key], env) if who == "ppo" else Oracle(env)
             row[who] = _summary_row(summarize(rollout(env, policy, episodes, reset_kwargs=reset)))
         out[key] = row
     return out
@@ -238,8 +233,6 @@ def gradient_split(out_root: str, seed: int = 0) -> dict[str, Any]:
     Returns:
         Job key -> sub-mission -> the split.
     """
-    import json
-
     import torch
 
     from warp_spacebot.training.orchid_mission import (
@@ -316,8 +309,6 @@ def write_space_report(out_root: str, cfg: SpaceExperimentConfig, **extra: Any) 
     report.update(config=to_jsonable(cfg), **extra)
     grads = os.path.join(out_root, "design_gradients.json")
     if os.path.isfile(grads):  # gradient_split's, where it was run
-        import json
-
         with open(grads) as f:
             report["design_gradients"] = json.load(f)
     report["figures"] = plot_space(report, out_root)
