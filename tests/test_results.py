@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import shlex
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -18,13 +19,43 @@ RESULTS = ROOT / "results"
 REPORTS = sorted(RESULTS.glob("*/report.json"))
 
 
+def _committed() -> list[Path]:
+    """The files under results/ that git tracks (all of them outside a checkout)."""
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(ROOT), "ls-files", "-z", "results"], capture_output=True, check=True
+        ).stdout.decode()
+    except (OSError, subprocess.CalledProcessError):
+        return [p for p in RESULTS.rglob("*") if p.is_file()]
+    return [ROOT / p for p in out.split("\0") if p]
+
+
+def _strings(node):
+    if isinstance(node, str):
+        yield node
+    elif isinstance(node, dict):
+        for k, v in node.items():
+            yield k
+            yield from _strings(v)
+    elif isinstance(node, list):
+        for v in node:
+            yield from _strings(v)
+
+
 def test_results_hold_reports_and_small_files_only():
     assert REPORTS, "results/ holds no report.json"
-    for path in RESULTS.rglob("*"):
-        if "runs" in path.relative_to(RESULTS).parts or not path.is_file():
-            continue  # run folders are not committed (.gitignore)
-        assert path.suffix in {".json", ".md", ".png", ".usda"}, path
+    files = _committed()
+    assert files
+    for path in files:
+        rel = path.relative_to(RESULTS)
+        allowed = {".json", ".md", ".png", ".usda"}
+        if "runs" in rel.parts:  # only an expert run that a committed command reads
+            allowed = {".json", ".pt"}
+        assert path.suffix in allowed, path
         assert path.stat().st_size < 5 * 2**20, path
+        if path.suffix == ".json":  # no path of the machine that produced it
+            bad = [s for s in _strings(json.loads(path.read_text())) if s.startswith("/")]
+            assert not bad, (path, bad[:3])
 
 
 @pytest.mark.parametrize("report", REPORTS, ids=lambda p: p.parent.name)

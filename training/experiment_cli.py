@@ -181,7 +181,12 @@ def _run_orchid(args: argparse.Namespace) -> int:
         return _dry_run(plan_orchid(cfg, args.out, args.only)[0], args.out)
     t0 = time.perf_counter()
     report = run_orchid_experiment(
-        cfg, args.out, only=args.only, workers=args.workers, backend=args.backend
+        cfg,
+        args.out,
+        only=args.only,
+        workers=args.workers,
+        backend=args.backend,
+        command=getattr(args, "command_line", None),
     )
     return _finish(report, args.out, time.perf_counter() - t0)
 
@@ -258,6 +263,11 @@ def _run_harl(args: argparse.Namespace) -> int:
         return _dry_run([*experts, *runs], args.out)
     t0 = time.perf_counter()
     report = run_harl_experiment(
-        cfg, args.out, only=args.only, workers=args.workers, backend=args.backend
+        cfg,
+        args.out,
+        only=args.only,
+        workers=args.workers,
+        backend=args.backend,
+        command=getattr(args, "command_line", None),
     )
     return _finish(report, args.out, time.perf_counter() - t0)

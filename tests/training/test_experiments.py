@@ -2,6 +2,7 @@
 
 import json
 import os
+import shlex
 
 import numpy as np
 import pytest
@@ -216,6 +217,30 @@ def test_harl_tables_are_mean_and_std_over_seeds(tmp_path):
     assert all(_is_png(p) for p in paths)
 
 
+def test_table_6_5_reports_success_rates_beside_returns():
+    """The space-robot settings carry test-set success rates (the expert's once per seed); the
+    report gives them as a second table 6.5; settings without them get none."""
+    ok = {"ppo": [0.0, 0.1, 0.2], "harl-a": [0.5, 0.7, 0.6]}
+    results = []
+    for a, v in ok.items():
+        for s in range(3):
+            r = _harl_result("space-inner-bp-relocate", "space", a, s, -10.0 + s, one_d=False)
+            r.update(success_rate=v[s], expert_success_rate=0.25 + 0.25 * s if a != "ppo" else None)
+            r["expert_mean_return"] = -5.0 if a != "ppo" else None
+            results.append(r)
+    results.append(_harl_result("cartpole-pole", "morphology", "ppo", 0, 100.0, one_d=False))
+    rep = ex.aggregate_harl(results)
+    assert set(rep["success"]) == {"space-inner-bp-relocate"}
+    cell = rep["success"]["space-inner-bp-relocate"]["harl-a"]
+    assert cell["mean"] == pytest.approx(0.6) and cell["std"] == pytest.approx(0.1)
+    assert rep["expert_success"]["space-inner-bp-relocate"]["values"] == [0.25, 0.5, 0.75]
+    lines = ex.harl_markdown(rep).splitlines()
+    i = lines.index("Success rate on the same test morphologies (mean +- sample std over seeds):")
+    assert lines[i + 4] == (
+        "| space-inner-bp-relocate | 0.10 +- 0.10 | n/a | n/a | n/a | 0.60 +- 0.10 | 0.50 +- 0.25 |"
+    )
+
+
 def test_only_selects_by_id_part_or_pattern():
     ids = ex.orchid_settings()
     assert ex.select(ids, None) == ids
@@ -302,6 +327,8 @@ def test_cli_tiny_orchid_experiment_writes_report_and_resumes(tmp_path, monkeypa
     assert runs[0]["initial_design"] == pytest.approx({"mass": 10.025, "length": 20.05})
     report = json.loads((out / "report.json").read_text())
     assert report["runs"] == 4 and not report["failures"]
+    assert report["provenance"]["command"] == shlex.join(["spacebot", *argv])
+    assert "Command: `spacebot experiment orchid" in (out / "report.md").read_text()
     cell = next(c for c in report["cells"] if c["method"] == "orchid-k1")
     assert cell["return"]["mean"] == pytest.approx(
         np.mean([r["final_return"] for r in runs if r["method"] == "orchid-k1"])
@@ -387,7 +414,12 @@ def test_cli_tiny_harl_experiment_writes_report_and_resumes(tmp_path, monkeypatc
         np.mean([r["mean_return"] for r in runs.values() if r["algo"] == "harl"])
     )
     assert report["expert"]["cartpole-pole"]["mean"] == pytest.approx(ex_scores.pop())
-    assert "| Cart Pole / Pole / C |" in (out / "report.md").read_text()
+    md = (out / "report.md").read_text()
+    assert "| Cart Pole / Pole / C |" in md
+    # the report names what produced it: the command as run, a commit, the machine
+    prov = report["provenance"]
+    assert prov["command"] == shlex.join(["spacebot", *argv]) and report["wall_seconds"] > 0
+    assert f"Command: `{prov['command']}` at commit `{prov['commit']}`" in md
     assert _is_png(out / "fig_6_4_6_5_cartpole-pole.png")
     before = _mtimes(jobs)
     _forbid(monkeypatch, "harl_job", "expert_job")

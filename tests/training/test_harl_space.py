@@ -315,8 +315,16 @@ def test_cli_and_experiment_use_the_orchid_run(mission, tmp_path, capsys):
     assert sorted(os.listdir(eo / "jobs")) == ["space-inner-bp-relocate.harl.s0.json"]
     job = json.loads((eo / "jobs" / "space-inner-bp-relocate.harl.s0.json").read_text())
     assert job["expert_source"]["kind"] == "orchid" and job["expert_mean_return"] is not None
+    # table 6.5's success rates: the run's test set scored per morphology (tiny: 4 of them)
+    run_rep = json.loads(
+        (eo / "runs" / "space-inner-bp-relocate.harl.s0" / "report.json").read_text()
+    )
+    assert len(run_rep["successes"]) == len(run_rep["returns"]) == 4
+    assert job["success_rate"] == pytest.approx(sum(run_rep["successes"]) / 4)
+    assert 0.0 <= job["expert_success_rate"] <= 1.0
     md = (eo / "report.md").read_text()
     assert "Table 6.5" in md and "hard-gated ORCHID run" in md and str(out) in md
+    assert "Success rate on the same test morphologies" in md
     nominal = ex.harl_markdown(
         {**ex.aggregate_harl([job]), "config": {"preset": "quick", "seeds": 1}}
     )

@@ -31,6 +31,7 @@ from warp_spacebot.training.parallel import Job, JobError, run_jobs
 __all__ = [
     "PRESETS",
     "provenance",
+    "provenance_markdown",
     "select",
     "load_results",
     "summarise",
@@ -136,6 +137,21 @@ def provenance(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "versions": {"torch": torch.__version__, "warp": warp.config.version},
         "finished": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
     }
+
+
+def provenance_markdown(report: Mapping[str, Any]) -> list[str]:
+    """The report's provenance (:func:`provenance`, ``wall_seconds``, ``workers``) as
+    Markdown lines, or none for a report without it."""
+    prov = report.get("provenance") or {}
+    if not prov:
+        return []
+    wall = report.get("wall_seconds")
+    return [
+        f"Command: `{prov['command']}` at commit `{prov['commit']}` on {prov['machine']} "
+        f"({report.get('workers', '?')} worker(s)); this invocation took "
+        f"{'?' if wall is None else f'{wall / 60:.1f} min'}, finished {prov['finished']}.",
+        "",
+    ]
 
 
 # ---------------------------------------------------------------------------------------------

@@ -185,11 +185,13 @@ def _space_robot_setting(
 ) -> HarlSetting:
     """Table 6.5's setting from ``harl.space_robot_setting`` (centre: the env's nominal design,
     or with ``orchid_run`` the ORCHID run's final design, its sub-mission policy the expert;
-    +-2 %)."""
+    +-2 %), scored on 500 test morphologies at every preset (the quick preset's 64 are for
+    the cheap tables; table 6.5 reports success rates, which need the larger set)."""
     from warp_spacebot.training.harl import space_robot_setting
 
     over = dict(space_robot_setting(task=task, quick=preset == "quick", orchid_run=orchid_run))
     over.setdefault("task", task)
+    over["eval_designs"] = 500
     _, mission, sub = task.split("/")
     return HarlSetting(name, f"Space robot / {mission} / {sub}", "space", over)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -27,6 +28,7 @@ from warp_spacebot.training.experiments.common import (
     _torch_one_thread,
     _write_experiment,
     load_results,
+    provenance,
     select,
 )
 from warp_spacebot.training.experiments.harl_config import (
@@ -151,8 +153,9 @@ def harl_job(
 
     Returns:
         ``{experiment: "harl", setting, label, table, algo, seed, task, run, mean_return,
-        returns, expert_mean_return (None without an expert), sweep (1-D only), history,
-        seconds, env_steps}``.
+        returns, expert_mean_return (None without an expert), success_rate and
+        expert_success_rate (the space robot's test-set success rates; None elsewhere or
+        without an expert), sweep (1-D only), history, seconds, env_steps}``.
     """
     from warp_spacebot.training.harl import run_harl
 
@@ -177,12 +180,28 @@ def harl_job(
         "mean_return": float(rep["mean_return"]),
         "returns": rep["returns"],
         "expert_mean_return": rep.get("expert_mean_return"),
+        "success_rate": rep.get("success_rate"),
+        "expert_success_rate": rep.get("expert_success_rate"),
         "sweep": rep.get("sweep"),
-        "expert_source": rep.get("expert_source"),
+        "expert_source": _portable(rep.get("expert_source")),
         "history": rep["history"],
         "seconds": float(rep["seconds"]),
         "env_steps": int(rep["env_steps"]),
     }
+
+
+def _portable(source: Mapping[str, Any] | None) -> dict[str, Any] | None:
+    """An expert source with its paths relative to the working directory where they lie below
+    it: job results are committed (``results/``), and an absolute path names one machine."""
+    if source is None:
+        return None
+    out = dict(source)
+    for k in ("orchid_run", "checkpoint"):
+        v = out.get(k)
+        if isinstance(v, str) and os.path.isabs(v):
+            rel = os.path.relpath(v)
+            out[k] = v if rel.startswith("..") else rel
+    return out
 
 
 def _uses_expert(algo: str) -> bool:
@@ -286,6 +305,7 @@ def run_harl_experiment(
     workers: int = 1,
     backend: str = "auto",
     progress: bool = True,
+    command: Sequence[str] | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) the HARL experiment into ``out_root`` and write its report.
 
@@ -293,8 +313,12 @@ def run_harl_experiment(
 
     Returns:
         The report (:func:`aggregate_harl` of every finished run in the folder) with
-        ``"skipped"`` and ``"failures"``.
+        ``"skipped"``, ``"failures"``, ``"provenance"`` (:func:`provenance`; ``command``: the
+        command line as a list, default ``sys.argv``), ``"wall_seconds"`` of this invocation
+        and ``"workers"``.
     """
+    t0 = time.perf_counter()
+    prov = provenance(command)  # the code that runs is the checkout's at the start
     experts, runs, skipped = plan_harl(cfg, out_root, only)  # bad --only: nothing written
     os.makedirs(out_root, exist_ok=True)
     for sid, reason in skipped.items():
@@ -312,6 +336,11 @@ def run_harl_experiment(
     failures.update(more)
     report = aggregate_harl(load_results(out_root, "harl"))
     report.update(config=to_jsonable(cfg), skipped=skipped, failures=failures)
+    report.update(
+        provenance={**prov, "finished": provenance(command)["finished"]},
+        wall_seconds=time.perf_counter() - t0,
+        workers=workers,
+    )
     report["figures"] = plot_harl(load_results(out_root, "harl"), out_root)
     write_json(os.path.join(out_root, "report.json"), report)
     write_text(os.path.join(out_root, "report.md"), harl_markdown(report))

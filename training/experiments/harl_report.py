@@ -13,7 +13,14 @@ from typing import Any
 
 import numpy as np
 
-from warp_spacebot.training.experiments.common import _fmt, _group, _pyplot, _save, summarise
+from warp_spacebot.training.experiments.common import (
+    _fmt,
+    _group,
+    _pyplot,
+    _save,
+    provenance_markdown,
+    summarise,
+)
 from warp_spacebot.training.experiments.harl_config import (
     _CHEAP_SETTINGS,
     ALGO_LABELS,
@@ -70,11 +77,15 @@ def aggregate_harl(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     Returns:
         ``{"cells": {setting: {algo: summary of the test-set mean return over seeds}},
         "expert": {setting: summary of the frozen expert's test-set mean return},
+        "success": {setting: {algo: summary of the test-set success rate}} and
+        "expert_success": {setting: summary} (the space-robot settings only),
         "settings": {setting: {label, table}}, "tables": {table key: {title, algos, rows
         [setting]}}, "runs": n}``.
     """
     cells: dict[str, dict[str, Any]] = {}
     expert: dict[str, Any] = {}
+    success: dict[str, dict[str, Any]] = {}
+    expert_success: dict[str, Any] = {}
     meta: dict[str, dict[str, str]] = {}
     for (setting,), rs in sorted(
         _group(results, "setting").items(), key=lambda kv: _setting_order(kv[0][0])
@@ -86,10 +97,21 @@ def aggregate_harl(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             key=lambda kv: HARL_ALGOS.index(kv[0][0]) if kv[0][0] in HARL_ALGOS else 99,
         ):
             cells[setting][algo] = summarise(r["mean_return"] for r in ars)
+            if any(r.get("success_rate") is not None for r in ars):
+                success.setdefault(setting, {})[algo] = summarise(
+                    r.get("success_rate") for r in ars
+                )
         # one frozen expert per task: every expert run scores it on the same test set
         ex = [r for r in rs if r.get("expert_mean_return") is not None]
         by_seed = {r["seed"]: r["expert_mean_return"] for r in ex}
         expert[setting] = summarise(by_seed.values())
+        ok = {
+            r["seed"]: r["expert_success_rate"]
+            for r in ex
+            if r.get("expert_success_rate") is not None
+        }
+        if ok:
+            expert_success[setting] = summarise(ok.values())
     tables = {}
     for key, title, kind, algos in HARL_TABLES:
         rows = [s for s, m in meta.items() if m["table"] == kind]
@@ -98,6 +120,8 @@ def aggregate_harl(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     return {
         "cells": cells,
         "expert": expert,
+        "success": success,
+        "expert_success": expert_success,
         "settings": meta,
         "tables": tables,
         "runs": len(results),
@@ -116,6 +140,7 @@ def harl_markdown(report: Mapping[str, Any]) -> str:
             "seeded test set of morphologies (sec. 6.2.2).",
             "",
         ]
+    lines += provenance_markdown(report)
     cells, expert, meta = report["cells"], report["expert"], report["settings"]
     for key, t in report["tables"].items():
         algos = t["algos"]
@@ -134,6 +159,7 @@ def harl_markdown(report: Mapping[str, Any]) -> str:
         lines.append("")
         if key == "table_6_5":
             lines += [_space_centre_note((cfg or {}).get("orchid_runs")), ""]
+            lines += _success_table(report, t)
     lines += [
         "## Every setting and algorithm",
         "",
@@ -154,6 +180,28 @@ def harl_markdown(report: Mapping[str, Any]) -> str:
             for k, v in report["failures"].items()
         ]
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _success_table(report: Mapping[str, Any], table: Mapping[str, Any]) -> list[str]:
+    """Table 6.5's success rates on the test set (the thesis gives returns only), as lines."""
+    success, expert = report.get("success") or {}, report.get("expert_success") or {}
+    rows = [s for s in table["rows"] if s in success]
+    if not rows:
+        return []
+    algos, meta = table["algos"], report["settings"]
+    lines = [
+        "Success rate on the same test morphologies (mean +- sample std over seeds):",
+        "",
+        "| experiment | " + " | ".join(ALGO_LABELS[a] for a in algos) + " | frozen expert |",
+        "| --- |" + " --- |" * (len(algos) + 1),
+    ]
+    for s in rows:
+        lines.append(
+            f"| {meta[s]['label']} | "
+            + " | ".join(_fmt(success[s].get(a), 2) for a in algos)
+            + f" | {_fmt(expert.get(s), 2)} |"
+        )
+    return [*lines, ""]
 
 
 def _space_centre_note(orchid_runs: Sequence[str] | None) -> str:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -27,6 +28,7 @@ from warp_spacebot.training.experiments.common import (
     _torch_one_thread,
     _write_experiment,
     load_results,
+    provenance,
     select,
 )
 from warp_spacebot.training.experiments.orchid_config import (
@@ -358,13 +360,18 @@ def run_orchid_experiment(
     workers: int = 1,
     backend: str = "auto",
     progress: bool = True,
+    command: Sequence[str] | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) the ORCHID experiment into ``out_root`` and write its report.
 
     Returns:
         The report (:func:`aggregate_orchid` of every finished job in the folder) with
-        ``"skipped"`` and ``"failures"`` ``{key: traceback}``.
+        ``"skipped"``, ``"failures"`` ``{key: traceback}``, ``"provenance"``
+        (:func:`provenance`; ``command``: the command line as a list, default ``sys.argv``),
+        ``"wall_seconds"`` of this invocation and ``"workers"``.
     """
+    t0 = time.perf_counter()
+    prov = provenance(command)  # the code that runs is the checkout's at the start
     jobs, skipped = plan_orchid(cfg, out_root, only)  # bad --only: an error, nothing written
     os.makedirs(out_root, exist_ok=True)
     for sid, reason in skipped.items():
@@ -373,6 +380,11 @@ def run_orchid_experiment(
     _, failures = _run(jobs, out_root, workers, backend, "orchid runs", progress)
     report = aggregate_orchid(load_results(out_root, "orchid"))
     report.update(config=to_jsonable(cfg), skipped=skipped, failures=failures)
+    report.update(
+        provenance={**prov, "finished": provenance(command)["finished"]},
+        wall_seconds=time.perf_counter() - t0,
+        workers=workers,
+    )
     report["figures"] = plot_orchid(report, out_root)
     write_json(os.path.join(out_root, "report.json"), report)
     write_text(os.path.join(out_root, "report.md"), orchid_markdown(report))

@@ -22,6 +22,7 @@ from warp_spacebot.training.experiments.common import (
     _panels,
     _pyplot,
     _save,
+    provenance_markdown,
     summarise,
 )
 from warp_spacebot.training.experiments.orchid_config import (
@@ -131,6 +132,7 @@ def orchid_markdown(report: Mapping[str, Any]) -> str:
             "std over seeds.",
             "",
         ]
+    lines += provenance_markdown(report)
     lines += [
         "## Final return (figs. 5.4-5.5)",
         "",

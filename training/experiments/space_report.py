@@ -20,7 +20,13 @@ from typing import Any
 
 import numpy as np
 
-from warp_spacebot.training.experiments.common import _group, _panels, _save, summarise
+from warp_spacebot.training.experiments.common import (
+    _group,
+    _panels,
+    _save,
+    provenance_markdown,
+    summarise,
+)
 from warp_spacebot.training.experiments.space_config import SPACE_METHODS, THESIS_DESIGNS
 
 __all__ = [
@@ -165,15 +171,7 @@ def space_markdown(report: Mapping[str, Any]) -> str:
         "numbers.",
         "",
     ]
-    prov = report.get("provenance") or {}
-    if prov:
-        wall = report.get("wall_seconds")
-        lines += [
-            f"Command: `{prov['command']}` at commit `{prov['commit']}` on {prov['machine']} "
-            f"({report.get('workers', '?')} worker(s)); this invocation took "
-            f"{'?' if wall is None else f'{wall / 60:.1f} min'}, finished {prov['finished']}.",
-            "",
-        ]
+    lines += provenance_markdown(report)
     for m, r in report["missions"].items():
         lines += [
             f"## {m}",

@@ -46,7 +46,13 @@ from warp_spacebot.training.harl.config import ALGOS, TINY_HARL, HarlConfig, har
 from warp_spacebot.training.harl.env import MorphologyVecEnv
 from warp_spacebot.training.harl.env import Sampler as Sampler
 from warp_spacebot.training.harl.env import _nominal_overrides as _nominal_overrides
-from warp_spacebot.training.harl.evaluation import evaluate_designs, rollout_returns, test_designs
+from warp_spacebot.training.harl.evaluation import (
+    design_outcomes,
+    evaluate_designs,
+    rollout_outcomes,
+    rollout_returns,
+    test_designs,
+)
 from warp_spacebot.training.harl.expert import EXPERT_SNAPSHOT as EXPERT_SNAPSHOT
 from warp_spacebot.training.harl.expert import (
     MODIFICATION_ACTOR,
@@ -82,6 +88,8 @@ __all__ = [
     "train_expert",
     "load_expert",
     "rollout_returns",
+    "rollout_outcomes",
+    "design_outcomes",
     "evaluate_designs",
     "test_designs",
     "estimate_learning_potential",

@@ -15,7 +15,7 @@ from warp_spacebot.envs.registry import get_task
 from warp_spacebot.io import atomic_path, write_json, write_text
 from warp_spacebot.training.harl.config import _TINY_PPO, TINY_HARL, HarlConfig
 from warp_spacebot.training.harl.env import _nominal_overrides
-from warp_spacebot.training.harl.evaluation import evaluate_designs, test_designs
+from warp_spacebot.training.harl.evaluation import design_outcomes, evaluate_designs, test_designs
 from warp_spacebot.training.harl.loop import train_harl
 
 __all__ = ["run_harl"]
@@ -81,9 +81,10 @@ def run_harl(cfg: HarlConfig, out_dir: str, *, tiny: bool = False,
     ``report.json``: the mean deterministic
     return on the fixed seeded test set of ``cfg.eval_designs`` morphologies from the range
     (sec. 6.2.2) for the policy and, where there is one, the frozen expert, with the
-    per-morphology returns and the training history. An ``out_dir`` holding an interrupted run
-    of ``cfg`` is resumed (``resume``, see :func:`train_harl`); a tqdm bar counts the outer
-    updates (``show_progress``).
+    per-morphology returns and the training history; on the space robot also the success rate
+    on that set (``success_rate``, ``successes``, ``expert_success_rate``). An ``out_dir``
+    holding an interrupted run of ``cfg`` is resumed (``resume``, see :func:`train_harl`); a
+    tqdm bar counts the outer updates (``show_progress``).
     """
     if tiny:
         cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, **_TINY_PPO),
@@ -103,9 +104,11 @@ def run_harl(cfg: HarlConfig, out_dir: str, *, tiny: bool = False,
         designs = probe.design[:, list(cfg.columns)].to(torch.float64).expand(cfg.eval_designs, -1)
     else:
         designs = test_designs(cfg.low, cfg.high, cfg.eval_designs)
-    policy_ret = evaluate_designs(res.runner.get_inference_policy(), cfg.task, designs, cfg.columns,
-                                  failure_samples=fail, max_steps=steps,
-                                  env_overrides=over)  # fmt: skip
+    policy_ret, policy_ok = design_outcomes(res.runner.get_inference_policy(), cfg.task, designs,
+                                            cfg.columns, failure_samples=fail, max_steps=steps,
+                                            env_overrides=over)  # fmt: skip
+    # success is the space robot's requirement met; the other envs have none to report
+    scored = cfg.task.startswith("space-robot/")
     report: dict[str, Any] = {
         "task": cfg.task,
         "algo": cfg.algo,
@@ -125,6 +128,8 @@ def run_harl(cfg: HarlConfig, out_dir: str, *, tiny: bool = False,
         "returns": policy_ret.tolist(),
         "history": res.history,
     }
+    if scored:
+        report.update(success_rate=float(policy_ok.double().mean()), successes=policy_ok.tolist())
     if res.expert is not None:
         source = (cfg.expert_spec or {}).get("source")
         report["expert_source"] = (
@@ -132,11 +137,13 @@ def run_harl(cfg: HarlConfig, out_dir: str, *, tiny: bool = False,
             else {"kind": "checkpoint" if cfg.expert_checkpoint else "trained",
                   "checkpoint": cfg.expert_checkpoint})  # fmt: skip
         expert = res.expert
-        expert_ret = evaluate_designs(lambda obs: expert(obs), cfg.task, designs, cfg.columns,
-                                      failure_samples=fail, max_steps=steps,
-                                      env_overrides=over)  # fmt: skip
+        expert_ret, expert_ok = design_outcomes(lambda obs: expert(obs), cfg.task, designs,
+                                                cfg.columns, failure_samples=fail,
+                                                max_steps=steps, env_overrides=over)  # fmt: skip
         report.update(expert_mean_return=float(expert_ret.mean()),
                       expert_returns=expert_ret.tolist())  # fmt: skip
+        if scored:
+            report["expert_success_rate"] = float(expert_ok.double().mean())
     if len(cfg.columns) == 1 and not cfg.failure_modes:  # figs. 6.4-6.5, beyond the range too
         lo, hi = cfg.low[0], cfg.high[0]
         grid = torch.linspace(0.5 * lo, hi + 0.5 * (hi - lo), 3 if tiny else 25,
@@ -206,15 +213,20 @@ def _plot_density(path: str, densities: Sequence[Mapping[str, Any]]) -> None:
 def _markdown(rep: Mapping[str, Any]) -> str:
     """``report.md``: the run's headline numbers (the form of tables 6.2-6.4, one cell)."""
     what = "sensor failures" if rep["failure_modes"] else "morphology"
+    scored = "success_rate" in rep
+
+    def row(name: str, ret: float, ok: float | None) -> str:
+        return f"| {name} | {ret:.1f} |" + (f" {ok:.2f} |" if scored else "")
+
     lines = [
         f"# {rep['algo']} on {rep['task']} ({what}, seed {rep['seed']})",
         "",
         f"{rep['policy_iterations']} PPO iterations, {rep['env_steps']} env steps, "
         f"{rep['seconds']:.1f} s.",
         "",
-        "| policy | mean return on the test set |",
-        "| --- | --- |",
-        f"| {rep['algo']} | {rep['mean_return']:.1f} |",
+        "| policy | mean return on the test set |" + (" success rate |" if scored else ""),
+        "| --- | --- |" + (" --- |" if scored else ""),
+        row(rep["algo"], rep["mean_return"], rep.get("success_rate")),
     ]
     if "expert_mean_return" in rep:
         src = rep.get("expert_source") or {}
@@ -223,6 +235,8 @@ def _markdown(rep: Mapping[str, Any]) -> str:
             if src.get("kind") == "orchid"
             else ""
         )
-        lines.append(f"| frozen expert{what} | {rep['expert_mean_return']:.1f} |")
+        lines.append(
+            row(f"frozen expert{what}", rep["expert_mean_return"], rep.get("expert_success_rate"))
+        )
     lines += ["", f"Test set: {len(rep['returns'])} morphologies, seeded, uniform in the range."]
     return "\n".join(lines) + "\n"
