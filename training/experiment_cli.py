@@ -137,6 +137,13 @@ def register(subparsers) -> None:
         "(J_v through the critic's design input vs the physics alone, J_vd; about 30 s a "
         "run) and add it to the report",
     )
+    sp.add_argument(
+        "--physics-gradient-only",
+        action="store_true",
+        help="ORCHID's design gradient through the re-simulated physics alone (the critic's "
+        "design input detached; Ta-DAH + PPO unchanged): the check of what the critic's "
+        "slope does to the designs. Use its own --out folder",
+    )
     sp.set_defaults(func=_run_space)
 
 
@@ -203,7 +210,12 @@ def _run_space(args: argparse.Namespace) -> int:
         print("\n".join(space_settings()))
         return 0
     with user_errors():  # every argument before any run
-        cfg = space_experiment_config(args.preset, seeds=args.seeds, tiny=args.tiny)
+        cfg = space_experiment_config(
+            args.preset,
+            seeds=args.seeds,
+            tiny=args.tiny,
+            physics_gradient_only=args.physics_gradient_only,
+        )
         jobs = plan_space(cfg, args.out, args.only)
     check_out_folder(args.out)
     if args.dry_run:

@@ -214,3 +214,42 @@ def test_space_config_rejects_bad_budgets():
     assert len(ids) == 6 and ids[:2] == ["inner-bp.orchid", "inner-bp.tadah"]
     jobs = ex.plan_space(ex.space_experiment_config(seeds=2), "x", ["pm"])
     assert [j.key for j in jobs] == ["pm.orchid.s0", "pm.orchid.s1", "pm.tadah.s0", "pm.tadah.s1"]
+
+
+def test_physics_gradient_only_reaches_every_orchid_runner(tmp_path, capsys):
+    """``--physics-gradient-only`` detaches the critic's design input in every sub-mission's
+    ORCHID update, keeps its own budget (another folder) and says so in the report."""
+    from warp_spacebot.training.experiments.space_jobs import _mission_cfg
+    from warp_spacebot.training.orchid_mission import MissionOrchid
+
+    cfg = ex.space_experiment_config(tiny=True, physics_gradient_only=True)
+    jobs = ex.plan_space(cfg, str(tmp_path), ["inner-bp.orchid"])
+    kw = jobs[0].kwargs
+    assert kw["physics_gradient_only"] is True
+    assert (
+        "physics_gradient_only"
+        not in ex.plan_space(
+            ex.space_experiment_config(tiny=True), str(tmp_path), ["inner-bp.orchid"]
+        )[0].kwargs
+    )  # earlier folders' job kwargs stay as they were
+    assert cfg.budget()["physics_gradient_only"] is True
+    assert "physics_gradient_only" not in ex.space_experiment_config().budget()
+    for flag in (True, False):
+        args = [kw[k] for k in ("mission", "seed", "preset", "iterations", "eval_episodes")]
+        mcfg = _mission_cfg(*args, kw["curriculum"], kw["design_samples"], flag)
+        runners = MissionOrchid(mcfg).runners
+        assert {r.alg.critic_design_gradient for r in runners.values()} == {not flag}
+    with pytest.raises(ValueError, match="physics_gradient_only"):
+        ex.space_experiment_config(physics_gradient_only=1)
+    md = ex.space_markdown(
+        {
+            "runs": 0,
+            "missions": {},
+            "claims": ex.aggregate_space([])["claims"],
+            "config": {"preset": "medium", "physics_gradient_only": True},
+        }  # fmt: skip
+    )
+    assert "`--physics-gradient-only`: the critic's design input detached" in md
+    argv = ["experiment", "space", "--physics-gradient-only", "--only", "inner-bp.orchid"]
+    assert cli.main([*argv, "--dry-run", "--out", str(tmp_path / "p")]) == 0
+    assert "inner-bp.orchid.s0" in capsys.readouterr().out

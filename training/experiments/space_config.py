@@ -75,6 +75,12 @@ class SpaceExperimentConfig:
     """Train with the start-radius curriculum (as ``spacebot train``); evaluations never use
     it. The thesis preset trains without ("without any additional aids", sec. 5.2.7)."""
 
+    physics_gradient_only: bool = False
+    """ORCHID's J_v through the re-simulated physics alone, the critic's design input detached
+    (``critic_design_gradient=False``, ``spacebot orchid --physics-gradient-only``): the
+    issue-15 check of how much of the design's motion the critic's slope causes. Ta-DAH + PPO
+    runs are unaffected (the field still keeps such an experiment in its own folder)."""
+
     missions: tuple[str, ...] = MISSION_TASK_NAMES
     """Missions of table 5.4."""
 
@@ -94,6 +100,9 @@ class SpaceExperimentConfig:
         check_field(
             self, "missions", bool(self.missions) and not bad, f"a subset of {MISSION_TASK_NAMES}"
         )
+        check_field(
+            self, "physics_gradient_only", isinstance(self.physics_gradient_only, bool), "a bool"
+        )
 
     @property
     def mission_preset(self) -> str:
@@ -106,6 +115,8 @@ class SpaceExperimentConfig:
         d = dataclasses.asdict(self)
         d.pop("seeds")
         d.pop("missions")
+        if not d["physics_gradient_only"]:  # folders of earlier versions stay comparable
+            d.pop("physics_gradient_only")
         return d
 
 

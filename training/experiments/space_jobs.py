@@ -106,7 +106,16 @@ def _fly(mission, design, policies, robots: int, seed: int, overrides, out, usd:
     return res
 
 
-def _mission_cfg(mission, seed, preset, iterations, eval_episodes, curriculum, design_samples):
+def _mission_cfg(
+    mission,
+    seed,
+    preset,
+    iterations,
+    eval_episodes,
+    curriculum,
+    design_samples,
+    physics_gradient_only=False,
+):
     """The :class:`~warp_spacebot.training.orchid_mission.MissionOrchidConfig` of a job (both
     robots train with its PPO config and env settings)."""
     from warp_spacebot.training.orchid_mission import mission_orchid_config
@@ -119,6 +128,7 @@ def _mission_cfg(mission, seed, preset, iterations, eval_episodes, curriculum, d
         eval_episodes=eval_episodes,
         env_overrides={"curriculum": True} if curriculum else {},
         design_samples=design_samples,
+        critic_design_gradient=not physics_gradient_only,
     )
 
 
@@ -135,6 +145,7 @@ def space_job(
     design_samples: int | None,
     out_root: str,
     key: str,
+    physics_gradient_only: bool = False,
 ) -> dict[str, Any]:
     """One robot of table 5.4 on one mission and seed: train, score, fly (module docstring).
 
@@ -149,6 +160,8 @@ def space_job(
         mission_robots: Robots of the whole-mission flights.
         curriculum: Train with the start-radius curriculum.
         design_samples: ORCHID's J_v transitions per rollout (None: all).
+        physics_gradient_only: ORCHID's J_v through the physics alone (the critic's design
+            input detached).
         out_root: Experiment folder.
         key: Job key (its run folder ``runs/<key>``).
 
@@ -162,7 +175,16 @@ def space_job(
 
     _torch_one_thread()
     run_dir = _run_dir(out_root, key)
-    cfg = _mission_cfg(mission, seed, preset, iterations, eval_episodes, curriculum, design_samples)
+    cfg = _mission_cfg(
+        mission,
+        seed,
+        preset,
+        iterations,
+        eval_episodes,
+        curriculum,
+        design_samples,
+        physics_gradient_only,
+    )
     space = cfg.resolved_design_space()
     initial = dict(zip(space.names, space.tensor("init").tolist()))
     with _console_log(run_dir):
@@ -258,6 +280,7 @@ def gradient_split(out_root: str, seed: int = 0) -> dict[str, Any]:
             kw["eval_episodes"],
             kw["curriculum"],
             kw["design_samples"],
+            kw.get("physics_gradient_only", False),  # absent from earlier experiment folders
         )
         torch.manual_seed(seed)
         trainer = MissionOrchid(cfg)
@@ -298,6 +321,8 @@ def plan_space(
                 "out_root": out_root,
                 "key": key,
             }
+            if cfg.physics_gradient_only:  # earlier folders' job kwargs stay as they were
+                kwargs["physics_gradient_only"] = True
             jobs.append(Job(key, f"{_PACKAGE}:space_job", kwargs))
     return jobs
 

@@ -171,6 +171,13 @@ def space_markdown(report: Mapping[str, Any]) -> str:
         "numbers.",
         "",
     ]
+    if cfg.get("physics_gradient_only"):
+        lines += [
+            "ORCHID here takes J_v's design gradient through the re-simulated physics alone "
+            "(`--physics-gradient-only`: the critic's design input detached); everything else "
+            "is as in the experiment without the flag.",
+            "",
+        ]
     lines += provenance_markdown(report)
     for m, r in report["missions"].items():
         lines += [
