@@ -241,15 +241,20 @@ def test_physics_gradient_only_reaches_every_orchid_runner(tmp_path, capsys):
         assert {r.alg.critic_design_gradient for r in runners.values()} == {not flag}
     with pytest.raises(ValueError, match="physics_gradient_only"):
         ex.space_experiment_config(physics_gradient_only=1)
+    g = {"j_v": [3.0, 4.0], "j_vd": [0.0, 1.0], "physics_share": 0.2, "cosine": 0.5}
     md = ex.space_markdown(
         {
             "runs": 0,
             "missions": {},
             "claims": ex.aggregate_space([])["claims"],
             "config": {"preset": "medium", "physics_gradient_only": True},
-        }  # fmt: skip
+            "design_gradients": {"k.s0": {"sub_missions": {"relocate": {**g, "episodes": 3}}}},
+        }
     )
     assert "`--physics-gradient-only`: the critic's design input detached" in md
+    # the probe's J_v goes through the critic: not what these runs trained on
+    assert "design mean with the critic's design input (these runs trained on" in md
+    assert "| k.s0 | relocate | 5 | 0.200 | 0.50 | 1 | 3 |" in md
     argv = ["experiment", "space", "--physics-gradient-only", "--only", "inner-bp.orchid"]
     assert cli.main([*argv, "--dry-run", "--out", str(tmp_path / "p")]) == 0
     assert "inner-bp.orchid.s0" in capsys.readouterr().out

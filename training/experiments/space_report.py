@@ -230,7 +230,9 @@ def space_markdown(report: Mapping[str, Any]) -> str:
                 f"{d['thesis'].get(n, float('nan')):.3f} |"
             )
         lines.append("")
-    lines += _gradient_lines(report.get("design_gradients") or {})
+    lines += _gradient_lines(
+        report.get("design_gradients") or {}, bool(cfg.get("physics_gradient_only"))
+    )
     c = report["claims"]
     lines += [
         "## The thesis's claims at this budget",
@@ -264,14 +266,19 @@ def space_markdown(report: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _gradient_lines(grads: Mapping[str, Any]) -> list[str]:
+def _gradient_lines(grads: Mapping[str, Any], physics_only: bool = False) -> list[str]:
     if not grads:
         return []
+    trained = (
+        "with the critic's design input (these runs trained on the physics part alone)"
+        if physics_only
+        else "as trained"
+    )
     lines = [
         "## Where the final ORCHID designs' gradients come from",
         "",
         "One probing rollout per sub-mission at the final state (`--design-gradients`): the "
-        "norm of J_v's gradient in the design mean as trained, the share of it that the "
+        f"norm of J_v's gradient in the design mean {trained}, the share of it that the "
         "re-simulated physics alone gives (the critic's design input detached, as "
         "`--physics-gradient-only` trains), the cosine of the two, and J_vd's norm.",
         "",
