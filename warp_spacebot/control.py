@@ -172,7 +172,8 @@ class Oracle:
     * a route: where a relocation's straight way from the episode's start to the target is
       blocked (a whole mission's relocation with the payload, from the transport satellite
       to the hub), it flies way points of :func:`plan_route`, planned once per episode with
-      the env's own collision test (the robot knows the telescope's geometry).
+      the env's own collision test on the robot's own design row (the robot knows the
+      telescope's geometry and its own body).
 
     Args:
         env: A :class:`~warp_spacebot.envs.space_robot.SpaceRobotEnv`.
@@ -327,6 +328,7 @@ class Oracle:
         state = env.state.to(torch.float64)
         env._bodies()
         com = env.sim.system_com(state[:, : env.nq]).to(torch.float64)
+        rows = env.design  # each robot plans with its own body (an ORCHID design differs)
         for i in todo:
             self.routes[i] = plan_route(
                 env,
@@ -338,6 +340,7 @@ class Oracle:
                 -ts["target_axis"][i].numpy(),
                 bool(ts["attached"][i]),
                 goal_rot=None if self._end_rot is None else self._end_rot.numpy(),
+                design=rows[i],
             )
             self._planned[i] = True
 
@@ -424,6 +427,7 @@ def plan_route(
     max_nodes: int = 2500,
     clearance: float = 0.2,
     goal_rot: np.ndarray | None = None,
+    design=None,
 ) -> list[tuple[np.ndarray, bool]]:
     """:func:`plan_lattice_route` in growing boxes (``margins`` [m], the lattice step grown
     so that a box holds at most ``max_nodes``), first with ``clearance`` on every leg, then
@@ -449,6 +453,7 @@ def plan_route(
                 clearance=clearance,
                 end_clearance=end_clearance,
                 goal_rot=goal_rot,
+                design=design,
             )
             if route is not None:
                 return route
@@ -470,6 +475,7 @@ def plan_lattice_route(
     clearance: float = 0.2,
     end_clearance: float | None = None,
     goal_rot: np.ndarray | None = None,
+    design=None,
 ) -> list[tuple[np.ndarray, bool]] | None:
     """Way points of the robot's centre of mass from now to where the moving element is on
     ``target`` in the goal attitude, around the obstacles, each with whether the robot may
@@ -502,6 +508,8 @@ def plan_lattice_route(
         end_clearance: The same on the first and last leg (default ``clearance``).
         goal_rot: (3, 3) end-effector goal attitude (default: the start's turned by the
             smallest rotation that puts ``axis`` on ``goal_axis``).
+        design: The robot's ``(D,)`` design row (:meth:`SpaceRobotEnv.collides`; default
+            the env config's nominal robot).
 
     Returns:
         ``[(centre of mass (3,), may_turn), ...]`` without the start, ending before the goal;
@@ -521,7 +529,7 @@ def plan_lattice_route(
             return np.ones(0, dtype=bool)
         pts = np.concatenate([c + (r @ offset) for r in rots])
         rr = np.concatenate([np.repeat(r[None], m, 0) for r in rots])
-        hit = env.collides(pts, rr, attached, clear_m).numpy().reshape(len(rots), m)
+        hit = env.collides(pts, rr, attached, clear_m, design).numpy().reshape(len(rots), m)
         return ~hit.any(0)
 
     turn = [_slerp(r0, rg, f) for f in (0.0, 0.25, 0.5, 0.75, 1.0)]

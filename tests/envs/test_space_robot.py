@@ -445,3 +445,57 @@ def test_design_row_sets_named_entries_for_a_reset():
     assert torch.equal(env.design_row({}), env.design[0])
     with pytest.raises(ValueError, match=r"design entries \['l9'\] are not allowed"):
         env.design_row({"l9": 0.1})
+
+
+def test_pose_collision_test_checks_the_robot_it_is_given():
+    """``collides`` with a robot's design row agrees with the env's own collision event of
+    that robot; without one it checks the config's nominal robot. Both robots stand with the
+    zero-pose arm along +y beside the transport satellite's -x face, the base centre 0.3 m
+    from it: the nominal base (dy = 0.2 m, half of it towards the face) is clear, one with
+    dy = 1 m reaches 0.2 m into the satellite (an ORCHID design set at reset is such a
+    robot: the oracle's route planner must test that body, not the nominal one). Then the
+    arms point along +x with the moving element 6 cm inside that face: the wide robot, whose
+    last link is also 0.3 m longer, touches it with its wrist (its own link lengths place
+    the links)."""
+    env = SpaceRobotEnv(num_envs=2, sub_mission="relocate", **QUIET)
+    sat = tel.build_telescope().parts["sat_bp"]
+    face_x = sat.position[0] - 0.5 * tel.SATELLITE_SIZE_OURS[0]
+    dy = env.design_names.index("dy")
+    assert float(env.design[0, dy]) <= 0.4
+    wide = env.design[0].clone()
+    wide[dy] = 1.0
+    wide[env.design_names.index(f"l{env.nm}")] += 0.3
+    env.set_design(wide, [1])
+    s = env.state
+    half = math.sqrt(0.5)  # base turned +90 deg about z: its x (the arm) along world +y
+    s[:, 3:7] = torch.tensor([0.0, 0.0, half, half], dtype=torch.float64)
+    s[:, 7 : env.nq] = 0.0
+    s[:, :3] = torch.tensor([face_x - 0.3, sat.position[1] - 0.6, sat.position[2]])
+    s[:, env.nq :] = 0.0
+    env.set_state(s)
+    ts = env.task_state()
+    pts = ts["moving"].numpy()
+    rots = np.stack([tel.quat_to_matrix(p) for p in ts["ee_pose"][:, 3:].numpy()])
+    # the wide robot first: the check's cached robots start as the nominal one
+    own = {
+        i: bool(env.collides(pts[i : i + 1], rots[i : i + 1], design=env.design[i])[0])
+        for i in (1, 0)
+    }
+    nominal = env.collides(pts, rots).tolist()
+    _, _, _, _, ex = env.step(torch.zeros(2, env.nv))
+    assert ex["events"][:, 1].tolist() == [False, True]
+    assert own == {0: False, 1: True}
+    assert nominal == [False, False]
+    s[:, 3:7] = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=torch.float64)
+    env.set_state(s)
+    goal = torch.tensor([face_x + 0.06, sat.position[1], sat.position[2]], dtype=torch.float64)
+    s[:, :3] += goal - env.end_effector_pose()[:, :3].double()
+    env.set_state(s)
+    ts = env.task_state()
+    pts = ts["moving"].numpy()
+    rots = np.stack([tel.quat_to_matrix(p) for p in ts["ee_pose"][:, 3:].numpy()])
+    assert bool(env.collides(pts[1:], rots[1:], design=env.design[1])[0])
+    _, _, _, _, ex = env.step(torch.zeros(2, env.nv))
+    assert ex["events"][:, 1].tolist() == [True, True]
+    with pytest.raises(ValueError, match=r"design has shape \(3,\); allowed: one design row"):
+        env.collides(pts[:1], rots[:1], design=[1.0, 2.0, 3.0])

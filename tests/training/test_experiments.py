@@ -241,6 +241,20 @@ def test_table_6_5_reports_success_rates_beside_returns():
     )
 
 
+def test_table_6_5_rows_follow_the_mission_order():
+    """Table 6.5's rows go mission by mission in sub-mission order (relocate, grasp,
+    relocate-payload, fine manipulation), not alphabetically."""
+    subs = ("fine-manipulation", "relocate", "relocate-payload", "grasp")
+    results = [
+        _harl_result(f"space-{m}-{sub}", "space", "ppo", 0, -1.0, one_d=False)
+        for m in ("outer-bp", "inner-bp")
+        for sub in subs
+    ]
+    rows = ex.aggregate_harl(results)["tables"]["table_6_5"]["rows"]
+    order = ("relocate", "grasp", "relocate-payload", "fine-manipulation")
+    assert rows == [f"space-{m}-{sub}" for m in ("inner-bp", "outer-bp") for sub in order]
+
+
 def test_only_selects_by_id_part_or_pattern():
     ids = ex.orchid_settings()
     assert ex.select(ids, None) == ids

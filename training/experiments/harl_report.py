@@ -22,9 +22,9 @@ from warp_spacebot.training.experiments.common import (
     summarise,
 )
 from warp_spacebot.training.experiments.harl_config import (
-    _CHEAP_SETTINGS,
     ALGO_LABELS,
     HARL_ALGOS,
+    harl_setting_names,
 )
 
 __all__ = [
@@ -58,17 +58,11 @@ HARL_TABLES = (
 )
 
 
-#: Row order of the HARL tables (table 6.1's order); other settings follow by name.
-_SETTING_ORDER = (
-    *_CHEAP_SETTINGS,
-    *(f"bipedal-{w}-{r}" for w in ("whole", "individual") for r in "ABC"),
-    "bipedal-failure",
-)
-
-
 def _setting_order(name: str) -> tuple[int, str]:
-    i = _SETTING_ORDER.index(name) if name in _SETTING_ORDER else len(_SETTING_ORDER)
-    return i, name
+    """Row order of the HARL tables: table 6.1's, then the space-robot settings by mission and
+    sub-mission (their order in a mission); other settings follow by name."""
+    order = harl_setting_names()
+    return (order.index(name) if name in order else len(order)), name
 
 
 def aggregate_harl(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:

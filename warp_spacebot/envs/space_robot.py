@@ -997,9 +997,10 @@ class SpaceRobotEnv(BatchedEnv):
         super().set_design(design, env_ids)
         self._design_dirty = True
 
-    def _set_payload_columns(self, ids: torch.Tensor, attached: bool) -> None:
-        lay = self.layout
-        t = self.task
+    def _payload_columns(self, attached: bool) -> tuple[torch.Tensor, torch.Tensor]:
+        """The payload columns of a design row (4,) and their values when the sub-mission's
+        payload is ``attached`` (its mass and size), else 0."""
+        lay, t = self.layout, self.task
         if attached:
             vals = torch.tensor(
                 [t.payload_mass, *t.payload_size], dtype=self.torch_dtype, device=self.device
@@ -1010,6 +1011,10 @@ class SpaceRobotEnv(BatchedEnv):
             [lay.payload_mass, *range(lay.payload_size.start, lay.payload_size.stop)],
             device=self.device,
         )
+        return cols, vals
+
+    def _set_payload_columns(self, ids: torch.Tensor, attached: bool) -> None:
+        cols, vals = self._payload_columns(attached)
         if bool((self._design[ids.unsqueeze(1), cols] != vals).any()):
             self._design[ids.unsqueeze(1), cols] = vals  # the body properties are recomputed
             self._design_dirty = True
@@ -1051,13 +1056,20 @@ class SpaceRobotEnv(BatchedEnv):
         }
 
     def collides(
-        self, points, rotations, attached: bool | None = None, clearance: float = 0.0
+        self,
+        points,
+        rotations,
+        attached: bool | None = None,
+        clearance: float = 0.0,
+        design=None,
     ) -> torch.Tensor:
-        """Whether the config's robot (nominal design, zero arm pose) collides with its moving
-        element at ``points`` (M, 3) [m] and its end effector turned to ``rotations``
-        (M, 3, 3) (world): (M,) bool. ``attached``: whether it carries the payload (default
-        the sub-mission's start); ``clearance``: a shape closer than this to an obstacle
-        counts [m]. The check a reset makes of a start, and a planner of a way point
+        """Whether a robot (zero arm pose) collides with its moving element at ``points``
+        (M, 3) [m] and its end effector turned to ``rotations`` (M, 3, 3) (world): (M,)
+        bool. ``attached``: whether it carries the payload (default the sub-mission's start);
+        ``clearance``: a shape closer than this to an obstacle counts [m]; ``design``: the
+        robot's ``(D,)`` design row (e.g. ``env.design[i]``: an ORCHID robot set at reset;
+        its payload columns follow ``attached``), default the config's nominal robot. The
+        check a reset makes of a start, and a planner of a way point
         (:class:`~warp_spacebot.control.Oracle`)."""
         t = self.task
         attached = t.attached if attached is None else bool(attached)
@@ -1069,17 +1081,34 @@ class SpaceRobotEnv(BatchedEnv):
             if attached
             else self.robot_design.replace(payload=type(self.robot_design.payload)())
         )
+        row = torch.as_tensor(self.layout.pack(nominal), dtype=torch.float64)
+        built = row
+        if design is not None:
+            given = torch.as_tensor(design, dtype=torch.float64).reshape(-1)
+            if given.shape != row.shape:
+                raise ValueError(
+                    f"design has shape {tuple(given.shape)}; allowed: one design row "
+                    f"({row.numel()},) in design_names order"
+                )
+            cols, vals = self._payload_columns(attached)
+            row = given.clone()
+            row[cols.cpu()] = vals.to("cpu", torch.float64)
         key = (m, attached)
         cache = self.__dict__.setdefault("_collision_sims", {})
         if key not in cache:
             cache.clear()  # one size at a time: the sims hold M robots each
-            cache[key] = SpaceRobotSim(
-                nominal, num_envs=m, device=self.device, dtype=self.cfg.dtype
-            )
-        row = torch.as_tensor(self.layout.pack(nominal), dtype=torch.float64).expand(m, -1)
-        q = self._placements(points, rots, row)
+            cache[key] = [
+                SpaceRobotSim(nominal, num_envs=m, device=self.device, dtype=self.cfg.dtype),
+                built,
+            ]
+        sim, held = cache[key]
+        if not torch.equal(held, row):  # a planner asks about one robot many times
+            sim.set_design_vector(row.expand(m, -1).to(self.device, self.torch_dtype))
+            cache[key][1] = row
+        rows = row.expand(m, -1)
+        q = self._placements(points, rots, rows)
         flags = torch.full((m,), int(attached), dtype=torch.int32)
-        return self._collisions(q, cache[key], row, flags, clearance).cpu().bool()
+        return self._collisions(q, sim, rows, flags, clearance).cpu().bool()
 
     def _placements(
         self, points: torch.Tensor, rots: torch.Tensor, design: torch.Tensor
