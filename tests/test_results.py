@@ -69,7 +69,7 @@ def test_report_names_a_command_the_cli_accepts(report, monkeypatch, capsys):
     assert cli.main([*argv[1:], "--dry-run"]) == 0, capsys.readouterr().err
     out = capsys.readouterr().out
     assert "dry run:" in out
-    jobs = {p.stem for p in (report.parent / "jobs").glob("*.json")}
+    jobs = {p.stem for p in _committed() if p.parent == report.parent / "jobs"}
     planned = {line.strip() for line in out.splitlines()[1:]}
     assert jobs <= planned  # every committed job is one the command runs
 
