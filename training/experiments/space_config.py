@@ -133,8 +133,9 @@ def space_experiment_config(
     iteration about 10.5 s with two runs at a time, 9.8 s alone, 17.5 s with J_v on all
     8192 transitions: the re-simulation through the differentiable simulator and its
     backward pass), a Ta-DAH + PPO run in 509-782 s, and each run's evaluations take about
-    2.5 min. Inner and outer BP (12 runs) took 97 min, so all three missions take about
-    2.5 h; the sub-missions are not learned at this budget (relocate at most, 17-27 %).
+    2.5-3 min (PM's about 7 min: its whole missions' 300 s relocation with the payload, routed
+    round the hub). Inner and outer BP (12 runs) took 97 min, so all three missions take
+    about 2.5 h; the sub-missions are not learned at this budget (relocate at most, 9-27 %).
 
     ``thesis``: the thesis env and sec. 5.1.6's budget (4000 updates of 25 x 100 steps per
     sub-mission, J_v on the whole rollout), no curriculum, 100 evaluation episodes and 100
