@@ -33,8 +33,12 @@ DEFAULT_OUT = Path("bench_results") / "space_learning"
 
 def _tasks(only: list[str] | None) -> list[str]:
     from warp_spacebot.envs.registry import names
+    from warp_spacebot.envs.space_robot_task import SUB_MISSION_KEYS
 
-    tasks = [n for n in names() if n.startswith("space-robot/")]
+    # the 12 sub-missions (not their variants, e.g. the -arm tasks)
+    tasks = [
+        n for n in names() if n.startswith("space-robot/") and n.split("/")[-1] in SUB_MISSION_KEYS
+    ]
     if only:
         bad = [t for t in only if t not in tasks]
         if bad:

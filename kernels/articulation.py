@@ -12,6 +12,11 @@ two are equally fast for nv = 11..13, the Cholesky solve of the SPD ``D`` is the
 one numerically, and ``D`` and the inverse dynamics are needed anyway (Ta-DAH's manipulability
 and base-wrench objectives, the tests), so one set of generated code serves all of them.
 
+Body properties: mass, COM in the body frame and principal moments along the body axes per
+body; an ``body_inertia`` array with one row more (``(N, Nm + 2)``) holds, in that row, the
+last body's products of inertia ``(J_xy, J_xz, J_yz)`` about its COM in its frame (a payload
+held turned, as the space robot's latch may leave it); without the row there are none.
+
 Everything is computed in the world frame about one reference point O: the base centre of mass
 at the current instant (so no large lever arms appear when the robot is far from the world
 origin). Coordinates (DESIGN.md, MuJoCo's free-joint convention):
@@ -81,9 +86,22 @@ class _Emitter:
             e(f"m{j} = body_mass[tid, {j}]")
             e(f"c{j} = r{j} + R{j} @ body_com[tid, {j}]")
             e(f"h{j} = m{j} * c{j}")
+            if j < self.nm:
+                e(
+                    f"J{j} = inertia_about_point(m{j}, c{j}, rotated_inertia(R{j}, body_inertia[tid, {j}]))"
+                )
+                continue
+            # the last body may carry products of inertia (a payload held turned, e.g. by a
+            # latch within the iSSI's angle tolerance): an extra row ``body_inertia[:, nb]``
+            # = (Ixy, Ixz, Iyz) about its COM in its frame; without the row, none
+            e(f"Iown{j} = rotated_inertia(R{j}, body_inertia[tid, {j}])")
+            e(f"if body_inertia.shape[1] > {self.nb}:")
+            e(f"    prod_v = body_inertia[tid, {self.nb}]")
             e(
-                f"J{j} = inertia_about_point(m{j}, c{j}, rotated_inertia(R{j}, body_inertia[tid, {j}]))"
+                "    prod_m = mat33S(zero, prod_v[0], prod_v[1], prod_v[0], zero, prod_v[2], prod_v[1], prod_v[2], zero)"
             )
+            e(f"    Iown{j} = Iown{j} + R{j} @ prod_m @ wp.transpose(R{j})")
+            e(f"J{j} = inertia_about_point(m{j}, c{j}, Iown{j})")
 
     def velocities(self) -> None:
         """Body twists (w_i, v_i) about O."""
@@ -270,6 +288,7 @@ def generated_source(nm: int, dtype: str, algorithm: str = "crba") -> str:
         "quatS = wp.types.quaternion(S)",
         "transformS = wp.types.transformation(S)",
         "spatialS = wp.types.vector(6, S)",
+        "mat33S = wp.types.matrix((3, 3), S)",
         f"vecq = wp.types.vector({nq}, S)",
         f"vecv = wp.types.vector({nv}, S)",
         f"matv = wp.types.matrix(({nv}, {nv}), S)",

@@ -61,11 +61,18 @@ Self-collision of the arm is not modelled.
   target interface's centre, its outward axis within ``angle_tolerance`` (15 deg) of the
   opposite of the target's axis (the roll about the axis is free: the iSSI captures at any
   multiple of 90 deg and we do not model the roll), and its speed below ``speed_tolerance``;
-* ``REQ_DISCONNECT``: the payload's connecting iSSI farther than ``tolerance`` from its port.
+* ``REQ_DISCONNECT``: the payload's connecting iSSI pulled off its port along the port's
+  outward axis by more than ``tolerance`` (the axial separation; a slide across the axis or
+  a swing about the port does not count).
 * Grasp (phase 0 of a grasp sub-mission): the end-effector iSSI connects to the payload's
-  grasp iSSI by the ``REQ_CONNECT`` test; the kernel then raises ``attach_request`` and the
-  env attaches the payload (the design vector's payload entries, so the dynamics include it),
-  after which the sub-mission's own requirement (phase 1) must be met.
+  grasp iSSI by the ``REQ_CONNECT`` test; the kernel then stores the stowed payload's pose
+  in the end-effector frame (:func:`latch_pose`: within the 15 deg tolerance the payload may
+  sit turned in the grasp, and it stays where it is) and raises ``attach_request``; the env
+  attaches the payload there (the design vector's payload entries and
+  :func:`place_payload`, so the dynamics include it), after which the sub-mission's own
+  requirement (phase 1) must be met.
+* A step that meets the requirement while colliding is a collision, not a success
+  (:func:`honest_success`).
 
 **Observations** (``TaskParams.observation``): ``OBS_THESIS``, the thesis's 2N + 10 layout
 (:func:`write_observation`), or ``OBS_RELATIVE`` (:func:`write_relative_observation`), the
@@ -565,6 +572,82 @@ def join_state(
         state[i, k] = u[i, k - nq]
 
 
+@wp.func
+def point_mass_inertia(m: Any, c: Any):
+    """Inertia [kg m^2] of a point mass ``m`` at ``c`` about the origin: ``m (|c|^2 1 - c c^T)``."""
+    return m * (wp.dot(c, c) * wp.identity(n=3, dtype=type(m)) - wp.outer(c, c))
+
+
+@wp.kernel
+def place_payload(
+    nm: int,
+    design: wp.array2d(dtype=Any),
+    ee_offset: wp.array(dtype=Any),
+    mass: wp.array2d(dtype=Any),
+    com_in: wp.array2d(dtype=Any),
+    inertia_in: wp.array2d(dtype=Any),
+    payload_p: wp.array(dtype=Any),
+    payload_q: wp.array(dtype=Any),
+    # outputs
+    com: wp.array2d(dtype=Any),
+    inertia: wp.array2d(dtype=Any),
+):
+    """The last body's centre of mass and inertia with the payload at its latched pose.
+
+    Launch over (N, Nm + 1); ``inertia`` is (N, Nm + 2): the bodies' moments and, in the
+    extra row ``Nm + 1``, the last body's products of inertia ``(J_xy, J_xz, J_yz)`` (the
+    tensor's off-diagonal entries about its COM in its frame), which the generated dynamics
+    read when the row is there (:mod:`warp_spacebot.kernels.articulation`). The design
+    kernel puts the payload box (design columns ``m_payload, px, py, pz``) at its nominal
+    grasp: its centre ``px / 2`` ahead of the end-effector frame, its axes those of the
+    frame. Where env ``e`` holds the payload at ``(payload_p, payload_q)`` in the
+    end-effector frame (:func:`latch_pose`) instead, this moves the payload's mass there:
+    the exact COM and inertia tensor of link + turned payload. A payload at its nominal
+    pose (identity) or none (mass 0) is copied unchanged, bit for bit, products 0.
+    """
+    e, j = wp.tid()
+    com[e, j] = com_in[e, j]
+    inertia[e, j] = inertia_in[e, j]
+    if j != nm:
+        return
+    zv = com_in[e, j] - com_in[e, j]
+    inertia[e, nm + 1] = zv
+    m_p = design[e, 4 + nm]
+    rp = payload_p[e]
+    rq = payload_q[e]
+    zero = m_p - m_p
+    one = zero + type(m_p)(1.0)
+    if m_p <= zero:
+        return
+    if rp[0] == zero and rp[1] == zero and rp[2] == zero:
+        if rq[0] == zero and rq[1] == zero and rq[2] == zero and rq[3] == one:
+            return
+    size = wp.vector(design[e, 5 + nm], design[e, 6 + nm], design[e, 7 + nm])
+    half = zero + type(m_p)(0.5)
+    k = m_p / type(m_p)(12.0)
+    ip = wp.vector(
+        k * (size[1] * size[1] + size[2] * size[2]),
+        k * (size[0] * size[0] + size[2] * size[2]),
+        k * (size[0] * size[0] + size[1] * size[1]),
+    )
+    ahead = wp.vector(half * size[0], zero, zero)
+    c_nom = ee_offset[e] + ahead
+    c_new = ee_offset[e] + rp + wp.quat_rotate(rq, ahead)
+    m = mass[e, j]
+    c0 = com_in[e, j]
+    i0 = inertia_in[e, j]
+    # whole body about the link origin, less the nominal payload, plus the placed one
+    j_o = wp.diag(i0) + point_mass_inertia(m, c0)
+    j_o = j_o - wp.diag(ip) - point_mass_inertia(m_p, c_nom)
+    r = wp.quat_to_matrix(rq)
+    j_o = j_o + r @ wp.diag(ip) @ wp.transpose(r) + point_mass_inertia(m_p, c_new)
+    c = c0 + (c_new - c_nom) * (m_p / m)
+    j_c = j_o - point_mass_inertia(m, c)
+    com[e, j] = c
+    inertia[e, j] = wp.vector(j_c[0, 0], j_c[1, 1], j_c[2, 2])
+    inertia[e, nm + 1] = wp.vector(j_c[0, 1], j_c[0, 2], j_c[1, 2])
+
+
 # ----------------------------------------------------------------------------- geometry
 @wp.func
 def box_sdf(p: Any, half: Any):
@@ -784,11 +867,14 @@ def effort_cost(action: wp.array2d(dtype=Any), i: int, nv: int):
 
 # ----------------------------------------------------------------------------- helpers
 @wp.func
-def moving_element(moving: int, ee_p: Any, ee_rot: Any, ee_w: Any, ee_v: Any, task: Any):
-    """Position, outward axis and velocity (world) of the requirement's moving element."""
+def moving_element(
+    moving: int, ee_p: Any, ee_rot: Any, ee_w: Any, ee_v: Any, pp: Any, prot: Any, task: Any
+):
+    """Position, outward axis and velocity (world) of the requirement's moving element;
+    ``(pp, prot)`` is the payload frame (:func:`payload_frame`: origin, rotation matrix)."""
     if moving == MOVING_PAYLOAD_IFACE:
-        r = ee_rot @ task.conn_e
-        return ee_p + r, ee_rot @ task.conn_n_e, ee_v + wp.cross(ee_w, r)
+        r = pp + prot @ task.conn_e - ee_p
+        return ee_p + r, prot @ task.conn_n_e, ee_v + wp.cross(ee_w, r)
     return ee_p, wp.transpose(ee_rot)[0], ee_v
 
 
@@ -800,13 +886,16 @@ def current_target(
     ee_rot: Any,
     ee_w: Any,
     ee_v: Any,
+    pp: Any,
+    prot: Any,
     task: Any,
 ):
     """The element that must move and where to: (position, axis, velocity, target, target
-    axis, mode) with mode -1 for the grasp connection (phase 0), else the requirement code."""
+    axis, mode) with mode -1 for the grasp connection (phase 0), else the requirement code;
+    ``(pp, prot)`` the payload frame (origin, rotation matrix)."""
     if grasp_phase == 1 and phase == 0:
         return (ee_p, wp.transpose(ee_rot)[0], ee_v, task.grasp, task.grasp_n, -1)
-    mp, mn, mv = moving_element(task.moving, ee_p, ee_rot, ee_w, ee_v, task)
+    mp, mn, mv = moving_element(task.moving, ee_p, ee_rot, ee_w, ee_v, pp, prot, task)
     req = task.requirement
     if req == REQ_DISCONNECT:
         return mp, mn, mv, task.disc_target, task.port_n, req
@@ -871,9 +960,11 @@ def requirement_met(
     task: Any,
 ):
     """1 when the requirement of ``mode`` (``current_target``) holds; the grasp connection
-    (mode -1) is the connect test."""
+    (mode -1) is the connect test; the disconnect needs the interface pulled off its port
+    along the port's outward axis by more than ``tolerance`` (a sideways slide or a swing
+    about the port does not disconnect an iSSI)."""
     if mode == REQ_DISCONNECT:
-        if wp.length(mp - task.port) > task.tolerance:
+        if wp.dot(mp - task.port, task.port_n) > task.tolerance:
             return 1
         return 0
     if mode == REQ_CONNECT or mode == -1:
@@ -969,11 +1060,20 @@ def write_relative_observation(
 
 
 @wp.func
-def payload_frame(attached: int, ee_p: Any, ee_q: Any, task: Any):
-    """Payload frame (origin, quaternion): the end-effector frame when attached, else stowed."""
+def payload_frame(attached: int, ee_p: Any, ee_q: Any, rel_p: Any, rel_q: Any, task: Any):
+    """Payload frame (origin, quaternion): when attached, the end-effector frame composed
+    with the payload's pose in it, ``(rel_p, rel_q)`` (the pose it had there at the latch,
+    :func:`latch_pose`; identity for a payload held in its nominal grasp), else stowed."""
     if attached == 1:
-        return ee_p, ee_q
+        return ee_p + wp.quat_rotate(ee_q, rel_p), ee_q * rel_q
     return task.stow_p, task.stow_q
+
+
+@wp.func
+def latch_pose(ee_p: Any, ee_q: Any, task: Any):
+    """The stowed payload's pose in the end-effector frame ``(ee_p, ee_q)`` (position,
+    quaternion): what the latch holds it at, so that attaching moves nothing."""
+    return wp.quat_rotate_inv(ee_q, task.stow_p - ee_p), wp.quat_inverse(ee_q) * task.stow_q
 
 
 @wp.func
@@ -987,20 +1087,31 @@ def observe_env(
     ee_w: Any,
     ee_v: Any,
     attached: int,
+    rel_p: Any,
+    rel_q: Any,
     phase: int,
     task: Any,
     obs: wp.array2d(dtype=float),
     tobs: wp.array2d(dtype=float),
     progress: wp.array2d(dtype=float),
 ):
-    """Write env ``i``'s observation, target group and progress state ``(d, phi, s)``."""
+    """Write env ``i``'s observation, target group and progress state ``(d, phi, s)``;
+    ``(rel_p, rel_q)`` the payload's pose in the end-effector frame (:func:`payload_frame`)."""
+    pp, pq = payload_frame(attached, ee_p, ee_q, rel_p, rel_q, task)
     mp, mn, mv, target, target_n, mode = current_target(
-        task.grasp_phase, phase, ee_p, wp.quat_to_matrix(ee_q), ee_w, ee_v, task
+        task.grasp_phase,
+        phase,
+        ee_p,
+        wp.quat_to_matrix(ee_q),
+        ee_w,
+        ee_v,
+        pp,
+        wp.quat_to_matrix(pq),
+        task,
     )
     if task.observation == OBS_RELATIVE:
         write_relative_observation(i, q, u, nm, mp, mn, mv, target, target_n, attached, phase, obs)
     else:
-        pp, pq = payload_frame(attached, ee_p, ee_q, task)
         pc = pp + wp.quat_rotate(pq, task.box_c)
         write_observation(i, q, u, nm, task.has_payload, pc, pq, task, obs)
     write_target(i, mp, target, target_n, tobs)
@@ -1023,6 +1134,8 @@ def robot_collides(
     ee_p: Any,
     ee_q: Any,
     attached: int,
+    rel_p: Any,
+    rel_q: Any,
     dims: Any,
     task: Any,
     obs_kind: wp.array(dtype=int),
@@ -1032,12 +1145,13 @@ def robot_collides(
     obs_bound: wp.array(dtype=Any),
 ):
     """1 if env ``i``'s base box, link capsules or carried payload touch an obstacle (or the
-    base / links touch the still-stowed payload), else 0. ``dims``: base box (dx, dy, dz)."""
+    base / links touch the still-stowed payload), else 0. ``dims``: base box (dx, dy, dz);
+    ``(rel_p, rel_q)``: the carried payload's pose in the end-effector frame."""
     base_p = wp.transform_get_translation(body_pose[i, 0])
     base_rot = wp.quat_to_matrix(wp.transform_get_rotation(body_pose[i, 0]))
     n_obs = near_obstacles(base_p, task.reach + task.clearance, obs_pos, obs_bound)
     has_payload = task.has_payload
-    pp, pq = payload_frame(attached, ee_p, ee_q, task)
+    pp, pq = payload_frame(attached, ee_p, ee_q, rel_p, rel_q, task)
     prot = wp.quat_to_matrix(pq)
     pc = pp + prot @ task.box_c
     phalf = task.box_h
@@ -1142,7 +1256,15 @@ def write_back_state(
 
 @wp.func
 def check_requirement(
-    task: Any, phase: int, nonfinite: int, ee_p: Any, ee_rot: Any, ee_w: Any, ee_v: Any
+    task: Any,
+    phase: int,
+    nonfinite: int,
+    ee_p: Any,
+    ee_rot: Any,
+    ee_w: Any,
+    ee_v: Any,
+    pp: Any,
+    prot: Any,
 ):
     """The requirement of the current target (:func:`current_target`) after a step.
 
@@ -1150,10 +1272,11 @@ def check_requirement(
     requirement holds, ``latched`` 1 where the grasp's connection holds (phase 0: the
     target moves on), both 0 after a non-finite step; the progress state of the reward,
     ``d = |target - moving|`` [m], the axis error ``phi`` [rad] and the near-target speed
-    ``s = |v| exp(-d / d_v)`` [m/s] (``phi = s = 0`` where the axis does not matter).
+    ``s = |v| exp(-d / d_v)`` [m/s] (``phi = s = 0`` where the axis does not matter);
+    ``(pp, prot)``: the payload frame (origin, rotation matrix).
     """
     mp, mn, mv, target, target_n, mode = current_target(
-        task.grasp_phase, phase, ee_p, ee_rot, ee_w, ee_v, task
+        task.grasp_phase, phase, ee_p, ee_rot, ee_w, ee_v, pp, prot, task
     )
     d = float(wp.length(mp - target))
     phi = float(0.0)
@@ -1173,13 +1296,24 @@ def check_requirement(
 
 
 @wp.func
+def honest_success(success: int, collided: int):
+    """The step's success: the requirement met (``success``) and no collision in the same
+    step. A step that meets the requirement while touching an obstacle is a collision (it
+    earns no completion reward and, where collisions terminate, ends as one)."""
+    if collided == 1:
+        return 0
+    return success
+
+
+@wp.func
 def episode_end(
     task: Any, steps: wp.int64, success: int, collided: int, exceeded: int, nonfinite: int
 ):
     """``(terminated, timed_out, time_penalty)`` of a step taken after ``steps`` steps of its
     episode: success, a non-finite step, and (where the task says so) a collision or a joint
     past its limits end the episode; the time limit truncates it (and earns the thesis
-    reward's time penalty) unless it also terminated."""
+    reward's time penalty) unless it also terminated. ``success`` is the honest one
+    (:func:`honest_success`): a step that collides never ends as a success."""
     timed_out = int(0)
     if steps + wp.int64(1) >= wp.int64(task.max_steps):
         timed_out = 1
@@ -1274,6 +1408,8 @@ def observe(
     ee_pose: wp.array(dtype=Any),
     ee_vel: wp.array(dtype=Any),
     attached: wp.array(dtype=int),
+    payload_p: wp.array(dtype=Any),
+    payload_q: wp.array(dtype=Any),
     phase: wp.array(dtype=int),
     task: Any,
     nm: int,
@@ -1283,7 +1419,8 @@ def observe(
     progress: wp.array2d(dtype=float),
 ):
     """Observation, target group and progress state ``(d [m], phi [rad], s [m/s])`` (N, 3)
-    of the current state (after a reset or ``set_state``, which restart the progress reward)."""
+    of the current state (after a reset or ``set_state``, which restart the progress reward);
+    ``payload_p`` / ``payload_q`` (N,): the carried payload's pose in the end-effector frame."""
     i = wp.tid()
     ee_w = wp.vector(ee_vel[i][0], ee_vel[i][1], ee_vel[i][2])
     ee_v = wp.vector(ee_vel[i][3], ee_vel[i][4], ee_vel[i][5])
@@ -1297,6 +1434,8 @@ def observe(
         ee_w,
         ee_v,
         attached[i],
+        payload_p[i],
+        payload_q[i],
         phase[i],
         task,
         obs,
@@ -1310,6 +1449,8 @@ def pose_collisions(
     body_pose: wp.array2d(dtype=Any),
     ee_pose: wp.array(dtype=Any),
     attached: wp.array(dtype=int),
+    payload_p: wp.array(dtype=Any),
+    payload_q: wp.array(dtype=Any),
     design: wp.array2d(dtype=Any),
     task: Any,
     obs_kind: wp.array(dtype=int),
@@ -1332,6 +1473,8 @@ def pose_collisions(
         wp.transform_get_translation(ee_pose[i]),
         wp.transform_get_rotation(ee_pose[i]),
         attached[i],
+        payload_p[i],
+        payload_q[i],
         dims,
         task,
         obs_kind,
@@ -1369,6 +1512,8 @@ def env_post_step(
     attached: wp.array(dtype=int),
     phase: wp.array(dtype=int),
     attach_request: wp.array(dtype=int),
+    payload_p: wp.array(dtype=Any),
+    payload_q: wp.array(dtype=Any),
     progress: wp.array2d(dtype=float),
     obs: wp.array2d(dtype=float),
     reward: wp.array(dtype=float),
@@ -1388,7 +1533,9 @@ def env_post_step(
     ``events`` (N, 5) int: success, collision, actuator limit, time limit, non-finite (a
     non-finite result or a speed above ``DIVERGED``; the env's state is then kept).
     ``attach_request`` is 1 where the grasp connected this step (the env attaches the
-    payload after the launch). ``steps`` is the episode step count before this step.
+    payload after the launch); ``payload_p`` / ``payload_q`` (N,) the carried payload's pose
+    in the end-effector frame, set at a latch to where the stowed payload is in it
+    (:func:`latch_pose`: no jump). ``steps`` is the episode step count before this step.
     """
     i = wp.tid()
     nonfinite = write_back_state(i, q_new, u_new, flags[i], nm, q, u)
@@ -1400,8 +1547,11 @@ def env_post_step(
     # requirement (the grasp's connection latches the payload and moves the target on)
     ph = phase[i]
     att = attached[i]
+    rel_p = payload_p[i]
+    rel_q = payload_q[i]
+    pp, pq = payload_frame(att, ee_p, ee_q, rel_p, rel_q, task)
     success, latched, d, phi, s = check_requirement(
-        task, ph, nonfinite, ee_p, wp.quat_to_matrix(ee_q), ee_w, ee_v
+        task, ph, nonfinite, ee_p, wp.quat_to_matrix(ee_q), ee_w, ee_v, pp, wp.quat_to_matrix(pq)
     )
     attach_request[i] = latched
     if latched == 1:
@@ -1409,14 +1559,18 @@ def env_post_step(
         att = 1
         phase[i] = 1
         attached[i] = 1
+        rel_p, rel_q = latch_pose(ee_p, ee_q, task)
+        payload_p[i] = rel_p
+        payload_q[i] = rel_q
     exceeded = joints_exceeded(
         q_new, u_new, i, nm, joint_limit, joint_rate, task.limit_margin, task.rate_event
     )
     dims = wp.vector(design[i, 0], design[i, 1], design[i, 2])
     collided = robot_collides(
-        body_pose, i, nm, ee_p, ee_q, att, dims, task,
+        body_pose, i, nm, ee_p, ee_q, att, rel_p, rel_q, dims, task,
         obs_kind, obs_pos, obs_rot, obs_half, obs_bound,
     )  # fmt: skip
+    success = honest_success(success, collided)  # a collision outranks the requirement
 
     # episode end and reward (none after a non-finite step: the state was kept)
     term, timed_out, time_penalty = episode_end(
@@ -1453,7 +1607,9 @@ def env_post_step(
     events[i, 3] = time_penalty
     events[i, 4] = nonfinite
     # observation, target and progress state of the new state (after a latch: the new target)
-    observe_env(i, q, u, nm, ee_p, ee_q, ee_w, ee_v, att, ph, task, obs, tobs, progress)
+    observe_env(
+        i, q, u, nm, ee_p, ee_q, ee_w, ee_v, att, rel_p, rel_q, ph, task, obs, tobs, progress
+    )
 
 
 # ----------------------------------------------------------------------------- overloads
@@ -1472,6 +1628,7 @@ def _declare_overloads() -> None:
         v6 = wp.array(dtype=wp.types.vector(6, S))
         v3 = wp.array(dtype=wp.types.vector(3, S))
         m33 = wp.array(dtype=wp.types.matrix((3, 3), S))
+        qt = wp.array(dtype=wp.types.quaternion(S))
         wp.overload(
             actuate,
             {
@@ -1491,14 +1648,41 @@ def _declare_overloads() -> None:
             },
         )
         wp.overload(split_state, {"state": a2, "q": a2, "u": a2})
+        wp.overload(
+            place_payload,
+            {
+                "design": a2,
+                "ee_offset": v3,
+                "mass": a2,
+                "com_in": wp.array2d(dtype=wp.types.vector(3, S)),
+                "inertia_in": wp.array2d(dtype=wp.types.vector(3, S)),
+                "payload_p": v3,
+                "payload_q": qt,
+                "com": wp.array2d(dtype=wp.types.vector(3, S)),
+                "inertia": wp.array2d(dtype=wp.types.vector(3, S)),
+            },
+        )
         wp.overload(arm_inertia, {"D": wp.array3d(dtype=S), "arm": wp.array3d(dtype=S)})
         wp.overload(join_state, {"q": a2, "u": a2, "state": a2})
-        wp.overload(observe, {"q": a2, "u": a2, "ee_pose": tf, "ee_vel": v6, "task": TaskParams[S]})
+        wp.overload(
+            observe,
+            {
+                "q": a2,
+                "u": a2,
+                "ee_pose": tf,
+                "ee_vel": v6,
+                "payload_p": v3,
+                "payload_q": qt,
+                "task": TaskParams[S],
+            },
+        )
         wp.overload(
             pose_collisions,
             {
                 "body_pose": tf2,
                 "ee_pose": tf,
+                "payload_p": v3,
+                "payload_q": qt,
                 "design": a2,
                 "task": TaskParams[S],
                 "obs_pos": v3,
@@ -1526,6 +1710,8 @@ def _declare_overloads() -> None:
                 "obs_bound": a1,
                 "q": a2,
                 "u": a2,
+                "payload_p": v3,
+                "payload_q": qt,
             },
         )
 

@@ -7,16 +7,19 @@ chaotic, so one rounding difference gives another policy. Measured with the quic
 of tests/training/test_harl.py (seed 0, one thread): on this AVX-512 host its returns at pole
 lengths 0.5/2/4/7/10 m were 1000/1000/1000/42/35, with ``MKL_ENABLE_INSTRUCTIONS=AVX2`` (an
 AVX2-only host) 170/166/20/28/35; with ``MKL_CBWR=COMPATIBLE`` 1000/1000/1000/90/54 on both.
-Machine load and torch's thread count (1 or 2) did not change them.
+Machine load and torch's thread count (1 or 2) did not change them. MKL_CBWR does not pin
+torch's own vectorised kernels, which it also picks by instruction set, so
+``ATEN_CPU_CAPABILITY=avx2`` is set too (where the CPU has AVX2; the measurements are in
+``warp_spacebot/reproducibility.py``).
 
 ``wp.config.verify_autograd_array_access`` is not switched on here: with it Warp recompiles
 every module on every run (no kernel cache), which would cost minutes per test session. One
 test (tests/dynamics/test_autograd.py) runs taped steps with it on, in a subprocess.
 """
 
-import os
+from warp_spacebot.reproducibility import pin_reproducible_math
 
-os.environ.setdefault("MKL_CBWR", "COMPATIBLE")  # before torch's first MKL call, see above
+pin_reproducible_math()  # before torch is imported, see above
 
 import pytest  # noqa: E402
 import torch  # noqa: E402

@@ -199,3 +199,48 @@ def test_warp_is_quiet_unless_verbose():
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=120
     )  # what --verbose does: Warp's own start
     assert loud.returncode == 0 and "Warp 1." in loud.stdout + loud.stderr
+
+
+def test_experiment_pins_mkl_reproducible_mode_before_torch(tmp_path):
+    """``spacebot experiment`` sets ``MKL_CBWR=COMPATIBLE`` and ATen's AVX2 kernels before
+    torch is imported (an experiment is reproducible on any host of our kind), keeps a user's
+    own values, and other commands leave the environment alone; the reports record the mode."""
+    code = (
+        "import os, sys\n"
+        "from warp_spacebot.cli import main\n"
+        "import warp_spacebot.cli as cli\n"
+        "seen = []\n"
+        "real = cli.build_parser\n"
+        "def spy(command):\n"
+        "    seen.append((os.environ.get('MKL_CBWR'), 'torch' in sys.modules))\n"
+        "    seen.append(os.environ.get('ATEN_CPU_CAPABILITY'))\n"
+        "    return real(command)\n"
+        "cli.build_parser = spy\n"
+        "main(sys.argv[1:])\n"
+        "print(seen[0])\n"
+        "print(seen[1])\n"
+    )
+    pinned = ("MKL_CBWR", "ATEN_CPU_CAPABILITY")
+    env = {k: v for k, v in os.environ.items() if k not in pinned}
+
+    def seen(argv, **extra):
+        res = subprocess.run(
+            [sys.executable, "-c", code, *argv],
+            env={**env, **extra},
+            capture_output=True,
+            text=True,
+            cwd=tmp_path,
+        )
+        return res.stdout.strip().splitlines()[-2:]
+
+    from warp_spacebot.reproducibility import cpu_flags
+
+    aten = "avx2" if "avx2" in cpu_flags() else "None"
+    assert seen(["experiment", "orchid", "--help"]) == ["('COMPATIBLE', False)", aten]
+    mine = seen(["experiment", "orchid", "--help"], MKL_CBWR="AVX2", ATEN_CPU_CAPABILITY="default")
+    assert mine == ["('AVX2', False)", "default"]
+    assert seen(["tasks", "--help"]) == ["(None, False)", "None"]
+    from warp_spacebot.training.experiments.common import provenance
+
+    math = provenance(["spacebot", "experiment"])["math"]
+    assert math["MKL_CBWR"] == os.environ.get("MKL_CBWR") and math["isa"]

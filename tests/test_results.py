@@ -70,8 +70,10 @@ def test_report_names_a_command_the_cli_accepts(report, monkeypatch, capsys):
     out = capsys.readouterr().out
     assert "dry run:" in out
     jobs = {p.stem for p in _committed() if p.parent == report.parent / "jobs"}
-    planned = {line.strip() for line in out.splitlines()[1:]}
-    assert jobs <= planned  # every committed job is one the command runs
+    planned = dict(line.strip().split(": ", 1) for line in out.splitlines()[1:])
+    assert jobs <= set(planned)  # every committed job is one the command runs
+    # and the dry run read the folder: every committed result is reused, not rerun
+    assert {k: planned[k] for k in jobs} == {k: "done (its result is reused)" for k in jobs}
 
 
 @pytest.mark.parametrize("report", REPORTS, ids=lambda p: p.parent.name)

@@ -72,7 +72,14 @@ from warp_spacebot.training.orchid import (
     OrchidPPO,
     make_orchid_runner,
 )
-from warp_spacebot.training.parallel import BACKENDS, Job, resolve_backend, run_jobs, session
+from warp_spacebot.training.parallel import (
+    BACKENDS,
+    Job,
+    read_result,
+    resolve_backend,
+    run_jobs,
+    session,
+)
 from warp_spacebot.training.pid_policy import evaluate_controller, pid_spec_for
 from warp_spacebot.training.ppo import PPOConfig, make_runner
 
@@ -206,11 +213,41 @@ def search_box(space: DesignSpace, unbounded_high: float) -> tuple[np.ndarray, n
     return low, high
 
 
+#: Most trials of one search: every trial is a whole inner training run, and a grid has
+#: ``points ** D`` of them (10 points on a 6-entry design would be a million runs; the
+#: thesis's grids have at most a few hundred).
+MAX_TRIALS = 10_000
+
+
+def check_trial_count(cfg: BaselineConfig) -> int:
+    """The number of trials ``cfg`` plans (a grid: ``points ** D``), checked before any.
+
+    Raises:
+        ValueError: More than :data:`MAX_TRIALS` (the message names the option).
+    """
+    if cfg.method == "grid":
+        dims = len(cfg.resolved_design_space().entries)
+        n = cfg.points**dims
+        if n > MAX_TRIALS:
+            raise ValueError(
+                f"BaselineConfig.points={cfg.points} gives a grid of {cfg.points}^{dims} = {n} "
+                f"trials on the {dims}-entry design of {cfg.task!r}; allowed: at most "
+                f"{MAX_TRIALS} trials (points <= {int(MAX_TRIALS ** (1 / dims) + 1e-9)})"
+            )
+        return n
+    if cfg.trials > MAX_TRIALS:
+        raise ValueError(
+            f"BaselineConfig.trials={cfg.trials}; allowed: at most {MAX_TRIALS} trials"
+        )
+    return cfg.trials
+
+
 def trial_designs(cfg: BaselineConfig) -> np.ndarray:
     """``(trials, D)`` designs of a ``grid`` or ``random`` search [entry units].
 
     CMA-ES designs depend on the scores and come from :func:`run_baseline`.
     """
+    check_trial_count(cfg)  # before a points ** D product is built
     low, high = search_box(cfg.resolved_design_space(), cfg.unbounded_high)
     if cfg.method == "grid":
         # interior points: the bounds themselves are excluded (open design box)
@@ -415,7 +452,10 @@ def run_baseline(
     resumed = (
         0
         if trials_dir is None or not os.path.isdir(trials_dir)
-        else sum(n.endswith(".json") for n in os.listdir(trials_dir))
+        else sum(  # a damaged trial file is not a finished trial: run_jobs reruns it
+            n.endswith(".json") and read_result(os.path.join(trials_dir, n))[0] is not None
+            for n in os.listdir(trials_dir)
+        )
     )
     if out_dir is not None:
         # the run's config; a resumed run may change workers and backend (the report says
@@ -530,6 +570,7 @@ def run_cli(args) -> int:
             backend=getattr(args, "backend", "auto"),
         )
         cfg.resolved_design_space()
+        check_trial_count(cfg)
         cfg.resolved_ppo()
         resolve_backend(cfg.backend, cfg.workers)
         if controller == "pid":
@@ -540,7 +581,10 @@ def run_cli(args) -> int:
         "runs", "baselines", f"{args.task}_{args.method}{tag}_s{args.seed}"
     )
     check_out_folder(out)
-    report = run_baseline(cfg, out_dir=out)
+    from warp_spacebot.training.run_lock import run_lock
+
+    with run_lock(out, "baselines"):  # one writer per run folder
+        report = run_baseline(cfg, out_dir=out)
     best = report["best"]
     design = ", ".join(f"{k} {v:.3f}" for k, v in best["design"].items())
     print(

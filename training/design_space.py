@@ -23,6 +23,7 @@ space for its joint count, started at the mission's Ta-DAH design (sec. 5.2.7's 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -41,6 +42,7 @@ __all__ = [
     "design_space_for",
     "space_robot_design_space",
     "space_robot_design_space_at",
+    "apply_design",
     "DESIGN_SPACES",
     "TASK_DESIGN_SPACES",
 ]
@@ -411,3 +413,20 @@ def design_space_for(task: str) -> DesignSpace:
         f"task {task!r} ({cls.__name__}) has no ORCHID design space; known env "
         f"classes: {sorted({**DESIGN_SPACES, **TASK_DESIGN_SPACES})}"
     )
+
+
+def apply_design(cfg, design):
+    """An ORCHID config (:class:`~warp_spacebot.training.orchid.OrchidConfig` or the
+    mission's) that starts from ``design``: its envs fly it and the design distribution's
+    initial mean is it (eq. 5.21 space at ``design``, a
+    :class:`~warp_spacebot.design.RobotDesign`, e.g. Ta-DAH's design file read by
+    :func:`warp_spacebot.tadah.design_file.design_option`); unchanged when ``design`` is None."""
+    if design is None:
+        return cfg
+    over = {
+        "design_space": space_robot_design_space_at(design),
+        "env_overrides": {**dict(cfg.env_overrides), "design": design},
+    }
+    if any(f.name == "nm" for f in dataclasses.fields(cfg)):
+        over["nm"] = design.nm
+    return dataclasses.replace(cfg, **over)

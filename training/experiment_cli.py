@@ -7,7 +7,12 @@ import argparse
 import os
 import time
 
-from warp_spacebot.cli import check_out_folder, positive_int, user_errors
+from warp_spacebot.cli import bounded_int, check_out_folder, positive_int, user_errors
+from warp_spacebot.training.run_lock import run_lock
+
+#: Most ``--seeds`` per setting: the thesis runs 10; every seed is a run of every setting
+#: (and a job file), so more than 1000 is a typo, not a plan.
+MAX_SEEDS = 1000
 
 #: As ``warp_spacebot.training.parallel.BACKENDS`` (not imported here: parsing stays light).
 BACKENDS = ("auto", "ray", "process", "serial")
@@ -39,7 +44,10 @@ def add_arguments(p: argparse.ArgumentParser, name: str) -> None:
             help="budget: quick (minutes on 2 cores) or thesis (the thesis's budgets)",
         )
     p.add_argument(
-        "--seeds", type=positive_int, default=None, help=f"seeds per setting (default: {seeds})"
+        "--seeds",
+        type=bounded_int(MAX_SEEDS, "each seed is a whole run of every setting"),
+        default=None,
+        help=f"seeds per setting, at most {MAX_SEEDS} (default: {seeds})",
     )
     p.add_argument(
         "--workers", type=positive_int, default=1, help="parallel runs (processes or Ray CPUs)"
@@ -99,9 +107,10 @@ def register(subparsers) -> None:
     o.add_argument(
         "--starts",
         default=None,
-        choices=("grid", "init"),
-        help="ORCHID's initial designs: the grid-search designs (thesis, default) "
-        "or the design space's initial value",
+        choices=("halton", "grid", "init"),
+        help="ORCHID's initial designs: Halton points of the search box, different in every "
+        "entry per seed (default), the grid-search designs (thesis sec. 5.2.2) or the "
+        "design space's initial value",
     )
     o.set_defaults(func=_run_orchid)
     text = (
@@ -161,9 +170,26 @@ def _finish(report: dict, out: str, seconds: float) -> int:
 
 
 def _dry_run(jobs, out: str) -> int:
-    print(f"dry run: {len(jobs)} run(s) into {out}; nothing run or written")
-    for j in jobs:
-        print(f"  {j.key}")
+    """List what a run into ``out`` would do with each job: the folder is read, not written
+    (a damaged ``experiment.json`` or a job key in it that is a path is refused as the run
+    would refuse it)."""
+    from warp_spacebot.training.experiments import job_states, read_experiment
+
+    read_experiment(out)
+    states = job_states(jobs, out)
+    what = {
+        "done": "done (its result is reused)",
+        "damaged": "to run again (its result file is damaged)",
+        "resume": "to run (resumes in its run folder)",
+        "run": "to run",
+    }
+    todo = sum(v != "done" for v in states.values())
+    print(
+        f"dry run: {len(jobs)} run(s) into {out}: {len(jobs) - todo} done, {todo} to run; "
+        "nothing run or written"
+    )
+    for key, state in states.items():
+        print(f"  {key}: {what[state]}")
     return 0
 
 
@@ -187,14 +213,15 @@ def _run_orchid(args: argparse.Namespace) -> int:
     if args.dry_run:
         return _dry_run(plan_orchid(cfg, args.out, args.only)[0], args.out)
     t0 = time.perf_counter()
-    report = run_orchid_experiment(
-        cfg,
-        args.out,
-        only=args.only,
-        workers=args.workers,
-        backend=args.backend,
-        command=getattr(args, "command_line", None),
-    )
+    with run_lock(args.out, "experiment"):  # one writer per experiment folder
+        report = run_orchid_experiment(
+            cfg,
+            args.out,
+            only=args.only,
+            workers=args.workers,
+            backend=args.backend,
+            command=getattr(args, "command_line", None),
+        )
     return _finish(report, args.out, time.perf_counter() - t0)
 
 
@@ -221,15 +248,16 @@ def _run_space(args: argparse.Namespace) -> int:
     if args.dry_run:
         return _dry_run(jobs, args.out)
     t0 = time.perf_counter()
-    report = run_space_experiment(
-        cfg,
-        args.out,
-        only=args.only,
-        workers=args.workers,
-        backend=args.backend,
-        command=getattr(args, "command_line", None),
-        design_gradients=args.design_gradients,
-    )
+    with run_lock(args.out, "experiment"):  # one writer per experiment folder
+        report = run_space_experiment(
+            cfg,
+            args.out,
+            only=args.only,
+            workers=args.workers,
+            backend=args.backend,
+            command=getattr(args, "command_line", None),
+            design_gradients=args.design_gradients,
+        )
     return _finish(report, args.out, time.perf_counter() - t0)
 
 
@@ -274,12 +302,13 @@ def _run_harl(args: argparse.Namespace) -> int:
         experts, runs, _ = plan_harl(cfg, args.out, args.only)
         return _dry_run([*experts, *runs], args.out)
     t0 = time.perf_counter()
-    report = run_harl_experiment(
-        cfg,
-        args.out,
-        only=args.only,
-        workers=args.workers,
-        backend=args.backend,
-        command=getattr(args, "command_line", None),
-    )
+    with run_lock(args.out, "experiment"):  # one writer per experiment folder
+        report = run_harl_experiment(
+            cfg,
+            args.out,
+            only=args.only,
+            workers=args.workers,
+            backend=args.backend,
+            command=getattr(args, "command_line", None),
+        )
     return _finish(report, args.out, time.perf_counter() - t0)

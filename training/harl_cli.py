@@ -6,7 +6,7 @@ import argparse
 import importlib.util
 import os
 
-from warp_spacebot.cli import check_in_file, check_out_folder, user_errors
+from warp_spacebot.cli import check_in_file, check_out_folder, seed_int, user_errors
 from warp_spacebot.errors import UsageError
 from warp_spacebot.training.harl_settings import (
     BIPEDAL_MODULE,
@@ -82,7 +82,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "expert training) and the env settings are the run's (sec. 6.2.7); "
         "--task defaults to space-robot/<its mission>/relocate",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of torch, envs and samplers")
+    p.add_argument("--seed", type=seed_int, default=0, help="seed of torch, envs and samplers")
     p.add_argument(
         "--out",
         default=None,
@@ -176,13 +176,18 @@ def _run(args: argparse.Namespace) -> int:
             over["expert_checkpoint"] = args.expert_checkpoint
         cfg = harl_config(algo=args.algo, preset=args.preset, seed=args.seed,
                           failure_modes=args.failure_modes, **over)  # fmt: skip
+    if not args.failure_modes:  # before the expert trains: the columns must fit the task
+        _check_vary_fits(args.vary, task, over)
     what = "failure" if args.failure_modes else args.vary
     if orchid_run is not None:
         what += "-orchid"
     tag = f"{task.replace('/', '-')}_{what}_{args.algo}_s{args.seed}"
     out = args.out or os.path.join("runs", "harl", tag)
     check_out_folder(out)
-    rep = run_harl(cfg, out, tiny=args.tiny, resume=not args.no_resume)
+    from warp_spacebot.training.run_lock import run_lock
+
+    with run_lock(out, "harl"):  # one writer per run folder
+        rep = run_harl(cfg, out, tiny=args.tiny, resume=not args.no_resume)
     expert = rep.get("expert_mean_return")
     extra = "" if expert is None else f" (frozen expert {expert:.1f})"
     print(
@@ -191,6 +196,30 @@ def _run(args: argparse.Namespace) -> int:
         f"{rep['mean_return']:.1f}{extra}; report in {os.path.join(out, 'report.json')}"
     )
     return 0
+
+
+def _check_vary_fits(vary: str, task: str, over: dict) -> None:
+    """``UsageError`` unless ``--vary``'s design columns are columns of ``task``'s design
+    (``BatchedEnv.design_names``; read from the class or the config, no env is built)."""
+    from warp_spacebot.envs.registry import get_task
+
+    spec = get_task(task)
+    names = tuple(spec.env_class.design_names)
+    if not names:  # the space robot names its columns per joint count (sim.DesignLayout)
+        cfg = spec.make_env_cfg(num_envs=1)
+        if not hasattr(cfg, "resolved_design"):
+            return  # columns known only to a built env: its own check reports them
+        from warp_spacebot.sim import DesignLayout
+
+        names = tuple(DesignLayout(cfg.resolved_design().nm).names())
+    columns = tuple(over.get("columns", ()))
+    bad = [c for c in columns if not 0 <= int(c) < len(names)]
+    if bad:
+        raise UsageError(
+            f"--vary {vary} varies design columns {list(columns)}, but --task {task!r} has "
+            f"{len(names)} design column(s) {list(names)}; allowed: a --vary of this task's "
+            f"design (the default task of --vary {vary} is {DEFAULT_TASK[vary]!r})"
+        )
 
 
 def _orchid_default_task(orchid_run: str) -> str:

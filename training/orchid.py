@@ -18,16 +18,31 @@ Pieces, each usable on its own:
 Design loss J_v (eq. 5.11, gradient horizon k of sec. 5.1.4): for every stored transition
 ``(s_t, a_t)`` of the rollout, re-simulate ``s_{t+1}`` through the env's differentiable
 ``transition`` with the design ``v = bound(u(mean, log_std))`` and average the critic's value
-``V(s_{t+1}, v)`` (the critic reads the ``"design"`` group). With ``k = 1`` that is one
+``V(s_{t+1})``. By default the critic reads the state only (sec. 5.1.2: "the input dimension
+of the critic is the same as the actor"), so J_v's design gradient is the simulator's: the
+dynamics ``ds'/dv`` and, for envs whose observation depends on the design (the space robot's
+forward kinematics), the observation's ``do/dv``. The critic that also reads the
+``"design"`` group (``orchid_config(..., critic_design_input=True)``, ``spacebot orchid
+--critic-design-input``) is an option, not the thesis's ORCHID; it adds a third path, the
+critic's slope in its design input. Every design step logs the three paths and J_vd's
+gradient apart (:data:`VALUE_PATHS`, ``history[i]["grad_<path>"]``). With ``k = 1`` that is one
 bridged step from the stored state and action (eq. 5.16). With ``k > 1`` the window starts
 ``k - 1`` steps earlier (never before the episode's first stored step) and the actions inside
 it are recomputed by the policy from the re-simulated states, ``a = mu(s) + sigma * eps``,
 with ``eps = (a_stored - mu_stored) / sigma_stored`` (the stored Gaussian noise, so the very
 same sampled action is reproduced and the path ``da/ds`` of eq. 5.17 is in the gradient).
 
-Direct loss J_vd (eq. 5.12): the mean over the episodes that ended during the rollout of
-``log p(u) * A``, with ``A`` the episode return standardised over those episodes (the batch
-mean as a baseline, the std as a step-size normaliser; decision, see :class:`OrchidPPO`).
+Direct loss J_vd (eq. 5.12): over the episodes that ended during the rollout, ``log p(u) * A``
+with ``A`` the episode return standardised over those episodes (the batch mean as a baseline,
+the std as a step-size normaliser). An episode that started before the last design step was
+drawn from an older distribution ``q``; by default (``direct_samples="clip"``) it enters
+through PPO's clipped ratio ``r = p(u) / q(u)`` (:data:`DIRECT_SAMPLES`, :class:`OrchidPPO`).
+
+Design step (algorithm 1, line 14): by default plain gradient ascent ``v <- v + L_v grad``
+(``design_optimizer="sgd"``), each parameter tensor's step capped at ``design_max_step``
+(:func:`design_step_update`): the design moves as far as its gradient says, and an entry
+whose gradient is zero does not move. ``"adam"`` is the earlier rule (a step of about
+``L_v`` per update whatever the gradient's size).
 
 Envs whose observation depends on the design and on per-step flags (the space robot: body
 poses from the design's kinematics, the attached payload, the grasp phase) offer
@@ -95,6 +110,13 @@ __all__ = [
     "PRESETS",
     "EPISODE",
     "CONTROLLERS",
+    "DIRECT_SAMPLES",
+    "DESIGN_OPTIMIZERS",
+    "VALUE_PATHS",
+    "LEGACY_DESIGN_UPDATE",
+    "design_update_as_stored",
+    "make_design_optimizer",
+    "design_step_update",
 ]
 
 #: Gradient horizon meaning "back to the episode's first stored step".
@@ -102,6 +124,89 @@ EPISODE = "episode"
 
 #: Controllers: algorithm 1 (PPO MLP) and algorithm 2 (PID gains).
 CONTROLLERS = ("ppo", "pid")
+
+#: J_vd's use of the finished episodes whose design was drawn from an earlier distribution
+#: ``q`` (one started before the last design step): ``"clip"`` PPO's clipped surrogate of the
+#: ratio ``r = p(u) / q(u)`` (eq. 5.8's clip applied to eq. 5.12, with the dual clip of Ye et
+#: al. 2020 for negative advantages); ``"current"`` only the episodes drawn from the current
+#: distribution; ``"unweighted"`` every episode scored under the current one (the rule before
+#: issue 28: a sample of a distribution that has since narrowed sits many std out).
+DIRECT_SAMPLES = ("clip", "current", "unweighted")
+
+#: Design step rules: ``"sgd"`` algorithm 1's ``v <- v + L_v grad`` (capped, see
+#: :func:`design_step_update`); ``"adam"`` Adam at rate ``L_v`` (the rule before issue 28).
+DESIGN_OPTIMIZERS = ("sgd", "adam")
+
+#: The paths of J_v's design gradient, logged apart: the re-simulated transition P
+#: (``"dynamics"``), the observation's dependence on the design (``"observation"``: the space
+#: robot's forward kinematics, and inside a k-step window the actor's observation and any
+#: design group it reads), and the critic's design input (``"critic_design"``, only with the
+#: design-input critic).
+VALUE_PATHS = ("dynamics", "observation", "critic_design")
+
+#: Dual clip of J_vd's ratio for negative advantages (``max(surrogate, c A)``, c = 3).
+DUAL_CLIP = 3.0
+
+#: What the design-update fields added by issue 28 meant before they existed: a stored
+#: config (``config.json``) without them ran with these (:func:`design_update_as_stored`).
+LEGACY_DESIGN_UPDATE: dict[str, Any] = {
+    "design_optimizer": "adam",
+    "design_max_step": None,
+    "direct_samples": "unweighted",
+    "direct_clip": 0.2,
+}
+
+
+def design_update_as_stored(stored: Mapping[str, Any]) -> dict[str, Any]:
+    """The design-update fields (:class:`DesignUpdateConfig`) of a stored run's config section
+    (``config.json``'s ``"orchid"`` or ``"mission_orchid"``): its own values, and for a field
+    it does not have (it was written before the field existed) the value it ran with
+    (:data:`LEGACY_DESIGN_UPDATE`), never today's default."""
+    out = {}
+    for f in dataclasses.fields(DesignUpdateConfig):
+        if f.name in stored:
+            out[f.name] = stored[f.name]
+        elif f.name in LEGACY_DESIGN_UPDATE:
+            out[f.name] = LEGACY_DESIGN_UPDATE[f.name]
+        else:
+            raise ValueError(f"stored design-update config has no {f.name!r}: {sorted(stored)}")
+    return out
+
+
+def make_design_optimizer(params, rule: str, lr: float) -> torch.optim.Optimizer:
+    """The design distribution's optimiser of ``rule`` (:data:`DESIGN_OPTIMIZERS`)."""
+    if rule == "sgd":
+        return torch.optim.SGD(params, lr=lr)
+    if rule == "adam":
+        return torch.optim.Adam(params, lr=lr)
+    raise ValueError(f"design_optimizer={rule!r}; allowed: {DESIGN_OPTIMIZERS}")
+
+
+def design_step_update(
+    optimizer: torch.optim.Optimizer,
+    params: Sequence[torch.Tensor],
+    ascent: Sequence[torch.Tensor | None],
+    max_step: float | None,
+) -> None:
+    """One gradient-*ascent* step of ``optimizer`` along ``ascent`` (``dJ/dparam`` per
+    parameter; ``None``: zero).
+
+    With SGD the step of each parameter tensor is ``lr * g``, scaled down (direction kept)
+    where its norm exceeds ``max_step`` [units of ``scale``, or of ``log_std``]; ``None``: no
+    cap. Entries with a zero gradient do not move. Adam's own step is about ``lr`` per entry
+    whatever the gradient's size; the cap does not apply to it.
+    """
+    optimizer.zero_grad()
+    sgd = isinstance(optimizer, torch.optim.SGD)
+    lr = float(optimizer.param_groups[0]["lr"])
+    for p, g in zip(params, ascent):  # the optimiser minimises -J
+        g = torch.zeros_like(p) if g is None else g.detach().clone()
+        if sgd and max_step is not None:
+            norm = float(g.norm()) * lr
+            if norm > max_step:
+                g = g * (max_step / norm)
+        p.grad = -g
+    optimizer.step()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -269,40 +374,61 @@ def _episode_starts(dones: torch.Tensor) -> torch.Tensor:
     return start
 
 
+def gradient_norms(info: Mapping[str, Any]) -> dict[str, float]:
+    """``{"design_grad_<part>": norm}`` of the parts' design-mean gradients in a
+    :meth:`OrchidPPO.design_gradients` info (the :data:`VALUE_PATHS` and ``J_vd``)."""
+    return {
+        f"design_grad_{name}": float(np.linalg.norm(info[f"grad_{name}"]))
+        for name in (*VALUE_PATHS, "J_vd")
+    }
+
+
 class OrchidPPO(PPO):
     """rsl_rl PPO with ORCHID's design update (algorithm 1), selected through ``class_name``.
 
     The actor and critic updates are rsl_rl's, untouched. Before them, every
-    :meth:`update` takes one Adam step on the design distribution's ``mean`` and ``log_std``
-    that ascends ``value_design_coef * J_v + direct_design_coef * J_vd`` with the actor and
-    critic frozen (see the module docstring for both objectives). The env must be a
-    :class:`DesignVecEnv`; its design space defines the distribution.
+    :meth:`update` takes one step (``design_optimizer``) on the design distribution's
+    ``mean`` and ``log_std`` that ascends ``value_design_coef * J_v + direct_design_coef *
+    J_vd`` with the actor and critic frozen (see the module docstring for both objectives).
+    The env must be a :class:`DesignVecEnv`; its design space defines the distribution.
 
     Decisions: J_vd uses the standardised episode return (mean baseline, unit scale) so that
     its size does not depend on the task's reward scale, summed over the finished episodes
-    and divided by ``max(episodes, N)`` (few finished episodes, a small step); episodes
-    that started under an older distribution are scored under the current one (one
-    rollout's lag). J_v includes the transitions that terminated (the critic's value of the
-    terminal state is an extrapolation, but it is where the design matters most for
-    balancing tasks).
+    and divided by ``max(episodes, N)`` (few finished episodes, a small step). Episodes that
+    started under an older distribution ``q`` (an episode outlives a rollout, so most do once
+    the policy works) are importance-weighted with PPO's clipped ratio ``r = p(u) / q(u)``
+    (``direct_samples="clip"``): on the current distribution ``r = 1`` and the gradient is
+    eq. 5.12's ``A grad log p``; a stale sample the current distribution no longer covers has
+    ``r ~ 0`` and adds nothing, and ``r`` outside ``[1 - eps, 1 + eps]`` in the advantage's
+    direction adds nothing either (the dual clip bounds ``r > 1`` with ``A < 0`` at ``3 A``).
+    This is preferred to ``"current"`` (only the episodes drawn since the last step): those
+    are the episodes shorter than a rollout, a sample biased to failures. J_v includes the
+    transitions that terminated (the critic's value of the terminal state is an
+    extrapolation, but it is where the design matters most for balancing tasks).
 
     Args:
         actor, critic, storage: As rsl_rl's PPO.
-        design_lr: Adam learning rate of the design parameters (thesis 7e-2), in units of each
-            entry's ``scale`` per update.
+        design_lr: Learning rate L_v of the design parameters (thesis 7e-2): with ``"sgd"``
+            the step is ``design_lr * dJ/dparam`` (parameters in units of each entry's
+            ``scale``), with ``"adam"`` about ``design_lr`` scale units per update.
         horizon: Gradient horizon k of J_v [steps]: an int >= 1 or ``"episode"``.
         value_design_coef: Weight of J_v.
         direct_design_coef: Weight of J_vd.
-        critic_design_gradient: Let J_v's gradient flow through the critic's design input
-            too (eq. 5.11 with the design-conditioned critic). ``False``: only through the
-            re-simulated physics (the critic sees the design detached). With one 0.02 s
-            step the physics path is small (ds'/dv ~ 1e-4 on CartPole) and the critic's
-            slope in v dominates J_v; ``False`` isolates what the simulator says.
+        critic_design_gradient: ``False``: J_v's gradient through the re-simulated dynamics
+            only (the observation's kinematics and the critic's design input see the design
+            detached, ``--physics-gradient-only``). With one 0.02 s step the dynamics path
+            is small (ds'/dv ~ 1e-4 on CartPole).
         design_min_std: Floor of the design std [units of ``scale``].
         design_samples: J_v over this many of the rollout's transitions, drawn at random
             without replacement from torch's generator (an unbiased estimate of the
             rollout's mean, at a fraction of the re-simulation's cost); ``None``: all of
             them. Horizon 1 only.
+        design_optimizer: The design step rule, :data:`DESIGN_OPTIMIZERS`.
+        design_max_step: Cap of an SGD step's norm per parameter tensor [scale units];
+            ``None``: none.
+        direct_samples: J_vd's use of episodes drawn from an older distribution,
+            :data:`DIRECT_SAMPLES`.
+        direct_clip: PPO's clip ``eps`` of J_vd's ratio (``"clip"``).
         **kwargs: rsl_rl PPO arguments.
     """
 
@@ -318,12 +444,24 @@ class OrchidPPO(PPO):
         design_min_std: float = 1e-3,
         critic_design_gradient: bool = True,
         design_samples: int | None = None,
+        design_optimizer: str = "sgd",
+        design_max_step: float | None = 7e-2,
+        direct_samples: str = "clip",
+        direct_clip: float = 0.2,
         **kwargs: Any,
     ) -> None:
         super().__init__(actor, critic, storage, **kwargs)
         if not (horizon == EPISODE or (isinstance(horizon, int) and horizon >= 1)):
             raise ValueError(f"horizon={horizon!r}; allowed: an int >= 1 or {EPISODE!r}")
         _check_design_samples(design_samples, horizon)
+        if design_optimizer not in DESIGN_OPTIMIZERS:
+            raise ValueError(f"design_optimizer={design_optimizer!r}; allowed: {DESIGN_OPTIMIZERS}")
+        if direct_samples not in DIRECT_SAMPLES:
+            raise ValueError(f"direct_samples={direct_samples!r}; allowed: {DIRECT_SAMPLES}")
+        self.design_optimizer_rule = design_optimizer
+        self.design_max_step = design_max_step
+        self.direct_samples = direct_samples
+        self.direct_clip = float(direct_clip)
         self.design_samples = design_samples
         self.design_lr = design_lr
         self.horizon = horizon
@@ -352,23 +490,48 @@ class OrchidPPO(PPO):
         draw its designs from it (every env starts a new episode)."""
         self.env = env
         self.design_dist = DesignDistribution(env.space, min_std=self.design_min_std)
-        self.design_optimizer = torch.optim.Adam(self.design_dist.parameters(), lr=self.design_lr)
+        self.design_optimizer = make_design_optimizer(
+            self.design_dist.parameters(), self.design_optimizer_rule, self.design_lr
+        )
         self._ep_return = torch.zeros(env.num_envs, device=self.device)
         self._finished_u: list[torch.Tensor] = []
         self._finished_return: list[torch.Tensor] = []
+        self._finished_logq: list[torch.Tensor] = []
         env.set_sampler(self.design_dist.sample, getattr(self.actor, "sample_gains", None))
+        # every env's current episode: its design sample and log q(u) at its draw
+        self._ep_u = env._u.clone()
+        with torch.no_grad():
+            self._ep_logq = self.design_dist.log_prob(self._ep_u)
 
     # ------------------------------------------------------------------ rollout bookkeeping
 
+    def _register_draws(self, u: torch.Tensor) -> None:
+        """Rows whose episode's design sample ``u`` ``(N, D)`` is not the registered one were
+        redrawn outside a step (``set_sampler``: a shared or loaded distribution): a new
+        episode, drawn from the current distribution, with no return yet."""
+        new = (u != self._ep_u.to(u)).any(-1)
+        if bool(new.any()):
+            self._ep_u[new] = u[new].to(self._ep_u)
+            self._ep_logq[new] = self.design_dist.log_prob(u[new]).to(self._ep_logq)
+            self._ep_return[new.to(self._ep_return.device)] = 0.0
+
     def process_env_step(self, obs, rewards, dones, extras) -> None:
-        """rsl_rl's bookkeeping plus the episode returns and design samples for J_vd."""
+        """rsl_rl's bookkeeping plus the episode returns and design samples for J_vd (with
+        ``log q(u)``, the log density of each episode's design under the distribution it was
+        drawn from)."""
         u = self.transition.observations["design_sample"]
+        self._register_draws(u)
         self._ep_return += rewards
         done = dones.bool()
         if bool(done.any()):
             self._finished_u.append(u[done].clone())
             self._finished_return.append(self._ep_return[done].clone())
+            self._finished_logq.append(self._ep_logq[done].clone())
             self._ep_return[done] = 0.0
+            # the next episodes' designs, drawn at the resets inside this step
+            new_u = obs["design_sample"][done]
+            self._ep_u[done] = new_u.to(self._ep_u)
+            self._ep_logq[done] = self.design_dist.log_prob(new_u).to(self._ep_logq)
         super().process_env_step(obs, rewards, dones, extras)
 
     # ------------------------------------------------------------------ objectives
@@ -396,11 +559,19 @@ class OrchidPPO(PPO):
         return stored["context"] if "context" in stored.keys() else None
 
     def _groups(
-        self, state: torch.Tensor, design: torch.Tensor, stored: TensorDict, model: torch.nn.Module
+        self,
+        state: torch.Tensor,
+        design: torch.Tensor,
+        stored: TensorDict,
+        model: torch.nn.Module,
+        input_design: torch.Tensor | None = None,
     ) -> TensorDict:
         """The observation groups ``model`` reads, for re-simulated ``state`` ``(B, S)`` with
-        ``design`` ``(B, D_env)``, in the model's dtype; groups that depend on neither are
-        taken from ``stored`` (as are the env's per-step flags, ``"context"``)."""
+        ``design`` ``(B, D_env)`` (the observation's, e.g. its forward kinematics) and
+        ``input_design`` (the ``"design"`` group; default ``design``), in the model's dtype;
+        groups that depend on neither are taken from ``stored`` (as are the env's per-step
+        flags, ``"context"``)."""
+        input_design = design if input_design is None else input_design
         env = self.env.env
         dtype = next(model.parameters()).dtype
         out = {}
@@ -414,7 +585,7 @@ class OrchidPPO(PPO):
                 full = diff[key].to(dtype)
                 out[name] = full * (1.0 - stored["failure_mask"]) if name == "policy" else full
             elif name == "design":
-                out[name] = design.to(dtype)
+                out[name] = input_design.to(dtype)
             elif name == "state":
                 out[name] = state.to(dtype)
             else:
@@ -430,8 +601,14 @@ class OrchidPPO(PPO):
         action_mean: torch.Tensor | None = None,
         action_std: torch.Tensor | None = None,
         horizon: int | str | None = None,
+        *,
+        detach: Sequence[str] = (),
+        paths: dict[str, torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """J_v (eq. 5.11): mean critic value of the re-simulated next states.
+
+        The design reaches J_v along the :data:`VALUE_PATHS`, each through its own copy of the
+        design rows, so the gradient splits exactly into their sum.
 
         Args:
             u: ``(T, N, D)`` unbounded design samples [entry units]; differentiable (use
@@ -442,10 +619,21 @@ class OrchidPPO(PPO):
             action_mean, action_std: ``(T, N, A)`` stored action distribution (needed for
                 ``horizon > 1``).
             horizon: k (default the algorithm's).
+            detach: Paths (:data:`VALUE_PATHS`) that see the design detached; with
+                ``critic_design_gradient=False`` ``"observation"`` and ``"critic_design"``
+                are always detached.
+            paths: A dict that receives, per path not detached, its copy of the ``(B,
+                D_env)`` design rows (``autograd.grad(J_v, paths[name])`` is that path's part).
 
         Returns:
             Scalar J_v.
         """
+        bad = sorted(set(detach) - set(VALUE_PATHS))
+        if bad:
+            raise ValueError(f"detach={tuple(detach)!r}; allowed: names among {VALUE_PATHS}")
+        off = set(detach)
+        if not self.critic_design_gradient:  # the dynamics only
+            off |= {"observation", "critic_design"}
         k = self.horizon if horizon is None else horizon
         t_len, n = actions.shape[:2]
         b = t_len * n
@@ -464,19 +652,33 @@ class OrchidPPO(PPO):
             design.register_hook(
                 lambda g: torch.where(valid["ok"].unsqueeze(1), g, torch.zeros_like(g))
             )
+        copies = {}  # one copy of the rows per path: its gradient is that path's part
+        for name in VALUE_PATHS:
+            copies[name] = design.detach() if name in off else design.clone()
+            if paths is not None and name not in off:
+                paths[name] = copies[name]
         # the step's own flags (payload attached, grasp phase): the next state is simulated
         # and observed with them (an attach *during* the step is not part of P)
-        design_t = self._with_context(design, self._context(flat))
+        ctx = self._context(flat)
         env = self.env.env
         if k == 1:
             s_next = env.transition(
-                states.reshape(b, -1), self.env.env_actions(actions.reshape(b, -1)), design_t
+                states.reshape(b, -1),
+                self.env.env_actions(actions.reshape(b, -1)),
+                self._with_context(copies["dynamics"], ctx),
             )
         else:
             s_next = self._resimulate(
-                states, design, observations, actions, dones, action_mean, action_std, k
+                states,
+                copies["dynamics"],
+                observations,
+                actions,
+                dones,
+                action_mean,
+                action_std,
+                k,
+                obs_design=copies["observation"],
             )
-        critic_design = design_t if self.critic_design_gradient else design_t.detach()
         # a re-simulated step that blew up (a sampled design the env would flag as diverged)
         # adds nothing: its value and gradient would be those of a non-physical state
         ok = torch.isfinite(s_next).all(dim=1)
@@ -488,12 +690,23 @@ class OrchidPPO(PPO):
             s_next = torch.where(
                 ok.unsqueeze(1), s_next, states.reshape(b, -1).to(s_next.dtype).detach()
             )
-        nxt = self._groups(s_next, critic_design, flat, self.critic)
+        nxt = self._groups(
+            s_next,
+            self._with_context(copies["observation"], ctx),
+            flat,
+            self.critic,
+            input_design=self._with_context(copies["critic_design"], ctx),
+        )
         values = self.critic(nxt).to(torch.float64).squeeze(-1)
         return (values * ok).sum() / ok.sum().clamp(min=1)
 
-    def _resimulate(self, states, design, observations, actions, dones, mean, std, k):
-        """``(T N, S)`` next states from k-step windows with policy-recomputed actions."""
+    def _resimulate(
+        self, states, design, observations, actions, dones, mean, std, k, obs_design=None
+    ):
+        """``(T N, S)`` next states from k-step windows with policy-recomputed actions;
+        ``design`` drives the transitions, ``obs_design`` (default ``design``) the actor's
+        observation (and design group) inside the window."""
+        obs_design = design if obs_design is None else obs_design
         t_len, n = actions.shape[:2]
         b = t_len * n
         pid = hasattr(self.actor, "pid_action")  # algorithm 2: the episode's gains, no noise
@@ -516,12 +729,14 @@ class OrchidPPO(PPO):
             idx = torch.minimum(start + j, t_idx)  # (T, N) stored step this row takes
             active = (start + j <= t_idx).reshape(b, 1)
             rows = (idx * n + env_idx).reshape(b)
-            design_j = self._with_context(design, self._context(flat_obs[rows]))
+            ctx_j = self._context(flat_obs[rows])
+            design_j = self._with_context(design, ctx_j)
             if j == 0:
                 # the window's first state is stored: its stored action (of step `start`)
                 a = actions.reshape(b, -1)[rows]
             else:
-                grp = self._groups(x, design_j, flat_obs[rows], self.actor)
+                obs_j = self._with_context(obs_design, ctx_j)
+                grp = self._groups(x, obs_j, flat_obs[rows], self.actor)
                 if pid:  # the stored gains of that step, the re-simulated integral
                     integral = integrate_error(
                         self.actor.spec, integral, grp["policy"].to(x.dtype), dt
@@ -539,72 +754,120 @@ class OrchidPPO(PPO):
     def direct_objective(self) -> tuple[torch.Tensor, int]:
         """J_vd (eq. 5.12) over the episodes finished since the last update, and their count.
 
-        ``sum_i log p(u_i) A_i / max(episodes, N)`` with ``A_i`` the standardised return of
-        episode ``i``.
+        ``sum_i s_i / max(episodes, N)`` with ``A_i`` the standardised return of episode ``i``
+        and, by ``direct_samples`` (:data:`DIRECT_SAMPLES`): ``"clip"`` ``s_i = min(r_i A_i,
+        clip(r_i, 1 - eps, 1 + eps) A_i)`` (for ``A_i < 0`` at least ``3 A_i``), ``r_i = p(u_i)
+        / q(u_i)`` with ``q`` the distribution episode ``i``'s design was drawn from (its
+        gradient at ``r = 1`` is ``A grad log p``); ``"current"`` ``s_i = log p(u_i) A_i`` over
+        the episodes drawn from the current distribution only; ``"unweighted"`` ``s_i = log
+        p(u_i) A_i`` over all. The count is of the episodes used.
         """
+        zero = torch.zeros((), dtype=torch.float64)
         if not self._finished_return:
-            return torch.zeros((), dtype=torch.float64), 0
+            return zero, 0
         ret = torch.cat(self._finished_return).clone().to(torch.float64)
         u = torch.cat(self._finished_u).clone()
-        self._finished_u, self._finished_return = [], []
+        logq = torch.cat(self._finished_logq).clone().to(torch.float64)
+        self._finished_u, self._finished_return, self._finished_logq = [], [], []
+        dist = self.design_dist
+        logp = dist.log_prob(u)
+        if self.direct_samples == "current":  # drawn from these very parameters: p == q
+            keep = logp.detach() == logq.to(logp)
+            ret, logp, logq = ret[keep], logp[keep], logq[keep]
         if ret.numel() < 2:
-            return torch.zeros((), dtype=torch.float64), int(ret.numel())
+            return zero, int(ret.numel())
         adv = (ret - ret.mean()) / (ret.std() + 1e-8)
+        if self.direct_samples == "clip":
+            ratio = torch.exp(logp - logq.to(logp))
+            eps = self.direct_clip
+            surr = torch.minimum(ratio * adv, ratio.clamp(1 - eps, 1 + eps) * adv)
+            terms = torch.where(adv < 0, torch.maximum(surr, DUAL_CLIP * adv), surr)
+        else:
+            terms = logp * adv
         # a sum over episodes per env (not a mean over episodes): a rollout in which only a
         # few episodes ended carries little evidence and moves the design little
         per = max(int(ret.numel()), self.env.num_envs)
-        return (self.design_dist.log_prob(u) * adv).sum() / per, int(ret.numel())
+        return terms.sum() / per, int(ret.numel())
 
     # ------------------------------------------------------------------ update
 
-    def design_step(self) -> dict[str, float]:
-        """One gradient-ascent step on ``J_v + J_vd`` (algorithm 1, lines 12-14).
+    def design_gradients(self) -> tuple[float, tuple[torch.Tensor | None, ...], dict[str, Any]]:
+        """The design objective ``value_design_coef * J_v + direct_design_coef * J_vd`` of the
+        stored rollout, its gradient in the distribution's parameters (``parameters()``
+        order; ``None``: no dependence) and the log entries: ``J_v``, ``J_vd``,
+        ``episodes`` and, per part, its gradient in the design mean (one entry per design
+        entry, weighted by its coefficient): ``grad_<path>`` for the :data:`VALUE_PATHS`
+        (their sum is ``grad_J_v``) and ``grad_J_vd``.
 
-        Returns the log entries (objectives, design mean and std per entry); the wall time is
-        added to :attr:`design_seconds`.
+        Pops the episodes finished since the last call (J_vd's data).
         """
-        t0 = time.perf_counter()
         st = self.storage
         obs = st.observations.clone()  # rollout tensors: clone before autograd
         actions = st.actions.clone()
         dones = st.dones.clone().bool().squeeze(-1)
         mean, std = (p.clone() for p in st.distribution_params[:2])
         dist = self.design_dist
+        params = list(dist.parameters())
         u = dist.reparameterise(obs["design_sample"])
+        taps: dict[str, torch.Tensor] = {}
         if self.value_design_coef > 0:
-            j_v = self.value_objective(u, obs, actions, dones, mean, std)
+            j_v = self.value_objective(u, obs, actions, dones, mean, std, paths=taps)
         else:  # weight 0 (e.g. a fixed-design baseline): skip the re-simulation
             j_v = torch.zeros((), dtype=torch.float64)
         j_vd, episodes = self.direct_objective()  # also forgets the finished episodes
-        params = list(dist.parameters())
-        grads = []  # d(coef J)/d(mean, log_std) of each objective, kept apart for the logs
-        for coef, obj in ((self.value_design_coef, j_v), (self.direct_design_coef, j_vd)):
-            if coef > 0 and obj.requires_grad:
-                grads.append(torch.autograd.grad(coef * obj, params, allow_unused=True))
-            else:
-                grads.append((None,) * len(params))
-        self.design_optimizer.zero_grad()
-        for i, p in enumerate(params):  # gradient *ascent*: the optimiser minimises -J
-            parts = [g[i] for g in grads if g[i] is not None]
-            p.grad = -sum(parts) if parts else torch.zeros_like(p)
-        grad_v = grads[0][0] if grads[0][0] is not None else torch.zeros_like(dist.mean)
-        grad_vd = grads[1][0] if grads[1][0] is not None else torch.zeros_like(dist.mean)
-        self.design_optimizer.step()
-        j_v, j_vd = j_v.detach(), j_vd.detach()
+        total: list[torch.Tensor | None] = [None] * len(params)
+
+        def add(parts) -> torch.Tensor:
+            for i, g in enumerate(parts):
+                if g is not None:
+                    total[i] = g if total[i] is None else total[i] + g
+            return torch.zeros_like(dist.mean) if parts[0] is None else parts[0].detach()
+
+        per_path = {name: torch.zeros_like(dist.mean) for name in VALUE_PATHS}
+        if self.value_design_coef > 0 and j_v.requires_grad and taps:
+            names = list(taps)
+            obj = self.value_design_coef * j_v
+            at = torch.autograd.grad(obj, [taps[n] for n in names], allow_unused=True)
+            for name, g in zip(names, at):
+                if g is not None:
+                    per_path[name] = add(
+                        torch.autograd.grad(
+                            taps[name], params, g, retain_graph=True, allow_unused=True
+                        )
+                    )
+        grad_vd = torch.zeros_like(dist.mean)
+        if self.direct_design_coef > 0 and j_vd.requires_grad:
+            obj = self.direct_design_coef * j_vd
+            grad_vd = add(torch.autograd.grad(obj, params, allow_unused=True))
+        j_v, j_vd = float(j_v.detach()), float(j_vd.detach())
+        info: dict[str, Any] = {"J_v": j_v, "J_vd": j_vd, "episodes": episodes}
+        info["grad_J_v"] = sum(per_path.values()).tolist()
+        for name, g in per_path.items():
+            info[f"grad_{name}"] = g.tolist()
+        info["grad_J_vd"] = grad_vd.tolist()
+        objective = self.value_design_coef * j_v + self.direct_design_coef * j_vd
+        return objective, tuple(total), info
+
+    def design_step(self) -> dict[str, float]:
+        """One gradient-ascent step on ``J_v + J_vd`` (algorithm 1, lines 12-14) by
+        :func:`design_step_update`.
+
+        Appends the history entry (``mean``, ``std``, ``J_v``, ``J_vd``, ``episodes``, the
+        parts' gradients of :meth:`design_gradients`); returns the log entries (objectives,
+        the gradient norm of each part, design mean and std per entry); the wall time is
+        added to :attr:`design_seconds`.
+        """
+        t0 = time.perf_counter()
+        dist = self.design_dist
+        _, grads, info = self.design_gradients()
+        design_step_update(
+            self.design_optimizer, list(dist.parameters()), grads, self.design_max_step
+        )
         with torch.no_grad():
             design, design_std = dist.design(), dist.design_std()
-        self.design_history.append(
-            {
-                "mean": design.tolist(),
-                "std": design_std.tolist(),
-                "J_v": float(j_v),
-                "J_vd": float(j_vd),
-                "episodes": episodes,
-                "grad_J_v": grad_v.tolist(),
-                "grad_J_vd": grad_vd.tolist(),
-            }
-        )
-        out = {"design_J_v": float(j_v), "design_J_vd": float(j_vd)}
+        self.design_history.append({"mean": design.tolist(), "std": design_std.tolist(), **info})
+        out = {"design_J_v": info["J_v"], "design_J_vd": info["J_vd"]}
+        out.update(gradient_norms(info))
         for name, m, s in zip(dist.space.names, design.tolist(), design_std.tolist()):
             out[f"design_{name}"] = m
             out[f"design_{name}_std"] = s
@@ -664,7 +927,9 @@ class DesignUpdateConfig:
     :class:`OrchidConfig` and the hard-gated mission's config."""
 
     design_lr: float = 7e-2
-    """Adam learning rate of the design distribution (thesis L_v = 7e-2) [scale units/update]."""
+    """Learning rate L_v of the design distribution (thesis 7e-2): ``"sgd"`` steps
+    ``design_lr * gradient`` [scale units per unit of dJ/dparam], ``"adam"`` about
+    ``design_lr`` scale units per update."""
 
     horizon: int | str = 1
     """Gradient horizon k [steps] of J_v: 1, 3, 5, 10, ... or ``"episode"`` (sec. 5.2.3)."""
@@ -679,15 +944,60 @@ class DesignUpdateConfig:
     """Floor of the design std [units of each entry's scale]."""
 
     critic_design_gradient: bool = True
-    """J_v's gradient also flows through the critic's design input (see :class:`OrchidPPO`);
-    ``False``: through the re-simulated physics only."""
+    """J_v's gradient flows along every path (:data:`VALUE_PATHS`; the critic's design input
+    only where the critic reads the design, see ``critic_design_input``); ``False``: through
+    the re-simulated dynamics only (``--physics-gradient-only``)."""
 
     design_samples: int | None = None
     """J_v over this many random transitions of each rollout (horizon 1); ``None``: all
     (see :class:`OrchidPPO`)."""
 
+    design_optimizer: str = "sgd"
+    """Design step rule (:data:`DESIGN_OPTIMIZERS`): ``"sgd"`` algorithm 1's
+    ``v <- v + L_v grad``, capped by ``design_max_step``; ``"adam"`` the rule of the runs
+    before issue 28 (a stored config without this field ran with it)."""
+
+    design_max_step: float | None = 7e-2
+    """Cap of one SGD design step's norm per parameter tensor (mean; log std) [scale units]:
+    never faster than Adam's rate ``L_v``, as slow as the gradient says; ``None``: no cap."""
+
+    direct_samples: str = "clip"
+    """J_vd's use of episodes drawn from an older design distribution (:data:`DIRECT_SAMPLES`):
+    ``"clip"`` PPO's clipped ratio, ``"current"`` only the current distribution's episodes,
+    ``"unweighted"`` the rule before issue 28 (a stored config without this field ran with
+    it)."""
+
+    direct_clip: float = 0.2
+    """PPO's clip ``eps`` of J_vd's ratio ``p(u) / q(u)`` (``direct_samples="clip"``)."""
+
+    @property
+    def critic_design_input(self) -> bool:
+        """Whether the critic reads the ``"design"`` group (a design-input critic, not the
+        thesis's state-only ORCHID critic); subclasses with a ``ppo`` field answer."""
+        ppo = getattr(self, "ppo", None)
+        return ppo is not None and "design" in ppo.critic_obs_groups
+
     def __post_init__(self) -> None:
         _check_design_samples(self.design_samples, self.horizon, type(self).__name__)
+        check_field(
+            self, "design_optimizer", self.design_optimizer in DESIGN_OPTIMIZERS,
+            f"one of {DESIGN_OPTIMIZERS}",
+        )  # fmt: skip
+        check_field(
+            self, "direct_samples", self.direct_samples in DIRECT_SAMPLES,
+            f"one of {DIRECT_SAMPLES}",
+        )  # fmt: skip
+        m = self.design_max_step
+        check_field(
+            self, "design_max_step",
+            m is None or (isinstance(m, (int, float)) and math.isfinite(m) and m > 0),
+            "None or a finite number > 0",
+        )  # fmt: skip
+        c = self.direct_clip
+        check_field(
+            self, "direct_clip",
+            isinstance(c, (int, float)) and math.isfinite(c) and 0 < c < 1, "a number in (0, 1)",
+        )  # fmt: skip
         check_field(
             self, "horizon",
             self.horizon == EPISODE or (isinstance(self.horizon, int) and self.horizon >= 1),
@@ -717,7 +1027,7 @@ class DesignUpdateConfig:
             )
 
     def design_kwargs(self) -> dict[str, Any]:
-        """The :class:`OrchidPPO` keyword arguments of these fields."""
+        """The :class:`OrchidPPO` keyword arguments of these fields (all of them)."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(DesignUpdateConfig)}
 
 
@@ -739,7 +1049,9 @@ class OrchidConfig(DesignUpdateConfig):
     :class:`~warp_spacebot.training.pid_policy.PIDController`)."""
 
     ppo: PPOConfig = dataclasses.field(default_factory=PPOConfig)
-    """Actor-critic training (its ``critic_obs_groups`` should include ``"design"``)."""
+    """Actor-critic training. Its ``critic_obs_groups``: the state's (``("critic",)``, the
+    thesis's ORCHID) or with ``"design"`` (the design-input critic, an option:
+    ``orchid_config(..., critic_design_input=True)``)."""
 
     design_space: DesignSpace | None = None
     """Optimised entries, bounds, initial values; ``None``: :func:`design_space_for` the task."""
@@ -798,20 +1110,35 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
+def critic_groups(base: Sequence[str], critic_design_input: bool) -> tuple[str, ...]:
+    """The critic's observation groups: ``base`` (the task's, the state) without
+    ``"design"``, plus ``"design"`` for the design-input critic."""
+    groups = tuple(g for g in base if g != "design")
+    return (*groups, "design") if critic_design_input else groups
+
+
 def orchid_config(
-    task: str = "CartPole-Thesis-v0", preset: str = "quick", **overrides: Any
+    task: str = "CartPole-Thesis-v0",
+    preset: str = "quick",
+    *,
+    critic_design_input: bool = False,
+    **overrides: Any,
 ) -> OrchidConfig:
     """An :class:`OrchidConfig` for ``task`` from the task's PPO config and a preset.
 
     Args:
         task: Registered task name.
         preset: ``"quick"`` or ``"thesis"`` (see :data:`PRESETS`).
+        critic_design_input: The critic also reads the design (the design-input critic, not
+            the thesis's ORCHID, whose critic reads the state only, sec. 5.1.2); default
+            ``False``.
         **overrides: :class:`OrchidConfig` fields (``ppo`` replaces the whole PPO config).
     """
     if preset not in PRESETS:
         raise ValueError(f"preset={preset!r}; allowed: {sorted(PRESETS)}")
     base = get_task(task).make_train_cfg()
-    ppo = dataclasses.replace(base, critic_obs_groups=("critic", "design"), **PRESETS[preset])
+    groups = critic_groups(base.critic_obs_groups, critic_design_input)
+    ppo = dataclasses.replace(base, critic_obs_groups=groups, **PRESETS[preset])
     return OrchidConfig(task=task, ppo=overrides.pop("ppo", ppo), **overrides)
 
 
@@ -878,7 +1205,9 @@ class OrchidResult:
         runner: The trained runner (``runner.alg`` is the :class:`OrchidPPO`).
         design: Final design ``{name: value}`` (the distribution mean, bounded).
         design_std: Final design std ``{name: value}`` [entry units].
-        history: Per-iteration ``{"mean", "std", "J_v", "J_vd", "episodes"}``.
+        history: Per-iteration ``{"mean", "std", "J_v", "J_vd", "episodes", "grad_J_v",
+            "grad_dynamics", "grad_observation", "grad_critic_design", "grad_J_vd"}`` (the
+            gradient decomposition of :meth:`OrchidPPO.design_gradients`).
         metrics: :func:`~warp_spacebot.training.ppo.evaluate` with the final design.
         seconds: Training time of all ``iterations`` [s] (collection + update of each
             iteration, as rsl_rl times them; a resumed run counts the iterations of the
@@ -934,6 +1263,8 @@ def _markdown(report: Mapping[str, Any]) -> str:
     m = report["metrics"]
     return (
         f"# ORCHID on {report['task']}\n\n"
+        f"Critic: {report['critic']}; design step: {report['design_step']}; J_vd: "
+        f"{report['direct_samples']}.\n\n"
         f"Preset `{report['preset']}`, horizon k = {report['horizon']}, seed {report['seed']}: "
         f"{report['iterations']} iterations, {report['env_steps']} env steps, "
         f"{report['seconds']:.1f} s ({report['env_steps_per_s']:.0f} env steps/s).\n\n"
@@ -959,8 +1290,9 @@ def train_orchid(
     ``report.json`` and ``report.md``. With ``resume`` and an ``out_dir`` that holds
     checkpoints of the same config, training continues from the newest intact one (a truncated
     or corrupt newer file is skipped with a warning; actor, critic, their optimiser, the design
-    distribution, its optimiser and trajectory, the training clock) up to ``iterations`` in
-    all; the envs start new episodes. ``seconds`` and ``env_steps`` both span all
+    distribution, its optimiser and trajectory, the training clock, every RNG stream, the envs'
+    buffers and ORCHID's running episodes) up to ``iterations`` in all: a resumed seed ends
+    bit-identical to the uninterrupted run. ``seconds`` and ``env_steps`` both span all
     ``iterations`` (the report's ``env_steps_per_s`` is their ratio; ``seconds_this_call``
     is this call's share).
 
@@ -1031,6 +1363,9 @@ def train_orchid(
             "controller": cfg.controller,
             "preset": preset,
             "horizon": cfg.horizon,
+            "critic": critic_label(cfg),
+            "design_step": design_step_label(cfg),
+            "direct_samples": cfg.direct_samples,
             "seed": cfg.ppo.seed,
             "iterations": iterations,
             "env_steps": steps,
@@ -1049,11 +1384,31 @@ def train_orchid(
     return result
 
 
+def critic_label(cfg: DesignUpdateConfig) -> str:
+    """``"state only (thesis)"`` or ``"state + design input (option)"``."""
+    if cfg.critic_design_input:
+        return "state + design input (the design-input critic, an option)"
+    return "state only (thesis sec. 5.1.2)"
+
+
+def design_step_label(cfg: DesignUpdateConfig) -> str:
+    """The design step rule in words."""
+    if cfg.design_optimizer == "adam":
+        return f"Adam, lr {cfg.design_lr:g}"
+    cap = "no cap" if cfg.design_max_step is None else f"step norm <= {cfg.design_max_step:g}"
+    return f"gradient ascent, lr {cfg.design_lr:g}, {cap}"
+
+
 def run_tag(
-    task: str, controller: str, horizon: int | str, seed: int, physics_only: bool = False
+    task: str,
+    controller: str,
+    horizon: int | str,
+    seed: int,
+    physics_only: bool = False,
+    critic_design: bool = False,
 ) -> str:
     """The default run-folder name of ``spacebot orchid`` (under ``runs/orchid/``)."""
-    tag = "_physics" if physics_only else ""
+    tag = ("_physics" if physics_only else "") + ("_critic-design" if critic_design else "")
     return f"{task.replace('/', '-')}_{controller}_k{horizon}{tag}_s{seed}"
 
 
@@ -1062,10 +1417,12 @@ def run(args: argparse.Namespace) -> int:
     from warp_spacebot.cli import check_out_folder, user_errors
 
     physics = getattr(args, "physics_gradient_only", False)
+    critic_design = getattr(args, "critic_design_input", False)
     with user_errors():  # every argument is checked before the training starts
         cfg = orchid_config(
             args.task,
             args.preset,
+            critic_design_input=critic_design,
             horizon=args.horizon,
             controller=args.controller,
             critic_design_gradient=not physics,
@@ -1074,13 +1431,22 @@ def run(args: argparse.Namespace) -> int:
         if getattr(args, "save_interval", None) is not None:
             ppo_over["save_interval"] = args.save_interval
         cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, **ppo_over))
+        from warp_spacebot.tadah.design_file import design_option
+        from warp_spacebot.training.design_space import apply_design
+
+        cfg = apply_design(cfg, design_option(getattr(args, "design", None)))
         if args.controller == "pid":
             pid_spec_for(get_task(args.task).env_class)
     out = args.out or os.path.join(
-        "runs", "orchid", run_tag(args.task, args.controller, args.horizon, args.seed, physics)
+        "runs",
+        "orchid",
+        run_tag(args.task, args.controller, args.horizon, args.seed, physics, critic_design),
     )
     check_out_folder(out)
-    res = train_orchid(cfg, iterations=args.iterations, out_dir=out, preset=args.preset)
+    from warp_spacebot.training.run_lock import run_lock
+
+    with run_lock(out, "orchid"):  # one writer per run folder
+        res = train_orchid(cfg, iterations=args.iterations, out_dir=out, preset=args.preset)
     design = ", ".join(f"{k} {v:.3f} (std {res.design_std[k]:.3f})" for k, v in res.design.items())
     print(
         f"ORCHID {args.task} k={args.horizon}: {res.env_steps} env steps in "

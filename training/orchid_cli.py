@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 
-from warp_spacebot.cli import positive_int
+from warp_spacebot.cli import positive_int, seed_int
 
 #: Gradient horizon meaning "back to the episode's first stored step" (as in the orchid module).
 EPISODE = "episode"
@@ -61,7 +61,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         help="checkpoint every this many iterations (default: the preset's, quick 10, thesis 100)",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of torch and the envs")
+    p.add_argument("--seed", type=seed_int, default=0, help="seed of torch and the envs")
     p.add_argument(
         "--out",
         default=None,
@@ -71,8 +71,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--physics-gradient-only",
         action="store_true",
-        help="J_v's design gradient through the re-simulated physics only, not "
-        "through the critic's design input (critic_design_gradient=False)",
+        help="J_v's design gradient through the re-simulated dynamics only, not "
+        "through the observation's kinematics or the critic's design input "
+        "(critic_design_gradient=False)",
+    )
+    p.add_argument(
+        "--critic-design-input",
+        action="store_true",
+        help="the critic also reads the design (the design-input critic, an option; the "
+        "thesis's ORCHID critic reads the state only and the design gradient comes through "
+        "the differentiable simulation)",
+    )
+    p.add_argument(
+        "--design",
+        default=None,
+        metavar="FILE",
+        help="space-robot tasks: start from this robot (a design file of spacebot tadah): "
+        "the envs fly it and the design distribution starts at it",
     )
     p.add_argument(
         "--compare",
@@ -124,7 +139,7 @@ def register(subparsers) -> None:
         default=40,
         help="PPO iterations per trial (either controller)",
     )
-    b.add_argument("--seed", type=int, default=0, help="seed of the outer loop and the trials")
+    b.add_argument("--seed", type=seed_int, default=0, help="seed of the outer loop and the trials")
     b.add_argument(
         "--out",
         default=None,
@@ -151,6 +166,10 @@ def _run(args: argparse.Namespace) -> int:
 
     check_task(args.task, missions=True)
     parts = str(args.task).split("/")
+    if getattr(args, "design", None) is not None and parts[0] != "space-robot":
+        from warp_spacebot.errors import UsageError
+
+        raise UsageError(f"--design needs a space-robot task; got --task {args.task!r}")
     if len(parts) == 2 and parts[0] == "space-robot":  # a mission: hard gating (sec. 5.2.1)
         from warp_spacebot.training.orchid_mission import run as run_mission
 

@@ -37,9 +37,12 @@ from (the design before that iteration's step; ``history[it]["mean"]`` is the on
 
 Outputs of :func:`train_mission_orchid` with an ``out_dir``: ``config.json`` (resolved),
 rsl_rl tensorboard logs per sub-mission (``<sub-mission>/``), the resumable ``checkpoint.pt``
-(all runners, the shared distribution and its optimiser, the history; a rerun with the same
-``out_dir`` resumes from it), ``design_trajectory.png``, ``report.json``, ``report.md`` and the
-final robot as a UsdPhysics stage ``design.usda`` (:func:`warp_spacebot.usd.write_robot_stage`).
+(all runners, the shared distribution and its optimiser, the history, the RNG streams and the
+envs' buffers; a rerun with the same ``out_dir`` resumes from it exactly; the one before
+stays as ``checkpoint_prev.pt``, where a resume falls back, with a warning, when the newer
+one is truncated or damaged), ``design_trajectory.png``, ``report.json``, ``report.md`` and
+the final robot as a UsdPhysics stage ``design.usda``
+(:func:`warp_spacebot.usd.write_robot_stage`).
 
 :func:`compare_mission` gives table-5.4-style scores (per sub-mission mean return and success
 rate) of the ORCHID robot and policies against the mission's Ta-DAH robot
@@ -61,6 +64,7 @@ import dataclasses
 import io
 import os
 import time
+import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -86,9 +90,12 @@ from warp_spacebot.envs.space_robot import (
 from warp_spacebot.io import write_json, write_text
 from warp_spacebot.missions.names import MISSION_TASK_NAMES, is_mission, mission_key
 from warp_spacebot.training.checkpoint import (
+    CheckpointError,
     CheckpointRunner,
+    capture_run_state,
     check_run_config,
     load_checkpoint,
+    restore_run_state,
     save_checkpoint,
     write_run_config,
 )
@@ -98,9 +105,17 @@ from warp_spacebot.training.design_space import (
     space_robot_design_space_at,
 )
 from warp_spacebot.training.orchid import (
+    VALUE_PATHS,
     DesignUpdateConfig,
     DesignVecEnv,
     OrchidPPO,
+    critic_groups,
+    critic_label,
+    design_step_label,
+    design_step_update,
+    design_update_as_stored,
+    gradient_norms,
+    make_design_optimizer,
     plot_design_trajectory,
 )
 from warp_spacebot.training.ppo import PPOConfig, to_rsl_rl
@@ -115,6 +130,7 @@ __all__ = [
     "MissionOrchid",
     "MissionOrchidResult",
     "mission_orchid_config",
+    "mission_config_as_stored",
     "mission_design_space",
     "mission_design_objective",
     "mission_robot",
@@ -129,13 +145,40 @@ __all__ = [
 #: Checkpoint file of a mission run (in its ``out_dir``).
 CHECKPOINT = "checkpoint.pt"
 
+#: The checkpoint before :data:`CHECKPOINT` (a resume's fallback when that one is damaged).
+PREVIOUS_CHECKPOINT = "checkpoint_prev.pt"
+
+
+def _save_keeping_previous(trainer: MissionOrchid, ckpt: str) -> None:
+    """Save ``trainer`` to ``ckpt``, the checkpoint there before kept as
+    :data:`PREVIOUS_CHECKPOINT` (both moves atomic: a crash leaves one or both)."""
+    if os.path.isfile(ckpt):
+        os.replace(ckpt, os.path.join(os.path.dirname(ckpt), PREVIOUS_CHECKPOINT))
+    trainer.save(ckpt)
+
+
+def _resume_newest_intact(trainer: MissionOrchid, ckpt: str) -> None:
+    """Load :data:`CHECKPOINT`, or :data:`PREVIOUS_CHECKPOINT` when that one is missing,
+    truncated or damaged (skipped with a ``UserWarning``); neither intact: a fresh start."""
+    for path in (ckpt, os.path.join(os.path.dirname(ckpt), PREVIOUS_CHECKPOINT)):
+        if not os.path.isfile(path):
+            continue
+        try:
+            trainer.load(path, resume=True)
+            return
+        except CheckpointError as exc:
+            warnings.warn(f"skipping {exc}", UserWarning, stacklevel=3)
+    warnings.warn(f"no intact checkpoint in {os.path.dirname(ckpt)!r}; starting afresh",
+                  UserWarning, stacklevel=3)  # fmt: skip
+
 
 def _mission_ppo(**kw: Any) -> PPOConfig:
     """The space robot's PPO settings (:func:`~warp_spacebot.training.ppo.space_robot_ppo`)
-    at a mission-run budget; the critic also reads the design."""
+    at a mission-run budget; the critic reads the state only (the thesis's ORCHID critic,
+    sec. 5.1.2; ``mission_orchid_config(..., critic_design_input=True)`` adds the design)."""
     from warp_spacebot.training.ppo import space_robot_ppo
 
-    base = dict(max_iterations=40, save_interval=10, seed=0, critic_obs_groups=("critic", "design"))
+    base = dict(max_iterations=40, save_interval=10, seed=0, critic_obs_groups=("critic",))
     return dataclasses.replace(space_robot_ppo(), **{**base, **kw})
 
 
@@ -178,7 +221,7 @@ MISSION_PRESETS: dict[str, tuple[Callable[[], PPOConfig], Callable[[], dict[str,
             activation="tanh",
             save_interval=100,
             init_noise_std=0.5,
-            critic_obs_groups=("critic", "design"),
+            critic_obs_groups=("critic",),
         ),
         _thesis_env,
     ),
@@ -286,19 +329,40 @@ class MissionOrchidConfig(DesignUpdateConfig):
         return get_task(task_name(mission_key(self.mission), key)).make_env_cfg(**{**own, **over})
 
 
+def mission_config_as_stored(
+    cfg: MissionOrchidConfig, stored: Mapping[str, Any]
+) -> MissionOrchidConfig:
+    """``cfg`` with what a stored run (its ``config.json``, ``stored``) says about the critic
+    and the design update: the critic's observation groups of ``stored["mission_orchid"]
+    ["ppo"]`` (the runs before issue 28 wrote ``("critic", "design")``: the design-input
+    critic) and the design-update fields, those it lacks at the values it ran with
+    (:func:`~warp_spacebot.training.orchid.design_update_as_stored`: Adam, unweighted J_vd),
+    so that a checkpoint of that run loads and means what it ran."""
+    section = stored["mission_orchid"]
+    groups = tuple(section.get("ppo", {}).get("critic_obs_groups", cfg.ppo.critic_obs_groups))
+    ppo = dataclasses.replace(cfg.ppo, critic_obs_groups=groups)
+    return dataclasses.replace(cfg, ppo=ppo, **design_update_as_stored(section))
+
+
 def mission_design_space(mission: str = "inner-bp", nm: int = 5) -> DesignSpace:
     """Eq. 5.21's space for ``nm`` joints, started at the mission's Ta-DAH robot (table 4.7)."""
     return space_robot_design_space_at(default_design(mission_key(mission), nm))
 
 
 def mission_orchid_config(
-    mission: str = "inner-bp", preset: str = "quick", **overrides: Any
+    mission: str = "inner-bp",
+    preset: str = "quick",
+    *,
+    critic_design_input: bool = False,
+    **overrides: Any,
 ) -> MissionOrchidConfig:
     """A :class:`MissionOrchidConfig` for ``mission`` from a preset (:data:`MISSION_PRESETS`).
 
     Args:
         mission: Mission name.
         preset: ``"quick"``, ``"tiny"`` or ``"thesis"``.
+        critic_design_input: Every sub-mission's critic also reads the design (the
+            design-input critic, an option; the thesis's critic reads the state only).
         **overrides: :class:`MissionOrchidConfig` fields; ``seed`` and ``iterations`` are
             shortcuts for ``ppo.seed`` and ``ppo.max_iterations``; ``env_overrides`` are
             merged into the preset's.
@@ -307,12 +371,15 @@ def mission_orchid_config(
         raise ValueError(f"preset={preset!r}; allowed: {sorted(MISSION_PRESETS)}")
     mission_key(mission)  # ValueError naming the mission and the allowed ones
     make_ppo, env = MISSION_PRESETS[preset]
-    ppo = overrides.pop("ppo", make_ppo())
+    given = overrides.pop("ppo", None)
+    ppo = make_ppo() if given is None else given
     shortcuts = {}
     if "seed" in overrides:
         shortcuts["seed"] = int(overrides.pop("seed"))
     if "iterations" in overrides:
         shortcuts["max_iterations"] = int(overrides.pop("iterations"))
+    if given is None or critic_design_input:  # a given ppo keeps its critic unless asked
+        shortcuts["critic_obs_groups"] = critic_groups(ppo.critic_obs_groups, critic_design_input)
     if shortcuts:
         ppo = dataclasses.replace(ppo, **shortcuts)
     env = {**env(), **dict(overrides.pop("env_overrides", {}))}
@@ -343,7 +410,9 @@ class DesignRecord:
         objective: ``value_design_coef * J_v + direct_design_coef * J_vd`` of the rollout.
         grads: Its gradient in each of the shared distribution's parameters (``None``: it
             does not depend on that parameter), in ``parameters()`` order.
-        info: The log entries of :meth:`MissionOrchidPPO.design_objective`.
+        info: The log entries of
+            :meth:`~warp_spacebot.training.orchid.OrchidPPO.design_gradients` (J_v, J_vd,
+            episodes and the gradient of each part in the design mean).
     """
 
     objective: float
@@ -394,15 +463,11 @@ class MissionOrchidPPO(OrchidPPO):
         }
 
     def record_design_objective(self) -> DesignRecord:
-        """:meth:`design_objective` of the stored rollout and its gradient, as
-        :attr:`design_record`."""
-        total, info = self.design_objective()
-        params = list(self.design_dist.parameters())
-        if total.requires_grad:
-            grads = torch.autograd.grad(total, params, allow_unused=True)
-        else:
-            grads = (None,) * len(params)
-        self.design_record = DesignRecord(float(total.detach()), tuple(grads), info)
+        """The stored rollout's design objective and its gradient (the sum of its parts,
+        :meth:`~warp_spacebot.training.orchid.OrchidPPO.design_gradients`, logged in
+        ``info``), as :attr:`design_record`."""
+        total, grads, info = self.design_gradients()
+        self.design_record = DesignRecord(float(total), tuple(grads), info)
         return self.design_record
 
     def update(self) -> dict[str, float]:
@@ -416,6 +481,7 @@ class MissionOrchidPPO(OrchidPPO):
         losses = PPO.update(self)
         losses["design_objective"] = info["J_v"]
         losses["design_J_vd"] = info["J_vd"]
+        losses.update(gradient_norms(info))
         for n, m, s in zip(dist.space.names, design, std):
             losses[f"design_{n}"] = m
             losses[f"design_{n}_std"] = s
@@ -466,12 +532,16 @@ class MissionOrchid:
         cfg: The run's config.
         space: The design space.
         design_dist: The shared :class:`DesignDistribution`.
-        design_optimizer: Its Adam optimiser (one step per :meth:`iterate`).
+        design_optimizer: Its optimiser (``cfg.design_optimizer``; one step per
+            :meth:`iterate`).
         runners: Sub-mission key -> its rsl_rl runner (an
             :class:`~warp_spacebot.training.rsl_compat.OuterLoopRunner`; ``runner.alg`` a
             :class:`MissionOrchidPPO`, ``runner.env`` a :class:`DesignVecEnv`).
         history: Per iteration ``{"mean", "std", "objective", "grad", "sub_missions":
-            {key: {"J_v", "J_vd", "episodes", "mean_episode_return"}}}``.
+            {key: {"J_v", "J_vd", "episodes", "grad_J_v", "grad_dynamics",
+            "grad_observation", "grad_critic_design", "grad_J_vd",
+            "mean_episode_return"}}}`` (the gradients in the design mean, per part, of
+            :meth:`~warp_spacebot.training.orchid.OrchidPPO.design_gradients`).
         iteration: Iterations done.
         seconds: Wall time of the iterations done (resumed runs included) [s].
 
@@ -485,7 +555,9 @@ class MissionOrchid:
         self.space = cfg.resolved_design_space()
         torch.manual_seed(cfg.ppo.seed)
         self.design_dist = DesignDistribution(self.space, min_std=cfg.design_min_std)
-        self.design_optimizer = torch.optim.Adam(self.design_dist.parameters(), lr=cfg.design_lr)
+        self.design_optimizer = make_design_optimizer(
+            self.design_dist.parameters(), cfg.design_optimizer, cfg.design_lr
+        )
         self.runners: dict[str, OuterLoopRunner] = {}
         self.env_cfgs = {}
         for k, key in enumerate(cfg.sub_missions):
@@ -522,8 +594,10 @@ class MissionOrchid:
         return returns
 
     def design_step(self) -> dict[str, Any]:
-        """Step 2: one Adam step ascending the summed objective (the sum of the gradients the
-        sub-missions recorded in this iteration's updates); returns the history entry."""
+        """Step 2: one step (:func:`~warp_spacebot.training.orchid.design_step_update`, the
+        config's ``design_optimizer``) ascending the summed objective (the sum of the
+        gradients the sub-missions recorded in this iteration's updates); returns the history
+        entry (its ``sub_missions`` carry each sub-mission's gradient decomposition)."""
         records = {k: a.design_record for k, a in self.algs.items()}
         missing = [k for k, r in records.items() if r is None]
         if missing:
@@ -537,10 +611,7 @@ class MissionOrchid:
         for i in range(len(params)):
             parts = [r.grads[i] for r in records.values() if r.grads[i] is not None]
             grads.append(sum(parts[1:], parts[0]) if parts else None)
-        self.design_optimizer.zero_grad()
-        for p, g in zip(params, grads):  # gradient *ascent*: the optimiser minimises -J
-            p.grad = torch.zeros_like(p) if g is None else -g
-        self.design_optimizer.step()
+        design_step_update(self.design_optimizer, params, grads, self.cfg.design_max_step)
         for alg in self.algs.values():
             alg.design_record = None
         with torch.no_grad():
@@ -576,7 +647,9 @@ class MissionOrchid:
 
     def state_dict(self) -> dict[str, Any]:
         """Everything to resume: every runner's algorithm (actor, critic, optimiser), the
-        shared distribution and its optimiser, the history, the iteration count."""
+        shared distribution and its optimiser, the history, the iteration count, and under
+        ``"run_state"`` every RNG stream with each runner's env and algorithm buffers
+        (:func:`~warp_spacebot.training.checkpoint.capture_run_state`)."""
         return {
             "iteration": self.iteration,
             "seconds": self.seconds,
@@ -587,17 +660,20 @@ class MissionOrchid:
             "runners": {
                 k: {**r.alg.save(), "iter": self.iteration} for k, r in self.runners.items()
             },
+            "run_state": {k: capture_run_state(r.env, r.alg) for k, r in self.runners.items()},
         }
 
     def save(self, path: str | os.PathLike) -> None:
         """Write :meth:`state_dict` to ``path`` (atomic and fsync'ed, weights only)."""
         save_checkpoint(path, self.state_dict())
 
-    def load(self, path: str | os.PathLike) -> None:
+    def load(self, path: str | os.PathLike, *, resume: bool = False) -> None:
         """Restore a :meth:`save` checkpoint (read weights only; a bad file raises
         :class:`~warp_spacebot.training.checkpoint.CheckpointError` naming it); every env then
-        starts a new episode with a design from the restored distribution (env states are
-        not checkpointed)."""
+        starts a new episode with a design from the restored distribution. With ``resume``
+        (a training run going on) the RNG streams and the envs' and algorithms' buffers of
+        the checkpoint come back instead, so the run continues exactly where it was saved
+        (checkpoints of older versions hold none: new episodes then)."""
         d = load_checkpoint(path, map_location=self.cfg.ppo.device)
         if list(d["design_names"]) != list(self.space.names) or set(d["runners"]) != set(
             self.runners
@@ -616,6 +692,9 @@ class MissionOrchid:
         self.seconds = float(d.get("seconds", 0.0))
         for runner in self.runners.values():
             runner.env.set_sampler(self.design_dist.sample)
+        if resume and "run_state" in d:  # last: building and set_sampler drew from the RNGs
+            for key, runner in self.runners.items():
+                restore_run_state(d["run_state"][key], runner.env, runner.alg)
 
     def design(self) -> dict[str, float]:
         """The final design ``{name: value}`` (the distribution mean, bounded)."""
@@ -662,8 +741,11 @@ def design_gradient_split(trainer: MissionOrchid) -> dict[str, dict[str, Any]]:
 
     Returns:
         Key -> ``{"j_v", "j_v_physics", "j_vd"}`` (gradients, one entry per design entry, in
-        ``trainer.space.names`` order), ``"physics_share"`` (``|g_physics| / |g_v|``),
-        ``"cosine"`` (of ``g_v`` and ``g_physics``) and ``"episodes"`` (J_vd's).
+        ``trainer.space.names`` order), ``"j_v_paths"`` (J_v's gradient split along
+        :data:`~warp_spacebot.training.orchid.VALUE_PATHS`: dynamics, observation
+        kinematics, the critic's design input; they sum to ``"j_v"``), ``"physics_share"``
+        (``|g_physics| / |g_v|``), ``"cosine"`` (of ``g_v`` and ``g_physics``) and
+        ``"episodes"`` (J_vd's).
     """
     out: dict[str, dict[str, Any]] = {}
     mean = trainer.design_dist.mean
@@ -681,9 +763,23 @@ def design_gradient_split(trainer: MissionOrchid) -> dict[str, dict[str, Any]]:
                 for name, through_critic in (("j_v", True), ("j_v_physics", False)):
                     alg.critic_design_gradient = through_critic
                     u = alg.design_dist.reparameterise(obs["design_sample"])
-                    j = alg.value_objective(u, obs, actions, dones, a_mean, a_std)
-                    (g,) = torch.autograd.grad(j, mean, allow_unused=True)
+                    taps: dict[str, torch.Tensor] = {}
+                    j = alg.value_objective(u, obs, actions, dones, a_mean, a_std, paths=taps)
+                    (g,) = torch.autograd.grad(j, mean, retain_graph=True, allow_unused=True)
                     got[name] = torch.zeros_like(mean) if g is None else g
+                    if through_critic:  # the three paths apart (they sum to g)
+                        got["paths"] = {}
+                        for path in VALUE_PATHS:
+                            gp = at = None
+                            if path in taps:
+                                (at,) = torch.autograd.grad(
+                                    j, taps[path], retain_graph=True, allow_unused=True
+                                )
+                            if at is not None:
+                                (gp,) = torch.autograd.grad(
+                                    taps[path], mean, at, retain_graph=True, allow_unused=True
+                                )
+                            got["paths"][path] = torch.zeros_like(mean) if gp is None else gp
             finally:
                 alg.critic_design_gradient = own
             j_vd, got["episodes"] = alg.direct_objective()
@@ -707,6 +803,7 @@ def design_gradient_split(trainer: MissionOrchid) -> dict[str, dict[str, Any]]:
             "j_v": g_v.tolist(),
             "j_v_physics": g_p.tolist(),
             "j_vd": got["j_vd"].double().tolist(),
+            "j_v_paths": {k: v.double().tolist() for k, v in got["paths"].items()},
             "physics_share": float(g_p.norm()) / norm_v if norm_v > 0 else None,
             "cosine": float(torch.nn.functional.cosine_similarity(g_v, g_p, dim=0))
             if norm_v > 0 and float(g_p.norm()) > 0
@@ -800,7 +897,8 @@ def _report_md(r: Mapping[str, Any]) -> str:
         f"# Hard-gated ORCHID on the {r['mission']} mission\n\n"
         f"Preset `{r['preset']}`, seed {r['seed']}, horizon k = {r['horizon']}: "
         f"{r['iterations']} iterations, {r['env_steps']} env steps over "
-        f"{len(r['sub_missions'])} sub-missions, {r['seconds']:.1f} s.\n\n"
+        f"{len(r['sub_missions'])} sub-missions, {r['seconds']:.1f} s. Critic: {r['critic']}; "
+        f"design step: {r['design_step']}; J_vd: {r['direct_samples']}.\n\n"
         f"| entry | initial (Ta-DAH) | final mean | final std |\n|---|---|---|---|\n{rows}\n\n"
         f"Evaluation of the final design with the sub-mission policies "
         f"({r['eval_episodes']} episodes each):\n\n{_scores_md(r['scores'])}\n"
@@ -903,19 +1001,20 @@ def train_mission_orchid(
             "env": {k: to_jsonable(c) for k, c in trainer.env_cfgs.items()},
             "rsl_rl": to_jsonable(_algorithm_cfg(cfg)),
         }
-        resumable = os.path.exists(ckpt) and check_run_config(out, config, ignore=_GROWABLE)
+        found = any(os.path.exists(os.path.join(out, n)) for n in (CHECKPOINT, PREVIOUS_CHECKPOINT))
+        resumable = found and check_run_config(out, config, ignore=_GROWABLE)
         write_run_config(out, config, ignore=_GROWABLE)
         if resumable:
-            trainer.load(ckpt)
+            _resume_newest_intact(trainer, ckpt)
     save_every = max(1, cfg.ppo.save_interval)
     for _ in tqdm(
         range(trainer.iteration, total), desc=f"ORCHID {cfg.mission}", disable=None, leave=False
     ):
         trainer.iterate()
         if ckpt is not None and trainer.iteration % save_every == 0:
-            trainer.save(ckpt)
+            _save_keeping_previous(trainer, ckpt)
     if ckpt is not None:
-        trainer.save(ckpt)
+        _save_keeping_previous(trainer, ckpt)
     trainer.close_logs()
     design, design_std = trainer.design(), trainer.design_std()
     scores = evaluate_mission(cfg, design, trainer.policies()) if evaluate else {}
@@ -929,6 +1028,9 @@ def train_mission_orchid(
         "preset": cfg.preset,
         "seed": p.seed,
         "horizon": cfg.horizon,
+        "critic": critic_label(cfg),
+        "design_step": design_step_label(cfg),
+        "direct_samples": cfg.direct_samples,
         "sub_missions": list(cfg.sub_missions),
         "iterations": trainer.iteration,
         "env_steps": steps,
@@ -1115,6 +1217,7 @@ def run(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "horizon": args.horizon,
         "critic_design_gradient": not getattr(args, "physics_gradient_only", False),
+        "critic_design_input": getattr(args, "critic_design_input", False),
     }
     with user_errors():  # the mission, preset and options, before any training
         cfg = mission_orchid_config(mission, args.preset, **over)
@@ -1122,19 +1225,36 @@ def run(args: argparse.Namespace) -> int:
             cfg = dataclasses.replace(
                 cfg, ppo=dataclasses.replace(cfg.ppo, save_interval=args.save_interval)
             )
+        from warp_spacebot.tadah.design_file import design_option
+        from warp_spacebot.training.design_space import apply_design
+
+        cfg = apply_design(cfg, design_option(getattr(args, "design", None)))
     tag = args.task.replace("/", "-")
+    if getattr(args, "compare", False) and getattr(args, "design", None) is not None:
+        from warp_spacebot.errors import UsageError
+
+        raise UsageError(
+            "--design and --compare are not allowed together: --compare "
+            "trains the mission's default Ta-DAH robot beside ORCHID"
+        )
     if getattr(args, "compare", False):
         out = args.out or os.path.join("runs", "orchid", f"{tag}_compare_s{args.seed}")
         check_out_folder(out)
-        res = compare_mission(
-            mission, args.preset, args.seed, out_dir=out, iterations=args.iterations
-        )
+        from warp_spacebot.training.run_lock import run_lock
+
+        with run_lock(out, "orchid"):  # one writer per run folder
+            res = compare_mission(
+                mission, args.preset, args.seed, out_dir=out, iterations=args.iterations
+            )
         print(_compare_md(res))
         print(f"comparison in {out}")
         return 0
     out = args.out or os.path.join("runs", "orchid", f"{tag}_k{args.horizon}_s{args.seed}")
     check_out_folder(out)
-    res = train_mission_orchid(cfg, out_dir=out, iterations=args.iterations)
+    from warp_spacebot.training.run_lock import run_lock
+
+    with run_lock(out, "orchid"):  # one writer per run folder
+        res = train_mission_orchid(cfg, out_dir=out, iterations=args.iterations)
     design = ", ".join(f"{k} {v:.3f}" for k, v in res.design.items())
     print(
         f"hard-gated ORCHID {args.task}: {res.report['iterations']} iterations in "

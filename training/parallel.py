@@ -18,7 +18,10 @@ Every worker runs torch on one thread (``workers`` processes share the cores). W
 rerun skips the jobs whose file exists: an interrupted sweep resumes where it stopped (a job
 that itself checkpoints can resume inside, too). Results come back as their JSON round trip
 whatever the backend (tuples become lists), so a fresh, a parallel and a resumed run return
-equal values. A failing job (an exception, a dead worker, a result that is not JSON) does not
+equal values. A result file that cannot be read back (damaged by hand or by the disk: not
+JSON, not a JSON object) counts as not done: it is moved aside to ``<key>.json.damaged`` with
+a warning and the job runs again. A failing job (an exception, a dead worker, a result that
+is not JSON) does not
 stop the others; once all have run, :class:`JobError` names every failed key with its error.
 Interrupting :func:`run_jobs` drops the queued jobs and keeps the finished ones on disk.
 :func:`session` keeps the workers (a Ray runtime or a process pool) up across several
@@ -35,6 +38,7 @@ import multiprocessing
 import os
 import re
 import traceback
+import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -42,11 +46,55 @@ from typing import Any
 from warp_spacebot.config_io import json_default
 from warp_spacebot.io import write_json
 
-__all__ = ["BACKENDS", "Job", "JobError", "resolve_backend", "run_jobs", "session", "call"]
+__all__ = [
+    "BACKENDS",
+    "Job",
+    "JobError",
+    "check_job_key",
+    "read_result",
+    "resolve_backend",
+    "run_jobs",
+    "session",
+    "call",
+]
 
 BACKENDS = ("auto", "ray", "process", "serial")
 
 _KEY = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.=+-]*$")
+
+
+def check_job_key(key: Any, where: str = "Job.key") -> str:
+    """Return ``key`` if it is a job key (letters, digits and ``_.=+-``, not starting with a
+    punctuation mark: one plain file or folder name, never a path), else ``ValueError``.
+
+    Keys name files and folders inside a sweep's folder, so a key read back from a file (a
+    hand-edited ``experiment.json``) is checked again before it is joined to a path.
+    """
+    if not (isinstance(key, str) and _KEY.match(key)):
+        raise ValueError(
+            f"{where}={key!r}; allowed: letters, digits and _.=+- (not starting with a "
+            "punctuation mark; no path separators)"
+        )
+    return key
+
+
+def read_result(path: str | os.PathLike) -> tuple[dict[str, Any] | None, str | None]:
+    """Read a finished job's result file.
+
+    Returns:
+        ``(result, None)`` for a readable JSON object; ``(None, None)`` when there is no file;
+        ``(None, why)`` when it is there but damaged (unreadable, not JSON, not an object).
+    """
+    if not os.path.isfile(path):
+        return None, None
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = json.load(f)
+    except (OSError, UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError is a ValueError
+        return None, f"{type(exc).__name__}: {str(exc)[:120]}"
+    if not isinstance(data, dict):
+        return None, f"it holds a {type(data).__name__}, not a JSON object"
+    return data, None
 
 
 @dataclass(frozen=True)
@@ -64,11 +112,7 @@ class Job:
     kwargs: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.key, str) and _KEY.match(self.key)):
-            raise ValueError(
-                f"Job.key={self.key!r}; allowed: letters, digits and _.=+- "
-                "(not starting with a punctuation mark)"
-            )
+        check_job_key(self.key)
         if not (isinstance(self.fn, str) and self.fn.count(":") == 1):
             raise ValueError(f"Job.fn={self.fn!r}; allowed: 'module:function'")
 
@@ -228,9 +272,17 @@ def run_jobs(
     todo: list[Job] = []
     for job in jobs:
         path = None if out_dir is None else os.path.join(out_dir, f"{job.key}.json")
-        if path is not None and os.path.isfile(path):
-            with open(path) as f:
-                results[job.key] = json.load(f)
+        done, why = (None, None) if path is None else read_result(path)
+        if why is not None:  # kept for a look, out of the way of the rerun's atomic write
+            os.replace(path, path + ".damaged")
+            warnings.warn(
+                f"job result {path!r} is damaged ({why}); moved to {path + '.damaged'!r}, "
+                f"running job {job.key!r} again",
+                UserWarning,
+                stacklevel=2,
+            )
+        if done is not None:
+            results[job.key] = done
         else:
             todo.append(job)
     failures: dict[str, str] = {}

@@ -39,7 +39,9 @@ from warp_spacebot.training.checkpoint import (
     resume_runner,
     write_run_config,
 )
-from warp_spacebot.validation import check_field, is_finite_number, is_int
+from warp_spacebot.training.class_names import check_class_name
+from warp_spacebot.training.rsl_compat import update_on_threads
+from warp_spacebot.validation import BOUNDS, check_field, is_finite_number, is_int
 
 __all__ = [
     "PPOConfig",
@@ -177,6 +179,14 @@ class PPOConfig:
                      "num_learning_epochs", "num_mini_batches"):  # fmt: skip
             check_field(self, name, _positive_int(getattr(self, name)), "an int >= 1")
             object.__setattr__(self, name, int(getattr(self, name)))  # np.int64 -> int (JSON)
+        # rsl_rl's rollout storage holds num_envs x num_steps_per_env transitions at once
+        most = int(BOUNDS["count"].high)
+        check_field(
+            self,
+            "num_steps_per_env",
+            self.num_envs * self.num_steps_per_env <= most,
+            f"num_envs x num_steps_per_env <= {most} transitions (num_envs={self.num_envs})",
+        )
         for name in ("clip_param", "learning_rate", "max_grad_norm", "desired_kl",
                      "init_noise_std"):  # fmt: skip
             check_field(self, name, _positive_float(getattr(self, name)), "a finite number > 0")
@@ -207,6 +217,9 @@ class PPOConfig:
             )
         check_field(self, "seed", is_int(self.seed), "an int")
         object.__setattr__(self, "seed", int(self.seed))
+        for name in ("algorithm_class", "actor_class", "critic_class"):
+            # a name read from a run folder's JSON reaches rsl_rl's importer: allow-listed
+            check_class_name(getattr(self, name), f"{type(self).__name__}.{name}")
 
 
 def to_rsl_rl(cfg: PPOConfig) -> dict[str, Any]:
@@ -266,6 +279,7 @@ def make_runner(
     resume: bool = False,
     on_iteration: Callable[[int], None] | None = None,
     runner_class: type[OnPolicyRunner] = CheckpointRunner,
+    update_threads: int | None = None,
 ) -> OnPolicyRunner:
     """Build a runner on ``task`` (a registry name); ``runner.env`` is the adapter.
 
@@ -283,6 +297,10 @@ def make_runner(
         runner_class: :class:`~warp_spacebot.training.checkpoint.CheckpointRunner` or a
             subclass of it (``resume`` and ``on_iteration`` need one), or another
             ``OnPolicyRunner`` subclass.
+        update_threads: Torch threads of the PPO update only
+            (:func:`~warp_spacebot.training.rsl_compat.update_on_threads`; the rollout keeps
+            the caller's); ``None``: the caller's for both. Not part of the run's config: it
+            changes the speed, not the algorithm.
 
     Raises:
         ConfigMismatchError: ``resume`` and ``log_dir`` holds a run of another config.
@@ -307,6 +325,8 @@ def make_runner(
     kw = {"on_iteration": on_iteration} if safe else {}
     runner = runner_class(env, to_rsl_rl(cfg), log_dir=log_dir, device=cfg.device, **kw)
     runner.resumed_iterations = resume_runner(runner, log_dir) if resumable else 0
+    if update_threads is not None:
+        update_on_threads(runner, update_threads)
     return runner
 
 

@@ -22,6 +22,8 @@ What this module knows about rsl_rl:
   the W&B and Neptune writers); ``logger.save_model`` uploads a checkpoint to those
   services (:func:`upload_checkpoint`); ``logger.writer`` is the writer
   (:func:`flush_logs`).
+* ``runner.alg.update``: the one call of ``learn`` between two rollouts; :func:`update_on_threads`
+  wraps it (on the instance) to run on more torch threads than the rollout (issue 27).
 * :class:`OuterLoopRunner`: an ``OnPolicyRunner`` for a training loop of the package's own
   that calls ``learn(num_learning_iterations=1)`` once per outer iteration (the hard-gated
   ORCHID mission, :mod:`warp_spacebot.training.orchid_mission`).
@@ -32,6 +34,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+import torch
 from rsl_rl.runners import OnPolicyRunner
 
 __all__ = [
@@ -41,6 +44,7 @@ __all__ = [
     "last_iteration",
     "start_next_learn_at",
     "step_past_last_iteration",
+    "update_on_threads",
     "upload_checkpoint",
 ]
 
@@ -101,6 +105,37 @@ def flush_logs(runner: OnPolicyRunner) -> None:
     writer = runner.logger.writer
     if writer is not None and hasattr(writer, "flush"):
         writer.flush()
+
+
+# ---------------------------------------------------------------------------------------------
+# Torch threads of the update
+# ---------------------------------------------------------------------------------------------
+
+
+def update_on_threads(runner: OnPolicyRunner, threads: int) -> None:
+    """Run the algorithm's ``update`` (rsl_rl's PPO epochs, or a subclass's) on ``threads``
+    torch intra-op threads and restore the caller's count after it, so that the rollout (one
+    Warp CPU launch after another and small policy batches) keeps its own.
+
+    The same algorithm and the same numbers up to float rounding (a matmul split over threads
+    sums in another order). It pays only where a second core is free during the update: on a
+    2-core machine that others load, libgomp's spin-waiting threads make it many times slower
+    unless ``OMP_WAIT_POLICY=PASSIVE`` is set before torch loads (measured in
+    ``benchmarks/bench_space_robot_env.py``, which times both).
+    """
+    if int(threads) < 1:
+        raise ValueError(f"threads={threads!r} is invalid; allowed: an int >= 1")
+    update = runner.alg.update
+
+    def update_threaded(*args: Any, **kw: Any) -> Any:
+        before = torch.get_num_threads()
+        torch.set_num_threads(int(threads))
+        try:
+            return update(*args, **kw)
+        finally:
+            torch.set_num_threads(before)
+
+    runner.alg.update = update_threaded
 
 
 # ---------------------------------------------------------------------------------------------

@@ -6,12 +6,24 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from warp_spacebot.cli import check_out_file, check_out_folder, check_task, positive_int
+from warp_spacebot.cli import (
+    bounded_int,
+    check_out_file,
+    check_out_folder,
+    check_task,
+    positive_int,
+    seed_int,
+    user_errors,
+)
 from warp_spacebot.errors import UsageError
 
 __all__ = ["register"]
 
 MISSIONS = ("inner-bp", "outer-bp", "pm")
+
+#: Most ``--episodes``: a mission flies them all as parallel envs (their state, trajectory
+#: record and rollout in memory), the oracle 64 at a time; the thesis evaluates 64-100.
+MAX_EPISODES = 10_000
 
 
 def register(subparsers) -> None:
@@ -41,7 +53,7 @@ def register(subparsers) -> None:
     t.add_argument(
         "--iterations", type=positive_int, default=None, help="override the preset's PPO iterations"
     )
-    t.add_argument("--seed", type=int, default=0, help="seed of torch and the envs")
+    t.add_argument("--seed", type=seed_int, default=0, help="seed of torch and the envs")
     t.add_argument(
         "--no-curriculum",
         action="store_true",
@@ -49,6 +61,13 @@ def register(subparsers) -> None:
         "iteration (by default the start radius grows with the success rate)",
     )
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument(
+        "--design",
+        default=None,
+        metavar="FILE",
+        help="space robot: fly this robot (a design file of spacebot tadah, e.g. "
+        "runs/tadah/design.json) instead of the mission's default",
+    )
     t.set_defaults(func=_train)
     o = subparsers.add_parser(
         "oracle",
@@ -62,8 +81,13 @@ def register(subparsers) -> None:
         default="space-robot/inner-bp/relocate",
         help="space-robot/<mission>/<sub-mission>",
     )
-    o.add_argument("--episodes", type=positive_int, default=64, help="episodes (64 envs at a time)")
-    o.add_argument("--seed", type=int, default=1, help="seed of the start states")
+    o.add_argument(
+        "--episodes",
+        type=bounded_int(MAX_EPISODES),
+        default=64,
+        help=f"episodes (64 envs at a time), at most {MAX_EPISODES}",
+    )
+    o.add_argument("--seed", type=seed_int, default=1, help="seed of the start states")
     o.add_argument("--json", default=None, help="also write the result to this JSON file")
     o.set_defaults(func=_oracle)
     m = subparsers.add_parser(
@@ -83,10 +107,21 @@ def register(subparsers) -> None:
         metavar=("RELOCATE", "GRASP", "RELOCATE_PAYLOAD", "FINE"),
         help="per sub-mission: 'oracle' or a spacebot train run folder",
     )
-    m.add_argument("--episodes", type=positive_int, default=8, help="robots, one mission each")
-    m.add_argument("--seed", type=int, default=1, help="seed of the start states")
+    m.add_argument(
+        "--episodes",
+        type=bounded_int(MAX_EPISODES),
+        default=8,
+        help=f"robots, one mission each (all in parallel), at most {MAX_EPISODES}",
+    )
+    m.add_argument("--seed", type=seed_int, default=1, help="seed of the start states")
     m.add_argument("--out", default="runs/mission", help="run folder")
     m.add_argument("--no-usd", action="store_true", help="no rollout stage and strip")
+    m.add_argument(
+        "--design",
+        default=None,
+        metavar="FILE",
+        help="fly this robot (a design file of spacebot tadah) instead of the mission's default",
+    )
     m.set_defaults(func=_mission)
 
 
@@ -96,15 +131,24 @@ def _train(args) -> int:
     from warp_spacebot.training.space_train import report_line, train_space
 
     env = {} if args.no_curriculum or not task.startswith("space-robot/") else {"curriculum": True}
-    report = train_space(
-        task,
-        out,
-        args.preset,
-        seed=args.seed,
-        iterations=args.iterations,
-        env_overrides=env,
-        progress=not args.no_progress,
-    )
+    if getattr(args, "design", None) is not None:
+        if not task.startswith("space-robot/"):
+            raise UsageError(f"--design needs a space-robot task; got --task {task!r}")
+        from warp_spacebot.tadah.design_file import design_option
+
+        env["design"] = design_option(args.design)
+    from warp_spacebot.training.run_lock import run_lock
+
+    with run_lock(out, "train"):  # one writer per run folder
+        report = train_space(
+            task,
+            out,
+            args.preset,
+            seed=args.seed,
+            iterations=args.iterations,
+            env_overrides=env,
+            progress=not args.no_progress,
+        )
     print(report_line(report))
     print(f"wrote {out / 'report.json'}")
     return 0
@@ -147,18 +191,30 @@ def _mission(args) -> int:
                 f"--policies {p!r} is neither 'oracle' nor a spacebot train run "
                 "folder (with run.json); allowed: 'oracle' or such a folder"
             )
+    from warp_spacebot.tadah.design_file import design_option
+
+    robot = design_option(getattr(args, "design", None))
     out = check_out_folder(args.out)
+    from warp_spacebot.training.space_train import read_train_run
+
+    for p in args.policies:  # every run.json checked (class names included) before flying
+        if p != "oracle":
+            with user_errors():
+                read_train_run(p)
     from warp_spacebot.envs.space_robot import SUB_MISSION_KEYS
+    from warp_spacebot.training.run_lock import run_lock
     from warp_spacebot.training.space_train import fly_mission
 
-    s = fly_mission(
-        args.mission,
-        dict(zip(SUB_MISSION_KEYS, args.policies, strict=True)),
-        out,
-        episodes=args.episodes,
-        seed=args.seed,
-        usd=not args.no_usd,
-    )
+    with run_lock(out, "mission"):  # one writer per run folder
+        s = fly_mission(
+            args.mission,
+            dict(zip(SUB_MISSION_KEYS, args.policies, strict=True)),
+            out,
+            episodes=args.episodes,
+            seed=args.seed,
+            usd=not args.no_usd,
+            **({} if robot is None else {"overrides": {"design": robot}}),
+        )
     t = s["mean_mission_time"]
     print(
         f"{args.mission}: mission success {s['mission_success_rate']:.2f} over "
@@ -169,5 +225,7 @@ def _mission(args) -> int:
         print(
             f"  {k:<18} success {v['success_rate']:.2f}  mean return {v['avg']:.1f}  ends: {ends}"
         )
+    if robot is not None:
+        print(f"robot: {args.design} ({robot.nm} joints, base {robot.form_factor or 'custom'})")
     print(f"wrote {out / 'mission.json'}")
     return 0

@@ -49,7 +49,7 @@ from tensordict import TensorDict
 
 from warp_spacebot.config_io import to_jsonable
 from warp_spacebot.envs.registry import get_task
-from warp_spacebot.envs.rollout import rollout, summarize
+from warp_spacebot.envs.rollout import rollout, rsl_rl_policy, summarize
 from warp_spacebot.io import write_json
 from warp_spacebot.training.checkpoint import (
     check_run_config,
@@ -68,6 +68,7 @@ __all__ = [
     "evaluate_oracle",
     "policy_fn",
     "policy_from_run",
+    "read_train_run",
     "fly_mission",
 ]
 
@@ -121,8 +122,15 @@ class _Runner(OnPolicyRunner):
         """Write nothing (see the class docstring)."""
 
 
-def policy_fn(runner) -> Callable[[dict], torch.Tensor]:
-    """The runner's deterministic policy as an ``obs dict -> actions`` callable."""
+def policy_fn(runner, env=None) -> Callable[[dict], torch.Tensor]:
+    """The runner's deterministic policy as an ``obs dict -> actions`` callable.
+
+    With ``env`` (the native env it acts on), a ``Discrete`` env gets the action index
+    (:func:`~warp_spacebot.envs.rollout.rsl_rl_policy`, the mapping of training); without it
+    the raw continuous actions (the space robot's).
+    """
+    if env is not None:
+        return rsl_rl_policy(runner.get_inference_policy(), env)
     pol = runner.get_inference_policy()
 
     def act(obs: dict) -> torch.Tensor:
@@ -236,7 +244,7 @@ def train_space(
             runner.learn(num_learning_iterations=chunk)
         seconds += time.perf_counter() - t0
         done += chunk
-        s = summarize(rollout(eval_env, policy_fn(runner), p.eval_episodes))
+        s = summarize(rollout(eval_env, policy_fn(runner, eval_env), p.eval_episodes))
         curve.append(
             {
                 "iteration": done,
@@ -258,7 +266,7 @@ def train_space(
             bar.set_postfix(success=f"{s['success_rate']:.2f}")
     if bar is not None:
         bar.close()
-    final = summarize(rollout(eval_env, policy_fn(runner), p.eval_episodes))
+    final = summarize(rollout(eval_env, policy_fn(runner, eval_env), p.eval_episodes))
     report: dict[str, Any] = {
         "task": task,
         **final,
@@ -276,7 +284,15 @@ def train_space(
 
 
 def report_line(report: Mapping[str, Any]) -> str:
-    """One line: policy (and oracle) success, return, distance, steps, time."""
+    """One line: policy (and oracle) success, return, distance [m], env steps, time [s]; for a
+    classic (non-space-robot) task the return and mean episode length [steps]."""
+    if not str(report["task"]).startswith("space-robot/"):
+        # a classic task has no success event nor target distance: its score is the return
+        return (
+            f"{report['task']}: return {report['mean_return']:.1f}, episode length "
+            f"{report['mean_length']:.1f} steps, {report['env_steps']} env steps, "
+            f"{report['seconds']:.0f} s"
+        )
     dist = report["mean_final_distance"]
     line = (
         f"{report['task']}: success {report['success_rate']:.2f}, return "
@@ -295,33 +311,82 @@ def report_line(report: Mapping[str, Any]) -> str:
 # ---------------------------------------------------------------------------------------------
 
 
+def read_train_run(run_dir: str | os.PathLike) -> tuple[dict[str, Any], PPOConfig]:
+    """``run.json`` of a ``spacebot train`` run folder and its train config, checked before
+    any model is built: readable JSON, a registered task, a valid
+    :class:`~warp_spacebot.training.ppo.PPOConfig` whose class names are allow-listed
+    (:mod:`~warp_spacebot.training.class_names`: an edited file imports nothing else).
+
+    Raises:
+        ValueError: No ``run.json``, or one that is unreadable or not a train run's (the
+            message names the file and the field).
+    """
+    from warp_spacebot.envs.registry import names
+
+    meta = Path(run_dir) / RUN_FILE
+    if not meta.is_file():
+        raise ValueError(
+            f"{str(run_dir)!r} has no {RUN_FILE}; allowed: a spacebot train run folder"
+        )
+    try:
+        info = json.loads(meta.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(
+            f"{str(meta)!r} cannot be read ({type(exc).__name__}: {exc}); allowed: the "
+            f"{RUN_FILE} spacebot train wrote"
+        ) from None
+    if not (isinstance(info, dict) and isinstance(info.get("train"), dict)):
+        raise ValueError(
+            f"{str(meta)!r} has no 'train' object; allowed: the {RUN_FILE} spacebot train wrote"
+        )
+    if info.get("task") not in names():
+        raise ValueError(
+            f"{str(meta)!r}: task={info.get('task')!r} is not a registered task "
+            "(see spacebot tasks)"
+        )
+    fields = {f.name for f in dataclasses.fields(PPOConfig)} - {"algorithm_kwargs"}
+    unknown = sorted(set(info["train"]) - fields - {"algorithm_kwargs"})
+    if unknown:
+        raise ValueError(f"{str(meta)!r}: train has unknown fields {unknown}")
+    try:
+        cfg = PPOConfig(
+            **{
+                k: tuple(v) if isinstance(v, list) else v
+                for k, v in info["train"].items()
+                if k in fields
+            }
+        )
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{str(meta)!r}: {exc}") from None
+    return info, cfg
+
+
 def policy_from_run(run_dir: str | os.PathLike) -> Callable[[dict], torch.Tensor]:
     """The deterministic policy of a ``spacebot train`` run folder (its newest intact
     checkpoint, loaded with ``weights_only=True``).
 
     Raises:
-        ValueError: No ``run.json`` or no loadable checkpoint in ``run_dir``.
+        ValueError: No ``run.json`` or a bad one (:func:`read_train_run`), or no loadable
+            checkpoint in ``run_dir``.
     """
     run_dir = Path(run_dir)
-    meta = run_dir / RUN_FILE
-    if not meta.is_file():
-        raise ValueError(
-            f"{str(run_dir)!r} has no {RUN_FILE}; allowed: a spacebot train run folder"
-        )
-    info = json.loads(meta.read_text())
+    info, cfg = read_train_run(run_dir)
     newest = latest_intact(run_dir)
     if newest is None:
         raise ValueError(f"{str(run_dir)!r} holds no loadable model_<it>.pt checkpoint")
-    cfg = PPOConfig(
-        **{
-            k: tuple(v) if isinstance(v, list) else v
-            for k, v in info["train"].items()
-            if k not in ("algorithm_kwargs",)
-        }
-    )
+    env_overrides = {}
+    stored = (info.get("env") or {}).get("design")
+    if stored is not None:  # trained on a design file's robot (spacebot train --design)
+        from warp_spacebot.config_io import from_jsonable
+        from warp_spacebot.design import RobotDesign
+
+        env_overrides["design"] = from_jsonable(RobotDesign, stored)
     with contextlib.redirect_stdout(io.StringIO()):
         runner = make_runner(
-            info["task"], dataclasses.replace(cfg, num_envs=1), runner_class=_Runner
+            info["task"],
+            dataclasses.replace(cfg, num_envs=1),
+            env_overrides=env_overrides,
+            runner_class=_Runner,
         )
     runner.alg.load(load_checkpoint(newest), None, True)
     return policy_fn(runner)
@@ -361,7 +426,8 @@ def fly_mission(
         :meth:`MissionReport.summary` plus ``"policies"`` (what flew each sub-mission) and
         the written files.
     """
-    from warp_spacebot.envs.mission_runner import MissionRunner
+    from warp_spacebot.envs.mission_runner import MissionRunner, mission_configs
+    from warp_spacebot.missions.names import mission_key
 
     pols, names = {}, {}
     for key, p in policies.items():
@@ -369,7 +435,10 @@ def fly_mission(
             pols[key], names[key] = policy_from_run(p), str(p)
         else:
             pols[key], names[key] = p, (p if isinstance(p, str) else "callable")
-    runner = MissionRunner(mission, pols, num_envs=episodes, seed=seed, **dict(overrides or {}))
+    # configs built here: a ``design`` override (a RobotDesign) is a config field, while
+    # MissionRunner's own ``design`` argument is a design row
+    configs = mission_configs(mission_key(mission), episodes, seed=seed, **dict(overrides or {}))
+    runner = MissionRunner(mission, pols, num_envs=episodes, configs=configs)
     robot = runner.envs["relocate"].robot_design
     if design is not None:
         from warp_spacebot.training.orchid_mission import mission_robot

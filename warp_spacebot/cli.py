@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import importlib
 import os
 import re
@@ -43,9 +44,13 @@ __all__ = [
     "check_in_file",
     "check_task",
     "user_errors",
+    "os_error_text",
     "positive_int",
     "nonnegative_int",
     "positive_float",
+    "seed_int",
+    "bounded_int",
+    "MAX_SEED",
 ]
 
 #: Subcommand -> (module defining ``register(subparsers)``, one-line help). A module may
@@ -177,6 +182,40 @@ def nonnegative_int(text: str) -> int:
     return v
 
 
+#: Largest ``--seed`` (2**31 - 1): every RNG the package seeds (torch, NumPy, Warp's uint32
+#: streams) takes it, with room for the derived seeds (``seed + 1`` of an evaluation env,
+#: ``seed + k`` of a job) in a signed 32-bit int.
+MAX_SEED = 2**31 - 1
+
+
+def _int_in(text: str, low: int, high: int, allowed: str) -> int:
+    """``text`` as an int in [``low``, ``high``], else argparse's error naming ``allowed``."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an int; allowed: {allowed}") from None
+    if not low <= v <= high:
+        raise argparse.ArgumentTypeError(f"{v}; allowed: {allowed}")
+    return v
+
+
+def seed_int(text: str) -> int:
+    """``argparse`` type: a seed, an int in [0, :data:`MAX_SEED`]."""
+    return _int_in(text, 0, MAX_SEED, f"an int in [0, {MAX_SEED}]")
+
+
+def bounded_int(high: int, what: str = ""):
+    """``argparse`` type factory: an int in [1, ``high``]; ``what`` says why the bound (shown
+    in the error)."""
+    allowed = f"an int >= 1 and <= {high}" + (f" ({what})" if what else "")
+
+    def parse(text: str) -> int:
+        return _int_in(text, 1, high, allowed)
+
+    parse.__name__ = "int"  # argparse names the type in its messages
+    return parse
+
+
 def positive_float(text: str) -> float:
     """``argparse`` type: a finite number > 0."""
     import math
@@ -192,10 +231,39 @@ def positive_float(text: str) -> float:
     return v
 
 
-def _first_existing_parent(path: Path) -> Path:
+def _short(path: Any, width: int = 120) -> str:
+    """``repr`` of a path, its middle elided past ``width`` characters (a too-long path
+    would otherwise fill the one-line error)."""
+    text = str(path)
+    if len(text) > width:
+        text = f"{text[: width // 2]}...{text[-width // 3 :]}"
+    return repr(text)
+
+
+def _stat_error(p: Path, arg: str, shown: Path) -> None:
+    """``UsageError`` for a path that cannot be looked up for a reason other than "it does not
+    exist" (a symlink loop, a too-long name, a folder without search permission, ...)."""
+    try:
+        os.stat(p)
+    except FileNotFoundError:
+        if os.path.lexists(p):  # a symlink to nothing: mkdir would fail on it later
+            raise UsageError(
+                f"{arg} {_short(shown)}: {_short(p)} is a broken symbolic link; allowed: a "
+                "folder or a new path"
+            ) from None
+    except NotADirectoryError:
+        pass  # reported by the caller: lies under a file
+    except OSError as exc:
+        exc.filename = None  # named once, shortened
+        raise UsageError(f"{arg} {_short(shown)}: {os_error_text(exc)}") from None
+
+
+def _first_existing_parent(path: Path, arg: str = "--out") -> Path:
     p = path.absolute()
+    _stat_error(p, arg, path)
     while not p.exists() and p != p.parent:
         p = p.parent
+        _stat_error(p, arg, path)
     return p
 
 
@@ -203,15 +271,22 @@ def check_out_folder(path: str | os.PathLike, arg: str = "--out") -> Path:
     """``UsageError`` unless ``path`` can be a command's output folder (before any work).
 
     Allowed: an existing folder or a path that does not exist yet, whose nearest existing
-    ancestor is a writable folder. Nothing is created here.
+    ancestor is a writable folder. Refused: an empty path (it would be the current folder),
+    a path through a symlink loop or a broken symlink, a name too long for the file system.
+    Nothing is created here.
     """
+    if not str(path).strip():
+        raise UsageError(
+            f"{arg} {str(path)!r} is empty; allowed: a folder path (e.g. runs/x; '.' for the "
+            "current folder)"
+        )
     p = Path(path)
+    anchor = _first_existing_parent(p, arg)  # also a loop or a too-long name, named here
     if p.exists() and not p.is_dir():
         raise UsageError(
             f"{arg} {str(p)!r} is an existing file; allowed: a folder (new, or a "
             "run folder to resume)"
         )
-    anchor = p if p.exists() else _first_existing_parent(p)
     if not anchor.is_dir():
         raise UsageError(
             f"{arg} {str(p)!r} lies under the file {str(anchor)!r}; allowed: a "
@@ -219,7 +294,30 @@ def check_out_folder(path: str | os.PathLike, arg: str = "--out") -> Path:
         )
     if not os.access(anchor, os.W_OK | os.X_OK):
         raise UsageError(f"{arg} {str(p)!r}: the folder {str(anchor)!r} is not writable")
+    _check_name_lengths(p, anchor, arg)
     return p
+
+
+def _check_name_lengths(p: Path, anchor: Path, arg: str) -> None:
+    """``UsageError`` for a part of ``p`` below ``anchor`` (not created yet, so no lookup
+    has told) longer than the file system allows."""
+    try:
+        name_max = os.pathconf(anchor, "PC_NAME_MAX")
+        path_max = os.pathconf(anchor, "PC_PATH_MAX")
+    except (OSError, ValueError, AttributeError):  # no pathconf (Windows): the OS tells later
+        return
+    full = p.absolute()
+    for part in full.relative_to(anchor.absolute()).parts if full != anchor else ():
+        if len(os.fsencode(part)) > name_max:
+            raise UsageError(
+                f"{arg} {_short(p)}: the name {_short(part, 40)} has "
+                f"{len(os.fsencode(part))} bytes; allowed: at most {name_max} (ENAMETOOLONG)"
+            )
+    if len(os.fsencode(str(full))) >= path_max:
+        raise UsageError(
+            f"{arg} {_short(p)}: the path has {len(os.fsencode(str(full)))} bytes; "
+            f"allowed: fewer than {path_max} (ENAMETOOLONG)"
+        )
 
 
 def check_out_file(path: str | os.PathLike, arg: str, suffixes: Sequence[str] = ()) -> Path:
@@ -272,6 +370,42 @@ def check_task(name: str, arg: str = "--task", missions: bool = False) -> str:
         f"{arg} {name!r} is not a registered task; allowed: {', '.join(known)}"
         f"{extra} (see spacebot tasks)"
     )
+
+
+#: errno -> what the user can do about it (the OS errors :func:`main` reports as one line:
+#: the environment's, not a bug's).
+_OS_ERRORS: dict[int, str] = {
+    errno.ENOSPC: "free some space or choose another folder",
+    errno.EDQUOT: "free some space or choose another folder",
+    errno.EFBIG: "choose another folder",
+    errno.EROFS: "the file system is read-only; choose a writable folder",
+    errno.EACCES: "check the permissions or choose another folder",
+    errno.EPERM: "check the permissions or choose another folder",
+    errno.ENAMETOOLONG: "choose a shorter path",
+    errno.ELOOP: "a symbolic link in the path points back at itself; fix or remove it",
+    errno.ENOTDIR: "a part of the path is a file, not a folder",
+    errno.EISDIR: "the path is a folder, not a file",
+    errno.ENOENT: "a folder of the path is missing (was it removed?)",
+    errno.EIO: "the device reported an I/O error",
+    errno.EMFILE: "too many open files; raise the limit (ulimit -n)",
+    errno.ENFILE: "too many open files in the system",
+    errno.EXDEV: "choose a folder on one file system",
+}
+
+
+def os_error_text(exc: OSError, path: str | os.PathLike | None = None) -> str:
+    """One line for an ``OSError``: the path, the system's words, the errno name and the
+    remedy (``'runs/x/report.json': No space left on device (ENOSPC); free some space ...``)."""
+    where = exc.filename if exc.filename is not None else path
+    name = errno.errorcode.get(exc.errno or 0, "")
+    text = exc.strerror or str(exc)
+    remedy = _OS_ERRORS.get(exc.errno or -1)
+    line = f"{_short(where)}: {text}" if where is not None else text
+    if exc.filename2 is not None:
+        line += f" (to {_short(exc.filename2)})"
+    if name:
+        line += f" ({name})"
+    return line + (f"; {remedy}" if remedy else "")
 
 
 @contextlib.contextmanager
@@ -406,6 +540,14 @@ def build_parser(command: str | None = None) -> Parser:
     return parser
 
 
+#: Commands whose runs are pinned to reproducible CPU math (MKL's ``MKL_CBWR=COMPATIBLE`` and
+#: ATen's AVX2 kernels, as the tests' conftest: :mod:`warp_spacebot.reproducibility`): a PPO
+#: run is chaotic, so without it one experiment gives other numbers on an AVX2 and an AVX-512
+#: host of the same kind. A user's own values are kept. The experiment reports record the
+#: mode and the instruction sets (``training.experiments.common.provenance``).
+REPRODUCIBLE_MATH_COMMANDS = frozenset({"experiment"})
+
+
 def _command_of(argv: Sequence[str]) -> str | None:
     for a in argv:
         if a in COMMANDS:
@@ -447,6 +589,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``spacebot`` console script; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
     command = _command_of(argv)
+    if command in REPRODUCIBLE_MATH_COMMANDS:
+        # before the command's module imports torch: see the constant
+        from warp_spacebot.reproducibility import pin_reproducible_math
+
+        pin_reproducible_math()
     parser = build_parser(command) if command is not None else build_parser_stub()
     try:
         args, extra = parser.parse_known_args(argv)
@@ -469,6 +616,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         message = str(exc).strip().replace("\n", " ") or type(exc).__name__
         print(f"{prog}: error: {message}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        # the environment's errors (full disk, read-only or vanished folder, too-long path,
+        # symlink loop, permissions), wherever in a command they happen: mapped here, once
+        if debug or exc.errno not in _OS_ERRORS:
+            raise
+        # a failed write() on an open file names no file: then name the command's output
+        outputs = (getattr(args, k, None) for k in ("out", "output", "json"))
+        where = next((o for o in outputs if isinstance(o, (str, os.PathLike))), None)
+        print(f"{prog}: error: {os_error_text(exc, where)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         if debug:

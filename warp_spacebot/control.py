@@ -36,6 +36,8 @@ __all__ = [
     "track_joint_trajectory",
     "Oracle",
     "OracleGains",
+    "ArmOracle",
+    "ArmOracleGains",
     "plan_route",
 ]
 
@@ -389,6 +391,230 @@ class Oracle:
         acc = -wn * wn * theta - 2.0 * zeta * wn * rate
         tau = (inertia @ acc.unsqueeze(-1)).squeeze(-1)
         return tau / torch.as_tensor(self._joint["torque"])
+
+
+@dataclass(frozen=True)
+class ArmOracleGains:
+    """Gains of :class:`ArmOracle` (ours).
+
+    Attributes:
+        joint_rate: Largest rate of the joint references [rad/s] (the base's wheels and
+            thrusters must hold the reaction of the arm's motion).
+        joint_accel: Largest acceleration of the joint references [rad/s^2].
+        reaction_share: Share of the thrust and of the wheel torque the reaction of the
+            references' acceleration (``D_bm a``, base held) may take [-]; the acceleration
+            is lowered to it (a heavy payload moves slowly).
+        feedforward: Share of that reaction the base's actuators cancel ahead [-].
+        base_bandwidth: Natural frequency of the base's position and attitude hold [rad/s].
+        base_damping: Its damping ratio [-].
+        iterations: Damped-least-squares steps of the inverse kinematics per control step.
+        ik_damping: Damping of the least squares [m] (``lambda`` of ``J^T (J J^T + lambda^2
+            I)^-1``).
+        ik_step: Largest joint change of one inverse-kinematics step [rad].
+        final_gain: Slope of the joint references' approach to the solution [1/s]: the last
+            part closes exponentially, so the moving element arrives slowly.
+        track_distance: Within this distance of the target the inverse kinematics use the
+            base's actual pose, farther out its held start pose [m].
+    """
+
+    joint_rate: float = 0.2
+    joint_accel: float = 0.2
+    reaction_share: float = 0.05
+    feedforward: float = 1.0
+    base_bandwidth: float = 3.0
+    base_damping: float = 1.0
+    iterations: int = 3
+    ik_damping: float = 0.01
+    ik_step: float = 0.2
+    final_gain: float = 1.0
+    track_distance: float = 0.03
+
+    def __post_init__(self) -> None:
+        check_field(self, "joint_rate", self.joint_rate > 0, "a rate > 0 [rad/s]")
+        check_field(self, "base_bandwidth", self.base_bandwidth > 0, "a frequency > 0 [rad/s]")
+        check_field(self, "iterations", self.iterations >= 1, "an int >= 1")
+
+
+class ArmOracle:
+    """Reference controller of the arm tasks (``space-robot/<mission>/<sub-mission>-arm``):
+    the arm does the motion, the base is held (batched, torch).
+
+    * arm: resolved-rate control with the base held still: each control step, a few
+      damped-least-squares steps of the inverse kinematics (numerical Jacobian of the moving
+      element's position and axis; the roll about the axis is free, as in the requirement;
+      in the null space pulled toward table 3.3's goal pose), warm-started from the last
+      solution, give the joint angles that put the moving element on its target with the
+      base where it is; the joint references move toward them on a straight line in joint
+      space with a rest-to-rest speed profile (at most ``joint_rate``, an acceleration whose
+      base reaction ``D_bm a`` takes at most ``reaction_share`` of the thrust and of the
+      wheel torque) and are the joint servo's position targets;
+    * base: the wheels and the thrusters hold the base at its start pose
+      (:attr:`~warp_spacebot.envs.space_robot.SpaceRobotEnv.start_pose`): a PD of bandwidth
+      ``base_bandwidth`` on the base's inertia with the joints free, plus the arm's reaction
+      ``D_bm a + c_b`` fed forward (free-floating computed torque on the base);
+    * grasp: the same on the grasp iSSI, then on the pull-out point (the env moves the target
+      on after the latch).
+
+    Uses the robot's own state and model and the target
+    (:meth:`~warp_spacebot.envs.space_robot.SpaceRobotEnv.task_state`); needs
+    ``action_mode="joint_position"``.
+    """
+
+    def __init__(self, env, gains: ArmOracleGains | None = None):
+        if env.cfg.action_mode != "joint_position":
+            raise ValueError(
+                f"ArmOracle needs action_mode='joint_position', got {env.cfg.action_mode!r}"
+            )
+        from warp_spacebot.kernels import space_robot as K
+        from warp_spacebot.sim import SpaceRobotSim
+
+        self.env = env
+        self.gains = gains or ArmOracleGains()
+        lim = env.actuators
+        self.force, self.wheel = float(lim.base_force), float(lim.base_torque)
+        n, nm = env.num_envs, env.nm
+        self._fk = SpaceRobotSim(env.robot_design, num_envs=n * (nm + 1), dtype="float64")
+        self._rows = None
+        fp = env.task.fp
+        self._conn = torch.as_tensor(fp[K.P_CONN_E : K.P_CONN_E + 3], dtype=torch.float64)
+        self._conn_n = torch.as_tensor(fp[K.P_CONN_N_E : K.P_CONN_N_E + 3], dtype=torch.float64)
+        self._moving_payload = bool(env.task.ip[K.I_MOVING])
+        self._grasp = bool(env.task.ip[K.I_GRASP_PHASE])
+        self.reference = torch.zeros(n, nm, dtype=torch.float64)
+        self.solution = torch.zeros(n, nm, dtype=torch.float64)
+        self.speed = torch.zeros(n, 1, dtype=torch.float64)
+        self._phase = torch.zeros(n, dtype=env.phase.dtype)
+
+    def _moving(self, q: torch.Tensor, payload: torch.Tensor, rel: torch.Tensor):
+        """Moving element position (B, 3) and axis (B, 3) of poses ``q`` (B, nq); ``payload``
+        (B,) bool: the payload's iSSI (at ``rel`` (B, 7) in the end-effector frame)."""
+        ee = self._fk.end_effector_pose(q).to(torch.float64)
+        R = quat_to_matrix(ee[:, 3:])
+        prot = R @ quat_to_matrix(rel[:, 3:])
+        r = (R @ rel[:, :3].unsqueeze(-1)).squeeze(-1) + prot @ self._conn
+        sel = payload.unsqueeze(1)
+        p = ee[:, :3] + torch.where(sel, r, torch.zeros_like(r))
+        axis = torch.where(sel, prot @ self._conn_n, R[:, :, 0])
+        return p, axis
+
+    def __call__(self, obs=None) -> torch.Tensor:
+        """Actions (N, nv) for the env's current state (``obs`` is not used)."""
+        env, g = self.env, self.gains
+        n, nm = env.num_envs, env.nm
+        ts = env.task_state()
+        state = env.state.to("cpu", torch.float64)
+        q, u = state[:, : env.nq], state[:, env.nq :]
+        phase = env.phase.cpu().clone()
+        fresh = env.episode_length_buf.cpu() == 0
+        # a latch (grasp phase 0 -> 1) starts the pull from rest where the arm is
+        latched = (phase != self._phase) & ~fresh
+        self._phase = phase
+        self.reference[fresh | latched] = q[fresh | latched, 7:]
+        self.speed[fresh | latched] = 0.0
+        rows = env.design.to("cpu", torch.float64)
+        if self._rows is None or not torch.equal(self._rows, rows):
+            self._fk.set_design_vector(rows.repeat_interleave(nm + 1, dim=0))
+            self._rows = rows.clone()
+
+        # --- inverse kinematics of the goal with the base where it is (it is held),
+        # warm-started from the last solution (at an episode's start the table's goal pose)
+        target, goal_axis = ts["target"].to(torch.float64), -ts["target_axis"].to(torch.float64)
+        goal0 = torch.as_tensor(env.task.arm_goal_joints, dtype=torch.float64)
+        self.solution[fresh] = goal0 + (q[fresh, 7:] - q[fresh, 7:])
+        payload = torch.full((n,), self._moving_payload)
+        if self._grasp:
+            payload &= env.phase.cpu().bool()
+        rel = env.payload_pose.to("cpu", torch.float64)
+        payload_b = payload.repeat_interleave(nm + 1)
+        rel_b = rel.repeat_interleave(nm + 1, dim=0)
+        # the base pose the kinematics assume: the held start pose far from the target (the
+        # arm then does not chase the base's deviation: with a heavy payload that loop would
+        # take more than the wheels have), the actual pose near it (for the last millimetres)
+        near = (ts["target"] - ts["moving"]).norm(dim=1, keepdim=True) < g.track_distance
+        q_ik = torch.where(near, q, torch.cat([env.start_pose[:, :7], q[:, 7:]], dim=1))
+        eps = 1e-6
+        theta = self.solution.clone()
+        eye = torch.eye(6, dtype=torch.float64)
+        pert = torch.cat([torch.zeros(1, nm), eps * torch.eye(nm)], 0).to(torch.float64)
+        for _ in range(g.iterations):
+            qb = q_ik.repeat_interleave(nm + 1, dim=0).clone()
+            qb[:, 7:] = (theta.unsqueeze(1) + pert.unsqueeze(0)).reshape(-1, nm)
+            p, a = self._moving(qb, payload_b, rel_b)
+            p, a = p.reshape(n, nm + 1, 3), a.reshape(n, nm + 1, 3)
+            p0, a0 = p[:, 0], a[:, 0]
+            jp = (p[:, 1:] - p0.unsqueeze(1)) / eps
+            da = (a[:, 1:] - a0.unsqueeze(1)) / eps
+            ja = torch.linalg.cross(a0.unsqueeze(1).expand(-1, nm, -1), da)
+            J = torch.cat([jp, ja], dim=2).transpose(1, 2)  # (N, 6, Nm)
+            err = torch.cat([target - p0, torch.linalg.cross(a0, goal_axis)], dim=1)
+            A = J @ J.transpose(1, 2) + g.ik_damping**2 * eye
+            pinv = J.transpose(1, 2) @ torch.linalg.inv(A)  # (N, Nm, 6)
+            step = (pinv @ err.unsqueeze(-1)).squeeze(-1)
+            # in the (near) null space: back toward the table's goal pose (the two roll
+            # joints, nearly aligned, would otherwise wander as the base moves)
+            null = torch.eye(nm, dtype=torch.float64) - pinv @ J
+            step = step + (null @ (goal0 - theta).unsqueeze(-1)).squeeze(-1)
+            big = (step.abs().amax(1, keepdim=True) / g.ik_step).clamp(min=1.0)
+            theta = theta + step / big
+        self.solution = theta
+        # --- joint references: a straight line in joint space to the solution, on a
+        # rest-to-rest speed profile whose acceleration the base's actuators can react
+        env._bodies()
+        D = env.sim.mass_matrix(q.to(env.device, env.torch_dtype)).to("cpu", torch.float64)
+        c = env.sim.bias_forces(
+            q.to(env.device, env.torch_dtype), u.to(env.device, env.torch_dtype)
+        ).to("cpu", torch.float64)
+        dt = env.cfg.control_period
+        gap = theta - self.reference
+        size = gap.abs().amax(1, keepdim=True).clamp(min=1e-12)
+        direction = gap / size
+        wrench = (D[:, :6, 6:] @ direction.unsqueeze(-1)).squeeze(-1).abs()
+        alpha = g.reaction_share * torch.minimum(
+            self.force / wrench[:, :3].amax(1, keepdim=True).clamp(min=1e-12),
+            self.wheel / wrench[:, 3:].amax(1, keepdim=True).clamp(min=1e-12),
+        ).clamp(max=g.joint_accel)
+        want = torch.minimum(
+            torch.full_like(size, g.joint_rate),
+            torch.minimum(torch.sqrt(2.0 * alpha * size), g.final_gain * size),
+        )
+        before = self.speed.clone()
+        self.speed = self.speed + (want - self.speed).clamp(-alpha * dt, alpha * dt)
+        self.speed = self.speed.clamp(min=0.0)
+        ref_accel = direction * (self.speed - before) / dt
+        self.reference = self.reference + gap * (self.speed * dt / size).clamp(max=1.0)
+
+        # --- base hold: a PD to the start pose with the
+        # arm's reaction D_bm a_m + c_b fed forward (a_m: the references' acceleration, which
+        # the joint servo follows)
+        a_m = ref_accel * g.feedforward
+        R = quat_to_matrix(q[:, 3:7])
+        Rt = R.transpose(1, 2)
+        start = env.start_pose
+        wn, zeta = g.base_bandwidth, g.base_damping
+        r_err = quat_to_matrix(start[:, 3:7]) @ Rt
+        rotvec = torch.as_tensor(Rotation.from_matrix(r_err.numpy()).as_rotvec())
+        a_b = torch.cat(
+            [
+                wn * wn * (start[:, :3] - q[:, :3]) - 2.0 * zeta * wn * u[:, :3],
+                wn * wn * (Rt @ rotvec.unsqueeze(-1)).squeeze(-1) - 2.0 * zeta * wn * u[:, 3:6],
+            ],
+            dim=1,
+        )
+        # the PD on the base's inertia with the joints free (D_bb - D_bm D_mm^-1 D_mb: what
+        # the base's actuators move within a control step, the joint servos' torques being
+        # far below what holding a payload against the base would take; the locked robot's
+        # inertia rings), each axis group alone
+        lam = D[:, :6, :6] - D[:, :6, 6:] @ torch.linalg.solve(D[:, 6:, 6:], D[:, 6:, :6])
+        pd = (lam @ a_b.unsqueeze(-1)).squeeze(-1)
+        wrench = pd + (D[:, :6, 6:] @ a_m.unsqueeze(-1)).squeeze(-1) + c[:, :6]
+        f_body = (Rt @ wrench[:, :3].unsqueeze(-1)).squeeze(-1)
+        torque = wrench[:, 3:]
+
+        act = torch.zeros((n, env.nv), dtype=torch.float64)
+        act[:, :3] = f_body / self.force
+        act[:, 3:6] = torque / self.wheel
+        act[:, 6:] = self.reference / env.cfg.joint_target_range
+        return act.clamp(-1.0, 1.0).to(env.torch_dtype)
 
 
 def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -231,6 +231,12 @@ def _main(args) -> int:
         raise UsageError(
             f"--dt {args.dt} is longer than --duration {args.duration}; allowed: dt <= duration"
         )
+    from warp_spacebot.missions.trajectories import trajectory_steps
+
+    try:  # the sample count is bounded before any work
+        trajectory_steps(args.duration, args.dt)
+    except ValueError as exc:
+        raise UsageError(f"--duration / --dt: {exc}") from None
     cfg = DemoConfig(
         task=args.task,
         form_factors=tuple(args.form_factors),

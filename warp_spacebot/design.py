@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from warp_spacebot.validation import BOUNDS, bound_text, in_bounds, is_finite_number
+
 __all__ = [
     "FORM_FACTORS",
     "FormFactor",
@@ -215,7 +217,7 @@ def base_form_factor(dims: Sequence[float]) -> str:
     return fit[-1].name if fit else "3U"
 
 
-def _per_joint(name: str, value, nm: int) -> np.ndarray:
+def _per_joint(name: str, value, nm: int, kind: str | None = None) -> np.ndarray:
     arr = np.asarray(value, dtype=np.float64).reshape(-1)
     if arr.size == 1:
         arr = np.full(nm, float(arr[0]))
@@ -225,6 +227,8 @@ def _per_joint(name: str, value, nm: int) -> np.ndarray:
         )
     if not np.all(np.isfinite(arr) & (arr > 0)):
         raise ValueError(f"{name}={value!r} is not allowed: every entry must be finite and > 0")
+    if kind is not None and not all(in_bounds(float(x), kind) for x in arr):
+        raise ValueError(f"{name}={value!r} is not allowed: every entry must be {bound_text(kind)}")
     return arr
 
 
@@ -284,15 +288,15 @@ class ActuatorLimits:
             v = getattr(self, name)
             if isinstance(v, (list, np.ndarray)):
                 object.__setattr__(self, name, tuple(float(x) for x in v))
-        for name in (
-            "base_force",
-            "base_torque",
-            "servo_bandwidth",
-            "servo_damping",
-            "rate_time_constant",
-            "brake_fraction",
+        for name, kind in (
+            ("base_force", "force"),
+            ("base_torque", "torque"),
+            ("servo_bandwidth", "rate"),
+            ("servo_damping", "ratio"),
+            ("rate_time_constant", "time"),
+            ("brake_fraction", None),
         ):
-            _check_finite_positive(f"ActuatorLimits.{name}", getattr(self, name))
+            _check_finite_positive(f"ActuatorLimits.{name}", getattr(self, name), kind=kind)
         if self.brake_fraction > 1.0:
             raise ValueError(
                 f"ActuatorLimits.brake_fraction={self.brake_fraction!r} is not "
@@ -300,11 +304,12 @@ class ActuatorLimits:
             )
         if not isinstance(self.servo, bool):
             raise ValueError(f"ActuatorLimits.servo={self.servo!r} is not allowed: True or False")
+        kinds = {"joint_torque": "torque", "joint_rate": "rate", "joint_limit": "angle"}
         for name in ("joint_torque", "joint_rate") + (
             ("joint_limit",) if self.joint_limit is not None else ()
         ):
             v = getattr(self, name)
-            _per_joint(f"ActuatorLimits.{name}", v, np.asarray(v).size)
+            _per_joint(f"ActuatorLimits.{name}", v, np.asarray(v).size, kinds[name])
 
     @classmethod
     def thesis(cls) -> ActuatorLimits:
@@ -339,14 +344,37 @@ def joint_axes(nm: int) -> tuple[int, ...]:
     return tuple(0 if (j == 0 or j == nm - 1) else 2 for j in range(nm))
 
 
-def _check_finite_positive(name: str, value: float, *, allow_zero: bool = False) -> None:
-    if not math.isfinite(value):
-        raise ValueError(f"{name}={value!r} is not allowed: it must be a finite number")
+def _check_finite_positive(
+    name: str, value: float, *, allow_zero: bool = False, kind: str | None = None
+) -> None:
+    """``ValueError`` naming ``name`` unless ``value`` is a finite number (not a bool nor a
+    string), > 0 (>= 0 with ``allow_zero``) and, with ``kind``, within its physical bound
+    (:data:`warp_spacebot.validation.BOUNDS`)."""
+    if not is_finite_number(value):
+        number = _is_number(value)
+        what = "a finite number" if number else f"a number, not a {type(value).__name__}"
+        raise ValueError(
+            f"{name}={value!r} is not allowed: it must be {what}"
+            + (f" ({bound_text(kind, low_open=not allow_zero)})" if kind else "")
+        )
     if allow_zero:
         if value < 0.0:
             raise ValueError(f"{name}={value!r} is not allowed: it must be >= 0")
     elif value <= 0.0:
         raise ValueError(f"{name}={value!r} is not allowed: it must be > 0")
+    if kind is not None and not in_bounds(value, kind, low_open=not allow_zero):
+        allowed = bound_text(kind, low_open=not allow_zero)
+        raise ValueError(
+            f"{name}={value!r} is not allowed: it must be {allowed} (the physical bound of "
+            "validation.BOUNDS)"
+        )
+
+
+def _is_number(x) -> bool:
+    """A real number (NumPy scalars and 0-d arrays too), not a bool nor a string."""
+    if isinstance(x, np.ndarray) and x.ndim == 0:
+        x = x.item()
+    return isinstance(x, (int, float, np.number)) and not isinstance(x, (bool, np.bool_))
 
 
 @dataclass(frozen=True)
@@ -382,21 +410,32 @@ class RobotDesign:
 
     def __post_init__(self) -> None:
         # Normalise sequences to tuples of floats so designs hash and compare by value.
+        # Strings and bools are refused, not converted: float("30") and float(True) would
+        # hide a wrong config (a quoted JSON number, a flag in the wrong field).
         for name in ("base_dims", "link_lengths", "mount_offset"):
             value = getattr(self, name)
             try:
+                if isinstance(value, str) or not all(_is_number(x) for x in value):
+                    raise TypeError
                 numbers = tuple(float(x) for x in value)
             except (TypeError, ValueError):
                 raise ValueError(
                     f"{name}={value!r} is not allowed: give a sequence of numbers [m]"
                 ) from None
-            if isinstance(value, str):
-                raise ValueError(f"{name}={value!r} is not allowed: give a sequence of numbers [m]")
             object.__setattr__(self, name, numbers)
+        for name in ("base_mass", "joint_limits"):
+            _check_finite_positive(name, getattr(self, name))  # a number before any arithmetic
+        if not isinstance(self.payload, Payload):
+            raise ValueError(f"payload={self.payload!r} is not allowed: give a Payload")
+        size = self.payload.size
+        if not _is_number(self.payload.mass):
+            raise ValueError(
+                f"payload.mass={self.payload.mass!r} is not allowed: give a number [kg]"
+            )
+        if isinstance(size, str) or not all(_is_number(x) for x in size):
+            raise ValueError(f"payload.size={size!r} is not allowed: give 3 numbers [m]")
         object.__setattr__(
-            self,
-            "payload",
-            Payload(float(self.payload.mass), tuple(float(x) for x in self.payload.size)),
+            self, "payload", Payload(float(self.payload.mass), tuple(float(x) for x in size))
         )
         self.validate()
 
@@ -456,8 +495,8 @@ class RobotDesign:
         if len(self.base_dims) != 3:
             raise ValueError(f"base_dims={self.base_dims!r} is not allowed: give (dx, dy, dz) in m")
         for name, v in zip(("dx", "dy", "dz"), self.base_dims):
-            _check_finite_positive(f"base_dims.{name}", v)
-        _check_finite_positive("base_mass", self.base_mass)
+            _check_finite_positive(f"base_dims.{name}", v, kind="length")
+        _check_finite_positive("base_mass", self.base_mass, kind="mass")
         nm = len(self.link_lengths)
         if nm < 2:
             raise ValueError(
@@ -465,7 +504,9 @@ class RobotDesign:
                 " (one length per joint)"
             )
         for i, v in enumerate(self.link_lengths):
-            _check_finite_positive(f"link_lengths[{i}] (l_{i + 1})", v, allow_zero=True)
+            _check_finite_positive(
+                f"link_lengths[{i}] (l_{i + 1})", v, allow_zero=True, kind="length"
+            )
         if self.link_lengths[0] != 0.0:
             raise ValueError(
                 f"link_lengths[0] (l_1)={self.link_lengths[0]!r} is not allowed: joints 1 and 2"
@@ -473,39 +514,44 @@ class RobotDesign:
             )
         lm = self.link_model
         # The actuator keeps every link body massive, also the zero-length shoulder link.
-        for name in (
-            "tube_density",
-            "tube_outer_radius",
-            "tube_wall",
-            "actuator_mass",
-            "actuator_radius",
-            "actuator_length",
+        for name, kind in (
+            ("tube_density", "density"),
+            ("tube_outer_radius", "length"),
+            ("tube_wall", "length"),
+            ("actuator_mass", "mass"),
+            ("actuator_radius", "length"),
+            ("actuator_length", "length"),
         ):
-            _check_finite_positive(f"link_model.{name}", getattr(lm, name))
+            _check_finite_positive(f"link_model.{name}", getattr(lm, name), kind=kind)
         if lm.tube_wall > lm.tube_outer_radius:
             raise ValueError(
                 f"link_model.tube_wall={lm.tube_wall!r} is not allowed: it must be <= "
                 f"tube_outer_radius={lm.tube_outer_radius!r}"
             )
         ee = self.end_effector
+        kinds = {"mass": "mass", "diameter": "length", "height": "length"}
         for name in ("mass", "diameter", "height"):
-            _check_finite_positive(f"end_effector.{name}", getattr(ee, name))
-        _check_finite_positive("payload.mass", self.payload.mass, allow_zero=True)
+            _check_finite_positive(f"end_effector.{name}", getattr(ee, name), kind=kinds[name])
+        _check_finite_positive("payload.mass", self.payload.mass, allow_zero=True, kind="mass")
         if len(self.payload.size) != 3:
             raise ValueError(
                 f"payload.size={self.payload.size!r} is not allowed: give 3 values in m"
             )
         for name, v in zip("xyz", self.payload.size):
             if self.payload.mass > 0.0:
-                _check_finite_positive(f"payload.size.{name}", v)
+                _check_finite_positive(f"payload.size.{name}", v, kind="length")
             else:
-                _check_finite_positive(f"payload.size.{name}", v, allow_zero=True)
-        if len(self.mount_offset) != 3 or not all(math.isfinite(v) for v in self.mount_offset):
+                _check_finite_positive(f"payload.size.{name}", v, allow_zero=True, kind="length")
+        reach = BOUNDS["length"].high
+        if len(self.mount_offset) != 3 or not all(
+            math.isfinite(v) and abs(v) <= reach for v in self.mount_offset
+        ):
             raise ValueError(
                 f"mount_offset={self.mount_offset!r} is not allowed: give 3 finite "
-                "numbers (x, y, z) in m, relative to the centre of the +X face"
+                f"numbers (x, y, z) in [-{reach:g}, {reach:g}] m, relative to the centre of "
+                "the +X face"
             )
-        _check_finite_positive("joint_limits", self.joint_limits)
+        _check_finite_positive("joint_limits", self.joint_limits, kind="angle")
 
     # ------------------------------------------------------------------ sizes
     @property

@@ -25,13 +25,17 @@ from pathlib import Path
 
 from warp_spacebot.cli import (
     UsageError,
+    bounded_int,
     check_in_file,
     check_out_file,
     check_out_folder,
     positive_float,
-    positive_int,
     user_errors,
 )
+
+#: Most ``--frames`` of a rollout strip: each is a 3-inch panel at 110 dpi, and matplotlib
+#: refuses pictures wider than 65536 px (about 190 panels), after the stage was read.
+MAX_FRAMES = 100
 
 #: File suffixes of the stages the commands read and write.
 STAGE_SUFFIXES = (".usda", ".usd", ".usdc")
@@ -90,6 +94,13 @@ def _cmd_robot(args) -> int:
     name = args.name or (
         "".join(w.capitalize() for w in args.thesis.split("_")) if args.thesis else "Robot"
     )
+    from pxr import Sdf
+
+    if not Sdf.Path.IsValidIdentifier(name):  # the stage's default prim
+        raise UsageError(
+            f"--name {name!r} is not allowed: a USD identifier (letters, digits, underscores, "
+            "not starting with a digit)"
+        )
     print(write_robot_stage(args.output, design, name=name))
     return 0
 
@@ -141,6 +152,14 @@ def _cmd_rollout(args) -> int:
     check_out_file(args.output, "--output", STAGE_SUFFIXES)
     if args.telescope is not None:
         check_in_file(args.telescope, "--telescope", "a telescope stage (.usda)")
+        # the rollout references the stage's default prim: a stage USD cannot open or one
+        # without a default prim is refused now, not after the simulation
+        tel = _open_stage(args.telescope, "--telescope")
+        if not tel.GetDefaultPrim():
+            raise UsageError(
+                f"--telescope {args.telescope!r} has no default prim; allowed: a stage with "
+                "one (as usd_assets/telescope.usda)"
+            )
     if args.task not in ROLLOUT_TASKS:
         raise UsageError(
             f"--task {args.task!r} is not allowed; allowed: {', '.join(ROLLOUT_TASKS)}"
@@ -151,6 +170,12 @@ def _cmd_rollout(args) -> int:
         if n not in known:
             raise UsageError(f"--robot {n!r} is not allowed: choose one of {sorted(known)}")
     designs = [known[n] for n in names]
+    from warp_spacebot.missions.trajectories import trajectory_steps
+
+    try:  # the sample count is bounded before the simulation
+        trajectory_steps(args.duration, args.dt)
+    except ValueError as exc:
+        raise UsageError(f"--duration / --dt: {exc}") from None
     for i in args.env_ids or ():
         if not 0 <= i < len(designs):
             raise UsageError(
@@ -178,8 +203,8 @@ def _cmd_render(args) -> int:
     return 0
 
 
-def _open_stage(path: str):
-    """Open a stage; ``UsageError`` naming the file when USD cannot read it."""
+def _open_stage(path: str, arg: str = "STAGE"):
+    """Open a stage; ``UsageError`` naming ``arg`` and the file when USD cannot read it."""
     from pxr import Tf, Usd
 
     try:
@@ -187,9 +212,9 @@ def _open_stage(path: str):
     except Tf.ErrorException as exc:
         last = str(exc).strip().splitlines()[-1] if str(exc).strip() else ""
         why = last.rsplit(" : ", 1)[-1].strip().strip("'")  # USD's own words, without its file
-        raise UsageError(f"STAGE {str(path)!r} cannot be opened by USD ({why[:160]})") from None
+        raise UsageError(f"{arg} {str(path)!r} cannot be opened by USD ({why[:160]})") from None
     if stage is None:
-        raise UsageError(f"STAGE {str(path)!r} cannot be opened by USD")
+        raise UsageError(f"{arg} {str(path)!r} cannot be opened by USD")
     return stage
 
 
@@ -292,7 +317,12 @@ def register(subparsers) -> None:
     )
     p.add_argument("stage", help="a .usda written by spacebot")
     p.add_argument("-o", "--output", required=True, help="output .png")
-    p.add_argument("--frames", type=positive_int, default=6, help="frames in a rollout strip")
+    p.add_argument(
+        "--frames",
+        type=bounded_int(MAX_FRAMES, "a strip panel is 330 px wide"),
+        default=6,
+        help=f"frames in a rollout strip, at most {MAX_FRAMES}",
+    )
     p.set_defaults(func=_cmd_render)
 
     p = sub.add_parser(

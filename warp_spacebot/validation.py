@@ -8,11 +8,20 @@ and what is allowed (``errors.py``).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-__all__ = ["check_field", "is_finite_number", "is_int"]
+__all__ = [
+    "BOUNDS",
+    "Bound",
+    "check_field",
+    "in_bounds",
+    "bound_text",
+    "is_finite_number",
+    "is_int",
+]
 
 
 def check_field(owner: Any, name: str, ok: bool, allowed: str) -> None:
@@ -49,3 +58,79 @@ def is_finite_number(x: Any, *, numpy_scalars: bool = True) -> bool:
     """
     kinds = (int, float, np.number) if numpy_scalars else (int, float)
     return isinstance(x, kinds) and not isinstance(x, bool) and math.isfinite(x)
+
+
+# ---------------------------------------------------------------------------------------------
+# Physical bounds (issue 30, item 6)
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Bound:
+    """The largest magnitude a quantity of one kind may take, with its unit.
+
+    Attributes:
+        high: Upper bound [``unit``].
+        unit: SI unit shown in the error.
+    """
+
+    high: float
+    unit: str
+
+
+#: Generous physical bounds of every design and config quantity, in one place. A finite
+#: number past them is a typo or an overflow in the making (the USD attributes and the Warp
+#: state are float32, max 3.4e38: 1e300 kg would come out as inf, and an inertia m * L^2 of
+#: 1e5 kg * (100 m)^2 = 1e9 kg m^2 is still exact enough); no real free-flying robot, thesis
+#: design, preset or test comes near them (the heaviest payload is the 76.65 kg mirror
+#: sub-assembly of table A.3, the CubeSat bases are at most 40 kg and 0.4 m, the baselines
+#: search masses up to 40 kg). Checked by ``RobotDesign``, ``ActuatorLimits`` and
+#: ``SpaceRobotConfig``; sample counts of the command lines have their own limits where
+#: they are used (``MAX_TRAJECTORY_STEPS``, ``MAX_TRIALS``, ``MAX_SEEDS``, ...).
+BOUNDS: dict[str, Bound] = {
+    # 100 t: the ISS's largest modules are ~20 t; a space robot or payload heavier than
+    # 1e5 kg is not one this package models
+    "mass": Bound(1e5, "kg"),
+    # 100 m: the ISS's truss is ~110 m long; a base, link, payload, reach, tolerance or
+    # start distance above 100 m is not a robot arm's
+    "length": Bound(100.0, "m"),
+    # osmium, the densest element, is 22.6e3 kg/m^3
+    "density": Bound(1e5, "kg/m^3"),
+    # 1000 g: a gravity or acceleration beyond is no task's
+    "acceleration": Bound(1e4, "m/s^2"),
+    # 1 MN: a large rocket engine; cold-gas thrusters give mN to N
+    "force": Bound(1e6, "N"),
+    # 1 MN m: far above any reaction wheel or joint motor (mN m to kN m)
+    "torque": Bound(1e6, "N m"),
+    # 1e4 rad/s (~95,000 rpm): above any joint, wheel or servo bandwidth
+    "rate": Bound(1e4, "rad/s"),
+    # speeds of the arm and base: orbital speed is 7.7e3 m/s
+    "speed": Bound(1e4, "m/s"),
+    # angles (joint limits, targets, their noise): two turns each way; more is a unit error
+    # (170, degrees given where radians are meant, is refused)
+    "angle": Bound(4 * math.pi, "rad"),
+    # durations and time steps: 1e7 s is ~116 days of simulated time
+    "time": Bound(1e7, "s"),
+    # dimensionless ratios (damping ratios, fractions, scales)
+    "ratio": Bound(1e6, "-"),
+    # counts of samples, steps, points or episodes one run holds in memory: 1e8 float64
+    # samples of one state entry are 0.8 GB, more cannot fit a machine of our kind per entry
+    "count": Bound(1e8, "samples"),
+}
+
+
+def in_bounds(x: Any, kind: str, *, low: float = 0.0, low_open: bool = True) -> bool:
+    """Whether ``x`` is a finite real number (not a bool) in ``(low, high]`` (``[low,
+    high]`` without ``low_open``), ``high`` the :data:`BOUNDS` of ``kind``."""
+    if not is_finite_number(x):
+        return False
+    hi = BOUNDS[kind].high
+    return (x > low if low_open else x >= low) and x <= hi
+
+
+def bound_text(kind: str, *, low: float = 0.0, low_open: bool = True) -> str:
+    """The allowed range of :func:`in_bounds` as text: ``"a finite number in (0, 1e+05]
+    kg"``."""
+    b = BOUNDS[kind]
+    left = "(" if low_open else "["
+    return f"a finite number in {left}{low:g}, {b.high:g}] {b.unit}"

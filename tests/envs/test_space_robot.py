@@ -174,7 +174,8 @@ def test_sizes(nm):
 
 def test_registry_names_and_overrides():
     ns = names()
-    space = [n for n in ns if n.startswith("space-robot/")]
+    space = [n for n in ns if n.startswith("space-robot/") and not n.endswith("-arm")]
+    assert len([n for n in ns if n.startswith("space-robot/") and n.endswith("-arm")]) == 6
     assert len(space) == 12 and "space-robot/inner-bp/grasp" in space and "CartPole-v1" in ns
     assert task_name("outer_bp", "fine-manipulation") in space
     with pytest.raises(ValueError, match="allowed fields"):

@@ -26,7 +26,10 @@ from warp_spacebot.envs.space_robot_task import (
 from warp_spacebot.kernels import space_robot as K
 from warp_spacebot.torch_reference import quat_to_matrix
 
-SPACE_TASKS = [n for n in names() if n.startswith("space-robot/")]
+#: The registry defaults (the ``-arm`` variants, not yet the defaults, have their own
+#: checks in ``test_space_robot_arm.py``: their base-deviation bound ends random episodes in
+#: a few steps by design).
+SPACE_TASKS = [n for n in names() if n.startswith("space-robot/") and not n.endswith("-arm")]
 
 
 def test_twelve_tasks():

@@ -104,3 +104,10 @@ def test_benchmark_quick(tmp_path):
     row = data["env"][0]
     assert row["rsl_rl_env_steps_per_s"] > 0 and row["dynamics_raw_steps_per_s"] > 0
     assert 0 < data["ppo"]["simulation_fraction"] < 1
+    e2e = data["end_to_end"]  # issue 27: the ratios, by wall and by thread CPU time
+    assert e2e["task"] == "space-robot/outer-bp/grasp" and e2e["update_threads"] == [1]
+    assert set(e2e["steps_per_s"]) == {"env", "reference", "ppo_update_threads_1"}
+    assert set(e2e["ratios"]) == {"env_to_reference", "ppo_to_env", "ppo_to_reference"}
+    for r in e2e["ratios"].values():
+        assert r["wall"] > 0 and r["cpu"] > 0
+    assert e2e["targets"] == {"env_to_reference": 1.5, "ppo_to_env": 0.67}

@@ -2,7 +2,7 @@
 transition and differentiable observation launch: ``split_state``, ``join_state``,
 ``arm_inertia``, ``actuate`` and ``observe``. Not checked: ``pose_collisions`` and
 ``env_post_step`` (flags, rewards and in-place state write-back, never taped; its
-step is pinned bit for bit by ``tests/envs/test_space_robot_regression.py``)."""
+step is pinned (to a measured tolerance) by ``tests/envs/test_space_robot_regression.py``)."""
 
 import numpy as np
 import pytest
@@ -131,6 +131,16 @@ def test_observe_tape_matches_finite_differences(sim, env, obs_mode):
     ip = env.task.ip.copy()
     ip[K.I_OBS] = obs_mode
     ints = [wp.array(v, dtype=wp.int32, device="cpu") for v in ([0, 1], [0, 0])]  # attached, phase
+    # the attached env holds its payload turned 10 deg about z (a latch within tolerance)
+    half = np.radians(10.0) / 2
+    held = [
+        wp.array([[0.0, 0.0, 0.0], [0.002, -0.001, 0.0]], dtype=wp.vec3d, device="cpu"),
+        wp.array(
+            [[0.0, 0.0, 0.0, 1.0], [0.0, 0.0, np.sin(half), np.cos(half)]],
+            dtype=wp.quatd,
+            device="cpu",
+        ),
+    ]
     consts = [K.task_params(env.task.fp, ip, env.dtype), env.nm]
 
     def launch(q, u, ee_pose, ee_vel):
@@ -138,7 +148,7 @@ def test_observe_tape_matches_finite_differences(sim, env, obs_mode):
         tobs = wp.zeros((n, 6), dtype=wp.float32, device="cpu", requires_grad=True)
         progress = wp.zeros((n, 3), dtype=wp.float32, device="cpu")  # not differentiated
         wp.launch(
-            K.observe, dim=n, inputs=[q, u, ee_pose, ee_vel, *ints, *consts],
+            K.observe, dim=n, inputs=[q, u, ee_pose, ee_vel, ints[0], *held, ints[1], *consts],
             outputs=[obs, tobs, progress], device="cpu",
         )  # fmt: skip
         return obs, tobs

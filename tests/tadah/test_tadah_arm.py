@@ -5,12 +5,15 @@ The interior-optimum and 5-vs-6-joint checks run on a small grid.
 
 import numpy as np
 import pytest
+import torch
 
 from warp_spacebot.tadah import analysis
+from warp_spacebot.tadah import objectives as obj
 from warp_spacebot.tadah import rollout as rollout_mod
 from warp_spacebot.tadah.arm import (
     arm_constraints,
     evaluate_arms,
+    full_links,
     grid_search,
     link_grid,
     mission_cases,
@@ -29,8 +32,9 @@ def _tiny(**kw):
 
 @pytest.fixture(scope="module")
 def small():
-    """5- and 6-joint grids of the inner-BP mission on the small grid (0.05, 0.15, 0.25 m)."""
-    cfg = _tiny(nm_maxfev=12)
+    """5- and 6-joint grids of the inner-BP mission on the small grid (0.05, 0.15, 0.25 m),
+    the ``"max"`` reading (F2 Yoshikawa's) with the table 4.7-sized 0.3-step box."""
+    cfg = _tiny(nm_maxfev=12, objective="max", nm_radius=0.3)
     cases = {nm: mission_cases("inner_bp", nm) for nm in (5, 6)}
     grids = {nm: grid_search(nm, cases[nm], cfg) for nm in (5, 6)}
     arms = {nm: refine_arm(grids[nm], cases[nm], cfg) for nm in (5, 6)}
@@ -124,7 +128,7 @@ def test_interior_optimum_at_default_weights(small):
 
 
 def test_five_versus_six_joints_under_common_normalisers(small):
-    """Under normalisers common to both grids the 6-joint arm is the cheaper one.
+    """Under the "max" reading and normalisers common to both grids the 6-joint arm is cheaper.
 
     Table 4.7's '5 joints cheaper than 6' came with a 6-d.o.f. PID that went erratic (table
     4.8: 309 650 W). Ours tracks both arms to a few mrad, so eq. 4.13 rewards the longer
@@ -162,3 +166,60 @@ def test_w1_band_finds_an_interior_optimum_when_there_is_one():
     assert analysis.reach_slopes(g, (1, 0, 0, 0, 0))["cost_slope"] < 0
     assert analysis.cost_bound() == (-2.0, 3.0)
     assert analysis.thesis_cost_ratio(424.0) == pytest.approx(424 / 3)
+
+
+@pytest.fixture(scope="module")
+def default_reading():
+    """The default reading (F2 as eq. 4.5 prints it) and the unboxed Nelder-Mead."""
+    cfg = _tiny(nm_maxfev=200)
+    cases = {nm: mission_cases("inner_bp", nm) for nm in (5, 6)}
+    grids = {nm: grid_search(nm, cases[nm], cfg) for nm in (5, 6)}
+    arms = {nm: refine_arm(grids[nm], cases[nm], cfg) for nm in (5, 6)}
+    return cfg, cases, grids, arms
+
+
+def test_printed_f2_is_exactly_zero_and_drops_out(default_reading):
+    cfg, cases, grids, arms = default_reading
+    assert cfg.objective == "max_printed_f2" and cfg.nm_radius == 0
+    for g in grids.values():
+        ok = np.isfinite(g.F).all(1)
+        assert np.all(g.F[ok, 1] == 0) and g.f_max[1] == 0
+    yoshikawa = evaluate_arms(grids[5].links[:2], cases[5], cfg.replace(objective="max")).F
+    assert torch.all(yoshikawa[:, 1] > 0)
+
+
+def test_unboxed_nelder_mead_ends_at_a_true_minimum(default_reading):
+    """No box: Nelder-Mead converges (not out of evaluations) and ends on the PR_03 bound,
+    where no feasible step along a link lowers the cost (the minimum is constrained)."""
+    cfg, cases, grids, arms = default_reading
+    for nm, res in arms.items():
+        assert res.nm_message == "Optimization terminated successfully.", nm
+        assert res.final_cost < res.pre_cost
+        assert res.on_refinement_bound() == [] or all(
+            res.final_links[int(name[1:]) - 1] < 1e-6 for name in res.on_refinement_bound()
+        )  # only the l >= 0 bound, never a box
+        assert res.constraints["feasible"]
+        assert res.final_links.sum() > cfg.max_reach - 0.02, nm  # PR_03 is active
+        x = res.final_links[1:-1]
+        f_max = torch.as_tensor(res.f_max)
+        probes = []
+        for i in range(len(x)):
+            for step in (-0.02, 0.02):
+                y = x.copy()
+                y[i] = max(0.0, y[i] + step)
+                if y.sum() < cfg.max_reach:
+                    probes.append(full_links(y))
+        ev = evaluate_arms(np.stack(probes), cases[nm], cfg)
+        probe_cost = obj.cost(obj.normalise(ev.F, f_max)[0], cfg.weights).numpy()
+        assert np.all(probe_cost >= res.final_cost - 1e-6), (nm, probe_cost, res.final_cost)
+
+
+def test_default_reading_ranks_five_joints_below_six(default_reading):
+    """Table 4.7's ranking: with F2 as printed, 5 joints are cheaper under common normalisers
+    (with Yoshikawa's F2 the 6-joint arm is, test above)."""
+    cfg, cases, grids, arms = default_reading
+    pooled = analysis.pooled_f_max(grids.values(), cfg.objective)
+    cost = {
+        nm: float(analysis.pooled_cost(arms[nm].final_F, pooled, cfg.weights)[0]) for nm in (5, 6)
+    }
+    assert cost[5] < cost[6], cost

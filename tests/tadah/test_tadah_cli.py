@@ -84,6 +84,8 @@ def test_cli_writes_every_promised_file(tmp_path, capsys):
         (["--weights", "1", "1"], "weights"),
         (["--max-duration", "-5"], "max_duration"),
         (["--max-duration", "100", "--duration-search-max", "50"], "max_duration"),
+        (["--seed", str(2**31)], "--seed"),
+        (["--seed", "-1"], "--seed"),
     ],
 )
 def test_cli_clear_errors(tmp_path, capsys, args, needle):

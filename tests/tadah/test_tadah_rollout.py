@@ -60,6 +60,10 @@ def test_one_launch_equals_the_step_by_step_loop(mode):
         "max_torque_norm": res.tau[:, :, 3:6].norm(dim=-1).amax(0),
         "base_position_error": (res.q[:, :, :3] - qd[:, :, :3]).norm(dim=-1).amax(0),
         "joint_error": (res.q[:, :, 7:] - qd[:, :, 7:]).abs().amax(dim=(0, 2)),
+        "F4_peak": res.tau[:, :, :6].norm(dim=-1).amax(0),
+        "F5_peak": res.tau[:, :, 6:].norm(dim=-1).amax(0),
+        "joint_power_peak": req["joint_power_peak"],
+        "wheel_torque_l1_peak": req["wheel_torque_l1"],
     }
     for name, want in ref.items():
         np.testing.assert_allclose(run[name], want, rtol=1e-9, atol=1e-12, err_msg=name)

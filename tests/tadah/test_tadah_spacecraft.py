@@ -212,3 +212,20 @@ def test_component_tables_as_printed():
         [3.7e-3, 5.9e-3, 90e-3, 112e-3, 265e-3]
     )
     assert {t.name: t.isp for t in THRUSTERS}["AFRL Propulsion Unit"] == 70.0
+
+
+def test_electrical_power_from_table_4_4_wheel_speed():
+    """Electrical power = joint peak + wheel torque x the chosen wheel's max speed + thruster."""
+    cfg = TadahConfig(form_factors=("24U",))
+    req = _req(torque=0.1)
+    req["joint_power_peak"] = torch.tensor([3.0, 4.0], dtype=torch.float64)
+    req["wheel_torque_l1"] = torch.tensor([0.1, 0.02], dtype=torch.float64)
+    c = check_form_factor("24U", FORM_FACTORS["24U"].default_mass, req, True, cfg, SUBS)
+    assert c.wheel == "HoneyBee Robotics"  # 112 mN m at 12 000 rpm
+    omega = 12000 * 2 * math.pi / 60
+    thr = next(t for t in THRUSTERS if t.name == c.thruster).max_power
+    assert c.power_electrical == pytest.approx([3.0 + 0.1 * omega + thr, 4.0 + 0.02 * omega])
+    assert c.power_model["wheel_speed_rad_s"] == pytest.approx(omega)
+    # without the peak columns (older loads) there is no electrical power, not an error
+    plain = check_form_factor("24U", 30.0, _req(torque=0.1), True, cfg, SUBS)
+    assert plain.power_electrical is None

@@ -337,8 +337,11 @@ def test_cli_tiny_orchid_experiment_writes_report_and_resumes(tmp_path, monkeypa
     for r in runs:  # each run has its own folder with its config and checkpoints
         assert (out / "runs" / r["run"] / "config.json").is_file()
     assert (out / "runs" / "pendulum.ppo.orchid-k1.s0" / "model_1.pt").is_file()
-    # tiny grid = 1 design per entry: the centre of [0.05, 20] x [0.1, 40]
-    assert runs[0]["initial_design"] == pytest.approx({"mass": 10.025, "length": 20.05})
+    # Halton starts: seed 0 at (1/2, 1/3), seed 1 at (1/4, 2/3) of [0.05, 20] x [0.1, 40]
+    assert runs[0]["initial_design"] == pytest.approx({"mass": 10.025, "length": 13.4})
+    assert runs[1]["initial_design"] == pytest.approx({"mass": 5.0375, "length": 26.7})
+    for r in runs:  # the learning curve: one point per iteration (tiny: no episode finished)
+        assert len(r["curve"]) == 2 and all(v is None or isinstance(v, float) for v in r["curve"])
     report = json.loads((out / "report.json").read_text())
     assert report["runs"] == 4 and not report["failures"]
     assert report["provenance"]["command"] == shlex.join(["spacebot", *argv])
@@ -453,3 +456,227 @@ def test_thesis_budgets_are_sections_5_1_6_and_6_2_2():
     assert ex.orchid_experiment_config("quick", seeds=5).seeds == 5
     with pytest.raises(ValueError, match="starts"):
         ex.orchid_experiment_config("quick", starts="random")
+
+
+# ---------------------------------------------------------------------------------------------
+# Issue 28 item 3: comparisons that can separate methods
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("preset,iterations", [("quick", None), ("quick", 60), ("thesis", None)])
+def test_baselines_get_twice_orchids_env_steps_in_20_trials(preset, iterations):
+    """Table 5.2's rule: a random / CMA-ES search gets 20 trials and 2 x one ORCHID run's env
+    steps (thesis: 20 x 1e6 against 4000 x 2500), whatever the preset's ORCHID budget."""
+    from warp_spacebot.training.experiments.orchid_config import BASELINE_STEP_RATIO
+    from warp_spacebot.training.orchid import orchid_config
+
+    extra = {} if iterations is None else {"iterations": iterations}
+    cfg = ex.orchid_experiment_config(preset, **extra)
+    ppo = orchid_config("Pendulum-v1", preset).ppo
+    orchid_steps = (cfg.iterations or ppo.max_iterations) * ppo.num_envs * ppo.num_steps_per_env
+    search = cfg.baseline_trials * cfg.baseline_inner_iterations * ppo.num_envs
+    search *= ppo.num_steps_per_env
+    assert cfg.baseline_trials == 20 and BASELINE_STEP_RATIO == 2
+    assert search == 2 * orchid_steps
+    jobs, _ = ex.plan_orchid(cfg, "unused", ["pendulum.ppo.random"])
+    assert jobs[0].kwargs["trials"] == 20
+    assert jobs[0].kwargs["inner_iterations"] == cfg.baseline_inner_iterations
+    # an explicit trial count keeps the ratio; tiny keeps its seconds-long budget
+    assert ex.orchid_experiment_config("quick", baseline_trials=10).baseline_inner_iterations == 6
+    assert ex.orchid_experiment_config("quick", tiny=True).baseline_trials == 2
+
+
+def test_halton_starts_differ_in_every_entry_and_keep_earlier_seeds():
+    from warp_spacebot.training.baselines import search_box
+    from warp_spacebot.training.design_space import design_space_for
+
+    for task in ("CartPole-Thesis-v0", "Pendulum-v1", "MountainCarContinuous-v0"):
+        starts = [ex._start_design(task, "halton", s, 4) for s in range(10)]
+        low, high = search_box(design_space_for(task), 40.0)
+        for i, a in enumerate(starts):
+            assert all(lo < v < hi for v, lo, hi in zip(a.values(), low, high)), (task, a)
+            for b in starts[i + 1 :]:
+                assert all(a[n] != pytest.approx(b[n]) for n in a), (task, a, b)
+    # the default, and the planned jobs use it: seed 1's start does not depend on --seeds
+    assert ex.orchid_experiment_config("quick").starts == "halton"
+    plans = [
+        ex.plan_orchid(
+            ex.orchid_experiment_config("quick", seeds=n), "u", ["cartpole.ppo.orchid-k1"]
+        )
+        for n in (2, 5)
+    ]
+    s1 = [next(j.kwargs["start"] for j in jobs if j.key.endswith(".s1")) for jobs, _ in plans]
+    assert s1[0] == s1[1] == ex._start_design("CartPole-Thesis-v0", "halton", 1, 4)
+    # the grid starts of the thesis's wording share an entry between seeds 0 and 1 in 2-D
+    g0, g1 = (ex._start_design("CartPole-Thesis-v0", "grid", s, 4) for s in (0, 1))
+    assert g0["cart_mass"] == g1["cart_mass"]
+
+
+def _moving_results(finals_from_starts):
+    """Two ORCHID cells from the same Halton starts: ``orchid-k1``'s finals are
+    ``finals_from_starts(start)``, ``orchid-k3``'s are the starts (the design did not move)."""
+    out = []
+    for s in range(4):
+        start = ex._start_design("CartPole-Thesis-v0", "halton", s, 4)
+        for method, final in (("orchid-k1", finals_from_starts(start)), ("orchid-k3", start)):
+            r = _orchid_result(method, s, 100.0, final, 1.0)
+            out.append({**r, "initial_design": start})
+    return out
+
+
+def test_agreement_compares_the_spread_of_finals_to_the_spread_of_starts():
+    from warp_spacebot.training.experiments.orchid_report import spread_ratio
+
+    # k1 moves each start 90 % of the way to (3, 2): the spread shrinks to a tenth
+    def converge(d):
+        return {
+            "cart_mass": 3 + 0.1 * (d["cart_mass"] - 3),
+            "pole_length": 2 + 0.1 * (d["pole_length"] - 2),
+        }
+
+    results = _moving_results(converge)
+    rep = ex.aggregate_orchid(results)
+    cells = {c["method"]: c for c in rep["cells"]}
+    for name in ("cart_mass", "pole_length"):
+        k1, k3 = cells["orchid-k1"]["spread"][name], cells["orchid-k3"]["spread"][name]
+        assert k1["ratio"] == pytest.approx(0.1) and k3["ratio"] == pytest.approx(1.0)
+        starts = [r["initial_design"][name] for r in results if r["method"] == "orchid-k1"]
+        assert k1["start_std"] == pytest.approx(np.std(starts, ddof=1))
+    md = ex.orchid_markdown(rep)
+    assert "### Agreement across seeds from different starts" in md
+    row = next(
+        ln for ln in md.splitlines() if ln.startswith("| Cart Pole | PPO | ORCHID | cart_mass")
+    )
+    assert row.endswith("| 0.1 |")
+    # the same start for every seed (or one run): no ratio, no row
+    same = [{**r, "initial_design": {"cart_mass": 1.0, "pole_length": 1.0}} for r in results]
+    assert spread_ratio(same, "cart_mass")["ratio"] is None
+    assert spread_ratio(results[:1], "cart_mass")["ratio"] is None
+
+
+def test_learning_curve_reads_the_runs_tensorboard_files_later_entry_first(tmp_path):
+    """A resumed run logs its redone iterations again, in a second file: the later entry
+    counts; an iteration without an entry is None."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    from warp_spacebot.training.experiments.orchid_jobs import _learning_curve
+
+    for i, points in enumerate(([(0, 1.0), (1, 2.0), (2, 3.0)], [(2, 30.0), (3, 4.0)])):
+        w = SummaryWriter(log_dir=str(tmp_path), filename_suffix=f".{i}")
+        for step, v in points:
+            w.add_scalar("Train/mean_reward", v, step, walltime=100.0 * i + step)
+            w.add_scalar("Loss/value", -v, step, walltime=100.0 * i + step)
+        w.close()
+    assert _learning_curve(str(tmp_path), 6) == [1.0, 2.0, 30.0, 4.0, None, None]
+    assert _learning_curve(str(tmp_path / "none"), 2) == [None, None]
+
+
+def test_learning_speed_is_env_steps_to_threshold_and_curve_mean():
+    from warp_spacebot.training.experiments.orchid_config import RETURN_THRESHOLDS
+    from warp_spacebot.training.experiments.orchid_report import curve_mean, steps_to_threshold
+
+    thr = RETURN_THRESHOLDS["cartpole"]
+    assert steps_to_threshold([None, 10.0, thr, 1000.0], 4000, thr) == 3000  # 3rd of 4 points
+    assert steps_to_threshold([10.0, 20.0], 4000, thr) is None
+    assert steps_to_threshold([], 4000, thr) is None
+    assert curve_mean([None, 1.0, 3.0]) == 2.0 and curve_mean(None) is None
+    # two methods that both saturate at 1000 by the end: the fast one reaches it sooner
+    fast, slow = [500.0, 1000.0, 1000.0, 1000.0], [0.0, 100.0, 300.0, 1000.0]
+    results = [
+        {**_orchid_result(m, s, 1000.0, {"cart_mass": 1.0, "pole_length": 1.0}, 1.0), "curve": c}
+        for m, c in (("orchid-k1", fast), ("ppo", slow))
+        for s in range(2)
+    ]
+    results.append(_orchid_result("grid", 0, 1000.0, {"cart_mass": 1.0, "pole_length": 1.0}, 1.0))
+    cells = {c["method"]: c for c in ex.aggregate_orchid(results)["cells"]}
+    assert cells["orchid-k1"]["return"]["mean"] == cells["ppo"]["return"]["mean"] == 1000.0
+    assert cells["orchid-k1"]["steps_to_threshold"]["mean"] == 250  # 1000 steps / 4 points
+    assert cells["ppo"]["steps_to_threshold"]["mean"] == 750
+    assert cells["orchid-k1"]["curve_mean"]["mean"] == 875.0
+    assert (cells["ppo"]["reached"], cells["ppo"]["curves"]) == (2, 2)
+    assert cells["grid"]["curves"] == 0  # a result without a curve (an older job)
+    md = ex.orchid_markdown(ex.aggregate_orchid(results))
+    assert (
+        "| Cart Pole | PPO | ORCHID | 250 | 250 +- 0 | 2/2 | 875.0 +- 0.0 | 1000.0 +- 0.0 |" in md
+    )
+    assert not any(ln.startswith("| Cart Pole | PPO | Grid Search | 250") for ln in md.splitlines())
+
+
+def test_table_5_2_states_the_budget_rule_and_ratios():
+    results = [
+        {**_orchid_result("orchid-k1", 0, 1.0, {"cart_mass": 1.0}, 1.0), "env_steps": 61440},
+        {**_orchid_result("random", 0, 1.0, {"cart_mass": 1.0}, 1.0), "env_steps": 122880},
+    ]
+    md = ex.orchid_markdown(ex.aggregate_orchid(results))
+    assert "20 trials with 2 x one ORCHID run's env steps" in md
+    assert "| Cart Pole | PPO | n/a | n/a | 2.00 | 1.00 | n/a |" in md
+
+
+def test_budgets_record_the_orchid_rule_and_refuse_an_older_folder(tmp_path):
+    from warp_spacebot.training.checkpoint import ConfigMismatchError
+    from warp_spacebot.training.experiments.common import _write_experiment
+    from warp_spacebot.training.experiments.orchid_config import orchid_rule
+    from warp_spacebot.training.orchid import orchid_config
+
+    cfg = ex.orchid_experiment_config("quick", tiny=True)
+    rule = cfg.budget()["orchid_rule"]
+    default = orchid_config()
+    assert rule == orchid_rule()
+    assert rule["critic_design_input"] is False and not default.critic_design_input
+    for name in ("design_optimizer", "design_max_step", "direct_samples", "direct_clip"):
+        assert rule[name] == getattr(default, name), name
+    assert (rule["design_optimizer"], rule["direct_samples"]) == ("sgd", "clip")
+    # a folder whose experiment.json has the same budget without the rule (written before it
+    # was recorded) or under the earlier rule is refused, its jobs not reused
+    jobs, _ = ex.plan_orchid(cfg, str(tmp_path), ["pendulum.ppo.ppo"])
+    for old_rule in (None, {**rule, "design_optimizer": "adam", "direct_samples": "unweighted"}):
+        folder = tmp_path / f"old-{old_rule is None}"
+        old = {k: v for k, v in json.loads(json.dumps(cfg.budget())).items() if k != "orchid_rule"}
+        if old_rule is not None:
+            old["orchid_rule"] = old_rule
+        folder.mkdir()
+        (folder / "experiment.json").write_text(json.dumps({"experiment": "orchid", "budget": old}))
+        with pytest.raises(ConfigMismatchError, match="use another --out"):
+            _write_experiment(str(folder), "orchid", cfg, jobs, {})
+    _write_experiment(str(tmp_path / "new"), "orchid", cfg, jobs, {})  # a fresh folder: fine
+    _write_experiment(str(tmp_path / "new"), "orchid", cfg, jobs, {})  # and the same rule again
+    # the space experiment's budget records its runs' rule, physics-only runs included
+    space = ex.space_experiment_config("medium", tiny=True)
+    assert space.budget()["orchid_rule"] == {**rule, "critic_design_gradient": True}
+    phys = ex.space_experiment_config("medium", tiny=True, physics_gradient_only=True).budget()
+    assert phys["orchid_rule"]["critic_design_gradient"] is False
+
+
+def _tiny_job_numbers(out, env_extra):
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k not in ("MKL_CBWR",)}
+    env.update(env_extra)
+    argv = ["experiment", "orchid", "--tiny", "--seeds", "1", "--backend", "serial"]
+    argv += ["--only", "pendulum.ppo.orchid-k1", "--out", str(out)]
+    code = "import sys; from warp_spacebot import cli; sys.exit(cli.main(sys.argv[1:]))"
+    subprocess.run([sys.executable, "-c", code, *argv], env=env, check=True, capture_output=True)
+    job = json.loads((out / "jobs" / "pendulum.ppo.orchid-k1.s0.json").read_text())
+    report = json.loads((out / "report.json").read_text())
+    math = report["provenance"]["math"]
+    assert math["MKL_CBWR"] == env_extra.get("MKL_CBWR", "COMPATIBLE") and math["torch_cpu"]
+    assert f"torch kernels {math['torch_cpu']}" in (out / "report.md").read_text()
+    keys = ("final_return", "metrics", "design", "design_std", "curve", "env_steps")
+    return {k: job[k] for k in keys}
+
+
+def test_a_tiny_job_gives_identical_numbers_in_fresh_processes(tmp_path):
+    """Reproducible on one host: two fresh processes of ``spacebot experiment`` (MKL_CBWR
+    pinned by the CLI) give the same numbers, bit for bit.
+
+    Across hosts (measured on the 2-core AVX2 machine, cart-pole ORCHID k=1, seed 0, the quick
+    budget's 30 iterations, evaluation return): MKL_CBWR=COMPATIBLE 173.1 with MKL's default
+    kernels and with ``MKL_ENABLE_INSTRUCTIONS=SSE4_2`` alike (the MKL path is pinned); without
+    it 97.6; with it but torch's own kernels at another level (``ATEN_CPU_CAPABILITY=default``,
+    as on a host whose torch dispatch differs, e.g. AVX-512) 85.8. The final designs agree to
+    0.2 units. MKL_CBWR does not pin torch's kernels: the provenance records them."""
+    a = _tiny_job_numbers(tmp_path / "a", {})
+    b = _tiny_job_numbers(tmp_path / "b", {})
+    assert a == b
+    assert a["design"] != pytest.approx({"mass": 10.025, "length": 13.4})  # the design moved

@@ -149,7 +149,7 @@ def test_tiny_harl_a_run_uses_the_orchid_expert_and_trains_none(mission, tmp_pat
     log = tmp_path / "harl"
     result = train_harl(cfg, log_dir=str(log))
     assert not (log / "expert").exists()  # no expert run
-    assert (log / "model_0.pt").is_file() and (log / "progress.pt").is_file()
+    assert (log / "model_0.pt").is_file() and (log / "progress_1.pt").is_file()
     env = make(RELOCATE, num_envs=4, seed=5, **_nominal_overrides(cfg.env_overrides))
     obs = _random_obs(env)
     policy_actor = result.runner.alg.actor

@@ -103,6 +103,19 @@ def test_orchid_killed_mid_run_resumes_from_its_last_checkpoint(tmp_path):
     fresh = tmp_path / "fresh"
     assert main(["orchid", "--task", "Pendulum-v1", "--iterations", "1", "--out", str(fresh)]) == 0
     assert _shape(report) == _shape(json.loads((fresh / "report.json").read_text()))
+    # the same seed, never killed, ends exactly where the killed and resumed one does (the
+    # checkpoints hold every RNG stream and the env's and ORCHID's buffers)
+    whole = tmp_path / "whole"
+    assert main([*argv[:-1], str(whole)]) == 0
+    uninterrupted = json.loads((whole / "report.json").read_text())
+
+    def timeless(history):
+        return [{k: v for k, v in h.items() if "second" not in k} for h in history]
+
+    assert report["design"] == uninterrupted["design"]
+    assert report["design_std"] == uninterrupted["design_std"]
+    assert timeless(report["history"]) == timeless(uninterrupted["history"])
+    assert report["metrics"] == uninterrupted["metrics"]
 
 
 def test_harl_killed_during_expert_training_resumes_the_expert(tmp_path):
@@ -113,7 +126,7 @@ def test_harl_killed_during_expert_training_resumes_the_expert(tmp_path):
     expert = run / "expert"
     _kill_when(argv, tmp_path / "killed.log", lambda: (expert / "model_0.pt").exists())
     kept = _files(run, "expert/model_*.pt")
-    if (run / "progress.pt").exists():  # killed late: the outer update it commits is kept too
+    if any(run.glob("progress_*.pt")):  # killed late: the outer update it commits is kept too
         kept.update({**_files(run, "model_*.pt"), **_files(run, "adversary_*.pt")})
     assert not (run / "report.json").exists()
     assert main(argv) == 0

@@ -1,10 +1,12 @@
 """ORCHID (issue 7): CELU bounding, J_v gradients vs finite differences, the design step,
 OnPolicyRunner training with checkpoints, the CLI, and the CartPole physics check."""
 
+import copy
 import dataclasses
 import json
 import math
 
+import numpy as np
 import pytest
 import torch
 
@@ -20,6 +22,7 @@ from warp_spacebot.training.design_space import (
     space_robot_design_space,
 )
 from warp_spacebot.training.orchid import (
+    VALUE_PATHS,
     DesignVecEnv,
     OrchidPPO,
     make_orchid_runner,
@@ -116,7 +119,11 @@ def test_design_distribution_starts_at_the_initial_design_and_samples_in_bounds(
 
 @pytest.mark.parametrize("k", [1, 3])
 def test_value_objective_gradient_matches_finite_differences(k):
-    """dJ_v/d(design offset) through the Warp bridge (and the policy for k = 3) vs central FD."""
+    """dJ_v/d(design offset) through the Warp bridge (and the policy for k = 3) vs central FD.
+
+    The state-only critic leaves the simulator's gradient alone (~5e-3): the observations are
+    float32, whose rounding is ~1 % of it in a difference of step 1e-4, so h = 1e-3 (where
+    the FD agrees to ~1e-3 of the gradient, against ~3e-2 at 1e-4)."""
     cfg = _tiny("Pendulum-v1", horizon=k)
     ppo = dataclasses.replace(cfg.ppo, actor_obs_groups=("policy", "design"))
     cfg = dataclasses.replace(cfg, ppo=ppo)
@@ -132,7 +139,7 @@ def test_value_objective_gradient_matches_finite_differences(k):
 
     delta = torch.zeros(2, dtype=torch.float64, requires_grad=True)
     (grad,) = torch.autograd.grad(j_v(delta), delta)
-    h = 1e-4
+    h = 1e-3
     eye = torch.eye(2, dtype=torch.float64)
     fd = torch.stack([(j_v(h * e) - j_v(-h * e)) / (2 * h) for e in eye])
     print(f"k={k}: autograd {grad.tolist()}  finite differences {fd.tolist()}")
@@ -140,39 +147,55 @@ def test_value_objective_gradient_matches_finite_differences(k):
     assert torch.allclose(grad, fd.detach(), rtol=2e-3, atol=1e-6)
 
 
-def test_critic_design_gradient_switch_removes_exactly_the_critic_input_path():
-    """J_v's gradient = physics path + the critic's design-input path; with
-    ``critic_design_gradient=False`` only the physics path is left."""
-    runner = make_orchid_runner(_tiny("Pendulum-v1"))
+def test_value_gradient_splits_into_its_paths_and_the_switch_keeps_the_dynamics():
+    """With the design-input critic, J_v's gradient = dynamics path + the critic's design-input
+    path (the pendulum's observation does not depend on the design: that path is 0), each
+    path's part as :meth:`OrchidPPO.value_objective` hands it out (``paths``) equal to the
+    gradient with the other paths detached, and ``critic_design_gradient=False`` leaves the
+    dynamics path only. The default critic reads the state only."""
+    assert make_orchid_runner(_tiny("Pendulum-v1")).alg.critic.obs_dim == 3
+    runner = make_orchid_runner(_tiny("Pendulum-v1", critic_design_input=True))
     alg = runner.alg
+    assert alg.critic.obs_dim == 3 + 2
     obs, actions, dones, mean, std = _collect(runner)
     alg.actor.double()
     alg.critic.double()
     base = obs["design_sample"]
 
-    def grad(switch):
+    def grad(switch=True, detach=()):
         alg.critic_design_gradient = switch
         delta = torch.zeros(2, dtype=torch.float64, requires_grad=True)
-        j = alg.value_objective(base + delta, obs, actions, dones, mean, std)
-        return torch.autograd.grad(j, delta)[0]
+        taps = {}
+        j = alg.value_objective(base + delta, obs, actions, dones, mean, std, detach=detach,
+                                paths=taps)  # fmt: skip
+        (g,) = torch.autograd.grad(j, delta, retain_graph=True, allow_unused=True)
+        g = torch.zeros_like(delta) if g is None else g
+        parts = {}
+        for name, tap in taps.items():
+            (at,) = torch.autograd.grad(j, tap, retain_graph=True, allow_unused=True)
+            at = torch.zeros_like(tap) if at is None else at  # a path the env has not
+            parts[name] = torch.autograd.grad(tap, delta, at, retain_graph=True)[0]
+        return g, parts
 
-    full, physics = grad(True), grad(False)
-    # the critic-input path alone: next states fixed, the design differentiable
-    t_len, n = actions.shape[:2]
-    b = t_len * n
-    delta = torch.zeros(2, dtype=torch.float64, requires_grad=True)
-    design = alg.design_rows((base + delta).reshape(b, -1))
-    with torch.no_grad():
-        s_next = alg.env.env.transition(
-            obs["state"].reshape(b, -1), alg.env.env_actions(actions.reshape(b, -1)), design
-        )
-    nxt = alg._groups(s_next, design, obs.reshape(b), alg.critic)
-    critic_path = torch.autograd.grad(alg.critic(nxt).mean(), delta)[0]
-    print(f"dJ_v/dv full {full.tolist()} physics {physics.tolist()} critic {critic_path.tolist()}")
-    assert float(physics.abs().max()) > 0 and float(critic_path.abs().max()) > 0
-    assert torch.allclose(full, physics + critic_path, rtol=1e-6, atol=1e-12)
+    full, parts = grad()
+    assert set(parts) == {"dynamics", "observation", "critic_design"}
+    print(f"dJ_v/dv full {full.tolist()} parts { {k: v.tolist() for k, v in parts.items()} }")
+    assert (
+        float(parts["dynamics"].abs().max()) > 0 and float(parts["critic_design"].abs().max()) > 0
+    )
+    assert float(parts["observation"].abs().max()) == 0.0
+    assert torch.allclose(full, sum(parts.values()), rtol=1e-9, atol=1e-15)
+    for name in parts:
+        others = tuple(n for n in parts if n != name)
+        alone, _ = grad(detach=others)
+        assert torch.allclose(alone, parts[name], rtol=1e-9, atol=1e-15), name
+    physics, only = grad(switch=False)
+    assert set(only) == {"dynamics"}
+    assert torch.allclose(physics, parts["dynamics"], rtol=1e-9, atol=1e-15)
     with pytest.raises(ValueError, match="critic_design_gradient"):
         orchid_config("Pendulum-v1", critic_design_gradient=1)
+    with pytest.raises(ValueError, match="detach"):
+        alg.value_objective(base, obs, actions, dones, mean, std, detach=("critic",))
 
 
 def test_horizon_three_adds_the_policy_path():
@@ -231,7 +254,8 @@ def test_design_samples_estimates_j_v_on_a_random_subset():
 
 
 def test_design_step_with_frozen_networks_raises_value_objective():
-    cfg = dataclasses.replace(_tiny("Pendulum-v1"), direct_design_coef=0.0, design_lr=1e-2)
+    # the state-only critic's (simulator's) gradient is ~5e-3: L_v = 1 steps ~5e-3 scale units
+    cfg = dataclasses.replace(_tiny("Pendulum-v1"), direct_design_coef=0.0, design_lr=1.0)
     runner = make_orchid_runner(cfg)
     alg = runner.alg
     obs, actions, dones, mean, std = _collect(runner)
@@ -254,6 +278,117 @@ def test_design_step_with_frozen_networks_raises_value_objective():
         assert torch.equal(p, q)
 
 
+def test_design_step_follows_the_gradient_and_a_zero_gradient_does_not_drift():
+    """The default step (algorithm 1, line 14) is ``L_v * grad``, capped at
+    ``design_max_step``: proportional to the gradient below the cap, the direction kept above
+    it, and an entry whose true gradient is zero, whose estimate is zero-mean noise of 1e-6,
+    stays where it is. Adam (the rule before issue 28) walks that entry by ~L_v per update."""
+    cfg = dataclasses.replace(_tiny("Pendulum-v1"), design_lr=0.1)
+    assert cfg.design_optimizer == "sgd" and cfg.design_max_step == pytest.approx(0.07)
+
+    def steps(alg, grads):
+        dist = alg.design_dist
+        start = dist.mean.detach().clone()
+        for g in grads:
+            alg.design_gradients = lambda g=g: (0.0, (g, torch.zeros_like(dist.log_std)), {
+                "J_v": 0.0, "J_vd": 0.0, "episodes": 0,
+                **{f"grad_{n}": [0.0, 0.0] for n in ("J_v", *VALUE_PATHS, "J_vd")},
+            })  # fmt: skip
+            alg.design_step()
+        return dist.mean.detach() - start
+
+    alg = make_orchid_runner(cfg).alg
+    one = steps(alg, [torch.tensor([0.1, -0.2], dtype=torch.float64)])
+    two = steps(alg, [torch.tensor([0.2, -0.4], dtype=torch.float64)])
+    assert torch.allclose(one, torch.tensor([0.01, -0.02], dtype=torch.float64), rtol=1e-12)
+    assert torch.allclose(two, 2 * one, rtol=1e-12)  # twice the gradient, twice the step
+    big = steps(alg, [torch.tensor([30.0, 40.0], dtype=torch.float64)])  # lr |g| = 5 > 0.07
+    assert float(big.norm()) == pytest.approx(0.07, rel=1e-12)
+    assert torch.allclose(big / big.norm(), torch.tensor([0.6, 0.8], dtype=torch.float64))
+    noise = torch.Generator().manual_seed(0)
+    grads = [
+        torch.tensor([1e-6 * float(torch.randn((), generator=noise)), 1.0], dtype=torch.float64)
+        for _ in range(50)
+    ]
+    drift = steps(make_orchid_runner(cfg).alg, grads)
+    adam = steps(make_orchid_runner(dataclasses.replace(cfg, design_optimizer="adam")).alg, grads)
+    print(f"50 steps, entry 0 (true gradient 0): SGD {float(drift[0]):.2e}, Adam "
+          f"{float(adam[0]):.2e}; entry 1 (gradient 1): SGD {float(drift[1]):.3f}, Adam "
+          f"{float(adam[1]):.3f}")  # fmt: skip
+    assert abs(float(drift[0])) < 1e-5 and float(drift[1]) == pytest.approx(50 * 0.07, rel=1e-9)
+    assert abs(float(adam[0])) > 0.05  # the old rule drifts: the test can tell them apart
+    with pytest.raises(ValueError, match="design_optimizer"):
+        orchid_config("Pendulum-v1", design_optimizer="rmsprop")
+    with pytest.raises(ValueError, match="design_max_step"):
+        orchid_config("Pendulum-v1", design_max_step=0.0)
+
+
+def test_direct_objective_is_eq_5_12_on_policy_and_clips_stale_episodes():
+    """J_vd on episodes drawn from the current distribution: ``"clip"``'s gradient is eq.
+    5.12's ``A grad log p`` (the ratio is 1, exactly). After the distribution moved 100 std,
+    the same episodes add nothing under ``"clip"`` (ratio ~ 0) and ``"current"`` drops them,
+    while ``"unweighted"`` (the rule before issue 28) gets from them a log-std gradient ~20
+    times the on-policy one (the mean's shift cancels against the baseline; the squared
+    distance, ~1e4 std^2, does not)."""
+    alg = make_orchid_runner(_tiny("CartPole-Thesis-v0")).alg
+    dist = alg.design_dist
+    gen = torch.Generator().manual_seed(0)
+    _, u = dist.sample(64, gen)
+    ret = 100.0 + 50.0 * (u[:, 1] - 1.0) / 0.1 + torch.randn(64, generator=gen, dtype=u.dtype)
+    with torch.no_grad():
+        logq = dist.log_prob(u)
+
+    def grad(mode):
+        alg.direct_samples = mode
+        alg._finished_u, alg._finished_return, alg._finished_logq = [u], [ret], [logq]
+        j, n = alg.direct_objective()
+        if not j.requires_grad:
+            return torch.zeros(4, dtype=torch.float64), n
+        return torch.cat(torch.autograd.grad(j, [dist.mean, dist.log_std])), n  # (4,)
+
+    clip, n = grad("clip")
+    plain, n_plain = grad("unweighted")
+    current, n_current = grad("current")
+    assert n == n_plain == n_current == 64
+    assert float(clip[1]) > 1.0  # the longer poles had the higher returns
+    assert torch.allclose(clip, plain, rtol=1e-12) and torch.allclose(current, plain, rtol=1e-12)
+    with torch.no_grad():
+        dist.mean[1] += 100 * dist.std[1]  # the distribution moved on: old samples ~100 std out
+    stale, n = grad("clip")
+    plain, _ = grad("unweighted")
+    current, n_current = grad("current")
+    print(f"stale J_vd gradient: clip {stale.tolist()}, unweighted {plain.tolist()}")
+    assert n == 64 and n_current == 0 and float(current.abs().max()) == 0.0
+    assert float(stale.abs().max()) < 1e-6
+    assert float(plain.abs().max()) > 10 * float(clip.abs().max())
+    with pytest.raises(ValueError, match="direct_samples"):
+        orchid_config("Pendulum-v1", direct_samples="all")
+
+
+def test_rollouts_record_the_density_each_episode_was_drawn_with():
+    """Every finished episode carries ``log q(u)`` of the distribution its design was drawn
+    from: before a design step all are the current one's (``"current"`` keeps them all);
+    across a step the episodes that started before it keep the old density."""
+    cfg = dataclasses.replace(_tiny("CartPole-Thesis-v0"), design_lr=1.0)
+    cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, num_envs=16,
+                                                           num_steps_per_env=48))  # fmt: skip
+    runner = make_orchid_runner(cfg)
+    alg = runner.alg
+    _collect(runner)
+    old = copy.deepcopy(alg.design_dist)
+    u, logq = torch.cat(alg._finished_u), torch.cat(alg._finished_logq)
+    assert len(u) > 4 and torch.equal(logq, alg.design_dist.log_prob(u).detach())
+    alg.design_step()  # moves the distribution, forgets the finished episodes
+    runner.alg.storage.clear()
+    _collect(runner)
+    u, logq = torch.cat(alg._finished_u), torch.cat(alg._finished_logq)
+    with torch.no_grad():
+        by_old, by_new = old.log_prob(u), alg.design_dist.log_prob(u)
+    assert not torch.allclose(by_old, by_new)
+    from_old, from_new = logq == by_old, logq == by_new
+    assert bool((from_old | from_new).all()) and bool(from_old.any()) and bool(from_new.any())
+
+
 # ------------------------------------------------------------------------------ runner
 
 
@@ -261,9 +396,15 @@ def test_orchid_trains_through_on_policy_runner_and_checkpoints_round_trip(tmp_p
     runner = make_orchid_runner(_tiny("CartPole-Thesis-v0"), log_dir=str(tmp_path))
     alg = runner.alg
     assert isinstance(alg, OrchidPPO) and isinstance(runner.env, DesignVecEnv)
-    assert alg.critic.obs_dim == 4 + 2  # the critic reads the design group
+    assert alg.critic.obs_dim == 4  # the thesis's critic: the state only
     runner.learn(num_learning_iterations=2)
     assert len(alg.design_history) == 2
+    # the gradient decomposition is logged as it trains: J_v's paths sum to its gradient
+    for h in alg.design_history:
+        parts = [h[f"grad_{n}"] for n in VALUE_PATHS]
+        assert h["grad_J_v"] == pytest.approx([sum(p) for p in zip(*parts)], rel=1e-12)
+        assert h["grad_critic_design"] == [0.0, 0.0] and len(h["grad_J_vd"]) == 2
+        assert any(v != 0 for v in h["grad_dynamics"])
     assert sorted(p.name for p in tmp_path.glob("model_*.pt")) == ["model_0.pt", "model_1.pt"]
     assert json.loads((tmp_path / "config.json").read_text())["orchid"]["horizon"] == 1
     # every env draws its own design per episode, inside the bounds
@@ -275,9 +416,8 @@ def test_orchid_trains_through_on_policy_runner_and_checkpoints_round_trip(tmp_p
     fresh.load(str(tmp_path / "model_1.pt"))
     for name in ("mean", "log_std"):
         assert torch.equal(getattr(fresh.alg.design_dist, name), getattr(alg.design_dist, name))
-    s_old = alg.design_optimizer.state_dict()["state"]
-    s_new = fresh.alg.design_optimizer.state_dict()["state"]
-    assert all(torch.equal(s_old[i]["exp_avg"], s_new[i]["exp_avg"]) for i in s_old)
+    assert isinstance(fresh.alg.design_optimizer, torch.optim.SGD)
+    assert fresh.alg.design_optimizer.state_dict() == alg.design_optimizer.state_dict()
     assert fresh.alg.design_history == alg.design_history
     fresh.learn(num_learning_iterations=1)  # and training goes on from there
 
@@ -368,14 +508,24 @@ def test_cli_orchid_writes_config_checkpoints_figure_and_report(tmp_path, capsys
     assert rc == 0
     written = json.loads((tmp_path / "physics" / "config.json").read_text())
     assert written["orchid"]["critic_design_gradient"] is False
+    assert written["orchid"]["ppo"]["critic_obs_groups"] == ["critic"]  # the thesis's critic
+    assert report["critic"].startswith("state only") and report["direct_samples"] == "clip"
+    rc = cli.main(
+        ["orchid", "--task", "Pendulum-v1", "--iterations", "1", "--out",
+         str(tmp_path / "critic"), "--critic-design-input"]
+    )  # fmt: skip
+    assert rc == 0
+    written = json.loads((tmp_path / "critic" / "config.json").read_text())
+    assert written["orchid"]["ppo"]["critic_obs_groups"] == ["critic", "design"]
+    labelled = json.loads((tmp_path / "critic" / "report.json").read_text())["critic"]
+    assert "design-input critic" in labelled
 
 
 # ------------------------------------------------------------------------------ physics
 
 
-def test_cartpole_orchid_lengthens_a_short_pole():
-    """Longer poles fall more slowly (angular acceleration ~ 1 / length), so balancing gets
-    easier: from a short 0.4 m pole ORCHID should lengthen it."""
+def _short_pole_history(seed: int, iterations: int) -> list[dict]:
+    """ORCHID's design history with its defaults from a short 0.4 m pole on CartPole."""
     space = DesignSpace(
         (
             DesignEntry("cart_mass", 0.1, 20.0, 1.0, 0.1, alpha=0.05),
@@ -383,15 +533,54 @@ def test_cartpole_orchid_lengthens_a_short_pole():
         )
     )
     cfg = orchid_config("CartPole-Thesis-v0", "quick", design_space=space)
-    cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, seed=1))
-    res = train_orchid(cfg, iterations=20)
-    lengths = [h["mean"][1] for h in res.history]
-    print(
-        f"pole length [m]: start 0.400, after 10 iterations {lengths[9]:.3f}, after 20 "
-        f"{lengths[-1]:.3f} (std {res.design_std['pole_length']:.3f}); cart mass "
-        f"{res.design['cart_mass']:.3f} kg; eval mean return {res.metrics['mean_return']:.0f}"
-    )
-    assert lengths[-1] > 0.4 + 0.3
+    cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, seed=seed))
+    return train_orchid(cfg, iterations=iterations).history
+
+
+def test_cartpole_simulator_gradient_points_at_a_longer_pole(one_torch_thread):
+    """Fast variant of the outcome test below: in the first 5 iterations from a 0.4 m pole,
+    J_v's dynamics path (logged every iteration) points at a longer pole. Measured (seeds
+    1-10): in 80-100 % of those iterations (mean 94 %; only iteration 0, with the untrained
+    critic, was ever the other way); the bound 0.6 on the pooled 15 is about 6 seed stds of
+    a 3-seed mean below that."""
+    longer = [h["grad_dynamics"][1] > 0 for s in (1, 2, 3) for h in _short_pole_history(s, 5)]
+    print(f"dynamics gradient at a longer pole: {longer}")
+    assert float(np.mean(longer)) > 0.6
+
+
+@pytest.mark.slow
+def test_cartpole_orchid_lengthens_a_short_pole(one_torch_thread):
+    """Longer poles fall more slowly (angular acceleration ~ 1 / length), so balancing gets
+    easier: from a short 0.4 m pole ORCHID with its defaults (state-only critic, k = 1,
+    clipped J_vd, capped gradient steps) should lengthen it, and the simulator's gradient
+    (the dynamics path of J_v, logged every iteration) should say so.
+
+    Measured on the 2-core development machine (20 iterations, seeds 1-10; the same with
+    MKL's AVX2 path): the pole length averaged over iterations 11-20 was 0.632, 0.546,
+    0.519, 0.580, 0.497, 0.686, 0.544, 0.615, 0.419, 0.464 (mean 0.550, seed std 0.081: one
+    seed alone can end below its start, seed 9's minimum was 0.341); the dynamics gradient
+    pointed at a longer pole in 80-100 % of the iterations of every seed (mean 93 %, seed std
+    7 %), while J_vd's pointed there in 45-65 % (it is noisy, and the step cap, 0.07 per
+    step, lets it set most steps). So the test pools 6 seeds: their mean length has a seed
+    std of about 0.033, and the bound 0.43 is 3.6 of those below the 10-seed mean (seeds
+    1-6 measured 0.577); the pooled fraction of the 120 dynamics gradients (measured 0.93,
+    seed std of a 6-seed mean 0.03) must exceed 0.7. 30-70 s (idle to busy machine), hence
+    ``slow``. (With the design-input critic of the runs before issue 28 the pole went past
+    0.7 m, led by the critic's slope in its design input.)
+    """
+    means, longer = [], []
+    for seed in range(1, 7):
+        history = _short_pole_history(seed, 20)
+        lengths = [h["mean"][1] for h in history]
+        means.append(float(np.mean(lengths[10:])))
+        longer += [h["grad_dynamics"][1] > 0 for h in history]
+        print(f"seed {seed}: pole length [m] over iterations 11-20 {means[-1]:.3f}, last "
+              f"{lengths[-1]:.3f}; dynamics gradient at a longer pole in "
+              f"{np.mean(longer[-20:]):.0%} of the iterations")  # fmt: skip
+    print(f"6-seed mean {np.mean(means):.3f} (seed std {np.std(means, ddof=1):.3f}); "
+          f"dynamics gradient longer in {np.mean(longer):.0%}")  # fmt: skip
+    assert float(np.mean(means)) > 0.43, means
+    assert float(np.mean(longer)) > 0.7
 
 
 def test_bench_orchid_quick_writes_ratios(tmp_path):
@@ -497,7 +686,11 @@ def test_thesis_preset_is_section_5_1_6():
     assert p.num_envs * p.num_steps_per_env == 2500 and p.max_iterations == 4000  # p, o
     assert p.num_learning_epochs == 4 and p.learning_rate == 7e-4 and cfg.design_lr == 7e-2
     assert p.actor_hidden_dims == (64, 64, 64) and p.activation == "tanh"
-    assert "design" in p.critic_obs_groups
+    # sec. 5.1.2: the critic's input is the actor's (the state); algorithm 1's design step
+    assert p.critic_obs_groups == ("critic",) and not cfg.critic_design_input
+    assert cfg.design_optimizer == "sgd" and cfg.horizon == 1 and cfg.direct_samples == "clip"
+    option = orchid_config("Pendulum-v1", "thesis", critic_design_input=True)
+    assert option.ppo.critic_obs_groups == ("critic", "design") and option.critic_design_input
     with pytest.raises(ValueError, match="horizon"):
         orchid_config("Pendulum-v1", "quick", horizon=0)
     with pytest.raises(ValueError, match="preset"):

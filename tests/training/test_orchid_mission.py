@@ -168,6 +168,63 @@ def test_space_robot_value_gradient_matches_finite_differences(horizon, setting,
     assert err < 1e-3
 
 
+def test_space_robot_design_gradient_splits_into_dynamics_kinematics_and_critic_input(
+    monkeypatch,
+):
+    """On the space robot the design reaches J_v through the dynamics and the observation's
+    forward kinematics, and with the design-input critic (an option) through its input too:
+    every part is nonzero, they sum to J_v's gradient, the training logs them per sub-mission
+    and iteration (the history and rsl_rl's scalars), and the default critic has no input
+    part."""
+    from warp_spacebot.training.orchid import VALUE_PATHS
+
+    for option in (True, False):
+        tr = MissionOrchid(_tiny(("relocate-payload",), critic_design_input=option))
+        assert tr.cfg.critic_design_input is option
+        _rollouts_only(tr, monkeypatch)
+        info = tr.algs["relocate-payload"].design_record.info
+        parts = {n: torch.tensor(info[f"grad_{n}"], dtype=torch.float64) for n in VALUE_PATHS}
+        print(option, {n: round(float(g.norm()), 6) for n, g in parts.items()})
+        assert float(parts["dynamics"].norm()) > 0 and float(parts["observation"].norm()) > 0
+        assert (float(parts["critic_design"].norm()) > 0) is option
+        total = tr.algs["relocate-payload"].design_record.grads[0]  # J_v's and J_vd's
+        j_vd = torch.tensor(info["grad_J_vd"], dtype=torch.float64)
+        assert torch.allclose(sum(parts.values()) + j_vd, total, rtol=1e-9, atol=1e-15)
+        assert info["grad_J_v"] == pytest.approx(sum(parts.values()).tolist(), rel=1e-12)
+    entry = tr.iterate()
+    logged = entry["sub_missions"]["relocate-payload"]
+    assert {f"grad_{n}" for n in (*VALUE_PATHS, "J_vd")} <= set(logged)
+
+
+def test_committed_space_medium_run_loads_as_it_ran():
+    """``results/space-medium``'s ORCHID run trained before issue 28: its ``config.json``
+    names the design-input critic; the design-update fields it lacks map to what it ran with
+    (Adam, unweighted J_vd), not to today's defaults; its checkpoint loads into that config
+    and not into today's default (a state-only critic)."""
+    from pathlib import Path
+
+    from warp_spacebot.training.orchid import design_update_as_stored
+    from warp_spacebot.training.orchid_mission import mission_config_as_stored
+
+    run = Path(__file__).resolve().parents[2] / "results/space-medium/runs/inner-bp.orchid.s0"
+    stored = json.loads((run / "config.json").read_text())
+    fields = design_update_as_stored(stored["mission_orchid"])
+    assert fields["design_optimizer"] == "adam" and fields["direct_samples"] == "unweighted"
+    assert fields["critic_design_gradient"] is True and fields["design_samples"] == 2048
+    small = dict(num_envs=2)  # the networks do not depend on the env count
+    new = mission_orchid_config("inner-bp", "quick", env_overrides={"curriculum": True})
+    new = dataclasses.replace(new, ppo=dataclasses.replace(new.ppo, **small))
+    assert new.ppo.critic_obs_groups == ("critic",) and new.design_optimizer == "sgd"
+    old = mission_config_as_stored(new, stored)
+    assert old.ppo.critic_obs_groups == ("critic", "design") and old.critic_design_input
+    assert old.design_optimizer == "adam" and old.direct_samples == "unweighted"
+    tr = MissionOrchid(old)
+    tr.load(run / "checkpoint.pt")
+    assert tr.iteration == 80 and isinstance(tr.design_optimizer, torch.optim.Adam)
+    with pytest.raises(RuntimeError, match="size mismatch"):
+        MissionOrchid(new).load(run / "checkpoint.pt")
+
+
 # ------------------------------------------------------------------------------ mission objective
 
 
@@ -192,25 +249,29 @@ def test_mission_design_step_ascends_the_summed_sub_mission_gradient(monkeypatch
         assert recorded[k].info["J_v"] == pytest.approx(parts[k][1]["J_v"], rel=1e-12)
     assert torch.allclose(grad_total, sum(per.values()), rtol=1e-9, atol=1e-12)
     assert not torch.allclose(per["relocate"], per["fine-manipulation"])
-    # the design step: one Adam step on the sum of the recorded gradients
+    # the design step: L_v times the sum of the recorded gradients, its norm capped
     before = mean.detach().clone()
     entry = tr.design_step()
     assert entry["grad"] == pytest.approx(grad_total.tolist(), rel=1e-9, abs=1e-12)
     assert entry["objective"] == pytest.approx(float(total.detach()), rel=1e-12)
-    assert int(tr.design_optimizer.state[mean]["step"]) == 1
-    assert not torch.equal(before, mean.detach())
-    assert torch.equal(torch.sign(mean.detach() - before), torch.sign(grad_total))  # ascent
+    step = cfg.design_lr * grad_total
+    step = step * min(1.0, cfg.design_max_step / float(step.norm()))
+    assert torch.allclose(mean.detach() - before, step, rtol=1e-9, atol=1e-15)  # ascent
     with pytest.raises(RuntimeError, match="no design objective recorded"):
         tr.design_step()  # the records were used up
     # one whole mission iteration (rsl_rl's learn with the PPO update): one more step
     tr.iterate()
-    assert int(tr.design_optimizer.state[mean]["step"]) == 2
     assert tr.iteration == 1 and len(tr.history) == 1
     assert set(tr.history[0]["sub_missions"]["grasp"]) == {
         "J_v",
         "J_vd",
         "episodes",
         "mean_episode_return",
+        "grad_J_v",
+        "grad_dynamics",
+        "grad_observation",
+        "grad_critic_design",
+        "grad_J_vd",
     }
 
 
@@ -281,7 +342,7 @@ def test_tiny_mission_run_writes_outputs_usd_and_resumes(tmp_path):
     fresh.load(tmp_path / "checkpoint.pt")
     assert torch.equal(fresh.design_dist.mean, res.trainer.design_dist.mean)
     assert torch.equal(fresh.design_dist.log_std, res.trainer.design_dist.log_std)
-    assert int(fresh.design_optimizer.state[fresh.design_dist.mean]["step"]) == 2
+    assert fresh.design_optimizer.state_dict() == res.trainer.design_optimizer.state_dict()
     a, b = fresh.algs["grasp"].actor, res.trainer.algs["grasp"].actor
     assert all(torch.equal(x, y) for x, y in zip(a.parameters(), b.parameters()))
     assert fresh.iteration == 2
@@ -289,7 +350,6 @@ def test_tiny_mission_run_writes_outputs_usd_and_resumes(tmp_path):
     res2 = train_mission_orchid(cfg, out_dir=tmp_path, iterations=3)
     assert res2.report["iterations"] == 3 and len(res2.report["history"]) == 3
     assert res2.report["history"][:2] == report["history"]
-    assert int(res2.trainer.design_optimizer.state[res2.trainer.design_dist.mean]["step"]) == 3
     steps = set()  # the resumed run logs iteration 2 (a new event file of the new runner)
     for f in (tmp_path / "grasp").glob("events.out.tfevents.*"):
         acc = EventAccumulator(str(f))

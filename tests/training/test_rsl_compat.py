@@ -196,3 +196,36 @@ def test_iteration_helpers_and_a_plain_runner(tmp_path):
     ]
     start_next_learn_at(runner, 7)
     assert last_iteration(runner) == 7
+
+
+def test_update_on_threads_sets_the_update_threads_and_restores_the_rollouts():
+    """make_runner(update_threads=n): the update runs on n torch threads, the rollout and the
+    caller keep theirs (also when the update raises); the losses are rsl_rl's."""
+    import pytest
+    import torch
+
+    from warp_spacebot.training.ppo import TINY, PPOConfig, make_runner
+    from warp_spacebot.training.rsl_compat import update_on_threads
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        runner = make_runner("Pendulum-v1", PPOConfig(**TINY), update_threads=2)
+    seen = []
+    update = runner.alg.update
+    runner.alg.update = lambda: (seen.append(torch.get_num_threads()), update())[1]
+    update_on_threads(runner, 2)  # the outer wrapper sets 2, the recording one sees it
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            runner.learn(num_learning_iterations=2)
+        assert seen == [2, 2]
+        assert torch.get_num_threads() == 1
+        runner.alg.update = lambda: 1 / 0
+        update_on_threads(runner, 2)
+        with pytest.raises(ZeroDivisionError):
+            runner.alg.update()
+        assert torch.get_num_threads() == 1
+        with pytest.raises(ValueError, match="threads"):
+            update_on_threads(runner, 0)
+    finally:
+        torch.set_num_threads(before)

@@ -72,7 +72,12 @@ The modules (their public names are re-exported here):
 # ``X as X``: public names beyond ``__all__`` (the command line uses some), and
 # ``_start_design`` (the tests use it).
 from warp_spacebot.training.experiments.common import PRESETS as PRESETS
+from warp_spacebot.training.experiments.common import (
+    ExperimentFolderError as ExperimentFolderError,
+)
+from warp_spacebot.training.experiments.common import job_states as job_states
 from warp_spacebot.training.experiments.common import load_results, select, summarise
+from warp_spacebot.training.experiments.common import read_experiment as read_experiment
 from warp_spacebot.training.experiments.harl_config import ALGO_LABELS as ALGO_LABELS
 from warp_spacebot.training.experiments.harl_config import (
     HARL_ALGOS,

@@ -19,17 +19,23 @@ import hashlib
 import json
 import os
 import re
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from warp_spacebot.config_io import to_jsonable
+from warp_spacebot.errors import UserError
 from warp_spacebot.io import atomic_path, write_json
-from warp_spacebot.training.parallel import Job, JobError, run_jobs
+from warp_spacebot.training.parallel import Job, JobError, check_job_key, read_result, run_jobs
 
 __all__ = [
+    "ExperimentFolderError",
     "PRESETS",
+    "job_states",
+    "read_experiment",
+    "run_file",
     "provenance",
     "provenance_markdown",
     "select",
@@ -62,8 +68,43 @@ def _fingerprint(data: Any) -> str:
     return hashlib.sha1(json.dumps(data, sort_keys=True, default=repr).encode()).hexdigest()[:8]
 
 
+class ExperimentFolderError(UserError, ValueError):
+    """A file of an experiment folder is unreadable or names a path outside the folder; the
+    message names the file, the value and what is allowed."""
+
+
 def _run_dir(out_root: str, key: str) -> str:
-    return os.path.join(out_root, "runs", key)
+    return os.path.join(out_root, "runs", check_job_key(key, "job key"))
+
+
+def run_file(out_root: str, value: Any, key: str, where: str) -> str:
+    """The path a job result names (e.g. an expert's ``checkpoint``), checked again as read.
+
+    Args:
+        out_root: The experiment folder.
+        value: The stored path, relative to ``out_root``.
+        key: The job whose run folder it must lie in (``runs/<key>/``).
+        where: The file and field it was read from, for the message.
+
+    Returns:
+        ``out_root/value``.
+
+    Raises:
+        ExperimentFolderError: ``value`` is not a relative path to a plain file name
+            directly in ``runs/<key>/`` (a hand-edited result could point anywhere).
+    """
+    run = _run_dir(out_root, key)
+    ok = isinstance(value, str) and not os.path.isabs(value) and "\x00" not in value
+    if ok:
+        parts = os.path.normpath(value).split(os.sep)
+        ok = parts[:2] == ["runs", key] and len(parts) == 3 and bool(re.fullmatch(
+            r"[A-Za-z0-9][A-Za-z0-9_.=+-]*", parts[2]))  # fmt: skip
+    if not ok:
+        raise ExperimentFolderError(
+            f"{where}={value!r} is not allowed: a file directly in {os.path.join('runs', key)!r} "
+            f"of the experiment folder {out_root!r}, as a relative path"
+        )
+    return os.path.join(run, os.path.basename(value))
 
 
 @contextlib.contextmanager
@@ -101,7 +142,13 @@ def provenance(argv: Sequence[str] | None = None) -> dict[str, Any]:
     ``command`` is the ``spacebot`` command line (from ``argv``, default ``sys.argv``; a run
     that did not come from the console script names its program); ``commit`` the git HEAD of
     the package's checkout with ``-dirty`` when tracked files differ from it (None outside a
-    checkout); ``machine`` the platform and CPU count; ``finished`` the UTC time.
+    checkout); ``machine`` the platform and CPU count; ``math`` the CPU's widest vector
+    instruction set and ``MKL_CBWR`` (the math library's reproducible mode, which ``spacebot
+    experiment`` pins: without it MKL picks its kernels by that instruction set, and a PPO run
+    on an AVX2 host differs from one on an AVX-512 host) and ``torch_cpu``, the instruction
+    set of torch's own vectorised kernels (``ATEN_CPU_CAPABILITY``; MKL_CBWR does not pin it,
+    and a run with other kernels gives other numbers; ``spacebot experiment`` pins both,
+    :mod:`warp_spacebot.reproducibility`); ``finished`` the UTC time.
     """
     import platform
     import shlex
@@ -129,12 +176,19 @@ def provenance(argv: Sequence[str] | None = None) -> dict[str, Any]:
     import torch
     import warp
 
+    from warp_spacebot.reproducibility import vector_isa
+
     return {
         "command": command,
         "commit": commit,
         "machine": f"{platform.system()} {platform.machine()}, {os.cpu_count()} CPUs, "
         f"{platform.python_implementation()} {platform.python_version()}",
         "versions": {"torch": torch.__version__, "warp": warp.config.version},
+        "math": {
+            "isa": vector_isa(),
+            "MKL_CBWR": os.environ.get("MKL_CBWR"),
+            "torch_cpu": torch.backends.cpu.get_cpu_capability(),
+        },
         "finished": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
     }
 
@@ -146,8 +200,13 @@ def provenance_markdown(report: Mapping[str, Any]) -> list[str]:
     if not prov:
         return []
     wall = report.get("wall_seconds")
+    math = prov.get("math")  # absent in reports written before it was recorded
+    torch_cpu = f", torch kernels {math['torch_cpu']}" if math and math.get("torch_cpu") else ""
+    machine = prov["machine"] + (
+        f" ({math['isa']}, MKL_CBWR={math['MKL_CBWR']}{torch_cpu})" if math else ""
+    )
     return [
-        f"Command: `{prov['command']}` at commit `{prov['commit']}` on {prov['machine']} "
+        f"Command: `{prov['command']}` at commit `{prov['commit']}` on {machine} "
         f"({report.get('workers', '?')} worker(s)); this invocation took "
         f"{'?' if wall is None else f'{wall / 60:.1f} min'}, finished {prov['finished']}.",
         "",
@@ -193,13 +252,69 @@ def select(ids: Sequence[str], only: Sequence[str] | None) -> list[str]:
 
 def load_results(out_root: str, experiment: str) -> list[dict[str, Any]]:
     """Every finished job result in ``out_root/jobs`` whose ``experiment`` is ``experiment``,
-    sorted by file name."""
+    sorted by file name; a damaged result file is left out with a ``UserWarning`` (the next
+    run of its job replaces it)."""
     out = []
-    for path in sorted(glob.glob(os.path.join(out_root, "jobs", "*.json"))):
-        with open(path) as f:
-            d = json.load(f)
-        if d.get("experiment") == experiment:
+    for path in sorted(glob.glob(os.path.join(glob.escape(out_root), "jobs", "*.json"))):
+        d, why = read_result(path)
+        if why is not None:
+            warnings.warn(f"leaving out the damaged job result {path!r} ({why})", UserWarning,
+                          stacklevel=2)  # fmt: skip
+            continue
+        if d is not None and d.get("experiment") == experiment:
             out.append(d)
+    return out
+
+
+def read_experiment(out_root: str) -> dict[str, Any] | None:
+    """``out_root/experiment.json`` with its job keys checked again, or None when absent.
+
+    Raises:
+        ExperimentFolderError: The file is not a JSON object, its ``jobs`` not a list of
+            objects, or a job's ``key`` is not a job key (a path: it would name folders
+            outside ``out_root/runs``).
+    """
+    path = os.path.join(out_root, "experiment.json")
+    data, why = read_result(path)
+    if why is not None:
+        raise ExperimentFolderError(
+            f"{path!r} cannot be read ({why}); allowed: the experiment.json an experiment "
+            "wrote (or another --out)"
+        )
+    if data is None:
+        return None
+    jobs = data.get("jobs", [])
+    if not isinstance(jobs, list) or not all(isinstance(j, dict) for j in jobs):
+        raise ExperimentFolderError(
+            f"{path!r}: 'jobs' is a {type(jobs).__name__}; allowed: a list of job objects"
+        )
+    for i, j in enumerate(jobs):
+        try:
+            check_job_key(j.get("key"), f"{path}: jobs[{i}].key")
+        except ValueError as exc:
+            raise ExperimentFolderError(str(exc)) from None
+    return data
+
+
+def job_states(jobs: Iterable[Job], out_root: str) -> dict[str, str]:
+    """What a run of ``jobs`` into ``out_root`` would do with each (for ``--dry-run``).
+
+    Returns:
+        Key -> ``"done"`` (its result file reads back: reused), ``"damaged"`` (a result file
+        that does not read back: run again), ``"resume"`` (its run folder exists: the job
+        resumes there) or ``"run"`` (nothing yet).
+    """
+    out = {}
+    for j in jobs:
+        done, why = read_result(os.path.join(out_root, "jobs", f"{j.key}.json"))
+        if done is not None:
+            out[j.key] = "done"
+        elif why is not None:
+            out[j.key] = "damaged"
+        elif os.path.isdir(_run_dir(out_root, j.key)):
+            out[j.key] = "resume"
+        else:
+            out[j.key] = "run"
     return out
 
 
@@ -208,11 +323,9 @@ def _write_experiment(
 ) -> None:
     """Write ``experiment.json``; refuse a folder that holds the same experiment at another
     budget (its finished jobs would be reused as if they were comparable)."""
-    path = os.path.join(out_root, "experiment.json")
     budget = cfg.budget()
-    if os.path.isfile(path):
-        with open(path) as f:
-            old = json.load(f)
+    old = read_experiment(out_root)  # keys checked again: a hand-edited file cannot escape
+    if old is not None:
         if old.get("experiment") != name or old.get("budget") != json.loads(
             json.dumps(to_jsonable(budget))
         ):
@@ -222,11 +335,11 @@ def _write_experiment(
                 f"--out {out_root} holds a {old.get('experiment')!r} experiment with budget "
                 f"{old.get('budget')}; this one is {name!r} with {budget}: use another --out"
             )
-    planned = {} if not os.path.isfile(path) else {j["key"]: j for j in old["jobs"]}
+    planned = {} if old is None else {j["key"]: j for j in old.get("jobs", [])}
     for j in jobs:  # the union over invocations (--only subsets, more --seeds)
         planned[j.key] = {"key": j.key, "fn": j.fn, "kwargs": to_jsonable(dict(j.kwargs))}
     write_json(
-        path,
+        os.path.join(out_root, "experiment.json"),
         {
             "experiment": name,
             "budget": to_jsonable(budget),

@@ -169,13 +169,15 @@ _BIPEDAL_TASK = "BipedalWalker-v3"
 
 def _space_robot_tasks() -> dict[str, str]:
     """``{setting name: task}`` of table 6.5, one per registered
-    ``space-robot/<mission>/<sub-mission>`` task."""
+    ``space-robot/<mission>/<sub-mission>`` task of the four sub-missions (not their
+    variants, e.g. the ``-arm`` tasks)."""
     from warp_spacebot.envs import names
+    from warp_spacebot.envs.space_robot_task import SUB_MISSION_KEYS
 
     out = {}
     for task in names():
         parts = task.split("/")
-        if len(parts) == 3 and parts[0] == "space-robot":
+        if len(parts) == 3 and parts[0] == "space-robot" and parts[2] in SUB_MISSION_KEYS:
             out[f"space-{parts[1]}-{parts[2]}"] = task
     return out
 

@@ -9,7 +9,6 @@ experiment folder and writes the report.
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import time
 from collections.abc import Mapping, Sequence
@@ -19,6 +18,7 @@ from warp_spacebot.config_io import to_jsonable
 from warp_spacebot.io import write_json, write_text
 from warp_spacebot.training.experiments.common import (
     _PACKAGE,
+    ExperimentFolderError,
     _console_log,
     _fingerprint,
     _run,
@@ -29,6 +29,7 @@ from warp_spacebot.training.experiments.common import (
     _write_experiment,
     load_results,
     provenance,
+    run_file,
     select,
 )
 from warp_spacebot.training.experiments.harl_config import (
@@ -162,8 +163,17 @@ def harl_job(
     _torch_one_thread()
     ckpt = None
     if expert_key is not None:
-        with open(os.path.join(out_root, "jobs", f"{expert_key}.json")) as f:
-            ckpt = os.path.join(out_root, json.load(f)["checkpoint"])
+        from warp_spacebot.training.parallel import read_result
+
+        path = os.path.join(out_root, "jobs", f"{expert_key}.json")
+        expert, why = read_result(path)
+        if expert is None:  # run_jobs ran (or reran) the expert job just before
+            raise ExperimentFolderError(
+                f"expert result {path!r} is {why or 'missing'}; allowed: the result of the "
+                "finished expert job"
+            )
+        # checked again as read: a hand-edited result must not point outside --out
+        ckpt = run_file(out_root, expert.get("checkpoint"), expert_key, f"{path}: checkpoint")
     cfg = _harl_cfg(overrides_setting, algo, seed, preset, tiny, overrides, ckpt)
     run_dir = _run_dir(out_root, key)
     with _console_log(run_dir):  # run_jobs' bar is the experiment's progress

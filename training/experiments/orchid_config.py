@@ -26,6 +26,11 @@ __all__ = [
     "OrchidExperimentConfig",
     "orchid_experiment_config",
     "orchid_settings",
+    "orchid_rule",
+    "design_rule",
+    "BASELINE_STEP_RATIO",
+    "BASELINE_TRIALS",
+    "RETURN_THRESHOLDS",
 ]
 
 #: Gradient horizons k of sec. 5.2.3 (fig. 5.4, table 5.1).
@@ -63,8 +68,49 @@ METHOD_LABELS = {
     "cmaes": "CMA-ES",
 }
 
+#: ``OrchidExperimentConfig.starts`` values.
+STARTS = ("halton", "grid", "init")
+
 #: Missions of table 5.4 (``spacebot experiment space``).
 MISSIONS = MISSION_TASK_NAMES
+
+#: Table 5.2's budget ratio: a random / CMA-ES search's env steps in all over one ORCHID run's
+#: (thesis sec. 5.2.2: 20 trials of 1e6 steps against o x p = 4000 x 2500 = 1e7 steps).
+BASELINE_STEP_RATIO = 2
+
+#: Designs per random / CMA-ES search (thesis sec. 5.2.2), in every preset but ``tiny``.
+BASELINE_TRIALS = 20
+
+#: Learning-speed threshold per system [episode return]: the env steps a method needs until its
+#: return first reaches it (a measure that does not saturate where the final return does:
+#: CartPole-Thesis caps at 1000). About the quick preset's median final return.
+RETURN_THRESHOLDS: dict[str, float] = {"cartpole": 250.0, "pendulum": -800.0, "mountaincar": 50.0}
+
+
+def design_rule(cfg: Any) -> dict[str, Any]:
+    """The ORCHID algorithm of a run config (an :class:`~warp_spacebot.training.orchid.
+    OrchidConfig` or a hard-gated mission's config), as the experiments' budgets record it:
+    the critic's input (``critic_design_input``: False = the thesis's state-only critic) and
+    every :class:`~warp_spacebot.training.orchid.DesignUpdateConfig` field
+    (``design_optimizer``, ``design_max_step``, ``direct_samples``, ``direct_clip``,
+    ``design_lr``, the objective weights, ``design_min_std``, ``critic_design_gradient``)
+    but ``horizon`` and ``design_samples``, which the budgets record per method or field."""
+    from warp_spacebot.training.orchid import DesignUpdateConfig
+
+    rule: dict[str, Any] = {"critic_design_input": bool(cfg.critic_design_input)}
+    for f in dataclasses.fields(DesignUpdateConfig):
+        if f.name not in ("horizon", "design_samples"):
+            rule[f.name] = getattr(cfg, f.name)
+    return rule
+
+
+def orchid_rule() -> dict[str, Any]:
+    """:func:`design_rule` of the ORCHID experiment's jobs (``orchid_config``'s defaults):
+    recorded in its budget, so that a folder made under another rule (or before the rule was
+    recorded) is refused, not silently reused."""
+    from warp_spacebot.training.orchid import orchid_config
+
+    return design_rule(orchid_config())
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -87,20 +133,28 @@ class OrchidExperimentConfig:
     horizons: tuple[int | str, ...] = HORIZONS
     """Gradient horizons k run with the PPO controller [steps]."""
 
-    baseline_trials: int = 4
+    baseline_trials: int = BASELINE_TRIALS
     """Designs per random / CMA-ES search (thesis: 20)."""
 
-    baseline_inner_iterations: int = 8
-    """PPO iterations per baseline trial (thesis: 1e6 steps = 400 iterations of 2500)."""
+    baseline_inner_iterations: int = 4
+    """PPO iterations per baseline trial (thesis: 1e6 steps = 400 iterations of 2500). The
+    presets set it by table 5.2's rule, ``round(BASELINE_STEP_RATIO x iterations /
+    baseline_trials)``: a search gets :data:`BASELINE_STEP_RATIO` (2) times one ORCHID run's
+    env steps, as in the thesis (20 x 1e6 against 1e7); the default is the rule's value for
+    the ORCHID quick preset's 40 iterations."""
 
     grid_designs: int = 4
     """About this many grid-search designs per search: ``round(grid_designs ** (1 / D))``
     points per entry (thesis: 10 runs; 3 x 3 in 2-D, 10 in 1-D)."""
 
-    starts: str = "grid"
-    """ORCHID's (and PPO-alone's) initial design of seed ``s``: ``"grid"`` = grid design
+    starts: str = "halton"
+    """ORCHID's (and PPO-alone's) initial design of seed ``s``: ``"halton"`` = point ``s + 1``
+    of the Halton sequence (bases 2, 3, 5, ... per entry) in the baselines' search box, so any
+    two seeds' starts differ in every entry and more seeds keep the earlier seeds' starts
+    (table 5.3 then measures agreement from different starts); ``"grid"`` = grid design
     ``s mod n`` (sec. 5.2.2: "the designs used in the grid search are used as the starting
-    points for the runs with ORCHID"), ``"init"`` = the design space's ``init``."""
+    points for the runs with ORCHID"; in 2-D two seeds share an entry), ``"init"`` = the
+    design space's ``init`` (every seed the same)."""
 
     eval_envs: int = 16
     """Evaluation episodes of each final policy (and of each baseline trial)."""
@@ -122,12 +176,15 @@ class OrchidExperimentConfig:
         )
         bad = [k for k in self.horizons if k not in HORIZONS]
         check_field(self, "horizons", bool(self.horizons) and not bad, f"a subset of {HORIZONS}")
-        check_field(self, "starts", self.starts in ("grid", "init"), "'grid' or 'init'")
+        check_field(self, "starts", self.starts in STARTS, " or ".join(map(repr, STARTS)))
 
     def budget(self) -> dict[str, Any]:
-        """The fields that make two runs of a job comparable (not ``seeds``)."""
+        """The fields that make two runs of a job comparable (not ``seeds``), with the ORCHID
+        rule the jobs train with (:func:`orchid_rule`): a folder made under another rule (or by
+        a version before the rule was recorded) is refused, not silently reused."""
         d = dataclasses.asdict(self)
         d.pop("seeds")
+        d["orchid_rule"] = orchid_rule()
         return d
 
 
@@ -136,48 +193,51 @@ def orchid_experiment_config(
 ) -> OrchidExperimentConfig:
     """The ORCHID experiment budget of a preset.
 
-    ``quick``: 2 seeds; ORCHID/PPO 30 iterations of 32 x 64 steps (61k steps), baselines 4
-    designs x 8 iterations (65k steps), grid 4 designs (2 x 2 in 2-D). ``thesis``: 10 seeds;
-    4000 iterations of 25 x 100 steps (1e7 steps), baselines 20 designs x 400 iterations (1e6
-    steps each), grid about 10 designs, 100 evaluation episodes. The baselines' budget is the
-    same for the PPO and the PID inner loop (and ORCHID-PID's is ORCHID's).
+    ``quick``: 2 seeds; ORCHID/PPO 30 iterations of 32 x 64 steps (61k steps), baselines 20
+    designs x 3 iterations (123k steps = 2 x ORCHID's), grid 4 designs (2 x 2 in 2-D, 4 x 3
+    iterations). ``thesis``: 10 seeds; 4000 iterations of 25 x 100 steps (1e7 steps),
+    baselines 20 designs x 400 iterations (1e6 steps each, 2e7 in all), grid about 10
+    designs, 100 evaluation episodes. The baselines' budget is the same for the PPO and the
+    PID inner loop (and ORCHID-PID's is ORCHID's).
+
+    Table 5.2's rule, in every preset: ``baseline_trials`` = :data:`BASELINE_TRIALS` (20) and
+    ``baseline_inner_iterations = max(1, round(BASELINE_STEP_RATIO x iterations / 20))``, so
+    a random / CMA-ES search gets :data:`BASELINE_STEP_RATIO` (2) times the env steps of one
+    ORCHID run, the thesis's ratio (20 trials x 1e6 steps against 4000 x 2500 = 1e7) at the
+    preset's ORCHID budget (an ``iterations`` override moves the baselines with it). The grid
+    search's ``grid_designs`` trials get the same iterations each (thesis: 10 x 1e6 = 1e7).
+    ``tiny`` keeps 2 trials of 1 iteration.
 
     Args:
         preset: ``"quick"`` or ``"thesis"``.
         seeds: Seeds (default: the preset's).
         tiny: Seconds-long smoke budget.
-        **overrides: Other :class:`OrchidExperimentConfig` fields.
+        **overrides: Other :class:`OrchidExperimentConfig` fields (``baseline_trials`` or
+            ``baseline_inner_iterations`` given here replace the rule's).
     """
     if preset not in PRESETS:
         raise ValueError(f"preset={preset!r}; allowed: {PRESETS}")
     if preset == "thesis":
-        base = dict(
-            seeds=10,
-            baseline_trials=20,
-            baseline_inner_iterations=400,
-            grid_designs=10,
-            eval_envs=100,
-        )
+        base: dict[str, Any] = dict(seeds=10, grid_designs=10, eval_envs=100)
+        orchid_iterations = 4000  # sec. 5.1.6: o = 4000 (the ORCHID thesis preset's)
     else:
-        base = dict(
-            seeds=2,
-            iterations=30,
-            baseline_trials=4,
-            baseline_inner_iterations=8,
-            grid_designs=4,
-            eval_envs=16,
-        )
+        base = dict(seeds=2, iterations=30, grid_designs=4, eval_envs=16)
+        orchid_iterations = 30
     if tiny:
-        base.update(
-            iterations=2,
-            baseline_trials=2,
-            baseline_inner_iterations=1,
-            grid_designs=1,
-            eval_envs=2,
-        )
+        base.update(iterations=2, grid_designs=1, eval_envs=2)
     if seeds is not None:
         base["seeds"] = seeds
-    return OrchidExperimentConfig(preset=preset, tiny=tiny, **{**base, **overrides})
+    merged = {**base, **overrides}
+    if tiny:
+        rule = dict(baseline_trials=2, baseline_inner_iterations=1)
+    else:
+        trials = merged.get("baseline_trials", BASELINE_TRIALS)
+        its = merged.get("iterations") or orchid_iterations
+        rule = dict(
+            baseline_trials=trials,
+            baseline_inner_iterations=max(1, round(BASELINE_STEP_RATIO * its / trials)),
+        )
+    return OrchidExperimentConfig(preset=preset, tiny=tiny, **{**rule, **merged})
 
 
 def orchid_settings() -> list[str]:

@@ -68,6 +68,34 @@ def _grid_designs(space, points: int, unbounded_high: float = 40.0) -> list[dict
     return [dict(zip(space.names, map(float, d))) for d in itertools.product(*axes)]
 
 
+_PRIMES = (2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71)
+
+
+def _radical_inverse(i: int, base: int) -> float:
+    """Van der Corput's radical inverse of ``i`` in ``base``: a different value in [0, 1) for
+    every ``i``."""
+    out, f = 0.0, 1.0 / base
+    while i > 0:
+        i, digit = divmod(i, base)
+        out += digit * f
+        f /= base
+    return out
+
+
+def _halton_design(space, seed: int, unbounded_high: float = 40.0) -> dict[str, float]:
+    """Point ``seed + 1`` of the Halton sequence (base ``_PRIMES[j]`` for entry ``j``) in the
+    baselines' search box: two seeds' points differ in every entry."""
+    from warp_spacebot.training.baselines import search_box
+
+    if len(space.entries) > len(_PRIMES):
+        raise ValueError(f"Halton starts support {len(_PRIMES)} entries, not {len(space.entries)}")
+    low, high = search_box(space, unbounded_high)
+    return {
+        name: float(lo + (hi - lo) * _radical_inverse(seed + 1, b))
+        for name, lo, hi, b in zip(space.names, low, high, _PRIMES)
+    }
+
+
 def _start_design(task: str, starts: str, seed: int, grid_designs: int) -> dict[str, float]:
     """The initial design of seed ``seed`` (``OrchidExperimentConfig.starts``)."""
     from warp_spacebot.training.design_space import design_space_for
@@ -75,8 +103,30 @@ def _start_design(task: str, starts: str, seed: int, grid_designs: int) -> dict[
     space = design_space_for(task)
     if starts == "init":
         return {e.name: float(e.init) for e in space.entries}
+    if starts == "halton":
+        return _halton_design(space, seed)
     grid = _grid_designs(space, _grid_points(len(space.entries), grid_designs))
     return grid[seed % len(grid)]
+
+
+def _learning_curve(run_dir: str, iterations: int) -> list[float | None]:
+    """The run's training return per iteration: rsl_rl's ``Train/mean_reward`` (the mean
+    return of the last 100 finished training episodes) from the tensorboard files in
+    ``run_dir`` (for an iteration logged twice, by a resumed run, the later entry); None where
+    an iteration logged none (no training episode had finished yet)."""
+    import glob
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    by_step: dict[int, tuple[float, float]] = {}  # step -> (wall time, value)
+    for path in glob.glob(os.path.join(glob.escape(run_dir), "events.out.tfevents.*")):
+        acc = EventAccumulator(path, size_guidance={"scalars": 0})
+        acc.Reload()
+        if "Train/mean_reward" in acc.Tags().get("scalars", []):
+            for e in acc.Scalars("Train/mean_reward"):
+                if int(e.step) not in by_step or e.wall_time >= by_step[int(e.step)][0]:
+                    by_step[int(e.step)] = (float(e.wall_time), float(e.value))
+    return [by_step[i][1] if i in by_step else None for i in range(iterations)]
 
 
 def _orchid_cfg(
@@ -134,7 +184,9 @@ def orchid_job(
     Returns:
         ``{experiment, system, control, method, task, seed, horizon, run, final_return
         (evaluation mean return with the final design), metrics, initial_design, design,
-        design_std {name: value}, seconds (learning wall time [s]), env_steps}``.
+        design_std {name: value}, seconds (learning wall time [s]), env_steps, curve (the
+        training return per iteration, :func:`_learning_curve`: ``env_steps / len(curve)``
+        steps each)}``.
     """
     from warp_spacebot.training.orchid import train_orchid
 
@@ -156,6 +208,9 @@ def orchid_job(
         "design_std": res.design_std,
         "seconds": res.seconds,
         "env_steps": res.env_steps,
+        "curve": _learning_curve(
+            run_dir, res.env_steps // (cfg.ppo.num_envs * cfg.ppo.num_steps_per_env)
+        ),
     }
 
 
@@ -203,6 +258,7 @@ def ppo_job(
         "design_std": {k: 0.0 for k in overrides},
         "seconds": seconds,
         "env_steps": iterations * ppo.num_envs * ppo.num_steps_per_env,
+        "curve": _learning_curve(run_dir, iterations),
     }
 
 
@@ -229,7 +285,9 @@ def baseline_job(
     Returns:
         As :func:`orchid_job`; ``final_return`` and ``design`` are the best trial's,
         ``design_std`` is None (a search ends on a point), ``seconds``/``env_steps`` the sums
-        over trials, ``trials`` ``[{design, mean_return}]`` (PID: with the trained ``gains``).
+        over trials, ``curve`` the best evaluation return after each trial (``env_steps /
+        trials`` steps each), ``trials`` ``[{design, mean_return}]`` (PID: with the trained
+        ``gains``).
     """
     from warp_spacebot.envs.registry import get_task
     from warp_spacebot.training.baselines import BaselineConfig, run_baseline
@@ -261,6 +319,10 @@ def baseline_job(
         "design_std": None,
         "seconds": float(rep["seconds"]),
         "env_steps": int(rep["env_steps"]),
+        # the search's best evaluation return so far after each trial (equal steps each)
+        "curve": [
+            float(v) for v in np.maximum.accumulate([t["mean_return"] for t in rep["trials"]])
+        ],
         "trials": [
             {
                 "design": t["design"],

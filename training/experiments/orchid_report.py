@@ -26,13 +26,19 @@ from warp_spacebot.training.experiments.common import (
     summarise,
 )
 from warp_spacebot.training.experiments.orchid_config import (
+    BASELINE_STEP_RATIO,
+    BASELINE_TRIALS,
     METHOD_LABELS,
     ORCHID_METHODS,
     ORCHID_SYSTEMS,
+    RETURN_THRESHOLDS,
 )
 
 __all__ = [
     "aggregate_orchid",
+    "steps_to_threshold",
+    "curve_mean",
+    "spread_ratio",
     "orchid_markdown",
     "plot_orchid",
 ]
@@ -48,6 +54,37 @@ def _system_order(s: str) -> int:
     return keys.index(s) if s in keys else len(keys)
 
 
+def steps_to_threshold(curve: Sequence[float | None], env_steps: float, threshold: float):
+    """Env steps until ``curve`` (equal steps per point, ``env_steps`` in all) first reaches
+    ``threshold``: ``(i + 1) x env_steps / len(curve)`` for the first such point ``i``, None
+    when it never does (or there is no curve)."""
+    for i, v in enumerate(curve or []):
+        if v is not None and v >= threshold:
+            return (i + 1) * env_steps / len(curve)
+    return None
+
+
+def curve_mean(curve: Sequence[float | None] | None) -> float | None:
+    """The area under a learning curve over its env steps (equal steps per point): the mean
+    of its values (points without a value left out), None without any."""
+    vals = [v for v in curve or [] if v is not None]
+    return float(np.mean(vals)) if vals else None
+
+
+def spread_ratio(rs: Sequence[Mapping[str, Any]], name: str) -> dict[str, Any]:
+    """Table 5.3's agreement measure for entry ``name`` over a cell's runs: ``{"start_std",
+    "final_std" (sample std over seeds), "ratio" = final_std / start_std}`` (None where fewer
+    than two runs record a start, or the starts do not differ). A ratio well below 1 means
+    the seeds converge from different starts; about 1 means the design hardly moved and the
+    finals merely inherit the starts' spread."""
+    pairs = [(r["initial_design"][name], r["design"][name]) for r in rs if r.get("initial_design")]
+    if len(pairs) < 2:
+        return {"start_std": None, "final_std": None, "ratio": None}
+    start = float(np.std([a for a, _ in pairs], ddof=1))
+    final = float(np.std([b for _, b in pairs], ddof=1))
+    return {"start_std": start, "final_std": final, "ratio": final / start if start > 0 else None}
+
+
 def aggregate_orchid(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """Tables 5.1-5.3 from job results (:func:`orchid_job` / :func:`ppo_job` /
     :func:`baseline_job` dicts).
@@ -55,7 +92,10 @@ def aggregate_orchid(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     Returns:
         ``{"cells": [{system, control, method, task, return, seconds, env_steps, design {name:
         summary over seeds of the final design}, design_std_mean {name: mean of the runs' own
-        design std}}], "table_5_1": {system: {method: seconds summary}}, "runs": n}``;
+        design std}, spread {name: :func:`spread_ratio`}, threshold (:data:`RETURN_THRESHOLDS`
+        [return]), steps_to_threshold (summary over the runs that reach it), reached (how many
+        runs with a curve reach it), curves (runs with a curve), curve_mean (summary of
+        :func:`curve_mean`)}], "table_5_1": {system: {method: seconds summary}}, "runs": n}``;
         summaries are :func:`summarise` dicts.
     """
     cells = []
@@ -66,6 +106,11 @@ def aggregate_orchid(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         names = list(rs[0]["design"])
         design = {n: summarise(r["design"][n] for r in rs) for n in names}
         own = {n: summarise((r.get("design_std") or {}).get(n) for r in rs) for n in names}
+        thr = RETURN_THRESHOLDS.get(system)
+        speed = [
+            None if thr is None else steps_to_threshold(r.get("curve"), r["env_steps"], thr)
+            for r in rs
+        ]
         cells.append(
             {
                 "system": system,
@@ -78,6 +123,12 @@ def aggregate_orchid(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
                 "env_steps": summarise(r["env_steps"] for r in rs),
                 "design": design,
                 "design_std_mean": {n: s["mean"] for n, s in own.items()},
+                "spread": {n: spread_ratio(rs, n) for n in names},
+                "threshold": thr,
+                "steps_to_threshold": summarise(s for s in speed if s is not None),
+                "reached": sum(s is not None for s, r in zip(speed, rs) if r.get("curve")),
+                "curves": sum(bool(r.get("curve")) for r in rs),
+                "curve_mean": summarise(curve_mean(r.get("curve")) for r in rs),
             }
         )
     t51: dict[str, dict[str, Any]] = {}
@@ -186,6 +237,49 @@ def orchid_markdown(report: Mapping[str, Any]) -> str:
                 + " | ".join(_hms(by[m]["seconds"]["mean"]) if m in by else "n/a" for m in base)
                 + " |"
             )
+        lines += [
+            "",
+            f"Budget rule (thesis sec. 5.2.2 scaled): a random / CMA-ES search runs "
+            f"{BASELINE_TRIALS} trials with {BASELINE_STEP_RATIO} x one ORCHID run's env steps "
+            "in all (thesis: 20 x 1e6 against 4000 x 2500 = 1e7); the grid's trials get the "
+            "same steps each. Env steps of each method over ORCHID's:",
+            "",
+            "| system | control | " + " | ".join(METHOD_LABELS[m] for m in base) + " |",
+            "| --- | --- |" + " --- |" * len(base),
+        ]
+        for (system, control), rs in _group(t52, "system", "control").items():
+            by = {c["method"]: c for c in rs}
+            ref = by.get("orchid-k1", {}).get("env_steps", {}).get("mean")
+            lines.append(
+                f"| {_label(system)} | {control.upper()} | "
+                + " | ".join(
+                    f"{by[m]['env_steps']['mean'] / ref:.2f}" if m in by and ref else "n/a"
+                    for m in base
+                )
+                + " |"
+            )
+    speed = [c for c in cells if c.get("curves")]
+    if speed:
+        lines += [
+            "",
+            "## Learning speed (does not saturate where the final return does)",
+            "",
+            "Env steps until the return first reaches the system's threshold (mean over the "
+            "runs that reach it; ORCHID / PPO: the training episodes' return per iteration, "
+            "a search: its best trial's evaluation return after each trial), and the area "
+            "under the learning curve over the run's env steps (its mean return).",
+            "",
+            "| system | control | method | threshold | env steps to threshold | reached | "
+            "curve mean | final return |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for c in speed:
+            lines.append(
+                f"| {_label(c['system'])} | {c['control'].upper()} | "
+                f"{METHOD_LABELS.get(c['method'], c['method'])} | {c['threshold']:g} | "
+                f"{_fmt(c['steps_to_threshold'], 0)} | {c['reached']}/{c['curves']} | "
+                f"{_fmt(c['curve_mean'])} | {_fmt(c['return'])} |"
+            )
     lines += [
         "",
         "## Table 5.3: final designs (mean +- std across seeds; the std marked: "
@@ -209,6 +303,32 @@ def orchid_markdown(report: Mapping[str, Any]) -> str:
             means = [f"{c['design'][name]['mean']:.3g}" for c in rs]
             stds = _mark_smallest([c["design"][name]["std"] for c in rs])
             lines.append(f"| {name} | " + " | ".join(means) + " | " + " | ".join(stds) + " |")
+        lines.append("")
+    t53s = [
+        c
+        for c in cells
+        if c["method"].startswith("orchid-")
+        and any(v["ratio"] is not None for v in c.get("spread", {}).values())
+    ]
+    if t53s:
+        lines += [
+            "### Agreement across seeds from different starts",
+            "",
+            "Std of the final designs over std of the starts, per entry (below 1: the seeds "
+            "converge; about 1: the finals keep the starts' spread, the design hardly moved).",
+            "",
+            "| system | control | method | entry | start std | final std | final / start |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for c in t53s:
+            for name, v in c["spread"].items():
+                if v["ratio"] is None:
+                    continue
+                lines.append(
+                    f"| {_label(c['system'])} | {c['control'].upper()} | "
+                    f"{METHOD_LABELS.get(c['method'], c['method'])} | {name} | "
+                    f"{v['start_std']:.3g} | {v['final_std']:.3g} | {v['ratio']:.3g} |"
+                )
         lines.append("")
     if report.get("failures"):
         lines += (

@@ -111,12 +111,26 @@ class SpaceExperimentConfig:
         return "tiny" if self.tiny else ("thesis" if self.preset == "thesis" else "quick")
 
     def budget(self) -> dict[str, Any]:
-        """The fields that make two runs of a job comparable (not ``seeds``)."""
+        """The fields that make two runs of a job comparable (not ``seeds``), with the ORCHID
+        rule the jobs train with (:func:`~warp_spacebot.training.experiments.orchid_config.
+        design_rule` of the runs' mission config: critic input, design step, J_vd's
+        weighting): a folder made under another rule, or before the rule was recorded, is
+        refused rather than its finished jobs reused."""
+        from warp_spacebot.training.experiments.orchid_config import design_rule
+        from warp_spacebot.training.orchid_mission import mission_orchid_config
+
         d = dataclasses.asdict(self)
         d.pop("seeds")
         d.pop("missions")
-        if not d["physics_gradient_only"]:  # folders of earlier versions stay comparable
+        if not d["physics_gradient_only"]:  # the rule below records it as well
             d.pop("physics_gradient_only")
+        cfg = mission_orchid_config(  # as space_jobs._mission_cfg builds the jobs' configs
+            self.missions[0],
+            self.mission_preset,
+            design_samples=self.design_samples,
+            critic_design_gradient=not self.physics_gradient_only,
+        )
+        d["orchid_rule"] = design_rule(cfg)
         return d
 
 

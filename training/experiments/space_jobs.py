@@ -25,6 +25,7 @@ from __future__ import annotations
 import json
 import os
 import time
+import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -39,6 +40,7 @@ from warp_spacebot.training.experiments.common import (
     _write_experiment,
     load_results,
     provenance,
+    read_experiment,
     select,
 )
 from warp_spacebot.training.experiments.space_config import SpaceExperimentConfig, space_settings
@@ -48,7 +50,7 @@ from warp_spacebot.training.experiments.space_report import (
     space_markdown,
     write_design_stages,
 )
-from warp_spacebot.training.parallel import Job
+from warp_spacebot.training.parallel import Job, read_result
 
 __all__ = ["space_job", "plan_space", "run_space_experiment", "gradient_split"]
 
@@ -261,15 +263,15 @@ def gradient_split(out_root: str, seed: int = 0) -> dict[str, Any]:
         CHECKPOINT,
         MissionOrchid,
         design_gradient_split,
+        mission_config_as_stored,
     )
 
-    with open(os.path.join(out_root, "experiment.json")) as f:
-        planned = json.load(f)["jobs"]
+    planned = (read_experiment(out_root) or {}).get("jobs", [])  # keys checked again
     out = {}
     for job in planned:
         kw = job["kwargs"]
         ckpt = os.path.join(_run_dir(out_root, job["key"]), CHECKPOINT)
-        done = os.path.isfile(os.path.join(out_root, "jobs", f"{job['key']}.json"))
+        done = read_result(os.path.join(out_root, "jobs", f"{job['key']}.json"))[0] is not None
         if kw["method"] != "orchid" or not done or not os.path.isfile(ckpt):
             continue
         cfg = _mission_cfg(
@@ -282,6 +284,10 @@ def gradient_split(out_root: str, seed: int = 0) -> dict[str, Any]:
             kw["design_samples"],
             kw.get("physics_gradient_only", False),  # absent from earlier experiment folders
         )
+        stored = os.path.join(_run_dir(out_root, job["key"]), "config.json")
+        if os.path.isfile(stored):  # the critic and design update the run trained with
+            with open(stored) as f:
+                cfg = mission_config_as_stored(cfg, json.load(f))
         torch.manual_seed(seed)
         trainer = MissionOrchid(cfg)
         trainer.load(ckpt)
@@ -333,9 +339,12 @@ def write_space_report(out_root: str, cfg: SpaceExperimentConfig, **extra: Any) 
     report = aggregate_space(load_results(out_root, "space"))
     report.update(config=to_jsonable(cfg), **extra)
     grads = os.path.join(out_root, "design_gradients.json")
-    if os.path.isfile(grads):  # gradient_split's, where it was run
-        with open(grads) as f:
-            report["design_gradients"] = json.load(f)
+    found, why = read_result(grads)  # gradient_split's, where it was run
+    if why is not None:
+        warnings.warn(f"leaving out the damaged {grads!r} ({why}); rerun with "
+                      "--design-gradients to rewrite it", UserWarning, stacklevel=2)  # fmt: skip
+    elif found is not None:
+        report["design_gradients"] = found
     report["figures"] = plot_space(report, out_root)
     report["usd_designs"] = write_design_stages(report, out_root)
     write_json(os.path.join(out_root, "report.json"), report)

@@ -13,8 +13,10 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import os
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -26,6 +28,7 @@ from tensordict import TensorDict
 from warp_spacebot.config_io import to_jsonable
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.training.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from warp_spacebot.training.class_names import check_class_names, resolve_class_name
 from warp_spacebot.training.harl.config import HarlConfig
 from warp_spacebot.training.harl.env import _nominal_overrides
 from warp_spacebot.training.ppo import PPOConfig, to_rsl_rl
@@ -159,8 +162,6 @@ def build_expert(
 ) -> MLPModel:  # fmt: skip
     """The frozen expert actor described by ``spec`` (:func:`expert_spec`) with the weights of
     ``checkpoint`` (an rsl_rl ``model_<it>.pt``) or ``state_dict``."""
-    from rsl_rl.utils import resolve_class
-
     spec = dict(spec)
     groups = list(spec.pop("obs_groups", ["policy"]))
     key_path = tuple(spec.pop("state_dict_key", ("actor_state_dict",)))
@@ -170,7 +171,10 @@ def build_expert(
         raise ValueError(f"expert obs_groups {groups}: groups {missing} are not among the "
                          f"env's observation groups {sorted(obs.keys())}")  # fmt: skip
     spec.setdefault("class_name", "MLPModel")
-    cls, kw = resolve_class(spec)
+    # the spec may come from a run folder's config.json: every class name is allow-listed
+    check_class_names(spec, "expert spec")
+    kw = copy.deepcopy({k: v for k, v in spec.items() if k != "class_name"})  # as rsl_rl's
+    cls = resolve_class_name(spec["class_name"], "expert spec class_name")
     device = next(iter(obs.values())).device
     expert = cls(obs, {"expert": groups}, "expert", int(output_dim), **kw).to(device)
     if checkpoint is not None:
@@ -316,7 +320,12 @@ def _resolve_expert(
         path = cfg.expert_checkpoint
         snap = None if log_dir is None else os.path.join(log_dir, EXPERT_SNAPSHOT)
         if resume and snap is not None and os.path.isfile(snap):
-            path, spec = snap, {**spec, "state_dict_key": ["actor_state_dict"]}
+            try:
+                load_checkpoint(snap)
+                path, spec = snap, {**spec, "state_dict_key": ["actor_state_dict"]}
+            except CheckpointError as exc:  # the run's copy is damaged: copy the original again
+                again = f"using --expert-checkpoint {cfg.expert_checkpoint!r} again"
+                warnings.warn(f"HARL resume: {exc}; {again}", UserWarning, stacklevel=2)
         if cfg.expert_spec is not None or path == snap:
             probe = get_task(cfg.task).make_env(num_envs=1, seed=cfg.seed,
                                                 **_nominal_overrides(over))  # fmt: skip
@@ -336,9 +345,17 @@ def _resolve_expert(
     given = None if sub is None else os.path.join(sub, "expert.pt")
     if resume and sub is not None:
         for path in (given, last):  # an expert given before, or a complete one trained here
-            if os.path.isfile(path):
-                return (load_expert(cfg.task, expert_ppo_config(cfg), path, env_overrides=over),
-                        {"expert_cfg": spec, "expert_checkpoint": path})  # fmt: skip
+            if not os.path.isfile(path):
+                continue
+            if path == last:
+                try:
+                    load_checkpoint(path)
+                except CheckpointError as exc:  # train_expert resumes from the newest intact
+                    then = "the expert's training resumes from its newest intact checkpoint"
+                    warnings.warn(f"HARL resume: {exc}; {then}", UserWarning, stacklevel=2)
+                    continue
+            return (load_expert(cfg.task, expert_ppo_config(cfg), path, env_overrides=over),
+                    {"expert_cfg": spec, "expert_checkpoint": path})  # fmt: skip
     # trained here, checkpointed like every run: a resumed run goes on from the newest intact
     # checkpoint of an interrupted expert run in expert/
     if on_iteration is not None:

@@ -5,14 +5,18 @@ sampling), HARL-A (algorithm 3: the flow adversary of :mod:`warp_spacebot.traini
 trained on learning potential, :mod:`~warp_spacebot.training.harl.adversary`), and the
 baselines PPO (random morphologies, no ``v`` input), HCP (``v`` in the observation) and HCP-A;
 optionally the failure-mode variant (sec. 6.2.6). Interrupted runs resume from their log dir
-(``progress.pt``, :data:`PROGRESS_FILE`).
+(``progress_<o>.pt``, :data:`PROGRESS_PATTERN`: the newest outer update whose files are all
+intact).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import glob
 import os
+import re
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -25,9 +29,12 @@ from warp_spacebot.config_io import to_jsonable
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.io import write_json
 from warp_spacebot.training.checkpoint import (
+    CheckpointError,
     CheckpointRunner,
+    capture_run_state,
     check_run_config,
     load_checkpoint,
+    restore_run_state,
     save_checkpoint,
 )
 from warp_spacebot.training.flows import MorphologyFlow
@@ -48,7 +55,7 @@ from warp_spacebot.training.harl.expert import (
 from warp_spacebot.training.ppo import PPOConfig
 from warp_spacebot.training.rsl_compat import step_past_last_iteration
 
-__all__ = ["HarlResult", "train_harl", "PROGRESS_FILE"]
+__all__ = ["HarlResult", "train_harl", "PROGRESS_FILE", "PROGRESS_PATTERN"]
 
 
 @dataclass
@@ -81,8 +88,13 @@ def _groups(cfg: HarlConfig) -> tuple[tuple[str, ...], tuple[str, ...]]:
     return (v, "policy", *extra), ("critic", *extra, v)
 
 
-#: Files of a run's log dir that :func:`train_harl` resumes from (besides rsl_rl's
-#: ``model_<it>.pt`` and ``adversary_<o>.pt``): written last in every outer update.
+#: The progress file of outer update ``o`` (``o`` updates done): history, RNG states; written
+#: last in every outer update (after rsl_rl's ``model_<it>.pt`` and ``adversary_<o - 1>.pt``),
+#: so it is the update's commit point. Every update keeps its own file: a damaged newest one
+#: falls back to the one before (a few kB each).
+PROGRESS_PATTERN = "progress_*.pt"
+
+#: The single progress file of runs written before :data:`PROGRESS_PATTERN` (still resumed).
 PROGRESS_FILE = "progress.pt"
 
 
@@ -90,19 +102,75 @@ PROGRESS_FILE = "progress.pt"
 _RESUMABLE_CHANGES = ("harl.system_updates",)
 
 
-def _load_progress(cfg: HarlConfig, log_dir: str) -> dict[str, Any] | None:
-    """The saved progress of an interrupted run in ``log_dir`` (None: nothing to resume).
+def _progress_files(log_dir: str) -> list[str]:
+    """The progress files of ``log_dir``, newest first (``progress_<o>.pt`` by ``o``, then a
+    legacy ``progress.pt``: a run that resumed from one writes numbered files after it)."""
+    found = []
+    for path in glob.glob(os.path.join(glob.escape(log_dir), PROGRESS_PATTERN)):
+        m = re.fullmatch(r"progress_(\d+)\.pt", os.path.basename(path))
+        if m and os.path.isfile(path):
+            found.append((int(m.group(1)), path))
+    found.sort(reverse=True)
+    legacy = os.path.join(log_dir, PROGRESS_FILE)
+    return [p for _, p in found] + ([legacy] if os.path.isfile(legacy) else [])
+
+
+def _intact_state(cfg: HarlConfig, log_dir: str, path: str) -> dict[str, Any]:
+    """The progress of ``path`` if it and every file it resumes from load.
+
+    Raises:
+        CheckpointError: ``path``, its ``model_<it>.pt`` or (adversarial algos) its
+            ``adversary_<o - 1>.pt`` is missing, truncated or damaged, or its history is empty.
+    """
+    state = load_checkpoint(path)
+    history = state.get("history")
+    if not isinstance(history, list) or not history:
+        raise CheckpointError(f"progress file {path!r} holds no outer update; allowed: the "
+                              "file train_harl wrote")  # fmt: skip
+    load_checkpoint(os.path.join(log_dir, f"model_{history[-1]['iteration'] - 1}.pt"))
+    if ALGOS[cfg.algo][1]:
+        load_checkpoint(os.path.join(log_dir, f"adversary_{len(history) - 1}.pt"))
+    return state
+
+
+def _load_progress(cfg: HarlConfig, log_dir: str) -> tuple[dict[str, Any] | None, str | None]:
+    """The saved progress of an interrupted run in ``log_dir`` and its file (None, None:
+    nothing to resume).
+
+    The newest outer update whose progress file, ``model_<it>.pt`` and ``adversary_<o>.pt`` all
+    load (verified, :func:`~warp_spacebot.training.checkpoint.load_checkpoint`); a newer one
+    with a missing, truncated or damaged file is skipped with a ``UserWarning`` naming it
+    (the intact-newest rule of every checkpoint of the package). None intact: a fresh run.
 
     Raises:
         ConfigMismatchError: That run was configured differently (``system_updates`` may
             differ).
-        CheckpointError: ``progress.pt`` or ``config.json`` is unreadable.
+        CheckpointError: ``config.json`` is unreadable.
     """
-    path = os.path.join(log_dir, PROGRESS_FILE)
-    if not os.path.isfile(path):
-        return None
+    files = _progress_files(log_dir)
+    if not files:
+        return None, None
     check_run_config(log_dir, {"harl": to_jsonable(cfg)}, ignore=_RESUMABLE_CHANGES)
-    return load_checkpoint(path)
+    for path in files:
+        try:
+            return _intact_state(cfg, log_dir, path), path
+        except CheckpointError as exc:
+            warnings.warn(f"HARL resume: skipping outer update of {path!r}: {exc}",
+                          UserWarning, stacklevel=3)  # fmt: skip
+    warnings.warn(f"HARL resume: no intact outer update in {log_dir!r}; starting afresh",
+                  UserWarning, stacklevel=3)  # fmt: skip
+    return None, None
+
+
+def _forget_later_progress(log_dir: str, done: int, used: str | None) -> None:
+    """Remove the progress files of updates past ``done`` (and a legacy ``progress.pt`` the
+    run did not resume from): they describe outer updates that this run redoes (skipped as
+    damaged, or left by a run started afresh with ``resume=False``), and a later resume must
+    not take one of them for this run's."""
+    for path in _progress_files(log_dir):
+        m = re.fullmatch(r"progress_(\d+)\.pt", os.path.basename(path))
+        if (int(m.group(1)) > done) if m else (path != used):
+            os.remove(path)
 
 
 def train_harl(
@@ -123,13 +191,15 @@ def train_harl(
     ``model_<it>.pt`` (it = PPO iterations so far - 1; PPO iteration indices run 0, 1, ...
     without repeats), the flow and its Adam state as ``adversary_<o>.pt``
     (``{"flow_state_dict", "optimizer_state_dict"}``), ``history.json`` and, written last,
-    ``progress.pt`` (history, RNG states, config). With ``resume`` and a log dir holding an
+    ``progress_<o + 1>.pt`` (history, RNG states). With ``resume`` and a log dir holding an
     interrupted run of the same config (``system_updates`` may differ), training continues
-    after its last complete outer update: policy, critic and PPO optimizer from its
-    ``model_<it>.pt``, the flow and its optimizer, the history and the RNG states, and the
-    expert from its checkpoint (the run's expert run under ``expert/`` instead of retraining).
-    The envs start fresh episodes, so a resumed run is not bit-identical to an uninterrupted
-    one. A run that was complete returns at once.
+    after its newest outer update whose files are all intact (a damaged newer one is skipped
+    with a warning): policy, critic and PPO optimizer from its ``model_<it>.pt`` (with the
+    env's buffers saved there), the flow and its optimizer, the history and the RNG states,
+    and the expert from its checkpoint (the run's expert run under ``expert/`` instead of
+    retraining). The learning-potential runner of the adversarial algos starts fresh
+    episodes, so those are not bit-identical to an uninterrupted run. A run that was complete
+    returns at once.
 
     Args:
         cfg: The run.
@@ -148,7 +218,7 @@ def train_harl(
     torch.manual_seed(cfg.seed)
     use_expert, adversarial, _ = ALGOS[cfg.algo]
     spec = get_task(cfg.task)
-    state = _load_progress(cfg, log_dir) if (resume and log_dir is not None) else None
+    state, used = _load_progress(cfg, log_dir) if (resume and log_dir is not None) else (None, None)
     expert_kw: dict[str, Any] | None = None
     if use_expert:
         expert, expert_kw = _resolve_expert(cfg, log_dir, expert, resume, expert_progress)
@@ -175,6 +245,7 @@ def train_harl(
     train_cfg = harl_rsl_rl_cfg(ppo, **(expert_kw or {}))
     if log_dir is not None:
         _write_run_config(log_dir, cfg, ppo, train_cfg)
+        _forget_later_progress(log_dir, len(history), used)
     runner = CheckpointRunner(venv, train_cfg, log_dir=log_dir, device=ppo.device)
     if state is not None and history:
         _restore_policy(runner, cfg, log_dir, state, history, gen)
@@ -236,17 +307,21 @@ def _restore_policy(
           f"{cfg.system_updates} ({history[-1]['iteration']} PPO iterations)")  # fmt: skip
     runner.load(os.path.join(log_dir, f"model_{history[-1]['iteration'] - 1}.pt"))
     step_past_last_iteration(runner)
+    runner.restore_run_state()  # the env's buffers as the update's learn() left them
+    if "run_state" in state:  # every RNG stream after the update (the adversary drew too)
+        restore_run_state(state["run_state"])
     torch.set_rng_state(state["torch_rng_state"])
     gen.set_state(state["generator_state"])
 
 
 def _save_progress(cfg: HarlConfig, log_dir: str, history: list[dict[str, Any]],
                    gen: torch.Generator) -> None:  # fmt: skip
-    """``history.json`` (to read) and ``progress.pt`` (to resume; the commit point)."""
+    """``history.json`` (to read) and ``progress_<o>.pt`` (to resume; the commit point)."""
     write_json(os.path.join(log_dir, "history.json"), history)
     state = {
         "history": history,
         "torch_rng_state": torch.get_rng_state(),
         "generator_state": gen.get_state(),
+        "run_state": capture_run_state(),  # numpy's and Python's streams too
     }
-    save_checkpoint(os.path.join(log_dir, PROGRESS_FILE), state)
+    save_checkpoint(os.path.join(log_dir, f"progress_{len(history)}.pt"), state)

@@ -75,7 +75,8 @@ def run_harl(cfg: HarlConfig, out_dir: str, *, tiny: bool = False,
 
     ``out_dir`` receives ``config.json`` (resolved configs), rsl_rl's tensorboard logs and
     ``model_<it>.pt`` checkpoints, ``expert/`` (the expert's run, when trained here),
-    ``adversary_<o>.pt`` (adversarial algos), ``return_vs_morphology.png`` (1-D morphology:
+    ``adversary_<o>.pt`` (adversarial algos), ``progress_<o>.pt`` and ``history.json`` (what a
+    resume reads), ``return_vs_morphology.png`` (1-D morphology:
     policy and expert from half the lower bound to 1.5x the span above the range, figs.
     6.4-6.5), ``adversary_density.png`` (1-D adversary, fig. 6.6), ``report.md`` and
     ``report.json``: the mean deterministic

@@ -25,6 +25,7 @@ from warp_spacebot.envs.base import BatchedEnv
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.missions.names import mission_name
 from warp_spacebot.training.checkpoint import CheckpointError, load_checkpoint
+from warp_spacebot.training.class_names import check_class_names
 from warp_spacebot.training.harl.env import _nominal_overrides
 from warp_spacebot.training.harl.expert import build_expert
 from warp_spacebot.training.ppo import PPOConfig
@@ -201,6 +202,10 @@ def orchid_expert(
         raise CheckpointError(f"{cfg_path} is not a hard-gated ORCHID mission config (keys "
                               f"{keys}; allowed: one with mission, mission_orchid, env, "
                               "rsl_rl)")  # fmt: skip
+    try:  # an edited config.json names no class outside the allow-list (before any load)
+        check_class_names(conf["rsl_rl"], f"{cfg_path} rsl_rl")
+    except ValueError as exc:
+        raise CheckpointError(str(exc)) from None
     envs = conf["env"]
     if sub_mission not in envs:
         raise ValueError(f"sub_mission={sub_mission!r} is not in the run {root}; allowed: "

@@ -61,7 +61,7 @@ import warp as wp
 
 from warp_spacebot.kernels import rng as _rng
 from warp_spacebot.tape import taped
-from warp_spacebot.validation import check_field, is_finite_number, is_int
+from warp_spacebot.validation import BOUNDS, check_field, is_finite_number, is_int
 
 __all__ = [
     "DTYPES",
@@ -89,6 +89,11 @@ FAULT_KEY = "nonfinite"
 #: ``extras["log"]`` key: the number of envs flagged in this step (rsl_rl averages it over an
 #: iteration's steps and logs it).
 FAULT_LOG_KEY = "/env/nonfinite"
+
+#: Most parallel envs of one env object: their state, design and observation buffers are
+#: allocated at once (GPU simulators run 4096-65536; a million space robots is already
+#: gigabytes), so more is a typo that would end in a MemoryError.
+MAX_NUM_ENVS = 1_000_000
 
 
 def _either(a: torch.Tensor | None, b: torch.Tensor | None) -> torch.Tensor | None:
@@ -173,13 +178,19 @@ class EnvConfig:
     :meth:`BatchedEnv.state_bounds`."""
 
     def __post_init__(self) -> None:
-        check_field(self, "num_envs", is_int(self.num_envs) and self.num_envs >= 1, "int >= 1")
+        n_max = int(BOUNDS["count"].high)  # every env's buffers live in memory at once
+        check_field(
+            self,
+            "num_envs",
+            is_int(self.num_envs) and 1 <= self.num_envs <= MAX_NUM_ENVS,
+            f"int >= 1 and <= {MAX_NUM_ENVS}",
+        )
         check_field(
             self,
             "max_episode_steps",
             self.max_episode_steps is None
-            or (is_int(self.max_episode_steps) and self.max_episode_steps >= 1),
-            "int >= 1 (or None where the task derives it)",
+            or (is_int(self.max_episode_steps) and 1 <= self.max_episode_steps <= n_max),
+            f"int >= 1 and <= {n_max} (or None where the task derives it)",
         )
         check_field(self, "dtype", self.dtype in DTYPES, f"one of {tuple(DTYPES)}")
         check_field(

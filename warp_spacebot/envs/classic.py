@@ -28,7 +28,7 @@ import numpy as np
 
 from warp_spacebot.envs.base import BatchedEnv, EnvConfig
 from warp_spacebot.kernels import classic as K
-from warp_spacebot.validation import check_field, is_finite_number
+from warp_spacebot.validation import bound_text, check_field, in_bounds, is_finite_number
 
 __all__ = [
     "CartPole",
@@ -42,10 +42,32 @@ __all__ = [
 ]
 
 
+#: Field -> kind of its physical bound (:data:`warp_spacebot.validation.BOUNDS`); the
+#: classic tasks' defaults (and HARL's 0.5-10 m poles) sit far inside them.
+_KINDS = {
+    "gravity": "acceleration",
+    "cart_mass": "mass",
+    "pole_mass": "mass",
+    "mass": "mass",
+    "car_mass": "mass",
+    "pole_length": "length",
+    "length": "length",
+    "x_threshold": "length",
+    "tau": "time",
+    "dt": "time",
+    "force_mag": "force",
+    "max_torque": "torque",
+    "theta_threshold": "angle",
+}
+
+
 def _check_positive(cfg, *names: str) -> None:
     for name in names:
         v = getattr(cfg, name)
         check_field(cfg, name, is_finite_number(v) and v > 0, "a finite number > 0")
+        kind = _KINDS.get(name)
+        if kind is not None:
+            check_field(cfg, name, in_bounds(v, kind), bound_text(kind))
 
 
 def _check_finite(cfg, *names: str) -> None:

@@ -126,8 +126,10 @@ class MissionRunner:
             :meth:`SpaceRobotEnv.get_observations`) to ``(N, nv)`` actions (e.g. rsl_rl's
             ``runner.get_inference_policy()``).
         num_envs: Robots (episodes) run in parallel.
-        carry_state: Carry ``(q, u)`` across sub-missions (True) or start each from its own
-            start condition (False).
+        carry_state: Carry ``(q, u)`` across sub-missions (True; a sub-mission that holds
+            the payload also takes the payload's pose in the end effector from the one
+            before, :attr:`SpaceRobotEnv.payload_pose`, where the grasp latched it) or start
+            each from its own start condition (False).
         design: ``(num_envs, 8 + Nm)`` or ``(8 + Nm,)`` design rows, the same robot in every
             sub-mission (``None``: the config's).
         configs: Key -> the :class:`SpaceRobotConfig` of that sub-mission (its own settings),
@@ -203,13 +205,15 @@ class MissionRunner:
                 last state until the sub-mission's batch ends) and :attr:`phases` the
                 sub-mission key of each frame.
         """
-        carried = None
+        carried = carried_payload = None
         returns, success, lengths, periods, causes = {}, {}, {}, {}, {}
         frames, phases = [], []
         for key, env in self.envs.items():
             obs, _ = env.reset(design=self.design)
             if carried is not None and self.carry_state:
                 env.set_state(carried)
+                if env.task.attached:  # the payload stays where the grasp's latch holds it
+                    env.set_payload_pose(carried_payload)
                 obs = env.get_observations()
             n = env.num_envs
             done = torch.zeros(n, dtype=torch.bool)
@@ -245,7 +249,7 @@ class MissionRunner:
                 if bool(done.all()):
                     break
             final[~done] = env.state[~done]
-            carried = final
+            carried, carried_payload = final, env.payload_pose
             returns[key], success[key] = ret.numpy(), ok.numpy()
             lengths[key], periods[key] = length.numpy(), env.cfg.control_period
             causes[key] = tuple(cause)

@@ -59,13 +59,15 @@ class EpisodeRecord:
 def end_causes(env, term: torch.Tensor, trunc: torch.Tensor, extras: dict) -> list[str]:
     """Each env's episode-end cause (one of :data:`END_CAUSES`) after a step that returned
     ``term``, ``trunc`` (N,) bool and ``extras`` (the space robot's ``"events"`` name the
-    cause; other envs end by time limit or ``"failure"``); meaningful where an episode ended."""
+    cause; other envs end by time limit or ``"failure"``); meaningful where an episode ended.
+    A collision outranks success: a step that met the requirement while colliding ends as
+    ``"collision"`` (the env's kernel already clears its success flag then)."""
     events = extras.get("events")
     out = []
     for k in range(env.num_envs):
         if events is not None:
             row = events[k].tolist()
-            if row[0]:
+            if row[0] and not row[1]:
                 out.append("success")
                 continue
             if bool(trunc[k]) and not bool(term[k]):

@@ -99,9 +99,11 @@ actuator limits; -30 for a collision; -30 at the time limit; minus the final bas
   ``speed_tolerance``, so a grasp can follow.
 * ``grasp`` (grasp + disconnect): phase 0: connect the end-effector iSSI to the grasp iSSI
   (table A.1: 3 mm, 15 deg, speed below ``speed_tolerance``); the payload is then attached
-  with a momentum-conserving (perfectly inelastic) velocity update ``u+ = D_new^-1 D_old
-  u-``. Phase 1: pull the payload's connecting iSSI more than the disconnect distance
-  (0.1 m) off its port.
+  where it is (its pose in the end effector at that instant, :attr:`SpaceRobotEnv.payload_pose`:
+  turned by up to the 15 deg the latch accepts) with a momentum-conserving (perfectly
+  inelastic) velocity update ``u+ = D_new^-1 D_old u-``. Phase 1: pull the payload's
+  connecting iSSI more than the disconnect distance (0.1 m) off its port along the port's
+  axis.
 * ``relocate-payload`` (relocate, payload, move within): the payload's connecting iSSI must
   reach the stand-off of its destination (with the pose, as for ``relocate``).
 * ``fine-manipulation`` (fine manipulation, payload, connect): connect the payload's iSSI to
@@ -117,7 +119,20 @@ built (nominal design), every start pose again at reset for the env's own design
 ``curriculum`` the shell starts scaled by 0.08 (a grasp 2-3 cm from its iSSI) and grows to
 full size as the success rate rises (fine manipulation's start turn with it).
 ``start="mission"``: the mission's start condition (the thesis; table 3.3's arm pose for
-the grasp) with ``reset_noise_*``.
+the grasp) with ``reset_noise_*``. ``start="arm"`` (grasp and fine manipulation only): the
+arm does the motion (table 3.2): it starts in table 3.3's start pose (a grasp: e.g. 5, -5, 0,
+-45, -90 deg, back toward zero; fine manipulation: zero, toward its final pose) with
+``reset_noise_joint``, the base at rest where table 3.3's goal pose puts the moving element
+on the target (:func:`~warp_spacebot.envs.space_robot_task.arm_task_poses`).
+
+**Deviation bounds** (the thesis's base deviation, sec. 4.4.1: the base should remain
+stable): with ``base_position_bound`` / ``base_attitude_bound_deg`` the base's drift from
+where the episode started (:meth:`SpaceRobotEnv.deviation`), with
+``joint_deviation_bound_deg`` the arm's (a relocation that keeps its initial pose), ends the
+episode as a failure once past the bound (the collision penalty, end cause ``"deviation"``,
+``extras["deviated"]``), and outranks a success on the same step. The registry's arm tasks
+``space-robot/<mission>/<grasp|fine-manipulation>-arm`` (:func:`arm_task_config`, not yet
+the defaults) hold the base within 0.02 m and 2 deg.
 
 Non-finite states or actions (or a speed above 1e4 m/s or rad/s, a blown-up integration)
 terminate the env (its previous state is kept, its reward is 0), are flagged in
@@ -150,6 +165,8 @@ from warp_spacebot.envs.base import (
     check_field,
 )
 from warp_spacebot.envs.space_robot_task import (
+    ARM_TASK_DEFAULTS,
+    ARM_TASKS,
     START_DEFAULTS,
     SUB_MISSION_KEYS,
     FeasibilityBound,
@@ -170,7 +187,7 @@ from warp_spacebot.missions.names import is_mission, mission_key, mission_name
 from warp_spacebot.sim import DesignLayout, SpaceRobotSim
 from warp_spacebot.tape import taped
 from warp_spacebot.torch_reference import quat_to_matrix
-from warp_spacebot.validation import is_finite_number
+from warp_spacebot.validation import BOUNDS, bound_text, in_bounds, is_finite_number
 
 __all__ = [
     "SUB_MISSION_KEYS",
@@ -184,18 +201,22 @@ __all__ = [
     "MissionReport",
     "default_design",
     "task_name",
+    "arm_task_config",
 ]
 
 _EVENTS = ("success", "collision", "actuator_limit", "time_limit", "nonfinite")
 OBSERVATIONS = ("relative", "thesis")
 REWARDS = ("progress", "thesis")
-STARTS = ("shell", "mission")
+STARTS = ("shell", "mission", "arm")
 #: Episodes per curriculum decision, the success rate that widens the shell [-], the number of
 #: widenings, and the shell's scale at the first level [-] (a grasp then starts 2-3 cm from
 #: its iSSI, a relocation 4-24 cm from its stand-off).
 CURRICULUM_WINDOW, CURRICULUM_THRESHOLD, CURRICULUM_STEPS, CURRICULUM_FIRST = 128, 0.7, 5, 0.08
 #: Start candidates drawn and checked when the env is built.
 START_POOL_SIZE = 2048
+#: Most RK4 steps per env step (``substeps``): the thesis uses 1, the defaults 10; every
+#: one is a kernel launch per env step, so 1e4 is already a 100 s control period at 0.01 s.
+MAX_SUBSTEPS = 10_000
 
 
 def task_name(mission: str, sub_mission: str) -> str:
@@ -434,10 +455,24 @@ class SpaceRobotConfig(EnvConfig):
     goal attitude is scaled alike (:data:`START_DEFAULTS`)."""
 
     reset_noise_position: float = 0.01
-    """``start="mission"``: uniform noise on the base start position per axis [m]."""
+    """``start="mission"`` / ``"arm"``: uniform noise on the base start position per axis
+    [m]."""
 
     reset_noise_joint: float = 0.01
-    """``start="mission"``: uniform noise on the start joint angles [rad]."""
+    """``start="mission"`` / ``"arm"``: uniform noise on the start joint angles [rad]."""
+
+    base_position_bound: float | None = None
+    """Largest distance of the base (its centre of mass) from where the episode started [m]
+    (the thesis's base deviation, sec. 4.4.1); past it the episode ends as a failure and a
+    success needs it held. ``None``: no bound (the registry's arm tasks: 0.02 m)."""
+
+    base_attitude_bound_deg: float | None = None
+    """Largest rotation of the base's attitude from its start attitude [deg], as
+    ``base_position_bound`` (the registry's arm tasks: 2 deg)."""
+
+    joint_deviation_bound_deg: float | None = None
+    """Largest change of any joint angle from its start angle [deg]: a relocation that keeps
+    the arm in its initial pose (table 3.2), as ``base_position_bound``. ``None``: no bound."""
 
     observe_target: bool = False
     """Add the ``"target"`` observation group (module docstring)."""
@@ -488,16 +523,19 @@ class SpaceRobotConfig(EnvConfig):
                 self.nm is None or self.nm == self.design.nm,
                 f"None or the joint count of design ({self.design.nm})",
             )
-        for name in (
-            "dt",
-            "link_radius",
-            "axial_tolerance",
-            "angle_tolerance_deg",
-            "speed_tolerance",
-            "joint_target_range",
+        # physical bounds (validation.BOUNDS): a finite 1e30 would reach float32 as inf
+        for name, kind in (
+            ("dt", "time"),
+            ("link_radius", "length"),
+            ("axial_tolerance", "length"),
+            ("angle_tolerance_deg", None),
+            ("speed_tolerance", "speed"),
+            ("joint_target_range", "angle"),
         ):
             v = getattr(self, name)
             check_field(self, name, is_finite_number(v) and v > 0, "a finite number > 0")
+            if kind is not None:
+                check_field(self, name, in_bounds(v, kind), bound_text(kind))
         check_field(self, "angle_tolerance_deg", self.angle_tolerance_deg < 180, "< 180")
         check_field(
             self,
@@ -507,14 +545,27 @@ class SpaceRobotConfig(EnvConfig):
             and self.substeps >= 1,
             "an int >= 1",
         )
-        for name in ("reset_noise_position", "reset_noise_joint", "limit_margin"):
+        for name, kind in (
+            ("reset_noise_position", "length"),
+            ("reset_noise_joint", "angle"),
+            ("limit_margin", "ratio"),
+        ):
             v = getattr(self, name)
             check_field(self, name, is_finite_number(v) and v >= 0, "a finite number >= 0")
+            check_field(
+                self, name, in_bounds(v, kind, low_open=False), bound_text(kind, low_open=False)
+            )
         check_field(
             self,
             "tolerance",
-            self.tolerance is None or (is_finite_number(self.tolerance) and self.tolerance > 0),
-            "None or a finite number > 0",
+            self.tolerance is None or in_bounds(self.tolerance, "length"),
+            f"None or {bound_text('length')}",
+        )
+        check_field(
+            self,
+            "substeps",
+            not is_finite_number(self.substeps) or self.substeps <= MAX_SUBSTEPS,
+            f"an int in [1, {MAX_SUBSTEPS}] (RK4 steps per env step)",
         )
         check_field(
             self,
@@ -525,6 +576,24 @@ class SpaceRobotConfig(EnvConfig):
         check_field(self, "observation", self.observation in OBSERVATIONS, f"one of {OBSERVATIONS}")
         check_field(self, "reward", self.reward in REWARDS, f"one of {REWARDS}")
         check_field(self, "start", self.start in STARTS, f"one of {STARTS}")
+        check_field(
+            self,
+            "start",
+            self.start != "arm" or sub in ARM_TASKS,
+            f"'shell' or 'mission' for {sub!r} (start='arm' is for {tuple(ARM_TASKS)})",
+        )
+        for name, hi in (
+            ("base_position_bound", BOUNDS["length"].high),
+            ("base_attitude_bound_deg", 180.0),
+            ("joint_deviation_bound_deg", 360.0),
+        ):
+            v = getattr(self, name)
+            check_field(
+                self,
+                name,
+                v is None or (is_finite_number(v) and 0 < v <= hi),
+                f"None or a number in (0, {hi:g}]",
+            )
         r = self.start_radius
         if r is not None:
             if isinstance(r, (int, float)) and not isinstance(r, bool):
@@ -535,9 +604,10 @@ class SpaceRobotConfig(EnvConfig):
                 "start_radius",
                 isinstance(r, tuple)
                 and len(r) == 2
-                and all(is_finite_number(x) and x > 0 for x in r)
+                and all(in_bounds(x, "length") for x in r)
                 and r[0] <= r[1],
-                "None, a radius > 0 or (r_min, r_max) with 0 < r_min <= r_max [m]",
+                "None, a radius > 0 or (r_min, r_max) with 0 < r_min <= r_max <= "
+                f"{BOUNDS['length'].high:g} [m]",
             )
         for name, hi in (("start_cone_deg", 90.0), ("start_attitude_deg", 180.0)):
             v = getattr(self, name)
@@ -831,6 +901,13 @@ class SpaceRobotEnv(BatchedEnv):
         self._attached_wp, self.attached = self._alloc((n,), wp.int32)
         self._phase_wp, self.phase = self._alloc((n,), wp.int32)
         self._attach_req_wp, self._attach_req = self._alloc((n,), wp.int32)
+        # the carried payload's pose in the end-effector frame (set at the latch, identity
+        # for a payload held in its nominal grasp): position (N, 3) [m], quaternion (N, 4)
+        self._payload_p = torch.zeros((n, 3), dtype=self.torch_dtype, device=dev)
+        self._payload_q = torch.zeros((n, 4), dtype=self.torch_dtype, device=dev)
+        self._payload_q[:, 3] = 1.0
+        self._payload_p_wp = wp.from_torch(self._payload_p, dtype=wp.types.vector(3, S))
+        self._payload_q_wp = wp.from_torch(self._payload_q, dtype=wp.types.quaternion(S))
         self._truncated_wp, self._truncated_k = self._alloc((n,), wp.bool)
         self._events_wp, self._events = self._alloc((n, len(_EVENTS)), wp.int32)
         self._tobs_wp, self._tobs = self._alloc((n, 6), wp.float32)
@@ -869,16 +946,106 @@ class SpaceRobotEnv(BatchedEnv):
         self._design_dirty = True
         self._observe_cmd = _Call(self._observe)
         self._pool = self._start_pool() if cfg.start == "shell" else None
+        self._start_q = torch.zeros((n, self.nq), dtype=torch.float64)
+        self._start_q[:, 6] = 1.0
 
     # ------------------------------------------------------------------ internals
     def _bodies(self) -> list[wp.array]:
         if self._design_dirty:
             self.sim.set_design_vector(self._design)
+            # the payload's mass where the latch holds it (the sim's own mass matrix and
+            # momentum read these arrays too)
+            b = self.sim._bodies
+            b["com"], b["inertia"] = self._placed_payload(
+                self._design_wp, b, self._payload_p_wp, self._payload_q_wp
+            )
             host = self.task.fp.copy()
             host[K.P_REACH] = self._reach_of(self._design)  # broad phase of the new designs
             self._task_params = K.task_params(host, self.task.ip, self.dtype)
             self._design_dirty = False
         return self.sim.body_arrays()
+
+    def _placed_payload(
+        self, design: wp.array, bodies: dict, rel_p: wp.array, rel_q: wp.array
+    ) -> tuple[wp.array, wp.array]:
+        """Fresh ``(com, inertia)`` arrays of ``bodies`` (:meth:`SpaceRobotSim.compute_bodies`)
+        with each row's payload at its latched pose ``rel_p`` / ``rel_q`` in the end-effector
+        frame (:func:`K.place_payload`; unchanged where it sits at the nominal grasp);
+        ``inertia`` has a row more, the last body's products of inertia, so the env's sim
+        reports (N, Nm + 2) inertia rows."""
+        b, rg = design.shape[0], design.requires_grad
+        com = wp.zeros_like(bodies["com"], requires_grad=rg)
+        # one row more: the last body's products of inertia (read by the generated dynamics)
+        inertia = wp.zeros(
+            (b, self.nm + 2), dtype=bodies["inertia"].dtype, device=self.device, requires_grad=rg
+        )
+        wp.launch(
+            K.place_payload,
+            dim=(b, self.nm + 1),
+            inputs=[
+                self.nm,
+                design,
+                bodies["ee_offset"],
+                bodies["mass"],
+                bodies["com"],
+                bodies["inertia"],
+                rel_p,
+                rel_q,
+            ],
+            outputs=[com, inertia],
+            device=self.device,
+        )
+        return com, inertia
+
+    def _payload_arrays(self, b: int) -> tuple[wp.array, wp.array]:
+        """The payload poses of a batch of ``b`` rows: the env's own (:attr:`payload_pose`)
+        for a batch of ``num_envs`` (its own envs), else the nominal grasp (the ORCHID
+        hooks' context does not carry the latch's pose)."""
+        if b == self.num_envs:
+            return self._payload_p_wp, self._payload_q_wp
+        return self._identity_payload(b)
+
+    def _identity_payload(self, m: int) -> tuple[wp.array, wp.array]:
+        """Payload poses (m,) at the nominal grasp (identity), as the kernels take them."""
+        S = self.dtype
+        q = np.zeros((m, 4))
+        q[:, 3] = 1.0
+        return (
+            wp.zeros(m, dtype=wp.types.vector(3, S), device=self.device),
+            wp.array(q, dtype=wp.types.quaternion(S), device=self.device),
+        )
+
+    @property
+    def payload_pose(self) -> torch.Tensor:
+        """The carried payload's pose in the end-effector frame (N, 7): position [m] and
+        quaternion xyzw. The latch sets it to where the stowed payload is in that frame at
+        that instant (the payload does not move when it is attached); identity (the nominal
+        grasp) after a reset. The payload frame in world is the end-effector frame times this
+        pose; the requirement, the collision geometry and the dynamics' payload mass use it."""
+        return torch.cat([self._payload_p, self._payload_q], dim=1).clone()
+
+    def set_payload_pose(self, pose: Any, env_ids=None) -> None:
+        """Set :attr:`payload_pose` ((N, 7), or (len(env_ids), 7)): e.g. carry a grasp's latch
+        into the next sub-mission (:class:`MissionRunner`). The quaternion is normalised.
+
+        Raises:
+            ValueError: Wrong shape, a non-finite entry or a zero quaternion.
+        """
+        ids = torch.arange(self.num_envs) if env_ids is None else torch.as_tensor(env_ids)
+        p = torch.as_tensor(pose, dtype=torch.float64).reshape(-1, 7)
+        if p.shape[0] != ids.numel() or not bool(torch.isfinite(p).all()):
+            raise ValueError(
+                f"pose of shape {tuple(p.shape)} is not allowed: give ({ids.numel()}, 7) "
+                "finite rows [x, y, z, qx, qy, qz, qw]"
+            )
+        norm = torch.linalg.vector_norm(p[:, 3:], dim=1, keepdim=True)
+        if bool((norm < 1e-6).any()):
+            raise ValueError("pose has a zero quaternion; allowed: a unit quaternion xyzw")
+        ids = ids.to(self.device)
+        self._payload_p[ids] = p[:, :3].to(self.device, self.torch_dtype)
+        self._payload_q[ids] = (p[:, 3:] / norm).to(self.device, self.torch_dtype)
+        self._design_dirty = True
+        self._observe()
 
     def _kinematics(self, q: wp.array, u: wp.array, bodies: list[wp.array]) -> None:
         wp.launch(
@@ -900,6 +1067,8 @@ class SpaceRobotEnv(BatchedEnv):
                 self._ee_pose,
                 self._ee_vel,
                 self._attached_wp,
+                self._payload_p_wp,
+                self._payload_q_wp,
                 self._phase_wp,
                 self._task_params,
                 self.nm,
@@ -1163,6 +1332,7 @@ class SpaceRobotEnv(BatchedEnv):
                 poses,
                 ee,
                 wp.from_torch(attached.to(dev).contiguous()),
+                *self._identity_payload(m),  # a planned pose holds the payload nominally
                 wp.from_torch(design.to(dev, self.torch_dtype).contiguous(), dtype=S),
                 K.task_params(host, self.task.ip, S),
                 *self._obstacles,
@@ -1229,6 +1399,63 @@ class SpaceRobotEnv(BatchedEnv):
         )
         return rows
 
+    def _arm_rows(self, ids: torch.Tensor) -> torch.Tensor:
+        """``start="arm"``: the base where the arm reaches the target
+        (:attr:`TaskGeometry.arm_base`), the arm in the task's start pose (table 3.3), with
+        ``reset_noise_joint`` on the joints and ``reset_noise_position`` on the base along
+        its x and y axes only: the plane of the pitch joints, where the arm can make up for
+        it (along the base's z the arm near its zero pose, stretched along x with its roll
+        joints on that axis, is singular)."""
+        t, cfg, dt, m = self.task, self.cfg, torch.float64, ids.numel()
+        rows = torch.zeros((m, self.nq), dtype=dt)
+        rows[:, :7] = torch.as_tensor(t.arm_base, dtype=dt)
+        rows[:, 7:] = torch.as_tensor(t.start_joints, dtype=dt)
+        noise = torch.rand((m, 3 + self.nm), generator=self._gen, dtype=dt) * 2 - 1
+        noise[:, 2] = 0.0
+        rot = quat_to_matrix(rows[:1, 3:7])[0]
+        rows[:, :3] += (noise[:, :3] @ rot.T) * cfg.reset_noise_position
+        rows[:, 7:] += noise[:, 3:] * cfg.reset_noise_joint
+        return rows
+
+    @property
+    def start_pose(self) -> torch.Tensor:
+        """Each env's base pose (7) and joint angles (Nm) at its episode's start, (N, nq)
+        [m, quaternion xyzw, rad]: what ``base_position_bound``, ``base_attitude_bound_deg``
+        and ``joint_deviation_bound_deg`` measure the deviation from."""
+        return self._start_q.clone()
+
+    def deviation(self) -> dict[str, torch.Tensor]:
+        """The deviation from :attr:`start_pose` now, (N,) float64 each: ``"base_position"``
+        [m], ``"base_attitude"`` [deg] (the angle of the rotation from the start attitude)
+        and ``"joint"`` (the largest joint-angle change) [deg]."""
+        q = self._state[:, : self.nq].to(torch.float64)
+        q0 = self._start_q.to(q.device)
+        pos = torch.linalg.vector_norm(q[:, :3] - q0[:, :3], dim=1)
+        dot = (q[:, 3:7] * q0[:, 3:7]).sum(1).abs()
+        den = torch.linalg.vector_norm(q[:, 3:7], dim=1) * torch.linalg.vector_norm(
+            q0[:, 3:7], dim=1
+        )
+        att = torch.rad2deg(2.0 * torch.acos((dot / den).clamp(max=1.0)))
+        joint = torch.rad2deg((q[:, 7:] - q0[:, 7:]).abs().amax(1))
+        return {"base_position": pos, "base_attitude": att, "joint": joint}
+
+    def _deviated(self) -> torch.Tensor | None:
+        """(N,) bool where a deviation bound of the config is exceeded (None: no bounds)."""
+        cfg = self.cfg
+        bounds = (
+            ("base_position", cfg.base_position_bound),
+            ("base_attitude", cfg.base_attitude_bound_deg),
+            ("joint", cfg.joint_deviation_bound_deg),
+        )
+        if all(b is None for _, b in bounds):
+            return None
+        dev = self.deviation()
+        out = torch.zeros(self.num_envs, dtype=torch.bool, device=dev["joint"].device)
+        for name, b in bounds:
+            if b is not None:
+                out |= dev[name] > b
+        return out.to(self.device)
+
     def _sample_initial_state(self) -> None:
         """Place the masked envs' robots (module docstring, "Starts"); shell starts that
         collide for the env's own design are drawn again (up to 10 times)."""
@@ -1240,9 +1467,17 @@ class SpaceRobotEnv(BatchedEnv):
             self._design_dirty = True
         self.attached[ids] = int(t.attached)
         self.phase[ids] = 0
+        if bool((self._payload_p[ids] != 0).any() or (self._payload_q[ids, :3] != 0).any()):
+            self._design_dirty = True  # the last body's mass back to the nominal grasp
+        self._payload_p[ids] = 0.0
+        self._payload_q[ids] = torch.tensor(
+            [0.0, 0.0, 0.0, 1.0], dtype=self.torch_dtype, device=self.device
+        )
         self._set_payload_columns(ids, t.attached)
         zeros = torch.zeros((ids.numel(), self.nv), dtype=torch.float64)
-        if self._pool is None:
+        if self.cfg.start == "arm":
+            rows = self._arm_rows(ids)
+        elif self._pool is None:
             rows = self._mission_rows(ids)
         else:
             rows = self._shell_rows(ids)
@@ -1262,13 +1497,17 @@ class SpaceRobotEnv(BatchedEnv):
                 rows[todo] = self._shell_rows(ids[todo])
             self.start_collisions += int(todo.numel())
         self._state[ids] = torch.cat([rows, zeros], dim=1).to(self.device, self.torch_dtype)
+        self._start_q[ids.cpu()] = self._state[ids, : self.nq].to("cpu", torch.float64)
         self.episode_return[ids] = 0.0
 
     def _attach(self, ids: torch.Tensor) -> None:
         """Attach the payload in ``ids``: design columns, then ``u+ = D_new^-1 D_old u-`` (a
-        perfectly inelastic capture of a payload at rest, which conserves momentum)."""
+        perfectly inelastic capture of a payload at rest, which conserves momentum). The
+        payload's mass sits where the payload is (the pose the kernel stored at the latch,
+        :attr:`payload_pose`)."""
         q = self._state[:, : self.nq].clone()
         d_old = self.sim.mass_matrix(q)[ids].clone()
+        self._design_dirty = True
         self._set_payload_columns(ids, True)
         self._bodies()
         d_new = self.sim.mass_matrix(q)[ids]
@@ -1277,16 +1516,23 @@ class SpaceRobotEnv(BatchedEnv):
         self._state[ids, self.nq :] = u_new
         self._observe()
 
-    def _track_episodes(self, done: torch.Tensor, events: torch.Tensor) -> dict[str, float]:
-        """End causes of the finished episodes, the curriculum, and their logs."""
+    def _track_episodes(
+        self, done: torch.Tensor, events: torch.Tensor, deviated: torch.Tensor | None = None
+    ) -> dict[str, float]:
+        """End causes of the finished episodes, the curriculum, and their logs (``deviated``:
+        where a deviation bound ended the episode, cause ``"deviation"``)."""
         if bool(done.any()):
             ev = events[done]
-            for row in ev.tolist():
+            dev = [False] * int(done.sum()) if deviated is None else deviated[done].tolist()
+            for row, off in zip(ev.tolist(), dev, strict=True):
+                # a collision outranks success (as the kernel's honest success does)
                 cause = next(
                     (name for name, flag in zip(_EVENTS, row, strict=True) if flag), "time_limit"
                 )
-                if row[0]:
-                    cause = "success"
+                if row[0] and row[1]:
+                    cause = "collision"
+                if off and not row[1] and not row[4]:
+                    cause = "deviation"
                 self.episode_ends.append(cause)
                 if self.cfg.curriculum:
                     self._curriculum_window.append(cause == "success")
@@ -1296,9 +1542,10 @@ class SpaceRobotEnv(BatchedEnv):
                     self._curriculum_level += 1
                 self._curriculum_window.clear()
         ends = list(self.episode_ends)
+        causes = _EVENTS + (("deviation",) if deviated is not None else ())
         log = {
             f"/episode_end/{name}": (ends.count(name) / len(ends) if ends else 0.0)
-            for name in _EVENTS
+            for name in causes
         }
         log["/curriculum/radius"] = self.start_radius
         return log
@@ -1375,6 +1622,8 @@ class SpaceRobotEnv(BatchedEnv):
                 self._attached_wp,
                 self._phase_wp,
                 self._attach_req_wp,
+                self._payload_p_wp,
+                self._payload_q_wp,
                 self._progress_wp,
                 self._obs_wp,
                 self._reward_wp,
@@ -1394,6 +1643,24 @@ class SpaceRobotEnv(BatchedEnv):
         self.nonfinite_count += int(nonfinite.sum())
         rew = self._reward.clone()
         term, trunc = self._terminated.clone(), self._truncated_k.clone()
+        deviated = self._deviated()
+        if deviated is not None:
+            # a deviation bound ends the episode as a failure (penalised like a collision)
+            # and outranks a success on the same step
+            deviated &= ~nonfinite
+            scales = (
+                self.cfg.thesis_reward if self.cfg.reward == "thesis" else self.cfg.progress_reward
+            )
+            lost = deviated & events[:, 0]
+            penalty = deviated.float() * float(scales.collision)
+            forfeit = lost.float() * float(scales.completion)
+            rew -= penalty + forfeit
+            # in the per-term log too (the terms add up to the reward)
+            self._terms[:, self.reward_terms.index("collision")] -= penalty
+            self._terms[:, self.reward_terms.index("completion")] -= forfeit
+            events[:, 0] &= ~deviated
+            term |= deviated
+            trunc &= ~deviated
         self.episode_return += rew
         done = term | trunc
         if bool(done.any()):
@@ -1402,8 +1669,10 @@ class SpaceRobotEnv(BatchedEnv):
         means = self._terms.mean(dim=0)
         log = {f"/reward/{name}": means[k] for k, name in enumerate(self.reward_terms)}
         log[FAULT_LOG_KEY] = float(nonfinite.sum())
-        log.update(self._track_episodes(done, events))
+        log.update(self._track_episodes(done, events, deviated))
         extras = {"log": log, FAULT_KEY: nonfinite, "events": events.clone()}
+        if deviated is not None:
+            extras["deviated"] = deviated.clone()
         return self.get_observations(), rew, term, trunc, extras
 
     def get_observations(self) -> dict[str, torch.Tensor]:
@@ -1433,8 +1702,12 @@ class SpaceRobotEnv(BatchedEnv):
         payload = torch.full((self.num_envs,), bool(t.ip[K.I_MOVING]))
         if t.ip[K.I_GRASP_PHASE]:
             payload &= self.phase.cpu().bool()
-        r = rot @ torch.as_tensor(t.fp[K.P_CONN_E : K.P_CONN_E + 3], dtype=torch.float64)
-        n_pay = rot @ torch.as_tensor(t.fp[K.P_CONN_N_E : K.P_CONN_N_E + 3], dtype=torch.float64)
+        # the payload frame: the end-effector frame times the payload's pose in it
+        rel_p = self._payload_p.to(rot.device, torch.float64)
+        prot = rot @ quat_to_matrix(self._payload_q.to(rot.device, torch.float64))
+        conn = torch.as_tensor(t.fp[K.P_CONN_E : K.P_CONN_E + 3], dtype=torch.float64)
+        r = (rot @ rel_p.unsqueeze(-1)).squeeze(-1) + prot @ conn
+        n_pay = prot @ torch.as_tensor(t.fp[K.P_CONN_N_E : K.P_CONN_N_E + 3], dtype=torch.float64)
         sel = payload.unsqueeze(1)
         p = ee[:, :3] + torch.where(sel, r, torch.zeros_like(r))
         axis = torch.where(sel, n_pay, rot[:, :, 0])
@@ -1474,7 +1747,8 @@ class SpaceRobotEnv(BatchedEnv):
             device=dev,
         )
         bodies = self.sim.compute_bodies(design)
-        props = [bodies["mass"], bodies["com"], bodies["inertia"], bodies["joint_offset"]]
+        com, inertia = self._placed_payload(design, bodies, *self._payload_arrays(b))
+        props = [bodies["mass"], com, inertia, bodies["joint_offset"]]
         arm = wp.zeros((b, self.nm, self.nm), dtype=S, device=dev, requires_grad=rg)
         free = wp.zeros((b, self.nm), dtype=S, device=dev)
         self._servo_inertia(q, props, arm, free)
@@ -1581,6 +1855,7 @@ class SpaceRobotEnv(BatchedEnv):
             flags = torch.as_tensor(context, device=self.device).round().to(torch.int32)
         att = wp.from_torch(flags[:, 0].contiguous())
         phase = wp.from_torch(flags[:, 1].contiguous())
+        rel = self._payload_arrays(b)
         S, dev = self.dtype, self.device
 
         def fn(s: wp.array, d: wp.array):
@@ -1620,7 +1895,7 @@ class SpaceRobotEnv(BatchedEnv):
             wp.launch(
                 K.observe,
                 dim=b,
-                inputs=[q, u, ee, ee_vel, att, phase, self._task_params, self.nm],
+                inputs=[q, u, ee, ee_vel, att, *rel, phase, self._task_params, self.nm],
                 outputs=[obs, tobs, progress],
                 device=dev,
             )
@@ -1655,6 +1930,33 @@ class SpaceRobotEnv(BatchedEnv):
 # ---------------------------------------------------------------------------------------------
 
 
+def arm_task_config(mission: str, sub_mission: str, **overrides: Any) -> SpaceRobotConfig:
+    """The config of ``space-robot/<mission>/<sub-mission>-arm`` (a grasp or a fine
+    manipulation done by the arm, table 3.2): ``start="arm"`` (table 3.3's arm pose, the base
+    placed so that the arm reaches the target,
+    :func:`~warp_spacebot.envs.space_robot_task.arm_task_poses`), the base free-floating and
+    held within :data:`~warp_spacebot.envs.space_robot_task.ARM_TASK_DEFAULTS`' bounds
+    (0.02 m, 2 deg), starts drawn within 0.03 rad per joint of the table's pose (the base
+    exactly where the table's goal pose reaches the target), episodes of 80 s; ``overrides``
+    replace fields."""
+    spec = ARM_TASK_DEFAULTS
+    fields = dict(
+        mission=mission,
+        sub_mission=sub_mission,
+        start="arm",
+        base_position_bound=spec.base_position_bound,
+        base_attitude_bound_deg=spec.base_attitude_bound_deg,
+        reset_noise_joint=spec.joint_noise,
+        reset_noise_position=spec.base_noise,
+        **REGISTRY_OVERRIDES.get(sub_mission, {}),
+    )
+    cfg = SpaceRobotConfig(**{**fields, **overrides})
+    if "max_episode_steps" not in overrides:
+        steps = math.ceil(spec.episode_time / cfg.control_period - 1e-9)
+        cfg = dataclasses.replace(cfg, max_episode_steps=steps)
+    return cfg
+
+
 def _register() -> None:
     from warp_spacebot.envs.registry import names, register_task
     from warp_spacebot.missions import MISSION_NAMES
@@ -1675,6 +1977,18 @@ def _register() -> None:
                 ),
                 "warp_spacebot.training.ppo:space_robot_ppo",
                 f"space robot, {mission} mission, sub-mission {key} (thesis sec. 5.2.1)",
+            )
+        for key in ARM_TASKS:
+            name = task_name(mission, f"{key}-arm")
+            if name in known:
+                continue
+            register_task(
+                name,
+                SpaceRobotEnv,
+                lambda m=mission, k=key: arm_task_config(m, k),
+                "warp_spacebot.training.ppo:space_robot_ppo",
+                f"space robot, {mission} mission, {key} by the arm with a stable base "
+                "(table 3.3 poses, base-deviation bound; not yet the default)",
             )
 
 

@@ -55,6 +55,11 @@ __all__ = [
     "TaskGeometry",
     "FeasibilityBound",
     "build_task",
+    "ARM_TASKS",
+    "ARM_TASK_DEFAULTS",
+    "ArmTaskSpec",
+    "arm_task_poses",
+    "PM_FINE_PATH_START",
     "feasibility_bound",
     "joint_loads",
     "default_actuator_limits",
@@ -126,6 +131,102 @@ START_DEFAULTS: dict[str, StartSpec] = {
     "relocate-payload": StartSpec((0.5, 2.5), 30.0, 60.0),
     "fine-manipulation": StartSpec((0.25, 0.35), 10.0, 15.0, curriculum_turn=True),
 }
+
+
+#: Sub-missions that have an arm variant (``start="arm"``, registry
+#: ``space-robot/<mission>/<sub-mission>-arm``) and the table 3.3 task whose poses they use.
+ARM_TASKS: dict[str, Task] = {
+    "grasp": Task.GRASP,
+    "fine-manipulation": Task.FINE_MANIPULATION,
+}
+
+
+@dataclass(frozen=True)
+class ArmTaskSpec:
+    """The registry settings of an arm task (``space-robot/<mission>/<sub-mission>-arm``).
+
+    Attributes:
+        base_position_bound: Largest drift of the base's position from its start [m].
+        base_attitude_bound_deg: Largest rotation of the base's attitude from its start [deg].
+        joint_noise: Uniform noise on each start joint angle [rad] (training starts around
+            table 3.3's pose).
+        base_noise: Uniform noise on the base's start position along its x and y axes [m]
+            (the arm then makes up for it). 0 by default: a grasp ends in the stretched zero
+            pose at the arm's full reach (singular), where an offset is mostly out of reach,
+            and PM's fine manipulation held its 2 deg bound in fewer episodes with it
+            (measured).
+        episode_time: Time limit [s]. The feasibility bound's arm time (the joints at their
+            rate limits, 3.1 s for a grasp) ignores that the base must take the arm's
+            reaction within the deviation bounds: the oracle moves a heavy payload slowly
+            (the BP module's 1.7 m swing in fine manipulation) and needs up to about 57 s,
+            measured.
+    """
+
+    base_position_bound: float = 0.02
+    base_attitude_bound_deg: float = 2.0
+    joint_noise: float = 0.03
+    base_noise: float = 0.0
+    episode_time: float = 80.0
+
+
+#: The arm tasks' registry settings (ours; measured in ``tests/envs/test_space_robot_arm.py``).
+ARM_TASK_DEFAULTS = ArmTaskSpec()
+
+
+#: Where PM's fine manipulation starts on the straight joint path from the zero pose to
+#: table 3.3's final pose [-] (:func:`arm_task_poses`; the path is clear from 0.475).
+PM_FINE_PATH_START = 0.6
+
+
+def arm_task_poses(sub_mission: str, nm: int, mission: str) -> tuple[np.ndarray, np.ndarray]:
+    """Start and goal joint angles (Nm,) [rad] of an arm task (table 3.3).
+
+    A grasp starts in table 3.3's grasp start pose (5 joints: 5, -5, 0, -45, -90 deg) and
+    ends in the zero pose on the grasp iSSI; fine manipulation starts in the zero pose and
+    ends in table 3.3's final pose (5 joints: -5, 5, -20, -30, 90 deg) with the payload's
+    iSSI on its destination. One exception: PM fine manipulation keeps the wrist roll at its
+    final 90 deg from the start and starts :data:`PM_FINE_PATH_START` of the way from the
+    zero pose to the final one (5 joints: -3, 3, -12, -18, 90 deg). The payload's iSSI axis
+    is across the PM sub-assembly's grasp axis, so the table's 90 deg roll would start the
+    3 m sub-assembly turned 90 deg edge-on into its assembled neighbours, and even without
+    the roll the first 47.5 % of the straight joint path from zero tilts it into them
+    (measured with the collision kernel, 2 cm clearance; the rest of the path is clear).
+
+    Raises:
+        ValueError: A sub-mission without an arm task or a joint count table 3.3 lacks.
+    """
+    if sub_mission not in ARM_TASKS:
+        raise ValueError(
+            f"sub_mission={sub_mission!r} has no arm task; allowed: {tuple(ARM_TASKS)}"
+        )
+    if not 5 <= nm <= 7:
+        raise ValueError(f"nm={nm!r}: table 3.3 gives arm poses for 5, 6 or 7 joints only")
+    task = ARM_TASKS[sub_mission]
+    s, f = table_3_3_poses(task, nm)
+    if task is Task.GRASP:
+        return np.asarray(s[6:], float), np.zeros(nm)
+    start, goal = np.zeros(nm), np.asarray(f[6:], float)
+    if mission_key(mission) == "pm":
+        start = PM_FINE_PATH_START * goal
+        start[-1] = goal[-1]
+    return start, goal
+
+
+def _arm_base(design: RobotDesign, joints: np.ndarray, rot: np.ndarray, point: np.ndarray):
+    """Base pose (7,) [position, quaternion xyzw] that puts the end effector of ``design``
+    with arm pose ``joints`` at ``point`` with attitude ``rot`` (world)."""
+    from warp_spacebot.sim import SpaceRobotSim
+    from warp_spacebot.torch_reference import quat_to_matrix
+
+    sim = SpaceRobotSim(design.replace(payload=type(design.payload)()), num_envs=1)
+    q = torch.zeros(1, design.nq, dtype=torch.float64)
+    q[0, 6] = 1.0
+    q[0, 7:] = torch.as_tensor(joints)
+    ee = sim.end_effector_pose(q)[0].to(torch.float64)
+    r_be = quat_to_matrix(ee[3:].unsqueeze(0))[0].numpy()
+    r_b = rot @ r_be.T
+    p_b = np.asarray(point) - r_b @ ee[:3].numpy()
+    return np.r_[p_b, tel.quat_from_matrix(r_b)]
 
 
 def _unit(v) -> np.ndarray:
@@ -216,6 +317,11 @@ class TaskGeometry:
             the grasp approaches from. Its requirement checks only the axis; the roll about
             it decides whether the grasp's approach clears the payload.
         second_leg: Length of the pull that follows a grasp's connection [m] (0 otherwise).
+        arm_goal_joints: ``start="arm"``: (Nm,) arm pose that ends on the target (table 3.3,
+            :func:`arm_task_poses`) [rad]; else None.
+        arm_base: ``start="arm"``: (7,) the base's start pose [m, quaternion xyzw], placed so
+            that the arm in ``arm_goal_joints`` puts the moving element on the target; else
+            None.
     """
 
     fp: np.ndarray
@@ -235,6 +341,8 @@ class TaskGeometry:
     goal_rot: np.ndarray
     end_rot: np.ndarray | None
     second_leg: float
+    arm_goal_joints: np.ndarray | None = None
+    arm_base: np.ndarray | None = None
 
 
 def build_task(cfg, design: RobotDesign) -> TaskGeometry:
@@ -336,6 +444,15 @@ def build_task(cfg, design: RobotDesign) -> TaskGeometry:
 
     goal_rot = rotation_between(_unit(start_axis), goal_axis) @ anchor_rot
 
+    arm_goal, arm_base = None, None
+    if cfg.start == "arm":  # the arm does the motion, the base starts where it can
+        start_joints, arm_goal = arm_task_poses(cfg.sub_mission, nm, cfg.mission)
+        if sub.task is Task.GRASP:
+            arm_base = _arm_base(design, arm_goal, R_stow, p_stow)
+        else:
+            point = np.asarray(sub.target_position) - goal_rot @ c_conn
+            arm_base = _arm_base(design, arm_goal, goal_rot, point)
+
     # obstacles near the task: both transport satellites, the hub, the assembled BP modules
     obstacles = []
     for part in telescope.parts.values():
@@ -381,6 +498,8 @@ def build_task(cfg, design: RobotDesign) -> TaskGeometry:
         goal_rot=goal_rot,
         end_rot=R_stow if k == 0 else None,
         second_leg=second_leg,
+        arm_goal_joints=arm_goal,
+        arm_base=arm_base,
     )
 
 
@@ -513,6 +632,8 @@ def feasibility_bound(
         dist = spec.radius[1]
         start_axis = None
         extra = math.radians(spec.attitude_deg)
+    elif cfg.start == "arm":  # the base stays: only the arm moves
+        dist, start_axis, extra = 0.0, None, 0.0
     else:
         dist = float(np.linalg.norm(task.anchor_point - task.shell_centre))
         start_axis, extra = task.start_axis, 0.0
@@ -526,7 +647,8 @@ def feasibility_bound(
             angle = math.acos(float(np.clip(start_axis @ task.goal_axis, -1.0, 1.0)))
     rotation = _bang_bang(angle, limits.base_torque / float(np.linalg.eigvalsh(inertia)[-1]))
     joints = limits.joint_arrays(design.nm, design.joint_limits)
-    arm = float(np.max(np.abs(task.start_joints) / joints["rate"]))
+    goal = 0.0 if task.arm_goal_joints is None else task.arm_goal_joints
+    arm = float(np.max(np.abs(task.start_joints - goal) / joints["rate"]))
     leg = 0.0
     if task.second_leg > 0:
         leg = _bang_bang(

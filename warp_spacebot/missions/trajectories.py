@@ -42,6 +42,7 @@ import numpy as np
 from warp_spacebot.missions.components import Task, parse_task
 
 __all__ = [
+    "MAX_TRAJECTORY_STEPS",
     "TABLE_3_3",
     "TABLE_3_3_CORRECTIONS",
     "TABLE_3_3_JOINT_COUNTS",
@@ -54,6 +55,7 @@ __all__ = [
     "quintic_blend",
     "quintic_trajectory",
     "table_3_3_poses",
+    "trajectory_steps",
     "task_trajectory",
 ]
 
@@ -294,11 +296,34 @@ class Trajectory:
         return float(self.t[-1])
 
 
-def _check_timing(duration: float, dt: float) -> int:
+#: Most samples of one trajectory [steps]: 1000 s at the thesis's 0.01 s (its motions are
+#: 200 steps). The arrays of a trajectory and of the rollout that tracks it grow with it, and
+#: every step is one inverse-dynamics call: a longer one is a typo (a duration in ms, a dt
+#: in s) that would run out of memory or time.
+MAX_TRAJECTORY_STEPS = 100_000
+
+
+def trajectory_steps(duration: float, dt: float) -> int:
+    """The number of steps ``duration / dt`` of a trajectory, checked (before any work).
+
+    Raises:
+        ValueError: ``duration`` or ``dt`` not a finite number > 0 [s], not a whole number of
+            steps, or more than :data:`MAX_TRAJECTORY_STEPS` steps.
+    """
     for name, v in (("duration", duration), ("dt", dt)):
-        if not (isinstance(v, (int, float, np.floating)) and np.isfinite(v) and v > 0):
+        if not (
+            isinstance(v, (int, float, np.floating))
+            and not isinstance(v, bool)
+            and np.isfinite(v)
+            and v > 0
+        ):
             raise ValueError(f"{name}={v!r} is not allowed: it must be a finite number > 0 [s]")
     steps = float(duration) / float(dt)
+    if not steps <= MAX_TRAJECTORY_STEPS + 0.5:
+        raise ValueError(
+            f"duration={duration!r} with dt={dt!r} is not allowed: {steps:.6g} steps; allowed: "
+            f"at most {MAX_TRAJECTORY_STEPS} steps (duration / dt)"
+        )
     num = int(round(steps))
     if num < 1 or abs(steps - num) > 1e-6 * max(1.0, steps):
         raise ValueError(
@@ -306,6 +331,9 @@ def _check_timing(duration: float, dt: float) -> int:
             f"whole number (>= 1) of time steps, got {steps:.6g}"
         )
     return num
+
+
+_check_timing = trajectory_steps  # the name the module's functions use
 
 
 def quintic_trajectory(

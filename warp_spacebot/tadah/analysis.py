@@ -70,6 +70,9 @@ def reach_slopes(grid, weights=obj.DEFAULT_WEIGHTS) -> dict:
 
     """
     ok, Fb = _normalised(grid)
+    if ok.sum() < 2:  # no stable grid design (an infeasible joint count): nothing to fit
+        nan = [math.nan] * Fb.shape[1]
+        return {"slopes": nan, "terms": nan, "cost_slope": math.nan, "ranges": nan}
     reach = grid.links.sum(1)[ok]
     X = Fb[ok]
     A = np.stack([np.ones_like(reach), reach], 1)
@@ -133,9 +136,18 @@ def w1_interior_band(grid, weights=obj.DEFAULT_WEIGHTS, w1_values=None, grid_ran
     }
 
 
-def pooled_f_max(grids) -> np.ndarray:
-    """Eq. 4.12 normalisers common to several joint counts: the max of their grids' maxima."""
-    return np.max(np.stack([np.asarray(g.f_max) for g in grids]), axis=0)
+def pooled_f_max(grids, objective: str | None = None) -> np.ndarray:
+    """Eq. 4.12 normalisers common to several joint counts.
+
+    Default (``objective`` None or a ``"max"`` reading): the max of their grids' maxima;
+    otherwise :func:`~warp_spacebot.tadah.objectives.normalisers` over all their feasible,
+    stable grid points together.
+    """
+    grids = list(grids)
+    if objective is None or obj.OBJECTIVES[obj.check_objective(objective)][0] == "max":
+        return np.max(np.stack([np.asarray(g.f_max) for g in grids]), axis=0)
+    F = np.concatenate([np.asarray(g.F)[np.asarray(g.feasible)] for g in grids])
+    return obj.normalisers(F, objective).numpy()
 
 
 def pooled_cost(F, f_max, weights=obj.DEFAULT_WEIGHTS) -> np.ndarray:

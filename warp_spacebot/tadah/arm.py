@@ -18,15 +18,18 @@ rows (the grid optima) hold l4 = 0.05 m, which a 0.1-0.3 m grid cannot produce. 
 violating PR_03 or DR_02 are not simulated (cost +inf). The grid's objective maxima are the
 normalisers of eq. 4.12 for the joint count, so Nelder-Mead costs compare with grid costs.
 
-**Nelder-Mead** (scipy) refines links 2..Nm-1 from the best grid point. Sec. 4.4.1: the
-fine-tuning phase "optimises the link lengths around the 'best' local minimum", and every
-'Final' link of table 4.7 lies within 0.015 m (0.3 grid steps) of its 'Pre' value, so the
-refinement is local: each free link stays within ``nm_radius`` grid steps of its grid value
-(default 0.3; ``nm_radius = 0``: only PR_03, DR_02 and ``l >= 0`` bound it, which with
-weights 1 walks to the PR_03 bound: our weighted sum falls with reach and has no interior
-stationary point, :mod:`~warp_spacebot.tadah.analysis`). Infeasible points (PR_03 reach >=
+**Nelder-Mead** (scipy) refines links 2..Nm-1 from the best grid point to a true minimum
+of eq. 4.13: by default (``nm_radius = 0``) bounded only by ``l >= 0`` (scipy's bounds) and
+by PR_03 and DR_02 (penalties), so it stops where the cost stops falling, not on a box. With
+every reading of :data:`~warp_spacebot.tadah.objectives.OBJECTIVES` that minimum lies on a
+constraint: the normalised readings walk to the PR_03 reach bound (their cost falls with
+reach, :mod:`~warp_spacebot.tadah.analysis`), the raw one to zero-length links. Table 4.7's
+'Final' links all lie within 0.015 m (0.3 grid steps) of their 'Pre' values, which only a
+local refinement gives: ``nm_radius > 0`` keeps each free link within that many grid steps
+of its grid value (0.3 reproduces the thesis's step sizes; the report says which links end on
+the box). Infeasible points (PR_03 reach >=
 max_reach, DR_02 arm mass >= max_arm_mass, an unstable simulation) get the penalty
-``PENALTY + violation``. Scipy
+``PENALTY + 10 |grid cost| + violation`` (above every feasible cost, raw objectives too). Scipy
 keeps the best vertex, and the start is a vertex, so the result is never worse than the grid
 start.
 """
@@ -171,6 +174,7 @@ class ArmEvaluation:
         F_sub: (M, S, 5) per sub-mission.
         launches: Kernel launches of the batched run; batch_size: envs per launch (M*S).
         joint_error: (M, S) worst joint tracking error [rad] (NaN: unstable).
+        peaks_sub: (M, S, 2) the largest sample of F4's and F5's sums (NaN: unstable).
 
     """
 
@@ -180,6 +184,7 @@ class ArmEvaluation:
     launches: int
     batch_size: int
     joint_error: np.ndarray | None = None
+    peaks_sub: np.ndarray | None = None
 
 
 def evaluate_arms(
@@ -212,15 +217,40 @@ def evaluate_arms(
     run = tracked_runs(
         designs, start, final, duration, cfg.dt, cfg.pid, mode=cfg.arm_mode, objectives=True
     )
-    sim, q_final, bad = run.sim, run.q_final, run.nonfinite
+    sim, q_final = run.sim, run.q_final.clone()
+    qnorm = q_final[:, 3:7].norm(dim=1)
+    bad = run.nonfinite | ~torch.isfinite(q_final).all(1) | ~((qnorm > 1e-6) & (qnorm < 1e6))
+    if bad.any():
+        # an unstable run's last state may hold a degenerate base quaternion: its F2 is NaN
+        # anyway (below), so evaluate the Jacobian at the start pose instead of raising
+        q_final[bad] = _start_state(start[bad.numpy()], sim.nq).to(q_final.dtype)
     F1 = obj.reach(torch.as_tensor(links)).repeat_interleave(S)
-    F2 = obj.manipulability(obj.arm_jacobian(sim, q_final), rank=obj.arm_rank(nm))
+    if obj.OBJECTIVES[getattr(cfg, "objective", "max")][1] == "printed" and obj.arm_rank(nm) < 6:
+        # eq. 4.5 as printed: sqrt(det(J J^T)) of a rank-deficient 6-row J is exactly 0
+        F2 = torch.zeros(M * S, dtype=torch.float64)
+    else:
+        F2 = obj.manipulability(obj.arm_jacobian(sim, q_final), rank=obj.arm_rank(nm))
     F_env = torch.stack([F1, F2, run["F3_arm"], run["F4"], run["F5"]], dim=1)
     F_env[bad] = math.nan
     F_sub = F_env.reshape(M, S, 5)
+    peaks = torch.stack([run["F4_peak"], run["F5_peak"]], dim=1)
+    peaks[bad] = math.nan
     return ArmEvaluation(
-        links, F_sub.sum(1), F_sub, run.launches, M * S, run["joint_error"].reshape(M, S).numpy()
+        links,
+        F_sub.sum(1),
+        F_sub,
+        run.launches,
+        M * S,
+        run["joint_error"].reshape(M, S).numpy(),
+        peaks.reshape(M, S, 2).numpy(),
     )
+
+
+def _start_state(poses: np.ndarray, nq: int) -> torch.Tensor:
+    """Thesis poses (K, 6 + Nm) -> sim states (K, nq) (position, unit quaternion, joints)."""
+    from warp_spacebot.missions.trajectories import pose_to_q
+
+    return torch.as_tensor(np.stack([pose_to_q(p) for p in poses])[:, :nq], dtype=torch.float64)
 
 
 @dataclass
@@ -254,9 +284,8 @@ class GridResult:
 def grid_search(nm: int, cases: list[SubMissionCase], cfg) -> GridResult:
     """Evaluate the sec. 4.4.1 grid in one batched run; normalisers and costs.
 
-    Raises:
-        RuntimeError: No grid point is feasible and stable (message says why).
-
+    No feasible, stable grid point is not an error: every cost is +inf and the arm stage
+    reports the joint count infeasible (:attr:`ArmResult.feasible`).
     """
     base = RobotDesign.from_form_factor(cfg.arm_form_factor)
     grid = link_grid(nm, cfg)
@@ -268,15 +297,10 @@ def grid_search(nm: int, cases: list[SubMissionCase], cfg) -> GridResult:
         ev = evaluate_arms(grid[feasible], cases, cfg, base)
         F[feasible], F_sub[feasible] = ev.F.numpy(), ev.F_sub.numpy()
         launches, batch = ev.launches, ev.batch_size
-    Fb, f_max = obj.normalise(torch.as_tensor(F[feasible]))
+    f_max = obj.normalisers(F[feasible], cfg.objective)
+    Fb, _ = obj.normalise(torch.as_tensor(F[feasible]), f_max)
     cost = np.full(len(grid), math.inf)
     cost[feasible] = obj.cost(Fb, cfg.weights).numpy()
-    if not np.isfinite(cost).any():
-        raise RuntimeError(
-            f"no grid point of the {nm}-joint arm is feasible (PR_03 reach < "
-            f"{cfg.max_reach} m, DR_02 arm mass < {cfg.max_arm_mass} kg) and "
-            "stable under the PID"
-        )
     return GridResult(nm, grid, F, F_sub, feasible, f_max.numpy(), cost, launches, batch)
 
 
@@ -296,6 +320,9 @@ class ArmResult:
         grid_launches, grid_batch_size: the batched grid run's launch count and env count.
         constraints: PR_03 / DR_02 check of the final arm.
         grid_F_sub: (M, S, 5) per sub-mission grid objectives.
+        grid_unstable: Grid points (within PR_03 / DR_02) whose run went non-finite on some
+            sub-mission: scored infeasible (cost +inf), reported.
+        nm_unstable: Nelder-Mead evaluations that went non-finite (cost ``PENALTY``).
 
     """
 
@@ -316,6 +343,13 @@ class ArmResult:
     grid_batch_size: int = 0
     constraints: dict = field(default_factory=dict)
     grid_F_sub: np.ndarray | None = None
+    grid_unstable: int = 0
+    nm_unstable: int = 0
+
+    @property
+    def feasible(self) -> bool:
+        """Some grid design was feasible (PR_03, DR_02) and stable: the arm has a cost."""
+        return math.isfinite(self.final_cost)
 
     def on_refinement_bound(self) -> list[str]:
         """Names of the free links that ended on a bound of the refinement box."""
@@ -345,6 +379,7 @@ class ArmResult:
                 "cost": self.grid_cost.tolist(),
                 "launches": self.grid_launches,
                 "batch_size": self.grid_batch_size,
+                "unstable": self.grid_unstable,
             },
             "nelder_mead": {
                 "evaluations": len(self.nm_history),
@@ -352,6 +387,7 @@ class ArmResult:
                 "message": self.nm_message,
                 "bounds_m": None if self.nm_bounds is None else self.nm_bounds.tolist(),
                 "on_bound": self.on_refinement_bound(),
+                "unstable": self.nm_unstable,
             },
             "constraints": self.constraints,
         }
@@ -384,6 +420,9 @@ def refine_arm(grid: GridResult, cases: list[SubMissionCase], cfg, progress=None
     pre_links, pre_cost = grid.links[best], float(grid.cost[best])
     f_max = torch.as_tensor(grid.f_max)
     history: list[float] = []
+    unstable = [0]
+    # above every feasible cost of the run (raw objectives reach 1e5): PENALTY + 10 |start|
+    penalty = PENALTY + 10.0 * abs(pre_cost) if math.isfinite(pre_cost) else PENALTY
     cache: dict[tuple, tuple[float, np.ndarray]] = {}
 
     def f(x):
@@ -393,11 +432,12 @@ def refine_arm(grid: GridResult, cases: list[SubMissionCase], cfg, progress=None
             return cache[key][0]
         con = arm_constraints(links, cfg, base)
         if not con["feasible"]:
-            val, Fx = PENALTY + con["violation"], np.full(5, math.nan)
+            val, Fx = penalty + con["violation"], np.full(5, math.nan)
         else:
             Fx = evaluate_arms(links[None], cases, cfg, base).F[0]
             c = float(obj.cost(obj.normalise(Fx[None], f_max)[0], cfg.weights)[0])
-            val = c if math.isfinite(c) else PENALTY
+            val = c if math.isfinite(c) else penalty
+            unstable[0] += not math.isfinite(c)
             Fx = Fx.numpy()
         cache[key] = (val, Fx)
         history.append(val)
@@ -409,7 +449,13 @@ def refine_arm(grid: GridResult, cases: list[SubMissionCase], cfg, progress=None
     final_links, final_cost = pre_links, pre_cost
     x0 = free_links(pre_links)
     bounds = refinement_bounds(x0, cfg)
-    if cfg.nm_maxfev > 0:
+    if not math.isfinite(pre_cost):
+        message = (
+            f"skipped: no grid design of the {nm}-joint arm is feasible (PR_03 reach < "
+            f"{cfg.max_reach} m, DR_02 arm mass < {cfg.max_arm_mass} kg) and stable under "
+            "the PID: the joint count is infeasible"
+        )
+    elif cfg.nm_maxfev > 0:
         res = minimize(
             f,
             x0,
@@ -445,6 +491,8 @@ def refine_arm(grid: GridResult, cases: list[SubMissionCase], cfg, progress=None
         grid.batch_size,
         arm_constraints(final_links, cfg, base),
         grid.F_sub,
+        int((grid.feasible & ~np.isfinite(grid.F).all(1)).sum()),
+        unstable[0],
     )
 
 

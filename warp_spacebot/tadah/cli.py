@@ -1,6 +1,8 @@
 """``spacebot tadah``: Ta-DAH Design of arm and base for an assembly mission (thesis ch. 4).
 
-Example: ``spacebot tadah --mission inner-bp --joints 5 6 --out runs/tadah``.
+Example: ``spacebot tadah --mission inner-bp --joints 5 6 --out runs/tadah``;
+``--mission all`` runs the three missions into ``OUT/<mission>/`` and writes ``OUT/README.md``
+(ours beside tables 4.7 / 4.8 and fig. 4.8, :mod:`warp_spacebot.tadah.summary`).
 """
 
 from __future__ import annotations
@@ -14,7 +16,9 @@ __all__ = ["register"]
 
 def register(subparsers) -> None:
     """Add ``spacebot tadah``."""
+    from warp_spacebot.cli import seed_int
     from warp_spacebot.tadah.config import TadahConfig
+    from warp_spacebot.tadah.objectives import OBJECTIVES
 
     d = TadahConfig()
     p = subparsers.add_parser(
@@ -23,7 +27,16 @@ def register(subparsers) -> None:
         description=__doc__.split("\n\n")[0],
     )
     p.add_argument(
-        "--mission", default="inner-bp", help="inner-bp, outer-bp or pm (default inner-bp)"
+        "--mission",
+        default="inner-bp",
+        help="inner-bp, outer-bp, pm, or all (the three into OUT/<mission>/ and a summary "
+        "OUT/README.md) (default inner-bp)",
+    )
+    p.add_argument(
+        "--compare-objectives",
+        action="store_true",
+        help="also run the arm stage under every --objective reading, with and without "
+        "table 4.7's refinement box, into the summary (OUT/README.md)",
     )
     p.add_argument(
         "--joints",
@@ -39,6 +52,13 @@ def register(subparsers) -> None:
         nargs="+",
         default=list(d.weights),
         help="eq. 4.13 weights w1..w5 (default all 1)",
+    )
+    p.add_argument(
+        "--objective",
+        default=d.objective,
+        choices=list(OBJECTIVES),
+        help="reading of eqs. 4.5 / 4.12: how the objectives are normalised and what F2 is "
+        f"(default {d.objective}; see warp_spacebot.tadah.objectives.OBJECTIVES)",
     )
     p.add_argument(
         "--duration",
@@ -91,7 +111,7 @@ def register(subparsers) -> None:
         default=d.random_trajectories,
         help="random trajectories of the fig. 4.6 / 4.7 form-factor sweep",
     )
-    p.add_argument("--seed", type=int, default=d.seed, help="seed of the random trajectories")
+    p.add_argument("--seed", type=seed_int, default=d.seed, help="seed of the random trajectories")
     p.add_argument(
         "--check-power",
         action="store_true",
@@ -106,33 +126,58 @@ def register(subparsers) -> None:
 
 
 def _main(args) -> int:
+    from pathlib import Path
+
     from warp_spacebot.tadah.config import TadahConfig
     from warp_spacebot.tadah.pipeline import run_tadah
 
+    everything = str(args.mission).lower() == "all"
+    missions = ["inner-bp", "outer-bp", "pm"] if everything else [args.mission]
     try:
-        cfg = TadahConfig(
-            mission=args.mission,
-            joints=tuple(args.joints),
-            weights=tuple(args.weights),
-            duration=args.duration,
-            max_duration=args.max_duration,
-            duration_search_max=args.duration_search_max,
-            nm_radius=args.nm_radius,
-            dt=args.dt,
-            grid_step=args.grid_step,
-            nm_maxfev=args.maxfev,
-            form_factors=tuple(args.form_factors),
-            arm_form_factor=args.arm_form_factor,
-            random_trajectories=args.random_trajectories,
-            seed=args.seed,
-            check_power=args.check_power,
-            check_torque=not args.no_torque_check,
-            check_fuel=not args.no_fuel_check,
-            out=args.out,
-            usd=not args.no_usd,
-            plots=not args.no_plots,
-        )
-        run_tadah(cfg, show_progress=not args.no_progress)
+        cfgs = {
+            m: TadahConfig(
+                mission=m,
+                joints=tuple(args.joints),
+                weights=tuple(args.weights),
+                objective=args.objective,
+                duration=args.duration,
+                max_duration=args.max_duration,
+                duration_search_max=args.duration_search_max,
+                nm_radius=args.nm_radius,
+                dt=args.dt,
+                grid_step=args.grid_step,
+                nm_maxfev=args.maxfev,
+                form_factors=tuple(args.form_factors),
+                arm_form_factor=args.arm_form_factor,
+                random_trajectories=args.random_trajectories,
+                seed=args.seed,
+                check_power=args.check_power,
+                check_torque=not args.no_torque_check,
+                check_fuel=not args.no_fuel_check,
+                out=str(Path(args.out) / m) if everything else args.out,
+                usd=not args.no_usd,
+                plots=not args.no_plots,
+            )
+            for m in missions
+        }
+        results = {m: run_tadah(c, show_progress=not args.no_progress) for m, c in cfgs.items()}
+        if everything or args.compare_objectives:
+            from warp_spacebot.tadah.report import command_line
+            from warp_spacebot.tadah.summary import compare_objectives, write_summary
+
+            first = next(iter(cfgs.values())).replace(out=args.out)
+            command = command_line(first)
+            if everything:
+                command = command.replace(f"--mission {missions[0]}", "--mission all", 1)
+            if args.compare_objectives:
+                command += " --compare-objectives"
+            comparison = (
+                {m: compare_objectives(c) for m, c in cfgs.items()}
+                if args.compare_objectives
+                else None
+            )
+            write_summary(results, args.out, command, comparison)
+            print(f"summary: {Path(args.out) / 'README.md'}")
     except (ValueError, RuntimeError) as exc:
         print(f"spacebot tadah: error: {exc}", file=sys.stderr)
         return 2

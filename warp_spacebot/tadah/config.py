@@ -7,7 +7,12 @@ import math
 from dataclasses import dataclass, field
 
 from warp_spacebot.design import FORM_FACTORS
-from warp_spacebot.tadah.objectives import DEFAULT_WEIGHTS, check_weights
+from warp_spacebot.tadah.objectives import (
+    DEFAULT_OBJECTIVE,
+    DEFAULT_WEIGHTS,
+    check_objective,
+    check_weights,
+)
 from warp_spacebot.tadah.tracking import BASE_MODES, PIDConfig
 
 __all__ = ["TadahConfig", "resolve_mission_name", "MOUNTS", "DEFAULT_MAX_DURATION"]
@@ -28,6 +33,17 @@ def resolve_mission_name(name: str) -> str:
     return mission_key(name)
 
 
+#: Most grid arms of the arm stage (``n ** (Nm - 3)`` for ``n`` lengths per link): the
+#: defaults give 6^4 = 1296 for 7 joints; each arm is simulated on every trajectory.
+MAX_GRID_ROWS = 20_000
+
+#: Most random trajectories of the figs. 4.6 / 4.7 sweep (thesis: 6).
+MAX_RANDOM_TRAJECTORIES = 1000
+
+#: Most Nelder-Mead cost evaluations (default 60; each one simulates every trajectory).
+MAX_NM_EVALUATIONS = 100_000
+
+
 @dataclass(frozen=True)
 class TadahConfig:
     """A Ta-DAH Design run (thesis sec. 4.3, fig. 4.1).
@@ -36,6 +52,10 @@ class TadahConfig:
         mission: ``"inner_bp"``, ``"outer_bp"`` or ``"pm"`` (``-`` accepted for ``_``).
         joints: Arm joint counts Nm to design, one design each (table 3.3 covers 5, 6, 7).
         weights: Eq. 4.13 weights (w1..w5), finite and >= 0.
+        objective: Reading of eqs. 4.5 / 4.12 (:data:`~.objectives.OBJECTIVES`): how the
+            objectives are normalised and what F2 is. Default ``"max_printed_f2"`` (eq. 4.12
+            by the grid maxima, F2 as eq. 4.5 prints it, which is 0 for these arms): of the
+            candidates it reproduces most of table 4.7 (results/tadah/README.md).
         duration: Duration of the arm stage's trajectories and of the figs. 4.6 / 4.7 sweeps
             [s] (the thesis's 200 steps of 0.01 s). The arm objectives enter eq. 4.13
             normalised by the grid's maxima, in which the duration's scale divides out; the
@@ -70,10 +90,11 @@ class TadahConfig:
         nm_maxfev: Nelder-Mead budget of cost evaluations (0 skips the refinement).
         nm_xatol: Nelder-Mead link-length tolerance [m].
         nm_fatol: Nelder-Mead cost tolerance [-].
-        nm_radius: Half-width of the refinement box around the best grid point, in grid
-            steps per free link. Sec. 4.4.1 refines "around the 'best' local minimum", and
-            the largest |Final - Pre| of table 4.7's 16 links is 0.015 m (PM, l2): 0.3 grid
-            steps, the default. 0: no box, only PR_03, DR_02 and l >= 0 bound it.
+        nm_radius: Half-width of an optional refinement box around the best grid point, in
+            grid steps per free link. 0 (default): no box, Nelder-Mead finds the minimum
+            bounded only by l >= 0, PR_03 and DR_02 (issue 29: the 0.3-step box of table 4.7's
+            |Final - Pre| <= 0.015 m stopped the search on the box in every link; with our
+            objectives the unboxed minimum lies on the PR_03 bound, results/tadah).
         form_factors: Form factors tried for the base, smallest first (table 3.4 order).
         check_torque: Enable condition 1 (reaction-wheel torque, eqs. 4.14-4.16).
         check_power: Enable condition 2 (table 4.5 power). Off by default: the thesis had to
@@ -96,6 +117,7 @@ class TadahConfig:
     mission: str = "inner_bp"
     joints: tuple[int, ...] = (5,)
     weights: tuple[float, ...] = DEFAULT_WEIGHTS
+    objective: str = DEFAULT_OBJECTIVE
     duration: float = 2.0
     max_duration: float = DEFAULT_MAX_DURATION
     duration_search_min: float = 1.0
@@ -110,10 +132,10 @@ class TadahConfig:
     max_arm_mass: float = 10.0
     arm_form_factor: str = "24U"
     arm_mode: str = "free_flying"
-    nm_maxfev: int = 60
+    nm_maxfev: int = 300
     nm_xatol: float = 1e-3
     nm_fatol: float = 1e-4
-    nm_radius: float = 0.3
+    nm_radius: float = 0.0
     form_factors: tuple[str, ...] = tuple(FORM_FACTORS)
     check_torque: bool = True
     check_power: bool = False
@@ -132,6 +154,7 @@ class TadahConfig:
     def __post_init__(self):
         object.__setattr__(self, "mission", resolve_mission_name(self.mission))
         object.__setattr__(self, "weights", check_weights(self.weights))
+        check_objective(self.objective)
         joints = tuple(int(j) for j in self.joints)
         if not joints or any(j not in (5, 6, 7) for j in joints):
             raise ValueError(
@@ -229,6 +252,42 @@ class TadahConfig:
             raise ValueError(f"grid_min={self.grid_min} > grid_max={self.grid_max} is not allowed")
         if self.nm_maxfev < 0 or self.random_trajectories < 1:
             raise ValueError("nm_maxfev must be >= 0 and random_trajectories >= 1")
+        self._check_sizes()
+
+    def _check_sizes(self) -> None:
+        """Bound what the run would simulate (issue 30): trajectory samples (``duration /
+        dt`` of every trajectory, :data:`~warp_spacebot.missions.trajectories.
+        MAX_TRAJECTORY_STEPS`), grid rows, random trajectories and Nelder-Mead evaluations;
+        a typo past them would run out of memory or for days instead of failing here."""
+        from warp_spacebot.missions.trajectories import MAX_TRAJECTORY_STEPS
+
+        for name, v in (
+            ("duration", self.duration),
+            ("max_duration", self.max_duration),
+            ("duration_search_max", self.search_max),
+            *(("duration_sweep", x) for x in self.duration_sweep),
+        ):
+            steps = float(v) / float(self.dt)
+            if steps > MAX_TRAJECTORY_STEPS + 0.5:
+                raise ValueError(
+                    f"{name}={v!r} with dt={self.dt!r} is not allowed: {steps:.6g} steps; "
+                    f"allowed: at most {MAX_TRAJECTORY_STEPS} steps per trajectory ({name} / dt)"
+                )
+        n = int(math.floor((self.grid_max - self.grid_min) / self.grid_step + 1e-9)) + 1
+        rows = n ** max(max(self.joints) - 3, 0)
+        if rows > MAX_GRID_ROWS:
+            raise ValueError(
+                f"grid_step={self.grid_step!r} gives {n} values per link on "
+                f"[{self.grid_min}, {self.grid_max}] m, {rows} grid arms for "
+                f"{max(self.joints)} joints; allowed: at most {MAX_GRID_ROWS} arms (a larger "
+                "grid_step, or fewer joints)"
+            )
+        for name, v, hi in (
+            ("random_trajectories", self.random_trajectories, MAX_RANDOM_TRAJECTORIES),
+            ("nm_maxfev", self.nm_maxfev, MAX_NM_EVALUATIONS),
+        ):
+            if v > hi:
+                raise ValueError(f"{name}={v!r} is not allowed: at most {hi}")
 
     @property
     def search_max(self) -> float:

@@ -192,6 +192,9 @@ class Evaluation:
         torque, impulse, power: (S,) worst wheel torque [N m], impulse [N s], mean
             mechanical power [W] per sub-mission; fires: (S,) bool.
         margins: :func:`margins` of this evaluation.
+        joint_power_peak: (S,) max_t sum_j |tau_j theta_dot_j| [W];
+        wheel_torque_l1: (S,) max_t of |tau_x| + |tau_y| + |tau_z| [N m] (electrical power,
+            :func:`~warp_spacebot.tadah.spacecraft.electrical_power`).
 
     """
 
@@ -203,6 +206,8 @@ class Evaluation:
     power: np.ndarray
     fires: np.ndarray
     margins: dict
+    joint_power_peak: np.ndarray | None = None
+    wheel_torque_l1: np.ndarray | None = None
 
     def loads(self) -> dict:
         """Return the load arrays as :func:`margins` and the base checks take them."""
@@ -212,6 +217,8 @@ class Evaluation:
             "arm_power": self.power,
             "power": self.power,
             "fires": self.fires,
+            "joint_power_peak": self.joint_power_peak,
+            "wheel_torque_l1": self.wheel_torque_l1,
         }
 
 
@@ -403,6 +410,7 @@ class DurationSearch:
         self.robot_steps += int(run.steps.sum())
         torque, impulse = run["torque"].numpy(), run["impulse"].numpy()
         power, fmax = run["power"].numpy(), run["max_force"].numpy()
+        jpp, wl1 = run["joint_power_peak"].numpy(), run["wheel_torque_l1_peak"].numpy()
         bad = run.nonfinite.numpy()
         for i, (f, n) in enumerate(todo):
             sl = slice(i * S, (i + 1) * S)
@@ -422,6 +430,8 @@ class DurationSearch:
                 power[sl],
                 fmax[sl] > 0,
                 margins(self.limits[f], loads, stable, self.cfg),
+                jpp[sl],
+                wl1[sl],
             )
         if self.progress:
             self.progress(self.robot_steps)

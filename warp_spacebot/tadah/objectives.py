@@ -11,7 +11,10 @@ All functions are batched over envs (N). Scalarisation choices (the thesis sums 
   eq. 4.12 such a zero becomes round-off divided by round-off, an O(1) random number per
   design. We use Yoshikawa's measure of the arm's 5-dimensional image instead: the product of
   the ``arm_rank(Nm)`` largest singular values of J (for Nm = 5 exactly ``sqrt(det(J^T J))``),
-  and exactly 0 at a singular pose (:func:`manipulability`).
+  and exactly 0 at a singular pose (:func:`manipulability`). The default reading of the
+  objective (:data:`DEFAULT_OBJECTIVE`, ``"max_printed_f2"``) takes eq. 4.5 as printed
+  instead, exactly 0, so F2 drops out: that reproduces table 4.7's 5-before-6 ranking, which
+  Yoshikawa's measure (reading ``"max"``) reverses (issue 29, results/tadah).
 * F3 (eqs. 4.6 / 4.7): worst end-effector *position* error with the base at its reference,
   ``max_t |p_ee(q_d(t)) - p_ee(q_d,base(t), q_arm(t))|`` [m]. Eq. 4.6 applies the map to
   ``q_{6:N_m}``, "only [the coordinates of] the arm", so a base tracking error does not count
@@ -38,6 +41,10 @@ from collections.abc import Sequence
 import torch
 
 __all__ = [
+    "OBJECTIVES",
+    "DEFAULT_OBJECTIVE",
+    "check_objective",
+    "normalisers",
     "OBJECTIVE_NAMES",
     "DEFAULT_WEIGHTS",
     "check_weights",
@@ -65,6 +72,56 @@ OBJECTIVE_NAMES = (
 DEFAULT_WEIGHTS = (1.0, 1.0, 1.0, 1.0, 1.0)
 #: Sign of each normalised objective in eq. 4.13 (reach and manipulability are maximised).
 COST_SIGNS = (-1.0, -1.0, 1.0, 1.0, 1.0)
+
+
+#: Readings of eqs. 4.5, 4.12 and 4.13 (issue 29): name -> (normaliser, F2 reading, what).
+#: Any normalisation by constants is a reweighting of eq. 4.13
+#: (:mod:`~warp_spacebot.tadah.analysis`), so these differ in the weights they imply.
+OBJECTIVES = {
+    "max_printed_f2": (
+        "max",
+        "printed",
+        "eq. 4.12 as printed (each objective over its maximum on the grid) with F2 as eq. 4.5 "
+        "prints it: sqrt(det(J J^T)) of the 6-row Jacobian, exactly 0 for every fig. 4.2 arm "
+        "(rank <= 5), so F2 drops out",
+    ),
+    "max": (
+        "max",
+        "yoshikawa",
+        "eq. 4.12 as printed, F2 = Yoshikawa's measure of the arm's rank-5 image",
+    ),
+    "range": (
+        "range",
+        "yoshikawa",
+        "each objective over its range (max - min) on the grid; the min offset is a constant "
+        "that changes no ranking and is left out",
+    ),
+    "raw": ("raw", "yoshikawa", "no normalisation: eq. 4.13 on the SI values"),
+}
+#: The reading that reproduces most of table 4.7 (issue 29's measurement, results/tadah).
+DEFAULT_OBJECTIVE = "max_printed_f2"
+
+
+def check_objective(name: str) -> str:
+    """Validate an :data:`OBJECTIVES` name; raises ValueError naming the allowed ones."""
+    if name not in OBJECTIVES:
+        raise ValueError(f"objective={name!r} is not allowed: choose one of {list(OBJECTIVES)}")
+    return name
+
+
+def normalisers(F, objective: str = DEFAULT_OBJECTIVE) -> torch.Tensor:
+    """The (5,) eq. 4.12 divisors of ``objective`` from the objectives F (M, 5) of a grid.
+
+    Non-finite rows (failed designs) are ignored; no finite row gives ones.
+    """
+    mode = OBJECTIVES[check_objective(objective)][0]
+    F = torch.as_tensor(F, dtype=torch.float64)
+    ok = torch.isfinite(F).all(dim=1)
+    if mode == "raw" or not ok.any():
+        return torch.ones(F.shape[1], dtype=F.dtype)
+    if mode == "range":
+        return F[ok].amax(dim=0) - F[ok].amin(dim=0)
+    return F[ok].abs().amax(dim=0)
 
 
 def check_weights(weights: Sequence[float]) -> tuple[float, ...]:

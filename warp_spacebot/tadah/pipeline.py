@@ -61,9 +61,12 @@ class DesignOutcome:
 
         The largest tried base when no form factor passed.
         """
-        from warp_spacebot.design import RobotDesign
+        from warp_spacebot.design import FORM_FACTORS, RobotDesign
 
-        ff = self.base.chosen.form_factor if self.base.chosen else self.base.checks[-1].form_factor
+        if self.base.chosen:
+            ff = self.base.chosen.form_factor
+        else:
+            ff = self.base.checks[-1].form_factor if self.base.checks else list(FORM_FACTORS)[-1]
         return RobotDesign.from_form_factor(ff, link_lengths=tuple(self.arm.final_links))
 
     def to_dict(self) -> dict:
@@ -260,7 +263,7 @@ def run_tadah(
             grids[nm] = grid_search(nm, cases[nm], cfg)
             prog.end(f"{nm} joints: grid")
             times[nm]["grid"] = time.perf_counter() - t0
-        pooled = analysis.pooled_f_max(grids.values())
+        pooled = analysis.pooled_f_max(grids.values(), cfg.objective)
         arms = {}
         for nm in cfg.joints:
             t0 = time.perf_counter()
@@ -281,12 +284,21 @@ def run_tadah(
                 * S[nm]
                 * sum(round(T / cfg.dt) for T in cfg.duration_sweep)
             )
-            base = size_base(
-                arms[nm].final_links,
-                cases[nm],
-                cfg,
-                progress=prog.stage(f"{nm} joints: duration search", expected),
-            )
+            if arms[nm].feasible:
+                base = size_base(
+                    arms[nm].final_links,
+                    cases[nm],
+                    cfg,
+                    progress=prog.stage(f"{nm} joints: duration search", expected),
+                )
+            else:  # a scored, reported infeasible joint count: no base to size
+                base = BaseResult(
+                    [],
+                    None,
+                    [c.name for c in cases[nm]],
+                    arms[nm].nm_message,
+                    budget=cfg.max_duration,
+                )
             prog.end(f"{nm} joints: duration search")
             times[nm]["base"] = time.perf_counter() - t0
             info = {

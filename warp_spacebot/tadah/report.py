@@ -15,11 +15,15 @@ Files (``N`` = joint count):
 * ``base_deviation.png`` (fig. 4.6): free-floating max base attitude / translation deviation
   against form factor, median and range over the random trajectories, one line per mount;
 * ``control_forces.png`` (fig. 4.7): free-flying max control torque / force, the same way;
-* ``robot_nmN.usda``: the optimal robot (:func:`warp_spacebot.usd.write_robot_stage`).
+* ``robot_nmN.usda``: the optimal robot (:func:`warp_spacebot.usd.write_robot_stage`);
+* ``design_nmN.json``: the optimal robot of N joints as a design file
+  (:mod:`~warp_spacebot.tadah.design_file`), and ``design.json``: the selected joint count's
+  (:func:`select_design`), what ``spacebot train / orchid / mission --design`` take.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -27,14 +31,22 @@ import numpy as np
 
 from warp_spacebot.io import atomic_path, write_json, write_text
 
-__all__ = ["write_run_folder", "markdown_report", "print_summary", "expected_files"]
+__all__ = [
+    "write_run_folder",
+    "markdown_report",
+    "print_summary",
+    "expected_files",
+    "command_line",
+    "select_design",
+]
 
 _COND = {"1_torque": "1 torque", "2_power": "2 power", "3_fuel": "3 fuel", "all": "all enabled"}
 
 
 def expected_files(joints, mounts=True) -> list[str]:
     """Names of the files a run with these joint counts writes (plots and USD on)."""
-    names = ["config.json", "result.json", "report.md"]
+    names = ["config.json", "result.json", "report.md", "design.json"]
+    names += [f"design_nm{nm}.json" for nm in joints]
     if mounts:
         names += ["base_deviation.png", "control_forces.png"]
     for nm in joints:
@@ -68,6 +80,7 @@ def write_run_folder(result, out) -> dict:
         files["control_forces"] = str(
             _plot_sweep(out / "control_forces.png", result.sweeps, "free_flying")
         )
+    files.update(_write_designs(result, out))
     files["config"] = str(write_json(out / "config.json", cfg.to_dict()))
     files["report"] = str(write_text(out / "report.md", markdown_report(result)))
     result.files = files
@@ -76,8 +89,124 @@ def write_run_folder(result, out) -> dict:
     return files
 
 
+#: ``spacebot tadah`` options of TadahConfig fields: (flag, kind); kind "list", "value",
+#: "flag" (store_true: the field is True) or "noflag" (the field is False).
+_CLI = {
+    "mission": ("--mission", "value"),
+    "joints": ("--joints", "list"),
+    "weights": ("--weights", "list"),
+    "objective": ("--objective", "value"),
+    "duration": ("--duration", "value"),
+    "max_duration": ("--max-duration", "value"),
+    "duration_search_max": ("--duration-search-max", "value"),
+    "nm_radius": ("--nm-radius", "value"),
+    "dt": ("--dt", "value"),
+    "grid_step": ("--grid-step", "value"),
+    "nm_maxfev": ("--maxfev", "value"),
+    "form_factors": ("--form-factors", "list"),
+    "arm_form_factor": ("--arm-form-factor", "value"),
+    "random_trajectories": ("--random-trajectories", "value"),
+    "seed": ("--seed", "value"),
+    "check_power": ("--check-power", "flag"),
+    "check_torque": ("--no-torque-check", "noflag"),
+    "check_fuel": ("--no-fuel-check", "noflag"),
+    "out": ("--out", "value"),
+    "usd": ("--no-usd", "noflag"),
+    "plots": ("--no-plots", "noflag"),
+}
+
+
+def command_line(cfg) -> str:
+    """The ``spacebot tadah`` command that reproduces ``cfg`` (options differing from the
+    defaults; fields without an option are appended as ``[API: name=value]``)."""
+    from warp_spacebot.tadah.config import TadahConfig
+
+    d = TadahConfig()
+    parts = ["spacebot tadah"]
+    api = []
+    for f in dataclasses.fields(cfg):
+        v, dv = getattr(cfg, f.name), getattr(d, f.name)
+        if f.name == "mission":
+            parts += ["--mission", str(v).replace("_", "-")]
+            continue
+        if v == dv:
+            continue
+        flag, kind = _CLI.get(f.name, (None, None))
+        if flag is None:
+            api.append(f"{f.name}={v!r}")
+        elif kind == "list":
+            parts += [flag, *(f"{x:g}" if isinstance(x, float) else str(x) for x in v)]
+        elif kind == "value":
+            parts += [flag, f"{v:g}" if isinstance(v, float) else str(v)]
+        elif (kind == "flag") == bool(v):
+            parts.append(flag)
+    return " ".join(parts) + (f" [API: {', '.join(api)}]" if api else "")
+
+
+def select_design(result):
+    """``(joint count, reason)`` of the robot ``design.json`` holds.
+
+    The cheapest joint count under the normalisers common to the joint counts among those
+    whose base stage chose a form factor; when no base passed, the cheapest of all.
+    """
+    oc = result.outcomes
+    costs = {nm: o.comparison["ours_final"]["pooled_cost"] for nm, o in oc.items()}
+    based = [nm for nm in oc if oc[nm].base.chosen is not None]
+    pool = based or [nm for nm in oc if oc[nm].arm.feasible] or list(oc)
+    nm = min(pool, key=lambda k: costs[k])
+    if len(oc) == 1:
+        why = "the only joint count of the run"
+    else:
+        why = "cheapest joint count under common normalisers (" + ", ".join(
+            f"{k}: {c:.4g}" for k, c in costs.items()
+        )
+        why += ")" + ("" if based else "; no joint count has a feasible base")
+    if oc[nm].base.chosen is None:
+        why += f"; no form factor passed ({oc[nm].base.message}), the largest tried is used"
+    return nm, why
+
+
+def _finite(x):
+    """x, or None where it is not finite (a design file is strict JSON)."""
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+def _write_designs(result, out: Path) -> dict:
+    from warp_spacebot.tadah.design_file import write_design_file
+
+    cfg = result.config
+    files = {}
+    sel, why = select_design(result)
+    for nm, oc in result.outcomes.items():
+        ch = oc.base.chosen
+        prov = {
+            "tool": "spacebot tadah",
+            "command": command_line(cfg),
+            "mission": cfg.mission,
+            "nm": nm,
+            "objective": getattr(cfg, "objective", None),
+            "weights": list(cfg.weights),
+            "arm_feasible": oc.arm.feasible,
+            "arm_cost": _finite(oc.arm.final_cost),
+            "common_cost": _finite(oc.comparison["ours_final"]["pooled_cost"]),
+            "form_factor": oc.design().form_factor,
+            "base_chosen": ch is not None,
+            "base_message": oc.base.message,
+            "wheel": ch.wheel if ch else None,
+            "thruster": ch.thruster if ch else None,
+            "duration_s": oc.base.duration,
+            "selected": nm == sel,
+            "selected_because": why if nm == sel else None,
+        }
+        p = write_design_file(out / f"design_nm{nm}.json", oc.design(), prov)
+        files[f"design_nm{nm}"] = str(p)
+        if nm == sel:
+            files["design"] = str(write_design_file(out / "design.json", oc.design(), prov))
+    return files
+
+
 def _fmt(x, nd=3) -> str:
-    if x is None:
+    if x is None or x != x:  # None or NaN
         return "-"
     return "inf" if not math.isfinite(x) else f"{x:.{nd}f}"
 
@@ -104,15 +233,21 @@ def _minimum(m) -> str:
 
 def markdown_report(result) -> str:
     """Return the Markdown report (module docstring)."""
+    from warp_spacebot.tadah.objectives import OBJECTIVES
+
     cfg = result.config
     L = [
         f"# Ta-DAH Design: mission `{cfg.mission}`",
         "",
         f"Joint counts: {', '.join(map(str, cfg.joints))}; weights w1..w5 = "
-        f"{list(cfg.weights)}; arm stage: {round(cfg.duration / cfg.dt)} steps of {cfg.dt} s "
+        f"{list(cfg.weights)}; objective reading `{cfg.objective}` "
+        f"({OBJECTIVES[cfg.objective][2]}); arm stage: {round(cfg.duration / cfg.dt)} "
+        f"steps of {cfg.dt} s "
         f"per sub-mission on a {cfg.arm_form_factor} base, {cfg.arm_mode}; base stage: "
         f"mission time budget `max_duration` = {cfg.max_duration:g} s per sub-mission "
         f"trajectory; wall time {result.wall_time_s:.1f} s.",
+        "",
+        f"Command: `{command_line(cfg)}`",
         "",
     ]
     L += _arm_section(result)
@@ -176,6 +311,12 @@ def _arm_section(result) -> list:
             f"{len(a.nm_history)} evaluations ({a.nm_message}) in the box "
             f"{_box(a.nm_bounds)} around the grid optimum"
             + (f", ending on its bound in {', '.join(bound)}" if bound else "")
+            + (
+                f"; unstable (non-finite) runs scored infeasible: {a.grid_unstable} grid "
+                f"designs, {a.nm_unstable} Nelder-Mead evaluations"
+                if a.grid_unstable or a.nm_unstable
+                else ""
+            )
             + f"; arm mass {a.constraints['arm_mass_kg']:.2f} kg (DR_02 < "
             f"{cfg.max_arm_mass}), reach {a.constraints['reach_m']:.3f} m (PR_03 < "
             f"{cfg.max_reach})."
@@ -394,6 +535,9 @@ def _table_4_8_section(result) -> list:
     L = ["## Power and fuel per sub-task at the chosen duration (table 4.8 form)", ""]
     for nm, oc in result.outcomes.items():
         b = oc.base
+        if not b.checks:
+            L += [f"{nm} joints: no base sized ({b.message}).", ""]
+            continue
         c = b.chosen or b.checks[-1]
         label = c.form_factor + ("" if b.chosen else " (largest tried; none passed)")
         L.append(
@@ -402,17 +546,28 @@ def _table_4_8_section(result) -> list:
         )
         L += [
             "",
-            "| sub-task | payload | power (W) | fuel (kg) | thesis power (W) | thesis fuel (kg) |",
-            "|---|---|---|---|---|---|",
+            "| sub-task | payload | mean mechanical power (W) | electrical power, peak (W) | "
+            "fuel (kg) | thesis power (W) | thesis fuel (kg) |",
+            "|---|---|---|---|---|---|---|",
         ]
+        pe = c.power_electrical or [math.nan] * len(c.power_required)
         thesis = THESIS_TABLE_4_8.get(cfg.mission, {}).get(nm)
-        for i, (s, p, f) in enumerate(
-            zip(oc.sub_missions, c.power_required, c.fuel_per_subtask, strict=True)
+        for i, (s, p, e, f) in enumerate(
+            zip(oc.sub_missions, c.power_required, pe, c.fuel_per_subtask, strict=True)
         ):
             tp, tf = thesis[i] if thesis else ("-", "-")
             L.append(
-                f"| {s['name']} ({s['task']}) | {s['payload']} | {_fmt(p, 2)} | "
+                f"| {s['name']} ({s['task']}) | {s['payload']} | {_fmt(p, 2)} | {_fmt(e, 1)} | "
                 f"{_fmt(f, 4)} | {tp} | {tf} |"
+            )
+        m = c.power_model
+        if m:
+            L.append(
+                f"\nElectrical power: joint motors' peak mechanical power + each wheel's torque "
+                f"at the {m['wheel']}'s max speed ({m['wheel_speed_rad_s']:.0f} rad/s, table "
+                f"4.4) + the {m['thruster']}'s max power when it fires (table 4.6); motor "
+                "efficiencies 1 (the thesis gives none), peaks of the terms added. Mean "
+                "mechanical power (+ thruster) is what condition 2 checks."
             )
         L.append("")
     return L
@@ -542,7 +697,9 @@ def _plot_duration(path: Path, oc, cfg) -> Path:
         m = d.minima["1_torque"]
         if m.status == "found":
             ax.plot([m.duration], [d.limits.wheel_torque], "*", ms=11, color=col)
-    x_text = max(e.duration for d in b.durations.values() for e in d.evaluations)
+    x_text = max(
+        (e.duration for d in b.durations.values() for e in d.evaluations), default=cfg.max_duration
+    )
     for w in REACTION_WHEELS:
         if w.max_torque:
             ax.axhline(w.max_torque, color="0.4", lw=0.8, ls="--")

@@ -62,6 +62,10 @@ COLUMNS = (
     "base_position_error",  # max_t |p - p_d| [m]
     "base_attitude_error",  # max_t rotation angle of q^-1 q_d [rad]
     "joint_error",  # max_t max_j |theta_j - theta_d,j| [rad]
+    "F4_peak",  # max_t |tau_{1:6}| (the largest term of F4's sum) [N, N m]
+    "F5_peak",  # max_t |tau_{7:}| (the largest term of F5's sum) [N m]
+    "joint_power_peak",  # max_t sum_j |tau_j theta_dot_j| [W]
+    "wheel_torque_l1_peak",  # max_t (|tau_x| + |tau_y| + |tau_z|) of the base torque [N m]
 )
 _COL = {name: i for i, name in enumerate(COLUMNS)}
 
@@ -242,6 +246,10 @@ def tracked_run_kernel(pose0: wp.array2d(dtype=S), pose1: wp.array2d(dtype=S),
     tmax = S(0.0)
     F4 = S(0.0)
     F5 = S(0.0)
+    F4p = S(0.0)
+    F5p = S(0.0)
+    jpp = S(0.0)
+    wl1 = S(0.0)
     F3a = S(0.0)
     F3f = S(0.0)
     pe = S(0.0)
@@ -286,11 +294,18 @@ def tracked_run_kernel(pose0: wp.array2d(dtype=S), pose1: wp.array2d(dtype=S),
         tb = vec3(f[3], f[4], f[5])
         torque = wp.max(torque, wp.max(wp.abs(f[3]), wp.max(wp.abs(f[4]), wp.abs(f[5]))))
         impulse = impulse + dt * (wp.abs(f[0]) + wp.abs(f[1]) + wp.abs(f[2]))
-        power = power + {joint_power} + wp.abs(f[3] * u[3] + f[4] * u[4] + f[5] * u[5])
+        jp = {joint_power}
+        power = power + jp + wp.abs(f[3] * u[3] + f[4] * u[4] + f[5] * u[5])
+        jpp = wp.max(jpp, jp)
+        wl1 = wp.max(wl1, wp.abs(f[3]) + wp.abs(f[4]) + wp.abs(f[5]))
         fmax = wp.max(fmax, wp.length(fb))
         tmax = wp.max(tmax, wp.length(tb))
-        F4 = F4 + wp.sqrt(wp.dot(fb, fb) + wp.dot(tb, tb))
-        F5 = F5 + wp.sqrt({joint_norm2})
+        w4 = wp.sqrt(wp.dot(fb, fb) + wp.dot(tb, tb))
+        w5 = wp.sqrt({joint_norm2})
+        F4 = F4 + w4
+        F5 = F5 + w5
+        F4p = wp.max(F4p, w4)
+        F5p = wp.max(F5p, w5)
         k1u = forward_dynamics(q, u, f, body_mass, body_com, body_inertia, joint_offset, tid)
         k1q = state_derivative(q, u)
         k2u = forward_dynamics(q + k1q * h, u + k1u * h, f, body_mass, body_com, body_inertia,
@@ -304,9 +319,11 @@ def tracked_run_kernel(pose0: wp.array2d(dtype=S), pose1: wp.array2d(dtype=S),
         k4q = state_derivative(q + k3q * dt, u + k3u * dt)
         qs = q + (k1q + k2q * S(2.0) + k3q * S(2.0) + k4q) * w6
         un = u + (k1u + k2u * S(2.0) + k3u * S(2.0) + k4u) * w6
+        qlen = wp.length(quatS(qs[3], qs[4], qs[5], qs[6]))
         quat = wp.normalize(quatS(qs[3], qs[4], qs[5], qs[6]))
         qn = vecq(qs[0], qs[1], qs[2], quat[0], quat[1], quat[2], quat[3], {rest})
-        if not (wp.isfinite(qn) and wp.isfinite(un)):
+        # a blown-up state can normalise to a finite zero quaternion: unstable, too
+        if not (wp.isfinite(qn) and wp.isfinite(un) and qlen > S(1.0e-6) and qlen < S(1.0e6)):
             flag = 2
             break
         q = qn
@@ -323,6 +340,10 @@ def tracked_run_kernel(pose0: wp.array2d(dtype=S), pose1: wp.array2d(dtype=S),
     out[tid, {c["base_position_error"]}] = pe
     out[tid, {c["base_attitude_error"]}] = ae
     out[tid, {c["joint_error"]}] = je
+    out[tid, {c["F4_peak"]}] = F4p
+    out[tid, {c["F5_peak"]}] = F5p
+    out[tid, {c["joint_power_peak"]}] = jpp
+    out[tid, {c["wheel_torque_l1_peak"]}] = wl1
 {store_q}
     flags[tid] = flag
 '''

@@ -95,6 +95,8 @@ class FormFactorCheck:
     failed: list = field(default_factory=list)
     margins: dict = field(default_factory=dict)
     duration: float | None = None
+    power_electrical: list | None = None
+    power_model: dict = field(default_factory=dict)
 
     @property
     def passed(self) -> bool:
@@ -192,7 +194,39 @@ def base_requirements(tau, u, dt: float) -> dict:
         "impulse": impulse,
         "arm_power": power,
         "fires": tau[:, :, :3].abs().amax(dim=(0, 2)) > 0,
+        "joint_power_peak": (tau[:, :, 6:] * u[:, :, 6:]).abs().sum(-1).amax(0),
+        "wheel_torque_l1": tau[:, :, 3:6].abs().sum(-1).amax(0),
     }
+
+
+def electrical_power(req: dict, wheel, thruster, fires) -> tuple[np.ndarray | None, dict]:
+    """Electrical power per sub-task [W] (table 4.8 form) and the model's assumptions.
+
+    ``P = max_t sum_j |tau_j theta_dot_j| + omega_max * max_t sum_axes |tau_axis| + P_thr``:
+    the joint motors' peak mechanical power, each reaction wheel delivering its axis's torque
+    at the wheel's max speed from table 4.4 (a wheel motor's electrical power is torque x
+    speed; at max speed, the worst case), and the thruster's max power (table 4.6) when it
+    fires. Motor efficiencies 1 (the thesis gives no motor efficiencies, nor joint motor
+    data): a lower bound on the motors' draw at those loads, an upper bound on the peak of the
+    sum (peaks of the terms added). None where the loads lack the peak columns.
+    """
+    jp, wl1 = req.get("joint_power_peak"), req.get("wheel_torque_l1")
+    missing = [v is None or np.asarray(v).dtype == object for v in (jp, wl1)]
+    if any(missing) or wheel is None or wheel.max_speed_rpm is None:
+        return None, {}
+    omega = wheel.max_speed_rpm * 2.0 * math.pi / 60.0
+    jp, wl1 = np.asarray(jp, dtype=float), np.asarray(wl1, dtype=float)
+    p_thr = np.where(np.asarray(fires), thruster.max_power, 0.0)
+    model = {
+        "wheel": wheel.name,
+        "wheel_speed_rad_s": omega,
+        "thruster": thruster.name,
+        "joint_power_peak_W": jp.tolist(),
+        "wheel_power_W": (omega * wl1).tolist(),
+        "thruster_power_W": p_thr.tolist(),
+        "efficiency": 1.0,
+    }
+    return jp + omega * wl1 + p_thr, model
 
 
 def _frac(available: float, required: float) -> float:
@@ -274,6 +308,9 @@ def check_form_factor(
             f"condition 3: base {base_mass:.1f} kg + {th.name} {total:.2f} kg "
             f"(wet mass + fuel) > DR_01 {cfg.max_base_mass} kg"
         )
+    by_name = {w.name: w for w in wheels}
+    power_wheel = by_name.get(wheel) or max(wheels, key=lambda w: w.max_torque, default=None)
+    p_el, p_model = electrical_power(as_np, power_wheel, th, fires) if stable else (None, {})
     return FormFactorCheck(
         form_factor,
         bool(stable),
@@ -289,6 +326,8 @@ def check_form_factor(
         failed,
         margins,
         duration,
+        None if p_el is None else p_el.tolist(),
+        p_model,
     )
 
 
