@@ -49,6 +49,8 @@ poses from the design's kinematics, the attached payload, the grasp phase) offer
 ``differentiable_observation(state, design, context)``, ``step_context()`` and
 ``context_design(design, context)``: the adapter stores the flags as the ``"context"`` group
 and the re-simulation steps and observes every stored row with that row's flags (the
+space robot's context also holds where the latch holds the payload, so the env's
+``transition(state, action, design, context=...)`` steps it with that step's pose; the
 hard-gated mission on top of this is :mod:`warp_spacebot.training.orchid_mission`).
 """
 
@@ -558,6 +560,20 @@ class OrchidPPO(PPO):
     def _context(stored: TensorDict) -> torch.Tensor | None:
         return stored["context"] if "context" in stored.keys() else None
 
+    def _transition(
+        self,
+        state: torch.Tensor,
+        action: torch.Tensor,
+        design: torch.Tensor,
+        context: torch.Tensor | None,
+    ) -> torch.Tensor:
+        """The env's differentiable step; with the stored ``context`` of those rows where
+        there is one (the space robot: the payload's latched pose of each stored step)."""
+        env = self.env.env
+        if context is None:
+            return env.transition(state, action, design)
+        return env.transition(state, action, design, context=context)
+
     def _groups(
         self,
         state: torch.Tensor,
@@ -662,10 +678,11 @@ class OrchidPPO(PPO):
         ctx = self._context(flat)
         env = self.env.env
         if k == 1:
-            s_next = env.transition(
+            s_next = self._transition(
                 states.reshape(b, -1),
                 self.env.env_actions(actions.reshape(b, -1)),
                 self._with_context(copies["dynamics"], ctx),
+                ctx,
             )
         else:
             s_next = self._resimulate(
@@ -747,7 +764,7 @@ class OrchidPPO(PPO):
                     mu = self.actor(grp)  # deterministic output = the Gaussian mean
                     noise = std.reshape(b, -1)[rows] * eps.reshape(b, -1)[rows]
                     a = mu.to(x.dtype) + noise.to(x.dtype)
-            x_new = self.env.env.transition(x, self.env.env_actions(a), design_j)
+            x_new = self._transition(x, self.env.env_actions(a), design_j, ctx_j)
             x = torch.where(active, x_new, x)
         return x
 

@@ -195,12 +195,23 @@ def _mission(args) -> int:
 
     robot = design_option(getattr(args, "design", None))
     out = check_out_folder(args.out)
-    from warp_spacebot.training.space_train import read_train_run
+    from warp_spacebot.envs.registry import get_task
+    from warp_spacebot.training.space_train import read_train_run, trained_robot
 
+    nm = (
+        robot or get_task(f"space-robot/{args.mission}/relocate").make_env_cfg().resolved_design()
+    ).nm
     for p in args.policies:  # every run.json checked (class names included) before flying
         if p != "oracle":
             with user_errors():
-                read_train_run(p)
+                trained = trained_robot(read_train_run(p)[0]).nm
+            if trained != nm:  # its observations and actions are another robot's
+                raise UsageError(
+                    f"--policies {p!r} was trained on a {trained}-joint robot and this mission "
+                    f"flies a {nm}-joint one"
+                    + (f" (--design {args.design})" if robot is not None else "")
+                    + "; allowed: a run of a robot with the mission's joint count"
+                )
     from warp_spacebot.envs.space_robot import SUB_MISSION_KEYS
     from warp_spacebot.training.run_lock import run_lock
     from warp_spacebot.training.space_train import fly_mission

@@ -67,6 +67,7 @@ __all__ = [
     "train_space",
     "evaluate_oracle",
     "policy_fn",
+    "trained_robot",
     "policy_from_run",
     "read_train_run",
     "fly_mission",
@@ -359,6 +360,20 @@ def read_train_run(run_dir: str | os.PathLike) -> tuple[dict[str, Any], PPOConfi
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{str(meta)!r}: {exc}") from None
     return info, cfg
+
+
+def trained_robot(info: Mapping[str, Any]):
+    """The :class:`~warp_spacebot.design.RobotDesign` a ``spacebot train`` run flew (its
+    ``run.json`` ``info``, :func:`read_train_run`): the stored design file's robot, else its
+    task's registry robot."""
+    from warp_spacebot.config_io import from_jsonable
+    from warp_spacebot.design import RobotDesign
+    from warp_spacebot.envs.registry import get_task
+
+    stored = (info.get("env") or {}).get("design")
+    if stored is not None:
+        return from_jsonable(RobotDesign, stored)
+    return get_task(info["task"]).make_env_cfg().resolved_design()
 
 
 def policy_from_run(run_dir: str | os.PathLike) -> Callable[[dict], torch.Tensor]:

@@ -331,6 +331,7 @@ class Oracle:
         env._bodies()
         com = env.sim.system_com(state[:, : env.nq]).to(torch.float64)
         rows = env.design  # each robot plans with its own body (an ORCHID design differs)
+        held = env.payload_pose.to("cpu", torch.float64)  # and its payload where it is held
         for i in todo:
             self.routes[i] = plan_route(
                 env,
@@ -343,6 +344,7 @@ class Oracle:
                 bool(ts["attached"][i]),
                 goal_rot=None if self._end_rot is None else self._end_rot.numpy(),
                 design=rows[i],
+                payload_pose=held[i] if bool(ts["attached"][i]) else None,
             )
             self._planned[i] = True
 
@@ -654,12 +656,14 @@ def plan_route(
     clearance: float = 0.2,
     goal_rot: np.ndarray | None = None,
     design=None,
+    payload_pose=None,
 ) -> list[tuple[np.ndarray, bool]]:
     """:func:`plan_lattice_route` in growing boxes (``margins`` [m], the lattice step grown
     so that a box holds at most ``max_nodes``), first with ``clearance`` on every leg, then
     with 5 cm on the first and last (a payload just off its port sits closer than that to its
     satellite): the first route found (the PM sub-assembly's way from its satellite onto the
-    back plane goes round the outer BP ring)."""
+    back plane goes round the outer BP ring). ``design`` and ``payload_pose`` (where the
+    end effector holds the payload) are :func:`plan_lattice_route`'s."""
     for margin in margins:
         lo = np.minimum(com, target) - margin
         hi = np.maximum(com, target) + margin
@@ -680,6 +684,7 @@ def plan_route(
                 end_clearance=end_clearance,
                 goal_rot=goal_rot,
                 design=design,
+                payload_pose=payload_pose,
             )
             if route is not None:
                 return route
@@ -702,6 +707,7 @@ def plan_lattice_route(
     end_clearance: float | None = None,
     goal_rot: np.ndarray | None = None,
     design=None,
+    payload_pose=None,
 ) -> list[tuple[np.ndarray, bool]] | None:
     """Way points of the robot's centre of mass from now to where the moving element is on
     ``target`` in the goal attitude, around the obstacles, each with whether the robot may
@@ -736,6 +742,9 @@ def plan_lattice_route(
             smallest rotation that puts ``axis`` on ``goal_axis``).
         design: The robot's ``(D,)`` design row (:meth:`SpaceRobotEnv.collides`; default
             the env config's nominal robot).
+        payload_pose: ``(7,)`` where the end effector holds the payload
+            (:meth:`SpaceRobotEnv.collides`, e.g. ``env.payload_pose[i]``; default the
+            nominal grasp).
 
     Returns:
         ``[(centre of mass (3,), may_turn), ...]`` without the start, ending before the goal;
@@ -755,7 +764,8 @@ def plan_lattice_route(
             return np.ones(0, dtype=bool)
         pts = np.concatenate([c + (r @ offset) for r in rots])
         rr = np.concatenate([np.repeat(r[None], m, 0) for r in rots])
-        hit = env.collides(pts, rr, attached, clear_m, design).numpy().reshape(len(rots), m)
+        hit = env.collides(pts, rr, attached, clear_m, design, payload_pose)
+        hit = hit.numpy().reshape(len(rots), m)
         return ~hit.any(0)
 
     turn = [_slerp(r0, rg, f) for f in (0.0, 0.25, 0.5, 0.75, 1.0)]

@@ -351,3 +351,85 @@ def test_generated_dynamics_use_the_products_of_inertia():
         assert energy == pytest.approx(expect, rel=1e-8)
         gaps.append(abs(expect - without) / expect)
     assert max(gaps) > 1e-2  # the products are not negligible here
+
+
+def test_stored_context_resimulates_a_tilted_latch_exactly():
+    """A 10 deg latch, then a step: the differentiable step and observation of the stored
+    state with its stored context (which holds the latch's payload pose) equal the env's own,
+    for a batch of num_envs and of another size, and still after the env has moved on (a
+    reset puts its payload back at the nominal grasp)."""
+    env = _grasp()
+    env.set_state(_tilted_latch_state(env, 10.0))
+    env.step(torch.zeros(1, env.nv))
+    assert int(env.attached[0]) == 1
+    pose = env.payload_pose
+    assert float(pose[0, 6]) < math.cos(math.radians(4.0))  # turned about 10 deg
+    ctx, s, d = env.step_context(), env.state, env.design
+    assert ctx.dtype == torch.float64 and torch.equal(ctx[:, 2:], pose)
+    a = torch.zeros(1, env.nv, dtype=torch.float64)
+    a[0, 6 + 1], a[0, 6 + 2] = 0.3, -0.2
+    env.step(a)
+    want, want_obs = env.state, env.get_observations()["critic"]
+    env.reset()  # the env's own pose is now the nominal one
+    assert torch.equal(env.payload_pose[:, 6], torch.ones(1, dtype=env.payload_pose.dtype))
+    for b in (1, 3):
+        rows = [x.expand(b, -1) for x in (s, a, d, ctx)]
+        got = env.transition(*rows[:3], context=rows[3])
+        assert torch.allclose(got, want.expand(b, -1), rtol=0.0, atol=1e-12)
+        flags = torch.cat([ctx[:, :2], pose], dim=1).expand(b, -1)
+        obs = env.differentiable_observation(got, rows[2], flags)["critic"]
+        assert torch.allclose(obs, want_obs.expand(b, -1), rtol=0.0, atol=1e-6)
+    # without the pose a batch of another size steps the payload at the nominal grasp
+    nominal = env.transition(*[x.expand(3, -1) for x in (s, a, d)])
+    assert float((nominal - want).abs().max()) > 1e-9
+    with pytest.raises(ValueError, match="context has shape"):
+        env.transition(s, a, d, context=ctx[:, :5])
+
+
+def test_set_state_restores_the_latch_pose():
+    """A state saved with its payload pose (``set_state(..., payload_pose=...)``) steps as
+    the env did from it, after a reset (nominal pose); without it the pose is kept."""
+    env = _grasp()
+    env.set_state(_tilted_latch_state(env, 10.0))
+    env.step(torch.zeros(1, env.nv))
+    s, pose = env.state, env.payload_pose
+    a = torch.zeros(1, env.nv, dtype=torch.float64)
+    a[0, 6 + 1] = 0.3
+    env.step(a)
+    want = env.state
+    env.reset()
+    env.attached[:], env.phase[:] = 1, 1
+    env._attach(torch.arange(1))  # the payload columns of a latched env
+    env.set_state(s)
+    assert torch.equal(env.payload_pose[:, 6], torch.ones(1, dtype=pose.dtype))  # kept
+    env.set_state(s, payload_pose=pose)
+    assert torch.equal(env.payload_pose, pose)
+    env.step(a)
+    assert torch.allclose(env.state, want, rtol=0.0, atol=1e-12)
+
+
+def test_route_planner_collides_with_the_turned_payload():
+    """``collides(..., payload_pose=...)``: the nominal grasp is exactly the default; a
+    payload turned 15 deg in the end effector changes what collides, and the robot is
+    placed so that the turned payload's moving element is at the point asked about."""
+    env = SpaceRobotEnv(SpaceRobotConfig.thesis(num_envs=1, sub_mission="relocate-payload"))
+    ts = env.task_state()
+    r0 = Rotation.from_quat(ts["ee_pose"][0, 3:].numpy()).as_matrix()
+    pts = ts["moving"][0].numpy() + np.random.default_rng(0).uniform(-3.0, 3.0, (2000, 3))
+    rots = np.repeat(r0[None], len(pts), 0)
+    free = env.collides(pts, rots, True)
+    nominal = np.array([0.0] * 6 + [1.0])
+    assert torch.equal(env.collides(pts, rots, True, payload_pose=nominal), free)
+    turn = Rotation.from_rotvec(math.radians(15.0) * np.array([0.0, 0.0, 1.0]))
+    pose = np.array([0.0, 0.0, 0.0, *turn.as_quat()])
+    turned = env.collides(pts, rots, True, payload_pose=pose)
+    assert int((turned != free).sum()) > 10
+    # the placement: the turned payload's connecting iSSI on the point
+    held = torch.as_tensor(turn.as_matrix()) @ _vec(env, K.P_CONN_E)
+    q = env._placements(torch.as_tensor(pts[:1]), torch.as_tensor(rots[:1]), env.design, held[None])
+    s = env.state
+    s[:, : env.nq] = q
+    env.set_state(s, payload_pose=torch.as_tensor(pose)[None])
+    assert float((env.task_state()["moving"][0] - torch.as_tensor(pts[0])).norm()) < 1e-9
+    with pytest.raises(ValueError, match="payload_pose"):
+        env.collides(pts, rots, True, payload_pose=np.zeros(7))

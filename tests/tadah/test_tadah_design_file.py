@@ -211,3 +211,27 @@ def test_bad_design_option_exits_2_with_one_line(tmp_path, capsys, argv):
     assert main([*argv, "--out", str(tmp_path / "o"), "--design", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "robot.json" in err[0] and "base_mass" in err[0]
+
+
+@pytest.mark.parametrize("which", ["design file robot", "trained robot"])
+def test_mission_refuses_a_policy_of_another_joint_count(six_joint_file, tmp_path, capsys, which):
+    """A policy trained on a 5-joint robot cannot fly the 6-joint design file's robot (and a
+    6-joint run cannot fly the mission's 5-joint Ta-DAH robot): refused before any work."""
+    from warp_spacebot.config_io import to_jsonable
+
+    robot, path = six_joint_file
+    run = tmp_path / "run"
+    run.mkdir()
+    env = {} if which == "design file robot" else {"design": to_jsonable(robot)}
+    (run / "run.json").write_text(
+        json.dumps({"task": "space-robot/pm/relocate", "train": {}, "env": env})
+    )
+    out = tmp_path / "m"
+    argv = ["mission", "--mission", "pm", "--out", str(out), "--policies", str(run)]
+    argv += ["oracle"] * 3 + (["--design", str(path)] if which == "design file robot" else [])
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    trained, flown = (5, 6) if which == "design file robot" else (6, 5)
+    assert len(err) == 1 and err[0].startswith("spacebot mission: error: --policies")
+    assert f"a {trained}-joint robot and this mission flies a {flown}-joint one" in err[0]
+    assert not out.exists()

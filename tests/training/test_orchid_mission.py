@@ -71,7 +71,8 @@ def test_design_space_is_eq_5_21_on_the_env_columns_at_tadah():
     assert torch.allclose(d[:, cols], v.to(d))
     assert (d[:, env.layout.payload_mass] == env.task.payload_mass).all()
     assert (d[:, env.layout.link_lengths.start] == 0).all()
-    assert denv.get_observations()["context"].tolist() == [[1.0, 0.0]] * 3
+    # the flags and the payload's pose in the end effector (the nominal grasp after a reset)
+    assert denv.get_observations()["context"].tolist() == [[1.0, 0.0] + [0.0] * 6 + [1.0]] * 3
 
 
 # ------------------------------------------------------------------------------ observation
@@ -95,7 +96,8 @@ def test_differentiable_observation_equals_the_env_observation(setting):
             env._attach(torch.arange(3))
         obs = env.get_observations()
         ctx = env.step_context()
-        assert ctx.tolist() == [[1.0, float(sub == "grasp")]] * 3
+        assert ctx[:, :2].tolist() == [[1.0, float(sub == "grasp")]] * 3
+        assert torch.equal(ctx[:, 2:], env.payload_pose)
         groups = env.differentiable_observation(env.state, env.design, ctx)
         assert torch.equal(groups["critic"], obs["critic"])
         assert torch.equal(groups["target"], env.target_observation())

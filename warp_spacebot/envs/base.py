@@ -255,6 +255,10 @@ class BatchedEnv(abc.ABC):
     observation_names: ClassVar[tuple[str, ...]] = ()
     reward_terms: ClassVar[tuple[str, ...]] = ()
     observation_groups: ClassVar[tuple[str, ...]] = OBSERVATION_GROUPS
+    #: Whether a terminated (not truncated) episode reached the task's goal (MountainCar's
+    #: termination is its goal; CartPole's is the pole falling). Envs with per-step events
+    #: (the space robot) say so through ``extras["events"]`` instead.
+    termination_is_success: ClassVar[bool] = False
 
     def __init__(self, cfg: EnvConfig) -> None:
         if not isinstance(cfg, self.cfg_class):

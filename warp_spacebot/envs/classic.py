@@ -445,6 +445,7 @@ class MountainCar(BatchedEnv):
     design_names = ("car_mass",)
     observation_names = state_names
     reward_terms = ("goal", "action", "step")
+    termination_is_success = True  # the episode terminates at the goal
 
     def __init__(self, cfg: MountainCarConfig | None = None) -> None:
         super().__init__(self.cfg_class() if cfg is None else cfg)

@@ -211,9 +211,8 @@ class MissionRunner:
         for key, env in self.envs.items():
             obs, _ = env.reset(design=self.design)
             if carried is not None and self.carry_state:
-                env.set_state(carried)
-                if env.task.attached:  # the payload stays where the grasp's latch holds it
-                    env.set_payload_pose(carried_payload)
+                # the payload stays where the grasp's latch holds it
+                env.set_state(carried, payload_pose=carried_payload if env.task.attached else None)
                 obs = env.get_observations()
             n = env.num_envs
             done = torch.zeros(n, dtype=torch.bool)
@@ -221,7 +220,7 @@ class MissionRunner:
             ok = torch.zeros(n, dtype=torch.bool)
             length = torch.zeros(n, dtype=torch.long)
             cause = ["time_limit"] * n  # what an episode still running at the cap is
-            final = env.state
+            final, final_payload = env.state, env.payload_pose
             if record:
                 frames.append(final[:, : env.nq].clone())
                 phases.append(key)
@@ -234,6 +233,7 @@ class MissionRunner:
                 ok[live] |= extras["events"][live, 0]
                 end = live & (term | trunc)
                 final[end] = env.state[end]
+                final_payload[end] = env.payload_pose[end]  # the pose of that state
                 if bool(end.any()):
                     step_causes = end_causes(env, term, trunc, extras)
                     for i in end.nonzero().flatten().tolist():
@@ -249,7 +249,8 @@ class MissionRunner:
                 if bool(done.all()):
                     break
             final[~done] = env.state[~done]
-            carried, carried_payload = final, env.payload_pose
+            final_payload[~done] = env.payload_pose[~done]
+            carried, carried_payload = final, final_payload
             returns[key], success[key] = ret.numpy(), ok.numpy()
             lengths[key], periods[key] = length.numpy(), env.cfg.control_period
             causes[key] = tuple(cause)

@@ -28,8 +28,9 @@ from warp_spacebot.envs.adapters import continuous_to_discrete
 
 __all__ = ["EpisodeRecord", "rollout", "rsl_rl_policy", "summarize", "end_causes", "END_CAUSES"]
 
-#: Episode end causes, in the space robot's event order (other envs: success never,
-#: ``terminated`` -> ``"failure"``).
+#: Episode end causes, in the space robot's event order (other envs: ``terminated`` ->
+#: ``"success"`` where the env's ``termination_is_success`` says termination is its goal,
+#: e.g. MountainCar, else ``"failure"``).
 END_CAUSES = ("success", "collision", "actuator_limit", "time_limit", "nonfinite", "failure")
 
 
@@ -40,7 +41,8 @@ class EpisodeRecord:
     Attributes:
         episode_return: Undiscounted return.
         length: Steps [-].
-        success: The requirement was met (space robot) or never (other envs).
+        success: The requirement was met (space robot), the goal reached (an env whose
+            termination is its goal, MountainCar), never elsewhere.
         end: The cause, one of :data:`END_CAUSES`.
         final_distance: Moving element to target at the end [m] (space robot; NaN elsewhere).
     """
@@ -59,7 +61,8 @@ class EpisodeRecord:
 def end_causes(env, term: torch.Tensor, trunc: torch.Tensor, extras: dict) -> list[str]:
     """Each env's episode-end cause (one of :data:`END_CAUSES`) after a step that returned
     ``term``, ``trunc`` (N,) bool and ``extras`` (the space robot's ``"events"`` name the
-    cause; other envs end by time limit or ``"failure"``); meaningful where an episode ended.
+    cause; other envs end by time limit, or by termination: ``"success"`` where the env's
+    ``termination_is_success``, else ``"failure"``); meaningful where an episode ended.
     A collision outranks success: a step that met the requirement while colliding ends as
     ``"collision"`` (the env's kernel already clears its success flag then)."""
     events = extras.get("events")
@@ -77,7 +80,10 @@ def end_causes(env, term: torch.Tensor, trunc: torch.Tensor, extras: dict) -> li
             if named:
                 out.append(named[0])
                 continue
-        out.append("time_limit" if bool(trunc[k]) and not bool(term[k]) else "failure")
+        if bool(trunc[k]) and not bool(term[k]):
+            out.append("time_limit")
+        else:
+            out.append("success" if getattr(env, "termination_is_success", False) else "failure")
     return out
 
 

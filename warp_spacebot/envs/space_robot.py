@@ -997,13 +997,28 @@ class SpaceRobotEnv(BatchedEnv):
         )
         return com, inertia
 
-    def _payload_arrays(self, b: int) -> tuple[wp.array, wp.array]:
-        """The payload poses of a batch of ``b`` rows: the env's own (:attr:`payload_pose`)
-        for a batch of ``num_envs`` (its own envs), else the nominal grasp (the ORCHID
-        hooks' context does not carry the latch's pose)."""
+    def _payload_arrays(
+        self, b: int, context: torch.Tensor | None = None
+    ) -> tuple[wp.array, wp.array]:
+        """The payload poses of a batch of ``b`` rows: those a :meth:`step_context` row
+        carries (columns 2:9, the transition's own :attr:`payload_pose`); without them the
+        env's own (:attr:`payload_pose`) for a batch of ``num_envs`` (its own envs), else the
+        nominal grasp."""
+        if context is not None and context.shape[-1] >= len(self.context_names):
+            return self._pose_arrays(torch.as_tensor(context)[:, 2:9])
         if b == self.num_envs:
             return self._payload_p_wp, self._payload_q_wp
         return self._identity_payload(b)
+
+    def _pose_arrays(self, pose: torch.Tensor) -> tuple[wp.array, wp.array]:
+        """Payload poses ``pose`` (m, 7) [position, quaternion xyzw] as the kernels take them
+        (fresh arrays in the env dtype)."""
+        S = self.dtype
+        pose = pose.to(self.device, self.torch_dtype)
+        return (
+            wp.from_torch(pose[:, :3].contiguous(), dtype=wp.types.vector(3, S)),
+            wp.from_torch(pose[:, 3:].contiguous(), dtype=wp.types.quaternion(S)),
+        )
 
     def _identity_payload(self, m: int) -> tuple[wp.array, wp.array]:
         """Payload poses (m,) at the nominal grasp (identity), as the kernels take them."""
@@ -1046,6 +1061,16 @@ class SpaceRobotEnv(BatchedEnv):
         self._payload_q[ids] = (p[:, 3:] / norm).to(self.device, self.torch_dtype)
         self._design_dirty = True
         self._observe()
+
+    def set_state(self, states: Any, env_ids=None, payload_pose: Any = None) -> None:
+        """As :meth:`BatchedEnv.set_state` (:attr:`state_names` layout, which holds no latch
+        pose); ``payload_pose`` ``(M, 7)``: also set those envs' :attr:`payload_pose`, so a
+        state saved with its pose (``state`` and ``payload_pose``, or a
+        :meth:`step_context` row's columns 2:9) restores the payload where the latch held
+        it; default: the envs keep the pose they have."""
+        super().set_state(states, env_ids)
+        if payload_pose is not None:
+            self.set_payload_pose(payload_pose, env_ids)
 
     def _kinematics(self, q: wp.array, u: wp.array, bodies: list[wp.array]) -> None:
         wp.launch(
@@ -1231,13 +1256,17 @@ class SpaceRobotEnv(BatchedEnv):
         attached: bool | None = None,
         clearance: float = 0.0,
         design=None,
+        payload_pose=None,
     ) -> torch.Tensor:
         """Whether a robot (zero arm pose) collides with its moving element at ``points``
         (M, 3) [m] and its end effector turned to ``rotations`` (M, 3, 3) (world): (M,)
         bool. ``attached``: whether it carries the payload (default the sub-mission's start);
         ``clearance``: a shape closer than this to an obstacle counts [m]; ``design``: the
         robot's ``(D,)`` design row (e.g. ``env.design[i]``: an ORCHID robot set at reset;
-        its payload columns follow ``attached``), default the config's nominal robot. The
+        its payload columns follow ``attached``), default the config's nominal robot;
+        ``payload_pose``: ``(7,)`` or ``(M, 7)`` where the end effector holds the payload
+        (e.g. ``env.payload_pose[i]``, a grasp's latch: the payload's box, and a moving
+        payload's element at ``points``, turn with it), default the nominal grasp. The
         check a reset makes of a start, and a planner of a way point
         (:class:`~warp_spacebot.control.Oracle`)."""
         t = self.task
@@ -1245,6 +1274,21 @@ class SpaceRobotEnv(BatchedEnv):
         points = torch.as_tensor(np.asarray(points, np.float64))
         rots = torch.as_tensor(np.asarray(rotations, np.float64))
         m = points.shape[0]
+        pose = None
+        if payload_pose is not None:
+            pose = torch.as_tensor(np.asarray(payload_pose, np.float64)).reshape(-1, 7)
+            if pose.shape[0] == 1:
+                pose = pose.expand(m, 7)
+            norm = torch.linalg.vector_norm(pose[:, 3:], dim=1, keepdim=True)
+            if pose.shape[0] != m or not bool(torch.isfinite(pose).all()) or (norm < 1e-6).any():
+                raise ValueError(
+                    f"payload_pose of shape {tuple(pose.shape)} is not allowed: give (7,) or "
+                    f"({m}, 7) finite rows [x, y, z, qx, qy, qz, qw] with a unit quaternion"
+                )
+            pose = torch.cat([pose[:, :3], pose[:, 3:] / norm], dim=1)
+            nominal_grasp = torch.tensor([0.0] * 6 + [1.0], dtype=torch.float64)
+            if bool((pose == nominal_grasp).all()):
+                pose = None  # the nominal grasp: exactly the default's geometry
         nominal = (
             self.robot_design.with_payload(t.payload_mass, t.payload_size)
             if attached
@@ -1275,22 +1319,36 @@ class SpaceRobotEnv(BatchedEnv):
             sim.set_design_vector(row.expand(m, -1).to(self.device, self.torch_dtype))
             cache[key][1] = row
         rows = row.expand(m, -1)
-        q = self._placements(points, rots, rows)
+        held = None
+        if pose is not None and attached and t.ip[K.I_MOVING]:
+            # the moving element is the held payload's connecting iSSI
+            conn = torch.as_tensor(t.fp[K.P_CONN_E : K.P_CONN_E + 3], dtype=torch.float64)
+            held = pose[:, :3] + quat_to_matrix(pose[:, 3:]) @ conn
+        q = self._placements(points, rots, rows, held)
         flags = torch.full((m,), int(attached), dtype=torch.int32)
-        return self._collisions(q, sim, rows, flags, clearance).cpu().bool()
+        return self._collisions(q, sim, rows, flags, clearance, pose).cpu().bool()
 
     def _placements(
-        self, points: torch.Tensor, rots: torch.Tensor, design: torch.Tensor
+        self,
+        points: torch.Tensor,
+        rots: torch.Tensor,
+        design: torch.Tensor,
+        offset: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Base poses (M, nq) [position, quaternion, zero joints] that put the zero-pose
-        arm's moving element at ``points`` (M, 3) with end-effector attitude ``rots``."""
+        arm's moving element at ``points`` (M, 3) with end-effector attitude ``rots``; the
+        moving element sits at ``offset`` (M, 3) in the end-effector frame (default the
+        task's ``anchor_offset``)."""
         t, lay, dt = self.task, self.layout, torch.float64
         d = design.to("cpu", dt)
         reach = (
             0.5 * d[:, 0] + d[:, lay.link_lengths].sum(1) + self.robot_design.end_effector.height
         )
-        off = torch.as_tensor(t.anchor_offset, dtype=dt)
-        ee = points.to(dt) - rots.to(dt) @ off
+        if offset is None:
+            off = torch.as_tensor(t.anchor_offset, dtype=dt)
+            ee = points.to(dt) - rots.to(dt) @ off
+        else:
+            ee = points.to(dt) - (rots.to(dt) @ offset.to(dt).unsqueeze(-1)).squeeze(-1)
         base = ee - reach.unsqueeze(1) * rots[:, :, 0].to(dt)
         quat = torch.as_tensor(np.stack([tel.quat_from_matrix(r) for r in rots.numpy()]), dtype=dt)
         return torch.cat([base, quat, torch.zeros((len(points), self.nm), dtype=dt)], dim=1)
@@ -1302,9 +1360,11 @@ class SpaceRobotEnv(BatchedEnv):
         design: torch.Tensor,
         attached: torch.Tensor | None = None,
         clearance: float = 0.0,
+        payload_pose: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Collision flag (M,) int32 of the poses ``q`` (M, nq) of ``sim``'s robots (a shape
-        closer than ``clearance`` [m] to an obstacle counts as touching it)."""
+        closer than ``clearance`` [m] to an obstacle counts as touching it), the payload
+        held at ``payload_pose`` (M, 7) in the end effector (default the nominal grasp)."""
         m, S, dev = q.shape[0], self.dtype, self.device
         tf = wp.types.transformation(S)
         qa = wp.from_torch(q.to(dev, self.torch_dtype).contiguous(), dtype=S)
@@ -1332,7 +1392,11 @@ class SpaceRobotEnv(BatchedEnv):
                 poses,
                 ee,
                 wp.from_torch(attached.to(dev).contiguous()),
-                *self._identity_payload(m),  # a planned pose holds the payload nominally
+                *(
+                    self._identity_payload(m)
+                    if payload_pose is None
+                    else self._pose_arrays(payload_pose)
+                ),
                 wp.from_torch(design.to(dev, self.torch_dtype).contiguous(), dtype=S),
                 K.task_params(host, self.task.ip, S),
                 *self._obstacles,
@@ -1747,7 +1811,10 @@ class SpaceRobotEnv(BatchedEnv):
             device=dev,
         )
         bodies = self.sim.compute_bodies(design)
-        com, inertia = self._placed_payload(design, bodies, *self._payload_arrays(b))
+        rel = self._transition_payload
+        com, inertia = self._placed_payload(
+            design, bodies, *(self._payload_arrays(b) if rel is None else rel)
+        )
         props = [bodies["mass"], com, inertia, bodies["joint_offset"]]
         arm = wp.zeros((b, self.nm, self.nm), dtype=S, device=dev, requires_grad=rg)
         free = wp.zeros((b, self.nm), dtype=S, device=dev)
@@ -1773,27 +1840,66 @@ class SpaceRobotEnv(BatchedEnv):
         )
         return (out,)
 
+    #: The payload pose :meth:`transition` uses (set by it for its launches), or None.
+    _transition_payload: tuple[wp.array, wp.array] | None = None
+
+    def transition(
+        self,
+        state: torch.Tensor,
+        action: torch.Tensor,
+        design: torch.Tensor,
+        context: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """As :meth:`BatchedEnv.transition`; ``context`` ``(B, 9)`` :meth:`step_context` rows
+        give each row's payload pose in the end effector (the latch's, columns 2:9; the
+        payload columns of ``design`` are the caller's, :meth:`context_design`). Without a
+        context (or with the 2 flag columns only) a batch of ``num_envs`` rows uses the
+        env's own :attr:`payload_pose`, any other batch the nominal grasp."""
+        b = state.shape[0]
+        if context is not None and tuple(context.shape) not in ((b, 2), (b, 9)):
+            raise ValueError(
+                f"context has shape {tuple(context.shape)}; allowed: ({b}, 9) step_context "
+                f"rows (or ({b}, 2) flags)"
+            )
+        self._transition_payload = None if context is None else self._payload_arrays(b, context)
+        try:
+            return super().transition(state, action, design)
+        finally:
+            self._transition_payload = None
+
     # ------------------------------------------------------------------ ORCHID hooks
     #: Columns of :meth:`step_context`.
-    context_names = ("attached", "phase")
+    context_names = (
+        "attached",
+        "phase",
+        "payload_x",
+        "payload_y",
+        "payload_z",
+        "payload_qx",
+        "payload_qy",
+        "payload_qz",
+        "payload_qw",
+    )
 
     def step_context(self) -> torch.Tensor:
-        """The per-step flags the observation and the dynamics depend on, beside ``s`` and
-        the design: ``(N, 2)`` float32 ``[attached, phase]`` (0 or 1 each, see
-        :attr:`attached` and :attr:`phase`).
+        """What the observation and the dynamics depend on beside ``s`` and the design:
+        ``(N, 9)`` in the env dtype, ``[attached, phase]`` (0 or 1 each, see :attr:`attached`
+        and :attr:`phase`) and the carried payload's pose in the end effector
+        (:attr:`payload_pose`, where the latch holds it).
 
         ORCHID's :class:`~warp_spacebot.training.orchid.DesignVecEnv` stores it with every
         rollout step (group ``"context"``) so that re-simulated states are observed, and
-        stepped, with the payload state of the stored rollout.
+        stepped (:meth:`transition`), with the payload state of that stored step.
         """
-        return torch.stack([self.attached, self.phase], dim=1).to(torch.float32)
+        flags = torch.stack([self.attached, self.phase], dim=1).to(self.torch_dtype)
+        return torch.cat([flags, self.payload_pose.to(self.torch_dtype)], dim=1)
 
     def context_design(self, design: torch.Tensor, context: torch.Tensor) -> torch.Tensor:
         """Design rows with the payload columns of the stored flags.
 
         Args:
             design: ``(B, 8 + Nm)`` design rows (:class:`DesignLayout`); differentiable.
-            context: ``(B, 2)`` :meth:`step_context` rows.
+            context: ``(B, 9)`` :meth:`step_context` rows (the attached flag is read).
 
         Returns:
             ``(B, 8 + Nm)``: ``design`` with ``[m_payload, px, py, pz]`` set to the
@@ -1826,9 +1932,10 @@ class SpaceRobotEnv(BatchedEnv):
             state: ``(B, nq + nv)`` env dtype.
             design: ``(B, 8 + Nm)`` design rows (payload columns included: they do not enter
                 the observation, only the dynamics); default the env's rows (``B = N``).
-            context: ``(B, 2)`` :meth:`step_context` rows (the attached flag selects the
-                payload frame, the phase the target); default the sub-mission's start
-                (attached as at reset, phase 0).
+            context: ``(B, 9)`` :meth:`step_context` rows (the attached flag selects the
+                payload frame, the phase the target, the pose where the payload is held; 2
+                flag columns only: the pose as :meth:`transition` takes it without one);
+                default the sub-mission's start (attached as at reset, phase 0).
 
         Returns:
             ``{"critic": (B, O), "target": (B, 6)}`` float32 (the env's ``"critic"``
@@ -1855,7 +1962,7 @@ class SpaceRobotEnv(BatchedEnv):
             flags = torch.as_tensor(context, device=self.device).round().to(torch.int32)
         att = wp.from_torch(flags[:, 0].contiguous())
         phase = wp.from_torch(flags[:, 1].contiguous())
-        rel = self._payload_arrays(b)
+        rel = self._payload_arrays(b, context)
         S, dev = self.dtype, self.device
 
         def fn(s: wp.array, d: wp.array):
