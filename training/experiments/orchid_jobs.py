@@ -68,32 +68,19 @@ def _grid_designs(space, points: int, unbounded_high: float = 40.0) -> list[dict
     return [dict(zip(space.names, map(float, d))) for d in itertools.product(*axes)]
 
 
-_PRIMES = (2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71)
-
-
-def _radical_inverse(i: int, base: int) -> float:
-    """Van der Corput's radical inverse of ``i`` in ``base``: a different value in [0, 1) for
-    every ``i``."""
-    out, f = 0.0, 1.0 / base
-    while i > 0:
-        i, digit = divmod(i, base)
-        out += digit * f
-        f /= base
-    return out
-
-
 def _halton_design(space, seed: int, unbounded_high: float = 40.0) -> dict[str, float]:
-    """Point ``seed + 1`` of the Halton sequence (base ``_PRIMES[j]`` for entry ``j``) in the
-    baselines' search box: two seeds' points differ in every entry."""
+    """Point ``seed + 1`` of the (unscrambled) Halton sequence, bases 2, 3, 5, ... per entry
+    (``scipy.stats.qmc.Halton``), in the baselines' search box: two seeds' points differ in
+    every entry, and adding seeds keeps the earlier seeds' starts."""
+    from scipy.stats import qmc
+
     from warp_spacebot.training.baselines import search_box
 
-    if len(space.entries) > len(_PRIMES):
-        raise ValueError(f"Halton starts support {len(_PRIMES)} entries, not {len(space.entries)}")
     low, high = search_box(space, unbounded_high)
-    return {
-        name: float(lo + (hi - lo) * _radical_inverse(seed + 1, b))
-        for name, lo, hi, b in zip(space.names, low, high, _PRIMES)
-    }
+    halton = qmc.Halton(d=len(space.entries), scramble=False)
+    halton.fast_forward(seed + 1)
+    u = halton.random(1)[0]
+    return {name: float(lo + (hi - lo) * x) for name, lo, hi, x in zip(space.names, low, high, u)}
 
 
 def _start_design(task: str, starts: str, seed: int, grid_designs: int) -> dict[str, float]:
