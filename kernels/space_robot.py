@@ -95,7 +95,8 @@ from typing import Any
 
 import warp as wp
 
-from warp_spacebot.kernels.spatial import quat_to_euler_zyx
+from warp_spacebot.kernels.design import box_inertia
+from warp_spacebot.kernels.spatial import inertia_about_point, quat_to_euler_zyx, rotated_inertia
 
 # ----------------------------------------------------------------------------- codes
 REQ_MOVE_WITHIN = wp.constant(0)
@@ -572,12 +573,6 @@ def join_state(
         state[i, k] = u[i, k - nq]
 
 
-@wp.func
-def point_mass_inertia(m: Any, c: Any):
-    """Inertia [kg m^2] of a point mass ``m`` at ``c`` about the origin: ``m (|c|^2 1 - c c^T)``."""
-    return m * (wp.dot(c, c) * wp.identity(n=3, dtype=type(m)) - wp.outer(c, c))
-
-
 @wp.kernel
 def place_payload(
     nm: int,
@@ -624,25 +619,20 @@ def place_payload(
             return
     size = wp.vector(design[e, 5 + nm], design[e, 6 + nm], design[e, 7 + nm])
     half = zero + type(m_p)(0.5)
-    k = m_p / type(m_p)(12.0)
-    ip = wp.vector(
-        k * (size[1] * size[1] + size[2] * size[2]),
-        k * (size[0] * size[0] + size[2] * size[2]),
-        k * (size[0] * size[0] + size[1] * size[1]),
-    )
+    ip = box_inertia(m_p, size)
     ahead = wp.vector(half * size[0], zero, zero)
     c_nom = ee_offset[e] + ahead
     c_new = ee_offset[e] + rp + wp.quat_rotate(rq, ahead)
     m = mass[e, j]
     c0 = com_in[e, j]
     i0 = inertia_in[e, j]
+    none = wp.diag(zv)  # a point mass's own inertia about its COM
     # whole body about the link origin, less the nominal payload, plus the placed one
-    j_o = wp.diag(i0) + point_mass_inertia(m, c0)
-    j_o = j_o - wp.diag(ip) - point_mass_inertia(m_p, c_nom)
-    r = wp.quat_to_matrix(rq)
-    j_o = j_o + r @ wp.diag(ip) @ wp.transpose(r) + point_mass_inertia(m_p, c_new)
+    j_o = inertia_about_point(m, c0, wp.diag(i0))
+    j_o = j_o - inertia_about_point(m_p, c_nom, wp.diag(ip))
+    j_o = j_o + inertia_about_point(m_p, c_new, rotated_inertia(wp.quat_to_matrix(rq), ip))
     c = c0 + (c_new - c_nom) * (m_p / m)
-    j_c = j_o - point_mass_inertia(m, c)
+    j_c = j_o - inertia_about_point(m, c, none)
     com[e, j] = c
     inertia[e, j] = wp.vector(j_c[0, 0], j_c[1, 1], j_c[2, 2])
     inertia[e, nm + 1] = wp.vector(j_c[0, 1], j_c[0, 2], j_c[1, 2])
