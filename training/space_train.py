@@ -144,11 +144,13 @@ def policy_fn(runner, env=None) -> Callable[[dict], torch.Tensor]:
 def evaluate_oracle(
     task: str, episodes: int = 64, seed: int = 1, **env_overrides: Any
 ) -> dict[str, Any]:
-    """The oracle's :func:`~warp_spacebot.envs.rollout.summarize` on ``task``."""
-    from warp_spacebot.control import Oracle
+    """The task's reference controller's (:func:`~warp_spacebot.control.reference_controller`:
+    the arm oracle on the ``-arm`` tasks) :func:`~warp_spacebot.envs.rollout.summarize` on
+    ``task``."""
+    from warp_spacebot.control import reference_controller
 
     env = get_task(task).make_env(num_envs=min(episodes, 64), seed=seed, **env_overrides)
-    return summarize(rollout(env, Oracle(env), episodes))
+    return summarize(rollout(env, reference_controller(env), episodes))
 
 
 def train_space(

@@ -38,6 +38,7 @@ __all__ = [
     "OracleGains",
     "ArmOracle",
     "ArmOracleGains",
+    "reference_controller",
     "plan_route",
 ]
 
@@ -617,6 +618,12 @@ class ArmOracle:
         act[:, 3:6] = torque / self.wheel
         act[:, 6:] = self.reference / env.cfg.joint_target_range
         return act.clamp(-1.0, 1.0).to(env.torch_dtype)
+
+
+def reference_controller(env):
+    """The task's reference controller: :class:`ArmOracle` for the arm tasks (``start="arm"``,
+    the ``-arm`` variants: the arm moves, the base is held), else :class:`Oracle`."""
+    return ArmOracle(env) if env.cfg.start == "arm" else Oracle(env)
 
 
 def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:

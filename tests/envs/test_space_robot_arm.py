@@ -180,3 +180,22 @@ def test_zero_action_fails(task):
         if done.all():
             break
     assert done.all() and not success.any()
+
+
+def test_spacebot_oracle_flies_an_arm_task_with_the_arm_oracle(tmp_path, capsys):
+    """``spacebot oracle`` (and the oracle row beside ``spacebot train``'s policy) picks the
+    task's reference controller: on an ``-arm`` task the arm oracle, which succeeds with the
+    base held; the base-flight oracle is kept for the sub-missions."""
+    import json
+
+    from warp_spacebot.cli import main
+    from warp_spacebot.control import Oracle, reference_controller
+
+    out = tmp_path / "oracle.json"
+    task = "space-robot/inner-bp/grasp-arm"
+    assert main(["oracle", "--task", task, "--episodes", "4", "--json", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["success_rate"] == 1.0, res
+    assert isinstance(reference_controller(make(task, num_envs=1)), ArmOracle)
+    base = make("space-robot/inner-bp/grasp", num_envs=1)
+    assert type(reference_controller(base)) is Oracle
