@@ -31,29 +31,19 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
-import traceback
 import warnings
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from warp_spacebot.bench import add_ratios, best_time, finish, load_note, machine_info, ratio_table
+from warp_spacebot.benchmarks.common import RatioBench, best_time, load_average
 
-SIZES = (1, 16, 64)
-STEPS = 500
-QUICK_SIZES = (1, 4)
-QUICK_STEPS = 20
-DEFAULT_OUT = Path("bench_results") / "bipedal.json"
 OURS = ("ours_native", "ours_rsl_rl", "ours_gym")
 BASELINES = ("gym_sync",)
+#: 1, 16 and 64 envs x 500 steps (``--quick``: 1 and 4 x 20); ``--repeats`` is an option.
+BENCH = RatioBench("bipedal", (1, 16, 64), 500, (1, 4), 20, OURS, BASELINES, repeats_option=True)
 TASK = "BipedalWalker-v3"
-
-
-def _log(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
 
 
 # ---------------------------------------------------------------------------- contenders
@@ -128,85 +118,30 @@ def bench_size(names: tuple[str, ...], n: int, steps: int, repeats: int,
 
 
 # ---------------------------------------------------------------------------- driver
-def build_parser() -> argparse.ArgumentParser:
-    """The command-line options (``--quick``, ``--out``, sizes, steps)."""
-    p = argparse.ArgumentParser(prog="bench_bipedal", description=__doc__.splitlines()[0])
-    p.add_argument(
-        "--quick", action="store_true", help=f"tiny run: {QUICK_SIZES} envs x {QUICK_STEPS} steps"
-    )
-    p.add_argument(
-        "--out", default=None, help=f"JSON file, or a directory for bipedal.json ({DEFAULT_OUT})"
-    )
-    p.add_argument("--envs", type=int, nargs="+", default=None, help=f"env counts ({SIZES})")
-    p.add_argument("--steps", type=int, default=None, help=f"steps per rollout (default {STEPS})")
-    p.add_argument("--repeats", type=int, default=None, help="best of this many (default 3)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-table", action="store_true", help="do not print the table")
-    return p
-
-
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """Measure every contender at every size; errors are recorded, not raised."""
     import torch
 
-    sizes = tuple(args.envs or (QUICK_SIZES if args.quick else SIZES))
-    steps = args.steps or (QUICK_STEPS if args.quick else STEPS)
-    repeats = args.repeats or (1 if args.quick else 3)
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # gymnasium and Box2D are single-threaded: one core to one core
-    rows: list[dict] = []
-    errors: list[str] = []
-    load_start = os.getloadavg() if hasattr(os, "getloadavg") else None
-    try:
-        for n in sizes:
-            _log(f"bench_bipedal: {BASELINES + OURS} at n={n}")
-            try:
-                rows.extend(bench_size(BASELINES + OURS, n, steps, repeats, args.seed))
-            except Exception as exc:  # keep measuring the other sizes
-                errors.append(f"n={n}: {type(exc).__name__}: {exc}")
-                _log(traceback.format_exc())
-    finally:
-        torch.set_num_threads(threads)
-    add_ratios(rows, OURS, BASELINES)
+    sizes, steps, repeats = BENCH.resolve(args)
+    load_start = load_average()
+    contenders = BASELINES + OURS
+    rows, errors = BENCH.measure(
+        (f"n={n}", lambda n=n: bench_size(contenders, n, steps, repeats, args.seed)) for n in sizes
+    )
     import Box2D
     import gymnasium
 
     notes = ["all contenders autoreset finished walkers (random actions fall every few dozen "
              "steps), so resets are part of the timings"]  # fmt: skip
-    if load_note(load_start):
-        notes.append(load_note(load_start))
-    return {
-        "benchmark": "bipedal",
-        "task": TASK,
-        "config": {
-            "quick": bool(args.quick),
-            "envs": list(sizes),
-            "steps": steps,
-            "repeats": repeats,
-            "seed": args.seed,
-            "torch_threads": 1,
-        },
-        "machine": machine_info(
-            load_start,
-            gymnasium=gymnasium.__version__,
-            box2d=getattr(Box2D, "__version__", "unknown"),
-            torch=torch.__version__,
-        ),
-        "results": rows,
-        "errors": errors,
-        "notes": notes,
-    }
-
-
-def format_table(result: dict[str, Any]) -> str:
-    """Plain-text table: env-steps/s per contender and size, then our ratios."""
-    return ratio_table(result, OURS, BASELINES, width=14)
+    box2d = getattr(Box2D, "__version__", "unknown")
+    versions = {"gymnasium": gymnasium.__version__, "box2d": box2d}
+    return BENCH.result(TASK, args, rows, errors, notes, load_start, **versions,
+                        torch=torch.__version__)  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark, print the table, write the JSON; 0 on success, 1 if a part failed."""
-    args = build_parser().parse_args(argv)
-    return finish(args, run(args), DEFAULT_OUT, "bipedal.json", format_table)
+    return BENCH.main(__doc__, run, argv)
 
 
 if __name__ == "__main__":

@@ -26,29 +26,19 @@ be shared. ``python benchmarks/bench_classic.py --help`` lists the options.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import traceback
 import warnings
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from warp_spacebot.bench import add_ratios, best_time, finish, load_note, machine_info, ratio_table
+from warp_spacebot.benchmarks.common import RatioBench, best_time, load_average
 
-SIZES = (1, 256, 4096)
-STEPS = 1000
-QUICK_SIZES = (1, 64)
-QUICK_STEPS = 20
 SYNC_BUDGET = 200_000  # env-steps per gym_sync measurement
-DEFAULT_OUT = Path("bench_results") / "classic.json"
 WARP_ROWS = ("warp_native", "warp_native_f32", "warp_gym", "warp_rsl_rl")
 BASELINES = ("gym_vector", "gym_sync")
-
-
-def _log(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
+#: 1, 256 and 4096 envs x 1000 steps (``--quick``: 1 and 64 x 20).
+BENCH = RatioBench("classic", (1, 256, 4096), 1000, (1, 64), 20, WARP_ROWS, BASELINES, width=16)
 
 
 # ---------------------------------------------------------------------------- contenders
@@ -109,84 +99,29 @@ def bench_one(name: str, n: int, steps: int, repeats: int, seed: int) -> dict[st
 
 
 # ---------------------------------------------------------------------------- driver
-def build_parser() -> argparse.ArgumentParser:
-    """The command-line options (``--quick``, ``--out``, sizes, steps)."""
-    p = argparse.ArgumentParser(prog="bench_classic", description=__doc__.splitlines()[0])
-    p.add_argument(
-        "--quick", action="store_true", help=f"tiny run: {QUICK_SIZES} envs x {QUICK_STEPS} steps"
-    )
-    p.add_argument(
-        "--out", default=None, help=f"JSON file, or a directory for classic.json ({DEFAULT_OUT})"
-    )
-    p.add_argument("--envs", type=int, nargs="+", default=None, help=f"env counts ({SIZES})")
-    p.add_argument("--steps", type=int, default=None, help=f"steps per rollout (default {STEPS})")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-table", action="store_true", help="do not print the table")
-    return p
-
-
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """Measure every contender at every size; errors are recorded, not raised."""
     import torch
 
-    sizes = tuple(args.envs or (QUICK_SIZES if args.quick else SIZES))
-    steps = args.steps or (QUICK_STEPS if args.quick else STEPS)
-    repeats = 1 if args.quick else 3
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # gymnasium is single-threaded NumPy; compare one core to one core
-    rows: list[dict] = []
-    errors: list[str] = []
-    load_start = os.getloadavg() if hasattr(os, "getloadavg") else None
-    try:
-        for n in sizes:
-            for name in WARP_ROWS + BASELINES:
-                _log(f"bench_classic: {name} n={n}")
-                try:
-                    rows.append(bench_one(name, n, steps, repeats, args.seed))
-                except Exception as exc:  # keep measuring the others
-                    errors.append(f"{name} n={n}: {type(exc).__name__}: {exc}")
-                    _log(traceback.format_exc())
-    finally:
-        torch.set_num_threads(threads)
-    add_ratios(rows, WARP_ROWS, BASELINES)
+    sizes, steps, repeats = BENCH.resolve(args)
+    load_start = load_average()
+    rows, errors = BENCH.measure(
+        (f"{name} n={n}", lambda name=name, n=n: bench_one(name, n, steps, repeats, args.seed))
+        for n in sizes
+        for name in WARP_ROWS + BASELINES
+    )
     import gymnasium
     import warp as wp
 
     notes = ["gym_sync steps are capped at SYNC_BUDGET / envs (>= 20)"]
-    if load_note(load_start):
-        notes.append(load_note(load_start))
-    return {
-        "benchmark": "classic",
-        "task": "CartPole-v1",
-        "config": {
-            "quick": bool(args.quick),
-            "envs": list(sizes),
-            "steps": steps,
-            "repeats": repeats,
-            "seed": args.seed,
-            "torch_threads": 1,
-        },
-        "machine": machine_info(
-            load_start,
-            warp=wp.__version__,
-            gymnasium=gymnasium.__version__,
-            torch=torch.__version__,
-        ),
-        "results": rows,
-        "errors": errors,
-        "notes": notes,
-    }
-
-
-def format_table(result: dict[str, Any]) -> str:
-    """Plain-text table: env-steps/s per backend and size, then the Warp ratios."""
-    return ratio_table(result, WARP_ROWS, BASELINES, width=16)
+    versions = {"warp": wp.__version__, "gymnasium": gymnasium.__version__}
+    return BENCH.result("CartPole-v1", args, rows, errors, notes, load_start, **versions,
+                        torch=torch.__version__)  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark, print the table, write the JSON; 0 on success, 1 if a part failed."""
-    args = build_parser().parse_args(argv)
-    return finish(args, run(args), DEFAULT_OUT, "classic.json", format_table)
+    return BENCH.main(__doc__, run, argv)
 
 
 if __name__ == "__main__":

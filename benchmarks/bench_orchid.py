@@ -11,7 +11,7 @@ about as fast as training the controller alone, i.e. about 1). One torch thread;
 may be shared, so each row is the best of the repeats.
 
 Baseline rows (``baseline_rows``, sec. 5.2.2, thesis table 5.2): grid search, random search
-and CMA-ES (:mod:`warp_spacebot.training.baselines`) whose trials *together* use the same
+and CMA-ES (:mod:`warp_spacebot.training.orchid.baselines`) whose trials *together* use the same
 ``B`` env steps: ``--trials`` designs (grid: ``points ** D`` closest to it), each trained
 with the same PPO config for ``iterations // trials`` iterations (``B / trials`` env steps)
 and evaluated. Each search runs serially (``*_serial``) and with ``--workers`` parallel
@@ -77,7 +77,7 @@ def baseline_configs(task: str, ppo, iterations: int, trials: int, dim: int, see
     Returns:
         The configs (``workers`` 1); empty if the budget is below one iteration per trial.
     """
-    from warp_spacebot.training.baselines import BaselineConfig
+    from warp_spacebot.training.orchid.baselines import BaselineConfig
 
     points = max(1, round(trials ** (1.0 / dim)))
     counts = {"grid": points**dim, "random": trials, "cmaes": trials}
@@ -103,8 +103,8 @@ def baseline_configs(task: str, ppo, iterations: int, trials: int, dim: int, see
 
 def main(argv: list[str] | None = None) -> int:
     """``python benchmarks/bench_orchid.py [--quick] [--out PATH] [--task NAME] ...``."""
-    from warp_spacebot.training.baselines import run_baseline
     from warp_spacebot.training.orchid import make_orchid_runner, orchid_config
+    from warp_spacebot.training.orchid.baselines import run_baseline
     from warp_spacebot.training.parallel import BACKENDS, resolve_backend
     from warp_spacebot.training.ppo import make_runner
 

@@ -2,7 +2,7 @@
 oracle.
 
 For every registry task ``space-robot/<mission>/<sub-mission>`` this trains PPO with the
-``spacebot train`` runner (:func:`warp_spacebot.training.space_train.train_space`: the task's
+``spacebot train`` runner (:func:`warp_spacebot.training.ppo.space.train_space`: the task's
 defaults, the start-radius curriculum during training, the deterministic policy evaluated on
 the task's own start distribution) and evaluates the oracle on the same starts. Output
 (``--out DIR``, default ``bench_results/space_learning``):
@@ -33,7 +33,7 @@ DEFAULT_OUT = Path("bench_results") / "space_learning"
 
 def _tasks(only: list[str] | None) -> list[str]:
     from warp_spacebot.envs.registry import names
-    from warp_spacebot.envs.space_robot_task import SUB_MISSION_KEYS
+    from warp_spacebot.envs.space_robot.task import SUB_MISSION_KEYS
 
     # the 12 sub-missions (not their variants, e.g. the -arm tasks)
     tasks = [
@@ -179,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     jobs = [
         Job(
             t.replace("/", "_"),
-            "warp_spacebot.training.space_train:train_space",
+            "warp_spacebot.training.ppo.space:train_space",
             {
                 "task": t,
                 "out": str(out / t.replace("/", "_")),
@@ -196,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.oracle_again:
         from tqdm import tqdm
 
-        from warp_spacebot.training.space_train import evaluate_oracle
+        from warp_spacebot.training.ppo.space import evaluate_oracle
 
         for job, rep in zip(tqdm(jobs, desc="oracle", unit="task"), reports):
             rep["oracle"] = evaluate_oracle(rep["task"], rep["episodes"], rep["seed"] + 1)

@@ -42,6 +42,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from warp_spacebot.benchmarks.common import best_time
+
 SIZES = (256, 1024, 4096)
 QUICK_SIZES = (64,)
 STEPS = 100
@@ -54,24 +56,6 @@ UPDATE_THREADS = (1, 2)
 #: Issue 27's targets: env >= 1.5 x the reference; PPO end to end >= 0.67 of env-only.
 TARGETS = {"env_to_reference": 1.5, "ppo_to_env": 0.67}
 DEFAULT_OUT = Path("bench_results") / "space_robot.json"
-
-
-def _resolve_out(out: str | None) -> Path:
-    if out is None:
-        return DEFAULT_OUT
-    p = Path(out)
-    if p.is_dir() or p.suffix.lower() != ".json":
-        return p / "space_robot.json"
-    return p
-
-
-def _best(fn, repeats: int) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
 
 
 def bench_env(n: int, steps: int, repeats: int) -> dict[str, Any]:
@@ -90,7 +74,7 @@ def bench_env(n: int, steps: int, repeats: int) -> dict[str, Any]:
         for k in range(steps):
             vec.step(acts[k])
 
-    t_env = _best(env_roll, repeats)
+    t_env = best_time(env_roll, repeats)
     substeps = vec.env.cfg.substeps
     sim = SpaceRobotSim(vec.env.robot_design, num_envs=n, dt=vec.env.cfg.dt)
     tau = torch.zeros((n, sim.nv), dtype=torch.float64)
@@ -101,7 +85,7 @@ def bench_env(n: int, steps: int, repeats: int) -> dict[str, Any]:
         for _ in range(steps * substeps):
             sim.step(tau)
 
-    t_raw = _best(raw_roll, repeats)
+    t_raw = best_time(raw_roll, repeats)
     env_rate, raw_rate = n * steps / t_env, n * steps / t_raw
     return {
         "envs": n,
@@ -152,7 +136,6 @@ def bench_end_to_end(
     config at ``n`` envs x ``steps``, interleaved."""
     import torch
 
-    import warp_spacebot.envs.factory  # noqa: F401  (registers the tasks)
     from warp_spacebot.envs.factory import make_rsl_rl
     from warp_spacebot.envs.registry import get_task
     from warp_spacebot.sim import SpaceRobotSim
@@ -332,7 +315,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
     import warp as wp
 
-    from warp_spacebot.io import write_json
+    from warp_spacebot.io import json_out_path, write_json
 
     wp.config.log_level = wp.LOG_WARNING
     torch.set_num_threads(1)
@@ -368,7 +351,7 @@ def main(argv: list[str] | None = None) -> int:
         "ppo": ppo,
         "wall_s": time.perf_counter() - t0,
     }
-    out = _resolve_out(args.out)
+    out = json_out_path(args.out, DEFAULT_OUT, "space_robot.json")
     write_json(out, result)
     print(format_table(result))
     print(f"wrote {out}")

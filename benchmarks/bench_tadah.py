@@ -25,15 +25,27 @@ import argparse
 import platform
 import sys
 import tempfile
-import time
 import traceback
 from pathlib import Path
 
 import numpy as np
 
-from warp_spacebot.bench import finish
+from warp_spacebot.benchmarks.common import best_time, finish
 
 DEFAULT_OUT = Path("bench_results") / "tadah.json"
+
+#: The ``--quick`` design run's :class:`~warp_spacebot.tadah.TadahConfig` fields (the tests'
+#: tiny Ta-DAH run too).
+QUICK = dict(
+    mission="inner_bp",
+    joints=(5,),
+    duration=2.0,
+    dt=0.02,
+    grid_step=0.1,
+    nm_maxfev=3,
+    random_trajectories=2,
+    form_factors=("24U", "27U"),
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -48,15 +60,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _best(fn, repeats: int) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
 def run(args) -> dict:
     """Run the benchmark; returns the JSON-ready report."""
     import torch
@@ -66,19 +69,7 @@ def run(args) -> dict:
     from warp_spacebot.tadah.arm import evaluate_arms, link_grid, mission_cases
 
     wp.config.log_level = wp.LOG_WARNING
-    if args.quick:
-        cfg = TadahConfig(
-            mission="inner_bp",
-            joints=(5,),
-            duration=2.0,
-            dt=0.02,
-            grid_step=0.1,
-            nm_maxfev=3,
-            random_trajectories=2,
-            form_factors=("24U", "27U"),
-        )
-    else:
-        cfg = TadahConfig(mission="inner_bp", joints=(5, 6))
+    cfg = TadahConfig(**QUICK) if args.quick else TadahConfig(mission="inner_bp", joints=(5, 6))
     repeats = args.repeats or (1 if args.quick else 2)
     report = {
         "benchmark": "tadah",
@@ -99,8 +90,8 @@ def run(args) -> dict:
         grid = link_grid(5, cfg)
         for nm in cfg.joints:  # compile / warm up every kernel of the run
             evaluate_arms(link_grid(nm, cfg)[:1], mission_cases(cfg.mission, nm), cfg)
-        batched = _best(lambda: evaluate_arms(grid, cases, cfg), repeats)
-        sequential = _best(
+        batched = best_time(lambda: evaluate_arms(grid, cases, cfg), repeats)
+        sequential = best_time(
             lambda: [evaluate_arms(grid[i : i + 1], cases, cfg) for i in range(len(grid))], repeats
         )
         steps = round(cfg.duration / cfg.dt)
@@ -125,7 +116,7 @@ def run(args) -> dict:
                 holder["r"] = run_tadah(cfg.replace(out=tmp), show_progress=False, console=False)
 
             res["full_run"] = {
-                "wall_s": _best(full, 1),
+                "wall_s": best_time(full, 1),
                 "joints": list(cfg.joints),
                 "torch_threads": torch.get_num_threads(),
             }

@@ -19,7 +19,7 @@ held turned, as the space robot's latch may leave it); without the row there are
 
 Everything is computed in the world frame about one reference point O: the base centre of mass
 at the current instant (so no large lever arms appear when the robot is far from the world
-origin). Coordinates (DESIGN.md, MuJoCo's free-joint convention):
+origin). Coordinates (``docs/CONVENTIONS.md``, MuJoCo's free-joint convention):
 
 * ``q`` (nq = 7 + Nm): base position in world [m], base orientation quaternion (x, y, z, w),
   joint angles [rad].
@@ -45,11 +45,23 @@ import linecache
 import sys
 import types
 
-from warp_spacebot.design import joint_axes
+from warp_spacebot.kernels import integrators
 
-__all__ = ["articulation_module", "generated_source"]
+__all__ = ["articulation_module", "generated_source", "joint_axes", "load_generated_module"]
 
 _DTYPES = {"float32": "wp.float32", "float64": "wp.float64"}
+
+
+def joint_axes(nm: int) -> tuple[int, ...]:
+    """Rotation axis index (0 = x, 2 = z) of each joint in its link frame (fig. 4.2).
+
+    Joint 1 and joint Nm roll about x, all others pitch about z. Raises ``ValueError`` for
+    ``nm < 2``. The generated kinematics bake these axes in; :mod:`warp_spacebot.design`
+    re-exports this function.
+    """
+    if nm < 2:
+        raise ValueError(f"nm={nm!r} is not allowed: a space-robot arm needs nm >= 2 joints")
+    return tuple(0 if (j == 0 or j == nm - 1) else 2 for j in range(nm))
 
 
 class _Emitter:
@@ -389,22 +401,36 @@ def generated_source(nm: int, dtype: str, algorithm: str = "crba") -> str:
         poses,
     )
 
+    fields = {"nv": nv, "props": _PROPS, "prop_args": _PROP_ARGS}
     out.append(
         _KERNELS.format(
-            nq=nq,
-            nv=nv,
-            props=_PROPS,
-            prop_args=_PROP_ARGS,
             load_q=", ".join(f"q[tid, {k}]" for k in range(nq)),
             load_u=", ".join(f"u[tid, {k}]" for k in range(nv)),
-            load_tau=", ".join(f"tau[tid, {k}]" for k in range(nv)),
-            load_udot=", ".join(f"udot[tid, {k}]" for k in range(nv)),
+            forward_dynamics_kernel=_DYNAMICS_KERNEL.format(
+                name="forward_dynamics", x="tau", out="udot", **fields
+            ),
+            inverse_dynamics_kernel=_DYNAMICS_KERNEL.format(
+                name="inverse_dynamics", x="udot", out="tau", **fields
+            ),
             transf=transf,
             spv=spv,
+            **fields,
         )
     )
     return "\n".join(out)
 
+
+# One kernel per vector-valued dynamics function of (q, u, x): ``out[tid] = name(q, u, x)``.
+_DYNAMICS_KERNEL = """
+@wp.kernel
+def {name}_kernel(q: wp.array2d(dtype=S), u: wp.array2d(dtype=S), {x}: wp.array2d(dtype=S), {props},
+                  # outputs
+                  {out}: wp.array2d(dtype=S)):
+    tid = wp.tid()
+    r = {name}(load_q(q, tid), load_v(u, tid), load_v({x}, tid), {prop_args}, tid)
+    for k in range({nv}):
+        {out}[tid, k] = r[k]
+"""
 
 # Thin kernels over the generated funcs. The RK4 step kernel lives in kernels/integrators.py
 # and is appended by articulation_module(); these are the evaluation kernels of the sim API.
@@ -417,24 +443,8 @@ def load_q(q: wp.array2d(dtype=S), tid: int) -> vecq:
 def load_v(u: wp.array2d(dtype=S), tid: int) -> vecv:
     return vecv({load_u})
 
-@wp.kernel
-def forward_dynamics_kernel(q: wp.array2d(dtype=S), u: wp.array2d(dtype=S), tau: wp.array2d(dtype=S), {props},
-                            # outputs
-                            udot: wp.array2d(dtype=S)):
-    tid = wp.tid()
-    a = forward_dynamics(load_q(q, tid), load_v(u, tid), load_v(tau, tid), {prop_args}, tid)
-    for k in range({nv}):
-        udot[tid, k] = a[k]
-
-@wp.kernel
-def inverse_dynamics_kernel(q: wp.array2d(dtype=S), u: wp.array2d(dtype=S), udot: wp.array2d(dtype=S), {props},
-                            # outputs
-                            tau: wp.array2d(dtype=S)):
-    tid = wp.tid()
-    f = inverse_dynamics(load_q(q, tid), load_v(u, tid), load_v(udot, tid), {prop_args}, tid)
-    for k in range({nv}):
-        tau[tid, k] = f[k]
-
+{forward_dynamics_kernel}
+{inverse_dynamics_kernel}
 @wp.kernel
 def mass_matrix_kernel(q: wp.array2d(dtype=S), {props},
                        # outputs
@@ -476,12 +486,23 @@ def articulation_module(nm: int, dtype: str, algorithm: str = "crba") -> types.M
     :mod:`inspect`) can compile it; its kernels share one Warp module, so all of them compile
     in one go, and Warp's on-disk cache keys them by the source hash.
     """
-    from warp_spacebot.kernels import integrators
-
     source = generated_source(nm, dtype, algorithm) + "\n" + integrators.rk4_source(nm)
     tag = "" if algorithm == "crba" else f"_{algorithm}"
-    name = f"warp_spacebot.kernels._generated_nm{nm}_{dtype}{tag}"
-    filename = f"<warp_spacebot-generated nm={nm} {dtype} {algorithm}>"
+    return load_generated_module(
+        f"warp_spacebot.kernels._generated_nm{nm}_{dtype}{tag}",
+        f"<warp_spacebot-generated nm={nm} {dtype} {algorithm}>",
+        source,
+    )
+
+
+def load_generated_module(name: str, filename: str, source: str) -> types.ModuleType:
+    """Execute generated kernel ``source`` as the module ``name`` (put in :data:`sys.modules`).
+
+    The source is registered with :mod:`linecache` under the pseudo file name ``filename``
+    (``"<...>"``) so Warp, which reads kernel source through :mod:`inspect`, can compile it.
+    The one loader of the package's generated modules (this module's and Ta-DAH's rollout,
+    :mod:`warp_spacebot.kernels.tadah_rollout`).
+    """
     linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)
     spec = importlib.util.spec_from_loader(name, loader=None)
     module = importlib.util.module_from_spec(spec)

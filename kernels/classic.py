@@ -1,6 +1,6 @@
 """Classic-control dynamics in Warp: cart-pole, pendulum and mountain car.
 
-The ``@wp.func`` blocks are gymnasium 1.4's equations (API_NOTES.md section 5) with the
+The ``@wp.func`` blocks are gymnasium 1.4's equations (its ``classic_control`` sources) with the
 morphology made explicit, written in the same operation order so that float64 results are
 bit-for-bit those of gymnasium at the default morphology. They are generic in the scalar type
 (float32 or float64). Each env kind has three thin kernels built per dtype by a cached
@@ -31,14 +31,20 @@ import warp as wp
 
 # The env-agnostic RNG kernels live in warp_spacebot.kernels.rng; re-exported here for code
 # written before the split (same kernel objects, compiled once).
-from warp_spacebot.kernels.rng import sample_failures, sampling_kernels, seed_rng
 
 __all__ = [
     "cartpole_force",
     "cartpole_pole_mass",
     "cartpole_step_state",
     "cartpole_upright_reward",
+    "cartpole_next",
+    "cartpole_step",
+    "cartpole_observe",
     "pendulum_step_state",
+    "pendulum_advance",
+    "pendulum_next",
+    "pendulum_step",
+    "pendulum_observe",
     "pendulum_angle_cost",
     "pendulum_velocity_cost",
     "pendulum_torque_cost",
@@ -48,12 +54,17 @@ __all__ = [
     "mountain_car_numpy_float32_step",
     "mountain_car_goal_reached",
     "mountain_car_action_cost",
+    "mountain_car_next",
+    "mountain_car_step",
+    "mountain_car_observe",
+    "CONSTANTS",
+    "FLAGS",
+    "constants_struct",
+    "constants",
+    "env_kernels",
     "cartpole_kernels",
     "pendulum_kernels",
     "mountain_car_kernels",
-    "sampling_kernels",
-    "seed_rng",
-    "sample_failures",
 ]
 
 
@@ -134,98 +145,43 @@ def cartpole_upright_reward(theta: Any, theta_threshold: Any, upright_only: int)
     return type(theta)(1.0)
 
 
-@functools.cache
-def cartpole_kernels(dtype):
-    """Cart-pole ``transition``, ``step`` and ``observe`` kernels for ``dtype``.
+@wp.func
+def cartpole_next(state: Any, action: Any, design: Any, i: int, physics: Any):
+    """Env ``i``'s next state ``(x, x_dot, theta, theta_dot)`` (:func:`cartpole_step_state`)
+    from its state row, action and design row (the cart-pole's columns, :func:`env_kernels`)
+    and the ``physics`` constants (:func:`constants`): the transition and the fused step share
+    it."""
+    pole_length = design[i, 1]
+    mp = cartpole_pole_mass(
+        pole_length, physics.pole_mass, physics.pole_density, physics.same_material
+    )
+    force = cartpole_force(action[i, 0], physics.force_mag, physics.continuous)
+    half = type(pole_length)(0.5)
+    x, x_dot, theta, theta_dot = cartpole_step_state(
+        state[i, 0], state[i, 1], state[i, 2], state[i, 3], force,
+        design[i, 0], mp, half * pole_length, physics.gravity, physics.tau,
+    )  # fmt: skip
+    return wp.vector(x, x_dot, theta, theta_dot)
 
-    Design columns: ``[cart_mass [kg], pole_length [m] (full length)]``.
-    State columns: ``[x [m], x_dot [m/s], theta [rad], theta_dot [rad/s]]``.
-    """
 
-    @wp.kernel(module="unique")
-    def cartpole_transition(
-        state: wp.array2d(dtype=dtype),
-        action: wp.array2d(dtype=dtype),
-        design: wp.array2d(dtype=dtype),
-        gravity: dtype,
-        force_mag: dtype,
-        tau: dtype,
-        pole_mass: dtype,
-        pole_density: dtype,
-        same_material: int,
-        continuous: int,
-        # outputs
-        next_state: wp.array2d(dtype=dtype),
-    ):
-        i = wp.tid()
-        pole_length = design[i, 1]
-        mp = cartpole_pole_mass(pole_length, pole_mass, pole_density, same_material)
-        force = cartpole_force(action[i, 0], force_mag, continuous)
-        x, x_dot, theta, theta_dot = cartpole_step_state(
-            state[i, 0], state[i, 1], state[i, 2], state[i, 3], force,
-            design[i, 0], mp, dtype(0.5) * pole_length, gravity, tau,
-        )  # fmt: skip
-        next_state[i, 0] = x
-        next_state[i, 1] = x_dot
-        next_state[i, 2] = theta
-        next_state[i, 3] = theta_dot
+@wp.func
+def cartpole_step(state: Any, action: Any, design: Any, i: int, physics: Any, task: Any):
+    """The fused step's next state, reward terms ``(alive,)`` and termination (the cart or
+    the pole past its threshold)."""
+    s = cartpole_next(state, action, design, i, physics)
+    x = s[0]
+    theta = s[2]
+    done = x < -task.x_threshold or x > task.x_threshold
+    done = done or theta < -task.theta_threshold or theta > task.theta_threshold
+    up = cartpole_upright_reward(theta, task.theta_threshold, task.upright_only)
+    return s, wp.vector(task.alive_scale * up, length=1), done
 
-    @wp.kernel(module="unique")
-    def cartpole_step(
-        action: wp.array2d(dtype=dtype),
-        design: wp.array2d(dtype=dtype),
-        gravity: dtype,
-        force_mag: dtype,
-        tau: dtype,
-        pole_mass: dtype,
-        pole_density: dtype,
-        same_material: int,
-        continuous: int,
-        x_threshold: dtype,
-        theta_threshold: dtype,
-        upright_only: int,
-        alive_scale: dtype,
-        # outputs
-        state: wp.array2d(dtype=dtype),  # read and overwritten in place (never taped)
-        obs: wp.array2d(dtype=wp.float32),
-        reward: wp.array(dtype=wp.float32),
-        terminated: wp.array(dtype=wp.bool),
-        terms: wp.array2d(dtype=wp.float32),
-    ):
-        i = wp.tid()
-        pole_length = design[i, 1]
-        mp = cartpole_pole_mass(pole_length, pole_mass, pole_density, same_material)
-        force = cartpole_force(action[i, 0], force_mag, continuous)
-        x, x_dot, theta, theta_dot = cartpole_step_state(
-            state[i, 0], state[i, 1], state[i, 2], state[i, 3], force,
-            design[i, 0], mp, dtype(0.5) * pole_length, gravity, tau,
-        )  # fmt: skip
-        state[i, 0] = x
-        state[i, 1] = x_dot
-        state[i, 2] = theta
-        state[i, 3] = theta_dot
-        obs[i, 0] = wp.float32(x)
-        obs[i, 1] = wp.float32(x_dot)
-        obs[i, 2] = wp.float32(theta)
-        obs[i, 3] = wp.float32(theta_dot)
-        done = x < -x_threshold or x > x_threshold
-        done = done or theta < -theta_threshold or theta > theta_threshold
-        terminated[i] = done
-        alive = alive_scale * cartpole_upright_reward(theta, theta_threshold, upright_only)
-        terms[i, 0] = wp.float32(alive)
-        reward[i] = wp.float32(alive)
 
-    @wp.kernel(module="unique")
-    def cartpole_observe(
-        state: wp.array2d(dtype=dtype),
-        # outputs
-        obs: wp.array2d(dtype=wp.float32),
-    ):
-        i = wp.tid()
-        for j in range(4):
-            obs[i, j] = wp.float32(state[i, j])
-
-    return cartpole_transition, cartpole_step, cartpole_observe
+@wp.func
+def cartpole_observe(state: Any, i: int, obs: Any):
+    """Observation row: the state ``(x, x_dot, theta, theta_dot)`` in float32."""
+    for j in range(4):
+        obs[i, j] = wp.float32(state[i, j])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -293,86 +249,42 @@ def pendulum_torque_cost(torque: Any):
     return torque * torque
 
 
-@functools.cache
-def pendulum_kernels(dtype):
-    """Pendulum ``transition``, ``step`` and ``observe`` kernels for ``dtype``.
+@wp.func
+def pendulum_advance(state: Any, action: Any, design: Any, i: int, physics: Any, rounding: int):
+    """Env ``i``'s next state ``(theta, theta_dot)`` (:func:`pendulum_step_state`), the torque
+    clipped to ``physics.max_torque``."""
+    u = wp.clamp(action[i, 0], -physics.max_torque, physics.max_torque)
+    theta, theta_dot = pendulum_step_state(
+        state[i, 0], state[i, 1], u, design[i, 0], design[i, 1], physics.gravity, physics.dt,
+        physics.max_speed, rounding,
+    )  # fmt: skip
+    return wp.vector(theta, theta_dot)
 
-    Design columns: ``[mass [kg], length [m]]``. State: ``[theta [rad], theta_dot [rad/s]]``.
-    Observation: ``[cos theta, sin theta, theta_dot]``.
-    """
 
-    @wp.kernel(module="unique")
-    def pendulum_transition(
-        state: wp.array2d(dtype=dtype),
-        action: wp.array2d(dtype=dtype),
-        design: wp.array2d(dtype=dtype),
-        gravity: dtype,
-        dt: dtype,
-        max_speed: dtype,
-        max_torque: dtype,
-        # outputs
-        next_state: wp.array2d(dtype=dtype),
-    ):
-        i = wp.tid()
-        u = wp.clamp(action[i, 0], -max_torque, max_torque)
-        theta, theta_dot = pendulum_step_state(
-            state[i, 0], state[i, 1], u, design[i, 0], design[i, 1], gravity, dt, max_speed, 0
-        )
-        next_state[i, 0] = theta
-        next_state[i, 1] = theta_dot
+@wp.func
+def pendulum_next(state: Any, action: Any, design: Any, i: int, physics: Any):
+    """The transition's next state (never rounded)."""
+    return pendulum_advance(state, action, design, i, physics, 0)
 
-    @wp.kernel(module="unique")
-    def pendulum_step(
-        action: wp.array2d(dtype=dtype),
-        design: wp.array2d(dtype=dtype),
-        gravity: dtype,
-        dt: dtype,
-        max_speed: dtype,
-        max_torque: dtype,
-        rounding: int,
-        angle_scale: dtype,
-        velocity_scale: dtype,
-        torque_scale: dtype,
-        # outputs
-        state: wp.array2d(dtype=dtype),  # read and overwritten in place (never taped)
-        obs: wp.array2d(dtype=wp.float32),
-        reward: wp.array(dtype=wp.float32),
-        terminated: wp.array(dtype=wp.bool),
-        terms: wp.array2d(dtype=wp.float32),
-    ):
-        i = wp.tid()
-        u = wp.clamp(action[i, 0], -max_torque, max_torque)
-        # gymnasium's cost uses the state before the step
-        r_angle = angle_scale * pendulum_angle_cost(state[i, 0])
-        r_velocity = velocity_scale * pendulum_velocity_cost(state[i, 1])
-        r_torque = torque_scale * pendulum_torque_cost(u)
-        theta, theta_dot = pendulum_step_state(
-            state[i, 0], state[i, 1], u, design[i, 0], design[i, 1], gravity, dt, max_speed,
-            rounding,
-        )  # fmt: skip
-        state[i, 0] = theta
-        state[i, 1] = theta_dot
-        obs[i, 0] = wp.float32(wp.cos(theta))
-        obs[i, 1] = wp.float32(wp.sin(theta))
-        obs[i, 2] = wp.float32(theta_dot)
-        terminated[i] = False
-        terms[i, 0] = wp.float32(r_angle)
-        terms[i, 1] = wp.float32(r_velocity)
-        terms[i, 2] = wp.float32(r_torque)
-        reward[i] = wp.float32(r_angle + r_velocity + r_torque)
 
-    @wp.kernel(module="unique")
-    def pendulum_observe(
-        state: wp.array2d(dtype=dtype),
-        # outputs
-        obs: wp.array2d(dtype=wp.float32),
-    ):
-        i = wp.tid()
-        obs[i, 0] = wp.float32(wp.cos(state[i, 0]))
-        obs[i, 1] = wp.float32(wp.sin(state[i, 0]))
-        obs[i, 2] = wp.float32(state[i, 1])
+@wp.func
+def pendulum_step(state: Any, action: Any, design: Any, i: int, physics: Any, task: Any):
+    """The fused step's next state, reward terms ``(angle, velocity, torque)`` (gymnasium's
+    cost uses the state before the step) and termination (never)."""
+    u = wp.clamp(action[i, 0], -physics.max_torque, physics.max_torque)
+    r_angle = task.angle_scale * pendulum_angle_cost(state[i, 0])
+    r_velocity = task.velocity_scale * pendulum_velocity_cost(state[i, 1])
+    r_torque = task.torque_scale * pendulum_torque_cost(u)
+    s = pendulum_advance(state, action, design, i, physics, task.rounding)
+    return s, wp.vector(r_angle, r_velocity, r_torque), False
 
-    return pendulum_transition, pendulum_step, pendulum_observe
+
+@wp.func
+def pendulum_observe(state: Any, i: int, obs: Any):
+    """Observation row ``(cos theta, sin theta, theta_dot)`` in float32."""
+    obs[i, 0] = wp.float32(wp.cos(state[i, 0]))
+    obs[i, 1] = wp.float32(wp.sin(state[i, 0]))
+    obs[i, 2] = wp.float32(state[i, 1])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -505,52 +417,149 @@ def mountain_car_action_cost(action: Any):
     return action * action
 
 
-@functools.cache
-def mountain_car_kernels(dtype):
-    """Mountain-car ``transition``, ``step`` and ``observe`` kernels for ``dtype``.
+@wp.func
+def mountain_car_next(state: Any, action: Any, design: Any, i: int, physics: Any):
+    """Env ``i``'s next state ``(position, velocity)`` (:func:`mountain_car_step_state`)."""
+    acc = mountain_car_acceleration(action[i, 0], physics.force, design[i, 0], physics.continuous)
+    p, v = mountain_car_step_state(
+        state[i, 0], state[i, 1], acc, physics.gravity, physics.min_position,
+        physics.max_position, physics.max_speed,
+    )  # fmt: skip
+    return wp.vector(p, v)
 
-    Design columns: ``[car_mass]`` relative to gymnasium's car. State: ``[position, velocity]``
-    in gymnasium's units (position on the track, velocity per step).
+
+@wp.func
+def mountain_car_step(state: Any, action: Any, design: Any, i: int, physics: Any, task: Any):
+    """The fused step's next state, reward terms ``(goal, action, step)`` and termination
+    (the goal reached); with ``task.rounding`` gymnasium's float32 step."""
+    a = action[i, 0]
+    s = mountain_car_next(state, action, design, i, physics)
+    p = s[0]
+    v = s[1]
+    done = mountain_car_goal_reached(p, v, task.goal_position, task.goal_velocity)
+    if task.rounding != 0:
+        p, v, done = mountain_car_numpy_float32_step(
+            state[i, 0], state[i, 1], a, physics.force, design[i, 0], physics.gravity,
+            physics.min_position, physics.max_position, physics.max_speed, task.goal_position,
+            task.goal_velocity,
+        )  # fmt: skip
+    r_goal = type(a)(0.0)
+    if done:
+        r_goal = task.goal_scale
+    r_action = task.action_scale * mountain_car_action_cost(a)
+    return wp.vector(p, v), wp.vector(r_goal, r_action, task.step_scale), done
+
+
+@wp.func
+def mountain_car_observe(state: Any, i: int, obs: Any):
+    """Observation row ``(position, velocity)`` in float32."""
+    obs[i, 0] = wp.float32(state[i, 0])
+    obs[i, 1] = wp.float32(state[i, 1])
+
+
+# ---------------------------------------------------------------------------------------------
+# The kernels: one generic factory over the env kinds' blocks
+# ---------------------------------------------------------------------------------------------
+
+#: Each env kind's constants as its kernels take them, one struct per part (:func:`constants`):
+#: the transition's ``physics`` and the step's ``task`` (termination, rounding, reward scales),
+#: fields in launch order. The fields in :data:`FLAGS` are ``int``, the others the env dtype
+#: (units: the configs' fields of the same name, ``warp_spacebot.envs.classic``).
+CONSTANTS = {
+    "cartpole": {
+        "physics": (
+            "gravity",
+            "force_mag",
+            "tau",
+            "pole_mass",
+            "pole_density",
+            "same_material",
+            "continuous",
+        ),
+        "task": ("x_threshold", "theta_threshold", "upright_only", "alive_scale"),
+    },
+    "pendulum": {
+        "physics": ("gravity", "dt", "max_speed", "max_torque"),
+        "task": ("rounding", "angle_scale", "velocity_scale", "torque_scale"),
+    },
+    "mountain_car": {
+        "physics": ("force", "gravity", "min_position", "max_position", "max_speed", "continuous"),
+        "task": (
+            "rounding",
+            "goal_position",
+            "goal_velocity",
+            "goal_scale",
+            "action_scale",
+            "step_scale",
+        ),
+    },
+}
+#: The int fields of :data:`CONSTANTS` (flags and switches).
+FLAGS = frozenset({"same_material", "continuous", "upright_only", "rounding"})
+
+#: Each env kind's blocks: (next state, fused step, observation row, state width, term count).
+_BLOCKS = {
+    "cartpole": (cartpole_next, cartpole_step, cartpole_observe, 4, 1),
+    "pendulum": (pendulum_next, pendulum_step, pendulum_observe, 2, 3),
+    "mountain_car": (mountain_car_next, mountain_car_step, mountain_car_observe, 2, 3),
+}
+
+
+@functools.cache
+def constants_struct(kind: str, part: str, dtype):
+    """The ``wp.struct`` of env kind ``kind``'s ``part`` (``"physics"`` or ``"task"``) of
+    :data:`CONSTANTS` for ``dtype``."""
+    fields = {f: (int if f in FLAGS else dtype) for f in CONSTANTS[kind][part]}
+    name = f"{kind}_{part}_{dtype.__name__}"
+    cls = type(name, (), {"__annotations__": fields, "__module__": __name__, "__qualname__": name})
+    return wp.struct(cls)
+
+
+def constants(kind: str, part: str, dtype, *values):
+    """The :func:`constants_struct` instance of ``values`` (in :data:`CONSTANTS` order)."""
+    out = constants_struct(kind, part, dtype)()
+    for field, value in zip(CONSTANTS[kind][part], values, strict=True):
+        setattr(out, field, int(value) if field in FLAGS else value)
+    return out
+
+
+@functools.cache
+def env_kernels(kind: str, dtype):
+    """Env kind ``kind``'s ``transition``, ``step`` and ``observe`` kernels for ``dtype``.
+
+    ``transition(state, action, design, physics) -> next_state`` (fresh output, taped);
+    ``step(action, design, physics, task) -> state (in place), obs, reward, terminated,
+    terms``; ``observe(state) -> obs``. ``physics`` / ``task``: :func:`constants`. Columns:
+    cart-pole design ``[cart_mass [kg], pole_length [m] (full length)]``, state ``[x [m],
+    x_dot [m/s], theta [rad], theta_dot [rad/s]]``; pendulum design ``[mass [kg], length
+    [m]]``, state ``[theta [rad], theta_dot [rad/s]]``, observation ``[cos theta, sin theta,
+    theta_dot]``; mountain car design ``[car_mass]`` relative to gymnasium's car, state
+    ``[position, velocity]`` in gymnasium's units (position on the track, velocity per step).
     """
+    next_row, step_row, observe_row, width, n_terms = _BLOCKS[kind]
+    physics_t = constants_struct(kind, "physics", dtype)
+    task_t = constants_struct(kind, "task", dtype)
 
     @wp.kernel(module="unique")
-    def mountain_car_transition(
+    def transition(
         state: wp.array2d(dtype=dtype),
         action: wp.array2d(dtype=dtype),
         design: wp.array2d(dtype=dtype),
-        force: dtype,
-        gravity: dtype,
-        min_position: dtype,
-        max_position: dtype,
-        max_speed: dtype,
-        continuous: int,
+        physics: physics_t,
         # outputs
         next_state: wp.array2d(dtype=dtype),
     ):
         i = wp.tid()
-        acc = mountain_car_acceleration(action[i, 0], force, design[i, 0], continuous)
-        p, v = mountain_car_step_state(
-            state[i, 0], state[i, 1], acc, gravity, min_position, max_position, max_speed
-        )
-        next_state[i, 0] = p
-        next_state[i, 1] = v
+        s = next_row(state, action, design, i, physics)
+        for k in range(width):
+            next_state[i, k] = s[k]
 
     @wp.kernel(module="unique")
-    def mountain_car_step(
+    def step(
         action: wp.array2d(dtype=dtype),
         design: wp.array2d(dtype=dtype),
-        force: dtype,
-        gravity: dtype,
-        min_position: dtype,
-        max_position: dtype,
-        max_speed: dtype,
-        continuous: int,
-        rounding: int,
-        goal_position: dtype,
-        goal_velocity: dtype,
-        goal_scale: dtype,
-        action_scale: dtype,
-        step_scale: dtype,
+        physics: physics_t,
+        task: task_t,
         # outputs
         state: wp.array2d(dtype=dtype),  # read and overwritten in place (never taped)
         obs: wp.array2d(dtype=wp.float32),
@@ -559,39 +568,40 @@ def mountain_car_kernels(dtype):
         terms: wp.array2d(dtype=wp.float32),
     ):
         i = wp.tid()
-        a = action[i, 0]
-        acc = mountain_car_acceleration(a, force, design[i, 0], continuous)
-        p, v = mountain_car_step_state(
-            state[i, 0], state[i, 1], acc, gravity, min_position, max_position, max_speed
-        )
-        done = mountain_car_goal_reached(p, v, goal_position, goal_velocity)
-        if rounding != 0:
-            p, v, done = mountain_car_numpy_float32_step(
-                state[i, 0], state[i, 1], a, force, design[i, 0], gravity, min_position,
-                max_position, max_speed, goal_position, goal_velocity,
-            )  # fmt: skip
-        state[i, 0] = p
-        state[i, 1] = v
-        obs[i, 0] = wp.float32(p)
-        obs[i, 1] = wp.float32(v)
+        s, t, done = step_row(state, action, design, i, physics, task)
+        for k in range(width):
+            state[i, k] = s[k]
+        observe_row(state, i, obs)
         terminated[i] = done
-        r_goal = dtype(0.0)
-        if done:
-            r_goal = goal_scale
-        r_action = action_scale * mountain_car_action_cost(a)
-        terms[i, 0] = wp.float32(r_goal)
-        terms[i, 1] = wp.float32(r_action)
-        terms[i, 2] = wp.float32(step_scale)
-        reward[i] = wp.float32(r_goal + r_action + step_scale)
+        total = t[0]
+        terms[i, 0] = wp.float32(t[0])
+        for k in range(1, n_terms):
+            total = total + t[k]
+            terms[i, k] = wp.float32(t[k])
+        reward[i] = wp.float32(total)
 
     @wp.kernel(module="unique")
-    def mountain_car_observe(
+    def observe(
         state: wp.array2d(dtype=dtype),
         # outputs
         obs: wp.array2d(dtype=wp.float32),
     ):
         i = wp.tid()
-        obs[i, 0] = wp.float32(state[i, 0])
-        obs[i, 1] = wp.float32(state[i, 1])
+        observe_row(state, i, obs)
 
-    return mountain_car_transition, mountain_car_step, mountain_car_observe
+    return transition, step, observe
+
+
+def cartpole_kernels(dtype):
+    """Cart-pole ``transition``, ``step`` and ``observe`` kernels (:func:`env_kernels`)."""
+    return env_kernels("cartpole", dtype)
+
+
+def pendulum_kernels(dtype):
+    """Pendulum ``transition``, ``step`` and ``observe`` kernels (:func:`env_kernels`)."""
+    return env_kernels("pendulum", dtype)
+
+
+def mountain_car_kernels(dtype):
+    """Mountain-car ``transition``, ``step`` and ``observe`` kernels (:func:`env_kernels`)."""
+    return env_kernels("mountain_car", dtype)

@@ -5,12 +5,12 @@ size, link, end-effector and mount model constants) the kernel derives every bod
 mass, principal inertia and the joint frames. It runs on the tape in front of the dynamics,
 so gradients of any simulated quantity reach the raw design numbers.
 
-Bodies (DESIGN.md "Robot model"): body 0 is the base box, body i (1..Nm) is link i: the joint-i
-actuator (a solid cylinder along the link x axis, centred on joint i) plus the aluminium tube
-of length l_i from joint i to joint i+1. The last body also carries the end-effector iSSI (a
-solid cylinder after the tube) and the payload box after that. All parts lie on the link's x
-axis and are symmetric about it, so each body's principal axes are its frame axes and its
-inertia is stored as three principal moments.
+Bodies (``docs/CONVENTIONS.md``, "Robot model"): body 0 is the base box, body i (1..Nm) is
+link i: the joint-i actuator (a solid cylinder along the link x axis, centred on joint i) plus
+the aluminium tube of length l_i from joint i to joint i+1. The last body also carries the
+end-effector iSSI (a solid cylinder after the tube) and the payload box after that. All parts
+lie on the link's x axis and are symmetric about it, so each body's principal axes are its
+frame axes and its inertia is stored as three principal moments.
 """
 
 from typing import Any
@@ -54,6 +54,13 @@ def cylinder_x_inertia(m: Any, r_out: Any, r_in: Any, length: Any):
 # [dx, dy, dz, m_sc, l_1 .. l_Nm, m_payload, px, py, pz].
 D_BASE_MASS = wp.constant(3)
 D_LINK0 = wp.constant(4)
+
+
+@wp.func
+def payload_columns(design: wp.array2d(dtype=Any), e: int, nm: int):
+    """Env ``e``'s payload columns of the design: mass [kg] and box size ``(px, py, pz)`` [m]."""
+    k = D_LINK0 + nm
+    return design[e, k], wp.vector(design[e, k + 1], design[e, k + 2], design[e, k + 3])
 
 
 @wp.kernel
@@ -110,10 +117,7 @@ def bodies_from_design(
         h_ee = model[e, M_EE_H]
         ixx_e, iyy_e = cylinder_x_inertia(m_ee, model[e, M_EE_R], zero, h_ee)
         x_e = length + half * h_ee
-        m_p = design[e, D_LINK0 + nm]
-        size = wp.vector(
-            design[e, D_LINK0 + nm + 1], design[e, D_LINK0 + nm + 2], design[e, D_LINK0 + nm + 3]
-        )
+        m_p, size = payload_columns(design, e, nm)
         ip = box_inertia(m_p, size)
         x_p = length + h_ee + half * size[0]
         m_sum = m_sum + m_ee + m_p

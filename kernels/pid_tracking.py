@@ -3,7 +3,7 @@
 ``tau = K_P e + K_I int(e) dt + K_D de/dt`` for every env, with per-env gain matrices
 ``K = M diag(k)``: per-env gain vectors k (N, nv) and a per-env shaping inertia M (N, nv, nv)
 (identity: the classic per-coordinate PID). The error ``e`` (N, nv) is taken in the velocity
-coordinates of DESIGN.md:
+coordinates of ``docs/CONVENTIONS.md``:
 
 * base position error in the world frame, ``p_d - p`` [m];
 * base attitude error as the rotation vector of ``quat^-1 (x) quat_d`` in the base (body)

@@ -4,7 +4,7 @@ helpers live in tests_support.py (importable by tests).
 ``MKL_CBWR=COMPATIBLE`` (MKL's conditional numerical reproducibility) is set before torch is
 imported: MKL picks its matrix kernels by the host's instruction set, and a PPO training is
 chaotic, so one rounding difference gives another policy. Measured with the quick HARL expert
-of tests/training/test_harl.py (seed 0, one thread): on this AVX-512 host its returns at pole
+of tests/training/harl/test_harl.py (seed 0, one thread): on this AVX-512 host its returns at pole
 lengths 0.5/2/4/7/10 m were 1000/1000/1000/42/35, with ``MKL_ENABLE_INSTRUCTIONS=AVX2`` (an
 AVX2-only host) 170/166/20/28/35; with ``MKL_CBWR=COMPATIBLE`` 1000/1000/1000/90/54 on both.
 Machine load and torch's thread count (1 or 2) did not change them. MKL_CBWR does not pin

@@ -12,7 +12,8 @@ from warp_spacebot.envs.registry import get_task, names
 
 
 def _jsonable_before(x):
-    """``training.ppo.jsonable`` as it was when the run configs on disk were written."""
+    """``to_jsonable`` (once ``training.ppo.jsonable``) as it was when the run configs on disk
+    were written."""
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
         return {f.name: _jsonable_before(getattr(x, f.name)) for f in dataclasses.fields(x)}
     if isinstance(x, Mapping):
@@ -43,9 +44,6 @@ def test_to_jsonable_writes_what_older_runs_wrote():
         assert to_jsonable(cfg) == _jsonable_before(cfg), type(cfg).__name__
     odd = {"a": (1, 2.5, None), 3: [np.float32(1.5), np.int64(2)], "cls": dict}
     assert to_jsonable(odd) == _jsonable_before(odd)
-    from warp_spacebot.training.ppo import jsonable
-
-    assert jsonable is to_jsonable  # the older name still works
 
 
 @pytest.mark.parametrize("name", names())
@@ -56,7 +54,7 @@ def test_env_configs_round_trip_through_json(name):
 
 
 def test_from_jsonable_types_fields_by_their_hints():
-    from warp_spacebot.envs.base import EnvConfig, FailureConfig
+    from warp_spacebot.envs.config import EnvConfig, FailureConfig
 
     cfg = from_jsonable(
         EnvConfig, {"design_low": [1, 2], "design_high": [3, 4], "failure": {"probability": 0}}
@@ -69,7 +67,7 @@ def test_from_jsonable_types_fields_by_their_hints():
 
 
 def test_from_jsonable_names_an_unknown_field():
-    from warp_spacebot.envs.base import EnvConfig
+    from warp_spacebot.envs.config import EnvConfig
 
     with pytest.raises(ValueError, match="EnvConfig.*not_a_field"):
         from_jsonable(EnvConfig, {"not_a_field": 1})

@@ -1,15 +1,18 @@
 """The package's import layering, read from the source with ``ast`` (nothing is imported).
 
-Layers, bottom up: ``warp_spacebot.kernels`` (Warp kernels) and the core modules
-(``design``, ``sim``, ``tape``, ``validation``, ...), ``warp_spacebot.envs`` and
-``warp_spacebot.missions``, then ``warp_spacebot.training``, and on top the command-line
-modules (``*_cli``, ``tadah.cli``). Every import counts, also one inside a function: a lazy
-import hides a cycle from the interpreter, not from the design.
+The layers, bottom up (``docs/ARCHITECTURE.md``): ``kernels`` (all Warp device code) ->
+leaf utilities (``config_io``, ``validation``, ``errors``, ``arguments``, ...) -> dynamics
+(``design``, ``sim``, ``tape``, ``autograd``, the references) -> ``missions`` -> ``envs`` ->
+``control``, ``tadah``, ``usd`` -> ``training`` -> ``benchmarks`` -> ``cli``. A module imports
+only modules of its own layer or below. Every import counts, also one inside a function: a lazy
+import hides a cycle from the interpreter, not from the design. No module is longer than
+:data:`MAX_LINES`.
 """
 
 from __future__ import annotations
 
 import ast
+import contextlib
 from pathlib import Path
 
 import pytest
@@ -21,14 +24,51 @@ PACKAGE_DIRS = {
     "warp_spacebot": ROOT / "warp_spacebot",
     "warp_spacebot.kernels": ROOT / "kernels",
     "warp_spacebot.training": ROOT / "training",
+    "warp_spacebot.benchmarks": ROOT / "benchmarks",
 }
 
-#: Cycles that exist and are not fixed yet (each one a frozenset of module names). Do not add
-#: to this list: move the shared piece into a lower module instead.
-KNOWN_CYCLES = {
-    # space_robot re-exports MissionRunner at its end; mission_runner drives SpaceRobotEnv
-    frozenset({"warp_spacebot.envs.mission_runner", "warp_spacebot.envs.space_robot"}),
-}
+#: The layers, bottom up: a module's layer is the first whose prefixes match its name (a
+#: prefix matches the module and everything below it).
+LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("kernels", ("warp_spacebot.kernels",)),
+    (
+        "leaf utilities",
+        (
+            "warp_spacebot.errors",
+            "warp_spacebot.validation",
+            "warp_spacebot.config_io",
+            "warp_spacebot.io",
+            "warp_spacebot.reproducibility",
+            "warp_spacebot.arguments",
+            "warp_spacebot.resolve",
+        ),
+    ),
+    (
+        "dynamics",
+        (
+            "warp_spacebot.design",
+            "warp_spacebot.sim",
+            "warp_spacebot.tape",
+            "warp_spacebot.autograd",
+            "warp_spacebot.torch_reference",
+            "warp_spacebot.newton_bridge",
+        ),
+    ),
+    ("missions", ("warp_spacebot.missions",)),
+    ("envs", ("warp_spacebot.envs",)),
+    (
+        "control, tadah, usd",
+        ("warp_spacebot.control", "warp_spacebot.tadah", "warp_spacebot.usd", "warp_spacebot.demo"),
+    ),
+    ("training", ("warp_spacebot.training",)),
+    ("benchmarks", ("warp_spacebot.benchmarks",)),
+    ("cli", ("warp_spacebot.cli",)),
+    # the package's own facade (``import warp_spacebot``) sits on top; nothing imports it
+    ("facade", ("warp_spacebot",)),
+)
+
+#: No module of the package is longer than this (lines).
+MAX_LINES = 900
 
 
 def package_modules(dirs: dict[str, Path] = PACKAGE_DIRS) -> dict[str, Path]:
@@ -37,7 +77,7 @@ def package_modules(dirs: dict[str, Path] = PACKAGE_DIRS) -> dict[str, Path]:
     for pkg, folder in dirs.items():
         for f in sorted(folder.rglob("*.py")):
             parts = list(f.relative_to(folder).with_suffix("").parts)
-            if pkg == "warp_spacebot" and parts[0] in ("kernels", "training"):
+            if pkg == "warp_spacebot" and parts[0] in ("kernels", "training", "benchmarks"):
                 continue  # not installed from there
             if parts[-1] == "__init__":
                 parts = parts[:-1]
@@ -107,22 +147,20 @@ def cycles(graph: dict[str, set[str]]) -> list[frozenset[str]]:
     return found
 
 
-def is_cli(module: str) -> bool:
-    """A per-command command-line module (``*_cli``, ``tadah.cli``).
-
-    ``warp_spacebot.cli`` (the ``spacebot`` entry point and its shared argument checks) is not
-    counted: library run functions use its checks.
-    """
-    last = module.rsplit(".", 1)[-1]
-    return last.endswith("_cli") or (last == "cli" and module != "warp_spacebot.cli")
+def layer(module: str) -> int:
+    """The index in :data:`LAYERS` of ``module``'s layer."""
+    for i, (_, prefixes) in enumerate(LAYERS):
+        if any(module == p or module.startswith(p + ".") for p in prefixes):
+            return i
+    raise KeyError(module)
 
 
-def _violations(graph: dict[str, set[str]], source, target) -> list[str]:
-    return sorted(f"{m} imports {t}" for m in graph if source(m) for t in graph[m] if target(t))
-
-
-def _in(*packages: str):
-    return lambda m: any(m == p or m.startswith(p + ".") for p in packages)
+def upward_imports(graph: dict[str, set[str]]) -> list[str]:
+    """Every import of a module from a higher layer, as ``"a (layer) imports b (layer)"``."""
+    name = lambda m: f"{m} ({LAYERS[layer(m)][0]})"  # noqa: E731
+    return sorted(
+        f"{name(m)} imports {name(t)}" for m in graph for t in graph[m] if layer(t) > layer(m)
+    )
 
 
 @pytest.fixture(scope="module")
@@ -137,52 +175,95 @@ def test_the_graph_sees_the_package(graph):
         "warp_spacebot.envs.base",
         "warp_spacebot.validation",
         "warp_spacebot.training.harl",
-        "warp_spacebot.training.harl_cli",
+        "warp_spacebot.cli.harl",
+        "warp_spacebot.benchmarks",
     } <= set(graph)
     assert "warp_spacebot.kernels.rng" in graph["warp_spacebot.envs.base"]
-    assert "warp_spacebot.validation" in graph["warp_spacebot.training.ppo"]
-    assert "warp_spacebot.training.orchid" in graph["warp_spacebot.training.orchid_cli"]
-
-
-def test_kernels_import_only_kernels_and_core(graph):
-    """Kernels sit at the bottom: no envs, missions, training or CLI above them."""
-    above = _in(
-        "warp_spacebot.envs",
-        "warp_spacebot.missions",
-        "warp_spacebot.training",
-        "warp_spacebot.tadah",
-        "warp_spacebot.cli",
+    assert any(
+        t.startswith("warp_spacebot.training.orchid") for t in graph["warp_spacebot.cli.orchid"]
     )
-    assert _violations(graph, _in("warp_spacebot.kernels"), lambda t: above(t) or is_cli(t)) == []
 
 
-def test_envs_and_core_do_not_import_training_or_cli(graph):
-    lower = lambda m: not _in("warp_spacebot.training")(m) and not is_cli(m)  # noqa: E731
-    above = lambda t: _in("warp_spacebot.training")(t) or is_cli(t)  # noqa: E731
-    assert _violations(graph, lower, above) == []
-    envs = _in("warp_spacebot.envs", "warp_spacebot.kernels")
-    assert _violations(graph, envs, _in("warp_spacebot.cli")) == []
+def test_every_module_has_a_layer(graph):
+    for m in graph:
+        layer(m)
 
 
-def test_library_modules_do_not_import_cli_modules(graph):
-    """A library module never imports a command line (the CLI imports the library)."""
-    assert _violations(graph, lambda m: not is_cli(m), is_cli) == []
+def test_no_import_runs_back_up(graph):
+    """A module imports only its own layer and those below (the CLI imports the library)."""
+    assert upward_imports(graph) == []
 
 
-def test_no_new_import_cycles(graph):
-    """Also cycles through lazy (function-level) imports, e.g. autograd <-> sim."""
-    new = [sorted(c) for c in cycles(graph) if c not in KNOWN_CYCLES]
-    assert new == []
+def test_no_import_cycles(graph):
+    """Also cycles through lazy (function-level) imports."""
+    assert [sorted(c) for c in cycles(graph)] == []
+
+
+def test_no_module_is_longer_than_the_limit():
+    long = {
+        str(f.relative_to(ROOT)): n
+        for f in package_modules().values()
+        if (n := len(f.read_text(encoding="utf-8").splitlines())) > MAX_LINES
+    }
+    assert long == {}
 
 
 def test_the_checks_can_fail():
     """The helpers report an upward edge and a cycle in a made-up graph."""
     g = {
         "warp_spacebot.envs.a": {"warp_spacebot.training.b"},
-        "warp_spacebot.training.b": {"warp_spacebot.training.b_cli"},
-        "warp_spacebot.training.b_cli": {"warp_spacebot.training.b"},
+        "warp_spacebot.training.b": {"warp_spacebot.cli.c"},
+        "warp_spacebot.cli.c": {"warp_spacebot.training.b"},
     }
-    assert _violations(g, lambda m: not is_cli(m), is_cli) == [
-        "warp_spacebot.training.b imports warp_spacebot.training.b_cli"
+    assert upward_imports(g) == [
+        "warp_spacebot.envs.a (envs) imports warp_spacebot.training.b (training)",
+        "warp_spacebot.training.b (training) imports warp_spacebot.cli.c (cli)",
     ]
-    assert cycles(g) == [frozenset({"warp_spacebot.training.b", "warp_spacebot.training.b_cli"})]
+    assert cycles(g) == [frozenset({"warp_spacebot.training.b", "warp_spacebot.cli.c"})]
+    assert layer("warp_spacebot.kernels.space_robot.step") == 0
+    assert layer("warp_spacebot") == len(LAYERS) - 1
+
+
+def _defined_and_exported(path: Path) -> tuple[set[str], list[str]]:
+    """The names a module's top level defines (defs, classes, assignments, also under
+    ``if`` / ``try``), and its literal ``__all__``."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
+    defined: set[str] = set()
+    exported: list[str] = []
+    for node in tree.body:
+        for sub in ast.walk(node) if isinstance(node, (ast.If, ast.Try)) else [node]:
+            if isinstance(sub, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                defined.add(sub.name)
+            elif isinstance(sub, (ast.Assign, ast.AnnAssign, ast.AugAssign)):
+                targets = sub.targets if isinstance(sub, ast.Assign) else [sub.target]
+                for t in targets:
+                    defined |= {n.id for n in ast.walk(t) if isinstance(n, ast.Name)}
+                    if isinstance(t, ast.Name) and t.id == "__all__" and sub.value is not None:
+                        with contextlib.suppress(ValueError):
+                            exported += list(ast.literal_eval(sub.value))
+    return defined, exported
+
+
+def reexports(modules: dict[str, Path]) -> dict[str, list[str]]:
+    """Module -> the names its ``__all__`` exports without defining them (re-exports), for
+    every module but the package ``__init__`` facades."""
+    out = {}
+    for name, path in modules.items():
+        if path.name == "__init__.py":
+            continue
+        defined, exported = _defined_and_exported(path)
+        if missing := [n for n in exported if n not in defined]:
+            out[name] = missing
+    return out
+
+
+def test_only_package_facades_re_export():
+    """A name has one home; ``__init__.py`` facades may gather names, no other module may."""
+    assert reexports(package_modules()) == {}
+
+
+def test_the_re_export_check_can_fail(tmp_path):
+    (tmp_path / "a.py").write_text("from b import x\nY = 1\n__all__ = ['x', 'Y']\n")
+    (tmp_path / "__init__.py").write_text("from a import Y\n__all__ = ['Y']\n")
+    mods = {"p.a": tmp_path / "a.py", "p": tmp_path / "__init__.py"}
+    assert reexports(mods) == {"p.a": ["x"]}

@@ -67,8 +67,10 @@ import numpy as np
 import torch
 from rsl_rl.runners import OnPolicyRunner
 
+from warp_spacebot.config_io import load_json
 from warp_spacebot.errors import UserError
 from warp_spacebot.io import write_json
+from warp_spacebot.resolve import canonical
 from warp_spacebot.training.rsl_compat import (
     after_each_log,
     last_iteration,
@@ -545,8 +547,22 @@ def _normal(config: Any) -> Any:
     return json.loads(json.dumps(config, default=repr))
 
 
+def _current_names(x: Any) -> Any:
+    """``x`` with every stored ``"module:Name"`` of a moved module in its current spelling
+    (:func:`warp_spacebot.resolve.canonical`): a run folder written before a module moved
+    holds the same config as the code that builds it now."""
+    if isinstance(x, dict):
+        return {k: _current_names(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_current_names(v) for v in x]
+    if isinstance(x, str) and x.startswith("warp_spacebot."):
+        with contextlib.suppress(ValueError):  # not a reference: kept
+            return canonical(x)
+    return x
+
+
 def _without(config: Mapping[str, Any], ignore: Sequence[str]) -> dict[str, Any]:
-    out = _normal(dict(config))
+    out = _current_names(_normal(dict(config)))
     out.pop(HASH_KEY, None)
     for dotted in ignore:
         node, *path, last = [out, *dotted.split(".")]
@@ -623,13 +639,12 @@ def check_run_config(
     path = Path(folder) / filename
     if not path.is_file():
         return False
-    try:
-        stored = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CheckpointError(
-            f"run config {str(path)!r} cannot be read ({type(exc).__name__}: "
-            f"{exc}); allowed: the JSON file the run wrote"
-        ) from None
+    stored = load_json(
+        path,
+        lambda why: CheckpointError(
+            f"run config {str(path)!r} cannot be read ({why}); allowed: the JSON file the run wrote"
+        ),
+    )
     if not isinstance(stored, dict):
         raise CheckpointError(
             f"run config {str(path)!r} holds a {type(stored).__name__}; allowed: a JSON object"

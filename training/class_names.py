@@ -20,6 +20,8 @@ import importlib
 from collections.abc import Mapping
 from typing import Any
 
+from warp_spacebot.resolve import canonical, resolve, split
+
 __all__ = ["ALLOWED", "check_class_name", "check_class_names", "resolve_class_name"]
 
 _RSL_ALGORITHMS = ("PPO", "Distillation")
@@ -44,8 +46,8 @@ ALLOWED: dict[str, frozenset[str]] = {
     "rsl_rl.modules": frozenset(_RSL_DISTRIBUTIONS),
     "rsl_rl.modules.distribution": frozenset(_RSL_DISTRIBUTIONS),
     "warp_spacebot.training.orchid": frozenset({"OrchidPPO"}),
-    "warp_spacebot.training.orchid_mission": frozenset({"MissionOrchidPPO"}),
-    "warp_spacebot.training.pid_policy": frozenset({"PIDController"}),
+    "warp_spacebot.training.orchid.mission": frozenset({"MissionOrchidPPO"}),
+    "warp_spacebot.training.orchid.pid_policy": frozenset({"PIDController"}),
     "warp_spacebot.training.harl": frozenset({"ModificationActor"}),
     "warp_spacebot.training.harl.expert": frozenset({"ModificationActor"}),
 }
@@ -55,14 +57,32 @@ _BARE = frozenset(_RSL_ALGORITHMS + _RSL_MODELS + _RSL_DISTRIBUTIONS)
 
 
 def _split(name: str) -> tuple[str, str] | None:
-    """``(module, attribute)`` of an allowed qualified name, else None."""
-    if ":" in name:
-        module, attr = name.rsplit(":", 1)
-    elif "." in name:
-        module, attr = name.rsplit(".", 1)
-    else:
+    """``(module, attribute)`` of an allowed qualified name (the module current), else None.
+
+    A name outside :data:`ALLOWED` as written is allowed when its module is a package (or
+    rsl_rl) module and holds one of the allowed class objects under an allowed name (the
+    module is imported for that check; any other module is not).
+    """
+    try:
+        module, attr = split(name)
+    except ValueError:
         return None
-    return (module, attr) if attr in ALLOWED.get(module, ()) else None
+    if attr in ALLOWED.get(module, ()):
+        return module, attr
+    same = [m for m, names in ALLOWED.items() if attr in names]
+    if not same or module.split(".")[0] not in ("warp_spacebot", "rsl_rl"):
+        return None
+    obj = _attribute(module, attr)
+    allowed = obj is not None and any(obj is _attribute(m, attr) for m in same)
+    return (module, attr) if allowed else None
+
+
+def _attribute(module: str, attr: str) -> Any:
+    """``module.attr`` (importing ``module``), or None where there is no such thing."""
+    try:
+        return getattr(importlib.import_module(module), attr, None)
+    except ImportError:
+        return None
 
 
 def _allowed_text() -> str:
@@ -74,36 +94,40 @@ def _allowed_text() -> str:
 
 
 def check_class_name(value: Any, field: str) -> Any:
-    """``value`` if it may reach rsl_rl's importer, else ``ValueError`` naming ``field``.
+    """``value`` in its current spelling if it may reach rsl_rl's importer, else
+    ``ValueError`` naming ``field``, the value and what is allowed.
 
     Args:
         value: A ``class_name``: a class object (code, trusted) or a string (a config file).
         field: What to name in the error (``"run.json train.actor_class"``).
 
     Returns:
-        ``value`` unchanged.
+        A class object or a bare rsl_rl name unchanged; a qualified name as written, or,
+        when its module has moved (:data:`warp_spacebot.resolve.ALIASES`), as
+        ``"new.module:Class"``.
 
     Raises:
         ValueError: A string outside :data:`ALLOWED`, or neither a string nor a class.
     """
     if isinstance(value, type):
         return value
-    if isinstance(value, str) and (value in _BARE or _split(value) is not None):
+    if isinstance(value, str) and value in _BARE:
         return value
+    if isinstance(value, str) and _split(value) is not None:
+        return canonical(value)
     raise ValueError(f"{field}={value!r} is not an allowed class; allowed: {_allowed_text()}")
 
 
 def resolve_class_name(value: Any, field: str) -> type:
     """The class :func:`check_class_name` allows for ``value`` (imported only then)."""
-    check_class_name(value, field)
+    value = check_class_name(value, field)
     if isinstance(value, type):
         return value
-    split = _split(value)
-    module, attr = split if split is not None else ("", value)
-    if not module:  # a bare rsl_rl name: the package that exports it
+    if value in _BARE:  # a bare rsl_rl name: the package that exports it
         module = next(m for m in ("rsl_rl.algorithms", "rsl_rl.models", "rsl_rl.modules")
                       if value in ALLOWED[m])  # fmt: skip
-    return getattr(importlib.import_module(module), attr)
+        return getattr(importlib.import_module(module), value)
+    return resolve(value)
 
 
 def check_class_names(cfg: Any, where: str) -> None:

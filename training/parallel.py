@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
-import importlib
 import json
 import multiprocessing
 import os
@@ -45,6 +44,7 @@ from typing import Any
 
 from warp_spacebot.config_io import json_default
 from warp_spacebot.io import write_json
+from warp_spacebot.resolve import resolve
 
 __all__ = [
     "BACKENDS",
@@ -130,16 +130,14 @@ class JobError(RuntimeError):
 
 
 def call(fn: str, kwargs: Mapping[str, Any]) -> dict[str, Any]:
-    """Import ``"module:function"`` and call it with ``kwargs`` on one torch thread.
+    """Import ``"module:function"`` (:func:`warp_spacebot.resolve.resolve`) and call it with
+    ``kwargs`` on one torch thread.
 
     The caller's torch thread count is restored afterwards.
     """
     import torch
 
-    module, name = fn.split(":")
-    target = importlib.import_module(module)
-    for part in name.split("."):
-        target = getattr(target, part)
+    target = resolve(fn)  # a moved module's old name through the one alias table
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:

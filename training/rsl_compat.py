@@ -26,7 +26,7 @@ What this module knows about rsl_rl:
   wraps it (on the instance) to run on more torch threads than the rollout (issue 27).
 * :class:`OuterLoopRunner`: an ``OnPolicyRunner`` for a training loop of the package's own
   that calls ``learn(num_learning_iterations=1)`` once per outer iteration (the hard-gated
-  ORCHID mission, :mod:`warp_spacebot.training.orchid_mission`).
+  ORCHID mission, :mod:`warp_spacebot.training.orchid.mission`).
 """
 
 from __future__ import annotations

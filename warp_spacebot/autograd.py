@@ -2,9 +2,10 @@
 
 One mechanism serves every differentiable map of the package (the space-robot step, the
 classic-control transitions): :func:`taped` (defined in :mod:`warp_spacebot.tape`, below the
-simulator and the envs, and re-exported here) runs a function of Warp arrays on a fresh
+simulator and the envs) runs a function of Warp arrays on a fresh
 ``wp.Tape`` and returns torch tensors; gradients flow back into every torch input. A k-step
-gradient horizon is k chained calls (fresh arrays per call, never in-place), see DESIGN.md.
+gradient horizon is k chained calls (fresh arrays per call, never in-place), see
+docs/CONVENTIONS.md.
 :func:`step` is one differentiable RK4 step of :class:`~warp_spacebot.sim.SpaceRobotSim`.
 """
 
@@ -14,9 +15,8 @@ import functools
 
 from warp_spacebot.design import RobotDesign
 from warp_spacebot.sim import SpaceRobotSim
-from warp_spacebot.tape import taped
 
-__all__ = ["taped", "step"]
+__all__ = ["step"]
 
 
 def step(state, tau, design_params, *, sim=None, dt: float | None = None):

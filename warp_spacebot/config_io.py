@@ -9,18 +9,22 @@
   declared; unknown keys are an error, values are validated by the configs themselves).
 * :func:`json_default` / :func:`json_default_repr`: the ``default=`` of ``json.dumps`` for
   NumPy and torch values (``.tolist()``), raising or falling back to ``repr``.
+* :func:`load_json`: a JSON file (a run's ``config.json``) read back, a file that cannot be
+  read or parsed raising the caller's error.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
-from collections.abc import Mapping
+import json
+import os
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import dacite
 
-__all__ = ["to_jsonable", "from_jsonable", "json_default", "json_default_repr"]
+__all__ = ["to_jsonable", "from_jsonable", "json_default", "json_default_repr", "load_json"]
 
 
 def to_jsonable(x: Any) -> Any:
@@ -100,3 +104,21 @@ def json_default(o: Any) -> Any:
 def json_default_repr(o: Any) -> Any:
     """As :func:`json_default`, with ``repr(o)`` for anything without ``tolist``."""
     return o.tolist() if hasattr(o, "tolist") else repr(o)
+
+
+def load_json(path: str | os.PathLike, error: Callable[[str], Exception]) -> Any:
+    """``json.load`` of the file ``path``.
+
+    Args:
+        path: The JSON file.
+        error: Builds the exception of a file that cannot be opened, decoded or parsed from
+            the reason ``"<exception class>: <message>"``; it is raised ``from None``.
+
+    Returns:
+        The parsed JSON data (any JSON value: the caller checks its shape).
+    """
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise error(f"{type(exc).__name__}: {exc}") from None

@@ -1,4 +1,5 @@
-"""``spacebot demo``: dynamic coupling across base form factors (thesis figs. 4.5, 4.6).
+"""Dynamic coupling across base form factors (thesis figs. 4.5, 4.6): ``spacebot demo``
+(options in :mod:`warp_spacebot.cli.demo`).
 
 A batch of robots, one per form factor (3U .. 27U, table 3.4) with the same Ta-DAH arm, runs a
 table 3.3 arm motion with the base free-floating (no base control). Every arm follows the same
@@ -23,7 +24,7 @@ import numpy as np
 from warp_spacebot.design import FORM_FACTORS, TADAH_INNER_BP_ARM, RobotDesign
 from warp_spacebot.io import atomic_path, write_json
 
-__all__ = ["DemoConfig", "run_demo", "register"]
+__all__ = ["DemoConfig", "run_demo"]
 
 
 @dataclass(frozen=True)
@@ -185,67 +186,3 @@ def _print_table(report: dict, console=None) -> None:
     console.print(
         f"wall time {report['wall_time_s']:.2f} s; files: " + ", ".join(report["files"].values())
     )
-
-
-def register(subparsers) -> None:
-    """Add ``spacebot demo``."""
-    from warp_spacebot.cli import positive_float
-
-    p = subparsers.add_parser(
-        "demo",
-        help="dynamic coupling across base form factors",
-        description=__doc__.split("\n\n")[0],
-    )
-    d = DemoConfig()
-    p.add_argument(
-        "--task",
-        default=d.task,
-        choices=["grasp", "fine_manipulation", "relocate"],
-        help="table 3.3 arm motion",
-    )
-    p.add_argument(
-        "--form-factors",
-        nargs="+",
-        default=list(d.form_factors),
-        choices=list(FORM_FACTORS),
-        metavar="FF",
-        help=f"base form factors, one robot each ({', '.join(FORM_FACTORS)})",
-    )
-    p.add_argument(
-        "--duration", type=positive_float, default=d.duration, help="motion duration [s]"
-    )
-    p.add_argument("--dt", type=positive_float, default=d.dt, help="integration step [s]")
-    p.add_argument(
-        "--dtype", default=d.dtype, choices=["float32", "float64"], help="simulation scalar type"
-    )
-    p.add_argument("--out", default=d.out, help="run folder")
-    p.add_argument("--no-usd", action="store_true", help="skip the USD rollout stage")
-    p.add_argument("--no-plot", action="store_true", help="skip the figure")
-    p.set_defaults(func=_main)
-
-
-def _main(args) -> int:
-    from warp_spacebot.cli import UsageError
-
-    if args.dt > args.duration:
-        raise UsageError(
-            f"--dt {args.dt} is longer than --duration {args.duration}; allowed: dt <= duration"
-        )
-    from warp_spacebot.missions.trajectories import trajectory_steps
-
-    try:  # the sample count is bounded before any work
-        trajectory_steps(args.duration, args.dt)
-    except ValueError as exc:
-        raise UsageError(f"--duration / --dt: {exc}") from None
-    cfg = DemoConfig(
-        task=args.task,
-        form_factors=tuple(args.form_factors),
-        duration=args.duration,
-        dt=args.dt,
-        dtype=args.dtype,
-        out=args.out,
-        usd=not args.no_usd,
-        plot=not args.no_plot,
-    )
-    run_demo(cfg)
-    return 0

@@ -5,7 +5,7 @@ Everything here is plain data (no Warp): the derived body properties (masses, ce
 mass, inertias, joint frames) are computed from these numbers by the Warp kernel in
 :mod:`warp_spacebot.kernels.design`, on the tape, so gradients reach the raw design numbers.
 
-Geometry convention (fig. 4.2, DESIGN.md):
+Geometry convention (fig. 4.2, docs/CONVENTIONS.md):
 
 * The base is a uniform box (dx, dy, dz) [m] of mass ``base_mass`` [kg]; its frame sits at its
   centre of mass with the axes along the box edges. The arm mounts at the centre of the +X face.
@@ -39,7 +39,6 @@ __all__ = [
     "base_form_factor",
     "RobotDesign",
     "TADAH_INNER_BP_ARM",
-    "joint_axes",
 ]
 
 
@@ -249,7 +248,7 @@ class ActuatorLimits:
     effective inertia, other joints held and the base free). Without it (the thesis
     settings) commands act unclipped and exceeding a limit is an event of the env.
 
-    Use :func:`warp_spacebot.envs.space_robot_task.default_actuator_limits` for the sized
+    Use :func:`warp_spacebot.envs.space_robot.task.default_actuator_limits` for the sized
     defaults of a design (thrusters and wheels of :data:`BASE_ACTUATORS`, joint torques from
     each joint's load); :meth:`thesis` for the thesis's single limits.
 
@@ -334,16 +333,6 @@ class ActuatorLimits:
         }
 
 
-def joint_axes(nm: int) -> tuple[int, ...]:
-    """Rotation axis index (0 = x, 2 = z) of each joint in its link frame (fig. 4.2).
-
-    Joint 1 and joint Nm roll about x, all others pitch about z.
-    """
-    if nm < 2:
-        raise ValueError(f"nm={nm!r} is not allowed: a space-robot arm needs nm >= 2 joints")
-    return tuple(0 if (j == 0 or j == nm - 1) else 2 for j in range(nm))
-
-
 def _check_finite_positive(
     name: str, value: float, *, allow_zero: bool = False, kind: str | None = None
 ) -> None:
@@ -393,7 +382,7 @@ class RobotDesign:
             dynamics do not enforce it, the environments do.
         form_factor: Name of the table 3.4 form factor this base came from, or None.
         mount_offset: Position of joint 1 relative to the centre of the +X face, in the base
-            frame [m]; default (0, 0, 0), the DESIGN.md mount. A study option (Ta-DAH's
+            frame [m]; default (0, 0, 0), the docs/CONVENTIONS.md mount. A study option (Ta-DAH's
             fig. 4.6 mount comparison): e.g. ``(-dx / 2, 0, 0)`` mounts the arm at the base
             centre of mass.
     """

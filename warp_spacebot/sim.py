@@ -2,7 +2,7 @@
 
 One object simulates ``num_envs`` robots with the same joint count Nm; every env has its own
 design (base dims and mass, link lengths, payload). One thread integrates one robot, one
-launch steps all of them. Coordinates (DESIGN.md, MuJoCo's free-joint convention):
+launch steps all of them. Coordinates (docs/CONVENTIONS.md, MuJoCo's free-joint convention):
 
 * ``q`` (N, nq = 7 + Nm): base position in world [m], base quaternion (x, y, z, w), joint
   angles [rad].
@@ -40,11 +40,13 @@ import numpy as np
 import torch
 import warp as wp
 
-from warp_spacebot.design import RobotDesign, joint_axes, model_constants
-from warp_spacebot.kernels.integrators import MAX_SPEED, MIN_QUAT_NORM
+from warp_spacebot.design import RobotDesign, model_constants
+from warp_spacebot.kernels.articulation import joint_axes
+from warp_spacebot.kernels.integrators import MIN_QUAT_NORM
 from warp_spacebot.tape import taped
+from warp_spacebot.validation import env_indices
 
-__all__ = ["SpaceRobotSim", "DesignLayout", "resolve_dtype", "MAX_SPEED"]
+__all__ = ["SpaceRobotSim", "DesignLayout", "resolve_dtype"]
 
 _WP = {"float32": wp.float32, "float64": wp.float64}
 _TORCH = {"float32": torch.float32, "float64": torch.float64}
@@ -303,26 +305,7 @@ class SpaceRobotSim:
 
     def _ids(self, env_ids) -> torch.Tensor:
         """``env_ids`` as int64 indices in [0, N) (``ValueError`` otherwise; no negatives)."""
-        n = self.num_envs
-        try:
-            raw = torch.as_tensor(env_ids, device=self.torch_device).reshape(-1)
-        except (TypeError, ValueError, RuntimeError):
-            raise ValueError(
-                f"env_ids={env_ids!r} is not allowed: give integer env indices in [0, {n})"
-            ) from None
-        if raw.dtype == torch.bool or raw.is_floating_point() or raw.is_complex():
-            raise ValueError(
-                f"env_ids={env_ids!r} is not allowed: give integer env indices in [0, {n})"
-            )
-        ids = raw.to(torch.long)
-        if ids.numel() and (int(ids.min()) < 0 or int(ids.max()) >= n):
-            raise ValueError(
-                f"env_ids={ids.tolist()} is not allowed: indices must lie in "
-                f"[0, {n}) (negative indices are not accepted)"
-            )
-        if ids.unique().numel() != ids.numel():
-            raise ValueError(f"env_ids={ids.tolist()} is not allowed: an index appears twice")
-        return ids
+        return env_indices(env_ids, self.num_envs, self.torch_device, unique=True)
 
     def _check_quaternions(self, name: str, q: torch.Tensor) -> None:
         """``ValueError`` for a base quaternion ``q[:, 3:7]`` of norm below MIN_QUAT_NORM."""
@@ -618,33 +601,29 @@ class SpaceRobotSim:
         return qn, un
 
     # ------------------------------------------------------------------ evaluation
-    def forward_dynamics(self, tau, q=None, u=None) -> torch.Tensor:
-        """``udot = D^-1 (tau - C u)`` (eq. 3.7) at the current or given state, (N, nv)."""
-        qa, ua = self._state_arrays(q, u)
-        t = self._as_tensor("tau", tau, (self.num_envs, self.nv))
-        out = wp.zeros((self.num_envs, self.nv), dtype=self._wp_dtype, device=self.device)
+    def _evaluate(self, kernel, shape: tuple[int, ...], inputs: list) -> torch.Tensor:
+        """``kernel(*inputs, body properties) -> out`` over the envs, ``out`` (N, *shape)."""
+        out = wp.zeros((self.num_envs, *shape), dtype=self._wp_dtype, device=self.device)
         wp.launch(
-            self.kernels.forward_dynamics_kernel,
+            kernel,
             dim=self.num_envs,
-            inputs=[qa, ua, self._wp(t), *self._props()],
+            inputs=[*inputs, *self._props()],
             outputs=[out],
             device=self.device,
         )
         return wp.to_torch(out)
 
+    def forward_dynamics(self, tau, q=None, u=None) -> torch.Tensor:
+        """``udot = D^-1 (tau - C u)`` (eq. 3.7) at the current or given state, (N, nv)."""
+        qa, ua = self._state_arrays(q, u)
+        t = self._wp(self._as_tensor("tau", tau, (self.num_envs, self.nv)))
+        return self._evaluate(self.kernels.forward_dynamics_kernel, (self.nv,), [qa, ua, t])
+
     def inverse_dynamics(self, udot, q=None, u=None) -> torch.Tensor:
         """``tau = D udot + C u`` (eq. 3.2) at the current or given state, (N, nv)."""
         qa, ua = self._state_arrays(q, u)
-        a = self._as_tensor("udot", udot, (self.num_envs, self.nv))
-        out = wp.zeros((self.num_envs, self.nv), dtype=self._wp_dtype, device=self.device)
-        wp.launch(
-            self.kernels.inverse_dynamics_kernel,
-            dim=self.num_envs,
-            inputs=[qa, ua, self._wp(a), *self._props()],
-            outputs=[out],
-            device=self.device,
-        )
-        return wp.to_torch(out)
+        a = self._wp(self._as_tensor("udot", udot, (self.num_envs, self.nv)))
+        return self._evaluate(self.kernels.inverse_dynamics_kernel, (self.nv,), [qa, ua, a])
 
     def bias_forces(self, q=None, u=None) -> torch.Tensor:
         """Velocity-product forces ``C(q, u) u``, (N, nv)."""
@@ -656,15 +635,7 @@ class SpaceRobotSim:
     def mass_matrix(self, q=None) -> torch.Tensor:
         """Generalized inertia ``D(q)`` (N, nv, nv), symmetric positive definite."""
         qa, _ = self._state_arrays(q, None)
-        out = wp.zeros((self.num_envs, self.nv, self.nv), dtype=self._wp_dtype, device=self.device)
-        wp.launch(
-            self.kernels.mass_matrix_kernel,
-            dim=self.num_envs,
-            inputs=[qa, *self._props()],
-            outputs=[out],
-            device=self.device,
-        )
-        return wp.to_torch(out)
+        return self._evaluate(self.kernels.mass_matrix_kernel, (self.nv, self.nv), [qa])
 
     def _momentum(self, q=None, u=None):
         qa, ua = self._state_arrays(q, u)

@@ -2,11 +2,11 @@
 
 :func:`taped` runs a function of Warp arrays on a fresh ``wp.Tape`` and returns torch
 tensors; gradients flow back into every torch input. A k-step gradient horizon is k chained
-calls (fresh arrays per call, never in-place), see DESIGN.md. It sits below the simulators and
-the envs (which import it); :mod:`warp_spacebot.autograd` re-exports it next to the
-space-robot :func:`~warp_spacebot.autograd.step`.
+calls (fresh arrays per call, never in-place), see docs/CONVENTIONS.md. It sits below the
+simulators and the envs (which import it); :mod:`warp_spacebot.autograd` re-exports it next
+to the space-robot :func:`~warp_spacebot.autograd.step`.
 
-Pitfalls handled here (API_NOTES.md section 2): ``wp.from_torch`` of a tensor that requires
+Pitfalls handled here (warp 1.19): ``wp.from_torch`` of a tensor that requires
 grad would allocate ``.grad`` on it, so inputs are detached first; the output gradient is
 handed to ``tape.backward(grads=...)`` as a fresh array; the tape is zeroed after use; the
 decision to tape is taken before entering the Function (inside ``forward`` grad mode is off).

@@ -12,7 +12,7 @@ ordinary batched torch operations over all envs at once. It exists for two reaso
 Loops run over bodies and joints (Nm + 1 iterations), never over envs. Every method is
 differentiable with torch autograd.
 
-Coordinates (DESIGN.md, MuJoCo's free-joint convention), per env, with nv = 6 + Nm:
+Coordinates (docs/CONVENTIONS.md, MuJoCo's free-joint convention), per env, with nv = 6 + Nm:
 
 * ``q`` (N, 7 + Nm): base position in world [m], base quaternion (x, y, z, w), joint angles
   [rad].

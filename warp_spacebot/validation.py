@@ -17,6 +17,7 @@ __all__ = [
     "BOUNDS",
     "Bound",
     "check_field",
+    "env_indices",
     "in_bounds",
     "bound_text",
     "is_finite_number",
@@ -134,3 +135,38 @@ def bound_text(kind: str, *, low: float = 0.0, low_open: bool = True) -> str:
     b = BOUNDS[kind]
     left = "(" if low_open else "["
     return f"a finite number in {left}{low:g}, {b.high:g}] {b.unit}"
+
+
+def env_indices(env_ids: Any, n: int, device: Any, *, unique: bool = False):
+    """``env_ids`` as a 1-D int64 torch tensor of env indices in ``[0, n)`` on ``device``.
+
+    Args:
+        env_ids: Anything ``torch.as_tensor`` reads as integers (a list, an array, a tensor).
+        n: The number of envs.
+        device: The torch device of the result.
+        unique: Refuse an index that appears twice.
+
+    Raises:
+        ValueError: Not integers (booleans and floats included), an index outside ``[0, n)``
+            (negative ones too), or, with ``unique``, a repeated index; the message names
+            ``env_ids``, its value and what is allowed.
+    """
+    import torch  # only the callers that hold torch tensors need it
+
+    allowed = f"allowed: integer env indices in [0, {n})"
+    try:
+        raw = torch.as_tensor(env_ids, device=device).reshape(-1)
+    except (TypeError, ValueError, RuntimeError):
+        raise ValueError(f"env_ids={env_ids!r} is not allowed; {allowed}") from None
+    if raw.dtype == torch.bool or raw.is_floating_point() or raw.is_complex():
+        raise ValueError(
+            f"env_ids={env_ids!r} is not allowed; {allowed} (a boolean selection is a mask)"
+        )
+    ids = raw.to(torch.long)
+    if ids.numel() and (int(ids.min()) < 0 or int(ids.max()) >= n):
+        raise ValueError(
+            f"env_ids={ids.tolist()} is not allowed; {allowed} (negative indices are not accepted)"
+        )
+    if unique and ids.unique().numel() != ids.numel():
+        raise ValueError(f"env_ids={ids.tolist()} is not allowed: an index appears twice")
+    return ids

@@ -60,6 +60,7 @@ def test_bridge_without_grad_is_plain_step():
     assert not q1.requires_grad
 
 
+@pytest.mark.slow
 def test_taped_step_passes_warp_array_access_verification():
     """With ``verify_autograd_array_access`` on, no kernel of a taped step reads what it wrote."""
     code = textwrap.dedent("""

@@ -7,7 +7,8 @@ import pytest
 import torch
 
 from warp_spacebot.design import RobotDesign
-from warp_spacebot.sim import MAX_SPEED, SpaceRobotSim
+from warp_spacebot.kernels.integrators import MAX_SPEED
+from warp_spacebot.sim import SpaceRobotSim
 
 #: The 5-joint arm most tests use (its kernels are compiled once for all of them).
 DESIGN = RobotDesign.from_form_factor("24U", link_lengths=(0.0, 0.298, 0.252, 0.052, 0.0))

@@ -179,9 +179,9 @@ def test_train_config_factory_resolves(name):
 def test_older_names_are_aliases():
     """``make_env`` and ``task_names`` are the same functions as ``make`` and ``names``."""
     from warp_spacebot import envs
-    from warp_spacebot.envs import factory, registry
+    from warp_spacebot.envs import registry
 
-    for mod in (envs, factory, registry):
+    for mod in (envs, registry):
         assert mod.make is registry.make and mod.names is registry.names
     for mod in (envs, registry):
         assert mod.make_env is registry.make and mod.task_names is registry.names

@@ -1,11 +1,11 @@
 """End causes of :func:`warp_spacebot.envs.rollout.rollout` on the classic envs: a termination
 is a success only where the env says termination is its goal (MountainCar), a failure
 elsewhere (CartPole's falling pole). The space robot's causes are tested with its events
-(tests/envs/test_space_robot_latch.py)."""
+(tests/envs/space_robot/test_space_robot_latch.py)."""
 
 import torch
 
-from warp_spacebot.envs.factory import make
+from warp_spacebot.envs.registry import make
 from warp_spacebot.envs.rollout import rollout
 
 

@@ -10,7 +10,8 @@ from kernel_checks import assert_gradcheck, assert_tape_matches_fd, named, rng, 
 from warp_spacebot.kernels import classic as K
 
 N = 4
-# (factory, state (N, S), action (N, A), design (N, D), scalar args after the design);
+# (factory, state (N, S), action (N, A), design (N, D), physics constants after the design,
+# K.CONSTANTS[name]["physics"]);
 # states and actions inside every clip (forces, speeds, track), so the map is smooth there
 CASES = {
     "cartpole": (
@@ -39,10 +40,6 @@ CASES = {
 }
 
 
-def _scalars(args):
-    return [a if isinstance(a, int) else wp.float64(a) for a in args]
-
-
 @pytest.mark.parametrize("name", list(CASES))
 def test_transition_gradcheck(name):
     factory, state, action, design, args = CASES[name]
@@ -52,7 +49,12 @@ def test_transition_gradcheck(name):
     assert_gradcheck(
         transition,
         dim=N,
-        inputs=[named(s), named(action(g)), named(design(g)), *_scalars(args)],
+        inputs=[
+            named(s),
+            named(action(g)),
+            named(design(g)),
+            K.constants(name, "physics", wp.float64, *args),
+        ],  # fmt: skip
         outputs=[zeros(s.shape)],
     )
 

@@ -1,8 +1,9 @@
-"""Gradient checks of the space-robot env kernels (kernels/space_robot.py) that its taped
+"""Gradient checks of the space-robot env kernels (kernels/space_robot/) that its taped
 transition and differentiable observation launch: ``split_state``, ``join_state``,
 ``arm_inertia``, ``actuate`` and ``observe``. Not checked: ``pose_collisions`` and
 ``env_post_step`` (flags, rewards and in-place state write-back, never taped; its
-step is pinned (to a measured tolerance) by ``tests/envs/test_space_robot_regression.py``)."""
+step is pinned (to a measured tolerance) by
+``tests/envs/space_robot/test_space_robot_regression.py``)."""
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from kernel_checks import (
 )
 
 from warp_spacebot.kernels import space_robot as K
+from warp_spacebot.kernels.space_robot.params import ACTUATOR_ARRAYS
 
 
 def test_split_and_join_state_gradcheck(sim):
@@ -70,21 +72,17 @@ def test_actuate_gradcheck(sim, env, mode):
     action = g.uniform(-0.8, 0.8, (n, nv))
     arm = np.stack([_mass_matrix(sim, q)[i, 6:, 6:] for i in range(n)])  # SPD, pose-like
     free = 1.0 / np.diagonal(np.linalg.inv(arm), axis1=1, axis2=2)
-    joint = [
-        env._joint_torque, env._joint_rate, env._joint_limit, env._target_range,
-        env._servo_params,
-    ]  # fmt: skip
     m = K.ACTION_MODES[mode]
+    act = K.actuator_params(
+        {name: getattr(env._act, name) for name in ACTUATOR_ARRAYS}, m, 1, env.dtype
+    )
 
     def actuate_inputs(q, u, action, arm, accel):
-        return [
-            q, u, action, arm, named(free, requires_grad=False), accel, env._base_limits,
-            *joint, m, 1, nm,
-        ]  # fmt: skip
+        return [q, u, action, arm, named(free, requires_grad=False), accel, act, nm]
 
     accel = np.zeros((n, nm))
     if mode != "torque":
-        servo_inputs = [named(q), named(u), named(action), named(arm), *joint, m, 1]
+        servo_inputs = [named(q), named(u), named(action), named(arm), act]
         assert_gradcheck(
             K.servo_accelerations, dim=(n, nm), inputs=servo_inputs, outputs=[zeros((n, nm))]
         )
@@ -94,13 +92,13 @@ def test_actuate_gradcheck(sim, env, mode):
         )
         accel = out.numpy()
         torques = np.einsum("njk,nk->nj", arm, accel)
-        assert np.any(np.abs(torques) > joint[0].numpy())  # the common scaling is on
+        assert np.any(np.abs(torques) > act.joint_torque.numpy())  # the common scaling is on
 
         def composed(q, u, action, arm):
             acc = wp.zeros((n, nm), dtype=q.dtype, device="cpu", requires_grad=True)
             tau = wp.zeros((n, nv), dtype=q.dtype, device="cpu", requires_grad=True)
             wp.launch(
-                K.servo_accelerations, dim=(n, nm), inputs=[q, u, action, arm, *joint, m, 1],
+                K.servo_accelerations, dim=(n, nm), inputs=[q, u, action, arm, act],
                 outputs=[acc], device="cpu",
             )  # fmt: skip
             wp.launch(

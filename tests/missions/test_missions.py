@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from warp_spacebot import telescope as T
+from warp_spacebot import missions as T
 from warp_spacebot.missions import (
     MISSION_NAMES,
     PayloadKind,

@@ -21,7 +21,7 @@ def test_either_spelling_gives_both(given):
 def test_the_names_are_the_mission_data_and_the_cli_choices():
     assert MISSION_NAMES == tuple(build_missions())
     assert MISSION_TASK_NAMES == ("inner-bp", "outer-bp", "pm")
-    from warp_spacebot.training.space_cli import MISSIONS  # a light module keeps a copy
+    from warp_spacebot.cli.common import MISSIONS  # a light module keeps a copy
 
     assert MISSIONS == MISSION_TASK_NAMES
 

@@ -3,6 +3,7 @@
 import json
 
 import pytest
+from tadah_helpers import SMALL as ONE_BASE
 
 from warp_spacebot.cli import main
 from warp_spacebot.envs.space_robot import default_design
@@ -12,22 +13,10 @@ from warp_spacebot.tadah.design_file import (
     write_design_file,
 )
 from warp_spacebot.tadah.report import command_line
-from warp_spacebot.training.design_space import apply_design
+from warp_spacebot.training.orchid.design_space import apply_design
 
-SMALL = dict(
-    duration=2.0,
-    dt=0.02,
-    grid_step=0.125,
-    nm_maxfev=2,
-    random_trajectories=1,
-    form_factors=("24U", "27U"),
-    mounts=("face_centre",),
-    duration_sweep=(2.0,),
-    max_duration=20.0,
-    duration_search_max=40.0,
-    usd=False,
-    plots=False,
-)
+#: Two bases to choose from.
+SMALL = {**ONE_BASE, "form_factors": ("24U", "27U")}
 
 
 @pytest.fixture(scope="module")
@@ -127,8 +116,8 @@ def test_train_design_flies_the_file_robot(monkeypatch, six_joint_file, tmp_path
         seen.update(kw)
         return {"task": task}
 
-    monkeypatch.setattr("warp_spacebot.training.space_train.train_space", fake)
-    monkeypatch.setattr("warp_spacebot.training.space_train.report_line", lambda r: "ok")
+    monkeypatch.setattr("warp_spacebot.training.ppo.space.train_space", fake)
+    monkeypatch.setattr("warp_spacebot.training.ppo.space.report_line", lambda r: "ok")
     args = ["train", "--task", "space-robot/pm/relocate", "--out", str(tmp_path / "run")]
     assert main([*args, "--design", str(path), "--no-progress"]) == 0
     assert seen["env_overrides"]["design"] == robot
@@ -147,7 +136,7 @@ def test_mission_design_flies_the_file_robot(monkeypatch, six_joint_file, tmp_pa
             "sub_missions": {},
         }
 
-    monkeypatch.setattr("warp_spacebot.training.space_train.fly_mission", fake)
+    monkeypatch.setattr("warp_spacebot.training.ppo.space.fly_mission", fake)
     args = ["mission", "--mission", "pm", "--out", str(tmp_path / "m"), "--design", str(path)]
     assert main(args) == 0
     assert seen["overrides"]["design"] == robot
@@ -155,7 +144,7 @@ def test_mission_design_flies_the_file_robot(monkeypatch, six_joint_file, tmp_pa
 
 def test_mission_configs_carry_the_design(six_joint_file):
     """What fly_mission builds from the override: every sub-mission flies the 6-joint robot."""
-    from warp_spacebot.envs.mission_runner import mission_configs
+    from warp_spacebot.control.mission_runner import mission_configs
 
     robot, _ = six_joint_file
     cfgs = mission_configs("pm", 2, seed=1, design=robot)
@@ -173,8 +162,8 @@ def test_orchid_design_starts_from_the_file_robot(monkeypatch, six_joint_file, t
         seen["cfg"] = cfg
         return Res()
 
-    monkeypatch.setattr("warp_spacebot.training.orchid_mission.train_mission_orchid", fake)
-    monkeypatch.setattr("warp_spacebot.training.orchid_mission._scores_md", lambda s: "")
+    monkeypatch.setattr("warp_spacebot.training.orchid.mission.train_mission_orchid", fake)
+    monkeypatch.setattr("warp_spacebot.training.orchid.mission_report.scores_md", lambda s: "")
     args = ["orchid", "--task", "space-robot/pm", "--out", str(tmp_path / "o")]
     assert main([*args, "--design", str(path)]) == 0
     cfg = seen["cfg"]

@@ -9,25 +9,10 @@ import math
 
 import numpy as np
 import pytest
+from tadah_helpers import SMALL, small_command
 
 from warp_spacebot.cli import main
 from warp_spacebot.tadah import TadahConfig, run_tadah
-
-#: A small budget: 3 grid values per link, 2 Nelder-Mead evaluations, one base, short search.
-SMALL = dict(
-    duration=2.0,
-    dt=0.02,
-    grid_step=0.125,
-    nm_maxfev=2,
-    random_trajectories=1,
-    form_factors=("24U",),
-    mounts=("face_centre",),
-    duration_sweep=(2.0,),
-    max_duration=20.0,
-    duration_search_max=40.0,
-    usd=False,
-    plots=False,
-)
 
 
 @pytest.mark.parametrize("joints", [5, 6, 7])
@@ -66,11 +51,7 @@ def test_pm_unstable_designs_are_scored_infeasible():
 
 def test_cli_pm_6_joints_exits_0(tmp_path):
     """``spacebot tadah --mission pm --joints 6`` (the run that exited 2) exits 0."""
-    args = ["tadah", "--mission", "pm", "--joints", "6", "--out", str(tmp_path / "run")]
-    args += ["--duration", "2.0", "--dt", "0.02", "--grid-step", "0.125", "--maxfev", "2"]
-    args += ["--random-trajectories", "1", "--form-factors", "24U", "--max-duration", "20"]
-    args += ["--duration-search-max", "40", "--no-progress", "--no-usd", "--no-plots"]
-    assert main(args) == 0
+    assert main(small_command(tmp_path / "run", joints="6")) == 0
     md = (tmp_path / "run" / "report.md").read_text()
     assert "unstable (non-finite) runs scored infeasible" in md
 
@@ -85,10 +66,7 @@ def test_mission_all_writes_one_summary_beside_the_thesis(tmp_path):
     from warp_spacebot.tadah.objectives import OBJECTIVES
 
     out = tmp_path / "all"
-    args = ["tadah", "--mission", "all", "--joints", "5", "--out", str(out)]
-    args += ["--duration", "2.0", "--dt", "0.02", "--grid-step", "0.125", "--maxfev", "4"]
-    args += ["--random-trajectories", "1", "--form-factors", "24U", "--max-duration", "20"]
-    args += ["--duration-search-max", "40", "--no-progress", "--no-usd", "--no-plots"]
+    args = small_command(out, mission="all", maxfev="4")
     assert main([*args, "--compare-objectives"]) == 0
     for m in ("inner-bp", "outer-bp", "pm"):
         assert (out / m / "report.md").is_file() and (out / m / "design.json").is_file()
@@ -113,11 +91,7 @@ def test_mission_all_writes_one_summary_beside_the_thesis(tmp_path):
 def test_no_stable_design_is_a_reported_infeasible_joint_count(tmp_path):
     """Every grid design unstable (a step too coarse for the PID): exit 0, the joint count
     scored infeasible (+inf, no base sized), and the reason in the report."""
-    args = ["tadah", "--mission", "pm", "--joints", "5", "--out", str(tmp_path / "run")]
-    args += ["--duration", "1.0", "--dt", "0.05", "--grid-step", "0.125", "--maxfev", "2"]
-    args += ["--random-trajectories", "1", "--form-factors", "24U", "--max-duration", "20"]
-    args += ["--duration-search-max", "40", "--no-progress", "--no-usd", "--no-plots"]
-    assert main(args) == 0
+    assert main(small_command(tmp_path / "run", duration="1.0", dt="0.05")) == 0
     md = (tmp_path / "run" / "report.md").read_text()
     assert "the joint count is infeasible" in md and "unstable (non-finite)" in md
     r = run_tadah(

@@ -27,7 +27,7 @@ CANARY = "warp_spacebot_canary_module_never_imported"
         "rsl_rl.algorithms.ppo:PPO",
         "rsl_rl.models.MLPModel",
         "warp_spacebot.training.orchid:OrchidPPO",
-        "warp_spacebot.training.pid_policy:PIDController",
+        "warp_spacebot.training.orchid.pid_policy:PIDController",
         "warp_spacebot.training.harl:ModificationActor",
     ],
 )
@@ -56,6 +56,38 @@ def test_any_other_name_is_refused_before_an_import(name):
     with pytest.raises(ValueError, match=r"run\.json train\.actor_class=.* is not an allowed"):
         check_class_name(name, "run.json train.actor_class")
     assert CANARY not in sys.modules
+
+
+def test_a_stored_name_of_a_moved_module_reads_in_its_current_spelling():
+    """``results/space-medium``'s ORCHID run names the class by its module before the move:
+    it resolves to the same class object, and rsl_rl gets the importable new name."""
+    from warp_spacebot.training.orchid.mission import MissionOrchidPPO
+
+    old = "warp_spacebot.training.orchid_mission:MissionOrchidPPO"
+    new = check_class_name(old, "config.json rsl_rl.algorithm.class_name")
+    assert new == "warp_spacebot.training.orchid.mission:MissionOrchidPPO"
+    assert resolve_class_name(old, "f") is resolve_class_name(new, "f") is MissionOrchidPPO
+    # the module that defines a class a facade re-exports (as to_jsonable writes it)
+    from warp_spacebot.training.orchid import OrchidPPO
+
+    defined = f"{OrchidPPO.__module__}:{OrchidPPO.__qualname__}"
+    assert resolve_class_name(defined, "f") is OrchidPPO
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "warp_spacebot.training.orchid_mission:Bogus",
+        "warp_spacebot.training.no_such_module:OrchidPPO",
+        "warp_spacebot.training.checkpoint:OrchidPPO",
+    ],
+)
+def test_a_bogus_package_name_is_refused_naming_field_value_and_allowed(name):
+    with pytest.raises(ValueError) as err:
+        check_class_name(name, "run.json train.algorithm_class")
+    msg = str(err.value)
+    assert msg.startswith(f"run.json train.algorithm_class={name!r} is not an allowed class")
+    assert "allowed: rsl_rl's" in msg and "warp_spacebot.training.orchid:OrchidPPO" in msg
 
 
 def test_nested_class_names_are_checked_with_their_path():

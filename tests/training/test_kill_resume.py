@@ -176,19 +176,8 @@ def test_experiment_killed_mid_job_resumes_the_job(tmp_path):
     """A PPO job (checkpoints every iteration in --tiny) killed after its second checkpoint:
     the rerun resumes it from its newest checkpoint, keeping every earlier one."""
     run = tmp_path / "run"
-    argv = [
-        "experiment",
-        "orchid",
-        "--tiny",
-        "--seeds",
-        "1",
-        "--backend",
-        "serial",
-        "--only",
-        "pendulum.ppo.ppo",
-        "--out",
-        str(run),
-    ]
+    argv = "experiment orchid --tiny --seeds 1 --backend serial --only pendulum.ppo.ppo".split()
+    argv += ["--out", str(run)]
     job = run / "runs" / "pendulum.ppo.ppo.s0"
     _kill_when(argv, tmp_path / "killed.log", lambda: (job / "model_1.pt").exists())
     kept = _files(job, "model_*.pt")

@@ -48,7 +48,7 @@ INTERNAL_MODULES = ("rsl_rl.utils.logger", "rsl_rl.utils.log_writer", "rsl_rl.ut
 ALLOWED = frozenset(
     {
         # PPOConfig.logger: the writer's name in the train cfg rsl_rl is given
-        ("training/ppo.py", "cfg.logger"),
+        ("training/ppo/config.py", "cfg.logger"),
     }
 )
 
@@ -98,7 +98,7 @@ def _sources() -> list[Path]:
 
 def test_only_the_compat_module_touches_rsl_rl_internals():
     files = _sources()
-    assert ROOT / COMPAT in files and ROOT / "training/orchid_mission.py" in files
+    assert ROOT / COMPAT in files and ROOT / "training/orchid/mission.py" in files
     scanned = _scan(files)
     outside = [hit for path, hits in scanned.items() if path != COMPAT for hit in hits]
     assert outside == [], "move these behind warp_spacebot.training.rsl_compat:\n" + "\n".join(
@@ -137,7 +137,7 @@ class P(PPO):
         return super().compute_returns(obs)
 """
     assert rsl_internals(hook) == []
-    assert rsl_internals("x = cfg.logger", "training/ppo.py") == []
+    assert rsl_internals("x = cfg.logger", "training/ppo/config.py") == []
     assert rsl_internals("x = cfg.logger", "training/harl.py") != []
 
 

@@ -46,6 +46,21 @@ def _damage_tensor(path) -> None:
     path.write_bytes(bytes(data))
 
 
+class _Cut(Exception):
+    """A run killed mid-way (raised by the progress callback of :func:`_cut_at`)."""
+
+
+def _cut_at(update: int):
+    """A ``progress`` callback of ``train_harl`` that stops the run at system update
+    ``update`` (after its checkpoint)."""
+
+    def cut(entry):
+        if entry.get("update") == update:
+            raise _Cut
+
+    return cut
+
+
 # ---------------------------------------------------------------------------------------------
 # HARL: a damaged progress or model file falls back to the newest intact outer update
 # ---------------------------------------------------------------------------------------------
@@ -64,15 +79,8 @@ def test_harl_resume_skips_a_damaged_newest_update(tmp_path, damaged):
     cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, **TINY), system_updates=3,
                               **tiny)  # fmt: skip
 
-    class Cut(Exception):
-        pass
-
-    def cut(entry):
-        if entry.get("update") == 1:
-            raise Cut
-
-    with pytest.raises(Cut):
-        train_harl(cfg, log_dir=str(tmp_path), progress=cut)
+    with pytest.raises(_Cut):
+        train_harl(cfg, log_dir=str(tmp_path), progress=_cut_at(1))
     assert sorted(p.name for p in tmp_path.glob("progress_*.pt")) == [
         "progress_1.pt",
         "progress_2.pt",
@@ -91,8 +99,8 @@ def test_harl_resume_skips_a_damaged_newest_update(tmp_path, damaged):
 
     # started afresh in the same folder (resume=False) and cut after its first update: the
     # old run's later progress files are gone, so a resume continues this run, not that one
-    with pytest.raises(Cut):
-        train_harl(cfg, log_dir=str(tmp_path), progress=cut, resume=False)
+    with pytest.raises(_Cut):
+        train_harl(cfg, log_dir=str(tmp_path), progress=_cut_at(1), resume=False)
     assert sorted(p.name for p in tmp_path.glob("progress_*.pt")) == [
         "progress_1.pt",
         "progress_2.pt",
@@ -115,15 +123,8 @@ def test_harl_resume_retrains_a_damaged_expert_checkpoint(tmp_path):
                               expert_ppo=dataclasses.replace(cfg.ppo, **TINY), system_updates=2,
                               expert_iterations=1, policy_iterations=1, eval_designs=2)  # fmt: skip
 
-    class Cut(Exception):
-        pass
-
-    def cut(entry):
-        if entry.get("update") == 0:
-            raise Cut
-
-    with pytest.raises(Cut):
-        train_harl(cfg, log_dir=str(tmp_path), progress=cut)
+    with pytest.raises(_Cut):
+        train_harl(cfg, log_dir=str(tmp_path), progress=_cut_at(0))
     expert = tmp_path / "expert" / "model_0.pt"
     _damage_tensor(expert)
     with pytest.warns(UserWarning, match=r"model_0\.pt.*the expert's training resumes"):
@@ -159,8 +160,8 @@ def test_a_damaged_job_result_is_run_again(tmp_path, damage):
 def test_a_baseline_rerun_runs_a_damaged_trial_again(tmp_path, monkeypatch):
     """A random search of 2 trials; trial 1's result file cut short by hand: the rerun warns,
     runs that trial again (and only it) and reports both, as the first run did."""
-    from warp_spacebot.training import baselines
-    from warp_spacebot.training.baselines import BaselineConfig, run_baseline
+    from warp_spacebot.training.orchid import baselines
+    from warp_spacebot.training.orchid.baselines import BaselineConfig, run_baseline
     from warp_spacebot.training.ppo import TINY, PPOConfig
 
     cfg = BaselineConfig(task="CartPole-Thesis-v0", method="random", ppo=PPOConfig(**TINY),
@@ -351,7 +352,7 @@ class _Trainer:
 
 @pytest.mark.parametrize("damage", ["flip", "truncate"])
 def test_mission_checkpoint_falls_back_to_the_previous_one(tmp_path, damage):
-    from warp_spacebot.training import orchid_mission as om
+    from warp_spacebot.training.orchid import mission as om
 
     ckpt = str(tmp_path / om.CHECKPOINT)
     for it in (4, 8):
@@ -433,12 +434,13 @@ def test_orchid_stopped_and_resumed_ends_where_the_uninterrupted_run_does(
         assert not all(torch.equal(no_alg[0][k], whole[0][k]) for k in whole[0])
 
 
+@pytest.mark.slow
 def test_a_mission_run_stopped_and_resumed_ends_where_the_uninterrupted_one_does(
     tmp_path, monkeypatch
 ):
     """Hard-gated ORCHID (one sub-mission, tiny): 4 iterations at once, or 2 then a resume to
     4: the same design and history; a resume that restores no run state differs."""
-    from warp_spacebot.training import orchid_mission as om
+    from warp_spacebot.training.orchid import mission as om
 
     cfg = om.mission_orchid_config("inner-bp", "tiny", sub_missions=("relocate",),
                                    eval_episodes=2)  # fmt: skip

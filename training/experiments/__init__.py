@@ -8,7 +8,7 @@ sec. 5.2 and every seed, one job per method:
   ``orchid-k1`` with ``control="pid"``: ORCHID-PID (algorithm 2) on CartPole and Pendulum;
 * ``ppo``: PPO on the initial design alone (the controller without design updates, sec. 5.2.5);
 * ``grid``, ``random``, ``cmaes``: the design searches of sec. 5.2.2
-  (:func:`~warp_spacebot.training.baselines.run_baseline`), with a PPO inner loop and, where
+  (:func:`~warp_spacebot.training.orchid.baselines.run_baseline`), with a PPO inner loop and, where
   ORCHID-PID runs, with a PID inner loop too ("the same baselines are used for the PPO and
   PID control options"); their results fill the PID rows of tables 5.2-5.3 and fig. 5.5;
 
@@ -75,8 +75,8 @@ from warp_spacebot.training.experiments.common import PRESETS as PRESETS
 from warp_spacebot.training.experiments.common import (
     ExperimentFolderError as ExperimentFolderError,
 )
+from warp_spacebot.training.experiments.common import RunOptions, load_results, select, summarise
 from warp_spacebot.training.experiments.common import job_states as job_states
-from warp_spacebot.training.experiments.common import load_results, select, summarise
 from warp_spacebot.training.experiments.common import read_experiment as read_experiment
 from warp_spacebot.training.experiments.harl_config import ALGO_LABELS as ALGO_LABELS
 from warp_spacebot.training.experiments.harl_config import (
@@ -193,4 +193,5 @@ __all__ = [
     "harl_markdown",
     "plot_harl",
     "load_results",
+    "RunOptions",
 ]

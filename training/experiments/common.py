@@ -19,6 +19,7 @@ import hashlib
 import json
 import os
 import re
+import time
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
@@ -31,6 +32,7 @@ from warp_spacebot.io import atomic_path, write_json
 from warp_spacebot.training.parallel import Job, JobError, check_job_key, read_result, run_jobs
 
 __all__ = [
+    "RunOptions",
     "ExperimentFolderError",
     "PRESETS",
     "job_states",
@@ -193,6 +195,15 @@ def provenance(argv: Sequence[str] | None = None) -> dict[str, Any]:
     }
 
 
+def budget_line(report: Mapping[str, Any]) -> str:
+    """The first line of a ``report.md``: the preset of ``report["config"]`` (tiny or not),
+    its seeds and the finished runs."""
+    cfg = report["config"]
+    tiny = " (tiny)" if cfg.get("tiny") else ""
+    runs = report["runs"]
+    return f"Preset `{cfg['preset']}`{tiny}, {cfg['seeds']} seed(s); {runs} finished run(s)."
+
+
 def provenance_markdown(report: Mapping[str, Any]) -> list[str]:
     """The report's provenance (:func:`provenance`, ``wall_seconds``, ``workers``) as
     Markdown lines, or none for a report without it."""
@@ -350,17 +361,60 @@ def _write_experiment(
     )
 
 
+def start_experiment(
+    out_root: str, name: str, cfg, jobs: Iterable[Job], skipped: Mapping[str, str]
+) -> None:
+    """Create ``out_root``, say what is skipped and write ``experiment.json``
+    (:func:`_write_experiment`): the start of every ``run_*_experiment``."""
+    os.makedirs(out_root, exist_ok=True)
+    for sid, reason in skipped.items():
+        print(f"skipping {sid}: {reason}")
+    _write_experiment(out_root, name, cfg, jobs, skipped)
+
+
+def run_entries(
+    started: Mapping[str, Any], command: Sequence[str] | None, t0: float, workers: int
+) -> dict[str, Any]:
+    """The report entries of one invocation: ``provenance`` (``started``, the
+    :func:`provenance` taken at the start, with the finishing time), ``wall_seconds`` since
+    ``t0`` (a ``time.perf_counter()``) and ``workers``."""
+    return {
+        "provenance": {**started, "finished": provenance(command)["finished"]},
+        "wall_seconds": time.perf_counter() - t0,
+        "workers": workers,
+    }
+
+
+@dataclasses.dataclass(frozen=True)
+class RunOptions:
+    """How an experiment runs, not what it computes (the ``run_*_experiment`` functions).
+
+    Attributes:
+        only: Setting names or patterns to run (``--only``); None: every setting.
+        workers: Parallel jobs (``--workers``).
+        backend: ``"auto"``, ``"ray"``, ``"process"`` or ``"serial"`` (``--backend``).
+        progress: Show a progress bar.
+        command: The command line recorded in the provenance; None: ``sys.argv``.
+    """
+
+    only: Sequence[str] | None = None
+    workers: int = 1
+    backend: str = "auto"
+    progress: bool = True
+    command: Sequence[str] | None = None
+
+
 def _run(
-    jobs: list[Job], out_root: str, workers: int, backend: str, desc: str, progress: bool
+    jobs: list[Job], out_root: str, options: RunOptions, desc: str
 ) -> tuple[dict[str, dict], dict[str, str]]:
     """run_jobs, with the failures returned rather than raised."""
     try:
         return run_jobs(
             jobs,
             out_dir=os.path.join(out_root, "jobs"),
-            workers=workers,
-            backend=backend,
-            progress=progress,
+            workers=options.workers,
+            backend=options.backend,
+            progress=options.progress,
             desc=desc,
         ), {}
     except JobError as exc:

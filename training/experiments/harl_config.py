@@ -18,7 +18,7 @@ from typing import Any
 from warp_spacebot.envs.bipedal_walker import morphology
 from warp_spacebot.missions.names import mission_name
 from warp_spacebot.training.experiments.common import PRESETS
-from warp_spacebot.training.harl_settings import VARY
+from warp_spacebot.training.harl.settings import VARY
 from warp_spacebot.validation import check_field
 
 __all__ = [
@@ -172,7 +172,7 @@ def _space_robot_tasks() -> dict[str, str]:
     ``space-robot/<mission>/<sub-mission>`` task of the four sub-missions (not their
     variants, e.g. the ``-arm`` tasks)."""
     from warp_spacebot.envs import names
-    from warp_spacebot.envs.space_robot_task import SUB_MISSION_KEYS
+    from warp_spacebot.envs.space_robot.task import SUB_MISSION_KEYS
 
     out = {}
     for task in names():
@@ -238,6 +238,17 @@ def orchid_runs_by_mission(runs: Iterable[str]) -> dict[str, str]:
     return out
 
 
+def _bipedal_ranges(dim: int, rng: str) -> dict[str, tuple]:
+    """``columns``, ``low``, ``high`` of the Bipedal Walker morphology ``(dim, rng)``
+    (:func:`~warp_spacebot.envs.bipedal_walker.morphology`) as plain ints and floats."""
+    cols, lo, hi = morphology(dim, rng)
+    return {
+        "columns": tuple(int(c) for c in cols),
+        "low": tuple(float(x) for x in lo),
+        "high": tuple(float(x) for x in hi),
+    }
+
+
 def harl_settings(
     preset: str = "quick", names: Iterable[str] | None = None, orchid_runs: Sequence[str] = ()
 ) -> tuple[dict[str, HarlSetting], dict[str, str]]:
@@ -251,50 +262,34 @@ def harl_settings(
     every, skipped = harl_setting_names(), {}
     wanted = every if names is None else [n for n in every if n in set(names)]
     s: dict[str, HarlSetting] = {}
-    cols, lo, hi = VARY["pole"]
-    s["cartpole-pole"] = HarlSetting(
-        "cartpole-pole",
-        "Cart Pole / Pole / C",
-        "morphology",
-        {"task": _CARTPOLE_TASK, "columns": cols, "low": lo, "high": hi},
-    )
-    cols, lo, hi = VARY["cart-pole"]
-    s["cartpole-2d"] = HarlSetting(
-        "cartpole-2d",
-        "Cart Pole / Cart, Pole / C",
-        "morphology",
-        {"task": _CARTPOLE_TASK, "columns": cols, "low": lo, "high": hi},
-    )
+    for name, vary, label in (
+        ("cartpole-pole", "pole", "Cart Pole / Pole / C"),
+        ("cartpole-2d", "cart-pole", "Cart Pole / Cart, Pole / C"),
+    ):
+        cols, lo, hi = VARY[vary]
+        s[name] = HarlSetting(
+            name,
+            label,
+            "morphology",
+            {"task": _CARTPOLE_TASK, "columns": cols, "low": lo, "high": hi},
+        )
     s["cartpole-failure"] = HarlSetting(
         "cartpole-failure", "Cart Pole", "failure", {"task": _CARTPOLE_TASK, "failure_modes": True}
     )
     for dim, word in ((1, "whole"), (8, "individual")):
         for rng in ("A", "B", "C"):
-            cols, lo, hi = morphology(dim, rng)
             name = f"bipedal-{word}-{rng}"
             s[name] = HarlSetting(
                 name,
                 f"Bipedal Walker / {word.capitalize()} / {rng}",
                 "morphology",
-                {
-                    "task": _BIPEDAL_TASK,
-                    "columns": tuple(int(c) for c in cols),
-                    "low": tuple(float(x) for x in lo),
-                    "high": tuple(float(x) for x in hi),
-                },
+                {"task": _BIPEDAL_TASK, **_bipedal_ranges(dim, rng)},
             )
-    cols, lo, hi = morphology(1, "C")
     s["bipedal-failure"] = HarlSetting(
         "bipedal-failure",
         "Bipedal Walker",
         "failure",
-        {
-            "task": _BIPEDAL_TASK,
-            "failure_modes": True,
-            "columns": tuple(int(c) for c in cols),
-            "low": tuple(float(x) for x in lo),
-            "high": tuple(float(x) for x in hi),
-        },
+        {"task": _BIPEDAL_TASK, "failure_modes": True, **_bipedal_ranges(1, "C")},
     )
     space = _space_robot_tasks()
     by_mission = orchid_runs_by_mission(orchid_runs)

@@ -19,6 +19,7 @@ from warp_spacebot.io import write_json, write_text
 from warp_spacebot.training.experiments.common import (
     _PACKAGE,
     ExperimentFolderError,
+    RunOptions,
     _console_log,
     _fingerprint,
     _run,
@@ -26,11 +27,12 @@ from warp_spacebot.training.experiments.common import (
     _slug,
     _tiny_ppo,
     _torch_one_thread,
-    _write_experiment,
     load_results,
     provenance,
+    run_entries,
     run_file,
     select,
+    start_experiment,
 )
 from warp_spacebot.training.experiments.harl_config import (
     QUICK_HARL_SETTINGS,
@@ -310,12 +312,7 @@ def plan_harl(
 def run_harl_experiment(
     cfg: HarlExperimentConfig,
     out_root: str,
-    *,
-    only: Sequence[str] | None = None,
-    workers: int = 1,
-    backend: str = "auto",
-    progress: bool = True,
-    command: Sequence[str] | None = None,
+    options: RunOptions | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) the HARL experiment into ``out_root`` and write its report.
 
@@ -323,18 +320,16 @@ def run_harl_experiment(
 
     Returns:
         The report (:func:`aggregate_harl` of every finished run in the folder) with
-        ``"skipped"``, ``"failures"``, ``"provenance"`` (:func:`provenance`; ``command``: the
-        command line as a list, default ``sys.argv``), ``"wall_seconds"`` of this invocation
-        and ``"workers"``.
+        ``"skipped"``, ``"failures"``, ``"provenance"`` (:func:`provenance`;
+        ``options.command``: the command line as a list, default ``sys.argv``),
+        ``"wall_seconds"`` of this invocation and ``"workers"``.
     """
+    options = options or RunOptions()
     t0 = time.perf_counter()
-    prov = provenance(command)  # the code that runs is the checkout's at the start
-    experts, runs, skipped = plan_harl(cfg, out_root, only)  # bad --only: nothing written
-    os.makedirs(out_root, exist_ok=True)
-    for sid, reason in skipped.items():
-        print(f"skipping {sid}: {reason}")
-    _write_experiment(out_root, "harl", cfg, [*experts, *runs], skipped)
-    _, failures = _run(experts, out_root, workers, backend, "harl experts", progress)
+    prov = provenance(options.command)  # the code that runs is the checkout's at the start
+    experts, runs, skipped = plan_harl(cfg, out_root, options.only)  # bad --only: nothing written
+    start_experiment(out_root, "harl", cfg, [*experts, *runs], skipped)
+    _, failures = _run(experts, out_root, options, "harl experts")
     ready = []
     for job in runs:  # the runs whose expert finished (its result is on disk)
         ekey = job.kwargs["expert_key"]
@@ -342,15 +337,11 @@ def run_harl_experiment(
             failures.setdefault(job.key, f"its expert {ekey} failed")
             continue
         ready.append(job)
-    _, more = _run(ready, out_root, workers, backend, "harl runs", progress)
+    _, more = _run(ready, out_root, options, "harl runs")
     failures.update(more)
     report = aggregate_harl(load_results(out_root, "harl"))
     report.update(config=to_jsonable(cfg), skipped=skipped, failures=failures)
-    report.update(
-        provenance={**prov, "finished": provenance(command)["finished"]},
-        wall_seconds=time.perf_counter() - t0,
-        workers=workers,
-    )
+    report.update(run_entries(prov, options.command, t0, options.workers))
     report["figures"] = plot_harl(load_results(out_root, "harl"), out_root)
     write_json(os.path.join(out_root, "report.json"), report)
     write_text(os.path.join(out_root, "report.md"), harl_markdown(report))

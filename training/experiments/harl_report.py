@@ -18,6 +18,7 @@ from warp_spacebot.training.experiments.common import (
     _group,
     _pyplot,
     _save,
+    budget_line,
     provenance_markdown,
     summarise,
 )
@@ -128,10 +129,9 @@ def harl_markdown(report: Mapping[str, Any]) -> str:
     cfg = report.get("config")
     if cfg:
         lines += [
-            f"Preset `{cfg['preset']}`{' (tiny)' if cfg.get('tiny') else ''}, "
-            f"{cfg['seeds']} seed(s); {report['runs']} finished run(s). Each cell: mean "
-            "+- sample std over seeds of the deterministic mean return on the fixed "
-            "seeded test set of morphologies (sec. 6.2.2).",
+            f"{budget_line(report)} Each cell: mean +- sample std over seeds of the "
+            "deterministic mean return on the fixed seeded test set of morphologies "
+            "(sec. 6.2.2).",
             "",
         ]
     lines += provenance_markdown(report)

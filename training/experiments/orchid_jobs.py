@@ -21,15 +21,17 @@ from warp_spacebot.config_io import to_jsonable
 from warp_spacebot.io import write_json, write_text
 from warp_spacebot.training.experiments.common import (
     _PACKAGE,
+    RunOptions,
     _console_log,
     _run,
     _run_dir,
     _tiny_ppo,
     _torch_one_thread,
-    _write_experiment,
     load_results,
     provenance,
+    run_entries,
     select,
+    start_experiment,
 )
 from warp_spacebot.training.experiments.orchid_config import (
     ORCHID_SYSTEMS,
@@ -61,7 +63,7 @@ def _grid_designs(space, points: int, unbounded_high: float = 40.0) -> list[dict
     """The baseline grid (interior points, as :func:`run_baseline`'s ``grid``), in its order."""
     import itertools
 
-    from warp_spacebot.training.baselines import search_box
+    from warp_spacebot.training.orchid.baselines import search_box
 
     low, high = search_box(space, unbounded_high)
     axes = [lo + (hi - lo) * (np.arange(points) + 0.5) / points for lo, hi in zip(low, high)]
@@ -74,7 +76,7 @@ def _halton_design(space, seed: int, unbounded_high: float = 40.0) -> dict[str, 
     every entry, and adding seeds keeps the earlier seeds' starts."""
     from scipy.stats import qmc
 
-    from warp_spacebot.training.baselines import search_box
+    from warp_spacebot.training.orchid.baselines import search_box
 
     low, high = search_box(space, unbounded_high)
     halton = qmc.Halton(d=len(space.entries), scramble=False)
@@ -85,7 +87,7 @@ def _halton_design(space, seed: int, unbounded_high: float = 40.0) -> dict[str, 
 
 def _start_design(task: str, starts: str, seed: int, grid_designs: int) -> dict[str, float]:
     """The initial design of seed ``seed`` (``OrchidExperimentConfig.starts``)."""
-    from warp_spacebot.training.design_space import design_space_for
+    from warp_spacebot.training.orchid.design_space import design_space_for
 
     space = design_space_for(task)
     if starts == "init":
@@ -155,7 +157,7 @@ def orchid_job(
     control: str,
     method: str,
     task: str,
-    horizon: int | str,
+    horizon: int | str | None = None,
     seed: int,
     preset: str,
     tiny: bool,
@@ -166,87 +168,70 @@ def orchid_job(
     key: str,
 ) -> dict[str, Any]:
     """One ORCHID run (:func:`~warp_spacebot.training.orchid.train_orchid`) into
-    ``out_root/runs/key``.
+    ``out_root/runs/key``; without a ``horizon``, PPO alone (:func:`ppo_job`).
 
     Returns:
         ``{experiment, system, control, method, task, seed, horizon, run, final_return
         (evaluation mean return with the final design), metrics, initial_design, design,
         design_std {name: value}, seconds (learning wall time [s]), env_steps, curve (the
         training return per iteration, :func:`_learning_curve`: ``env_steps / len(curve)``
-        steps each)}``.
+        steps each)}`` (PPO alone: no ``horizon``; ``design`` is ``start``, ``design_std``
+        zeros).
     """
-    from warp_spacebot.training.orchid import train_orchid
-
     _torch_one_thread()
-    cfg = _orchid_cfg(task, control, horizon, seed, preset, tiny, start)
+    head = _ident(system, control, method, task, seed)
     run_dir = _run_dir(out_root, key)
-    with _console_log(run_dir):
-        res = train_orchid(
-            cfg, iterations=iterations, out_dir=run_dir, preset=preset, eval_envs=eval_envs
-        )
+    if horizon is None:  # PPO alone on the initial design, with ORCHID's PPO budget
+        from warp_spacebot.envs.registry import get_task
+        from warp_spacebot.training.ppo import evaluate, learn_to, make_runner
+
+        spec = get_task(task)
+        ocfg = _orchid_cfg(task, "ppo", 1, seed, preset, tiny, start)
+        base = spec.make_train_cfg()
+        ppo = dataclasses.replace(ocfg.ppo, critic_obs_groups=base.critic_obs_groups)
+        iterations = ppo.max_iterations if iterations is None else iterations
+        overrides = {k: float(v) for k, v in start.items()}
+        with _console_log(run_dir):  # a killed job resumes from its newest intact checkpoint
+            runner = make_runner(task, ppo, log_dir=run_dir, env_overrides=overrides, resume=True)
+            learn_to(runner, iterations)
+            seconds = runner.train_seconds  # all iterations, resumed ones included
+            env = spec.make_env(num_envs=eval_envs, seed=seed + 1, device=ppo.device, **overrides)
+            metrics = evaluate(runner.get_inference_policy(), env)
+        design, design_std = dict(overrides), {k: 0.0 for k in overrides}
+        env_steps = iterations * ppo.num_envs * ppo.num_steps_per_env
+    else:
+        from warp_spacebot.training.orchid import train_orchid
+
+        cfg = _orchid_cfg(task, control, horizon, seed, preset, tiny, start)
+        with _console_log(run_dir):
+            res = train_orchid(
+                cfg, iterations=iterations, out_dir=run_dir, preset=preset, eval_envs=eval_envs
+            )
+        head["horizon"] = horizon
+        metrics, design, design_std = res.metrics, res.design, res.design_std
+        seconds, env_steps = res.seconds, res.env_steps
+        iterations = env_steps // (cfg.ppo.num_envs * cfg.ppo.num_steps_per_env)
     return {
-        **_ident(system, control, method, task, seed),
-        "horizon": horizon,
-        "run": key,
-        "final_return": float(res.metrics["mean_return"]),
-        "metrics": res.metrics,
-        "initial_design": dict(start),
-        "design": res.design,
-        "design_std": res.design_std,
-        "seconds": res.seconds,
-        "env_steps": res.env_steps,
-        "curve": _learning_curve(
-            run_dir, res.env_steps // (cfg.ppo.num_envs * cfg.ppo.num_steps_per_env)
-        ),
-    }
-
-
-def ppo_job(
-    *,
-    system: str,
-    control: str,
-    method: str,
-    task: str,
-    seed: int,
-    preset: str,
-    tiny: bool,
-    iterations: int | None,
-    start: Mapping[str, float],
-    eval_envs: int,
-    out_root: str,
-    key: str,
-) -> dict[str, Any]:
-    """PPO alone on the initial design ``start`` with ORCHID's PPO budget (same keys as
-    :func:`orchid_job`; ``design`` is ``start``, ``design_std`` zeros)."""
-    from warp_spacebot.envs.registry import get_task
-    from warp_spacebot.training.ppo import evaluate, learn_to, make_runner
-
-    _torch_one_thread()
-    spec = get_task(task)
-    ocfg = _orchid_cfg(task, "ppo", 1, seed, preset, tiny, start)
-    base = spec.make_train_cfg()
-    ppo = dataclasses.replace(ocfg.ppo, critic_obs_groups=base.critic_obs_groups)
-    iterations = ppo.max_iterations if iterations is None else iterations
-    overrides = {k: float(v) for k, v in start.items()}
-    run_dir = _run_dir(out_root, key)
-    with _console_log(run_dir):  # a killed job resumes from its newest intact checkpoint
-        runner = make_runner(task, ppo, log_dir=run_dir, env_overrides=overrides, resume=True)
-        learn_to(runner, iterations)
-        seconds = runner.train_seconds  # all iterations, resumed ones included
-        env = spec.make_env(num_envs=eval_envs, seed=seed + 1, device=ppo.device, **overrides)
-        metrics = evaluate(runner.get_inference_policy(), env)
-    return {
-        **_ident(system, control, method, task, seed),
+        **head,
         "run": key,
         "final_return": float(metrics["mean_return"]),
         "metrics": metrics,
         "initial_design": dict(start),
-        "design": dict(overrides),
-        "design_std": {k: 0.0 for k in overrides},
+        "design": design,
+        "design_std": design_std,
         "seconds": seconds,
-        "env_steps": iterations * ppo.num_envs * ppo.num_steps_per_env,
+        "env_steps": env_steps,
         "curve": _learning_curve(run_dir, iterations),
     }
+
+
+def ppo_job(**job: Any) -> dict[str, Any]:
+    """PPO alone on the initial design ``start`` with ORCHID's PPO budget: :func:`orchid_job`
+    without a ``horizon`` (its other keyword arguments; the same keys less ``horizon``,
+    ``design`` is ``start``, ``design_std`` zeros)."""
+    if "horizon" in job:
+        raise TypeError("ppo_job() got an unexpected keyword argument 'horizon'")
+    return orchid_job(**job)
 
 
 def baseline_job(
@@ -265,7 +250,7 @@ def baseline_job(
     out_root: str,
     key: str,
 ) -> dict[str, Any]:
-    """One design search (:func:`~warp_spacebot.training.baselines.run_baseline`) whose inner
+    """One design search (:func:`~warp_spacebot.training.orchid.baselines.run_baseline`) whose inner
     loop is the controller ``control`` (``"ppo"`` or ``"pid"``) trained with ORCHID's PPO of
     the preset for that controller (without the design critic input: the design is fixed).
 
@@ -277,7 +262,7 @@ def baseline_job(
         ``gains``).
     """
     from warp_spacebot.envs.registry import get_task
-    from warp_spacebot.training.baselines import BaselineConfig, run_baseline
+    from warp_spacebot.training.orchid.baselines import BaselineConfig, run_baseline
 
     _torch_one_thread()
     spec = get_task(task)
@@ -404,36 +389,28 @@ def plan_orchid(
 def run_orchid_experiment(
     cfg: OrchidExperimentConfig,
     out_root: str,
-    *,
-    only: Sequence[str] | None = None,
-    workers: int = 1,
-    backend: str = "auto",
-    progress: bool = True,
-    command: Sequence[str] | None = None,
+    options: RunOptions | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) the ORCHID experiment into ``out_root`` and write its report.
 
     Returns:
         The report (:func:`aggregate_orchid` of every finished job in the folder) with
         ``"skipped"``, ``"failures"`` ``{key: traceback}``, ``"provenance"``
-        (:func:`provenance`; ``command``: the command line as a list, default ``sys.argv``),
+        (:func:`provenance`; ``options.command``: the command line as a list, default
+        ``sys.argv``),
         ``"wall_seconds"`` of this invocation and ``"workers"``.
     """
+    options = options or RunOptions()
     t0 = time.perf_counter()
-    prov = provenance(command)  # the code that runs is the checkout's at the start
-    jobs, skipped = plan_orchid(cfg, out_root, only)  # bad --only: an error, nothing written
-    os.makedirs(out_root, exist_ok=True)
-    for sid, reason in skipped.items():
-        print(f"skipping {sid}: {reason}")
-    _write_experiment(out_root, "orchid", cfg, jobs, skipped)
-    _, failures = _run(jobs, out_root, workers, backend, "orchid runs", progress)
+    prov = provenance(options.command)  # the code that runs is the checkout's at the start
+    jobs, skipped = plan_orchid(
+        cfg, out_root, options.only
+    )  # bad --only: an error, nothing written
+    start_experiment(out_root, "orchid", cfg, jobs, skipped)
+    _, failures = _run(jobs, out_root, options, "orchid runs")
     report = aggregate_orchid(load_results(out_root, "orchid"))
     report.update(config=to_jsonable(cfg), skipped=skipped, failures=failures)
-    report.update(
-        provenance={**prov, "finished": provenance(command)["finished"]},
-        wall_seconds=time.perf_counter() - t0,
-        workers=workers,
-    )
+    report.update(run_entries(prov, options.command, t0, options.workers))
     report["figures"] = plot_orchid(report, out_root)
     write_json(os.path.join(out_root, "report.json"), report)
     write_text(os.path.join(out_root, "report.md"), orchid_markdown(report))

@@ -10,7 +10,7 @@ Table 5.4 (the space robot) is ``spacebot experiment space``'s
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -22,6 +22,7 @@ from warp_spacebot.training.experiments.common import (
     _panels,
     _pyplot,
     _save,
+    budget_line,
     provenance_markdown,
     summarise,
 )
@@ -177,12 +178,7 @@ def orchid_markdown(report: Mapping[str, Any]) -> str:
     lines = ["# ORCHID experiment (thesis sec. 5.2)", ""]
     cfg = report.get("config")
     if cfg:
-        lines += [
-            f"Preset `{cfg['preset']}`{' (tiny)' if cfg.get('tiny') else ''}, "
-            f"{cfg['seeds']} seed(s); {report['runs']} finished run(s). Mean +- sample "
-            "std over seeds.",
-            "",
-        ]
+        lines += [f"{budget_line(report)} Mean +- sample std over seeds.", ""]
     lines += provenance_markdown(report)
     lines += [
         "## Final return (figs. 5.4-5.5)",
@@ -222,42 +218,40 @@ def orchid_markdown(report: Mapping[str, Any]) -> str:
     base = ("grid", "cmaes", "random", "orchid-k1", "ppo")
     t52 = [c for c in cells if c["method"] in base]
     if t52:
+
+        def by_system(cell: Callable[[dict[str, Any], str], str]) -> list[str]:
+            """The header and one row per (system, control): ``cell(by_method, method)``."""
+            out = [
+                "| system | control | " + " | ".join(METHOD_LABELS[m] for m in base) + " |",
+                "| --- | --- |" + " --- |" * len(base),
+            ]
+            for (system, control), rs in _group(t52, "system", "control").items():
+                by = {c["method"]: c for c in rs}
+                out.append(
+                    f"| {_label(system)} | {control.upper()} | "
+                    + " | ".join(cell(by, m) for m in base)
+                    + " |"
+                )
+            return out
+
+        def step_ratio(by: dict[str, Any], m: str) -> str:
+            ref = by.get("orchid-k1", {}).get("env_steps", {}).get("mean")
+            return f"{by[m]['env_steps']['mean'] / ref:.2f}" if m in by and ref else "n/a"
+
         lines += [
             "",
             "## Table 5.2: run time of ORCHID and the baselines (mean over seeds; a "
             "grid search is the whole grid)",
             "",
-            "| system | control | " + " | ".join(METHOD_LABELS[m] for m in base) + " |",
-            "| --- | --- |" + " --- |" * len(base),
-        ]
-        for (system, control), rs in _group(t52, "system", "control").items():
-            by = {c["method"]: c for c in rs}
-            lines.append(
-                f"| {_label(system)} | {control.upper()} | "
-                + " | ".join(_hms(by[m]["seconds"]["mean"]) if m in by else "n/a" for m in base)
-                + " |"
-            )
-        lines += [
+            *by_system(lambda by, m: _hms(by[m]["seconds"]["mean"]) if m in by else "n/a"),
             "",
             f"Budget rule (thesis sec. 5.2.2 scaled): a random / CMA-ES search runs "
             f"{BASELINE_TRIALS} trials with {BASELINE_STEP_RATIO} x one ORCHID run's env steps "
             "in all (thesis: 20 x 1e6 against 4000 x 2500 = 1e7); the grid's trials get the "
             "same steps each. Env steps of each method over ORCHID's:",
             "",
-            "| system | control | " + " | ".join(METHOD_LABELS[m] for m in base) + " |",
-            "| --- | --- |" + " --- |" * len(base),
+            *by_system(step_ratio),
         ]
-        for (system, control), rs in _group(t52, "system", "control").items():
-            by = {c["method"]: c for c in rs}
-            ref = by.get("orchid-k1", {}).get("env_steps", {}).get("mean")
-            lines.append(
-                f"| {_label(system)} | {control.upper()} | "
-                + " | ".join(
-                    f"{by[m]['env_steps']['mean'] / ref:.2f}" if m in by and ref else "n/a"
-                    for m in base
-                )
-                + " |"
-            )
     speed = [c for c in cells if c.get("curves")]
     if speed:
         lines += [

@@ -106,7 +106,7 @@ class SpaceExperimentConfig:
 
     @property
     def mission_preset(self) -> str:
-        """The :data:`~warp_spacebot.training.orchid_mission.MISSION_PRESETS` key of the runs'
+        """The :data:`~warp_spacebot.training.orchid.mission.MISSION_PRESETS` key of the runs'
         PPO config and env settings."""
         return "tiny" if self.tiny else ("thesis" if self.preset == "thesis" else "quick")
 
@@ -117,7 +117,7 @@ class SpaceExperimentConfig:
         weighting): a folder made under another rule, or before the rule was recorded, is
         refused rather than its finished jobs reused."""
         from warp_spacebot.training.experiments.orchid_config import design_rule
-        from warp_spacebot.training.orchid_mission import mission_orchid_config
+        from warp_spacebot.training.orchid.mission import mission_orchid_config
 
         d = dataclasses.asdict(self)
         d.pop("seeds")

@@ -3,17 +3,17 @@
 One job per (mission, robot, seed), :func:`space_job`:
 
 * ``orchid``: hard-gated ORCHID on the mission
-  (:func:`~warp_spacebot.training.orchid_mission.train_mission_orchid`; one design shared by
+  (:func:`~warp_spacebot.training.orchid.mission.train_mission_orchid`; one design shared by
   the four sub-missions, one actor-critic each, the run's checkpoint resumes);
 * ``tadah``: the mission's Ta-DAH robot with plain PPO per sub-mission
-  (:func:`~warp_spacebot.training.orchid_mission.train_mission_ppo`), the same PPO config, env
+  (:func:`~warp_spacebot.training.orchid.mission.train_mission_ppo`), the same PPO config, env
   settings and iterations.
 
 Both are then scored the same way, on the same evaluation starts (seeded by the run's seed):
 every sub-mission from its own starts with the learned policy and with the oracle
 (:class:`~warp_spacebot.control.Oracle`) on the same robot (how much of a gap is the design,
 how much the controller), and the whole mission flown by ``mission_robots`` robots with the
-state carried (:func:`~warp_spacebot.training.space_train.fly_mission`), with the policies
+state carried (:func:`~warp_spacebot.training.ppo.space.fly_mission`), with the policies
 and with the oracle. ORCHID's robots fly with the final design set at every reset, as in
 its training. An ORCHID job writes the best whole-mission flight of its policies and of the
 oracle (where a robot completed the mission) as USD rollouts over the telescope with picture
@@ -33,15 +33,17 @@ from warp_spacebot.config_io import to_jsonable
 from warp_spacebot.io import write_json, write_text
 from warp_spacebot.training.experiments.common import (
     _PACKAGE,
+    RunOptions,
     _console_log,
     _run,
     _run_dir,
     _torch_one_thread,
-    _write_experiment,
     load_results,
     provenance,
     read_experiment,
+    run_entries,
     select,
+    start_experiment,
 )
 from warp_spacebot.training.experiments.space_config import SpaceExperimentConfig, space_settings
 from warp_spacebot.training.experiments.space_report import (
@@ -86,7 +88,7 @@ def _fly(mission, design, policies, robots: int, seed: int, overrides, out, usd:
     """Whole missions with the policies and with the oracle (``fly_mission``'s summaries)."""
     from tensordict import TensorDict
 
-    from warp_spacebot.training.space_train import fly_mission
+    from warp_spacebot.training.ppo.space import fly_mission
 
     wrapped = {
         k: (lambda obs, p=p: p(TensorDict(obs, batch_size=[robots]))) for k, p in policies.items()
@@ -118,9 +120,9 @@ def _mission_cfg(
     design_samples,
     physics_gradient_only=False,
 ):
-    """The :class:`~warp_spacebot.training.orchid_mission.MissionOrchidConfig` of a job (both
+    """The :class:`~warp_spacebot.training.orchid.mission.MissionOrchidConfig` of a job (both
     robots train with its PPO config and env settings)."""
-    from warp_spacebot.training.orchid_mission import mission_orchid_config
+    from warp_spacebot.training.orchid.mission import mission_orchid_config
 
     return mission_orchid_config(
         mission,
@@ -156,7 +158,7 @@ def space_job(
         method: ``"orchid"`` or ``"tadah"``.
         seed: Seed of the training (sub-mission k: ``seed + k``) and of the evaluation starts
             (``EVAL_SEED + seed``).
-        preset: :data:`~warp_spacebot.training.orchid_mission.MISSION_PRESETS` key.
+        preset: :data:`~warp_spacebot.training.orchid.mission.MISSION_PRESETS` key.
         iterations: Learning iterations per sub-mission.
         eval_episodes: Episodes per sub-mission evaluation.
         mission_robots: Robots of the whole-mission flights.
@@ -173,7 +175,7 @@ def space_job(
         "trajectory", "design_names", "sub_missions": {key: {"ppo", "oracle"}},
         "whole_mission": {"ppo", "oracle"}, "run"}``.
     """
-    from warp_spacebot.training.orchid_mission import train_mission_orchid, train_mission_ppo
+    from warp_spacebot.training.orchid.mission import train_mission_orchid, train_mission_ppo
 
     _torch_one_thread()
     run_dir = _run_dir(out_root, key)
@@ -247,7 +249,7 @@ def space_job(
 def gradient_split(out_root: str, seed: int = 0) -> dict[str, Any]:
     """Where the final ORCHID designs' gradients come from: for every finished ORCHID run of
     the experiment folder (its checkpoint in ``runs/<key>``),
-    :func:`~warp_spacebot.training.orchid_mission.design_gradient_split` at its final state,
+    :func:`~warp_spacebot.training.orchid.mission.design_gradient_split` at its final state,
     written to ``design_gradients.json`` (the report shows it when present).
 
     Args:
@@ -259,12 +261,12 @@ def gradient_split(out_root: str, seed: int = 0) -> dict[str, Any]:
     """
     import torch
 
-    from warp_spacebot.training.orchid_mission import (
+    from warp_spacebot.training.orchid.mission import (
         CHECKPOINT,
         MissionOrchid,
         design_gradient_split,
-        mission_config_as_stored,
     )
+    from warp_spacebot.training.orchid.mission_config import mission_config_as_stored
 
     planned = (read_experiment(out_root) or {}).get("jobs", [])  # keys checked again
     out = {}
@@ -355,12 +357,8 @@ def write_space_report(out_root: str, cfg: SpaceExperimentConfig, **extra: Any) 
 def run_space_experiment(
     cfg: SpaceExperimentConfig,
     out_root: str,
+    options: RunOptions | None = None,
     *,
-    only: Sequence[str] | None = None,
-    workers: int = 1,
-    backend: str = "auto",
-    progress: bool = True,
-    command: Sequence[str] | None = None,
     design_gradients: bool = False,
 ) -> dict[str, Any]:
     """Run (or resume) the space-robot experiment into ``out_root`` and write its report.
@@ -369,24 +367,19 @@ def run_space_experiment(
         The report (:func:`aggregate_space` of every finished job in the folder) with
         ``"failures"`` ``{key: traceback}``, ``"provenance"``
         (:func:`~warp_spacebot.training.experiments.common.provenance`: command, commit,
-        machine; ``command``: the command line as a list, default ``sys.argv``),
+        machine; ``options.command``: the command line as a list, default ``sys.argv``),
         ``"wall_seconds"`` of this invocation and ``"workers"``. With ``design_gradients``
         :func:`gradient_split` runs on the finished ORCHID runs first (about half a minute a
         run) and the report shows it.
     """
+    options = options or RunOptions()
     t0 = time.perf_counter()
-    prov = provenance(command)  # the code that runs is the checkout's at the start
-    jobs = plan_space(cfg, out_root, only)  # bad --only: an error, nothing written
-    os.makedirs(out_root, exist_ok=True)
-    _write_experiment(out_root, "space", cfg, jobs, {})
-    _, failures = _run(jobs, out_root, workers, backend, "space runs", progress)
+    prov = provenance(options.command)  # the code that runs is the checkout's at the start
+    jobs = plan_space(cfg, out_root, options.only)  # bad --only: an error, nothing written
+    start_experiment(out_root, "space", cfg, jobs, {})
+    _, failures = _run(jobs, out_root, options, "space runs")
     if design_gradients:
         gradient_split(out_root)
     return write_space_report(
-        out_root,
-        cfg,
-        failures=failures,
-        provenance={**prov, "finished": provenance(command)["finished"]},
-        wall_seconds=time.perf_counter() - t0,
-        workers=workers,
+        out_root, cfg, failures=failures, **run_entries(prov, options.command, t0, options.workers)
     )

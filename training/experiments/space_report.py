@@ -336,7 +336,7 @@ def write_design_stages(report: Mapping[str, Any], out_root: str) -> dict[str, A
         ``{"designs": [paths relative to out_root], "best_rollout": {"seed", "controller",
         "robot", "stage", "strip"} or None}``.
     """
-    from warp_spacebot.training.orchid_mission import mission_robot
+    from warp_spacebot.training.orchid.mission import mission_robot
     from warp_spacebot.usd import copy_stage, write_robot_stage
 
     paths = []

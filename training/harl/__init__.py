@@ -12,7 +12,7 @@
   for the learning potential.
 * :func:`train_harl`: HARL (``v`` uniform per episode, through the env's own
   ``design_low``/``design_high`` reset sampling), HARL-A (algorithm 3: the flow adversary of
-  :mod:`warp_spacebot.training.flows` trained on learning potential), and the baselines PPO
+  :mod:`warp_spacebot.training.harl.flows` trained on learning potential), and the baselines PPO
   (random morphologies, no ``v`` input), HCP (``v`` in the observation) and HCP-A; optionally
   the failure-mode variant (sec. 6.2.6). Interrupted runs resume from their log dir.
 * :func:`space_robot_setting`: the space robot's eq. 5.21 morphology within +-2 % of a design
@@ -39,41 +39,60 @@ The modules (their public names are re-exported here):
 * :mod:`~warp_spacebot.training.harl.report`: :func:`run_harl` and its report and figures.
 """
 
-# ``X as X``: public names beyond ``__all__``, and ``_groups`` / ``_nominal_overrides`` (the
-# tests use them).
-from warp_spacebot.training.harl.adversary import estimate_learning_potential
-from warp_spacebot.training.harl.config import ALGOS, TINY_HARL, HarlConfig, harl_config
-from warp_spacebot.training.harl.env import MorphologyVecEnv
-from warp_spacebot.training.harl.env import Sampler as Sampler
-from warp_spacebot.training.harl.env import _nominal_overrides as _nominal_overrides
-from warp_spacebot.training.harl.evaluation import (
-    design_outcomes,
-    evaluate_designs,
-    rollout_outcomes,
-    rollout_returns,
-    test_designs,
-)
-from warp_spacebot.training.harl.expert import EXPERT_SNAPSHOT as EXPERT_SNAPSHOT
-from warp_spacebot.training.harl.expert import (
-    MODIFICATION_ACTOR,
-    ModificationActor,
-    build_expert,
-    expert_ppo_config,
-    expert_spec,
-    harl_rsl_rl_cfg,
-    load_expert,
-    train_expert,
-)
-from warp_spacebot.training.harl.loop import PROGRESS_FILE as PROGRESS_FILE
-from warp_spacebot.training.harl.loop import HarlResult, train_harl
-from warp_spacebot.training.harl.loop import _groups as _groups
-from warp_spacebot.training.harl.report import run_harl
-from warp_spacebot.training.harl.space import (
-    SPACE_ROBOT_MORPHOLOGY,
-    OrchidExpert,
-    orchid_expert,
-    space_robot_setting,
-)
+import importlib
+
+# The facade is lazy (PEP 562): ``spacebot harl --help`` reads the light
+# :mod:`~warp_spacebot.training.harl.settings` without importing torch through the modules
+# below. Name -> the submodule that defines it (``_groups`` / ``_nominal_overrides`` are
+# used by the tests).
+_EXPORTS: dict[str, str] = {
+    "estimate_learning_potential": "adversary",
+    "ALGOS": "config",
+    "TINY_HARL": "config",
+    "HarlConfig": "config",
+    "harl_config": "config",
+    "MorphologyVecEnv": "env",
+    "Sampler": "env",
+    "_nominal_overrides": "env",
+    "design_outcomes": "evaluation",
+    "evaluate_designs": "evaluation",
+    "rollout_outcomes": "evaluation",
+    "rollout_returns": "evaluation",
+    "test_designs": "evaluation",
+    "EXPERT_SNAPSHOT": "expert",
+    "MODIFICATION_ACTOR": "expert",
+    "ModificationActor": "expert",
+    "build_expert": "expert",
+    "expert_ppo_config": "expert",
+    "expert_spec": "expert",
+    "harl_rsl_rl_cfg": "expert",
+    "load_expert": "expert",
+    "train_expert": "expert",
+    "PROGRESS_FILE": "loop",
+    "HarlResult": "loop",
+    "train_harl": "loop",
+    "_groups": "loop",
+    "run_harl": "report",
+    "SPACE_ROBOT_MORPHOLOGY": "space",
+    "OrchidExpert": "space",
+    "orchid_expert": "space",
+    "space_robot_setting": "space",
+}
+
+
+def __getattr__(name: str):
+    """Import the submodule defining ``name`` on first use (module ``__getattr__``)."""
+    mod = _EXPORTS.get(name)
+    if mod is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{mod}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_EXPORTS})
+
 
 __all__ = [
     "ALGOS",

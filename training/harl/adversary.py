@@ -1,6 +1,6 @@
 """HARL-A's adversary (algorithm 3): its sample pool, learning potentials and updates.
 
-The adversary is the normalising flow of :mod:`warp_spacebot.training.flows`, trained on
+The adversary is the normalising flow of :mod:`warp_spacebot.training.harl.flows`, trained on
 learning potentials: :func:`estimate_learning_potential` estimates l_p of one morphology with a
 copy of the policy (eq. 6.2); ``_update_adversary`` is one adversary update of an outer update
 (positive weights, multinomial resampling, eq. 6.11's fit).
@@ -17,7 +17,10 @@ from rsl_rl.runners import OnPolicyRunner
 
 from warp_spacebot.envs.registry import TaskSpec
 from warp_spacebot.training.checkpoint import CheckpointRunner, load_checkpoint, save_checkpoint
-from warp_spacebot.training.flows import (
+from warp_spacebot.training.harl.config import HarlConfig
+from warp_spacebot.training.harl.env import MorphologyVecEnv, Sampler, _env_overrides
+from warp_spacebot.training.harl.expert import harl_rsl_rl_cfg
+from warp_spacebot.training.harl.flows import (
     MorphologyFlow,
     fit_flow,
     learning_potential,
@@ -25,9 +28,6 @@ from warp_spacebot.training.flows import (
     multinomial_resample,
     positive_weights,
 )
-from warp_spacebot.training.harl.config import HarlConfig
-from warp_spacebot.training.harl.env import MorphologyVecEnv, Sampler, _env_overrides
-from warp_spacebot.training.harl.expert import harl_rsl_rl_cfg
 from warp_spacebot.training.ppo import PPOConfig
 
 __all__ = ["estimate_learning_potential"]

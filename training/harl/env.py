@@ -15,7 +15,8 @@ from typing import Any
 import torch
 
 from warp_spacebot.envs.adapters import RslRlVecEnv
-from warp_spacebot.envs.base import BatchedEnv, FailureConfig
+from warp_spacebot.envs.base import BatchedEnv
+from warp_spacebot.envs.config import FailureConfig
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.training.harl.config import HarlConfig
 

@@ -1,7 +1,7 @@
 """The HARL training loop: :func:`train_harl` (HARL, HARL-A and the baselines).
 
 HARL (``v`` uniform per episode, through the env's own ``design_low``/``design_high`` reset
-sampling), HARL-A (algorithm 3: the flow adversary of :mod:`warp_spacebot.training.flows`
+sampling), HARL-A (algorithm 3: the flow adversary of :mod:`warp_spacebot.training.harl.flows`
 trained on learning potential, :mod:`~warp_spacebot.training.harl.adversary`), and the
 baselines PPO (random morphologies, no ``v`` input), HCP (``v`` in the observation) and HCP-A;
 optionally the failure-mode variant (sec. 6.2.6). Interrupted runs resume from their log dir
@@ -28,16 +28,8 @@ from rsl_rl.runners import OnPolicyRunner
 from warp_spacebot.config_io import to_jsonable
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.io import write_json
-from warp_spacebot.training.checkpoint import (
-    CheckpointError,
-    CheckpointRunner,
-    capture_run_state,
-    check_run_config,
-    load_checkpoint,
-    restore_run_state,
-    save_checkpoint,
-)
-from warp_spacebot.training.flows import MorphologyFlow
+from warp_spacebot.training import checkpoint as ckpt
+from warp_spacebot.training.checkpoint import CheckpointError, CheckpointRunner
 from warp_spacebot.training.harl.adversary import (
     _load_adversary,
     _lp_runner,
@@ -52,6 +44,7 @@ from warp_spacebot.training.harl.expert import (
     _resolve_expert,
     harl_rsl_rl_cfg,
 )
+from warp_spacebot.training.harl.flows import MorphologyFlow
 from warp_spacebot.training.ppo import PPOConfig
 from warp_spacebot.training.rsl_compat import step_past_last_iteration
 
@@ -122,14 +115,14 @@ def _intact_state(cfg: HarlConfig, log_dir: str, path: str) -> dict[str, Any]:
         CheckpointError: ``path``, its ``model_<it>.pt`` or (adversarial algos) its
             ``adversary_<o - 1>.pt`` is missing, truncated or damaged, or its history is empty.
     """
-    state = load_checkpoint(path)
+    state = ckpt.load_checkpoint(path)
     history = state.get("history")
     if not isinstance(history, list) or not history:
         raise CheckpointError(f"progress file {path!r} holds no outer update; allowed: the "
                               "file train_harl wrote")  # fmt: skip
-    load_checkpoint(os.path.join(log_dir, f"model_{history[-1]['iteration'] - 1}.pt"))
+    ckpt.load_checkpoint(os.path.join(log_dir, f"model_{history[-1]['iteration'] - 1}.pt"))
     if ALGOS[cfg.algo][1]:
-        load_checkpoint(os.path.join(log_dir, f"adversary_{len(history) - 1}.pt"))
+        ckpt.load_checkpoint(os.path.join(log_dir, f"adversary_{len(history) - 1}.pt"))
     return state
 
 
@@ -150,7 +143,7 @@ def _load_progress(cfg: HarlConfig, log_dir: str) -> tuple[dict[str, Any] | None
     files = _progress_files(log_dir)
     if not files:
         return None, None
-    check_run_config(log_dir, {"harl": to_jsonable(cfg)}, ignore=_RESUMABLE_CHANGES)
+    ckpt.check_run_config(log_dir, {"harl": to_jsonable(cfg)}, ignore=_RESUMABLE_CHANGES)
     for path in files:
         try:
             return _intact_state(cfg, log_dir, path), path
@@ -309,7 +302,7 @@ def _restore_policy(
     step_past_last_iteration(runner)
     runner.restore_run_state()  # the env's buffers as the update's learn() left them
     if "run_state" in state:  # every RNG stream after the update (the adversary drew too)
-        restore_run_state(state["run_state"])
+        ckpt.restore_run_state(state["run_state"])
     torch.set_rng_state(state["torch_rng_state"])
     gen.set_state(state["generator_state"])
 
@@ -322,6 +315,6 @@ def _save_progress(cfg: HarlConfig, log_dir: str, history: list[dict[str, Any]],
         "history": history,
         "torch_rng_state": torch.get_rng_state(),
         "generator_state": gen.get_state(),
-        "run_state": capture_run_state(),  # numpy's and Python's streams too
+        "run_state": ckpt.capture_run_state(),  # numpy's and Python's streams too
     }
-    save_checkpoint(os.path.join(log_dir, f"progress_{len(history)}.pt"), state)
+    ckpt.save_checkpoint(os.path.join(log_dir, f"progress_{len(history)}.pt"), state)

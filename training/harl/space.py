@@ -20,7 +20,7 @@ from typing import Any
 import torch
 from tensordict import TensorDict
 
-from warp_spacebot.config_io import from_jsonable, to_jsonable
+from warp_spacebot.config_io import from_jsonable, load_json, to_jsonable
 from warp_spacebot.envs.base import BatchedEnv
 from warp_spacebot.envs.registry import get_task
 from warp_spacebot.missions.names import mission_name
@@ -155,7 +155,7 @@ def orchid_expert(
     env_overrides: Mapping[str, Any] | None = None,
 ) -> OrchidExpert:  # fmt: skip
     """The final robot and the frozen ``sub_mission`` actor of a hard-gated ORCHID mission run
-    (:func:`~warp_spacebot.training.orchid_mission.train_mission_orchid`), for HARL-A on the
+    (:func:`~warp_spacebot.training.orchid.mission.train_mission_orchid`), for HARL-A on the
     space robot with ORCHID as the expert (sec. 6.2.7: "the space-robot experiments use
     ORCHID's designs and policies as experts").
 
@@ -176,7 +176,7 @@ def orchid_expert(
         :class:`OrchidExpert`.
     """
     from warp_spacebot.envs.space_robot import task_name
-    from warp_spacebot.training.orchid_mission import CHECKPOINT
+    from warp_spacebot.training.orchid.mission import CHECKPOINT
 
     root = os.path.abspath(os.fspath(mission_dir))
     cfg_path, ckpt = os.path.join(root, "config.json"), os.path.join(root, CHECKPOINT)
@@ -187,14 +187,13 @@ def orchid_expert(
                 f"{os.path.basename(path)}; allowed: the out_dir of a "
                 "train_mission_orchid run (config.json and checkpoint.pt)"
             )
-    try:
-        with open(cfg_path) as f:
-            conf = json.load(f)
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CheckpointError(
-            f"{cfg_path} cannot be read ({type(exc).__name__}: {exc}); "
-            "allowed: the config.json a train_mission_orchid run wrote"
-        ) from None
+    conf = load_json(
+        cfg_path,
+        lambda why: CheckpointError(
+            f"{cfg_path} cannot be read ({why}); allowed: the config.json a "
+            "train_mission_orchid run wrote"
+        ),
+    )
     if not isinstance(conf, dict) or not all(
         k in conf for k in ("mission", "mission_orchid", "env", "rsl_rl")
     ):

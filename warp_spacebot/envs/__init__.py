@@ -5,60 +5,43 @@
 * :mod:`~warp_spacebot.envs.classic`: CartPole, Pendulum, MountainCar(Continuous) with
   morphology parameters, gymnasium-exact at their defaults.
 * :mod:`~warp_spacebot.envs.adapters`: :class:`GymVectorEnv` and :class:`RslRlVecEnv`.
-* :mod:`~warp_spacebot.envs.registry`: task names -> env and train config factories.
+* :mod:`~warp_spacebot.envs.registry`: the one literal task table, task names -> env and
+  train config factories (env modules imported when a task is built).
 * :mod:`~warp_spacebot.envs.space_robot`: :class:`SpaceRobotEnv` (the assembly
-  sub-missions, registered as ``space-robot/<mission>/<sub-mission>``) and
-  :class:`MissionRunner`.
+  sub-missions, tasks ``space-robot/<mission>/<sub-mission>``); whole missions run in
+  :class:`~warp_spacebot.control.mission_runner.MissionRunner` (the control layer).
 * :mod:`~warp_spacebot.envs.bipedal_walker`: :class:`BipedalWalkerEnv`, gymnasium's Box2D
-  walker with per-env leg morphology (HARL, thesis sec. 6.2.1), registered as
-  ``BipedalWalker-v3`` and ``BipedalWalker-Thesis-v0``.
-* :mod:`~warp_spacebot.envs.factory`: :func:`make`, :func:`make_gym`, :func:`make_rsl_rl`,
-  :func:`names` over the one registry.
+  walker with per-env leg morphology (HARL, thesis sec. 6.2.1), tasks ``BipedalWalker-v3``
+  and ``BipedalWalker-Thesis-v0``.
+* :mod:`~warp_spacebot.envs.registry`: the one literal task table, :func:`make`,
+  :func:`names`; :mod:`~warp_spacebot.envs.factory`: :func:`make_gym`, :func:`make_rsl_rl`.
 """
 
+from warp_spacebot.envs import classic
 from warp_spacebot.envs.adapters import GymVectorEnv, RslRlVecEnv, continuous_to_discrete
-from warp_spacebot.envs.base import BatchedEnv, EnvConfig, FailureConfig
-
-# registers BipedalWalker-v3 and BipedalWalker-Thesis-v0
-from warp_spacebot.envs.bipedal_walker import (  # noqa: E402
-    BipedalWalkerConfig,
-    BipedalWalkerEnv,
-)
-from warp_spacebot.envs.classic import (
-    CartPole,
-    CartPoleConfig,
-    MountainCar,
-    MountainCarConfig,
-    MountainCarContinuous,
-    MountainCarContinuousConfig,
-    Pendulum,
-    PendulumConfig,
-)
-from warp_spacebot.envs.factory import make, make_gym, make_rsl_rl, names  # noqa: E402
+from warp_spacebot.envs.base import BatchedEnv
+from warp_spacebot.envs.bipedal_walker import BipedalWalkerConfig, BipedalWalkerEnv
+from warp_spacebot.envs.classic import *  # noqa: F403  (the classic tasks: classic.__all__)
+from warp_spacebot.envs.config import EnvConfig, FailureConfig
+from warp_spacebot.envs.factory import make_gym, make_rsl_rl
 from warp_spacebot.envs.registry import (
+    TASKS,
     TaskSpec,
     get_task,
+    make,
     make_env,
     make_env_cfg,
+    names,
     register_task,
     task_names,
 )
-
-# last: registers the space-robot tasks in the registry imported above
-from warp_spacebot.envs.space_robot import (  # noqa: E402
-    MissionReport,
-    MissionRunner,
-    SpaceRobotConfig,
-    SpaceRobotEnv,
-)
+from warp_spacebot.envs.space_robot import SpaceRobotConfig, SpaceRobotEnv
 
 __all__ = [
     "BipedalWalkerEnv",
     "BipedalWalkerConfig",
     "SpaceRobotEnv",
     "SpaceRobotConfig",
-    "MissionRunner",
-    "MissionReport",
     "make",
     "make_gym",
     "make_rsl_rl",
@@ -66,17 +49,10 @@ __all__ = [
     "BatchedEnv",
     "EnvConfig",
     "FailureConfig",
-    "CartPole",
-    "CartPoleConfig",
-    "Pendulum",
-    "PendulumConfig",
-    "MountainCar",
-    "MountainCarConfig",
-    "MountainCarContinuous",
-    "MountainCarContinuousConfig",
     "GymVectorEnv",
     "RslRlVecEnv",
     "continuous_to_discrete",
+    "TASKS",
     "TaskSpec",
     "get_task",
     "make_env",
@@ -84,3 +60,4 @@ __all__ = [
     "register_task",
     "task_names",
 ]
+__all__ += classic.__all__

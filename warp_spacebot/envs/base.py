@@ -1,4 +1,4 @@
-"""The one batched-environment base class and its configuration.
+"""The one batched-environment base class (its configuration: :mod:`warp_spacebot.envs.config`).
 
 Every task of the package (classic control here, the space robot later) is a subclass of
 :class:`BatchedEnv`: ``N`` environments stepped by one Warp launch, each with its own design
@@ -51,7 +51,6 @@ from __future__ import annotations
 import abc
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -59,25 +58,17 @@ import numpy as np
 import torch
 import warp as wp
 
+from warp_spacebot.envs.config import DTYPES, EnvConfig
 from warp_spacebot.kernels import rng as _rng
 from warp_spacebot.tape import taped
-from warp_spacebot.validation import BOUNDS, check_field, is_finite_number, is_int
+from warp_spacebot.validation import check_field, env_indices
 
 __all__ = [
-    "DTYPES",
     "FAULT_KEY",
     "FAULT_LOG_KEY",
+    "OBSERVATION_GROUPS",
     "BatchedEnv",
-    "EnvConfig",
-    "FailureConfig",
-    "check_field",
 ]
-
-#: Supported env dtypes: name -> (Warp dtype, torch dtype).
-DTYPES: dict[str, tuple[Any, torch.dtype]] = {
-    "float32": (wp.float32, torch.float32),
-    "float64": (wp.float64, torch.float64),
-}
 
 #: Observation groups every env returns (rsl_rl ``obs_groups`` pick from these).
 OBSERVATION_GROUPS = ("policy", "critic", "design", "failure_mask")
@@ -89,11 +80,6 @@ FAULT_KEY = "nonfinite"
 #: ``extras["log"]`` key: the number of envs flagged in this step (rsl_rl averages it over an
 #: iteration's steps and logs it).
 FAULT_LOG_KEY = "/env/nonfinite"
-
-#: Most parallel envs of one env object: their state, design and observation buffers are
-#: allocated at once (GPU simulators run 4096-65536; a million space robots is already
-#: gigabytes), so more is a typo that would end in a MemoryError.
-MAX_NUM_ENVS = 1_000_000
 
 
 def _either(a: torch.Tensor | None, b: torch.Tensor | None) -> torch.Tensor | None:
@@ -107,129 +93,6 @@ def _short(x: Any, limit: int = 60) -> str:
     """``repr(x)`` cut to ``limit`` characters (for error messages)."""
     text = repr(x)
     return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
-@dataclass(frozen=True, kw_only=True)
-class FailureConfig:
-    """Sensor failures (thesis sec. 6.2.6): observation entries zeroed for a whole episode."""
-
-    probability: float = 0.0
-    """Probability [-] that each eligible entry fails, drawn independently at every reset."""
-
-    entries: tuple[int, ...] | None = None
-    """Observation indices that may fail; ``None`` means all of them."""
-
-    def __post_init__(self) -> None:
-        check_field(
-            self,
-            "probability",
-            is_finite_number(self.probability) and 0.0 <= self.probability <= 1.0,
-            "a number in [0, 1]",
-        )
-        check_field(
-            self,
-            "entries",
-            self.entries is None
-            or (
-                isinstance(self.entries, tuple)
-                and all(is_int(j) and j >= 0 for j in self.entries)
-                and len(set(self.entries)) == len(self.entries)
-            ),
-            "None or a tuple of distinct non-negative observation indices",
-        )
-
-
-@dataclass(frozen=True, kw_only=True)
-class EnvConfig:
-    """Options shared by every batched env; task configs subclass it (variants by ``replace``)."""
-
-    num_envs: int = 1
-    """Number of parallel environments N."""
-
-    max_episode_steps: int | None = 500
-    """Episode length [steps] after which ``truncated`` is raised (gymnasium's TimeLimit);
-    ``None`` only where the task derives it (the space robot), which it does before the env
-    is built."""
-
-    dtype: str = "float64"
-    """Scalar type of states, actions, designs and the physics: ``"float32"`` or
-    ``"float64"``. Observations and rewards are always float32."""
-
-    device: str = "cpu"
-    """Warp/torch device, e.g. ``"cpu"`` or ``"cuda:0"``."""
-
-    seed: int = 0
-    """Seed of the per-env RNG streams (``wp.rand_init(seed, env_id)``)."""
-
-    design_low: tuple[float, ...] | None = None
-    """Lower bounds of the design columns; with ``design_high`` every reset draws each env's
-    design uniformly in ``[design_low, design_high)``. ``None``: keep the current design."""
-
-    design_high: tuple[float, ...] | None = None
-    """Upper bounds of the design columns (see ``design_low``)."""
-
-    failure: FailureConfig = field(default_factory=FailureConfig)
-    """Sensor-failure sampling at reset."""
-
-    state_limit: float = 1e6
-    """Largest magnitude of any state entry [the entry's SI unit: m, m/s, rad, rad/s, ...]
-    before the env counts as diverged and is flagged like a non-finite one (fault rule,
-    :mod:`warp_spacebot.envs.base`); envs with tighter physical bounds override
-    :meth:`BatchedEnv.state_bounds`."""
-
-    def __post_init__(self) -> None:
-        n_max = int(BOUNDS["count"].high)  # every env's buffers live in memory at once
-        check_field(
-            self,
-            "num_envs",
-            is_int(self.num_envs) and 1 <= self.num_envs <= MAX_NUM_ENVS,
-            f"int >= 1 and <= {MAX_NUM_ENVS}",
-        )
-        check_field(
-            self,
-            "max_episode_steps",
-            self.max_episode_steps is None
-            or (is_int(self.max_episode_steps) and 1 <= self.max_episode_steps <= n_max),
-            f"int >= 1 and <= {n_max} (or None where the task derives it)",
-        )
-        check_field(self, "dtype", self.dtype in DTYPES, f"one of {tuple(DTYPES)}")
-        check_field(
-            self, "device", isinstance(self.device, str) and bool(self.device), "a device name"
-        )
-        check_field(self, "seed", is_int(self.seed), "an int")
-        for name in ("num_envs", "max_episode_steps", "seed"):  # np.int64(4) -> 4 (JSON-ready)
-            if getattr(self, name) is not None:
-                object.__setattr__(self, name, int(getattr(self, name)))
-        check_field(
-            self,
-            "state_limit",
-            is_finite_number(self.state_limit) and self.state_limit > 0,
-            "a finite number > 0",
-        )
-        for name in ("design_low", "design_high"):
-            value = getattr(self, name)
-            check_field(
-                self,
-                name,
-                value is None
-                or (isinstance(value, tuple) and all(is_finite_number(v) for v in value)),
-                "None or a tuple of finite numbers",
-            )
-        check_field(
-            self,
-            "design_high",
-            (self.design_low is None) == (self.design_high is None),
-            "set together with design_low (both or neither)",
-        )
-        if self.design_low is not None:
-            check_field(
-                self,
-                "design_high",
-                len(self.design_low) == len(self.design_high)
-                and all(lo <= hi for lo, hi in zip(self.design_low, self.design_high)),
-                f"as many entries as design_low={self.design_low!r}, each >= its lower bound",
-            )
-        check_field(self, "failure", isinstance(self.failure, FailureConfig), "a FailureConfig")
 
 
 class BatchedEnv(abc.ABC):
@@ -480,23 +343,7 @@ class BatchedEnv(abc.ABC):
         if env_ids is None:
             every = torch.ones(n, dtype=torch.bool, device=self.device)
             return torch.arange(n, device=self.device), every
-        try:
-            raw = torch.as_tensor(env_ids, device=self.device).reshape(-1)
-        except (TypeError, ValueError, RuntimeError):
-            raise ValueError(
-                f"env_ids={env_ids!r} is invalid; allowed: integer env indices in [0, {n})"
-            ) from None
-        if raw.dtype == torch.bool or raw.is_floating_point() or raw.is_complex():
-            raise ValueError(
-                f"env_ids={env_ids!r} is invalid; allowed: integer env indices in "
-                f"[0, {n}) (a boolean selection goes to mask=)"
-            )
-        ids = raw.to(torch.long)
-        if ids.numel() and (int(ids.min()) < 0 or int(ids.max()) >= n):
-            raise ValueError(
-                f"env_ids={ids.tolist()} is invalid; allowed: indices in "
-                f"[0, {n}) (negative indices are not accepted)"
-            )
+        ids = env_indices(env_ids, n, self.device)
         m = torch.zeros(n, dtype=torch.bool, device=self.device)
         m[ids] = True
         return ids, m

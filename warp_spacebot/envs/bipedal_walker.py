@@ -47,7 +47,8 @@ from Box2D.b2 import fixtureDef, polygonShape, rayCastCallback, revoluteJointDef
 from gymnasium.envs.box2d import bipedal_walker as _bw
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-from warp_spacebot.envs.base import BatchedEnv, EnvConfig
+from warp_spacebot.envs.base import BatchedEnv
+from warp_spacebot.envs.config import EnvConfig
 from warp_spacebot.validation import check_field
 
 __all__ = [
@@ -554,21 +555,3 @@ class BipedalWalkerEnv(BatchedEnv):
     def close(self) -> None:
         """Close the vector env (and its Box2D worlds)."""
         self.vector_env.close()
-
-
-def _register() -> None:
-    from warp_spacebot.envs.registry import names, register_task
-
-    known = set(names())
-    for name, cfg, doc in (
-        ("BipedalWalker-v3", BipedalWalkerConfig,
-         "gymnasium BipedalWalker-v3 with per-env leg scales (thesis sec. 6.2.1)"),
-        ("BipedalWalker-Thesis-v0", bipedal_walker_thesis_config,
-         "thesis sec. 6.2.1: BipedalWalker-v3 legs, 250-step episodes"),
-    ):  # fmt: skip
-        if name not in known:
-            register_task(name, BipedalWalkerEnv, cfg,
-                          "warp_spacebot.training.ppo:bipedal_walker_ppo", doc)  # fmt: skip
-
-
-_register()

@@ -2,7 +2,7 @@
 
 At their default configs and designs these are gymnasium 1.4's ``CartPole-v1``,
 ``Pendulum-v1``, ``MountainCar-v0`` and ``MountainCarContinuous-v0`` step for step (in
-float64; equations in API_NOTES.md section 5), with the morphology as a per-env design row:
+float64; gymnasium 1.4's equations), with the morphology as a per-env design row:
 
 * :class:`CartPole`: ``[cart_mass [kg], pole_length [m]]``, the *full* pole length
   (gymnasium's ``length`` is half of it). The pole mass is fixed or, with
@@ -20,19 +20,24 @@ named configs in :mod:`warp_spacebot.envs.registry`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
 
-from warp_spacebot.envs.base import BatchedEnv, EnvConfig
+from warp_spacebot.envs.base import BatchedEnv
+from warp_spacebot.envs.config import EnvConfig
 from warp_spacebot.kernels import classic as K
 from warp_spacebot.validation import bound_text, check_field, in_bounds, is_finite_number
 
 __all__ = [
     "CartPole",
     "CartPoleConfig",
+    "cartpole_thesis_config",
+    "cartpole_continuous_thesis_config",
+    "cartpole_same_material_thesis_config",
     "Pendulum",
     "PendulumConfig",
     "MountainCar",
@@ -158,7 +163,68 @@ class CartPoleConfig(EnvConfig):
         _check_bool(self, "continuous", "upright_reward_only")
 
 
-class CartPole(BatchedEnv):
+#: The thesis cart-pole's angle bound [rad] (sec. 5.2.1: "remains above the cart (+-15 deg)").
+_THESIS_THETA = 15 * 2 * math.pi / 360
+
+
+def cartpole_thesis_config() -> CartPoleConfig:
+    """ORCHID's cart-pole (sec. 5.2.1): +1 while within 15 deg, at most 1000 steps."""
+    return CartPoleConfig(
+        max_episode_steps=1000, theta_threshold=_THESIS_THETA, upright_reward_only=True
+    )
+
+
+def cartpole_continuous_thesis_config() -> CartPoleConfig:
+    """The thesis cart-pole with a continuous force in [-10, 10] N (PID, Gaussian PPO)."""
+    return dataclasses.replace(cartpole_thesis_config(), continuous=True)
+
+
+def cartpole_same_material_thesis_config() -> CartPoleConfig:
+    """HARL-A's cart-pole (sec. 6.2.1): pole mass proportional to length, designs in [0.5, 10].
+
+    Every reset draws the cart mass and the pole length uniformly in [0.5, 10) (table 6.1,
+    "Cart, Pole"); for the pole-only experiment pass ``design_low=(1.0, 0.5)`` and
+    ``design_high=(1.0, 10.0)``; to choose designs yourself (an adversary), pass
+    ``design_low=None, design_high=None`` and give ``reset(design=...)``.
+    """
+    return dataclasses.replace(
+        cartpole_thesis_config(),
+        pole_mass_model="same_material",
+        design_low=(0.5, 0.5),
+        design_high=(10.0, 10.0),
+    )
+
+
+class ClassicEnv(BatchedEnv):
+    """The classic-control envs' common launches over :func:`warp_spacebot.kernels.classic.
+    env_kernels`: a subclass names its ``kind`` and gives its constants in the order of
+    :data:`~warp_spacebot.kernels.classic.CONSTANTS` (``_physics_values``, ``_task_values``)."""
+
+    #: The kernels' env kind (a key of :data:`warp_spacebot.kernels.classic.CONSTANTS`).
+    kind = ""
+
+    def _physics_values(self) -> tuple:
+        raise NotImplementedError
+
+    def _task_values(self) -> tuple:
+        raise NotImplementedError
+
+    def _physics_args(self) -> list:
+        return [K.constants(self.kind, "physics", self.dtype, *self._physics_values())]
+
+    def _build_launches(self) -> None:
+        self._transition_kernel, step, observe = K.env_kernels(self.kind, self.dtype)
+        self._observe_kernel = observe  # also the differentiable observation's
+        task = K.constants(self.kind, "task", self.dtype, *self._task_values())
+        self._step_cmd = self._record(
+            step,
+            [self._action_wp, self._design_wp, *self._physics_args(), task],
+            [self._state_wp, self._obs_wp, self._reward_wp, self._terminated_wp, self._terms_wp],
+        )
+        self._observe_cmd = self._record(observe, [self._state_wp], [self._obs_wp])
+
+
+class CartPole(ClassicEnv):
     """Batched cart-pole (gymnasium ``CartPole-v1`` at the default config and design).
 
     State ``[x [m], x_dot [m/s], theta [rad], theta_dot [rad/s]]`` (``theta = 0`` upright,
@@ -168,6 +234,7 @@ class CartPole(BatchedEnv):
     """
 
     cfg_class = CartPoleConfig
+    kind = "cartpole"
     state_names = ("x", "x_dot", "theta", "theta_dot")
     design_names = ("cart_mass", "pole_length")
     observation_names = state_names
@@ -193,29 +260,15 @@ class CartPole(BatchedEnv):
         r = self.cfg.init_range
         return (-r,) * 4, (r,) * 4
 
-    def _physics_args(self) -> list:
+    def _physics_values(self) -> tuple:
         c = self.cfg
-        return [
-            c.gravity,
-            c.force_mag,
-            c.tau,
-            c.pole_mass,
-            c.pole_mass / c.pole_length,  # linear density [kg/m] for "same_material"
-            int(c.pole_mass_model == "same_material"),
-            int(c.continuous),
-        ]
+        density = c.pole_mass / c.pole_length  # linear density [kg/m] for "same_material"
+        same = c.pole_mass_model == "same_material"
+        return (c.gravity, c.force_mag, c.tau, c.pole_mass, density, same, c.continuous)
 
-    def _build_launches(self) -> None:
+    def _task_values(self) -> tuple:
         c = self.cfg
-        self._transition_kernel, step, observe = K.cartpole_kernels(self.dtype)
-        self._observe_kernel = observe  # also the differentiable observation's
-        self._step_cmd = self._record(
-            step,
-            [self._action_wp, self._design_wp, *self._physics_args(), c.x_threshold,
-             c.theta_threshold, int(c.upright_reward_only), c.alive_reward],
-            [self._state_wp, self._obs_wp, self._reward_wp, self._terminated_wp, self._terms_wp],
-        )  # fmt: skip
-        self._observe_cmd = self._record(observe, [self._state_wp], [self._obs_wp])
+        return (c.x_threshold, c.theta_threshold, c.upright_reward_only, c.alive_reward)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -277,7 +330,7 @@ class PendulumConfig(EnvConfig):
         _check_bool(self, "float32_torque_term")
 
 
-class Pendulum(BatchedEnv):
+class Pendulum(ClassicEnv):
     """Batched pendulum (gymnasium ``Pendulum-v1`` at the default config and design).
 
     State ``[theta [rad], theta_dot [rad/s]]`` (0 upright); observation
@@ -288,6 +341,7 @@ class Pendulum(BatchedEnv):
     """
 
     cfg_class = PendulumConfig
+    kind = "pendulum"
     state_names = ("theta", "theta_dot")
     design_names = ("mass", "length")
     observation_names = ("cos_theta", "sin_theta", "theta_dot")
@@ -313,21 +367,13 @@ class Pendulum(BatchedEnv):
         c = self.cfg
         return (-c.init_theta, -c.init_theta_dot), (c.init_theta, c.init_theta_dot)
 
-    def _physics_args(self) -> list:
+    def _physics_values(self) -> tuple:
         c = self.cfg
-        return [c.gravity, c.dt, c.max_speed, c.max_torque]
+        return (c.gravity, c.dt, c.max_speed, c.max_torque)
 
-    def _build_launches(self) -> None:
+    def _task_values(self) -> tuple:
         c = self.cfg
-        self._transition_kernel, step, observe = K.pendulum_kernels(self.dtype)
-        self._observe_kernel = observe  # also the differentiable observation's
-        self._step_cmd = self._record(
-            step,
-            [self._action_wp, self._design_wp, *self._physics_args(), int(c.float32_torque_term),
-             -c.angle_cost, -c.velocity_cost, -c.torque_cost],
-            [self._state_wp, self._obs_wp, self._reward_wp, self._terminated_wp, self._terms_wp],
-        )  # fmt: skip
-        self._observe_cmd = self._record(observe, [self._state_wp], [self._obs_wp])
+        return (c.float32_torque_term, -c.angle_cost, -c.velocity_cost, -c.torque_cost)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -433,7 +479,7 @@ class MountainCarContinuousConfig(MountainCarConfig):
     float32_state: bool = True
 
 
-class MountainCar(BatchedEnv):
+class MountainCar(ClassicEnv):
     """Batched mountain car (gymnasium ``MountainCar-v0`` at the default config and design).
 
     State = observation ``[position, velocity]``; design ``[car_mass]``. Reward terms:
@@ -441,6 +487,7 @@ class MountainCar(BatchedEnv):
     """
 
     cfg_class = MountainCarConfig
+    kind = "mountain_car"
     state_names = ("position", "velocity")
     design_names = ("car_mass",)
     observation_names = state_names
@@ -469,21 +516,14 @@ class MountainCar(BatchedEnv):
         """Position in ``[init_low, init_high)``, velocity 0."""
         return (self.cfg.init_low, 0.0), (self.cfg.init_high, 0.0)
 
-    def _physics_args(self) -> list:
+    def _physics_values(self) -> tuple:
         c = self.cfg
-        return [c.force, c.gravity, c.min_position, c.max_position, c.max_speed, int(c.continuous)]
+        return (c.force, c.gravity, c.min_position, c.max_position, c.max_speed, c.continuous)
 
-    def _build_launches(self) -> None:
+    def _task_values(self) -> tuple:
         c = self.cfg
-        self._transition_kernel, step, observe = K.mountain_car_kernels(self.dtype)
-        self._observe_kernel = observe  # also the differentiable observation's
-        self._step_cmd = self._record(
-            step,
-            [self._action_wp, self._design_wp, *self._physics_args(), int(c.float32_state),
-             c.goal_position, c.goal_velocity, c.goal_reward, -c.action_cost, c.step_reward],
-            [self._state_wp, self._obs_wp, self._reward_wp, self._terminated_wp, self._terms_wp],
-        )  # fmt: skip
-        self._observe_cmd = self._record(observe, [self._state_wp], [self._obs_wp])
+        rewards = (c.goal_reward, -c.action_cost, c.step_reward)
+        return (c.float32_state, c.goal_position, c.goal_velocity, *rewards)
 
 
 class MountainCarContinuous(MountainCar):

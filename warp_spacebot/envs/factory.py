@@ -1,6 +1,6 @@
-"""``make``, ``make_gym``, ``make_rsl_rl``, ``names``: the user-facing front of the one task
-registry (:mod:`warp_spacebot.envs.registry`, where ``make`` and ``names`` are defined) for
-every task, classic and space robot.
+"""``make_gym`` and ``make_rsl_rl``: a task of the one task registry
+(:mod:`warp_spacebot.envs.registry`, which defines ``make`` and ``names``) behind the gymnasium
+or the rsl_rl adapter, for every task, classic and space robot.
 
 Example::
 
@@ -20,11 +20,10 @@ from typing import Any
 
 from gymnasium.vector import AutoresetMode
 
-import warp_spacebot.envs.space_robot  # noqa: F401  (registers the space-robot tasks)
 from warp_spacebot.envs.adapters import GymVectorEnv, RslRlVecEnv
-from warp_spacebot.envs.registry import make, names
+from warp_spacebot.envs.registry import make
 
-__all__ = ["make", "make_gym", "make_rsl_rl", "names"]
+__all__ = ["make_gym", "make_rsl_rl"]
 
 
 def make_gym(

@@ -1,43 +1,41 @@
-"""The one task registry: a task name -> env class, env config factory, train config factory.
+"""The one task registry: one literal table, task name -> env, env config builder, train
+config, description (MuJoCo Playground's registry style).
 
 Gymnasium-exact tasks keep gymnasium's names (``CartPole-v1``, ``Pendulum-v1``,
 ``MountainCar-v0``, ``MountainCarContinuous-v0``); the thesis variants are named configs next
-to them. The train config factory is stored as ``"module:function"`` and imported only when
-asked for, so this module (the env layer) never imports the training code.
+to them; then the BipedalWalker and the space-robot tasks (``space-robot/<mission>/<key>``).
+Every entry names its env class and config builder as ``"module:Name"`` strings
+(:func:`warp_spacebot.resolve.resolve`), so nothing is registered by importing a module and
+an env module is imported only when its task is built; the train config factory is a
+``"module:function"`` string too, so this module (the env layer) never imports the training
+code.
 
 Example::
 
     env = make("CartPole-v1", num_envs=64)              # overrides go to dataclasses.replace
     train_cfg = get_task("CartPole-v1").make_train_cfg()
 
-:func:`make` and :func:`names` are also exported by :mod:`warp_spacebot.envs.factory` and
-:mod:`warp_spacebot.envs`; ``make_env`` and ``task_names`` are their older names (aliases,
-the same functions).
+:func:`make` and :func:`names` are also exported by the :mod:`warp_spacebot.envs` facade
+(:mod:`warp_spacebot.envs.factory` adds ``make_gym`` and ``make_rsl_rl``); ``make_env`` and
+``task_names`` are their older names (aliases, the same functions). :func:`register_task`
+adds a task at run time (an experiment's own).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib
-import math
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
-from warp_spacebot.envs.base import BatchedEnv, EnvConfig
-from warp_spacebot.envs.classic import (
-    CartPole,
-    CartPoleConfig,
-    MountainCar,
-    MountainCarConfig,
-    MountainCarContinuous,
-    MountainCarContinuousConfig,
-    Pendulum,
-    PendulumConfig,
-)
+from warp_spacebot.envs.base import BatchedEnv
+from warp_spacebot.envs.config import EnvConfig
+from warp_spacebot.resolve import resolve
 
 __all__ = [
     "TaskSpec",
+    "TASKS",
     "register_task",
     "get_task",
     "names",
@@ -48,11 +46,8 @@ __all__ = [
 ]
 
 
-def _resolve(ref: str | Callable[..., Any]) -> Callable[..., Any]:
-    if callable(ref):
-        return ref
-    module, _, name = ref.partition(":")
-    return getattr(importlib.import_module(module), name)
+def _resolve(ref: str | Callable[..., Any]) -> Any:
+    return ref if not isinstance(ref, str) else resolve(ref)
 
 
 def _check_override_names(task: str, kind: str, cfg: Any, overrides: dict[str, Any]) -> None:
@@ -68,25 +63,34 @@ def _check_override_names(task: str, kind: str, cfg: Any, overrides: dict[str, A
 
 @dataclass(frozen=True)
 class TaskSpec:
-    """One registered task.
+    """One task of the table.
 
     Attributes:
         name: Registry name.
-        env_class: The :class:`BatchedEnv` subclass.
-        env_cfg: Zero-argument factory of the task's env config.
+        env: The :class:`BatchedEnv` subclass, or ``"module:Class"`` (imported when used).
+        env_cfg: Factory of the task's env config (called with ``env_cfg_args``), or
+            ``"module:function"``.
         train_cfg: Zero-argument factory of its training config, or ``"module:function"``.
         description: One line for listings.
+        env_cfg_args: Keyword arguments of ``env_cfg`` (e.g. the space robot's mission and
+            sub-mission).
     """
 
     name: str
-    env_class: type[BatchedEnv]
-    env_cfg: Callable[[], EnvConfig]
+    env: str | type[BatchedEnv]
+    env_cfg: str | Callable[..., EnvConfig]
     train_cfg: str | Callable[[], Any]
     description: str = ""
+    env_cfg_args: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def env_class(self) -> type[BatchedEnv]:
+        """The env class (its module imported on first use)."""
+        return _resolve(self.env)
 
     def make_env_cfg(self, **overrides: Any) -> EnvConfig:
         """The env config with ``overrides`` applied by ``dataclasses.replace``."""
-        cfg = self.env_cfg()
+        cfg = _resolve(self.env_cfg)(**self.env_cfg_args)
         _check_override_names(self.name, "env", cfg, overrides)
         return dataclasses.replace(cfg, **overrides)
 
@@ -101,17 +105,93 @@ class TaskSpec:
         return dataclasses.replace(cfg, **overrides)
 
 
-_TASKS: dict[str, TaskSpec] = {}
+_PPO = "warp_spacebot.training.ppo"
+_CLASSIC = "warp_spacebot.envs.classic"
+_WALKER = "warp_spacebot.envs.bipedal_walker"
+_SPACE = "warp_spacebot.envs.space_robot"
+_SPACE_PPO = f"{_PPO}:space_robot_ppo"
+#: The space robot's missions: (config name, registry name), in ``MISSION_NAMES`` order.
+_MISSIONS = (("inner_bp", "inner-bp"), ("outer_bp", "outer-bp"), ("pm", "pm"))
+#: Its sub-missions (``SUB_MISSION_KEYS``) and those with an arm variant (``ARM_TASKS``).
+_SUB_MISSIONS = ("relocate", "grasp", "relocate-payload", "fine-manipulation")
+_ARM_SUB_MISSIONS = ("grasp", "fine-manipulation")
+
+
+def _space_tasks(mission: str, label: str) -> tuple[TaskSpec, ...]:
+    """The space-robot rows of one mission: its four sub-missions
+    (:func:`~warp_spacebot.envs.space_robot.config.sub_mission_config`), then the arm variants
+    (:func:`~warp_spacebot.envs.space_robot.config.arm_task_config`)."""
+    env = f"{_SPACE}:SpaceRobotEnv"
+    return tuple(
+        TaskSpec(
+            f"space-robot/{label}/{key}",
+            env,
+            f"{_SPACE}:sub_mission_config",
+            _SPACE_PPO,
+            f"space robot, {mission} mission, sub-mission {key} (thesis sec. 5.2.1)",
+            {"mission": mission, "sub_mission": key},
+        )
+        for key in _SUB_MISSIONS
+    ) + tuple(
+        TaskSpec(
+            f"space-robot/{label}/{key}-arm",
+            env,
+            f"{_SPACE}:arm_task_config",
+            _SPACE_PPO,
+            f"space robot, {mission} mission, {key} by the arm with a stable base "
+            "(table 3.3 poses, base-deviation bound; not yet the default)",
+            {"mission": mission, "sub_mission": key},
+        )
+        for key in _ARM_SUB_MISSIONS
+    )
+
+
+#: The task table, in listing order: classic control, the BipedalWalker, the space robot.
+_TABLE: tuple[TaskSpec, ...] = (
+    TaskSpec("CartPole-v1", f"{_CLASSIC}:CartPole", f"{_CLASSIC}:CartPoleConfig",
+             f"{_PPO}:cartpole_ppo", "gymnasium CartPole-v1"),
+    TaskSpec("CartPoleContinuous-v1", f"{_CLASSIC}:CartPole", f"{_CLASSIC}:CartPoleConfig",
+             f"{_PPO}:cartpole_ppo", "CartPole-v1 with a continuous force in [-10, 10] N",
+             {"continuous": True}),
+    TaskSpec("CartPole-Thesis-v0", f"{_CLASSIC}:CartPole",
+             f"{_CLASSIC}:cartpole_thesis_config", f"{_PPO}:cartpole_thesis_ppo",
+             "thesis sec. 5.2.1: +1 within 15 deg, 1000 steps"),
+    TaskSpec("CartPoleContinuous-Thesis-v0", f"{_CLASSIC}:CartPole",
+             f"{_CLASSIC}:cartpole_continuous_thesis_config", f"{_PPO}:cartpole_thesis_ppo",
+             "thesis sec. 5.2.1 with a continuous force"),
+    TaskSpec("CartPoleSameMaterial-Thesis-v0", f"{_CLASSIC}:CartPole",
+             f"{_CLASSIC}:cartpole_same_material_thesis_config", f"{_PPO}:cartpole_thesis_ppo",
+             "thesis sec. 6.2.1: pole mass ~ length, cart mass and pole length in [0.5, 10]"),
+    TaskSpec("Pendulum-v1", f"{_CLASSIC}:Pendulum", f"{_CLASSIC}:PendulumConfig",
+             f"{_PPO}:pendulum_ppo", "gymnasium Pendulum-v1"),
+    TaskSpec("MountainCar-v0", f"{_CLASSIC}:MountainCar", f"{_CLASSIC}:MountainCarConfig",
+             f"{_PPO}:mountain_car_ppo", "gymnasium MountainCar-v0"),
+    TaskSpec("MountainCarContinuous-v0", f"{_CLASSIC}:MountainCarContinuous",
+             f"{_CLASSIC}:MountainCarContinuousConfig", f"{_PPO}:mountain_car_continuous_ppo",
+             "gymnasium MountainCarContinuous-v0"),
+    TaskSpec("BipedalWalker-v3", f"{_WALKER}:BipedalWalkerEnv", f"{_WALKER}:BipedalWalkerConfig",
+             f"{_PPO}:bipedal_walker_ppo",
+             "gymnasium BipedalWalker-v3 with per-env leg scales (thesis sec. 6.2.1)"),
+    TaskSpec("BipedalWalker-Thesis-v0", f"{_WALKER}:BipedalWalkerEnv",
+             f"{_WALKER}:bipedal_walker_thesis_config", f"{_PPO}:bipedal_walker_ppo",
+             "thesis sec. 6.2.1: BipedalWalker-v3 legs, 250-step episodes"),
+    *(spec for mission, label in _MISSIONS for spec in _space_tasks(mission, label)),
+)  # fmt: skip
+
+_TASKS: dict[str, TaskSpec] = {spec.name: spec for spec in _TABLE}
+
+#: Every task, name -> :class:`TaskSpec` (a read-only view; :func:`register_task` adds).
+TASKS: Mapping[str, TaskSpec] = MappingProxyType(_TASKS)
 
 
 def register_task(
     name: str,
-    env_class: type[BatchedEnv],
-    env_cfg: Callable[[], EnvConfig],
+    env_class: str | type[BatchedEnv],
+    env_cfg: str | Callable[..., EnvConfig],
     train_cfg: str | Callable[[], Any],
     description: str = "",
 ) -> TaskSpec:
-    """Add a task; ``ValueError`` if the name is taken."""
+    """Add a task at run time (after the table's); ``ValueError`` if the name is taken."""
     if name in _TASKS:
         raise ValueError(f"task name {name!r} is already registered")
     spec = TaskSpec(name, env_class, env_cfg, train_cfg, description)
@@ -120,7 +200,7 @@ def register_task(
 
 
 def get_task(name: str) -> TaskSpec:
-    """The registered task ``name``; ``ValueError`` listing the known names otherwise."""
+    """The task ``name``; ``ValueError`` listing the known names otherwise."""
     try:
         return _TASKS[name]
     except KeyError:
@@ -128,7 +208,7 @@ def get_task(name: str) -> TaskSpec:
 
 
 def names() -> tuple[str, ...]:
-    """Every registered task name, in registration order (classic control first, then
+    """Every task name, in table order (classic control first, then the BipedalWalker, then
     ``space-robot/...``)."""
     return tuple(_TASKS)
 
@@ -164,89 +244,3 @@ def make(
 
 #: The older name of :func:`make` (an alias: the same function).
 make_env = make
-
-
-# ---------------------------------------------------------------------------------------------
-# Classic-control tasks
-# ---------------------------------------------------------------------------------------------
-
-_PPO = "warp_spacebot.training.ppo"
-_THESIS_THETA = 15 * 2 * math.pi / 360  # sec. 5.2.1: "remains above the cart (+-15 deg)"
-
-
-def cartpole_thesis_config() -> CartPoleConfig:
-    """ORCHID's cart-pole (sec. 5.2.1): +1 while within 15 deg, at most 1000 steps."""
-    return CartPoleConfig(
-        max_episode_steps=1000, theta_threshold=_THESIS_THETA, upright_reward_only=True
-    )
-
-
-def cartpole_continuous_thesis_config() -> CartPoleConfig:
-    """The thesis cart-pole with a continuous force in [-10, 10] N (PID, Gaussian PPO)."""
-    return dataclasses.replace(cartpole_thesis_config(), continuous=True)
-
-
-def cartpole_same_material_thesis_config() -> CartPoleConfig:
-    """HARL-A's cart-pole (sec. 6.2.1): pole mass proportional to length, designs in [0.5, 10].
-
-    Every reset draws the cart mass and the pole length uniformly in [0.5, 10) (table 6.1,
-    "Cart, Pole"); for the pole-only experiment pass ``design_low=(1.0, 0.5)`` and
-    ``design_high=(1.0, 10.0)``; to choose designs yourself (an adversary), pass
-    ``design_low=None, design_high=None`` and give ``reset(design=...)``.
-    """
-    return dataclasses.replace(
-        cartpole_thesis_config(),
-        pole_mass_model="same_material",
-        design_low=(0.5, 0.5),
-        design_high=(10.0, 10.0),
-    )
-
-
-for _name, _cls, _cfg, _train, _doc in (
-    ("CartPole-v1", CartPole, CartPoleConfig, "cartpole_ppo", "gymnasium CartPole-v1"),
-    (
-        "CartPoleContinuous-v1",
-        CartPole,
-        lambda: CartPoleConfig(continuous=True),
-        "cartpole_ppo",
-        "CartPole-v1 with a continuous force in [-10, 10] N",
-    ),
-    (
-        "CartPole-Thesis-v0",
-        CartPole,
-        cartpole_thesis_config,
-        "cartpole_thesis_ppo",
-        "thesis sec. 5.2.1: +1 within 15 deg, 1000 steps",
-    ),
-    (
-        "CartPoleContinuous-Thesis-v0",
-        CartPole,
-        cartpole_continuous_thesis_config,
-        "cartpole_thesis_ppo",
-        "thesis sec. 5.2.1 with a continuous force",
-    ),
-    (
-        "CartPoleSameMaterial-Thesis-v0",
-        CartPole,
-        cartpole_same_material_thesis_config,
-        "cartpole_thesis_ppo",
-        "thesis sec. 6.2.1: pole mass ~ length, cart mass and pole length in [0.5, 10]",
-    ),
-    ("Pendulum-v1", Pendulum, PendulumConfig, "pendulum_ppo", "gymnasium Pendulum-v1"),
-    (
-        "MountainCar-v0",
-        MountainCar,
-        MountainCarConfig,
-        "mountain_car_ppo",
-        "gymnasium MountainCar-v0",
-    ),
-    (
-        "MountainCarContinuous-v0",
-        MountainCarContinuous,
-        MountainCarContinuousConfig,
-        "mountain_car_continuous_ppo",
-        "gymnasium MountainCarContinuous-v0",
-    ),
-):
-    register_task(_name, _cls, _cfg, f"{_PPO}:{_train}", _doc)
-del _name, _cls, _cfg, _train, _doc

@@ -28,10 +28,19 @@ from warp_spacebot.envs.adapters import continuous_to_discrete
 
 __all__ = ["EpisodeRecord", "rollout", "rsl_rl_policy", "summarize", "end_causes", "END_CAUSES"]
 
-#: Episode end causes, in the space robot's event order (other envs: ``terminated`` ->
+#: Episode end causes, in the space robot's event order, then its deviation bound (the arm
+#: tasks' base, a relocation's arm: ``extras["deviated"]``; other envs: ``terminated`` ->
 #: ``"success"`` where the env's ``termination_is_success`` says termination is its goal,
 #: e.g. MountainCar, else ``"failure"``).
-END_CAUSES = ("success", "collision", "actuator_limit", "time_limit", "nonfinite", "failure")
+END_CAUSES = (
+    "success",
+    "collision",
+    "actuator_limit",
+    "time_limit",
+    "nonfinite",
+    "deviation",
+    "failure",
+)
 
 
 @dataclass(frozen=True)
@@ -64,8 +73,11 @@ def end_causes(env, term: torch.Tensor, trunc: torch.Tensor, extras: dict) -> li
     cause; other envs end by time limit, or by termination: ``"success"`` where the env's
     ``termination_is_success``, else ``"failure"``); meaningful where an episode ended.
     A collision outranks success: a step that met the requirement while colliding ends as
-    ``"collision"`` (the env's kernel already clears its success flag then)."""
+    ``"collision"`` (the env's kernel already clears its success flag then). A step past a
+    deviation bound ends as ``"deviation"`` (the env clears its success flag then too) unless
+    it also collided or went non-finite, the order of the env's own episode log."""
     events = extras.get("events")
+    deviated = extras.get("deviated")
     out = []
     for k in range(env.num_envs):
         if events is not None:
@@ -75,6 +87,9 @@ def end_causes(env, term: torch.Tensor, trunc: torch.Tensor, extras: dict) -> li
                 continue
             if bool(trunc[k]) and not bool(term[k]):
                 out.append("time_limit")
+                continue
+            if deviated is not None and bool(deviated[k]) and not (row[1] or row[4]):
+                out.append("deviation")  # as the env's own episode log names it
                 continue
             named = [n for n, f in zip(END_CAUSES[1:5], row[1:5], strict=True) if f]
             if named:

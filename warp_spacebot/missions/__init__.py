@@ -3,12 +3,18 @@
 * :mod:`~warp_spacebot.missions.components`: tasks, payloads and requirements (table 3.1).
 * :mod:`~warp_spacebot.missions.trajectories`: table 3.3 reference trajectories (quintic).
 * :mod:`~warp_spacebot.missions.missions`: sub-missions and the inner BP, outer BP and PM
-  missions with start conditions from :mod:`warp_spacebot.telescope`.
+  missions with start conditions from :mod:`warp_spacebot.missions.telescope`.
+* The telescope of appendix A as data: :mod:`~warp_spacebot.missions.parts` (its numbers,
+  frame maths, mass budgets, interface and part records),
+  :mod:`~warp_spacebot.missions.payloads` (sub-assemblies and the carried payloads) and
+  :mod:`~warp_spacebot.missions.telescope` (the :class:`Telescope` and
+  :func:`build_telescope`). This facade exports each one's ``__all__``.
 * :mod:`~warp_spacebot.missions.designs`: the thesis's Ta-DAH and ORCHID robot designs.
 * :mod:`~warp_spacebot.missions.names`: mission keys (``inner_bp``) and task names
   (``inner-bp``), converted and checked by :func:`mission_key` / :func:`mission_name`.
 """
 
+from warp_spacebot.missions import parts, payloads, telescope
 from warp_spacebot.missions.components import (
     PayloadKind,
     Requirement,
@@ -19,7 +25,6 @@ from warp_spacebot.missions.components import (
 )
 from warp_spacebot.missions.designs import ORCHID_V, TADAH_FINAL, orchid_design, thesis_designs
 from warp_spacebot.missions.missions import (
-    MISSION_NAMES,
     Mission,
     StartCondition,
     SubMission,
@@ -28,11 +33,15 @@ from warp_spacebot.missions.missions import (
     make_sub_mission,
 )
 from warp_spacebot.missions.names import (
+    MISSION_NAMES,
     MISSION_TASK_NAMES,
     is_mission,
     mission_key,
     mission_name,
 )
+from warp_spacebot.missions.parts import *  # noqa: F403
+from warp_spacebot.missions.payloads import *  # noqa: F403
+from warp_spacebot.missions.telescope import *  # noqa: F403
 from warp_spacebot.missions.trajectories import (
     TABLE_3_3,
     TABLE_3_3_CORRECTIONS,
@@ -71,3 +80,4 @@ __all__ = [
     "table_3_3_poses",
     "task_trajectory",
 ]
+__all__ += parts.__all__ + payloads.__all__ + telescope.__all__

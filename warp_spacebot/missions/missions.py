@@ -29,7 +29,7 @@ payloads: relocate (no payload), grasp (payload), relocate (payload), fine manip
 
 The payload's connecting iSSI is the same one that holds it on the satellite (the stowed BP
 module's ``issi_connect``, which becomes ``issi_hub`` or ``issi_inner`` of the deployed
-module; the sub-assembly's ``issi_bp``), see :mod:`warp_spacebot.telescope`.
+module; the sub-assembly's ``issi_bp``), see :mod:`warp_spacebot.missions.telescope`.
 
 Distances that the thesis does not give are ours: the stand-off (:data:`STANDOFF_OURS`) and
 the move-within tolerance (:data:`MOVE_TOLERANCE_OURS`); the disconnect requirement asks
@@ -43,16 +43,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from warp_spacebot import telescope as tel_data
-from warp_spacebot.missions.components import (
-    PayloadKind,
-    Requirement,
-    Task,
-    parse_payload,
-    parse_requirement,
-    parse_task,
-)
-from warp_spacebot.missions.names import MISSION_NAMES, mission_key
+from warp_spacebot.missions import components as comp
+from warp_spacebot.missions import payloads
+from warp_spacebot.missions.components import PayloadKind, Requirement, Task
+from warp_spacebot.missions.names import mission_key
+from warp_spacebot.missions.telescope import Telescope, build_telescope
 
 __all__ = [
     "STANDOFF_OURS",
@@ -63,7 +58,6 @@ __all__ = [
     "StartCondition",
     "SubMission",
     "Mission",
-    "MISSION_NAMES",
     "make_sub_mission",
     "build_missions",
     "get_mission",
@@ -131,9 +125,9 @@ class SubMission:
     tolerance: float
     start: StartCondition
 
-    def payload_spec(self) -> tel_data.PayloadSpec:
-        """The payload's mass and box (:func:`warp_spacebot.telescope.payload_spec`)."""
-        return tel_data.payload_spec(self.payload)
+    def payload_spec(self) -> payloads.PayloadSpec:
+        """The payload's mass and box (:func:`warp_spacebot.missions.payloads.payload_spec`)."""
+        return payloads.payload_spec(self.payload)
 
 
 @dataclass(frozen=True)
@@ -171,7 +165,7 @@ def make_sub_mission(
     requirement,
     interfaces: Sequence[str],
     *,
-    telescope: tel_data.Telescope | None = None,
+    telescope: Telescope | None = None,
     name: str | None = None,
     tolerance: float | None = None,
     start: StartCondition | None = None,
@@ -186,7 +180,8 @@ def make_sub_mission(
         requirement: ``"connect_issi"``, ``"disconnect_issi"`` or ``"move_within"``.
         interfaces: ``(moving, fixed)`` interface ids (``moving`` may be ``"end_effector"``
             for move within).
-        telescope: Telescope data (default :func:`~warp_spacebot.telescope.build_telescope`).
+        telescope: Telescope data (default
+            :func:`~warp_spacebot.missions.telescope.build_telescope`).
         name: Label (default ``"<task>_<payload>_<requirement>"``).
         tolerance: Default: table A.1's 3 mm for connect, ours for the others.
         start: Start condition (default: the end effector at the stand-off of ``fixed``).
@@ -196,8 +191,9 @@ def make_sub_mission(
         ValueError: Unknown names, interfaces that do not exist, a bad tolerance, or
             ``"end_effector"`` used for a connect / disconnect.
     """
-    tel = telescope or tel_data.build_telescope()
-    t, p, r = parse_task(task), parse_payload(payload), parse_requirement(requirement)
+    tel = telescope or build_telescope()
+    t = comp.parse_task(task)
+    p, r = comp.parse_payload(payload), comp.parse_requirement(requirement)
     ifs = tuple(interfaces)
     if len(ifs) != 2:
         raise ValueError(f"interfaces={interfaces!r} is not allowed: give (moving, fixed) ids")
@@ -275,50 +271,23 @@ def _mission(
     s3 = StartCondition(
         grasp, True, _vec(np.asarray(dest.position) + STANDOFF_OURS * dest.normal), None, assembled
     )
-    subs = (
-        make_sub_mission(
-            Task.RELOCATE,
-            PayloadKind.NONE,
-            Requirement.MOVE_WITHIN,
-            ("end_effector", grasp),
-            telescope=tel,
-            name="relocate_to_payload",
-            start=s0,
-        ),
-        make_sub_mission(
-            Task.GRASP,
-            payload,
-            Requirement.DISCONNECT_ISSI,
-            (connect, port),
-            telescope=tel,
-            name="grasp_payload",
-            start=s1,
-        ),
-        make_sub_mission(
-            Task.RELOCATE,
-            payload,
-            Requirement.MOVE_WITHIN,
-            (connect, destination),
-            telescope=tel,
-            name="relocate_payload",
-            start=s2,
-        ),
-        make_sub_mission(
-            Task.FINE_MANIPULATION,
-            payload,
-            Requirement.CONNECT_ISSI,
-            (connect, destination),
-            telescope=tel,
-            name="connect_payload",
-            start=s3,
-        ),
+    move, to_dest = Requirement.MOVE_WITHIN, (connect, destination)
+    steps = (
+        ("relocate_to_payload", Task.RELOCATE, PayloadKind.NONE, move, ("end_effector", grasp), s0),
+        ("grasp_payload", Task.GRASP, payload, Requirement.DISCONNECT_ISSI, (connect, port), s1),
+        ("relocate_payload", Task.RELOCATE, payload, move, to_dest, s2),
+        ("connect_payload", Task.FINE_MANIPULATION, payload, Requirement.CONNECT_ISSI, to_dest, s3),
+    )
+    subs = tuple(
+        make_sub_mission(task, load, req, ifaces, telescope=tel, name=label, start=start)
+        for label, task, load, req, ifaces, start in steps
     )
     return Mission(name, description, part, destination, part_interface, cargo, assembled, subs)
 
 
-def build_missions(telescope: tel_data.Telescope | None = None) -> dict[str, Mission]:
+def build_missions(telescope: Telescope | None = None) -> dict[str, Mission]:
     """The inner BP, outer BP and PM missions (module docstring)."""
-    tel = telescope or tel_data.build_telescope()
+    tel = telescope or build_telescope()
     inner = tuple(p.id for p in tel.bp_modules if p.info["ring"] == "inner")
     all_bp = tuple(p.id for p in tel.bp_modules)
     first_outer = tel.interfaces["bp00/issi_nb0"].mate.split("/")[0]

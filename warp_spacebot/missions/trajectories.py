@@ -7,11 +7,11 @@ m, the rest in degrees. They are converted to SI (rad) here, at the boundary, an
 quintic with zero velocity and acceleration at both ends (the thesis's "high order
 polynomial").
 
-**State layout** (DESIGN.md): ``q`` (T+1, 7+Nm) = base COM position in the world (3) [m], base
-orientation quaternion (x, y, z, w) (4), joint angles (Nm) [rad]; ``u`` and ``udot``
-(T+1, 6+Nm) = base COM linear velocity in the world (3) [m/s], base angular velocity in the
-base (body) frame (3) [rad/s], joint rates (Nm) [rad/s] (MuJoCo's free-joint convention), and
-their time derivatives.
+**State layout** (``docs/CONVENTIONS.md``): ``q`` (T+1, 7+Nm) = base COM position in the world
+(3) [m], base orientation quaternion (x, y, z, w) (4), joint angles (Nm) [rad]; ``u`` and
+``udot`` (T+1, 6+Nm) = base COM linear velocity in the world (3) [m/s], base angular velocity
+in the base (body) frame (3) [rad/s], joint rates (Nm) [rad/s] (MuJoCo's free-joint
+convention), and their time derivatives.
 
 **Base angles -> quaternion.** The thesis does not state the convention of its base angles
 (alpha, beta, gamma) (eq. 3.3, "attitude w.r.t. Sigma I"); every table 3.3 value is 0, so the
@@ -258,7 +258,7 @@ def quintic_blend(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 @dataclass(frozen=True)
 class Trajectory:
-    """A sampled reference trajectory in the DESIGN.md state layout.
+    """A sampled reference trajectory in the state layout of ``docs/CONVENTIONS.md``.
 
     Attributes:
         t: (T+1,) sample times [s], from 0 to the duration.

@@ -9,7 +9,7 @@
 * :mod:`~warp_spacebot.tadah.spacecraft`: base sizing, conditions 1-3 (eqs. 4.14-4.17), sweeps;
 * :mod:`~warp_spacebot.tadah.components`: tables 4.4-4.6 (and 4.7, 4.8 as printed);
 * :mod:`~warp_spacebot.tadah.pipeline`: :func:`run_tadah` (the Python API);
-* :mod:`~warp_spacebot.tadah.report`: the run folder; :mod:`~warp_spacebot.tadah.cli`;
+* :mod:`~warp_spacebot.tadah.report`: the run folder; :mod:`~warp_spacebot.cli.tadah`;
 * :mod:`~warp_spacebot.tadah.design_file`: the optimal robot as JSON for ``--design FILE``;
 * :mod:`~warp_spacebot.tadah.summary`: all three missions beside tables 4.7 / 4.8.
 """

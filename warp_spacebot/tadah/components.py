@@ -96,44 +96,34 @@ def form_factor_units(name: str) -> int:
     return int(str(name).rstrip("Uu"))
 
 
+def _table_4_7_row(pre, final, pre_cost: float, final_cost: float, reach: float) -> dict:
+    return {
+        "pre": pre,
+        "final": final,
+        "pre_cost": pre_cost,
+        "final_cost": final_cost,
+        "reach": reach,
+    }
+
+
 #: Table 4.7 as printed: ``THESIS_TABLE_4_7[mission][nm]`` = ``{"pre": (l2, ..), "final":
 #: (l2, ..), "pre_cost", "final_cost", "reach"}`` [m]. Outer BP repeats inner BP. The PM
 #: 5-joint 'Final' reach is printed as 0.615 m, its links sum to 0.515 m (a thesis slip,
 #: noted in :mod:`warp_spacebot.missions.designs`); ``reach`` is the printed value.
 THESIS_TABLE_4_7: dict[str, dict[int, dict]] = {
     m: {
-        5: {
-            "pre": (0.3, 0.25, 0.05),
-            "final": (0.298, 0.252, 0.052),
-            "pre_cost": 436.0,
-            "final_cost": 424.0,
-            "reach": 0.602,
-        },
-        6: {
-            "pre": (0.25, 0.15, 0.2, 0.15),
-            "final": (0.246, 0.158, 0.21, 0.151),
-            "pre_cost": 6685.0,
-            "final_cost": 1673.0,
-            "reach": 0.765,
-        },
+        5: _table_4_7_row((0.3, 0.25, 0.05), (0.298, 0.252, 0.052), 436.0, 424.0, 0.602),
+        6: _table_4_7_row(
+            (0.25, 0.15, 0.2, 0.15), (0.246, 0.158, 0.21, 0.151), 6685.0, 1673.0, 0.765
+        ),
     }
     for m in ("inner_bp", "outer_bp")
 }
 THESIS_TABLE_4_7["pm"] = {
-    5: {
-        "pre": (0.3, 0.15, 0.05),
-        "final": (0.315, 0.151, 0.049),
-        "pre_cost": 500.0,
-        "final_cost": 439.0,
-        "reach": 0.615,
-    },
-    6: {
-        "pre": (0.25, 0.15, 0.15, 0.15),
-        "final": (0.263, 0.151, 0.151, 0.139),
-        "pre_cost": 4270.0,
-        "final_cost": 1475.0,
-        "reach": 0.704,
-    },
+    5: _table_4_7_row((0.3, 0.15, 0.05), (0.315, 0.151, 0.049), 500.0, 439.0, 0.615),
+    6: _table_4_7_row(
+        (0.25, 0.15, 0.15, 0.15), (0.263, 0.151, 0.151, 0.139), 4270.0, 1475.0, 0.704
+    ),
 }
 
 #: Table 4.8 as printed: ``THESIS_TABLE_4_8[mission][nm]`` = ((power [W], fuel [kg]) per

@@ -17,9 +17,10 @@ from warp_spacebot.tadah.tracking import BASE_MODES, PIDConfig
 
 __all__ = ["TadahConfig", "resolve_mission_name", "MOUNTS", "DEFAULT_MAX_DURATION"]
 
-#: Arm mounts of the figs. 4.6 / 4.7 sweep: joint 1 at the centre of the +X face (DESIGN.md,
-#: the text's "forward-facing panel (+X) free to mount the arm", sec. 4.3.2) or at the base
-#: centre of mass (the usual simplification of free-flyer models, no lever arm).
+#: Arm mounts of the figs. 4.6 / 4.7 sweep: joint 1 at the centre of the +X face
+#: (``docs/CONVENTIONS.md``, the text's "forward-facing panel (+X) free to mount the arm",
+#: sec. 4.3.2) or at the base centre of mass (the usual simplification of free-flyer models,
+#: no lever arm).
 MOUNTS = ("face_centre", "base_com")
 
 #: Default mission time budget per sub-mission trajectory [s] (TadahConfig.max_duration).

@@ -447,36 +447,32 @@ class DurationSearch:
     def infeasible_reason(self, form_factor: str, condition: str) -> str:
         """Why no duration can satisfy ``condition`` on ``form_factor``, or ""."""
         lim, cfg = self.limits[form_factor], self.cfg
-        torque = f"no table 4.4 wheel fits {form_factor}" if lim.wheel_torque <= 0 else ""
         p_min = min(t.max_power for t in THRUSTERS)
-        power = (
-            f"the least thruster power ({p_min} W) alone reaches the {lim.power_available}"
-            f" W of {form_factor} (table 4.5)"
-            if p_min >= lim.power_available
-            else ""
-        )
         w_min = min(t.wet_mass for t in THRUSTERS)
-        fuel = (
-            f"base {lim.base_mass} kg + lightest thruster {w_min} kg already reach DR_01 "
-            f"{cfg.max_base_mass} kg"
-            if w_min >= lim.mass_budget
-            else ""
-        )
-        if condition == "1_torque":
-            return torque
-        if condition == "2_power":
-            return power
-        if condition == "3_fuel":
-            return fuel
-        reasons = [
-            r
-            for r, on in (
-                (torque, cfg.check_torque),
-                (power, cfg.check_power),
-                (fuel, cfg.check_fuel),
-            )
-            if on and r
-        ]
+        # condition -> (checked, fails at every duration, why)
+        why = {
+            "1_torque": (
+                cfg.check_torque,
+                lim.wheel_torque <= 0,
+                f"no table 4.4 wheel fits {form_factor}",
+            ),
+            "2_power": (
+                cfg.check_power,
+                p_min >= lim.power_available,
+                f"the least thruster power ({p_min} W) alone reaches the "
+                f"{lim.power_available} W of {form_factor} (table 4.5)",
+            ),
+            "3_fuel": (
+                cfg.check_fuel,
+                w_min >= lim.mass_budget,
+                f"base {lim.base_mass} kg + lightest thruster {w_min} kg already reach DR_01 "
+                f"{cfg.max_base_mass} kg",
+            ),
+        }
+        if condition in why:
+            _, fails, reason = why[condition]
+            return reason if fails else ""
+        reasons = [reason for on, fails, reason in why.values() if on and fails]
         if (
             not reasons
             and cfg.check_power

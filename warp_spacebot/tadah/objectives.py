@@ -161,7 +161,7 @@ def arm_jacobian(sim, q=None) -> torch.Tensor:
 
     Rows: end-effector linear velocity (3, world) then angular velocity (3, world) per unit
     joint rate. Column j: ``(a_j x (p_ee - p_j), a_j)`` with ``a_j`` the joint's axis in world
-    and ``p_j`` its position (body frame j+1 sits at joint j, DESIGN.md).
+    and ``p_j`` its position (body frame j+1 sits at joint j, ``docs/CONVENTIONS.md``).
     """
     poses = sim.body_poses(q)  # (N, nb, 7)
     ee = sim.end_effector_pose(q)[:, :3]

@@ -224,6 +224,80 @@ def _findings(d: dict) -> list:
     return L
 
 
+def _table(title: str, columns: list[str], *intro: str) -> list[str]:
+    """Markdown lines of a section ``## title``: its ``intro`` paragraphs, then the header
+    of a table of ``columns``."""
+    return [
+        "",
+        f"## {title}",
+        "",
+        *(line for paragraph in intro for line in (paragraph, "")),
+        _row(*columns),
+        "|" + "---|" * len(columns),
+    ]
+
+
+def _row(*cells) -> str:
+    """A markdown table row."""
+    return "| " + " | ".join(str(c) for c in cells) + " |"
+
+
+def _per_arm(d: dict, rows) -> list[str]:
+    """``rows(mission, d.o.f., arm)``'s table rows for every mission and joint count."""
+    return [
+        line
+        for m, b in d["missions"].items()
+        for nm, a in b["arms"].items()
+        for line in rows(m, nm, a)
+    ]
+
+
+def _arm_row(m, nm, a: dict) -> list[str]:
+    """Table 4.7's row of an arm: links, reach and costs, ours beside the thesis's."""
+    t = a["thesis"]
+    return [
+        _row(
+            m,
+            nm,
+            _links(a["final"]),
+            _links(t["final"]) if t else "-",
+            _f(a["final_steps"], 1),
+            f"{a['reach_m']:.3f} / {t['reach'] if t else '-'}",
+            ", ".join(a["on_bound"]) or "-",
+            _f(a["arm_cost"]),
+            _f(a["common_cost"]),
+            t["final_cost"] if t else "-",
+        )
+    ]
+
+
+def _base_row(m, nm, a: dict) -> list[str]:
+    """Fig. 4.8's row of an arm: its base and components, ours beside the thesis's."""
+    why = (a["base_message"] or "-").replace("|", "/")
+    return [
+        _row(
+            m,
+            nm,
+            a["base"] or "none",
+            a["thesis_base"] or "-",
+            a["wheel"] or "-",
+            a["thruster"] or "-",
+            _f(a["duration_s"], 1),
+            why if not a["base"] else "-",
+        )
+    ]
+
+
+def _power_rows(m, nm, a: dict) -> list[str]:
+    """Table 4.8's rows of an arm: power and fuel per sub-task, ours beside the thesis's."""
+    pe = a["power_electrical_W"] or [None] * len(a["power_mean_mechanical_W"])
+    th = a["thesis_table_4_8"] or [("-", "-")] * len(pe)
+    return [
+        _row(m, nm, i + 1, _f(p, 1), _f(e, 1), _f(f, 3), th[i][0], th[i][1])
+        for i, (p, e, f) in enumerate(zip(a["power_mean_mechanical_W"], pe, a["fuel_kg"]))
+    ]
+
+
 def _markdown(d: dict) -> str:
     L = [
         "# Ta-DAH Design: all three missions against thesis tables 4.7 / 4.8 and fig. 4.8",
@@ -233,63 +307,31 @@ def _markdown(d: dict) -> str:
         "their runs took "
         + ", ".join(f"{m} {b['wall_time_s']:.0f} s" for m, b in d["missions"].items())
         + " (the objective comparison, if any, runs after them).",
-        "",
-        "## Table 4.7: arm links (m), ours (Final) beside the thesis's",
-        "",
-        "| mission | d.o.f. | ours l2.. | thesis Final l2.. | max diff (grid steps) | reach "
-        "ours / thesis (m) | on a bound | arm cost | common cost | thesis cost |",
-        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for m, b in d["missions"].items():
-        for nm, a in b["arms"].items():
-            t = a["thesis"]
-            L.append(
-                f"| {m} | {nm} | {_links(a['final'])} | {_links(t['final']) if t else '-'} | "
-                f"{_f(a['final_steps'], 1)} | {a['reach_m']:.3f} / "
-                f"{t['reach'] if t else '-'} | {', '.join(a['on_bound']) or '-'} | "
-                f"{_f(a['arm_cost'])} | {_f(a['common_cost'])} | "
-                f"{t['final_cost'] if t else '-'} |"
-            )
+    L += _table(
+        "Table 4.7: arm links (m), ours (Final) beside the thesis's",
+        ["mission", "d.o.f.", "ours l2..", "thesis Final l2..", "max diff (grid steps)",
+         "reach ours / thesis (m)", "on a bound", "arm cost", "common cost", "thesis cost"],
+    )  # fmt: skip
+    L += _per_arm(d, _arm_row)
     L += ["", "Cheapest joint count under common normalisers (thesis: 5 on every mission): "]
     L[-1] += "; ".join(f"{m}: {b['selected_nm']}" for m, b in d["missions"].items()) + "."
-    L += [
-        "",
-        "## Fig. 4.8 / sec. 4.4.3: base, wheel, thruster",
-        "",
-        "| mission | d.o.f. | ours base | thesis base | wheel (thesis HoneyBee) | thruster "
-        "(thesis AFRL) | duration (s) | why no base |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for m, b in d["missions"].items():
-        for nm, a in b["arms"].items():
-            why = (a["base_message"] or "-").replace("|", "/")
-            L.append(
-                f"| {m} | {nm} | {a['base'] or 'none'} | {a['thesis_base'] or '-'} | "
-                f"{a['wheel'] or '-'} | {a['thruster'] or '-'} | {_f(a['duration_s'], 1)} | "
-                f"{why if not a['base'] else '-'} |"
-            )
-    L += [
-        "",
-        "## Table 4.8: power (W) and fuel (kg) per sub-task",
-        "",
+    L += _table(
+        "Fig. 4.8 / sec. 4.4.3: base, wheel, thruster",
+        ["mission", "d.o.f.", "ours base", "thesis base", "wheel (thesis HoneyBee)",
+         "thruster (thesis AFRL)", "duration (s)", "why no base"],
+    )  # fmt: skip
+    L += _per_arm(d, _base_row)
+    L += _table(
+        "Table 4.8: power (W) and fuel (kg) per sub-task",
+        ["mission", "d.o.f.", "sub-task", "ours mean (W)", "ours electrical (W)",
+         "ours fuel (kg)", "thesis power (W)", "thesis fuel (kg)"],
         "Ours on the chosen base (else the largest tried) at its duration: mean mechanical "
         "power + thruster (what condition 2 checks) / electrical peak (joint motors' peak "
         "mechanical power + each wheel's torque at its table 4.4 max speed + thruster, "
         "efficiencies 1) / fuel; thesis: power / fuel as printed.",
-        "",
-        "| mission | d.o.f. | sub-task | ours mean (W) | ours electrical (W) | ours fuel (kg) | "
-        "thesis power (W) | thesis fuel (kg) |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for m, b in d["missions"].items():
-        for nm, a in b["arms"].items():
-            pe = a["power_electrical_W"] or [None] * len(a["power_mean_mechanical_W"])
-            th = a["thesis_table_4_8"] or [("-", "-")] * len(pe)
-            for i, (p, e, f) in enumerate(zip(a["power_mean_mechanical_W"], pe, a["fuel_kg"])):
-                L.append(
-                    f"| {m} | {nm} | {i + 1} | {_f(p, 1)} | {_f(e, 1)} | {_f(f, 3)} | "
-                    f"{th[i][0]} | {th[i][1]} |"
-                )
+    )  # fmt: skip
+    L += _per_arm(d, _power_rows)
     L += [
         "",
         "## Figs. 4.6 / 4.7: trends against form factor (thesis: deviation falls, "
@@ -308,24 +350,29 @@ def _markdown(d: dict) -> str:
         L += reasons_markdown(d["reasons"], tp)
     comp = d.get("objective_comparison")
     if comp:
-        L += [
-            "",
-            "## Objective readings (eqs. 4.5 / 4.12) and the refinement box, against table 4.7",
-            "",
+        L += _table(
+            "Objective readings (eqs. 4.5 / 4.12) and the refinement box, against table 4.7",
+            ["mission", "reading", "box", "d.o.f.", "Pre", "Final", "reach", "Pre steps",
+             "Final steps", "on a bound", "common cost", "cheapest"],
             "nm_radius 0: Nelder-Mead unboxed (l >= 0, PR_03, DR_02); 0.3: table 4.7's "
             "+-0.3-grid-step box. Steps: largest |ours - table 4.7| over the free links.",
-            "",
-            "| mission | reading | box | d.o.f. | Pre | Final | reach | Pre steps | Final steps "
-            "| on a bound | common cost | cheapest |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|",
-        ]
+        )  # fmt: skip
         for m, rows in comp.items():
             for r in rows:
                 L.append(
-                    f"| {m} | {r['objective']} | {r['nm_radius']:g} | {r['nm']} | "
-                    f"{_links(r['pre'])} | {_links(r['final'])} | {r['reach_m']:.3f} | "
-                    f"{_f(r['pre_steps'], 1)} | {_f(r['final_steps'], 1)} | "
-                    f"{', '.join(r['on_bound']) or '-'} | {r['common_cost']:.4g} | "
-                    f"{'yes' if r['cheapest'] else ''} |"
+                    _row(
+                        m,
+                        r["objective"],
+                        f"{r['nm_radius']:g}",
+                        r["nm"],
+                        _links(r["pre"]),
+                        _links(r["final"]),
+                        f"{r['reach_m']:.3f}",
+                        _f(r["pre_steps"], 1),
+                        _f(r["final_steps"], 1),
+                        ", ".join(r["on_bound"]) or "-",
+                        f"{r['common_cost']:.4g}",
+                        "yes" if r["cheapest"] else "",
+                    )
                 )
     return "\n".join(L) + "\n"

@@ -9,7 +9,7 @@ no half-written file.
 
 Stages (``spacebot:stageKind`` on the default prim says which):
 
-* ``module``: one per part kind of :mod:`warp_spacebot.telescope` under ``modules/``
+* ``module``: one per part kind of :mod:`warp_spacebot.missions.telescope` under ``modules/``
   (:data:`MODULE_FILES`), in the part's own frame. Parts meant to be simulated as payloads
   (BP modules, PM sub-assemblies) are ``UsdPhysics`` rigid bodies with ``MassAPI`` (mass,
   centre of mass, diagonal inertia, principal axes); the others carry their facts as

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from pxr import Gf, UsdGeom, UsdPhysics
 
-from warp_spacebot import telescope as tel_data
+from warp_spacebot import missions as tel_data
 from warp_spacebot.usd.stage import _attr, _r, _vec3d, _vec3f, to_gf_quat
 
 _COLORS = {

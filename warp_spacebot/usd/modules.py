@@ -1,16 +1,18 @@
-"""Module stages: one stage per part kind of :mod:`warp_spacebot.telescope` under
+"""Module stages: one stage per part kind of :mod:`warp_spacebot.missions.telescope` under
 ``modules/`` (:data:`MODULE_FILES`), in the part's own frame, and the deployed BP module's
 ``connection`` variants (:func:`bp_connection_kinds`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from pxr import UsdGeom, Vt
 
-from warp_spacebot import telescope as tel_data
+from warp_spacebot import missions as tel_data
 from warp_spacebot.usd.geometry import (
     _box,
     _curves,
@@ -21,42 +23,19 @@ from warp_spacebot.usd.geometry import (
 )
 from warp_spacebot.usd.stage import _attr, _authoring, _StageFile, _vec3f, validate_stage
 
-#: Module kind -> file name under ``modules/``.
-MODULE_FILES: dict[str, str] = {
-    "issi": "issi.usda",
-    "pm_subassembly_3": "pm_subassembly_3.usda",
-    "pm_subassembly_4": "pm_subassembly_4.usda",
-    "bp_module": "bp_module.usda",
-    "bp_module_stowed": "bp_module_stowed.usda",
-    "hub": "hub.usda",
-    "secondary_mirror": "secondary_mirror.usda",
-    "transport_satellite": "transport_satellite.usda",
-}
 
+@dataclass(frozen=True)
+class _Module:
+    """How one module stage is built: its root prim ``/<name>``, layer documentation and
+    ``spacebot:`` attributes after ``moduleKind``, then ``body(stage, root, name)`` (its
+    geometry and mass), then the ``/<name>/Interfaces`` of ``interfaces()`` (None: none, or
+    the body authors them)."""
 
-@_authoring
-def _issi_stage(path, validate: bool = True):
-    sf = _StageFile(
-        path,
-        "ISSI",
-        "module",
-        "iSSI standard interface (thesis table A.1). "
-        "Frame: mating-face centre, +z out of the face.",
-    )
-    stage, root = sf.stage, sf.root
-    _cylinder(
-        stage,
-        "/ISSI/Body",
-        tel_data.ISSI_DIAMETER / 2,
-        tel_data.ISSI_HEIGHT,
-        center=(0, 0, -tel_data.ISSI_HEIGHT / 2),
-        color="issi",
-    )
-    _attr(root, "moduleKind", "issi")
-    _attr(root, "mass", tel_data.ISSI_MASS)
-    _attr(root, "diameter", tel_data.ISSI_DIAMETER)
-    _attr(root, "height", tel_data.ISSI_HEIGHT)
-    return sf.commit(validate)
+    name: str
+    doc: str
+    body: Callable
+    interfaces: Callable[[], list] | None = None
+    attrs: dict = field(default_factory=dict)
 
 
 def _mass_items_attr(root, items) -> None:
@@ -67,51 +46,53 @@ def _mass_items_attr(root, items) -> None:
     )
 
 
-@_authoring
-def _subassembly_stage(path, n: int, validate: bool = True):
-    name = "PMSubAssembly"
-    sf = _StageFile(
-        path,
-        name,
-        "module",
-        f"PM sub-assembly of {n} segments (thesis table "
-        "A.3, option a of table A.2). Frame: mount segment centre on the "
-        "mirror surface, +x along the piece, +z the optical axis.",
-    )
-    stage, root = sf.stage, sf.root
-    lay = tel_data.subassembly_local_layout(n)
-    _attr(root, "moduleKind", f"pm_subassembly_{n}")
-    _attr(root, "segmentCount", n)
-    _mass_items_attr(root, tel_data.subassembly_mass_items(n))
-    _mass_api(root, tel_data.subassembly_mass(n))
-    # one hexagon plate mesh, instanced n times
-    inst = UsdGeom.PointInstancer.Define(stage, f"/{name}/Segments")
-    hexv = tel_data.hexagon_vertices(tel_data.SEGMENT_FLAT_TO_FLAT, lay["segment_angle"])
-    proto = _prism_mesh(
-        stage,
-        f"/{name}/Segments/Prototypes/Segment",
-        hexv,
-        tel_data.Z_SEGMENT_REAR,
-        tel_data.Z_PM,
-        "mirror" if n == 3 else "mirror4",
-    )
-    inst.CreatePrototypesRel().SetTargets([proto.GetPath()])
-    inst.CreateProtoIndicesAttr([0] * n)
-    inst.CreatePositionsAttr(Vt.Vec3fArray([_vec3f(c) for c in lay["segments"]]))
-    _attr(inst.GetPrim(), "segmentMass", tel_data.SEGMENT_MASS)
-    col_len = tel_data.Z_SEGMENT_REAR - tel_data.Z_COLUMN_END
-    for k, c in enumerate(lay["segments"]):
-        _cylinder(
-            stage,
-            f"/{name}/Columns/Column{k}",
-            tel_data.COLUMN_RADIUS_OURS,
-            col_len,
-            center=(c[0], c[1], 0.5 * (tel_data.Z_SEGMENT_REAR + tel_data.Z_COLUMN_END)),
-        )
+def _interfaces(stage, name: str, interfaces) -> None:
+    """The ``/<name>/Interfaces`` scope: an iSSI per ``(name, role, position, quat)``."""
     UsdGeom.Scope.Define(stage, f"/{name}/Interfaces")
-    for iname, role, pos, q in tel_data.subassembly_interfaces_local(n):
+    for iname, role, pos, q in interfaces:
         _issi_ref(stage, f"/{name}/Interfaces/{iname}", iname, role, pos, q, "./issi.usda")
-    return sf.commit(validate)
+
+
+def _issi_body(stage, root, name: str) -> None:
+    h = tel_data.ISSI_HEIGHT
+    _cylinder(
+        stage, f"/{name}/Body", tel_data.ISSI_DIAMETER / 2, h, center=(0, 0, -h / 2), color="issi"
+    )
+
+
+def _subassembly_body(n: int):
+    """The body of the ``n``-segment PM sub-assembly."""
+
+    def body(stage, root, name: str) -> None:
+        lay = tel_data.subassembly_local_layout(n)
+        _mass_items_attr(root, tel_data.subassembly_mass_items(n))
+        _mass_api(root, tel_data.subassembly_mass(n))
+        # one hexagon plate mesh, instanced n times
+        inst = UsdGeom.PointInstancer.Define(stage, f"/{name}/Segments")
+        hexv = tel_data.hexagon_vertices(tel_data.SEGMENT_FLAT_TO_FLAT, lay["segment_angle"])
+        proto = _prism_mesh(
+            stage,
+            f"/{name}/Segments/Prototypes/Segment",
+            hexv,
+            tel_data.Z_SEGMENT_REAR,
+            tel_data.Z_PM,
+            "mirror" if n == 3 else "mirror4",
+        )
+        inst.CreatePrototypesRel().SetTargets([proto.GetPath()])
+        inst.CreateProtoIndicesAttr([0] * n)
+        inst.CreatePositionsAttr(Vt.Vec3fArray([_vec3f(c) for c in lay["segments"]]))
+        _attr(inst.GetPrim(), "segmentMass", tel_data.SEGMENT_MASS)
+        col_len = tel_data.Z_SEGMENT_REAR - tel_data.Z_COLUMN_END
+        for k, c in enumerate(lay["segments"]):
+            _cylinder(
+                stage,
+                f"/{name}/Columns/Column{k}",
+                tel_data.COLUMN_RADIUS_OURS,
+                col_len,
+                center=(c[0], c[1], 0.5 * (tel_data.Z_SEGMENT_REAR + tel_data.Z_COLUMN_END)),
+            )
+
+    return body
 
 
 def bp_connection_kinds(telescope: tel_data.Telescope | None = None) -> dict[str, dict]:
@@ -138,19 +119,7 @@ def bp_connection_kinds(telescope: tel_data.Telescope | None = None) -> dict[str
     return out
 
 
-@_authoring
-def _bp_module_stage(path, validate: bool = True):
-    name = "BPModule"
-    sf = _StageFile(
-        path,
-        name,
-        "module",
-        "Deployed back-plane module: hexagonal PacTruss, "
-        "4 m flat-to-flat, 2 m deep, 13.2 kg (thesis sec. A.5). Frame: "
-        "front-face centre, +x towards the first flat, +z towards the PM.",
-    )
-    stage, root = sf.stage, sf.root
-    _attr(root, "moduleKind", "bp_module")
+def _bp_module_body(stage, root, name: str) -> None:
     _mass_items_attr(root, tel_data.BP_MODULE_MASS_TABLE)
     nodes = tel_data.bp_module_node_points()
     front, rear = nodes[:6], nodes[6:]
@@ -160,10 +129,9 @@ def _bp_module_stage(path, validate: bool = True):
     struts += [(front[i], rear[(i + 1) % 6]) for i in range(6)]  # side diagonals
     _curves(stage, f"/{name}/Truss", np.asarray(struts), 0.04, "truss")
     variants = bp_connection_kinds()
-    UsdGeom.Scope.Define(stage, f"/{name}/Interfaces")
     anyv = next(iter(variants.values()))
-    for iname, (pos, q, role) in sorted(anyv["pm"].items()):
-        _issi_ref(stage, f"/{name}/Interfaces/{iname}", iname, role, pos, q, "./issi.usda")
+    pm = sorted(anyv["pm"].items())
+    _interfaces(stage, name, [(iname, role, pos, q) for iname, (pos, q, role) in pm])
     vset = root.GetVariantSets().AddVariantSet("connection")
     for vname in ("inner", "corner", "edge"):
         vset.AddVariant(vname)
@@ -174,21 +142,9 @@ def _bp_module_stage(path, validate: bool = True):
             for iname, (pos, q, role) in sorted(variants[vname]["faces"].items()):
                 _issi_ref(stage, f"/{name}/Interfaces/{iname}", iname, role, pos, q, "./issi.usda")
     vset.SetVariantSelection("inner")
-    return sf.commit(validate)
 
 
-@_authoring
-def _bp_stowed_stage(path, validate: bool = True):
-    name = "BPModuleStowed"
-    sf = _StageFile(
-        path,
-        name,
-        "module",
-        "Stowed back-plane module: a 2.0 x 0.4 x 0.4 m "
-        "bundle (ours), 13.2 kg. Frame: bundle centre, +x along it.",
-    )
-    stage, root = sf.stage, sf.root
-    _attr(root, "moduleKind", "bp_module_stowed")
+def _bp_stowed_body(stage, root, name: str) -> None:
     L, w, h = tel_data.BP_STOWED_SIZE_OURS
     m = tel_data.BP_MODULE_MASS
     mp = tel_data.MassProperties(
@@ -199,49 +155,14 @@ def _bp_stowed_stage(path, validate: bool = True):
     )
     _mass_api(root, mp)
     _box(stage, f"/{name}/Bundle", (L, w, h), color="cargo")
-    UsdGeom.Scope.Define(stage, f"/{name}/Interfaces")
-    for iname, role, pos, q in tel_data.bp_stowed_interfaces_local():
-        _issi_ref(stage, f"/{name}/Interfaces/{iname}", iname, role, pos, q, "./issi.usda")
-    return sf.commit(validate)
 
 
-@_authoring
-def _hub_stage(path, validate: bool = True):
-    name = "Hub"
-    sf = _StageFile(
-        path,
-        name,
-        "module",
-        "Telescope hub (ours: 4 m flat-to-flat, 3 m deep). "
-        "Frame: front-face centre on the optical axis.",
-    )
-    stage, root = sf.stage, sf.root
-    _attr(root, "moduleKind", "hub")
-    _attr(root, "massNote", "the thesis gives no hub mass")
+def _hub_body(stage, root, name: str) -> None:
     hexv = tel_data.hexagon_vertices(tel_data.BP_FLAT_TO_FLAT)
     _prism_mesh(stage, f"/{name}/Body", hexv, -tel_data.HUB_DEPTH_OURS, 0.0, "hub")
-    UsdGeom.Scope.Define(stage, f"/{name}/Interfaces")
-    for iname, role, pos, q in tel_data.hub_interfaces_local():
-        _issi_ref(stage, f"/{name}/Interfaces/{iname}", iname, role, pos, q, "./issi.usda")
-    return sf.commit(validate)
 
 
-@_authoring
-def _sm_stage(path, validate: bool = True):
-    name = "SecondaryMirror"
-    sf = _StageFile(
-        path,
-        name,
-        "module",
-        "Secondary mirror, 2.4 m, 4.55 m in front of the "
-        "PM, on a triangular truss (thesis sec. A.6). Frame: mirror vertex, "
-        "+z away from the PM.",
-    )
-    stage, root = sf.stage, sf.root
-    _attr(root, "moduleKind", "secondary_mirror")
-    _attr(root, "diameter", tel_data.SM_DIAMETER)
-    _attr(root, "distanceFromPrimary", tel_data.SM_DISTANCE)
-    _attr(root, "massNote", "the thesis gives no SM or truss mass")
+def _sm_body(stage, root, name: str) -> None:
     t = tel_data.SM_THICKNESS_OURS
     _cylinder(
         stage, f"/{name}/Mirror", tel_data.SM_DIAMETER / 2, t, center=(0, 0, t / 2), color="sm"
@@ -250,42 +171,100 @@ def _sm_stage(path, validate: bool = True):
     origin = np.array([0.0, 0.0, tel_data.Z_PM + tel_data.SM_DISTANCE])
     legs = np.stack([feet - origin, heads - origin], axis=1)
     _curves(stage, f"/{name}/Truss", legs, 2 * tel_data.TRUSS_LEG_RADIUS_OURS, "truss")
-    UsdGeom.Scope.Define(stage, f"/{name}/Interfaces")
-    for iname, role, pos, q in tel_data.sm_interfaces_local():
-        _issi_ref(stage, f"/{name}/Interfaces/{iname}", iname, role, pos, q, "./issi.usda")
-    return sf.commit(validate)
+
+
+def _satellite_body(stage, root, name: str) -> None:
+    _box(stage, f"/{name}/Body", tel_data.SATELLITE_SIZE_OURS, color="satellite")
+
+
+def _subassembly(n: int) -> _Module:
+    return _Module(
+        "PMSubAssembly",
+        f"PM sub-assembly of {n} segments (thesis table "
+        "A.3, option a of table A.2). Frame: mount segment centre on the "
+        "mirror surface, +x along the piece, +z the optical axis.",
+        _subassembly_body(n),
+        lambda: tel_data.subassembly_interfaces_local(n),
+        {"segmentCount": n},
+    )
+
+
+#: Module kind -> how its stage is built (the keys of :data:`MODULE_FILES`).
+_MODULES: dict[str, _Module] = {
+    "issi": _Module(
+        "ISSI",
+        "iSSI standard interface (thesis table A.1). "
+        "Frame: mating-face centre, +z out of the face.",
+        _issi_body,
+        attrs={
+            "mass": tel_data.ISSI_MASS,
+            "diameter": tel_data.ISSI_DIAMETER,
+            "height": tel_data.ISSI_HEIGHT,
+        },
+    ),
+    "pm_subassembly_3": _subassembly(3),
+    "pm_subassembly_4": _subassembly(4),
+    "bp_module": _Module(
+        "BPModule",
+        "Deployed back-plane module: hexagonal PacTruss, "
+        "4 m flat-to-flat, 2 m deep, 13.2 kg (thesis sec. A.5). Frame: "
+        "front-face centre, +x towards the first flat, +z towards the PM.",
+        _bp_module_body,  # its interfaces: the PM ones, then the variants' side ones
+    ),
+    "bp_module_stowed": _Module(
+        "BPModuleStowed",
+        "Stowed back-plane module: a 2.0 x 0.4 x 0.4 m "
+        "bundle (ours), 13.2 kg. Frame: bundle centre, +x along it.",
+        _bp_stowed_body,
+        tel_data.bp_stowed_interfaces_local,
+    ),
+    "hub": _Module(
+        "Hub",
+        "Telescope hub (ours: 4 m flat-to-flat, 3 m deep). "
+        "Frame: front-face centre on the optical axis.",
+        _hub_body,
+        tel_data.hub_interfaces_local,
+        {"massNote": "the thesis gives no hub mass"},
+    ),
+    "secondary_mirror": _Module(
+        "SecondaryMirror",
+        "Secondary mirror, 2.4 m, 4.55 m in front of the "
+        "PM, on a triangular truss (thesis sec. A.6). Frame: mirror vertex, "
+        "+z away from the PM.",
+        _sm_body,
+        tel_data.sm_interfaces_local,
+        {
+            "diameter": tel_data.SM_DIAMETER,
+            "distanceFromPrimary": tel_data.SM_DISTANCE,
+            "massNote": "the thesis gives no SM or truss mass",
+        },
+    ),
+    "transport_satellite": _Module(
+        "TransportSatellite",
+        "Transport satellite (ours: 1.8 x 1.8 x 4.0 m box) "
+        "with a docking iSSI (+z) and a hand-over port (-x).",
+        _satellite_body,
+        tel_data.satellite_interfaces_local,
+        {"massNote": "the thesis gives no satellite mass"},
+    ),
+}
+
+
+#: Module kind -> file name under ``modules/`` (issi first: the others reference it).
+MODULE_FILES: dict[str, str] = {kind: f"{kind}.usda" for kind in _MODULES}
 
 
 @_authoring
-def _satellite_stage(path, validate: bool = True):
-    name = "TransportSatellite"
-    sf = _StageFile(
-        path,
-        name,
-        "module",
-        "Transport satellite (ours: 1.8 x 1.8 x 4.0 m box) "
-        "with a docking iSSI (+z) and a hand-over port (-x).",
-    )
-    stage, root = sf.stage, sf.root
-    _attr(root, "moduleKind", "transport_satellite")
-    _attr(root, "massNote", "the thesis gives no satellite mass")
-    _box(stage, f"/{name}/Body", tel_data.SATELLITE_SIZE_OURS, color="satellite")
-    UsdGeom.Scope.Define(stage, f"/{name}/Interfaces")
-    for iname, role, pos, q in tel_data.satellite_interfaces_local():
-        _issi_ref(stage, f"/{name}/Interfaces/{iname}", iname, role, pos, q, "./issi.usda")
+def _module_stage(path, kind: str, validate: bool = True) -> Path:
+    """Build the stage of module ``kind`` (:data:`_MODULES`) at ``path``."""
+    spec = _MODULES[kind]
+    sf = _StageFile(path, spec.name, "module", spec.doc)
+    for key, value in {"moduleKind": kind, **spec.attrs}.items():
+        _attr(sf.root, key, value)
+    spec.body(sf.stage, sf.root, spec.name)
+    if spec.interfaces is not None:
+        _interfaces(sf.stage, spec.name, spec.interfaces())
     return sf.commit(validate)
-
-
-_MODULE_BUILDERS = {
-    "issi": _issi_stage,
-    "pm_subassembly_3": lambda path, validate: _subassembly_stage(path, 3, validate),
-    "pm_subassembly_4": lambda path, validate: _subassembly_stage(path, 4, validate),
-    "bp_module": _bp_module_stage,
-    "bp_module_stowed": _bp_stowed_stage,
-    "hub": _hub_stage,
-    "secondary_mirror": _sm_stage,
-    "transport_satellite": _satellite_stage,
-}
 
 
 def write_module_stages(folder, validate: bool = True) -> list[Path]:
@@ -297,7 +276,7 @@ def write_module_stages(folder, validate: bool = True) -> list[Path]:
     folder = Path(folder)
     out = []
     for kind, fname in MODULE_FILES.items():  # issi first: the others reference it
-        out.append(_MODULE_BUILDERS[kind](folder / fname, validate=False))
+        out.append(_module_stage(folder / fname, kind, validate=False))
     if validate:  # after all are written, so references resolve
         for p in out:
             errors = validate_stage(p)

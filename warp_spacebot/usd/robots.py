@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 from pxr import Gf, Sdf, UsdGeom, UsdPhysics
 
-from warp_spacebot import telescope as tel_data
-from warp_spacebot.design import RobotDesign, joint_axes
+from warp_spacebot import missions as tel_data
+from warp_spacebot.design import RobotDesign
+from warp_spacebot.kernels.articulation import joint_axes
 from warp_spacebot.usd.geometry import _box, _cylinder, _mass_api, _place
 from warp_spacebot.usd.stage import _attr, _authoring, _StageFile, _vec3f
 

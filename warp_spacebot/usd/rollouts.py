@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom, Vt
 
-from warp_spacebot import telescope as tel_data
+from warp_spacebot import missions as tel_data
 from warp_spacebot.design import RobotDesign
 from warp_spacebot.usd.assets import default_telescope
 from warp_spacebot.usd.robots import _body_names, _body_poses, _design_attrs, _robot_visuals

@@ -1,6 +1,6 @@
 """The telescope stage: ``telescope.usda`` composes the module stages
 (:mod:`warp_spacebot.usd.modules`) by instanceable references, one per part of
-:func:`warp_spacebot.telescope.build_telescope`.
+:func:`warp_spacebot.missions.telescope.build_telescope`.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from pathlib import Path
 
 from pxr import UsdGeom, UsdPhysics
 
-from warp_spacebot import telescope as tel_data
+from warp_spacebot import missions as tel_data
 from warp_spacebot.usd.geometry import _place
 from warp_spacebot.usd.modules import MODULE_FILES
 from warp_spacebot.usd.stage import _attr, _authoring, _StageFile
@@ -31,7 +31,7 @@ def write_telescope_stage(path, modules_dir="modules", validate: bool = True) ->
         "Telescope",
         "telescope",
         "The modular space telescope of thesis "
-        "appendix A (warp_spacebot.telescope). Frame: PM surface centre, "
+        "appendix A (warp_spacebot.missions.telescope). Frame: PM surface centre, "
         "+z towards the SM.",
     )
     stage, root = sf.stage, sf.root

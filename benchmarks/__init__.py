@@ -1,0 +1,1 @@
+"""The benchmarks, installed as ``warp_spacebot.benchmarks`` (``spacebot bench``)."""
