@@ -204,15 +204,21 @@ class ClassicEnv(BatchedEnv):
     kind = ""
 
     def _physics_values(self) -> tuple:
-        raise NotImplementedError
+        """The ``physics`` constants of :data:`~warp_spacebot.kernels.classic.CONSTANTS`
+        (each subclass gives its own)."""
+        raise NotImplementedError(f"{type(self).__name__} gives no physics constants")
 
     def _task_values(self) -> tuple:
-        raise NotImplementedError
+        """The ``task`` constants of :data:`~warp_spacebot.kernels.classic.CONSTANTS` (each
+        subclass gives its own)."""
+        raise NotImplementedError(f"{type(self).__name__} gives no task constants")
 
     def _physics_args(self) -> list:
-        return [K.constants(self.kind, "physics", self.dtype, *self._physics_values())]
+        # built once (the config is frozen), not on every differentiable transition
+        return [self._physics]
 
     def _build_launches(self) -> None:
+        self._physics = K.constants(self.kind, "physics", self.dtype, *self._physics_values())
         self._transition_kernel, step, observe = K.env_kernels(self.kind, self.dtype)
         self._observe_kernel = observe  # also the differentiable observation's
         task = K.constants(self.kind, "task", self.dtype, *self._task_values())
